@@ -1,0 +1,56 @@
+cmake_minimum_required(VERSION 3.25)
+project(covop VERSION 0.1.0
+        DESCRIPTION "Mean-square stability, gain design and verification for loops with intermittent observations and finite-capacity channels"
+        LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+set(COVOP_TOP_LEVEL OFF)
+if(CMAKE_SOURCE_DIR STREQUAL PROJECT_SOURCE_DIR)
+  set(COVOP_TOP_LEVEL ON)
+endif()
+option(COVOP_BUILD_TESTS "Build covop's tests" ${COVOP_TOP_LEVEL})
+option(COVOP_WITH_SPECTRA "Use Spectra (Arnoldi) for spectral radii of large operators" ON)
+
+# All dependencies come from Debian packages (scripts/install-deps); nothing is downloaded.
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(CLI11 2.1 REQUIRED)
+if(COVOP_WITH_SPECTRA)
+  find_package(spectra 1.0 QUIET)
+  if(NOT spectra_FOUND)
+    message(STATUS "covop: Spectra not found; large operators use the built-in Arnoldi iteration")
+    set(COVOP_WITH_SPECTRA OFF)
+  endif()
+endif()
+
+add_compile_options(-Wall -Wextra -Wpedantic)
+
+include(GNUInstallDirs)
+include(cmake/CovopLibrary.cmake)
+add_subdirectory(core)
+add_subdirectory(lyapunov)
+add_subdirectory(design)
+add_subdirectory(apps)
+
+if(COVOP_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  add_subdirectory(tests)
+endif()
+
+install(EXPORT covopTargets NAMESPACE covop:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/covop)
+include(CMakePackageConfigHelpers)
+configure_package_config_file(cmake/covopConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/covopConfig.cmake
+  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/covop)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/covopConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/covopConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/covopConfigVersion.cmake
+  DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/covop)

@@ -1,0 +1,38 @@
+#pragma once
+// covop's three error channels (STYLE.md 3, after Drake):
+//  * bad user input throws covop::InputError (a std::invalid_argument) that names the
+//    offending field ("plant.B") and the rule it broke; the CLI maps it to exit code 2;
+//  * broken internal invariants abort through COVOP_DEMAND (a bug, never user error);
+//  * non-convergence of a solver is a status in its Summary, not an exception.
+#include <stdexcept>
+#include <string>
+
+namespace covop {
+
+class InputError : public std::invalid_argument {
+ public:
+  /// `field` is the dotted path of the offending input ("plant.B", "loss.p", "--p");
+  /// `rule` says what was expected and what was found.
+  InputError(std::string field, const std::string& rule);
+  const std::string& field() const noexcept { return field_; }
+  /// The rule alone, without the "field: " prefix that what() carries.
+  const std::string& rule() const noexcept { return rule_; }
+
+ private:
+  std::string field_;
+  std::string rule_;
+};
+
+namespace internal {
+[[noreturn]] void demand_failed(const char* condition, const char* file, int line,
+                                const char* function);
+}  // namespace internal
+
+}  // namespace covop
+
+/// Checks an internal invariant; on failure prints where and aborts (exit via SIGABRT).
+#define COVOP_DEMAND(condition)                                                        \
+  do {                                                                                 \
+    if (!(condition)) ::covop::internal::demand_failed(#condition, __FILE__, __LINE__, \
+                                                       __func__);                      \
+  } while (0)

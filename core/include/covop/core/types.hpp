@@ -1,0 +1,12 @@
+#pragma once
+// Basic numeric types shared by every covop library.
+#include <Eigen/Dense>
+
+namespace covop {
+
+using Matrix = Eigen::MatrixXd;
+using Vector = Eigen::VectorXd;
+using ComplexMatrix = Eigen::MatrixXcd;
+using ComplexVector = Eigen::VectorXcd;
+
+}  // namespace covop

@@ -1,0 +1,50 @@
+#pragma once
+// Discrete algebraic Riccati equation and discrete LQR, python-control's names and the
+// paper's sign convention u = -L x:
+//     S = A^T S A - A^T S B (R + B^T S B)^{-1} B^T S A + Q,
+//     L = (R + B^T S B)^{-1} B^T S A,
+// minimising sum_k x_k^T Q x_k + u_k^T R u_k. A unique stabilizing solution S >= 0
+// exists iff (A, B) is stabilizable, (Q, A) is detectable (Q = C^T C), R > 0; then
+// A - B L is Schur.
+// Method: structure-preserving doubling (SDA; Chu, Fan & Lin 2005, Alg. 2.1) with
+// quadratic convergence, followed by one Newton (Hewer 1971) refinement step, whose
+// Stein solve uses lyapunov::solve_stein.
+#include <complex>
+#include <vector>
+
+#include "covop/core/summary.hpp"
+#include "covop/core/types.hpp"
+
+namespace covop::design {
+
+struct DareOptions {
+  int max_doublings = 100;
+  /// Stop when ||H_{k+1} - H_k||_F <= tolerance * ||H_{k+1}||_F. 1e2 eps: doubling
+  /// converges quadratically, so the last step lands at round-off level.
+  double tolerance = 1e2 * 2.220446049250313e-16;
+  bool newton_refinement = true;
+  void validate() const;  ///< throws std::invalid_argument naming the field
+};
+
+struct DareResult {
+  Matrix S;  ///< stabilizing solution, symmetric PSD
+  Matrix L;  ///< (R + B^T S B)^{-1} B^T S A
+  std::vector<std::complex<double>> closed_loop_eigenvalues;  ///< of A - B L
+  /// relative_residual = ||S - (A^T S A - A^T S B (R+B^T S B)^{-1} B^T S A + Q)||_F / ||S||_F;
+  /// iterations = doublings (+1 for the Newton step).
+  Summary summary;
+};
+
+/// Validates shapes and finiteness (std::invalid_argument, "dare: ..." messages);
+/// R must be symmetric PD, Q symmetric PSD, (A, B) stabilizable, (Q, A) detectable,
+/// otherwise std::invalid_argument explains which. Non-convergence is a status.
+DareResult dare(const Matrix& A, const Matrix& B, const Matrix& Q, const Matrix& R,
+                const DareOptions& options = {});
+
+/// Same as dare(); the name control engineers know.
+inline DareResult dlqr(const Matrix& A, const Matrix& B, const Matrix& Q, const Matrix& R,
+                       const DareOptions& options = {}) {
+  return dare(A, B, Q, R, options);
+}
+
+}  // namespace covop::design

@@ -1,0 +1,22 @@
+#pragma once
+// Resolving a spec's gain (DESIGN.md 3: core describes it, design/ computes LQR gains).
+#include <optional>
+
+#include "covop/core/model.hpp"
+#include "covop/design/dare.hpp"
+
+namespace covop::design {
+
+struct ResolvedGain {
+  Matrix L;                       ///< m x n, u = -L x
+  GainSpec::Source source;        ///< given | lqr
+  std::optional<DareResult> lqr;  ///< the DARE solution when source == lqr
+};
+
+/// Given gains are shape-checked against the plant (InputError on "gain.L").
+/// LQR gains check, with InputError naming the field: gain.lqr.R symmetric positive
+/// definite; gain.lqr.Q symmetric PSD and (Q, A) detectable; (A, B) stabilizable
+/// (field "plant"). A DARE that fails to converge throws std::runtime_error (internal).
+ResolvedGain resolve_gain(const Plant& plant, const GainSpec& gain);
+
+}  // namespace covop::design

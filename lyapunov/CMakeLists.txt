@@ -1,0 +1,7 @@
+covop_add_library(lyapunov
+  SOURCES src/stein.cpp src/operator.cpp src/generalized.cpp src/stability.cpp src/paper.cpp
+  PUBLIC_DEPS covop::core)
+if(COVOP_WITH_SPECTRA)
+  target_link_libraries(covop_lyapunov PRIVATE Spectra::Spectra)
+  target_compile_definitions(covop_lyapunov PRIVATE COVOP_WITH_SPECTRA=1)
+endif()
