@@ -31,6 +31,10 @@ if(COVOP_WITH_SPECTRA)
 endif()
 
 add_compile_options(-Wall -Wextra -Wpedantic)
+# g++ 12 reports false positives inside Eigen's aligned allocator.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  add_compile_options(-Wno-use-after-free)
+endif()
 
 include(GNUInstallDirs)
 include(cmake/CovopLibrary.cmake)

@@ -1,1 +1,127 @@
-// (being written)
+#include "covop/core/linalg.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "covop/core/errors.hpp"
+
+namespace covop {
+namespace {
+
+constexpr double kEpsilon = std::numeric_limits<double>::epsilon();
+
+/// Rank threshold of the PBH test, relative to max(1, ||[A, B]||_2): the SVD is backward
+/// stable (error ~ n * eps * ||M||), and an eigenvalue computed with error delta lowers
+/// sigma_min by about delta; 1e4 * eps leaves headroom for both at the sizes covop handles.
+constexpr double kRankTolerance = 1e4 * kEpsilon;
+
+/// Eigenvalues this close inside the unit circle are treated as marginal, i.e. they must be
+/// controllable too: a computed |lambda| = 1 - 1e-12 may well be an exact 1.
+constexpr double kMarginalMargin = 1e-10;
+
+double psd_threshold(const Matrix& M) { return kPsdTolerance * std::max(1.0, spectral_norm(M)); }
+
+}  // namespace
+
+bool all_finite(const Matrix& M) { return M.allFinite(); }
+
+bool is_symmetric(const Matrix& M) {
+  if (M.rows() != M.cols()) return false;
+  if (M.size() == 0) return true;
+  if (!all_finite(M)) return false;
+  const double scale = std::max(1.0, M.cwiseAbs().maxCoeff());
+  return (M - M.transpose()).cwiseAbs().maxCoeff() <= kPsdTolerance * scale;
+}
+
+double min_symmetric_eigenvalue(const Matrix& M) {
+  COVOP_DEMAND(M.rows() == M.cols() && M.size() > 0);
+  COVOP_DEMAND(all_finite(M));
+  Eigen::SelfAdjointEigenSolver<Matrix> solver(symmetrize(M), Eigen::EigenvaluesOnly);
+  COVOP_DEMAND(solver.info() == Eigen::Success);
+  return solver.eigenvalues().minCoeff();  // sorted ascending, but minCoeff says what we mean
+}
+
+bool is_positive_semidefinite(const Matrix& M) {
+  if (M.size() == 0 || !is_symmetric(M)) return false;
+  return min_symmetric_eigenvalue(M) >= -psd_threshold(M);
+}
+
+bool is_positive_definite(const Matrix& M) {
+  if (M.size() == 0 || !is_symmetric(M)) return false;
+  return min_symmetric_eigenvalue(M) > psd_threshold(M);
+}
+
+double spectral_norm(const Matrix& M) {
+  if (M.size() == 0) return 0.0;
+  COVOP_DEMAND(all_finite(M));
+  // Jacobi is the most accurate SVD and the matrices here are small.
+  Eigen::JacobiSVD<Matrix> svd(M);
+  return svd.singularValues()(0);
+}
+
+std::vector<std::complex<double>> eigenvalues(const Matrix& M) {
+  COVOP_DEMAND(M.rows() == M.cols());
+  COVOP_DEMAND(all_finite(M));
+  if (M.size() == 0) return {};
+  Eigen::EigenSolver<Matrix> solver(M, /*computeEigenvectors=*/false);
+  COVOP_DEMAND(solver.info() == Eigen::Success);
+  const ComplexVector& values = solver.eigenvalues();
+  return {values.data(), values.data() + values.size()};
+}
+
+double spectral_radius(const Matrix& M) {
+  COVOP_DEMAND(M.rows() == M.cols());
+  if (M.size() == 0) return 0.0;
+  if (M.size() == 1) return std::abs(M(0, 0));  // exact; skips the eigensolver
+  double radius = 0.0;
+  for (const auto& lambda : eigenvalues(M)) radius = std::max(radius, std::abs(lambda));
+  return radius;
+}
+
+bool is_stabilizable(const Matrix& A, const Matrix& B) {
+  COVOP_DEMAND(A.rows() == A.cols());
+  COVOP_DEMAND(B.rows() == A.rows());
+  const Eigen::Index n = A.rows();
+  const Eigen::Index m = B.cols();
+  if (n == 0) return true;
+
+  Matrix AB(n, n + m);
+  AB << A, B;
+  const double threshold = kRankTolerance * std::max(1.0, spectral_norm(AB));
+
+  // Popov-Belevitch-Hautus: (A, B) is stabilizable iff [A - lambda I, B] has full row
+  // rank n for every eigenvalue lambda of A outside the open unit disc.
+  ComplexMatrix pencil = AB.cast<std::complex<double>>();
+  for (const auto& lambda : eigenvalues(A)) {
+    if (std::abs(lambda) < 1.0 - kMarginalMargin) continue;
+    pencil.leftCols(n) = A.cast<std::complex<double>>();
+    pencil.leftCols(n).diagonal().array() -= lambda;
+    // n x (n + m) with n <= n + m: the n singular values decide the row rank.
+    Eigen::JacobiSVD<ComplexMatrix> svd(pencil);
+    if (svd.singularValues()(n - 1) <= threshold) return false;
+  }
+  return true;
+}
+
+bool is_detectable(const Matrix& C, const Matrix& A) {
+  COVOP_DEMAND(C.cols() == A.rows());
+  return is_stabilizable(A.transpose(), C.transpose());
+}
+
+double data_rate_floor_bits(const Matrix& A) {
+  double bits = 0.0;
+  for (const auto& lambda : eigenvalues(A)) {
+    // |lambda| <= 1 contributes log2|lambda| <= 0, which the floor does not count.
+    const double modulus = std::abs(lambda);
+    if (modulus > 1.0) bits += std::log2(modulus);
+  }
+  return bits;
+}
+
+Matrix symmetrize(const Matrix& M) {
+  COVOP_DEMAND(M.rows() == M.cols());
+  return 0.5 * (M + M.transpose());
+}
+
+}  // namespace covop

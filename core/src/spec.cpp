@@ -1,1 +1,473 @@
-// (being written)
+#include "covop/core/spec.hpp"
+
+#include <algorithm>
+#include <cerrno>
+#include <cinttypes>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <initializer_list>
+#include <limits>
+#include <memory>
+#include <optional>
+
+#include "covop/core/errors.hpp"
+#include "covop/core/json_io.hpp"
+#include "covop/core/linalg.hpp"
+
+namespace covop {
+
+// ---- model.hpp: enums and the Markov chain's probabilities ----------------------------
+
+std::string_view to_string(GainSpec::Source source) {
+  switch (source) {
+    case GainSpec::Source::kGiven: return "given";
+    case GainSpec::Source::kLqr: return "lqr";
+  }
+  return "unknown";
+}
+
+std::string_view to_string(QuantizerKind kind) {
+  switch (kind) {
+    case QuantizerKind::kIdeal: return "ideal";
+    case QuantizerKind::kFinite: return "finite";
+    case QuantizerKind::kZoom: return "zoom";
+  }
+  return "unknown";
+}
+
+QuantizerKind quantizer_from_string(std::string_view name, const std::string& field) {
+  for (const auto kind : {QuantizerKind::kIdeal, QuantizerKind::kFinite, QuantizerKind::kZoom}) {
+    if (name == to_string(kind)) return kind;
+  }
+  throw InputError(field,
+                   "unknown quantizer '" + std::string(name) + "' (allowed: ideal, finite, zoom)");
+}
+
+double MarkovLoss::stationary_off_probability() const {
+  // The stationary law of T = [[1-p, p], [q, 1-q]] solves pi_OFF * q = pi_ON * p.
+  COVOP_DEMAND(p + q > 0);
+  return p / (p + q);
+}
+
+double MarkovLoss::initial_off_probability() const {
+  return pi0 ? *pi0 : stationary_off_probability();
+}
+
+// ---- spec parsing ------------------------------------------------------------------------
+
+namespace {
+
+using nlohmann::json;
+using Keys = std::initializer_list<std::string_view>;
+
+std::string child(const std::string& parent, std::string_view key) {
+  return parent.empty() ? std::string(key) : parent + "." + std::string(key);
+}
+
+std::string list(Keys keys) {
+  std::string text;
+  for (const auto key : keys) text += (text.empty() ? "" : ", ") + std::string(key);
+  return text;
+}
+
+std::string shape(Eigen::Index rows, Eigen::Index cols) {
+  return std::to_string(rows) + "x" + std::to_string(cols);
+}
+std::string shape(const Matrix& M) { return shape(M.rows(), M.cols()); }
+
+/// A number as the user wrote it ("2.5", "-3"), anything else described by its type.
+std::string shown(const json& value) {
+  if (value.is_number_float()) return internal::format_number(value.get<double>());
+  if (value.is_number()) return value.dump();
+  return internal::describe_json(value);
+}
+
+void require_object(const json& value, const std::string& field) {
+  if (!value.is_object()) {
+    throw InputError(field, "expected an object, got " + internal::describe_json(value));
+  }
+}
+
+/// Typo protection: every key must be one we read.
+void check_keys(const json& object, const std::string& field, Keys allowed) {
+  for (const auto& [key, value] : object.items()) {
+    if (std::find(allowed.begin(), allowed.end(), key) == allowed.end()) {
+      throw InputError(child(field, key), "unknown key (allowed: " + list(allowed) + ")");
+    }
+  }
+}
+
+const json* find(const json& object, std::string_view key) {
+  const auto it = object.find(key);
+  return it == object.end() ? nullptr : &*it;
+}
+
+std::string read_string(const json& value, const std::string& field) {
+  if (!value.is_string()) {
+    throw InputError(field, "expected a string, got " + internal::describe_json(value));
+  }
+  return value.get<std::string>();
+}
+
+double read_probability(const json& value, const std::string& field) {
+  const double probability = number_from_json(value, field);
+  if (probability < 0 || probability > 1) {
+    throw InputError(field, "must be in [0, 1], got " + internal::format_number(probability));
+  }
+  return probability;
+}
+
+/// A whole number >= `minimum`. 1e4 is stored as a double by the JSON parser, so integral
+/// doubles are accepted when they convert exactly.
+std::uint64_t read_integer(const json& value, const std::string& field, std::uint64_t minimum,
+                           std::uint64_t maximum) {
+  const std::string rule = "must be an integer >= " + std::to_string(minimum);
+  if (!value.is_number()) {
+    throw InputError(field, rule + ", got " + internal::describe_json(value));
+  }
+  std::optional<std::uint64_t> integer;
+  if (value.is_number_unsigned()) {
+    integer = value.get<std::uint64_t>();
+  } else if (value.is_number_integer()) {
+    const auto signed_value = value.get<std::int64_t>();
+    if (signed_value >= 0) integer = static_cast<std::uint64_t>(signed_value);
+  } else {
+    constexpr double kTwoTo64 = 18446744073709551616.0;  // first double above uint64 range
+    const double x = value.get<double>();
+    if (std::isfinite(x) && x >= 0 && x < kTwoTo64 && std::floor(x) == x) {
+      integer = static_cast<std::uint64_t>(x);
+    }
+  }
+  if (!integer || *integer < minimum) throw InputError(field, rule + ", got " + shown(value));
+  if (*integer > maximum) {
+    throw InputError(field, "must be at most " + std::to_string(maximum) + ", got " + shown(value));
+  }
+  return *integer;
+}
+
+Matrix read_shaped(const json& value, const std::string& field, Eigen::Index rows,
+                   Eigen::Index cols, std::string_view meaning) {
+  Matrix M = matrix_from_json(value, field);
+  if (M.rows() != rows || M.cols() != cols) {
+    throw InputError(field, "expected " + shape(rows, cols) + " (" + std::string(meaning) +
+                                "), got " + shape(M));
+  }
+  return M;
+}
+
+/// A computed quantity in a message: 6 significant digits hide round-off (-1, not
+/// -0.9999999999999998); values echoed from the input use format_number instead.
+std::string computed(double value) {
+  char buffer[32];
+  std::snprintf(buffer, sizeof buffer, "%.6g", value);
+  return buffer;
+}
+
+/// W and P0: n x n covariances.
+Matrix read_covariance(const json* value, std::string_view name, Eigen::Index n) {
+  const std::string field = child("plant", name);
+  if (!value) return Matrix::Identity(n, n);
+  Matrix M = read_shaped(*value, field, n, n, "n x n, to match A");
+  const std::string rule = "must be symmetric positive semidefinite";
+  if (!is_symmetric(M)) {
+    const double asymmetry = (M - M.transpose()).cwiseAbs().maxCoeff();
+    const std::string symbol(name);
+    throw InputError(field, rule + " (not symmetric: max |" + symbol + " - " + symbol +
+                                "^T| = " + computed(asymmetry) + ")");
+  }
+  if (!is_positive_semidefinite(M)) {
+    throw InputError(field,
+                     rule + " (smallest eigenvalue " + computed(min_symmetric_eigenvalue(M)) + ")");
+  }
+  return M;
+}
+
+Plant parse_plant(const json& value) {
+  require_object(value, "plant");
+  check_keys(value, "plant", {"A", "B", "W", "P0"});
+  const json* A = find(value, "A");
+  const json* B = find(value, "B");
+  if (!A) throw InputError("plant.A", "required (the n x n state matrix)");
+  if (!B) throw InputError("plant.B", "required (the n x m input matrix)");
+
+  Plant plant;
+  plant.A = matrix_from_json(*A, "plant.A");
+  if (plant.A.rows() != plant.A.cols()) {
+    throw InputError("plant.A", "must be square, got " + shape(plant.A));
+  }
+  const Eigen::Index n = plant.A.rows();
+  plant.B = matrix_from_json(*B, "plant.B");
+  if (plant.B.rows() != n) {
+    throw InputError("plant.B", "expected " + std::to_string(n) + " rows to match A (" +
+                                    shape(plant.A) + "), got " + std::to_string(plant.B.rows()));
+  }
+  plant.W = read_covariance(find(value, "W"), "W", n);
+  plant.P0 = read_covariance(find(value, "P0"), "P0", n);
+  return plant;
+}
+
+GainSpec parse_gain(const json* value, Eigen::Index n, Eigen::Index m) {
+  GainSpec gain;
+  if (!value) {
+    gain.source = GainSpec::Source::kLqr;
+    gain.Q = Matrix::Identity(n, n);
+    gain.R = Matrix::Identity(m, m);
+    gain.defaulted = true;
+    return gain;
+  }
+  require_object(*value, "gain");
+  check_keys(*value, "gain", {"L", "lqr"});
+  const json* L = find(*value, "L");
+  const json* lqr = find(*value, "lqr");
+  if (L && lqr) throw InputError("gain", "give exactly one of L or lqr, got both");
+  if (!L && !lqr) throw InputError("gain", "give exactly one of L or lqr, got neither");
+
+  if (L) {
+    gain.source = GainSpec::Source::kGiven;
+    gain.L = read_shaped(*L, "gain.L", m, n, "m x n");
+    return gain;
+  }
+  // Only shapes here: Q PSD, R PD and detectability are design/'s checks (spec.hpp).
+  require_object(*lqr, "gain.lqr");
+  check_keys(*lqr, "gain.lqr", {"Q", "R"});
+  gain.source = GainSpec::Source::kLqr;
+  const json* Q = find(*lqr, "Q");
+  const json* R = find(*lqr, "R");
+  gain.Q = Q ? read_shaped(*Q, "gain.lqr.Q", n, n, "n x n") : Matrix::Identity(n, n);
+  gain.R = R ? read_shaped(*R, "gain.lqr.R", m, m, "m x m") : Matrix::Identity(m, m);
+  return gain;
+}
+
+LossModel parse_loss(const json& value) {
+  require_object(value, "loss");
+  check_keys(value, "loss", {"model", "p", "q", "pi0"});
+  const json* model = find(value, "model");
+  if (!model) throw InputError("loss.model", "required (one of bernoulli, markov)");
+  const std::string name = read_string(*model, "loss.model");
+
+  const auto required_probability = [&](std::string_view key) {
+    const json* entry = find(value, key);
+    const std::string field = child("loss", key);
+    if (!entry) throw InputError(field, "required for model " + name);
+    return read_probability(*entry, field);
+  };
+
+  if (name == "bernoulli") {
+    for (const auto key : {"q", "pi0"}) {
+      if (find(value, key)) {
+        throw InputError(child("loss", key), "not used by model bernoulli (allowed: model, p)");
+      }
+    }
+    return BernoulliLoss{required_probability("p")};
+  }
+  if (name == "markov") {
+    MarkovLoss markov;
+    markov.p = required_probability("p");
+    markov.q = required_probability("q");
+    if (const json* pi0 = find(value, "pi0")) markov.pi0 = read_probability(*pi0, "loss.pi0");
+    if (markov.p + markov.q == 0 && !markov.pi0) {
+      // T = I: every distribution is stationary, so the start must be given.
+      throw InputError("loss", "no stationary distribution (p = q = 0), give pi0");
+    }
+    return markov;
+  }
+  throw InputError("loss.model", "unknown model '" + name + "' (allowed: bernoulli, markov)");
+}
+
+Channel parse_channel(const json& value) {
+  require_object(value, "channel");
+  check_keys(value, "channel", {"capacity_bits", "epsilon"});
+  Channel channel;
+  if (const json* capacity = find(value, "capacity_bits")) {
+    const bool infinite = capacity->is_null() || (capacity->is_string() && *capacity == "inf");
+    if (!infinite) {
+      if (!capacity->is_number()) {
+        throw InputError("channel.capacity_bits", "expected a number, \"inf\" or null, got " +
+                                                      internal::describe_json(*capacity));
+      }
+      channel.capacity_bits = capacity->get<double>();
+      if (!std::isfinite(channel.capacity_bits)) {
+        throw InputError("channel.capacity_bits",
+                         "must be finite (infinite capacity is written \"inf\" or null), got " +
+                             internal::format_number(channel.capacity_bits));
+      }
+      if (channel.capacity_bits < 0) {
+        throw InputError("channel.capacity_bits",
+                         "must be >= 0, got " + internal::format_number(channel.capacity_bits));
+      }
+    }
+  }
+  if (const json* epsilon = find(value, "epsilon")) {
+    channel.epsilon = number_from_json(*epsilon, "channel.epsilon");
+    if (channel.epsilon <= 0) {
+      throw InputError("channel.epsilon",
+                       "must be > 0, got " + internal::format_number(channel.epsilon));
+    }
+  }
+  return channel;
+}
+
+SimulationOptions parse_simulation(const json& value) {
+  require_object(value, "simulation");
+  check_keys(value, "simulation", {"steps", "trajectories", "seed", "quantizer"});
+  constexpr auto kMaxCount = static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max());
+  constexpr auto kMaxSeed = std::numeric_limits<std::uint64_t>::max();
+  SimulationOptions options;
+  if (const json* steps = find(value, "steps")) {
+    options.steps =
+        static_cast<std::int64_t>(read_integer(*steps, "simulation.steps", 1, kMaxCount));
+  }
+  if (const json* trajectories = find(value, "trajectories")) {
+    options.trajectories = static_cast<std::int64_t>(
+        read_integer(*trajectories, "simulation.trajectories", 1, kMaxCount));
+  }
+  if (const json* seed = find(value, "seed")) {
+    options.seed = read_integer(*seed, "simulation.seed", 0, kMaxSeed);
+  }
+  if (const json* quantizer = find(value, "quantizer")) {
+    options.quantizer = quantizer_from_string(read_string(*quantizer, "simulation.quantizer"),
+                                              "simulation.quantizer");
+  }
+  return options;
+}
+
+/// Finds where nlohmann's parser stopped: its DOM parser drops the position of some errors
+/// (number overflow), the SAX interface reports it for all of them.
+class ErrorLocator : public json::json_sax_t {
+ public:
+  std::size_t position() const { return position_; }
+
+  bool null() override { return true; }
+  bool boolean(bool) override { return true; }
+  bool number_integer(number_integer_t) override { return true; }
+  bool number_unsigned(number_unsigned_t) override { return true; }
+  bool number_float(number_float_t, const string_t&) override { return true; }
+  bool string(string_t&) override { return true; }
+  bool binary(binary_t&) override { return true; }
+  bool start_object(std::size_t) override { return true; }
+  bool key(string_t&) override { return true; }
+  bool end_object() override { return true; }
+  bool start_array(std::size_t) override { return true; }
+  bool end_array() override { return true; }
+  bool parse_error(std::size_t position, const std::string&, const json::exception&) override {
+    position_ = position;
+    return false;
+  }
+
+ private:
+  std::size_t position_ = 0;
+};
+
+/// "line L, column C" (1-based) of the character the parser failed on; `position` counts
+/// the characters it read, so that character is text[position - 1], or the end of input.
+/// Unlike nlohmann-json's own messages, a failing newline belongs to the line it ends
+/// ("line 2, column 15", not "line 3, column 0").
+std::string line_and_column(const std::string& text, std::size_t position) {
+  const std::size_t index = std::min(position == 0 ? 0 : position - 1, text.size());
+  std::size_t line = 1;
+  std::size_t line_start = 0;
+  for (std::size_t i = 0; i < index; ++i) {
+    if (text[i] == '\n') {
+      ++line;
+      line_start = i + 1;
+    }
+  }
+  return "line " + std::to_string(line) + ", column " + std::to_string(index - line_start + 1);
+}
+
+/// nlohmann's message without its "[json.exception.parse_error.101] parse error at line 1,
+/// column 2: " prefix, which repeats what line_and_column says.
+std::string parser_detail(const std::string& what) {
+  std::string detail = what;
+  if (detail.starts_with("[json.exception.")) {
+    if (const auto end = detail.find("] "); end != std::string::npos) detail.erase(0, end + 2);
+  }
+  if (detail.starts_with("parse error")) {
+    if (const auto colon = detail.find(": "); colon != std::string::npos) {
+      detail.erase(0, colon + 2);
+    }
+  }
+  return detail;
+}
+
+json parse_document(const std::string& text) {
+  try {
+    return json::parse(text);
+  } catch (const json::exception& error) {
+    ErrorLocator locator;
+    json::sax_parse(text, &locator);
+    throw InputError("spec", "malformed JSON at " + line_and_column(text, locator.position()) +
+                                 ": " + parser_detail(error.what()));
+  }
+}
+
+std::string read_file(const std::string& path) {
+  const auto fail = [&path](int error) {
+    throw InputError("spec", "cannot read '" + path + "': " + std::strerror(error));
+  };
+  std::unique_ptr<std::FILE, int (*)(std::FILE*)> file(std::fopen(path.c_str(), "rb"),
+                                                       &std::fclose);
+  if (!file) fail(errno);
+  std::string bytes;
+  char buffer[1 << 16];
+  while (const std::size_t count = std::fread(buffer, 1, sizeof buffer, file.get())) {
+    bytes.append(buffer, count);
+  }
+  if (std::ferror(file.get())) fail(errno);  // e.g. EISDIR: fopen succeeds on a directory
+  return bytes;
+}
+
+}  // namespace
+
+Spec parse_spec(const json& document) {
+  if (!document.is_object()) {
+    throw InputError("spec", "expected a JSON object at the top level, got " +
+                                 internal::describe_json(document));
+  }
+  check_keys(document, "",
+             {"name", "description", "plant", "gain", "loss", "channel", "simulation"});
+
+  Spec spec;
+  spec.name = "unnamed";
+  if (const json* name = find(document, "name")) spec.name = read_string(*name, "name");
+  if (const json* description = find(document, "description")) {
+    spec.description = read_string(*description, "description");
+  }
+
+  const json* plant = find(document, "plant");
+  if (!plant) throw InputError("plant", "required (an object with A and B)");
+  spec.plant = parse_plant(*plant);
+  spec.gain = parse_gain(find(document, "gain"), spec.plant.n(), spec.plant.m());
+  if (const json* loss = find(document, "loss")) spec.loss = parse_loss(*loss);
+  if (const json* channel = find(document, "channel")) spec.channel = parse_channel(*channel);
+  if (const json* simulation = find(document, "simulation")) {
+    spec.simulation = parse_simulation(*simulation);
+  }
+  return spec;
+}
+
+SpecFile load_spec_file(const std::string& path) {
+  const std::string bytes = read_file(path);
+  const json document = parse_document(bytes);
+  SpecFile file{parse_spec(document), path, content_hash(bytes)};
+  if (!document.contains("name")) file.spec.name = std::filesystem::path(path).stem().string();
+  return file;
+}
+
+std::string content_hash(const std::string& bytes) {
+  // 64-bit FNV-1a (Fowler, Noll, Vo): offset basis and prime from the reference definition.
+  constexpr std::uint64_t kOffsetBasis = 14695981039346656037ULL;
+  constexpr std::uint64_t kPrime = 1099511628211ULL;
+  std::uint64_t hash = kOffsetBasis;
+  for (const unsigned char byte : bytes) {
+    hash ^= byte;
+    hash *= kPrime;
+  }
+  char hex[17];
+  std::snprintf(hex, sizeof hex, "%016" PRIx64, hash);
+  return std::string("fnv1a64:") + hex;
+}
+
+}  // namespace covop

@@ -1,1 +1,307 @@
-// (being written)
+// Solvers for P = p A P A^T + (1 - p) G P G^T + W (see generalized.hpp).
+#include "covop/lyapunov/generalized.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <stdexcept>
+
+#include "covop/core/errors.hpp"
+#include "covop/core/linalg.hpp"
+#include "covop/lyapunov/stein.hpp"
+
+namespace covop::lyapunov {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double seconds_since(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+/// The splitting T_p = (1-p) G . G^T  +  p A . A^T, in the real Schur basis of G:
+/// Stein solves with T, the second term with A~ = U^T A U.
+class SchurSplitting {
+ public:
+  SchurSplitting(const BernoulliOperator& op, const Matrix& W)
+      : stein_(op.closed_loop(), 1.0 - op.p()), p_(op.p()) {
+    A_tilde_ = stein_.U().transpose() * op.A() * stein_.U();
+    W_tilde_ = stein_.U().transpose() * W * stein_.U();
+    work_.resize(op.n(), op.n());
+  }
+  bool solvable() const { return stein_.solvable(); }
+  const Matrix& W_tilde() const { return W_tilde_; }
+  /// Y <- S(Y): solves Y' = (1-p) T Y' T^T + Y.
+  void stein(Matrix& Y) const { stein_.solve_in_schur_basis(Y); }
+  /// out = p A~ Y A~^T.
+  void second_term(const Matrix& Y, Matrix& out) {
+    work_.noalias() = A_tilde_ * Y;
+    out.noalias() = p_ * work_ * A_tilde_.transpose();
+  }
+  Matrix to_original_basis(const Matrix& Y) const {
+    return stein_.U() * Y * stein_.U().transpose();
+  }
+
+ private:
+  SteinSchurSolver stein_;
+  double p_;
+  Matrix A_tilde_, W_tilde_, work_;
+};
+
+GeneralizedSolution solve_kronecker(const BernoulliOperator& op, const Matrix& W) {
+  GeneralizedSolution result;
+  const int n = op.n();
+  const Matrix M = op.to_dense_svec();
+  const Matrix system = Matrix::Identity(M.rows(), M.cols()) - M;
+  Eigen::FullPivLU<Matrix> lu(system);
+  result.summary.iterations = 1;
+  if (!lu.isInvertible()) {
+    result.summary.termination = Termination::kNoSolution;
+    result.summary.message = "I - T_p is singular: 1 is an eigenvalue of T_p";
+    return result;
+  }
+  result.P = smat(lu.solve(svec(W)), n);
+  result.summary.termination = Termination::kConverged;
+  return result;
+}
+
+GeneralizedSolution solve_splitting(const BernoulliOperator& op, const Matrix& W,
+                                    const GeneralizedOptions& options) {
+  GeneralizedSolution result;
+  SchurSplitting split(op, W);
+  if (!split.solvable()) {
+    result.summary.termination = Termination::kNoSolution;
+    result.summary.message = "(1-p) lambda_i(G) lambda_j(G) = 1: the splitting's Stein equation is singular";
+    return result;
+  }
+  const int n = op.n();
+  Matrix Y = split.W_tilde();
+  split.stein(Y);
+  const double initial_norm = Y.norm();
+  Matrix K(n, n), K_next(n, n);
+  split.second_term(Y, K);
+  // Divergence guard: the iterates increase in the PSD order from S(W); growth by 1e12
+  // over the first iterate means rho(split) >= 1 (or 1 - rho < ~1e-12).
+  constexpr double kDivergenceGrowth = 1e12;
+  for (int sweep = 1; sweep <= options.max_sweeps; ++sweep) {
+    Y = K + split.W_tilde();
+    split.stein(Y);
+    split.second_term(Y, K_next);
+    // Y solves Y - (1-p) T Y T^T = K + W~, so its generalized residual is K - K_next.
+    const double norm = Y.norm();
+    const double residual = (K_next - K).norm() / norm;
+    K.swap(K_next);
+    result.summary.iterations = sweep;
+    if (!std::isfinite(norm) || !std::isfinite(residual)) {
+      result.summary.termination = Termination::kNumericalFailure;
+      result.summary.message = "non-finite iterate";
+      return result;
+    }
+    if (norm > kDivergenceGrowth * initial_norm) {
+      result.summary.termination = Termination::kDiverged;
+      result.summary.message = "the splitting iteration diverges: rho(T_p) >= 1, no steady state";
+      return result;
+    }
+    if (residual <= options.tolerance) {
+      result.summary.termination = Termination::kConverged;
+      result.P = split.to_original_basis(Y);
+      return result;
+    }
+  }
+  result.summary.termination = Termination::kMaxIterations;
+  result.summary.message = "sweep budget exhausted (rho of the split operator close to 1?)";
+  return result;
+}
+
+/// Restarted GMRES, right-preconditioned by the Stein solve (see the header).
+GeneralizedSolution solve_krylov(const BernoulliOperator& op, const Matrix& W,
+                                 const GeneralizedOptions& options) {
+  GeneralizedSolution result;
+  SchurSplitting split(op, W);
+  if (!split.solvable()) {
+    result.summary.termination = Termination::kNoSolution;
+    result.summary.message = "(1-p) lambda_i(G) lambda_j(G) = 1: the preconditioner is singular";
+    return result;
+  }
+  const int n = op.n();
+  const Eigen::Index N = static_cast<Eigen::Index>(n) * n;
+  const int m = options.krylov_restart;
+  Matrix Y(n, n), K(n, n), Vmat(n, n);
+  // A(V) = V - p A~ S(V) A~^T, on n^2-vectors (column-major views of n x n matrices).
+  auto apply = [&](const double* v, double* out) {
+    Y = Eigen::Map<const Matrix>(v, n, n);
+    split.stein(Y);
+    split.second_term(Y, K);
+    Eigen::Map<Matrix>(out, n, n) = Eigen::Map<const Matrix>(v, n, n) - K;
+  };
+
+  // The scale of the answer: P >= S(W) in the PSD order, so ||S(W)|| bounds ||P|| below
+  // and makes the stopping test conservative.
+  Y = split.W_tilde();
+  split.stein(Y);
+  const double scale = std::max(Y.norm(), std::numeric_limits<double>::min());
+  const Eigen::Map<const Vector> b(split.W_tilde().data(), N);
+  Vector x = b;  // V_0 = W~, i.e. P_0 = S(W), the first splitting sweep
+  Matrix basis(N, m + 1);
+  Matrix H = Matrix::Zero(m + 1, m);
+  Vector g(m + 1), cs(m), sn(m), w(N), h(m + 1);
+  int total = 0;
+  bool converged = false;
+  double residual_norm = 0;
+  while (!converged && total < options.max_krylov_iterations) {
+    apply(x.data(), w.data());
+    Vector r = b - w;
+    const double beta = r.norm();
+    residual_norm = beta;
+    if (!std::isfinite(beta)) break;
+    if (beta <= options.tolerance * scale) {
+      converged = true;
+      break;
+    }
+    basis.col(0) = r / beta;
+    g.setZero();
+    g(0) = beta;
+    H.setZero();
+    int j = 0;
+    for (; j < m && total < options.max_krylov_iterations; ++j) {
+      apply(basis.col(j).data(), w.data());
+      ++total;
+      // Classical Gram-Schmidt, twice (CGS2): as accurate as modified GS, but two GEMVs.
+      auto V = basis.leftCols(j + 1);
+      h.head(j + 1).noalias() = V.transpose() * w;
+      w.noalias() -= V * h.head(j + 1);
+      Vector h2 = V.transpose() * w;
+      w.noalias() -= V * h2;
+      h.head(j + 1) += h2;
+      const double h_next = w.norm();
+      H.col(j).head(j + 1) = h.head(j + 1);
+      H(j + 1, j) = h_next;
+      for (int i = 0; i < j; ++i) {  // previous Givens rotations
+        const double t = cs(i) * H(i, j) + sn(i) * H(i + 1, j);
+        H(i + 1, j) = -sn(i) * H(i, j) + cs(i) * H(i + 1, j);
+        H(i, j) = t;
+      }
+      const double denom = std::hypot(H(j, j), H(j + 1, j));
+      cs(j) = H(j, j) / denom;
+      sn(j) = H(j + 1, j) / denom;
+      H(j, j) = denom;
+      H(j + 1, j) = 0;
+      g(j + 1) = -sn(j) * g(j);
+      g(j) = cs(j) * g(j);
+      residual_norm = std::abs(g(j + 1));
+      const bool breakdown = h_next <= std::numeric_limits<double>::epsilon() * beta;
+      if (!breakdown) basis.col(j + 1) = w / h_next;
+      if (residual_norm <= options.tolerance * scale || breakdown) {
+        ++j;
+        break;
+      }
+    }
+    // x += V y with H(0:j, 0:j) y = g(0:j).
+    const Vector y = H.topLeftCorner(j, j).triangularView<Eigen::Upper>().solve(g.head(j));
+    x.noalias() += basis.leftCols(j) * y;
+    // Loop back: the true residual is recomputed before any further work.
+  }
+  result.summary.iterations = total;
+  if (!converged) {
+    result.summary.termination = std::isfinite(residual_norm) ? Termination::kMaxIterations
+                                                               : Termination::kNumericalFailure;
+    result.summary.message = "GMRES did not reach the tolerance";
+    return result;
+  }
+  Vmat = Eigen::Map<const Matrix>(x.data(), n, n);
+  split.stein(Vmat);
+  result.P = split.to_original_basis(Vmat);
+  result.summary.termination = Termination::kConverged;
+  return result;
+}
+
+}  // namespace
+
+std::string_view to_string(GeneralizedMethod method) {
+  switch (method) {
+    case GeneralizedMethod::kAuto: return "auto";
+    case GeneralizedMethod::kKronecker: return "kronecker";
+    case GeneralizedMethod::kSplitting: return "splitting";
+    case GeneralizedMethod::kKrylov: return "krylov";
+  }
+  return "unknown";
+}
+
+GeneralizedMethod generalized_method_from_string(std::string_view name, const std::string& field) {
+  for (GeneralizedMethod m : {GeneralizedMethod::kAuto, GeneralizedMethod::kKronecker,
+                              GeneralizedMethod::kSplitting, GeneralizedMethod::kKrylov})
+    if (name == to_string(m)) return m;
+  throw InputError(field, "unknown method '" + std::string(name) +
+                              "' (allowed: auto, kronecker, splitting, krylov)");
+}
+
+void GeneralizedOptions::validate() const {
+  auto fail = [](const char* field, const char* rule) {
+    throw std::invalid_argument(std::string("GeneralizedOptions::") + field + ": " + rule);
+  };
+  if (!(tolerance > 0) || !std::isfinite(tolerance)) fail("tolerance", "must be positive");
+  if (max_sweeps < 1) fail("max_sweeps", "must be >= 1");
+  if (krylov_restart < 1) fail("krylov_restart", "must be >= 1");
+  if (max_krylov_iterations < 1) fail("max_krylov_iterations", "must be >= 1");
+  if (auto_kronecker_max_n < 0) fail("auto_kronecker_max_n", "must be >= 0");
+}
+
+double generalized_residual(const BernoulliOperator& op, const Matrix& P, const Matrix& W) {
+  const double scale = P.norm();
+  const double r = (P - op.apply(P) - W).norm();
+  return scale > 0 ? r / scale : r;
+}
+
+GeneralizedSolution solve_generalized_lyapunov(const BernoulliOperator& op, const Matrix& W,
+                                               const GeneralizedOptions& options) {
+  options.validate();
+  const int n = op.n();
+  if (W.rows() != n || W.cols() != n)
+    throw std::invalid_argument("solve_generalized_lyapunov: W must be n x n");
+  if (!all_finite(W) || !is_positive_semidefinite(W))
+    throw std::invalid_argument("solve_generalized_lyapunov: W must be symmetric PSD");
+
+  const auto start = Clock::now();
+  GeneralizedMethod method = options.method;
+  if (method == GeneralizedMethod::kAuto)
+    method = n <= options.auto_kronecker_max_n ? GeneralizedMethod::kKronecker
+                                               : GeneralizedMethod::kKrylov;
+  GeneralizedSolution result;
+  switch (method) {
+    case GeneralizedMethod::kKronecker: result = solve_kronecker(op, W); break;
+    case GeneralizedMethod::kSplitting: result = solve_splitting(op, W, options); break;
+    case GeneralizedMethod::kKrylov:
+    case GeneralizedMethod::kAuto: result = solve_krylov(op, W, options); break;
+  }
+  if (options.method == GeneralizedMethod::kAuto && method == GeneralizedMethod::kKrylov &&
+      result.summary.termination == Termination::kMaxIterations) {
+    method = GeneralizedMethod::kSplitting;  // GMRES stalled: the splitting is monotone
+    const int krylov_iterations = result.summary.iterations;
+    result = solve_splitting(op, W, options);
+    result.summary.message += (result.summary.message.empty() ? "" : "; ") +
+                              std::string("GMRES stalled after ") +
+                              std::to_string(krylov_iterations) + " iterations, fell back";
+  }
+  result.summary.method_requested = std::string(to_string(options.method));
+  result.summary.method_used = std::string(to_string(method));
+
+  if (result.summary.converged()) {
+    result.P = symmetrize(result.P);
+    if (!result.P.allFinite()) {
+      result.summary.termination = Termination::kNumericalFailure;
+      result.summary.message = "non-finite solution";
+      result.P.resize(0, 0);
+    } else {
+      result.summary.relative_residual = generalized_residual(op, result.P, W);
+      if (!is_positive_semidefinite(result.P)) {
+        result.summary.termination = Termination::kNoSolution;
+        result.summary.message = "the solution is not PSD: rho(T_p) >= 1, no steady state";
+        result.P.resize(0, 0);
+      }
+    }
+  } else {
+    result.P.resize(0, 0);
+  }
+  result.summary.seconds = seconds_since(start);
+  return result;
+}
+
+}  // namespace covop::lyapunov

@@ -1,1 +1,283 @@
-// (being written)
+// Spectral radius of second-moment operators and the exact critical loss probability
+// (see stability.hpp).
+#include "covop/lyapunov/stability.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+
+#include <Eigen/Eigenvalues>
+
+#include "covop/core/errors.hpp"
+#include "covop/core/linalg.hpp"
+
+#ifdef COVOP_WITH_SPECTRA
+#include <Spectra/GenEigsSolver.h>
+#endif
+
+namespace covop::lyapunov {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double seconds_since(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+SpectralRadius dense_spectral_radius(const SecondMomentOperator& op) {
+  SpectralRadius result;
+  result.summary.method_used = "dense";
+  const Matrix M = op.to_dense_svec();
+  Eigen::EigenSolver<Matrix> eig(M, /*computeEigenvectors=*/true);
+  if (eig.info() != Eigen::Success) {
+    result.summary.termination = Termination::kNumericalFailure;
+    result.summary.message = "dense eigensolve failed";
+    return result;
+  }
+  Eigen::Index top = 0;
+  eig.eigenvalues().cwiseAbs().maxCoeff(&top);
+  const std::complex<double> lambda = eig.eigenvalues()(top);
+  const ComplexVector v = eig.eigenvectors().col(top);
+  const double scale = std::max(std::abs(lambda), std::numeric_limits<double>::min());
+  result.value = std::abs(lambda);
+  result.summary.iterations = 1;
+  result.summary.relative_residual =
+      (M.cast<std::complex<double>>() * v - lambda * v).norm() / (scale * v.norm());
+  result.summary.termination = Termination::kConverged;
+  return result;
+}
+
+/// Cone-based safeguard: for X > 0, the extreme eigenvalues of X^{-1/2} T(X) X^{-1/2}
+/// bracket rho(T) for a positive map T (a Collatz-Wielandt bound); power iteration from
+/// the identity drives X towards the Perron eigenvector and tightens the bracket. Only
+/// for single-block operators.
+SpectralRadius power_bracket(const SecondMomentOperator& op, int max_iterations) {
+  SpectralRadius result;
+  result.summary.method_used = "power";
+  const int n = op.n();
+  std::vector<Matrix> X{Matrix::Identity(n, n)}, Y(1);
+  double lower = 0, upper = std::numeric_limits<double>::infinity();
+  int it = 0;
+  for (; it < max_iterations; ++it) {
+    op.apply(X, Y);
+    Eigen::SelfAdjointEigenSolver<Matrix> es(symmetrize(X[0]));
+    const double smallest = es.eigenvalues()(0);
+    if (!(smallest > 0)) break;  // X lost definiteness: bracket no longer valid
+    const Matrix inv_sqrt = es.operatorInverseSqrt();
+    const Vector mu =
+        Eigen::SelfAdjointEigenSolver<Matrix>(symmetrize(inv_sqrt * Y[0] * inv_sqrt),
+                                              Eigen::EigenvaluesOnly)
+            .eigenvalues();
+    lower = std::max(lower, mu(0));
+    upper = std::min(upper, mu(n - 1));
+    if (upper - lower <= 1e-13 * upper) break;
+    X[0] = symmetrize(Y[0]) / Y[0].norm() + 1e-300 * Matrix::Identity(n, n);
+  }
+  result.value = 0.5 * (lower + upper);
+  result.summary.iterations = it + 1;
+  result.summary.relative_residual = (upper - lower) / std::max(upper, 1e-300);
+  result.summary.termination = std::isfinite(upper) && result.summary.relative_residual < 1e-8
+                                   ? Termination::kConverged
+                                   : Termination::kMaxIterations;
+  result.summary.message = "cone bracket [" + std::to_string(lower) + ", " + std::to_string(upper) + "]";
+  return result;
+}
+
+#ifdef COVOP_WITH_SPECTRA
+/// Spectra's matrix-free operator concept (perform_op on the svec form).
+class SvecProduct {
+ public:
+  using Scalar = double;
+  explicit SvecProduct(const SecondMomentOperator& op) : op_(op) {}
+  Eigen::Index rows() const { return op_.svec_dimension(); }
+  Eigen::Index cols() const { return op_.svec_dimension(); }
+  void perform_op(const double* x, double* y) const { op_.apply_svec(x, y); }
+
+ private:
+  const SecondMomentOperator& op_;
+};
+
+SpectralRadius arnoldi_spectral_radius(const SecondMomentOperator& op,
+                                       const SpectralRadiusOptions& options) {
+  SpectralRadius result;
+  result.summary.method_used = "arnoldi";
+  SvecProduct product(op);
+  const Eigen::Index d = op.svec_dimension();
+  const Eigen::Index nev = std::min<Eigen::Index>(options.arnoldi_eigenvalues, d - 2);
+  const Eigen::Index ncv = std::min<Eigen::Index>(d, std::max<Eigen::Index>(2 * nev + 1, 20));
+  Spectra::GenEigsSolver<SvecProduct> eigs(product, nev, ncv);
+  eigs.init();
+  eigs.compute(Spectra::SortRule::LargestMagn, options.arnoldi_max_restarts,
+               options.arnoldi_tolerance);
+  result.summary.iterations = static_cast<int>(eigs.num_iterations());
+  if (eigs.info() != Spectra::CompInfo::Successful) {
+    result.summary.termination = Termination::kMaxIterations;
+    result.summary.message = "Arnoldi did not converge";
+    return result;
+  }
+  const ComplexVector values = eigs.eigenvalues();
+  const Eigen::MatrixXcd vectors = eigs.eigenvectors();
+  Eigen::Index top = 0;
+  values.cwiseAbs().maxCoeff(&top);
+  const std::complex<double> lambda = values(top);
+  // Residual of the Perron pair through the operator itself (independent of Spectra).
+  const Vector re = vectors.col(top).real(), im = vectors.col(top).imag();
+  Vector y_re(d), y_im(d);
+  op.apply_svec(re.data(), y_re.data());
+  op.apply_svec(im.data(), y_im.data());
+  const ComplexVector v = vectors.col(top);
+  const ComplexVector Tv = y_re.cast<std::complex<double>>() +
+                           std::complex<double>(0, 1) * y_im.cast<std::complex<double>>();
+  const double scale = std::max(std::abs(lambda), std::numeric_limits<double>::min());
+  result.value = std::abs(lambda);
+  result.summary.relative_residual = (Tv - lambda * v).norm() / (scale * v.norm());
+  result.summary.termination = Termination::kConverged;
+  return result;
+}
+#endif
+
+}  // namespace
+
+SpectralRadius spectral_radius(const SecondMomentOperator& op, const SpectralRadiusOptions& options) {
+  const auto start = Clock::now();
+  SpectralRadius result;
+  const bool dense = op.n() <= options.dense_max_n || op.svec_dimension() <= 24;
+  if (dense) {
+    result = dense_spectral_radius(op);
+  } else {
+#ifdef COVOP_WITH_SPECTRA
+    result = arnoldi_spectral_radius(op, options);
+    // Safeguard: an unconverged run or a poor eigenpair goes to a method that cannot
+    // be fooled by several eigenvalues of equal modulus.
+    constexpr double kEigenpairResidual = 1e-8;
+    if (!result.summary.converged() || result.summary.relative_residual > kEigenpairResidual) {
+      const std::string why = result.summary.message.empty() ? "poor Arnoldi eigenpair"
+                                                             : result.summary.message;
+      result = op.n() <= 40 || op.blocks() > 1 ? dense_spectral_radius(op)
+                                               : power_bracket(op, 100000);
+      result.summary.message = why + "; fell back to " + result.summary.method_used;
+    }
+#else
+    result = op.n() <= 40 || op.blocks() > 1 ? dense_spectral_radius(op) : power_bracket(op, 100000);
+#endif
+  }
+  result.summary.method_requested = "auto";
+  result.summary.seconds = seconds_since(start);
+  return result;
+}
+
+namespace {
+
+double rho_at(const Matrix& A, const Matrix& G, double p, const SpectralRadiusOptions& options) {
+  const SpectralRadius r = spectral_radius(BernoulliOperator(A, G, p), options);
+  if (!r.summary.converged())
+    throw std::runtime_error("critical_loss_probability: spectral radius failed at p = " +
+                             std::to_string(p) + ": " + r.summary.message);
+  return r.value;
+}
+
+/// Admissible intervals from sorted breakpoints in (0, 1): the sign of rho - 1 is
+/// constant between consecutive roots, so one evaluation per piece decides it.
+std::vector<LossInterval> intervals_from_breakpoints(const Matrix& A, const Matrix& G,
+                                                     std::vector<double> breaks,
+                                                     bool stable_at_zero, bool stable_at_one,
+                                                     const SpectralRadiusOptions& options) {
+  breaks.insert(breaks.begin(), 0.0);
+  breaks.push_back(1.0);
+  std::vector<LossInterval> out;
+  for (std::size_t i = 0; i + 1 < breaks.size(); ++i) {
+    const double a = breaks[i], b = breaks[i + 1];
+    if (!(b > a)) continue;
+    const double mid = 0.5 * (a + b);
+    if (rho_at(A, G, mid, options) >= 1.0) continue;
+    LossInterval piece{a, b, a == 0.0 && stable_at_zero, b == 1.0 && stable_at_one};
+    out.push_back(piece);
+  }
+  return out;
+}
+
+}  // namespace
+
+CriticalProbability critical_loss_probability(const Matrix& A, const Matrix& closed_loop,
+                                              const CriticalProbabilityOptions& options) {
+  if (A.rows() != A.cols() || closed_loop.rows() != A.rows() || closed_loop.cols() != A.cols())
+    throw std::invalid_argument("critical_loss_probability: A and the closed loop must be n x n");
+  const auto start = Clock::now();
+  const int n = static_cast<int>(A.rows());
+  CriticalProbability result;
+  // rho(T_0) = rho(G (x) G) = rho(G)^2 and rho(T_1) = rho(A)^2 exactly.
+  result.stable_at_zero = covop::spectral_radius(closed_loop) < 1.0;
+  const bool stable_at_one = covop::spectral_radius(A) < 1.0;
+
+  std::vector<double> breaks;
+  if (n <= options.dense_max_n) {
+    result.summary.method_used = "pencil";
+    const Matrix M0 = congruence_svec(closed_loop);
+    const Matrix M1 = congruence_svec(A);
+    const Matrix lhs = Matrix::Identity(M0.rows(), M0.cols()) - M0;
+    const Matrix rhs = M1 - M0;
+    Eigen::GeneralizedEigenSolver<Matrix> pencil(lhs, rhs, /*computeEigenvectors=*/false);
+    if (pencil.info() != Eigen::Success) {
+      result.summary.termination = Termination::kNumericalFailure;
+      result.summary.message = "QZ failed on the (I - G(x)G, A(x)A - G(x)G) pencil";
+      return result;
+    }
+    // Real, finite roots in (0, 1). 1e-8 relative imaginary part: QZ puts a real
+    // double root's two copies at +-sqrt(eps) apart in the complex plane.
+    constexpr double kRealRoot = 1e-7;
+    for (Eigen::Index k = 0; k < pencil.alphas().size(); ++k) {
+      const std::complex<double> alpha = pencil.alphas()(k);
+      const double beta = pencil.betas()(k);
+      if (beta == 0.0) continue;
+      const std::complex<double> root = alpha / beta;
+      if (!std::isfinite(root.real()) || std::abs(root.imag()) > kRealRoot * std::max(1.0, std::abs(root)))
+        continue;
+      if (root.real() > 0.0 && root.real() < 1.0) breaks.push_back(root.real());
+    }
+    std::sort(breaks.begin(), breaks.end());
+    breaks.erase(std::unique(breaks.begin(), breaks.end(),
+                             [](double a, double b) { return std::abs(a - b) <= 1e-13; }),
+                 breaks.end());
+    result.candidates = breaks;
+    result.summary.iterations = static_cast<int>(breaks.size());
+  } else {
+    // Grid scan + bisection: features narrower than the grid can be missed.
+    result.summary.method_used = "bisection";
+    const int N = options.scan_points;
+    std::vector<double> rho(N + 1);
+    for (int i = 0; i <= N; ++i) rho[i] = rho_at(A, closed_loop, double(i) / N, options.spectral);
+    int evaluations = N + 1;
+    for (int i = 0; i < N; ++i) {
+      if ((rho[i] < 1.0) == (rho[i + 1] < 1.0)) continue;
+      double lo = double(i) / N, hi = double(i + 1) / N;
+      const bool lo_stable = rho[i] < 1.0;
+      while (hi - lo > options.bisection_tolerance) {
+        const double mid = 0.5 * (lo + hi);
+        const bool mid_stable = rho_at(A, closed_loop, mid, options.spectral) < 1.0;
+        ++evaluations;
+        (mid_stable == lo_stable ? lo : hi) = mid;
+      }
+      breaks.push_back(0.5 * (lo + hi));
+    }
+    result.candidates = breaks;
+    result.summary.iterations = evaluations;
+    result.summary.message = "grid of " + std::to_string(N) + " + bisection";
+  }
+  result.admissible = intervals_from_breakpoints(A, closed_loop, breaks, result.stable_at_zero,
+                                                 stable_at_one, options.spectral);
+  if (result.stable_at_zero && !result.admissible.empty() && result.admissible.front().lower == 0.0)
+    result.critical_p = result.admissible.front().upper;
+  result.summary.method_requested = "auto";
+  result.summary.termination = Termination::kConverged;
+  // Residual: how far rho is from 1 at the interval ends inside (0, 1) (each a root).
+  double worst = 0;
+  for (const LossInterval& piece : result.admissible)
+    for (double end : {piece.lower, piece.upper})
+      if (end > 0.0 && end < 1.0)
+        worst = std::max(worst, std::abs(rho_at(A, closed_loop, end, options.spectral) - 1.0));
+  result.summary.relative_residual = worst;
+  result.summary.seconds = seconds_since(start);
+  return result;
+}
+
+}  // namespace covop::lyapunov

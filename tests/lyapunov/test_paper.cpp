@@ -1,1 +1,89 @@
+// The paper's closed forms and the exact scalar results, against the reference values
+// of issue 2 (paper-bernoulli-scalar.json: alpha = 3.3, b = 1, l = 2.9, C = 6, p = 0.05,
+// sigma_w^2 = 1, epsilon = 1e-6) and hand-derived closed forms.
 #include <gtest/gtest.h>
+
+#include <cmath>
+#include <numbers>
+
+#include "covop/lyapunov/paper.hpp"
+#include "lyapunov/fixtures.hpp"
+#include "support/tolerances.hpp"
+
+namespace covop::lyapunov {
+namespace {
+
+using covop::testing::kQuoted12Digits;
+
+constexpr double kAlpha = 3.3, kClosed = 0.4, kB = 1.0, kCapacity = 6.0, kP = 0.05;
+
+TEST(Paper, Theorem4FiniteCapacity) {
+  // eta = 2 pi e / 2^12, G = 2.9^2 / 12; p < (1 - 0.16 - eta G) / (10.89 - 0.16 - eta G).
+  const double eta_g = paper::eta(kCapacity) * paper::quant_weight(kB, 2.9);
+  EXPECT_NEAR(paper::theorem4_critical_p(kAlpha, kClosed, kB, kCapacity),
+              (1 - 0.16 - eta_g) / (10.89 - 0.16 - eta_g), kQuoted12Digits);
+  EXPECT_NEAR(paper::theorem4_critical_p(kAlpha, kClosed, kB, kCapacity), 0.0780340831305,
+              kQuoted12Digits);
+  EXPECT_NEAR(*paper::theorem4_variance(kAlpha, kClosed, kB, kP, kCapacity, 1e-6, 1.0),
+              3.32531282347, 5e-11);
+  EXPECT_NEAR(paper::theorem4_floor_bits(kAlpha), 1.97708035929, kQuoted12Digits);
+}
+
+TEST(Paper, Theorem4InfiniteCapacityIsTheExactScalarAnswer) {
+  EXPECT_NEAR(paper::theorem4_critical_p(kAlpha, kClosed, kB, INFINITY), 0.078285181733458,
+              kQuoted12Digits);
+  EXPECT_NEAR(scalar_exact::critical_p(kAlpha, kClosed), 0.078285181733458, kQuoted12Digits);
+  EXPECT_NEAR(*paper::theorem4_variance(kAlpha, kClosed, kB, kP, INFINITY, 1e-6, 1.0),
+              3.294892915980, kQuoted12Digits);
+}
+
+TEST(Paper, Theorem4BelowTheFloorAndAboveTheBound) {
+  // Part 3: C <= floor is "always unstable"; the variance formula has no value there,
+  // nor above the p bound.
+  EXPECT_EQ(paper::theorem4_critical_p(kAlpha, kClosed, kB, 1.9), 0.0);
+  EXPECT_FALSE(paper::theorem4_variance(kAlpha, kClosed, kB, kP, 1.9, 1e-6, 1.0).has_value());
+  EXPECT_FALSE(paper::theorem4_variance(kAlpha, kClosed, kB, 0.2, kCapacity, 1e-6, 1.0).has_value());
+}
+
+TEST(Paper, Theorem7) {
+  // Scalar: (1 - c^2) / (alpha^2 - c^2), the same as Theorem 4 part 1.
+  const covop::testing::PaperScalar loop;
+  const paper::Theorem7 t = paper::theorem7(loop.A, loop.G);
+  ASSERT_TRUE(t.applies);
+  EXPECT_NEAR(*t.bound, 0.078285181733458, kQuoted12Digits);
+  // Pendulum: ||A - BL||_2 = 1.741887705921 > 1, so it does not apply.
+  const covop::testing::Pendulum pendulum;
+  const paper::Theorem7 tp = paper::theorem7(pendulum.A, pendulum.G);
+  EXPECT_FALSE(tp.applies);
+  EXPECT_FALSE(tp.bound.has_value());
+  EXPECT_NEAR(tp.A_spectral_norm, 1.756487401454, kQuoted12Digits);
+  EXPECT_NEAR(tp.closed_loop_spectral_norm, 1.741887705921, 1e-10);
+}
+
+TEST(ScalarExact, DataRateAndAlmostSureBounds) {
+  // Data-rate theorem: p < (1/alpha^2 - 2^-12) / (1 - 2^-12) = 0.0916055885753.
+  EXPECT_NEAR(scalar_exact::erasure_critical_p(kAlpha, kCapacity),
+              (1 / 10.89 - std::exp2(-12)) / (1 - std::exp2(-12)), kQuoted12Digits);
+  EXPECT_NEAR(scalar_exact::erasure_critical_p(kAlpha, kCapacity), 0.0916055885753, kQuoted12Digits);
+  // At infinite capacity it is 1 / alpha^2 (Elia 2005's single-input limit).
+  EXPECT_NEAR(scalar_exact::erasure_critical_p(kAlpha, INFINITY), 1 / 10.89, kQuoted12Digits);
+  // Almost sure: p < -log|c| / (log|alpha| - log|c|) = 0.434217135844.
+  EXPECT_NEAR(scalar_exact::almost_sure_critical_p(kAlpha, kClosed),
+              -std::log(0.4) / (std::log(3.3) - std::log(0.4)), kQuoted12Digits);
+  EXPECT_NEAR(scalar_exact::almost_sure_critical_p(kAlpha, kClosed), 0.434217135844, kQuoted12Digits);
+}
+
+TEST(ScalarExact, TailIndex) {
+  // kappa solves 0.05 * 3.3^k + 0.95 * 0.4^k = 1; DESIGN.md 2.5 quotes kappa ~ 2.4.
+  const auto kappa = scalar_exact::tail_index(kAlpha, kClosed, kP);
+  ASSERT_TRUE(kappa.has_value());
+  EXPECT_NEAR(kP * std::pow(kAlpha, *kappa) + (1 - kP) * std::pow(kClosed, *kappa), 1.0, 1e-12);
+  EXPECT_NEAR(*kappa, 2.4, 0.05);
+  // kappa > 2 <=> E x^2 finite <=> p < p*: at p* exactly kappa = 2.
+  EXPECT_NEAR(*scalar_exact::tail_index(kAlpha, kClosed, 0.078285181733458), 2.0, 1e-9);
+  // Not almost surely stable: no stationary law, no tail index.
+  EXPECT_FALSE(scalar_exact::tail_index(kAlpha, kClosed, 0.5).has_value());
+}
+
+}  // namespace
+}  // namespace covop::lyapunov

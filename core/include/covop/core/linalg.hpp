@@ -1,6 +1,8 @@
 #pragma once
 // Small dense linear-algebra helpers used for input checks and reports.
 // Tolerances are relative to the matrix scale: kPsdTolerance * max(1, ||M||_2).
+// Finite entries (and square shape where eigenvalues are asked for) are preconditions,
+// checked by COVOP_DEMAND: validate user input before calling these.
 #include <complex>
 #include <vector>
 
