@@ -20,7 +20,17 @@ constexpr double kRankTolerance = 1e4 * kEpsilon;
 /// controllable too: a computed |lambda| = 1 - 1e-12 may well be an exact 1.
 constexpr double kMarginalMargin = 1e-10;
 
-double psd_threshold(const Matrix& M) { return kPsdTolerance * std::max(1.0, spectral_norm(M)); }
+/// Extreme eigenvalues of the symmetric part, from one eigenvalue-only solve (for a
+/// symmetric matrix ||M||_2 = max |lambda|, so no SVD is needed for the scale).
+std::pair<double, double> symmetric_extremes(const Matrix& M) {
+  COVOP_DEMAND(M.rows() == M.cols() && M.size() > 0);
+  COVOP_DEMAND(all_finite(M));
+  Eigen::SelfAdjointEigenSolver<Matrix> solver(symmetrize(M), Eigen::EigenvaluesOnly);
+  COVOP_DEMAND(solver.info() == Eigen::Success);
+  return {solver.eigenvalues().minCoeff(), solver.eigenvalues().cwiseAbs().maxCoeff()};
+}
+
+double psd_threshold(double norm) { return kPsdTolerance * std::max(1.0, norm); }
 
 }  // namespace
 
@@ -44,12 +54,14 @@ double min_symmetric_eigenvalue(const Matrix& M) {
 
 bool is_positive_semidefinite(const Matrix& M) {
   if (M.size() == 0 || !is_symmetric(M)) return false;
-  return min_symmetric_eigenvalue(M) >= -psd_threshold(M);
+  const auto [smallest, norm] = symmetric_extremes(M);
+  return smallest >= -psd_threshold(norm);
 }
 
 bool is_positive_definite(const Matrix& M) {
   if (M.size() == 0 || !is_symmetric(M)) return false;
-  return min_symmetric_eigenvalue(M) > psd_threshold(M);
+  const auto [smallest, norm] = symmetric_extremes(M);
+  return smallest > psd_threshold(norm);
 }
 
 double spectral_norm(const Matrix& M) {

@@ -133,26 +133,30 @@ GeneralizedSolution solve_krylov(const BernoulliOperator& op, const Matrix& W,
     Eigen::Map<Matrix>(out, n, n) = Eigen::Map<const Matrix>(v, n, n) - K;
   };
 
-  // The scale of the answer: P >= S(W) in the PSD order, so ||S(W)|| bounds ||P|| below
-  // and makes the stopping test conservative.
-  Y = split.W_tilde();
-  split.stein(Y);
-  const double scale = std::max(Y.norm(), std::numeric_limits<double>::min());
   const Eigen::Map<const Vector> b(split.W_tilde().data(), N);
-  Vector x = b;  // V_0 = W~, i.e. P_0 = S(W), the first splitting sweep
+  // x0 = 0: the first Krylov vector is W~ itself, and no operator application is spent
+  // on an initial residual. The answer's scale: P >= S(W) in the PSD order, so
+  // ||S(W)||_F bounds ||P||_F below and makes the stopping test conservative; S(W) is
+  // a by-product of the first application.
+  Vector x = Vector::Zero(N);
   Matrix basis(N, m + 1);
   Matrix H = Matrix::Zero(m + 1, m);
-  Vector g(m + 1), cs(m), sn(m), w(N), h(m + 1);
+  Vector g(m + 1), cs(m), sn(m), w(N), h(m + 1), h2(m + 1), r(N);
+  double scale = -1;
   int total = 0;
   bool converged = false;
   double residual_norm = 0;
-  while (!converged && total < options.max_krylov_iterations) {
-    apply(x.data(), w.data());
-    Vector r = b - w;
+  for (int cycle = 0; !converged && total < options.max_krylov_iterations; ++cycle) {
+    if (cycle == 0) {
+      r = b;
+    } else {  // restart (or refinement): the true residual
+      apply(x.data(), w.data());
+      r = b - w;
+    }
     const double beta = r.norm();
     residual_norm = beta;
     if (!std::isfinite(beta)) break;
-    if (beta <= options.tolerance * scale) {
+    if (beta == 0.0 || (scale > 0 && beta <= options.tolerance * scale)) {
       converged = true;
       break;
     }
@@ -161,16 +165,18 @@ GeneralizedSolution solve_krylov(const BernoulliOperator& op, const Matrix& W,
     g(0) = beta;
     H.setZero();
     int j = 0;
+    bool cycle_converged = false;
     for (; j < m && total < options.max_krylov_iterations; ++j) {
       apply(basis.col(j).data(), w.data());
+      if (scale < 0) scale = std::max(beta * Y.norm(), std::numeric_limits<double>::min());
       ++total;
       // Classical Gram-Schmidt, twice (CGS2): as accurate as modified GS, but two GEMVs.
       auto V = basis.leftCols(j + 1);
       h.head(j + 1).noalias() = V.transpose() * w;
       w.noalias() -= V * h.head(j + 1);
-      Vector h2 = V.transpose() * w;
-      w.noalias() -= V * h2;
-      h.head(j + 1) += h2;
+      h2.head(j + 1).noalias() = V.transpose() * w;
+      w.noalias() -= V * h2.head(j + 1);
+      h.head(j + 1) += h2.head(j + 1);
       const double h_next = w.norm();
       H.col(j).head(j + 1) = h.head(j + 1);
       H(j + 1, j) = h_next;
@@ -190,6 +196,7 @@ GeneralizedSolution solve_krylov(const BernoulliOperator& op, const Matrix& W,
       const bool breakdown = h_next <= std::numeric_limits<double>::epsilon() * beta;
       if (!breakdown) basis.col(j + 1) = w / h_next;
       if (residual_norm <= options.tolerance * scale || breakdown) {
+        cycle_converged = true;
         ++j;
         break;
       }
@@ -197,7 +204,9 @@ GeneralizedSolution solve_krylov(const BernoulliOperator& op, const Matrix& W,
     // x += V y with H(0:j, 0:j) y = g(0:j).
     const Vector y = H.topLeftCorner(j, j).triangularView<Eigen::Upper>().solve(g.head(j));
     x.noalias() += basis.leftCols(j) * y;
-    // Loop back: the true residual is recomputed before any further work.
+    // GMRES's recurrence tracks the true residual to round-off; the caller recomputes
+    // it in the original basis and reports it.
+    converged = cycle_converged;
   }
   result.summary.iterations = total;
   if (!converged) {

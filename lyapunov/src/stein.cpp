@@ -56,8 +56,14 @@ SteinSchurSolver::SteinSchurSolver(const Matrix& F, double weight) : weight_(wei
 
   // Unique solvability: s * lambda_i * lambda_j != 1. The margin 1e3 eps covers the
   // eigenvalue round-off of a backward-stable Schur decomposition of a modest matrix.
+  blocks_ = diagonal_blocks(T_);
+  const std::vector<int>& blocks = blocks_;
+  for (std::size_t b = 0; b + 1 < blocks_.size(); ++b)
+    if (blocks_[b + 1] - blocks_[b] == 2) subdiagonal_.push_back(blocks_[b]);
+  work_r_.resize(n, 2);
+  work_e_.resize(n, 2);
+  work_tz_.resize(n, 2);
   Eigen::VectorXcd lambda(n);
-  const std::vector<int> blocks = diagonal_blocks(T_);
   for (std::size_t b = 0; b + 1 < blocks.size(); ++b) {
     const int i = blocks[b];
     if (blocks[b + 1] - i == 1) {
@@ -76,6 +82,33 @@ SteinSchurSolver::SteinSchurSolver(const Matrix& F, double weight) : weight_(wei
       if (std::abs(1.0 - weight_ * lambda(i) * lambda(j)) <=
           kSingularMargin * std::max(1.0, weight_ * std::abs(lambda(i) * lambda(j))))
         solvable_ = false;
+  // Cache the small inverses of every (row block, column block) pair that involves a
+  // 2x2 block, so repeated solves (GMRES) do no factorizations; skip for huge n.
+  const int num_blocks = static_cast<int>(blocks_.size()) - 1;
+  constexpr int kMaxCachedBlocks = 400;
+  if (solvable_ && num_blocks <= kMaxCachedBlocks) {
+    pair_inverses_.resize(static_cast<std::size_t>(num_blocks) * num_blocks);
+    for (int bi = 0; bi < num_blocks; ++bi)
+      for (int bj = 0; bj < num_blocks; ++bj)
+        if (blocks_[bi + 1] - blocks_[bi] == 2 || blocks_[bj + 1] - blocks_[bj] == 2)
+          pair_inverses_[bi * num_blocks + bj] = pair_inverse(bi, bj);
+  }
+}
+
+Eigen::Matrix4d SteinSchurSolver::pair_inverse(int bi, int bj) const {
+  // (I - s D (x) T_II)^{-1} for row block I, column block J (column-major vec).
+  const int i0 = blocks_[bi], e = blocks_[bi + 1] - i0;
+  const int j0 = blocks_[bj], d = blocks_[bj + 1] - j0;
+  const int size = e * d;
+  Eigen::Matrix4d system = Eigen::Matrix4d::Identity();
+  for (int c = 0; c < d; ++c)
+    for (int r = 0; r < e; ++r)
+      for (int c2 = 0; c2 < d; ++c2)
+        for (int r2 = 0; r2 < e; ++r2)
+          system(c * e + r, c2 * e + r2) -= weight_ * T_(j0 + c, j0 + c2) * T_(i0 + r, i0 + r2);
+  Eigen::Matrix4d inverse = Eigen::Matrix4d::Zero();
+  inverse.topLeftCorner(size, size) = system.topLeftCorner(size, size).inverse();
+  return inverse;
 }
 
 void SteinSchurSolver::solve_in_schur_basis(Matrix& Y) const {
@@ -83,56 +116,51 @@ void SteinSchurSolver::solve_in_schur_basis(Matrix& Y) const {
   COVOP_DEMAND(Y.rows() == n && Y.cols() == n);
   if (n == 0) return;
   const double s = weight_;
-  const std::vector<int> blocks = diagonal_blocks(T_);
-  const int num_blocks = static_cast<int>(blocks.size()) - 1;
-  Eigen::Matrix<double, Eigen::Dynamic, 2> R(n, 2), E(n, 2);
+  const int num_blocks = static_cast<int>(blocks_.size()) - 1;
+  const bool cached = !pair_inverses_.empty();
+  Eigen::Matrix<double, Eigen::Dynamic, 2>& R = work_r_;
+  Eigen::Matrix<double, Eigen::Dynamic, 2>& E = work_e_;
+  Eigen::Matrix<double, Eigen::Dynamic, 2>& TZ = work_tz_;
 
   for (int bj = num_blocks - 1; bj >= 0; --bj) {
-    const int j0 = blocks[bj];
-    const int d = blocks[bj + 1] - j0;
+    const int j0 = blocks_[bj];
+    const int d = blocks_[bj + 1] - j0;
     const int tail = n - (j0 + d);
     // R_J = Y(:, >J) T(J, >J)^T, then E = C_hat(:, J) + s T R_J.
+    E.leftCols(d) = Y.middleCols(j0, d);
     if (tail > 0) {
       R.leftCols(d).noalias() = Y.rightCols(tail) * T_.block(j0, j0 + d, d, tail).transpose();
-      E.leftCols(d).noalias() = s * (T_ * R.leftCols(d));
-      E.leftCols(d) += Y.middleCols(j0, d);
-    } else {
-      E.leftCols(d) = Y.middleCols(j0, d);
+      // T is upper triangular plus the subdiagonal entries of its 2x2 blocks.
+      R.leftCols(d) *= s;
+      E.leftCols(d).noalias() += T_.triangularView<Eigen::Upper>() * R.leftCols(d);
+      for (int i : subdiagonal_)
+        E.row(i + 1).head(d) += T_(i + 1, i) * R.row(i).head(d);
     }
     const auto D = T_.block(j0, j0, d, d);
 
-    // Row blocks from the bottom; Z = Y(:, J) is overwritten in place.
+    // Row blocks from the bottom. TZ accumulates T(I, >I) Z(>I, :) column-wise (axpy
+    // on contiguous columns of T), so each row block costs O(size of the block).
+    TZ.leftCols(d).setZero();
     for (int bi = num_blocks - 1; bi >= 0; --bi) {
-      const int i0 = blocks[bi];
-      const int e = blocks[bi + 1] - i0;
-      const int below = n - (i0 + e);
-      // rhs = E_I + s (T(I, >I) Z(>I, :)) D^T
-      Eigen::Matrix<double, 2, 2> rhs = Eigen::Matrix<double, 2, 2>::Zero();
-      Eigen::Matrix<double, 2, 2> tz = Eigen::Matrix<double, 2, 2>::Zero();
-      if (below > 0)
-        tz.topLeftCorner(e, d).noalias() =
-            T_.block(i0, i0 + e, e, below) * Y.block(i0 + e, j0, below, d);
-      rhs.topLeftCorner(e, d) = E.block(i0, 0, e, d) + s * tz.topLeftCorner(e, d) * D.transpose();
-      const auto Tii = T_.block(i0, i0, e, e);
+      const int i0 = blocks_[bi];
+      const int e = blocks_[bi + 1] - i0;
+      Eigen::Matrix<double, 2, 2> rhs;
+      rhs.topLeftCorner(e, d) = E.block(i0, 0, e, d);
+      rhs.topLeftCorner(e, d).noalias() += s * TZ.block(i0, 0, e, d) * D.transpose();
       if (e == 1 && d == 1) {
-        Y(i0, j0) = rhs(0, 0) / (1.0 - s * Tii(0, 0) * D(0, 0));
-        continue;
+        Y(i0, j0) = rhs(0, 0) / (1.0 - s * T_(i0, i0) * D(0, 0));
+      } else {
+        const Eigen::Matrix4d inverse = cached ? pair_inverses_[bi * num_blocks + bj]
+                                               : pair_inverse(bi, bj);
+        Eigen::Vector4d vec_rhs = Eigen::Vector4d::Zero();
+        for (int c = 0; c < d; ++c)
+          for (int r = 0; r < e; ++r) vec_rhs(c * e + r) = rhs(r, c);
+        const Eigen::Vector4d z = inverse * vec_rhs;
+        for (int c = 0; c < d; ++c)
+          for (int r = 0; r < e; ++r) Y(i0 + r, j0 + c) = z(c * e + r);
       }
-      // (I - s D (x) T_II) vec(Z_I) = vec(rhs), column-major vec.
-      const int size = e * d;
-      Eigen::Matrix4d system = Eigen::Matrix4d::Identity();
-      Eigen::Vector4d vec_rhs = Eigen::Vector4d::Zero();
-      for (int c = 0; c < d; ++c)
-        for (int r = 0; r < e; ++r) {
-          vec_rhs(c * e + r) = rhs(r, c);
-          for (int c2 = 0; c2 < d; ++c2)
-            for (int r2 = 0; r2 < e; ++r2)
-              system(c * e + r, c2 * e + r2) -= s * D(c, c2) * Tii(r, r2);
-        }
-      Eigen::Vector4d z = Eigen::Vector4d::Zero();
-      z.head(size) = system.topLeftCorner(size, size).partialPivLu().solve(vec_rhs.head(size));
-      for (int c = 0; c < d; ++c)
-        for (int r = 0; r < e; ++r) Y(i0 + r, j0 + c) = z(c * e + r);
+      if (i0 > 0)
+        TZ.topRows(i0).leftCols(d).noalias() += T_.block(0, i0, i0, e) * Y.block(i0, j0, e, d);
     }
   }
 }

@@ -35,9 +35,9 @@ GeneralizedMethod generalized_method_from_string(std::string_view name, const st
 
 struct GeneralizedOptions {
   GeneralizedMethod method = GeneralizedMethod::kAuto;
-  /// Target relative residual. 20 eps: the residual of an exactly rounded P is itself
-  /// about sqrt(n) eps ||A||^2 — this leaves headroom for n up to a few hundred.
-  double tolerance = 20 * 2.220446049250313e-16;
+  /// Target relative residual (~45 eps). The residual of an exactly rounded P is itself
+  /// about sqrt(n) eps ||A||_2^2, so much tighter targets are not reliably reachable.
+  double tolerance = 1e-14;
   int max_sweeps = 2000;           ///< splitting
   int krylov_restart = 40;         ///< GMRES(m) restart length
   int max_krylov_iterations = 400; ///< total GMRES iterations over all restarts

@@ -9,6 +9,8 @@
 // each step a quasi-triangular solve of size n (or 2n for a 2x2 block).
 // Cost: one real Schur decomposition (~25 n^3 flops) per factorization, then
 // ~3 n^3 flops per right-hand side in the Schur basis plus 8 n^3 for the two basis changes.
+#include <vector>
+
 #include "covop/core/summary.hpp"
 #include "covop/core/types.hpp"
 
@@ -31,14 +33,21 @@ class SteinSchurSolver {
   /// X = s F X F^T + C in the original basis.
   Matrix solve(const Matrix& C) const;
   /// In the Schur basis: on entry Y holds the right-hand side C_hat, on exit the
-  /// solution of Y = s T Y T^T + C_hat. No allocation beyond an n x 2 workspace.
+  /// solution of Y = s T Y T^T + C_hat. Uses preallocated n x 2 workspaces: no
+  /// allocation, and not safe to call concurrently on one solver object.
   void solve_in_schur_basis(Matrix& Y) const;
 
  private:
+  Eigen::Matrix4d pair_inverse(int row_block, int column_block) const;
+
   Matrix U_;
   Matrix T_;
   double weight_;
   bool solvable_ = true;
+  std::vector<int> blocks_;       ///< start of each diagonal block of T, then n
+  std::vector<int> subdiagonal_;  ///< i with T(i+1, i) != 0 (the 2x2 blocks)
+  std::vector<Eigen::Matrix4d, Eigen::aligned_allocator<Eigen::Matrix4d>> pair_inverses_;
+  mutable Eigen::Matrix<double, Eigen::Dynamic, 2> work_r_, work_e_, work_tz_;
 };
 
 struct SteinSolution {
