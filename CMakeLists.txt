@@ -31,9 +31,9 @@ if(COVOP_WITH_SPECTRA)
 endif()
 
 add_compile_options(-Wall -Wextra -Wpedantic)
-# g++ 12 reports false positives inside Eigen's aligned allocator.
+# g++ 12 reports false positives inside Eigen's aligned allocator and std::string (PR 105329).
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
-  add_compile_options(-Wno-use-after-free)
+  add_compile_options(-Wno-use-after-free -Wno-restrict)
 endif()
 
 include(GNUInstallDirs)

@@ -42,25 +42,26 @@ double theorem4_floor_bits(double alpha) {
   return 0.5 * std::log2(std::numbers::pi * std::numbers::e * alpha * alpha / 6.0);
 }
 
-double theorem4_critical_p(double alpha, double c, double b, double capacity_bits) {
+double theorem4_critical_p(double alpha, double b, double l, double capacity_bits) {
+  const double c = alpha - b * l;
   if (std::isinf(capacity_bits)) return affine_critical_p(c * c, alpha * alpha);
   if (capacity_bits <= theorem4_floor_bits(alpha)) return 0.0;  // part 3
-  const double l = (alpha - c) / b;
   const double eta_g = eta(capacity_bits) * quant_weight(b, l);
   // omega^2 + eta G (1 - p) = (c^2 + eta G) + p (alpha^2 - c^2 - eta G).
   return affine_critical_p(c * c + eta_g, alpha * alpha);
 }
 
-std::optional<double> theorem4_variance(double alpha, double c, double b, double p,
+std::optional<double> theorem4_variance(double alpha, double b, double l, double p,
                                         double capacity_bits, double epsilon,
                                         double noise_variance) {
+  const double c = alpha - b * l;
   const double omega2 = alpha * alpha * p + c * c * (1.0 - p);
   if (std::isinf(capacity_bits)) {
     if (omega2 >= 1.0) return std::nullopt;
     return noise_variance / (1.0 - omega2);
   }
   if (capacity_bits <= theorem4_floor_bits(alpha)) return std::nullopt;
-  const double G = quant_weight(b, (alpha - c) / b);
+  const double G = quant_weight(b, l);
   const double rate = omega2 + eta(capacity_bits) * G * (1.0 - p);
   if (rate >= 1.0) return std::nullopt;
   return (noise_variance + G * (1.0 - p) * epsilon) / (1.0 - rate);

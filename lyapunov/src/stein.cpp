@@ -1,16 +1,29 @@
 // Bartels-Stewart for the one-term Stein equation X = s F X F^T + C (see stein.hpp).
 //
 // With F = U T U^T (real Schur, Eigen::RealSchur) and Y = U^T X U the equation becomes
-// Y = s T Y T^T + C_hat. Partition the columns of T into its diagonal blocks J (1x1 or
-// 2x2). Because T^T is lower block triangular,
-//     (T Y T^T)(:, J) = T [ Y(:, J) T_JJ^T + Y(:, >J) T(J, >J)^T ],
-// so block column J solves  Z - s T Z T_JJ^T = C_hat(:, J) + s T R_J  with
-// R_J = Y(:, >J) T(J, >J)^T known from later columns (Kitagawa 1977). That small
-// Sylvester-type equation is solved by row blocks I from the bottom: with D = T_JJ,
-//     Z_I - s T_II Z_I D^T = E_I + s (sum_{K>I} T_IK Z_K) D^T,
-// an (e*d) x (e*d) system, e, d in {1, 2}: (I - s D (x) T_II) vec(Z_I) = vec(rhs).
+// Y = s T Y T^T + C_hat, a special case (A = B = T) of the Sylvester-Stein equation
+//     X - s A X B^T = F,     A (m x m), B (k x k) quasi-upper-triangular,
+// here always diagonal blocks of T that start and end on diagonal-block boundaries.
+//
+// Recursive blocking (Jonsson & Kagstrom 2002, RECSY). For T = [T11 T12; 0 T22]:
+//     Y22 - s T22 Y22 T22^T = C22,
+//     Y12 - s T11 Y12 T22^T = C12 + s T12 Y22 T22^T,
+//     Y21 - s T22 Y21 T11^T = C21 + s T22 Y22 T12^T          (Y21 = Y12^T if C = C^T),
+//     Y11 - s T11 Y11 T11^T = C11 + s [(T11 Y12 + T12 Y22) T12^T + T12 Y21 T11^T];
+// for symmetric C the last coupling is s (H T12^T + T12 H^T), H = T11 Y12 + T12 Y22 / 2,
+// a symmetric rank-2k update. The Sylvester-Stein equation splits the larger of A, B:
+//     B = [B11 B12; 0 B22]:  X2 - s A X2 B22^T = F2,  X1 - s A X1 B11^T = F1 + s A X2 B12^T;
+//     A = [A11 A12; 0 A22]:  X2 - s A22 X2 B^T = F2,  X1 - s A11 X1 B^T = F1 + s A12 X2 B^T.
+//
+// Base case (both sizes <= kBaseSize): Kitagawa's (1977) column recurrence. Because B^T
+// is lower block triangular, block column J of X solves
+//     Z - s A Z D^T = F(:, J) + s A R_J,   D = B_JJ,   R_J = X(:, >J) B(J, >J)^T,
+// by row blocks I from the bottom:
+//     Z_I - s A_II Z_I D^T = E_I + s (sum_{K>I} A_IK Z_K) D^T,
+// an (e*d) x (e*d) system, e, d in {1, 2}: (I - s D (x) A_II) vec(Z_I) = vec(rhs).
 #include "covop/lyapunov/stein.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <stdexcept>
@@ -34,6 +47,13 @@ std::vector<int> diagonal_blocks(const Matrix& T) {
   starts.push_back(n);
   return starts;
 }
+
+/// Blocks up to this size use the column recurrence; larger ones are split. Small
+/// enough that the recurrence's level-2 work is a minor share, large enough that the
+/// products of the splits are efficient GEMMs (measured: 16..32 are within noise).
+constexpr int kBaseSize = 24;
+
+using MatrixView = Eigen::Map<Matrix, 0, Eigen::OuterStride<>>;
 
 }  // namespace
 

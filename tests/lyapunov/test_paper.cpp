@@ -15,34 +15,34 @@ namespace {
 
 using covop::testing::kQuoted12Digits;
 
-constexpr double kAlpha = 3.3, kClosed = 0.4, kB = 1.0, kCapacity = 6.0, kP = 0.05;
+constexpr double kAlpha = 3.3, kClosed = 0.4, kB = 1.0, kL = 2.9, kCapacity = 6.0, kP = 0.05;
 
 TEST(Paper, Theorem4FiniteCapacity) {
   // eta = 2 pi e / 2^12, G = 2.9^2 / 12; p < (1 - 0.16 - eta G) / (10.89 - 0.16 - eta G).
   const double eta_g = paper::eta(kCapacity) * paper::quant_weight(kB, 2.9);
-  EXPECT_NEAR(paper::theorem4_critical_p(kAlpha, kClosed, kB, kCapacity),
+  EXPECT_NEAR(paper::theorem4_critical_p(kAlpha, kB, kL, kCapacity),
               (1 - 0.16 - eta_g) / (10.89 - 0.16 - eta_g), kQuoted12Digits);
-  EXPECT_NEAR(paper::theorem4_critical_p(kAlpha, kClosed, kB, kCapacity), 0.0780340831305,
+  EXPECT_NEAR(paper::theorem4_critical_p(kAlpha, kB, kL, kCapacity), 0.0780340831305,
               kQuoted12Digits);
-  EXPECT_NEAR(*paper::theorem4_variance(kAlpha, kClosed, kB, kP, kCapacity, 1e-6, 1.0),
+  EXPECT_NEAR(*paper::theorem4_variance(kAlpha, kB, kL, kP, kCapacity, 1e-6, 1.0),
               3.32531282347, 5e-11);
   EXPECT_NEAR(paper::theorem4_floor_bits(kAlpha), 1.97708035929, kQuoted12Digits);
 }
 
 TEST(Paper, Theorem4InfiniteCapacityIsTheExactScalarAnswer) {
-  EXPECT_NEAR(paper::theorem4_critical_p(kAlpha, kClosed, kB, INFINITY), 0.078285181733458,
+  EXPECT_NEAR(paper::theorem4_critical_p(kAlpha, kB, kL, INFINITY), 0.078285181733458,
               kQuoted12Digits);
   EXPECT_NEAR(scalar_exact::critical_p(kAlpha, kClosed), 0.078285181733458, kQuoted12Digits);
-  EXPECT_NEAR(*paper::theorem4_variance(kAlpha, kClosed, kB, kP, INFINITY, 1e-6, 1.0),
+  EXPECT_NEAR(*paper::theorem4_variance(kAlpha, kB, kL, kP, INFINITY, 1e-6, 1.0),
               3.294892915980, kQuoted12Digits);
 }
 
 TEST(Paper, Theorem4BelowTheFloorAndAboveTheBound) {
   // Part 3: C <= floor is "always unstable"; the variance formula has no value there,
   // nor above the p bound.
-  EXPECT_EQ(paper::theorem4_critical_p(kAlpha, kClosed, kB, 1.9), 0.0);
-  EXPECT_FALSE(paper::theorem4_variance(kAlpha, kClosed, kB, kP, 1.9, 1e-6, 1.0).has_value());
-  EXPECT_FALSE(paper::theorem4_variance(kAlpha, kClosed, kB, 0.2, kCapacity, 1e-6, 1.0).has_value());
+  EXPECT_EQ(paper::theorem4_critical_p(kAlpha, kB, kL, 1.9), 0.0);
+  EXPECT_FALSE(paper::theorem4_variance(kAlpha, kB, kL, kP, 1.9, 1e-6, 1.0).has_value());
+  EXPECT_FALSE(paper::theorem4_variance(kAlpha, kB, kL, 0.2, kCapacity, 1e-6, 1.0).has_value());
 }
 
 TEST(Paper, Theorem7) {

@@ -6,10 +6,13 @@
 // minimising sum_k x_k^T Q x_k + u_k^T R u_k. A unique stabilizing solution S >= 0
 // exists iff (A, B) is stabilizable, (Q, A) is detectable (Q = C^T C), R > 0; then
 // A - B L is Schur.
-// Method: structure-preserving doubling (SDA; Chu, Fan & Lin 2005, Alg. 2.1) with
+// Method: structure-preserving doubling (SDA; Chu, Fan, Lin & Wang, Int. J. Control 77,
+// 2004; convergence: Lin & Xu, SIAM J. Matrix Anal. Appl. 28, 2006) with
 // quadratic convergence, followed by one Newton (Hewer 1971) refinement step, whose
 // Stein solve uses lyapunov::solve_stein.
 #include <complex>
+#include <optional>
+#include <string>
 #include <vector>
 
 #include "covop/core/summary.hpp"
@@ -46,5 +49,19 @@ inline DareResult dlqr(const Matrix& A, const Matrix& B, const Matrix& Q, const 
                        const DareOptions& options = {}) {
   return dare(A, B, Q, R, options);
 }
+
+namespace internal {
+
+/// For error messages only, after is_stabilizable(A, B) returned false: the eigenvalue
+/// of A with |lambda| >= 1 whose PBH matrix [A - lambda I, B] is closest to rank
+/// deficient (smallest singular value); nullopt when A has no such eigenvalue.
+/// Detectability of (C, A) is the same test on (A^T, C^T).
+std::optional<std::complex<double>> least_controllable_unstable_mode(const Matrix& A,
+                                                                     const Matrix& B);
+
+/// "2" or "0.5 + 1.2i", six significant digits.
+std::string format_eigenvalue(std::complex<double> lambda);
+
+}  // namespace internal
 
 }  // namespace covop::design

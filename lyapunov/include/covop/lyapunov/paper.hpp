@@ -29,7 +29,7 @@ struct Theorem7 {
 };
 Theorem7 theorem7(const Matrix& A, const Matrix& closed_loop);
 
-/// Theorem 4 for the scalar loop, closed loop c = alpha - b l.
+/// Theorem 4 for the scalar loop x+ = alpha x - b l x_hat + w, closed loop c = alpha - b l.
 /// Part 1 (C infinite): p < (1 - c^2) / (alpha^2 - c^2); P_inf = sigma_w^2 / (1 - omega^2),
 ///   omega^2 = alpha^2 p + c^2 (1 - p)  (eqs. scal_bern_iff_inf, scal_bern_iff_inf_var).
 /// Part 2 (floor < C < inf): p < (1 - c^2 - eta G) / (alpha^2 - c^2 - eta G);
@@ -38,9 +38,9 @@ Theorem7 theorem7(const Matrix& A, const Matrix& closed_loop);
 /// Part 3: C <= floor = (1/2) log2(pi e alpha^2 / 6) is "always unstable".
 /// Each p bound is the supremum of the stable p starting from 0 under the formula's own
 /// condition (omega^2 [+ eta G (1-p)] < 1): 0 when none, 1 when every p qualifies.
-double theorem4_critical_p(double alpha, double c, double b, double capacity_bits);
+double theorem4_critical_p(double alpha, double b, double l, double capacity_bits);
 /// Part 1 / part 2 variance at p, or nullopt when the paper's condition fails.
-std::optional<double> theorem4_variance(double alpha, double c, double b, double p,
+std::optional<double> theorem4_variance(double alpha, double b, double l, double p,
                                         double capacity_bits, double epsilon, double noise_variance);
 /// Part 3's floor, (1/2) log2(pi e alpha^2 / 6) bits.
 double theorem4_floor_bits(double alpha);

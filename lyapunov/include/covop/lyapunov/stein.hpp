@@ -5,10 +5,15 @@
 // symmetric when C is, and PSD when C is PSD and sqrt(s) F is Schur.
 // Method: Bartels-Stewart (Bartels & Stewart 1972; Kitagawa 1977) on the real Schur
 // form F = U T U^T (T quasi-upper-triangular, 1x1 and 2x2 blocks): with Y = U^T X U,
-// Y = s T Y T^T + U^T C U is solved block column by block column from the last,
-// each step a quasi-triangular solve of size n (or 2n for a 2x2 block).
+// Y = s T Y T^T + U^T C U is solved in the Schur basis by recursive blocking
+// (Jonsson & Kagstrom, RECSY, ACM TOMS 28(4) 2002, Section 2): split T = [T11 T12; 0 T22]
+// between diagonal blocks, solve the Stein equation for Y22, the Sylvester-Stein
+// equations Y12 - s T11 Y12 T22^T = ... (and Y21 likewise, or Y21 = Y12^T when C is
+// symmetric), then the Stein equation for Y11; the couplings are matrix products and
+// blocks of size <= 24 use Kitagawa's column recurrence.
 // Cost: one real Schur decomposition (~25 n^3 flops) per factorization, then
-// ~3 n^3 flops per right-hand side in the Schur basis plus 8 n^3 for the two basis changes.
+// ~2-3 n^3 flops per right-hand side in the Schur basis (mostly GEMM) plus ~6-8 n^3 for
+// the two basis changes.
 #include <vector>
 
 #include "covop/core/summary.hpp"
@@ -30,14 +35,23 @@ class SteinSchurSolver {
   /// False when s * lambda_i * lambda_j = 1 (numerically) for some pair: no unique solution.
   bool solvable() const { return solvable_; }
 
-  /// X = s F X F^T + C in the original basis.
+  /// X = s F X F^T + C in the original basis (the symmetric path when C is exactly
+  /// symmetric; X is then exactly symmetric).
   Matrix solve(const Matrix& C) const;
   /// In the Schur basis: on entry Y holds the right-hand side C_hat, on exit the
-  /// solution of Y = s T Y T^T + C_hat. Uses preallocated n x 2 workspaces: no
-  /// allocation, and not safe to call concurrently on one solver object.
+  /// solution of Y = s T Y T^T + C_hat. Uses a preallocated workspace: no allocation,
+  /// and not safe to call concurrently on one solver object.
   void solve_in_schur_basis(Matrix& Y) const;
+  /// As solve_in_schur_basis for a symmetric C_hat: only its lower triangle is read,
+  /// and Y is exactly symmetric on exit. About 2/3 of the general solve's flops.
+  void solve_symmetric_in_schur_basis(Matrix& Y) const;
+
+  /// Caches the small (1x1/2x2 pair) block solves so that repeated solves (GMRES, the
+  /// splitting) do no factorizations. Costs about one solve; worth it from the second.
+  void cache_block_solves();
 
  private:
+  struct Recursion;  // the recursive blocked solver (stein.cpp)
   Eigen::Matrix4d pair_inverse(int row_block, int column_block) const;
 
   Matrix U_;
@@ -45,9 +59,9 @@ class SteinSchurSolver {
   double weight_;
   bool solvable_ = true;
   std::vector<int> blocks_;       ///< start of each diagonal block of T, then n
-  std::vector<int> subdiagonal_;  ///< i with T(i+1, i) != 0 (the 2x2 blocks)
+  std::vector<int> block_of_;     ///< index in blocks_ of the block holding row i
   std::vector<Eigen::Matrix4d, Eigen::aligned_allocator<Eigen::Matrix4d>> pair_inverses_;
-  mutable Eigen::Matrix<double, Eigen::Dynamic, 2> work_r_, work_e_, work_tz_;
+  mutable std::vector<double> work_;  ///< recursion workspace (products, couplings)
 };
 
 struct SteinSolution {

@@ -1,0 +1,294 @@
+#include "analyze.hpp"
+
+#include <cmath>
+#include <sstream>
+#include <vector>
+
+#include "covop/core/json_io.hpp"
+#include "covop/core/linalg.hpp"
+#include "covop/core/version.hpp"
+
+namespace covop::app {
+
+using nlohmann::json;
+namespace paper = lyapunov::paper;
+namespace scalar_exact = lyapunov::scalar_exact;
+
+Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrides) {
+  Analysis a;
+  a.spec = load_spec_with_overrides(spec_path, overrides);
+  const Spec& spec = a.spec.spec;
+  const Plant& plant = spec.plant;
+  a.gain = design::resolve_gain(plant, spec.gain);
+  a.closed_loop = plant.A - plant.B * a.gain.L;
+  a.A_spectral_norm = spectral_norm(plant.A);
+  a.closed_loop_spectral_norm = spectral_norm(a.closed_loop);
+  a.A_spectral_radius = spectral_radius(plant.A);
+  a.closed_loop_spectral_radius = spectral_radius(a.closed_loop);
+
+  a.critical = lyapunov::critical_loss_probability(plant.A, a.closed_loop);
+  a.theorem7 = paper::theorem7(plant.A, a.closed_loop);
+  if (spec.loss && std::holds_alternative<BernoulliLoss>(*spec.loss))
+    a.bernoulli_p = std::get<BernoulliLoss>(*spec.loss).p;
+
+  const bool scalar = plant.scalar();
+  const double alpha = plant.A(0, 0);
+  const double b = plant.B(0, 0);
+  const double l = a.gain.L(0, 0);
+  const double c = a.closed_loop(0, 0);
+  if (scalar) a.almost_sure_critical_p = scalar_exact::almost_sure_critical_p(alpha, c);
+
+  if (a.bernoulli_p) {
+    const lyapunov::BernoulliOperator op(plant.A, a.closed_loop, *a.bernoulli_p);
+    a.operator_spectral_radius = lyapunov::spectral_radius(op);
+    if (!a.operator_spectral_radius->summary.converged())
+      throw std::runtime_error("spectral radius failed: " + a.operator_spectral_radius->summary.brief());
+    a.mean_square_stable = a.operator_spectral_radius->value < 1.0;
+    if (*a.mean_square_stable) {
+      a.steady_state = lyapunov::solve_generalized_lyapunov(op, plant.W);
+      if (!a.steady_state->summary.converged())
+        throw std::runtime_error("steady-state solve failed although rho < 1: " +
+                                 a.steady_state->summary.brief());
+    }
+    if (scalar) a.tail_index = scalar_exact::tail_index(alpha, c, *a.bernoulli_p);
+  }
+
+  a.capacity_bits = spec.channel.capacity_bits;
+  a.data_rate_floor_bits = data_rate_floor_bits(plant.A);
+  if (scalar && spec.channel.finite()) {
+    a.paper_critical_p = paper::theorem4_critical_p(alpha, b, l, a.capacity_bits);
+    a.paper_floor_bits = paper::theorem4_floor_bits(alpha);
+    a.erasure_critical_p = scalar_exact::erasure_critical_p(alpha, a.capacity_bits);
+    a.erasure_floor_bits = std::max(0.0, std::log2(std::abs(alpha)));
+    if (a.bernoulli_p)
+      a.paper_variance = paper::theorem4_variance(alpha, b, l, *a.bernoulli_p, a.capacity_bits,
+                                                  spec.channel.epsilon, plant.W(0, 0));
+  }
+  return a;
+}
+
+namespace {
+
+json opt(const std::optional<double>& v, const std::string& what) { return number_or_null(v, what); }
+
+json summary_json(const Summary& s) {
+  return {{"method", s.method_used},
+          {"method_requested", s.method_requested},
+          {"termination", std::string(to_string(s.termination))},
+          {"message", s.message},
+          {"iterations", s.iterations},
+          {"relative_residual", finite_number(s.relative_residual, "summary.relative_residual")},
+          {"seconds", finite_number(s.seconds, "summary.seconds")}};
+}
+
+json intervals_json(const std::vector<lyapunov::LossInterval>& intervals) {
+  json out = json::array();
+  for (const auto& piece : intervals)
+    out.push_back({{"lower", finite_number(piece.lower, "interval.lower")},
+                   {"upper", finite_number(piece.upper, "interval.upper")},
+                   {"lower_closed", piece.lower_closed},
+                   {"upper_closed", piece.upper_closed}});
+  return out;
+}
+
+std::string interval_text(const std::vector<lyapunov::LossInterval>& intervals) {
+  if (intervals.empty()) return "none";
+  std::string out;
+  for (const auto& piece : intervals) {
+    if (!out.empty()) out += " U ";
+    out += (piece.lower_closed ? "[" : "(") + format_number(piece.lower, 8) + ", " +
+           format_number(piece.upper, 8) + (piece.upper_closed ? "]" : ")");
+  }
+  return out;
+}
+
+}  // namespace
+
+json analysis_to_json(const Analysis& a) {
+  const Spec& spec = a.spec.spec;
+  json out = provenance(a.spec, "analyze");
+  out["plant"] = {{"n", spec.plant.n()}, {"m", spec.plant.m()}};
+  json loss = nullptr;
+  if (spec.loss) {
+    if (const auto* bern = std::get_if<BernoulliLoss>(&*spec.loss))
+      loss = {{"model", "bernoulli"}, {"p", bern->p}};
+    else {
+      const auto& chain = std::get<MarkovLoss>(*spec.loss);
+      loss = {{"model", "markov"}, {"p", chain.p}, {"q", chain.q},
+              {"pi0", chain.pi0 ? json(*chain.pi0) : json(nullptr)}};
+    }
+  }
+  out["loss"] = loss;
+
+  json gain = {{"L", matrix_to_json(a.gain.L)}, {"source", std::string(to_string(a.gain.source))}};
+  if (a.gain.lqr) {
+    gain["lqr"] = {{"S", matrix_to_json(a.gain.lqr->S)},
+                   {"defaulted", spec.gain.defaulted},
+                   {"summary", summary_json(a.gain.lqr->summary)}};
+  }
+  out["gain"] = gain;
+  out["norms"] = {{"A_spectral_norm", finite_number(a.A_spectral_norm, "norms.A_spectral_norm")},
+                  {"closed_loop_spectral_norm",
+                   finite_number(a.closed_loop_spectral_norm, "norms.closed_loop_spectral_norm")},
+                  {"A_spectral_radius", finite_number(a.A_spectral_radius, "norms.A_spectral_radius")},
+                  {"closed_loop_spectral_radius",
+                   finite_number(a.closed_loop_spectral_radius, "norms.closed_loop_spectral_radius")}};
+
+  json bern;
+  bern["p"] = opt(a.bernoulli_p, "bernoulli.p");
+  bern["operator_spectral_radius"] =
+      a.operator_spectral_radius ? finite_number(a.operator_spectral_radius->value, "rho") : json(nullptr);
+  bern["mean_square_stable"] = a.mean_square_stable ? json(*a.mean_square_stable) : json(nullptr);
+  bern["steady_state_covariance"] = a.steady_state ? matrix_to_json(a.steady_state->P) : json(nullptr);
+  bern["critical_p_exact"] = finite_number(a.critical.critical_p, "bernoulli.critical_p_exact");
+  bern["critical_p_paper"] = opt(a.theorem7.bound, "bernoulli.critical_p_paper");
+  bern["critical_p_paper_applies"] = a.theorem7.applies;
+  bern["stable_at_p_zero"] = a.critical.stable_at_zero;
+  bern["admissible_p_exact"] = intervals_json(a.critical.admissible);
+  bern["almost_sure_critical_p"] = opt(a.almost_sure_critical_p, "bernoulli.almost_sure_critical_p");
+  bern["tail_index"] = opt(a.tail_index, "bernoulli.tail_index");
+  bern["critical_p_summary"] = summary_json(a.critical.summary);
+  if (a.operator_spectral_radius)
+    bern["operator_spectral_radius_summary"] = summary_json(a.operator_spectral_radius->summary);
+  if (a.steady_state) bern["steady_state_summary"] = summary_json(a.steady_state->summary);
+  out["bernoulli"] = bern;
+
+  json cap;
+  cap["bits"] = std::isinf(a.capacity_bits) ? json(nullptr) : json(a.capacity_bits);
+  cap["epsilon"] = spec.channel.epsilon;
+  cap["data_rate_floor_bits"] = finite_number(a.data_rate_floor_bits, "capacity.data_rate_floor_bits");
+  cap["paper_critical_p"] = opt(a.paper_critical_p, "capacity.paper_critical_p");
+  cap["paper_floor_bits"] = opt(a.paper_floor_bits, "capacity.paper_floor_bits");
+  cap["paper_variance"] = opt(a.paper_variance, "capacity.paper_variance");
+  cap["erasure_critical_p"] = opt(a.erasure_critical_p, "capacity.erasure_critical_p");
+  cap["erasure_floor_bits"] = opt(a.erasure_floor_bits, "capacity.erasure_floor_bits");
+  out["capacity"] = cap;
+
+  // What each number is: exact, or the paper's bound/approximation.
+  out["provenance"] = {
+      {"bernoulli.operator_spectral_radius", "exact: rho(p A(x)A + (1-p) G(x)G)"},
+      {"bernoulli.steady_state_covariance", "exact: P = p A P A' + (1-p) G P G' + W"},
+      {"bernoulli.critical_p_exact", "exact: sup{p : rho(T_s) < 1 for s <= p}"},
+      {"bernoulli.critical_p_paper", "paper: Theorem 7, sufficient only, needs ||A-BL||_2 < 1"},
+      {"bernoulli.almost_sure_critical_p", "exact (scalar): p log|a| + (1-p) log|a-bl| < 0"},
+      {"bernoulli.tail_index", "exact (scalar): p |a|^k + (1-p) |a-bl|^k = 1 (Kesten)"},
+      {"capacity.data_rate_floor_bits", "exact: sum of log2|lambda| over unstable eigenvalues of A"},
+      {"capacity.paper_critical_p", "paper: Theorem 4 parts 2-3 (its quantization-noise model)"},
+      {"capacity.paper_floor_bits", "paper: Theorem 4 part 3, (1/2) log2(pi e a^2 / 6)"},
+      {"capacity.paper_variance", "paper: Theorem 4 part 2 variance formula"},
+      {"capacity.erasure_critical_p", "exact (scalar): data-rate theorem, (p + (1-p) 2^-2C) a^2 < 1"},
+      {"capacity.erasure_floor_bits", "exact (scalar): log2|a|, the limit for any coder"}};
+  return out;
+}
+
+namespace {
+
+/// A three-column table: label | exact | paper, aligned.
+class Table {
+ public:
+  void add(std::string label, std::string exact, std::string paper = "") {
+    rows_.push_back({std::move(label), std::move(exact), std::move(paper)});
+  }
+  std::string render() const {
+    std::size_t w0 = 0, w1 = 0;
+    for (const auto& r : rows_) {
+      w0 = std::max(w0, r[0].size());
+      w1 = std::max(w1, r[1].size());
+    }
+    std::ostringstream out;
+    for (const auto& r : rows_) {
+      out << "  " << r[0] << std::string(w0 - r[0].size() + 2, ' ') << r[1];
+      if (!r[2].empty()) out << std::string(w1 - r[1].size() + 2, ' ') << r[2];
+      out << "\n";
+    }
+    return out.str();
+  }
+
+ private:
+  std::vector<std::array<std::string, 3>> rows_;
+};
+
+std::string yes_no(bool v) { return v ? "yes" : "no"; }
+std::string opt_text(const std::optional<double>& v, const std::string& none = "-") {
+  return v ? format_number(*v) : none;
+}
+
+}  // namespace
+
+std::string analysis_report(const Analysis& a) {
+  const Spec& spec = a.spec.spec;
+  const Plant& plant = spec.plant;
+  std::ostringstream out;
+  out << "covop " << kVersion << " analyze: " << spec.name << "  (" << a.spec.hash << ")\n";
+  if (!spec.description.empty()) out << spec.description << "\n";
+  out << "\nPlant: n = " << plant.n() << ", m = " << plant.m() << ". Gain ("
+      << (a.gain.source == GainSpec::Source::kGiven ? "given" : "LQR") << "): L = "
+      << format_matrix(a.gain.L);
+  if (a.gain.lqr)
+    out << "  [DARE " << a.gain.lqr->summary.method_used << ", residual "
+        << format_number(a.gain.lqr->summary.relative_residual, 3) << "]";
+  out << "\n\nNorms\n";
+  Table norms;
+  norms.add("||A||_2", format_number(a.A_spectral_norm));
+  norms.add("||A - BL||_2", format_number(a.closed_loop_spectral_norm));
+  norms.add("rho(A)", format_number(a.A_spectral_radius));
+  norms.add("rho(A - BL)", format_number(a.closed_loop_spectral_radius));
+  out << norms.render();
+
+  out << "\nBernoulli losses, infinite capacity\n";
+  Table bern;
+  bern.add("", "exact", "paper (Theorem 7)");
+  bern.add("loss probability p", a.bernoulli_p ? format_number(*a.bernoulli_p) : "- (no Bernoulli p)");
+  if (a.bernoulli_p) {
+    const double rho = a.operator_spectral_radius->value;
+    bern.add("spectral radius rho(T_p)", format_number(rho));
+    std::string paper_verdict = "no verdict (needs ||A-BL||_2 < 1)";
+    if (a.theorem7.applies)
+      paper_verdict = *a.bernoulli_p < *a.theorem7.bound ? "yes" : "no";
+    bern.add("mean-square stable", yes_no(*a.mean_square_stable), paper_verdict);
+    bern.add("steady-state covariance",
+             a.steady_state ? format_matrix(a.steady_state->P) : "none (not mean-square stable)");
+  }
+  bern.add("critical p*", format_number(a.critical.critical_p),
+           a.theorem7.applies ? format_number(*a.theorem7.bound) : "does not apply (||A-BL||_2 >= 1)");
+  bern.add("admissible p", interval_text(a.critical.admissible));
+  if (a.almost_sure_critical_p) bern.add("almost-sure critical p", format_number(*a.almost_sure_critical_p));
+  if (a.bernoulli_p && plant.scalar())
+    bern.add("tail index kappa at p", opt_text(a.tail_index, "none (no heavy tail or not a.s. stable)"));
+  out << bern.render();
+  if (a.steady_state) out << "  steady-state solve: " << a.steady_state->summary.brief() << "\n";
+  if (a.theorem7.applies && *a.theorem7.bound < a.critical.critical_p - 1e-12)
+    out << "  Theorem 7 is conservative here: it certifies p < " << format_number(*a.theorem7.bound)
+        << ", the exact limit is " << format_number(a.critical.critical_p) << ".\n";
+  if (a.bernoulli_p && a.almost_sure_critical_p && !*a.mean_square_stable &&
+      *a.bernoulli_p < *a.almost_sure_critical_p)
+    out << "  At this p sample paths converge almost surely, yet the second moment diverges.\n";
+  if (spec.loss && std::holds_alternative<MarkovLoss>(*spec.loss))
+    out << "  The spec's loss model is Markov: the per-p Bernoulli rows are left empty.\n";
+
+  out << "\nFinite capacity";
+  if (std::isinf(a.capacity_bits)) {
+    out << ": the channel is of infinite capacity.\n";
+    Table cap;
+    cap.add("data-rate floor (bits)", format_number(a.data_rate_floor_bits));
+    out << cap.render();
+  } else {
+    out << ", C = " << format_number(a.capacity_bits) << " bits per use\n";
+    Table cap;
+    if (plant.scalar()) {
+      cap.add("", "exact (data-rate theorem)", "paper (Theorem 4)");
+      cap.add("critical p at C", opt_text(a.erasure_critical_p), opt_text(a.paper_critical_p));
+      cap.add("capacity floor (bits)", opt_text(a.erasure_floor_bits), opt_text(a.paper_floor_bits));
+      if (a.bernoulli_p)
+        cap.add("steady-state variance at p", "-",
+                opt_text(a.paper_variance, "none (outside the paper's condition)"));
+    } else {
+      cap.add("data-rate floor (bits)", format_number(a.data_rate_floor_bits));
+      cap.add("", "the paper gives no finite-capacity condition for vector plants");
+    }
+    out << cap.render();
+  }
+  return out.str();
+}
+
+}  // namespace covop::app

@@ -1,0 +1,49 @@
+#pragma once
+// `covop analyze`: exact and paper results side by side for one spec.
+#include <optional>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "cli_common.hpp"
+#include "covop/core/spec.hpp"
+#include "covop/design/gain.hpp"
+#include "covop/lyapunov/generalized.hpp"
+#include "covop/lyapunov/paper.hpp"
+#include "covop/lyapunov/stability.hpp"
+
+namespace covop::app {
+
+/// Everything `analyze` reports. Optional fields are null in JSON.
+struct Analysis {
+  SpecFile spec;
+  design::ResolvedGain gain;
+  Matrix closed_loop;
+  double A_spectral_norm = 0, closed_loop_spectral_norm = 0;
+  double A_spectral_radius = 0, closed_loop_spectral_radius = 0;
+
+  // Bernoulli, infinite capacity (DESIGN.md 2.1).
+  std::optional<double> bernoulli_p;
+  std::optional<lyapunov::SpectralRadius> operator_spectral_radius;
+  std::optional<bool> mean_square_stable;
+  std::optional<lyapunov::GeneralizedSolution> steady_state;
+  lyapunov::CriticalProbability critical;  ///< exact
+  lyapunov::paper::Theorem7 theorem7;     ///< paper (sufficient only)
+  std::optional<double> almost_sure_critical_p;  ///< scalar, exact
+  std::optional<double> tail_index;              ///< scalar at p, exact
+
+  // Capacity (DESIGN.md 2.3, 2.4).
+  double capacity_bits = 0;  ///< inf when infinite
+  double data_rate_floor_bits = 0;
+  std::optional<double> paper_critical_p;      ///< Theorem 4 parts 2-3 (scalar, finite C)
+  std::optional<double> paper_floor_bits;      ///< Theorem 4 part 3 (scalar, finite C)
+  std::optional<double> paper_variance;        ///< Theorem 4 part 2 variance at p
+  std::optional<double> erasure_critical_p;    ///< data-rate theorem (scalar, finite C)
+  std::optional<double> erasure_floor_bits;    ///< log2|alpha| (scalar, finite C)
+};
+
+Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrides);
+nlohmann::json analysis_to_json(const Analysis& analysis);
+std::string analysis_report(const Analysis& analysis);
+
+}  // namespace covop::app

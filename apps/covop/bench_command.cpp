@@ -1,0 +1,157 @@
+// `covop bench lyapunov --n N [--seed S] [--repeat R] [--json]`: speed of the
+// generalized Lyapunov solvers against one one-term Stein solve, in one run.
+// Problem (issue 2): A = randn(n, n) scaled to rho(A) = 1.2, B = randn(n, 1) (Philox
+// streams 0 and 1 under the seed), LQR gain with Q = I, R = 1, p = p*/2, W = I.
+#include <algorithm>
+#include <chrono>
+#include <memory>
+#include <sstream>
+
+#include "cli_common.hpp"
+#include "commands.hpp"
+#include "covop/core/errors.hpp"
+#include "covop/core/json_io.hpp"
+#include "covop/core/linalg.hpp"
+#include "covop/core/random.hpp"
+#include "covop/core/version.hpp"
+#include "covop/design/dare.hpp"
+#include "covop/lyapunov/generalized.hpp"
+#include "covop/lyapunov/stability.hpp"
+#include "covop/lyapunov/stein.hpp"
+
+namespace covop::app {
+namespace {
+
+struct BenchOptions {
+  int n = 40;
+  std::uint64_t seed = 1;
+  int repeat = 7;
+  /// The dense n(n+1)/2 solve costs O(n^6): skipped above this n.
+  int dense_max_n = 80;
+};
+
+struct Timing {
+  std::string name;
+  double median_seconds = 0;
+  double relative_residual = 0;
+  int iterations = 0;
+  int repeats = 0;
+};
+
+template <class Solve>
+Timing time_median(const std::string& name, int repeat, Solve solve) {
+  Timing t;
+  t.name = name;
+  t.repeats = repeat;
+  std::vector<double> seconds;
+  for (int r = 0; r < repeat; ++r) {
+    const auto start = std::chrono::steady_clock::now();
+    const Summary s = solve();
+    seconds.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+    if (!s.converged()) throw std::runtime_error(name + " did not converge: " + s.brief());
+    t.relative_residual = s.relative_residual;
+    t.iterations = s.iterations;
+  }
+  std::sort(seconds.begin(), seconds.end());
+  t.median_seconds = seconds[seconds.size() / 2];
+  return t;
+}
+
+void run_bench_lyapunov(const BenchOptions& o, const GlobalOptions& global) {
+  if (o.n < 2 || o.n > 400) throw InputError("--n", "must be in [2, 400], got " + std::to_string(o.n));
+  if (o.repeat < 1) throw InputError("--repeat", "must be >= 1");
+  const int n = o.n;
+  Matrix A = standard_normal_matrix(n, n, o.seed, 0);
+  A *= 1.2 / spectral_radius(A);
+  const Matrix B = standard_normal_matrix(n, 1, o.seed, 1);
+  const design::DareResult lqr =
+      design::dlqr(A, B, Matrix::Identity(n, n), Matrix::Identity(1, 1));
+  if (!lqr.summary.converged()) throw std::runtime_error("LQR failed: " + lqr.summary.brief());
+  const Matrix G = A - B * lqr.L;
+  const lyapunov::CriticalProbability crit = lyapunov::critical_loss_probability(A, G);
+  const double p = 0.5 * crit.critical_p;
+  const lyapunov::BernoulliOperator op(A, G, p);
+  const Matrix W = Matrix::Identity(n, n);
+
+  std::vector<Timing> timings;
+  timings.push_back(time_median("stein", o.repeat, [&] {
+    return lyapunov::solve_stein(G, W, 1.0 - p).summary;
+  }));
+  auto generalized = [&](lyapunov::GeneralizedMethod method) {
+    lyapunov::GeneralizedOptions options;
+    options.method = method;
+    return [&op, &W, options] { return lyapunov::solve_generalized_lyapunov(op, W, options).summary; };
+  };
+  timings.push_back(time_median("krylov", o.repeat, generalized(lyapunov::GeneralizedMethod::kKrylov)));
+  timings.push_back(time_median("splitting", o.repeat, generalized(lyapunov::GeneralizedMethod::kSplitting)));
+  const bool dense = n <= o.dense_max_n;
+  if (dense)  // O(n^6): a single solve above n = 40 keeps the run short
+    timings.push_back(time_median("kronecker", n > 40 ? 1 : o.repeat,
+                                  generalized(lyapunov::GeneralizedMethod::kKronecker)));
+  auto find = [&](const std::string& name) -> const Timing* {
+    for (const auto& t : timings)
+      if (t.name == name) return &t;
+    return nullptr;
+  };
+  const double krylov_over_stein = find("krylov")->median_seconds / find("stein")->median_seconds;
+  const double splitting_over_stein = find("splitting")->median_seconds / find("stein")->median_seconds;
+  std::optional<double> kronecker_over_krylov;
+  if (dense) kronecker_over_krylov = find("kronecker")->median_seconds / find("krylov")->median_seconds;
+
+  std::string text;
+  if (global.json) {
+    nlohmann::json out = {{"covop_version", kVersion}, {"command", "bench lyapunov"},
+                          {"n", n}, {"seed", o.seed}, {"repeat", o.repeat},
+                          {"p", finite_number(p, "p")},
+                          {"critical_p", finite_number(crit.critical_p, "critical_p")}};
+    nlohmann::json methods = nlohmann::json::object();
+    for (const auto& t : timings)
+      methods[t.name] = {{"median_seconds", finite_number(t.median_seconds, "median_seconds")},
+                         {"relative_residual", finite_number(t.relative_residual, "relative_residual")},
+                         {"iterations", t.iterations},
+                         {"repeats", t.repeats}};
+    out["methods"] = methods;
+    out["ratios"] = {{"krylov_over_stein", finite_number(krylov_over_stein, "ratio")},
+                     {"splitting_over_stein", finite_number(splitting_over_stein, "ratio")},
+                     {"kronecker_over_krylov", number_or_null(kronecker_over_krylov, "ratio")}};
+    if (!dense) out["skipped"] = {"kronecker"};
+    text = out.dump(2) + "\n";
+  } else {
+    std::ostringstream out;
+    out << "covop bench lyapunov: n = " << n << ", seed = " << o.seed << ", p = p*/2 = "
+        << format_number(p, 6) << " (p* = " << format_number(crit.critical_p, 8) << ")\n\n";
+    char line[160];
+    std::snprintf(line, sizeof line, "  %-10s %14s %12s %18s\n", "method", "median [ms]", "iterations",
+                  "relative residual");
+    out << line;
+    for (const auto& t : timings) {
+      std::snprintf(line, sizeof line, "  %-10s %14.4f %12d %18.3e\n", t.name.c_str(),
+                    1e3 * t.median_seconds, t.iterations, t.relative_residual);
+      out << line;
+    }
+    if (!dense) out << "  kronecker  skipped (n > " << o.dense_max_n << ")\n";
+    out << "\n  krylov / stein      " << format_number(krylov_over_stein, 4) << "\n"
+        << "  splitting / stein   " << format_number(splitting_over_stein, 4) << "\n";
+    if (kronecker_over_krylov)
+      out << "  kronecker / krylov  " << format_number(*kronecker_over_krylov, 4) << "\n";
+    text = out.str();
+  }
+  write_output(std::nullopt, text);
+}
+
+}  // namespace
+
+void register_bench(CLI::App& app, GlobalOptions& global) {
+  CLI::App* bench = app.add_subcommand("bench", "Benchmarks (ratios measured in one run)");
+  bench->require_subcommand(1);
+  auto options = std::make_shared<BenchOptions>();
+  CLI::App* lyap = bench->add_subcommand(
+      "lyapunov", "Generalized Lyapunov solvers vs one one-term Stein solve on a seeded problem");
+  lyap->add_option("--n", options->n, "state dimension")->required();
+  lyap->add_option("--seed", options->seed, "seed of the Philox streams (default 1)");
+  lyap->add_option("--repeat", options->repeat, "solves per method; medians are reported (default 7)");
+  lyap->add_flag("--json", global.json, "JSON output");
+  lyap->callback([options, &global] { run_bench_lyapunov(*options, global); });
+}
+
+}  // namespace covop::app

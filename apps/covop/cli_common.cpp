@@ -1,0 +1,101 @@
+#include "cli_common.hpp"
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+#include <stdexcept>
+#include <unistd.h>
+
+#include "covop/core/errors.hpp"
+#include "covop/core/version.hpp"
+
+namespace covop::app {
+namespace {
+
+void check_probability(const std::optional<double>& value, const std::string& flag) {
+  if (value && !(std::isfinite(*value) && *value >= 0.0 && *value <= 1.0))
+    throw InputError(flag, "must be a probability in [0, 1], got " + format_number(*value));
+}
+
+}  // namespace
+
+SpecFile load_spec_with_overrides(const std::string& path, const LossOverrides& overrides) {
+  check_probability(overrides.p, "--p");
+  check_probability(overrides.q, "--q");
+  SpecFile file = load_spec_file(path);
+  Spec& spec = file.spec;
+  const bool markov = spec.loss && std::holds_alternative<MarkovLoss>(*spec.loss);
+  if (markov) {
+    auto& chain = std::get<MarkovLoss>(*spec.loss);
+    if (overrides.p) chain.p = *overrides.p;
+    if (overrides.q) chain.q = *overrides.q;
+    if (chain.p + chain.q == 0.0 && !chain.pi0)
+      throw InputError(overrides.p ? "--p" : "--q",
+                       "with p = q = 0 the chain has no stationary distribution: give loss.pi0");
+  } else {
+    if (overrides.q)
+      throw InputError("--q", std::string("applies to Markov losses only; the spec's loss is ") +
+                                  (spec.loss ? "bernoulli" : "absent"));
+    if (overrides.p) spec.loss = BernoulliLoss{*overrides.p};
+  }
+  return file;
+}
+
+nlohmann::json provenance(const SpecFile& spec, const std::string& command) {
+  return {{"covop_version", kVersion},
+          {"command", command},
+          {"name", spec.spec.name},
+          {"spec_hash", spec.hash},
+          {"spec_path", spec.path}};
+}
+
+std::string format_number(double value, int digits) {
+  if (std::isnan(value)) return "nan";
+  if (std::isinf(value)) return value > 0 ? "inf" : "-inf";
+  char buffer[64];
+  std::snprintf(buffer, sizeof buffer, "%.*g", digits, value);
+  return buffer;
+}
+
+std::string format_matrix(const Matrix& M, int digits) {
+  std::ostringstream out;
+  out << "[";
+  for (Eigen::Index i = 0; i < M.rows(); ++i) {
+    out << (i ? ", [" : "[");
+    for (Eigen::Index j = 0; j < M.cols(); ++j) out << (j ? ", " : "") << format_number(M(i, j), digits);
+    out << "]";
+  }
+  out << "]";
+  return out.str();
+}
+
+void write_output(const std::optional<std::string>& path, const std::string& text) {
+  if (!path) {
+    std::cout << text;
+    std::cout.flush();
+    return;
+  }
+  namespace fs = std::filesystem;
+  const fs::path target(*path);
+  const fs::path folder = target.has_parent_path() ? target.parent_path() : fs::path(".");
+  if (!fs::is_directory(folder))
+    throw InputError("--output", "folder '" + folder.string() + "' does not exist");
+  const fs::path temporary =
+      folder / ("." + target.filename().string() + ".tmp" + std::to_string(::getpid()));
+  {
+    std::ofstream out(temporary, std::ios::binary | std::ios::trunc);
+    out << text;
+    out.close();
+    if (!out) {
+      std::error_code ignored;
+      fs::remove(temporary, ignored);
+      throw std::runtime_error("cannot write '" + temporary.string() + "'");
+    }
+  }
+  fs::rename(temporary, target);
+}
+
+}  // namespace covop::app

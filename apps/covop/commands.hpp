@@ -1,0 +1,18 @@
+#pragma once
+// The covop subcommands. Each registers its flags on the CLI11 app and runs when
+// selected; bad input throws covop::InputError (exit 2), internal failures any other
+// exception (exit 1).
+#include <CLI/CLI.hpp>
+
+namespace covop::app {
+
+/// Options shared by every command.
+struct GlobalOptions {
+  bool json = false;
+};
+
+void register_analyze(CLI::App& app, GlobalOptions& global);
+void register_lyapunov(CLI::App& app, GlobalOptions& global);
+void register_bench(CLI::App& app, GlobalOptions& global);
+
+}  // namespace covop::app
