@@ -53,6 +53,36 @@ Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrid
     if (scalar) a.tail_index = scalar_exact::tail_index(alpha, c, *a.bernoulli_p);
   }
 
+  if (spec.loss && std::holds_alternative<MarkovLoss>(*spec.loss)) {
+    const auto& chain = std::get<MarkovLoss>(*spec.loss);
+    Analysis::MarkovPart m;
+    m.p = chain.p;
+    m.q = chain.q;
+    m.pi0 = chain.pi0;
+    const lyapunov::MarkovOperator op(plant.A, a.closed_loop, chain.p, chain.q);
+    m.operator_spectral_radius = lyapunov::spectral_radius(op);
+    if (!m.operator_spectral_radius.summary.converged())
+      throw std::runtime_error("Markov spectral radius failed: " +
+                               m.operator_spectral_radius.summary.brief());
+    m.mean_square_stable = m.operator_spectral_radius.value < 1.0;
+    if (m.mean_square_stable && chain.p + chain.q > 0) {
+      m.steady_state = lyapunov::markov_steady_state(op, plant.W);
+      if (!m.steady_state->summary.converged())
+        throw std::runtime_error("Markov steady state failed although rho < 1: " +
+                                 m.steady_state->summary.brief());
+    }
+    m.paper = paper::markov_ratio_test(plant.A, a.closed_loop, chain.p, chain.q);
+    if (m.paper.mean_square_stable)
+      m.paper_steady_state =
+          paper::markov_steady_state_paper(plant.A, a.closed_loop, chain.p, chain.q, plant.W);
+    if (scalar && spec.channel.finite()) {
+      m.paper_ratio_bound_at_capacity = paper::theorem13_ratio_bound(alpha, b, l, spec.channel.capacity_bits);
+      m.paper_variance_at_capacity = paper::theorem13_variance(
+          alpha, b, l, chain.p, chain.q, spec.channel.capacity_bits, spec.channel.epsilon, plant.W(0, 0));
+    }
+    a.markov = std::move(m);
+  }
+
   a.capacity_bits = spec.channel.capacity_bits;
   a.data_rate_floor_bits = data_rate_floor_bits(plant.A);
   if (scalar && spec.channel.finite()) {
@@ -153,6 +183,38 @@ json analysis_to_json(const Analysis& a) {
   if (a.steady_state) bern["steady_state_summary"] = summary_json(a.steady_state->summary);
   out["bernoulli"] = bern;
 
+  if (a.markov) {
+    const auto& m = *a.markov;
+    json mk;
+    mk["p"] = m.p;
+    mk["q"] = m.q;
+    mk["pi0"] = m.pi0 ? json(*m.pi0) : json(nullptr);
+    mk["stationary_off_probability"] =
+        m.p + m.q > 0 ? json(m.p / (m.p + m.q)) : json(nullptr);
+    mk["operator_spectral_radius"] = finite_number(m.operator_spectral_radius.value, "markov.rho");
+    mk["mean_square_stable"] = m.mean_square_stable;
+    mk["steady_state_covariance"] = m.steady_state ? matrix_to_json(m.steady_state->total) : json(nullptr);
+    mk["steady_state_covariance_per_mode"] =
+        m.steady_state ? json{{"closed", matrix_to_json(m.steady_state->closed)},
+                              {"open", matrix_to_json(m.steady_state->open)}}
+                       : json(nullptr);
+    mk["paper_test_applies"] = m.paper.applies;
+    mk["paper_ratio_bound"] =
+        m.paper.ratio_bound ? (std::isinf(*m.paper.ratio_bound) ? json("inf") : json(*m.paper.ratio_bound))
+                            : json(nullptr);
+    mk["paper_mean_square_stable"] = m.paper.mean_square_stable;
+    mk["paper_verdict_differs"] = m.paper.mean_square_stable != m.mean_square_stable;
+    mk["paper_steady_state_covariance"] =
+        m.paper_steady_state ? matrix_to_json(*m.paper_steady_state) : json(nullptr);
+    mk["paper_ratio_bound_at_capacity"] = opt(m.paper_ratio_bound_at_capacity, "markov.paper_ratio_bound_at_capacity");
+    mk["paper_variance_at_capacity"] = opt(m.paper_variance_at_capacity, "markov.paper_variance_at_capacity");
+    mk["operator_spectral_radius_summary"] = summary_json(m.operator_spectral_radius.summary);
+    if (m.steady_state) mk["steady_state_summary"] = summary_json(m.steady_state->summary);
+    out["markov"] = mk;
+  } else {
+    out["markov"] = nullptr;
+  }
+
   json cap;
   cap["bits"] = std::isinf(a.capacity_bits) ? json(nullptr) : json(a.capacity_bits);
   cap["epsilon"] = spec.channel.epsilon;
@@ -172,6 +234,16 @@ json analysis_to_json(const Analysis& a) {
       {"bernoulli.critical_p_paper", "paper: Theorem 7, sufficient only, needs ||A-BL||_2 < 1"},
       {"bernoulli.almost_sure_critical_p", "exact (scalar): p log|a| + (1-p) log|a-bl| < 0"},
       {"bernoulli.tail_index", "exact (scalar): p |a|^k + (1-p) |a-bl|^k = 1 (Kesten)"},
+      {"markov.operator_spectral_radius",
+       "exact: rho((T' (x) I) blockdiag(F_i (x) F_i)), Costa et al. 2005 Thm 3.9"},
+      {"markov.steady_state_covariance", "exact: sum of the mode-conditioned second moments"},
+      {"markov.paper_ratio_bound",
+       "paper: Theorems 13/16, p/q < (1-||A-BL||^2)/(||A||^2-1); an approximation that ignores "
+       "the correlation of gamma_k and x_k, neither necessary nor sufficient unless p + q = 1"},
+      {"markov.paper_steady_state_covariance", "paper: Lemma 15 at the stationary pi"},
+      {"markov.paper_ratio_bound_at_capacity",
+       "paper: Theorem 13 part 2, with the proof's floor (1/2) log2(pi e a^2/6) (the theorem "
+       "prints (1/2) log2(a^2/(6 pi e)), a slip)"},
       {"capacity.data_rate_floor_bits", "exact: sum of log2|lambda| over unstable eigenvalues of A"},
       {"capacity.paper_critical_p", "paper: Theorem 4 parts 2-3 (its quantization-noise model)"},
       {"capacity.paper_floor_bits", "paper: Theorem 4 part 3, (1/2) log2(pi e a^2 / 6)"},
@@ -263,8 +335,31 @@ std::string analysis_report(const Analysis& a) {
   if (a.bernoulli_p && a.almost_sure_critical_p && !*a.mean_square_stable &&
       *a.bernoulli_p < *a.almost_sure_critical_p)
     out << "  At this p sample paths converge almost surely, yet the second moment diverges.\n";
-  if (spec.loss && std::holds_alternative<MarkovLoss>(*spec.loss))
-    out << "  The spec's loss model is Markov: the per-p Bernoulli rows are left empty.\n";
+  if (a.markov) {
+    const auto& m = *a.markov;
+    out << "  The spec's loss model is Markov: the per-p Bernoulli rows above are left empty.\n";
+    out << "\nMarkov losses, infinite capacity (p = P(ON->OFF) = " << format_number(m.p)
+        << ", q = P(OFF->ON) = " << format_number(m.q) << ")\n";
+    Table mk;
+    mk.add("", "exact (Markov jump)", "paper (Theorems 13/16)");
+    std::string paper_verdict = "no verdict (needs ||A-BL||_2 < 1)";
+    if (m.paper.applies) paper_verdict = m.paper.mean_square_stable ? "yes" : "no";
+    mk.add("spectral radius", format_number(m.operator_spectral_radius.value));
+    mk.add("mean-square stable", yes_no(m.mean_square_stable), paper_verdict);
+    if (m.paper.ratio_bound)
+      mk.add("p/q vs bound", "", (m.q > 0 ? format_number(m.p / m.q) : std::string("inf")) +
+                                     " vs " + format_number(*m.paper.ratio_bound));
+    mk.add("steady-state covariance",
+           m.steady_state ? format_matrix(m.steady_state->total) : "none (not mean-square stable)",
+           m.paper_steady_state ? format_matrix(*m.paper_steady_state) : "-");
+    if (m.paper_ratio_bound_at_capacity)
+      mk.add("p/q bound at C (Theorem 13.2)", "", format_number(*m.paper_ratio_bound_at_capacity));
+    out << mk.render();
+    if (m.paper.applies && m.paper.mean_square_stable != m.mean_square_stable)
+      out << "  The paper's verdict differs from the exact one: the paper says "
+          << (m.paper.mean_square_stable ? "stable" : "unstable") << ", the loop is "
+          << (m.mean_square_stable ? "mean-square stable" : "NOT mean-square stable") << ".\n";
+  }
 
   out << "\nFinite capacity";
   if (std::isinf(a.capacity_bits)) {

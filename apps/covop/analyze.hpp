@@ -9,6 +9,7 @@
 #include "covop/core/spec.hpp"
 #include "covop/design/gain.hpp"
 #include "covop/lyapunov/generalized.hpp"
+#include "covop/lyapunov/markov.hpp"
 #include "covop/lyapunov/paper.hpp"
 #include "covop/lyapunov/stability.hpp"
 
@@ -31,6 +32,20 @@ struct Analysis {
   lyapunov::paper::Theorem7 theorem7;     ///< paper (sufficient only)
   std::optional<double> almost_sure_critical_p;  ///< scalar, exact
   std::optional<double> tail_index;              ///< scalar at p, exact
+
+  // Markov losses, infinite capacity (DESIGN.md 2.2); present for Markov specs.
+  struct MarkovPart {
+    double p = 0, q = 0;
+    std::optional<double> pi0;
+    lyapunov::SpectralRadius operator_spectral_radius;  ///< exact
+    bool mean_square_stable = false;                    ///< exact
+    std::optional<lyapunov::MarkovSteadyState> steady_state;
+    lyapunov::paper::MarkovRatioTest paper;             ///< Theorems 13/16 (approximation)
+    std::optional<Matrix> paper_steady_state;           ///< Lemma 15 at the stationary pi
+    std::optional<double> paper_ratio_bound_at_capacity;  ///< Theorem 13 part 2 (scalar, finite C)
+    std::optional<double> paper_variance_at_capacity;     ///< Theorem 13 part 2 variance
+  };
+  std::optional<MarkovPart> markov;
 
   // Capacity (DESIGN.md 2.3, 2.4).
   double capacity_bits = 0;  ///< inf when infinite

@@ -1,0 +1,95 @@
+#pragma once
+// Markov-jump second moments (DESIGN.md 2.2). The switch is a two-state chain over
+// (ON = closed loop, OFF = open loop) with T = [[1-p, p], [q, 1-q]]:
+// p = P(ON -> OFF), q = P(OFF -> ON), stationary P(OFF) = p / (p + q).
+// Modes F_ON = G = A - BL, F_OFF = A. Mode-conditioned second moments
+//     Q_j(k) = E[x_k x_k^T 1{gamma_k = j}],
+//     Q_j(k+1) = sum_i T_ij F_i Q_i(k) F_i^T + pi_j(k+1) W,   P_k = Q_ON(k) + Q_OFF(k).
+// Exact mean-square stability <=> rho(A_markov) < 1, A_markov = (T^T (x) I) blockdiag(F_i (x) F_i)
+// (Costa, Fragoso & Marques, Discrete-Time Markov Jump Linear Systems, 2005, Thm 3.9).
+//
+// The paper's Lemma 15 / Theorems 13 and 16 use only the marginal pi_k and ignore the
+// correlation between gamma_k and x_k: they are exact only when p + q = 1 (i.i.d.) and
+// otherwise neither necessary nor sufficient. They live in namespace `paper` below.
+#include <optional>
+#include <vector>
+
+#include "covop/core/summary.hpp"
+#include "covop/core/types.hpp"
+#include "covop/lyapunov/operator.hpp"
+#include "covop/lyapunov/stability.hpp"
+
+namespace covop::lyapunov {
+
+/// Block 0 = ON (closed loop), block 1 = OFF (open loop).
+class MarkovOperator final : public SecondMomentOperator {
+ public:
+  /// p, q in [0, 1] (std::invalid_argument otherwise); A, closed_loop n x n.
+  MarkovOperator(Matrix A, Matrix closed_loop, double p, double q);
+
+  int n() const override { return static_cast<int>(A_.rows()); }
+  int blocks() const override { return 2; }
+  void apply(const std::vector<Matrix>& in, std::vector<Matrix>& out) const override;
+  Matrix to_dense_svec() const override;
+
+  double p() const { return p_; }
+  double q() const { return q_; }
+  const Matrix& A() const { return A_; }
+  const Matrix& closed_loop() const { return G_; }
+  MarkovOperator with_pq(double p, double q) const { return MarkovOperator(A_, G_, p, q); }
+
+ private:
+  Matrix A_, G_;
+  double p_, q_;
+};
+
+struct MarkovSteadyState {
+  Matrix total;     ///< lim E x x^T = Q_ON + Q_OFF
+  Matrix closed;    ///< lim E[x x^T 1{ON}]
+  Matrix open;      ///< lim E[x x^T 1{OFF}]
+  /// relative_residual = ||Q - A_markov(Q) - pi W||_F / ||Q||_F over both blocks.
+  Summary summary;
+};
+
+/// Steady state for the stationary chain (requires p + q > 0 and rho < 1; otherwise
+/// Termination::kNoSolution with the reason). Dense svec solve up to n = 12, block
+/// splitting in the Schur bases of the modes above.
+MarkovSteadyState markov_steady_state(const MarkovOperator& op, const Matrix& W);
+
+/// E[x_k x_k^T] for k = 0..steps from P0 and pi0 = P(gamma_0 = OFF) (exact recursion).
+std::vector<Matrix> markov_transient(const MarkovOperator& op, const Matrix& W, const Matrix& P0,
+                                     double pi0, int steps);
+
+/// Exact scalar test (DESIGN.md 2.2), c = alpha - b l:
+/// (1-p) c^2 < 1, (1-q) alpha^2 < 1 and (1 - (1-p) c^2)(1 - (1-q) alpha^2) > p q c^2 alpha^2.
+bool markov_scalar_mean_square_stable(double alpha, double c, double p, double q);
+/// rho of the 2x2 matrix [[(1-p) c^2, q alpha^2], [p c^2, (1-q) alpha^2]] (closed form).
+double markov_scalar_spectral_radius(double alpha, double c, double p, double q);
+
+namespace paper {
+
+/// Theorems 13 (part 1) and 16: p/q < (1 - ||G||_2^2) / (||A||_2^2 - 1).
+struct MarkovRatioTest {
+  bool applies = false;                ///< needs ||A - BL||_2 < 1
+  std::optional<double> ratio_bound;   ///< null when it does not apply; +inf when ||A||_2 <= 1
+  bool mean_square_stable = false;     ///< false when it does not apply: nothing is certified
+};
+MarkovRatioTest markov_ratio_test(const Matrix& A, const Matrix& closed_loop, double p, double q);
+
+/// The paper's steady-state covariance (Lemma 15 at the stationary pi = p/(p+q)):
+/// P = pi A P A^T + (1 - pi) G P G^T + W; nullopt when that operator is unstable.
+std::optional<Matrix> markov_steady_state_paper(const Matrix& A, const Matrix& closed_loop,
+                                                double p, double q, const Matrix& W);
+
+/// Theorem 13 part 2 (scalar, finite capacity): p/q < (1 - c^2 - eta G) / (alpha^2 - 1),
+/// floor (1/2) log2(pi e alpha^2 / 6) — the proof's version; the theorem prints
+/// (1/2) log2(alpha^2 / (6 pi e)), a slip. Returns nullopt at or below the floor.
+std::optional<double> theorem13_ratio_bound(double alpha, double b, double l, double capacity_bits);
+/// Theorem 13 part 2 variance: (sigma_w^2 (1 + p/q) + eps G) /
+/// ((1 + p/q) - [alpha^2 p/q + c^2 + eta G]); nullopt outside its condition.
+std::optional<double> theorem13_variance(double alpha, double b, double l, double p, double q,
+                                         double capacity_bits, double epsilon, double noise_variance);
+
+}  // namespace paper
+
+}  // namespace covop::lyapunov
