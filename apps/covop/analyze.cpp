@@ -328,7 +328,11 @@ std::string analysis_report(const Analysis& a) {
   if (a.bernoulli_p && plant.scalar())
     bern.add("tail index kappa at p", opt_text(a.tail_index, "none (no heavy tail or not a.s. stable)"));
   out << bern.render();
-  if (a.steady_state) out << "  steady-state solve: " << a.steady_state->summary.brief() << "\n";
+  if (a.steady_state) {
+    const Summary& s = a.steady_state->summary;  // no timings: reports are reproducible
+    out << "  steady-state solve: " << s.method_used << ", " << s.iterations << " iteration"
+        << (s.iterations == 1 ? "" : "s") << ", relative residual " << format_number(s.relative_residual, 3) << "\n";
+  }
   if (a.theorem7.applies && *a.theorem7.bound < a.critical.critical_p - 1e-12)
     out << "  Theorem 7 is conservative here: it certifies p < " << format_number(*a.theorem7.bound)
         << ", the exact limit is " << format_number(a.critical.critical_p) << ".\n";

@@ -83,6 +83,8 @@ void write_output(const std::optional<std::string>& path, const std::string& tex
   const fs::path folder = target.has_parent_path() ? target.parent_path() : fs::path(".");
   if (!fs::is_directory(folder))
     throw InputError("--output", "folder '" + folder.string() + "' does not exist");
+  if (fs::is_directory(target))
+    throw InputError("--output", "'" + target.string() + "' is a folder; give a file name");
   const fs::path temporary =
       folder / ("." + target.filename().string() + ".tmp" + std::to_string(::getpid()));
   {
@@ -95,7 +97,13 @@ void write_output(const std::optional<std::string>& path, const std::string& tex
       throw std::runtime_error("cannot write '" + temporary.string() + "'");
     }
   }
-  fs::rename(temporary, target);
+  std::error_code error;
+  fs::rename(temporary, target, error);
+  if (error) {
+    std::error_code ignored;
+    fs::remove(temporary, ignored);
+    throw std::runtime_error("cannot replace '" + target.string() + "': " + error.message());
+  }
 }
 
 }  // namespace covop::app

@@ -62,7 +62,7 @@ void run_lyapunov(const LyapunovOptions& o, const GlobalOptions& global) {
                       {"termination", std::string(to_string(s.termination))},
                       {"message", s.message},
                       {"iterations", s.iterations},
-                      {"relative_residual", s.relative_residual >= 0
+                      {"relative_residual", have_p && s.relative_residual >= 0
                                                 ? finite_number(s.relative_residual, "residual")
                                                 : nlohmann::json(nullptr)},
                       {"median_seconds", finite_number(median, "median_seconds")},

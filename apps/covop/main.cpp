@@ -37,6 +37,7 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   covop::app::register_analyze(app, global);
   covop::app::register_lyapunov(app, global);
+  covop::app::register_region(app, global);
   covop::app::register_bench(app, global);
 
   try {

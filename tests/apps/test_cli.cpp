@@ -1,1 +1,691 @@
+// End-to-end tests of the `covop` executable (issue 2, "Commands" and "What must hold"):
+// the binary is run as a user would run it, with stdout, stderr and the exit code
+// captured. Reference numbers carry their provenance next to them (STYLE.md 10):
+// a closed form, or issue 2's list of public reference values. Every run's stdout is
+// checked for NaN (the CLI must never print one as an answer).
 #include <gtest/gtest.h>
+
+#include <fcntl.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cctype>
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <limits>
+#include <regex>
+#include <set>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "covop/core/version.hpp"
+
+extern char** environ;
+
+namespace covop {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+constexpr double kEps = std::numeric_limits<double>::epsilon();
+/// Issue 2 quotes its reference values with 12-13 significant digits: the rounding of
+/// the quote is <= 5e-13 relative; 5e-12 leaves headroom for the solver's last digits.
+constexpr double kQuotedDigits = 5e-12;
+/// Closed forms evaluated in double in the test vs the CLI's dense solves of 1x1 or
+/// 3x3 systems: a few roundings each side, 64 eps is ample.
+constexpr double kClosedForm = 64 * kEps;
+/// P from each backend vs the reference covariance: the LQR gain is solved to ~1e-15 and
+/// the covariance's conditioning is mild (rho(T_p) = 0.457), so 1e-9 is generous.
+constexpr double kCovarianceAgreement = 1e-9;
+/// Issue 2's bound on the generalized solvers' relative residual (450 eps ~ 1e-13).
+constexpr double kSolveResidual = 450 * kEps;
+/// The bench's random n = 6 problem: issue 2 asks <= 1e-13 at n = 80; 4500 eps ~ 1e-12
+/// leaves headroom for the splitting iteration's stopping rule.
+constexpr double kBenchResidual = 4500 * kEps;
+
+const std::string kExamples = COVOP_EXAMPLES_DIR;
+std::string Example(const std::string& name) { return kExamples + "/" + name; }
+
+/// |actual - expected| <= tolerance * max(1, |expected|).
+testing::AssertionResult Near(const json& actual, double expected, double tolerance) {
+  if (!actual.is_number()) return testing::AssertionFailure() << "not a number: " << actual.dump();
+  const double value = actual.get<double>();
+  const double bound = tolerance * std::max(1.0, std::abs(expected));
+  if (std::abs(value - expected) <= bound) return testing::AssertionSuccess();
+  return testing::AssertionFailure() << std::setprecision(17) << value << " differs from "
+                                     << expected << " by " << std::abs(value - expected)
+                                     << " > " << bound;
+}
+
+/// A JSON array of rows matching `expected` entrywise.
+testing::AssertionResult NearMatrix(const json& actual,
+                                    const std::vector<std::vector<double>>& expected,
+                                    double tolerance) {
+  if (!actual.is_array() || actual.size() != expected.size())
+    return testing::AssertionFailure() << "expected " << expected.size() << " rows, got " << actual.dump();
+  for (std::size_t i = 0; i < expected.size(); ++i) {
+    if (!actual[i].is_array() || actual[i].size() != expected[i].size())
+      return testing::AssertionFailure() << "row " << i << " has the wrong shape: " << actual.dump();
+    for (std::size_t j = 0; j < expected[i].size(); ++j) {
+      auto entry = Near(actual[i][j], expected[i][j], tolerance);
+      if (!entry) return entry << " at (" << i << ", " << j << ")";
+    }
+  }
+  return testing::AssertionSuccess();
+}
+
+/// "nan" as a word (any case): catches "nan", "-nan", "NaN", but not "provenance".
+bool ContainsNan(const std::string& text) {
+  static const std::regex kNan("(^|[^A-Za-z])nan([^A-Za-z]|$)", std::regex::icase);
+  return std::regex_search(text, kNan);
+}
+
+struct RunResult {
+  int exit_code = -1;
+  std::string out;
+  std::string err;
+  std::string command;  ///< for failure messages
+};
+
+std::string ReadFile(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+/// Each test runs in a fresh folder: work/ holds the spec files it writes and the files
+/// covop writes; capture/ holds covop's stdout and stderr (kept out of work/ so that a
+/// listing of work/ shows exactly what covop left there).
+class CliFixture : public testing::Test {
+ protected:
+  void SetUp() override {
+    const auto* info = testing::UnitTest::GetInstance()->current_test_info();
+    std::string name = std::string(info->test_suite_name()) + "_" + info->name();
+    std::replace_if(name.begin(), name.end(), [](char c) { return !std::isalnum(static_cast<unsigned char>(c)); }, '_');
+    root_ = fs::path(testing::TempDir()) / ("covop_cli_" + name + "_" + std::to_string(::getpid()));
+    fs::remove_all(root_);
+    work_ = root_ / "work";
+    capture_ = root_ / "capture";
+    fs::create_directories(work_);
+    fs::create_directories(capture_);
+  }
+  void TearDown() override {
+    std::error_code ignored;
+    fs::remove_all(root_, ignored);
+  }
+
+  /// Runs covop with `args` (no shell involved), stdin from /dev/null.
+  RunResult Run(const std::vector<std::string>& args) {
+    RunResult result;
+    result.command = "covop";
+    for (const auto& a : args) result.command += " " + a;
+    const std::string out_path = (capture_ / "stdout").string();
+    const std::string err_path = (capture_ / "stderr").string();
+
+    std::vector<std::string> storage{COVOP_BINARY};
+    storage.insert(storage.end(), args.begin(), args.end());
+    std::vector<char*> argv;
+    for (auto& s : storage) argv.push_back(s.data());
+    argv.push_back(nullptr);
+
+    posix_spawn_file_actions_t actions;
+    posix_spawn_file_actions_init(&actions);
+    posix_spawn_file_actions_addopen(&actions, 0, "/dev/null", O_RDONLY, 0);
+    posix_spawn_file_actions_addopen(&actions, 1, out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    posix_spawn_file_actions_addopen(&actions, 2, err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    pid_t pid = 0;
+    const int spawned = posix_spawn(&pid, argv[0], &actions, nullptr, argv.data(), environ);
+    posix_spawn_file_actions_destroy(&actions);
+    if (spawned != 0) {
+      ADD_FAILURE() << "posix_spawn(" << COVOP_BINARY << ") failed: " << std::strerror(spawned);
+      return result;
+    }
+    int status = 0;
+    while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+    }
+    result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    result.out = ReadFile(out_path);
+    result.err = ReadFile(err_path);
+    EXPECT_FALSE(ContainsNan(result.out)) << result.command << " printed NaN:\n" << result.out;
+    return result;
+  }
+
+  /// Runs covop, expects exit 0 and JSON on stdout, returns it parsed.
+  json RunJson(const std::vector<std::string>& args) {
+    const RunResult r = Run(args);
+    EXPECT_EQ(r.exit_code, 0) << r.command << "\nstderr: " << r.err;
+    try {
+      return json::parse(r.out);
+    } catch (const json::exception& e) {
+      ADD_FAILURE() << r.command << ": stdout is not JSON (" << e.what() << "):\n" << r.out;
+      return json();
+    }
+  }
+
+  /// Writes `text` to work/<name> and returns its path.
+  std::string WriteSpec(const std::string& name, const std::string& text) {
+    const fs::path path = work_ / name;
+    std::ofstream(path, std::ios::binary) << text;
+    return path.string();
+  }
+
+  /// The names in work/, hidden files included.
+  std::set<std::string> WorkFiles() const {
+    std::set<std::string> names;
+    for (const auto& entry : fs::directory_iterator(work_)) names.insert(entry.path().filename().string());
+    return names;
+  }
+
+  fs::path root_, work_, capture_;
+};
+
+/// The {"error": {...}} object on one line of stderr, or null.
+json ErrorObject(const std::string& err) {
+  std::istringstream lines(err);
+  for (std::string line; std::getline(lines, line);) {
+    if (line.empty() || line.front() != '{') continue;
+    const json parsed = json::parse(line, nullptr, /*allow_exceptions=*/false);
+    if (parsed.is_object() && parsed.contains("error")) return parsed;
+  }
+  return nullptr;
+}
+
+// ---- --version and --help ----------------------------------------------------------------
+
+class CliBasics : public CliFixture {};
+
+TEST_F(CliBasics, VersionPrintsTheVersion) {
+  const RunResult r = Run({"--version"});
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find(kVersion), std::string::npos) << r.out;
+}
+
+TEST_F(CliBasics, HelpExitsZeroAndListsTheCommands) {
+  const RunResult r = Run({"--help"});
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  for (const char* command : {"analyze", "lyapunov", "bench"})
+    EXPECT_NE(r.out.find(command), std::string::npos) << command << " missing from:\n" << r.out;
+}
+
+TEST_F(CliBasics, EveryCommandHasHelp) {
+  const std::vector<std::vector<std::string>> commands = {
+      {"analyze", "--help"}, {"lyapunov", "--help"}, {"bench", "--help"}, {"bench", "lyapunov", "--help"}};
+  for (const auto& args : commands) {
+    const RunResult r = Run(args);
+    EXPECT_EQ(r.exit_code, 0) << r.command << "\n" << r.err;
+    EXPECT_NE(r.out.find("Usage"), std::string::npos) << r.command << "\n" << r.out;
+  }
+  const RunResult analyze = Run({"analyze", "--help"});
+  for (const char* flag : {"--p", "--q", "--json", "--output"})
+    EXPECT_NE(analyze.out.find(flag), std::string::npos) << flag;
+}
+
+TEST_F(CliBasics, NoCommandIsBadInput) {
+  const RunResult r = Run({});
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+}
+
+// ---- analyze: reference values -----------------------------------------------------------
+
+class CliAnalyze : public CliFixture {};
+
+TEST_F(CliAnalyze, PaperBernoulliScalarReferenceValues) {
+  const std::string spec = Example("paper-bernoulli-scalar.json");
+  const json j = RunJson({"analyze", spec, "--json"});
+  ASSERT_TRUE(j.is_object());
+  // Provenance header.
+  EXPECT_EQ(j["covop_version"], kVersion);
+  EXPECT_EQ(j["name"], "paper-bernoulli-scalar");
+  ASSERT_TRUE(j["spec_hash"].is_string());
+  EXPECT_EQ(j["spec_hash"].get<std::string>().rfind("fnv1a64:", 0), 0u) << j["spec_hash"];
+
+  // The spec: a = 3.3, b = 1, l = 2.9, so a - b l = 0.4; p = 0.05, C = 6, W = 1.
+  EXPECT_EQ(j["gain"]["source"], "given");
+  EXPECT_TRUE(NearMatrix(j["gain"]["L"], {{2.9}}, kClosedForm));  // the spec's L, as [[...]]
+
+  const json& b = j["bernoulli"];
+  // Scalar closed form: rho(T_p) = p a^2 + (1 - p)(a - bl)^2 < 1  <=>  p < (1 - c^2)/(a^2 - c^2).
+  const double critical = (1 - 0.16) / (10.89 - 0.16);  // = 0.078285181733458 (issue 2)
+  EXPECT_TRUE(Near(b["critical_p_exact"], critical, kClosedForm));
+  EXPECT_TRUE(Near(b["critical_p_exact"], 0.078285181733458, kQuotedDigits));
+  // Theorem 7 (||A - BL||_2 = 0.4 < 1) gives the same value for a scalar plant.
+  EXPECT_TRUE(Near(b["critical_p_paper"], critical, kClosedForm));
+  // rho at p = 0.05: 0.05 * 10.89 + 0.95 * 0.16 = 0.6965.
+  const double rho = 0.05 * 10.89 + 0.95 * 0.16;
+  EXPECT_TRUE(Near(b["operator_spectral_radius"], rho, kClosedForm));
+  EXPECT_TRUE(Near(b["operator_spectral_radius"], 0.6965, kQuotedDigits));
+  EXPECT_EQ(b["mean_square_stable"], true);
+  // Scalar steady state: P = rho P + W, so P = W / (1 - rho) = 3.294892915980 (issue 2).
+  EXPECT_TRUE(NearMatrix(b["steady_state_covariance"], {{1.0 / (1.0 - rho)}}, kClosedForm));
+  EXPECT_TRUE(NearMatrix(b["steady_state_covariance"], {{3.294892915980}}, kQuotedDigits));
+  // Almost-sure condition p log|a| + (1-p) log|a - bl| < 0: issue 2's value.
+  EXPECT_TRUE(Near(b["almost_sure_critical_p"], 0.434217135844, kQuotedDigits));
+
+  const json& c = j["capacity"];
+  EXPECT_TRUE(Near(c["bits"], 6, kClosedForm));
+  // Paper's Theorem 4 at C = 6 (issue 2's values).
+  EXPECT_TRUE(Near(c["paper_critical_p"], 0.0780340831305, kQuotedDigits));
+  EXPECT_TRUE(Near(c["paper_variance"], 3.32531282347, kQuotedDigits));
+  EXPECT_TRUE(Near(c["paper_floor_bits"], 1.97708035929, kQuotedDigits));
+  // Data-rate theorem: (p + (1-p) 2^(-2C)) a^2 < 1  <=>  p < (1/a^2 - 2^-12)/(1 - 2^-12).
+  const double tail = std::ldexp(1.0, -12);
+  EXPECT_TRUE(Near(c["erasure_critical_p"], (1 / 10.89 - tail) / (1 - tail), kClosedForm));
+  EXPECT_TRUE(Near(c["erasure_critical_p"], 0.0916055885753, kQuotedDigits));
+  // Data-rate floor sum log2|lambda_u| = log2 3.3 (every plant).
+  EXPECT_TRUE(Near(c["data_rate_floor_bits"], std::log2(3.3), kClosedForm));
+}
+
+TEST_F(CliAnalyze, Pendulum2x2ReferenceValues) {
+  const json j = RunJson({"analyze", Example("pendulum-2x2.json"), "--json"});
+  ASSERT_TRUE(j.is_object());
+  EXPECT_EQ(j["name"], "pendulum-2x2");
+  EXPECT_EQ(j["gain"]["source"], "lqr");
+  // All values below: issue 2's list of public reference values (independent computation).
+  EXPECT_TRUE(NearMatrix(j["gain"]["L"], {{0.669990468761, 1.497029855453}}, kQuotedDigits));
+  EXPECT_TRUE(Near(j["norms"]["A_spectral_norm"], 1.756487401454, kQuotedDigits));
+  EXPECT_TRUE(Near(j["norms"]["closed_loop_spectral_norm"], 1.741887705921, kQuotedDigits));
+  // rho(A) of the upper-triangular A = [[1.2, 1], [0, 1.1]] is its largest diagonal entry.
+  EXPECT_TRUE(Near(j["norms"]["A_spectral_radius"], 1.2, kClosedForm));
+  ASSERT_TRUE(j["norms"]["closed_loop_spectral_radius"].is_number());
+  EXPECT_LT(j["norms"]["closed_loop_spectral_radius"].get<double>(), 1.0);  // LQR stabilizes
+
+  const json& b = j["bernoulli"];
+  EXPECT_TRUE(b["critical_p_paper"].is_null()) << "||A - BL||_2 > 1: Theorem 7 does not apply";
+  EXPECT_TRUE(Near(b["critical_p_exact"], 0.413218139362, kQuotedDigits));
+  EXPECT_TRUE(Near(b["p"], 0.1, kClosedForm));
+  EXPECT_TRUE(Near(b["operator_spectral_radius"], 0.457334334497, kQuotedDigits));
+  EXPECT_EQ(b["mean_square_stable"], true);
+  EXPECT_TRUE(NearMatrix(b["steady_state_covariance"],
+                         {{6.560706454383, -2.898464256984}, {-2.898464256984, 3.069603376833}},
+                         kQuotedDigits));
+
+  const json& c = j["capacity"];
+  EXPECT_TRUE(Near(c["bits"], 8, kClosedForm));
+  EXPECT_TRUE(c["paper_critical_p"].is_null()) << "vector plant";
+  EXPECT_TRUE(c["erasure_critical_p"].is_null()) << "vector plant";
+  EXPECT_TRUE(c["paper_floor_bits"].is_null()) << "vector plant";
+  // Data-rate floor: both eigenvalues 1.2 and 1.1 are unstable: log2(1.2 * 1.1).
+  EXPECT_TRUE(Near(c["data_rate_floor_bits"], std::log2(1.2 * 1.1), kClosedForm));
+}
+
+TEST_F(CliAnalyze, POverrideOutsideTheStableRegion) {
+  const json j = RunJson({"analyze", Example("paper-bernoulli-scalar.json"), "--p", "0.2", "--json"});
+  const json& b = j["bernoulli"];
+  EXPECT_TRUE(Near(b["p"], 0.2, kClosedForm));
+  EXPECT_EQ(b["mean_square_stable"], false);
+  EXPECT_TRUE(b["steady_state_covariance"].is_null());
+  // p a^2 + (1 - p)(a - bl)^2 = 0.2 * 10.89 + 0.8 * 0.16 = 2.306.
+  EXPECT_TRUE(Near(b["operator_spectral_radius"], 0.2 * 10.89 + 0.8 * 0.16, kClosedForm));
+  // p* does not depend on p.
+  EXPECT_TRUE(Near(b["critical_p_exact"], 0.078285181733458, kQuotedDigits));
+  // Outside Theorem 4's condition the paper gives no variance (null, not NaN).
+  EXPECT_TRUE(j["capacity"]["paper_variance"].is_null());
+}
+
+TEST_F(CliAnalyze, SpecWithoutLossLeavesPerPFieldsNull) {
+  // a = 2, b = 1, l = 1.5: a - bl = 0.5, p* = (1 - 0.25)/(4 - 0.25) = 0.2 (scalar closed form).
+  const std::string spec = WriteSpec("no-loss.json", R"({"name": "no-loss", "plant": {"A": 2, "B": 1}, "gain": {"L": 1.5}})");
+  const json j = RunJson({"analyze", spec, "--json"});
+  const json& b = j["bernoulli"];
+  EXPECT_TRUE(b["p"].is_null());
+  EXPECT_TRUE(b["steady_state_covariance"].is_null());
+  EXPECT_TRUE(b["operator_spectral_radius"].is_null());
+  EXPECT_TRUE(Near(b["critical_p_exact"], 0.75 / 3.75, kClosedForm));
+  // Infinite capacity (no channel) is null, and so are the finite-capacity numbers.
+  EXPECT_TRUE(j["capacity"]["bits"].is_null());
+  EXPECT_TRUE(j["capacity"]["paper_critical_p"].is_null());
+  EXPECT_TRUE(Near(j["capacity"]["data_rate_floor_bits"], 1.0, kClosedForm));  // log2 2
+}
+
+TEST_F(CliAnalyze, MarkovSpecHasNoBernoulliP) {
+  const json j = RunJson({"analyze", Example("two-input-3x3-markov.json"), "--json"});
+  const json& b = j["bernoulli"];
+  EXPECT_TRUE(b["p"].is_null());
+  EXPECT_TRUE(b["steady_state_covariance"].is_null());
+  ASSERT_TRUE(b["critical_p_exact"].is_number());
+  EXPECT_EQ(j["gain"]["source"], "lqr");  // no gain block: LQR with Q = I, R = I
+  // A 2x3 gain for the two-input plant, as an array of rows.
+  ASSERT_TRUE(j["gain"]["L"].is_array());
+  EXPECT_EQ(j["gain"]["L"].size(), 2u);
+}
+
+TEST_F(CliAnalyze, EveryExampleRunsWithoutNan) {
+  // Run() checks every stdout for NaN; this covers text and JSON on every example.
+  for (const auto& entry : fs::directory_iterator(kExamples)) {
+    if (entry.path().extension() != ".json") continue;
+    const RunResult text = Run({"analyze", entry.path().string()});
+    EXPECT_EQ(text.exit_code, 0) << text.command << "\n" << text.err;
+    EXPECT_FALSE(text.out.empty()) << text.command;
+    RunJson({"analyze", entry.path().string(), "--json"});
+  }
+}
+
+// ---- analyze --output ------------------------------------------------------------------
+
+/// Removes wall-clock fields, the only parts of a report that differ between two runs.
+json WithoutTimings(json value) {
+  if (value.is_object()) {
+    for (const char* key : {"seconds", "median_seconds"}) value.erase(key);
+    for (auto& [key, child] : value.items()) child = WithoutTimings(child);
+  } else if (value.is_array()) {
+    for (auto& child : value) child = WithoutTimings(child);
+  }
+  return value;
+}
+
+class CliOutput : public CliFixture {};
+
+TEST_F(CliOutput, JsonFileMatchesStdout) {
+  const std::string spec = Example("pendulum-2x2.json");
+  const RunResult to_stdout = Run({"analyze", spec, "--json"});
+  ASSERT_EQ(to_stdout.exit_code, 0) << to_stdout.err;
+  const std::string file = (work_ / "report.json").string();
+  const RunResult to_file = Run({"analyze", spec, "--json", "--output", file});
+  ASSERT_EQ(to_file.exit_code, 0) << to_file.err;
+  EXPECT_TRUE(to_file.out.empty()) << "with --output nothing goes to stdout:\n" << to_file.out;
+  EXPECT_EQ(WorkFiles(), (std::set<std::string>{"report.json"}));  // no temporary left
+  EXPECT_EQ(WithoutTimings(json::parse(ReadFile(file))), WithoutTimings(json::parse(to_stdout.out)));
+}
+
+TEST_F(CliOutput, TextFileMatchesStdoutByteForByte) {
+  // At p = 0.2 the scalar example is unstable: no steady-state solve, so the text report
+  // carries no timing and two runs agree byte for byte.
+  const std::string spec = Example("paper-bernoulli-scalar.json");
+  const RunResult to_stdout = Run({"analyze", spec, "--p", "0.2"});
+  ASSERT_EQ(to_stdout.exit_code, 0) << to_stdout.err;
+  const std::string file = (work_ / "report.txt").string();
+  const RunResult to_file = Run({"analyze", spec, "--p", "0.2", "--output", file});
+  ASSERT_EQ(to_file.exit_code, 0) << to_file.err;
+  EXPECT_TRUE(to_file.out.empty());
+  EXPECT_EQ(ReadFile(file), to_stdout.out);
+}
+
+TEST_F(CliOutput, ExistingFileIsReplaced) {
+  const std::string file = (work_ / "report.json").string();
+  std::ofstream(file) << "old contents";
+  const RunResult r = Run({"analyze", Example("pendulum-2x2.json"), "--json", "--output", file});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(json::parse(ReadFile(file))["name"], "pendulum-2x2");
+  EXPECT_EQ(WorkFiles(), (std::set<std::string>{"report.json"}));
+}
+
+TEST_F(CliOutput, FailingRunLeavesNoFile) {
+  const std::string spec = WriteSpec("bad.json", R"({"plant": {"A": 2, "B": 1}, "gain": {"L": 1.5}, "loss": {"model": "bernoulli", "p": 1.5}})");
+  const std::string file = (work_ / "report.json").string();
+  for (const std::string command : {"analyze", "lyapunov"}) {
+    const RunResult r = Run({command, spec, "--json", "--output", file});
+    EXPECT_EQ(r.exit_code, 2) << r.command << "\n" << r.err;
+    EXPECT_EQ(WorkFiles(), (std::set<std::string>{"bad.json"})) << r.command;  // no file, no temporary
+  }
+}
+
+TEST_F(CliOutput, MissingFolderIsBadInput) {
+  const std::string file = (work_ / "no-such-folder" / "report.json").string();
+  const RunResult r = Run({"analyze", Example("pendulum-2x2.json"), "--json", "--output", file});
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_NE(r.err.find("covop: --output: "), std::string::npos) << r.err;
+  const json error = ErrorObject(r.err);
+  ASSERT_TRUE(error.is_object()) << r.err;
+  EXPECT_EQ(error["error"]["field"], "--output");
+  EXPECT_EQ(WorkFiles(), std::set<std::string>{});
+}
+
+TEST_F(CliOutput, TargetThatIsAFolderLeavesNoTemporary) {
+  // The final rename fails (the target is a directory): the run must fail and must not
+  // leave its temporary file behind (all or nothing).
+  fs::create_directory(work_ / "report.json");
+  const RunResult r = Run({"analyze", Example("pendulum-2x2.json"), "--json", "--output",
+                           (work_ / "report.json").string()});
+  EXPECT_NE(r.exit_code, 0) << r.err;
+  EXPECT_EQ(WorkFiles(), (std::set<std::string>{"report.json"}));
+  EXPECT_TRUE(fs::is_directory(work_ / "report.json"));
+}
+
+// ---- bad input: exit 2, the field named, no output file -------------------------------
+
+struct BadInput {
+  std::string name;                  ///< test name suffix
+  std::string spec;                  ///< spec file contents; empty: `args` names the spec
+  std::vector<std::string> args;     ///< "SPEC" is replaced by the spec's path
+  std::string field;                 ///< the field the message must name
+};
+
+std::ostream& operator<<(std::ostream& out, const BadInput& c) { return out << c.name; }
+
+constexpr const char* kScalar = R"("plant": {"A": 2, "B": 1})";
+
+std::string ScalarSpec(const std::string& extra) {
+  return std::string("{") + kScalar + ", " + extra + "}";
+}
+
+const std::string kPendulum = COVOP_EXAMPLES_DIR "/pendulum-2x2.json";
+
+std::vector<BadInput> BadInputs() {
+  const std::vector<std::string> analyze = {"analyze", "SPEC"};
+  return {
+      {"BWithThreeRowsForTwoByTwoA",
+       R"({"plant": {"A": [[1, 0], [0, 1]], "B": [[1], [2], [3]]}, "gain": {"L": [[0, 0]]}})", analyze,
+       "plant.B"},
+      {"NonSquareA", R"({"plant": {"A": [[1, 0]], "B": [[1]]}, "gain": {"L": [[0, 0]]}})", analyze,
+       "plant.A"},
+      {"HugeNumberOverflows", R"({"plant": {"A": 1e400, "B": 1}, "gain": {"L": 0.5}})", analyze, "spec"},
+      {"NanLiteralIsMalformed", R"({"plant": {"A": NaN, "B": 1}, "gain": {"L": 0.5}})", analyze, "spec"},
+      {"BernoulliPAboveOne", ScalarSpec(R"("gain": {"L": 1.5}, "loss": {"model": "bernoulli", "p": 1.5})"),
+       analyze, "loss.p"},
+      {"MarkovQNegative",
+       ScalarSpec(R"("gain": {"L": 1.5}, "loss": {"model": "markov", "p": 0.1, "q": -0.1})"), analyze,
+       "loss.q"},
+      {"MarkovPQZeroWithoutPi0",
+       ScalarSpec(R"("gain": {"L": 1.5}, "loss": {"model": "markov", "p": 0, "q": 0})"), analyze, "loss"},
+      {"LqrRNotPositiveDefinite", ScalarSpec(R"("gain": {"lqr": {"Q": 1, "R": 0}})"), analyze,
+       "gain.lqr.R"},
+      {"LqrQNotPsd", ScalarSpec(R"("gain": {"lqr": {"Q": -1, "R": 1}})"), analyze, "gain.lqr.Q"},
+      // Q = diag(0, 1) does not see the unstable mode 2 of A = diag(2, 0.5).
+      {"LqrQANotDetectable",
+       R"({"plant": {"A": [[2, 0], [0, 0.5]], "B": [[1], [0]]}, "gain": {"lqr": {"Q": [[0, 0], [0, 1]], "R": 1}}})",
+       analyze, "gain.lqr.Q"},
+      {"WNotPsd", R"({"plant": {"A": 2, "B": 1, "W": -1}, "gain": {"L": 1.5}})", analyze, "plant.W"},
+      {"P0NotPsd", R"({"plant": {"A": 2, "B": 1, "P0": -1}, "gain": {"L": 1.5}})", analyze, "plant.P0"},
+      // B = [0; 1] cannot reach the unstable mode 2 of A = diag(2, 0.5).
+      {"NotStabilizableWithLqr",
+       R"({"plant": {"A": [[2, 0], [0, 0.5]], "B": [[0], [1]]}, "gain": {"lqr": {"Q": [[1, 0], [0, 1]], "R": 1}}})",
+       analyze, "plant"},
+      {"NotStabilizableWithDefaultLqr", R"({"plant": {"A": [[2, 0], [0, 0.5]], "B": [[0], [1]]}})", analyze,
+       "plant"},
+      {"NegativeCapacity", ScalarSpec(R"("gain": {"L": 1.5}, "channel": {"capacity_bits": -1})"), analyze,
+       "channel.capacity_bits"},
+      {"UnknownKey", R"({"plant": {"A": 2, "B": 1, "foo": 1}, "gain": {"L": 1.5}})", analyze, "plant.foo"},
+      {"TruncatedJson", R"({"plant": {"A": 2, "B": 1)", analyze, "spec"},
+      {"MalformedJson", R"({"plant": {"A": 2,, "B": 1}})", analyze, "spec"},
+      {"MissingFile", "", {"analyze", "/nonexistent/covop-test/spec.json"}, "spec"},
+      {"POverrideAboveOne", "", {"analyze", kPendulum, "--p", "1.5"}, "--p"},
+      {"QOverrideOnBernoulliSpec", "", {"analyze", kPendulum, "--q", "0.5"}, "--q"},
+      {"LyapunovUnknownMethod", "", {"lyapunov", kPendulum, "--method", "gmres"}, "--method"},
+      {"LyapunovRepeatZero", "", {"lyapunov", kPendulum, "--repeat", "0"}, "--repeat"},
+      {"LyapunovWithoutLossOrP", ScalarSpec(R"("gain": {"L": 1.5})"), {"lyapunov", "SPEC"}, "--p"},
+      {"LyapunovBadSpec", R"({"plant": {"A": 2, "B": 1, "foo": 1}})", {"lyapunov", "SPEC"}, "plant.foo"},
+      {"BenchNTooSmall", "", {"bench", "lyapunov", "--n", "1"}, "--n"},
+  };
+}
+
+class CliBadInput : public CliFixture, public testing::WithParamInterface<BadInput> {
+ protected:
+  /// The case's arguments with SPEC replaced, plus `extra`.
+  std::vector<std::string> Arguments(const std::vector<std::string>& extra) {
+    const BadInput& c = GetParam();
+    std::string spec_path;
+    if (!c.spec.empty()) spec_path = WriteSpec("spec.json", c.spec);
+    std::vector<std::string> args;
+    for (const auto& a : c.args) args.push_back(a == "SPEC" ? spec_path : a);
+    args.insert(args.end(), extra.begin(), extra.end());
+    return args;
+  }
+  std::set<std::string> SpecOnly() const {
+    return GetParam().spec.empty() ? std::set<std::string>{} : std::set<std::string>{"spec.json"};
+  }
+};
+
+TEST_P(CliBadInput, ExitsTwoNamingTheField) {
+  const BadInput& c = GetParam();
+  const RunResult r = Run(Arguments({}));
+  EXPECT_EQ(r.exit_code, 2) << r.command << "\nstderr: " << r.err;
+  EXPECT_NE(r.err.find("covop: " + c.field + ": "), std::string::npos)
+      << "stderr must name '" << c.field << "':\n" << r.err;
+  EXPECT_TRUE(ErrorObject(r.err).is_null()) << "JSON error only with --json:\n" << r.err;
+  EXPECT_TRUE(r.out.empty()) << "no answer on bad input:\n" << r.out;
+}
+
+TEST_P(CliBadInput, JsonErrorObjectNamesTheFieldAndNoFileIsWritten) {
+  const BadInput& c = GetParam();
+  const bool has_output = c.args[0] != "bench";  // bench writes to stdout only
+  std::vector<std::string> extra = {"--json"};
+  if (has_output) extra.insert(extra.end(), {"--output", (work_ / "out.json").string()});
+  const RunResult r = Run(Arguments(extra));
+  EXPECT_EQ(r.exit_code, 2) << r.command << "\nstderr: " << r.err;
+  EXPECT_NE(r.err.find("covop: " + c.field + ": "), std::string::npos) << r.err;
+  const json error = ErrorObject(r.err);
+  ASSERT_TRUE(error.is_object()) << "no {\"error\": ...} line on stderr:\n" << r.err;
+  ASSERT_TRUE(error["error"].is_object()) << error.dump();
+  EXPECT_EQ(error["error"]["field"], c.field);
+  ASSERT_TRUE(error["error"]["message"].is_string()) << error.dump();
+  EXPECT_FALSE(error["error"]["message"].get<std::string>().empty());
+  EXPECT_TRUE(r.out.empty()) << r.out;
+  EXPECT_EQ(WorkFiles(), SpecOnly()) << "an output or temporary file was left";
+}
+
+INSTANTIATE_TEST_SUITE_P(CliSpecs, CliBadInput, testing::ValuesIn(BadInputs()),
+                         [](const testing::TestParamInfo<BadInput>& info) { return info.param.name; });
+
+class CliCommandLine : public CliFixture {};
+
+TEST_F(CliCommandLine, UnknownFlagExitsTwo) {
+  for (const bool with_json : {false, true}) {
+    std::vector<std::string> args = {"analyze", kPendulum, "--bogus"};
+    if (with_json) args.push_back("--json");
+    const RunResult r = Run(args);
+    EXPECT_EQ(r.exit_code, 2) << r.command << "\n" << r.err;
+    EXPECT_NE(r.err.find("--bogus"), std::string::npos) << r.err;
+    EXPECT_TRUE(r.out.empty()) << r.out;
+    const json error = ErrorObject(r.err);
+    EXPECT_EQ(error.is_object(), with_json) << r.err;
+    if (with_json) {
+      EXPECT_TRUE(error["error"]["field"].is_string()) << error.dump();
+    }
+  }
+}
+
+TEST_F(CliCommandLine, MalformedNumberAndMissingValueExitTwo) {
+  // CLI11's own parse errors (conversion 106, argument mismatch 109, ...) all map to 2.
+  for (const std::vector<std::string>& args :
+       {std::vector<std::string>{"analyze", kPendulum, "--p", "abc"},
+        std::vector<std::string>{"analyze", kPendulum, "--p"},
+        std::vector<std::string>{"analyze"},
+        std::vector<std::string>{"bench", "lyapunov"},
+        std::vector<std::string>{"frobnicate"}}) {
+    const RunResult r = Run(args);
+    EXPECT_EQ(r.exit_code, 2) << r.command << "\n" << r.err;
+    EXPECT_TRUE(r.out.empty()) << r.command << "\n" << r.out;
+  }
+}
+
+// ---- lyapunov -----------------------------------------------------------------------------
+
+/// Issue 2's reference P for pendulum-2x2.json at its p = 0.1.
+const std::vector<std::vector<double>> kPendulumCovariance = {{6.560706454383, -2.898464256984},
+                                                              {-2.898464256984, 3.069603376833}};
+
+class CliLyapunov : public CliFixture, public testing::WithParamInterface<std::string> {};
+
+TEST_P(CliLyapunov, PendulumCovarianceMatchesReference) {
+  const std::string method = GetParam();
+  for (const std::string repeat : {"1", "3"}) {
+    SCOPED_TRACE("--method " + method + " --repeat " + repeat);
+    const json j = RunJson({"lyapunov", kPendulum, "--json", "--method", method, "--repeat", repeat});
+    ASSERT_TRUE(j.is_object());
+    EXPECT_EQ(j["covop_version"], kVersion);
+    EXPECT_EQ(j["name"], "pendulum-2x2");
+    EXPECT_EQ(j["mean_square_stable"], true);
+    EXPECT_TRUE(NearMatrix(j["P"], kPendulumCovariance, kCovarianceAgreement));
+    const json& s = j["summary"];
+    ASSERT_TRUE(s.is_object());
+    ASSERT_TRUE(s["method"].is_string());
+    if (method == "auto") {
+      const std::string used = s["method"];
+      EXPECT_TRUE(used == "kronecker" || used == "splitting" || used == "krylov") << used;
+    } else {
+      EXPECT_EQ(s["method"], method);
+    }
+    ASSERT_TRUE(s["iterations"].is_number_integer()) << s.dump();
+    EXPECT_GE(s["iterations"].get<int>(), 1);
+    ASSERT_TRUE(s["relative_residual"].is_number()) << s.dump();
+    EXPECT_LE(s["relative_residual"].get<double>(), kSolveResidual);
+    ASSERT_TRUE(s["median_seconds"].is_number()) << s.dump();
+    EXPECT_GE(s["median_seconds"].get<double>(), 0.0);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(CliMethods, CliLyapunov,
+                         testing::Values("auto", "kronecker", "splitting", "krylov"),
+                         [](const testing::TestParamInfo<std::string>& info) { return info.param; });
+
+class CliLyapunovUnstable : public CliFixture {};
+
+TEST_F(CliLyapunovUnstable, AboveCriticalPHasNoCovariance) {
+  // p = 0.5 > p* = 0.413218139362 (issue 2): not mean-square stable, which is an answer
+  // (exit 0), not an error.
+  const json j = RunJson({"lyapunov", kPendulum, "--json", "--p", "0.5"});
+  EXPECT_TRUE(j["P"].is_null());
+  EXPECT_EQ(j["mean_square_stable"], false);
+  ASSERT_TRUE(j["operator_spectral_radius"].is_number());
+  EXPECT_GE(j["operator_spectral_radius"].get<double>(), 1.0);
+  // The text form says so too, without NaN (checked by Run).
+  const RunResult text = Run({"lyapunov", kPendulum, "--p", "0.5"});
+  EXPECT_EQ(text.exit_code, 0) << text.err;
+}
+
+// ---- bench lyapunov -------------------------------------------------------------------
+
+class CliBench : public CliFixture {};
+
+TEST_F(CliBench, SmallRunReportsEveryMethod) {
+  // Only the shape of the report and the residuals: speed is a benchmark's job, not a test's.
+  const json j = RunJson({"bench", "lyapunov", "--n", "6", "--repeat", "1", "--json"});
+  ASSERT_TRUE(j.is_object());
+  EXPECT_EQ(j["n"], 6);
+  EXPECT_EQ(j["covop_version"], kVersion);
+  ASSERT_TRUE(j["methods"].is_object()) << j.dump();
+  for (const char* name : {"stein", "krylov", "splitting", "kronecker"}) {
+    SCOPED_TRACE(name);
+    const json& m = j["methods"][name];
+    ASSERT_TRUE(m.is_object()) << j["methods"].dump();
+    ASSERT_TRUE(m["median_seconds"].is_number());
+    EXPECT_GE(m["median_seconds"].get<double>(), 0.0);
+    ASSERT_TRUE(m["relative_residual"].is_number());
+    EXPECT_LE(m["relative_residual"].get<double>(), kBenchResidual);
+  }
+  ASSERT_TRUE(j["ratios"].is_object()) << j.dump();
+  EXPECT_FALSE(j["ratios"].empty());
+}
+
+TEST_F(CliBench, SameSeedSameProblem) {
+  // Seeded (STYLE.md 11): the problem, hence p = p*/2, replays exactly from the seed.
+  const json a = RunJson({"bench", "lyapunov", "--n", "5", "--repeat", "1", "--seed", "3", "--json"});
+  const json b = RunJson({"bench", "lyapunov", "--n", "5", "--repeat", "1", "--seed", "3", "--json"});
+  ASSERT_TRUE(a.contains("p") && b.contains("p"));
+  EXPECT_EQ(a["p"], b["p"]);
+  EXPECT_EQ(a["seed"], 3);
+}
+
+}  // namespace
+}  // namespace covop

@@ -1,0 +1,29 @@
+#pragma once
+// The one place where covop draws (issue 3): gnuplot scripts that render PNG (for
+// people) and SVG (for papers) from data files written beside them. Where gnuplot is
+// missing the data and the .gp script are still written, with a note on how to render.
+#include <filesystem>
+#include <string>
+
+namespace covop::app::plot {
+
+struct Figure {
+  std::string name;    ///< file stem: NAME.gp, NAME.png, NAME.svg in the output folder
+  std::string script;  ///< gnuplot commands that draw the plot (data paths relative to the folder)
+};
+
+struct Rendered {
+  bool rendered = false;  ///< PNG and SVG exist
+  std::string message;    ///< why not, and how to render by hand
+};
+
+bool gnuplot_available();
+
+/// Writes DIR/NAME.gp (PNG then SVG terminals around `script`) and runs gnuplot in DIR.
+/// A gnuplot failure is reported in the message, never silently ignored.
+Rendered render(const std::filesystem::path& dir, const Figure& figure);
+
+/// Quotes a string for a gnuplot script ('...').
+std::string quoted(const std::string& text);
+
+}  // namespace covop::app::plot
