@@ -17,6 +17,7 @@
 #include "covop/design/dare.hpp"
 #include "covop/lyapunov/generalized.hpp"
 #include "covop/lyapunov/stability.hpp"
+#include "covop/lyapunov/region.hpp"
 #include "covop/lyapunov/stein.hpp"
 
 namespace covop::app {
@@ -139,6 +140,60 @@ void run_bench_lyapunov(const BenchOptions& o, const GlobalOptions& global) {
   write_output(std::nullopt, text);
 }
 
+struct BenchRegionOptions {
+  int grid = 200;
+  int n = 4;
+  std::uint64_t seed = 1;
+  int threads = 2;
+};
+
+/// A 200 x 200 Markov region of a seeded n-state system (issue 3's bar: under a second
+/// on two cores). A = randn scaled to rho(A) = 1.2, B = randn(n, 1), LQR with Q = I, R = 1.
+void run_bench_region(const BenchRegionOptions& o, const GlobalOptions& global) {
+  if (o.n < 1 || o.n > 30) throw InputError("--n", "must be in [1, 30], got " + std::to_string(o.n));
+  if (o.grid < 2 || o.grid > 2000) throw InputError("--grid", "must be in [2, 2000]");
+  if (o.threads < 1 || o.threads > 256) throw InputError("--threads", "must be in [1, 256]");
+  Matrix A = standard_normal_matrix(o.n, o.n, o.seed, 0);
+  A *= 1.2 / spectral_radius(A);
+  const Matrix B = standard_normal_matrix(o.n, 1, o.seed, 1);
+  const design::DareResult lqr = design::dlqr(A, B, Matrix::Identity(o.n, o.n), Matrix::Identity(1, 1));
+  if (!lqr.summary.converged()) throw std::runtime_error("LQR failed: " + lqr.summary.brief());
+  const Matrix G = A - B * lqr.L;
+  lyapunov::MarkovRegionOptions options;
+  options.grid = o.grid;
+  auto run = [&](int threads) {
+    options.threads = threads;
+    return lyapunov::markov_region(A, G, options);
+  };
+  const lyapunov::MarkovRegion single = run(1);
+  const lyapunov::MarkovRegion parallel = run(o.threads);
+  const bool identical = single.rho == parallel.rho && single.boundary.size() == parallel.boundary.size();
+  std::string text;
+  if (global.json) {
+    nlohmann::json out = {{"covop_version", kVersion}, {"command", "bench region"}, {"n", o.n},
+                          {"grid", o.grid}, {"seed", o.seed}, {"threads", o.threads},
+                          {"seconds_one_thread", single.summary.seconds},
+                          {"seconds", parallel.summary.seconds},
+                          {"points", o.grid * o.grid},
+                          {"dense_fallbacks", parallel.dense_fallbacks},
+                          {"boundary_points", parallel.boundary.size()},
+                          {"boundary_max_abs_rho_minus_one", parallel.summary.relative_residual},
+                          {"identical_across_thread_counts", identical}};
+    text = out.dump(2) + "\n";
+  } else {
+    std::ostringstream out;
+    out << "covop bench region: n = " << o.n << ", " << o.grid << " x " << o.grid << " Markov grid, seed " << o.seed << "\n"
+        << "  1 thread:  " << format_number(single.summary.seconds, 4) << " s\n"
+        << "  " << o.threads << " threads: " << format_number(parallel.summary.seconds, 4) << " s  ("
+        << format_number(1e6 * parallel.summary.seconds / (double(o.grid) * o.grid), 3) << " us per point, "
+        << parallel.dense_fallbacks << " dense fallbacks, " << parallel.boundary.size() << " boundary points, max |rho - 1| "
+        << format_number(parallel.summary.relative_residual, 3) << ")\n"
+        << "  results identical across thread counts: " << (identical ? "yes" : "NO") << "\n";
+    text = out.str();
+  }
+  write_output(std::nullopt, text);
+}
+
 }  // namespace
 
 void register_bench(CLI::App& app, GlobalOptions& global) {
@@ -152,6 +207,15 @@ void register_bench(CLI::App& app, GlobalOptions& global) {
   lyap->add_option("--repeat", options->repeat, "solves per method; medians are reported (default 7)");
   lyap->add_flag("--json", global.json, "JSON output");
   lyap->callback([options, &global] { run_bench_lyapunov(*options, global); });
+
+  auto region = std::make_shared<BenchRegionOptions>();
+  CLI::App* reg = bench->add_subcommand("region", "Markov admissible region of a seeded n-state system");
+  reg->add_option("--grid", region->grid, "grid size N (default 200)");
+  reg->add_option("--n", region->n, "state dimension (default 4)");
+  reg->add_option("--seed", region->seed, "seed of the Philox streams (default 1)");
+  reg->add_option("--threads", region->threads, "threads (default 2)");
+  reg->add_flag("--json", global.json, "JSON output");
+  reg->callback([region, &global] { run_bench_region(*region, global); });
 }
 
 }  // namespace covop::app

@@ -15,5 +15,6 @@ void register_analyze(CLI::App& app, GlobalOptions& global);
 void register_lyapunov(CLI::App& app, GlobalOptions& global);
 void register_bench(CLI::App& app, GlobalOptions& global);
 void register_region(CLI::App& app, GlobalOptions& global);
+void register_curves(CLI::App& app, GlobalOptions& global);
 
 }  // namespace covop::app
