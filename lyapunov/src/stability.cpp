@@ -60,6 +60,11 @@ SpectralRadius power_bracket(const SecondMomentOperator& op, int max_iterations)
   int it = 0;
   for (; it < max_iterations; ++it) {
     op.apply(X, Y);
+    // The bracket costs two eigensolves: evaluate it every 25 power steps only.
+    if (it % 25 != 24 && it + 1 < max_iterations) {
+      X[0] = symmetrize(Y[0]) / Y[0].norm();
+      continue;
+    }
     Eigen::SelfAdjointEigenSolver<Matrix> es(symmetrize(X[0]));
     const double smallest = es.eigenvalues()(0);
     if (!(smallest > 0)) break;  // X lost definiteness: bracket no longer valid
@@ -104,34 +109,42 @@ SpectralRadius arnoldi_spectral_radius(const SecondMomentOperator& op,
   SvecProduct product(op);
   const Eigen::Index d = op.svec_dimension();
   const Eigen::Index nev = std::min<Eigen::Index>(options.arnoldi_eigenvalues, d - 2);
-  const Eigen::Index ncv = std::min<Eigen::Index>(d, std::max<Eigen::Index>(2 * nev + 1, 20));
-  Spectra::GenEigsSolver<SvecProduct> eigs(product, nev, ncv);
-  eigs.init();
-  eigs.compute(Spectra::SortRule::LargestMagn, options.arnoldi_max_restarts,
-               options.arnoldi_tolerance);
-  result.summary.iterations = static_cast<int>(eigs.num_iterations());
-  if (eigs.info() != Spectra::CompInfo::Successful) {
-    result.summary.termination = Termination::kMaxIterations;
-    result.summary.message = "Arnoldi did not converge";
-    return result;
+  // Clustered top moduli (G (x) G of a lightly damped G has many eigenvalues near rho)
+  // slow a small Krylov space down badly: retry with a larger one before giving up.
+  int total_restarts = 0;
+  for (Eigen::Index ncv = std::max<Eigen::Index>(2 * nev + 1, 40);; ncv *= 2) {
+    ncv = std::min(ncv, d);
+    Spectra::GenEigsSolver<SvecProduct> eigs(product, nev, ncv);
+    eigs.init();
+    eigs.compute(Spectra::SortRule::LargestMagn, options.arnoldi_max_restarts, options.arnoldi_tolerance);
+    total_restarts += static_cast<int>(eigs.num_iterations());
+    if (eigs.info() == Spectra::CompInfo::Successful) {
+      const ComplexVector values = eigs.eigenvalues();
+      const Eigen::MatrixXcd vectors = eigs.eigenvectors();
+      Eigen::Index top = 0;
+      values.cwiseAbs().maxCoeff(&top);
+      const std::complex<double> lambda = values(top);
+      // Residual of the Perron pair through the operator itself (independent of Spectra).
+      const Vector re = vectors.col(top).real(), im = vectors.col(top).imag();
+      Vector y_re(d), y_im(d);
+      op.apply_svec(re.data(), y_re.data());
+      op.apply_svec(im.data(), y_im.data());
+      const ComplexVector v = vectors.col(top);
+      const ComplexVector Tv = y_re.cast<std::complex<double>>() +
+                               std::complex<double>(0, 1) * y_im.cast<std::complex<double>>();
+      const double scale = std::max(std::abs(lambda), std::numeric_limits<double>::min());
+      result.value = std::abs(lambda);
+      result.summary.iterations = total_restarts;
+      result.summary.relative_residual = (Tv - lambda * v).norm() / (scale * v.norm());
+      result.summary.termination = Termination::kConverged;
+      result.summary.message = "Krylov subspace " + std::to_string(ncv);
+      return result;
+    }
+    if (ncv == d || ncv >= 320) break;
   }
-  const ComplexVector values = eigs.eigenvalues();
-  const Eigen::MatrixXcd vectors = eigs.eigenvectors();
-  Eigen::Index top = 0;
-  values.cwiseAbs().maxCoeff(&top);
-  const std::complex<double> lambda = values(top);
-  // Residual of the Perron pair through the operator itself (independent of Spectra).
-  const Vector re = vectors.col(top).real(), im = vectors.col(top).imag();
-  Vector y_re(d), y_im(d);
-  op.apply_svec(re.data(), y_re.data());
-  op.apply_svec(im.data(), y_im.data());
-  const ComplexVector v = vectors.col(top);
-  const ComplexVector Tv = y_re.cast<std::complex<double>>() +
-                           std::complex<double>(0, 1) * y_im.cast<std::complex<double>>();
-  const double scale = std::max(std::abs(lambda), std::numeric_limits<double>::min());
-  result.value = std::abs(lambda);
-  result.summary.relative_residual = (Tv - lambda * v).norm() / (scale * v.norm());
-  result.summary.termination = Termination::kConverged;
+  result.summary.iterations = total_restarts;
+  result.summary.termination = Termination::kMaxIterations;
+  result.summary.message = "Arnoldi did not converge";
   return result;
 }
 #endif
@@ -154,11 +167,11 @@ SpectralRadius spectral_radius(const SecondMomentOperator& op, const SpectralRad
       const std::string why = result.summary.message.empty() ? "poor Arnoldi eigenpair"
                                                              : result.summary.message;
       result = op.n() <= 40 || op.blocks() > 1 ? dense_spectral_radius(op)
-                                               : power_bracket(op, 100000);
+                                               : power_bracket(op, 20000);
       result.summary.message = why + "; fell back to " + result.summary.method_used;
     }
 #else
-    result = op.n() <= 40 || op.blocks() > 1 ? dense_spectral_radius(op) : power_bracket(op, 100000);
+    result = op.n() <= 40 || op.blocks() > 1 ? dense_spectral_radius(op) : power_bracket(op, 20000);
 #endif
   }
   result.summary.method_requested = "auto";
@@ -249,13 +262,32 @@ CriticalProbability critical_loss_probability(const Matrix& A, const Matrix& clo
     int evaluations = N + 1;
     for (int i = 0; i < N; ++i) {
       if ((rho[i] < 1.0) == (rho[i + 1] < 1.0)) continue;
+      // Illinois regula falsi on f(p) = rho(T_p) - 1: bracketed like bisection,
+      // superlinear where f is smooth (each evaluation is an Arnoldi run).
       double lo = double(i) / N, hi = double(i + 1) / N;
-      const bool lo_stable = rho[i] < 1.0;
+      double f_lo = rho[i] - 1.0, f_hi = rho[i + 1] - 1.0;
+      int side = 0;
       while (hi - lo > options.bisection_tolerance) {
-        const double mid = 0.5 * (lo + hi);
-        const bool mid_stable = rho_at(A, closed_loop, mid, options.spectral) < 1.0;
+        double mid = (lo * f_hi - hi * f_lo) / (f_hi - f_lo);
+        if (!(mid > lo && mid < hi)) mid = 0.5 * (lo + hi);
+        const double f_mid = rho_at(A, closed_loop, mid, options.spectral) - 1.0;
         ++evaluations;
-        (mid_stable == lo_stable ? lo : hi) = mid;
+        if (f_mid == 0.0) {
+          lo = hi = mid;
+          break;
+        }
+        if ((f_mid < 0.0) == (f_lo < 0.0)) {
+          lo = mid;
+          f_lo = f_mid;
+          if (side == -1) f_hi *= 0.5;
+          side = -1;
+        } else {
+          hi = mid;
+          f_hi = f_mid;
+          if (side == 1) f_lo *= 0.5;
+          side = 1;
+        }
+        if (evaluations > 400) break;  // safety net; the bracket is still valid
       }
       breaks.push_back(0.5 * (lo + hi));
     }

@@ -13,7 +13,8 @@
 //     endpoints are among the real roots of the generalized eigenproblem
 //       (I - G(x)G) v = p (A(x)A - G(x)G) v      (symmetric-reduced),
 //     each verified by evaluating rho between candidates. For large n (no dense pencil),
-//     a scan of rho on a grid plus bisection to `bisection_tolerance`.
+//     a scan of rho on a grid plus bracketed root refinement (Illinois regula falsi)
+//     to `bisection_tolerance`; features narrower than the grid can be missed.
 #include <string>
 #include <vector>
 
@@ -50,8 +51,8 @@ struct LossInterval {
 
 struct CriticalProbabilityOptions {
   int dense_max_n = 12;        ///< dense generalized eigenproblem up to this n
-  int scan_points = 64;        ///< grid for the large-n scan
-  /// Bisection stops at this width in p: 4 eps relative to p in [0, 1].
+  int scan_points = 32;        ///< grid for the large-n scan
+  /// Root refinement (Illinois regula falsi) stops at this bracket width in p.
   double bisection_tolerance = 1e-14;
   SpectralRadiusOptions spectral;
 };
