@@ -3,6 +3,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <numbers>
 #include <stdexcept>
 
 #include "covop/core/errors.hpp"
@@ -17,27 +18,51 @@ double seconds_since(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
 }
 
+/// Copies the lower triangle of the square X onto its upper triangle.
+void mirror_lower(Matrix& X) {
+  for (Eigen::Index j = 0; j < X.cols(); ++j)
+    for (Eigen::Index i = j + 1; i < X.rows(); ++i) X(j, i) = X(i, j);
+}
+
 /// The splitting T_p = (1-p) G . G^T  +  p A . A^T, in the real Schur basis of G:
-/// Stein solves with T, the second term with A~ = U^T A U.
+/// Stein solves with T, the second term with A~ = U^T A U. Every matrix it handles is
+/// symmetric (W is, and both terms preserve symmetry), so all of them are kept exactly
+/// symmetric and only lower triangles of symmetric products are computed.
 class SchurSplitting {
  public:
   SchurSplitting(const BernoulliOperator& op, const Matrix& W)
       : stein_(op.closed_loop(), 1.0 - op.p()), p_(op.p()) {
-    A_tilde_ = stein_.U().transpose() * op.A() * stein_.U();
-    W_tilde_ = stein_.U().transpose() * W * stein_.U();
-    work_.resize(op.n(), op.n());
+    if (!stein_.solvable()) return;
+    stein_.cache_block_solves();  // every sweep / GMRES iteration reuses them
+    const Matrix& U = stein_.U();
+    const int n = op.n();
+    work_.resize(n, n);
+    work_.noalias() = op.A() * U;
+    A_tilde_.noalias() = U.transpose() * work_;
+    work_.noalias() = W * U;
+    W_tilde_.resize(n, n);
+    W_tilde_.triangularView<Eigen::Lower>() = U.transpose() * work_;
+    mirror_lower(W_tilde_);
   }
   bool solvable() const { return stein_.solvable(); }
+  /// U^T W U, exactly symmetric.
   const Matrix& W_tilde() const { return W_tilde_; }
-  /// Y <- S(Y): solves Y' = (1-p) T Y' T^T + Y.
-  void stein(Matrix& Y) const { stein_.solve_in_schur_basis(Y); }
-  /// out = p A~ Y A~^T.
+  /// Y <- S(Y): solves Y' = (1-p) T Y' T^T + Y for symmetric Y (lower triangle read).
+  void stein(Matrix& Y) const { stein_.solve_symmetric_in_schur_basis(Y); }
+  /// out = p A~ Y A~^T for symmetric Y; out exactly symmetric.
   void second_term(const Matrix& Y, Matrix& out) {
     work_.noalias() = A_tilde_ * Y;
-    out.noalias() = p_ * work_ * A_tilde_.transpose();
+    out.resize(Y.rows(), Y.cols());
+    out.triangularView<Eigen::Lower>() = p_ * work_ * A_tilde_.transpose();
+    mirror_lower(out);
   }
-  Matrix to_original_basis(const Matrix& Y) const {
-    return stein_.U() * Y * stein_.U().transpose();
+  /// U Y U^T for symmetric Y.
+  Matrix to_original_basis(const Matrix& Y) {
+    work_.noalias() = stein_.U() * Y;
+    Matrix P(Y.rows(), Y.cols());
+    P.triangularView<Eigen::Lower>() = work_ * stein_.U().transpose();
+    mirror_lower(P);
+    return P;
   }
 
  private:
@@ -45,6 +70,27 @@ class SchurSplitting {
   double p_;
   Matrix A_tilde_, W_tilde_, work_;
 };
+
+/// Symmetric matrices as svec vectors (operator.hpp's convention: the lower triangle by
+/// columns, off-diagonal entries scaled by sqrt 2, so the Euclidean norm and inner
+/// product are the Frobenius ones). Only the lower triangle is read or written.
+void pack_lower(const Matrix& X, double* out) {
+  const int n = static_cast<int>(X.rows());
+  for (int j = 0; j < n; ++j) {
+    const double* column = X.data() + static_cast<Eigen::Index>(j) * n;
+    *out++ = column[j];
+    for (int i = j + 1; i < n; ++i) *out++ = std::numbers::sqrt2 * column[i];
+  }
+}
+void unpack_lower(const double* in, Matrix& X) {
+  const int n = static_cast<int>(X.rows());
+  constexpr double kInverseSqrt2 = 1.0 / std::numbers::sqrt2;
+  for (int j = 0; j < n; ++j) {
+    double* column = X.data() + static_cast<Eigen::Index>(j) * n;
+    column[j] = *in++;
+    for (int i = j + 1; i < n; ++i) column[i] = kInverseSqrt2 * *in++;
+  }
+}
 
 GeneralizedSolution solve_kronecker(const BernoulliOperator& op, const Matrix& W) {
   GeneralizedSolution result;
@@ -122,18 +168,23 @@ GeneralizedSolution solve_krylov(const BernoulliOperator& op, const Matrix& W,
     return result;
   }
   const int n = op.n();
-  const Eigen::Index N = static_cast<Eigen::Index>(n) * n;
+  // GMRES runs on svec(V) (length n(n+1)/2): the right-hand side and the operator are
+  // symmetric, so the Krylov space is, and half-length vectors halve the Gram-Schmidt
+  // cost; the svec norm is the Frobenius norm, so the stopping test is unchanged.
+  const Eigen::Index N = svec_size(n);
   const int m = options.krylov_restart;
   Matrix Y(n, n), K(n, n), Vmat(n, n);
-  // A(V) = V - p A~ S(V) A~^T, on n^2-vectors (column-major views of n x n matrices).
+  // A(V) = V - p A~ S(V) A~^T, on svec vectors.
   auto apply = [&](const double* v, double* out) {
-    Y = Eigen::Map<const Matrix>(v, n, n);
+    unpack_lower(v, Y);
     split.stein(Y);
     split.second_term(Y, K);
-    Eigen::Map<Matrix>(out, n, n) = Eigen::Map<const Matrix>(v, n, n) - K;
+    pack_lower(K, out);
+    Eigen::Map<Vector>(out, N) = Eigen::Map<const Vector>(v, N) - Eigen::Map<const Vector>(out, N);
   };
 
-  const Eigen::Map<const Vector> b(split.W_tilde().data(), N);
+  Vector b(N);
+  pack_lower(split.W_tilde(), b.data());
   // x0 = 0: the first Krylov vector is W~ itself, and no operator application is spent
   // on an initial residual. The answer's scale: P >= S(W) in the PSD order, so
   // ||S(W)||_F bounds ||P||_F below and makes the stopping test conservative; S(W) is
@@ -215,7 +266,7 @@ GeneralizedSolution solve_krylov(const BernoulliOperator& op, const Matrix& W,
     result.summary.message = "GMRES did not reach the tolerance";
     return result;
   }
-  Vmat = Eigen::Map<const Matrix>(x.data(), n, n);
+  unpack_lower(x.data(), Vmat);
   split.stein(Vmat);
   result.P = split.to_original_basis(Vmat);
   result.summary.termination = Termination::kConverged;
@@ -255,7 +306,20 @@ void GeneralizedOptions::validate() const {
 
 double generalized_residual(const BernoulliOperator& op, const Matrix& P, const Matrix& W) {
   const double scale = P.norm();
-  const double r = (P - op.apply(P) - W).norm();
+  if (P.rows() != P.cols() || !(P.array() == P.transpose().array()).all()) {
+    const double r = (P - op.apply(P) - W).norm();
+    return scale > 0 ? r / scale : r;
+  }
+  // Exactly symmetric P (every solver's output): T_p(P) is symmetric, so only the lower
+  // triangles of its two congruences are computed; W enters in full.
+  const int n = static_cast<int>(P.rows());
+  Matrix half(n, n), congruences(n, n);
+  half.noalias() = op.A() * P;
+  congruences.triangularView<Eigen::Lower>() = op.p() * half * op.A().transpose();
+  half.noalias() = op.closed_loop() * P;
+  congruences.triangularView<Eigen::Lower>() += (1.0 - op.p()) * half * op.closed_loop().transpose();
+  mirror_lower(congruences);
+  const double r = (P - congruences - W).norm();
   return scale > 0 ? r / scale : r;
 }
 

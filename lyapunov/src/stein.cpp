@@ -50,10 +50,16 @@ std::vector<int> diagonal_blocks(const Matrix& T) {
 
 /// Blocks up to this size use the column recurrence; larger ones are split. Small
 /// enough that the recurrence's level-2 work is a minor share, large enough that the
-/// products of the splits are efficient GEMMs (measured: 16..32 are within noise).
+/// products of the splits are efficient GEMMs (measured at n = 40, 80: 20..32 are within noise, 8 and 40 are slower).
 constexpr int kBaseSize = 24;
 
 using MatrixView = Eigen::Map<Matrix, 0, Eigen::OuterStride<>>;
+
+/// Copies the lower triangle of the square X onto its upper triangle.
+void mirror_lower(Matrix& X) {
+  for (Eigen::Index j = 0; j < X.cols(); ++j)
+    for (Eigen::Index i = j + 1; i < X.rows(); ++i) X(j, i) = X(i, j);
+}
 
 }  // namespace
 
@@ -70,23 +76,27 @@ SteinSchurSolver::SteinSchurSolver(const Matrix& F, double weight) : weight_(wei
   }
   T_ = schur.matrixT();
   U_ = schur.matrixU();
-  // Zero the round-off below the quasi-triangular structure so block detection is exact.
+  // Zero the round-off below the quasi-triangular structure so block detection is exact
+  // (and so dense products with diagonal blocks of T see the exact structure).
   for (int j = 0; j < n; ++j)
     for (int i = j + 2; i < n; ++i) T_(i, j) = 0.0;
 
+  blocks_ = diagonal_blocks(T_);
+  const int num_blocks = static_cast<int>(blocks_.size()) - 1;
+  block_of_.resize(n);
+  for (int b = 0; b < num_blocks; ++b)
+    for (int i = blocks_[b]; i < blocks_[b + 1]; ++i) block_of_[i] = b;
+  // Largest recursion workspace: a Stein split holds at most two couplings of
+  // n1 x n2 (<= n^2 / 2 together, splits being within one row of the middle) while a
+  // Sylvester-Stein split below it holds a product of at most half its block.
+  work_.resize(static_cast<std::size_t>(n) * n + 4 * static_cast<std::size_t>(n));
+
   // Unique solvability: s * lambda_i * lambda_j != 1. The margin 1e3 eps covers the
   // eigenvalue round-off of a backward-stable Schur decomposition of a modest matrix.
-  blocks_ = diagonal_blocks(T_);
-  const std::vector<int>& blocks = blocks_;
-  for (std::size_t b = 0; b + 1 < blocks_.size(); ++b)
-    if (blocks_[b + 1] - blocks_[b] == 2) subdiagonal_.push_back(blocks_[b]);
-  work_r_.resize(n, 2);
-  work_e_.resize(n, 2);
-  work_tz_.resize(n, 2);
   Eigen::VectorXcd lambda(n);
-  for (std::size_t b = 0; b + 1 < blocks.size(); ++b) {
-    const int i = blocks[b];
-    if (blocks[b + 1] - i == 1) {
+  for (int b = 0; b < num_blocks; ++b) {
+    const int i = blocks_[b];
+    if (blocks_[b + 1] - i == 1) {
       lambda(i) = T_(i, i);
     } else {
       const double half_trace = 0.5 * (T_(i, i) + T_(i + 1, i + 1));
@@ -97,97 +107,346 @@ SteinSchurSolver::SteinSchurSolver(const Matrix& F, double weight) : weight_(wei
     }
   }
   constexpr double kSingularMargin = 1e3 * 2.220446049250313e-16;
-  for (int i = 0; i < n; ++i)
+  for (int i = 0; i < n && solvable_; ++i)
     for (int j = 0; j < n; ++j)
       if (std::abs(1.0 - weight_ * lambda(i) * lambda(j)) <=
-          kSingularMargin * std::max(1.0, weight_ * std::abs(lambda(i) * lambda(j))))
+          kSingularMargin * std::max(1.0, weight_ * std::abs(lambda(i) * lambda(j)))) {
         solvable_ = false;
-  // Cache the small inverses of every (row block, column block) pair that involves a
-  // 2x2 block, so repeated solves (GMRES) do no factorizations; skip for huge n.
+        break;
+      }
+}
+
+void SteinSchurSolver::cache_block_solves() {
+  // The inverses of every (row block, column block) pair that involves a 2x2 block;
+  // skipped for huge n, where the cache would dominate memory.
   const int num_blocks = static_cast<int>(blocks_.size()) - 1;
   constexpr int kMaxCachedBlocks = 400;
-  if (solvable_ && num_blocks <= kMaxCachedBlocks) {
-    pair_inverses_.resize(static_cast<std::size_t>(num_blocks) * num_blocks);
-    for (int bi = 0; bi < num_blocks; ++bi)
-      for (int bj = 0; bj < num_blocks; ++bj)
-        if (blocks_[bi + 1] - blocks_[bi] == 2 || blocks_[bj + 1] - blocks_[bj] == 2)
-          pair_inverses_[bi * num_blocks + bj] = pair_inverse(bi, bj);
+  if (!solvable_ || num_blocks <= 0 || num_blocks > kMaxCachedBlocks || !pair_inverses_.empty())
+    return;
+  pair_inverses_.resize(static_cast<std::size_t>(num_blocks) * num_blocks);
+  for (int bi = 0; bi < num_blocks; ++bi)
+    for (int bj = 0; bj < num_blocks; ++bj)
+      if (blocks_[bi + 1] - blocks_[bi] == 2 || blocks_[bj + 1] - blocks_[bj] == 2)
+        pair_inverses_[bi * num_blocks + bj] = pair_inverse(bi, bj);
+}
+
+namespace {
+
+/// Solves M Z = B in place (M: Size x Size column-major, leading dimension 4; B:
+/// Size x nrhs, leading dimension 4) by Gaussian elimination with partial pivoting.
+/// Fixed sizes so that the compiler unrolls it: it runs once per block pair.
+template <int Size>
+void solve_small(double* M, double* B, int nrhs) {
+  for (int k = 0; k < Size; ++k) {
+    int pivot = k;
+    for (int i = k + 1; i < Size; ++i)
+      if (std::abs(M[i + 4 * k]) > std::abs(M[pivot + 4 * k])) pivot = i;
+    if (pivot != k) {
+      for (int j = k; j < Size; ++j) std::swap(M[k + 4 * j], M[pivot + 4 * j]);
+      for (int j = 0; j < nrhs; ++j) std::swap(B[k + 4 * j], B[pivot + 4 * j]);
+    }
+    M[k + 4 * k] = 1.0 / M[k + 4 * k];  // stored reciprocal of the pivot
+    for (int i = k + 1; i < Size; ++i) {
+      const double factor = M[i + 4 * k] * M[k + 4 * k];
+      for (int j = k + 1; j < Size; ++j) M[i + 4 * j] -= factor * M[k + 4 * j];
+      for (int j = 0; j < nrhs; ++j) B[i + 4 * j] -= factor * B[k + 4 * j];
+    }
+  }
+  for (int j = 0; j < nrhs; ++j)
+    for (int k = Size - 1; k >= 0; --k) {
+      double sum = B[k + 4 * j];
+      for (int i = k + 1; i < Size; ++i) sum -= M[k + 4 * i] * B[i + 4 * j];
+      B[k + 4 * j] = sum * M[k + 4 * k];
+    }
+}
+
+void solve_small(int size, double* M, double* B, int nrhs) {
+  if (size == 4) {
+    solve_small<4>(M, B, nrhs);
+  } else if (size == 2) {
+    solve_small<2>(M, B, nrhs);
+  } else {
+    for (int j = 0; j < nrhs; ++j) B[4 * j] /= M[0];
   }
 }
 
-Eigen::Matrix4d SteinSchurSolver::pair_inverse(int bi, int bj) const {
-  // (I - s D (x) T_II)^{-1} for row block I, column block J (column-major vec).
+}  // namespace
+
+void SteinSchurSolver::pair_system(int bi, int bj, double* system) const {
+  // I - s D (x) T_II for row block I, column block J (column-major vec), leading dim 4:
+  // entry (c e + r, c2 e + r2) is delta - s D(c, c2) T_II(r, r2).
   const int i0 = blocks_[bi], e = blocks_[bi + 1] - i0;
   const int j0 = blocks_[bj], d = blocks_[bj + 1] - j0;
-  const int size = e * d;
-  Eigen::Matrix4d system = Eigen::Matrix4d::Identity();
+  const double* t = T_.data();
+  const Eigen::Index ld = T_.rows();
+  const double a[2][2] = {{t[i0 + i0 * ld], e == 2 ? t[i0 + (i0 + 1) * ld] : 0.0},
+                          {e == 2 ? t[i0 + 1 + i0 * ld] : 0.0,
+                           e == 2 ? t[i0 + 1 + (i0 + 1) * ld] : 0.0}};
+  const double b[2][2] = {{t[j0 + j0 * ld], d == 2 ? t[j0 + (j0 + 1) * ld] : 0.0},
+                          {d == 2 ? t[j0 + 1 + j0 * ld] : 0.0,
+                           d == 2 ? t[j0 + 1 + (j0 + 1) * ld] : 0.0}};
   for (int c = 0; c < d; ++c)
     for (int r = 0; r < e; ++r)
       for (int c2 = 0; c2 < d; ++c2)
         for (int r2 = 0; r2 < e; ++r2)
-          system(c * e + r, c2 * e + r2) -= weight_ * T_(j0 + c, j0 + c2) * T_(i0 + r, i0 + r2);
-  Eigen::Matrix4d inverse = Eigen::Matrix4d::Zero();
-  inverse.topLeftCorner(size, size) = system.topLeftCorner(size, size).inverse();
+          system[(c * e + r) + 4 * (c2 * e + r2)] =
+              (c == c2 && r == r2 ? 1.0 : 0.0) - weight_ * b[c][c2] * a[r][r2];
+}
+
+Eigen::Matrix4d SteinSchurSolver::pair_inverse(int bi, int bj) const {
+  const int size = (blocks_[bi + 1] - blocks_[bi]) * (blocks_[bj + 1] - blocks_[bj]);
+  double system[16];
+  pair_system(bi, bj, system);
+  Eigen::Matrix4d inverse = Eigen::Matrix4d::Identity();
+  solve_small(size, system, inverse.data(), size);
   return inverse;
 }
+
+/// The recursive blocked solver of the file comment. Blocks of T are addressed by
+/// their global offsets; X and Y are views (column-major, any leading dimension) into
+/// the caller's matrix, and products use the solver's workspace, carved stack-wise.
+struct SteinSchurSolver::Recursion {
+  const SteinSchurSolver& solver;
+  const double s;
+  const double* t;
+  const Eigen::Index ldt;
+  const double* work_end;
+
+  explicit Recursion(const SteinSchurSolver& owner)
+      : solver(owner),
+        s(owner.weight_),
+        t(owner.T_.data()),
+        ldt(owner.T_.rows()),
+        work_end(owner.work_.data() + owner.work_.size()) {}
+
+  double T(int i, int j) const { return t[i + j * ldt]; }
+  auto block(int i, int j, int rows, int cols) const { return solver.T_.block(i, j, rows, cols); }
+  static MatrixView view(MatrixView X, int i, int j, int rows, int cols) {
+    return MatrixView(&X(i, j), rows, cols, Eigen::OuterStride<>(X.outerStride()));
+  }
+  MatrixView carve(double* work, int rows, int cols) const {
+    COVOP_DEMAND(work + static_cast<std::ptrdiff_t>(rows) * cols <= work_end);
+    return MatrixView(work, rows, cols, Eigen::OuterStride<>(rows));
+  }
+  /// A split of [offset, offset + size) near its middle that does not cut a 2x2 block.
+  int split(int offset, int size) const {
+    int mid = size / 2;
+    if (solver.blocks_[solver.block_of_[offset + mid]] != offset + mid) ++mid;
+    return mid;
+  }
+
+  /// z = (I - s D (x) A_II)^{-1} rhs (column-major vec, length e * d).
+  void pair_solve(int bi, int bj, int size, const double* rhs, double* z) const {
+    const int num_blocks = static_cast<int>(solver.blocks_.size()) - 1;
+    if (!solver.pair_inverses_.empty()) {
+      const Eigen::Matrix4d& inverse = solver.pair_inverses_[bi * num_blocks + bj];
+      for (int r = 0; r < size; ++r) {
+        double sum = 0;
+        for (int c = 0; c < size; ++c) sum += inverse(r, c) * rhs[c];
+        z[r] = sum;
+      }
+      return;
+    }
+    double system[16];
+    solver.pair_system(bi, bj, system);
+    std::copy_n(rhs, size, z);
+    solve_small(size, system, z, 1);
+  }
+
+  /// X - s A X B^T = F by the column recurrence; m, k <= kBaseSize.
+  void kernel(int a0, int m, int b0, int k, double* x, Eigen::Index ldx) const {
+    COVOP_DEMAND(m <= kBaseSize && k <= kBaseSize);
+    double E[2][kBaseSize], R[2][kBaseSize], TZ[2][kBaseSize];
+    for (int jend = k; jend > 0;) {
+      const int bj = solver.block_of_[b0 + jend - 1];
+      const int gj0 = solver.blocks_[bj];
+      const int jl = gj0 - b0;
+      const int d = jend - jl;
+      for (int c = 0; c < d; ++c) std::copy_n(x + (jl + c) * ldx, m, E[c]);
+      if (jend < k) {
+        // R = X(:, >J) B(J, >J)^T, then E += s A R (A quasi-upper: A(i, l) = 0 for i > l + 1).
+        for (int c = 0; c < d; ++c) std::fill_n(R[c], m, 0.0);
+        for (int l = jend; l < k; ++l) {
+          const double* xl = x + l * ldx;
+          for (int c = 0; c < d; ++c) {
+            const double b = T(gj0 + c, b0 + l);
+            for (int i = 0; i < m; ++i) R[c][i] += xl[i] * b;
+          }
+        }
+        for (int c = 0; c < d; ++c)
+          for (int l = 0; l < m; ++l) {
+            const double r = s * R[c][l];
+            const double* al = t + a0 + (a0 + l) * ldt;
+            const int rows = std::min(l + 2, m);
+            for (int i = 0; i < rows; ++i) E[c][i] += al[i] * r;
+          }
+      }
+      double D[2][2] = {{T(gj0, gj0), 0.0}, {0.0, 0.0}};
+      if (d == 2) {
+        D[0][1] = T(gj0, gj0 + 1);
+        D[1][0] = T(gj0 + 1, gj0);
+        D[1][1] = T(gj0 + 1, gj0 + 1);
+      }
+      for (int c = 0; c < d; ++c) std::fill_n(TZ[c], m, 0.0);
+      // Row blocks from the bottom; TZ accumulates A(I, >I) Z(>I, :) by columns of A.
+      for (int iend = m; iend > 0;) {
+        const int bi = solver.block_of_[a0 + iend - 1];
+        const int gi0 = solver.blocks_[bi];
+        const int il = gi0 - a0;
+        const int e = iend - il;
+        double z[4];
+        if (e == 1 && d == 1) {
+          z[0] = (E[0][il] + s * TZ[0][il] * D[0][0]) / (1.0 - s * T(gi0, gi0) * D[0][0]);
+        } else {
+          double rhs[4];
+          for (int c = 0; c < d; ++c)
+            for (int r = 0; r < e; ++r) {
+              double acc = 0;
+              for (int c2 = 0; c2 < d; ++c2) acc += TZ[c2][il + r] * D[c][c2];
+              rhs[c * e + r] = E[c][il + r] + s * acc;
+            }
+          pair_solve(bi, bj, e * d, rhs, z);
+        }
+        for (int c = 0; c < d; ++c)
+          for (int r = 0; r < e; ++r) x[il + r + (jl + c) * ldx] = z[c * e + r];
+        for (int q = 0; q < e; ++q) {
+          const double* aq = t + a0 + (gi0 + q) * ldt;
+          for (int c = 0; c < d; ++c) {
+            const double zq = z[c * e + q];
+            for (int i = 0; i < il; ++i) TZ[c][i] += aq[i] * zq;
+          }
+        }
+        iend = il;
+      }
+      jend = jl;
+    }
+  }
+
+  /// X - s A X B^T = F (in place), A = T(a0.., a0..) m x m, B = T(b0.., b0..) k x k.
+  void sylvester(int a0, int m, int b0, int k, MatrixView X, double* work) const {
+    if (m <= kBaseSize && k <= kBaseSize) {
+      kernel(a0, m, b0, k, X.data(), X.outerStride());
+      return;
+    }
+    if (k >= m) {  // split B: X1 - s A X1 B11^T = F1 + s A (X2 B12^T)
+      const int k1 = split(b0, k), k2 = k - k1;
+      MatrixView X1 = view(X, 0, 0, m, k1), X2 = view(X, 0, k1, m, k2);
+      sylvester(a0, m, b0 + k1, k2, X2, work);
+      MatrixView P = carve(work, m, k1);
+      P.noalias() = X2 * block(b0, b0 + k1, k1, k2).transpose();
+      X1.noalias() += s * block(a0, a0, m, m) * P;
+      sylvester(a0, m, b0, k1, X1, work);
+    } else {  // split A: X1 - s A11 X1 B^T = F1 + s A12 (X2 B^T)
+      const int m1 = split(a0, m), m2 = m - m1;
+      MatrixView X1 = view(X, 0, 0, m1, k), X2 = view(X, m1, 0, m2, k);
+      sylvester(a0 + m1, m2, b0, k, X2, work);
+      MatrixView P = carve(work, m2, k);
+      P.noalias() = X2 * block(b0, b0, k, k).transpose();
+      X1.noalias() += s * block(a0, a0 + m1, m1, m2) * P;
+      sylvester(a0, m1, b0, k, X1, work);
+    }
+  }
+
+  static void mirror_lower(MatrixView Y) {
+    for (Eigen::Index j = 0; j < Y.cols(); ++j)
+      for (Eigen::Index i = j + 1; i < Y.rows(); ++i) Y(j, i) = Y(i, j);
+  }
+
+  /// Y - s T Y T^T = C for T = T(offset.., offset..) and a symmetric C (both triangles
+  /// held); Y exactly symmetric on exit.
+  void stein_symmetric(int offset, int size, MatrixView Y, double* work) const {
+    if (size <= kBaseSize) {
+      kernel(offset, size, offset, size, Y.data(), Y.outerStride());
+      mirror_lower(Y);
+      return;
+    }
+    const int n1 = split(offset, size), n2 = size - n1;
+    const auto T11 = block(offset, offset, n1, n1);
+    const auto T12 = block(offset, offset + n1, n1, n2);
+    const auto T22 = block(offset + n1, offset + n1, n2, n2);
+    MatrixView Y11 = view(Y, 0, 0, n1, n1), Y12 = view(Y, 0, n1, n1, n2);
+    MatrixView Y22 = view(Y, n1, n1, n2, n2);
+    stein_symmetric(offset + n1, n2, Y22, work);
+    MatrixView Q = carve(work, n1, n2);
+    Q.noalias() = T12 * Y22;
+    Y12.noalias() += s * Q * T22.transpose();
+    sylvester(offset, n1, offset + n1, n2, Y12, work + Q.size());
+    // H = T11 Y12 + T12 Y22 / 2; C11 += s (H T12^T + T12 H^T), lower triangle only.
+    Q *= 0.5;
+    Q.noalias() += T11 * Y12;
+    Y11.triangularView<Eigen::Lower>() += s * Q * T12.transpose();
+    Y11.triangularView<Eigen::Lower>() += s * T12 * Q.transpose();
+    mirror_lower(Y11);
+    stein_symmetric(offset, n1, Y11, work);
+    view(Y, n1, 0, n2, n1) = Y12.transpose();
+  }
+
+  /// Y - s T Y T^T = C for T = T(offset.., offset..) and any C.
+  void stein_general(int offset, int size, MatrixView Y, double* work) const {
+    if (size <= kBaseSize) {
+      kernel(offset, size, offset, size, Y.data(), Y.outerStride());
+      return;
+    }
+    const int n1 = split(offset, size), n2 = size - n1;
+    const auto T11 = block(offset, offset, n1, n1);
+    const auto T12 = block(offset, offset + n1, n1, n2);
+    const auto T22 = block(offset + n1, offset + n1, n2, n2);
+    MatrixView Y11 = view(Y, 0, 0, n1, n1), Y12 = view(Y, 0, n1, n1, n2);
+    MatrixView Y21 = view(Y, n1, 0, n2, n1), Y22 = view(Y, n1, n1, n2, n2);
+    stein_general(offset + n1, n2, Y22, work);
+    MatrixView Q = carve(work, n1, n2);                   // T12 Y22
+    MatrixView Q21 = carve(work + Q.size(), n2, n1);      // Y22 T12^T, then Y21 T11^T
+    double* rest = work + Q.size() + Q21.size();
+    Q.noalias() = T12 * Y22;
+    Q21.noalias() = Y22 * T12.transpose();
+    Y12.noalias() += s * Q * T22.transpose();
+    sylvester(offset, n1, offset + n1, n2, Y12, rest);
+    Y21.noalias() += s * T22 * Q21;
+    sylvester(offset + n1, n2, offset, n1, Y21, rest);
+    // C11 += s [(T11 Y12 + T12 Y22) T12^T + T12 (Y21 T11^T)].
+    Q.noalias() += T11 * Y12;
+    Y11.noalias() += s * Q * T12.transpose();
+    Q21.noalias() = Y21 * T11.transpose();
+    Y11.noalias() += s * T12 * Q21;
+    stein_general(offset, n1, Y11, work);
+  }
+};
 
 void SteinSchurSolver::solve_in_schur_basis(Matrix& Y) const {
   const int n = this->n();
   COVOP_DEMAND(Y.rows() == n && Y.cols() == n);
   if (n == 0) return;
-  const double s = weight_;
-  const int num_blocks = static_cast<int>(blocks_.size()) - 1;
-  const bool cached = !pair_inverses_.empty();
-  Eigen::Matrix<double, Eigen::Dynamic, 2>& R = work_r_;
-  Eigen::Matrix<double, Eigen::Dynamic, 2>& E = work_e_;
-  Eigen::Matrix<double, Eigen::Dynamic, 2>& TZ = work_tz_;
+  const Recursion recursion(*this);
+  recursion.stein_general(0, n, MatrixView(Y.data(), n, n, Eigen::OuterStride<>(n)), work_.data());
+}
 
-  for (int bj = num_blocks - 1; bj >= 0; --bj) {
-    const int j0 = blocks_[bj];
-    const int d = blocks_[bj + 1] - j0;
-    const int tail = n - (j0 + d);
-    // R_J = Y(:, >J) T(J, >J)^T, then E = C_hat(:, J) + s T R_J.
-    E.leftCols(d) = Y.middleCols(j0, d);
-    if (tail > 0) {
-      R.leftCols(d).noalias() = Y.rightCols(tail) * T_.block(j0, j0 + d, d, tail).transpose();
-      // T is upper triangular plus the subdiagonal entries of its 2x2 blocks.
-      R.leftCols(d) *= s;
-      E.leftCols(d).noalias() += T_.triangularView<Eigen::Upper>() * R.leftCols(d);
-      for (int i : subdiagonal_)
-        E.row(i + 1).head(d) += T_(i + 1, i) * R.row(i).head(d);
-    }
-    const auto D = T_.block(j0, j0, d, d);
-
-    // Row blocks from the bottom. TZ accumulates T(I, >I) Z(>I, :) column-wise (axpy
-    // on contiguous columns of T), so each row block costs O(size of the block).
-    TZ.leftCols(d).setZero();
-    for (int bi = num_blocks - 1; bi >= 0; --bi) {
-      const int i0 = blocks_[bi];
-      const int e = blocks_[bi + 1] - i0;
-      Eigen::Matrix<double, 2, 2> rhs;
-      rhs.topLeftCorner(e, d) = E.block(i0, 0, e, d);
-      rhs.topLeftCorner(e, d).noalias() += s * TZ.block(i0, 0, e, d) * D.transpose();
-      if (e == 1 && d == 1) {
-        Y(i0, j0) = rhs(0, 0) / (1.0 - s * T_(i0, i0) * D(0, 0));
-      } else {
-        const Eigen::Matrix4d inverse = cached ? pair_inverses_[bi * num_blocks + bj]
-                                               : pair_inverse(bi, bj);
-        Eigen::Vector4d vec_rhs = Eigen::Vector4d::Zero();
-        for (int c = 0; c < d; ++c)
-          for (int r = 0; r < e; ++r) vec_rhs(c * e + r) = rhs(r, c);
-        const Eigen::Vector4d z = inverse * vec_rhs;
-        for (int c = 0; c < d; ++c)
-          for (int r = 0; r < e; ++r) Y(i0 + r, j0 + c) = z(c * e + r);
-      }
-      if (i0 > 0)
-        TZ.topRows(i0).leftCols(d).noalias() += T_.block(0, i0, i0, e) * Y.block(i0, j0, e, d);
-    }
-  }
+void SteinSchurSolver::solve_symmetric_in_schur_basis(Matrix& Y) const {
+  const int n = this->n();
+  COVOP_DEMAND(Y.rows() == n && Y.cols() == n);
+  if (n == 0) return;
+  MatrixView view(Y.data(), n, n, Eigen::OuterStride<>(n));
+  Recursion::mirror_lower(view);
+  const Recursion recursion(*this);
+  recursion.stein_symmetric(0, n, view, work_.data());
 }
 
 Matrix SteinSchurSolver::solve(const Matrix& C) const {
   if (C.rows() != n() || C.cols() != n())
     throw std::invalid_argument("SteinSchurSolver::solve: C must be n x n");
+  const int n = this->n();
+  if (n == 0) return Matrix(0, 0);
+  if ((C.array() == C.transpose().array()).all()) {
+    // Symmetric C: the basis changes need only lower triangles of their second products.
+    Matrix work = C * U_;
+    Matrix Y(n, n);
+    Y.triangularView<Eigen::Lower>() = U_.transpose() * work;
+    solve_symmetric_in_schur_basis(Y);
+    work.noalias() = U_ * Y;
+    Matrix X(n, n);
+    X.triangularView<Eigen::Lower>() = work * U_.transpose();
+    mirror_lower(X);
+    return X;
+  }
   Matrix Y = U_.transpose() * C * U_;
   solve_in_schur_basis(Y);
   return U_ * Y * U_.transpose();
@@ -207,7 +466,16 @@ SteinSolution solve_stein(const Matrix& F, const Matrix& C, double weight) {
     result.summary.message = "s * lambda_i(F) * lambda_j(F) = 1 for some pair: no unique solution";
   } else {
     result.X = solver.solve(C);
-    const Matrix residual = result.X - weight * F * result.X * F.transpose() - C;
+    Matrix congruence(F.rows(), F.cols());
+    const Matrix FX = F * result.X;
+    if ((result.X.array() == result.X.transpose().array()).all()) {
+      // Symmetric X (the symmetric path): F X F^T is symmetric, compute its lower half.
+      congruence.triangularView<Eigen::Lower>() = weight * FX * F.transpose();
+      mirror_lower(congruence);
+    } else {
+      congruence.noalias() = weight * FX * F.transpose();
+    }
+    const Matrix residual = result.X - congruence - C;
     const double scale = result.X.norm();
     result.summary.iterations = 1;
     result.summary.relative_residual = scale > 0 ? residual.norm() / scale : residual.norm();

@@ -25,6 +25,7 @@ namespace covop::lyapunov {
 class SteinSchurSolver {
  public:
   /// Factorizes F (n x n, finite). Throws std::invalid_argument on a non-square F.
+  /// Small block solves are factorized on the fly; see cache_block_solves().
   explicit SteinSchurSolver(const Matrix& F, double weight = 1.0);
 
   int n() const { return static_cast<int>(T_.rows()); }
@@ -52,6 +53,8 @@ class SteinSchurSolver {
 
  private:
   struct Recursion;  // the recursive blocked solver (stein.cpp)
+  /// I - s T_JJ (x) T_II (column-major 4 x 4 storage; the leading e*d x e*d used).
+  void pair_system(int row_block, int column_block, double* system) const;
   Eigen::Matrix4d pair_inverse(int row_block, int column_block) const;
 
   Matrix U_;
