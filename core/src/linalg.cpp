@@ -67,8 +67,9 @@ bool is_positive_definite(const Matrix& M) {
 double spectral_norm(const Matrix& M) {
   if (M.size() == 0) return 0.0;
   COVOP_DEMAND(all_finite(M));
-  // Jacobi is the most accurate SVD and the matrices here are small.
-  Eigen::JacobiSVD<Matrix> svd(M);
+  // Divide-and-conquer SVD (values only): accurate and O(n^3) with a small constant;
+  // Eigen switches to Jacobi below 16 columns.
+  Eigen::BDCSVD<Matrix> svd(M);
   return svd.singularValues()(0);
 }
 
@@ -110,7 +111,7 @@ bool is_stabilizable(const Matrix& A, const Matrix& B) {
     pencil.leftCols(n) = A.cast<std::complex<double>>();
     pencil.leftCols(n).diagonal().array() -= lambda;
     // n x (n + m) with n <= n + m: the n singular values decide the row rank.
-    Eigen::JacobiSVD<ComplexMatrix> svd(pencil);
+    Eigen::BDCSVD<ComplexMatrix> svd(pencil);
     if (svd.singularValues()(n - 1) <= threshold) return false;
   }
   return true;

@@ -250,7 +250,7 @@ std::optional<std::complex<double>> least_controllable_unstable_mode(const Matri
     if (std::abs(lambda) < 1 - kUnitCircleSlack) continue;
     pbh.leftCols(n) = A.cast<std::complex<double>>() - lambda * ComplexMatrix::Identity(n, n);
     pbh.rightCols(B.cols()) = B.cast<std::complex<double>>();
-    const double smallest = Eigen::JacobiSVD<ComplexMatrix>(pbh).singularValues()(n - 1);
+    const double smallest = Eigen::BDCSVD<ComplexMatrix>(pbh).singularValues()(n - 1);
     if (smallest < worst_singular_value) {
       worst_singular_value = smallest;
       worst = lambda;
