@@ -178,6 +178,43 @@ std::optional<Matrix> markov_steady_state_paper(const Matrix& A, const Matrix& c
   return sol.P;
 }
 
+std::vector<Matrix> markov_transient_paper(const Matrix& A, const Matrix& closed_loop, double p,
+                                           double q, const Matrix& W, const Matrix& P0, double pi0,
+                                           int steps) {
+  std::vector<Matrix> out;
+  out.reserve(steps + 1);
+  Matrix P = P0;
+  double pi = pi0;
+  out.push_back(P);
+  for (int k = 0; k < steps; ++k) {
+    P = pi * (A * P * A.transpose()) + (1.0 - pi) * (closed_loop * P * closed_loop.transpose()) + W;
+    pi = pi * (1.0 - q) + (1.0 - pi) * p;
+    out.push_back(P);
+  }
+  return out;
+}
+
+std::vector<double> markov_variance_transient_paper(double alpha, double b, double l, double p,
+                                                    double q, double pi0, double sigma0_squared,
+                                                    double noise_variance, double capacity_bits,
+                                                    double epsilon, int steps) {
+  const double c = alpha - b * l;
+  const bool finite = !std::isinf(capacity_bits);
+  const double eta_g = finite ? eta(capacity_bits) * quant_weight(b, l) : 0.0;
+  const double G = finite ? quant_weight(b, l) : 0.0;
+  std::vector<double> out;
+  out.reserve(steps + 1);
+  double sigma2 = sigma0_squared, pi = pi0;
+  out.push_back(sigma2);
+  for (int k = 0; k < steps; ++k) {
+    const double omega2 = alpha * alpha * pi + c * c * (1.0 - pi);
+    sigma2 = (omega2 + eta_g * (1.0 - pi)) * sigma2 + noise_variance + G * (1.0 - pi) * epsilon;
+    pi = pi * (1.0 - q) + (1.0 - pi) * p;
+    out.push_back(sigma2);
+  }
+  return out;
+}
+
 std::optional<double> theorem13_ratio_bound(double alpha, double b, double l, double capacity_bits) {
   const double c = alpha - b * l;
   if (std::isinf(capacity_bits)) return (1.0 - c * c) / (alpha * alpha - 1.0);

@@ -149,5 +149,29 @@ TEST(MarkovPaper, Theorem13FiniteCapacity) {
               kQuoted12Digits);
 }
 
+TEST(MarkovPaper, TransientsConvergeToThePaperSteadyStates) {
+  // Lemma 15 / Lemma 10 at p + q = 1 converge to Theorem 13's variance
+  // (1 + p/q) / (1 - c^2 - (p/q)(alpha^2 - 1)) = 1 / (1 - 0.6965) at (0.05, 0.95).
+  const covop::testing::PaperScalar loop;
+  const auto vector_path = paper::markov_transient_paper(loop.A, loop.G, 0.05, 0.95, Matrix::Identity(1, 1),
+                                                         Matrix::Identity(1, 1), 0.0, 300);
+  const auto scalar_path =
+      paper::markov_variance_transient_paper(3.3, 1.0, 2.9, 0.05, 0.95, 0.0, 1.0, 1.0, INFINITY, 1e-6, 300);
+  EXPECT_NEAR(vector_path.back()(0, 0), 1.0 / (1.0 - 0.6965), kQuoted12Digits);
+  EXPECT_NEAR(scalar_path.back(), 1.0 / (1.0 - 0.6965), kQuoted12Digits);
+  for (std::size_t k = 0; k < scalar_path.size(); ++k)
+    EXPECT_NEAR(scalar_path[k], vector_path[k](0, 0), 1e-12 * scalar_path[k]);
+  // With p + q = 1 the paper's recursion is exact: it matches the Markov-jump transient.
+  const auto exact = markov_transient(MarkovOperator(loop.A, loop.G, 0.05, 0.95), Matrix::Identity(1, 1),
+                                      Matrix::Identity(1, 1), 0.0, 300);
+  for (std::size_t k = 0; k < exact.size(); ++k)
+    EXPECT_NEAR(exact[k](0, 0), vector_path[k](0, 0), 1e-12 * exact[k](0, 0));
+  // Finite capacity: the limit is Theorem 13 part 2's variance.
+  const auto finite =
+      paper::markov_variance_transient_paper(3.3, 1.0, 2.9, 0.05, 0.95, 0.0, 1.0, 1.0, 6.0, 1e-6, 400);
+  EXPECT_NEAR(finite.back(), *paper::theorem13_variance(3.3, 1.0, 2.9, 0.05, 0.95, 6.0, 1e-6, 1.0),
+              1e-9);
+}
+
 }  // namespace
 }  // namespace covop::lyapunov

@@ -81,6 +81,23 @@ MarkovRatioTest markov_ratio_test(const Matrix& A, const Matrix& closed_loop, do
 std::optional<Matrix> markov_steady_state_paper(const Matrix& A, const Matrix& closed_loop,
                                                 double p, double q, const Matrix& W);
 
+/// Lemma 15 (Lemma 10 for n = 1): the paper's covariance recursion with the marginal
+/// pi_k = P(gamma_k = OFF), P_{k+1} = pi_k A P_k A^T + (1 - pi_k) G P_k G^T + W, for
+/// k = 0..steps from P0 and pi0. An approximation: it drops the correlation of gamma_k
+/// and x_k (exact only when p + q = 1).
+std::vector<Matrix> markov_transient_paper(const Matrix& A, const Matrix& closed_loop, double p,
+                                           double q, const Matrix& W, const Matrix& P0, double pi0,
+                                           int steps);
+
+/// Lemmas 11-12 combined as in the proof of Theorem 13 (scalar, finite capacity): with
+/// Delta_k^2 = eta sigma_k^2 + eps, sigma_{k+1}^2 = [omega_k^2 + eta G (1 - pi_k)] sigma_k^2
+/// + sigma_w^2 + G (1 - pi_k) eps, omega_k^2 = alpha^2 pi_k + c^2 (1 - pi_k). At infinite
+/// capacity this is Lemma 10. Returns sigma_k^2 for k = 0..steps.
+std::vector<double> markov_variance_transient_paper(double alpha, double b, double l, double p,
+                                                    double q, double pi0, double sigma0_squared,
+                                                    double noise_variance, double capacity_bits,
+                                                    double epsilon, int steps);
+
 /// Theorem 13 part 2 (scalar, finite capacity): p/q < (1 - c^2 - eta G) / (alpha^2 - 1),
 /// floor (1/2) log2(pi e alpha^2 / 6) — the proof's version; the theorem prints
 /// (1/2) log2(alpha^2 / (6 pi e)), a slip. Returns nullopt at or below the floor.
