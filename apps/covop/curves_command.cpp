@@ -123,6 +123,7 @@ void run_curves(const CurvesOptions& o, const GlobalOptions& global) {
     const double l = (alpha - closed) / b;
     json s = {{"alpha", alpha}, {"gain_l", l}};
     json p_paper = json::array(), p_best = json::array(), p_rate = json::array(), pq = json::array();
+    json impossible = json::array();  // capacities where the paper's model beats every coder
     for (double C : capacities) {
       const auto a = positive(paper::theorem4_critical_p(alpha, b, l, C));
       const auto best = positive(best_gain_p(alpha, C));
@@ -130,6 +131,7 @@ void run_curves(const CurvesOptions& o, const GlobalOptions& global) {
       const auto ratio = positive(paper::theorem13_ratio_bound(alpha, b, l, C));
       csv << format_number(alpha, 15) << "," << format_number(C, 15) << "," << cell(a) << "," << cell(best)
           << "," << cell(rate) << "," << cell(ratio) << "\n";
+      if (best && (!rate || *best > *rate)) impossible.push_back(C);
       p_paper.push_back(number_or_null(a, "p_paper"));
       p_best.push_back(number_or_null(best, "p_paper_best_gain"));
       p_rate.push_back(number_or_null(rate, "p_data_rate"));
@@ -139,6 +141,9 @@ void run_curves(const CurvesOptions& o, const GlobalOptions& global) {
     s["p_paper_best_gain"] = p_best;
     s["p_data_rate"] = p_rate;
     s["pq_ratio_paper_markov"] = pq;
+    // The data-rate theorem bounds every coder; where the paper's model (with the best
+    // gain) claims more, the model itself is wrong (|alpha| below ~1.83).
+    s["paper_model_exceeds_data_rate_limit_at"] = impossible;
     s["floors_bits"] = {{"paper", paper::theorem4_floor_bits(alpha)},
                         {"paper_best_gain", 0.5 * std::log2(M_PI * M_E * (alpha * alpha - 1.0) / 6.0)},
                         {"data_rate", std::log2(std::abs(alpha))}};
@@ -200,6 +205,13 @@ void run_curves(const CurvesOptions& o, const GlobalOptions& global) {
            << format_number(s["floors_bits"]["paper"].get<double>(), 6) << ", paper best gain "
            << format_number(s["floors_bits"]["paper_best_gain"].get<double>(), 6) << ", data-rate (exact) "
            << format_number(s["floors_bits"]["data_rate"].get<double>(), 6) << " bits\n";
+    for (const json& s : series)
+      if (!s["paper_model_exceeds_data_rate_limit_at"].empty())
+        text << "  note: at |alpha| = " << format_number(std::abs(s["alpha"].get<double>()), 4)
+             << " the paper's model with the best gain claims more than the data-rate theorem allows any coder, at "
+             << s["paper_model_exceeds_data_rate_limit_at"].size() << " capacities (from "
+             << format_number(s["paper_model_exceeds_data_rate_limit_at"].front().get<double>(), 4)
+             << " bits): the model is optimistic there\n";
     text << "  files: " << (dir / "curves.{csv,json,png,svg}").string() << ", "
          << (dir / "curves_markov.{png,svg}").string() << "\n";
     if (!r1.rendered) text << r1.message << "\n";

@@ -8,6 +8,15 @@ namespace covop::app::plot {
 
 bool gnuplot_available() { return std::system("command -v gnuplot >/dev/null 2>&1") == 0; }
 
+namespace {
+/// POSIX shell single-quoting: 'it'\''s'.
+std::string shell_quoted(const std::string& text) {
+  std::string out = "'";
+  for (char c : text) out += (c == '\'') ? std::string("'\\''") : std::string(1, c);
+  return out + "'";
+}
+}  // namespace
+
 std::string quoted(const std::string& text) {
   std::string out = "'";
   for (char c : text) out += (c == '\'') ? std::string("''") : std::string(1, c);
@@ -35,8 +44,9 @@ Rendered render(const std::filesystem::path& dir, const Figure& figure) {
                      "(apt-get install gnuplot-nox)";
     return result;
   }
-  const std::string command = "cd " + quoted(dir.string()) + " && gnuplot " +
-                              quoted(figure.name + ".gp") + " 2>" + quoted(figure.name + ".gnuplot.log");
+  const std::string command = "cd " + shell_quoted(dir.string()) + " && gnuplot " +
+                              shell_quoted(figure.name + ".gp") + " 2>" +
+                              shell_quoted(figure.name + ".gnuplot.log");
   const int status = std::system(command.c_str());
   const bool png = std::filesystem::exists(dir / (figure.name + ".png"));
   const bool svg = std::filesystem::exists(dir / (figure.name + ".svg"));

@@ -164,7 +164,8 @@ MarkovRatioTest markov_ratio_test(const Matrix& A, const Matrix& closed_loop, do
   if (!t.applies) return t;
   t.ratio_bound = a <= 1.0 ? std::numeric_limits<double>::infinity() : (1.0 - g * g) / (a * a - 1.0);
   const double ratio = p == 0.0 ? 0.0 : (q == 0.0 ? std::numeric_limits<double>::infinity() : p / q);
-  t.mean_square_stable = ratio < *t.ratio_bound;
+  // An infinite bound (||A||_2 <= 1): every mode contracts, any p/q passes.
+  t.mean_square_stable = std::isinf(*t.ratio_bound) || ratio < *t.ratio_bound;
   return t;
 }
 

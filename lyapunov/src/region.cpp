@@ -28,7 +28,16 @@ double MarkovPerronSolver::dense(const Matrix& M) {
   if (v_.sum() < 0) v_ = -v_;
   const double norm = v_.norm();
   warm_ = norm > 0 && std::isfinite(lambda_);
-  if (warm_) v_ /= norm;
+  if (warm_) {
+    v_ /= norm;
+    // The left Perron vector (of M^T) seeds the two-sided estimate of later calls.
+    Eigen::EigenSolver<Matrix> left(M.transpose(), /*computeEigenvectors=*/true);
+    Eigen::Index top_left = 0;
+    left.eigenvalues().cwiseAbs().maxCoeff(&top_left);
+    u_ = left.eigenvectors().col(top_left).real();
+    if (u_.sum() < 0) u_ = -u_;
+    u_ /= std::max(u_.norm(), 1e-300);
+  }
   return lambda_;
 }
 
@@ -40,32 +49,43 @@ double MarkovPerronSolver::spectral_radius(double p, double q) {
   if (!warm_) return dense(M);
 
   // Shift-and-invert from just above the neighbour's root: the Perron root is the
-  // largest real eigenvalue, so a shift above it makes it the nearest one.
+  // largest real eigenvalue, so a shift above it makes it the nearest one. The same LU
+  // drives the right (M) and left (M^T) iterations; the two-sided Rayleigh quotient
+  // u^T M v / u^T v is then accurate to the product of both residuals, i.e. to
+  // round-off even for the very non-normal matrices of bursty chains.
   const double scale = std::max(lambda_, 1e-300);
   const double shift = lambda_ + 1e-3 * scale + 1e-300;
   Eigen::PartialPivLU<Matrix> lu(M - shift * Matrix::Identity(2 * d, 2 * d));
-  Vector v = v_;
+  Vector v = v_, u = u_;
   double lambda = lambda_;
   constexpr int kMaxSteps = 30;
-  // Converged when the eigen-residual is at round-off relative to ||M||.
+  // Stop when both eigen-residuals are at round-off relative to ||M||_inf (1e-14: a few
+  // hundred eps for these small dense matrices).
   const double tolerance = 1e-14 * std::max(1.0, M.cwiseAbs().rowwise().sum().maxCoeff());
   bool converged = false;
   for (int step = 0; step < kMaxSteps; ++step) {
     Vector x = lu.solve(v);
-    const double norm = x.norm();
-    if (!(norm > 0) || !std::isfinite(norm)) break;
-    x /= norm;
+    Vector y = lu.transpose().solve(u);
+    const double nx = x.norm(), ny = y.norm();
+    if (!(nx > 0) || !(ny > 0) || !std::isfinite(nx) || !std::isfinite(ny)) break;
+    x /= nx;
+    y /= ny;
     if (x.sum() < 0) x = -x;
+    if (y.sum() < 0) y = -y;
     const Vector Mx = M * x;
-    lambda = x.dot(Mx);  // x is a unit vector
+    const Vector My = M.transpose() * y;
+    const double overlap = y.dot(x);
+    if (!(std::abs(overlap) > 1e-12)) break;
+    lambda = y.dot(Mx) / overlap;
     v = x;
-    if ((Mx - lambda * x).norm() <= tolerance) {
+    u = y;
+    if ((Mx - lambda * x).norm() <= tolerance && (My - lambda * y).norm() <= tolerance) {
       converged = true;
       break;
     }
   }
   if (converged && lambda > 0) {
-    // Certificate: both blocks of the eigenvector positive definite.
+    // Certificate: both blocks of the right eigenvector positive definite.
     Matrix block;
     bool interior = true;
     for (int b = 0; b < 2 && interior; ++b) {
@@ -75,6 +95,7 @@ double MarkovPerronSolver::spectral_radius(double p, double q) {
     if (interior) {
       lambda_ = lambda;
       v_ = v;
+      u_ = u;
       return lambda;
     }
   }
@@ -89,6 +110,7 @@ void MarkovRegionOptions::validate() const {
 
 bool paper_markov_stable(const std::optional<double>& ratio, double p, double q) {
   if (!ratio) return false;
+  if (std::isinf(*ratio)) return true;  // ||A||_2 <= 1 and ||G||_2 < 1: every mode contracts
   const double r = p == 0.0 ? 0.0 : (q == 0.0 ? std::numeric_limits<double>::infinity() : p / q);
   return r < *ratio;
 }

@@ -1,25 +1,14 @@
 // End-to-end tests of the `covop` executable (issue 2, "Commands" and "What must hold"):
-// the binary is run as a user would run it, with stdout, stderr and the exit code
-// captured. Reference numbers carry their provenance next to them (STYLE.md 10):
-// a closed form, or issue 2's list of public reference values. Every run's stdout is
-// checked for NaN (the CLI must never print one as an answer).
+// the binary is run as a user would run it (apps/cli_runner.hpp), with stdout, stderr
+// and the exit code captured. Reference numbers carry their provenance next to them
+// (STYLE.md 10): a closed form, or issue 2's list of public reference values. Every
+// run's stdout is checked for NaN (the CLI must never print one as an answer).
 #include <gtest/gtest.h>
 
-#include <fcntl.h>
-#include <spawn.h>
-#include <sys/wait.h>
-#include <unistd.h>
-
-#include <algorithm>
-#include <cctype>
-#include <cerrno>
 #include <cmath>
-#include <cstring>
 #include <filesystem>
 #include <fstream>
-#include <iomanip>
 #include <limits>
-#include <regex>
 #include <set>
 #include <sstream>
 #include <string>
@@ -27,15 +16,22 @@
 
 #include <nlohmann/json.hpp>
 
+#include "apps/cli_runner.hpp"
 #include "covop/core/version.hpp"
-
-extern char** environ;
 
 namespace covop {
 namespace {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
+using cli_test::CliFixture;
+using cli_test::ErrorObject;
+using cli_test::Example;
+using cli_test::kExamples;
+using cli_test::Near;
+using cli_test::NearMatrix;
+using cli_test::ReadFile;
+using cli_test::RunResult;
 
 constexpr double kEps = std::numeric_limits<double>::epsilon();
 /// Issue 2 quotes its reference values with 12-13 significant digits: the rounding of
@@ -52,154 +48,6 @@ constexpr double kSolveResidual = 450 * kEps;
 /// The bench's random n = 6 problem: issue 2 asks <= 1e-13 at n = 80; 4500 eps ~ 1e-12
 /// leaves headroom for the splitting iteration's stopping rule.
 constexpr double kBenchResidual = 4500 * kEps;
-
-const std::string kExamples = COVOP_EXAMPLES_DIR;
-std::string Example(const std::string& name) { return kExamples + "/" + name; }
-
-/// |actual - expected| <= tolerance * max(1, |expected|).
-testing::AssertionResult Near(const json& actual, double expected, double tolerance) {
-  if (!actual.is_number()) return testing::AssertionFailure() << "not a number: " << actual.dump();
-  const double value = actual.get<double>();
-  const double bound = tolerance * std::max(1.0, std::abs(expected));
-  if (std::abs(value - expected) <= bound) return testing::AssertionSuccess();
-  return testing::AssertionFailure() << std::setprecision(17) << value << " differs from "
-                                     << expected << " by " << std::abs(value - expected)
-                                     << " > " << bound;
-}
-
-/// A JSON array of rows matching `expected` entrywise.
-testing::AssertionResult NearMatrix(const json& actual,
-                                    const std::vector<std::vector<double>>& expected,
-                                    double tolerance) {
-  if (!actual.is_array() || actual.size() != expected.size())
-    return testing::AssertionFailure() << "expected " << expected.size() << " rows, got " << actual.dump();
-  for (std::size_t i = 0; i < expected.size(); ++i) {
-    if (!actual[i].is_array() || actual[i].size() != expected[i].size())
-      return testing::AssertionFailure() << "row " << i << " has the wrong shape: " << actual.dump();
-    for (std::size_t j = 0; j < expected[i].size(); ++j) {
-      auto entry = Near(actual[i][j], expected[i][j], tolerance);
-      if (!entry) return entry << " at (" << i << ", " << j << ")";
-    }
-  }
-  return testing::AssertionSuccess();
-}
-
-/// "nan" as a word (any case): catches "nan", "-nan", "NaN", but not "provenance".
-bool ContainsNan(const std::string& text) {
-  static const std::regex kNan("(^|[^A-Za-z])nan([^A-Za-z]|$)", std::regex::icase);
-  return std::regex_search(text, kNan);
-}
-
-struct RunResult {
-  int exit_code = -1;
-  std::string out;
-  std::string err;
-  std::string command;  ///< for failure messages
-};
-
-std::string ReadFile(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream text;
-  text << in.rdbuf();
-  return text.str();
-}
-
-/// Each test runs in a fresh folder: work/ holds the spec files it writes and the files
-/// covop writes; capture/ holds covop's stdout and stderr (kept out of work/ so that a
-/// listing of work/ shows exactly what covop left there).
-class CliFixture : public testing::Test {
- protected:
-  void SetUp() override {
-    const auto* info = testing::UnitTest::GetInstance()->current_test_info();
-    std::string name = std::string(info->test_suite_name()) + "_" + info->name();
-    std::replace_if(name.begin(), name.end(), [](char c) { return !std::isalnum(static_cast<unsigned char>(c)); }, '_');
-    root_ = fs::path(testing::TempDir()) / ("covop_cli_" + name + "_" + std::to_string(::getpid()));
-    fs::remove_all(root_);
-    work_ = root_ / "work";
-    capture_ = root_ / "capture";
-    fs::create_directories(work_);
-    fs::create_directories(capture_);
-  }
-  void TearDown() override {
-    std::error_code ignored;
-    fs::remove_all(root_, ignored);
-  }
-
-  /// Runs covop with `args` (no shell involved), stdin from /dev/null.
-  RunResult Run(const std::vector<std::string>& args) {
-    RunResult result;
-    result.command = "covop";
-    for (const auto& a : args) result.command += " " + a;
-    const std::string out_path = (capture_ / "stdout").string();
-    const std::string err_path = (capture_ / "stderr").string();
-
-    std::vector<std::string> storage{COVOP_BINARY};
-    storage.insert(storage.end(), args.begin(), args.end());
-    std::vector<char*> argv;
-    for (auto& s : storage) argv.push_back(s.data());
-    argv.push_back(nullptr);
-
-    posix_spawn_file_actions_t actions;
-    posix_spawn_file_actions_init(&actions);
-    posix_spawn_file_actions_addopen(&actions, 0, "/dev/null", O_RDONLY, 0);
-    posix_spawn_file_actions_addopen(&actions, 1, out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    posix_spawn_file_actions_addopen(&actions, 2, err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    pid_t pid = 0;
-    const int spawned = posix_spawn(&pid, argv[0], &actions, nullptr, argv.data(), environ);
-    posix_spawn_file_actions_destroy(&actions);
-    if (spawned != 0) {
-      ADD_FAILURE() << "posix_spawn(" << COVOP_BINARY << ") failed: " << std::strerror(spawned);
-      return result;
-    }
-    int status = 0;
-    while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
-    }
-    result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-    result.out = ReadFile(out_path);
-    result.err = ReadFile(err_path);
-    EXPECT_FALSE(ContainsNan(result.out)) << result.command << " printed NaN:\n" << result.out;
-    return result;
-  }
-
-  /// Runs covop, expects exit 0 and JSON on stdout, returns it parsed.
-  json RunJson(const std::vector<std::string>& args) {
-    const RunResult r = Run(args);
-    EXPECT_EQ(r.exit_code, 0) << r.command << "\nstderr: " << r.err;
-    try {
-      return json::parse(r.out);
-    } catch (const json::exception& e) {
-      ADD_FAILURE() << r.command << ": stdout is not JSON (" << e.what() << "):\n" << r.out;
-      return json();
-    }
-  }
-
-  /// Writes `text` to work/<name> and returns its path.
-  std::string WriteSpec(const std::string& name, const std::string& text) {
-    const fs::path path = work_ / name;
-    std::ofstream(path, std::ios::binary) << text;
-    return path.string();
-  }
-
-  /// The names in work/, hidden files included.
-  std::set<std::string> WorkFiles() const {
-    std::set<std::string> names;
-    for (const auto& entry : fs::directory_iterator(work_)) names.insert(entry.path().filename().string());
-    return names;
-  }
-
-  fs::path root_, work_, capture_;
-};
-
-/// The {"error": {...}} object on one line of stderr, or null.
-json ErrorObject(const std::string& err) {
-  std::istringstream lines(err);
-  for (std::string line; std::getline(lines, line);) {
-    if (line.empty() || line.front() != '{') continue;
-    const json parsed = json::parse(line, nullptr, /*allow_exceptions=*/false);
-    if (parsed.is_object() && parsed.contains("error")) return parsed;
-  }
-  return nullptr;
-}
 
 // ---- --version and --help ----------------------------------------------------------------
 

@@ -11,7 +11,9 @@
 // neighbour's root and eigenvector. An eigenvector with positive definite blocks proves
 // that its eigenvalue is the spectral radius (a cone-preserving map's interior
 // eigenvector belongs to rho — Krein-Rutman); without that certificate the point falls
-// back to the dense eigensolve. Rows are independent (each starts cold), so results do
+// back to the dense eigensolve. The root is the two-sided Rayleigh quotient of the right
+// and left iterates, iterated until both eigen-residuals are below 1e-14 ||M||_inf.
+// Rows are independent (each starts cold), so results do
 // not depend on the thread count.
 #include <optional>
 #include <vector>
@@ -38,7 +40,7 @@ class MarkovPerronSolver {
   int n_;
   bool warm_ = false;
   double lambda_ = 0;
-  Vector v_;
+  Vector v_, u_;  ///< right and left Perron vectors of the last point
   long dense_fallbacks_ = 0, evaluations_ = 0;
 };
 

@@ -1,0 +1,726 @@
+// End-to-end tests of issue 3's commands: the Markov part of `covop analyze`,
+// `covop region`, `covop curves` and `covop bench region`, run as a user would run them
+// (apps/cli_runner.hpp). Reference numbers carry their provenance (STYLE.md 10): issue 3's
+// "What must hold" list, a closed form, or a dense Kronecker computation done here,
+// independent of covop's libraries. Every plot file is checked to exist, to be a valid
+// PNG/SVG, and its data file to match the numbers.
+#include <gtest/gtest.h>
+
+#include <Eigen/Dense>
+#include <Eigen/Eigenvalues>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <optional>
+#include <set>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "apps/cli_runner.hpp"
+
+namespace covop {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using cli_test::CliFixture;
+using cli_test::ErrorObject;
+using cli_test::Example;
+using cli_test::Near;
+using cli_test::NearMatrix;
+using cli_test::ReadFile;
+using cli_test::RunResult;
+
+constexpr double kEps = std::numeric_limits<double>::epsilon();
+/// Issue 3 quotes its reference values with 12 significant digits (rounding <= 5e-13
+/// relative); 5e-12 leaves headroom for the solvers' last digits.
+constexpr double kQuoted12Digits = 5e-12;
+/// Closed forms evaluated in double here vs the CLI's dense solves of 1x1/2x2 systems.
+constexpr double kClosedForm = 64 * kEps;
+/// The CSV files print 15 significant digits: half a unit in the 15th place is 5e-15
+/// relative; 1e-14 also covers the closed form's own rounding.
+constexpr double kCsvDigits = 1e-14;
+/// The brief's bar for the CLI's covariance vs the dense Kronecker solve done here: both
+/// are backward-stable solves of a well-conditioned system (rho <= 0.86), 1e-9 is generous.
+constexpr double kKronecker = 1e-9;
+/// Issue 3: region boundary points satisfy |rho - 1| <= 1e-9.
+constexpr double kBoundaryRho = 1e-9;
+/// Issue 3: the boundary is traced to 1e-10 in p.
+constexpr double kBoundaryP = 1e-10;
+/// Eigenvalue of the 2n^2 x 2n^2 Kronecker matrix (n <= 3) by Eigen's dense nonsymmetric
+/// solver vs the CLI's: the Perron root is simple, ~1e2 eps relative each.
+constexpr double kDenseEigen = 1e3 * kEps;
+/// Area fractions are counts / N^2: summing four rounds at most 4 times.
+constexpr double kAreaSum = 4 * kEps;
+/// Finding a grid row by its printed coordinates (15 digits of k/N or k/10): a lookup
+/// key, far below the grid spacing and far above the printing's rounding.
+constexpr double kLookup = 1e-9;
+
+// The paper's scalar loop (paper-*-scalar*.json): alpha = 3.3, b = 1, l = 2.9, c = 0.4.
+constexpr double kAlpha = 3.3;
+constexpr double kAlpha2 = kAlpha * kAlpha;
+constexpr double kClosed2 = 0.4 * 0.4;
+/// Theorems 13/16 for the scalar loop: (1 - c^2) / (alpha^2 - 1) = 0.84 / 9.89.
+constexpr double kPaperRatio = 0.84 / 9.89;
+
+// ---- small helpers --------------------------------------------------------------------
+
+struct Csv {
+  std::string header;
+  std::vector<std::vector<std::string>> rows;  ///< cells as text ("" for an empty cell)
+};
+
+Csv ReadCsv(const fs::path& path) {
+  Csv csv;
+  std::istringstream lines(ReadFile(path));
+  std::getline(lines, csv.header);
+  for (std::string line; std::getline(lines, line);) {
+    if (line.empty()) continue;
+    std::vector<std::string> cells;
+    std::size_t start = 0;
+    while (true) {
+      const std::size_t comma = line.find(',', start);
+      cells.push_back(line.substr(start, comma == std::string::npos ? std::string::npos : comma - start));
+      if (comma == std::string::npos) break;
+      start = comma + 1;
+    }
+    csv.rows.push_back(cells);
+  }
+  return csv;
+}
+
+double Number(const std::string& cell) {
+  std::size_t used = 0;
+  const double v = std::stod(cell, &used);
+  EXPECT_EQ(used, cell.size()) << "not a number: '" << cell << "'";
+  return v;
+}
+
+/// |a - b| <= tolerance * max(1, |b|), for plain doubles.
+::testing::AssertionResult NearValue(double actual, double expected, double tolerance) {
+  return Near(json(actual), expected, tolerance);
+}
+
+bool GnuplotOnPath() {
+  const char* path = std::getenv("PATH");
+  if (!path) return false;
+  std::istringstream dirs(path);
+  for (std::string dir; std::getline(dirs, dir, ':');) {
+    std::error_code ec;
+    const fs::path candidate = fs::path(dir.empty() ? "." : dir) / "gnuplot";
+    if (fs::is_regular_file(candidate, ec) && ::access(candidate.c_str(), X_OK) == 0) return true;
+  }
+  return false;
+}
+
+/// A PNG: the 8-byte signature, an IHDR chunk first with non-zero width and height, and
+/// more than 1 kB (an empty or truncated plot is smaller).
+::testing::AssertionResult ValidPng(const fs::path& path) {
+  if (!fs::is_regular_file(path)) return ::testing::AssertionFailure() << path << " missing";
+  const std::string bytes = ReadFile(path);
+  static const std::string kSignature("\x89PNG\r\n\x1a\n", 8);
+  if (bytes.size() <= 1024) return ::testing::AssertionFailure() << path << " has only " << bytes.size() << " bytes";
+  if (bytes.compare(0, 8, kSignature) != 0) return ::testing::AssertionFailure() << path << ": no PNG signature";
+  if (bytes.compare(12, 4, "IHDR") != 0) return ::testing::AssertionFailure() << path << ": first chunk is not IHDR";
+  auto be32 = [&](std::size_t at) {
+    return (std::uint32_t(std::uint8_t(bytes[at])) << 24) | (std::uint32_t(std::uint8_t(bytes[at + 1])) << 16) |
+           (std::uint32_t(std::uint8_t(bytes[at + 2])) << 8) | std::uint32_t(std::uint8_t(bytes[at + 3]));
+  };
+  if (be32(16) == 0 || be32(20) == 0) return ::testing::AssertionFailure() << path << ": zero width or height";
+  return ::testing::AssertionSuccess();
+}
+
+/// An SVG: an <svg element, closed, and more than 1 kB.
+::testing::AssertionResult ValidSvg(const fs::path& path) {
+  if (!fs::is_regular_file(path)) return ::testing::AssertionFailure() << path << " missing";
+  const std::string text = ReadFile(path);
+  if (text.size() <= 1024) return ::testing::AssertionFailure() << path << " has only " << text.size() << " bytes";
+  const std::size_t open = text.find("<svg"), close = text.rfind("</svg>");
+  if (open == std::string::npos || close == std::string::npos || close < open)
+    return ::testing::AssertionFailure() << path << ": no <svg ...> ... </svg>";
+  return ::testing::AssertionSuccess();
+}
+
+/// Checks NAME.png and NAME.svg in `dir`, or, where gnuplot is missing, that NAME.gp was
+/// written and the report says how to render it (issue 3); returns false in that case.
+bool CheckPlots(const fs::path& dir, const std::vector<std::string>& names, const std::string& report) {
+  if (!GnuplotOnPath()) {
+    for (const auto& name : names) EXPECT_TRUE(fs::is_regular_file(dir / (name + ".gp"))) << name;
+    EXPECT_NE(report.find("gnuplot"), std::string::npos) << report;
+    return false;
+  }
+  for (const auto& name : names) {
+    EXPECT_TRUE(ValidPng(dir / (name + ".png")));
+    EXPECT_TRUE(ValidSvg(dir / (name + ".svg")));
+  }
+  return true;
+}
+
+Eigen::MatrixXd ToMatrix(const json& rows) {
+  if (rows.is_number()) return Eigen::MatrixXd::Constant(1, 1, rows.get<double>());
+  Eigen::MatrixXd M(rows.size(), rows[0].size());
+  for (std::size_t i = 0; i < rows.size(); ++i)
+    for (std::size_t j = 0; j < rows[i].size(); ++j) M(i, j) = rows[i][j].get<double>();
+  return M;
+}
+
+std::vector<std::vector<double>> ToRows(const Eigen::MatrixXd& M) {
+  std::vector<std::vector<double>> rows(M.rows(), std::vector<double>(M.cols()));
+  for (int i = 0; i < M.rows(); ++i)
+    for (int j = 0; j < M.cols(); ++j) rows[i][j] = M(i, j);
+  return rows;
+}
+
+Eigen::MatrixXd Kron(const Eigen::MatrixXd& X, const Eigen::MatrixXd& Y) {
+  Eigen::MatrixXd K(X.rows() * Y.rows(), X.cols() * Y.cols());
+  for (int i = 0; i < X.rows(); ++i)
+    for (int j = 0; j < X.cols(); ++j) K.block(i * Y.rows(), j * Y.cols(), Y.rows(), Y.cols()) = X(i, j) * Y;
+  return K;
+}
+
+/// The Markov jump second moments by brute force (DESIGN.md 2.2), independent of covop:
+/// vec Q_j = sum_i T_ij (F_i (x) F_i) vec Q_i + pi_j vec W with T = [[1-p, p], [q, 1-q]],
+/// F_ON = A - BL, F_OFF = A, pi = (q, p) / (p + q); one dense 2n^2 x 2n^2 solve.
+struct KroneckerMarkov {
+  double rho = 0;
+  Eigen::MatrixXd closed, open, total;
+};
+KroneckerMarkov DenseMarkov(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B, const Eigen::MatrixXd& L,
+                            const Eigen::MatrixXd& W, double p, double q) {
+  const int n = static_cast<int>(A.rows()), d = n * n;
+  const Eigen::MatrixXd F[2] = {A - B * L, A};
+  const double T[2][2] = {{1 - p, p}, {q, 1 - q}};
+  Eigen::MatrixXd K = Eigen::MatrixXd::Zero(2 * d, 2 * d);
+  for (int j = 0; j < 2; ++j)
+    for (int i = 0; i < 2; ++i) K.block(j * d, i * d, d, d) = T[i][j] * Kron(F[i], F[i]);
+  KroneckerMarkov out;
+  out.rho = K.eigenvalues().cwiseAbs().maxCoeff();
+  const double pi[2] = {q / (p + q), p / (p + q)};
+  const Eigen::VectorXd w = Eigen::Map<const Eigen::VectorXd>(W.data(), d);
+  Eigen::VectorXd rhs(2 * d);
+  rhs << pi[0] * w, pi[1] * w;
+  const Eigen::VectorXd x = (Eigen::MatrixXd::Identity(2 * d, 2 * d) - K).fullPivLu().solve(rhs);
+  out.closed = Eigen::Map<const Eigen::MatrixXd>(x.data(), n, n);
+  out.open = Eigen::Map<const Eigen::MatrixXd>(x.data() + d, n, n);
+  out.total = out.closed + out.open;
+  return out;
+}
+
+// ---- analyze: the Markov keys ---------------------------------------------------------
+
+class CliMarkov : public CliFixture {
+ protected:
+  /// Analyses `spec` (with extra flags) and checks its Markov covariances against the
+  /// dense Kronecker computation from the plant in `plant_json` and the CLI's gain.
+  void ExpectMatchesKronecker(const json& report, const json& plant_json) {
+    const json& m = report["markov"];
+    const Eigen::MatrixXd A = ToMatrix(plant_json["A"]), B = ToMatrix(plant_json["B"]);
+    const Eigen::MatrixXd W = ToMatrix(plant_json["W"]), L = ToMatrix(report["gain"]["L"]);
+    const KroneckerMarkov ref = DenseMarkov(A, B, L, W, m["p"].get<double>(), m["q"].get<double>());
+    EXPECT_TRUE(Near(m["operator_spectral_radius"], ref.rho, kDenseEigen));
+    ASSERT_TRUE(m["steady_state_covariance"].is_array()) << m.dump();
+    EXPECT_TRUE(NearMatrix(m["steady_state_covariance"], ToRows(ref.total), kKronecker));
+    EXPECT_TRUE(NearMatrix(m["steady_state_covariance_per_mode"]["closed"], ToRows(ref.closed), kKronecker));
+    EXPECT_TRUE(NearMatrix(m["steady_state_covariance_per_mode"]["open"], ToRows(ref.open), kKronecker));
+  }
+
+  /// closed + open = total entrywise.
+  void ExpectModesSumToTotal(const json& m) {
+    const Eigen::MatrixXd closed = ToMatrix(m["steady_state_covariance_per_mode"]["closed"]);
+    const Eigen::MatrixXd open = ToMatrix(m["steady_state_covariance_per_mode"]["open"]);
+    EXPECT_TRUE(NearMatrix(m["steady_state_covariance"], ToRows(closed + open), kClosedForm));
+  }
+
+  std::string PendulumAsMarkov(double p, double q) {
+    json spec = json::parse(ReadFile(Example("pendulum-2x2.json")));
+    spec["name"] = "pendulum-2x2-markov";
+    spec["loss"] = {{"model", "markov"}, {"p", p}, {"q", q}};
+    return WriteSpec("pendulum-markov.json", spec.dump(2));
+  }
+};
+
+TEST_F(CliMarkov, IidChainAgreesWithThePaper) {
+  // paper-markov-scalar.json: p = 0.05, q = 0.95, p + q = 1 (i.i.d.): rho = 0.05 * 3.3^2 +
+  // 0.95 * 0.4^2 = 0.6965 (issue 3), steady E x^2 = W / (1 - rho) with W = 1.
+  const json j = RunJson({"analyze", Example("paper-markov-scalar.json"), "--json"});
+  const json& m = j["markov"];
+  ASSERT_TRUE(m.is_object()) << j.dump();
+  EXPECT_TRUE(Near(m["p"], 0.05, kClosedForm));
+  EXPECT_TRUE(Near(m["q"], 0.95, kClosedForm));
+  const double rho = 0.05 * kAlpha2 + 0.95 * kClosed2;
+  EXPECT_TRUE(Near(m["operator_spectral_radius"], rho, kClosedForm));
+  EXPECT_TRUE(Near(m["operator_spectral_radius"], 0.6965, kQuoted12Digits));
+  EXPECT_EQ(m["mean_square_stable"], true);
+  EXPECT_EQ(m["paper_test_applies"], true);  // ||A - BL||_2 = 0.4 < 1
+  EXPECT_EQ(m["paper_mean_square_stable"], true);
+  EXPECT_EQ(m["paper_verdict_differs"], false);
+  EXPECT_TRUE(Near(m["paper_ratio_bound"], kPaperRatio, kClosedForm));
+  EXPECT_TRUE(NearMatrix(m["steady_state_covariance"], {{1.0 / (1.0 - 0.6965)}}, kClosedForm));
+  ExpectModesSumToTotal(m);
+  // The Kronecker route, with the spec's plant.
+  ExpectMatchesKronecker(j, json::parse(ReadFile(Example("paper-markov-scalar.json")))["plant"]);
+  // The paper's Lemma 15 covariance is exact for an i.i.d. chain.
+  EXPECT_TRUE(NearMatrix(m["paper_steady_state_covariance"], {{1.0 / (1.0 - 0.6965)}}, kClosedForm));
+}
+
+TEST_F(CliMarkov, BurstyLossesPaperSaysStableExactSaysUnstable) {
+  // paper-markov-scalar-bursty.json: p = 0.05, q = 0.9 (issue 3): exact rho =
+  // 1.16630239098, unstable; p/q = 0.0556 < 0.84/9.89 = 0.0849: the paper says stable.
+  const std::string spec = Example("paper-markov-scalar-bursty.json");
+  const json j = RunJson({"analyze", spec, "--json"});
+  const json& m = j["markov"];
+  ASSERT_TRUE(m.is_object()) << j.dump();
+  EXPECT_TRUE(Near(m["operator_spectral_radius"], 1.16630239098, kQuoted12Digits));
+  EXPECT_EQ(m["mean_square_stable"], false);
+  EXPECT_TRUE(m["steady_state_covariance"].is_null());
+  EXPECT_TRUE(m["steady_state_covariance_per_mode"].is_null());
+  EXPECT_EQ(m["paper_test_applies"], true);
+  EXPECT_EQ(m["paper_mean_square_stable"], true);
+  EXPECT_EQ(m["paper_verdict_differs"], true);
+  const RunResult text = Run({"analyze", spec});
+  EXPECT_EQ(text.exit_code, 0) << text.err;
+  EXPECT_NE(text.out.find("The paper's verdict differs from the exact one"), std::string::npos) << text.out;
+  EXPECT_NE(text.out.find("the paper says stable, the loop is NOT mean-square stable"), std::string::npos) << text.out;
+}
+
+TEST_F(CliMarkov, OverridesPaperSaysUnstableExactSaysStable) {
+  // Issue 3: the same plant at (p, q) = (0.5, 1.0): exact rho = 0.974237657130 (stable),
+  // steady E x^2 = 95.4234972678 with W = 1; p/q = 0.5 > 0.0849: the paper says unstable.
+  const std::string spec = Example("paper-markov-scalar-bursty.json");
+  const json j = RunJson({"analyze", spec, "--p", "0.5", "--q", "1", "--json"});
+  const json& m = j["markov"];
+  ASSERT_TRUE(m.is_object()) << j.dump();
+  EXPECT_TRUE(Near(m["p"], 0.5, kClosedForm));
+  EXPECT_TRUE(Near(m["q"], 1.0, kClosedForm));
+  EXPECT_TRUE(Near(m["operator_spectral_radius"], 0.974237657130, kQuoted12Digits));
+  EXPECT_EQ(m["mean_square_stable"], true);
+  EXPECT_TRUE(NearMatrix(m["steady_state_covariance"], {{95.4234972678}}, kQuoted12Digits));
+  ExpectModesSumToTotal(m);
+  ExpectMatchesKronecker(j, json::parse(ReadFile(spec))["plant"]);
+  EXPECT_EQ(m["paper_mean_square_stable"], false);
+  EXPECT_EQ(m["paper_verdict_differs"], true);
+  const RunResult text = Run({"analyze", spec, "--p", "0.5", "--q", "1"});
+  EXPECT_EQ(text.exit_code, 0) << text.err;
+  EXPECT_NE(text.out.find("the paper says unstable, the loop is mean-square stable"), std::string::npos) << text.out;
+}
+
+TEST_F(CliMarkov, PendulumAsMarkovMatchesDenseKronecker) {
+  // Issue 3: pendulum-2x2.json as Markov with p = 0.1, q = 0.6: exact rho = 0.857187724620.
+  const std::string spec = PendulumAsMarkov(0.1, 0.6);
+  const json j = RunJson({"analyze", spec, "--json"});
+  const json& m = j["markov"];
+  ASSERT_TRUE(m.is_object()) << j.dump();
+  EXPECT_TRUE(Near(m["operator_spectral_radius"], 0.857187724620, kQuoted12Digits));
+  EXPECT_EQ(m["mean_square_stable"], true);
+  ExpectMatchesKronecker(j, json::parse(ReadFile(spec))["plant"]);
+  ExpectModesSumToTotal(m);
+  // ||A - BL||_2 = 1.741887705921 >= 1 (issue 2): the paper certifies nothing.
+  EXPECT_EQ(m["paper_test_applies"], false);
+  EXPECT_TRUE(m["paper_ratio_bound"].is_null());
+  EXPECT_EQ(m["paper_mean_square_stable"], false);
+}
+
+TEST_F(CliMarkov, TwoInputThreeByThreeAnalysesWithoutError) {
+  const std::string spec = Example("two-input-3x3-markov.json");
+  const RunResult text = Run({"analyze", spec});
+  EXPECT_EQ(text.exit_code, 0) << text.err;
+  const json j = RunJson({"analyze", spec, "--json"});
+  const json& m = j["markov"];
+  ASSERT_TRUE(m.is_object()) << j.dump();
+  for (const char* key : {"p", "q", "operator_spectral_radius", "mean_square_stable", "steady_state_covariance",
+                          "steady_state_covariance_per_mode", "paper_test_applies", "paper_ratio_bound",
+                          "paper_mean_square_stable"})
+    EXPECT_FALSE(m[key].is_null()) << key << " is null in " << m.dump();
+  ASSERT_EQ(m["mean_square_stable"], true);
+  ExpectMatchesKronecker(j, json::parse(ReadFile(spec))["plant"]);
+  ExpectModesSumToTotal(m);
+}
+
+TEST_F(CliMarkov, BernoulliSpecHasNullMarkov) {
+  for (const char* name : {"paper-bernoulli-scalar.json", "pendulum-2x2.json"}) {
+    const json j = RunJson({"analyze", Example(name), "--json"});
+    ASSERT_TRUE(j.contains("markov")) << name;
+    EXPECT_TRUE(j["markov"].is_null()) << name << ": " << j["markov"].dump();
+  }
+}
+
+// ---- region: Markov ---------------------------------------------------------------------
+
+class CliRegion : public CliFixture {};
+
+TEST_F(CliRegion, BurstyMarkovGridFiles) {
+  const fs::path dir = work_ / "region";
+  const RunResult r = Run({"region", Example("paper-markov-scalar-bursty.json"), "--grid", "20", "--out", dir.string()});
+  ASSERT_EQ(r.exit_code, 0) << r.command << "\n" << r.err;
+  const int N = 20;
+
+  // region.csv: one row per grid point, q-major (region_command.cpp).
+  const Csv csv = ReadCsv(dir / "region.csv");
+  EXPECT_EQ(csv.header, "p,q,rho,exact_stable,paper_stable");
+  ASSERT_EQ(csv.rows.size(), std::size_t(N * N));
+  long counts[4] = {0, 0, 0, 0};  // both stable, both unstable, paper only, exact only
+  bool found_reference = false;
+  for (const auto& row : csv.rows) {
+    ASSERT_EQ(row.size(), 5u);
+    const double p = Number(row[0]), q = Number(row[1]), rho = Number(row[2]);
+    const bool exact = row[3] == "1", paper = row[4] == "1";
+    EXPECT_TRUE(row[3] == "0" || row[3] == "1") << row[3];
+    EXPECT_TRUE(row[4] == "0" || row[4] == "1") << row[4];
+    EXPECT_EQ(exact, rho < 1.0) << "p = " << p << ", q = " << q;
+    EXPECT_EQ(paper, p / q < kPaperRatio) << "p = " << p << ", q = " << q;
+    ++counts[exact && paper ? 0 : (!exact && !paper ? 1 : (paper ? 2 : 3))];
+    if (std::abs(p - 0.05) < kLookup && std::abs(q - 0.9) < kLookup) {
+      found_reference = true;
+      // Issue 3: exact rho = 1.16630239098 (unstable), the paper says stable.
+      EXPECT_TRUE(NearValue(rho, 1.16630239098, kQuoted12Digits));
+      EXPECT_EQ(row[3], "0");
+      EXPECT_EQ(row[4], "1");
+    }
+  }
+  EXPECT_TRUE(found_reference) << "no row p = 0.05, q = 0.9";
+
+  // region.json: grid, rho (rows indexed by q, columns by p), boundary, paper line, areas.
+  const json doc = json::parse(ReadFile(dir / "region.json"));
+  ASSERT_TRUE(doc["grid"]["p"].is_array() && doc["grid"]["q"].is_array()) << doc["grid"].dump();
+  ASSERT_EQ(doc["grid"]["p"].size(), std::size_t(N));
+  ASSERT_EQ(doc["grid"]["q"].size(), std::size_t(N));
+  for (int k = 0; k < N; ++k) {
+    EXPECT_TRUE(Near(doc["grid"]["p"][k], double(k + 1) / N, kClosedForm));
+    EXPECT_TRUE(Near(doc["grid"]["q"][k], double(k + 1) / N, kClosedForm));
+  }
+  ASSERT_TRUE(doc["rho"].is_array());
+  ASSERT_EQ(doc["rho"].size(), std::size_t(N));
+  for (int i = 0; i < N; ++i) {
+    ASSERT_EQ(doc["rho"][i].size(), std::size_t(N)) << "row " << i;
+    for (int j = 0; j < N; ++j) {
+      const auto& row = csv.rows[i * N + j];
+      EXPECT_TRUE(Near(doc["grid"]["p"][j], Number(row[0]), kCsvDigits)) << i << ", " << j;
+      EXPECT_TRUE(Near(doc["grid"]["q"][i], Number(row[1]), kCsvDigits)) << i << ", " << j;
+      EXPECT_TRUE(Near(doc["rho"][i][j], Number(row[2]), kCsvDigits)) << i << ", " << j;
+    }
+  }
+  ASSERT_TRUE(doc["paper_line"].is_object()) << doc["paper_line"].dump();
+  EXPECT_TRUE(Near(doc["paper_line"]["ratio"], kPaperRatio, kClosedForm));
+  const json& areas = doc["areas"];
+  const char* keys[4] = {"both_stable", "both_unstable", "paper_stable_exact_unstable", "paper_unstable_exact_stable"};
+  double sum = 0;
+  for (int k = 0; k < 4; ++k) {
+    ASSERT_TRUE(areas[keys[k]].is_number()) << keys[k] << " in " << areas.dump();
+    EXPECT_TRUE(Near(areas[keys[k]], counts[k] / double(N * N), kClosedForm)) << keys[k];
+    sum += areas[keys[k]].get<double>();
+  }
+  EXPECT_NEAR(sum, 1.0, kAreaSum);
+  EXPECT_EQ(areas.size(), 4u) << areas.dump();
+
+  // boundary.csv and region.json's boundary: the crossings of rho = 1 (one for each grid
+  // q above 1 - 1/alpha^2, DESIGN.md 2.2: q = 0.95 and q = 1 on this grid), each at the
+  // closed-form root p*(q) = (1 - c^2)(1 - (1-q) alpha^2) / (c^2 (alpha^2 - 1)).
+  const Csv boundary = ReadCsv(dir / "boundary.csv");
+  EXPECT_EQ(boundary.header, "q,p");
+  ASSERT_TRUE(doc["boundary"].is_array());
+  ASSERT_EQ(boundary.rows.size(), doc["boundary"].size());
+  ASSERT_EQ(doc["boundary"].size(), 2u) << doc["boundary"].dump();
+  for (std::size_t k = 0; k < boundary.rows.size(); ++k) {
+    const json& b = doc["boundary"][k];
+    ASSERT_TRUE(b["q"].is_number() && b["p"].is_number()) << b.dump();
+    EXPECT_TRUE(Near(b["q"], Number(boundary.rows[k][0]), kCsvDigits));
+    EXPECT_TRUE(Near(b["p"], Number(boundary.rows[k][1]), kCsvDigits));
+    const double q = b["q"].get<double>();
+    const double p_root = (1 - kClosed2) * (1 - (1 - q) * kAlpha2) / (kClosed2 * (kAlpha2 - 1));
+    EXPECT_TRUE(Near(b["p"], p_root, kBoundaryP)) << b.dump();
+    if (b.contains("rho")) {
+      EXPECT_LE(std::abs(b["rho"].get<double>() - 1.0), kBoundaryRho) << b.dump();
+    }
+  }
+  EXPECT_TRUE(Near(doc["boundary"][0]["q"], 0.95, kClosedForm));
+  EXPECT_TRUE(Near(doc["boundary"][1]["q"], 1.0, kClosedForm));
+}
+
+TEST_F(CliRegion, MarkovPlotsAreValid) {
+  const fs::path dir = work_ / "region";
+  const RunResult r = Run({"region", Example("paper-markov-scalar-bursty.json"), "--grid", "20", "--out", dir.string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  if (!CheckPlots(dir, {"region"}, r.out)) GTEST_SKIP() << "gnuplot not installed: only the .gp script was checked";
+}
+
+TEST_F(CliRegion, JsonFlagPrintsRegionJson) {
+  const fs::path dir = work_ / "region";
+  const json printed = RunJson({"region", Example("paper-markov-scalar-bursty.json"), "--grid", "10", "--out",
+                                dir.string(), "--json"});
+  EXPECT_EQ(printed, json::parse(ReadFile(dir / "region.json")));
+  EXPECT_EQ(printed["model"], "markov");
+}
+
+TEST_F(CliRegion, PendulumHasNoPaperLine) {
+  // ||A - BL||_2 >= 1 for the pendulum (issue 2): paper_line is null, nothing is paper-stable.
+  const fs::path dir = work_ / "region";
+  const RunResult r = Run({"region", Example("pendulum-2x2.json"), "--model", "markov", "--grid", "12", "--out",
+                           dir.string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json doc = json::parse(ReadFile(dir / "region.json"));
+  EXPECT_TRUE(doc["paper_line"].is_null()) << doc["paper_line"].dump();
+  EXPECT_EQ(doc["areas"]["both_stable"], 0.0);
+  EXPECT_EQ(doc["areas"]["paper_stable_exact_unstable"], 0.0);
+  for (const json& b : doc["boundary"]) {
+    if (b.contains("rho")) {
+      EXPECT_LE(std::abs(b["rho"].get<double>() - 1.0), kBoundaryRho) << b.dump();
+    }
+  }
+}
+
+// ---- region: Bernoulli ------------------------------------------------------------------
+
+TEST_F(CliRegion, BernoulliScalarIntervalsAndCapacity) {
+  const fs::path dir = work_ / "region";
+  const RunResult r = Run({"region", Example("paper-bernoulli-scalar.json"), "--model", "bernoulli", "--grid", "20",
+                           "--out", dir.string()});
+  ASSERT_EQ(r.exit_code, 0) << r.command << "\n" << r.err;
+  const json doc = json::parse(ReadFile(dir / "region.json"));
+  EXPECT_EQ(doc["model"], "bernoulli");
+  // Issue 2: p* = (1 - c^2) / (alpha^2 - c^2) = 0.078285181733458, and Theorem 7 gives the
+  // same for a scalar plant; at C = 6: Theorem 4 0.0780340831305, data-rate 0.0916055885753.
+  EXPECT_TRUE(Near(doc["exact"]["critical_p"], 0.078285181733458, kQuoted12Digits));
+  EXPECT_TRUE(Near(doc["exact"]["critical_p"], (1 - kClosed2) / (kAlpha2 - kClosed2), kClosedForm));
+  EXPECT_TRUE(Near(doc["paper"]["theorem7_bound"], 0.078285181733458, kQuoted12Digits));
+  EXPECT_EQ(doc["paper"]["theorem7_applies"], true);
+  EXPECT_TRUE(Near(doc["capacity"]["paper_theorem4_critical_p"], 0.0780340831305, kQuoted12Digits));
+  EXPECT_TRUE(Near(doc["capacity"]["data_rate_critical_p"], 0.0916055885753, kQuoted12Digits));
+  // The exact admissible set is one interval [0, p*).
+  ASSERT_TRUE(doc["exact"]["admissible"].is_array());
+  ASSERT_EQ(doc["exact"]["admissible"].size(), 1u) << doc["exact"].dump();
+  EXPECT_TRUE(Near(doc["exact"]["admissible"][0]["lower"], 0.0, kClosedForm));
+  EXPECT_TRUE(Near(doc["exact"]["admissible"][0]["upper"], 0.078285181733458, kQuoted12Digits));
+
+  // region.csv: p = k/N for k = 0..N (region_command.cpp), rho = p alpha^2 + (1-p) c^2.
+  const Csv csv = ReadCsv(dir / "region.csv");
+  EXPECT_EQ(csv.header, "p,rho,exact_stable,paper_stable");
+  ASSERT_EQ(csv.rows.size(), doc["grid"]["p"].size());
+  ASSERT_EQ(csv.rows.size(), doc["rho"].size());
+  bool found = false;
+  for (std::size_t k = 0; k < csv.rows.size(); ++k) {
+    const auto& row = csv.rows[k];
+    ASSERT_EQ(row.size(), 4u);
+    const double p = Number(row[0]), rho = Number(row[1]);
+    EXPECT_TRUE(Near(doc["grid"]["p"][k], p, kCsvDigits));
+    EXPECT_TRUE(Near(doc["rho"][k], rho, kCsvDigits));
+    EXPECT_TRUE(NearValue(rho, p * kAlpha2 + (1 - p) * kClosed2, kCsvDigits)) << "p = " << p;
+    EXPECT_EQ(row[2], p < 0.078285181733458 ? "1" : "0") << "p = " << p;
+    EXPECT_EQ(row[3], p < 0.078285181733458 ? "1" : "0") << "p = " << p;
+    if (std::abs(p - 0.05) < kLookup) {
+      found = true;
+      // 0.05 * 10.89 + 0.95 * 0.16 = 0.6965 (issue 2).
+      EXPECT_TRUE(NearValue(rho, 0.6965, kCsvDigits));
+    }
+  }
+  EXPECT_TRUE(found) << "no row p = 0.05";
+  if (!CheckPlots(dir, {"region"}, r.out)) GTEST_SKIP() << "gnuplot not installed";
+}
+
+// ---- region: bad input ------------------------------------------------------------------
+
+TEST_F(CliRegion, BadInputExitsTwoNamingTheFlagAndWritesNothing) {
+  const std::string bursty = Example("paper-markov-scalar-bursty.json");
+  const std::string out = (work_ / "out").string();
+  const std::string missing_parent = (work_ / "no-such-folder" / "out").string();
+  struct Case {
+    std::vector<std::string> args;
+    std::string flag;
+  };
+  const std::vector<Case> cases = {
+      {{"region", bursty, "--grid", "1", "--out", out}, "--grid"},
+      {{"region", bursty, "--model", "foo", "--out", out}, "--model"},
+      {{"region", bursty, "--grid", "5", "--out", missing_parent}, "--out"},
+  };
+  for (const Case& c : cases) {
+    for (const bool with_json : {false, true}) {
+      std::vector<std::string> args = c.args;
+      if (with_json) args.push_back("--json");
+      const RunResult r = Run(args);
+      SCOPED_TRACE(r.command);
+      EXPECT_EQ(r.exit_code, 2) << r.err;
+      EXPECT_NE(r.err.find("covop: " + c.flag + ": "), std::string::npos) << r.err;
+      EXPECT_TRUE(r.out.empty()) << r.out;
+      if (with_json) {
+        const json error = ErrorObject(r.err);
+        ASSERT_TRUE(error.is_object()) << r.err;
+        EXPECT_EQ(error["error"]["field"], c.flag);
+      }
+      EXPECT_EQ(WorkFiles(), std::set<std::string>{}) << "files were created";
+    }
+  }
+}
+
+// ---- curves ---------------------------------------------------------------------------
+
+class CliCurves : public CliFixture {};
+
+/// The curves.csv cell as an optional number ("" = no admissible p).
+std::optional<double> Cell(const std::string& text) {
+  if (text.empty()) return std::nullopt;
+  return Number(text);
+}
+
+TEST_F(CliCurves, DefaultsReproduceThePaperFigures) {
+  const fs::path dir = work_ / "curves";
+  const RunResult r = Run({"curves", "--out", dir.string()});
+  ASSERT_EQ(r.exit_code, 0) << r.command << "\n" << r.err;
+  const Csv csv = ReadCsv(dir / "curves.csv");
+  EXPECT_EQ(csv.header, "alpha,capacity_bits,p_paper,p_paper_best_gain,p_data_rate,pq_ratio_paper_markov");
+  // Defaults: alphas 1.5, 2, 3.3, 5 and capacities 0:12:0.1 (121 values).
+  ASSERT_EQ(csv.rows.size(), 4u * 121u);
+  const std::vector<double> alphas = {1.5, 2.0, 3.3, 5.0};
+  bool found_reference = false;
+  for (std::size_t k = 0; k < csv.rows.size(); ++k) {
+    const auto& row = csv.rows[k];
+    ASSERT_EQ(row.size(), 6u) << k;
+    const double alpha = Number(row[0]), C = Number(row[1]);
+    EXPECT_EQ(alpha, alphas[k / 121]) << k;
+    EXPECT_TRUE(NearValue(C, 0.1 * double(k % 121), kCsvDigits)) << k;
+    const auto p_paper = Cell(row[2]), p_best = Cell(row[3]), p_rate = Cell(row[4]), pq = Cell(row[5]);
+    if (k % 121 == 0) {
+      // C = 0: below every floor, no p is admissible.
+      EXPECT_FALSE(p_paper || p_best || p_rate || pq) << "alpha " << alpha << " at C = 0";
+    }
+    for (const auto& v : {p_paper, p_best, p_rate})
+      if (v) {
+        EXPECT_GT(*v, 0.0);
+        EXPECT_LE(*v, 1.0);
+      }
+    // Invariants (STYLE.md 7): the data-rate theorem is exact for any coder, so the
+    // paper's Theorem 4 coder admits no more; the best gain is optimal in the same model.
+    if (p_paper && p_rate) {
+      EXPECT_LE(*p_paper, *p_rate * (1 + kCsvDigits)) << alpha << ", C = " << C;
+    }
+    if (p_paper) {
+      ASSERT_TRUE(p_best.has_value()) << alpha << ", C = " << C;
+      EXPECT_LE(*p_paper, *p_best * (1 + kCsvDigits)) << alpha << ", C = " << C;
+    }
+    if (alpha == 3.3 && std::abs(C - 6.0) < kLookup) {
+      found_reference = true;
+      // Issue 2's values at C = 6: Theorem 4 and the data-rate theorem.
+      ASSERT_TRUE(p_paper && p_rate && p_best && pq);
+      EXPECT_TRUE(NearValue(*p_paper, 0.0780340831305, kQuoted12Digits));
+      EXPECT_TRUE(NearValue(*p_rate, 0.0916055885753, kQuoted12Digits));
+      // Data-rate theorem: (p + (1-p) 2^-2C) alpha^2 < 1.
+      const double tail = std::ldexp(1.0, -12);
+      EXPECT_TRUE(NearValue(*p_rate, (1 / kAlpha2 - tail) / (1 - tail), kCsvDigits));
+      // Theorem 13 part 2: (1 - c^2 - eta G) / (alpha^2 - 1), eta = 2 pi e / 2^(2C), G = l^2 / 12.
+      const double eta = 2 * M_PI * M_E * tail, G = 2.9 * 2.9 / 12;
+      EXPECT_TRUE(NearValue(*pq, (1 - kClosed2 - eta * G) / (kAlpha2 - 1), kCsvDigits));
+      // Best scalar gain (curves_command.cpp): w0 = alpha^2 eta / (12 + eta).
+      const double w0 = kAlpha2 * eta / (12 + eta);
+      EXPECT_TRUE(NearValue(*p_best, (1 - w0) / (kAlpha2 - w0), kCsvDigits));
+    }
+  }
+  EXPECT_TRUE(found_reference) << "no row alpha = 3.3, C = 6";
+
+  // curves.json carries the same numbers (null where the CSV cell is empty).
+  const json doc = json::parse(ReadFile(dir / "curves.json"));
+  EXPECT_TRUE(Near(doc["closed_loop"], 0.4, kClosedForm));
+  EXPECT_TRUE(Near(doc["b"], 1.0, kClosedForm));
+  ASSERT_EQ(doc["capacity_bits"].size(), 121u);
+  ASSERT_EQ(doc["series"].size(), 4u);
+  const char* columns[4] = {"p_paper", "p_paper_best_gain", "p_data_rate", "pq_ratio_paper_markov"};
+  for (std::size_t s = 0; s < 4; ++s) {
+    const json& series = doc["series"][s];
+    EXPECT_TRUE(Near(series["alpha"], alphas[s], kClosedForm));
+    for (int c = 0; c < 4; ++c) {
+      ASSERT_EQ(series[columns[c]].size(), 121u) << columns[c];
+      for (std::size_t k = 0; k < 121; ++k) {
+        const std::string& cell = csv.rows[s * 121 + k][2 + c];
+        const json& value = series[columns[c]][k];
+        if (cell.empty()) {
+          EXPECT_TRUE(value.is_null()) << columns[c] << " " << s << ", " << k << ": " << value.dump();
+        } else {
+          EXPECT_TRUE(Near(value, Number(cell), kCsvDigits)) << columns[c] << " " << s << ", " << k;
+        }
+      }
+    }
+  }
+  if (!CheckPlots(dir, {"curves", "curves_markov"}, r.out)) GTEST_SKIP() << "gnuplot not installed";
+}
+
+TEST_F(CliCurves, SpecSetsTheClosedLoop) {
+  // paper-bernoulli-scalar.json: alpha - b l = 3.3 - 2.9 = 0.4, b = 1.
+  const fs::path dir = work_ / "curves";
+  const RunResult r = Run({"curves", Example("paper-bernoulli-scalar.json"), "--out", dir.string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json doc = json::parse(ReadFile(dir / "curves.json"));
+  EXPECT_TRUE(Near(doc["closed_loop"], 0.4, kClosedForm));
+  EXPECT_TRUE(Near(doc["b"], 1.0, kClosedForm));
+  EXPECT_EQ(doc["name"], "paper-bernoulli-scalar");
+  // With the loop held at 0.4, l = (alpha - 0.4) / b: 2.9 at alpha = 3.3.
+  for (const json& s : doc["series"]) {
+    if (std::abs(s["alpha"].get<double>() - 3.3) < kLookup) {
+      EXPECT_TRUE(Near(s["gain_l"], 2.9, kClosedForm));
+    }
+  }
+  // --closed-loop 0.2 without a spec changes the paper's curve but not the data-rate one.
+  const fs::path other = work_ / "curves-0.2";
+  ASSERT_EQ(Run({"curves", "--closed-loop", "0.2", "--out", other.string()}).exit_code, 0);
+  const json doc2 = json::parse(ReadFile(other / "curves.json"));
+  EXPECT_TRUE(Near(doc2["closed_loop"], 0.2, kClosedForm));
+  EXPECT_EQ(doc2["series"][2]["p_data_rate"], doc["series"][2]["p_data_rate"]);
+  EXPECT_NE(doc2["series"][2]["p_paper"], doc["series"][2]["p_paper"]);
+}
+
+TEST_F(CliCurves, BadInputExitsTwoNamingTheFlag) {
+  const std::string out = (work_ / "out").string();
+  struct Case {
+    std::vector<std::string> args;
+    std::string flag;
+  };
+  const std::vector<Case> cases = {
+      {{"curves", "--alphas", "0.5", "--out", out}, "--alphas"},  // |alpha| must exceed 1
+      {{"curves", "--capacity", "5:1:0.1", "--out", out}, "--capacity"},  // stop < start
+      {{"curves", "--alphas", "x", "--out", out}, "--alphas"},
+      {{"curves", "--out", (work_ / "no-such-folder" / "out").string()}, "--out"},
+  };
+  for (const Case& c : cases) {
+    const RunResult r = Run(c.args);
+    SCOPED_TRACE(r.command);
+    EXPECT_EQ(r.exit_code, 2) << r.err;
+    EXPECT_NE(r.err.find("covop: " + c.flag + ": "), std::string::npos) << r.err;
+    EXPECT_TRUE(r.out.empty()) << r.out;
+    EXPECT_EQ(WorkFiles(), std::set<std::string>{}) << "files were created";
+  }
+}
+
+// ---- bench region -----------------------------------------------------------------------
+
+class CliBenchRegion : public CliFixture {};
+
+TEST_F(CliBenchRegion, SmallRunReportsTheBar) {
+  // Only the report's shape and its invariants: timings are a benchmark's job, not a test's.
+  const json j = RunJson({"bench", "region", "--grid", "30", "--n", "3", "--json"});
+  ASSERT_TRUE(j.is_object());
+  ASSERT_TRUE(j["seconds"].is_number()) << j.dump();
+  EXPECT_GE(j["seconds"].get<double>(), 0.0);
+  EXPECT_EQ(j["points"], 900);
+  EXPECT_EQ(j["n"], 3);
+  EXPECT_EQ(j["grid"], 30);
+  EXPECT_EQ(j["identical_across_thread_counts"], true);
+  ASSERT_TRUE(j["boundary_max_abs_rho_minus_one"].is_number()) << j.dump();
+  EXPECT_LE(j["boundary_max_abs_rho_minus_one"].get<double>(), kBoundaryRho);
+  EXPECT_TRUE(j["seed"].is_number_integer()) << j.dump();
+}
+
+TEST_F(CliBenchRegion, BadInputExitsTwo) {
+  for (const auto& [args, flag] :
+       {std::pair<std::vector<std::string>, std::string>{{"bench", "region", "--n", "0"}, "--n"},
+        std::pair<std::vector<std::string>, std::string>{{"bench", "region", "--grid", "1"}, "--grid"}}) {
+    const RunResult r = Run(args);
+    SCOPED_TRACE(r.command);
+    EXPECT_EQ(r.exit_code, 2) << r.err;
+    EXPECT_NE(r.err.find("covop: " + flag + ": "), std::string::npos) << r.err;
+  }
+}
+
+}  // namespace
+}  // namespace covop

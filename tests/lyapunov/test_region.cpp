@@ -1,0 +1,484 @@
+// Admissible Markov loss regions (issue 3, "Regions and curves" and "What must hold";
+// DESIGN.md 2.2): the grid of rho(A_markov(p, q)) against the scalar closed form, the
+// exact boundary rho = 1 against the closed-form root in p, the areas against an
+// independent classification, thread-count invariance, and the warm-started Perron
+// solver against the dense eigensolve on vector plants.
+#include <gtest/gtest.h>
+
+#include <Eigen/Eigenvalues>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <optional>
+#include <random>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "covop/lyapunov/markov.hpp"
+#include "covop/lyapunov/region.hpp"
+#include "covop/lyapunov/stability.hpp"
+#include "lyapunov/fixtures.hpp"
+#include "support/random_systems.hpp"
+#include "support/tolerances.hpp"
+
+namespace covop::lyapunov {
+namespace {
+
+using covop::testing::kEps;
+
+// The paper's scalar loop (paper-markov-scalar*.json, fixtures.hpp): alpha = 3.3,
+// c = alpha - b l = 0.4.
+constexpr double kAlpha = 3.3;
+constexpr double kClosed = 0.4;
+constexpr double kAlpha2 = kAlpha * kAlpha;    // 10.89
+constexpr double kClosed2 = kClosed * kClosed;  // 0.16
+/// Theorems 13/16 for the scalar loop: (1 - c^2) / (alpha^2 - 1) = 0.84 / 9.89.
+constexpr double kPaperRatio = 0.84 / 9.89;
+/// DESIGN.md 2.2: every q <= 1 - 1/alpha^2 (~0.9082) is unstable for every p > 0.
+constexpr double kLongBurstQ = 1.0 - 1.0 / kAlpha2;
+
+/// Issue 3: region boundary points satisfy |rho - 1| <= 1e-9.
+constexpr double kBoundaryRho = 1e-9;
+/// Issue 3: the boundary is traced "to 1e-10 in p" (bisection stops at 1e-12 width).
+constexpr double kBoundaryP = 1e-10;
+/// region.cpp stops the shift-invert iteration at eigen-residual 1e-14 * max(1, ||M||_inf).
+constexpr double kPerronStopRule = 1e-14;
+/// A Rayleigh quotient with residual r is an exact eigenvalue of M - r x^T, so its error
+/// is <= kappa(rho) ||r|| to first order; 2x covers the second-order term.
+constexpr double kFirstOrderHeadroom = 2.0;
+/// The closed form itself (a square root of a 2x2 discriminant): a few roundings.
+constexpr double kClosedFormRounding = 64 * kEps;
+/// The brief's bar for warm-started Perron vs the dense eigensolve (~4500 eps): the
+/// pendulum's and random system's operators are mildly non-normal, so the first-order
+/// error kappa * 1e-14 * ||M|| stays well under it.
+constexpr double kPerronVsDense = 4500 * kEps;
+/// The dense eigensolve of a 2n^2 x 2n^2 nonnegative matrix, n <= 3, at the boundary:
+/// the Perron root is simple, so ~1e2 eps relative; the region's residual bar is 1e-9.
+constexpr double kDenseEigen = 1e2 * kEps;
+/// Area fractions are counts / N^2: summing four of them rounds at most 4 times.
+constexpr double kAreaSum = 4 * kEps;
+
+/// The exact scalar test written out from DESIGN.md 2.2 (independent of markov.cpp):
+/// (1-p) c^2 < 1, (1-q) alpha^2 < 1 and (1 - (1-p) c^2)(1 - (1-q) alpha^2) > p q c^2 alpha^2.
+bool ScalarExactStable(double p, double q) {
+  const double on = (1.0 - p) * kClosed2, off = (1.0 - q) * kAlpha2;
+  return on < 1.0 && off < 1.0 && (1.0 - on) * (1.0 - off) > p * q * kClosed2 * kAlpha2;
+}
+
+/// The root in p of det(I - M(p, q)) = 0 for the 2x2 matrix
+/// M = [[(1-p) c^2, q alpha^2], [p c^2, (1-q) alpha^2]]: the determinant is linear in p,
+/// (1 - c^2 + p c^2)(1 - (1-q) alpha^2) - p q c^2 alpha^2 = 0, so
+/// p*(q) = (1 - c^2)(1 - (1-q) alpha^2) / (c^2 (alpha^2 - 1)).
+double ScalarBoundaryP(double q) {
+  return (1.0 - kClosed2) * (1.0 - (1.0 - q) * kAlpha2) / (kClosed2 * (kAlpha2 - 1.0));
+}
+
+/// First-order error bound of the warm-started Perron root at (p, q) for the scalar loop:
+/// kappa(rho) * 1e-14 * max(1, ||M||_inf), kappa = ||x|| ||y|| / |y^T x| from the right
+/// and left Perron vectors of the 2x2 matrix M (closed form).
+double ScalarPerronErrorBound(double p, double q) {
+  const double rho = markov_scalar_spectral_radius(kAlpha, kClosed, p, q);
+  Eigen::Matrix2d M;
+  M << (1 - p) * kClosed2, q * kAlpha2, p * kClosed2, (1 - q) * kAlpha2;
+  // (M - rho I) x = 0 and y^T (M - rho I) = 0, using the first row / first column.
+  Eigen::Vector2d x(q * kAlpha2, rho - (1 - p) * kClosed2);
+  Eigen::Vector2d y(p * kClosed2, rho - (1 - p) * kClosed2);
+  if (x.norm() == 0.0 || y.norm() == 0.0 || std::abs(y.dot(x)) == 0.0) return kClosedFormRounding * rho;
+  const double kappa = x.norm() * y.norm() / std::abs(y.dot(x));
+  const double stop = kPerronStopRule * std::max(1.0, M.cwiseAbs().rowwise().sum().maxCoeff());
+  return kFirstOrderHeadroom * kappa * stop + kClosedFormRounding * rho;
+}
+
+MarkovRegion ScalarRegion(int grid, int threads = 1) {
+  const covop::testing::PaperScalar loop;
+  MarkovRegionOptions options;
+  options.grid = grid;
+  options.threads = threads;
+  return markov_region(loop.A, loop.G, options);
+}
+
+/// A seeded random 3x3 pair: rho(A) = 1.2 (unstable plant), rho(G) = 0.6 (stable loop).
+struct RandomPair {
+  Matrix A, G;
+};
+RandomPair Random3x3(std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  RandomPair pair;
+  pair.A = covop::testing::random_with_spectral_radius(3, 1.2, rng);
+  pair.G = covop::testing::random_with_spectral_radius(3, 0.6, rng);
+  return pair;
+}
+
+// ---- the scalar loop: grid, boundary, areas -----------------------------------------
+
+TEST(RegionScalar, GridMatchesItsDefinition) {
+  const int N = 20;
+  const MarkovRegion r = ScalarRegion(N);
+  ASSERT_EQ(r.p_grid.size(), std::size_t(N));
+  ASSERT_EQ(r.q_grid.size(), std::size_t(N));
+  ASSERT_EQ(r.rho.rows(), N);
+  ASSERT_EQ(r.rho.cols(), N);
+  // Issue 3: p, q in {1/N, 2/N, ..., 1}.
+  for (int k = 0; k < N; ++k) {
+    EXPECT_DOUBLE_EQ(r.p_grid[k], double(k + 1) / N);
+    EXPECT_DOUBLE_EQ(r.q_grid[k], double(k + 1) / N);
+  }
+  EXPECT_TRUE(r.summary.converged()) << r.summary.brief();
+  EXPECT_GE(r.summary.seconds, 0.0);
+}
+
+TEST(RegionScalar, RhoMatchesTheClosedForm) {
+  // DESIGN.md 2.2: rho is the Perron root of the 2x2 matrix. The warm-started iteration
+  // returns the two-sided Rayleigh quotient, whose error is the product of the right and
+  // left residuals (~1e-28 relative), far inside both its first-order bound
+  // (ScalarPerronErrorBound) and issue 3's 1e-12; the closed form rounds at ~64 eps.
+  constexpr double kTwoSidedRelative = 1e-12;
+  const int N = 100;
+  const MarkovRegion r = ScalarRegion(N);
+  double worst_relative = 0;
+  for (int i = 0; i < N; ++i)
+    for (int j = 0; j < N; ++j) {
+      const double p = r.p_grid[j], q = r.q_grid[i];
+      const double exact = markov_scalar_spectral_radius(kAlpha, kClosed, p, q);
+      EXPECT_NEAR(r.rho(i, j), exact, ScalarPerronErrorBound(p, q)) << "p = " << p << ", q = " << q;
+      EXPECT_NEAR(r.rho(i, j), exact, kTwoSidedRelative * exact) << "p = " << p << ", q = " << q;
+      worst_relative = std::max(worst_relative, std::abs(r.rho(i, j) - exact) / exact);
+    }
+  ::testing::Test::RecordProperty("worst_relative_error_vs_closed_form", std::to_string(worst_relative));
+}
+
+TEST(RegionScalar, NoStablePointWithLongOffBursts) {
+  // Issue 3 ("What must hold") and DESIGN.md 2.2: for q <= 1 - 1/alpha^2 ~ 0.9082,
+  // (1-q) alpha^2 >= 1 is a diagonal entry of the nonnegative 2x2 matrix, so rho >= 1.
+  ASSERT_NEAR(kLongBurstQ, 0.9082, covop::testing::kQuoted4Digits);  // the issue's quoted value
+  for (int N : {20, 100}) {
+    SCOPED_TRACE("grid " + std::to_string(N));
+    const MarkovRegion r = ScalarRegion(N);
+    int rows_checked = 0;
+    for (int i = 0; i < N; ++i) {
+      if (r.q_grid[i] > kLongBurstQ) continue;
+      ++rows_checked;
+      for (int j = 0; j < N; ++j) EXPECT_GE(r.rho(i, j), 1.0) << "p = " << r.p_grid[j] << ", q = " << r.q_grid[i];
+    }
+    EXPECT_EQ(rows_checked, int(std::floor(kLongBurstQ * N)));
+    for (const BoundaryPoint& b : r.boundary) EXPECT_GT(b.q, kLongBurstQ) << "crossing at q = " << b.q;
+  }
+}
+
+TEST(RegionScalar, BoundaryPointsAreRootsOfTheClosedForm) {
+  const int N = 100;
+  const MarkovRegion r = ScalarRegion(N);
+  // One crossing for every grid q above the long-burst threshold: rho(p = 0) =
+  // max(c^2, (1-q) alpha^2) < 1 there, rho(p = 1) > 1, and det(I - M) is linear in p.
+  std::vector<double> expected_q;
+  for (double q : r.q_grid)
+    if (q > kLongBurstQ) {
+      ASSERT_GT(ScalarBoundaryP(q), 0.0);
+      ASSERT_LT(ScalarBoundaryP(q), 1.0);
+      expected_q.push_back(q);
+    }
+  ASSERT_EQ(r.boundary.size(), expected_q.size());
+  double worst = 0;
+  for (std::size_t k = 0; k < r.boundary.size(); ++k) {
+    const BoundaryPoint& b = r.boundary[k];
+    SCOPED_TRACE("q = " + std::to_string(b.q));
+    EXPECT_EQ(b.q, expected_q[k]);  // grid values, copied
+    EXPECT_LE(std::abs(b.rho - 1.0), kBoundaryRho);
+    EXPECT_NEAR(b.p, ScalarBoundaryP(b.q), kBoundaryP);
+    EXPECT_NEAR(markov_scalar_spectral_radius(kAlpha, kClosed, b.p, b.q), 1.0, kBoundaryRho);
+    worst = std::max(worst, std::abs(b.rho - 1.0));
+  }
+  // The summary's residual is the worst |rho - 1| over the boundary (region.hpp).
+  EXPECT_DOUBLE_EQ(r.summary.relative_residual, worst);
+  EXPECT_LE(r.summary.relative_residual, kBoundaryRho);
+}
+
+TEST(RegionScalar, BoundaryIsSortedByQThenP) {
+  const covop::testing::Pendulum pendulum;  // several crossings per row for some q
+  MarkovRegionOptions options;
+  options.grid = 40;
+  const MarkovRegion r = markov_region(pendulum.A, pendulum.G, options);
+  ASSERT_FALSE(r.boundary.empty());
+  for (std::size_t k = 1; k < r.boundary.size(); ++k) {
+    const BoundaryPoint &a = r.boundary[k - 1], &b = r.boundary[k];
+    EXPECT_TRUE(a.q < b.q || (a.q == b.q && a.p < b.p)) << k;
+  }
+}
+
+TEST(RegionScalar, AreasMatchAnIndependentClassification) {
+  const int N = 100;
+  const MarkovRegion r = ScalarRegion(N);
+  ASSERT_TRUE(r.paper_ratio.has_value());
+  EXPECT_NEAR(*r.paper_ratio, kPaperRatio, kClosedFormRounding);
+  long both_stable = 0, both_unstable = 0, paper_only = 0, exact_only = 0;
+  for (int i = 0; i < N; ++i)
+    for (int j = 0; j < N; ++j) {
+      const double p = double(j + 1) / N, q = double(i + 1) / N;
+      const bool exact = ScalarExactStable(p, q);
+      const bool paper = p / q < kPaperRatio;
+      EXPECT_EQ(r.rho(i, j) < 1.0, exact) << "p = " << p << ", q = " << q;
+      (exact && paper ? both_stable : !exact && !paper ? both_unstable : paper ? paper_only : exact_only) += 1;
+    }
+  const double total = double(N) * N;
+  EXPECT_DOUBLE_EQ(r.areas.both_stable, both_stable / total);
+  EXPECT_DOUBLE_EQ(r.areas.both_unstable, both_unstable / total);
+  EXPECT_DOUBLE_EQ(r.areas.paper_stable_exact_unstable, paper_only / total);
+  EXPECT_DOUBLE_EQ(r.areas.paper_unstable_exact_stable, exact_only / total);
+  EXPECT_NEAR(r.areas.both_stable + r.areas.both_unstable + r.areas.paper_stable_exact_unstable +
+                  r.areas.paper_unstable_exact_stable,
+              1.0, kAreaSum);
+  // The paper's test is neither necessary nor sufficient (DESIGN.md 2.2): both kinds of
+  // disagreement occur on this grid, e.g. (0.05, 0.9) and (0.5, 1.0) from issue 3.
+  EXPECT_GT(paper_only, 0);
+  EXPECT_GT(exact_only, 0);
+}
+
+TEST(RegionScalar, IssueReferencePointsOnTheGrid) {
+  // Issue 3: (p, q) = (0.05, 0.9): rho = 1.16630239098, paper says stable;
+  // (0.5, 1.0): rho = 0.974237657130, paper says unstable. Both lie on the 20-point grid.
+  const MarkovRegion r = ScalarRegion(20);
+  const auto at = [&](double p, double q) { return r.rho(int(std::lround(q * 20)) - 1, int(std::lround(p * 20)) - 1); };
+  // Quoted to 12 significant digits; the grid value carries the Perron iteration's first-order error.
+  EXPECT_NEAR(at(0.05, 0.9), 1.16630239098, covop::testing::kQuoted12Digits + ScalarPerronErrorBound(0.05, 0.9));
+  EXPECT_NEAR(at(0.5, 1.0), 0.974237657130, covop::testing::kQuoted12Digits + ScalarPerronErrorBound(0.5, 1.0));
+  EXPECT_TRUE(paper_markov_stable(r.paper_ratio, 0.05, 0.9));
+  EXPECT_FALSE(paper_markov_stable(r.paper_ratio, 0.5, 1.0));
+}
+
+// ---- threads --------------------------------------------------------------------------
+
+void ExpectIdentical(const MarkovRegion& a, const MarkovRegion& b) {
+  EXPECT_TRUE(a.rho == b.rho) << "rho differs (max diff " << (a.rho - b.rho).cwiseAbs().maxCoeff() << ")";
+  ASSERT_EQ(a.boundary.size(), b.boundary.size());
+  for (std::size_t k = 0; k < a.boundary.size(); ++k) {
+    EXPECT_EQ(a.boundary[k].q, b.boundary[k].q) << k;
+    EXPECT_EQ(a.boundary[k].p, b.boundary[k].p) << k;
+    EXPECT_EQ(a.boundary[k].rho, b.boundary[k].rho) << k;
+  }
+  EXPECT_EQ(a.areas.both_stable, b.areas.both_stable);
+  EXPECT_EQ(a.areas.both_unstable, b.areas.both_unstable);
+  EXPECT_EQ(a.areas.paper_stable_exact_unstable, b.areas.paper_stable_exact_unstable);
+  EXPECT_EQ(a.areas.paper_unstable_exact_stable, b.areas.paper_unstable_exact_stable);
+  EXPECT_EQ(a.dense_fallbacks, b.dense_fallbacks);
+}
+
+TEST(RegionThreads, ResultsIdenticalForOneTwoThreeThreads) {
+  // region.hpp: rows start cold, so results do not depend on the thread count (bit for bit).
+  const covop::testing::PaperScalar scalar;
+  const RandomPair random = Random3x3(1);
+  for (const auto& [name, A, G, grid] :
+       {std::tuple<std::string, Matrix, Matrix, int>{"scalar", scalar.A, scalar.G, 41},
+        std::tuple<std::string, Matrix, Matrix, int>{"random 3x3", random.A, random.G, 23}}) {
+    SCOPED_TRACE(name);
+    MarkovRegionOptions options;
+    options.grid = grid;
+    options.threads = 1;
+    const MarkovRegion one = markov_region(A, G, options);
+    for (int threads : {2, 3}) {
+      SCOPED_TRACE(std::to_string(threads) + " threads");
+      options.threads = threads;
+      ExpectIdentical(one, markov_region(A, G, options));
+    }
+  }
+}
+
+TEST(RegionThreads, MoreThreadsThanRows) {
+  // threads > grid: the pool is capped at the row count; the result is unchanged.
+  const MarkovRegion one = ScalarRegion(3, 1);
+  ExpectIdentical(one, ScalarRegion(3, 8));
+}
+
+// ---- vector plants: warm-started Perron vs dense ---------------------------------------
+
+/// Walks the rows q = 1/N..1 left to right as markov_region does (cold at each row) and
+/// compares every warm value with the dense eigensolve of the Markov operator.
+void CheckRowsAgainstDense(const Matrix& A, const Matrix& G, int N) {
+  MarkovPerronSolver solver(A, G);
+  long crossings = 0;
+  double worst = 0;
+  for (int i = 1; i <= N; ++i) {
+    solver.cold();
+    double previous = -1;
+    for (int j = 1; j <= N; ++j) {
+      const double p = double(j) / N, q = double(i) / N;
+      const double warm = solver.spectral_radius(p, q);
+      const SpectralRadius dense = spectral_radius(MarkovOperator(A, G, p, q));
+      ASSERT_TRUE(dense.summary.converged()) << dense.summary.brief();
+      EXPECT_NEAR(warm, dense.value, kPerronVsDense * dense.value) << "p = " << p << ", q = " << q;
+      worst = std::max(worst, std::abs(warm - dense.value) / dense.value);
+      if (previous >= 0 && ((previous < 1.0) != (warm < 1.0))) ++crossings;
+      previous = warm;
+    }
+  }
+  EXPECT_EQ(solver.evaluations(), long(N) * N);
+  // Each row's first point is a cold start, hence dense by design; the warm steps that
+  // fall back (no positive-definite certificate, or no convergence in 30 steps) must be
+  // rare, otherwise the warm start buys nothing. Bar: at most 5% of the warm evaluations.
+  const long cold_starts = N;
+  const long warm_evaluations = long(N) * (N - 1);
+  EXPECT_GE(solver.dense_fallbacks(), cold_starts);
+  EXPECT_LE(solver.dense_fallbacks() - cold_starts, warm_evaluations / 20)
+      << solver.dense_fallbacks() << " fallbacks, " << N << " rows, " << crossings << " crossings";
+  ::testing::Test::RecordProperty("dense_fallbacks", std::to_string(solver.dense_fallbacks()));
+  ::testing::Test::RecordProperty("grid_crossings", std::to_string(crossings));
+  ::testing::Test::RecordProperty("worst_relative_vs_dense", std::to_string(worst));
+}
+
+TEST(MarkovPerronSolver, PendulumRowsAgreeWithDense) {
+  const covop::testing::Pendulum pendulum;
+  CheckRowsAgainstDense(pendulum.A, pendulum.G, 20);
+}
+
+TEST(MarkovPerronSolver, RandomThreeByThreeRowsAgreeWithDense) {
+  const RandomPair pair = Random3x3(1);
+  CheckRowsAgainstDense(pair.A, pair.G, 30);
+}
+
+TEST(MarkovPerronSolver, ColdStartIsTheDenseEigensolve) {
+  // A cold call is one dense eigensolve (counted as a fallback) and so is exact to the
+  // dense eigensolver's rounding.
+  const covop::testing::Pendulum pendulum;
+  MarkovPerronSolver solver(pendulum.A, pendulum.G);
+  EXPECT_EQ(solver.dense_fallbacks(), 0);
+  EXPECT_EQ(solver.evaluations(), 0);
+  // Issue 3: pendulum-2x2.json as Markov with p = 0.1, q = 0.6: exact rho = 0.857187724620.
+  const double rho = solver.spectral_radius(0.1, 0.6);
+  EXPECT_NEAR(rho, 0.857187724620, covop::testing::kQuoted12Digits);
+  EXPECT_EQ(solver.dense_fallbacks(), 1);
+  EXPECT_EQ(solver.evaluations(), 1);
+  // The same point again, warm: a converged shift-invert step, no new fallback.
+  EXPECT_NEAR(solver.spectral_radius(0.1, 0.6), rho, kPerronVsDense * rho);
+  EXPECT_EQ(solver.dense_fallbacks(), 1);
+  solver.cold();
+  solver.spectral_radius(0.1, 0.6);
+  EXPECT_EQ(solver.dense_fallbacks(), 2);
+}
+
+TEST(RegionVector, BoundaryAndGridAgreeWithDense) {
+  // The region's boundary points and grid values of vector plants against the dense
+  // eigensolve (issue 3: |rho - 1| <= 1e-9 at the boundary).
+  const covop::testing::Pendulum pendulum;
+  const RandomPair random = Random3x3(1);
+  for (const auto& [name, A, G] : {std::tuple<std::string, Matrix, Matrix>{"pendulum", pendulum.A, pendulum.G},
+                                   std::tuple<std::string, Matrix, Matrix>{"random 3x3", random.A, random.G}}) {
+    SCOPED_TRACE(name);
+    MarkovRegionOptions options;
+    options.grid = 20;
+    const MarkovRegion r = markov_region(A, G, options);
+    ASSERT_FALSE(r.boundary.empty());
+    for (const BoundaryPoint& b : r.boundary) {
+      EXPECT_LE(std::abs(b.rho - 1.0), kBoundaryRho) << "q = " << b.q << ", p = " << b.p;
+      const double dense = spectral_radius(MarkovOperator(A, G, b.p, b.q)).value;
+      EXPECT_LE(std::abs(dense - 1.0), kBoundaryRho + kDenseEigen) << "q = " << b.q << ", p = " << b.p;
+    }
+    for (int i = 0; i < options.grid; ++i)
+      for (int j = 0; j < options.grid; ++j) {
+        const double dense = spectral_radius(MarkovOperator(A, G, r.p_grid[j], r.q_grid[i])).value;
+        EXPECT_NEAR(r.rho(i, j), dense, kPerronVsDense * dense) << "p = " << r.p_grid[j] << ", q = " << r.q_grid[i];
+      }
+    // Dense solves: one per row and one per crossing start cold by design (region.cpp);
+    // warm failures on top of those stay below as many again.
+    const long cold = options.grid + long(r.boundary.size());
+    EXPECT_LE(r.dense_fallbacks, 2 * cold) << r.dense_fallbacks << " fallbacks, " << cold << " cold starts";
+  }
+}
+
+TEST(RegionVector, PendulumHasNoPaperLine) {
+  // ||A - BL||_2 = 1.741887705921 >= 1 (issue 2): the paper certifies nothing, so there
+  // is no line, no point is paper-stable, and the areas reduce to the exact split.
+  const covop::testing::Pendulum pendulum;
+  MarkovRegionOptions options;
+  options.grid = 20;
+  const MarkovRegion r = markov_region(pendulum.A, pendulum.G, options);
+  EXPECT_FALSE(r.paper_ratio.has_value());
+  EXPECT_EQ(r.areas.both_stable, 0.0);
+  EXPECT_EQ(r.areas.paper_stable_exact_unstable, 0.0);
+  long stable = 0;
+  for (int i = 0; i < options.grid; ++i)
+    for (int j = 0; j < options.grid; ++j) stable += r.rho(i, j) < 1.0;
+  EXPECT_DOUBLE_EQ(r.areas.paper_unstable_exact_stable, stable / 400.0);
+  EXPECT_NEAR(r.areas.both_unstable + r.areas.paper_unstable_exact_stable, 1.0, kAreaSum);
+}
+
+// ---- options and the paper's verdict ---------------------------------------------------
+
+/// Expects std::invalid_argument whose message names `field`.
+template <typename F>
+void ExpectInvalidNaming(F&& call, const std::string& field) {
+  try {
+    call();
+    ADD_FAILURE() << "no exception; expected one naming " << field;
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
+  }
+}
+
+TEST(RegionOptions, GridBelowTwoThrows) {
+  MarkovRegionOptions options;
+  options.grid = 1;
+  ExpectInvalidNaming([&] { options.validate(); }, "MarkovRegionOptions::grid");
+  options.grid = 0;
+  ExpectInvalidNaming([&] { options.validate(); }, "MarkovRegionOptions::grid");
+  // markov_region validates before any work.
+  const covop::testing::PaperScalar loop;
+  options.grid = 1;
+  ExpectInvalidNaming([&] { markov_region(loop.A, loop.G, options); }, "MarkovRegionOptions::grid");
+  options.grid = 2;
+  EXPECT_NO_THROW(options.validate());
+}
+
+TEST(RegionOptions, ThreadsBelowOneThrows) {
+  MarkovRegionOptions options;
+  options.threads = 0;
+  ExpectInvalidNaming([&] { options.validate(); }, "MarkovRegionOptions::threads");
+  options.threads = -3;
+  ExpectInvalidNaming([&] { options.validate(); }, "MarkovRegionOptions::threads");
+  options.threads = 1;
+  EXPECT_NO_THROW(options.validate());
+}
+
+TEST(RegionOptions, DefaultsAreValid) {
+  const MarkovRegionOptions options;
+  EXPECT_EQ(options.grid, 100);
+  EXPECT_EQ(options.threads, 1);
+  EXPECT_LE(options.boundary_tolerance, kBoundaryP);  // issue 3: 1e-10 in p
+  EXPECT_NO_THROW(options.validate());
+}
+
+TEST(RegionPaperVerdict, NullRatioCertifiesNothing) {
+  // ||A - BL||_2 >= 1: no ratio, so no point is paper-stable, not even p = 0.
+  const std::optional<double> none;
+  for (double p : {0.0, 0.01, 0.5, 1.0})
+    for (double q : {0.0, 0.5, 1.0}) EXPECT_FALSE(paper_markov_stable(none, p, q)) << p << ", " << q;
+}
+
+TEST(RegionPaperVerdict, PZeroIsStableForAPositiveRatio) {
+  // p = 0: the loop never drops; p/q = 0 < ratio for every q, q = 0 included (no 0/0).
+  for (double q : {0.0, 0.3, 1.0}) EXPECT_TRUE(paper_markov_stable(kPaperRatio, 0.0, q)) << q;
+}
+
+TEST(RegionPaperVerdict, QZeroWithLossesIsUnstable) {
+  // q = 0, p > 0: OFF is absorbing, p/q = +inf, never below a finite ratio.
+  for (double p : {1e-9, 0.05, 1.0}) EXPECT_FALSE(paper_markov_stable(kPaperRatio, p, 0.0)) << p;
+}
+
+TEST(RegionPaperVerdict, StrictInequalityAndAgreementWithRatioTest) {
+  // p/q < ratio, strictly: 0.25 / 0.5 = 0.5 exactly in binary.
+  EXPECT_FALSE(paper_markov_stable(0.5, 0.25, 0.5));
+  EXPECT_TRUE(paper_markov_stable(0.5, 0.25 * (1 - kEps), 0.5));
+  // The region's verdict and analyze's (paper::markov_ratio_test) are the same rule.
+  const covop::testing::PaperScalar loop;
+  for (int i = 0; i <= 20; ++i)
+    for (int j = 0; j <= 20; ++j) {
+      const double p = j / 20.0, q = i / 20.0;
+      const paper::MarkovRatioTest t = paper::markov_ratio_test(loop.A, loop.G, p, q);
+      ASSERT_TRUE(t.applies);
+      EXPECT_EQ(paper_markov_stable(t.ratio_bound, p, q), t.mean_square_stable) << p << ", " << q;
+      EXPECT_EQ(paper_markov_stable(kPaperRatio, p, q), p == 0.0 || (q > 0 && p / q < kPaperRatio)) << p << ", " << q;
+    }
+}
+
+}  // namespace
+}  // namespace covop::lyapunov
