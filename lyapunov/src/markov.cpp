@@ -142,6 +142,22 @@ std::vector<Matrix> markov_transient(const MarkovOperator& op, const Matrix& W, 
   return totals;
 }
 
+std::vector<Matrix> conditional_covariance(const Matrix& A, const Matrix& closed_loop,
+                                           const Matrix& W, const Matrix& P0,
+                                           const std::vector<int>& gammas) {
+  std::vector<Matrix> out;
+  out.reserve(gammas.size() + 1);
+  out.push_back(P0);
+  Matrix P = P0;
+  for (int gamma : gammas) {
+    if (gamma != 0 && gamma != 1) throw std::invalid_argument("conditional_covariance: gamma_k must be 0 or 1");
+    const Matrix& F = gamma == 1 ? A : closed_loop;
+    P = F * P * F.transpose() + W;
+    out.push_back(P);
+  }
+  return out;
+}
+
 bool markov_scalar_mean_square_stable(double alpha, double c, double p, double q) {
   const double gc = (1.0 - p) * c * c, ga = (1.0 - q) * alpha * alpha;
   return gc < 1.0 && ga < 1.0 && (1.0 - gc) * (1.0 - ga) > p * q * c * c * alpha * alpha;
@@ -216,10 +232,16 @@ std::vector<double> markov_variance_transient_paper(double alpha, double b, doub
   return out;
 }
 
+double theorem13_floor_bits(double alpha) { return theorem4_floor_bits(alpha); }
+
+double theorem13_floor_bits_as_printed(double alpha) {
+  return 0.5 * std::log2(alpha * alpha / (6.0 * M_PI * M_E));
+}
+
 std::optional<double> theorem13_ratio_bound(double alpha, double b, double l, double capacity_bits) {
   const double c = alpha - b * l;
   if (std::isinf(capacity_bits)) return (1.0 - c * c) / (alpha * alpha - 1.0);
-  if (capacity_bits <= theorem4_floor_bits(alpha)) return std::nullopt;
+  if (capacity_bits <= theorem13_floor_bits(alpha)) return std::nullopt;
   return (1.0 - c * c - eta(capacity_bits) * quant_weight(b, l)) / (alpha * alpha - 1.0);
 }
 

@@ -149,6 +149,39 @@ TEST(MarkovPaper, Theorem13FiniteCapacity) {
               kQuoted12Digits);
 }
 
+TEST(MarkovPaper, Theorem13Floors) {
+  // The proof's floor equals Theorem 4's, 1.97708035929 bits at alpha = 3.3 (issue 2);
+  // the printed (1/2) log2(alpha^2 / (6 pi e)) is negative there: -1.0607... bits.
+  EXPECT_NEAR(paper::theorem13_floor_bits(3.3), 1.97708035929, kQuoted12Digits);
+  EXPECT_NEAR(paper::theorem13_floor_bits_as_printed(3.3), 0.5 * std::log2(10.89 / (6 * M_PI * M_E)),
+              kQuoted12Digits);
+  EXPECT_LT(paper::theorem13_floor_bits_as_printed(3.3), 0.0);
+}
+
+TEST(MarkovExact, ConditionalCovarianceAveragesToTheExactMoment) {
+  // Lemma 14 averaged over all 2^K switch sequences, weighted by the chain's path
+  // probabilities, is the exact E x_K x_K^T of the Markov-jump recursion (K = 8).
+  const covop::testing::Pendulum loop;
+  const double p = 0.2, q = 0.6, pi0 = 0.25;
+  const int K = 8;
+  const Matrix W = Matrix::Identity(2, 2), P0 = Matrix::Identity(2, 2);
+  Matrix average = Matrix::Zero(2, 2);
+  for (int mask = 0; mask < (1 << K); ++mask) {
+    std::vector<int> gammas(K);
+    double weight = 1.0;
+    for (int k = 0; k < K; ++k) {
+      gammas[k] = (mask >> k) & 1;
+      if (k == 0) weight *= gammas[0] ? pi0 : 1.0 - pi0;
+      else if (gammas[k - 1] == 0) weight *= gammas[k] ? p : 1.0 - p;
+      else weight *= gammas[k] ? 1.0 - q : q;
+    }
+    // P_{K|gamma} uses gamma_0..gamma_{K-1}.
+    average += weight * conditional_covariance(loop.A, loop.G, W, P0, gammas).back();
+  }
+  const Matrix exact = markov_transient(MarkovOperator(loop.A, loop.G, p, q), W, P0, pi0, K).back();
+  EXPECT_LE((average - exact).norm() / exact.norm(), 1e-13);
+}
+
 TEST(MarkovPaper, TransientsConvergeToThePaperSteadyStates) {
   // Lemma 15 / Lemma 10 at p + q = 1 converge to Theorem 13's variance
   // (1 + p/q) / (1 - c^2 - (p/q)(alpha^2 - 1)) = 1 / (1 - 0.6965) at (0.05, 0.95).

@@ -62,6 +62,13 @@ std::vector<Matrix> markov_transient(const MarkovOperator& op, const Matrix& W, 
 
 /// Exact scalar test (DESIGN.md 2.2), c = alpha - b l:
 /// (1-p) c^2 < 1, (1-q) alpha^2 < 1 and (1 - (1-p) c^2)(1 - (1-q) alpha^2) > p q c^2 alpha^2.
+/// Lemmas 5 and 14 (exact): the covariance conditioned on a realised switch sequence,
+/// P_{k+1|gamma} = Lambda_k P_{k|gamma} Lambda_k^T + W with Lambda_k = A when gamma_k = 1
+/// (OFF) and A - BL when gamma_k = 0 (ON). Returns P_{0..K|gamma}, K = gammas.size().
+std::vector<Matrix> conditional_covariance(const Matrix& A, const Matrix& closed_loop,
+                                           const Matrix& W, const Matrix& P0,
+                                           const std::vector<int>& gammas);
+
 bool markov_scalar_mean_square_stable(double alpha, double c, double p, double q);
 /// rho of the 2x2 matrix [[(1-p) c^2, q alpha^2], [p c^2, (1-q) alpha^2]] (closed form).
 double markov_scalar_spectral_radius(double alpha, double c, double p, double q);
@@ -102,6 +109,13 @@ std::vector<double> markov_variance_transient_paper(double alpha, double b, doub
 /// floor (1/2) log2(pi e alpha^2 / 6) — the proof's version; the theorem prints
 /// (1/2) log2(alpha^2 / (6 pi e)), a slip. Returns nullopt at or below the floor.
 std::optional<double> theorem13_ratio_bound(double alpha, double b, double l, double capacity_bits);
+/// Theorem 13 part 3's floor as its proof derives it (eta G < 1 at b l = alpha):
+/// (1/2) log2(pi e alpha^2 / 6), the same as Theorem 4's.
+double theorem13_floor_bits(double alpha);
+/// The floor as Theorem 13 prints it, (1/2) log2(alpha^2 / (6 pi e)): a slip, kept only
+/// so that reports can show the difference.
+double theorem13_floor_bits_as_printed(double alpha);
+
 /// Theorem 13 part 2 variance: (sigma_w^2 (1 + p/q) + eps G) /
 /// ((1 + p/q) - [alpha^2 p/q + c^2 + eta G]); nullopt outside its condition.
 std::optional<double> theorem13_variance(double alpha, double b, double l, double p, double q,
