@@ -72,8 +72,9 @@ TEST(Markov, ScalarClosedFormMatchesMatrixRoute) {
       const double p = i / 20.0, q = j / 20.0;
       const double rho = spectral_radius(MarkovOperator(loop.A, loop.G, p, q)).value;
       EXPECT_NEAR(markov_scalar_spectral_radius(3.3, 0.4, p, q), rho, kEigenvalue * rho);
-      if (std::abs(rho - 1.0) > 1e-9)
+      if (std::abs(rho - 1.0) > 1e-9) {
         EXPECT_EQ(markov_scalar_mean_square_stable(3.3, 0.4, p, q), rho < 1.0) << p << ", " << q;
+      }
     }
 }
 
