@@ -92,6 +92,15 @@ void unpack_lower(const double* in, Matrix& X) {
   }
 }
 
+/// The status when (1-p) lambda_i(G) lambda_j(G) = 1: the splitting's Stein equation
+/// (the preconditioner of GMRES) has no unique solution.
+GeneralizedSolution singular_splitting() {
+  GeneralizedSolution result;
+  result.summary.termination = Termination::kNoSolution;
+  result.summary.message = "(1-p) lambda_i(G) lambda_j(G) = 1: the splitting's Stein equation is singular";
+  return result;
+}
+
 GeneralizedSolution solve_kronecker(const BernoulliOperator& op, const Matrix& W) {
   GeneralizedSolution result;
   const int n = op.n();
@@ -113,11 +122,7 @@ GeneralizedSolution solve_splitting(const BernoulliOperator& op, const Matrix& W
                                     const GeneralizedOptions& options) {
   GeneralizedSolution result;
   SchurSplitting split(op, W);
-  if (!split.solvable()) {
-    result.summary.termination = Termination::kNoSolution;
-    result.summary.message = "(1-p) lambda_i(G) lambda_j(G) = 1: the splitting's Stein equation is singular";
-    return result;
-  }
+  if (!split.solvable()) return singular_splitting();
   const int n = op.n();
   Matrix Y = split.W_tilde();
   split.stein(Y);
@@ -162,11 +167,7 @@ GeneralizedSolution solve_krylov(const BernoulliOperator& op, const Matrix& W,
                                  const GeneralizedOptions& options) {
   GeneralizedSolution result;
   SchurSplitting split(op, W);
-  if (!split.solvable()) {
-    result.summary.termination = Termination::kNoSolution;
-    result.summary.message = "(1-p) lambda_i(G) lambda_j(G) = 1: the preconditioner is singular";
-    return result;
-  }
+  if (!split.solvable()) return singular_splitting();
   const int n = op.n();
   // GMRES runs on svec(V) (length n(n+1)/2): the right-hand side and the operator are
   // symmetric, so the Krylov space is, and half-length vectors halve the Gram-Schmidt
