@@ -1,0 +1,94 @@
+#pragma once
+// Second-moment estimators that sample only the switch sequence (issue 4, DESIGN.md 2.5).
+//
+// Given the switches gamma_0..gamma_{k-1}, the loop's conditional second moment follows
+// a per-mode linear recursion — exact at infinite capacity (Lemmas 5/14), the paper's
+// quantization-noise model at finite capacity (Lemmas 2-3, Theorem 9):
+//   scalar: s_{k+1} = a_{gamma_k} s_k + b_{gamma_k},
+//   vector: P_{k+1} = F_i P_k F_i^T + W   (i = gamma_k; F_ON = A - BL, F_OFF = A).
+// Its mean over the switch law is E x_k x_k^T (of the model). Estimators:
+//  * conditional: plain Monte Carlo over switch sequences from the loss chain. Unbiased,
+//    but s_k is a Kesten recursion with multiplier a: heavy-tailed (index kappa/2 at the
+//    paper's example), so its mean has no finite variance.
+//  * importance: the per-term estimator (issue 4). Writing
+//      E s_k = s_0 E[prod_{j<k} a_{gamma_j}] + sum_{L=1..k} E[b_{gamma_{k-L}} prod_{k-L<j<k} a_{gamma_j}],
+//    each term is estimated from the first L steps of a path drawn from the tilted chain
+//    (segment start gamma_{k-L} ~ the marginal pi_{k-L} of the loss chain, reweighted), and
+//    weighted by the likelihood ratio of those L steps only. With the exponential tilt
+//    T~_ij = a_i T_ij v_j / (rho v_i) the weighted product telescopes to
+//    rho^(L-1) (v_start / v_end) a_end / a_start: nearly deterministic. One ratio over the
+//    whole path would degenerate (ESS ~ 1 at k = 500). The tilt is computed above core
+//    (lyapunov/tilt.hpp) and handed in as the chain to sample from.
+//  * enumerate: all 2^k switch sequences (k <= 20), exact for the model.
+// Randomness: path i uses PhiloxStream(seed, i); the uniform of step j is counter j. Paths
+// are dealt to threads in fixed blocks, and each path's result is stored by index, so the
+// output is bit-identical for any thread count.
+#include <array>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "covop/core/switching.hpp"
+#include "covop/core/types.hpp"
+
+namespace covop {
+
+/// Scalar per-mode recursion s+ = a[i] s + b[i], index 0 = ON, 1 = OFF.
+struct ScalarModeModel {
+  std::array<double, 2> a{};
+  std::array<double, 2> b{};
+  double s0 = 1;  ///< sigma_0^2
+};
+
+/// Vector per-mode recursion P+ = F[i] P F[i]^T + W (infinite capacity).
+struct VectorModeModel {
+  std::array<Matrix, 2> F;
+  Matrix W;
+  Matrix P0;
+};
+
+struct SwitchSampling {
+  std::int64_t paths = 100000;
+  std::uint64_t seed = 1;
+  int threads = 1;
+  std::vector<std::int64_t> record_steps;  ///< sorted, >= 1
+  void validate() const;                   ///< throws std::invalid_argument naming the field
+};
+
+/// Per-path unbiased estimates of E ||x_k||^2 (trace for vectors) at each recorded step:
+/// samples[r][i] for record_steps[r] and path i. Statistics are computed by the caller.
+struct SwitchEstimate {
+  std::string estimator;                       ///< "conditional" | "importance"
+  std::vector<std::int64_t> steps;
+  std::vector<std::vector<double>> samples;
+  /// (sum x)^2 / sum x^2 of the per-path estimates at each recorded step.
+  std::vector<double> effective_sample_size;
+  std::string tilt;  ///< how the proposal chain was chosen (importance only)
+  double seconds = 0;
+};
+
+SwitchEstimate conditional_estimate(const ScalarModeModel& model, const SwitchChain& chain,
+                                    const SwitchSampling& sampling);
+SwitchEstimate conditional_estimate(const VectorModeModel& model, const SwitchChain& chain,
+                                    const SwitchSampling& sampling);
+
+/// `proposal` must give positive probability to every transition the loss chain can make.
+SwitchEstimate importance_estimate(const ScalarModeModel& model, const SwitchChain& chain,
+                                   const SwitchChain& proposal, const SwitchSampling& sampling,
+                                   std::string tilt_description);
+SwitchEstimate importance_estimate(const VectorModeModel& model, const SwitchChain& chain,
+                                   const SwitchChain& proposal, const SwitchSampling& sampling,
+                                   std::string tilt_description);
+
+/// Exact E s_k (E trace P_k) for k = 0..steps by enumerating all 2^steps sequences
+/// (steps <= 20; std::invalid_argument otherwise).
+std::vector<double> enumerate_second_moment(const ScalarModeModel& model, const SwitchChain& chain,
+                                            int steps);
+std::vector<double> enumerate_second_moment(const VectorModeModel& model, const SwitchChain& chain,
+                                            int steps);
+
+/// The marginals P(gamma_k = OFF), k = 0..steps.
+std::vector<double> off_marginals(const SwitchChain& chain, std::int64_t steps);
+
+}  // namespace covop

@@ -1,0 +1,229 @@
+// Switch-sequence estimators of the loop's second moment (see switch_estimators.hpp).
+#include "covop/core/switch_estimators.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <stdexcept>
+#include <thread>
+
+#include "covop/core/random.hpp"
+
+namespace covop {
+namespace {
+
+/// The per-mode recursion behind both model types: apply(i, y) = a_i y (scalar) or
+/// F_i y F_i^T (vector), forcing(i) = b_i or W, value(y) = y or trace y.
+struct ScalarOps {
+  const ScalarModeModel& m;
+  using State = double;
+  State initial() const { return m.s0; }
+  State forcing(int i) const { return m.b[i]; }
+  void apply(int i, State& y) const { y *= m.a[i]; }
+  static double value(const State& y) { return y; }
+};
+
+struct VectorOps {
+  const VectorModeModel& m;
+  using State = Matrix;
+  State initial() const { return m.P0; }
+  State forcing(int) const { return m.W; }
+  void apply(int i, State& y) const { y = m.F[i] * y * m.F[i].transpose(); }
+  static double value(const State& y) { return y.trace(); }
+};
+
+std::int64_t last_step(const SwitchSampling& s) { return s.record_steps.back(); }
+
+/// Runs body(path) for every path over a fixed block partition of threads.
+template <class Body>
+void for_each_path(const SwitchSampling& sampling, Body body) {
+  const int threads = static_cast<int>(std::min<std::int64_t>(sampling.threads, sampling.paths));
+  if (threads <= 1) {
+    for (std::int64_t i = 0; i < sampling.paths; ++i) body(i);
+    return;
+  }
+  std::vector<std::thread> pool;
+  const std::int64_t block = (sampling.paths + threads - 1) / threads;
+  for (int t = 0; t < threads; ++t)
+    pool.emplace_back([&, t] {
+      const std::int64_t begin = t * block, end = std::min(sampling.paths, begin + block);
+      for (std::int64_t i = begin; i < end; ++i) body(i);
+    });
+  for (auto& th : pool) th.join();
+}
+
+void finish(SwitchEstimate& e) {
+  e.effective_sample_size.clear();
+  for (const auto& xs : e.samples) {
+    double s = 0, s2 = 0;
+    for (double x : xs) {
+      s += x;
+      s2 += x * x;
+    }
+    e.effective_sample_size.push_back(s2 > 0 ? s * s / s2 : 0.0);
+  }
+}
+
+template <class Ops>
+SwitchEstimate conditional(const Ops& ops, const SwitchChain& chain, const SwitchSampling& sampling) {
+  sampling.validate();
+  const auto start = std::chrono::steady_clock::now();
+  SwitchEstimate e;
+  e.estimator = "conditional";
+  e.steps = sampling.record_steps;
+  e.samples.assign(e.steps.size(), std::vector<double>(sampling.paths));
+  const std::int64_t K = last_step(sampling);
+  for_each_path(sampling, [&](std::int64_t path) {
+    const PhiloxStream rng(sampling.seed, static_cast<std::uint64_t>(path));
+    typename Ops::State y = ops.initial(), forcing;
+    std::size_t r = 0;
+    int mode = 0;
+    for (std::int64_t k = 0; k < K; ++k) {
+      const double u = rng.uniform(static_cast<std::uint64_t>(k));
+      mode = k == 0 ? chain.first(u) : chain.next(mode, u);
+      ops.apply(mode, y);
+      y += ops.forcing(mode);
+      while (r < e.steps.size() && e.steps[r] == k + 1) e.samples[r++][path] = Ops::value(y);
+    }
+  });
+  finish(e);
+  e.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return e;
+}
+
+template <class Ops>
+SwitchEstimate importance(const Ops& ops, const SwitchChain& chain, const SwitchChain& proposal,
+                          const SwitchSampling& sampling, std::string tilt) {
+  sampling.validate();
+  const auto start = std::chrono::steady_clock::now();
+  SwitchEstimate e;
+  e.estimator = "importance";
+  e.tilt = std::move(tilt);
+  e.steps = sampling.record_steps;
+  e.samples.assign(e.steps.size(), std::vector<double>(sampling.paths));
+  const std::int64_t K = last_step(sampling);
+  // r_m(s) = pi_m(s) / q~(s): the start of a segment beginning at time m.
+  const std::vector<double> off = off_marginals(chain, K);
+  for (int s = 0; s < 2; ++s)
+    if (proposal.initial(s) <= 0)
+      throw std::invalid_argument("importance_estimate: the proposal must start in both states");
+  auto ratio = [&](std::int64_t m, int s) {
+    return (s ? off[m] : 1.0 - off[m]) / proposal.initial(s);
+  };
+  for_each_path(sampling, [&](std::int64_t path) {
+    const PhiloxStream rng(sampling.seed, static_cast<std::uint64_t>(path));
+    std::vector<double> h(K + 1, 0.0), init(K + 1, 0.0);
+    int mode = 0, first = 0;
+    // Over hundreds of steps the likelihood ratio and the products under- and overflow
+    // separately (tilted paths are OFF-heavy: prod a ~ 10.89^400) while their product
+    // stays moderate; so both are carried as log-scale times a normalised state.
+    double log_w = 0.0;  // log of the transitions' likelihood ratio so far (w'_L)
+    typename Ops::State segment, from_start = ops.initial();
+    double log_segment = 0.0, log_from_start = 0.0;
+    auto normalise = [](typename Ops::State& y, double& log_scale) {
+      const double v = Ops::value(y);
+      if (v > 0 && std::isfinite(v)) {
+        y /= v;
+        log_scale += std::log(v);
+      }
+    };
+    normalise(from_start, log_from_start);
+    for (std::int64_t L = 1; L <= K; ++L) {
+      const double u = rng.uniform(static_cast<std::uint64_t>(L - 1));
+      if (L == 1) {
+        mode = first = proposal.first(u);
+        segment = ops.forcing(mode);
+        log_segment = 0.0;
+      } else {
+        const int next = proposal.next(mode, u);
+        // The proposal drew this transition, so its probability is positive.
+        log_w += std::log(chain.transition(mode, next) / proposal.transition(mode, next));
+        mode = next;
+        ops.apply(mode, segment);
+      }
+      normalise(segment, log_segment);
+      h[L] = std::exp(log_w + log_segment) * Ops::value(segment);
+      ops.apply(mode, from_start);  // prod_{j < L} a_{gamma_j} applied to s_0 (P_0)
+      normalise(from_start, log_from_start);
+      init[L] = std::exp(log_w + log_from_start) * Ops::value(from_start);
+    }
+    for (std::size_t r = 0; r < e.steps.size(); ++r) {
+      const std::int64_t k = e.steps[r];
+      double x = ratio(0, first) * init[k];
+      for (std::int64_t L = 1; L <= k; ++L) x += ratio(k - L, first) * h[L];
+      e.samples[r][path] = x;
+    }
+  });
+  finish(e);
+  e.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return e;
+}
+
+template <class Ops>
+void enumerate(const Ops& ops, const SwitchChain& chain, int depth, int steps, int mode,
+               double probability, const typename Ops::State& y, std::vector<double>& out) {
+  out[depth] += probability * Ops::value(y);
+  if (depth == steps) return;
+  for (int next = 0; next < 2; ++next) {
+    const double p = depth == 0 ? chain.initial(next) : chain.transition(mode, next);
+    if (p == 0.0) continue;
+    typename Ops::State z = y;
+    ops.apply(next, z);
+    z += ops.forcing(next);
+    enumerate(ops, chain, depth + 1, steps, next, probability * p, z, out);
+  }
+}
+
+template <class Ops>
+std::vector<double> enumerate_all(const Ops& ops, const SwitchChain& chain, int steps) {
+  if (steps < 0 || steps > 20)
+    throw std::invalid_argument("enumerate_second_moment: steps must be in [0, 20] (2^steps sequences)");
+  std::vector<double> out(steps + 1, 0.0);
+  enumerate(ops, chain, 0, steps, 0, 1.0, ops.initial(), out);
+  return out;
+}
+
+}  // namespace
+
+void SwitchSampling::validate() const {
+  if (paths < 1) throw std::invalid_argument("SwitchSampling::paths: must be >= 1");
+  if (threads < 1) throw std::invalid_argument("SwitchSampling::threads: must be >= 1");
+  if (record_steps.empty()) throw std::invalid_argument("SwitchSampling::record_steps: must not be empty");
+  if (!std::is_sorted(record_steps.begin(), record_steps.end()) || record_steps.front() < 1)
+    throw std::invalid_argument("SwitchSampling::record_steps: must be sorted and >= 1");
+}
+
+std::vector<double> off_marginals(const SwitchChain& chain, std::int64_t steps) {
+  std::vector<double> off(steps + 1);
+  off[0] = chain.initial_off;
+  for (std::int64_t k = 0; k < steps; ++k)
+    off[k + 1] = off[k] * chain.off_after_off + (1.0 - off[k]) * chain.off_after_on;
+  return off;
+}
+
+SwitchEstimate conditional_estimate(const ScalarModeModel& model, const SwitchChain& chain,
+                                    const SwitchSampling& sampling) {
+  return conditional(ScalarOps{model}, chain, sampling);
+}
+SwitchEstimate conditional_estimate(const VectorModeModel& model, const SwitchChain& chain,
+                                    const SwitchSampling& sampling) {
+  return conditional(VectorOps{model}, chain, sampling);
+}
+SwitchEstimate importance_estimate(const ScalarModeModel& model, const SwitchChain& chain,
+                                   const SwitchChain& proposal, const SwitchSampling& sampling,
+                                   std::string tilt_description) {
+  return importance(ScalarOps{model}, chain, proposal, sampling, std::move(tilt_description));
+}
+SwitchEstimate importance_estimate(const VectorModeModel& model, const SwitchChain& chain,
+                                   const SwitchChain& proposal, const SwitchSampling& sampling,
+                                   std::string tilt_description) {
+  return importance(VectorOps{model}, chain, proposal, sampling, std::move(tilt_description));
+}
+std::vector<double> enumerate_second_moment(const ScalarModeModel& model, const SwitchChain& chain, int steps) {
+  return enumerate_all(ScalarOps{model}, chain, steps);
+}
+std::vector<double> enumerate_second_moment(const VectorModeModel& model, const SwitchChain& chain, int steps) {
+  return enumerate_all(VectorOps{model}, chain, steps);
+}
+
+}  // namespace covop

@@ -1,0 +1,39 @@
+#pragma once
+// Importance-sampling tilts and the exact mean of the per-mode models (issue 4). These
+// need the analysis, so they live above core and are handed to core's estimators.
+#include <array>
+#include <string>
+#include <vector>
+
+#include "covop/core/switch_estimators.hpp"
+#include "covop/core/switching.hpp"
+
+namespace covop::lyapunov {
+
+/// Exponential tilt for the product prod_j a_{gamma_j} (DESIGN.md 2.5, issue 4):
+/// T~_ij = a_i T_ij v_j / (rho v_i) with v the right Perron vector of diag(a) T and rho
+/// its eigenvalue; the tilted chain starts in each state with probability 1/2.
+struct TiltedChain {
+  SwitchChain chain;
+  double rho = 0;
+  std::array<double, 2> v{};
+};
+TiltedChain exponential_tilt(const SwitchChain& chain, const std::array<double, 2>& a);
+
+/// The scalar loop's per-mode model: ON a = (alpha - b l)^2 + eta G, b = sigma_w^2 + G eps;
+/// OFF a = alpha^2, b = sigma_w^2 (eta = 2 pi e / 2^(2C), G = b^2 l^2 / 12; at infinite
+/// capacity eta = G = 0, exact). The paper's Lemmas 2-3 / 11-12 model otherwise.
+ScalarModeModel scalar_mode_model(double alpha, double b, double l, double noise_variance,
+                                  double initial_variance, double capacity_bits, double epsilon);
+/// F_ON = A - BL, F_OFF = A, W, P0 (infinite capacity, exact).
+VectorModeModel vector_mode_model(const Matrix& A, const Matrix& closed_loop, const Matrix& W,
+                                  const Matrix& P0);
+
+/// E s_k of the scalar model for k = 0..steps (mode-coupled recursion; exact for the model).
+std::vector<double> scalar_model_second_moment(const ScalarModeModel& model,
+                                               const SwitchChain& chain, std::int64_t steps);
+/// E trace P_k of the vector model for k = 0..steps (Markov-jump recursion, exact).
+std::vector<double> vector_model_second_moment(const VectorModeModel& model,
+                                               const SwitchChain& chain, std::int64_t steps);
+
+}  // namespace covop::lyapunov

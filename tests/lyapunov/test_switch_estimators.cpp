@@ -1,0 +1,134 @@
+// Switch-sequence estimators (issue 4): enumeration against the exact recursion, the
+// per-term importance estimator on the paper's examples, thread independence, the tilt.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numeric>
+
+#include "covop/core/switch_estimators.hpp"
+#include "covop/lyapunov/markov.hpp"
+#include "covop/lyapunov/tilt.hpp"
+#include "lyapunov/fixtures.hpp"
+#include "support/tolerances.hpp"
+
+namespace covop::lyapunov {
+namespace {
+
+double mean(const std::vector<double>& x) { return std::accumulate(x.begin(), x.end(), 0.0) / x.size(); }
+double standard_error(const std::vector<double>& x) {
+  const double m = mean(x);
+  double s = 0;
+  for (double v : x) s += (v - m) * (v - m);
+  return std::sqrt(s / (x.size() - 1) / x.size());
+}
+
+/// paper-bernoulli-scalar.json: alpha 3.3, b 1, l 2.9, sigma_w^2 1, sigma_0^2 4, C 6, eps 1e-6.
+ScalarModeModel paper_model(double capacity = 6.0) {
+  return scalar_mode_model(3.3, 1.0, 2.9, 1.0, 4.0, capacity, 1e-6);
+}
+
+TEST(SwitchEnumerate, MatchesTheExactRecursion) {
+  // Issue 4: enumerate at k = 16 equals the exact recursion to 1e-12 relative.
+  constexpr double kRelative = 1e-12;
+  for (const SwitchChain& chain : {SwitchChain::bernoulli(0.05), SwitchChain::markov(0.05, 0.9, 0.0)}) {
+    const std::vector<double> all = enumerate_second_moment(paper_model(), chain, 16);
+    const std::vector<double> exact = scalar_model_second_moment(paper_model(), chain, 16);
+    for (int k = 0; k <= 16; ++k) EXPECT_NEAR(all[k], exact[k], kRelative * exact[k]) << "k = " << k;
+  }
+  // Vector: the pendulum at infinite capacity against the Markov-jump recursion.
+  const covop::testing::Pendulum loop;
+  const VectorModeModel model = vector_mode_model(loop.A, loop.G, Matrix::Identity(2, 2), Matrix::Identity(2, 2));
+  const SwitchChain chain = SwitchChain::markov(0.1, 0.6, 0.1 / 0.7);
+  const std::vector<double> all = enumerate_second_moment(model, chain, 12);
+  const std::vector<double> exact = vector_model_second_moment(model, chain, 12);
+  for (int k = 0; k <= 12; ++k) EXPECT_NEAR(all[k], exact[k], kRelative * exact[k]) << "k = " << k;
+  EXPECT_THROW(enumerate_second_moment(model, chain, 21), std::invalid_argument);
+}
+
+TEST(SwitchModel, BernoulliSteadyStateIsTheoremFour) {
+  // The scalar model's mean recursion converges to Theorem 4 part 2's variance 3.32531282347.
+  const std::vector<double> exact = scalar_model_second_moment(paper_model(), SwitchChain::bernoulli(0.05), 500);
+  EXPECT_NEAR(exact.back(), 3.32531282347, 5e-11);
+}
+
+TEST(SwitchImportance, PaperExampleWithinOnePercent) {
+  // Issue 4: from 1e5 switch sequences E x^2 at k = 500 within 1% of 3.32531282347, with
+  // a standard error near 0.25%.
+  const SwitchChain chain = SwitchChain::bernoulli(0.05);
+  const ScalarModeModel model = paper_model();
+  const TiltedChain tilt = exponential_tilt(chain, model.a);
+  SwitchSampling sampling;
+  sampling.paths = 100000;
+  sampling.seed = 1;
+  sampling.record_steps = {50, 500};
+  const SwitchEstimate e = importance_estimate(model, chain, tilt.chain, sampling, "exponential");
+  const double m = mean(e.samples[1]), se = standard_error(e.samples[1]);
+  EXPECT_NEAR(m, 3.32531282347, 0.01 * 3.32531282347);
+  EXPECT_LT(se / m, 0.005);
+  EXPECT_GT(e.effective_sample_size[1], 0.5 * sampling.paths);
+  // And it is within 5 standard errors of the truth (an honest error bar).
+  EXPECT_NEAR(m, 3.32531282347, 5 * se);
+}
+
+TEST(SwitchImportance, BurstyMarkovWithinFivePercent) {
+  // Issue 4: paper-markov-scalar-bursty.json (p 0.05, q 0.9, pi0 0, sigma_0^2 1, C inf):
+  // importance reproduces the exact E x^2 at k = 100 within 5%.
+  const SwitchChain chain = SwitchChain::markov(0.05, 0.9, 0.0);
+  const ScalarModeModel model = scalar_mode_model(3.3, 1.0, 2.9, 1.0, 1.0, INFINITY, 1e-6);
+  const double exact = scalar_model_second_moment(model, chain, 100).back();
+  // Cross-check the model's recursion with the Markov-jump transient of lyapunov/.
+  const covop::testing::PaperScalar loop;
+  const double jump = markov_transient(MarkovOperator(loop.A, loop.G, 0.05, 0.9), Matrix::Identity(1, 1),
+                                       Matrix::Identity(1, 1), 0.0, 100).back()(0, 0);
+  EXPECT_NEAR(exact, jump, 1e-12 * jump);
+  const TiltedChain tilt = exponential_tilt(chain, model.a);
+  SwitchSampling sampling;
+  sampling.paths = 20000;
+  sampling.record_steps = {100};
+  const SwitchEstimate e = importance_estimate(model, chain, tilt.chain, sampling, "exponential");
+  EXPECT_NEAR(mean(e.samples[0]), exact, 0.05 * exact);
+}
+
+TEST(SwitchConditional, UnbiasedAtShortHorizons) {
+  // At k = 5 the conditional variance has a finite second moment (a_OFF^2 finite powers):
+  // its mean is within 5 standard errors of the exact recursion.
+  const SwitchChain chain = SwitchChain::bernoulli(0.05);
+  SwitchSampling sampling;
+  sampling.paths = 50000;
+  sampling.record_steps = {5};
+  const SwitchEstimate e = conditional_estimate(paper_model(), chain, sampling);
+  const double exact = scalar_model_second_moment(paper_model(), chain, 5).back();
+  EXPECT_NEAR(mean(e.samples[0]), exact, 5 * standard_error(e.samples[0]));
+}
+
+TEST(SwitchEstimators, IdenticalForAnyThreadCount) {
+  const SwitchChain chain = SwitchChain::markov(0.2, 0.7, 0.2 / 0.9);
+  SwitchSampling sampling;
+  sampling.paths = 3001;
+  sampling.record_steps = {1, 7, 40};
+  const TiltedChain tilt = exponential_tilt(chain, paper_model().a);
+  SwitchEstimate base_c = conditional_estimate(paper_model(), chain, sampling);
+  SwitchEstimate base_i = importance_estimate(paper_model(), chain, tilt.chain, sampling, "exponential");
+  for (int threads : {2, 3}) {
+    sampling.threads = threads;
+    EXPECT_EQ(conditional_estimate(paper_model(), chain, sampling).samples, base_c.samples);
+    EXPECT_EQ(importance_estimate(paper_model(), chain, tilt.chain, sampling, "exponential").samples, base_i.samples);
+  }
+}
+
+TEST(Tilt, RowsSumToOneAndRhoIsThePerronRoot) {
+  const SwitchChain chain = SwitchChain::markov(0.05, 0.9, 0.0);
+  const std::array<double, 2> a = {0.16, 10.89};
+  const TiltedChain t = exponential_tilt(chain, a);
+  // diag(a) T = [[0.16*0.95, 0.16*0.05], [10.89*0.9, 10.89*0.1]]: its Perron root.
+  const double m00 = 0.152, m01 = 0.008, m10 = 9.801, m11 = 1.089;
+  const double rho = 0.5 * (m00 + m11) + std::sqrt(0.25 * (m00 - m11) * (m00 - m11) + m01 * m10);
+  EXPECT_NEAR(t.rho, rho, 1e-14);
+  EXPECT_GT(t.chain.off_after_on, chain.off_after_on);  // the tilt makes OFF bursts likelier
+  EXPECT_NEAR(t.chain.transition(0, 0) + t.chain.transition(0, 1), 1.0, 1e-15);
+  EXPECT_NEAR(t.v[0] * m00 + t.v[1] * m01, rho * t.v[0], 1e-12);
+  EXPECT_THROW(exponential_tilt(chain, {0.0, 1.0}), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace covop::lyapunov
