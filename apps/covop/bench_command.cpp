@@ -17,6 +17,8 @@
 #include "covop/design/dare.hpp"
 #include "covop/lyapunov/generalized.hpp"
 #include "covop/lyapunov/stability.hpp"
+#include "covop/core/draws.hpp"
+#include "covop/core/simulator.hpp"
 #include "covop/lyapunov/region.hpp"
 #include "covop/lyapunov/stein.hpp"
 
@@ -194,6 +196,67 @@ void run_bench_region(const BenchRegionOptions& o, const GlobalOptions& global) 
   write_output(std::nullopt, text);
 }
 
+struct BenchSimulateOptions {
+  std::int64_t trajectories = 100000;
+  std::int64_t steps = 100;
+  std::uint64_t seed = 1;
+};
+
+/// The plain scalar loop of the paper's example (alpha = 3.3, l = 2.9, C = 6, ideal
+/// quantizer, Bernoulli p = 0.05) on 1 and 2 threads, and the raw draw rate.
+void run_bench_simulate(const BenchSimulateOptions& o, const GlobalOptions& global) {
+  if (o.trajectories < 1 || o.trajectories > 100000000) throw InputError("--trajectories", "must be in [1, 1e8]");
+  if (o.steps < 1 || o.steps > 100000) throw InputError("--steps", "must be in [1, 1e5]");
+  SimulationConfig config;
+  config.plant = Plant{Matrix::Constant(1, 1, 3.3), Matrix::Constant(1, 1, 1.0), Matrix::Constant(1, 1, 1.0),
+                       Matrix::Constant(1, 1, 4.0)};
+  config.L = Matrix::Constant(1, 1, 2.9);
+  config.chain = SwitchChain::bernoulli(0.05);
+  config.channel.capacity_bits = 6;
+  config.trajectories = o.trajectories;
+  config.steps = o.steps;
+  config.seed = o.seed;
+  config.record_steps = {o.steps};
+  auto rate = [&](int threads) {
+    config.threads = threads;
+    const PlainEnsembleResult r = run_plain_ensemble(config);
+    return r.trajectory_steps / r.seconds;
+  };
+  const double one = rate(1), two = rate(2);
+  // Raw draws: one normal and one uniform per trajectory-step, 64-lane blocks.
+  constexpr int kLanes = 64;
+  std::vector<double> normals(kLanes), uniforms(kLanes);
+  const std::int64_t blocks = std::max<std::int64_t>(1, o.trajectories * o.steps / kLanes / 4);
+  const auto start = std::chrono::steady_clock::now();
+  double sink = 0;
+  for (std::int64_t b = 0; b < blocks; ++b) {
+    draw_step_block(o.seed, static_cast<std::uint64_t>(b % 4096) * kLanes, kLanes, static_cast<std::uint64_t>(b / 4096), 1,
+                    normals.data(), uniforms.data());
+    sink += normals[0];
+  }
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double normals_per_second = blocks * kLanes / seconds;
+  std::string text;
+  if (global.json) {
+    nlohmann::json out = {{"covop_version", kVersion}, {"command", "bench simulate"},
+                          {"trajectories", o.trajectories}, {"steps", o.steps}, {"seed", o.seed},
+                          {"steps_per_second_1thread", one}, {"steps_per_second_2threads", two},
+                          {"normals_per_second", normals_per_second},
+                          {"speedup_2threads", two / one}, {"checksum", finite_number(sink, "checksum")}};
+    text = out.dump(2) + "\n";
+  } else {
+    std::ostringstream out;
+    out << "covop bench simulate: the paper's scalar loop (ideal quantizer, C = 6, p = 0.05), " << o.trajectories
+        << " x " << o.steps << " steps\n"
+        << "  1 thread:   " << format_number(one, 4) << " trajectory-steps/s\n"
+        << "  2 threads:  " << format_number(two, 4) << " trajectory-steps/s  (x" << format_number(two / one, 3) << ")\n"
+        << "  draws:      " << format_number(normals_per_second, 4) << " (normal + uniform)/s on one thread\n"
+        << "  compare: tools/numpy_loop.py (the same loop in numpy)\n";
+    text = out.str();
+  }
+  write_output(std::nullopt, text);
+}
+
 }  // namespace
 
 void register_bench(CLI::App& app, GlobalOptions& global) {
@@ -216,6 +279,14 @@ void register_bench(CLI::App& app, GlobalOptions& global) {
   reg->add_option("--threads", region->threads, "threads (default 2)");
   reg->add_flag("--json", global.json, "JSON output");
   reg->callback([region, &global] { run_bench_region(*region, global); });
+
+  auto sim = std::make_shared<BenchSimulateOptions>();
+  CLI::App* simulate = bench->add_subcommand("simulate", "The plain scalar Monte Carlo loop on 1 and 2 threads, and the draw rate");
+  simulate->add_option("--trajectories", sim->trajectories, "paths (default 1e5)");
+  simulate->add_option("--steps", sim->steps, "steps (default 100)");
+  simulate->add_option("--seed", sim->seed, "seed (default 1)");
+  simulate->add_flag("--json", global.json, "JSON output");
+  simulate->callback([sim, &global] { run_bench_simulate(*sim, global); });
 }
 
 }  // namespace covop::app

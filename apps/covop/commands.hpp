@@ -16,5 +16,6 @@ void register_lyapunov(CLI::App& app, GlobalOptions& global);
 void register_bench(CLI::App& app, GlobalOptions& global);
 void register_region(CLI::App& app, GlobalOptions& global);
 void register_curves(CLI::App& app, GlobalOptions& global);
+void register_simulate(CLI::App& app, GlobalOptions& global);
 
 }  // namespace covop::app

@@ -39,6 +39,7 @@ int main(int argc, char** argv) {
   covop::app::register_lyapunov(app, global);
   covop::app::register_region(app, global);
   covop::app::register_curves(app, global);
+  covop::app::register_simulate(app, global);
   covop::app::register_bench(app, global);
 
   try {

@@ -1,0 +1,59 @@
+#pragma once
+// `covop simulate`: options, the resolved setup, and the table every estimator fills.
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "covop/core/spec.hpp"
+#include "covop/core/switch_estimators.hpp"
+#include "covop/core/switching.hpp"
+#include "covop/design/gain.hpp"
+
+namespace covop::app {
+
+struct SimulateOptions {
+  std::string spec;
+  std::optional<std::int64_t> trajectories, steps;
+  std::optional<std::uint64_t> seed;
+  int threads = 1;
+  std::string estimator = "plain";
+  std::optional<std::string> quantizer;
+  std::optional<std::string> record;
+  std::string on_loss = "zero";
+  std::string out = "out";
+  std::optional<std::string> log;
+  bool quiet = false;
+};
+
+/// Everything resolved from the spec and the flags, validated (InputError otherwise).
+struct SimulateSetup {
+  SpecFile file;
+  std::string estimator;
+  std::int64_t trajectories = 0, steps = 0;
+  std::uint64_t seed = 1;
+  int threads = 1;
+  QuantizerKind quantizer = QuantizerKind::kIdeal;
+  bool hold = false;
+  std::vector<std::int64_t> record;
+  design::ResolvedGain gain;
+  SwitchChain chain;
+  std::optional<ScalarModeModel> scalar_model;
+  std::optional<VectorModeModel> vector_model;
+  std::vector<double> theory;   ///< E ||x_k||^2, k = 0..steps; empty when there is none
+  std::string theory_label;     ///< "exact" | "paper model" | "" (none)
+  double fourth_moment_growth = 0;  ///< >= 1: a plain mean of x^2 has no finite variance
+  std::string fourth_moment_note;
+};
+
+/// One row of moments.csv.
+struct MomentRow {
+  std::int64_t k = 0;
+  double estimate = 0, ci_low = 0, ci_high = 0;
+  std::optional<double> median;
+  std::optional<double> theory;
+};
+
+SimulateSetup prepare_simulation(const SimulateOptions& options);
+
+}  // namespace covop::app

@@ -1,0 +1,443 @@
+// `covop simulate SPEC [--trajectories N] [--steps K] [--threads T] [--seed S]
+//   [--estimator plain|conditional|importance|enumerate] [--quantizer ideal|finite|zoom]
+//   [--record k1,k2,...] [--on-loss zero|hold] [--out DIR] [--log FILE] [--quiet] [--json]`
+// Monte Carlo evidence for the second moment, with the estimator and the theory it is
+// compared with named in every output (issue 4, DESIGN.md 2.5).
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <memory>
+#include <sstream>
+
+#include "cli_common.hpp"
+#include "commands.hpp"
+#include "covop/core/errors.hpp"
+#include "covop/core/json_io.hpp"
+#include "covop/core/linalg.hpp"
+#include "covop/core/simulator.hpp"
+#include "covop/core/statistics.hpp"
+#include "covop/core/switch_estimators.hpp"
+#include "covop/design/gain.hpp"
+#include "covop/lyapunov/paper.hpp"
+#include "covop/lyapunov/tilt.hpp"
+#include "plot.hpp"
+#include "simulate.hpp"
+
+namespace covop::app {
+namespace {
+
+using nlohmann::json;
+namespace fs = std::filesystem;
+
+std::vector<std::int64_t> parse_steps(const std::string& text, std::int64_t K) {
+  std::vector<std::int64_t> steps;
+  std::stringstream in(text);
+  std::string item;
+  while (std::getline(in, item, ',')) {
+    try {
+      std::size_t used = 0;
+      const long long v = std::stoll(item, &used);
+      if (used != item.size()) throw std::invalid_argument("");
+      if (v < 1 || v > K)
+        throw InputError("--record", "steps must be in [1, " + std::to_string(K) + "], got " + item);
+      steps.push_back(v);
+    } catch (const InputError&) {
+      throw;
+    } catch (const std::exception&) {
+      throw InputError("--record", "expected comma-separated step numbers, got '" + item + "'");
+    }
+  }
+  if (steps.empty()) throw InputError("--record", "expected at least one step");
+  std::sort(steps.begin(), steps.end());
+  steps.erase(std::unique(steps.begin(), steps.end()), steps.end());
+  return steps;
+}
+
+}  // namespace
+
+SimulateSetup prepare_simulation(const SimulateOptions& o) {
+  SimulateSetup s;
+  s.file = load_spec_with_overrides(o.spec, {});
+  const Spec& spec = s.file.spec;
+  if (!spec.loss) throw InputError("loss", "simulate needs a loss model (bernoulli or markov) in the spec");
+  s.estimator = o.estimator;
+  if (s.estimator != "plain" && s.estimator != "conditional" && s.estimator != "importance" &&
+      s.estimator != "enumerate")
+    throw InputError("--estimator", "unknown estimator '" + s.estimator +
+                                        "' (allowed: plain, conditional, importance, enumerate)");
+  s.trajectories = o.trajectories ? *o.trajectories : spec.simulation.trajectories;
+  s.steps = o.steps ? *o.steps : spec.simulation.steps;
+  s.seed = o.seed ? *o.seed : spec.simulation.seed;
+  if (s.trajectories < 1 || s.trajectories > 100000000)
+    throw InputError("--trajectories", "must be in [1, 1e8], got " + std::to_string(s.trajectories));
+  if (s.steps < 1 || s.steps > 10000000) throw InputError("--steps", "must be in [1, 1e7], got " + std::to_string(s.steps));
+  if (s.estimator == "enumerate" && s.steps > 20)
+    throw InputError("--steps", "enumerate visits all 2^k switch sequences: k must be <= 20, got " +
+                                    std::to_string(s.steps));
+  if (o.threads < 1 || o.threads > 256) throw InputError("--threads", "must be in [1, 256]");
+  s.threads = o.threads;
+  s.quantizer = o.quantizer ? quantizer_from_string(*o.quantizer, "--quantizer") : spec.simulation.quantizer;
+  if (o.on_loss != "zero" && o.on_loss != "hold")
+    throw InputError("--on-loss", "unknown policy '" + o.on_loss + "' (allowed: zero, hold)");
+  s.hold = o.on_loss == "hold";
+  s.record = o.record ? parse_steps(*o.record, s.steps) : default_record_steps(s.steps);
+  s.gain = design::resolve_gain(spec.plant, spec.gain);
+  s.chain = SwitchChain::from_loss(*spec.loss);
+  s.theory_label = spec.channel.finite() ? "paper model" : "exact";
+  // The exact (infinite C) or paper-model (finite C, scalar) mean second moment.
+  const Plant& plant = spec.plant;
+  const Matrix G = plant.A - plant.B * s.gain.L;
+  if (plant.scalar()) {
+    s.scalar_model = lyapunov::scalar_mode_model(plant.A(0, 0), plant.B(0, 0), s.gain.L(0, 0), plant.W(0, 0),
+                                                 plant.P0(0, 0), spec.channel.capacity_bits, spec.channel.epsilon);
+    s.theory = lyapunov::scalar_model_second_moment(*s.scalar_model, s.chain, s.steps);
+    s.fourth_moment_growth = lyapunov::fourth_moment_growth(s.chain, s.scalar_model->a);
+    s.fourth_moment_note = "exact for the scalar model";
+  } else {
+    s.vector_model = lyapunov::vector_mode_model(plant.A, G, plant.W, plant.P0);
+    if (!spec.channel.finite()) s.theory = lyapunov::vector_model_second_moment(*s.vector_model, s.chain, s.steps);
+    else s.theory_label = "";  // the paper gives no finite-capacity model for vector plants
+    const std::array<double, 2> surrogate = {std::pow(spectral_norm(G), 2), std::pow(spectral_norm(plant.A), 2)};
+    s.fourth_moment_growth = lyapunov::fourth_moment_growth(s.chain, surrogate);
+    s.fourth_moment_note = "from the surrogate ||F_i||_2^2 (a sufficient condition for finite moments)";
+  }
+  {
+    const fs::path dir(o.out);
+    if (dir.has_parent_path() && !fs::is_directory(dir.parent_path()))
+      throw InputError("--out", "parent folder '" + dir.parent_path().string() + "' does not exist");
+    if (fs::exists(dir) && !fs::is_directory(dir)) throw InputError("--out", "'" + dir.string() + "' is not a folder");
+    if (o.log) {
+      const fs::path log(*o.log);
+      if (log.has_parent_path() && !fs::is_directory(log.parent_path()))
+        throw InputError("--log", "folder '" + log.parent_path().string() + "' does not exist");
+      if (fs::is_directory(log)) throw InputError("--log", "'" + log.string() + "' is a folder");
+    }
+  }
+  return s;
+}
+
+}  // namespace covop::app
+
+namespace covop::app {
+namespace {
+
+/// What one estimator run produced, ready for the files and the JSON.
+struct SimulationOutput {
+  std::vector<MomentRow> rows;
+  double seconds = 0;
+  std::int64_t trajectory_steps = 0;
+  std::optional<double> overflow_fraction;
+  bool diverged = false;
+  std::optional<double> tail_index;
+  json model_check = nullptr;
+  json extra = json::object();
+  std::vector<std::string> warnings;
+};
+
+std::optional<double> theory_at(const SimulateSetup& s, std::int64_t k) {
+  if (s.theory.empty() || s.theory_label.empty()) return std::nullopt;
+  return s.theory[k];
+}
+
+/// conditional | importance | enumerate: sample (or enumerate) switch sequences only.
+SimulationOutput run_switch_estimator(const SimulateSetup& s) {
+  SimulationOutput out;
+  if (s.estimator == "enumerate") {
+    const std::vector<double> exact = s.scalar_model
+                                          ? enumerate_second_moment(*s.scalar_model, s.chain, static_cast<int>(s.steps))
+                                          : enumerate_second_moment(*s.vector_model, s.chain, static_cast<int>(s.steps));
+    for (std::int64_t k : s.record) out.rows.push_back({k, exact[k], exact[k], exact[k], std::nullopt, theory_at(s, k)});
+    out.trajectory_steps = (std::int64_t{1} << s.steps) * s.steps;
+    out.extra["sequences"] = std::int64_t{1} << s.steps;
+    return out;
+  }
+  SwitchSampling sampling;
+  sampling.paths = s.trajectories;
+  sampling.seed = s.seed;
+  sampling.threads = s.threads;
+  sampling.record_steps = s.record;
+  SwitchEstimate e;
+  if (s.estimator == "conditional") {
+    e = s.scalar_model ? conditional_estimate(*s.scalar_model, s.chain, sampling)
+                       : conditional_estimate(*s.vector_model, s.chain, sampling);
+    if (s.fourth_moment_growth >= 1.0)
+      out.warnings.push_back(
+          "heavy tails: sigma^2_{k|gamma} is a Kesten recursion whose second moment is infinite "
+          "(rho(diag(a^2) T) = " + format_number(s.fourth_moment_growth, 4) + " >= 1, " + s.fourth_moment_note +
+          "); the mean converges slowly and its confidence interval cannot be trusted — use --estimator importance");
+  } else {
+    std::array<double, 2> a;
+    std::string how;
+    if (s.scalar_model) {
+      a = s.scalar_model->a;
+      how = "exponential tilt with the modes' second-moment factors a = (" + format_number(a[0], 6) + ", " +
+            format_number(a[1], 6) + ")";
+    } else {
+      a = {std::pow(spectral_norm(s.vector_model->F[0]), 2), std::pow(spectral_norm(s.vector_model->F[1]), 2)};
+      how = "exponential tilt with the scalar surrogate a_i = ||F_i||_2^2 = (" + format_number(a[0], 6) + ", " +
+            format_number(a[1], 6) + ")";
+    }
+    const lyapunov::TiltedChain tilt = lyapunov::exponential_tilt(s.chain, a);
+    e = s.scalar_model ? importance_estimate(*s.scalar_model, s.chain, tilt.chain, sampling, how)
+                       : importance_estimate(*s.vector_model, s.chain, tilt.chain, sampling, how);
+    out.extra["tilt"] = {{"description", how},
+                         {"rho", tilt.rho},
+                         {"off_after_on", tilt.chain.off_after_on},
+                         {"off_after_off", tilt.chain.off_after_off}};
+  }
+  const double z = inverse_normal_cdf(0.975);
+  json ess = json::array();
+  for (std::size_t r = 0; r < e.steps.size(); ++r) {
+    const auto& xs = e.samples[r];
+    const double m = sample_mean(xs), se = standard_error(xs);
+    // A median of per-path importance estimates says nothing about ||x_k||^2: omitted.
+    const std::optional<double> mid = s.estimator == "conditional" ? std::optional<double>(median(xs)) : std::nullopt;
+    out.rows.push_back({e.steps[r], m, m - z * se, m + z * se, mid, theory_at(s, e.steps[r])});
+    ess.push_back({{"k", e.steps[r]}, {"effective_sample_size", e.effective_sample_size[r]}});
+  }
+  out.extra["effective_sample_size"] = ess;
+  out.seconds = e.seconds;
+  out.trajectory_steps = s.trajectories * s.steps;
+  return out;
+}
+
+std::string csv_cell(const std::optional<double>& v) { return v ? format_number(*v, 15) : ""; }
+
+void write_outputs(const SimulateSetup& s, const SimulationOutput& out, const SimulateOptions& o,
+                   const GlobalOptions& global) {
+  const fs::path dir(o.out);
+  fs::create_directories(dir);
+  std::ostringstream csv;
+  csv << "k,estimate,ci_low,ci_high,median,theory\n";
+  for (const MomentRow& r : out.rows)
+    csv << r.k << "," << format_number(r.estimate, 15) << "," << format_number(r.ci_low, 15) << ","
+        << format_number(r.ci_high, 15) << "," << csv_cell(r.median) << "," << csv_cell(r.theory) << "\n";
+  write_output((dir / "moments.csv").string(), csv.str());
+
+  const Spec& spec = s.file.spec;
+  std::optional<double> asymptote;  // the paper's steady-state formula, for the plot
+  if (spec.plant.scalar() && spec.loss) {
+    const double alpha = spec.plant.A(0, 0), b = spec.plant.B(0, 0), l = s.gain.L(0, 0);
+    if (const auto* bern = std::get_if<BernoulliLoss>(&*spec.loss))
+      asymptote = lyapunov::paper::theorem4_variance(alpha, b, l, bern->p, spec.channel.capacity_bits,
+                                                     spec.channel.epsilon, spec.plant.W(0, 0));
+  }
+  std::ostringstream gp;
+  gp << "set title " << plot::quoted(spec.name + ": E ||x_k||^2, estimator " + s.estimator) << "\n"
+     << "set xlabel 'step k'\nset ylabel 'E ||x_k||^2'\nset logscale y\nset grid\nset key top left box opaque\n"
+     << "set datafile separator ','\n";
+  std::string plots = "plot 'moments.csv' skip 1 using 1:3:4 with filledcurves lc rgb '#c6dbef' title '95% interval', "
+                      "'moments.csv' skip 1 using 1:2 with linespoints lw 2 pt 7 lc rgb '#2166ac' title 'estimate (" +
+                      s.estimator + ")'";
+  if (!s.theory_label.empty())
+    plots += ", 'moments.csv' skip 1 using 1:6 with lines lw 2 dt 2 lc rgb '#b2182b' title 'theory (" + s.theory_label + ")'";
+  if (asymptote)
+    plots += ", " + format_number(*asymptote, 15) + " with lines dt 3 lc rgb '#1b7837' title 'paper asymptote'";
+  gp << plots << "\n";
+  const plot::Rendered rendered = plot::render(dir, {"variance", gp.str()});
+
+  json doc = provenance(s.file, "simulate");
+  doc["estimator"] = s.estimator;
+  doc["seed"] = s.seed;
+  doc["threads"] = s.threads;
+  doc["trajectories"] = s.estimator == "enumerate" ? json(out.extra["sequences"]) : json(s.trajectories);
+  doc["steps"] = s.steps;
+  doc["trajectory_steps"] = out.trajectory_steps;
+  doc["seconds"] = out.seconds;
+  doc["steps_per_second"] = out.seconds > 0 ? json(out.trajectory_steps / out.seconds) : json(nullptr);
+  const MomentRow& last = out.rows.back();
+  doc["final"] = {{"k", last.k}, {"mean", finite_number(last.estimate, "final.mean")},
+                  {"ci_low", last.ci_low}, {"ci_high", last.ci_high},
+                  {"median", number_or_null(last.median, "final.median")}};
+  doc["theory_final"] = number_or_null(last.theory, "theory_final");
+  doc["theory"] = s.theory_label.empty() ? json(nullptr) : json(s.theory_label);
+  doc["overflow_fraction"] = number_or_null(out.overflow_fraction, "overflow_fraction");
+  doc["diverged"] = out.diverged;
+  doc["tail_index"] = number_or_null(out.tail_index, "tail_index");
+  std::optional<double> kappa;
+  if (spec.plant.scalar() && std::holds_alternative<BernoulliLoss>(*spec.loss))
+    kappa = lyapunov::scalar_exact::tail_index(spec.plant.A(0, 0), spec.plant.A(0, 0) - spec.plant.B(0, 0) * s.gain.L(0, 0),
+                                               std::get<BernoulliLoss>(*spec.loss).p);
+  doc["tail_index_theory"] = number_or_null(kappa, "tail_index_theory");
+  doc["model_check"] = out.model_check;
+  doc["warnings"] = out.warnings;
+  json rows = json::array();
+  for (const MomentRow& r : out.rows)
+    rows.push_back({{"k", r.k}, {"estimate", finite_number(r.estimate, "estimate")}, {"ci_low", r.ci_low},
+                    {"ci_high", r.ci_high}, {"median", number_or_null(r.median, "median")},
+                    {"theory", number_or_null(r.theory, "theory")}});
+  doc["moments"] = rows;
+  for (auto it = out.extra.begin(); it != out.extra.end(); ++it) doc[it.key()] = it.value();
+  write_output((dir / "simulate.json").string(), doc.dump(1) + "\n");
+
+  if (global.json) {
+    write_output(std::nullopt, doc.dump(2) + "\n");
+    return;
+  }
+  std::ostringstream text;
+  text << "covop simulate: " << spec.name << ", estimator " << s.estimator << ", seed " << s.seed << ", "
+       << doc["trajectories"] << " " << (s.estimator == "enumerate" ? "sequences" : "paths") << " x " << s.steps
+       << " steps";
+  if (out.seconds > 0) text << " in " << format_number(out.seconds, 3) << " s";
+  text << "\n\n";
+  char line[200];
+  std::snprintf(line, sizeof line, "  %8s  %14s  %30s  %14s  %14s\n", "k", "estimate", "95% interval", "median",
+                ("theory (" + (s.theory_label.empty() ? std::string("none") : s.theory_label) + ")").c_str());
+  text << line;
+  for (const MomentRow& r : out.rows) {
+    const std::string interval = "[" + format_number(r.ci_low, 6) + ", " + format_number(r.ci_high, 6) + "]";
+    std::snprintf(line, sizeof line, "  %8lld  %14s  %30s  %14s  %14s\n", static_cast<long long>(r.k),
+                  format_number(r.estimate, 7).c_str(), interval.c_str(),
+                  r.median ? format_number(*r.median, 6).c_str() : "-", r.theory ? format_number(*r.theory, 7).c_str() : "-");
+    text << line;
+  }
+  for (const std::string& w : out.warnings) text << "\n  warning: " << w << "\n";
+  text << "\n  files: " << (dir / "moments.csv").string() << ", " << (dir / "simulate.json").string() << ", "
+       << (dir / "variance.{png,svg}").string() << "\n";
+  if (!rendered.rendered) text << rendered.message << "\n";
+  write_output(std::nullopt, text.str());
+}
+
+/// plain: sample paths through the real loop (quantizer, losses), the moments of
+/// ||x_k||^2, the hidden overflow, divergence, the Hill tail index and the model check.
+SimulationOutput run_plain(const SimulateSetup& s, const SimulateOptions& o) {
+  const Spec& spec = s.file.spec;
+  SimulationConfig config;
+  config.plant = spec.plant;
+  config.L = s.gain.L;
+  config.chain = s.chain;
+  config.channel = spec.channel;
+  config.quantizer = s.quantizer;
+  config.on_loss = s.hold ? SimulationConfig::OnLoss::kHold : SimulationConfig::OnLoss::kZero;
+  config.trajectories = s.trajectories;
+  config.steps = s.steps;
+  config.seed = s.seed;
+  config.threads = s.threads;
+  config.record_steps = s.record;
+  const PlainEnsembleResult r = run_plain_ensemble(config);
+
+  SimulationOutput out;
+  const double z = inverse_normal_cdf(0.975);
+  for (const MomentEstimate& m : r.moments)
+    out.rows.push_back({m.k, m.mean, m.mean - z * m.standard_error, m.mean + z * m.standard_error, m.median,
+                        theory_at(s, m.k)});
+  out.seconds = r.seconds;
+  out.trajectory_steps = r.trajectory_steps;
+  out.overflow_fraction = r.overflow_fraction;
+  out.diverged = r.diverged;
+  out.tail_index = r.tail_index;
+  json check = json::array();
+  for (const ModelCheck& c : r.model_check)
+    check.push_back({{"k", c.k}, {"mean", c.mean}, {"ci_low", c.ci_low}, {"ci_high", c.ci_high}});
+  out.model_check = r.model_check.empty() ? json(nullptr) : check;
+  out.warnings = r.warnings;
+  if (s.fourth_moment_growth >= 1.0)
+    out.warnings.push_back("heavy tails: E||x||^4 is infinite (rho(diag(a^2) T) = " +
+                           format_number(s.fourth_moment_growth, 4) + " >= 1, " + s.fourth_moment_note +
+                           "): the mean of ||x_k||^2 converges slowly and its confidence interval cannot be "
+                           "trusted; read the median and quantiles, or use --estimator importance");
+  const MomentEstimate& last = r.moments.back();
+  out.extra["final_quantiles"] = {{"q05", last.q05}, {"q25", last.q25}, {"median", last.median},
+                                  {"q75", last.q75}, {"q95", last.q95}};
+  out.extra["diverged_fraction"] = r.diverged_fraction;
+  out.extra["bits_used"] = r.bits_used;
+  out.extra["transmitted_steps"] = r.transmitted_steps;
+  out.extra["quantizer"] = std::string(to_string(s.quantizer));
+  if (!s.theory.empty() && s.theory.back() > 1e6 * std::max(1.0, s.theory.front()) && !r.diverged)
+    out.warnings.push_back("the theory's E||x_k||^2 grows without bound (" + format_number(s.theory.back(), 4) +
+                           " at k = " + std::to_string(s.steps) + ") while the sample paths stay bounded (median " +
+                           format_number(last.median, 4) + ", 95% quantile " + format_number(last.q95, 4) +
+                           " of ||x_K||^2): almost-sure stability without mean-square stability");
+
+  // A few sample paths, the trajectory figure and --log.
+  const fs::path dir(o.out);
+  fs::create_directories(dir);
+  const int n = spec.plant.n(), m = spec.plant.m();
+  const std::int64_t shown = std::min<std::int64_t>(5, s.trajectories);
+  std::ostringstream paths;
+  paths << "trajectory,k";
+  for (int i = 1; i <= n; ++i) paths << ",x" << i;
+  for (int j = 1; j <= m; ++j) paths << ",u" << j;
+  paths << ",received,delta,overflow,covered\n";
+  const double half_cells = r.quantizer.active ? 0.5 * r.quantizer.cells_per_dimension : 0.0;
+  std::optional<TrajectoryRecord> first;
+  for (std::int64_t t = 0; t < shown; ++t) {
+    TrajectoryRecord rec = simulate_trajectory(config, static_cast<std::uint64_t>(t));
+    for (std::int64_t k = 0; k < s.steps; ++k) {
+      paths << t << "," << k;
+      for (int i = 0; i < n; ++i) paths << "," << format_number(rec.x(i, k), 15);
+      for (int j = 0; j < m; ++j) paths << "," << format_number(rec.u(j, k), 15);
+      paths << "," << rec.received[k] << "," << format_number(rec.delta[k], 15) << "," << rec.overflow[k] << ","
+            << format_number(half_cells * rec.delta[k], 15) << "\n";
+    }
+    if (t == 0) first = std::move(rec);
+  }
+  write_output((dir / "trajectories.csv").string(), paths.str());
+  if (o.log) {
+    std::ostringstream log;
+    log << "k";
+    for (int i = 1; i <= n; ++i) log << ",x" << i;
+    for (int j = 1; j <= m; ++j) log << ",u" << j;
+    log << ",received\n";
+    for (std::int64_t k = 0; k <= s.steps; ++k) {  // the last row carries x_K (u = 0, not received)
+      log << k;
+      for (int i = 0; i < n; ++i) log << "," << format_number(first->x(i, k), 17);
+      for (int j = 0; j < m; ++j) log << "," << (k < s.steps ? format_number(first->u(j, k), 17) : std::string("0"));
+      log << "," << (k < s.steps ? first->received[k] : 0) << "\n";
+    }
+    write_output(*o.log, log.str());
+  }
+  std::ostringstream gp;
+  gp << "set title " << plot::quoted(spec.name + ": a sample trajectory (x_1), quantizer " +
+                                     std::string(to_string(s.quantizer))) << "\n"
+     << "set xlabel 'step k'\nset ylabel 'x_1'\nset grid\nset key top right box opaque\n"
+     << "set datafile separator ','\n";
+  std::string plots = "plot 'trajectories.csv' skip 1 using ($1 == 0 ? $2 : NaN):3 with lines lw 1.5 lc rgb '#2166ac' title 'x_1'";
+  if (r.quantizer.active) {
+    // Columns of trajectories.csv: trajectory, k, x (n), u (m), received, delta, overflow, covered.
+    const std::string overflow_col = std::to_string(5 + n + m), covered_col = std::to_string(6 + n + m);
+    plots += ", 'trajectories.csv' skip 1 using ($1 == 0 ? $2 : NaN):" + covered_col +
+             " with lines dt 2 lc rgb '#999999' title 'covered range (cells/2) {/Symbol D}_k', "
+             "'trajectories.csv' skip 1 using ($1 == 0 ? $2 : NaN):(-$" + covered_col +
+             ") with lines dt 2 lc rgb '#999999' notitle, "
+             "'trajectories.csv' skip 1 using ($1 == 0 && $" + overflow_col +
+             " == 1 ? $2 : NaN):3 with points pt 7 ps 0.6 lc rgb '#b2182b' title 'overflow'";
+  }
+  gp << plots << "\n";
+  const plot::Rendered rendered = plot::render(dir, {"trajectory", gp.str()});
+  if (!rendered.rendered) out.warnings.push_back(rendered.message);
+  return out;
+}
+
+void run_simulate(const SimulateOptions& o, const GlobalOptions& global) {
+  const SimulateSetup setup = prepare_simulation(o);
+  SimulationOutput out;
+  if (setup.estimator == "plain")
+    out = run_plain(setup, o);
+  else
+    out = run_switch_estimator(setup);
+  write_outputs(setup, out, o, global);
+}
+
+}  // namespace
+
+void register_simulate(CLI::App& app, GlobalOptions& global) {
+  auto o = std::make_shared<SimulateOptions>();
+  CLI::App* cmd = app.add_subcommand("simulate", "Monte Carlo second moments with heavy-tail-aware estimators");
+  cmd->add_option("spec", o->spec, "spec file (JSON)")->required();
+  cmd->add_option("--trajectories", o->trajectories, "paths (default: the spec's simulation.trajectories)");
+  cmd->add_option("--steps", o->steps, "steps per path (default: the spec's simulation.steps)");
+  cmd->add_option("--threads", o->threads, "threads (results identical for any count)");
+  cmd->add_option("--seed", o->seed, "seed of the Philox streams (default: the spec's)");
+  cmd->add_option("--estimator", o->estimator, "plain|conditional|importance|enumerate (default plain)");
+  cmd->add_option("--quantizer", o->quantizer, "ideal|finite|zoom (default: the spec's)");
+  cmd->add_option("--record", o->record, "steps to record, comma-separated (default: 10 log-spaced and the last)");
+  cmd->add_option("--on-loss", o->on_loss, "zero (the paper) | hold (last input; outside the theory)");
+  cmd->add_option("--out", o->out, "output folder (default out; created if missing)");
+  cmd->add_option("--log", o->log, "write one trajectory as CSV k,x1..xn,u1..um,received");
+  cmd->add_flag("--quiet", o->quiet, "no progress bar");
+  cmd->add_flag("--json", global.json, "print simulate.json to stdout");
+  cmd->callback([o, &global] { run_simulate(*o, global); });
+}
+
+}  // namespace covop::app

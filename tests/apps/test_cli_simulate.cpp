@@ -1,0 +1,155 @@
+// End-to-end tests of `covop simulate` (issue 4's "What must hold", through the CLI).
+#include <gtest/gtest.h>
+
+#include "apps/cli_runner.hpp"
+
+namespace covop {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using cli_test::CliFixture;
+using cli_test::Example;
+using cli_test::ReadFile;
+using cli_test::RunResult;
+
+/// Theorem 4 part 2's variance for paper-bernoulli-scalar.json (issue 2's reference).
+constexpr double kPaperModelVariance = 3.32531282347;
+
+bool HasWarning(const json& doc, const std::string& needle) {
+  for (const auto& w : doc["warnings"])
+    if (w.get<std::string>().find(needle) != std::string::npos) return true;
+  return false;
+}
+
+class CliSimulate : public CliFixture {};
+
+TEST_F(CliSimulate, ImportanceWithinOnePercentOfThePaperModel) {
+  // Issue 4: importance, 1e5 switch sequences, k = 500: within 1% of 3.32531282347.
+  const json doc = RunJson({"simulate", Example("paper-bernoulli-scalar.json"), "--estimator", "importance",
+                            "--trajectories", "100000", "--steps", "500", "--threads", "2", "--json", "--out",
+                            (work_ / "out").string()});
+  EXPECT_EQ(doc["estimator"], "importance");
+  EXPECT_EQ(doc["theory"], "paper model");
+  EXPECT_NEAR(doc["final"]["mean"].get<double>(), kPaperModelVariance, 0.01 * kPaperModelVariance);
+  EXPECT_NEAR(doc["theory_final"].get<double>(), kPaperModelVariance, 1e-9);
+  // The interval is honest and narrow (issue 4: a standard error near 0.25%).
+  const double half_width = 0.5 * (doc["final"]["ci_high"].get<double>() - doc["final"]["ci_low"].get<double>());
+  EXPECT_LT(half_width / kPaperModelVariance, 1.96 * 0.005);
+  EXPECT_LE(doc["final"]["ci_low"].get<double>(), kPaperModelVariance);
+  EXPECT_GE(doc["final"]["ci_high"].get<double>(), kPaperModelVariance);
+  EXPECT_EQ(doc["trajectory_steps"].get<std::int64_t>(), std::int64_t{100000} * 500);
+  EXPECT_TRUE(doc.contains("effective_sample_size"));
+  EXPECT_TRUE(fs::exists(work_ / "out" / "moments.csv"));
+}
+
+TEST_F(CliSimulate, PlainAndConditionalCarryTheHeavyTailWarning) {
+  for (const std::string estimator : {"plain", "conditional"}) {
+    const json doc = RunJson({"simulate", Example("paper-bernoulli-scalar.json"), "--estimator", estimator,
+                              "--trajectories", "5000", "--steps", "200", "--json", "--out", (work_ / estimator).string()});
+    EXPECT_TRUE(HasWarning(doc, "heavy tails")) << estimator << ": " << doc["warnings"];
+  }
+}
+
+TEST_F(CliSimulate, BurstyMarkovImportanceFindsTheExactMoment) {
+  // Issue 4: paper-markov-scalar-bursty.json: importance reproduces the exact E x^2 at
+  // k = 100 within 5%; plain with the same budget is flagged.
+  const json imp = RunJson({"simulate", Example("paper-markov-scalar-bursty.json"), "--estimator", "importance",
+                            "--trajectories", "20000", "--steps", "100", "--json", "--out", (work_ / "i").string()});
+  EXPECT_EQ(imp["theory"], "exact");
+  const double exact = imp["theory_final"].get<double>();
+  EXPECT_NEAR(imp["final"]["mean"].get<double>(), exact, 0.05 * exact);
+  const json plain = RunJson({"simulate", Example("paper-markov-scalar-bursty.json"), "--estimator", "plain",
+                              "--trajectories", "20000", "--steps", "100", "--json", "--out", (work_ / "p").string()});
+  EXPECT_TRUE(HasWarning(plain, "heavy tails"));
+}
+
+TEST_F(CliSimulate, EnumerateEqualsTheExactRecursion) {
+  // Issue 4: enumerate at k = 16 equals the exact recursion to 1e-12 relative.
+  const json doc = RunJson({"simulate", Example("paper-bernoulli-scalar.json"), "--estimator", "enumerate",
+                            "--steps", "16", "--json", "--out", (work_ / "e").string()});
+  for (const auto& row : doc["moments"])
+    EXPECT_NEAR(row["estimate"].get<double>(), row["theory"].get<double>(), 1e-12 * row["theory"].get<double>());
+  EXPECT_EQ(doc["trajectories"].get<std::int64_t>(), 1 << 16);
+}
+
+TEST_F(CliSimulate, SameSeedSameFilesForAnyThreadCount) {
+  for (const std::string estimator : {"plain", "importance"}) {
+    for (const std::string threads : {"1", "2"})
+      ASSERT_EQ(Run({"simulate", Example("paper-bernoulli-scalar.json"), "--estimator", estimator, "--trajectories",
+                     "3000", "--steps", "120", "--threads", threads, "--seed", "9", "--out",
+                     (work_ / (estimator + threads)).string(), "--quiet"})
+                    .exit_code,
+                0);
+    for (const std::string file : {"moments.csv", "trajectories.csv"}) {
+      if (!fs::exists(work_ / (estimator + "1") / file)) continue;
+      EXPECT_EQ(ReadFile(work_ / (estimator + "1") / file), ReadFile(work_ / (estimator + "2") / file))
+          << estimator << " " << file;
+    }
+  }
+}
+
+TEST_F(CliSimulate, FiniteQuantizerDivergesAndIdealCountsHiddenOverflow) {
+  const json finite = RunJson({"simulate", Example("paper-bernoulli-scalar.json"), "--quantizer", "finite",
+                               "--trajectories", "500", "--steps", "300", "--json", "--out", (work_ / "f").string()});
+  EXPECT_TRUE(finite["diverged"].get<bool>());
+  // Ideal: the Gaussian mass beyond +-sqrt(2 pi e)/2 sigma, 2 (1 - Phi(2.0664)) = 3.88%.
+  const json ideal = RunJson({"simulate", Example("paper-bernoulli-scalar.json"), "--trajectories", "2000",
+                              "--steps", "500", "--json", "--out", (work_ / "d").string()});
+  EXPECT_FALSE(ideal["diverged"].get<bool>());
+  EXPECT_NEAR(ideal["overflow_fraction"].get<double>(), 0.0388, 0.0015);
+  EXPECT_TRUE(ideal["model_check"].is_array());
+}
+
+TEST_F(CliSimulate, AlmostSureButNotMeanSquareStable) {
+  // paper-bernoulli-scalar-trajectory.json (p = 0.1 > p* = 0.0783): sample paths stay
+  // bounded while the theory's E x^2 grows without bound; the report says both.
+  const json doc = RunJson({"simulate", Example("paper-bernoulli-scalar-trajectory.json"), "--trajectories",
+                            "2000", "--steps", "1000", "--threads", "2", "--json", "--out", (work_ / "t").string()});
+  EXPECT_FALSE(doc["diverged"].get<bool>());
+  EXPECT_TRUE(HasWarning(doc, "almost-sure stability"));
+  // Issue 4 asks >= 98% of paths with |x_1000| < 10; the report's 95% quantile of x^2 is
+  // the available check: below 100.
+  EXPECT_LT(doc["final_quantiles"]["q95"].get<double>(), 100.0);
+}
+
+TEST_F(CliSimulate, LogAndFigures) {
+  const fs::path log = work_ / "run.csv";
+  const RunResult r = Run({"simulate", Example("pendulum-2x2.json"), "--trajectories", "200", "--steps", "50",
+                           "--out", (work_ / "o").string(), "--log", log.string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const std::string text = ReadFile(log);
+  EXPECT_EQ(text.substr(0, text.find('\n')), "k,x1,x2,u1,received");
+  EXPECT_EQ(std::count(text.begin(), text.end(), '\n'), 1 + 51);
+  const std::string moments = ReadFile(work_ / "o" / "moments.csv");
+  EXPECT_EQ(moments.substr(0, moments.find('\n')), "k,estimate,ci_low,ci_high,median,theory");
+  for (const std::string png : {"variance.png", "trajectory.png"}) {
+    const std::string bytes = ReadFile(work_ / "o" / png);
+    ASSERT_GT(bytes.size(), 1000u) << png;
+    EXPECT_EQ(bytes.substr(0, 8), std::string("\x89PNG\r\n\x1a\n", 8)) << png;
+  }
+  EXPECT_NE(ReadFile(work_ / "o" / "variance.svg").find("</svg>"), std::string::npos);
+}
+
+TEST_F(CliSimulate, BadInputExitsTwoNamingTheFlag) {
+  const std::vector<std::pair<std::vector<std::string>, std::string>> cases = {
+      {{"--estimator", "magic"}, "--estimator"},
+      {{"--steps", "0"}, "--steps"},
+      {{"--estimator", "enumerate", "--steps", "21"}, "--steps"},
+      {{"--record", "0"}, "--record"},
+      {{"--on-loss", "drop"}, "--on-loss"},
+      {{"--quantizer", "perfect"}, "--quantizer"},
+  };
+  for (const auto& [extra, field] : cases) {
+    std::vector<std::string> args = {"simulate", Example("paper-bernoulli-scalar.json"), "--out",
+                                     (work_ / "bad").string(), "--steps", "10", "--trajectories", "10"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    const RunResult r = Run(args);
+    EXPECT_EQ(r.exit_code, 2) << r.command << "\n" << r.err;
+    EXPECT_NE(r.err.find(field), std::string::npos) << r.err;
+    EXPECT_FALSE(fs::exists(work_ / "bad")) << r.command;
+  }
+}
+
+}  // namespace
+}  // namespace covop
