@@ -29,6 +29,10 @@ TiltedChain exponential_tilt(const SwitchChain& chain, const std::array<double, 
   return t;
 }
 
+double fourth_moment_growth(const SwitchChain& chain, const std::array<double, 2>& a) {
+  return exponential_tilt(chain, {a[0] * a[0], a[1] * a[1]}).rho;
+}
+
 ScalarModeModel scalar_mode_model(double alpha, double b, double l, double noise_variance,
                                   double initial_variance, double capacity_bits, double epsilon) {
   const double c = alpha - b * l;

@@ -20,6 +20,12 @@ struct TiltedChain {
 };
 TiltedChain exponential_tilt(const SwitchChain& chain, const std::array<double, 2>& a);
 
+/// rho(diag(a^2) T): the growth rate of E[prod a_{gamma_j}^2] — the stationary second
+/// moment of the Kesten recursion s+ = a s + b (i.e. E sigma^4, and E x^4 = 3 E sigma^4
+/// for the Gaussian loop) is finite iff it is < 1. When it is >= 1 a plain mean of x^2
+/// or of sigma^2_{k|gamma} has no finite variance and its confidence interval is void.
+double fourth_moment_growth(const SwitchChain& chain, const std::array<double, 2>& a);
+
 /// The scalar loop's per-mode model: ON a = (alpha - b l)^2 + eta G, b = sigma_w^2 + G eps;
 /// OFF a = alpha^2, b = sigma_w^2 (eta = 2 pi e / 2^(2C), G = b^2 l^2 / 12; at infinite
 /// capacity eta = G = 0, exact). The paper's Lemmas 2-3 / 11-12 model otherwise.
