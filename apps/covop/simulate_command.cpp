@@ -21,6 +21,7 @@
 #include "covop/lyapunov/paper.hpp"
 #include "covop/lyapunov/tilt.hpp"
 #include "plot.hpp"
+#include "progress.hpp"
 #include "simulate.hpp"
 
 namespace covop::app {
@@ -140,7 +141,7 @@ std::optional<double> theory_at(const SimulateSetup& s, std::int64_t k) {
 }
 
 /// conditional | importance | enumerate: sample (or enumerate) switch sequences only.
-SimulationOutput run_switch_estimator(const SimulateSetup& s) {
+SimulationOutput run_switch_estimator(const SimulateSetup& s, ProgressBar& bar) {
   SimulationOutput out;
   if (s.estimator == "enumerate") {
     const std::vector<double> exact = s.scalar_model
@@ -156,6 +157,7 @@ SimulationOutput run_switch_estimator(const SimulateSetup& s) {
   sampling.seed = s.seed;
   sampling.threads = s.threads;
   sampling.record_steps = s.record;
+  sampling.progress = [&bar](double fraction) { bar.update(fraction); };
   SwitchEstimate e;
   if (s.estimator == "conditional") {
     e = s.scalar_model ? conditional_estimate(*s.scalar_model, s.chain, sampling)
@@ -300,7 +302,7 @@ void write_outputs(const SimulateSetup& s, const SimulationOutput& out, const Si
 
 /// plain: sample paths through the real loop (quantizer, losses), the moments of
 /// ||x_k||^2, the hidden overflow, divergence, the Hill tail index and the model check.
-SimulationOutput run_plain(const SimulateSetup& s, const SimulateOptions& o) {
+SimulationOutput run_plain(const SimulateSetup& s, const SimulateOptions& o, ProgressBar& bar) {
   const Spec& spec = s.file.spec;
   SimulationConfig config;
   config.plant = spec.plant;
@@ -314,7 +316,9 @@ SimulationOutput run_plain(const SimulateSetup& s, const SimulateOptions& o) {
   config.seed = s.seed;
   config.threads = s.threads;
   config.record_steps = s.record;
+  config.progress = [&bar](double fraction) { bar.update(fraction); };
   const PlainEnsembleResult r = run_plain_ensemble(config);
+  config.progress = nullptr;
 
   SimulationOutput out;
   const double z = inverse_normal_cdf(0.975);
@@ -412,10 +416,10 @@ SimulationOutput run_plain(const SimulateSetup& s, const SimulateOptions& o) {
 void run_simulate(const SimulateOptions& o, const GlobalOptions& global) {
   const SimulateSetup setup = prepare_simulation(o);
   SimulationOutput out;
-  if (setup.estimator == "plain")
-    out = run_plain(setup, o);
-  else
-    out = run_switch_estimator(setup);
+  {
+    ProgressBar bar(o.quiet);
+    out = setup.estimator == "plain" ? run_plain(setup, o, bar) : run_switch_estimator(setup, bar);
+  }
   write_outputs(setup, out, o, global);
 }
 

@@ -3,6 +3,7 @@
 #include "covop/core/simulator.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <array>
 #include <chrono>
 #include <cmath>
@@ -824,14 +825,25 @@ PlainEnsembleResult run_plain_ensemble(const SimulationConfig& config) {
   auto unit_begin = [&](int t) { return units * t / threads; };
 
   const auto started = std::chrono::steady_clock::now();
+  // Each thread walks its contiguous range in chunks, in order, so progress reports (by
+  // thread 0, from the shared count) do not change what is computed.
+  std::atomic<std::int64_t> done{0};
+  auto worker = [&](int t) {
+    constexpr std::int64_t kChunk = 64;
+    for (std::int64_t begin = unit_begin(t); begin < unit_begin(t + 1); begin += kChunk) {
+      const std::int64_t end = std::min(unit_begin(t + 1), begin + kChunk);
+      run_units(loop, sink, begin, end, counters[t]);
+      const std::int64_t now = done.fetch_add(end - begin) + (end - begin);
+      if (t == 0 && config.progress) config.progress(static_cast<double>(now) / static_cast<double>(units));
+    }
+  };
   if (threads == 1) {
-    run_units(loop, sink, 0, units, counters[0]);
+    worker(0);
   } else {
     std::vector<std::thread> pool;
     pool.reserve(static_cast<std::size_t>(threads));
-    for (int t = 0; t < threads; ++t)
-      pool.emplace_back([&, t] { run_units(loop, sink, unit_begin(t), unit_begin(t + 1), counters[t]); });
-    for (auto& worker : pool) worker.join();
+    for (int t = 0; t < threads; ++t) pool.emplace_back(worker, t);
+    for (auto& th : pool) th.join();
   }
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
 

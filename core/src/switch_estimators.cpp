@@ -2,6 +2,7 @@
 #include "covop/core/switch_estimators.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <stdexcept>
@@ -38,17 +39,25 @@ std::int64_t last_step(const SwitchSampling& s) { return s.record_steps.back(); 
 template <class Body>
 void for_each_path(const SwitchSampling& sampling, Body body) {
   const int threads = static_cast<int>(std::min<std::int64_t>(sampling.threads, sampling.paths));
+  const std::int64_t block = (sampling.paths + threads - 1) / threads;
+  std::atomic<std::int64_t> done{0};
+  auto worker = [&](int t) {
+    const std::int64_t begin = t * block, end = std::min(sampling.paths, begin + block);
+    for (std::int64_t i = begin; i < end; ++i) {
+      body(i);
+      if ((i - begin) % 1024 == 1023 || i + 1 == end) {
+        const std::int64_t now = done.fetch_add(1024) + 1024;
+        if (t == 0 && sampling.progress)
+          sampling.progress(std::min(1.0, static_cast<double>(now) / static_cast<double>(sampling.paths)));
+      }
+    }
+  };
   if (threads <= 1) {
-    for (std::int64_t i = 0; i < sampling.paths; ++i) body(i);
+    worker(0);
     return;
   }
   std::vector<std::thread> pool;
-  const std::int64_t block = (sampling.paths + threads - 1) / threads;
-  for (int t = 0; t < threads; ++t)
-    pool.emplace_back([&, t] {
-      const std::int64_t begin = t * block, end = std::min(sampling.paths, begin + block);
-      for (std::int64_t i = begin; i < end; ++i) body(i);
-    });
+  for (int t = 0; t < threads; ++t) pool.emplace_back(worker, t);
   for (auto& th : pool) th.join();
 }
 

@@ -51,6 +51,7 @@
 // kFreezeScale, or anything becomes non-finite, the path stops (its values stay at the
 // last finite ones). This keeps diverging runs free of NaN.
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -100,6 +101,9 @@ struct SimulationConfig {
   /// Top order statistics for the Hill estimator of |x_K|; 0: default_hill_top(N).
   std::int64_t hill_top = 0;
 
+  /// Optional progress report, fraction of the work done in [0, 1]; called from one
+  /// worker thread at block granularity. It never changes the results.
+  std::function<void(double)> progress;
   /// Throws InputError naming the field ("simulation.L", "simulation.record_steps", ...).
   void validate() const;
   /// record_steps, or the default when empty.

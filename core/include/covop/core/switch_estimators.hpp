@@ -25,6 +25,7 @@
 // output is bit-identical for any thread count.
 #include <array>
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -53,6 +54,8 @@ struct SwitchSampling {
   std::uint64_t seed = 1;
   int threads = 1;
   std::vector<std::int64_t> record_steps;  ///< sorted, >= 1
+  /// Optional progress report (fraction done), from one thread; never changes results.
+  std::function<void(double)> progress;
   void validate() const;                   ///< throws std::invalid_argument naming the field
 };
 
