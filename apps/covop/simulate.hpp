@@ -41,7 +41,7 @@ struct SimulateSetup {
   std::optional<ScalarModeModel> scalar_model;
   std::optional<VectorModeModel> vector_model;
   std::vector<double> theory;   ///< E ||x_k||^2, k = 0..steps; empty when there is none
-  std::string theory_label;     ///< "exact" | "paper model" | "" (none)
+  std::string theory_label;     ///< "exact" | "paper model"
   double fourth_moment_growth = 0;  ///< >= 1: a plain mean of x^2 has no finite variance
   std::string fourth_moment_note;
 };

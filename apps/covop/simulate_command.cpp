@@ -95,9 +95,9 @@ SimulateSetup prepare_simulation(const SimulateOptions& o) {
     s.fourth_moment_growth = lyapunov::fourth_moment_growth(s.chain, s.scalar_model->a);
     s.fourth_moment_note = "exact for the scalar model";
   } else {
-    s.vector_model = lyapunov::vector_mode_model(plant.A, G, plant.W, plant.P0);
-    if (!spec.channel.finite()) s.theory = lyapunov::vector_model_second_moment(*s.vector_model, s.chain, s.steps);
-    else s.theory_label = "";  // the paper gives no finite-capacity model for vector plants
+    s.vector_model = lyapunov::vector_mode_model(plant.A, plant.B, s.gain.L, plant.W, plant.P0,
+                                                 spec.channel.capacity_bits, spec.channel.epsilon);
+    s.theory = lyapunov::vector_model_second_moment(*s.vector_model, s.chain, s.steps);
     const std::array<double, 2> surrogate = {std::pow(spectral_norm(G), 2), std::pow(spectral_norm(plant.A), 2)};
     s.fourth_moment_growth = lyapunov::fourth_moment_growth(s.chain, surrogate);
     s.fourth_moment_note = "from the surrogate ||F_i||_2^2 (a sufficient condition for finite moments)";

@@ -24,13 +24,37 @@ struct ScalarOps {
   static double value(const State& y) { return y; }
 };
 
+/// (P, Delta^2) of the vector model, an affine state: only the operations the
+/// estimators need.
+struct VectorState {
+  Matrix P;
+  double d = 0;
+  VectorState& operator+=(const VectorState& o) {
+    P += o.P;
+    d += o.d;
+    return *this;
+  }
+  VectorState& operator/=(double v) {
+    P /= v;
+    d /= v;
+    return *this;
+  }
+};
+
 struct VectorOps {
   const VectorModeModel& m;
-  using State = Matrix;
-  State initial() const { return m.P0; }
-  State forcing(int) const { return m.W; }
-  void apply(int i, State& y) const { y = m.F[i] * y * m.F[i].transpose(); }
-  static double value(const State& y) { return y.trace(); }
+  using State = VectorState;
+  State initial() const { return {m.P0, m.quantized() ? m.d0 : 0.0}; }
+  State forcing(int) const { return {m.W, m.quantized() ? m.step_forcing : 0.0}; }
+  void apply(int i, State& y) const {
+    Matrix next = m.F[i] * y.P * m.F[i].transpose();
+    if (m.quantized()) {
+      if (i == 0) next += y.d * m.noise_direction;  // the step used at this (ON) step
+      y.d *= m.step_factor[i];
+    }
+    y.P = std::move(next);
+  }
+  static double value(const State& y) { return y.P.trace(); }
 };
 
 std::int64_t last_step(const SwitchSampling& s) { return s.record_steps.back(); }

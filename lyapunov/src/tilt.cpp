@@ -46,9 +46,25 @@ ScalarModeModel scalar_mode_model(double alpha, double b, double l, double noise
   return m;
 }
 
-VectorModeModel vector_mode_model(const Matrix& A, const Matrix& closed_loop, const Matrix& W,
-                                  const Matrix& P0) {
-  return VectorModeModel{{closed_loop, A}, W, P0};
+VectorModeModel vector_mode_model(const Matrix& A, const Matrix& B, const Matrix& L,
+                                  const Matrix& W, const Matrix& P0, double capacity_bits,
+                                  double epsilon) {
+  VectorModeModel m;
+  const Matrix closed_loop = A - B * L;
+  m.F = {closed_loop, A};
+  m.W = W;
+  m.P0 = P0;
+  if (!std::isinf(capacity_bits)) {
+    const double n = static_cast<double>(A.rows());
+    const Matrix BL = B * L;
+    m.noise_direction = BL * BL.transpose() / 12.0;
+    m.step_factor = {std::pow(std::abs(closed_loop.determinant()), 2.0 / n),
+                     std::pow(std::abs(A.determinant()), 2.0 / n)};
+    m.step_forcing = 2.0 * M_PI * M_E * std::exp2(-2.0 * capacity_bits / n) *
+                         std::pow(std::abs(W.determinant()), 1.0 / n) + epsilon;
+    m.d0 = paper::eta(capacity_bits) * std::pow(std::abs(P0.determinant()), 1.0 / n) + epsilon;
+  }
+  return m;
 }
 
 std::vector<double> scalar_model_second_moment(const ScalarModeModel& model,
@@ -76,11 +92,36 @@ std::vector<double> scalar_model_second_moment(const ScalarModeModel& model,
 
 std::vector<double> vector_model_second_moment(const VectorModeModel& model,
                                                const SwitchChain& chain, std::int64_t steps) {
-  const MarkovOperator op(model.F[1], model.F[0], chain.off_after_on, 1.0 - chain.off_after_off);
-  const std::vector<Matrix> P = markov_transient(op, model.W, model.P0, chain.initial_off, static_cast<int>(steps));
+  // Q_j(k) = E[P_{k|gamma} 1{gamma_k = j}], D_j(k) = E[Delta_k^2 1{gamma_k = j}]:
+  //   Q_j(k+1) = sum_i T_ij (F_i Q_i F_i^T + pi_i W + [i = ON] N D_i),
+  //   D_j(k+1) = sum_i T_ij (m_i D_i + pi_i c).
+  const bool quantized = model.quantized();
+  std::array<double, 2> pi = {chain.initial(0), chain.initial(1)};
+  std::array<Matrix, 2> Q = {pi[0] * model.P0, pi[1] * model.P0};
+  std::array<double, 2> D = {pi[0] * model.d0, pi[1] * model.d0};
   std::vector<double> out;
-  out.reserve(P.size());
-  for (const Matrix& M : P) out.push_back(M.trace());
+  out.reserve(steps + 1);
+  out.push_back(model.P0.trace());
+  for (std::int64_t k = 0; k < steps; ++k) {
+    std::array<Matrix, 2> image;
+    for (int i = 0; i < 2; ++i) {
+      image[i] = model.F[i] * Q[i] * model.F[i].transpose() + pi[i] * model.W;
+      if (quantized && i == 0) image[i] += D[i] * model.noise_direction;
+    }
+    std::array<Matrix, 2> Q_next;
+    std::array<double, 2> D_next{}, pi_next{};
+    for (int j = 0; j < 2; ++j) {
+      Q_next[j] = chain.transition(0, j) * image[0] + chain.transition(1, j) * image[1];
+      for (int i = 0; i < 2; ++i) {
+        if (quantized) D_next[j] += chain.transition(i, j) * (model.step_factor[i] * D[i] + pi[i] * model.step_forcing);
+        pi_next[j] += chain.transition(i, j) * pi[i];
+      }
+    }
+    Q = std::move(Q_next);
+    D = D_next;
+    pi = pi_next;
+    out.push_back(Q[0].trace() + Q[1].trace());
+  }
   return out;
 }
 

@@ -131,6 +131,26 @@ TEST_F(CliSimulate, LogAndFigures) {
   EXPECT_NE(ReadFile(work_ / "o" / "variance.svg").find("</svg>"), std::string::npos);
 }
 
+TEST_F(CliSimulate, ZoomKeepsThePaperExampleStableAndHoldIsLabelled) {
+  // The zooming quantizer (overflow symbol, Delta x 2) keeps the loop from diverging where
+  // the saturating one does not; `--on-loss hold` runs and says it is outside the theory.
+  const json zoom = RunJson({"simulate", Example("paper-bernoulli-scalar.json"), "--quantizer", "zoom",
+                             "--trajectories", "1000", "--steps", "300", "--json", "--out", (work_ / "z").string()});
+  EXPECT_FALSE(zoom["diverged"].get<bool>());
+  const json hold = RunJson({"simulate", Example("paper-bernoulli-scalar.json"), "--on-loss", "hold",
+                             "--trajectories", "500", "--steps", "100", "--json", "--out", (work_ / "h").string()});
+  EXPECT_TRUE(HasWarning(hold, "outside the paper's theory"));
+}
+
+TEST_F(CliSimulate, VectorImportanceSaysWhichTilt) {
+  // pendulum-2x2.json at infinite capacity: the exact Markov-jump (here Bernoulli) moment
+  // is the theory; the tilt uses the surrogate ||F_i||_2^2 and says so.
+  const json doc = RunJson({"simulate", Example("pendulum-2x2.json"), "--estimator", "importance",
+                            "--trajectories", "20000", "--steps", "60", "--json", "--out", (work_ / "v").string()});
+  EXPECT_NE(doc["tilt"]["description"].get<std::string>().find("surrogate"), std::string::npos);
+  EXPECT_EQ(doc["theory"], "paper model");  // the pendulum spec has a finite channel (8 bits)
+}
+
 TEST_F(CliSimulate, BadInputExitsTwoNamingTheFlag) {
   const std::vector<std::pair<std::vector<std::string>, std::string>> cases = {
       {{"--estimator", "magic"}, "--estimator"},

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 #include <numeric>
 
 #include "covop/core/switch_estimators.hpp"
@@ -37,11 +38,22 @@ TEST(SwitchEnumerate, MatchesTheExactRecursion) {
   }
   // Vector: the pendulum at infinite capacity against the Markov-jump recursion.
   const covop::testing::Pendulum loop;
-  const VectorModeModel model = vector_mode_model(loop.A, loop.G, Matrix::Identity(2, 2), Matrix::Identity(2, 2));
   const SwitchChain chain = SwitchChain::markov(0.1, 0.6, 0.1 / 0.7);
-  const std::vector<double> all = enumerate_second_moment(model, chain, 12);
-  const std::vector<double> exact = vector_model_second_moment(model, chain, 12);
-  for (int k = 0; k <= 12; ++k) EXPECT_NEAR(all[k], exact[k], kRelative * exact[k]) << "k = " << k;
+  for (double capacity : {std::numeric_limits<double>::infinity(), 8.0}) {  // exact, and the paper's Algorithm 2 model
+    const VectorModeModel model = vector_mode_model(loop.A, loop.B, loop.L, Matrix::Identity(2, 2),
+                                                    Matrix::Identity(2, 2), capacity, 1e-6);
+    const std::vector<double> all = enumerate_second_moment(model, chain, 12);
+    const std::vector<double> exact = vector_model_second_moment(model, chain, 12);
+    for (int k = 0; k <= 12; ++k) EXPECT_NEAR(all[k], exact[k], kRelative * exact[k]) << "k = " << k;
+  }
+  // Infinite capacity: the Markov-jump transient of lyapunov/ is an independent check.
+  const VectorModeModel exact_model = vector_mode_model(loop.A, loop.B, loop.L, Matrix::Identity(2, 2),
+                                                        Matrix::Identity(2, 2), INFINITY, 1e-6);
+  const std::vector<Matrix> jump = markov_transient(MarkovOperator(loop.A, loop.G, 0.1, 0.6), Matrix::Identity(2, 2),
+                                                    Matrix::Identity(2, 2), 0.1 / 0.7, 12);
+  const std::vector<double> exact = vector_model_second_moment(exact_model, chain, 12);
+  for (int k = 0; k <= 12; ++k) EXPECT_NEAR(jump[k].trace(), exact[k], kRelative * exact[k]);
+  const VectorModeModel& model = exact_model;
   EXPECT_THROW(enumerate_second_moment(model, chain, 21), std::invalid_argument);
 }
 
@@ -86,6 +98,23 @@ TEST(SwitchImportance, BurstyMarkovWithinFivePercent) {
   sampling.paths = 20000;
   sampling.record_steps = {100};
   const SwitchEstimate e = importance_estimate(model, chain, tilt.chain, sampling, "exponential");
+  EXPECT_NEAR(mean(e.samples[0]), exact, 0.05 * exact);
+}
+
+TEST(SwitchImportance, VectorModelAtFiniteCapacity) {
+  // pendulum-2x2.json (Bernoulli p = 0.1, C = 8): the per-term estimator with the
+  // surrogate tilt a_i = ||F_i||_2^2 against the model's exact mean at k = 50.
+  const covop::testing::Pendulum loop;
+  const VectorModeModel model = vector_mode_model(loop.A, loop.B, loop.L, Matrix::Identity(2, 2),
+                                                  Matrix::Identity(2, 2), 8.0, 1e-6);
+  const SwitchChain chain = SwitchChain::bernoulli(0.1);
+  const double exact = vector_model_second_moment(model, chain, 50).back();
+  const std::array<double, 2> a = {std::pow(loop.G.norm(), 2), std::pow(loop.A.norm(), 2)};
+  SwitchSampling sampling;
+  sampling.paths = 20000;
+  sampling.record_steps = {50};
+  const SwitchEstimate e = importance_estimate(model, chain, exponential_tilt(chain, a).chain, sampling, "surrogate");
+  EXPECT_NEAR(mean(e.samples[0]), exact, 5 * standard_error(e.samples[0]));
   EXPECT_NEAR(mean(e.samples[0]), exact, 0.05 * exact);
 }
 

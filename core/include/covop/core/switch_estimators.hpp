@@ -42,11 +42,21 @@ struct ScalarModeModel {
   double s0 = 1;  ///< sigma_0^2
 };
 
-/// Vector per-mode recursion P+ = F[i] P F[i]^T + W (infinite capacity).
+/// Vector per-mode recursion (DESIGN.md 2.4): with the per-dimension step d = Delta^2,
+///   P+ = F[i] P F[i]^T + W + [i = ON] N d,     d+ = m[i] d + c,
+/// N = B L L^T B^T / 12 (the quantization noise entering through BL; zero at infinite
+/// capacity), m = (|A - BL|^(2/n), |A|^(2/n)), c = 2 pi e 2^(-2C/n) |W|^(1/n) + eps and
+/// d_0 = eta |P0|^(1/n) + eps (Theorem 9 / Algorithm 2). At infinite capacity N = 0 and
+/// the recursion is the exact Lemma 5/14 one.
 struct VectorModeModel {
   std::array<Matrix, 2> F;
   Matrix W;
   Matrix P0;
+  Matrix noise_direction;              ///< N (n x n); empty or zero at infinite capacity
+  std::array<double, 2> step_factor{};  ///< m
+  double step_forcing = 0;             ///< c
+  double d0 = 0;                       ///< Delta_0^2
+  bool quantized() const { return noise_direction.size() > 0; }
 };
 
 struct SwitchSampling {

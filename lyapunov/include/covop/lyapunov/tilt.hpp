@@ -31,14 +31,18 @@ double fourth_moment_growth(const SwitchChain& chain, const std::array<double, 2
 /// capacity eta = G = 0, exact). The paper's Lemmas 2-3 / 11-12 model otherwise.
 ScalarModeModel scalar_mode_model(double alpha, double b, double l, double noise_variance,
                                   double initial_variance, double capacity_bits, double epsilon);
-/// F_ON = A - BL, F_OFF = A, W, P0 (infinite capacity, exact).
-VectorModeModel vector_mode_model(const Matrix& A, const Matrix& closed_loop, const Matrix& W,
-                                  const Matrix& P0);
+/// F_ON = A - BL, F_OFF = A, W, P0; at finite capacity also the paper's Algorithm 2 step
+/// recursion and the quantization noise B L (Delta^2 / 12) L^T B^T (the paper's model);
+/// at infinite capacity exact.
+VectorModeModel vector_mode_model(const Matrix& A, const Matrix& B, const Matrix& L,
+                                  const Matrix& W, const Matrix& P0, double capacity_bits,
+                                  double epsilon);
 
 /// E s_k of the scalar model for k = 0..steps (mode-coupled recursion; exact for the model).
 std::vector<double> scalar_model_second_moment(const ScalarModeModel& model,
                                                const SwitchChain& chain, std::int64_t steps);
-/// E trace P_k of the vector model for k = 0..steps (Markov-jump recursion, exact).
+/// E trace P_k of the vector model for k = 0..steps: the mode-coupled recursion of
+/// (E[P 1{gamma = j}], E[Delta^2 1{gamma = j}]) — exact for the model.
 std::vector<double> vector_model_second_moment(const VectorModeModel& model,
                                                const SwitchChain& chain, std::int64_t steps);
 
