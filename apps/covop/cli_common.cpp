@@ -72,6 +72,15 @@ std::string format_matrix(const Matrix& M, int digits) {
   return out.str();
 }
 
+void check_output_folder(const std::string& path, const std::string& flag) {
+  namespace fs = std::filesystem;
+  const fs::path dir(path);
+  if (dir.has_parent_path() && !fs::is_directory(dir.parent_path()))
+    throw InputError(flag, "parent folder '" + dir.parent_path().string() + "' does not exist");
+  if (fs::exists(dir) && !fs::is_directory(dir))
+    throw InputError(flag, "'" + dir.string() + "' exists and is not a folder");
+}
+
 void write_output(const std::optional<std::string>& path, const std::string& text) {
   if (!path) {
     std::cout << text;

@@ -29,6 +29,10 @@ std::string format_number(double value, int digits = 12);
 /// [[a, b], [c, d]] on one line.
 std::string format_matrix(const Matrix& M, int digits = 12);
 
+/// Checks that `path` can be an output folder (its parent exists; it is not a file);
+/// InputError naming `flag` otherwise. Creates nothing: call before any work is done.
+void check_output_folder(const std::string& path, const std::string& flag);
+
 /// Writes `text` to `path` all-or-nothing (a temporary file in the same folder, then
 /// rename), or to stdout when no path is given. Throws std::runtime_error on I/O failure.
 void write_output(const std::optional<std::string>& path, const std::string& text);

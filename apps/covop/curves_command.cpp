@@ -110,10 +110,8 @@ void run_curves(const CurvesOptions& o, const GlobalOptions& global) {
   if (!std::isfinite(closed) || std::abs(closed) >= 1.0)
     throw InputError(o.spec ? "gain" : "--closed-loop", "the closed loop alpha - b l must satisfy |.| < 1, got " + format_number(closed));
   if (!std::isfinite(b) || b == 0.0) throw InputError("--b", "must be finite and non-zero");
+  check_output_folder(o.out, "--out");
   const fs::path dir(o.out);
-  if (dir.has_parent_path() && !fs::is_directory(dir.parent_path()))
-    throw InputError("--out", "parent folder '" + dir.parent_path().string() + "' does not exist");
-  if (fs::exists(dir) && !fs::is_directory(dir)) throw InputError("--out", "'" + dir.string() + "' is not a folder");
   fs::create_directories(dir);
 
   std::ostringstream csv;

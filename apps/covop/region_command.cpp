@@ -234,11 +234,8 @@ void run_region(const RegionOptions& o, const GlobalOptions& global) {
                                                                                              : "bernoulli";
   const design::ResolvedGain gain = design::resolve_gain(spec.plant, spec.gain);
   const Matrix G = spec.plant.A - spec.plant.B * gain.L;
+  check_output_folder(o.out, "--out");
   const fs::path dir(o.out);
-  if (dir.has_parent_path() && !fs::is_directory(dir.parent_path()))
-    throw InputError("--out", "parent folder '" + dir.parent_path().string() + "' does not exist");
-  if (fs::exists(dir) && !fs::is_directory(dir))
-    throw InputError("--out", "'" + dir.string() + "' exists and is not a folder");
   fs::create_directories(dir);
   if (model == "markov")
     run_markov(o, file, G, dir, global);

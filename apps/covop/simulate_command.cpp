@@ -103,10 +103,7 @@ SimulateSetup prepare_simulation(const SimulateOptions& o) {
     s.fourth_moment_note = "from the surrogate ||F_i||_2^2 (a sufficient condition for finite moments)";
   }
   {
-    const fs::path dir(o.out);
-    if (dir.has_parent_path() && !fs::is_directory(dir.parent_path()))
-      throw InputError("--out", "parent folder '" + dir.parent_path().string() + "' does not exist");
-    if (fs::exists(dir) && !fs::is_directory(dir)) throw InputError("--out", "'" + dir.string() + "' is not a folder");
+    check_output_folder(o.out, "--out");
     if (o.log) {
       const fs::path log(*o.log);
       if (log.has_parent_path() && !fs::is_directory(log.parent_path()))

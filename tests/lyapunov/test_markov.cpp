@@ -19,8 +19,7 @@ using covop::testing::kAgreement;
 using covop::testing::kQuoted12Digits;
 using covop::testing::kSolverResidual;
 
-/// Dense nonsymmetric eigensolve of a small matrix: ~1e2 eps relative.
-constexpr double kEigenvalue = 1e2 * covop::testing::kEps;
+constexpr double kEigenvalue = covop::testing::kSmallEigenvalue;
 
 TEST(Markov, IidChainMatchesBernoulli) {
   // paper-markov-scalar.json: p + q = 1 makes the chain i.i.d. with P(OFF) = 0.05, so

@@ -20,8 +20,7 @@ using covop::testing::kAgreement;
 using covop::testing::kQuoted12Digits;
 using covop::testing::kSolverResidual;
 
-/// A dense nonsymmetric eigensolve of a small matrix: ~1e2 eps relative.
-constexpr double kEigenvalue = 1e2 * covop::testing::kEps;
+constexpr double kEigenvalue = covop::testing::kSmallEigenvalue;
 
 TEST(SpectralRadius, PaperScalarClosedForm) {
   // Scalar: rho(T_p) = p alpha^2 + (1-p) c^2 = 0.05 * 10.89 + 0.95 * 0.16 = 0.6965.
