@@ -11,3 +11,8 @@ target_include_directories(covop_core SYSTEM PRIVATE ${RANDOM123_INCLUDE_DIR})
 # is never negative); -Wno-psabi silences notes about the ABI of its internal vector types.
 # Confined to this one file; no -ffast-math anywhere.
 set_source_files_properties(src/draws.cpp PROPERTIES COMPILE_OPTIONS "-O3;-ffp-contract=off;-fno-math-errno;-Wno-psabi")
+# The simulator's scalar lane kernel is compiled for baseline x86-64, AVX2 and AVX-512 and
+# picked at run time; -ffp-contract=off keeps the wider targets from contracting a*b+c into
+# FMAs (all paths must round alike, like the baseline that has no FMA); -fno-math-errno lets
+# sqrt vectorize (errno is never read). Neither changes a value.
+set_source_files_properties(src/simulator.cpp PROPERTIES COMPILE_OPTIONS "-ffp-contract=off;-fno-math-errno")

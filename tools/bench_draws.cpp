@@ -2,7 +2,8 @@
 //  1. step-draws per second: one N(0,1) normal + one switch uniform per trajectory-step
 //     (normals_per_step = 1, the scalar plant), lanes = 64, on every instruction-set path
 //     the CPU offers;
-//  2. normals per second with normals_per_step = 2 (both Box-Muller outputs used);
+//  2. normals per second with normals_per_step = 2 (both Box-Muller outputs used), and
+//     step-draws per second of the pair layout (draw_pair_block: 2 steps per call);
 //  3. the paper's scalar loop x_{k+1} = (off ? alpha : alpha - b l) x_k + w_k (Bernoulli
 //     p = 0.05, alpha = 3.3, alpha - b l = 0.4; no quantizer) over 10^5 trajectories x 100
 //     steps in lane blocks of 64 — the same loop as tools/numpy_loop.py.
@@ -60,6 +61,19 @@ int main() {
                   to_string(path), normals_per_step, lane_steps / t,
                   lane_steps * normals_per_step / t, 1e9 * t / lane_steps);
     }
+    // Pair layout (draw_pair_block): one call covers two steps of each lane.
+    std::vector<double> pair_normals(2 * kLanes), pair_uniforms(2 * kLanes);
+    constexpr int kPairCalls = 100000;  // 1.28e7 lane-steps
+    const double t = best_time(5, [&] {
+      for (int c = 0; c < kPairCalls; ++c) {
+        covop::internal::draw_pair_block_on(path, kSeed, static_cast<std::uint64_t>(c) * kLanes,
+                                            kLanes, 7, pair_normals.data(), pair_uniforms.data());
+        sink += pair_normals[3] + pair_uniforms[5];
+      }
+    });
+    const double lane_steps = 2.0 * kPairCalls * kLanes;
+    std::printf("%-8s pair layout:          %.3g step-draws/s (%.2f ns per lane-step)\n",
+                to_string(path), lane_steps / t, 1e9 * t / lane_steps);
   }
 
   // The paper's scalar loop through the public entry (selected path).

@@ -223,19 +223,20 @@ void run_bench_simulate(const BenchSimulateOptions& o, const GlobalOptions& glob
     return r.trajectory_steps / r.seconds;
   };
   const double one = rate(1), two = rate(2);
-  // Raw draws: one normal and one uniform per trajectory-step, 64-lane blocks.
+  // Raw draws as the scalar simulator takes them: one Philox call per two steps of a
+  // trajectory (draw_pair_block), 64-lane blocks; a step-draw is one normal + one uniform.
   constexpr int kLanes = 64;
-  std::vector<double> normals(kLanes), uniforms(kLanes);
-  const std::int64_t blocks = std::max<std::int64_t>(1, o.trajectories * o.steps / kLanes / 4);
+  std::vector<double> normals(2 * kLanes), uniforms(2 * kLanes);
+  const std::int64_t blocks = std::max<std::int64_t>(1, o.trajectories * o.steps / (2 * kLanes) / 2);
   const auto start = std::chrono::steady_clock::now();
   double sink = 0;
   for (std::int64_t b = 0; b < blocks; ++b) {
-    draw_step_block(o.seed, static_cast<std::uint64_t>(b % 4096) * kLanes, kLanes, static_cast<std::uint64_t>(b / 4096), 1,
+    draw_pair_block(o.seed, static_cast<std::uint64_t>(b % 4096) * kLanes, kLanes, static_cast<std::uint64_t>(b / 4096),
                     normals.data(), uniforms.data());
     sink += normals[0];
   }
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  const double normals_per_second = blocks * kLanes / seconds;
+  const double normals_per_second = 2.0 * blocks * kLanes / seconds;
   std::string text;
   if (global.json) {
     nlohmann::json out = {{"covop_version", kVersion}, {"command", "bench simulate"},

@@ -132,8 +132,10 @@ struct SimulationOutput {
   std::vector<std::string> warnings;
 };
 
+/// The theory's E||x_k||^2; null where none exists or where it overflows a double
+/// (an unstable loop over many steps).
 std::optional<double> theory_at(const SimulateSetup& s, std::int64_t k) {
-  if (s.theory.empty() || s.theory_label.empty()) return std::nullopt;
+  if (s.theory.empty() || s.theory_label.empty() || !std::isfinite(s.theory[k])) return std::nullopt;
   return s.theory[k];
 }
 
@@ -200,7 +202,14 @@ SimulationOutput run_switch_estimator(const SimulateSetup& s, ProgressBar& bar) 
   return out;
 }
 
-std::string csv_cell(const std::optional<double>& v) { return v ? format_number(*v, 15) : ""; }
+/// Estimates over heavy-tailed or exploding paths can leave the double range: such a
+/// value is an empty CSV cell, JSON null and "-" in the report — never inf or NaN.
+std::optional<double> finite(double v) { return std::isfinite(v) ? std::optional<double>(v) : std::nullopt; }
+std::string csv_cell(const std::optional<double>& v) { return v && std::isfinite(*v) ? format_number(*v, 15) : ""; }
+json json_cell(const std::optional<double>& v) { return v && std::isfinite(*v) ? json(*v) : json(nullptr); }
+std::string text_cell(const std::optional<double>& v, int digits) {
+  return v && std::isfinite(*v) ? format_number(*v, digits) : "-";
+}
 
 void write_outputs(const SimulateSetup& s, const SimulationOutput& out, const SimulateOptions& o,
                    const GlobalOptions& global) {
@@ -209,8 +218,8 @@ void write_outputs(const SimulateSetup& s, const SimulationOutput& out, const Si
   std::ostringstream csv;
   csv << "k,estimate,ci_low,ci_high,median,theory\n";
   for (const MomentRow& r : out.rows)
-    csv << r.k << "," << format_number(r.estimate, 15) << "," << format_number(r.ci_low, 15) << ","
-        << format_number(r.ci_high, 15) << "," << csv_cell(r.median) << "," << csv_cell(r.theory) << "\n";
+    csv << r.k << "," << csv_cell(finite(r.estimate)) << "," << csv_cell(finite(r.ci_low)) << ","
+        << csv_cell(finite(r.ci_high)) << "," << csv_cell(r.median) << "," << csv_cell(r.theory) << "\n";
   write_output((dir / "moments.csv").string(), csv.str());
 
   const Spec& spec = s.file.spec;
@@ -245,10 +254,10 @@ void write_outputs(const SimulateSetup& s, const SimulationOutput& out, const Si
   doc["seconds"] = out.seconds;
   doc["steps_per_second"] = out.seconds > 0 ? json(out.trajectory_steps / out.seconds) : json(nullptr);
   const MomentRow& last = out.rows.back();
-  doc["final"] = {{"k", last.k}, {"mean", finite_number(last.estimate, "final.mean")},
-                  {"ci_low", last.ci_low}, {"ci_high", last.ci_high},
-                  {"median", number_or_null(last.median, "final.median")}};
-  doc["theory_final"] = number_or_null(last.theory, "theory_final");
+  doc["final"] = {{"k", last.k}, {"mean", json_cell(finite(last.estimate))},
+                  {"ci_low", json_cell(finite(last.ci_low))}, {"ci_high", json_cell(finite(last.ci_high))},
+                  {"median", json_cell(last.median)}};
+  doc["theory_final"] = json_cell(last.theory);
   doc["theory"] = s.theory_label.empty() ? json(nullptr) : json(s.theory_label);
   doc["overflow_fraction"] = number_or_null(out.overflow_fraction, "overflow_fraction");
   doc["diverged"] = out.diverged;
@@ -262,9 +271,9 @@ void write_outputs(const SimulateSetup& s, const SimulationOutput& out, const Si
   doc["warnings"] = out.warnings;
   json rows = json::array();
   for (const MomentRow& r : out.rows)
-    rows.push_back({{"k", r.k}, {"estimate", finite_number(r.estimate, "estimate")}, {"ci_low", r.ci_low},
-                    {"ci_high", r.ci_high}, {"median", number_or_null(r.median, "median")},
-                    {"theory", number_or_null(r.theory, "theory")}});
+    rows.push_back({{"k", r.k}, {"estimate", json_cell(finite(r.estimate))}, {"ci_low", json_cell(finite(r.ci_low))},
+                    {"ci_high", json_cell(finite(r.ci_high))}, {"median", json_cell(r.median)},
+                    {"theory", json_cell(r.theory)}});
   doc["moments"] = rows;
   for (auto it = out.extra.begin(); it != out.extra.end(); ++it) doc[it.key()] = it.value();
   write_output((dir / "simulate.json").string(), doc.dump(1) + "\n");
@@ -284,10 +293,10 @@ void write_outputs(const SimulateSetup& s, const SimulationOutput& out, const Si
                 ("theory (" + (s.theory_label.empty() ? std::string("none") : s.theory_label) + ")").c_str());
   text << line;
   for (const MomentRow& r : out.rows) {
-    const std::string interval = "[" + format_number(r.ci_low, 6) + ", " + format_number(r.ci_high, 6) + "]";
+    const std::string interval = "[" + text_cell(finite(r.ci_low), 6) + ", " + text_cell(finite(r.ci_high), 6) + "]";
     std::snprintf(line, sizeof line, "  %8lld  %14s  %30s  %14s  %14s\n", static_cast<long long>(r.k),
-                  format_number(r.estimate, 7).c_str(), interval.c_str(),
-                  r.median ? format_number(*r.median, 6).c_str() : "-", r.theory ? format_number(*r.theory, 7).c_str() : "-");
+                  text_cell(finite(r.estimate), 7).c_str(), interval.c_str(), text_cell(r.median, 6).c_str(),
+                  text_cell(r.theory, 7).c_str());
     text << line;
   }
   for (const std::string& w : out.warnings) text << "\n  warning: " << w << "\n";
@@ -339,13 +348,15 @@ SimulationOutput run_plain(const SimulateSetup& s, const SimulateOptions& o, Pro
                            "trusted; read the median and quantiles, or use --estimator importance");
   const MomentEstimate& last = r.moments.back();
   out.extra["final_quantiles"] = {{"q05", last.q05}, {"q25", last.q25}, {"median", last.median},
-                                  {"q75", last.q75}, {"q95", last.q95}};
+                                  {"q75", last.q75}, {"q95", last.q95}, {"q98", last.q98},
+                                  {"q99", last.q99}};
   out.extra["diverged_fraction"] = r.diverged_fraction;
   out.extra["bits_used"] = r.bits_used;
   out.extra["transmitted_steps"] = r.transmitted_steps;
   out.extra["quantizer"] = std::string(to_string(s.quantizer));
   if (!s.theory.empty() && s.theory.back() > 1e6 * std::max(1.0, s.theory.front()) && !r.diverged)
-    out.warnings.push_back("the theory's E||x_k||^2 grows without bound (" + format_number(s.theory.back(), 4) +
+    out.warnings.push_back("the theory's E||x_k||^2 grows without bound (" +
+                           (std::isfinite(s.theory.back()) ? format_number(s.theory.back(), 4) : std::string("beyond 1e308")) +
                            " at k = " + std::to_string(s.steps) + ") while the sample paths stay bounded (median " +
                            format_number(last.median, 4) + ", 95% quantile " + format_number(last.q95, 4) +
                            " of ||x_K||^2): almost-sure stability without mean-square stability");
@@ -417,6 +428,12 @@ void run_simulate(const SimulateOptions& o, const GlobalOptions& global) {
     ProgressBar bar(o.quiet);
     out = setup.estimator == "plain" ? run_plain(setup, o, bar) : run_switch_estimator(setup, bar);
   }
+  for (const MomentRow& r : out.rows)
+    if (!std::isfinite(r.estimate) || !std::isfinite(r.ci_low) || !std::isfinite(r.ci_high)) {
+      out.warnings.push_back("some estimates or intervals exceed the double range (from step " + std::to_string(r.k) +
+                             "): they are left empty (null); the loop's second moment explodes there");
+      break;
+    }
   write_outputs(setup, out, o, global);
 }
 

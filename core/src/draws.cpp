@@ -34,7 +34,9 @@ namespace {
 #endif
 
 constexpr std::uint64_t kMaxStep = std::uint64_t{1} << 48;  // 16 bits of counter word 3
-constexpr int kMaxNormalsPerStep = 1 << 17;                   // j < 2^16 pairs
+constexpr int kMaxNormalsPerStep = (1 << 17) - 2;             // j <= 0xFFFE (0xFFFF: pair layout)
+constexpr std::uint64_t kMaxPair = std::uint64_t{1} << 47;     // pair index p = k / 2, k < 2^48
+constexpr std::uint32_t kPairTag = 0xFFFF0000u;                // counter word 3 high half
 
 // Philox4x32-10 constants (Random123 philox.h: PHILOX_M4x32_0/1, PHILOX_W32_0/1).
 constexpr std::uint32_t kPhiloxM0 = 0xD2511F53u;
@@ -227,6 +229,36 @@ COVOP_DRAWS_INLINE void box_muller(typename LaneTypes<D>::U w0, typename LaneTyp
   uniform = word_uniform<D>(w2);
 }
 
+// Pair layout: 32-bit radius uniform from word 0, angle from word 1, the two switch
+// uniforms from words 2 and 3.
+template <class D>
+COVOP_DRAWS_INLINE void pair_box_muller(typename LaneTypes<D>::U w0, typename LaneTypes<D>::U w1,
+                                        typename LaneTypes<D>::U w2, typename LaneTypes<D>::U w3,
+                                        D& z_even, D& z_odd, D& u_even, D& u_odd) {
+  const D r = LaneTypes<D>::sqrt(-2.0 * log_kernel(word_uniform<D>(w0)));
+  D s, c;
+  sincos_turn<D>(w1, s, c);
+  z_even = r * c;
+  z_odd = r * s;
+  u_even = word_uniform<D>(w2);
+  u_odd = word_uniform<D>(w3);
+}
+
+std::uint32_t pair_counter_word3(std::uint64_t pair) {
+  return static_cast<std::uint32_t>(pair >> 32) | kPairTag;
+}
+
+void check_pair_arguments(const char* function, int lanes, std::uint64_t pair,
+                          const double* normals, const double* uniforms) {
+  const auto field = [function](const char* name) { return std::string(function) + ": " + name; };
+  if (lanes < 1) throw InputError(field("lanes"), "must be >= 1, got " + std::to_string(lanes));
+  if (pair >= kMaxPair)
+    throw InputError(field("pair"),
+                     "must be < 2^47 (counter layout), got " + std::to_string(pair));
+  if (normals == nullptr) throw InputError(field("normals"), "must not be null");
+  if (uniforms == nullptr) throw InputError(field("uniforms"), "must not be null");
+}
+
 std::uint32_t counter_word3(std::uint64_t step, int pair) {
   return static_cast<std::uint32_t>(step >> 32) | (static_cast<std::uint32_t>(pair) << 16);
 }
@@ -238,7 +270,7 @@ void check_arguments(const char* function, int lanes, std::uint64_t step, int no
   if (lanes < 1) throw InputError(field("lanes"), "must be >= 1, got " + std::to_string(lanes));
   if (normals_per_step < 0 || normals_per_step > kMaxNormalsPerStep)
     throw InputError(field("normals_per_step"),
-                     "must be in [0, 2^17], got " + std::to_string(normals_per_step));
+                     "must be in [0, 2^17 - 2], got " + std::to_string(normals_per_step));
   if (step >= kMaxStep)
     throw InputError(field("step"),
                      "must be < 2^48 (counter layout), got " + std::to_string(step));
@@ -253,21 +285,21 @@ template <int N> struct ChunkDraws {
   typename Vec<N>::D z_cos, z_sin, uniform;
 };
 
-// Call j of trajectories t0 .. t0 + N - 1 at one step: Philox4x32-10 on N lanes of 64-bit
-// integers holding 32-bit words (so the 32x32 -> 64 products need no unpacking), then
-// Box-Muller. N is the path's chunk width: wide enough for independent dependency chains,
-// narrow enough to stay in registers.
+// Philox4x32-10 on N lanes of 64-bit integers holding 32-bit words (so the 32x32 -> 64
+// products need no unpacking): counters (t0 + i, ctr2, ctr3) for i < N, words in c0..c3.
 template <int N>
-COVOP_DRAWS_INLINE void chunk_kernel(std::uint32_t key0, std::uint32_t key1, std::uint64_t t0,
-                                     std::uint32_t ctr2, std::uint32_t ctr3, ChunkDraws<N>& out) {
+COVOP_DRAWS_INLINE void philox_lanes(std::uint32_t key0, std::uint32_t key1, std::uint64_t t0,
+                                     std::uint32_t ctr2, std::uint32_t ctr3,
+                                     typename Vec<N>::U& c0, typename Vec<N>::U& c1,
+                                     typename Vec<N>::U& c2, typename Vec<N>::U& c3) {
   using U = typename Vec<N>::U;
   U t;
   for (int i = 0; i < N; ++i) t[i] = static_cast<std::uint64_t>(i);  // folds to a constant
   t += t0;
-  U c0 = t & kLow32;
-  U c1 = t >> 32;
-  U c2 = U{} + ctr2;
-  U c3 = U{} + ctr3;
+  c0 = t & kLow32;
+  c1 = t >> 32;
+  c2 = U{} + ctr2;
+  c3 = U{} + ctr3;
   std::uint64_t k0 = key0, k1 = key1;
   for (int round = 0; round < kPhiloxRounds; ++round) {
     const U p0 = c0 * std::uint64_t{kPhiloxM0};
@@ -279,7 +311,31 @@ COVOP_DRAWS_INLINE void chunk_kernel(std::uint32_t key0, std::uint32_t key1, std
     k0 = (k0 + kPhiloxW0) & kLow32;
     k1 = (k1 + kPhiloxW1) & kLow32;
   }
+}
+
+// Call j of trajectories t0 .. t0 + N - 1 at one step: Philox, then Box-Muller. N is the
+// path's chunk width: wide enough for independent dependency chains, narrow enough to stay
+// in registers.
+template <int N>
+COVOP_DRAWS_INLINE void chunk_kernel(std::uint32_t key0, std::uint32_t key1, std::uint64_t t0,
+                                     std::uint32_t ctr2, std::uint32_t ctr3, ChunkDraws<N>& out) {
+  typename Vec<N>::U c0, c1, c2, c3;
+  philox_lanes<N>(key0, key1, t0, ctr2, ctr3, c0, c1, c2, c3);
   box_muller<typename Vec<N>::D>(c0, c1, c2, c3, out.z_cos, out.z_sin, out.uniform);
+}
+
+// Pair layout: one call gives both steps of pair p (see draws.hpp).
+template <int N> struct PairChunkDraws {
+  typename Vec<N>::D z_even, z_odd, u_even, u_odd;
+};
+
+template <int N>
+COVOP_DRAWS_INLINE void pair_chunk_kernel(std::uint32_t key0, std::uint32_t key1, std::uint64_t t0,
+                                          std::uint32_t ctr2, std::uint32_t ctr3,
+                                          PairChunkDraws<N>& out) {
+  typename Vec<N>::U c0, c1, c2, c3;
+  philox_lanes<N>(key0, key1, t0, ctr2, ctr3, c0, c1, c2, c3);
+  pair_box_muller<typename Vec<N>::D>(c0, c1, c2, c3, out.z_even, out.z_odd, out.u_even, out.u_odd);
 }
 
 // Copies the first `count` lanes of a chunk vector to dst (a fixed-size copy, i.e. plain
@@ -315,11 +371,33 @@ COVOP_DRAWS_INLINE void block_body(std::uint64_t seed, std::uint64_t first, int 
   }
 }
 
+template <int N>
+COVOP_DRAWS_INLINE void pair_block_body(std::uint64_t seed, std::uint64_t first, int lanes,
+                                        std::uint64_t pair, double* normals, double* uniforms) {
+  const auto key0 = static_cast<std::uint32_t>(seed);
+  const auto key1 = static_cast<std::uint32_t>(seed >> 32);
+  const auto ctr2 = static_cast<std::uint32_t>(pair);
+  const auto ctr3 = pair_counter_word3(pair);
+  PairChunkDraws<N> draws;
+  for (int base = 0; base < lanes; base += N) {
+    const int count = lanes - base < N ? lanes - base : N;
+    pair_chunk_kernel<N>(key0, key1, first + static_cast<std::uint64_t>(base), ctr2, ctr3, draws);
+    store_lanes<N>(normals + base, draws.z_even, count);
+    store_lanes<N>(normals + lanes + base, draws.z_odd, count);
+    store_lanes<N>(uniforms + base, draws.u_even, count);
+    store_lanes<N>(uniforms + lanes + base, draws.u_odd, count);
+  }
+}
+
 // Chunk widths per path, measured with tools/bench_draws on an AMD Zen 5 (2 cores):
 // AVX-512 32 lanes (4 zmm per variable), AVX2 16, SSE2 8.
 void block_baseline(std::uint64_t seed, std::uint64_t first, int lanes, std::uint64_t step,
                     int normals_per_step, double* normals, double* uniforms) {
   block_body<8>(seed, first, lanes, step, normals_per_step, normals, uniforms);
+}
+void pair_baseline(std::uint64_t seed, std::uint64_t first, int lanes, std::uint64_t pair,
+                   double* normals, double* uniforms) {
+  pair_block_body<8>(seed, first, lanes, pair, normals, uniforms);
 }
 
 #if defined(__x86_64__) && defined(__GNUC__)
@@ -330,11 +408,21 @@ __attribute__((target("avx2"))) void block_avx2(std::uint64_t seed, std::uint64_
                                                 double* uniforms) {
   block_body<16>(seed, first, lanes, step, normals_per_step, normals, uniforms);
 }
+__attribute__((target("avx2"))) void pair_avx2(std::uint64_t seed, std::uint64_t first, int lanes,
+                                               std::uint64_t pair, double* normals,
+                                               double* uniforms) {
+  pair_block_body<16>(seed, first, lanes, pair, normals, uniforms);
+}
 
 __attribute__((target("avx512f,avx512vl,avx512dq,avx512bw,prefer-vector-width=512"))) void
 block_avx512(std::uint64_t seed, std::uint64_t first, int lanes, std::uint64_t step,
              int normals_per_step, double* normals, double* uniforms) {
   block_body<32>(seed, first, lanes, step, normals_per_step, normals, uniforms);
+}
+__attribute__((target("avx512f,avx512vl,avx512dq,avx512bw,prefer-vector-width=512"))) void
+pair_avx512(std::uint64_t seed, std::uint64_t first, int lanes, std::uint64_t pair,
+            double* normals, double* uniforms) {
+  pair_block_body<32>(seed, first, lanes, pair, normals, uniforms);
 }
 #else
 #define COVOP_DRAWS_X86 0
@@ -350,6 +438,18 @@ BlockFunction block_function(internal::DrawKernelPath path) {
     case internal::DrawKernelPath::avx2: return block_avx2;
 #endif
     default: return block_baseline;
+  }
+}
+
+using PairFunction = void (*)(std::uint64_t, std::uint64_t, int, std::uint64_t, double*, double*);
+
+PairFunction pair_function(internal::DrawKernelPath path) {
+  switch (path) {
+#if COVOP_DRAWS_X86
+    case internal::DrawKernelPath::avx512: return pair_avx512;
+    case internal::DrawKernelPath::avx2: return pair_avx2;
+#endif
+    default: return pair_baseline;
   }
 }
 
@@ -395,6 +495,27 @@ void draw_step_block(std::uint64_t seed, std::uint64_t first_trajectory, int lan
   selected(seed, first_trajectory, lanes, step, normals_per_step, normals, uniforms);
 }
 
+void reference_pair_draws(std::uint64_t seed, std::uint64_t trajectory, std::uint64_t pair,
+                          double* normals, double* uniforms) {
+  check_pair_arguments("reference_pair_draws", 1, pair, normals, uniforms);
+  const r123::Philox4x32 philox;
+  const r123::Philox4x32::key_type key = {
+      {static_cast<std::uint32_t>(seed), static_cast<std::uint32_t>(seed >> 32)}};
+  const r123::Philox4x32::ctr_type counter = {
+      {static_cast<std::uint32_t>(trajectory), static_cast<std::uint32_t>(trajectory >> 32),
+       static_cast<std::uint32_t>(pair), pair_counter_word3(pair)}};
+  const r123::Philox4x32::ctr_type word = philox(counter, key);
+  pair_box_muller<double>(word[0], word[1], word[2], word[3], normals[0], normals[1], uniforms[0],
+                          uniforms[1]);
+}
+
+void draw_pair_block(std::uint64_t seed, std::uint64_t first_trajectory, int lanes,
+                     std::uint64_t pair, double* normals, double* uniforms) {
+  static const PairFunction selected = pair_function(select_path());
+  check_pair_arguments("draw_pair_block", lanes, pair, normals, uniforms);
+  selected(seed, first_trajectory, lanes, pair, normals, uniforms);
+}
+
 namespace internal {
 
 double draw_log(double x) { return log_kernel<double>(x); }
@@ -438,6 +559,15 @@ void draw_step_block_on(DrawKernelPath path, std::uint64_t seed, std::uint64_t f
     throw InputError("draw_step_block_on: path",
                      std::string(to_string(path)) + " is not supported by this CPU");
   block_function(path)(seed, first_trajectory, lanes, step, normals_per_step, normals, uniforms);
+}
+
+void draw_pair_block_on(DrawKernelPath path, std::uint64_t seed, std::uint64_t first_trajectory,
+                        int lanes, std::uint64_t pair, double* normals, double* uniforms) {
+  check_pair_arguments("draw_pair_block_on", lanes, pair, normals, uniforms);
+  if (!draw_kernel_path_supported(path))
+    throw InputError("draw_pair_block_on: path",
+                     std::string(to_string(path)) + " is not supported by this CPU");
+  pair_function(path)(seed, first_trajectory, lanes, pair, normals, uniforms);
 }
 
 }  // namespace internal

@@ -22,7 +22,17 @@ namespace covop {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
-constexpr int kLanes = kSimulatorLanes;
+constexpr int kLanes = kSimulatorLanes;  ///< work unit of the thread partition
+/// Trajectories the scalar kernel advances in lockstep: up to kWide / kLanes consecutive
+/// work units at once (a multiple of the draw kernel's 32-lane AVX-512 chunk).
+constexpr int kWide = 64;
+static_assert(kWide % kLanes == 0);
+
+#if defined(__GNUC__)
+#define COVOP_SIM_INLINE inline __attribute__((always_inline))
+#else
+#define COVOP_SIM_INLINE inline
+#endif
 constexpr double kTwoPiE = 2 * std::numbers::pi * std::numbers::e;
 /// Cells per dimension are capped here: beyond 2^50 cells the quantizer is exact to the
 /// last bits of any state it can see, and cell arithmetic must stay exact in doubles.
@@ -211,7 +221,7 @@ inline double scalar_ratio(double x2, double s2) {
 }
 
 // ---------------------------------------------------------------------------------------
-// Scalar plants: kLanes trajectories in lockstep (Algorithm 1).
+// Scalar plants: kWide trajectories in lockstep (Algorithm 1).
 
 enum class Mode { kInfinite, kIdeal, kFinite, kZoom };
 
@@ -223,11 +233,13 @@ class ScalarBlock {
   void start(std::uint64_t first, int lanes) {
     first_ = first;
     lanes_ = lanes;
-    // Lanes beyond `lanes` (a partial last block) run on fixed dummy draws; never reported.
+    // Lanes beyond `lanes` (a partial last group) run on leftover, finite buffer entries;
+    // never reported.
     z_.fill(0);
     uniform_.fill(0.5);
+    drawn_pair_ = kNoPair;
     draw_step_block(loop_.seed, first, lanes, kInitialStateStep, 1, z_.data(), uniform_.data());
-    for (int i = 0; i < kLanes; ++i) {
+    for (int i = 0; i < kWide; ++i) {
       x_[i] = loop_.sigma0 * z_[i];
       delta2_[i] = loop_.delta2_0;
       sigma2_[i] = loop_.sigma02;
@@ -242,8 +254,17 @@ class ScalarBlock {
   /// so that GCC vectorizes the lane loop on the baseline SSE2 target. kRecord keeps the
   /// step's details of every lane for simulate_trajectory.
   template <bool kRecord>
-  void step(std::uint64_t k) {
-    draw_step_block(loop_.seed, first_, lanes_, k, 1, z_.data(), uniform_.data());
+  COVOP_SIM_INLINE void step(std::uint64_t k) {
+    // Pair layout: one draw_pair_block call covers steps 2p and 2p + 1 (draws.hpp); the
+    // odd step's draws sit `lanes_` entries further on.
+    const std::uint64_t pair = k >> 1;
+    if (pair != drawn_pair_) {
+      draw_pair_block(loop_.seed, first_, lanes_, pair, z_.data(), uniform_.data());
+      drawn_pair_ = pair;
+    }
+    const std::size_t half = (k & 1) != 0 ? static_cast<std::size_t>(lanes_) : 0;
+    const double* __restrict z_step = z_.data() + half;
+    const double* __restrict u_step = uniform_.data() + half;
     const bool first_step = k == 0;
     const double alpha = loop_.alpha, b = loop_.b, l = loop_.l, closed = loop_.closed;
     const double a2 = alpha * alpha, c2 = closed * closed;
@@ -257,17 +278,16 @@ class ScalarBlock {
     const double threshold_after_on = first_step ? loop_.initial_off : loop_.off_after_on;
     const double hold = loop_.hold ? 1.0 : 0.0;
     if constexpr (kMode != Mode::kInfinite) {
-      // Eigen's packet sqrt (correctly rounded like std::sqrt, but without the errno branch
-      // that keeps GCC from vectorizing std::sqrt).
-      Eigen::Map<Eigen::Array<double, kLanes, 1>>(delta_.data()) =
-          Eigen::Map<const Eigen::Array<double, kLanes, 1>>(delta2_.data()).sqrt();
+      // Correctly rounded sqrt; simulator.cpp is built with -fno-math-errno (CMakeLists),
+      // so this is a plain vector sqrt without the errno branch.
+      for (int i = 0; i < kWide; ++i) delta_[i] = __builtin_sqrt(delta2_[i]);
     }
     // Masks are doubles (1 or 0), combined by products: GCC if-converts and vectorizes
     // selects on double masks, not on bools combined with & (g++ 12).
-    for (int i = 0; i < kLanes; ++i) {
+    for (int i = 0; i < kWide; ++i) {
       // OFF iff u < P(OFF | previous state), as SwitchChain::first / next.
       const double threshold = gamma_[i] != 0 ? threshold_after_off : threshold_after_on;
-      const double gamma = uniform_[i] < threshold ? 1.0 : 0.0;
+      const double gamma = u_step[i] < threshold ? 1.0 : 0.0;
       const double on = 1.0 - gamma;
       const double x = x_[i];
       const double delta2 = delta2_[i];
@@ -286,7 +306,7 @@ class ScalarBlock {
         }
       }
       const double u = controlled != 0 ? -l * x_hat : hold * u_last_[i];
-      const double x_next = alpha * x + b * u + sigma_w * z_[i];
+      const double x_next = alpha * x + b * u + sigma_w * z_step[i];
       double delta2_next = 0, sigma2_next;
       if constexpr (kMode != Mode::kInfinite) {
         delta2_next = controlled != 0 ? delta2 * on_mult + on_add : delta2 * off_mult + off_add;
@@ -342,28 +362,33 @@ class ScalarBlock {
   double last_delta(int i) const { return last_delta_[i]; }
 
  private:
-  using Lanes = std::array<double, kLanes>;
+  using Lanes = std::array<double, kWide>;
+  static constexpr std::uint64_t kNoPair = ~std::uint64_t{0};
   const Loop& loop_;
   std::uint64_t first_ = 0;
   int lanes_ = 0;
-  Lanes z_{}, uniform_{};
-  Lanes x_{}, delta2_{}, delta_{}, sigma2_{}, u_last_{}, gamma_{}, frozen_{};
+  std::uint64_t drawn_pair_ = kNoPair;
+  // Draws of the current pair of steps: [h * lanes_ + i] for step 2p + h (2 kWide entries).
+  alignas(64) std::array<double, 2 * kWide> z_{}, uniform_{};
+  // Each array below starts on a cache line (alignas applies to every declarator).
+  alignas(64) Lanes x_{}, delta2_{}, delta_{}, sigma2_{}, u_last_{}, gamma_{}, frozen_{};
   Lanes transmitted_{}, overflow_{}, clamped_{};  // exact integers below 2^53
   Lanes last_u_{}, last_cell_{}, last_overflow_{}, last_controlled_{}, last_delta_{};
 };
 
-#pragma GCC pop_options
-
-/// Runs lane blocks [block_begin, block_end) of a scalar ensemble.
+/// Runs work units [block_begin, block_end) of a scalar ensemble: trajectories [block_begin kLanes, min(block_end kLanes, N)) go through the kernel in
+/// groups of kWide (the last one partial); each trajectory's values depend on (seed, t)
+/// only, so the grouping changes nothing.
 template <Mode kMode>
-void run_scalar_blocks(const Loop& loop, const Sink& sink, std::int64_t block_begin,
-                       std::int64_t block_end, Counters& counters) {
+COVOP_SIM_INLINE void run_scalar_blocks_body(const Loop& loop, const Sink& sink,
+                                             std::int64_t block_begin, std::int64_t block_end,
+                                             Counters& counters) {
   ScalarBlock<kMode> block(loop);
   const auto& records = *sink.record_steps;
   const std::int64_t N = sink.trajectories;
-  for (std::int64_t blk = block_begin; blk < block_end; ++blk) {
-    const std::int64_t first = blk * kLanes;
-    const int lanes = static_cast<int>(std::min<std::int64_t>(kLanes, N - first));
+  const std::int64_t end = std::min(block_end * kLanes, N);
+  for (std::int64_t first = block_begin * kLanes; first < end; first += kWide) {
+    const int lanes = static_cast<int>(std::min<std::int64_t>(kWide, end - first));
     block.start(static_cast<std::uint64_t>(first), lanes);
     std::size_t next_record = 0;
     for (std::int64_t k = 0;; ++k) {
@@ -388,6 +413,65 @@ void run_scalar_blocks(const Loop& loop, const Sink& sink, std::int64_t block_be
     }
   }
 }
+
+// The same body compiled for baseline x86-64, AVX2 and AVX-512 and picked at run time.
+// Bit-identical: simulator.cpp is built with -ffp-contract=off (no FMA contraction on the
+// wider targets) and the kernel uses only correctly rounded IEEE operations and selects;
+// tested by Simulator.WideKernelPathsMatchTheBaselineTrajectoryInEveryMode
+// (simulate_trajectory runs the baseline path; the ensemble the widest the CPU offers).
+// Not tested on a machine that lacks AVX-512: there the AVX2 path is the one compared.
+template <Mode kMode>
+void run_scalar_blocks_baseline(const Loop& loop, const Sink& sink, std::int64_t begin,
+                                std::int64_t end, Counters& counters) {
+  run_scalar_blocks_body<kMode>(loop, sink, begin, end, counters);
+}
+
+#if defined(__x86_64__) && defined(__GNUC__)
+#define COVOP_SIM_X86 1
+template <Mode kMode>
+__attribute__((target("avx2"))) void run_scalar_blocks_avx2(const Loop& loop, const Sink& sink,
+                                                            std::int64_t begin, std::int64_t end,
+                                                            Counters& counters) {
+  run_scalar_blocks_body<kMode>(loop, sink, begin, end, counters);
+}
+
+template <Mode kMode>
+__attribute__((target("avx512f,avx512vl,avx512dq,avx512bw,prefer-vector-width=512"))) void
+run_scalar_blocks_avx512(const Loop& loop, const Sink& sink, std::int64_t begin,
+                         std::int64_t end, Counters& counters) {
+  run_scalar_blocks_body<kMode>(loop, sink, begin, end, counters);
+}
+#else
+#define COVOP_SIM_X86 0
+#endif
+
+enum class SimPath { kBaseline, kAvx2, kAvx512 };
+
+SimPath select_sim_path() {
+#if COVOP_SIM_X86
+  __builtin_cpu_init();
+  if (__builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") &&
+      __builtin_cpu_supports("avx512dq") && __builtin_cpu_supports("avx512bw"))
+    return SimPath::kAvx512;
+  if (__builtin_cpu_supports("avx2")) return SimPath::kAvx2;
+#endif
+  return SimPath::kBaseline;
+}
+
+template <Mode kMode>
+void run_scalar_blocks(const Loop& loop, const Sink& sink, std::int64_t begin, std::int64_t end,
+                       Counters& counters) {
+  static const SimPath path = select_sim_path();
+  switch (path) {
+#if COVOP_SIM_X86
+    case SimPath::kAvx512: return run_scalar_blocks_avx512<kMode>(loop, sink, begin, end, counters);
+    case SimPath::kAvx2: return run_scalar_blocks_avx2<kMode>(loop, sink, begin, end, counters);
+#endif
+    default: return run_scalar_blocks_baseline<kMode>(loop, sink, begin, end, counters);
+  }
+}
+
+#pragma GCC pop_options
 
 template <Mode kMode>
 TrajectoryRecord scalar_trajectory(const Loop& loop, std::uint64_t trajectory) {
@@ -818,31 +902,42 @@ PlainEnsembleResult run_plain_ensemble(const SimulationConfig& config) {
   sink.final_norm = final_norm.data();
   sink.threshold = result.divergence_threshold;
 
-  // Work units: lane blocks (scalar) or single trajectories (vector), split contiguously.
+  // Work units: lane blocks (scalar) or single trajectories (vector), claimed in chunks of
+  // kChunk consecutive units from a shared counter (a thread that starts late, or runs on a
+  // busier core, simply claims fewer). What a unit computes depends on (seed, t) only, it
+  // writes only its own trajectories' slots, and the counters are integer sums, so the
+  // results are bit-identical for any thread count and any claiming order.
   const std::int64_t units = loop.scalar ? (N + kLanes - 1) / kLanes : N;
   const int threads = static_cast<int>(std::min<std::int64_t>(config.threads, units));
   std::vector<Counters> counters(static_cast<std::size_t>(threads));
-  auto unit_begin = [&](int t) { return units * t / threads; };
+  constexpr std::int64_t kChunk = 64;  // 1024 trajectories (scalar), 64 (vector)
 
   const auto started = std::chrono::steady_clock::now();
-  // Each thread walks its contiguous range in chunks, in order, so progress reports (by
-  // thread 0, from the shared count) do not change what is computed.
-  std::atomic<std::int64_t> done{0};
+  // Own cache lines: the claim counter is hit once per chunk by every thread.
+  struct alignas(64) Shared {
+    std::atomic<std::int64_t> next{0};  ///< first unclaimed unit
+    alignas(64) std::atomic<std::int64_t> done{0};  ///< units finished (progress only)
+  } shared;
   auto worker = [&](int t) {
-    constexpr std::int64_t kChunk = 64;
-    for (std::int64_t begin = unit_begin(t); begin < unit_begin(t + 1); begin += kChunk) {
-      const std::int64_t end = std::min(unit_begin(t + 1), begin + kChunk);
-      run_units(loop, sink, begin, end, counters[t]);
-      const std::int64_t now = done.fetch_add(end - begin) + (end - begin);
+    // Counted on this thread's stack and stored once: adjacent Counters of the shared vector
+    // would share cache lines between threads.
+    Counters local;
+    for (;;) {
+      const std::int64_t begin = shared.next.fetch_add(kChunk, std::memory_order_relaxed);
+      if (begin >= units) break;
+      const std::int64_t end = std::min(units, begin + kChunk);
+      run_units(loop, sink, begin, end, local);
+      const std::int64_t now = shared.done.fetch_add(end - begin, std::memory_order_relaxed) + (end - begin);
       if (t == 0 && config.progress) config.progress(static_cast<double>(now) / static_cast<double>(units));
     }
+    counters[t] = local;
   };
-  if (threads == 1) {
-    worker(0);
-  } else {
+  {
+    // The calling thread is worker 0 and starts at once; the others join as they come up.
     std::vector<std::thread> pool;
-    pool.reserve(static_cast<std::size_t>(threads));
-    for (int t = 0; t < threads; ++t) pool.emplace_back(worker, t);
+    pool.reserve(static_cast<std::size_t>(threads - 1));
+    for (int t = 1; t < threads; ++t) pool.emplace_back(worker, t);
+    worker(0);
     for (auto& th : pool) th.join();
   }
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
@@ -859,7 +954,7 @@ PlainEnsembleResult run_plain_ensemble(const SimulationConfig& config) {
   result.diverged = result.diverged_fraction > 0.5 || total.frozen > 0;
 
   // Reductions in trajectory order (independent of the thread split).
-  static constexpr double kProbs[] = {0.05, 0.25, 0.5, 0.75, 0.95};
+  static constexpr double kProbs[] = {0.05, 0.25, 0.5, 0.75, 0.95, 0.98, 0.99};
   std::vector<double> check_means, check_errors;
   for (std::int64_t r = 0; r < R; ++r) {
     const std::span<const double> values(squared.data() + r * N, static_cast<std::size_t>(N));
@@ -873,6 +968,8 @@ PlainEnsembleResult run_plain_ensemble(const SimulationConfig& config) {
     estimate.median = q[2];
     estimate.q75 = q[3];
     estimate.q95 = q[4];
+    estimate.q98 = q[5];
+    estimate.q99 = q[6];
     result.moments.push_back(estimate);
     if (model) {
       const std::span<const double> ratios(ratio.data() + r * N, static_cast<std::size_t>(N));

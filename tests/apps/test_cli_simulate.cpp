@@ -108,9 +108,23 @@ TEST_F(CliSimulate, AlmostSureButNotMeanSquareStable) {
                             "2000", "--steps", "1000", "--threads", "2", "--json", "--out", (work_ / "t").string()});
   EXPECT_FALSE(doc["diverged"].get<bool>());
   EXPECT_TRUE(HasWarning(doc, "almost-sure stability"));
-  // Issue 4 asks >= 98% of paths with |x_1000| < 10; the report's 95% quantile of x^2 is
-  // the available check: below 100.
-  EXPECT_LT(doc["final_quantiles"]["q95"].get<double>(), 100.0);
+  // Issue 4: at least 98% of the 2000 paths end with |x_1000| < 10, i.e. the 98% quantile
+  // of x_1000^2 is below 100 (while the theory's E x^2 at k = 1000 is astronomically large).
+  EXPECT_LT(doc["final_quantiles"]["q98"].get<double>(), 100.0);
+  EXPECT_GT(doc["theory_final"].get<double>(), 1e6);
+}
+
+TEST_F(CliSimulate, TheoryBeyondTheDoubleRangeIsNullNotAnError) {
+  // p = 0.3 (the paper's diverging trajectory figure): rho = 0.3 * 10.89 + 0.7 * 0.16 > 3, so
+  // E x^2 at k = 1000 is ~1e529, beyond a double: reported as null, never inf or NaN.
+  std::string spec = ReadFile(Example("paper-bernoulli-scalar-trajectory.json"));
+  spec.replace(spec.find("\"p\": 0.1"), 8, "\"p\": 0.3");
+  const std::string path = WriteSpec("p03.json", spec);
+  for (const std::string estimator : {"conditional", "plain", "importance"}) {
+    const json doc = RunJson({"simulate", path, "--trajectories", "200", "--steps", "1000", "--estimator", estimator,
+                              "--json", "--out", (work_ / estimator).string()});
+    EXPECT_TRUE(doc["theory_final"].is_null()) << estimator;
+  }
 }
 
 TEST_F(CliSimulate, LogAndFigures) {

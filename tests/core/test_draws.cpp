@@ -258,6 +258,172 @@ TEST(DrawsDistribution, MomentsTailAndCorrelationsWithinFiveStandardErrors) {
   EXPECT_LE(max_abs, std::sqrt(106.0 * std::log(2.0)));
 }
 
+// ---- the pair layout (draw_pair_block, reference_pair_draws) ------------------------------
+
+// The reference against the documented pair layout, with r123 and libm (tolerance as in
+// ReferenceFollowsDocumentedLayoutAndWordUse; |z| <= 6.8 here).
+TEST(DrawsPairContract, ReferenceFollowsDocumentedLayoutAndWordUse) {
+  constexpr double kContractTolerance = 16 * kEps;
+  const r123::Philox4x32 philox;
+  const std::uint64_t seeds[] = {0, 1, 0x0123456789abcdefULL, ~0ULL};
+  const std::uint64_t trajectories[] = {0, 7, 0xffffffffULL, 0x100000000ULL, 0xfedcba9876543210ULL};
+  const std::uint64_t pairs[] = {0, 1, 249, 0xffffffffULL, (1ULL << 47) - 1};
+  for (auto seed : seeds)
+    for (auto t : trajectories)
+      for (auto p : pairs) {
+        double z[2], u[2];
+        reference_pair_draws(seed, t, p, z, u);
+        const r123::Philox4x32::key_type key = {
+            {static_cast<std::uint32_t>(seed), static_cast<std::uint32_t>(seed >> 32)}};
+        const r123::Philox4x32::ctr_type ctr = {
+            {static_cast<std::uint32_t>(t), static_cast<std::uint32_t>(t >> 32),
+             static_cast<std::uint32_t>(p), static_cast<std::uint32_t>(p >> 32) | 0xFFFF0000u}};
+        const auto w = philox(ctr, key);
+        EXPECT_EQ(u[0], (w[2] + 0.5) * 0x1p-32);  // exact by construction
+        EXPECT_EQ(u[1], (w[3] + 0.5) * 0x1p-32);
+        const double v = (w[0] + 0.5) * 0x1p-32;
+        const double r = std::sqrt(-2.0 * std::log(v));
+        const double theta = 2.0 * M_PI * ((w[1] + 0.5) * 0x1p-32);
+        EXPECT_NEAR(z[0], r * std::cos(theta), kContractTolerance);
+        EXPECT_NEAR(z[1], r * std::sin(theta), kContractTolerance);
+      }
+}
+
+TEST(DrawsPairBlock, BitIdenticalToReferenceOnEveryPath) {
+  const std::uint64_t starts[] = {0, 1, 13, 1000003, 0xfffffff0ULL /* crosses 2^32 */,
+                                  0x123456789abULL};
+  auto check = [](DrawKernelPath path, std::uint64_t seed, std::uint64_t first, int lanes,
+                  std::uint64_t pair, int offset) {
+    std::vector<double> normals(static_cast<std::size_t>(2 * lanes + offset + 1));
+    std::vector<double> uniforms(static_cast<std::size_t>(2 * lanes + offset + 1));
+    internal::draw_pair_block_on(path, seed, first, lanes, pair, normals.data() + offset,
+                                 uniforms.data() + offset);
+    for (int lane = 0; lane < lanes; ++lane) {
+      double z[2], u[2];
+      reference_pair_draws(seed, first + static_cast<std::uint64_t>(lane), pair, z, u);
+      for (int h = 0; h < 2; ++h) {
+        ASSERT_EQ(normals[offset + h * lanes + lane], z[h])
+            << to_string(path) << " lanes " << lanes << " lane " << lane << " pair " << pair << " h " << h;
+        ASSERT_EQ(uniforms[offset + h * lanes + lane], u[h])
+            << to_string(path) << " lanes " << lanes << " lane " << lane << " pair " << pair << " h " << h;
+      }
+    }
+  };
+  for (auto path : supported_paths()) {
+    SCOPED_TRACE(to_string(path));
+    for (int lanes = 1; lanes <= 67; ++lanes)
+      check(path, 0x9e3779b97f4a7c15ULL * lanes, starts[lanes % 6], lanes,
+            static_cast<std::uint64_t>(lanes) * 977, lanes % 3);
+    for (std::uint64_t seed : {0ULL, 42ULL, ~0ULL})
+      for (std::uint64_t pair : {0ULL, 1ULL, 0xffffffffULL, 0x100000000ULL, (1ULL << 47) - 1})
+        check(path, seed, 0xfffffff0ULL, 40, pair, 1);
+  }
+  // The public entry uses the selected path.
+  double normals[2 * 37], uniforms[2 * 37];
+  draw_pair_block(3, 100, 37, 9, normals, uniforms);
+  for (int lane = 0; lane < 37; ++lane) {
+    double z[2], u[2];
+    reference_pair_draws(3, 100 + lane, 9, z, u);
+    EXPECT_EQ(normals[lane], z[0]);
+    EXPECT_EQ(normals[37 + lane], z[1]);
+    EXPECT_EQ(uniforms[lane], u[0]);
+    EXPECT_EQ(uniforms[37 + lane], u[1]);
+  }
+}
+
+TEST(DrawsPairIndependence, DistinctFromEachOtherAndFromThePerStepLayout) {
+  // Every (seed, t, p) gives different normals and uniforms, none equal to a per-step draw of
+  // the same (seed, t) at steps 2p, 2p + 1 (the 0xFFFF tag keeps the counters apart).
+  std::set<double> normals, uniforms;
+  int draws = 0;
+  for (std::uint64_t seed : {0ULL, 1ULL, 1ULL << 32})
+    for (std::uint64_t t : {0ULL, 1ULL, 1ULL << 32, (1ULL << 32) + 1})
+      for (std::uint64_t p : {0ULL, 1ULL, 1ULL << 32, 1ULL << 39}) {
+        double z[2], u[2];
+        reference_pair_draws(seed, t, p, z, u);
+        normals.insert(z, z + 2);
+        uniforms.insert(u, u + 2);
+        for (std::uint64_t k : {2 * p, 2 * p + 1}) {
+          double zs[2], us;
+          reference_step_draws(seed, t, k, 2, zs, &us);
+          normals.insert(zs, zs + 2);
+          uniforms.insert(us);
+        }
+        ++draws;
+      }
+  EXPECT_EQ(normals.size(), static_cast<std::size_t>(6 * draws));
+  EXPECT_EQ(uniforms.size(), static_cast<std::size_t>(4 * draws));
+}
+
+// As MomentsTailAndCorrelationsWithinFiveStandardErrors, for the pair layout: 10^6 normals
+// and 10^6 uniforms (500 trajectories x 1000 pairs); the within-pair correlations (the two
+// normals share a radius, the two uniforms a call) and the lag between pairs.
+TEST(DrawsPairDistribution, MomentsTailAndCorrelationsWithinFiveStandardErrors) {
+  constexpr double kStandardErrors = 5.0;
+  constexpr int kLanes = 500;
+  constexpr int kPairs = 1000;
+  constexpr double kTailMass3Sigma = 2.6998e-3;
+  std::vector<double> normals(2 * kLanes), uniforms(2 * kLanes), previous(kLanes, 0.0);
+  double sum = 0, sum_sq = 0, sum_pair = 0, sum_sq_pair = 0, sum_lag = 0, tail = 0;
+  double sum_u = 0, below = 0, sum_u_pair = 0, max_abs = 0;
+  long lag_count = 0;
+  for (int p = 0; p < kPairs; ++p) {
+    draw_pair_block(2024, 0, kLanes, static_cast<std::uint64_t>(p), normals.data(), uniforms.data());
+    for (int lane = 0; lane < kLanes; ++lane) {
+      const double z0 = normals[lane], z1 = normals[kLanes + lane];
+      for (double z : {z0, z1}) {
+        sum += z;
+        sum_sq += z * z;
+        tail += std::abs(z) > 3.0;
+        max_abs = std::max(max_abs, std::abs(z));
+      }
+      sum_pair += z0 * z1;
+      sum_sq_pair += (z0 * z0 - 1) * (z1 * z1 - 1);  // E = 0 for independent N(0,1); Var = 4
+      if (p > 0) {
+        sum_lag += z0 * previous[lane];
+        ++lag_count;
+      }
+      previous[lane] = z1;
+      const double u0 = uniforms[lane], u1 = uniforms[kLanes + lane];
+      for (double u : {u0, u1}) {
+        sum_u += u;
+        below += u < 0.05;
+        ASSERT_GT(u, 0.0);
+        ASSERT_LT(u, 1.0);
+      }
+      sum_u_pair += (u0 - 0.5) * (u1 - 0.5);  // Var = 1/144
+    }
+  }
+  const double n = 2.0 * kLanes * kPairs;
+  const double n_pairs = n / 2;
+  EXPECT_NEAR(sum / n, 0.0, kStandardErrors / std::sqrt(n));
+  EXPECT_NEAR(sum_sq / n, 1.0, kStandardErrors * std::sqrt(2.0 / n));
+  EXPECT_NEAR(sum_pair / n_pairs, 0.0, kStandardErrors / std::sqrt(n_pairs));
+  EXPECT_NEAR(sum_sq_pair / n_pairs, 0.0, kStandardErrors * 2 / std::sqrt(n_pairs));
+  EXPECT_NEAR(sum_lag / lag_count, 0.0, kStandardErrors / std::sqrt(double(lag_count)));
+  EXPECT_NEAR(tail / n, kTailMass3Sigma,
+              kStandardErrors * std::sqrt(kTailMass3Sigma * (1 - kTailMass3Sigma) / n));
+  EXPECT_NEAR(sum_u / n, 0.5, kStandardErrors * std::sqrt(1.0 / 12.0 / n));
+  EXPECT_NEAR(below / n, 0.05, kStandardErrors * std::sqrt(0.05 * 0.95 / n));
+  EXPECT_NEAR(sum_u_pair / n_pairs, 0.0, kStandardErrors / 12 / std::sqrt(n_pairs));
+  // The documented hard bound |z| <= sqrt(66 ln 2) = 6.764 (radius uniform >= 2^-33).
+  EXPECT_LE(max_abs, std::sqrt(66.0 * std::log(2.0)));
+}
+
+TEST(DrawsPairInput, RejectsBadArguments) {
+  double z[2], u[2];
+  EXPECT_THROW(draw_pair_block(0, 0, 0, 0, z, u), InputError);
+  EXPECT_THROW(draw_pair_block(0, 0, 1, 1ULL << 47, z, u), InputError);
+  EXPECT_NO_THROW(draw_pair_block(0, 0, 1, (1ULL << 47) - 1, z, u));
+  EXPECT_THROW(draw_pair_block(0, 0, 1, 0, nullptr, u), InputError);
+  EXPECT_THROW(draw_pair_block(0, 0, 1, 0, z, nullptr), InputError);
+  EXPECT_THROW(reference_pair_draws(0, 0, 1ULL << 47, z, u), InputError);
+  for (auto path : {DrawKernelPath::avx2, DrawKernelPath::avx512}) {
+    if (internal::draw_kernel_path_supported(path)) continue;
+    EXPECT_THROW(internal::draw_pair_block_on(path, 0, 0, 1, 0, z, u), InputError);
+  }
+}
+
 // ---- special functions ------------------------------------------------------------------
 
 // log on (0, 1] (the Box-Muller range) and a little beyond, against long double logl
@@ -346,6 +512,8 @@ TEST(DrawsInput, RejectsNormalsPerStepOutOfRange) {
   double z[1], u[1];
   EXPECT_THROW(draw_step_block(0, 0, 1, 0, -1, z, u), InputError);
   EXPECT_THROW(reference_step_draws(0, 0, 0, (1 << 17) + 1, z, u), InputError);
+  // j = 0xFFFF (normals 2^17 - 1, 2^17) is the pair layout's tag: rejected.
+  EXPECT_THROW(reference_step_draws(0, 0, 0, (1 << 17) - 1, z, u), InputError);
 }
 
 TEST(DrawsInput, RejectsStepBeyondCounterLayout) {

@@ -191,7 +191,7 @@ TEST(Simulator, ResultsAreBitIdenticalForAnyThreadCount) {
 }
 
 TEST(Simulator, SingleTrajectoryMatchesItsLaneInTheEnsemble) {
-  // 17 trajectories: one full lane block of 16 and a partial one.
+  // 17 trajectories: one full work unit of 16 and a partial one (one partial 64-lane group).
   for (const bool vector : {false, true}) {
     SimulationConfig config = vector ? pendulum_config(17, 60) : paper_config(QuantizerKind::kIdeal, 17, 60);
     if (vector) config.channel.capacity_bits = 8;
@@ -200,6 +200,48 @@ TEST(Simulator, SingleTrajectoryMatchesItsLaneInTheEnsemble) {
     double sum = 0;
     for (std::uint64_t t = 0; t < 17; ++t) sum += simulate_trajectory(config, t).x.col(60).squaredNorm();
     EXPECT_EQ(result.moments[0].mean, sum / 17) << (vector ? "vector" : "scalar");
+  }
+}
+
+TEST(Simulator, WideKernelPathsMatchTheBaselineTrajectoryInEveryMode) {
+  // The ensemble runs the scalar kernel on the widest instruction set the CPU offers, in
+  // groups of 64 lanes; simulate_trajectory runs it on the baseline path, one lane. 83
+  // trajectories (a full group and a partial one; other groupings on 2 threads) and an odd
+  // step count (the last pair of draws is half used): every mode must agree bit for bit.
+  constexpr std::int64_t kPaths = 83, kSteps = 61;
+  struct Case {
+    const char* name;
+    QuantizerKind quantizer;
+    double capacity;
+    bool hold;
+  };
+  const Case cases[] = {{"ideal", QuantizerKind::kIdeal, 6, false},
+                        {"finite", QuantizerKind::kFinite, 6, false},
+                        {"zoom", QuantizerKind::kZoom, 6, false},
+                        {"infinite", QuantizerKind::kIdeal, std::numeric_limits<double>::infinity(), false},
+                        {"hold", QuantizerKind::kIdeal, 6, true}};
+  for (const Case& c : cases) {
+    SimulationConfig config = paper_config(c.quantizer, kPaths, kSteps);
+    config.channel.capacity_bits = c.capacity;
+    if (c.hold) config.on_loss = SimulationConfig::OnLoss::kHold;
+    config.record_steps = {30, kSteps};
+    double sum30 = 0, sum_end = 0;
+    std::int64_t overflow = 0;
+    for (std::uint64_t t = 0; t < kPaths; ++t) {
+      const TrajectoryRecord record = simulate_trajectory(config, t);
+      sum30 += record.x(0, 30) * record.x(0, 30);
+      sum_end += record.x(0, kSteps) * record.x(0, kSteps);
+      // Live steps only (a frozen path stops counting), as the ensemble counts.
+      for (std::int64_t k = 0; k < kSteps; ++k) overflow += record.overflow[k];
+    }
+    for (const int threads : {1, 2}) {
+      config.threads = threads;
+      const PlainEnsembleResult result = run_plain_ensemble(config);
+      EXPECT_EQ(result.moments[0].mean, sum30 / kPaths) << c.name << " threads " << threads;
+      EXPECT_EQ(result.moments[1].mean, sum_end / kPaths) << c.name << " threads " << threads;
+      if (c.quantizer != QuantizerKind::kFinite)
+        EXPECT_EQ(result.overflow_steps, c.capacity < 100 ? overflow : 0) << c.name;
+    }
   }
 }
 
@@ -215,8 +257,10 @@ TEST(Simulator, TrajectoryFollowsAlgorithmOneStepByStep) {
   double delta2 = eta * 4 + eps;
   int previous = 0;
   for (std::int64_t k = 0; k < config.steps; ++k) {
-    double z = 0, u = 0;
-    reference_step_draws(config.seed, t, static_cast<std::uint64_t>(k), 1, &z, &u);
+    // Scalar plants draw step k from the pair layout (draws.hpp): pair k / 2, half k % 2.
+    double zs[2], us[2];
+    reference_pair_draws(config.seed, t, static_cast<std::uint64_t>(k / 2), zs, us);
+    const double z = zs[k % 2], u = us[k % 2];
     const int gamma = k == 0 ? config.chain.first(u) : config.chain.next(previous, u);
     ASSERT_EQ(record.gamma[k], gamma) << k;
     previous = gamma;

@@ -35,8 +35,10 @@
 //   For an odd cell count the cells are centred on 0 (one cell holds 0); for an even one
 //   the cell edges include 0. Infinite capacity: no quantizer, x_hat = x.
 //
-// Randomness (DESIGN.md 4): step k of trajectory t uses draw_step_block(seed, t, ., k,
-// n, ...): n normals for w_k = W^(1/2) z and the uniform for gamma_k. x_0 = P0^(1/2) z
+// Randomness (DESIGN.md 4): scalar plants draw step k of trajectory t from
+// draw_pair_block(seed, t, ., k / 2, ...), half k % 2 of the pair (one normal for w_k, one
+// uniform for gamma_k); vector plants use draw_step_block(seed, t, ., k, n, ...): n normals
+// for w_k = W^(1/2) z and the uniform for gamma_k. x_0 = P0^(1/2) z
 // with the n normals of the reserved step index kInitialStateStep. W^(1/2), P0^(1/2): the
 // symmetric square roots V diag(sqrt(max(lambda, 0))) V^T (PSD with zero eigenvalues
 // allowed). Everything a trajectory does is a function of (seed, t) alone: ensembles are
@@ -153,7 +155,7 @@ struct MomentEstimate {
   double mean = 0;            ///< of ||x_k||^2 over the trajectories
   double standard_error = 0;  ///< s / sqrt(N); meaningless when E||x||^4 is infinite
   double median = 0;
-  double q05 = 0, q25 = 0, q75 = 0, q95 = 0;  ///< type-7 quantiles (statistics.hpp)
+  double q05 = 0, q25 = 0, q75 = 0, q95 = 0, q98 = 0, q99 = 0;  ///< type-7 quantiles (statistics.hpp)
 };
 
 /// The model check (issue 4): mean over paths of x_k^2 / sigma^2_{k|gamma}
@@ -195,9 +197,10 @@ struct PlainEnsembleResult {
 };
 
 /// N trajectories of K steps. Lane blocks of kSimulatorLanes consecutive trajectories
-/// (scalar plants; vector plants run one trajectory at a time) are split over `threads`
-/// by a fixed contiguous partition; per-trajectory values are reduced afterwards in
-/// trajectory order, so results are bit-identical for any thread count. The step loop
+/// (scalar plants; vector plants run one trajectory at a time) are claimed by `threads`
+/// workers in chunks of 64 units from a shared counter; every trajectory's values depend
+/// on (seed, t) only and are reduced afterwards in trajectory order, so results are
+/// bit-identical for any thread count. The step loop
 /// allocates nothing: the scalar kernel works on fixed arrays (tested with a counting
 /// operator new), the vector path on Eigen buffers sized before the loop (noalias
 /// products, one preallocated eigensolver used at recorded steps only).
