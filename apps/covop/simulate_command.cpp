@@ -262,10 +262,12 @@ void write_outputs(const SimulateSetup& s, const SimulationOutput& out, const Si
   doc["overflow_fraction"] = number_or_null(out.overflow_fraction, "overflow_fraction");
   doc["diverged"] = out.diverged;
   doc["tail_index"] = number_or_null(out.tail_index, "tail_index");
+  // Kesten's kappa of the scalar loop at infinite capacity (the multipliers xi^2 = c^2, alpha^2).
   std::optional<double> kappa;
-  if (spec.plant.scalar() && std::holds_alternative<BernoulliLoss>(*spec.loss))
-    kappa = lyapunov::scalar_exact::tail_index(spec.plant.A(0, 0), spec.plant.A(0, 0) - spec.plant.B(0, 0) * s.gain.L(0, 0),
-                                               std::get<BernoulliLoss>(*spec.loss).p);
+  if (spec.plant.scalar()) {
+    const double alpha = spec.plant.A(0, 0), c = alpha - spec.plant.B(0, 0) * s.gain.L(0, 0);
+    kappa = lyapunov::markov_tail_index(s.chain, {c * c, alpha * alpha});
+  }
   doc["tail_index_theory"] = number_or_null(kappa, "tail_index_theory");
   doc["model_check"] = out.model_check;
   doc["warnings"] = out.warnings;

@@ -33,6 +33,28 @@ double fourth_moment_growth(const SwitchChain& chain, const std::array<double, 2
   return exponential_tilt(chain, {a[0] * a[0], a[1] * a[1]}).rho;
 }
 
+std::optional<double> markov_tail_index(const SwitchChain& chain, const std::array<double, 2>& a) {
+  if (std::max(a[0], a[1]) <= 1.0 || std::min(a[0], a[1]) <= 0.0) return std::nullopt;
+  // f(kappa) = log rho(diag(a^(kappa/2)) T) is convex with f(0) = 0; a root kappa > 0 exists
+  // iff f decreases at 0 (almost-sure stability) and some mode expands.
+  auto f = [&](double kappa) {
+    return std::log(exponential_tilt(chain, {std::pow(a[0], 0.5 * kappa), std::pow(a[1], 0.5 * kappa)}).rho);
+  };
+  constexpr double kSmall = 1e-6;
+  if (f(kSmall) >= 0.0) return std::nullopt;
+  double lo = kSmall, hi = 1.0;
+  while (f(hi) < 0.0) {
+    lo = hi;
+    hi *= 2.0;
+    if (hi > 1e4) return std::nullopt;
+  }
+  for (int i = 0; i < 200 && hi - lo > 1e-13 * hi; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (f(mid) < 0.0 ? lo : hi) = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
 ScalarModeModel scalar_mode_model(double alpha, double b, double l, double noise_variance,
                                   double initial_variance, double capacity_bits, double epsilon) {
   const double c = alpha - b * l;

@@ -8,6 +8,7 @@
 
 #include "covop/core/switch_estimators.hpp"
 #include "covop/lyapunov/markov.hpp"
+#include "covop/lyapunov/paper.hpp"
 #include "covop/lyapunov/tilt.hpp"
 #include "lyapunov/fixtures.hpp"
 #include "support/tolerances.hpp"
@@ -143,6 +144,18 @@ TEST(SwitchEstimators, IdenticalForAnyThreadCount) {
     EXPECT_EQ(conditional_estimate(paper_model(), chain, sampling).samples, base_c.samples);
     EXPECT_EQ(importance_estimate(paper_model(), chain, tilt.chain, sampling, "exponential").samples, base_i.samples);
   }
+}
+
+TEST(Tilt, MarkovTailIndexReducesToKestenForIidSwitches) {
+  // i.i.d. switches: the root of p|alpha|^k + (1-p)|c|^k = 1 (scalar_exact::tail_index), ~2.4.
+  const auto iid = markov_tail_index(SwitchChain::bernoulli(0.05), {0.16, 10.89});
+  ASSERT_TRUE(iid.has_value());
+  EXPECT_NEAR(*iid, *scalar_exact::tail_index(3.3, 0.4, 0.05), 1e-10);
+  // Bursty chain (0.05, 0.9): bursts fatten the tail, kappa < 2 (E x^2 infinite: rho > 1).
+  const auto bursty = markov_tail_index(SwitchChain::markov(0.05, 0.9, 0.0), {0.16, 10.89});
+  ASSERT_TRUE(bursty.has_value());
+  EXPECT_LT(*bursty, 2.0);
+  EXPECT_FALSE(markov_tail_index(SwitchChain::bernoulli(0.6), {0.16, 10.89}).has_value());  // not a.s. stable
 }
 
 TEST(Tilt, RowsSumToOneAndRhoIsThePerronRoot) {

@@ -2,6 +2,7 @@
 // Importance-sampling tilts and the exact mean of the per-mode models (issue 4). These
 // need the analysis, so they live above core and are handed to core's estimators.
 #include <array>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -25,6 +26,12 @@ TiltedChain exponential_tilt(const SwitchChain& chain, const std::array<double, 
 /// for the Gaussian loop) is finite iff it is < 1. When it is >= 1 a plain mean of x^2
 /// or of sigma^2_{k|gamma} has no finite variance and its confidence interval is void.
 double fourth_moment_growth(const SwitchChain& chain, const std::array<double, 2>& a);
+
+/// Kesten tail index kappa of the scalar loop under a switch chain: the positive root of
+/// rho(diag(a_i^(kappa/2)) T) = 1, a_i = xi_i^2 the modes' one-step second-moment factors
+/// (for i.i.d. switches this is p |alpha|^kappa + (1-p) |c|^kappa = 1). nullopt when the
+/// loop is not almost surely stable (no root) or no mode expands (no heavy tail).
+std::optional<double> markov_tail_index(const SwitchChain& chain, const std::array<double, 2>& a);
 
 /// The scalar loop's per-mode model: ON a = (alpha - b l)^2 + eta G, b = sigma_w^2 + G eps;
 /// OFF a = alpha^2, b = sigma_w^2 (eta = 2 pi e / 2^(2C), G = b^2 l^2 / 12; at infinite
