@@ -108,7 +108,7 @@ SwitchEstimate conditional(const Ops& ops, const SwitchChain& chain, const Switc
   const std::int64_t K = last_step(sampling);
   for_each_path(sampling, [&](std::int64_t path) {
     const PhiloxStream rng(sampling.seed, static_cast<std::uint64_t>(path));
-    typename Ops::State y = ops.initial(), forcing;
+    typename Ops::State y = ops.initial();
     std::size_t r = 0;
     int mode = 0;
     for (std::int64_t k = 0; k < K; ++k) {

@@ -239,8 +239,9 @@ TEST(Simulator, WideKernelPathsMatchTheBaselineTrajectoryInEveryMode) {
       const PlainEnsembleResult result = run_plain_ensemble(config);
       EXPECT_EQ(result.moments[0].mean, sum30 / kPaths) << c.name << " threads " << threads;
       EXPECT_EQ(result.moments[1].mean, sum_end / kPaths) << c.name << " threads " << threads;
-      if (c.quantizer != QuantizerKind::kFinite)
+      if (c.quantizer != QuantizerKind::kFinite) {
         EXPECT_EQ(result.overflow_steps, c.capacity < 100 ? overflow : 0) << c.name;
+      }
     }
   }
 }
