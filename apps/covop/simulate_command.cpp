@@ -303,14 +303,14 @@ void write_outputs(const SimulateSetup& s, const SimulationOutput& out, const Si
   }
   for (const std::string& w : out.warnings) text << "\n  warning: " << w << "\n";
   text << "\n  files: " << (dir / "moments.csv").string() << ", " << (dir / "simulate.json").string() << ", "
-       << (dir / "variance.{png,svg}").string() << "\n";
+       << (dir / "variance.{png,svg}").string() << ", " << (dir / "trajectories.csv").string() << ", "
+       << (dir / "trajectory.{png,svg}").string() << "\n";
   if (!rendered.rendered) text << rendered.message << "\n";
   write_output(std::nullopt, text.str());
 }
 
-/// plain: sample paths through the real loop (quantizer, losses), the moments of
-/// ||x_k||^2, the hidden overflow, divergence, the Hill tail index and the model check.
-SimulationOutput run_plain(const SimulateSetup& s, const SimulateOptions& o, ProgressBar& bar) {
+/// The loop of the spec as the simulator runs it.
+SimulationConfig loop_config(const SimulateSetup& s) {
   const Spec& spec = s.file.spec;
   SimulationConfig config;
   config.plant = spec.plant;
@@ -324,6 +324,77 @@ SimulationOutput run_plain(const SimulateSetup& s, const SimulateOptions& o, Pro
   config.seed = s.seed;
   config.threads = s.threads;
   config.record_steps = s.record;
+  return config;
+}
+
+/// Whatever the estimator: five sample paths through the real loop (trajectories.csv),
+/// the trajectory figure, and --log (trajectory 0).
+void write_sample_paths(const SimulateSetup& s, const SimulateOptions& o, std::vector<std::string>& warnings) {
+  const Spec& spec = s.file.spec;
+  const SimulationConfig config = loop_config(s);
+  const fs::path dir(o.out);
+  fs::create_directories(dir);
+  const int n = spec.plant.n(), m = spec.plant.m();
+  const std::int64_t shown = std::min<std::int64_t>(5, s.trajectories);
+  std::ostringstream paths;
+  paths << "trajectory,k";
+  for (int i = 1; i <= n; ++i) paths << ",x" << i;
+  for (int j = 1; j <= m; ++j) paths << ",u" << j;
+  paths << ",received,delta,overflow,covered\n";
+  const QuantizerLayout layout = quantizer_layout(config);
+  const double half_cells = layout.active ? 0.5 * layout.cells_per_dimension : 0.0;
+  std::optional<TrajectoryRecord> first;
+  for (std::int64_t t = 0; t < shown; ++t) {
+    TrajectoryRecord rec = simulate_trajectory(config, static_cast<std::uint64_t>(t));
+    for (std::int64_t k = 0; k < s.steps; ++k) {
+      paths << t << "," << k;
+      for (int i = 0; i < n; ++i) paths << "," << format_number(rec.x(i, k), 15);
+      for (int j = 0; j < m; ++j) paths << "," << format_number(rec.u(j, k), 15);
+      paths << "," << rec.received[k] << "," << format_number(rec.delta[k], 15) << "," << rec.overflow[k] << ","
+            << format_number(half_cells * rec.delta[k], 15) << "\n";
+    }
+    if (t == 0) first = std::move(rec);
+  }
+  write_output((dir / "trajectories.csv").string(), paths.str());
+  if (o.log) {
+    std::ostringstream log;
+    log << "k";
+    for (int i = 1; i <= n; ++i) log << ",x" << i;
+    for (int j = 1; j <= m; ++j) log << ",u" << j;
+    log << ",received\n";
+    for (std::int64_t k = 0; k <= s.steps; ++k) {  // the last row carries x_K (u = 0, not received)
+      log << k;
+      for (int i = 0; i < n; ++i) log << "," << format_number(first->x(i, k), 17);
+      for (int j = 0; j < m; ++j) log << "," << (k < s.steps ? format_number(first->u(j, k), 17) : std::string("0"));
+      log << "," << (k < s.steps ? first->received[k] : 0) << "\n";
+    }
+    write_output(*o.log, log.str());
+  }
+  std::ostringstream gp;
+  gp << "set title " << plot::quoted(spec.name + ": a sample trajectory (x_1), quantizer " +
+                                     std::string(to_string(s.quantizer))) << "\n"
+     << "set xlabel 'step k'\nset ylabel 'x_1'\nset grid\nset key top right box opaque\n"
+     << "set datafile separator ','\n";
+  std::string plots = "plot 'trajectories.csv' skip 1 using ($1 == 0 ? $2 : NaN):3 with lines lw 1.5 lc rgb '#2166ac' title 'x_1'";
+  if (layout.active) {
+    // Columns of trajectories.csv: trajectory, k, x (n), u (m), received, delta, overflow, covered.
+    const std::string overflow_col = std::to_string(5 + n + m), covered_col = std::to_string(6 + n + m);
+    plots += ", 'trajectories.csv' skip 1 using ($1 == 0 ? $2 : NaN):" + covered_col +
+             " with lines dt 2 lc rgb '#999999' title 'covered range (cells/2) {/Symbol D}_k', "
+             "'trajectories.csv' skip 1 using ($1 == 0 ? $2 : NaN):(-$" + covered_col +
+             ") with lines dt 2 lc rgb '#999999' notitle, "
+             "'trajectories.csv' skip 1 using ($1 == 0 && $" + overflow_col +
+             " == 1 ? $2 : NaN):3 with points pt 7 ps 0.6 lc rgb '#b2182b' title 'overflow'";
+  }
+  gp << plots << "\n";
+  const plot::Rendered rendered = plot::render(dir, {"trajectory", gp.str()});
+  if (!rendered.rendered) warnings.push_back(rendered.message);
+}
+
+/// plain: sample paths through the real loop (quantizer, losses), the moments of
+/// ||x_k||^2, the hidden overflow, divergence, the Hill tail index and the model check.
+SimulationOutput run_plain(const SimulateSetup& s, const SimulateOptions& o, ProgressBar& bar) {
+  SimulationConfig config = loop_config(s);
   config.progress = [&bar](double fraction) { bar.update(fraction); };
   const PlainEnsembleResult r = run_plain_ensemble(config);
   config.progress = nullptr;
@@ -363,63 +434,6 @@ SimulationOutput run_plain(const SimulateSetup& s, const SimulateOptions& o, Pro
                            format_number(last.median, 4) + ", 95% quantile " + format_number(last.q95, 4) +
                            " of ||x_K||^2): almost-sure stability without mean-square stability");
 
-  // A few sample paths, the trajectory figure and --log.
-  const fs::path dir(o.out);
-  fs::create_directories(dir);
-  const int n = spec.plant.n(), m = spec.plant.m();
-  const std::int64_t shown = std::min<std::int64_t>(5, s.trajectories);
-  std::ostringstream paths;
-  paths << "trajectory,k";
-  for (int i = 1; i <= n; ++i) paths << ",x" << i;
-  for (int j = 1; j <= m; ++j) paths << ",u" << j;
-  paths << ",received,delta,overflow,covered\n";
-  const double half_cells = r.quantizer.active ? 0.5 * r.quantizer.cells_per_dimension : 0.0;
-  std::optional<TrajectoryRecord> first;
-  for (std::int64_t t = 0; t < shown; ++t) {
-    TrajectoryRecord rec = simulate_trajectory(config, static_cast<std::uint64_t>(t));
-    for (std::int64_t k = 0; k < s.steps; ++k) {
-      paths << t << "," << k;
-      for (int i = 0; i < n; ++i) paths << "," << format_number(rec.x(i, k), 15);
-      for (int j = 0; j < m; ++j) paths << "," << format_number(rec.u(j, k), 15);
-      paths << "," << rec.received[k] << "," << format_number(rec.delta[k], 15) << "," << rec.overflow[k] << ","
-            << format_number(half_cells * rec.delta[k], 15) << "\n";
-    }
-    if (t == 0) first = std::move(rec);
-  }
-  write_output((dir / "trajectories.csv").string(), paths.str());
-  if (o.log) {
-    std::ostringstream log;
-    log << "k";
-    for (int i = 1; i <= n; ++i) log << ",x" << i;
-    for (int j = 1; j <= m; ++j) log << ",u" << j;
-    log << ",received\n";
-    for (std::int64_t k = 0; k <= s.steps; ++k) {  // the last row carries x_K (u = 0, not received)
-      log << k;
-      for (int i = 0; i < n; ++i) log << "," << format_number(first->x(i, k), 17);
-      for (int j = 0; j < m; ++j) log << "," << (k < s.steps ? format_number(first->u(j, k), 17) : std::string("0"));
-      log << "," << (k < s.steps ? first->received[k] : 0) << "\n";
-    }
-    write_output(*o.log, log.str());
-  }
-  std::ostringstream gp;
-  gp << "set title " << plot::quoted(spec.name + ": a sample trajectory (x_1), quantizer " +
-                                     std::string(to_string(s.quantizer))) << "\n"
-     << "set xlabel 'step k'\nset ylabel 'x_1'\nset grid\nset key top right box opaque\n"
-     << "set datafile separator ','\n";
-  std::string plots = "plot 'trajectories.csv' skip 1 using ($1 == 0 ? $2 : NaN):3 with lines lw 1.5 lc rgb '#2166ac' title 'x_1'";
-  if (r.quantizer.active) {
-    // Columns of trajectories.csv: trajectory, k, x (n), u (m), received, delta, overflow, covered.
-    const std::string overflow_col = std::to_string(5 + n + m), covered_col = std::to_string(6 + n + m);
-    plots += ", 'trajectories.csv' skip 1 using ($1 == 0 ? $2 : NaN):" + covered_col +
-             " with lines dt 2 lc rgb '#999999' title 'covered range (cells/2) {/Symbol D}_k', "
-             "'trajectories.csv' skip 1 using ($1 == 0 ? $2 : NaN):(-$" + covered_col +
-             ") with lines dt 2 lc rgb '#999999' notitle, "
-             "'trajectories.csv' skip 1 using ($1 == 0 && $" + overflow_col +
-             " == 1 ? $2 : NaN):3 with points pt 7 ps 0.6 lc rgb '#b2182b' title 'overflow'";
-  }
-  gp << plots << "\n";
-  const plot::Rendered rendered = plot::render(dir, {"trajectory", gp.str()});
-  if (!rendered.rendered) out.warnings.push_back(rendered.message);
   return out;
 }
 
@@ -436,6 +450,7 @@ void run_simulate(const SimulateOptions& o, const GlobalOptions& global) {
                              "): they are left empty (null); the loop's second moment explodes there");
       break;
     }
+  write_sample_paths(setup, o, out.warnings);
   write_outputs(setup, out, o, global);
 }
 
