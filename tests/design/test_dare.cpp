@@ -2,6 +2,8 @@
 // L = (R + B^T S B)^{-1} B^T S A, u = -L x).
 #include <gtest/gtest.h>
 
+#include "support/matrices.hpp"
+
 #include <cmath>
 #include <complex>
 #include <limits>
@@ -33,15 +35,8 @@ constexpr double kSymplecticTolerance = 1e-9;
 // PSD check: eigenvalues of S may dip below 0 by round-off of order n eps ||S||.
 constexpr double kPsdSlack = 1e3 * kEps;
 
-Matrix make(int rows, int cols, std::initializer_list<double> values) {
-  Matrix M(rows, cols);
-  auto it = values.begin();
-  for (int i = 0; i < rows; ++i)
-    for (int j = 0; j < cols; ++j) M(i, j) = *it++;
-  return M;
-}
-
-Matrix scalar(double value) { return Matrix::Constant(1, 1, value); }
+using covop::testing::make;
+using covop::testing::scalar;
 
 double spectral_radius_of(const Matrix& M) { return M.eigenvalues().cwiseAbs().maxCoeff(); }
 

@@ -2,6 +2,8 @@
 // and bad LQR inputs throw InputError naming the spec field.
 #include <gtest/gtest.h>
 
+#include "support/matrices.hpp"
+
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -18,15 +20,8 @@ constexpr double kEps = std::numeric_limits<double>::epsilon();
 // double; test_dare.cpp measures them within 1.3 eps of each other).
 constexpr double kScalarTolerance = 16 * kEps;
 
-Matrix make(int rows, int cols, std::initializer_list<double> values) {
-  Matrix M(rows, cols);
-  auto it = values.begin();
-  for (int i = 0; i < rows; ++i)
-    for (int j = 0; j < cols; ++j) M(i, j) = *it++;
-  return M;
-}
-
-Matrix scalar(double value) { return Matrix::Constant(1, 1, value); }
+using covop::testing::make;
+using covop::testing::scalar;
 
 Plant make_plant(Matrix A, Matrix B) {
   Plant plant;
