@@ -17,5 +17,7 @@ void register_bench(CLI::App& app, GlobalOptions& global);
 void register_region(CLI::App& app, GlobalOptions& global);
 void register_curves(CLI::App& app, GlobalOptions& global);
 void register_simulate(CLI::App& app, GlobalOptions& global);
+void register_design(CLI::App& app, GlobalOptions& global);
+void register_identify(CLI::App& app, GlobalOptions& global);
 
 }  // namespace covop::app

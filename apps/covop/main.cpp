@@ -40,6 +40,8 @@ int main(int argc, char** argv) {
   covop::app::register_region(app, global);
   covop::app::register_curves(app, global);
   covop::app::register_simulate(app, global);
+  covop::app::register_design(app, global);
+  covop::app::register_identify(app, global);
   covop::app::register_bench(app, global);
 
   try {

@@ -393,7 +393,7 @@ void write_sample_paths(const SimulateSetup& s, const SimulateOptions& o, std::v
 
 /// plain: sample paths through the real loop (quantizer, losses), the moments of
 /// ||x_k||^2, the hidden overflow, divergence, the Hill tail index and the model check.
-SimulationOutput run_plain(const SimulateSetup& s, const SimulateOptions& o, ProgressBar& bar) {
+SimulationOutput run_plain(const SimulateSetup& s, const SimulateOptions& /*o*/, ProgressBar& bar) {
   SimulationConfig config = loop_config(s);
   config.progress = [&bar](double fraction) { bar.update(fraction); };
   const PlainEnsembleResult r = run_plain_ensemble(config);

@@ -1,0 +1,600 @@
+#include "covop/design/gain_design.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <complex>
+#include <cstdio>
+#include <functional>
+#include <limits>
+#include <stdexcept>
+
+#include "covop/core/errors.hpp"
+#include "covop/core/linalg.hpp"
+#include "covop/design/dare.hpp"
+#include "covop/design/nlopt_driver.hpp"
+#include "covop/lyapunov/markov.hpp"
+#include "covop/lyapunov/operator.hpp"
+#include "covop/lyapunov/stability.hpp"
+
+namespace covop::design {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+constexpr double kInfinity = std::numeric_limits<double>::infinity();
+
+std::string format_number(double value) {
+  char buffer[32];
+  std::snprintf(buffer, sizeof buffer, "%.12g", value);
+  return buffer;
+}
+
+Vector to_vector(const Matrix& L) { return Eigen::Map<const Vector>(L.data(), L.size()); }
+Matrix to_gain(const Vector& x, Eigen::Index m, Eigen::Index n) {
+  return Eigen::Map<const Matrix>(x.data(), m, n);
+}
+
+
+/// 1/prod|lambda_u(A)|^2 over the eigenvalues with |lambda| >= 1 (1 when there are none).
+double single_input_limit(const Matrix& A) {
+  double product = 1;
+  for (const auto& lambda : eigenvalues(A))
+    if (std::abs(lambda) >= 1) product *= std::abs(lambda);
+  return std::min(1.0, 1 / (product * product));
+}
+
+/// Ackermann's formula for one input: the gain placing every eigenvalue of A - B L at 0,
+/// L = e_n^T C^{-1} A^n with C the controllability matrix. Empty when C is singular.
+Matrix deadbeat_gain(const Matrix& A, const Matrix& B) {
+  const Eigen::Index n = A.rows();
+  if (B.cols() != 1) return {};
+  Matrix C(n, n);
+  Matrix column = B;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    C.col(i) = column;
+    column = A * column;
+  }
+  const Eigen::FullPivLU<Matrix> lu(C);
+  if (!lu.isInvertible()) return {};
+  Matrix power = Matrix::Identity(n, n);
+  for (Eigen::Index i = 0; i < n; ++i) power = power * A;
+  const Matrix last_row = lu.solve(Matrix::Identity(n, n)).row(n - 1);
+  return last_row * power;
+}
+
+/// The region area inside the optimiser: coarser than the reported area (1e-7), which is
+/// recomputed for the winner; ~4x fewer p_bar evaluations.
+constexpr double kOptimisationAreaTolerance = 1e-5;
+
+double markov_rho(const Matrix& A, const Matrix& G, double p, double q) {
+  return lyapunov::spectral_radius(lyapunov::MarkovOperator(A, G, p, q)).value;
+}
+
+/// Bernoulli objective of max-loss-tolerance, minimised: -p*(L) when G is Schur, else
+/// rho(G)^2 - 1 >= 0 (a slope toward stability where p* is flat at 0).
+double negative_tolerance(const Matrix& A, const Matrix& B, const Matrix& L) {
+  const Matrix G = A - B * L;
+  const double rho_G = spectral_radius(G);
+  if (rho_G >= 1) return rho_G * rho_G - 1;
+  return -lyapunov::critical_loss_probability(A, G).critical_p;
+}
+
+double negative_area(const Matrix& A, const Matrix& B, const Matrix& L) {
+  const Matrix G = A - B * L;
+  const double rho_G = spectral_radius(G);
+  if (rho_G >= 1) return rho_G * rho_G - 1;
+  return -markov_region_area(A, G, kOptimisationAreaTolerance);
+}
+
+/// Everything the result reports about one gain, recomputed by lyapunov/.
+void verify_gain(const DesignProblem& problem, const Matrix& L, DesignResult& out) {
+  const Matrix G = problem.A - problem.B * L;
+  out.L = L;
+  out.found = true;
+  out.closed_loop_spectral_norm = spectral_norm(G);
+  if (problem.loss.bernoulli) {
+    out.critical_p_exact = lyapunov::critical_loss_probability(problem.A, G).critical_p;
+  } else {
+    out.critical_p_exact = markov_critical_p(problem.A, G, problem.loss.q);
+    out.markov_region_area = markov_region_area(problem.A, G);
+  }
+  const LqEvaluation ev = evaluate_lq(problem.A, problem.B, problem.Q, problem.R, problem.W, problem.loss, L);
+  out.rho = ev.rho;
+  out.lq_cost = ev.cost;
+}
+
+void add_start(DesignSummary& summary, std::string name, const Matrix& L, double value) {
+  DesignStart start;
+  start.name = std::move(name);
+  start.initial_gain = L;
+  start.initial_value = value;
+  start.final_gain = L;
+  start.final_value = value;
+  summary.starts.push_back(std::move(start));
+}
+
+/// Runs one NLopt stage on a start, keeping the better of the start and the result.
+void optimise_start(DesignStart& start, const OptimizationProblem& problem, const OptimizationOptions& options,
+                    Eigen::Index m, Eigen::Index n, bool polish_only_if_better = true) {
+  const OptimizationResult r = minimize(problem, to_vector(start.final_gain), options);
+  start.evaluations += r.evaluations;
+  start.result += (start.result.empty() ? "" : " + ") + options.algorithm + ": " + r.nlopt_result;
+  const bool improves = r.feasible && (!polish_only_if_better || !start.feasible || r.value < start.final_value);
+  if (improves) {
+    start.final_gain = to_gain(r.x, m, n);
+    start.final_value = r.value;
+    start.feasible = true;
+  }
+}
+
+void finish_summary(DesignSummary& summary, bool maximise_sign_flipped) {
+  (void)maximise_sign_flipped;
+  summary.evaluations = 0;
+  for (const auto& s : summary.starts) summary.evaluations += s.evaluations;
+}
+
+}  // namespace
+
+double spectral_norm_with_gradient(const Matrix& A, const Matrix& B, const Matrix& L, Matrix* gradient) {
+  const Matrix G = A - B * L;
+  const Eigen::BDCSVD<Matrix> svd(G, Eigen::ComputeThinU | Eigen::ComputeThinV);
+  if (gradient) *gradient = -B.transpose() * svd.matrixU().col(0) * svd.matrixV().col(0).transpose();
+  return svd.singularValues()(0);
+}
+
+std::string_view to_string(DesignObjective objective) {
+  switch (objective) {
+    case DesignObjective::kLqr: return "lqr";
+    case DesignObjective::kMinNorm: return "min-norm";
+    case DesignObjective::kNormConstrainedLqr: return "norm-constrained-lqr";
+    case DesignObjective::kMaxLossTolerance: return "max-loss-tolerance";
+    case DesignObjective::kMinCostAtLoss: return "min-cost-at-loss";
+  }
+  return "?";
+}
+
+DesignObjective design_objective_from_string(std::string_view name, const std::string& field) {
+  for (auto o : {DesignObjective::kLqr, DesignObjective::kMinNorm, DesignObjective::kNormConstrainedLqr,
+                 DesignObjective::kMaxLossTolerance, DesignObjective::kMinCostAtLoss})
+    if (name == to_string(o)) return o;
+  throw InputError(field, "expected lqr | min-norm | norm-constrained-lqr | max-loss-tolerance | "
+                          "min-cost-at-loss, got '" + std::string(name) + "'");
+}
+
+void DesignOptions::validate() const {
+  if (!(delta >= 0 && delta < 1)) throw InputError("--delta", "must be in [0, 1), got " + format_number(delta));
+  if (p_required && !(*p_required > 0 && *p_required <= 1))
+    throw InputError("--p-required", "must be in (0, 1], got " + format_number(*p_required));
+  if (objective == DesignObjective::kMinCostAtLoss && !p_required)
+    throw InputError("--p-required", "min-cost-at-loss needs the required loss tolerance --p-required P");
+  if (max_evaluations < 1) throw InputError("--max-evaluations", "must be >= 1");
+  if (!(max_seconds > 0)) throw InputError("--max-seconds", "must be > 0");
+  if (!(xtol_rel > 0)) throw InputError("xtol_rel", "must be > 0");
+}
+
+MinNormGain min_norm_gain(const Matrix& A, const Matrix& B) {
+  MinNormGain out;
+  const Eigen::CompleteOrthogonalDecomposition<Matrix> cod(B);
+  out.L = cod.solve(A).array() + 0.0;  // B^+ A, the minimum-norm least-squares solution (+0.0: no "-0")
+  out.spectral_norm = spectral_norm(A - B * out.L);
+  out.feasible = out.spectral_norm < 1;
+  return out;
+}
+
+CriticalProbabilityGradient critical_p_with_gradient(const Matrix& A, const Matrix& B, const Matrix& L) {
+  CriticalProbabilityGradient out;
+  const Matrix G = A - B * L;
+  const double p = lyapunov::critical_loss_probability(A, G).critical_p;
+  out.critical_p = p;
+  if (!(p > 0 && p < 1)) return out;
+  const int n = static_cast<int>(A.rows());
+  const Matrix M = lyapunov::BernoulliOperator(A, G, p).to_dense_svec();
+  const Eigen::EigenSolver<Matrix> right(M), left(M.transpose());
+  const auto nearest_one = [](const Eigen::EigenSolver<Matrix>& es, double& gap) {
+    Eigen::Index best = 0;
+    gap = kInfinity;
+    for (Eigen::Index i = 0; i < es.eigenvalues().size(); ++i) {
+      const double d = std::abs(es.eigenvalues()(i) - std::complex<double>(1, 0));
+      if (d < gap) { gap = d; best = i; }
+    }
+    return best;
+  };
+  double gap_r, gap_l;
+  const Eigen::Index ir = nearest_one(right, gap_r), il = nearest_one(left, gap_l);
+  // The Perron root must be simple: the next eigenvalue well away from 1.
+  int near = 0;
+  for (Eigen::Index i = 0; i < right.eigenvalues().size(); ++i)
+    if (std::abs(right.eigenvalues()(i) - std::complex<double>(1, 0)) < 1e-6) ++near;
+  if (near != 1) return out;
+  const Matrix V = lyapunov::smat(Vector(right.eigenvectors().col(ir).real()), n);
+  const Matrix U = lyapunov::smat(Vector(left.eigenvectors().col(il).real()), n);
+  const double inner = (U * V).trace();
+  if (std::abs(inner) < 1e-300) return out;
+  const double drho_dp = (U * (A * V * A.transpose() - G * V * G.transpose())).trace() / inner;
+  if (std::abs(drho_dp) < 1e-300) return out;
+  const Matrix drho_dL = -2 * (1 - p) * B.transpose() * U * G * V / inner;
+  out.gradient = -drho_dL / drho_dp;
+  return out;
+}
+
+double markov_critical_p(const Matrix& A, const Matrix& closed_loop, double q) {
+  if (!(q >= 0 && q <= 1)) throw std::invalid_argument("markov_critical_p: q must be in [0, 1]");
+  const Matrix M0 = lyapunov::MarkovOperator(A, closed_loop, 0, q).to_dense_svec();
+  const Matrix M1 = lyapunov::MarkovOperator(A, closed_loop, 1, q).to_dense_svec() - M0;
+  // rho(M0 + p M1) = 1 needs 1 to be an eigenvalue: (I - M0) v = p M1 v.
+  const Eigen::GeneralizedEigenSolver<Matrix> pencil(Matrix::Identity(M0.rows(), M0.cols()) - M0, M1, false);
+  std::vector<double> candidates;
+  for (Eigen::Index i = 0; i < pencil.alphas().size(); ++i) {
+    const std::complex<double> alpha = pencil.alphas()(i);
+    const double beta = pencil.betas()(i);
+    if (std::abs(beta) < 1e-300 || std::abs(alpha.imag()) > 1e-9 * std::max(1.0, std::abs(alpha))) continue;
+    const double c = alpha.real() / beta;
+    if (c > 0 && c < 1) candidates.push_back(c);
+  }
+  std::sort(candidates.begin(), candidates.end());
+  // The first interval between candidates whose interior is unstable starts at p_bar.
+  double lower = 0;
+  if (markov_rho(A, closed_loop, 0, q) >= 1) return 0;
+  for (const double c : candidates) {
+    if (c - lower < 1e-14) continue;
+    const double mid = 0.5 * (lower + c);
+    if (markov_rho(A, closed_loop, mid, q) >= 1) return lower;
+    lower = c;
+  }
+  const double mid = 0.5 * (lower + 1);
+  if (markov_rho(A, closed_loop, mid, q) >= 1) return lower;
+  return markov_rho(A, closed_loop, 1, q) < 1 ? 1.0 : (candidates.empty() ? 1.0 : std::max(lower, candidates.back()));
+}
+
+namespace {
+
+/// Adaptive Simpson on [a, b] with f(a), f(m), f(b) known (Lyness' correction).
+double adaptive_simpson(const std::function<double(double)>& f, double a, double b, double fa, double fm,
+                        double fb, double whole, double tolerance, int depth) {
+  const double m = 0.5 * (a + b);
+  const double lm = 0.5 * (a + m), rm = 0.5 * (m + b);
+  const double flm = f(lm), frm = f(rm);
+  const double left = (m - a) / 6 * (fa + 4 * flm + fm);
+  const double right = (b - m) / 6 * (fm + 4 * frm + fb);
+  const double error = left + right - whole;
+  if (depth <= 0 || std::abs(error) <= 15 * tolerance) return left + right + error / 15;
+  return adaptive_simpson(f, a, m, fa, flm, fm, left, tolerance / 2, depth - 1) +
+         adaptive_simpson(f, m, b, fm, frm, fb, right, tolerance / 2, depth - 1);
+}
+
+}  // namespace
+
+double markov_region_area(const Matrix& A, const Matrix& closed_loop, double tolerance) {
+  if (!(tolerance > 0)) throw std::invalid_argument("markov_region_area: tolerance must be > 0");
+  // Below q0 = 1 - 1/rho(A)^2 the OFF mode alone diverges ((1 - q) rho(A)^2 >= 1): p_bar = 0.
+  const double rho_A = spectral_radius(A);
+  const double q0 = rho_A <= 1 ? 0.0 : 1 - 1 / (rho_A * rho_A);
+  const auto p_bar = [&](double q) { return markov_critical_p(A, closed_loop, q); };
+  // Four panels to start, so that a narrow rise is not stepped over by the first test.
+  double area = 0;
+  constexpr int kPanels = 4;
+  for (int i = 0; i < kPanels; ++i) {
+    const double a = q0 + (1 - q0) * i / kPanels, b = q0 + (1 - q0) * (i + 1) / kPanels;
+    const double fa = p_bar(a), fb = p_bar(b), fm = p_bar(0.5 * (a + b));
+    area += adaptive_simpson(p_bar, a, b, fa, fm, fb, (b - a) / 6 * (fa + 4 * fm + fb), tolerance / kPanels, 30);
+  }
+  return area;
+}
+
+DesignLimits design_limits(const Matrix& A, const Matrix& B, bool riccati_bracket) {
+  DesignLimits out;
+  const double rho_A = spectral_radius(A);
+  out.critical_p_upper_bound = rho_A <= 1 ? 1.0 : std::min(1.0, 1 / (rho_A * rho_A));
+  // Elia's formula assumes (A, B) stabilizable; otherwise no gain stabilizes: sup p* = 0.
+  if (B.cols() == 1) out.critical_p_single_input = is_stabilizable(A, B) ? single_input_limit(A) : 0.0;
+  if (riccati_bracket) {
+    IntermittentLqOptions options;
+    options.max_iterations = 200'000;
+    out.critical_p_riccati = riccati_critical_probability(A, B, 1e-4, options);
+  }
+  out.min_norm = min_norm_gain(A, B);
+  return out;
+}
+
+DesignResult design_gain(const DesignProblem& problem, const DesignOptions& options) {
+  options.validate();
+  problem.loss.validate();
+  const auto start = Clock::now();
+  const Matrix& A = problem.A;
+  const Matrix& B = problem.B;
+  const Eigen::Index n = A.rows(), m = B.cols();
+  DesignResult out;
+  out.objective = options.objective;
+  const bool stabilizable = is_stabilizable(A, B);
+  out.limits = design_limits(A, B, stabilizable && options.riccati_bracket && m > 1 &&
+                                       options.objective == DesignObjective::kMaxLossTolerance);
+  DesignSummary& summary = out.summary;
+  const auto evaluate_cost = [&](const Matrix& L) {
+    return evaluate_lq(A, B, problem.Q, problem.R, problem.W, problem.loss, L);
+  };
+  const auto finish = [&](Termination termination, std::string message) {
+    summary.termination = termination;
+    summary.message = std::move(message);
+    finish_summary(summary, false);
+    if (!summary.winner.empty()) {
+      for (const auto& s : summary.starts)
+        if (s.name == summary.winner) {
+          summary.result = s.result;
+          verify_gain(problem, s.final_gain, out);
+        }
+    }
+    summary.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+    return out;
+  };
+  OptimizationOptions nl;
+  nl.max_evaluations = options.max_evaluations;
+  nl.max_seconds = options.max_seconds;
+  nl.xtol_rel = options.xtol_rel;
+
+  if (!stabilizable && options.objective != DesignObjective::kMinNorm) {
+    summary.algorithm = "none";
+    return finish(Termination::kNoSolution,
+                  "(A, B) is not stabilizable: no gain stabilizes the loop even without losses (sup p* = 0)");
+  }
+  // The optimal intermittent LQ gain (also a starting point for the others).
+  const IntermittentLqResult lq = intermittent_lqr(A, B, problem.Q, problem.R, problem.W, problem.loss);
+  const bool cost_defined = lq.summary.converged();
+  const auto no_finite_cost = [&] {
+    return finish(Termination::kNoSolution,
+                  "no gain has a finite LQ cost at the spec's losses (" + lq.summary.message + ")");
+  };
+
+  switch (options.objective) {
+    case DesignObjective::kLqr: {
+      summary.algorithm = lq.summary.method_requested + " (" + lq.summary.method_used + ")";
+      if (!lq.summary.converged()) return finish(lq.summary.termination, lq.summary.message);
+      add_start(summary, "intermittent-lqr", lq.L, lq.cost.value_or(kInfinity));
+      summary.starts.back().feasible = true;
+      summary.starts.back().result = "closed form: " + lq.summary.brief();
+      summary.starts.back().evaluations = lq.summary.iterations;
+      summary.winner = "intermittent-lqr";
+      return finish(Termination::kConverged, lq.summary.message);
+    }
+    case DesignObjective::kMinNorm: {
+      summary.algorithm = "closed form L = B^+ A";
+      add_start(summary, "pseudo-inverse", out.limits.min_norm.L, out.limits.min_norm.spectral_norm);
+      summary.starts.back().feasible = true;
+      summary.starts.back().result = "closed form";
+      summary.winner = "pseudo-inverse";
+      return finish(Termination::kConverged,
+                    out.limits.min_norm.feasible
+                        ? "min ||A - BL||_2 = " + format_number(out.limits.min_norm.spectral_norm) + " < 1: spectral-norm-feasible gains exist"
+                        : "min ||A - BL||_2 = " + format_number(out.limits.min_norm.spectral_norm) +
+                              " >= 1: no gain has ||A - BL||_2 < 1 (the paper's Theorem 7 cannot apply to any gain)");
+    }
+    case DesignObjective::kNormConstrainedLqr: {
+      summary.algorithm = "NLopt LD_SLSQP (LN_COBYLA fallback)";
+      const double bound = 1 - options.delta;
+      if (!cost_defined) return no_finite_cost();
+      if (out.limits.min_norm.spectral_norm > bound) {
+        return finish(Termination::kNoSolution,
+                      "infeasible: every gain has ||A - BL||_2 >= " + format_number(out.limits.min_norm.spectral_norm) +
+                          " > 1 - delta = " + format_number(bound));
+      }
+      OptimizationProblem op;
+      op.dimension = static_cast<int>(m * n);
+      op.objective = [&](const Vector& x, Vector* g) {
+        const LqEvaluation ev = evaluate_lq(A, B, problem.Q, problem.R, problem.W, problem.loss, to_gain(x, m, n), g != nullptr);
+        if (!ev.cost) return kInfinity;
+        if (g) *g = to_vector(ev.gradient);
+        return *ev.cost;
+      };
+      op.inequality_constraints.push_back([&](const Vector& x, Vector* g) {
+        Matrix grad;
+        const double s = spectral_norm_with_gradient(A, B, to_gain(x, m, n), g ? &grad : nullptr);
+        if (g) *g = to_vector(grad);
+        return s - bound;
+      });
+      op.constraint_names = {"||A - BL||_2 <= 1 - delta"};
+      // Starts: the min-norm gain (feasible), and the LQ gain pulled toward it until feasible.
+      add_start(summary, "min-norm", out.limits.min_norm.L, evaluate_cost(out.limits.min_norm.L).cost.value_or(kInfinity));
+      summary.starts.back().feasible = std::isfinite(summary.starts.back().initial_value);
+      if (lq.summary.converged()) {
+        double lo = 0, hi = 1;  // t: L = (1 - t) L_min + t L_lq
+        const auto blend = [&](double t) { return Matrix((1 - t) * out.limits.min_norm.L + t * lq.L); };
+        if (spectral_norm(A - B * lq.L) <= bound) lo = 1;
+        for (int i = 0; i < 60 && lo < 1; ++i) {
+          const double mid = 0.5 * (lo + hi);
+          (spectral_norm(A - B * blend(mid)) <= bound ? lo : hi) = mid;
+        }
+        const Matrix L0 = blend(lo);
+        add_start(summary, lo == 1 ? "intermittent-lqr" : "intermittent-lqr pulled into the norm ball", L0,
+                  evaluate_cost(L0).cost.value_or(kInfinity));
+        summary.starts.back().feasible = std::isfinite(summary.starts.back().initial_value);
+      }
+      for (auto& s : summary.starts) {
+        nl.algorithm = "LD_SLSQP";
+        optimise_start(s, op, nl, m, n);
+        if (!s.feasible) {
+          nl.algorithm = "LN_COBYLA";
+          optimise_start(s, op, nl, m, n);
+        }
+      }
+      break;
+    }
+    case DesignObjective::kMaxLossTolerance: {
+      const bool bernoulli = problem.loss.bernoulli;
+      const auto objective_of = [&](const Matrix& L) {
+        return bernoulli ? negative_tolerance(A, B, L) : negative_area(A, B, L);
+      };
+      summary.algorithm = bernoulli ? "NLopt LN_SBPLX + LD_SLSQP polish (analytic dp*/dL)" : "NLopt LN_SBPLX (exact region area)";
+      // Starting gains: the spec's own, nominal LQR, the intermittent LQ gain, the
+      // modified Riccati gain near p_c, deadbeat (one input), the min-norm gain.
+      std::vector<std::pair<std::string, Matrix>> gains;
+      if (problem.spec_gain) gains.emplace_back("spec gain", *problem.spec_gain);
+      if (is_stabilizable(A, B)) gains.emplace_back("lqr", dlqr(A, B, problem.Q, problem.R).L);
+      if (lq.summary.converged()) gains.emplace_back("intermittent-lqr", lq.L);
+      {
+        double p_near = -1;
+        if (out.limits.critical_p_single_input) p_near = 0.999 * *out.limits.critical_p_single_input;
+        if (out.limits.critical_p_riccati && out.limits.critical_p_riccati->lower > 0) {
+          gains.emplace_back("modified-riccati near p_c", out.limits.critical_p_riccati->gain_at_lower);
+        } else if (p_near > 0) {
+          const Matrix I = Matrix::Identity(n, n), Im = Matrix::Identity(m, m);
+          const auto near = modified_riccati(A, B, I, Im, I, p_near);
+          if (near.summary.converged()) gains.emplace_back("modified-riccati near p_c", near.L);
+        }
+      }
+      if (const Matrix d = deadbeat_gain(A, B); d.size() > 0) gains.emplace_back("deadbeat", d);
+      gains.emplace_back("min-norm", out.limits.min_norm.L);
+      for (const auto& [name, L] : gains) {
+        add_start(summary, name, L, -objective_of(L));
+        summary.starts.back().feasible = true;
+      }
+      OptimizationProblem op;
+      op.dimension = static_cast<int>(m * n);
+      op.objective = [&](const Vector& x, Vector*) { return objective_of(to_gain(x, m, n)); };
+      OptimizationProblem polish;
+      polish.dimension = op.dimension;
+      polish.objective = [&](const Vector& x, Vector* g) {
+        const Matrix L = to_gain(x, m, n);
+        if (!g) return negative_tolerance(A, B, L);
+        if (spectral_radius(Matrix(A - B * L)) >= 1) return kInfinity;
+        const CriticalProbabilityGradient cg = critical_p_with_gradient(A, B, L);
+        if (cg.gradient.size() == 0) {
+          if (cg.critical_p >= 1) { g->setZero(); return -1.0; }
+          return kInfinity;
+        }
+        *g = -to_vector(cg.gradient);
+        return -cg.critical_p;
+      };
+      // Markov areas cost ~100 boundary solves each: a smaller budget per start.
+      if (!bernoulli) nl.max_evaluations = std::min(options.max_evaluations, 300);
+      // The value no gain can beat: Elia's supremum (one input), the Riccati bracket's
+      // upper end, or 1/rho(A)^2 — which also bounds the Markov area, since p_bar = 0
+      // for q < 1 - 1/rho(A)^2 and p_bar <= 1.
+      double limit = out.limits.critical_p_upper_bound;
+      if (bernoulli && out.limits.critical_p_single_input) limit = *out.limits.critical_p_single_input;
+      else if (bernoulli && out.limits.critical_p_riccati) limit = out.limits.critical_p_riccati->upper;
+      // Best-first: once a start reaches the limit, the others are not run.
+      std::vector<std::size_t> order(summary.starts.size());
+      for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+      std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+        return summary.starts[a].initial_value > summary.starts[b].initial_value;
+      });
+      bool limit_reached = false;
+      for (const std::size_t index : order) {
+        DesignStart& s = summary.starts[index];
+        s.final_value = -s.final_value;  // minimised internally
+        if (limit_reached) {
+          s.result = "not run: another start reached the limit";
+          continue;
+        }
+        nl.algorithm = "LN_SBPLX";
+        optimise_start(s, op, nl, m, n);
+        if (bernoulli && s.final_value < 0 && s.final_value > -1) {
+          nl.algorithm = "LD_SLSQP";
+          optimise_start(s, polish, nl, m, n);
+        }
+        limit_reached = -s.final_value >= limit * (1 - 1e-10);
+      }
+      for (auto& s : summary.starts) {
+        s.final_value = -s.final_value;
+        if (s.final_value < 0) s.final_value = 0;  // "rho(G)^2 - 1" slope: p* = 0
+        if (s.initial_value < 0) s.initial_value = 0;
+        // A start counts only if it ends stabilizing without losses.
+        s.feasible = spectral_radius(Matrix(A - B * s.final_gain)) < 1;
+      }
+      // Maximised: the best start has the largest value.
+      // Ties (to 1e-12) go to the start that moved least: it was already optimal.
+      summary.winner.clear();
+      double best = -kInfinity, best_move = kInfinity;
+      for (const auto& s : summary.starts) {
+        if (!s.feasible) continue;
+        const double move = (s.final_gain - s.initial_gain).norm();
+        const bool tie = std::abs(s.final_value - best) <= 1e-12 * std::max(1.0, std::abs(best));
+        if ((!tie && s.final_value > best) || (tie && move < best_move)) {
+          best = std::max(best, s.final_value);
+          best_move = move;
+          summary.winner = s.name;
+        }
+      }
+      if (summary.winner.empty()) return finish(Termination::kNoSolution, "no start produced a stabilizing gain");
+      return finish(Termination::kConverged, "best of " + std::to_string(summary.starts.size()) + " starts: " + summary.winner);
+    }
+    case DesignObjective::kMinCostAtLoss: {
+      const double required = *options.p_required;
+      const bool bernoulli = problem.loss.bernoulli;
+      summary.algorithm = bernoulli ? "NLopt LD_SLSQP (analytic gradients; LN_COBYLA fallback)" : "NLopt LN_COBYLA";
+      if (!cost_defined) return no_finite_cost();
+      const double limit = out.limits.critical_p_single_input.value_or(out.limits.critical_p_upper_bound);
+      // The supremum can be attained (p*(L) = 1/prod|lambda_u|^2 at a finite gain, p* = 1
+      // for a Schur plant): only requirements strictly above it are infeasible.
+      if (bernoulli && required > limit * (1 + 1e-12)) {
+        return finish(Termination::kNoSolution,
+                      "infeasible: p_required = " + format_number(required) + " > sup_L p*(L) " +
+                          (out.limits.critical_p_single_input ? "= 1/prod|lambda_u|^2 = " : "<= 1/rho(A)^2 = ") +
+                          format_number(limit));
+      }
+      const auto tolerance_of = [&](const Matrix& L) {
+        const Matrix G = A - B * L;
+        if (spectral_radius(G) >= 1) return 0.0;
+        return bernoulli ? lyapunov::critical_loss_probability(A, G).critical_p : markov_critical_p(A, G, problem.loss.q);
+      };
+      OptimizationProblem op;
+      op.dimension = static_cast<int>(m * n);
+      op.objective = [&](const Vector& x, Vector* g) {
+        const LqEvaluation ev = evaluate_lq(A, B, problem.Q, problem.R, problem.W, problem.loss, to_gain(x, m, n), g != nullptr);
+        if (!ev.cost) return kInfinity;
+        if (g) *g = to_vector(ev.gradient);
+        return *ev.cost;
+      };
+      op.inequality_constraints.push_back([&](const Vector& x, Vector* g) {
+        const Matrix L = to_gain(x, m, n);
+        if (!g) return required - tolerance_of(L);
+        if (spectral_radius(Matrix(A - B * L)) >= 1) return kInfinity;
+        const CriticalProbabilityGradient cg = critical_p_with_gradient(A, B, L);
+        if (cg.gradient.size() == 0) {
+          if (cg.critical_p >= 1) { g->setZero(); return required - 1; }
+          return kInfinity;
+        }
+        *g = -to_vector(cg.gradient);
+        return required - cg.critical_p;
+      });
+      op.constraint_names = {"p*(L) >= p_required"};
+      const auto add = [&](const std::string& name, const Matrix& L) {
+        add_start(summary, name, L, evaluate_cost(L).cost.value_or(kInfinity));
+        summary.starts.back().feasible = std::isfinite(summary.starts.back().initial_value) && tolerance_of(L) >= required;
+      };
+      if (lq.summary.converged()) {
+        add("intermittent-lqr", lq.L);
+        if (summary.starts.back().feasible) {
+          summary.starts.back().result = "closed form: the unconstrained optimum already meets p_required";
+          summary.winner = "intermittent-lqr";
+          return finish(Termination::kConverged, "the optimal intermittent LQ gain already tolerates p_required");
+        }
+      }
+      const LossChain at_required = bernoulli ? LossChain::bernoulli_loss(required) : LossChain::markov_loss(required, problem.loss.q);
+      const IntermittentLqResult lq_required = intermittent_lqr(A, B, problem.Q, problem.R, problem.W, at_required);
+      if (lq_required.summary.converged()) add("intermittent-lqr at p_required", lq_required.L);
+      for (auto& s : summary.starts) {
+        nl.algorithm = bernoulli ? "LD_SLSQP" : "LN_COBYLA";
+        optimise_start(s, op, nl, m, n);
+        if (bernoulli) {
+          nl.algorithm = "LN_COBYLA";
+          optimise_start(s, op, nl, m, n);
+        }
+      }
+      break;
+    }
+  }
+  // Minimised objectives (norm-constrained-lqr, min-cost-at-loss): the feasible start
+  // with the lowest cost wins.
+  double best = kInfinity;
+  for (const auto& s : summary.starts)
+    if (s.feasible && std::isfinite(s.final_value) && s.final_value < best) {
+      best = s.final_value;
+      summary.winner = s.name;
+    }
+  if (summary.winner.empty())
+    return finish(Termination::kNoSolution, "no feasible gain with a finite cost was found from " +
+                                                std::to_string(summary.starts.size()) + " starts");
+  return finish(Termination::kConverged, "best of " + std::to_string(summary.starts.size()) + " starts: " + summary.winner);
+}
+
+}  // namespace covop::design

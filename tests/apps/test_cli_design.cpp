@@ -1,0 +1,824 @@
+// End-to-end tests of `covop design` (issue 5): every objective run as a user would run
+// it (apps/cli_runner.hpp), with the designed gain re-checked here, independently of
+// covop's libraries, by dense Kronecker computations on the 2x2 plants (STYLE.md 7).
+// Reference numbers carry their provenance next to them (STYLE.md 10): a closed form
+// (B^+ A, Elia's single-input limit 1/prod|lambda_u|^2, the scalar loop's
+// (1 - c^2)/(alpha^2 - c^2)), or issue 2's and issue 5's public reference values.
+// Every run's stdout is checked for NaN by the runner.
+#include <gtest/gtest.h>
+
+#include <Eigen/Dense>
+#include <Eigen/Eigenvalues>
+
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+
+#include <cerrno>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <limits>
+#include <set>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "apps/cli_runner.hpp"
+#include "covop/core/version.hpp"
+
+namespace covop {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using cli_test::CliFixture;
+using cli_test::ErrorObject;
+using cli_test::Example;
+using cli_test::Near;
+using cli_test::NearMatrix;
+using cli_test::ReadFile;
+using cli_test::RunResult;
+
+constexpr double kEps = std::numeric_limits<double>::epsilon();
+/// Reference values quoted with 12 significant digits (issues 2 and 5): the quote's
+/// rounding is <= 5e-13 relative; 5e-12 leaves headroom for the solvers' last digits.
+constexpr double kQuoted12Digits = 5e-12;
+/// Closed forms evaluated in double here vs the CLI's small dense computations (a pseudo-
+/// inverse, an SVD, a 1x1/4x4 eigenproblem): a few roundings on each side.
+constexpr double kClosedForm = 64 * kEps;
+/// The same library computation on the same gain, once inside `design` and once inside
+/// `analyze` after the gain's round trip through JSON (17 significant digits: exact).
+constexpr double kSameComputation = 64 * kEps;
+/// Issue 5: the max-loss-tolerance optimiser reaches Elia's limit to 1e-6 in p* (p*(L)
+/// is not smooth at the optimum for a vector plant, so the optimiser stops a little short).
+constexpr double kEliaLimitReached = 1e-6;
+/// Issue 5: on the scalar loop p* is reached to 1e-9 ...
+constexpr double kScalarOptimum = 1e-9;
+/// ... and the gain to 1e-6 (p*(l) is flat at its maximum: an error e in l costs only
+/// ~e^2 (alpha^2 - 1)/alpha^4 in p*).
+constexpr double kDeadbeatGain = 1e-6;
+/// Issue 5: the constraint p*(L) >= p_required holds up to the optimiser's 1e-9 slack.
+constexpr double kConstraintSlackP = 1e-9;
+/// A point just below p_required, far outside kConstraintSlackP: rho < 1 there even when
+/// the constraint is active at the optimum.
+constexpr double kBelowRequired = 1e-6;
+/// Issue 5: ||A - BL||_2 <= 1 - delta holds up to SLSQP's 1e-8 constraint slack.
+constexpr double kConstraintSlackNorm = 1e-8;
+/// The LQ cost from covop's coupled Lyapunov solve vs the dense Kronecker solve here: both
+/// backward stable, the systems are well conditioned at these losses; 1e-9 is generous.
+constexpr double kKroneckerCost = 1e-9;
+/// The spectral norm of the returned gain's closed loop, recomputed here by a 2x2 SVD.
+constexpr double kSvd = 64 * kEps;
+/// rho of the 4x4 Kronecker matrix at p* by Eigen's nonsymmetric eigensolver vs 1: p*
+/// is printed to 17 digits and drho/dp = O(1), so rho(p*) = 1 to ~1e2 eps.
+constexpr double kRhoAtCritical = 1e-10;
+
+// Pendulum (examples/pendulum-2x2.json): A = [[1.2, 1], [0, 1.1]], B = [[0], [1]].
+/// Elia (2005), one input: sup_L p*(L) = 1/prod|lambda_u(A)|^2 = 1/(1.2 * 1.1)^2.
+constexpr double kPendulumElia = 1 / ((1.2 * 1.1) * (1.2 * 1.1));  // = 0.573921028466483
+/// 1/rho(A)^2 = 1/1.2^2: the bound for any number of inputs.
+constexpr double kPendulumUpperBound = 1 / (1.2 * 1.2);
+/// p* of the spec's LQR gain (Q = I, R = 1), issue 2's reference value (test_cli.cpp).
+constexpr double kPendulumLqrCriticalP = 0.413218139362;
+/// The plain DARE gain (Q = I, R = 1), issue 2's reference value (test_dare.cpp, test_cli.cpp).
+const std::vector<std::vector<double>> kPendulumDareGain = {{0.669990468761, 1.497029855453}};
+
+// The paper's scalar loop (examples/paper-bernoulli-scalar.json): alpha = 3.3, b = 1, l = 2.9.
+constexpr double kAlpha = 3.3;
+constexpr double kSpecClosedLoop = 3.3 - 2.9;  // c = alpha - b l = 0.4
+
+// ---- independent dense computations ------------------------------------------------------
+
+Eigen::MatrixXd ToMatrix(const json& rows) {
+  if (rows.is_number()) return Eigen::MatrixXd::Constant(1, 1, rows.get<double>());
+  Eigen::MatrixXd M(rows.size(), rows[0].size());
+  for (std::size_t i = 0; i < rows.size(); ++i)
+    for (std::size_t j = 0; j < rows[i].size(); ++j) M(i, j) = rows[i][j].get<double>();
+  return M;
+}
+
+Eigen::MatrixXd Kron(const Eigen::MatrixXd& X, const Eigen::MatrixXd& Y) {
+  Eigen::MatrixXd K(X.rows() * Y.rows(), X.cols() * Y.cols());
+  for (int i = 0; i < X.rows(); ++i)
+    for (int j = 0; j < X.cols(); ++j) K.block(i * Y.rows(), j * Y.cols(), Y.rows(), Y.cols()) = X(i, j) * Y;
+  return K;
+}
+
+/// rho(p A (x) A + (1 - p) G (x) G): the Bernoulli covariance operator as a dense matrix.
+double DenseRho(const Eigen::MatrixXd& A, const Eigen::MatrixXd& G, double p) {
+  const Eigen::MatrixXd K = p * Kron(A, A) + (1 - p) * Kron(G, G);
+  return K.eigenvalues().cwiseAbs().maxCoeff();
+}
+
+/// The average LQ cost per step under Bernoulli losses (riccati.hpp's J): with
+/// P = p A P A^T + (1 - p) G P G^T + W (one dense Kronecker solve) and the switch
+/// independent of x_k, J = tr((Q + (1 - p) L^T R L) P).
+double DenseCost(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B, const Eigen::MatrixXd& Q,
+                 const Eigen::MatrixXd& R, const Eigen::MatrixXd& W, const Eigen::MatrixXd& L, double p) {
+  const int n = static_cast<int>(A.rows());
+  const Eigen::MatrixXd G = A - B * L;
+  const Eigen::MatrixXd K = Eigen::MatrixXd::Identity(n * n, n * n) - p * Kron(A, A) - (1 - p) * Kron(G, G);
+  const Eigen::VectorXd w = Eigen::Map<const Eigen::VectorXd>(W.data(), n * n);
+  const Eigen::VectorXd x = K.partialPivLu().solve(w);
+  const Eigen::MatrixXd P = Eigen::Map<const Eigen::MatrixXd>(x.data(), n, n);
+  return ((Q + (1 - p) * L.transpose() * R * L) * P).trace();
+}
+
+double SpectralNorm(const Eigen::MatrixXd& M) { return Eigen::JacobiSVD<Eigen::MatrixXd>(M).singularValues()(0); }
+
+const Eigen::MatrixXd kPendulumA = (Eigen::MatrixXd(2, 2) << 1.2, 1.0, 0.0, 1.1).finished();
+const Eigen::MatrixXd kPendulumB = (Eigen::MatrixXd(2, 1) << 0.0, 1.0).finished();
+const Eigen::MatrixXd kI2 = Eigen::MatrixXd::Identity(2, 2);
+const Eigen::MatrixXd kR1 = Eigen::MatrixXd::Identity(1, 1);
+
+/// "fnv1a64:<16 hex digits>" of the bytes (FNV-1a 64, the README's spec_hash).
+std::string Fnv1a64(const std::string& bytes) {
+  std::uint64_t h = 0xcbf29ce484222325ULL;
+  for (const unsigned char c : bytes) {
+    h ^= c;
+    h *= 0x100000001b3ULL;
+  }
+  char hex[17];
+  std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(h));
+  return std::string("fnv1a64:") + hex;
+}
+
+/// The provenance every JSON output carries (README "Commands").
+void ExpectProvenance(const json& j, const std::string& spec_path) {
+  ASSERT_TRUE(j.is_object());
+  EXPECT_EQ(j["covop_version"], kVersion);
+  EXPECT_EQ(j["command"], "design");
+  EXPECT_EQ(j["spec_hash"], Fnv1a64(ReadFile(spec_path)));
+  EXPECT_EQ(j["spec_path"], spec_path);
+  EXPECT_TRUE(j["name"].is_string() || j["name"].is_null()) << j["name"];
+}
+
+/// A gain in JSON: an m x n array of finite numbers.
+::testing::AssertionResult FiniteGain(const json& L, std::size_t m, std::size_t n) {
+  if (!L.is_array() || L.size() != m) return ::testing::AssertionFailure() << "not " << m << " rows: " << L.dump();
+  for (const auto& row : L) {
+    if (!row.is_array() || row.size() != n) return ::testing::AssertionFailure() << "bad row: " << L.dump();
+    for (const auto& v : row)
+      if (!v.is_number() || !std::isfinite(v.get<double>())) return ::testing::AssertionFailure() << L.dump();
+  }
+  return ::testing::AssertionSuccess();
+}
+
+/// The start called `name` in summary.starts, or null.
+json StartNamed(const json& j, const std::string& name) {
+  for (const auto& s : j["summary"]["starts"])
+    if (s["name"] == name) return s;
+  return nullptr;
+}
+
+/// Checks the summary's shape: a termination string, starts listed, a winner among them.
+void ExpectConvergedSummary(const json& j) {
+  const json& s = j["summary"];
+  ASSERT_TRUE(s.is_object()) << j.dump(2);
+  EXPECT_EQ(s["termination"], "converged") << s.dump(2);
+  ASSERT_TRUE(s["winner"].is_string()) << s.dump(2);
+  EXPECT_FALSE(StartNamed(j, s["winner"]).is_null()) << "the winner is not among the starts: " << s.dump(2);
+  ASSERT_TRUE(s["starts"].is_array());
+  EXPECT_EQ(s["starts_tried"], s["starts"].size());
+  EXPECT_TRUE(s["evaluations"].is_number_integer());
+  EXPECT_TRUE(s["seconds"].is_number());
+}
+
+const std::string kPendulum = COVOP_EXAMPLES_DIR "/pendulum-2x2.json";
+const std::string kScalar = COVOP_EXAMPLES_DIR "/paper-bernoulli-scalar.json";
+const std::string kMarkov = COVOP_EXAMPLES_DIR "/two-input-3x3-markov.json";
+
+/// A plant with a spectral-norm-feasible gain: B = [1; 0.2], v = [-0.2; 1]/sqrt(1.04) spans
+/// range(B)^perp, so min_L ||A - BL||_2 = ||A^T v|| = ||[0.06, 0.5]||/sqrt(1.04) = 0.4938 < 0.55.
+constexpr const char* kNormFeasibleSpec = R"({
+  "name": "norm-feasible-2x2",
+  "plant": {"A": [[1.2, 0.5], [0.3, 0.6]], "B": [[1], [0.2]], "W": [[1, 0], [0, 1]], "P0": [[1, 0], [0, 1]]},
+  "gain": {"lqr": {"Q": [[1, 0], [0, 1]], "R": [[1]]}},
+  "loss": {"model": "bernoulli", "p": 0.1}
+})";
+
+class DesignCli : public CliFixture {};
+
+// ---- min-norm -----------------------------------------------------------------------------
+
+TEST_F(DesignCli, MinNormPendulumClosedForm) {
+  const json j = RunJson({"design", kPendulum, "--objective", "min-norm", "--json"});
+  ExpectProvenance(j, kPendulum);
+  EXPECT_EQ(j["objective"], "min-norm");
+  EXPECT_EQ(j["found"], true);
+  // B^+ = [0 1] (B = e_2): L = B^+ A = the second row of A = [0, 1.1].
+  EXPECT_TRUE(NearMatrix(j["gain"]["L"], {{0.0, 1.1}}, kClosedForm));
+  // (I - BB^+) A = [[1.2, 1], [0, 0]]: its norm sqrt(1.2^2 + 1^2) = sqrt(2.44) = 1.562049935181.
+  EXPECT_TRUE(Near(j["closed_loop_spectral_norm"], std::sqrt(2.44), kClosedForm));
+  EXPECT_TRUE(Near(j["closed_loop_spectral_norm"], 1.562049935181, kQuoted12Digits));
+  EXPECT_TRUE(Near(j["min_spectral_norm"], std::sqrt(2.44), kClosedForm));
+  EXPECT_EQ(j["spectral_norm_feasible"], false);  // 1.562 >= 1
+  ExpectConvergedSummary(j);
+  EXPECT_EQ(j["summary"]["winner"], "pseudo-inverse");
+  // Independent: ||A - B L||_2 of the printed gain by a 2x2 SVD.
+  EXPECT_TRUE(Near(j["closed_loop_spectral_norm"], SpectralNorm(kPendulumA - kPendulumB * ToMatrix(j["gain"]["L"])), kSvd));
+
+  // The human report says plainly that no gain has ||A - BL||_2 < 1.
+  const RunResult text = Run({"design", kPendulum, "--objective", "min-norm"});
+  EXPECT_EQ(text.exit_code, 0) << text.err;
+  EXPECT_NE(text.out.find("no gain has ||A - BL||_2 < 1"), std::string::npos) << text.out;
+}
+
+TEST_F(DesignCli, MinNormFeasiblePlantSaysFeasible) {
+  const std::string spec = WriteSpec("feasible.json", kNormFeasibleSpec);
+  const json j = RunJson({"design", spec, "--objective", "min-norm", "--json"});
+  ExpectProvenance(j, spec);
+  // ||[0.06, 0.5]|| / sqrt(1.04) (kNormFeasibleSpec's comment).
+  const double expected = std::hypot(0.06, 0.5) / std::sqrt(1.04);
+  EXPECT_TRUE(Near(j["closed_loop_spectral_norm"], expected, kClosedForm));
+  EXPECT_EQ(j["spectral_norm_feasible"], true);
+  // L = B^+ A = B^T A / (B^T B) = [1.2 + 0.06, 0.5 + 0.12] / 1.04.
+  EXPECT_TRUE(NearMatrix(j["gain"]["L"], {{1.26 / 1.04, 0.62 / 1.04}}, kClosedForm));
+  const RunResult text = Run({"design", spec, "--objective", "min-norm"});
+  EXPECT_EQ(text.exit_code, 0) << text.err;
+  EXPECT_NE(text.out.find("spectral-norm-feasible gains exist"), std::string::npos) << text.out;
+}
+
+// ---- max-loss-tolerance ---------------------------------------------------------------------
+
+TEST_F(DesignCli, MaxLossTolerancePendulumReachesEliasLimit) {
+  const std::string written = (work_ / "designed.json").string();
+  const json j = RunJson({"design", kPendulum, "--objective", "max-loss-tolerance", "--json", "--write-spec", written});
+  ExpectProvenance(j, kPendulum);
+  EXPECT_EQ(j["objective"], "max-loss-tolerance");
+  EXPECT_EQ(j["found"], true);
+  ASSERT_TRUE(FiniteGain(j["gain"]["L"], 1, 2));
+  // Elia (2005), one input: sup p* = 1/(1.2 * 1.1)^2 = 0.573921028466; issue 5: reached to 1e-6.
+  EXPECT_TRUE(Near(j["critical_p_exact"], kPendulumElia, kEliaLimitReached));
+  ASSERT_TRUE(j["critical_p_exact"].is_number());
+  EXPECT_LE(j["critical_p_exact"].get<double>(), kPendulumElia + kClosedForm) << "above the supremum";
+  EXPECT_TRUE(Near(j["limits"]["critical_p_single_input"], kPendulumElia, kClosedForm));
+  EXPECT_TRUE(Near(j["limits"]["critical_p_single_input"], 0.573921028466483, kQuoted12Digits));
+  EXPECT_TRUE(Near(j["limits"]["critical_p_upper_bound"], kPendulumUpperBound, kClosedForm));
+  EXPECT_TRUE(j["limits"]["critical_p_riccati"].is_null()) << "bracketed only for several inputs";
+  EXPECT_TRUE(j["markov_region_area"].is_null()) << "Bernoulli spec";
+
+  ExpectConvergedSummary(j);
+  EXPECT_GE(j["summary"]["starts_tried"].get<int>(), 3);
+  // The "spec gain" start is the spec's LQR gain: p* = 0.413218139362 (issue 2's reference,
+  // also in test_cli.cpp's Pendulum2x2ReferenceValues).
+  const json spec_start = StartNamed(j, "spec gain");
+  ASSERT_TRUE(spec_start.is_object()) << j["summary"].dump(2);
+  EXPECT_TRUE(NearMatrix(spec_start["initial_gain"], kPendulumDareGain, kQuoted12Digits));
+  EXPECT_TRUE(Near(spec_start["initial_value"], kPendulumLqrCriticalP, kQuoted12Digits));
+  // No start ends worse than it began (the optimiser keeps the better of start and result).
+  for (const auto& s : j["summary"]["starts"]) {
+    ASSERT_TRUE(s["initial_value"].is_number() && s["final_value"].is_number()) << s.dump();
+    EXPECT_GE(s["final_value"].get<double>(), s["initial_value"].get<double>()) << s.dump();
+  }
+
+  // Independent check of p*: the 4x4 Kronecker matrix of the printed gain has rho = 1 at
+  // p*, and rho < 1 below it.
+  const Eigen::MatrixXd G = kPendulumA - kPendulumB * ToMatrix(j["gain"]["L"]);
+  const double p_star = j["critical_p_exact"].get<double>();
+  EXPECT_NEAR(DenseRho(kPendulumA, G, p_star), 1.0, kRhoAtCritical);
+  for (const double s : {0.0, 0.25 * p_star, 0.5 * p_star, 0.75 * p_star, 0.999 * p_star})
+    EXPECT_LT(DenseRho(kPendulumA, G, s), 1.0) << "at p = " << s;
+  EXPECT_TRUE(Near(j["closed_loop_spectral_norm"], SpectralNorm(G), kSvd));
+
+  // --write-spec: the spec with gain.L, and `covop analyze` on it gives the same exact p*.
+  EXPECT_EQ(j["spec_written"], written);
+  EXPECT_EQ(WorkFiles(), (std::set<std::string>{"designed.json"})) << "no temporary left";
+  const json document = json::parse(ReadFile(written));
+  EXPECT_EQ(document["gain"], (json{{"L", j["gain"]["L"]}}));
+  EXPECT_EQ(document["plant"], json::parse(ReadFile(kPendulum))["plant"]);
+  EXPECT_NE(document["description"].get<std::string>().find("covop design --objective max-loss-tolerance"),
+            std::string::npos);
+  const json analyzed = RunJson({"analyze", written, "--json"});
+  EXPECT_EQ(analyzed["gain"]["source"], "given");
+  EXPECT_EQ(analyzed["gain"]["L"], j["gain"]["L"]);  // the gain round-trips exactly
+  EXPECT_TRUE(Near(analyzed["bernoulli"]["critical_p_exact"], p_star, kSameComputation));
+
+  // The text report runs too (NaN-checked by Run) and names the limit.
+  const RunResult text = Run({"design", kPendulum, "--objective", "max-loss-tolerance"});
+  EXPECT_EQ(text.exit_code, 0) << text.err;
+  EXPECT_NE(text.out.find("one input: sup p*"), std::string::npos) << text.out;
+}
+
+TEST_F(DesignCli, MaxLossToleranceScalarIsDeadbeat) {
+  const json j = RunJson({"design", kScalar, "--objective", "max-loss-tolerance", "--json"});
+  ExpectProvenance(j, kScalar);
+  EXPECT_EQ(j["found"], true);
+  // Scalar: p*(l) = (1 - c^2)/(alpha^2 - c^2), c = alpha - l, largest at c = 0: 1/alpha^2.
+  EXPECT_TRUE(Near(j["critical_p_exact"], 1 / (kAlpha * kAlpha), kScalarOptimum));
+  EXPECT_TRUE(Near(j["critical_p_exact"], 0.0918273645546, kScalarOptimum));
+  EXPECT_TRUE(Near(j["limits"]["critical_p_single_input"], 1 / (kAlpha * kAlpha), kClosedForm));
+  // The deadbeat gain l = alpha / b = 3.3.
+  EXPECT_TRUE(NearMatrix(j["gain"]["L"], {{kAlpha}}, kDeadbeatGain));
+  ExpectConvergedSummary(j);
+  // The spec's l = 2.9 (c = 0.4): (1 - 0.16)/(10.89 - 0.16) = 0.0782851817335 (issue 2).
+  const json spec_start = StartNamed(j, "spec gain");
+  ASSERT_TRUE(spec_start.is_object()) << j["summary"].dump(2);
+  const double c2 = kSpecClosedLoop * kSpecClosedLoop;
+  EXPECT_TRUE(Near(spec_start["initial_value"], (1 - c2) / (kAlpha * kAlpha - c2), kClosedForm));
+  EXPECT_TRUE(Near(spec_start["initial_value"], 0.0782851817335, kQuoted12Digits));
+}
+
+TEST_F(DesignCli, MaxLossToleranceMarkovReportsTheRegionArea) {
+  const json j = RunJson({"design", kMarkov, "--objective", "max-loss-tolerance", "--json"});
+  ExpectProvenance(j, kMarkov);
+  EXPECT_EQ(j["found"], true);
+  ASSERT_TRUE(FiniteGain(j["gain"]["L"], 2, 3));  // two inputs, three states
+  ASSERT_TRUE(j["markov_region_area"].is_number()) << j.dump(2);
+  EXPECT_GT(j["markov_region_area"].get<double>(), 0.0);
+  EXPECT_LE(j["markov_region_area"].get<double>(), 1.0);  // a subset of the unit square
+  ASSERT_TRUE(j["critical_p_exact"].is_number()) << j.dump(2);
+  EXPECT_GE(j["critical_p_exact"].get<double>(), 0.0);
+  EXPECT_LE(j["critical_p_exact"].get<double>(), 1.0);
+  EXPECT_TRUE(j["limits"]["critical_p_single_input"].is_null()) << "two inputs: Elia's formula is for one";
+  EXPECT_TRUE(j["limits"]["critical_p_upper_bound"].is_number());
+  EXPECT_EQ(j["loss"], (json{{"model", "markov"}, {"p", 0.1}, {"q", 0.6}}));  // the spec's chain
+  ExpectConvergedSummary(j);
+  // The designed gain's area is at least that of every start (it is the best of them).
+  for (const auto& s : j["summary"]["starts"]) {
+    if (s["final_value"].is_number()) {
+      EXPECT_LE(s["final_value"].get<double>(), j["markov_region_area"].get<double>() + kClosedForm) << s.dump();
+    }
+  }
+}
+
+// ---- lqr ----------------------------------------------------------------------------------
+
+TEST_F(DesignCli, LqrPendulumCostMatchesDenseEvaluation) {
+  const json j = RunJson({"design", kPendulum, "--objective", "lqr", "--json"});
+  ExpectProvenance(j, kPendulum);
+  EXPECT_EQ(j["objective"], "lqr");
+  EXPECT_EQ(j["found"], true);
+  EXPECT_EQ(j["weights_source"], "the spec's gain.lqr Q and R");
+  ASSERT_TRUE(j["lq_cost"].is_number()) << j.dump(2);
+  EXPECT_GT(j["lq_cost"].get<double>(), 0.0);
+  ASSERT_TRUE(j["critical_p_exact"].is_number());
+  EXPECT_GT(j["critical_p_exact"].get<double>(), 0.0);
+  EXPECT_LT(j["critical_p_exact"].get<double>(), 1.0);
+  ExpectConvergedSummary(j);
+  // Independent: J(L) at the spec's p = 0.1 by one dense Kronecker solve (Q = W = I, R = 1).
+  ASSERT_TRUE(FiniteGain(j["gain"]["L"], 1, 2));
+  const Eigen::MatrixXd L = ToMatrix(j["gain"]["L"]);
+  EXPECT_TRUE(Near(j["lq_cost"], DenseCost(kPendulumA, kPendulumB, kI2, kR1, kI2, L, 0.1), kKroneckerCost));
+  // It is the optimum under losses: no worse than the plain DARE gain evaluated at p = 0.1.
+  const Eigen::MatrixXd dare = (Eigen::MatrixXd(1, 2) << kPendulumDareGain[0][0], kPendulumDareGain[0][1]).finished();
+  EXPECT_LE(j["lq_cost"].get<double>(), DenseCost(kPendulumA, kPendulumB, kI2, kR1, kI2, dare, 0.1) * (1 + kKroneckerCost));
+  // And rho at the spec's p is < 1 (the cost is finite).
+  ASSERT_TRUE(j["rho"].is_number());
+  EXPECT_LT(j["rho"].get<double>(), 1.0);
+  EXPECT_NEAR(j["rho"].get<double>(), DenseRho(kPendulumA, kPendulumA - kPendulumB * L, 0.1), kKroneckerCost);
+}
+
+TEST_F(DesignCli, LqrWithoutLossesIsThePlainDareGain) {
+  const json j = RunJson({"design", kPendulum, "--objective", "lqr", "--p", "0", "--json"});
+  ExpectProvenance(j, kPendulum);
+  EXPECT_EQ(j["loss"]["p"], 0.0);
+  // The DARE gain with Q = I, R = 1: issue 2's reference (test_dare.cpp, test_cli.cpp).
+  EXPECT_TRUE(NearMatrix(j["gain"]["L"], kPendulumDareGain, kQuoted12Digits));
+  // ... whose p* is issue 2's 0.413218139362.
+  EXPECT_TRUE(Near(j["critical_p_exact"], kPendulumLqrCriticalP, kQuoted12Digits));
+  // At p = 0 the cost is tr(S W) for the DARE's S: the dense evaluation at p = 0.
+  EXPECT_TRUE(Near(j["lq_cost"], DenseCost(kPendulumA, kPendulumB, kI2, kR1, kI2, ToMatrix(kPendulumDareGain), 0.0),
+                   kKroneckerCost));
+  // The same gain as `covop analyze`'s spec gain.
+  const json analyzed = RunJson({"analyze", kPendulum, "--json"});
+  EXPECT_TRUE(NearMatrix(j["gain"]["L"],
+                         {{analyzed["gain"]["L"][0][0].get<double>(), analyzed["gain"]["L"][0][1].get<double>()}},
+                         kQuoted12Digits));
+}
+
+// ---- min-cost-at-loss ---------------------------------------------------------------------
+
+TEST_F(DesignCli, MinCostAtLossMeetsTheRequiredTolerance) {
+  const double lqr_cost = [&] {
+    const json lqr = RunJson({"design", kPendulum, "--objective", "lqr", "--json"});
+    return lqr["lq_cost"].is_number() ? lqr["lq_cost"].get<double>() : 0.0;
+  }();
+  ASSERT_GT(lqr_cost, 0.0);
+  const json j = RunJson({"design", kPendulum, "--objective", "min-cost-at-loss", "--p-required", "0.5", "--json"});
+  ExpectProvenance(j, kPendulum);
+  EXPECT_EQ(j["objective"], "min-cost-at-loss");
+  EXPECT_EQ(j["found"], true);
+  ASSERT_TRUE(FiniteGain(j["gain"]["L"], 1, 2));
+  ASSERT_TRUE(j["critical_p_exact"].is_number());
+  // The constraint p*(L) >= p_required = 0.5 (issue 5: up to 1e-9).
+  EXPECT_GE(j["critical_p_exact"].get<double>(), 0.5 - kConstraintSlackP);
+  // A constrained minimum costs at least the unconstrained one (the lqr objective's).
+  ASSERT_TRUE(j["lq_cost"].is_number());
+  EXPECT_GE(j["lq_cost"].get<double>(), lqr_cost * (1 - kKroneckerCost));
+  ExpectConvergedSummary(j);
+  // Independent: rho < 1 on [0, p_required) for the printed gain, and its cost.
+  const Eigen::MatrixXd L = ToMatrix(j["gain"]["L"]);
+  const Eigen::MatrixXd G = kPendulumA - kPendulumB * L;
+  for (const double s : {0.0, 0.1, 0.25, 0.4, 0.49, 0.5 - kBelowRequired}) EXPECT_LT(DenseRho(kPendulumA, G, s), 1.0) << "at p = " << s;
+  EXPECT_TRUE(Near(j["lq_cost"], DenseCost(kPendulumA, kPendulumB, kI2, kR1, kI2, L, 0.1), kKroneckerCost));
+}
+
+TEST_F(DesignCli, MinCostAtLossAboveEliasLimitFindsNothingAndWritesNothing) {
+  // 0.6 > sup p* = 0.5739 (Elia): no gain can tolerate it. An answer, not an error: exit 0.
+  const std::string written = (work_ / "designed.json").string();
+  const RunResult r = Run({"design", kPendulum, "--objective", "min-cost-at-loss", "--p-required", "0.6", "--json",
+                           "--write-spec", written});
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  const json j = json::parse(r.out, nullptr, false);
+  ASSERT_TRUE(j.is_object()) << r.out;
+  ExpectProvenance(j, kPendulum);
+  EXPECT_EQ(j["found"], false);
+  EXPECT_TRUE(j["gain"]["L"].is_null()) << j["gain"].dump();
+  EXPECT_TRUE(j["critical_p_exact"].is_null());
+  EXPECT_TRUE(j["lq_cost"].is_null());
+  EXPECT_EQ(j["summary"]["termination"], "no_solution") << j["summary"].dump(2);
+  EXPECT_TRUE(j["summary"]["winner"].is_null());
+  EXPECT_NE(j["summary"]["message"].get<std::string>().find("infeasible"), std::string::npos) << j["summary"]["message"];
+  EXPECT_TRUE(j["spec_written"].is_null());
+  EXPECT_EQ(WorkFiles(), std::set<std::string>{}) << "nothing written when no gain is found";
+  EXPECT_NE(r.err.find("not written"), std::string::npos) << r.err;
+
+  const RunResult text = Run({"design", kPendulum, "--objective", "min-cost-at-loss", "--p-required", "0.6"});
+  EXPECT_EQ(text.exit_code, 0) << text.err;
+  EXPECT_NE(text.out.find("gain             none: infeasible"), std::string::npos) << text.out;
+}
+
+// ---- norm-constrained-lqr -----------------------------------------------------------------
+
+TEST_F(DesignCli, NormConstrainedLqrPendulumIsInfeasible) {
+  const std::string written = (work_ / "designed.json").string();
+  const RunResult r = Run({"design", kPendulum, "--objective", "norm-constrained-lqr", "--json", "--write-spec", written});
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  const json j = json::parse(r.out, nullptr, false);
+  ASSERT_TRUE(j.is_object()) << r.out;
+  ExpectProvenance(j, kPendulum);
+  EXPECT_EQ(j["found"], false);
+  EXPECT_TRUE(j["gain"]["L"].is_null());
+  EXPECT_EQ(j["spectral_norm_feasible"], false);
+  EXPECT_TRUE(Near(j["min_spectral_norm"], std::sqrt(2.44), kClosedForm));  // MinNormPendulumClosedForm
+  EXPECT_EQ(j["summary"]["termination"], "no_solution");
+  EXPECT_NE(j["summary"]["message"].get<std::string>().find("infeasible"), std::string::npos) << j["summary"]["message"];
+  EXPECT_EQ(WorkFiles(), std::set<std::string>{});
+
+  const RunResult text = Run({"design", kPendulum, "--objective", "norm-constrained-lqr"});
+  EXPECT_EQ(text.exit_code, 0) << text.err;
+  EXPECT_NE(text.out.find("infeasible"), std::string::npos) << text.out;
+}
+
+TEST_F(DesignCli, NormConstrainedLqrFeasiblePlantRespectsTheBound) {
+  const std::string spec = WriteSpec("feasible.json", kNormFeasibleSpec);
+  const json j = RunJson({"design", spec, "--objective", "norm-constrained-lqr", "--delta", "0.45", "--json"});
+  ExpectProvenance(j, spec);
+  EXPECT_EQ(j["found"], true);
+  ASSERT_TRUE(FiniteGain(j["gain"]["L"], 1, 2));
+  ASSERT_TRUE(j["closed_loop_spectral_norm"].is_number());
+  // ||A - BL||_2 <= 1 - delta = 0.55 (issue 5: up to 1e-8).
+  EXPECT_LE(j["closed_loop_spectral_norm"].get<double>(), 0.55 + kConstraintSlackNorm);
+  ExpectConvergedSummary(j);
+  // Independent: the SVD of the printed gain's closed loop, and its cost at p = 0.1.
+  const Eigen::MatrixXd A = (Eigen::MatrixXd(2, 2) << 1.2, 0.5, 0.3, 0.6).finished();
+  const Eigen::MatrixXd B = (Eigen::MatrixXd(2, 1) << 1.0, 0.2).finished();
+  const Eigen::MatrixXd L = ToMatrix(j["gain"]["L"]);
+  EXPECT_TRUE(Near(j["closed_loop_spectral_norm"], SpectralNorm(A - B * L), kSvd));
+  EXPECT_LE(SpectralNorm(A - B * L), 0.55 + kConstraintSlackNorm);
+  ASSERT_TRUE(j["lq_cost"].is_number());
+  EXPECT_TRUE(Near(j["lq_cost"], DenseCost(A, B, kI2, kR1, kI2, L, 0.1), kKroneckerCost));
+  // A constrained optimum costs at least the unconstrained (lqr objective) one.
+  const json lqr = RunJson({"design", spec, "--objective", "lqr", "--json"});
+  ASSERT_TRUE(lqr["lq_cost"].is_number());
+  EXPECT_GE(j["lq_cost"].get<double>(), lqr["lq_cost"].get<double>() * (1 - kKroneckerCost));
+  // ... and no more than the min-norm gain B^+ A, which is feasible (0.4938 <= 0.55).
+  const Eigen::MatrixXd min_norm = (Eigen::MatrixXd(1, 2) << 1.26 / 1.04, 0.62 / 1.04).finished();
+  EXPECT_LE(j["lq_cost"].get<double>(), DenseCost(A, B, kI2, kR1, kI2, min_norm, 0.1) * (1 + kKroneckerCost));
+}
+
+// ---- every objective, text and JSON ------------------------------------------------------
+
+TEST_F(DesignCli, EveryObjectiveRunsOnEveryExampleSpecWithoutNan) {
+  // Run() checks stdout for NaN; the text and JSON forms of each objective.
+  for (const std::string& spec : {kPendulum, kScalar}) {
+    for (const std::vector<std::string>& extra :
+         {std::vector<std::string>{"--objective", "lqr"}, std::vector<std::string>{"--objective", "min-norm"},
+          std::vector<std::string>{"--objective", "norm-constrained-lqr"},
+          std::vector<std::string>{"--objective", "max-loss-tolerance"},
+          std::vector<std::string>{"--objective", "min-cost-at-loss", "--p-required", "0.05"}}) {
+      std::vector<std::string> args = {"design", spec};
+      args.insert(args.end(), extra.begin(), extra.end());
+      const RunResult text = Run(args);
+      EXPECT_EQ(text.exit_code, 0) << text.command << "\n" << text.err;
+      EXPECT_FALSE(text.out.empty()) << text.command;
+      args.push_back("--json");
+      const json j = RunJson(args);
+      ExpectProvenance(j, spec);
+    }
+  }
+}
+
+TEST_F(DesignCli, DefaultObjectiveIsLqr) {
+  const json j = RunJson({"design", kPendulum, "--json"});
+  EXPECT_EQ(j["objective"], "lqr");
+}
+
+TEST_F(DesignCli, HelpListsTheFlags) {
+  const RunResult r = Run({"design", "--help"});
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  for (const char* flag : {"--objective", "--delta", "--p-required", "--p", "--q", "--max-evaluations", "--json",
+                           "--write-spec"})
+    EXPECT_NE(r.out.find(flag), std::string::npos) << flag << " missing from:\n" << r.out;
+}
+
+// ---- bad input: exit 2, the flag named, nothing written ----------------------------------
+
+struct DesignBadInput {
+  std::string name;               ///< test name suffix
+  std::vector<std::string> args;  ///< after "design"; "OUT" is replaced by work/out.json
+  std::string field;              ///< the flag or field the message must name
+};
+
+std::ostream& operator<<(std::ostream& out, const DesignBadInput& c) { return out << c.name; }
+
+std::vector<DesignBadInput> DesignBadInputs() {
+  return {
+      {"UnknownObjective", {kPendulum, "--objective", "fastest", "--write-spec", "OUT"}, "--objective"},
+      {"MinCostAtLossWithoutPRequired", {kPendulum, "--objective", "min-cost-at-loss", "--write-spec", "OUT"},
+       "--p-required"},
+      {"PRequiredAboveOne",
+       {kPendulum, "--objective", "min-cost-at-loss", "--p-required", "1.5", "--write-spec", "OUT"},
+       "--p-required"},
+      {"PRequiredZero", {kPendulum, "--objective", "min-cost-at-loss", "--p-required", "0", "--write-spec", "OUT"},
+       "--p-required"},
+      {"DeltaOne", {kPendulum, "--objective", "norm-constrained-lqr", "--delta", "1", "--write-spec", "OUT"},
+       "--delta"},
+      {"DeltaNegative", {kPendulum, "--objective", "norm-constrained-lqr", "--delta", "-0.1", "--write-spec", "OUT"},
+       "--delta"},
+      {"WriteSpecIntoMissingFolder", {kPendulum, "--objective", "min-norm", "--write-spec", "MISSING"},
+       "--write-spec"},
+      {"MissingSpecFile", {"/nonexistent/covop-test/spec.json", "--objective", "min-norm", "--write-spec", "OUT"},
+       "spec"},
+      {"MaxEvaluationsZero", {kPendulum, "--objective", "max-loss-tolerance", "--max-evaluations", "0", "--write-spec", "OUT"},
+       "--max-evaluations"},
+      {"POverrideAboveOne", {kPendulum, "--p", "1.5", "--write-spec", "OUT"}, "--p"},
+      {"QOverrideOnBernoulliSpec", {kPendulum, "--q", "0.5", "--write-spec", "OUT"}, "--q"},
+  };
+}
+
+class DesignCliBadInput : public CliFixture, public testing::WithParamInterface<DesignBadInput> {
+ protected:
+  std::vector<std::string> Arguments(bool with_json) {
+    std::vector<std::string> args = {"design"};
+    for (const auto& a : GetParam().args) {
+      if (a == "OUT")
+        args.push_back((work_ / "out.json").string());
+      else if (a == "MISSING")
+        args.push_back((work_ / "no-such-folder" / "out.json").string());
+      else
+        args.push_back(a);
+    }
+    if (with_json) args.push_back("--json");
+    return args;
+  }
+};
+
+TEST_P(DesignCliBadInput, ExitsTwoNamingTheFlagAndWritesNothing) {
+  const DesignBadInput& c = GetParam();
+  for (const bool with_json : {false, true}) {
+    const RunResult r = Run(Arguments(with_json));
+    EXPECT_EQ(r.exit_code, 2) << r.command << "\nstderr: " << r.err;
+    EXPECT_NE(r.err.find("covop: " + c.field + ": "), std::string::npos)
+        << r.command << "\nstderr must name '" << c.field << "':\n" << r.err;
+    EXPECT_TRUE(r.out.empty()) << r.command << "\nno answer on bad input:\n" << r.out;
+    EXPECT_EQ(WorkFiles(), std::set<std::string>{}) << r.command << ": a file was written";
+    const json error = ErrorObject(r.err);
+    if (with_json) {
+      ASSERT_TRUE(error.is_object()) << "no {\"error\": ...} line on stderr:\n" << r.err;
+      EXPECT_EQ(error["error"]["field"], c.field) << error.dump();
+      ASSERT_TRUE(error["error"]["message"].is_string()) << error.dump();
+      EXPECT_FALSE(error["error"]["message"].get<std::string>().empty());
+    } else {
+      EXPECT_TRUE(error.is_null()) << "JSON error only with --json:\n" << r.err;
+    }
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(DesignCliCases, DesignCliBadInput, testing::ValuesIn(DesignBadInputs()),
+                         [](const testing::TestParamInfo<DesignBadInput>& info) { return info.param.name; });
+
+// ---- Regressions (issue 5): four defects found while these tests were written ----------
+//
+// Each test below documents a defect the first version of covop design had (now fixed):
+// what was wrong and what covop must do.
+
+/// The Markov jump operator's spectral radius by brute force (as test_cli_region.cpp's
+/// DenseMarkov): K = [T_ij (F_i (x) F_i)] with T = [[1-p, p], [q, 1-q]] over (ON, OFF),
+/// F_ON = A - BL, F_OFF = A; one dense 2n^2 x 2n^2 eigenproblem.
+double DenseMarkovRho(const Eigen::MatrixXd& A, const Eigen::MatrixXd& G, double p, double q) {
+  const int d = static_cast<int>(A.rows() * A.rows());
+  const Eigen::MatrixXd F[2] = {G, A};
+  const double T[2][2] = {{1 - p, p}, {q, 1 - q}};
+  Eigen::MatrixXd K = Eigen::MatrixXd::Zero(2 * d, 2 * d);
+  for (int j = 0; j < 2; ++j)
+    for (int i = 0; i < 2; ++i) K.block(j * d, i * d, d, d) = T[i][j] * Kron(F[i], F[i]);
+  return K.eigenvalues().cwiseAbs().maxCoeff();
+}
+
+/// p_bar(q) = sup{p : rho < 1 for all s <= p}: a scan in p for the first unstable point,
+/// then bisection of that bracket to 2^-30.
+double DenseMarkovCriticalP(const Eigen::MatrixXd& A, const Eigen::MatrixXd& G, double q) {
+  constexpr int kScan = 20;
+  if (DenseMarkovRho(A, G, 0, q) >= 1) return 0;
+  for (int k = 1; k <= kScan; ++k) {
+    const double p = double(k) / kScan;
+    if (DenseMarkovRho(A, G, p, q) < 1) continue;
+    double lo = double(k - 1) / kScan, hi = p;
+    for (int it = 0; it < 30; ++it) {
+      const double mid = 0.5 * (lo + hi);
+      (DenseMarkovRho(A, G, mid, q) < 1 ? lo : hi) = mid;
+    }
+    return lo;
+  }
+  return 1;
+}
+
+/// int_0^1 p_bar(q) dq by the midpoint rule on `nodes` points.
+double DenseMarkovArea(const Eigen::MatrixXd& A, const Eigen::MatrixXd& G, int nodes) {
+  double area = 0;
+  for (int i = 0; i < nodes; ++i) area += DenseMarkovCriticalP(A, G, (i + 0.5) / nodes) / nodes;
+  return area;
+}
+
+/// Midpoint rule on 200 nodes for this p_bar (0 below q0 = 1 - 1/rho(A)^2 = 0.4049, 1
+/// above q ~ 0.46, slope <= ~25 between): two kinks, each costing <= slope h^2 / 8 ~ 1e-4,
+/// so the reference area is good to ~2e-4. 2e-3 also allows any honest 24-node quadrature.
+constexpr int kAreaNodes = 200;
+constexpr double kAreaAgreement = 2e-3;
+
+class DesignCliRegression : public CliFixture {
+ protected:
+  /// Like CliFixture::Run, but kills covop after `seconds` (a hang must fail the test,
+  /// not stall the suite). stdout is NaN-checked when the run finished.
+  RunResult RunWithTimeout(const std::vector<std::string>& args, double seconds, bool* timed_out) {
+    RunResult result;
+    result.command = "covop";
+    for (const auto& a : args) result.command += " " + a;
+    const std::string out_path = (capture_ / "stdout").string();
+    const std::string err_path = (capture_ / "stderr").string();
+    std::vector<std::string> storage{COVOP_BINARY};
+    storage.insert(storage.end(), args.begin(), args.end());
+    std::vector<char*> argv;
+    for (auto& a : storage) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    posix_spawn_file_actions_t actions;
+    posix_spawn_file_actions_init(&actions);
+    posix_spawn_file_actions_addopen(&actions, 0, "/dev/null", O_RDONLY, 0);
+    posix_spawn_file_actions_addopen(&actions, 1, out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    posix_spawn_file_actions_addopen(&actions, 2, err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    pid_t pid = 0;
+    const int spawned = posix_spawn(&pid, argv[0], &actions, nullptr, argv.data(), environ);
+    posix_spawn_file_actions_destroy(&actions);
+    *timed_out = false;
+    if (spawned != 0) {
+      ADD_FAILURE() << "posix_spawn(" << COVOP_BINARY << ") failed: " << std::strerror(spawned);
+      return result;
+    }
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+    int status = 0;
+    while (true) {
+      const pid_t done = ::waitpid(pid, &status, WNOHANG);
+      if (done == pid || (done < 0 && errno != EINTR)) break;
+      if (std::chrono::steady_clock::now() > deadline) {
+        *timed_out = true;
+        ::kill(pid, SIGKILL);  // our own child, by its id
+        while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+        }
+        break;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    result.out = ReadFile(out_path);
+    result.err = ReadFile(err_path);
+    if (!*timed_out) {
+      EXPECT_FALSE(cli_test::ContainsNan(result.out)) << result.command << " printed NaN:\n" << result.out;
+    }
+    return result;
+  }
+};
+
+/// Normal design runs here take < 0.3 s (most ~20 ms); 3 s is a hang.
+constexpr double kHangSeconds = 3;
+
+// REGRESSION 1: norm-constrained-lqr and min-cost-at-loss never return when no gain has a
+// finite LQ cost at the spec's losses (Bernoulli p >= sup p*, or Markov (1 - q) rho(A)^2
+// >= 1). The cost is +inf at every gain; nlopt_driver.cpp passes +inf to the derivative-
+// free LN_COBYLA (the fallback stage), whose cobyla() then loops forever inside NLopt,
+// ignoring maxeval and maxtime (gdb: the process sits in cobyla() <- nlopt_optimize <-
+// covop::design::minimize; NLopt's own issue stevengj/nlopt#370). A fixed covop returns
+// at once: exit 0, found false, summary.termination "no_solution" (as `--objective lqr`
+// already does for the same specs: "no stabilizing solution: p rho(A)^2 ...").
+TEST_F(DesignCliRegression, NoFiniteCostAtTheSpecsLossesMustNotHang) {
+  const std::string feasible = WriteSpec("feasible.json", kNormFeasibleSpec);
+  const std::vector<std::vector<std::string>> cases = {
+      // Pendulum at p = 0.6 > sup p* = 0.5739: the required 0.3 is tolerable, the cost is not finite.
+      {"design", kPendulum, "--p", "0.6", "--objective", "min-cost-at-loss", "--p-required", "0.3", "--json"},
+      // kNormFeasibleSpec at p = 0.6 > its sup p* = 0.5176.
+      {"design", feasible, "--p", "0.6", "--objective", "norm-constrained-lqr", "--json"},
+      // Markov q = 0.3: (1 - q) rho(A)^2 = 1.176 >= 1, runs of losses alone diverge.
+      {"design", kMarkov, "--q", "0.3", "--objective", "norm-constrained-lqr", "--json"},
+  };
+  for (const auto& args : cases) {
+    bool timed_out = false;
+    const RunResult r = RunWithTimeout(args, kHangSeconds, &timed_out);
+    EXPECT_FALSE(timed_out) << r.command << ": REGRESSION: still running after " << kHangSeconds << " s (killed)";
+    if (timed_out) continue;
+    EXPECT_EQ(r.exit_code, 0) << r.command << "\n" << r.err;
+    const json j = json::parse(r.out, nullptr, false);
+    ASSERT_TRUE(j.is_object()) << r.out;
+    EXPECT_EQ(j["found"], false) << r.command;
+    EXPECT_EQ(j["summary"]["termination"], "no_solution") << r.command;
+  }
+}
+
+// REGRESSION 2: a plant that no gain stabilizes. A = diag(2, 0.5), B = [0; 1] (mode 1 is
+// unstable and unreachable) with a given L (the spec parser accepts it; only LQR requires
+// stabilizability). max-loss-tolerance reports found: true, termination "converged", a
+// gain whose p* is 0 (rho(A - BL) = 2), and --write-spec writes it: every start is marked
+// feasible, so gain_design.cpp's "no start produced a stabilizing gain" branch can never
+// be taken. Also limits.critical_p_single_input = 0.25 (1/prod|lambda_u|^2, Elia's
+// formula, which assumes (A, B) stabilizable) while sup_L p*(L) = 0, and the text report
+// says "one input: sup p* = ... = 0.25". A fixed covop either refuses the plant (exit 2
+// naming "plant", as analyze does for LQR) or answers found false / "no_solution", writes
+// nothing, and reports no single-input supremum above 0.
+TEST_F(DesignCliRegression, UnstabilizablePlantHasNoLossTolerantGain) {
+  const std::string spec = WriteSpec("unstabilizable.json", R"({"name": "unstabilizable",
+    "plant": {"A": [[2, 0], [0, 0.5]], "B": [[0], [1]]}, "gain": {"L": [[0, 0]]},
+    "loss": {"model": "bernoulli", "p": 0.1}})");
+  const std::string written = (work_ / "designed.json").string();
+  bool timed_out = false;
+  const RunResult r = RunWithTimeout({"design", spec, "--objective", "max-loss-tolerance", "--json", "--write-spec", written},
+                                     kHangSeconds, &timed_out);
+  ASSERT_FALSE(timed_out) << r.command;
+  EXPECT_FALSE(fs::exists(written)) << "REGRESSION: a non-stabilizing gain was written to " << written;
+  if (r.exit_code == 2) {
+    EXPECT_NE(r.err.find("covop: plant"), std::string::npos) << r.err;
+    return;
+  }
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json j = json::parse(r.out, nullptr, false);
+  ASSERT_TRUE(j.is_object()) << r.out;
+  EXPECT_EQ(j["found"], false) << "REGRESSION: found a gain with p* = " << j["critical_p_exact"];
+  EXPECT_EQ(j["summary"]["termination"], "no_solution") << j["summary"]["message"];
+  const json& elia = j["limits"]["critical_p_single_input"];
+  EXPECT_TRUE(elia.is_null() || elia == 0.0) << "REGRESSION: sup p* reported as " << elia << "; no gain stabilizes";
+}
+
+// REGRESSION 3: a stable plant (rho(A) = 0.8 < 1) tolerates every loss probability: its LQR
+// gain has p* = 1 (covop design --objective lqr prints it). --p-required 1 is accepted by
+// the validation ((0, 1]) but min-cost-at-loss answers "infeasible: p_required = 1 >=
+// sup_L p*(L) = 1": the test `required >= limit` in gain_design.cpp treats a supremum that
+// is attained (p* = 1 here) as unattainable. A fixed covop returns the LQR gain (found true,
+// critical_p_exact = 1).
+TEST_F(DesignCliRegression, StablePlantToleratesEveryLossProbability) {
+  const std::string spec = WriteSpec("stable.json", R"({"name": "stable", "plant": {"A": [[0.5, 0.1], [0, 0.8]], "B": [[0], [1]]}})");
+  const json lqr = RunJson({"design", spec, "--objective", "lqr", "--json"});
+  EXPECT_TRUE(Near(lqr["critical_p_exact"], 1.0, kClosedForm)) << "the premise: the LQR gain already has p* = 1";
+  const json j = RunJson({"design", spec, "--objective", "min-cost-at-loss", "--p-required", "1", "--json"});
+  EXPECT_EQ(j["found"], true) << "REGRESSION: " << j["summary"]["message"];
+  if (j["found"] == true) {
+    EXPECT_GE(j["critical_p_exact"].get<double>(), 1 - kConstraintSlackP);
+  }
+}
+
+// REGRESSION 4: the Markov region area is a quadrature artifact. For two-input-3x3-markov
+// p_bar(q; L) is 0 below q0 = 1 - 1/rho(A)^2 = 0.4049 and 1 above q ~ 0.44-0.46 for every
+// reasonable gain, and the whole gain-dependent rise lies between two of the 24 Gauss-
+// Legendre nodes (0.40444 and 0.46797). So markov_region_area is 0.563969097673 for the
+// intermittent LQ gain, the min-norm gain, the max-loss-tolerance winner alike (the GL24 sum
+// of the nodes above 0.4049), while the areas are 0.5707 (intermittent LQ) and 0.5784
+// (min-norm, B^+ A) by a 200-node midpoint rule; the max-loss-tolerance objective is flat
+// in L, and the "designed" gain has a smaller area than the min-norm start. A fixed covop
+// reports the area to quadrature accuracy (here ~1e-3) and designs a gain at least as
+// good as its starts.
+TEST_F(DesignCliRegression, MarkovRegionAreaFollowsTheGain) {
+  const json j = RunJson({"design", kMarkov, "--objective", "max-loss-tolerance", "--json"});
+  ASSERT_TRUE(j["markov_region_area"].is_number() && FiniteGain(j["gain"]["L"], 2, 3)) << j.dump(2);
+  const Eigen::MatrixXd A = (Eigen::MatrixXd(3, 3) << 1.1, 0.3, 0.0, 0.0, 0.8, 0.4, 0.2, 0.0, 1.05).finished();
+  const Eigen::MatrixXd B = (Eigen::MatrixXd(3, 2) << 1, 0, 0, 0, 0, 1).finished();
+  // Premise: the dense operator agrees with covop's rho at the spec's (p, q) = (0.1, 0.6).
+  const Eigen::MatrixXd G = A - B * ToMatrix(j["gain"]["L"]);
+  EXPECT_NEAR(j["rho"].get<double>(), DenseMarkovRho(A, G, 0.1, 0.6), kKroneckerCost);
+  const double designed = DenseMarkovArea(A, G, kAreaNodes);
+  EXPECT_TRUE(Near(j["markov_region_area"], designed, kAreaAgreement))
+      << "REGRESSION: the reported area is not the designed gain's area (midpoint rule, " << kAreaNodes << " nodes)";
+  // The min-norm start: B = [e1, e3], so B^+ A is rows 1 and 3 of A (closed form).
+  const json start = StartNamed(j, "min-norm");
+  ASSERT_TRUE(start.is_object()) << j["summary"].dump(2);
+  EXPECT_TRUE(NearMatrix(start["initial_gain"], {{1.1, 0.3, 0.0}, {0.2, 0.0, 1.05}}, kClosedForm));
+  const double min_norm = DenseMarkovArea(A, A - B * ToMatrix(start["initial_gain"]), kAreaNodes);
+  EXPECT_GE(designed, min_norm - kAreaAgreement)
+      << "REGRESSION: the designed gain's area " << designed << " is below the min-norm start's " << min_norm;
+}
+
+}  // namespace
+}  // namespace covop

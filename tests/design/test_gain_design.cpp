@@ -1,0 +1,411 @@
+// Tests for design/gain_design.hpp and the NLopt driver. Every designed gain is
+// re-verified here by lyapunov/'s exact analysis, computed independently of the design.
+#include <gtest/gtest.h>
+
+#include "support/matrices.hpp"
+
+#include <cmath>
+#include <limits>
+#include <random>
+
+#include "covop/core/errors.hpp"
+#include "covop/core/linalg.hpp"
+#include "covop/design/dare.hpp"
+#include "covop/design/gain_design.hpp"
+#include "covop/design/nlopt_driver.hpp"
+#include "covop/lyapunov/generalized.hpp"
+#include "covop/lyapunov/markov.hpp"
+#include "covop/lyapunov/paper.hpp"
+#include "covop/lyapunov/region.hpp"
+#include "covop/lyapunov/stability.hpp"
+
+namespace covop::design {
+namespace {
+
+using covop::testing::make;
+using covop::testing::scalar;
+
+constexpr double kEps = std::numeric_limits<double>::epsilon();
+// Issue 5's bar for max-loss-tolerance on the pendulum.
+constexpr double kIssueTolerance = 1e-6;
+// Reference values quoted with 12 significant digits in issue 5.
+constexpr double kQuoted12Digits = 5e-12;
+// The designed and the re-verified numbers come from the same functions of the same
+// gain, or from two independent backward-stable solves of a 2x2/3x3 problem.
+constexpr double kAgreement = 1e-10;
+// Central differences (h = 1e-6) of p*(L): p* itself is accurate to ~1e-14, so the
+// quotient carries ~1e-8 absolute noise; 1e-5 relative separates right from wrong.
+constexpr double kFiniteDifference = 1e-5;
+
+const Matrix kPendulumA = make(2, 2, {1.2, 1.0, 0.0, 1.1});
+const Matrix kPendulumB = make(2, 1, {0.0, 1.0});
+Matrix I(int n) { return Matrix::Identity(n, n); }
+
+DesignProblem pendulum(double p) {
+  DesignProblem problem;
+  problem.A = kPendulumA;
+  problem.B = kPendulumB;
+  problem.W = I(2);
+  problem.Q = I(2);
+  problem.R = I(1);
+  problem.loss = LossChain::bernoulli_loss(p);
+  problem.spec_gain = dlqr(kPendulumA, kPendulumB, I(2), I(1)).L;  // the spec's LQR gain
+  return problem;
+}
+
+/// A plant whose min-norm gain is spectral-norm feasible: ||(I - BB^+)A||_2 = 0.4938.
+DesignProblem feasible_plant(double p) {
+  DesignProblem problem = pendulum(p);
+  problem.A = make(2, 2, {1.2, 0.5, 0.3, 0.6});
+  problem.B = make(2, 1, {1.0, 0.2});
+  problem.spec_gain = dlqr(problem.A, problem.B, I(2), I(1)).L;
+  return problem;
+}
+
+/// The exact analysis of lyapunov/, independent of design/: p* by the pencil, the cost by
+/// the Kronecker generalized Lyapunov solve.
+void expect_reverified(const DesignProblem& problem, const DesignResult& result) {
+  ASSERT_TRUE(result.found);
+  const Matrix G = problem.A - problem.B * result.L;
+  const double p_star = lyapunov::critical_loss_probability(problem.A, G).critical_p;
+  ASSERT_TRUE(result.critical_p_exact);
+  EXPECT_NEAR(*result.critical_p_exact, p_star, kAgreement);
+  EXPECT_NEAR(result.closed_loop_spectral_norm, spectral_norm(G), kAgreement);
+  const double p = problem.loss.p;
+  lyapunov::GeneralizedOptions options;
+  options.method = lyapunov::GeneralizedMethod::kKronecker;
+  const auto P = lyapunov::solve_generalized_lyapunov(lyapunov::BernoulliOperator(problem.A, G, p), problem.W, options);
+  if (P.summary.converged()) {
+    ASSERT_TRUE(result.lq_cost);
+    const double cost = ((problem.Q + (1 - p) * result.L.transpose() * problem.R * result.L) * P.P).trace();
+    EXPECT_NEAR(*result.lq_cost, cost, kAgreement * cost);
+  } else {
+    EXPECT_FALSE(result.lq_cost);
+  }
+}
+
+TEST(MinNormGain, PendulumClosedForm) {
+  // L = B^+ A = [0, 1.1]; (I - BB^+)A = [[1.2, 1], [0, 0]], norm sqrt(1.44 + 1) (issue 5).
+  const MinNormGain g = min_norm_gain(kPendulumA, kPendulumB);
+  EXPECT_NEAR(g.L(0, 0), 0.0, 10 * kEps);
+  EXPECT_NEAR(g.L(0, 1), 1.1, 10 * kEps);
+  EXPECT_NEAR(g.spectral_norm, std::sqrt(2.44), 10 * kEps);
+  EXPECT_NEAR(g.spectral_norm, 1.562049935181, kQuoted12Digits);
+  EXPECT_FALSE(g.feasible);
+}
+
+TEST(MinNormGain, NoRandomGainDoesBetter) {
+  // Property: ||A - B L||_2 >= ||(I - BB^+)A||_2 for every L (the range of B cannot
+  // cancel the component of A outside it).
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> normal;
+  for (int trial = 0; trial < 20; ++trial) {
+    const int n = 2 + trial % 4, m = 1 + trial % 2;
+    Matrix A(n, n), B(n, m);
+    for (auto* M : {&A, &B})
+      for (Eigen::Index i = 0; i < M->size(); ++i) M->data()[i] = normal(rng);
+    const MinNormGain g = min_norm_gain(A, B);
+    EXPECT_NEAR(spectral_norm(A - B * g.L), g.spectral_norm, 1e3 * kEps * spectral_norm(A));
+    for (int k = 0; k < 50; ++k) {
+      Matrix L = g.L;
+      for (Eigen::Index i = 0; i < L.size(); ++i) L.data()[i] += 0.3 * normal(rng);
+      EXPECT_GE(spectral_norm(A - B * L), g.spectral_norm * (1 - 1e3 * kEps));
+    }
+  }
+}
+
+TEST(MinNormGain, ObjectiveSaysNoFeasibleGainPlainly) {
+  DesignOptions options;
+  options.objective = DesignObjective::kMinNorm;
+  const DesignResult r = design_gain(pendulum(0.1), options);
+  EXPECT_FALSE(r.limits.min_norm.feasible);
+  EXPECT_NE(r.summary.message.find("no gain has ||A - BL||_2 < 1"), std::string::npos) << r.summary.message;
+  expect_reverified(pendulum(0.1), r);
+}
+
+TEST(CriticalPGradient, MatchesFiniteDifferences) {
+  const Matrix L0 = dlqr(kPendulumA, kPendulumB, I(2), I(1)).L;
+  const auto cg = critical_p_with_gradient(kPendulumA, kPendulumB, L0);
+  ASSERT_EQ(cg.gradient.size(), 2);
+  EXPECT_NEAR(cg.critical_p, 0.413218139362, kQuoted12Digits);  // issue 2/5 reference: LQR gain's p*
+  const ScalarFunction p_star = [](const Vector& x, Vector*) {
+    return lyapunov::critical_loss_probability(kPendulumA, kPendulumA - kPendulumB * Matrix(x.transpose())).critical_p;
+  };
+  const Vector numeric = finite_difference_gradient(p_star, L0.transpose());
+  const Vector analytic = cg.gradient.transpose();
+  EXPECT_LT((analytic - numeric).norm(), kFiniteDifference * analytic.norm())
+      << analytic.transpose() << " vs " << numeric.transpose();
+}
+
+TEST(SpectralNormGradient, MatchesFiniteDifferences) {
+  const Matrix A = make(3, 3, {1.1, 0.3, 0.0, 0.0, 0.8, 0.4, 0.2, 0.0, 1.05});
+  const Matrix B = make(3, 2, {1.0, 0.0, 0.0, 0.0, 0.0, 1.0});
+  const Matrix L0 = make(2, 3, {0.5, 0.1, 0.0, 0.1, 0.0, 0.6});
+  Matrix gradient;
+  spectral_norm_with_gradient(A, B, L0, &gradient);
+  const ScalarFunction norm = [&](const Vector& x, Vector*) {
+    return spectral_norm_with_gradient(A, B, Eigen::Map<const Matrix>(x.data(), 2, 3), nullptr);
+  };
+  const Vector numeric = finite_difference_gradient(norm, Eigen::Map<const Vector>(L0.data(), 6));
+  const Vector analytic = Eigen::Map<const Vector>(gradient.data(), 6);
+  EXPECT_LT((analytic - numeric).norm(), 1e-7 * analytic.norm());
+}
+
+TEST(MaxLossTolerance, PendulumReachesEliaLimit) {
+  // Issue 5: p* within 1e-6 of 1/(1.2 * 1.1)^2 = 0.573921028466, at a finite gain, against
+  // the LQR gain's 0.413218139362.
+  DesignOptions options;
+  options.objective = DesignObjective::kMaxLossTolerance;
+  const DesignProblem problem = pendulum(0.1);
+  const DesignResult r = design_gain(problem, options);
+  ASSERT_TRUE(r.found) << r.summary.message;
+  ASSERT_TRUE(r.limits.critical_p_single_input);
+  EXPECT_NEAR(*r.limits.critical_p_single_input, 0.573921028466, kQuoted12Digits);
+  EXPECT_NEAR(*r.critical_p_exact, 0.573921028466, kIssueTolerance);
+  EXPECT_LE(*r.critical_p_exact, *r.limits.critical_p_single_input + kAgreement);  // it is a supremum
+  EXPECT_TRUE(r.L.allFinite());
+  EXPECT_LT(r.L.norm(), 10.0);
+  EXPECT_NEAR(r.limits.critical_p_upper_bound, 1 / 1.44, 10 * kEps);
+  bool lqr_start = false;
+  for (const auto& s : r.summary.starts)
+    if (s.name == "spec gain") {
+      lqr_start = true;
+      EXPECT_NEAR(s.initial_value, 0.413218139362, kQuoted12Digits);
+    }
+  EXPECT_TRUE(lqr_start);
+  EXPECT_GE(r.summary.starts.size(), 3u);
+  EXPECT_FALSE(r.summary.winner.empty());
+  expect_reverified(problem, r);
+}
+
+TEST(MaxLossTolerance, ScalarDeadbeatIsBest) {
+  // Paper scalar plant alpha = 3.3, b = 1: p*(l) = (1 - c^2)/(alpha^2 - c^2), c = alpha - l,
+  // is largest at c = 0 (deadbeat): 1/alpha^2 = 0.0918273645546; l = 2.9 gives 0.0782851817335.
+  DesignProblem problem;
+  problem.A = scalar(3.3);
+  problem.B = scalar(1);
+  problem.W = problem.Q = problem.R = scalar(1);
+  problem.loss = LossChain::bernoulli_loss(0.05);
+  problem.spec_gain = scalar(2.9);
+  DesignOptions options;
+  options.objective = DesignObjective::kMaxLossTolerance;
+  const DesignResult r = design_gain(problem, options);
+  ASSERT_TRUE(r.found);
+  EXPECT_NEAR(*r.critical_p_exact, 0.0918273645546, kQuoted12Digits);
+  EXPECT_NEAR(r.L(0, 0), 3.3, 1e-6);
+  EXPECT_NEAR(lyapunov::scalar_exact::critical_p(3.3, 0.4), 0.0782851817335, kQuoted12Digits);
+  bool spec_start = false;
+  for (const auto& s : r.summary.starts)
+    if (s.name == "spec gain") {
+      spec_start = true;
+      EXPECT_NEAR(s.initial_value, 0.0782851817335, kQuoted12Digits);
+    }
+  EXPECT_TRUE(spec_start);
+  expect_reverified(problem, r);
+}
+
+TEST(MaxLossTolerance, MarkovAreaBeatsTheLqrGain) {
+  // examples/two-input-3x3-markov.json. The designed gain's exact region is at least as
+  // large as the LQR gain's, measured independently on lyapunov's grid (fractions of a
+  // 60 x 60 grid; grid error ~ 2/60 of the boundary length).
+  const Matrix A = make(3, 3, {1.1, 0.3, 0.0, 0.0, 0.8, 0.4, 0.2, 0.0, 1.05});
+  const Matrix B = make(3, 2, {1.0, 0.0, 0.0, 0.0, 0.0, 1.0});
+  DesignProblem problem;
+  problem.A = A;
+  problem.B = B;
+  problem.W = problem.Q = I(3);
+  problem.R = I(2);
+  problem.loss = LossChain::markov_loss(0.1, 0.6);
+  problem.spec_gain = dlqr(A, B, I(3), I(2)).L;
+  DesignOptions options;
+  options.objective = DesignObjective::kMaxLossTolerance;
+  options.riccati_bracket = false;
+  const DesignResult r = design_gain(problem, options);
+  ASSERT_TRUE(r.found);
+  ASSERT_TRUE(r.markov_region_area);
+  const double lqr_area = markov_region_area(A, A - B * *problem.spec_gain);
+  EXPECT_GE(*r.markov_region_area, lqr_area);
+  lyapunov::MarkovRegionOptions grid;
+  grid.grid = 60;
+  const auto exact = lyapunov::markov_region(A, A - B * r.L, grid);
+  const double grid_area = exact.areas.both_stable + exact.areas.paper_unstable_exact_stable;
+  EXPECT_NEAR(*r.markov_region_area, grid_area, 2.0 / 60);
+  EXPECT_FALSE(r.limits.critical_p_single_input);
+}
+
+TEST(MarkovCriticalP, MatchesScalarClosedForm) {
+  // Scalar exact test (lyapunov/markov.hpp): stable iff (1-p)c^2 < 1, (1-q)a^2 < 1 and
+  // (1 - (1-p)c^2)(1 - (1-q)a^2) > p q c^2 a^2. Solve for the boundary in p at fixed q.
+  const double a = 3.3, c = 0.4;
+  for (const double q : {0.92, 0.95, 0.99}) {
+    const double p_bar = markov_critical_p(scalar(a), scalar(c), q);
+    const double beta = 1 - (1 - q) * a * a;  // > 0 for these q
+    // (1 - c^2 + p c^2) beta = p q c^2 a^2  =>  p = (1 - c^2) beta / (q c^2 a^2 - c^2 beta).
+    const double expected = std::min(1.0, (1 - c * c) * beta / (q * c * c * a * a - c * c * beta));
+    EXPECT_NEAR(p_bar, expected, 1e-10) << "q = " << q;
+    EXPECT_TRUE(lyapunov::markov_scalar_mean_square_stable(a, c, 0.999 * p_bar, q));
+    if (p_bar < 1) {
+      EXPECT_FALSE(lyapunov::markov_scalar_mean_square_stable(a, c, 1.001 * p_bar, q));
+    }
+  }
+}
+
+TEST(NormConstrainedLqr, ActiveConstraintAndNoCheaperFeasibleGain) {
+  // ||A - BL||_2 <= 0.51 (delta = 0.49) cuts off the unconstrained optimum, whose norm
+  // is 0.5100050 (measured), while the min-norm gain (0.4938) stays inside.
+  const DesignProblem problem = feasible_plant(0.1);
+  DesignOptions options;
+  options.objective = DesignObjective::kNormConstrainedLqr;
+  options.delta = 0.49;
+  const DesignResult r = design_gain(problem, options);
+  ASSERT_TRUE(r.found) << r.summary.message;
+  EXPECT_LE(r.closed_loop_spectral_norm, 0.51 + 1e-9);
+  const auto unconstrained = intermittent_lqr(problem.A, problem.B, problem.Q, problem.R, problem.W, problem.loss);
+  EXPECT_GE(*r.lq_cost, *unconstrained.cost);
+  // Random feasible gains around the result never cost less (to round-off).
+  std::mt19937_64 rng(11);
+  std::normal_distribution<double> normal;
+  int feasible = 0;
+  for (int k = 0; k < 400; ++k) {
+    Matrix L = r.L;
+    for (Eigen::Index i = 0; i < L.size(); ++i) L.data()[i] += 0.05 * normal(rng);
+    if (spectral_norm(problem.A - problem.B * L) > 0.51) continue;
+    ++feasible;
+    const auto ev = evaluate_lq(problem.A, problem.B, problem.Q, problem.R, problem.W, problem.loss, L);
+    if (ev.cost) {
+      EXPECT_GE(*ev.cost, *r.lq_cost * (1 - 1e-9));
+    }
+  }
+  EXPECT_GT(feasible, 20);
+  expect_reverified(problem, r);
+}
+
+TEST(NormConstrainedLqr, PendulumIsInfeasible) {
+  DesignOptions options;
+  options.objective = DesignObjective::kNormConstrainedLqr;
+  const DesignResult r = design_gain(pendulum(0.1), options);
+  EXPECT_FALSE(r.found);
+  EXPECT_EQ(r.summary.termination, Termination::kNoSolution);
+  EXPECT_NE(r.summary.message.find("infeasible"), std::string::npos);
+}
+
+TEST(MinCostAtLoss, MeetsTheRequirementAtTheLowestCost) {
+  const DesignProblem problem = pendulum(0.1);
+  DesignOptions options;
+  options.objective = DesignObjective::kMinCostAtLoss;
+  options.p_required = 0.5;
+  const DesignResult r = design_gain(problem, options);
+  ASSERT_TRUE(r.found) << r.summary.message;
+  EXPECT_GE(*r.critical_p_exact, 0.5 - 1e-9);
+  const auto unconstrained = intermittent_lqr(problem.A, problem.B, problem.Q, problem.R, problem.W, problem.loss);
+  EXPECT_GT(*r.lq_cost, *unconstrained.cost);  // the unconstrained optimum has p* = 0.428 < 0.5
+  // The constraint is active at the optimum, and random gains with p* >= 0.5 cost more.
+  EXPECT_NEAR(*r.critical_p_exact, 0.5, 1e-6);
+  std::mt19937_64 rng(3);
+  std::normal_distribution<double> normal;
+  int feasible = 0;
+  for (int k = 0; k < 300; ++k) {
+    Matrix L = r.L;
+    for (Eigen::Index i = 0; i < L.size(); ++i) L.data()[i] += 0.05 * normal(rng);
+    const Matrix G = problem.A - problem.B * L;
+    if (lyapunov::critical_loss_probability(problem.A, G).critical_p < 0.5) continue;
+    ++feasible;
+    const auto ev = evaluate_lq(problem.A, problem.B, problem.Q, problem.R, problem.W, problem.loss, L);
+    ASSERT_TRUE(ev.cost);
+    EXPECT_GE(*ev.cost, *r.lq_cost * (1 - 1e-9));
+  }
+  EXPECT_GT(feasible, 10);
+  expect_reverified(problem, r);
+}
+
+TEST(MinCostAtLoss, UnconstrainedOptimumWhenItAlreadyTolerates) {
+  const DesignProblem problem = pendulum(0.1);
+  DesignOptions options;
+  options.objective = DesignObjective::kMinCostAtLoss;
+  options.p_required = 0.3;  // the intermittent LQ gain has p* = 0.428
+  const DesignResult r = design_gain(problem, options);
+  ASSERT_TRUE(r.found);
+  EXPECT_EQ(r.summary.winner, "intermittent-lqr");
+  const auto unconstrained = intermittent_lqr(problem.A, problem.B, problem.Q, problem.R, problem.W, problem.loss);
+  EXPECT_LT((r.L - unconstrained.L).norm(), kAgreement);
+}
+
+TEST(MinCostAtLoss, AboveTheLimitIsInfeasible) {
+  DesignOptions options;
+  options.objective = DesignObjective::kMinCostAtLoss;
+  options.p_required = 0.6;  // > 1/(1.2 * 1.1)^2 = 0.5739
+  const DesignResult r = design_gain(pendulum(0.1), options);
+  EXPECT_FALSE(r.found);
+  EXPECT_EQ(r.summary.termination, Termination::kNoSolution);
+  EXPECT_NE(r.summary.message.find("infeasible"), std::string::npos);
+}
+
+TEST(LqrObjective, IsTheIntermittentOptimum) {
+  const DesignProblem problem = pendulum(0.2);
+  DesignOptions options;
+  const DesignResult r = design_gain(problem, options);
+  const auto lq = modified_riccati(problem.A, problem.B, problem.Q, problem.R, problem.W, 0.2);
+  ASSERT_TRUE(r.found);
+  EXPECT_LT((r.L - lq.L).norm(), kAgreement);
+  expect_reverified(problem, r);
+}
+
+TEST(DesignOptions, BadValuesNameTheFlag) {
+  const auto expect_field = [](DesignOptions o, const std::string& field) {
+    try {
+      o.validate();
+      ADD_FAILURE() << "no throw for " << field;
+    } catch (const InputError& e) {
+      EXPECT_EQ(e.field(), field);
+    }
+  };
+  DesignOptions o;
+  o.delta = 1;
+  expect_field(o, "--delta");
+  o = {};
+  o.objective = DesignObjective::kMinCostAtLoss;
+  expect_field(o, "--p-required");
+  o.p_required = 1.5;
+  expect_field(o, "--p-required");
+  EXPECT_THROW(design_objective_from_string("fastest", "--objective"), InputError);
+  EXPECT_EQ(design_objective_from_string("max-loss-tolerance", "--objective"), DesignObjective::kMaxLossTolerance);
+}
+
+TEST(NloptDriver, ReportsInfeasibleStopsAndMapsResults) {
+  // min x^2 + y^2 s.t. 1 - x - y <= 0: optimum (0.5, 0.5), value 0.5 (Lagrange).
+  OptimizationProblem problem;
+  problem.dimension = 2;
+  problem.objective = [](const Vector& x, Vector* g) {
+    if (g) *g = 2 * x;
+    return x.squaredNorm();
+  };
+  problem.inequality_constraints.push_back([](const Vector& x, Vector* g) {
+    if (g) *g = -Vector::Ones(2);
+    return 1 - x.sum();
+  });
+  problem.constraint_names = {"x + y >= 1"};
+  const OptimizationResult r = minimize(problem, Vector::Zero(2));
+  EXPECT_TRUE(r.feasible);
+  EXPECT_TRUE(r.summary.converged()) << r.summary.message;
+  EXPECT_NEAR(r.value, 0.5, 1e-9);
+  // One evaluation is not enough: MAXEVAL, and the start (0, 0) violates the constraint.
+  OptimizationOptions tight;
+  tight.max_evaluations = 1;
+  const OptimizationResult stopped = minimize(problem, Vector::Zero(2), tight);
+  EXPECT_FALSE(stopped.feasible);
+  EXPECT_EQ(stopped.summary.termination, Termination::kNoSolution);
+  EXPECT_NE(stopped.summary.message.find("x + y >= 1"), std::string::npos) << stopped.summary.message;
+  // A callback that throws is a status, not a crash.
+  OptimizationProblem throwing = problem;
+  throwing.objective = [](const Vector&, Vector*) -> double { throw std::runtime_error("boom"); };
+  OptimizationResult failed;
+  EXPECT_NO_THROW(failed = minimize(throwing, Vector::Ones(2)));
+  EXPECT_FALSE(failed.summary.converged());
+  EXPECT_NE(failed.nlopt_result.find("FORCED_STOP"), std::string::npos) << failed.nlopt_result;
+  OptimizationOptions unknown;
+  unknown.algorithm = "LD_NOPE";
+  EXPECT_THROW(minimize(problem, Vector::Zero(2), unknown), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace covop::design
