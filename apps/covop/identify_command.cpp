@@ -1,0 +1,167 @@
+// `covop identify LOG.csv --write-spec SPEC [--model bernoulli|markov]
+//   [--robust none|huber|cauchy] [--robust-scale S] [--name NAME] [--json]`
+// A spec estimated from a logged run (issue 5): A, B by least squares with Ceres, W from
+// the residuals, the loss model from the received column, L from the received steps
+// (estimators and their assumptions: design/identify.hpp).
+#include <cmath>
+#include <filesystem>
+#include <memory>
+#include <sstream>
+
+#include "cli_common.hpp"
+#include "commands.hpp"
+#include "covop/core/errors.hpp"
+#include "covop/core/json_io.hpp"
+#include "covop/core/version.hpp"
+#include "covop/design/identify.hpp"
+
+namespace covop::app {
+namespace {
+
+using nlohmann::json;
+namespace fs = std::filesystem;
+
+struct IdentifyOptions {
+  std::string log;
+  std::string write_spec;
+  std::string model = "bernoulli";
+  std::string robust = "none";
+  double robust_scale = 1;
+  std::optional<std::string> name;
+};
+
+/// The flags, checked before any work (InputError naming the flag).
+design::IdentificationOptions check_flags(const IdentifyOptions& o) {
+  design::IdentificationOptions options;
+  options.loss_model = design::loss_model_from_string(o.model, "--model");
+  options.robust_loss = design::robust_loss_from_string(o.robust, "--robust");
+  if (!(std::isfinite(o.robust_scale) && o.robust_scale > 0))
+    throw InputError("--robust-scale", "must be finite and > 0, got " + format_number(o.robust_scale));
+  options.robust_scale = o.robust_scale;
+  const fs::path spec(o.write_spec);
+  if (spec.empty()) throw InputError("--write-spec", "expected a file name");
+  if (spec.has_parent_path() && !fs::is_directory(spec.parent_path()))
+    throw InputError("--write-spec", "folder '" + spec.parent_path().string() + "' does not exist");
+  if (fs::is_directory(spec)) throw InputError("--write-spec", "'" + spec.string() + "' is a folder; give a file name");
+  return options;
+}
+
+/// "1.2003 +- 0.0021" entries, one row per line.
+std::string with_errors(const Matrix& M, const Matrix& se) {
+  std::ostringstream out;
+  for (Eigen::Index i = 0; i < M.rows(); ++i) {
+    out << "    [";
+    for (Eigen::Index j = 0; j < M.cols(); ++j) {
+      char cell[64];
+      std::snprintf(cell, sizeof cell, "%s%10.6g +- %-9.2g", j ? "  " : " ", M(i, j), se(i, j));
+      out << cell;
+    }
+    out << " ]\n";
+  }
+  return out.str();
+}
+
+json loss_to_json(const design::LossEstimate& loss) {
+  return {{"model", std::string(design::to_string(loss.model))},
+          {"p", finite_number(loss.p, "loss.p")},
+          {"p_se", finite_number(loss.p_se, "loss.p_se")},
+          {"q", number_or_null(loss.q, "loss.q")},
+          {"q_se", number_or_null(loss.q_se, "loss.q_se")},
+          {"steps", loss.steps},
+          {"off_steps", loss.off_steps},
+          {"on_pairs", loss.model == design::LossModelKind::kMarkov ? json(loss.on_pairs) : json(nullptr)},
+          {"off_pairs", loss.model == design::LossModelKind::kMarkov ? json(loss.off_pairs) : json(nullptr)},
+          {"initial_off", loss.initial_off}};
+}
+
+void run_identify(const IdentifyOptions& o, const GlobalOptions& global) {
+  const design::IdentificationOptions options = check_flags(o);
+  const design::LogData log = design::read_log_csv(o.log);
+  const design::Identification id = [&] {
+    try {
+      return design::identify(log, options);
+    } catch (const InputError& error) {
+      // identify() names its options' fields; on the command line they are flags.
+      if (error.field() == "robust_scale") throw InputError("--robust-scale", error.rule());
+      throw;
+    }
+  }();
+  if (!id.summary.converged())
+    throw std::runtime_error("Ceres did not converge (" + std::string(to_string(id.summary.termination)) + ": " +
+                             id.summary.message + "); no spec written");
+  const std::string name = o.name ? *o.name : fs::path(o.log).stem().string() + "-identified";
+  const json spec = design::identified_spec(id, name);  // validated by parse_spec
+  write_output(o.write_spec, spec.dump(2) + "\n");
+
+  if (global.json) {
+    json doc = {{"covop_version", kVersion}, {"command", "identify"}, {"log_path", o.log}, {"log_hash", log.hash}};
+    doc["name"] = name;
+    doc["n"] = log.n();
+    doc["m"] = log.m();
+    doc["transitions"] = id.transitions;
+    doc["A"] = matrix_to_json(id.A);
+    doc["A_se"] = matrix_to_json(id.A_se);
+    doc["B"] = matrix_to_json(id.B);
+    doc["B_se"] = matrix_to_json(id.B_se);
+    doc["W"] = matrix_to_json(id.W);
+    doc["P0"] = matrix_to_json(id.P0);
+    doc["loss"] = loss_to_json(id.loss);
+    doc["gain"] = id.gain ? json{{"L", matrix_to_json(id.gain->L)},
+                                 {"relative_residual", finite_number(id.gain->relative_residual, "gain.relative_residual")},
+                                 {"rows", id.gain->rows}}
+                          : json(nullptr);
+    doc["robust"] = {{"loss", std::string(design::to_string(id.robust_loss))},
+                     {"scale", id.robust_loss == design::RobustLoss::kNone ? json(nullptr) : json(id.robust_scale)}};
+    doc["summary"] = {{"method", id.summary.method_used},
+                      {"method_requested", id.summary.method_requested},
+                      {"termination", std::string(to_string(id.summary.termination))},
+                      {"iterations", id.summary.iterations},
+                      {"relative_residual", finite_number(id.summary.relative_residual, "summary.relative_residual")},
+                      {"seconds", finite_number(id.summary.seconds, "summary.seconds")},
+                      {"message", id.summary.message}};
+    doc["warnings"] = id.warnings;
+    doc["spec_path"] = o.write_spec;
+    write_output(std::nullopt, doc.dump(2) + "\n");
+    return;
+  }
+  std::ostringstream text;
+  text << "covop identify: " << o.log << " (" << log.hash << "), " << id.transitions << " transitions, n = " << log.n()
+       << ", m = " << log.m() << "\n\n"
+       << "  A (+- standard error):\n" << with_errors(id.A, id.A_se)
+       << "  B (+- standard error):\n" << with_errors(id.B, id.B_se)
+       << "  W (residual covariance): " << format_matrix(id.W, 6) << "\n"
+       << "  P0 = W (the initial covariance is not identifiable from one trajectory)\n";
+  const design::LossEstimate& loss = id.loss;
+  text << "  loss (" << design::to_string(loss.model) << "): p = " << format_number(loss.p, 6) << " +- "
+       << format_number(loss.p_se, 2);
+  if (loss.q) text << ", q = " << format_number(*loss.q, 6) << " +- " << format_number(*loss.q_se, 2);
+  text << "  (" << loss.off_steps << " of " << loss.steps << " steps OFF)\n";
+  if (id.gain)
+    text << "  gain: L = " << format_matrix(id.gain->L, 6) << " (least squares over " << id.gain->rows
+         << " received steps, relative residual " << format_number(id.gain->relative_residual, 3) << ")\n";
+  else
+    text << "  gain: not identifiable from the log; the spec designs LQR with Q = I, R = I\n";
+  text << "  channel: capacity is not identifiable from a log; the spec has infinite capacity\n"
+       << "  ceres: " << id.summary.brief() << "\n";
+  for (const std::string& warning : id.warnings) text << "  warning: " << warning << "\n";
+  text << "\n  spec written to " << o.write_spec << " (name " << name << ")\n";
+  write_output(std::nullopt, text.str());
+}
+
+}  // namespace
+
+void register_identify(CLI::App& app, GlobalOptions& global) {
+  auto o = std::make_shared<IdentifyOptions>();
+  CLI::App* cmd = app.add_subcommand("identify", "Estimate a spec (A, B, W, losses, gain) from a logged run");
+  cmd->add_option("log", o->log, "log file (CSV k,x1..xn,u1..um,received, as `covop simulate --log` writes)")
+      ->required();
+  cmd->add_option("--write-spec", o->write_spec, "write the identified spec here (all or nothing)")->required();
+  cmd->add_option("--model", o->model, "loss model: bernoulli (default) | markov");
+  cmd->add_option("--robust", o->robust, "robust loss: none (default) | huber | cauchy");
+  cmd->add_option("--robust-scale", o->robust_scale, "scale a of the robust loss, in units of ||r_k||_2 (default 1)");
+  cmd->add_option("--name", o->name, "the spec's name (default: <log stem>-identified)");
+  cmd->add_flag("--json", global.json, "JSON output");
+  cmd->callback([o, &global] { run_identify(*o, global); });
+}
+
+}  // namespace covop::app

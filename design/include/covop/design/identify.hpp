@@ -1,0 +1,190 @@
+#pragma once
+// Plant identification from a logged run (issue 5): a spec file estimated from the CSV
+// that `covop simulate SPEC --log FILE` writes (or any log in that format).
+//
+// Log format. Header `k,x1,..,xn,u1,..,um,received`, then rows k = k0, k0 + 1, ..., k0 + K
+// (consecutive). Row k holds the state x_k, the applied input u_k and received_k = 1 when
+// the state reached the controller (the switch was ON, gamma_k = 0). The last row only
+// contributes its state x_K: it has no transition after it (simulate pads it with u = 0,
+// received = 0), so its u and received are read, checked and dropped.
+//
+// Model (the paper's loop, core/model.hpp):
+//   x_{k+1} = A x_k + B u_k + w_k,  w_k i.i.d. with mean 0 and covariance W, k = 0..K-1,
+//   gamma_k = 1 - received_k, i.i.d. Bernoulli(p) or a two-state Markov chain with
+//   p = P(ON -> OFF), q = P(OFF -> ON), and u_k = -L x_k on received steps.
+//
+// Estimators. With z_k = [x_k; u_k] (p = n + m regressors), Z the K x p matrix of rows
+// z_k^T, X+ the K x n matrix of rows x_{k+1}^T and Theta = [A B] (n x p):
+//   Theta_hat  minimises (1/2) sum_k rho(||x_{k+1} - Theta z_k||_2^2), rho(s) = s for
+//              ordinary least squares; solved by Ceres (one residual block per transition,
+//              one parameter block per row of Theta, analytic Jacobians, Levenberg-
+//              Marquardt from Theta = 0; the problem is linear, so it converges in a few
+//              steps). Robust losses are Ceres' HuberLoss(a) (rho(s) = s for s <= a^2,
+//              2 a sqrt(s) - a^2 beyond) and CauchyLoss(a) (rho(s) = a^2 log(1 + s/a^2)),
+//              a = robust_scale in the units of ||r_k||_2; they are started from the
+//              ordinary least-squares solution (a second Ceres solve). Huber bounds the
+//              influence of a large residual, not of a large regressor: a glitched logged
+//              state (the response of one transition, then the regressor of the next)
+//              still pulls it off when the glitches are large (20 of 30 sigma in 5000
+//              rows: 17 SE); Cauchy's weights fall like a^2 / ||r||^2 and recover (2 SE).
+//   W_hat      = sum_k w_k r_k r_k^T / (sum_k w_k - p), r_k the residuals, w_k = rho'(s_k)
+//              (= 1 without a robust loss: the unbiased OLS estimate sum r r^T / (K - p)).
+//   SE         SE(Theta_ij) = sqrt(W_hat_ii [(Z^T D Z)^{-1}]_jj), D = diag(w_k): for OLS
+//              (D = I) the textbook standard error, exact under white noise independent of
+//              the regressors (w_k independent of z_k, which the loop guarantees: z_k depends
+//              on w_0..w_{k-1} only) and asymptotically so for non-Gaussian noise. With a
+//              robust loss it is the weighted least-squares formula with the weights held
+//              fixed (an approximation that ignores the estimation of the weights).
+//   Bernoulli  p_hat = #{k < K : gamma_k = 1} / K, SE = sqrt(p_hat (1 - p_hat) / K).
+//   Markov     over pairs (k, k + 1) with k + 1 <= K - 1: N_on = #{gamma_k = 0},
+//              N_off = #{gamma_k = 1}; p_hat = #{gamma_k = 0, gamma_{k+1} = 1} / N_on,
+//              q_hat = #{gamma_k = 1, gamma_{k+1} = 0} / N_off (the chain's maximum-
+//              likelihood estimates), SE = sqrt(p_hat (1 - p_hat) / N_on) and
+//              sqrt(q_hat (1 - q_hat) / N_off) (asymptotic, given the counts).
+//              pi0 is not estimated (one draw of gamma_0 says nothing about P(gamma_0 = 1)):
+//              the written spec starts the chain from its stationary law.
+//   L_hat      least squares of u_k = -L x_k over the received steps (QR), with
+//              relative residual ||U + X L^T||_F / ||U||_F (0 when U = 0): near 0 for an
+//              exact state feedback, larger with a quantizer (u_k = -L x_hat_k). With fewer
+//              than n received steps, or rank-deficient states there, no gain is estimated
+//              and the written spec asks for LQR with Q = I, R = I instead.
+//   P0         not identifiable from one trajectory (x_0 is a single draw, x_0 x_0^T has
+//              rank 1): P0 = W_hat, the covariance of a state that starts one step of
+//              process noise away from rest (PSD, in the units of the data).
+//   capacity   not identifiable from a log (it holds the applied inputs, not the channel's
+//              symbols): the written spec has infinite capacity.
+//
+// Identifiability: Z must have full column rank p. A loop that closes on every step with
+// an exact u = -L x has u linear in x and cannot be identified without excitation; lost
+// observations (u = 0 then) or quantization provide it. Checked by a column-pivoted QR
+// of Z with unit-norm columns: |R_jj| <= kRankTolerance |R_00| is rank deficient.
+//
+// Cost: O(K p^2 n) (QR and Ceres' dense QR on the K n x n p Jacobian; above
+// kDenseQrEntries Jacobian entries Ceres uses dense normal Cholesky instead).
+//
+// Errors (STYLE.md 3): bad input throws covop::InputError naming the field (the log's
+// path for file/CSV problems, "log.x" etc. for a LogData built in code, the option's name);
+// Ceres' non-convergence is a status in Identification::summary.
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "covop/core/summary.hpp"
+#include "covop/core/types.hpp"
+
+namespace covop::design {
+
+/// A column-pivoted R_jj at or below this fraction of R_00 (unit-norm columns) means Z is
+/// rank deficient: 1e6 eps leaves room for the rounding of a 17-digit log and of K-fold
+/// sums while still catching an exact u = -L x on every row (which lands near 1e-16).
+inline constexpr double kRankTolerance = 1e6 * 2.220446049250313e-16;
+/// Ceres' dense QR stores the K n x n (n + m) Jacobian; above this many entries (32 MiB)
+/// the solve switches to dense normal Cholesky (p x p normal equations).
+inline constexpr std::int64_t kDenseQrEntries = std::int64_t{1} << 22;
+
+enum class LossModelKind { kBernoulli, kMarkov };
+enum class RobustLoss { kNone, kHuber, kCauchy };
+std::string_view to_string(LossModelKind kind);  ///< "bernoulli" | "markov"
+std::string_view to_string(RobustLoss loss);     ///< "none" | "huber" | "cauchy"
+/// Throw InputError(field, ...) for an unknown name, listing the allowed ones.
+LossModelKind loss_model_from_string(std::string_view name, const std::string& field);
+RobustLoss robust_loss_from_string(std::string_view name, const std::string& field);
+
+struct IdentificationOptions {
+  LossModelKind loss_model = LossModelKind::kBernoulli;
+  RobustLoss robust_loss = RobustLoss::kNone;
+  /// a of HuberLoss(a) / CauchyLoss(a), in the units of ||r_k||_2; finite and > 0.
+  double robust_scale = 1;
+  int max_iterations = 100;  ///< Levenberg-Marquardt iterations per Ceres solve, >= 1
+  /// Throws InputError naming the field ("robust_scale", "max_iterations").
+  void validate() const;
+};
+
+/// A logged run, as read by read_log_csv or built in code.
+struct LogData {
+  std::string source;         ///< where it was read from ("" when built in code)
+  std::string hash;           ///< content_hash of the file's bytes ("" when built in code)
+  std::int64_t first_step = 0;  ///< k of the first row
+  Matrix x;                   ///< n x (K + 1): x_0 .. x_K
+  Matrix u;                   ///< m x K: u_0 .. u_{K-1} (the last row's u is dropped)
+  std::vector<int> received;  ///< K entries, 1: the state arrived (ON, gamma_k = 0)
+
+  int n() const { return static_cast<int>(x.rows()); }
+  int m() const { return static_cast<int>(u.rows()); }
+  std::int64_t transitions() const { return static_cast<std::int64_t>(u.cols()); }
+};
+
+/// Reads a log. Throws InputError with the path as the field: unreadable file ("cannot
+/// read ..."), empty file, a header other than k,x1..xn,u1..um,received (n, m >= 1),
+/// "line L: expected C columns (header), got D", a non-numeric or non-finite number
+/// ("line L: x2: expected a finite number, got 'nan'"), a k that is not an integer one
+/// above the previous row's, a received other than 0 or 1, fewer than two rows.
+LogData read_log_csv(const std::string& path);
+
+/// The loss model's estimates. For Bernoulli q, q_se are empty.
+struct LossEstimate {
+  LossModelKind model = LossModelKind::kBernoulli;
+  double p = 0;
+  double p_se = 0;
+  std::optional<double> q;
+  std::optional<double> q_se;
+  std::int64_t steps = 0;      ///< K (Bernoulli's denominator)
+  std::int64_t off_steps = 0;  ///< #{k < K : gamma_k = 1}
+  std::int64_t on_pairs = 0;   ///< Markov: N_on
+  std::int64_t off_pairs = 0;  ///< Markov: N_off
+  std::int64_t on_to_off = 0;  ///< Markov: #(ON at k, OFF at k + 1)
+  std::int64_t off_to_on = 0;  ///< Markov: #(OFF at k, ON at k + 1)
+  bool initial_off = false;    ///< gamma_0 (reported, not used as pi0)
+};
+
+/// The fitted state feedback u = -L x over the received steps.
+struct GainEstimate {
+  Matrix L;                      ///< m x n
+  double relative_residual = 0;  ///< ||U + X L^T||_F / ||U||_F (0 when U = 0)
+  std::int64_t rows = 0;         ///< received steps used
+};
+
+struct Identification {
+  std::string source;  ///< LogData::source
+  std::string hash;    ///< LogData::hash
+  std::int64_t transitions = 0;
+  Matrix A, B;         ///< estimates
+  Matrix A_se, B_se;   ///< standard errors, entrywise
+  Matrix W;            ///< residual covariance W_hat (symmetric PSD)
+  Matrix P0;           ///< = W (see the header comment)
+  LossEstimate loss;
+  std::optional<GainEstimate> gain;  ///< empty: too few received steps (LQR fallback)
+  RobustLoss robust_loss = RobustLoss::kNone;
+  double robust_scale = 1;
+  /// Things a reader must know: a fallback gain, a probability estimated at 0 or 1 (its
+  /// binomial SE is then 0 and says nothing), Ceres not converging.
+  std::vector<std::string> warnings;
+  /// Ceres: method_requested "least_squares" | "huber(a)" | "cauchy(a)", method_used
+  /// "ceres dense_qr" | "ceres dense_normal_cholesky"; termination from Ceres'
+  /// (CONVERGENCE -> converged, NO_CONVERGENCE -> max_iterations, FAILURE and
+  /// USER_FAILURE -> numerical_failure); iterations = Ceres' steps, summed over its
+  /// solves; relative_residual = ||gradient of the cost||_2 / (||X+||_F ||Z||_F) at the
+  /// solution (0 at an exact optimum); seconds = Ceres' total time; message = Ceres'.
+  Summary summary;
+};
+
+/// Fits the model above. Throws InputError: inconsistent LogData shapes ("log.u",
+/// "log.received"), non-finite entries ("log.x", "log.u"), received other than 0/1,
+/// too few transitions for the n + m parameters per equation ("log": K <= n + m),
+/// rank-deficient regressors ("log": not identifiable), robust weights summing to at
+/// most n + m ("robust_scale": too small), and for Markov a chain with no ON or no OFF
+/// step among k <= K - 2 ("loss": p or q cannot be estimated). Options are validated.
+Identification identify(const LogData& log, const IdentificationOptions& options = {});
+
+/// The spec document `covop analyze` reads: name, description (how each part was
+/// estimated, P0 = W_hat, capacity not identifiable), plant {A, B, W, P0}, gain {L} or
+/// {lqr: {Q: I, R: I}}, loss {model, p[, q]}, channel {capacity_bits: "inf"}.
+/// The document is checked with covop::parse_spec; a failure is a bug here and throws
+/// std::logic_error.
+nlohmann::json identified_spec(const Identification& identification, const std::string& name);
+
+}  // namespace covop::design

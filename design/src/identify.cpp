@@ -1,0 +1,590 @@
+// Plant identification from a logged run (issue 5); the model, estimators and their
+// assumptions are in identify.hpp.
+#include "covop/design/identify.hpp"
+
+#include <ceres/ceres.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <limits>
+#include <memory>
+#include <sstream>
+#include <stdexcept>
+#include <system_error>
+
+#include "covop/core/errors.hpp"
+#include "covop/core/json_io.hpp"
+#include "covop/core/linalg.hpp"
+#include "covop/core/spec.hpp"
+
+namespace covop::design {
+
+// ---- enums and options ---------------------------------------------------------------------
+
+std::string_view to_string(LossModelKind kind) {
+  switch (kind) {
+    case LossModelKind::kBernoulli: return "bernoulli";
+    case LossModelKind::kMarkov: return "markov";
+  }
+  return "unknown";
+}
+
+std::string_view to_string(RobustLoss loss) {
+  switch (loss) {
+    case RobustLoss::kNone: return "none";
+    case RobustLoss::kHuber: return "huber";
+    case RobustLoss::kCauchy: return "cauchy";
+  }
+  return "unknown";
+}
+
+LossModelKind loss_model_from_string(std::string_view name, const std::string& field) {
+  for (const auto kind : {LossModelKind::kBernoulli, LossModelKind::kMarkov})
+    if (name == to_string(kind)) return kind;
+  throw InputError(field, "unknown loss model '" + std::string(name) + "' (allowed: bernoulli, markov)");
+}
+
+RobustLoss robust_loss_from_string(std::string_view name, const std::string& field) {
+  for (const auto loss : {RobustLoss::kNone, RobustLoss::kHuber, RobustLoss::kCauchy})
+    if (name == to_string(loss)) return loss;
+  throw InputError(field, "unknown robust loss '" + std::string(name) + "' (allowed: none, huber, cauchy)");
+}
+
+namespace {
+
+/// Six significant digits, for messages and the spec's description.
+std::string shown(double value) {
+  char buffer[32];
+  std::snprintf(buffer, sizeof buffer, "%.6g", value);
+  return buffer;
+}
+
+}  // namespace
+
+void IdentificationOptions::validate() const {
+  if (!(std::isfinite(robust_scale) && robust_scale > 0))
+    throw InputError("robust_scale", "must be finite and > 0, got " + shown(robust_scale));
+  if (max_iterations < 1)
+    throw InputError("max_iterations", "must be >= 1, got " + std::to_string(max_iterations));
+}
+
+// ---- the CSV log ---------------------------------------------------------------------------
+
+namespace {
+
+std::vector<std::string_view> split_commas(std::string_view line) {
+  std::vector<std::string_view> cells;
+  std::size_t start = 0;
+  while (true) {
+    const std::size_t comma = line.find(',', start);
+    cells.push_back(line.substr(start, comma == std::string_view::npos ? std::string_view::npos : comma - start));
+    if (comma == std::string_view::npos) return cells;
+    start = comma + 1;
+  }
+}
+
+/// "x1", "x2", ...: the index after `prefix`, or 0 when the cell is not prefix<digits>.
+int indexed_name(std::string_view cell, char prefix) {
+  if (cell.size() < 2 || cell[0] != prefix || cell[1] == '0') return 0;
+  int index = 0;
+  const auto [end, error] = std::from_chars(cell.data() + 1, cell.data() + cell.size(), index);
+  return error == std::errc() && end == cell.data() + cell.size() ? index : 0;
+}
+
+std::string quoted(std::string_view text) {
+  constexpr std::size_t kShown = 40;  // a runaway cell is cut in the message
+  return "'" + std::string(text.substr(0, kShown)) + (text.size() > kShown ? "...'" : "'");
+}
+
+}  // namespace
+
+LogData read_log_csv(const std::string& path) {
+  std::string bytes;
+  {
+    const auto fail = [&path](int error) {
+      throw InputError(path, std::string("cannot read the log: ") + std::strerror(error));
+    };
+    std::unique_ptr<std::FILE, int (*)(std::FILE*)> file(std::fopen(path.c_str(), "rb"), &std::fclose);
+    if (!file) fail(errno);
+    char buffer[1 << 16];
+    while (const std::size_t count = std::fread(buffer, 1, sizeof buffer, file.get())) bytes.append(buffer, count);
+    if (std::ferror(file.get())) fail(errno);  // e.g. EISDIR: fopen succeeds on a folder
+  }
+  if (bytes.empty()) throw InputError(path, "empty file (expected the header k,x1..xn,u1..um,received)");
+
+  // Lines, without a trailing "\r"; one final newline is allowed, blank lines are not.
+  std::vector<std::string_view> lines;
+  {
+    std::string_view rest(bytes);
+    while (!rest.empty()) {
+      const std::size_t newline = rest.find('\n');
+      std::string_view line = rest.substr(0, newline);
+      if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
+      lines.push_back(line);
+      if (newline == std::string_view::npos) break;
+      rest.remove_prefix(newline + 1);
+    }
+  }
+
+  // Header: k, x1..xn, u1..um, received.
+  const std::vector<std::string_view> header = split_commas(lines.front());
+  const std::string expected_header = "k,x1..xn,u1..um,received with n, m >= 1";
+  const auto bad_header = [&](const std::string& why) {
+    throw InputError(path, "line 1: expected the header " + expected_header + "; " + why + " (got " +
+                               quoted(lines.front()) + ")");
+  };
+  if (header.size() < 4 || header.front() != "k" || header.back() != "received")
+    bad_header("it must start with k and end with received, with at least one x and one u");
+  int n = 0, m = 0;
+  std::size_t column = 1;
+  while (column + 1 < header.size() && indexed_name(header[column], 'x') == n + 1) ++n, ++column;
+  while (column + 1 < header.size() && indexed_name(header[column], 'u') == m + 1) ++m, ++column;
+  if (n == 0) bad_header("no state columns x1, x2, ...");
+  if (m == 0) bad_header("no input columns u1, u2, ... after x" + std::to_string(n));
+  if (column + 1 != header.size())
+    bad_header("column " + std::to_string(column + 1) + " is " + quoted(header[column]) + ", expected " +
+               (m ? "u" + std::to_string(m + 1) : "x" + std::to_string(n + 1)) + " or received");
+  const std::size_t columns = header.size();
+
+  std::size_t rows = lines.size() - 1;
+  if (rows > 0 && lines.back().empty()) --rows;  // the final newline
+  if (rows < 2)
+    throw InputError(path, "expected at least two rows after the header (one transition), got " +
+                               std::to_string(rows));
+
+  LogData log;
+  log.source = path;
+  log.hash = content_hash(bytes);
+  log.x.resize(n, static_cast<Eigen::Index>(rows));
+  log.u.resize(m, static_cast<Eigen::Index>(rows - 1));
+  log.received.resize(rows - 1);
+  std::vector<std::string_view> cells;
+  for (std::size_t r = 0; r < rows; ++r) {
+    const std::string where = "line " + std::to_string(r + 2) + ": ";
+    const std::string_view line = lines[r + 1];
+    if (line.empty()) throw InputError(path, where + "blank line inside the log");
+    cells = split_commas(line);
+    if (cells.size() != columns)
+      throw InputError(path, where + "expected " + std::to_string(columns) + " columns (as the header), got " +
+                                 std::to_string(cells.size()));
+    // k: an integer one above the previous row's.
+    std::int64_t k = 0;
+    {
+      const auto cell = cells[0];
+      const auto [end, error] = std::from_chars(cell.data(), cell.data() + cell.size(), k);
+      if (error != std::errc() || end != cell.data() + cell.size())
+        throw InputError(path, where + "k: expected an integer, got " + quoted(cell));
+      if (r == 0) {
+        log.first_step = k;
+      } else if (k != log.first_step + static_cast<std::int64_t>(r)) {
+        throw InputError(path, where + "k: expected " + std::to_string(log.first_step + static_cast<std::int64_t>(r)) +
+                                   " (rows must be consecutive steps), got " + quoted(cell));
+      }
+    }
+    for (std::size_t c = 1; c + 1 < columns; ++c) {
+      const auto cell = cells[c];
+      // from_chars takes no leading '+' (other writers than covop may emit one).
+      const std::string_view digits = cell.size() > 1 && cell[0] == '+' && cell[1] != '-' ? cell.substr(1) : cell;
+      double value = 0;
+      const auto [end, error] = std::from_chars(digits.data(), digits.data() + digits.size(), value);
+      if (error != std::errc() || end != digits.data() + digits.size() || !std::isfinite(value))
+        throw InputError(path, where + std::string(header[c]) + ": expected a finite number, got " + quoted(cell));
+      const int i = static_cast<int>(c) - 1;
+      if (i < n) {
+        log.x(i, static_cast<Eigen::Index>(r)) = value;
+      } else if (r + 1 < rows) {  // the last row's u is padding
+        log.u(i - n, static_cast<Eigen::Index>(r)) = value;
+      }
+    }
+    const auto cell = cells.back();
+    if (cell != "0" && cell != "1")
+      throw InputError(path, where + "received: expected 0 or 1, got " + quoted(cell));
+    if (r + 1 < rows) log.received[r] = cell == "1" ? 1 : 0;
+  }
+  return log;
+}
+
+// ---- identification -------------------------------------------------------------------------
+
+namespace {
+
+/// r = x_{k+1} - Theta z_k for one transition; parameter block i is row i of Theta.
+/// The Jacobian of r_i with respect to block i is -z_k^T, zero for the other blocks.
+class TransitionResidual final : public ceres::CostFunction {
+ public:
+  TransitionResidual(const double* z, const double* x_next, int n, int p)
+      : z_(z), x_next_(x_next), n_(n), p_(p) {
+    set_num_residuals(n);
+    for (int i = 0; i < n; ++i) mutable_parameter_block_sizes()->push_back(p);
+  }
+
+  bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override {
+    for (int i = 0; i < n_; ++i) {
+      double prediction = 0;
+      for (int j = 0; j < p_; ++j) prediction += parameters[i][j] * z_[j];
+      residuals[i] = x_next_[i] - prediction;
+    }
+    if (jacobians) {
+      for (int i = 0; i < n_; ++i) {
+        if (!jacobians[i]) continue;
+        double* J = jacobians[i];  // n x p, row-major
+        std::fill(J, J + n_ * p_, 0.0);
+        for (int j = 0; j < p_; ++j) J[i * p_ + j] = -z_[j];
+      }
+    }
+    return true;
+  }
+
+ private:
+  const double* z_;
+  const double* x_next_;
+  int n_, p_;
+};
+
+std::unique_ptr<ceres::LossFunction> make_loss(RobustLoss loss, double scale) {
+  switch (loss) {
+    case RobustLoss::kNone: return nullptr;
+    case RobustLoss::kHuber: return std::make_unique<ceres::HuberLoss>(scale);
+    case RobustLoss::kCauchy: return std::make_unique<ceres::CauchyLoss>(scale);
+  }
+  return nullptr;
+}
+
+Termination termination_from_ceres(ceres::TerminationType type) {
+  switch (type) {
+    case ceres::CONVERGENCE:
+    case ceres::USER_SUCCESS: return Termination::kConverged;
+    case ceres::NO_CONVERGENCE: return Termination::kMaxIterations;
+    case ceres::FAILURE:
+    case ceres::USER_FAILURE: return Termination::kNumericalFailure;
+  }
+  return Termination::kNumericalFailure;
+}
+
+/// One Ceres solve of the transitions' least-squares problem from `theta` (n x p,
+/// row-major, updated in place). Returns Ceres' summary; `gradient_norm` receives
+/// ||grad||_2 of the cost at the solution.
+ceres::Solver::Summary solve_with_ceres(const Matrix& Zt, const Matrix& X1, const ceres::LossFunction* loss,
+                                        int max_iterations, std::vector<double>& theta, double& gradient_norm) {
+  const int n = static_cast<int>(X1.rows()), p = static_cast<int>(Zt.rows());
+  const Eigen::Index K = X1.cols();
+  ceres::Problem::Options problem_options;
+  problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  ceres::Problem problem(problem_options);
+  std::vector<double*> blocks;
+  for (int i = 0; i < n; ++i) {
+    blocks.push_back(theta.data() + static_cast<std::ptrdiff_t>(i) * p);
+    problem.AddParameterBlock(blocks.back(), p);
+  }
+  for (Eigen::Index k = 0; k < K; ++k)
+    problem.AddResidualBlock(new TransitionResidual(Zt.col(k).data(), X1.col(k).data(), n, p),
+                             const_cast<ceres::LossFunction*>(loss), blocks);
+
+  ceres::Solver::Options options;
+  const std::int64_t jacobian_entries = static_cast<std::int64_t>(K) * n * n * p;
+  options.linear_solver_type = jacobian_entries <= kDenseQrEntries ? ceres::DENSE_QR : ceres::DENSE_NORMAL_CHOLESKY;
+  options.max_num_iterations = max_iterations;
+  options.logging_type = ceres::SILENT;
+  options.minimizer_progress_to_stdout = false;
+  // The residuals are linear in Theta: the largest trust region (Ceres' maximum, 1e16)
+  // makes the first Levenberg-Marquardt step the Gauss-Newton one, which solves ordinary
+  // least squares up to the damping 1e-16; the next changes the cost by ~1e-15 relative.
+  // A function tolerance of 1e-13 stops there (Ceres' default 1e-6 would stop far from
+  // the optimum once a robust loss makes the problem nonlinear; one below round-off makes
+  // Ceres try, and reject, steps that only move rounding errors).
+  options.initial_trust_region_radius = 1e16;
+  options.function_tolerance = 1e-13;
+  options.gradient_tolerance = 1e-15;
+  options.parameter_tolerance = 1e-15;
+  options.num_threads = 1;
+  ceres::Solver::Summary summary;
+  ceres::Solve(options, &problem, &summary);
+
+  ceres::Problem::EvaluateOptions evaluate;
+  evaluate.parameter_blocks = blocks;
+  double cost = 0;
+  std::vector<double> gradient;
+  problem.Evaluate(evaluate, &cost, nullptr, &gradient, nullptr);
+  double squared = 0;
+  for (const double g : gradient) squared += g * g;
+  gradient_norm = std::sqrt(squared);
+  return summary;
+}
+
+/// Columns of M scaled to unit norm (zero columns stay zero); `norms` receives the norms.
+Matrix unit_columns(const Matrix& M, Vector& norms) {
+  norms = M.colwise().norm().transpose();
+  Matrix scaled = M;
+  for (Eigen::Index j = 0; j < M.cols(); ++j)
+    if (norms(j) > 0) scaled.col(j) /= norms(j);
+  return scaled;
+}
+
+/// (M^T M)^{-1} from a column-pivoted QR of M with unit-norm columns; empty when M is
+/// rank deficient at kRankTolerance. `rank` receives the numerical rank.
+Matrix inverse_gram(const Matrix& M, Eigen::Index& rank) {
+  Vector norms;
+  const Matrix scaled = unit_columns(M, norms);
+  Eigen::ColPivHouseholderQR<Matrix> qr(scaled);
+  qr.setThreshold(kRankTolerance);
+  rank = qr.rank();
+  if (rank < M.cols() || (norms.array() == 0).any()) return Matrix();
+  const Eigen::Index p = M.cols();
+  const Matrix R = qr.matrixR().topLeftCorner(p, p).triangularView<Eigen::Upper>();
+  const Matrix R_inverse = R.triangularView<Eigen::Upper>().solve(Matrix::Identity(p, p));
+  // scaled = Q R P^T, so (scaled^T scaled)^{-1} = P R^{-1} R^{-T} P^T; then undo the scaling.
+  const auto& P = qr.colsPermutation();
+  Matrix inverse = P * (R_inverse * R_inverse.transpose()) * P.transpose();
+  const Vector inverse_norms = norms.cwiseInverse();
+  return inverse_norms.asDiagonal() * inverse * inverse_norms.asDiagonal();
+}
+
+void check_log(const LogData& log) {
+  const Eigen::Index K = log.u.cols();
+  if (log.x.rows() < 1) throw InputError("log.x", "expected at least one state (n >= 1), got 0 rows");
+  if (log.u.rows() < 1) throw InputError("log.u", "expected at least one input (m >= 1), got 0 rows");
+  if (log.x.cols() != K + 1)
+    throw InputError("log.u", "expected one column per transition, K = " + std::to_string(log.x.cols() - 1) +
+                                  " (x has K + 1 columns), got " + std::to_string(K));
+  if (static_cast<Eigen::Index>(log.received.size()) != K)
+    throw InputError("log.received", "expected one entry per transition (" + std::to_string(K) + "), got " +
+                                         std::to_string(log.received.size()));
+  if (!all_finite(log.x)) throw InputError("log.x", "must be finite (it has NaN or Inf entries)");
+  if (!all_finite(log.u)) throw InputError("log.u", "must be finite (it has NaN or Inf entries)");
+  for (std::size_t k = 0; k < log.received.size(); ++k)
+    if (log.received[k] != 0 && log.received[k] != 1)
+      throw InputError("log.received", "entry " + std::to_string(k) + ": expected 0 or 1, got " +
+                                           std::to_string(log.received[k]));
+}
+
+LossEstimate estimate_loss(const LogData& log, LossModelKind model, std::vector<std::string>& warnings) {
+  const std::int64_t K = log.transitions();
+  LossEstimate loss;
+  loss.model = model;
+  loss.steps = K;
+  const auto off = [&log](std::int64_t k) { return log.received[static_cast<std::size_t>(k)] == 0; };
+  for (std::int64_t k = 0; k < K; ++k) loss.off_steps += off(k) ? 1 : 0;
+  loss.initial_off = off(0);
+  const auto note_boundary = [&warnings](const std::string& what, double value, std::int64_t count) {
+    if (value == 0 || value == 1)
+      warnings.push_back(what + " is estimated at " + shown(value) + " from " + std::to_string(count) +
+                         " steps: its binomial standard error is 0, which says nothing about its uncertainty");
+  };
+  if (model == LossModelKind::kBernoulli) {
+    loss.p = static_cast<double>(loss.off_steps) / static_cast<double>(K);
+    loss.p_se = std::sqrt(loss.p * (1 - loss.p) / static_cast<double>(K));
+    note_boundary("p = P(OFF)", loss.p, K);
+    return loss;
+  }
+  for (std::int64_t k = 0; k + 1 < K; ++k) {
+    if (off(k)) {
+      ++loss.off_pairs;
+      loss.off_to_on += off(k + 1) ? 0 : 1;
+    } else {
+      ++loss.on_pairs;
+      loss.on_to_off += off(k + 1) ? 1 : 0;
+    }
+  }
+  if (loss.on_pairs == 0)
+    throw InputError("loss", "markov: no ON step (received = 1) is followed by another logged step, so p = "
+                             "P(ON -> OFF) cannot be estimated; use --model bernoulli or a longer log");
+  if (loss.off_pairs == 0)
+    throw InputError("loss", "markov: no OFF step (received = 0) is followed by another logged step, so q = "
+                             "P(OFF -> ON) cannot be estimated; use --model bernoulli or a longer log");
+  const double N_on = static_cast<double>(loss.on_pairs), N_off = static_cast<double>(loss.off_pairs);
+  loss.p = static_cast<double>(loss.on_to_off) / N_on;
+  loss.q = static_cast<double>(loss.off_to_on) / N_off;
+  loss.p_se = std::sqrt(loss.p * (1 - loss.p) / N_on);
+  loss.q_se = std::sqrt(*loss.q * (1 - *loss.q) / N_off);
+  note_boundary("p = P(ON -> OFF)", loss.p, loss.on_pairs);
+  note_boundary("q = P(OFF -> ON)", *loss.q, loss.off_pairs);
+  return loss;
+}
+
+std::optional<GainEstimate> estimate_gain(const LogData& log, std::vector<std::string>& warnings) {
+  const int n = log.n(), m = log.m();
+  std::vector<Eigen::Index> rows;
+  for (std::size_t k = 0; k < log.received.size(); ++k)
+    if (log.received[k] == 1) rows.push_back(static_cast<Eigen::Index>(k));
+  const auto fallback = [&](const std::string& why) {
+    warnings.push_back("no gain estimated: " + why + "; the written spec designs an LQR gain (Q = I, R = I)");
+    return std::nullopt;
+  };
+  if (static_cast<int>(rows.size()) < n)
+    return fallback(std::to_string(rows.size()) + " received steps, fewer than the n = " + std::to_string(n) +
+                    " needed to fit u = -L x");
+  Matrix X(static_cast<Eigen::Index>(rows.size()), n), U(static_cast<Eigen::Index>(rows.size()), m);
+  for (std::size_t r = 0; r < rows.size(); ++r) {
+    X.row(static_cast<Eigen::Index>(r)) = log.x.col(rows[r]).transpose();
+    U.row(static_cast<Eigen::Index>(r)) = log.u.col(rows[r]).transpose();
+  }
+  Vector norms;
+  const Matrix scaled = unit_columns(X, norms);
+  Eigen::ColPivHouseholderQR<Matrix> qr(scaled);
+  qr.setThreshold(kRankTolerance);
+  if (qr.rank() < n || (norms.array() == 0).any())
+    return fallback("the states of the received steps are rank deficient (rank " + std::to_string(qr.rank()) +
+                    " < n = " + std::to_string(n) + ")");
+  // X L^T = -U in the least-squares sense; scaled = X diag(norms)^{-1}.
+  const Matrix Lt = norms.cwiseInverse().asDiagonal() * qr.solve(Matrix(-U));
+  GainEstimate gain;
+  gain.L = Lt.transpose();
+  gain.rows = static_cast<std::int64_t>(rows.size());
+  const double u_norm = U.norm();
+  gain.relative_residual = u_norm > 0 ? (U + X * Lt).norm() / u_norm : 0.0;
+  return gain;
+}
+
+std::string method_requested(RobustLoss loss, double scale) {
+  if (loss == RobustLoss::kNone) return "least_squares";
+  return std::string(to_string(loss)) + "(" + shown(scale) + ")";
+}
+
+}  // namespace
+
+Identification identify(const LogData& log, const IdentificationOptions& options) {
+  options.validate();
+  check_log(log);
+  const int n = log.n(), m = log.m(), p = n + m;
+  const Eigen::Index K = log.u.cols();
+  if (K <= p)
+    throw InputError("log", std::to_string(K) + " transitions are too few: each of the n = " + std::to_string(n) +
+                                " equations has n + m = " + std::to_string(p) +
+                                " parameters and W needs K - (n + m) > 0 degrees of freedom");
+
+  // Regressors z_k = [x_k; u_k] as columns (Ceres reads them in place), responses x_{k+1}.
+  Matrix Zt(p, K);
+  Zt.topRows(n) = log.x.leftCols(K);
+  Zt.bottomRows(m) = log.u;
+  const Matrix X1 = log.x.rightCols(K);
+  const Matrix Z = Zt.transpose();
+
+  Eigen::Index rank = 0;
+  Matrix inverse = inverse_gram(Z, rank);
+  if (inverse.size() == 0)
+    throw InputError("log", "the regressors [x_k, u_k] have rank " + std::to_string(rank) + " < n + m = " +
+                                std::to_string(p) +
+                                ": A and B are not identifiable from this log (a loop that closes on every "
+                                "step with u = -L x needs excitation: lost observations, dither or quantization)");
+
+  Identification result;
+  result.source = log.source;
+  result.hash = log.hash;
+  result.transitions = K;
+  result.robust_loss = options.robust_loss;
+  result.robust_scale = options.robust_scale;
+
+  // Theta by Ceres: ordinary least squares from Theta = 0, then the robust loss (if any)
+  // from the OLS solution.
+  std::vector<double> theta(static_cast<std::size_t>(n) * p, 0.0);
+  double gradient_norm = 0;
+  ceres::Solver::Summary ceres_summary =
+      solve_with_ceres(Zt, X1, nullptr, options.max_iterations, theta, gradient_norm);
+  int iterations = ceres_summary.num_successful_steps + ceres_summary.num_unsuccessful_steps;
+  double seconds = ceres_summary.total_time_in_seconds;
+  const std::unique_ptr<ceres::LossFunction> loss = make_loss(options.robust_loss, options.robust_scale);
+  if (loss && ceres_summary.IsSolutionUsable()) {
+    ceres_summary = solve_with_ceres(Zt, X1, loss.get(), options.max_iterations, theta, gradient_norm);
+    iterations += ceres_summary.num_successful_steps + ceres_summary.num_unsuccessful_steps;
+    seconds += ceres_summary.total_time_in_seconds;
+  }
+  const Matrix Theta = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+      theta.data(), n, p);
+  Summary& summary = result.summary;
+  summary.method_requested = method_requested(options.robust_loss, options.robust_scale);
+  summary.method_used = std::string("ceres ") + ceres::LinearSolverTypeToString(ceres_summary.linear_solver_type_used);
+  summary.termination = termination_from_ceres(ceres_summary.termination_type);
+  summary.message = ceres_summary.message;
+  summary.iterations = iterations;
+  summary.seconds = seconds;
+  const double scale = X1.norm() * Z.norm();
+  summary.relative_residual = scale > 0 ? gradient_norm / scale : gradient_norm;
+  if (!all_finite(Theta))
+    throw std::runtime_error("identify: Ceres returned non-finite parameters (" + ceres_summary.message + ")");
+  if (!summary.converged())
+    result.warnings.push_back("Ceres did not converge (" + std::string(to_string(summary.termination)) + ": " +
+                              summary.message + "); the estimates are its last iterate");
+
+  result.A = Theta.leftCols(n);
+  result.B = Theta.rightCols(m);
+
+  // Residuals, the (robust) weights rho'(s_k), W_hat and the standard errors.
+  const Matrix residuals = X1 - Theta * Zt;  // n x K
+  Vector weights = Vector::Ones(K);
+  if (loss) {
+    for (Eigen::Index k = 0; k < K; ++k) {
+      double rho[3];
+      loss->Evaluate(residuals.col(k).squaredNorm(), rho);
+      weights(k) = rho[1];
+    }
+    const double effective = weights.sum() - p;
+    if (!(effective > 0))
+      throw InputError("robust_scale", "too small: the robust weights rho'(s_k) sum to " + shown(weights.sum()) +
+                                           " <= n + m = " + std::to_string(p) + ", so W cannot be estimated");
+    inverse = inverse_gram(weights.cwiseSqrt().asDiagonal() * Z, rank);
+    if (inverse.size() == 0)
+      throw InputError("robust_scale", "too small: the robust weights leave the regressors rank " +
+                                           std::to_string(rank) + " < n + m = " + std::to_string(p));
+  }
+  result.W = symmetrize(residuals * weights.asDiagonal() * residuals.transpose() / (weights.sum() - p));
+  result.P0 = result.W;
+  Matrix se(n, p);
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < p; ++j) se(i, j) = std::sqrt(std::max(0.0, result.W(i, i) * inverse(j, j)));
+  result.A_se = se.leftCols(n);
+  result.B_se = se.rightCols(m);
+
+  result.loss = estimate_loss(log, options.loss_model, result.warnings);
+  result.gain = estimate_gain(log, result.warnings);
+  return result;
+}
+
+// ---- the spec ---------------------------------------------------------------------------
+
+nlohmann::json identified_spec(const Identification& id, const std::string& name) {
+  using nlohmann::json;
+  const int n = static_cast<int>(id.A.rows()), m = static_cast<int>(id.B.cols());
+  std::ostringstream description;
+  description << "Identified by covop identify from "
+              << (id.source.empty() ? std::string("a log built in code") : "'" + id.source + "'")
+              << (id.hash.empty() ? "" : " (" + id.hash + ")") << ", " << id.transitions
+              << " transitions. A, B: " << (id.robust_loss == RobustLoss::kNone ? "least squares" : id.summary.method_requested + " robust fit")
+              << " of x_{k+1} on [x_k, u_k] (" << id.summary.method_used << "). W: residual covariance / (K - (n + m))"
+              << (id.robust_loss == RobustLoss::kNone ? "" : ", robust-weighted") << ". P0 = W (the initial covariance "
+              << "is not identifiable from one trajectory). Loss: " << to_string(id.loss.model) << ", p = "
+              << shown(id.loss.p) << " +- " << shown(id.loss.p_se);
+  if (id.loss.q) description << ", q = " << shown(*id.loss.q) << " +- " << shown(*id.loss.q_se) << ", pi0 stationary";
+  description << " (1 SE). Gain: ";
+  if (id.gain)
+    description << "least squares of u = -L x over " << id.gain->rows << " received steps (relative residual "
+                << shown(id.gain->relative_residual) << ")";
+  else
+    description << "not identifiable from the log, LQR with Q = I, R = I instead";
+  description << ". Channel capacity is not identifiable from a log: infinite.";
+
+  json plant = {{"A", matrix_to_json(id.A)}, {"B", matrix_to_json(id.B)}, {"W", matrix_to_json(id.W)},
+                {"P0", matrix_to_json(id.P0)}};
+  json gain = id.gain ? json{{"L", matrix_to_json(id.gain->L)}}
+                      : json{{"lqr", {{"Q", matrix_to_json(Matrix::Identity(n, n))},
+                                      {"R", matrix_to_json(Matrix::Identity(m, m))}}}};
+  json loss = {{"model", std::string(to_string(id.loss.model))}, {"p", finite_number(id.loss.p, "loss.p")}};
+  if (id.loss.q) loss["q"] = finite_number(*id.loss.q, "loss.q");
+  json document = {{"name", name},
+                   {"description", description.str()},
+                   {"plant", plant},
+                   {"gain", gain},
+                   {"loss", loss},
+                   {"channel", {{"capacity_bits", "inf"}}}};
+  try {
+    parse_spec(document);
+  } catch (const InputError& error) {
+    throw std::logic_error(std::string("identified_spec: the identified spec fails validation: ") + error.what());
+  }
+  return document;
+}
+
+}  // namespace covop::design

@@ -1,0 +1,222 @@
+// End-to-end tests of `covop identify` (issue 5): logs written by `covop simulate --log`
+// from the example specs are identified back, within the standard errors the command
+// reports, and the spec it writes is accepted by `covop analyze`. Bad input exits 2 and
+// writes nothing.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "apps/cli_runner.hpp"
+#include "covop/core/spec.hpp"
+
+namespace covop {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using cli_test::CliFixture;
+using cli_test::ErrorObject;
+using cli_test::Example;
+using cli_test::ReadFile;
+using cli_test::RunResult;
+
+/// "Within three standard errors": a 3-sigma band, 99.7% for each Gaussian estimate.
+constexpr double kSigmas = 3;
+/// identify's L against analyze's LQR L on a log of an exact state feedback (infinite
+/// capacity): u_k = -L x_k is logged with 17 significant digits, so the refit agrees to
+/// about cond(X) 1e-17 relative; 1e-10 leaves headroom for cond(X) up to ~1e6.
+constexpr double kExactGainRefit = 1e-10;
+
+json ReadJson(const fs::path& path) { return json::parse(ReadFile(path)); }
+
+/// Every entry of `estimate` within `sigmas` of its `se` from `truth` (arrays of rows).
+::testing::AssertionResult WithinStandardErrors(const json& estimate, const json& se, const json& truth,
+                                                double sigmas) {
+  if (!truth.is_array() || estimate.size() != truth.size() || se.size() != truth.size())
+    return ::testing::AssertionFailure() << "shapes differ: " << estimate.dump() << " vs " << truth.dump();
+  for (std::size_t i = 0; i < truth.size(); ++i)
+    for (std::size_t j = 0; j < truth[i].size(); ++j) {
+      const double z = (estimate[i][j].get<double>() - truth[i][j].get<double>()) / se[i][j].get<double>();
+      if (!(std::abs(z) <= sigmas))
+        return ::testing::AssertionFailure() << "entry (" << i << ", " << j << "): " << estimate[i][j] << " is " << z
+                                             << " SE (SE " << se[i][j] << ") from " << truth[i][j];
+    }
+  return ::testing::AssertionSuccess();
+}
+
+class CliIdentify : public CliFixture {
+ protected:
+  /// `covop simulate SPEC --steps 10000 --trajectories 1 --seed 7 --log LOG --quiet`;
+  /// returns LOG's path. The simulate outputs go to capture/, so work/ holds the log only.
+  std::string SimulateLog(const std::string& spec, const std::string& name) {
+    const std::string log = (work_ / name).string();
+    const RunResult r = Run({"simulate", spec, "--steps", "10000", "--trajectories", "1", "--seed", "7", "--log", log,
+                             "--quiet", "--out", (capture_ / ("simulate-" + name)).string()});
+    EXPECT_EQ(r.exit_code, 0) << r.command << "\n" << r.err;
+    return log;
+  }
+};
+
+TEST_F(CliIdentify, PendulumLogRecoversTheSpecWithinThreeStandardErrors) {
+  const json truth = ReadJson(Example("pendulum-2x2.json"));  // A = [[1.2, 1], [0, 1.1]], B = [[0], [1]], p = 0.1
+  const std::string log = SimulateLog(Example("pendulum-2x2.json"), "pendulum.csv");
+  const std::string spec = (work_ / "identified.json").string();
+  const json doc = RunJson({"identify", log, "--write-spec", spec, "--json"});
+
+  EXPECT_EQ(doc["command"], "identify");
+  EXPECT_TRUE(doc["covop_version"].is_string());
+  EXPECT_EQ(doc["log_path"], log);
+  EXPECT_EQ(doc["log_hash"], content_hash(ReadFile(log)));
+  EXPECT_EQ(doc["spec_path"], spec);
+  EXPECT_EQ(doc["transitions"], 10000);  // rows k = 0..10000, the last one has no transition
+  EXPECT_EQ(doc["name"], "pendulum-identified");
+
+  EXPECT_TRUE(WithinStandardErrors(doc["A"], doc["A_se"], truth["plant"]["A"], kSigmas));
+  EXPECT_TRUE(WithinStandardErrors(doc["B"], doc["B_se"], truth["plant"]["B"], kSigmas));
+  // W: for Gaussian noise SE(W_ij) = sqrt((W_ij^2 + W_ii W_jj) / K) (Wishart), around the
+  // spec's W = I: sqrt(2 / K) on the diagonal, sqrt(1 / K) off it.
+  const double K = 10000;
+  const json W_se = {{std::sqrt(2 / K), std::sqrt(1 / K)}, {std::sqrt(1 / K), std::sqrt(2 / K)}};
+  EXPECT_TRUE(WithinStandardErrors(doc["W"], W_se, truth["plant"]["W"], kSigmas));
+  EXPECT_EQ(doc["P0"], doc["W"]);  // the documented P0 = W_hat
+
+  const json& loss = doc["loss"];
+  EXPECT_EQ(loss["model"], "bernoulli");
+  EXPECT_NEAR(loss["p"].get<double>(), truth["loss"]["p"].get<double>(), kSigmas * loss["p_se"].get<double>());
+  // Bernoulli's binomial SE, sqrt(p (1 - p) / K), from the reported p.
+  const double p = loss["p"];
+  EXPECT_DOUBLE_EQ(loss["p_se"].get<double>(), std::sqrt(p * (1 - p) / K));
+  EXPECT_TRUE(loss["q"].is_null());
+  EXPECT_TRUE(loss["q_se"].is_null());
+
+  // The gain: fitted over the received steps; with the spec's 8-bit quantizer u = -L x_hat,
+  // so the fit is not exact and says so.
+  ASSERT_TRUE(doc["gain"].is_object());
+  EXPECT_EQ(doc["gain"]["rows"].get<int>() + doc["loss"]["off_steps"].get<int>(), 10000);
+  EXPECT_GT(doc["gain"]["relative_residual"].get<double>(), 0.0);
+
+  const json& summary = doc["summary"];
+  EXPECT_EQ(summary["method"], "ceres DENSE_QR");
+  EXPECT_EQ(summary["termination"], "converged");
+  EXPECT_GE(summary["iterations"].get<int>(), 1);
+  EXPECT_GE(summary["seconds"].get<double>(), 0.0);
+
+  // The written spec: what the JSON reported, infinite capacity, and `covop analyze` takes it.
+  const json written = ReadJson(spec);
+  EXPECT_EQ(written["plant"]["A"], doc["A"]);
+  EXPECT_EQ(written["gain"]["L"], doc["gain"]["L"]);
+  EXPECT_EQ(written["channel"]["capacity_bits"], "inf");
+  const json analysis = RunJson({"analyze", spec, "--json"});
+  EXPECT_EQ(analysis["name"], "pendulum-identified");
+  EXPECT_EQ(analysis["bernoulli"]["p"], doc["loss"]["p"]);
+  EXPECT_TRUE(analysis["capacity"]["bits"].is_null());
+}
+
+TEST_F(CliIdentify, MarkovLogsRecoverPAndQWithinThreeStandardErrors) {
+  // two-input-3x3-markov.json: p = 0.1, q = 0.6, LQR gain, infinite capacity;
+  // paper-markov-scalar.json: p = 0.05, q = 0.95, L = 2.9, 6-bit quantizer.
+  for (const std::string example : {"two-input-3x3-markov.json", "paper-markov-scalar.json"}) {
+    SCOPED_TRACE(example);
+    const json truth = ReadJson(Example(example));
+    const std::string log = SimulateLog(Example(example), "markov.csv");
+    const std::string spec = (work_ / "identified.json").string();
+    const json doc = RunJson({"identify", log, "--model", "markov", "--write-spec", spec, "--json"});
+    const json& loss = doc["loss"];
+    EXPECT_EQ(loss["model"], "markov");
+    EXPECT_NEAR(loss["p"].get<double>(), truth["loss"]["p"].get<double>(), kSigmas * loss["p_se"].get<double>());
+    EXPECT_NEAR(loss["q"].get<double>(), truth["loss"]["q"].get<double>(), kSigmas * loss["q_se"].get<double>());
+    // The chain's binomial SEs from its pair counts.
+    const double p = loss["p"], q = loss["q"];
+    EXPECT_DOUBLE_EQ(loss["p_se"].get<double>(), std::sqrt(p * (1 - p) / loss["on_pairs"].get<double>()));
+    EXPECT_DOUBLE_EQ(loss["q_se"].get<double>(), std::sqrt(q * (1 - q) / loss["off_pairs"].get<double>()));
+    // A 1x1 matrix in a spec may be a plain number; identify always writes arrays of rows.
+    const auto rows = [](const json& M) { return M.is_number() ? json{{M}} : M; };
+    EXPECT_TRUE(WithinStandardErrors(doc["A"], doc["A_se"], rows(truth["plant"]["A"]), kSigmas));
+    EXPECT_TRUE(WithinStandardErrors(doc["B"], doc["B_se"], rows(truth["plant"]["B"]), kSigmas));
+
+    const json written = ReadJson(spec);
+    EXPECT_EQ(written["loss"]["model"], "markov");
+    EXPECT_FALSE(written["loss"].contains("pi0"));  // stationary start, as documented
+    const json analysis = RunJson({"analyze", spec, "--json"});
+    EXPECT_EQ(analysis["markov"]["p"], loss["p"]);
+    EXPECT_EQ(analysis["markov"]["q"], loss["q"]);
+  }
+}
+
+TEST_F(CliIdentify, ExactStateFeedbackGivesTheSpecsGainBack) {
+  // two-input-3x3-markov.json has infinite capacity, so u_k = -L x_k exactly on received
+  // steps: the refit equals the LQR gain `covop analyze` designs for the spec.
+  const std::string log = SimulateLog(Example("two-input-3x3-markov.json"), "exact.csv");
+  const json doc = RunJson({"identify", log, "--write-spec", (work_ / "s.json").string(), "--json"});
+  const json designed = RunJson({"analyze", Example("two-input-3x3-markov.json"), "--json"});
+  ASSERT_TRUE(doc["gain"].is_object());
+  std::vector<std::vector<double>> L = designed["gain"]["L"];
+  EXPECT_TRUE(cli_test::NearMatrix(doc["gain"]["L"], L, kExactGainRefit));
+  EXPECT_LE(doc["gain"]["relative_residual"].get<double>(), kExactGainRefit);
+}
+
+TEST_F(CliIdentify, HumanReportNameAndRobustLoss) {
+  const std::string log = SimulateLog(Example("pendulum-2x2.json"), "p.csv");
+  const std::string spec = (work_ / "robust.json").string();
+  const RunResult r = Run({"identify", log, "--write-spec", spec, "--robust", "huber", "--robust-scale", "2",
+                           "--name", "my-plant"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  for (const std::string& needle : std::vector<std::string>{"A (+- standard error)", "B (+- standard error)", "W (residual covariance)",
+                                   "loss (bernoulli): p = ", "gain: L = ", "ceres: ceres DENSE_QR: converged",
+                                   "capacity is not identifiable", "spec written to " + spec})
+    EXPECT_NE(r.out.find(needle), std::string::npos) << needle << "\n" << r.out;
+  const json written = ReadJson(spec);
+  EXPECT_EQ(written["name"], "my-plant");
+  EXPECT_NE(written["description"].get<std::string>().find("huber(2)"), std::string::npos);
+  const json doc = RunJson({"identify", log, "--write-spec", spec, "--robust", "cauchy", "--json"});
+  EXPECT_EQ(doc["summary"]["method_requested"], "cauchy(1)");
+  EXPECT_EQ(doc["robust"]["loss"], "cauchy");
+}
+
+TEST_F(CliIdentify, BadInputExitsTwoAndWritesNothing) {
+  const std::string good = SimulateLog(Example("pendulum-2x2.json"), "good.csv");
+  const auto write = [this](const std::string& name, const std::string& text) { return WriteSpec(name, text); };
+  const std::string header = "k,x1,u1,received\n";
+  const std::string columns = write("columns.csv", header + "0,1,2,1\n1,1,0\n");
+  const std::string wrong_header = write("header.csv", "k,x1,y1,received\n0,1,2,1\n1,1,0,0\n");
+  const std::string not_finite = write("nan.csv", header + "0,1,2,1\n1,nan,0,0\n");
+  const std::string received = write("received.csv", header + "0,1,2,2\n1,1,0,0\n");
+  const std::string too_few = write("few.csv", header + "0,1,-0.5,1\n1,0.4,0,0\n2,0.3,0,0\n");  // K = 2 <= n + m
+  const std::string never_off = write("never_off.csv", header + "0,1,-0.5,1\n1,0.4,0.1,1\n2,0.3,-0.2,1\n3,-0.2,0.3,1\n4,0.5,0,0\n");
+  fs::create_directories(work_ / "folder.json");
+  const std::string missing = (work_ / "missing.csv").string();
+
+  const std::string spec = (work_ / "out.json").string();
+  const std::vector<std::pair<std::vector<std::string>, std::string>> cases = {
+      {{"identify", missing, "--write-spec", spec}, missing},
+      {{"identify", columns, "--write-spec", spec}, columns},
+      {{"identify", wrong_header, "--write-spec", spec}, wrong_header},
+      {{"identify", not_finite, "--write-spec", spec}, not_finite},
+      {{"identify", received, "--write-spec", spec}, received},
+      {{"identify", too_few, "--write-spec", spec}, "log"},
+      {{"identify", never_off, "--model", "markov", "--write-spec", spec}, "loss"},
+      {{"identify", good, "--write-spec", (work_ / "folder.json").string()}, "--write-spec"},
+      {{"identify", good, "--write-spec", (work_ / "no" / "such" / "s.json").string()}, "--write-spec"},
+      {{"identify", good, "--write-spec", spec, "--model", "gilbert"}, "--model"},
+      {{"identify", good, "--write-spec", spec, "--robust", "tukey"}, "--robust"},
+      {{"identify", good, "--write-spec", spec, "--robust-scale", "0"}, "--robust-scale"},
+      {{"identify", good, "--write-spec", spec, "--robust-scale", "-2"}, "--robust-scale"},
+      // Huber weights a / ||r_k|| ~ 1e-12 sum below n + m: W cannot be estimated.
+      {{"identify", good, "--write-spec", spec, "--robust", "huber", "--robust-scale", "1e-12"}, "--robust-scale"},
+      {{"identify", good}, "command line"},  // --write-spec is required
+  };
+  const std::set<std::string> before = WorkFiles();
+  for (auto [args, field] : cases) {
+    args.push_back("--json");
+    const RunResult r = Run(args);
+    EXPECT_EQ(r.exit_code, 2) << r.command << "\n" << r.err;
+    const json error = ErrorObject(r.err);
+    ASSERT_TRUE(error.is_object()) << r.command << "\n" << r.err;
+    EXPECT_EQ(error["error"]["field"], field) << r.command << "\n" << r.err;
+    EXPECT_TRUE(r.out.empty()) << r.command << "\n" << r.out;
+    EXPECT_EQ(WorkFiles(), before) << r.command;  // no spec, no temporary file
+  }
+}
+
+}  // namespace
+}  // namespace covop
