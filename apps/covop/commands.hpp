@@ -19,5 +19,6 @@ void register_curves(CLI::App& app, GlobalOptions& global);
 void register_simulate(CLI::App& app, GlobalOptions& global);
 void register_design(CLI::App& app, GlobalOptions& global);
 void register_identify(CLI::App& app, GlobalOptions& global);
+void register_verify(CLI::App& app, GlobalOptions& global);
 
 }  // namespace covop::app

@@ -151,7 +151,7 @@ void run_curves(const CurvesOptions& o, const GlobalOptions& global) {
                               {"pq_ratio_paper_markov", *paper::theorem13_ratio_bound(alpha, b, l, INFINITY)}};
     series.push_back(s);
   }
-  json doc = file ? provenance(*file, "curves") : json{{"covop_version", kVersion}, {"command", "curves"}, {"name", nullptr}, {"spec_hash", nullptr}};
+  json doc = file ? provenance(*file, "curves") : json{{"covop_version", kVersion}, {"command", "curves"}, {"name", nullptr}, {"spec_hash", nullptr}, {"spec_path", nullptr}};
   doc["closed_loop"] = closed;
   doc["b"] = b;
   doc["capacity_bits"] = capacities;

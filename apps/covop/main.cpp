@@ -42,6 +42,7 @@ int main(int argc, char** argv) {
   covop::app::register_simulate(app, global);
   covop::app::register_design(app, global);
   covop::app::register_identify(app, global);
+  covop::app::register_verify(app, global);
   covop::app::register_bench(app, global);
 
   try {

@@ -117,14 +117,17 @@ class CliFixture : public ::testing::Test {
   }
 
   /// Runs covop with `args` (no shell involved), stdin from /dev/null.
-  RunResult Run(const std::vector<std::string>& args) {
+  RunResult Run(const std::vector<std::string>& args) { return RunProgram(COVOP_BINARY, args); }
+
+  /// Runs `program` (a path) with `args`, as Run does for covop (e.g. mpirun).
+  RunResult RunProgram(const std::string& program, const std::vector<std::string>& args) {
     RunResult result;
-    result.command = "covop";
+    result.command = fs::path(program).filename().string();
     for (const auto& a : args) result.command += " " + a;
     const std::string out_path = (capture_ / "stdout").string();
     const std::string err_path = (capture_ / "stderr").string();
 
-    std::vector<std::string> storage{COVOP_BINARY};
+    std::vector<std::string> storage{program};
     storage.insert(storage.end(), args.begin(), args.end());
     std::vector<char*> argv;
     for (auto& s : storage) argv.push_back(s.data());
@@ -139,7 +142,7 @@ class CliFixture : public ::testing::Test {
     const int spawned = posix_spawn(&pid, argv[0], &actions, nullptr, argv.data(), environ);
     posix_spawn_file_actions_destroy(&actions);
     if (spawned != 0) {
-      ADD_FAILURE() << "posix_spawn(" << COVOP_BINARY << ") failed: " << std::strerror(spawned);
+      ADD_FAILURE() << "posix_spawn(" << program << ") failed: " << std::strerror(spawned);
       return result;
     }
     int status = 0;

@@ -1,0 +1,75 @@
+#pragma once
+// `covop verify`: batch checks of theory against simulation (issue 6).
+//
+// Each point (a system at one p, q, capacity) gets three verdicts:
+//  * exact: rho < 1 for the exact spectral radius of the second-moment recursion the
+//    Monte Carlo estimators sample — the loop itself at infinite capacity; at finite
+//    capacity the paper's quantization-noise model (scalar: Lemmas 2-3/11-12; vector:
+//    Algorithm 2, whose mean recursion is block triangular in (E[P 1{j}], E[Delta^2 1{j}]),
+//    so rho = max(rho of the covariance operator, rho of the step recursion)). The
+//    `exact_of` field says which.
+//  * paper: Theorem 4 (scalar, finite C) or Theorem 7 (Bernoulli); Theorem 13 (scalar,
+//    finite C) or the Theorem 13/16 ratio test (Markov); "none" where the paper's
+//    premise fails (||A - BL||_2 >= 1).
+//  * mc: the growth rate fitted (Ceres, design/growth_fit.hpp) to the estimated
+//    E ||x_k||^2: "unstable" when rho_fitted - 3 se > 1, "stable" when rho_fitted + 3 se < 1
+//    or when the curve shows no significant transient over the fit window (bounded);
+//    "inconclusive" otherwise, with the reason (heavy tails for plain/conditional when
+//    E||x||^4 is infinite, or the budget).
+// classification, the first that applies: contradiction (mc decided and differs from
+// exact: a bug alarm), paper_wrong (paper decided, differs from exact, mc agrees with
+// exact), inconclusive (mc undecided), agrees.
+//
+// Randomness: point i of the batch uses the seed splitmix64(seed, i) for its paths, so
+// a point's result does not depend on which thread or MPI rank computes it.
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "covop/core/spec.hpp"
+
+namespace covop::app {
+
+struct BatchSystem {
+  std::string label;  ///< the path as written, or "systems[i] (inline)"
+  SpecFile file;
+};
+
+struct Batch {
+  std::string path;
+  std::string hash;
+  std::vector<BatchSystem> systems;
+  std::optional<std::vector<double>> p, q, capacity_bits;
+  std::string estimator = "importance";
+  std::int64_t trajectories = 20000;
+  std::int64_t steps = 200;
+  std::uint64_t seed = 1;
+};
+
+/// Reads and validates a batch file (InputError naming the field, e.g. "systems[2]",
+/// "sweeps.p[1]"). Spec paths are relative to the batch file's folder or absolute.
+Batch load_batch(const std::string& path);
+
+/// One (system, p, q, capacity) to check.
+struct PointSpec {
+  int index = 0;
+  int system = 0;
+  Spec spec;  ///< with the point's loss and capacity applied
+};
+std::vector<PointSpec> expand_points(const Batch& batch);
+
+/// Everything verify reports about a point, as JSON (the unit that MPI ranks exchange).
+/// Keys: index, system, system_index, model, p, q, capacity_bits, exact_verdict,
+/// paper_verdict, mc_verdict, rho_exact, exact_of, rho_fitted, rho_fitted_se,
+/// asymptote_fitted, asymptote_fitted_se, asymptote_exact, paper_rule, paper_bound,
+/// classification, reason, estimator, seed, trajectories, steps, seconds, curve
+/// {k, mc_mean, mc_se, theory}, fit_summary.
+nlohmann::json evaluate_point(const Batch& batch, const PointSpec& point, int threads);
+
+/// classification from the three verdicts (the header's order).
+std::string classify(const std::string& exact, const std::string& paper, const std::string& mc);
+
+}  // namespace covop::app

@@ -1,0 +1,232 @@
+#include "covop/design/growth_fit.hpp"
+
+#include <ceres/ceres.h>
+
+#include <Eigen/Dense>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <string>
+
+namespace covop::design {
+namespace {
+
+constexpr double kInfinity = std::numeric_limits<double>::infinity();
+
+/// (m_hat - (s + c exp(log_rho (k - K)))) / se; parameters {log_rho, c, s}.
+struct CurveResidual {
+  double offset, estimate, inverse_se;
+  template <typename T>
+  bool operator()(const T* const parameters, T* residual) const {
+    const T model = parameters[2] + parameters[1] * exp(parameters[0] * offset);
+    residual[0] = (T(estimate) - model) * inverse_se;
+    return true;
+  }
+};
+
+struct Attempt {
+  double parameters[3];
+  double reference = 0;  ///< the step where c is the transient's size
+  ceres::Solver::Summary summary;
+};
+
+}  // namespace
+
+void GrowthFitOptions::validate() const {
+  if (!(start_fraction >= 0 && start_fraction < 1))
+    throw std::invalid_argument("GrowthFitOptions.start_fraction must be in [0, 1)");
+  if (max_iterations < 1) throw std::invalid_argument("GrowthFitOptions.max_iterations must be >= 1");
+}
+
+GrowthFit fit_growth(const std::vector<double>& steps, const std::vector<double>& estimates,
+                     const std::vector<double>& standard_errors, const GrowthFitOptions& options) {
+  options.validate();
+  if (steps.size() != estimates.size() || steps.size() != standard_errors.size())
+    throw std::invalid_argument("fit_growth: steps, estimates and standard_errors must have one length");
+  const auto start = std::chrono::steady_clock::now();
+  const double K = steps.empty() ? 0 : steps.back();
+  const double first = steps.empty() ? 0 : steps.front() + options.start_fraction * (K - steps.front());
+  std::vector<std::size_t> used;
+  for (std::size_t i = 0; i < steps.size(); ++i) {
+    if (i > 0 && !(steps[i] > steps[i - 1])) throw std::invalid_argument("fit_growth: steps must increase");
+    if (!std::isfinite(estimates[i]) || estimates[i] < 0)
+      throw std::invalid_argument("fit_growth: estimates must be finite and >= 0");
+    if (!(standard_errors[i] >= 0) || !std::isfinite(standard_errors[i]))
+      throw std::invalid_argument("fit_growth: standard errors must be finite and >= 0");
+    if (steps[i] >= first) used.push_back(i);
+  }
+  if (used.size() < 4) throw std::invalid_argument("fit_growth: needs at least 4 points after start_fraction");
+
+  GrowthFit out;
+  out.points = static_cast<int>(used.size());
+  out.summary.method_requested = out.summary.method_used = "ceres levenberg-marquardt dense_qr";
+  // Variable projection for the start: for a fixed rho the model is linear in (c, s), so
+  // the profile cost is a 2 x 2 weighted least-squares problem. Scan log rho, refine the
+  // best bracket by golden section, then let Ceres polish all three parameters (the
+  // valley is long and narrow: c and log rho are nearly collinear, and started far away
+  // Levenberg-Marquardt stops short of the optimum).
+  const auto reference_for = [&](double log_rho) { return log_rho > 0 ? K : steps[used.front()]; };
+  const auto profile = [&](double log_rho, double* c_out, double* s_out) {
+    const double r = reference_for(log_rho);
+    double a11 = 0, a12 = 0, a22 = 0, b1 = 0, b2 = 0;
+    for (const std::size_t i : used) {
+      const double se = std::max(standard_errors[i], 1e-12 * std::max(estimates[i], 1e-300));
+      const double w = 1 / (se * se), g = std::exp(log_rho * (steps[i] - r));
+      a11 += w * g * g; a12 += w * g; a22 += w; b1 += w * g * estimates[i]; b2 += w * estimates[i];
+    }
+    const double det = a11 * a22 - a12 * a12;
+    double c = 0, s = b2 / a22;
+    if (std::abs(det) > 1e-14 * a11 * a22) {
+      c = (b1 * a22 - b2 * a12) / det;
+      s = (a11 * b2 - a12 * b1) / det;
+    }
+    double cost = 0;
+    for (const std::size_t i : used) {
+      const double se = std::max(standard_errors[i], 1e-12 * std::max(estimates[i], 1e-300));
+      const double e = (estimates[i] - s - c * std::exp(log_rho * (steps[i] - r))) / se;
+      cost += e * e;
+    }
+    if (c_out) *c_out = c;
+    if (s_out) *s_out = s;
+    return std::isfinite(cost) ? cost : kInfinity;
+  };
+  constexpr int kScan = 240;
+  const double lo = std::log(0.02), hi = std::log(3.0);
+  int best_index = 0;
+  double best_cost = kInfinity;
+  for (int j = 0; j <= kScan; ++j) {
+    const double cost = profile(lo + (hi - lo) * j / kScan, nullptr, nullptr);
+    if (cost < best_cost) { best_cost = cost; best_index = j; }
+  }
+  double a = lo + (hi - lo) * std::max(0, best_index - 1) / kScan, b = lo + (hi - lo) * std::min(kScan, best_index + 1) / kScan;
+  const double golden = (std::sqrt(5.0) - 1) / 2;
+  double x1 = b - golden * (b - a), x2 = a + golden * (b - a);
+  double f1 = profile(x1, nullptr, nullptr), f2 = profile(x2, nullptr, nullptr);
+  for (int it = 0; it < 200 && b - a > 1e-13; ++it) {
+    if (f1 < f2) { b = x2; x2 = x1; f2 = f1; x1 = b - golden * (b - a); f1 = profile(x1, nullptr, nullptr); }
+    else { a = x1; x1 = x2; f1 = f2; x2 = a + golden * (b - a); f2 = profile(x2, nullptr, nullptr); }
+  }
+  const std::vector<double> log_rho_starts = {0.5 * (a + b)};
+
+  ceres::Solver::Options solver_options;
+  solver_options.linear_solver_type = ceres::DENSE_QR;
+  solver_options.max_num_iterations = options.max_iterations;
+  solver_options.function_tolerance = 1e-14;
+  solver_options.parameter_tolerance = 1e-14;
+  solver_options.gradient_tolerance = 1e-16;
+  solver_options.logging_type = ceres::SILENT;
+  // The parameters live on very different scales (log rho ~ 0.1, c and s ~ m): a large
+  // first trust region lets Levenberg-Marquardt take the Gauss-Newton step at once
+  // instead of stopping on a tiny relative decrease.
+  solver_options.initial_trust_region_radius = 1e16;
+
+  const auto build = [&](ceres::Problem& problem, double* parameters, double reference) {
+    for (const std::size_t i : used) {
+      const double se = std::max(standard_errors[i], 1e-12 * std::max(estimates[i], 1e-300));
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<CurveResidual, 1, 3>(
+                                   new CurveResidual{steps[i] - reference, estimates[i], 1 / se}),
+                               nullptr, parameters);
+    }
+  };
+  Attempt best;
+  bool have_best = false;
+  int iterations = 0;
+  for (const double log_rho : log_rho_starts) {
+    Attempt attempt;
+    // Growth is parameterised at the last step, decay at the first fitted one, so that
+    // c stays O(m) (rho^(k - ref) never overflows where the model is evaluated).
+    attempt.reference = reference_for(log_rho);
+    attempt.parameters[0] = log_rho;
+    profile(log_rho, &attempt.parameters[1], &attempt.parameters[2]);
+    ceres::Problem problem;
+    build(problem, attempt.parameters, attempt.reference);
+    ceres::Solve(solver_options, &problem, &attempt.summary);
+    iterations += static_cast<int>(attempt.summary.iterations.size());
+    // Restart from the result while that still lowers the cost (a stop on the relative
+    // decrease can come early on this badly scaled problem).
+    for (int restart = 0; restart < 5 && std::isfinite(attempt.summary.final_cost); ++restart) {
+      ceres::Solver::Summary again;
+      const double before = attempt.summary.final_cost;
+      ceres::Solve(solver_options, &problem, &again);
+      iterations += static_cast<int>(again.iterations.size());
+      const double initial = attempt.summary.initial_cost;
+      attempt.summary = again;
+      attempt.summary.initial_cost = initial;
+      if (!(again.final_cost < before * (1 - 1e-12))) break;
+    }
+    if (!std::isfinite(attempt.summary.final_cost)) continue;
+    if (!have_best || attempt.summary.final_cost < best.summary.final_cost) {
+      best = attempt;
+      have_best = true;
+    }
+  }
+  out.summary.iterations = iterations;
+  out.summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  if (!have_best) {
+    out.summary.termination = Termination::kNumericalFailure;
+    out.summary.message = "every Ceres start produced non-finite costs";
+    out.rho_se = out.asymptote_se = out.amplitude_se = kInfinity;
+    return out;
+  }
+  out.rho = std::exp(best.parameters[0]);
+  out.amplitude = best.parameters[1];
+  out.asymptote = best.parameters[2];
+  const int dof = std::max(1, out.points - 3);
+  out.reduced_chi_square = 2 * best.summary.final_cost / dof;
+  out.summary.relative_residual =
+      best.summary.initial_cost > 0 ? best.summary.final_cost / best.summary.initial_cost : 0;
+
+  // Standard errors: (J^T J)^{-1} of the whitened problem at the optimum, with J's columns
+  // scaled to unit norm first (c and s are in units of m, log rho is not: unscaled the
+  // normal matrix can have condition 1e70) and a truncated SVD: a direction with a
+  // singular value below 1e-10 of the largest is not identified, and every parameter
+  // with a weight above 1e-6 on it gets an infinite standard error (e.g. the asymptote s
+  // of a growing curve, or rho of a flat one).
+  const double log_rho = best.parameters[0], c = best.parameters[1];
+  Eigen::MatrixXd J(used.size(), 3);
+  for (std::size_t r = 0; r < used.size(); ++r) {
+    const std::size_t i = used[r];
+    const double se = std::max(standard_errors[i], 1e-12 * std::max(estimates[i], 1e-300));
+    const double offset = steps[i] - best.reference, growth = std::exp(log_rho * offset);
+    J(r, 0) = c * offset * growth / se;
+    J(r, 1) = growth / se;
+    J(r, 2) = 1 / se;
+  }
+  Eigen::Vector3d scale;
+  for (int j = 0; j < 3; ++j) scale(j) = J.col(j).norm() > 0 ? 1 / J.col(j).norm() : 0.0;
+  const Eigen::MatrixXd scaled = J * scale.asDiagonal();
+  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(scaled, Eigen::ComputeThinV);
+  const Eigen::Vector3d sigma = svd.singularValues();
+  const Eigen::Matrix3d V = svd.matrixV();
+  Eigen::Vector3d variance = Eigen::Vector3d::Zero();
+  Eigen::Vector3d identified = Eigen::Vector3d::Ones();
+  for (int k = 0; k < 3; ++k) {
+    if (sigma(k) > 1e-10 * sigma(0)) {
+      variance += (V.col(k).array().square() / (sigma(k) * sigma(k))).matrix();
+    } else {
+      for (int j = 0; j < 3; ++j)
+        if (std::abs(V(j, k)) > 1e-6) identified(j) = 0;
+    }
+  }
+  const double chi = std::max(1.0, out.reduced_chi_square);
+  const auto se_of = [&](int j) {
+    return identified(j) > 0 && scale(j) > 0 ? std::sqrt(variance(j) * chi) * scale(j) : kInfinity;
+  };
+  out.rho_se = out.rho * se_of(0);  // delta method: d rho = rho d log_rho
+  out.amplitude_se = se_of(1);
+  out.asymptote_se = se_of(2);
+  out.summary.termination = best.summary.IsSolutionUsable() ? Termination::kConverged : Termination::kMaxIterations;
+  out.summary.message = best.summary.BriefReport();
+  // Without a significant transient the growth rate is not identified, whatever the
+  // covariance says.
+  if (!(std::abs(out.amplitude) > 3 * out.amplitude_se)) {
+    out.rho_se = kInfinity;
+    out.summary.message += "; no significant transient (|c| <= 3 se): rho not identified";
+  }
+  return out;
+}
+
+}  // namespace covop::design

@@ -1,0 +1,211 @@
+// End-to-end tests of `covop verify` (issue 6): the classification of the paper's
+// examples, outputs, determinism over threads and MPI ranks, and bad batches.
+#include "cli_runner.hpp"
+
+#include <cstdlib>
+
+namespace covop::cli_test {
+namespace {
+
+/// The paper's four examples and the two vector examples (issue 6's batch).
+const std::vector<std::string> kSixExamples = {
+    "paper-bernoulli-scalar.json", "paper-bernoulli-scalar-trajectory.json", "paper-markov-scalar.json",
+    "paper-markov-scalar-bursty.json", "pendulum-2x2.json", "two-input-3x3-markov.json"};
+
+/// The README's column contract for verify.csv (issue 6), then covop's own `reason`.
+const std::string kCsvHeader =
+    "system,p,q,capacity_bits,exact_verdict,paper_verdict,mc_verdict,rho_exact,rho_fitted,rho_fitted_se,"
+    "classification,reason";
+
+std::vector<std::string> SplitLines(const std::string& text) {
+  std::vector<std::string> lines;
+  std::istringstream in(text);
+  for (std::string line; std::getline(in, line);) lines.push_back(line);
+  return lines;
+}
+
+std::vector<std::string> SplitCsv(const std::string& line) {
+  std::vector<std::string> cells;
+  std::stringstream in(line);
+  for (std::string cell; std::getline(in, cell, ',');) cells.push_back(cell);
+  if (!line.empty() && line.back() == ',') cells.push_back("");
+  return cells;
+}
+
+class VerifyCli : public CliFixture {
+ protected:
+  /// A batch over the six examples (absolute paths), small budget.
+  std::string SixExampleBatch(const std::string& extra = "") {
+    std::string systems;
+    for (const auto& e : kSixExamples) systems += (systems.empty() ? "\"" : ", \"") + Example(e) + "\"";
+    return WriteSpec("batch.json", "{\"systems\": [" + systems + "], \"trajectories\": 20000, \"steps\": 200" +
+                                       extra + "}");
+  }
+};
+
+TEST_F(VerifyCli, PaperExamplesClassifyBurstyAsPaperWrongAndNothingAsContradiction) {
+  const std::string batch = SixExampleBatch();
+  const fs::path out = work_ / "out";
+  const RunResult r = Run({"verify", batch, "--out", out.string(), "--threads", "2"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto lines = SplitLines(ReadFile(out / "verify.csv"));
+  ASSERT_EQ(lines.size(), 7u);
+  EXPECT_EQ(lines[0], kCsvHeader);
+  std::map<std::string, std::vector<std::string>> rows;
+  for (std::size_t i = 1; i < lines.size(); ++i) {
+    const auto cells = SplitCsv(lines[i]);
+    ASSERT_EQ(cells.size(), 12u) << lines[i];
+    rows[cells[0]] = cells;
+    EXPECT_NE(cells[10], "contradiction") << lines[i];
+  }
+  // paper-markov-scalar-bursty: exact rho = 1.1663 (unstable: long OFF bursts, README),
+  // the paper's ratio test says stable, Monte Carlo sees the growth.
+  ASSERT_TRUE(rows.count("paper-markov-scalar-bursty"));
+  const auto& bursty = rows["paper-markov-scalar-bursty"];
+  EXPECT_EQ(bursty[4], "unstable");
+  EXPECT_EQ(bursty[5], "stable");
+  EXPECT_EQ(bursty[6], "unstable");
+  EXPECT_EQ(bursty[10], "paper_wrong");
+  EXPECT_NEAR(std::stod(bursty[7]), 1.1663, 1e-4);  // analyze's exact rho (README)
+  // The fitted growth rate is within 3 standard errors of the exact one.
+  EXPECT_LE(std::abs(std::stod(bursty[8]) - std::stod(bursty[7])), 3 * std::stod(bursty[9]));
+  // The paper's Bernoulli scalar example at p = 0.05 is stable for everyone, and the
+  // trajectory example at p = 0.1 unstable for everyone (p* = 0.0783, Theorem 4 agrees).
+  EXPECT_EQ(rows["paper-bernoulli-scalar"][10], "agrees");
+  EXPECT_EQ(rows["paper-bernoulli-scalar-trajectory"][4], "unstable");
+  EXPECT_EQ(rows["paper-bernoulli-scalar-trajectory"][10], "agrees");
+  // The pendulum: ||A - BL||_2 = 1.73 >= 1, so the paper has no verdict.
+  EXPECT_EQ(rows["pendulum-2x2"][5], "none");
+
+  // Outputs: no timings in the CSV; verify.json carries them; the reports are self-contained.
+  const json result = json::parse(ReadFile(out / "verify.json"));
+  EXPECT_EQ(result["command"], "verify");
+  EXPECT_EQ(result["counts"]["contradiction"], 0);
+  EXPECT_EQ(result["counts"]["paper_wrong"], 1);
+  EXPECT_TRUE(result["timing"]["seconds"].is_number());
+  EXPECT_EQ(result["timing"]["points"].size(), 6u);
+  for (const auto& pt : result["points"]) EXPECT_FALSE(pt.contains("seconds"));
+  EXPECT_EQ(lines[0].find("seconds"), std::string::npos);
+  const std::string md = ReadFile(out / "report.md");
+  EXPECT_NE(md.find("paper_wrong"), std::string::npos);
+  const std::string html = ReadFile(out / "report.html");
+  EXPECT_NE(html.find("<table>"), std::string::npos);
+  if (fs::exists(out / "rho.png")) {
+    EXPECT_NE(html.find("data:image/png;base64,"), std::string::npos);  // embedded, no external files
+    EXPECT_NE(md.find("![rho](rho.png)"), std::string::npos);
+  }
+  EXPECT_FALSE(ContainsNan(ReadFile(out / "verify.json")));
+}
+
+TEST_F(VerifyCli, ThreadCountDoesNotChangeTheResults) {
+  const std::string batch = SixExampleBatch(", \"trajectories\": 4000, \"steps\": 60");
+  ASSERT_EQ(Run({"verify", batch, "--out", (work_ / "one").string(), "--threads", "1"}).exit_code, 0);
+  ASSERT_EQ(Run({"verify", batch, "--out", (work_ / "two").string(), "--threads", "2"}).exit_code, 0);
+  EXPECT_EQ(ReadFile(work_ / "one" / "verify.csv"), ReadFile(work_ / "two" / "verify.csv"));
+}
+
+TEST_F(VerifyCli, SweepsExpandEverySystemOverTheGrid) {
+  // Bernoulli specs take the p sweep only; Markov specs take p x q.
+  const std::string batch = WriteSpec(
+      "sweep.json", "{\"systems\": [\"" + Example("paper-bernoulli-scalar.json") + "\", \"" +
+                        Example("paper-markov-scalar.json") +
+                        "\"], \"sweeps\": {\"p\": [0.02, 0.05], \"q\": [0.95, 1.0], \"capacity_bits\": [\"inf\"]},"
+                        " \"estimator\": \"importance\", \"trajectories\": 2000, \"steps\": 60, \"seed\": 3}");
+  const fs::path out = work_ / "out";
+  const RunResult r = Run({"verify", batch, "--out", out.string(), "--json"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json result = json::parse(r.out);
+  ASSERT_EQ(result["points"].size(), 2u + 4u);
+  for (const auto& pt : result["points"]) {
+    EXPECT_EQ(pt["capacity_bits"], "inf");
+    if (pt["model"] == "bernoulli") EXPECT_TRUE(pt["q"].is_null());
+    // Infinite capacity, scalar: exact rho = p alpha^2 + (1-p) c^2 for Bernoulli (closed form).
+    if (pt["model"] == "bernoulli") {
+      const double p = pt["p"].get<double>();
+      EXPECT_NEAR(pt["rho_exact"].get<double>(), p * 3.3 * 3.3 + (1 - p) * 0.4 * 0.4, 1e-12);
+    }
+    EXPECT_NE(pt["classification"], "contradiction") << pt.dump();
+  }
+}
+
+TEST_F(VerifyCli, InlineSpecsAndRelativePaths) {
+  fs::copy_file(Example("pendulum-2x2.json"), work_ / "pendulum.json");
+  const std::string batch = WriteSpec(
+      "inline.json", R"({"systems": ["pendulum.json", {"name": "inline-scalar", "plant": {"A": 1.5, "B": 1, "W": 1, "P0": 1},
+        "gain": {"L": 1.0}, "loss": {"model": "bernoulli", "p": 0.2}}], "trajectories": 2000, "steps": 40})");
+  const RunResult r = Run({"verify", batch, "--out", (work_ / "out").string(), "--json"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json result = json::parse(r.out);
+  ASSERT_EQ(result["points"].size(), 2u);
+  EXPECT_EQ(result["points"][0]["system"], "pendulum-2x2");
+  EXPECT_EQ(result["points"][1]["system"], "inline-scalar");
+  // alpha = 1.5, c = 0.5, p = 0.2: rho = 0.2 * 2.25 + 0.8 * 0.25 = 0.65 (closed form).
+  EXPECT_NEAR(result["points"][1]["rho_exact"].get<double>(), 0.65, 1e-12);
+}
+
+struct BadBatch {
+  std::string name, text, field;
+};
+
+TEST_F(VerifyCli, BadBatchesExitTwoNamingTheFieldAndWriteNothing) {
+  const std::string spec = Example("pendulum-2x2.json");
+  const std::vector<BadBatch> cases = {
+      {"no_systems", R"({"steps": 10})", "systems"},
+      {"empty_systems", R"({"systems": []})", "systems"},
+      {"unknown_key", "{\"systems\": [\"" + spec + "\"], \"speed\": 1}", "speed"},
+      {"missing_spec", R"({"systems": ["nowhere.json"]})", "systems[0]"},
+      {"bad_inline", R"({"systems": [{"plant": {"A": [[1, 2]]}}]})", "systems[0]"},
+      {"p_out_of_range", "{\"systems\": [\"" + spec + "\"], \"sweeps\": {\"p\": [0.1, 1.5]}}", "sweeps.p[1]"},
+      {"unknown_sweep", "{\"systems\": [\"" + spec + "\"], \"sweeps\": {\"r\": [1]}}", "sweeps.r"},
+      {"bad_estimator", "{\"systems\": [\"" + spec + "\"], \"estimator\": \"magic\"}", "estimator"},
+      {"bad_steps", "{\"systems\": [\"" + spec + "\"], \"steps\": 2}", "steps"},
+      {"not_json", "{\"systems\": [", "batch"},
+  };
+  for (const auto& c : cases) {
+    const std::string batch = WriteSpec(c.name + ".json", c.text);
+    const fs::path out = work_ / ("out-" + c.name);
+    const RunResult r = Run({"verify", batch, "--out", out.string(), "--json"});
+    EXPECT_EQ(r.exit_code, 2) << c.name << ": " << r.err;
+    const json error = ErrorObject(r.err);
+    EXPECT_EQ(error["error"]["field"].get<std::string>().rfind(c.field, 0), 0u) << c.name << ": " << r.err;
+    EXPECT_FALSE(fs::exists(out)) << c.name;
+  }
+}
+
+#if defined(COVOP_MPIEXEC) && defined(COVOP_NOMPI_BINARY)
+/// CI runs as root: Open MPI refuses root unless both variables are set.
+void AllowMpirunAsRoot() {
+  ::setenv("OMPI_ALLOW_RUN_AS_ROOT", "1", 1);
+  ::setenv("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1", 1);
+}
+
+TEST_F(VerifyCli, TwoMpiRanksWriteTheSameCsvAsOneProcess) {
+  AllowMpirunAsRoot();
+  const std::string batch = SixExampleBatch(", \"trajectories\": 4000, \"steps\": 60");
+  ASSERT_EQ(Run({"verify", batch, "--out", (work_ / "single").string()}).exit_code, 0);
+  const RunResult r = RunProgram(COVOP_MPIEXEC, {"--oversubscribe", "-np", "2", COVOP_BINARY, "verify", batch, "--out",
+                                                 (work_ / "mpi").string()});
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  EXPECT_EQ(ReadFile(work_ / "single" / "verify.csv"), ReadFile(work_ / "mpi" / "verify.csv"));
+  const json result = json::parse(ReadFile(work_ / "mpi" / "verify.json"));
+  EXPECT_EQ(result["timing"]["ranks"], 2);
+}
+
+TEST_F(VerifyCli, BuildWithoutMpiRefusesUnderMpirun) {
+  AllowMpirunAsRoot();
+  const std::string batch = SixExampleBatch();
+  const fs::path out = work_ / "refused";
+  const RunResult r =
+      RunProgram(COVOP_MPIEXEC, {"--oversubscribe", "-np", "2", COVOP_NOMPI_BINARY, "verify", batch, "--out", out.string()});
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.err.find("built without MPI"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(out));
+  // The same binary without mpirun works.
+  const RunResult alone = RunProgram(COVOP_NOMPI_BINARY, {"verify", SixExampleBatch(", \"trajectories\": 500, \"steps\": 20"),
+                                                          "--out", (work_ / "alone").string()});
+  EXPECT_EQ(alone.exit_code, 0) << alone.err;
+}
+#endif
+
+}  // namespace
+}  // namespace covop::cli_test
