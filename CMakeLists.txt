@@ -72,3 +72,22 @@ write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/covopConfigVersion.
   COMPATIBILITY SameMinorVersion)
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/covopConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/covopConfigVersion.cmake
   DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/covop)
+
+# `make docs`: the API reference from the public headers (Doxygen, Debian `doxygen`),
+# into build/docs/html; the README is its main page.
+find_package(Doxygen QUIET)
+if(DOXYGEN_FOUND)
+  set(DOXYGEN_PROJECT_NAME "covop")
+  set(DOXYGEN_PROJECT_BRIEF "Exact mean-square stability, gain design and verification for loops with losses")
+  set(DOXYGEN_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/docs)
+  set(DOXYGEN_USE_MDFILE_AS_MAINPAGE ${PROJECT_SOURCE_DIR}/README.md)
+  set(DOXYGEN_EXTRACT_ALL YES)
+  set(DOXYGEN_WARN_IF_UNDOCUMENTED NO)
+  set(DOXYGEN_GENERATE_LATEX NO)
+  set(DOXYGEN_STRIP_FROM_INC_PATH ${PROJECT_SOURCE_DIR}/core/include ${PROJECT_SOURCE_DIR}/lyapunov/include
+      ${PROJECT_SOURCE_DIR}/design/include)
+  set(DOXYGEN_EXCLUDE_SYMBOLS "covop::internal")
+  doxygen_add_docs(docs ${PROJECT_SOURCE_DIR}/core/include ${PROJECT_SOURCE_DIR}/lyapunov/include
+                   ${PROJECT_SOURCE_DIR}/design/include ${PROJECT_SOURCE_DIR}/README.md
+                   COMMENT "covop API reference (Doxygen) in ${CMAKE_BINARY_DIR}/docs/html")
+endif()

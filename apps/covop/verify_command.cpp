@@ -120,7 +120,7 @@ std::vector<std::string> draw(const fs::path& dir, const json& points, std::vect
           << "  (" << points[i]["classification"].get<std::string>() << ")";
     std::ostringstream gp;
     gp << "set datafile separator ','\nset logscale y\nset grid\nset key top left\nset xlabel 'step k'\n"
-       << "set ylabel 'E ||x_k||^2'\nset title " << plot::quoted(title.str()) << "\n"
+       << "set ylabel 'E ||x_k||^2'\nset title " << plot::quoted(title.str()) << " noenhanced\n"
        << "plot 'curves.csv' skip 1 using ($1==" << index << " ? $2 : 1/0):3:(3*$4) with yerrorbars pt 7 ps 0.6 title "
        << plot::quoted("Monte Carlo (" + points[i]["estimator"].get<std::string>() + ")")
        << ", '' skip 1 using ($1==" << index << " ? $2 : 1/0):5 with lines lw 2 title 'exact (the model the estimator samples)'";

@@ -118,9 +118,9 @@ TEST_F(VerifyCli, SweepsExpandEverySystemOverTheGrid) {
   ASSERT_EQ(result["points"].size(), 2u + 4u);
   for (const auto& pt : result["points"]) {
     EXPECT_EQ(pt["capacity_bits"], "inf");
-    if (pt["model"] == "bernoulli") EXPECT_TRUE(pt["q"].is_null());
     // Infinite capacity, scalar: exact rho = p alpha^2 + (1-p) c^2 for Bernoulli (closed form).
     if (pt["model"] == "bernoulli") {
+      EXPECT_TRUE(pt["q"].is_null());
       const double p = pt["p"].get<double>();
       EXPECT_NEAR(pt["rho_exact"].get<double>(), p * 3.3 * 3.3 + (1 - p) * 0.4 * 0.4, 1e-12);
     }
