@@ -39,7 +39,8 @@ class Notebook {
   const fs::path& out() const { return out_; }
   const std::string& name() const { return name_; }
 
-  /// Writes out/NAME.csv from a header and rows of numbers (17 significant digits).
+  /// Writes out/NAME.csv from a header and rows of numbers (17 significant digits). An
+  /// empty row writes an empty line (gnuplot's block separator for image/pm3d data).
   void csv(const std::string& file, const std::string& header, const std::vector<std::vector<double>>& rows) const {
     std::ofstream f(out_ / file);
     f << header << "\n" << std::setprecision(17);
@@ -55,9 +56,12 @@ class Notebook {
   bool figure(const std::string& stem, const std::string& script, const std::string& size = "900,600") const {
     const fs::path gp = out_ / (stem + ".gp");
     std::ofstream f(gp);
+    // The script runs once per terminal: `replot` would redraw only the last panel of a
+    // multiplot. `reset` between them restores the state the script set.
     f << "set terminal pngcairo size " << size << " noenhanced font ',11'\nset output '" << stem << ".png'\n"
-      << script << "\nset terminal svg size " << size << " noenhanced font 'sans,11'\nset output '" << stem
-      << ".svg'\nreplot\nunset output\n";
+      << script << "\nunset multiplot\nunset output\nreset\nset terminal svg size " << size
+      << " noenhanced font 'sans,11'\nset output '" << stem << ".svg'\n" << script
+      << "\nunset multiplot\nunset output\n";
     f.close();
     const std::string command = "cd '" + out_.string() + "' && gnuplot '" + stem + ".gp' 2>gnuplot-" + stem + ".log";
     const bool ok = std::system(command.c_str()) == 0 && fs::exists(out_ / (stem + ".png")) &&
