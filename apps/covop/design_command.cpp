@@ -48,6 +48,8 @@ json result_to_json(const design::DesignResult& r, const SpecFile& file, const s
   out["markov_region_area"] = optional_number(r.found ? r.markov_region_area : std::nullopt);
   out["closed_loop_spectral_norm"] = r.found ? json(r.closed_loop_spectral_norm) : json(nullptr);
   out["rho"] = r.found ? json(r.rho) : json(nullptr);
+  // Loss-tolerant gains are often nearly marginal: say how close A - BL is to the unit circle.
+  out["closed_loop_spectral_radius"] = r.found ? json(r.closed_loop_spectral_radius) : json(nullptr);
   out["spectral_norm_feasible"] = r.limits.min_norm.feasible;
   out["min_spectral_norm"] = r.limits.min_norm.spectral_norm;
   out["lq_cost"] = optional_number(r.found ? r.lq_cost : std::nullopt);
@@ -107,6 +109,8 @@ std::string report(const design::DesignResult& r, const std::string& weights_sou
       s << (loss.bernoulli ? "p* (exact)       " : "p_bar(q) (exact) ") << format_number(*r.critical_p_exact) << "\n";
     if (r.markov_region_area) s << "region area      " << format_number(*r.markov_region_area) << " (exact boundary, quadrature)\n";
     s << "||A - BL||_2     " << format_number(r.closed_loop_spectral_norm) << "\n";
+    s << "rho(A - BL)      " << format_number(r.closed_loop_spectral_radius)
+      << (r.closed_loop_spectral_radius > 0.95 ? " (nearly marginal: slow recovery after losses)" : "") << "\n";
     s << "rho(T) at spec   " << format_number(r.rho) << "\n";
     s << "LQ cost          " << (r.lq_cost ? format_number(*r.lq_cost) : std::string("infinite (not mean-square stable)")) << "\n";
   } else {

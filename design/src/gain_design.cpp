@@ -92,6 +92,7 @@ void verify_gain(const DesignProblem& problem, const Matrix& L, DesignResult& ou
   out.L = L;
   out.found = true;
   out.closed_loop_spectral_norm = spectral_norm(G);
+  out.closed_loop_spectral_radius = spectral_radius(G);
   if (problem.loss.bernoulli) {
     out.critical_p_exact = lyapunov::critical_loss_probability(problem.A, G).critical_p;
   } else {

@@ -71,6 +71,7 @@ void expect_reverified(const DesignProblem& problem, const DesignResult& result)
   ASSERT_TRUE(result.critical_p_exact);
   EXPECT_NEAR(*result.critical_p_exact, p_star, kAgreement);
   EXPECT_NEAR(result.closed_loop_spectral_norm, spectral_norm(G), kAgreement);
+  EXPECT_NEAR(result.closed_loop_spectral_radius, spectral_radius(G), kAgreement);
   const double p = problem.loss.p;
   lyapunov::GeneralizedOptions options;
   options.method = lyapunov::GeneralizedMethod::kKronecker;

@@ -129,6 +129,7 @@ struct DesignResult {
   std::optional<double> critical_p_exact;  ///< Bernoulli p*(L); Markov p_bar(q_spec; L)
   std::optional<double> markov_region_area;///< Markov specs
   double closed_loop_spectral_norm = 0;
+  double closed_loop_spectral_radius = 0;  ///< rho(A - BL): near 1, recovery after losses is slow
   double rho = 0;                          ///< of the covariance operator at the spec's losses
   std::optional<double> lq_cost;           ///< average cost per step; nullopt when infinite
   DesignLimits limits;
