@@ -76,11 +76,6 @@ struct PlantStudy {
   double seconds = 0;
 };
 
-fs::path examples_folder() {
-  if (const char* env = std::getenv("COVOP_EXAMPLES")) return env;
-  return fs::path(__FILE__).parent_path().parent_path() / "examples";
-}
-
 NamedGain named(const std::string& name, const PlantStudy& s, const Matrix& L) {
   NamedGain g;
   g.name = name;
@@ -237,7 +232,7 @@ int main(int argc, char** argv) {
 
   // --- The pendulum, read from its spec (LQR with Q = I, R = 1; Bernoulli p = 0.1).
   {
-    const covop::SpecFile file = covop::load_spec_file((examples_folder() / "pendulum-2x2.json").string());
+    const covop::SpecFile file = covop::load_spec_file((notebook::examples_folder() / "pendulum-2x2.json").string());
     const covop::Spec& spec = file.spec;
     PlantStudy s;
     s.name = "pendulum-2x2";

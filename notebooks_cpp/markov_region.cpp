@@ -49,11 +49,6 @@ namespace lyap = covop::lyapunov;
 using covop::Matrix;
 using notebook::number;
 
-fs::path examples_folder() {
-  if (const char* env = std::getenv("COVOP_EXAMPLES")) return env;
-  return fs::path(__FILE__).parent_path().parent_path() / "examples";
-}
-
 struct Marked {
   double p, q;
   std::string why;
@@ -189,7 +184,7 @@ int main(int argc, char** argv) {
 
   std::vector<PlantRegion> plants;
   {
-    const covop::SpecFile f = covop::load_spec_file((examples_folder() / "paper-markov-scalar.json").string());
+    const covop::SpecFile f = covop::load_spec_file((notebook::examples_folder() / "paper-markov-scalar.json").string());
     const Matrix L = covop::design::resolve_gain(f.spec.plant, f.spec.gain).L;
     PlantRegion r{"scalar", "Paper scalar loop (alpha = 3.3, alpha - b l = 0.4), Markov losses", f.spec.plant.A,
                   f.spec.plant.A - f.spec.plant.B * L, {}, {}, 0, {}};
@@ -200,7 +195,7 @@ int main(int argc, char** argv) {
     plants.push_back(r);
   }
   {
-    const covop::SpecFile f = covop::load_spec_file((examples_folder() / "two-input-3x3-markov.json").string());
+    const covop::SpecFile f = covop::load_spec_file((notebook::examples_folder() / "two-input-3x3-markov.json").string());
     const Matrix L = covop::design::resolve_gain(f.spec.plant, f.spec.gain).L;  // LQR, Q = I, R = I
     const auto& loss = std::get<covop::MarkovLoss>(*f.spec.loss);
     PlantRegion r{"3x3", "two-input-3x3-markov.json (LQR gain), Markov losses", f.spec.plant.A,

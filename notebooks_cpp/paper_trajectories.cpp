@@ -53,11 +53,6 @@ namespace lyap = covop::lyapunov;
 using covop::Matrix;
 using notebook::number;
 
-fs::path examples_folder() {
-  if (const char* env = std::getenv("COVOP_EXAMPLES")) return env;
-  return fs::path(__FILE__).parent_path().parent_path() / "examples";
-}
-
 struct Case {
   std::string label;
   bool markov = false;
@@ -193,8 +188,8 @@ void report(std::ostringstream& md, const std::vector<Case>& cases, const std::v
 
 int main(int argc, char** argv) {
   notebook::Notebook nb("paper_trajectories", argc, argv);
-  const covop::SpecFile bern = covop::load_spec_file((examples_folder() / "paper-bernoulli-scalar-trajectory.json").string());
-  const covop::SpecFile mark = covop::load_spec_file((examples_folder() / "paper-markov-scalar.json").string());
+  const covop::SpecFile bern = covop::load_spec_file((notebook::examples_folder() / "paper-bernoulli-scalar-trajectory.json").string());
+  const covop::SpecFile mark = covop::load_spec_file((notebook::examples_folder() / "paper-markov-scalar.json").string());
   const double l = covop::design::resolve_gain(bern.spec.plant, bern.spec.gain).L(0, 0);
   const double alpha = bern.spec.plant.A(0, 0), closed = alpha - bern.spec.plant.B(0, 0) * l;
   const double C = bern.spec.channel.capacity_bits;

@@ -66,13 +66,6 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr std::uint64_t kSeed = 1;  // every Monte Carlo run below uses this seed
 
-/// Where the examples live: beside this source file (the notebooks are built from the
-/// source tree), or $COVOP_EXAMPLES.
-fs::path examples_folder() {
-  if (const char* env = std::getenv("COVOP_EXAMPLES")) return env;
-  return fs::path(__FILE__).parent_path().parent_path() / "examples";
-}
-
 /// One loss setting of the figure.
 struct Case {
   std::string label;  ///< for the legend
@@ -284,8 +277,8 @@ int main(int argc, char** argv) {
   const std::int64_t paths = nb.small() ? 2000 : 100000;
 
   // The paper's examples, read the way `covop analyze` reads them.
-  const covop::SpecFile bern = covop::load_spec_file((examples_folder() / "paper-bernoulli-scalar.json").string());
-  const covop::SpecFile mark = covop::load_spec_file((examples_folder() / "paper-markov-scalar.json").string());
+  const covop::SpecFile bern = covop::load_spec_file((notebook::examples_folder() / "paper-bernoulli-scalar.json").string());
+  const covop::SpecFile mark = covop::load_spec_file((notebook::examples_folder() / "paper-markov-scalar.json").string());
   const double l = covop::design::resolve_gain(bern.spec.plant, bern.spec.gain).L(0, 0);  // 2.9
   const double alpha = bern.spec.plant.A(0, 0), closed = alpha - bern.spec.plant.B(0, 0) * l;
   const double p_star = lyap::scalar_exact::critical_p(alpha, closed);

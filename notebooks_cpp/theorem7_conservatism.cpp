@@ -86,13 +86,6 @@ System analyse(std::string name, int family, const Matrix& A, const Matrix& B, c
   return s;
 }
 
-/// Where the examples live: beside this source file (the notebooks are built from the
-/// source tree), or $COVOP_EXAMPLES.
-fs::path examples_folder() {
-  if (const char* env = std::getenv("COVOP_EXAMPLES")) return env;
-  return fs::path(__FILE__).parent_path().parent_path() / "examples";
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -102,7 +95,7 @@ int main(int argc, char** argv) {
 
   // --- The examples, read the way `covop analyze` reads them (gain resolved by design/).
   for (const char* file : {"paper-bernoulli-scalar.json", "pendulum-2x2.json", "two-input-3x3-markov.json"}) {
-    const covop::SpecFile spec = covop::load_spec_file((examples_folder() / file).string());
+    const covop::SpecFile spec = covop::load_spec_file((notebook::examples_folder() / file).string());
     const covop::design::ResolvedGain gain = covop::design::resolve_gain(spec.spec.plant, spec.spec.gain);
     systems.push_back(analyse(spec.spec.name, 0, spec.spec.plant.A, spec.spec.plant.B, gain.L));
   }

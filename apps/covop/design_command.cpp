@@ -9,6 +9,7 @@
 #include <iostream>
 #include <fstream>
 #include <sstream>
+#include <variant>
 
 #include "cli_common.hpp"
 #include "commands.hpp"
@@ -183,6 +184,15 @@ void run(const DesignCommandOptions& o, const GlobalOptions& global) {
     text << in.rdbuf();
     json document = json::parse(text.str());
     document["gain"] = {{"L", matrix_to_json(result.L)}};
+    // The gain was designed for the losses after --p/--q: the written spec carries them.
+    if (o.overrides.p || o.overrides.q) {
+      if (const auto* m = std::get_if<MarkovLoss>(&*spec.loss)) {
+        document["loss"] = {{"model", "markov"}, {"p", m->p}, {"q", m->q}};
+        if (m->pi0) document["loss"]["pi0"] = *m->pi0;
+      } else {
+        document["loss"] = {{"model", "bernoulli"}, {"p", std::get<BernoulliLoss>(*spec.loss).p}};
+      }
+    }
     document["description"] = document.value("description", std::string()) +
                               (document.value("description", std::string()).empty() ? "" : " ") +
                               "[gain: covop design --objective " + o.objective + "]";

@@ -116,22 +116,16 @@ void add_start(DesignSummary& summary, std::string name, const Matrix& L, double
 
 /// Runs one NLopt stage on a start, keeping the better of the start and the result.
 void optimise_start(DesignStart& start, const OptimizationProblem& problem, const OptimizationOptions& options,
-                    Eigen::Index m, Eigen::Index n, bool polish_only_if_better = true) {
+                    Eigen::Index m, Eigen::Index n) {
   const OptimizationResult r = minimize(problem, to_vector(start.final_gain), options);
   start.evaluations += r.evaluations;
   start.result += (start.result.empty() ? "" : " + ") + options.algorithm + ": " + r.nlopt_result;
-  const bool improves = r.feasible && (!polish_only_if_better || !start.feasible || r.value < start.final_value);
+  const bool improves = r.feasible && (!start.feasible || r.value < start.final_value);
   if (improves) {
     start.final_gain = to_gain(r.x, m, n);
     start.final_value = r.value;
     start.feasible = true;
   }
-}
-
-void finish_summary(DesignSummary& summary, bool maximise_sign_flipped) {
-  (void)maximise_sign_flipped;
-  summary.evaluations = 0;
-  for (const auto& s : summary.starts) summary.evaluations += s.evaluations;
 }
 
 }  // namespace
@@ -316,7 +310,8 @@ DesignResult design_gain(const DesignProblem& problem, const DesignOptions& opti
   const auto finish = [&](Termination termination, std::string message) {
     summary.termination = termination;
     summary.message = std::move(message);
-    finish_summary(summary, false);
+    summary.evaluations = 0;
+    for (const auto& s : summary.starts) summary.evaluations += s.evaluations;
     if (!summary.winner.empty()) {
       for (const auto& s : summary.starts)
         if (s.name == summary.winner) {
@@ -380,7 +375,8 @@ DesignResult design_gain(const DesignProblem& problem, const DesignOptions& opti
       OptimizationProblem op;
       op.dimension = static_cast<int>(m * n);
       op.objective = [&](const Vector& x, Vector* g) {
-        const LqEvaluation ev = evaluate_lq(A, B, problem.Q, problem.R, problem.W, problem.loss, to_gain(x, m, n), g != nullptr);
+        const LqEvaluation ev = internal::evaluate_lq_unchecked(A, B, problem.Q, problem.R, problem.W, problem.loss,
+                                                                to_gain(x, m, n), g != nullptr);
         if (!ev.cost) return kInfinity;
         if (g) *g = to_vector(ev.gradient);
         return *ev.cost;
@@ -540,7 +536,8 @@ DesignResult design_gain(const DesignProblem& problem, const DesignOptions& opti
       OptimizationProblem op;
       op.dimension = static_cast<int>(m * n);
       op.objective = [&](const Vector& x, Vector* g) {
-        const LqEvaluation ev = evaluate_lq(A, B, problem.Q, problem.R, problem.W, problem.loss, to_gain(x, m, n), g != nullptr);
+        const LqEvaluation ev = internal::evaluate_lq_unchecked(A, B, problem.Q, problem.R, problem.W, problem.loss,
+                                                                to_gain(x, m, n), g != nullptr);
         if (!ev.cost) return kInfinity;
         if (g) *g = to_vector(ev.gradient);
         return *ev.cost;

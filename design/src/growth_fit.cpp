@@ -50,12 +50,15 @@ GrowthFit fit_growth(const std::vector<double>& steps, const std::vector<double>
   const double K = steps.empty() ? 0 : steps.back();
   const double first = steps.empty() ? 0 : steps.front() + options.start_fraction * (K - steps.front());
   std::vector<std::size_t> used;
+  // Standard errors floored at 1e-12 |m_k| (an exact estimator reports 0).
+  std::vector<double> se(steps.size());
   for (std::size_t i = 0; i < steps.size(); ++i) {
     if (i > 0 && !(steps[i] > steps[i - 1])) throw std::invalid_argument("fit_growth: steps must increase");
     if (!std::isfinite(estimates[i]) || estimates[i] < 0)
       throw std::invalid_argument("fit_growth: estimates must be finite and >= 0");
     if (!(standard_errors[i] >= 0) || !std::isfinite(standard_errors[i]))
       throw std::invalid_argument("fit_growth: standard errors must be finite and >= 0");
+    se[i] = std::max(standard_errors[i], 1e-12 * std::max(estimates[i], 1e-300));
     if (steps[i] >= first) used.push_back(i);
   }
   if (used.size() < 4) throw std::invalid_argument("fit_growth: needs at least 4 points after start_fraction");
@@ -73,8 +76,7 @@ GrowthFit fit_growth(const std::vector<double>& steps, const std::vector<double>
     const double r = reference_for(log_rho);
     double a11 = 0, a12 = 0, a22 = 0, b1 = 0, b2 = 0;
     for (const std::size_t i : used) {
-      const double se = std::max(standard_errors[i], 1e-12 * std::max(estimates[i], 1e-300));
-      const double w = 1 / (se * se), g = std::exp(log_rho * (steps[i] - r));
+      const double w = 1 / (se[i] * se[i]), g = std::exp(log_rho * (steps[i] - r));
       a11 += w * g * g; a12 += w * g; a22 += w; b1 += w * g * estimates[i]; b2 += w * estimates[i];
     }
     const double det = a11 * a22 - a12 * a12;
@@ -85,8 +87,7 @@ GrowthFit fit_growth(const std::vector<double>& steps, const std::vector<double>
     }
     double cost = 0;
     for (const std::size_t i : used) {
-      const double se = std::max(standard_errors[i], 1e-12 * std::max(estimates[i], 1e-300));
-      const double e = (estimates[i] - s - c * std::exp(log_rho * (steps[i] - r))) / se;
+      const double e = (estimates[i] - s - c * std::exp(log_rho * (steps[i] - r))) / se[i];
       cost += e * e;
     }
     if (c_out) *c_out = c;
@@ -109,7 +110,6 @@ GrowthFit fit_growth(const std::vector<double>& steps, const std::vector<double>
     if (f1 < f2) { b = x2; x2 = x1; f2 = f1; x1 = b - golden * (b - a); f1 = profile(x1, nullptr, nullptr); }
     else { a = x1; x1 = x2; f1 = f2; x2 = a + golden * (b - a); f2 = profile(x2, nullptr, nullptr); }
   }
-  const std::vector<double> log_rho_starts = {0.5 * (a + b)};
 
   ceres::Solver::Options solver_options;
   solver_options.linear_solver_type = ceres::DENSE_QR;
@@ -125,49 +125,38 @@ GrowthFit fit_growth(const std::vector<double>& steps, const std::vector<double>
 
   const auto build = [&](ceres::Problem& problem, double* parameters, double reference) {
     for (const std::size_t i : used) {
-      const double se = std::max(standard_errors[i], 1e-12 * std::max(estimates[i], 1e-300));
       problem.AddResidualBlock(new ceres::AutoDiffCostFunction<CurveResidual, 1, 3>(
-                                   new CurveResidual{steps[i] - reference, estimates[i], 1 / se}),
+                                   new CurveResidual{steps[i] - reference, estimates[i], 1 / se[i]}),
                                nullptr, parameters);
     }
   };
+  // Growth is parameterised at the last step, decay at the first fitted one, so that c
+  // stays O(m) (rho^(k - ref) never overflows where the model is evaluated).
   Attempt best;
-  bool have_best = false;
-  int iterations = 0;
-  for (const double log_rho : log_rho_starts) {
-    Attempt attempt;
-    // Growth is parameterised at the last step, decay at the first fitted one, so that
-    // c stays O(m) (rho^(k - ref) never overflows where the model is evaluated).
-    attempt.reference = reference_for(log_rho);
-    attempt.parameters[0] = log_rho;
-    profile(log_rho, &attempt.parameters[1], &attempt.parameters[2]);
-    ceres::Problem problem;
-    build(problem, attempt.parameters, attempt.reference);
-    ceres::Solve(solver_options, &problem, &attempt.summary);
-    iterations += static_cast<int>(attempt.summary.iterations.size());
-    // Restart from the result while that still lowers the cost (a stop on the relative
-    // decrease can come early on this badly scaled problem).
-    for (int restart = 0; restart < 5 && std::isfinite(attempt.summary.final_cost); ++restart) {
-      ceres::Solver::Summary again;
-      const double before = attempt.summary.final_cost;
-      ceres::Solve(solver_options, &problem, &again);
-      iterations += static_cast<int>(again.iterations.size());
-      const double initial = attempt.summary.initial_cost;
-      attempt.summary = again;
-      attempt.summary.initial_cost = initial;
-      if (!(again.final_cost < before * (1 - 1e-12))) break;
-    }
-    if (!std::isfinite(attempt.summary.final_cost)) continue;
-    if (!have_best || attempt.summary.final_cost < best.summary.final_cost) {
-      best = attempt;
-      have_best = true;
-    }
+  const double log_rho_start = 0.5 * (a + b);
+  best.reference = reference_for(log_rho_start);
+  best.parameters[0] = log_rho_start;
+  profile(log_rho_start, &best.parameters[1], &best.parameters[2]);
+  ceres::Problem problem;
+  build(problem, best.parameters, best.reference);
+  ceres::Solve(solver_options, &problem, &best.summary);
+  int iterations = static_cast<int>(best.summary.iterations.size());
+  // Restart from the result while that still lowers the cost (a stop on the relative
+  // decrease can come early on this badly scaled problem).
+  for (int restart = 0; restart < 5 && std::isfinite(best.summary.final_cost); ++restart) {
+    ceres::Solver::Summary again;
+    const double before = best.summary.final_cost, initial = best.summary.initial_cost;
+    ceres::Solve(solver_options, &problem, &again);
+    iterations += static_cast<int>(again.iterations.size());
+    best.summary = again;
+    best.summary.initial_cost = initial;
+    if (!(again.final_cost < before * (1 - 1e-12))) break;
   }
   out.summary.iterations = iterations;
   out.summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  if (!have_best) {
+  if (!std::isfinite(best.summary.final_cost)) {
     out.summary.termination = Termination::kNumericalFailure;
-    out.summary.message = "every Ceres start produced non-finite costs";
+    out.summary.message = "Ceres produced a non-finite cost";
     out.rho_se = out.asymptote_se = out.amplitude_se = kInfinity;
     return out;
   }
@@ -189,11 +178,10 @@ GrowthFit fit_growth(const std::vector<double>& steps, const std::vector<double>
   Eigen::MatrixXd J(used.size(), 3);
   for (std::size_t r = 0; r < used.size(); ++r) {
     const std::size_t i = used[r];
-    const double se = std::max(standard_errors[i], 1e-12 * std::max(estimates[i], 1e-300));
     const double offset = steps[i] - best.reference, growth = std::exp(log_rho * offset);
-    J(r, 0) = c * offset * growth / se;
-    J(r, 1) = growth / se;
-    J(r, 2) = 1 / se;
+    J(r, 0) = c * offset * growth / se[i];
+    J(r, 1) = growth / se[i];
+    J(r, 2) = 1 / se[i];
   }
   Eigen::Vector3d scale;
   for (int j = 0; j < 3; ++j) scale(j) = J.col(j).norm() > 0 ? 1 / J.col(j).norm() : 0.0;

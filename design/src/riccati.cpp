@@ -130,6 +130,12 @@ LqEvaluation evaluate_lq(const Matrix& A, const Matrix& B, const Matrix& Q, cons
   if (L.rows() != B.cols() || L.cols() != A.rows())
     throw std::invalid_argument("evaluate_lq: L must be m x n, got " + shape(L));
   if (!all_finite(L)) throw std::invalid_argument("evaluate_lq: L must be finite");
+  return internal::evaluate_lq_unchecked(A, B, Q, R, W, loss, L, with_gradient);
+}
+
+LqEvaluation internal::evaluate_lq_unchecked(const Matrix& A, const Matrix& B, const Matrix& Q,
+                                             const Matrix& R, const Matrix& W, const LossChain& loss,
+                                             const Matrix& L, bool with_gradient) {
   const int n = static_cast<int>(A.rows());
   const int d = lyapunov::svec_size(n);
   const Matrix G = A - B * L;
@@ -138,7 +144,9 @@ LqEvaluation evaluate_lq(const Matrix& A, const Matrix& B, const Matrix& Q, cons
   // the spectrum of T_p plus zeros, so one code path serves both.
   const lyapunov::MarkovOperator op(A, G, loss.p, loss.q);
   const Matrix M = op.to_dense_svec();
-  out.rho = lyapunov::spectral_radius(op).value;
+  // The dense M is needed for the solves anyway: its eigenvalues give rho directly where
+  // lyapunov::spectral_radius would itself go dense (n <= 12); Arnoldi above.
+  out.rho = n <= lyapunov::SpectralRadiusOptions{}.dense_max_n ? spectral_radius(M) : lyapunov::spectral_radius(op).value;
   out.mean_square_stable = out.rho < 1;
   if (!out.mean_square_stable) return out;
 
@@ -224,7 +232,7 @@ IntermittentLqResult intermittent_lqr(const Matrix& A, const Matrix& B, const Ma
     if (iteration == next_check) {
       // Geometric schedule: test the gain often early, then every ~1/16 of the steps so far.
       next_check = iteration + std::max(1, iteration / 16);
-      if (evaluate_lq(A, B, Q, R, W, loss, gain).mean_square_stable) {
+      if (internal::evaluate_lq_unchecked(A, B, Q, R, W, loss, gain).mean_square_stable) {
         stabilizing = gain;
         break;
       }
@@ -246,7 +254,7 @@ IntermittentLqResult intermittent_lqr(const Matrix& A, const Matrix& B, const Ma
     Modes previous = S;
     bool converged = false;
     for (newton = 1; newton <= options.max_newton_steps; ++newton) {
-      const LqEvaluation ev = evaluate_lq(A, B, Q, R, W, loss, L);
+      const LqEvaluation ev = internal::evaluate_lq_unchecked(A, B, Q, R, W, loss, L);
       if (!ev.mean_square_stable) break;  // lost stability to round-off: keep the last S
       S = Modes{ev.S_closed, ev.S_open};
       const double change = std::hypot((S.closed - previous.closed).norm(), (S.open - previous.open).norm());
@@ -262,7 +270,7 @@ IntermittentLqResult intermittent_lqr(const Matrix& A, const Matrix& B, const Ma
     if (!converged && newton > options.max_newton_steps) --newton;
   }
   gain = riccati_gain(A, B, R, expected_next_closed(S, loss));
-  const LqEvaluation final_eval = evaluate_lq(A, B, Q, R, W, loss, gain);
+  const LqEvaluation final_eval = internal::evaluate_lq_unchecked(A, B, Q, R, W, loss, gain);
   out.summary.relative_residual = coupled_residual(A, B, Q, R, loss, S);
   out.rho = final_eval.rho;
   if (!final_eval.mean_square_stable) {

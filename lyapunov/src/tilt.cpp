@@ -9,7 +9,8 @@
 namespace covop::lyapunov {
 
 TiltedChain exponential_tilt(const SwitchChain& chain, const std::array<double, 2>& a) {
-  if (!(a[0] > 0) || !(a[1] > 0)) throw std::invalid_argument("exponential_tilt: mode factors must be positive");
+  if (!(a[0] >= 0) || !(a[1] >= 0) || !std::isfinite(a[0]) || !std::isfinite(a[1]))
+    throw std::invalid_argument("exponential_tilt: mode factors must be finite and >= 0");
   // M = diag(a) T, a nonnegative 2x2 matrix; its Perron root and right vector in closed form.
   const double m00 = a[0] * chain.transition(0, 0), m01 = a[0] * chain.transition(0, 1);
   const double m10 = a[1] * chain.transition(1, 0), m11 = a[1] * chain.transition(1, 1);
@@ -22,9 +23,28 @@ TiltedChain exponential_tilt(const SwitchChain& chain, const std::array<double, 
   TiltedChain t;
   t.rho = rho;
   t.v = v;
-  auto tilted = [&](int i, int j) { return a[i] * chain.transition(i, j) * v[j] / (rho * v[i]); };
-  t.chain.off_after_on = tilted(0, 1) / (tilted(0, 0) + tilted(0, 1));
-  t.chain.off_after_off = tilted(1, 1) / (tilted(1, 0) + tilted(1, 1));
+  if (a[0] > 0 && a[1] > 0) {
+    auto tilted = [&](int i, int j) { return a[i] * chain.transition(i, j) * v[j] / (rho * v[i]); };
+    t.chain.off_after_on = tilted(0, 1) / (tilted(0, 0) + tilted(0, 1));
+    t.chain.off_after_off = tilted(1, 1) / (tilted(1, 0) + tilted(1, 1));
+  } else {
+    // A mode with a_i = 0 (a deadbeat closed loop at infinite capacity) ends every
+    // product through it, so the Perron vector is nonnegative with v_i = 0 and the tilted
+    // rows T_ij v_j / sum_l T_il v_l (the a_i / (rho v_i) factor cancels in the
+    // normalisation) never enter that mode. Transitions the proposal cannot make then only
+    // lead to zero-weight terms, so the estimator stays unbiased. Where no mode grows
+    // (rho = 0) or a row cannot reach the surviving mode, the loss chain's row is kept.
+    const int alive = a[0] > 0 ? 0 : 1;
+    t.v = {0.0, 0.0};
+    t.v[alive] = 1.0;
+    const bool grows = rho > 0 && a[alive] > 0;
+    const auto tilted_off = [&](int i) {
+      if (!grows || !(chain.transition(i, alive) > 0)) return chain.transition(i, 1);
+      return alive == 1 ? 1.0 : 0.0;
+    };
+    t.chain.off_after_on = tilted_off(0);
+    t.chain.off_after_off = tilted_off(1);
+  }
   t.chain.initial_off = 0.5;
   return t;
 }

@@ -84,6 +84,13 @@ class Notebook {
   std::ostringstream report_;
 };
 
+/// Where the example specs live: $COVOP_EXAMPLES, else examples/ of the source tree the
+/// notebooks are built from (this header is notebooks_cpp/common/notebook.hpp).
+inline fs::path examples_folder() {
+  if (const char* env = std::getenv("COVOP_EXAMPLES")) return env;
+  return fs::path(__FILE__).parent_path().parent_path().parent_path() / "examples";
+}
+
 /// "0.0782851817335": 12 significant digits.
 inline std::string number(double value, int digits = 12) {
   std::ostringstream s;

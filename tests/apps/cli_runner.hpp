@@ -13,6 +13,8 @@
 #include <algorithm>
 #include <cctype>
 #include <cerrno>
+#include <chrono>
+#include <csignal>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -22,6 +24,7 @@
 #include <set>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -119,8 +122,12 @@ class CliFixture : public ::testing::Test {
   /// Runs covop with `args` (no shell involved), stdin from /dev/null.
   RunResult Run(const std::vector<std::string>& args) { return RunProgram(COVOP_BINARY, args); }
 
-  /// Runs `program` (a path) with `args`, as Run does for covop (e.g. mpirun).
-  RunResult RunProgram(const std::string& program, const std::vector<std::string>& args) {
+  /// Runs `program` (a path) with `args`, as Run does for covop (e.g. mpirun). With a
+  /// positive `timeout_seconds` the program is killed after that long (a hang fails the
+  /// test instead of stalling the suite) and *timed_out says so; stdout is NaN-checked
+  /// only when the run finished.
+  RunResult RunProgram(const std::string& program, const std::vector<std::string>& args,
+                       double timeout_seconds = 0, bool* timed_out = nullptr) {
     RunResult result;
     result.command = fs::path(program).filename().string();
     for (const auto& a : args) result.command += " " + a;
@@ -146,12 +153,32 @@ class CliFixture : public ::testing::Test {
       return result;
     }
     int status = 0;
-    while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+    bool killed = false;
+    if (timeout_seconds > 0) {
+      const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_seconds);
+      while (true) {
+        const pid_t done = ::waitpid(pid, &status, WNOHANG);
+        if (done == pid || (done < 0 && errno != EINTR)) break;
+        if (std::chrono::steady_clock::now() > deadline) {
+          killed = true;
+          ::kill(pid, SIGKILL);  // our own child, by its id
+          while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+          }
+          break;
+        }
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      }
+    } else {
+      while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+      }
     }
+    if (timed_out) *timed_out = killed;
     result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
     result.out = ReadFile(out_path);
     result.err = ReadFile(err_path);
-    EXPECT_FALSE(ContainsNan(result.out)) << result.command << " printed NaN:\n" << result.out;
+    if (!killed) {
+      EXPECT_FALSE(ContainsNan(result.out)) << result.command << " printed NaN:\n" << result.out;
+    }
     return result;
   }
 

@@ -395,6 +395,21 @@ TEST_F(DesignCli, LqrWithoutLossesIsThePlainDareGain) {
 
 // ---- min-cost-at-loss ---------------------------------------------------------------------
 
+TEST_F(DesignCli, WrittenSpecCarriesTheOverriddenLosses) {
+  // Designed at --p 0.3, the written spec must say p = 0.3: analyze on it then finds the
+  // same covariance-operator spectral radius as design reported (same gain, same p).
+  const std::string written = (work_ / "designed.json").string();
+  const json d = RunJson({"design", kPendulum, "--objective", "lqr", "--p", "0.3", "--json", "--write-spec", written});
+  const json spec = json::parse(ReadFile(written));
+  EXPECT_EQ(spec["loss"]["model"], "bernoulli");
+  EXPECT_EQ(spec["loss"]["p"], 0.3);
+  const json a = RunJson({"analyze", written, "--json"});
+  // design evaluates rho on the mode-coupled (Markov, q = 1 - p) operator, analyze on the
+  // Bernoulli one: the same spectrum from two dense eigensolves, ~1e2 eps apart each.
+  constexpr double kTwoOperators = 1e-12;
+  EXPECT_TRUE(Near(a["bernoulli"]["operator_spectral_radius"], d["rho"].get<double>(), kTwoOperators));
+}
+
 TEST_F(DesignCli, MinCostAtLossMeetsTheRequiredTolerance) {
   const double lqr_cost = [&] {
     const json lqr = RunJson({"design", kPendulum, "--objective", "lqr", "--json"});
@@ -656,53 +671,9 @@ constexpr double kAreaAgreement = 2e-3;
 
 class DesignCliRegression : public CliFixture {
  protected:
-  /// Like CliFixture::Run, but kills covop after `seconds` (a hang must fail the test,
-  /// not stall the suite). stdout is NaN-checked when the run finished.
+  /// Like Run, but kills covop after `seconds`.
   RunResult RunWithTimeout(const std::vector<std::string>& args, double seconds, bool* timed_out) {
-    RunResult result;
-    result.command = "covop";
-    for (const auto& a : args) result.command += " " + a;
-    const std::string out_path = (capture_ / "stdout").string();
-    const std::string err_path = (capture_ / "stderr").string();
-    std::vector<std::string> storage{COVOP_BINARY};
-    storage.insert(storage.end(), args.begin(), args.end());
-    std::vector<char*> argv;
-    for (auto& a : storage) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    posix_spawn_file_actions_t actions;
-    posix_spawn_file_actions_init(&actions);
-    posix_spawn_file_actions_addopen(&actions, 0, "/dev/null", O_RDONLY, 0);
-    posix_spawn_file_actions_addopen(&actions, 1, out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    posix_spawn_file_actions_addopen(&actions, 2, err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    pid_t pid = 0;
-    const int spawned = posix_spawn(&pid, argv[0], &actions, nullptr, argv.data(), environ);
-    posix_spawn_file_actions_destroy(&actions);
-    *timed_out = false;
-    if (spawned != 0) {
-      ADD_FAILURE() << "posix_spawn(" << COVOP_BINARY << ") failed: " << std::strerror(spawned);
-      return result;
-    }
-    const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
-    int status = 0;
-    while (true) {
-      const pid_t done = ::waitpid(pid, &status, WNOHANG);
-      if (done == pid || (done < 0 && errno != EINTR)) break;
-      if (std::chrono::steady_clock::now() > deadline) {
-        *timed_out = true;
-        ::kill(pid, SIGKILL);  // our own child, by its id
-        while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
-        }
-        break;
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-    result.out = ReadFile(out_path);
-    result.err = ReadFile(err_path);
-    if (!*timed_out) {
-      EXPECT_FALSE(cli_test::ContainsNan(result.out)) << result.command << " printed NaN:\n" << result.out;
-    }
-    return result;
+    return RunProgram(COVOP_BINARY, args, seconds, timed_out);
   }
 };
 

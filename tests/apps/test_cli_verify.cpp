@@ -143,6 +143,19 @@ TEST_F(VerifyCli, InlineSpecsAndRelativePaths) {
   EXPECT_NEAR(result["points"][1]["rho_exact"].get<double>(), 0.65, 1e-12);
 }
 
+TEST_F(VerifyCli, DeadbeatGainFromDesignVerifies) {
+  // l = alpha = 3.3 is what `covop design --objective max-loss-tolerance` returns for the
+  // paper's plant; its ON mode factor is 0. rho = p alpha^2 = 0.5445 at p = 0.05 (closed form).
+  const std::string batch = WriteSpec("deadbeat.json", R"({"systems": [{"name": "deadbeat",
+    "plant": {"A": 3.3, "B": 1, "W": 1, "P0": 4}, "gain": {"L": 3.3}, "loss": {"model": "bernoulli", "p": 0.05}}],
+    "trajectories": 4000, "steps": 60})");
+  const RunResult r = Run({"verify", batch, "--out", (work_ / "out").string(), "--json"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json pt = json::parse(r.out)["points"][0];
+  EXPECT_NEAR(pt["rho_exact"].get<double>(), 0.05 * 3.3 * 3.3, 1e-12);
+  EXPECT_EQ(pt["classification"], "agrees") << pt.dump();
+}
+
 struct BadBatch {
   std::string name, text, field;
 };

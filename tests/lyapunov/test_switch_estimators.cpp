@@ -83,6 +83,28 @@ TEST(SwitchImportance, PaperExampleWithinOnePercent) {
   EXPECT_NEAR(m, 3.32531282347, 5 * se);
 }
 
+TEST(SwitchImportance, DeadbeatGainHasAZeroModeFactor) {
+  // alpha = 3.3, l = 3.3 (the gain `covop design --objective max-loss-tolerance` returns):
+  // a_ON = c^2 = 0 at infinite capacity, so only all-OFF segments carry weight: the tilted
+  // chain always goes OFF, the per-term weights are deterministic and the estimate is the
+  // exact model recursion to round-off. rho(diag(a) T) = p alpha^2 (closed form).
+  const SwitchChain chain = SwitchChain::bernoulli(0.05);
+  const ScalarModeModel model = scalar_mode_model(3.3, 1.0, 3.3, 1.0, 4.0, INFINITY, 1e-6);
+  ASSERT_EQ(model.a[0], 0.0);
+  const TiltedChain tilt = exponential_tilt(chain, model.a);
+  EXPECT_NEAR(tilt.rho, 0.05 * 3.3 * 3.3, 1e-15);
+  EXPECT_EQ(tilt.chain.off_after_on, 1.0);
+  EXPECT_EQ(tilt.chain.off_after_off, 1.0);
+  SwitchSampling sampling;
+  sampling.paths = 20000;
+  sampling.record_steps = {30};
+  const SwitchEstimate e = importance_estimate(model, chain, tilt.chain, sampling, "exponential");
+  const double exact = scalar_model_second_moment(model, chain, 30).back();
+  EXPECT_NEAR(mean(e.samples[0]), exact, 5 * standard_error(e.samples[0]) + 1e-12 * exact);
+  // The fourth-moment growth rho(diag(a^2) T) = p alpha^4 is defined too.
+  EXPECT_NEAR(fourth_moment_growth(chain, model.a), 0.05 * std::pow(3.3, 4), 1e-12);
+}
+
 TEST(SwitchImportance, BurstyMarkovWithinFivePercent) {
   // Issue 4: paper-markov-scalar-bursty.json (p 0.05, q 0.9, pi0 0, sigma_0^2 1, C inf):
   // importance reproduces the exact E x^2 at k = 100 within 5%.
@@ -115,7 +137,7 @@ TEST(SwitchImportance, VectorModelAtFiniteCapacity) {
   sampling.paths = 20000;
   sampling.record_steps = {50};
   const SwitchEstimate e = importance_estimate(model, chain, exponential_tilt(chain, a).chain, sampling, "surrogate");
-  EXPECT_NEAR(mean(e.samples[0]), exact, 5 * standard_error(e.samples[0]));
+  EXPECT_NEAR(mean(e.samples[0]), exact, 5 * standard_error(e.samples[0]) + 1e-12 * exact);
   EXPECT_NEAR(mean(e.samples[0]), exact, 0.05 * exact);
 }
 
@@ -128,7 +150,7 @@ TEST(SwitchConditional, UnbiasedAtShortHorizons) {
   sampling.record_steps = {5};
   const SwitchEstimate e = conditional_estimate(paper_model(), chain, sampling);
   const double exact = scalar_model_second_moment(paper_model(), chain, 5).back();
-  EXPECT_NEAR(mean(e.samples[0]), exact, 5 * standard_error(e.samples[0]));
+  EXPECT_NEAR(mean(e.samples[0]), exact, 5 * standard_error(e.samples[0]) + 1e-12 * exact);
 }
 
 TEST(SwitchEstimators, IdenticalForAnyThreadCount) {
@@ -169,7 +191,10 @@ TEST(Tilt, RowsSumToOneAndRhoIsThePerronRoot) {
   EXPECT_GT(t.chain.off_after_on, chain.off_after_on);  // the tilt makes OFF bursts likelier
   EXPECT_NEAR(t.chain.transition(0, 0) + t.chain.transition(0, 1), 1.0, 1e-15);
   EXPECT_NEAR(t.v[0] * m00 + t.v[1] * m01, rho * t.v[0], 1e-12);
-  EXPECT_THROW(exponential_tilt(chain, {0.0, 1.0}), std::invalid_argument);
+  // Mode factors are second-moment multipliers: negative or non-finite ones are bad input
+  // (a zero factor, a deadbeat loop, is valid: DeadbeatGainHasAZeroModeFactor).
+  EXPECT_THROW(exponential_tilt(chain, {-0.1, 1.0}), std::invalid_argument);
+  EXPECT_THROW(exponential_tilt(chain, {0.5, INFINITY}), std::invalid_argument);
 }
 
 }  // namespace

@@ -80,6 +80,14 @@ LqEvaluation evaluate_lq(const Matrix& A, const Matrix& B, const Matrix& Q, cons
                          const Matrix& W, const LossChain& loss, const Matrix& L,
                          bool with_gradient = false);
 
+namespace internal {
+/// evaluate_lq without the input checks (PSD tests cost eigensolves), for optimiser
+/// loops over inputs that were validated once: same shapes, finite L.
+LqEvaluation evaluate_lq_unchecked(const Matrix& A, const Matrix& B, const Matrix& Q, const Matrix& R,
+                                   const Matrix& W, const LossChain& loss, const Matrix& L,
+                                   bool with_gradient = false);
+}  // namespace internal
+
 struct IntermittentLqOptions {
   int max_iterations = 1'000'000;   ///< value-iteration steps
   int max_newton_steps = 100;       ///< policy-iteration steps

@@ -13,7 +13,9 @@ namespace covop::lyapunov {
 
 /// Exponential tilt for the product prod_j a_{gamma_j} (DESIGN.md 2.5, issue 4):
 /// T~_ij = a_i T_ij v_j / (rho v_i) with v the right Perron vector of diag(a) T and rho
-/// its eigenvalue; the tilted chain starts in each state with probability 1/2.
+/// its eigenvalue; the tilted chain starts in each state with probability 1/2. a_i >= 0;
+/// with a mode factor a_i = 0 (deadbeat at infinite capacity) v_i = 0 and the tilted chain
+/// never enters that mode (every product through it is 0, so the estimator stays unbiased).
 struct TiltedChain {
   SwitchChain chain;
   double rho = 0;
