@@ -186,7 +186,7 @@ Matrix read_covariance(const json* value, std::string_view name, Eigen::Index n)
 
 Plant parse_plant(const json& value) {
   require_object(value, "plant");
-  check_keys(value, "plant", {"A", "B", "W", "P0"});
+  check_keys(value, "plant", {"A", "B", "W", "P0", "dt"});
   const json* A = find(value, "A");
   const json* B = find(value, "B");
   if (!A) throw InputError("plant.A", "required (the n x n state matrix)");
@@ -205,6 +205,13 @@ Plant parse_plant(const json& value) {
   }
   plant.W = read_covariance(find(value, "W"), "W", n);
   plant.P0 = read_covariance(find(value, "P0"), "P0", n);
+  if (const json* dt = find(value, "dt")) {
+    plant.dt = number_from_json(*dt, "plant.dt");
+    if (!(plant.dt > 0)) {
+      throw InputError("plant.dt", "must be > 0 (the sample time in seconds), got " +
+                                       internal::format_number(plant.dt));
+    }
+  }
   return plant;
 }
 

@@ -20,6 +20,9 @@ struct Plant {
   Matrix B;   ///< n x m
   Matrix W;   ///< n x n noise covariance, PSD (default I)
   Matrix P0;  ///< n x n initial covariance, PSD (default I)
+  /// Sample time in seconds (spec `plant.dt`), used only to express step counts as times
+  /// in reports; 0 when the spec gives none.
+  double dt = 0;
   int n() const { return static_cast<int>(A.rows()); }
   int m() const { return static_cast<int>(B.cols()); }
   bool scalar() const { return n() == 1 && m() == 1; }
