@@ -43,6 +43,9 @@ struct SimulateSetup {
   std::vector<double> theory;   ///< E ||x_k||^2, k = 0..steps; empty when there is none
   std::string theory_label;     ///< "exact" | "paper model"
   double fourth_moment_growth = 0;  ///< >= 1: a plain mean of x^2 has no finite variance
+  /// "finite" | "infinite" | "undetermined": decided exactly (scalar closed form, vector
+  /// fourth-moment operator); only "infinite" is stated as a fact.
+  std::string fourth_moment_verdict = "undetermined";
   std::string fourth_moment_note;
 };
 

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <limits>
 #include <memory>
 #include <sstream>
 
@@ -81,26 +82,36 @@ SimulateSetup prepare_simulation(const SimulateOptions& o) {
   if (o.on_loss != "zero" && o.on_loss != "hold")
     throw InputError("--on-loss", "unknown policy '" + o.on_loss + "' (allowed: zero, hold)");
   s.hold = o.on_loss == "hold";
+  if (s.hold && s.estimator != "plain")
+    throw InputError("--on-loss", "hold is simulated by the plain estimator only (the switch estimators sample the "
+                                  "zero-input model's recursion)");
   s.record = o.record ? parse_steps(*o.record, s.steps) : default_record_steps(s.steps);
   s.gain = design::resolve_gain(spec.plant, spec.gain);
   s.chain = SwitchChain::from_loss(*spec.loss);
   s.theory_label = spec.channel.finite() ? "paper model" : "exact";
   // The exact (infinite C) or paper-model (finite C, scalar) mean second moment.
   const Plant& plant = spec.plant;
-  const Matrix G = plant.A - plant.B * s.gain.L;
   if (plant.scalar()) {
     s.scalar_model = lyapunov::scalar_mode_model(plant.A(0, 0), plant.B(0, 0), s.gain.L(0, 0), plant.W(0, 0),
                                                  plant.P0(0, 0), spec.channel.capacity_bits, spec.channel.epsilon);
     s.theory = lyapunov::scalar_model_second_moment(*s.scalar_model, s.chain, s.steps);
     s.fourth_moment_growth = lyapunov::fourth_moment_growth(s.chain, s.scalar_model->a);
-    s.fourth_moment_note = "exact for the scalar model";
+    s.fourth_moment_verdict = s.fourth_moment_growth < 1 ? "finite" : "infinite";
+    s.fourth_moment_note = "rho(diag(a^2) T) = " + format_number(s.fourth_moment_growth, 4) + ", exact for the scalar model";
   } else {
     s.vector_model = lyapunov::vector_mode_model(plant.A, plant.B, s.gain.L, plant.W, plant.P0,
                                                  spec.channel.capacity_bits, spec.channel.epsilon);
     s.theory = lyapunov::vector_model_second_moment(*s.vector_model, s.chain, s.steps);
-    const std::array<double, 2> surrogate = {std::pow(spectral_norm(G), 2), std::pow(spectral_norm(plant.A), 2)};
-    s.fourth_moment_growth = lyapunov::fourth_moment_growth(s.chain, surrogate);
-    s.fourth_moment_note = "from the surrogate ||F_i||_2^2 (a sufficient condition for finite moments)";
+    const lyapunov::FourthMomentGrowth g = lyapunov::fourth_moment_growth_exact(s.chain, s.vector_model->F);
+    s.fourth_moment_growth = g.rho;
+    s.fourth_moment_verdict = g.verdict;
+    s.fourth_moment_note = "rho = " + format_number(g.rho, 4) + " of the " + g.method;
+  }
+  if (s.hold) {
+    // The exact recursion is the zero-input loop's: with the last input held it is not the
+    // theory of this loop, so no column may carry it.
+    s.theory.clear();
+    s.theory_label.clear();
   }
   {
     check_output_folder(o.out, "--out");
@@ -161,41 +172,62 @@ SimulationOutput run_switch_estimator(const SimulateSetup& s, ProgressBar& bar) 
   if (s.estimator == "conditional") {
     e = s.scalar_model ? conditional_estimate(*s.scalar_model, s.chain, sampling)
                        : conditional_estimate(*s.vector_model, s.chain, sampling);
-    if (s.fourth_moment_growth >= 1.0)
+    if (s.fourth_moment_verdict == "infinite")
       out.warnings.push_back(
-          "heavy tails: sigma^2_{k|gamma} is a Kesten recursion whose second moment is infinite "
-          "(rho(diag(a^2) T) = " + format_number(s.fourth_moment_growth, 4) + " >= 1, " + s.fourth_moment_note +
-          "); the mean converges slowly and its confidence interval cannot be trusted — use --estimator importance");
+          "heavy tails: sigma^2_{k|gamma} is a Kesten recursion whose second moment is infinite (" +
+          s.fourth_moment_note + " >= 1); the mean converges slowly and its confidence interval cannot be trusted "
+          "— use --estimator importance");
+    else if (s.fourth_moment_verdict == "undetermined")
+      out.warnings.push_back("whether the second moment of sigma^2_{k|gamma} (and E||x||^4) is finite is undetermined (" +
+                             s.fourth_moment_note + "); if it is not, the confidence interval cannot be trusted");
   } else {
-    std::array<double, 2> a;
-    std::string how;
     if (s.scalar_model) {
-      a = s.scalar_model->a;
-      how = "exponential tilt with the modes' second-moment factors a = (" + format_number(a[0], 6) + ", " +
-            format_number(a[1], 6) + ")";
+      const std::array<double, 2> a = s.scalar_model->a;
+      const std::string how = "exponential tilt with the modes' second-moment factors a = (" + format_number(a[0], 6) +
+                              ", " + format_number(a[1], 6) + ")";
+      const lyapunov::TiltedChain tilt = lyapunov::exponential_tilt(s.chain, a);
+      e = importance_estimate(*s.scalar_model, s.chain, tilt.chain, sampling, how);
+      out.extra["tilt"] = {{"kind", "exponential"},
+                           {"description", how},
+                           {"rho", tilt.rho},
+                           {"off_after_on", tilt.chain.off_after_on},
+                           {"off_after_off", tilt.chain.off_after_off},
+                           {"initial_off", tilt.chain.initial_off}};
     } else {
-      a = {std::pow(spectral_norm(s.vector_model->F[0]), 2), std::pow(spectral_norm(s.vector_model->F[1]), 2)};
-      how = "exponential tilt with the scalar surrogate a_i = ||F_i||_2^2 = (" + format_number(a[0], 6) + ", " +
-            format_number(a[1], 6) + ")";
+      const ValueTilt tilt = lyapunov::value_tilt(s.chain, *s.vector_model);
+      const std::string how =
+          "value tilt: the next mode drawn in proportion to T_ij <Z_j, F_j P F_j^T>, Z the Perron eigenvector of the "
+          "adjoint of the exact mode-coupled second-moment operator (rho = " + format_number(tilt.rho, 6) + ")";
+      e = importance_estimate(*s.vector_model, s.chain, tilt, sampling, how);
+      out.extra["tilt"] = {{"kind", "value"}, {"description", how}, {"rho", tilt.rho}, {"initial_off", tilt.initial[1]}};
     }
-    const lyapunov::TiltedChain tilt = lyapunov::exponential_tilt(s.chain, a);
-    e = s.scalar_model ? importance_estimate(*s.scalar_model, s.chain, tilt.chain, sampling, how)
-                       : importance_estimate(*s.vector_model, s.chain, tilt.chain, sampling, how);
-    out.extra["tilt"] = {{"description", how},
-                         {"rho", tilt.rho},
-                         {"off_after_on", tilt.chain.off_after_on},
-                         {"off_after_off", tilt.chain.off_after_off}};
   }
   const double z = inverse_normal_cdf(0.975);
   json ess = json::array();
+  std::string withheld;
   for (std::size_t r = 0; r < e.steps.size(); ++r) {
     const auto& xs = e.samples[r];
     const double m = sample_mean(xs), se = standard_error(xs);
     // A median of per-path importance estimates says nothing about ||x_k||^2: omitted.
     const std::optional<double> mid = s.estimator == "conditional" ? std::optional<double>(median(xs)) : std::nullopt;
-    out.rows.push_back({e.steps[r], m, m - z * se, m + z * se, mid, theory_at(s, e.steps[r])});
-    ess.push_back({{"k", e.steps[r]}, {"effective_sample_size", e.effective_sample_size[r]}});
+    MomentRow row{e.steps[r], m, m - z * se, m + z * se, mid, theory_at(s, e.steps[r])};
+    const WeightDiagnostics d = weight_diagnostics(xs);
+    if (s.estimator == "importance" && d.degenerate) {
+      // The standard error of a mean that a few paths decide is itself unreliable: no interval.
+      row.ci_low = row.ci_high = std::numeric_limits<double>::quiet_NaN();
+      if (withheld.empty()) withheld = d.reason + " at k = " + std::to_string(e.steps[r]);
+    }
+    out.rows.push_back(row);
+    ess.push_back({{"k", e.steps[r]},
+                   {"effective_sample_size", e.effective_sample_size[r]},
+                   {"largest_share", e.largest_share[r]},
+                   {"tail_index", e.tail_index[r] ? json(*e.tail_index[r]) : json(nullptr)},
+                   {"degenerate", s.estimator == "importance" && d.degenerate}});
   }
+  if (!withheld.empty())
+    out.warnings.push_back("importance weights degenerate (" + withheld +
+                           "): the 95% intervals of those steps are withheld (empty), their standard errors cannot be "
+                           "trusted; use more paths");
   out.extra["effective_sample_size"] = ess;
   out.seconds = e.seconds;
   out.trajectory_steps = s.trajectories * s.steps;
@@ -270,6 +302,9 @@ void write_outputs(const SimulateSetup& s, const SimulationOutput& out, const Si
   }
   doc["tail_index_theory"] = number_or_null(kappa, "tail_index_theory");
   doc["model_check"] = out.model_check;
+  doc["fourth_moment"] = {{"verdict", s.fourth_moment_verdict},
+                          {"rho", std::isfinite(s.fourth_moment_growth) ? json(s.fourth_moment_growth) : json(nullptr)},
+                          {"method", s.fourth_moment_note}};
   doc["warnings"] = out.warnings;
   json rows = json::array();
   for (const MomentRow& r : out.rows)
@@ -414,11 +449,15 @@ SimulationOutput run_plain(const SimulateSetup& s, const SimulateOptions& /*o*/,
     check.push_back({{"k", c.k}, {"mean", c.mean}, {"ci_low", c.ci_low}, {"ci_high", c.ci_high}});
   out.model_check = r.model_check.empty() ? json(nullptr) : check;
   out.warnings = r.warnings;
-  if (s.fourth_moment_growth >= 1.0)
-    out.warnings.push_back("heavy tails: E||x||^4 is infinite (rho(diag(a^2) T) = " +
-                           format_number(s.fourth_moment_growth, 4) + " >= 1, " + s.fourth_moment_note +
-                           "): the mean of ||x_k||^2 converges slowly and its confidence interval cannot be "
+  if (s.hold) {
+    // Moments of the zero-input loop say nothing about the hold loop's.
+  } else if (s.fourth_moment_verdict == "infinite")
+    out.warnings.push_back("heavy tails: E||x||^4 is infinite (" + s.fourth_moment_note +
+                           " >= 1): the mean of ||x_k||^2 converges slowly and its confidence interval cannot be "
                            "trusted; read the median and quantiles, or use --estimator importance");
+  else if (s.fourth_moment_verdict == "undetermined")
+    out.warnings.push_back("whether E||x||^4 is finite is undetermined (" + s.fourth_moment_note +
+                           "); if it is not, the confidence interval of the mean of ||x_k||^2 cannot be trusted");
   const MomentEstimate& last = r.moments.back();
   out.extra["final_quantiles"] = {{"q05", last.q05}, {"q25", last.q25}, {"median", last.median},
                                   {"q75", last.q75}, {"q95", last.q95}, {"q98", last.q98},
@@ -444,8 +483,14 @@ void run_simulate(const SimulateOptions& o, const GlobalOptions& global) {
     ProgressBar bar(o.quiet);
     out = setup.estimator == "plain" ? run_plain(setup, o, bar) : run_switch_estimator(setup, bar);
   }
+  if (setup.trajectories < 2 && setup.estimator != "enumerate") {
+    // One path gives an estimate but no error bar: its interval is empty, not an explosion.
+    for (MomentRow& r : out.rows) r.ci_low = r.ci_high = std::numeric_limits<double>::quiet_NaN();
+    out.warnings.push_back("one trajectory: no confidence interval (it needs at least 2); the intervals are left empty");
+  }
   for (const MomentRow& r : out.rows)
-    if (!std::isfinite(r.estimate) || !std::isfinite(r.ci_low) || !std::isfinite(r.ci_high)) {
+    // (A withheld interval is NaN here, an overflowed one infinite.)
+    if (!std::isfinite(r.estimate) || std::isinf(r.ci_low) || std::isinf(r.ci_high)) {
       out.warnings.push_back("some estimates or intervals exceed the double range (from step " + std::to_string(r.k) +
                              "): they are left empty (null); the loop's second moment explodes there");
       break;

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdlib>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -33,6 +34,14 @@ constexpr double kInfinity = std::numeric_limits<double>::infinity();
 constexpr double kVerdictSigmas = 3;
 /// Recorded steps along the horizon (the fit uses those past its start fraction).
 constexpr int kRecordedSteps = 40;
+/// Family level of the simultaneous (Bonferroni) intervals of the Monte Carlo curve around
+/// the exact one: all recorded steps cover with probability >= 99.9% when the estimator's
+/// errors are honest, so a false `contradiction` from this test has probability <= 0.1%.
+constexpr double kFamilyLevel = 0.999;
+/// Above this reduced chi-square the single exponential does not describe the curve: its
+/// growth rate decides nothing. (Common-scale errors of estimates from the same paths are
+/// absorbed by the model's amplitude and asymptote, so a correct model stays near 1.)
+constexpr double kMaxReducedChiSquare = 4;
 
 json number_or_null_json(const std::optional<double>& v) {
   return v && std::isfinite(*v) ? json(*v) : json(nullptr);
@@ -210,9 +219,11 @@ std::vector<PointSpec> expand_points(const Batch& batch) {
   return points;
 }
 
-std::string classify(const std::string& exact, const std::string& paper, const std::string& mc) {
+std::string classify(const std::string& exact, const std::string& paper, const std::string& mc,
+                     const std::string& mc_vs_exact) {
   const bool mc_decided = mc == "stable" || mc == "unstable";
   const bool paper_decided = paper == "stable" || paper == "unstable";
+  if (mc_vs_exact == "inconsistent") return "contradiction";
   if (mc_decided && mc != exact) return "contradiction";
   if (paper_decided && paper != exact && mc_decided && mc == exact) return "paper_wrong";
   if (!mc_decided) return "inconclusive";
@@ -225,6 +236,11 @@ json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
   const Plant& plant = spec.plant;
   const design::ResolvedGain gain = design::resolve_gain(plant, spec.gain);
   const Matrix G = plant.A - plant.B * gain.L;
+  // Self-test of the verifier: COVOP_VERIFY_SEEDED_FAULT=gain-sign simulates the loop with
+  // -L while the theory keeps L (a bug a verification tool must catch as a contradiction).
+  const char* fault = std::getenv("COVOP_VERIFY_SEEDED_FAULT");
+  const bool seeded_gain_sign = fault && std::string(fault) == "gain-sign";
+  const Matrix simulated_L = seeded_gain_sign ? Matrix(-gain.L) : gain.L;
   const SwitchChain chain = SwitchChain::from_loss(*spec.loss);
   const bool markov = std::holds_alternative<MarkovLoss>(*spec.loss);
   const double p = markov ? std::get<MarkovLoss>(*spec.loss).p : std::get<BernoulliLoss>(*spec.loss).p;
@@ -246,12 +262,10 @@ json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
   std::optional<ScalarModeModel> scalar_model;
   std::optional<VectorModeModel> vector_model;
   std::vector<double> theory;
-  const std::int64_t K = batch.steps;
   if (plant.scalar()) {
     scalar_model = lyapunov::scalar_mode_model(plant.A(0, 0), plant.B(0, 0), gain.L(0, 0), plant.W(0, 0),
                                                plant.P0(0, 0), C, spec.channel.epsilon);
     rho_exact = two_mode_rho(scalar_model->a, chain);
-    theory = lyapunov::scalar_model_second_moment(*scalar_model, chain, K);
   } else {
     vector_model = lyapunov::vector_mode_model(plant.A, plant.B, gain.L, plant.W, plant.P0, C, spec.channel.epsilon);
     const double rho_covariance =
@@ -259,8 +273,28 @@ json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
                : lyapunov::spectral_radius(lyapunov::BernoulliOperator(plant.A, G, p)).value;
     rho_exact = rho_covariance;
     if (vector_model->quantized()) rho_exact = std::max(rho_covariance, two_mode_rho(vector_model->step_factor, chain));
-    theory = lyapunov::vector_model_second_moment(*vector_model, chain, K);
   }
+  // Horizon: the asymptotic rate shows only after a few time constants 1/|1 - rho| of the
+  // slowest mode (for growth: the curve has grown by e^3 = 20 over it; for decay: the
+  // transient is down to e^-3 = 5%).
+  const double gap = std::abs(1 - rho_exact);
+  const std::optional<double> needed_steps =
+      gap > 0 ? std::optional<double>(std::ceil(kHorizonFactor / gap)) : std::nullopt;
+  std::int64_t K = batch.steps;
+  if (batch.auto_steps && batch.estimator != "enumerate") {
+    const double want = needed_steps ? *needed_steps : static_cast<double>(kAutoStepsCap);
+    K = std::max<std::int64_t>(K, static_cast<std::int64_t>(std::min<double>(want, kAutoStepsCap)));
+  }
+  const bool horizon_adequate = needed_steps && static_cast<double>(K) >= *needed_steps;
+  theory = scalar_model ? lyapunov::scalar_model_second_moment(*scalar_model, chain, K)
+                        : lyapunov::vector_model_second_moment(*vector_model, chain, K);
+  out["horizon"] = {{"steps", K},
+                    {"steps_requested", batch.steps},
+                    {"needed", number_or_null_json(needed_steps)},
+                    {"factor", kHorizonFactor},
+                    {"adequate", horizon_adequate},
+                    {"auto_steps", batch.auto_steps},
+                    {"cap", kAutoStepsCap}};
   const std::string exact_verdict = rho_exact < 1 ? "stable" : "unstable";
   out["rho_exact"] = rho_exact;
   out["exact_of"] = finite ? "the paper's quantization-noise model at this capacity (what the switch estimators sample)"
@@ -306,7 +340,17 @@ json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
   out["paper_rule"] = paper_rule;
   out["paper_bound"] = number_or_null_json(paper_bound);
 
-  // Monte Carlo.
+  // Monte Carlo, of the model with the simulated gain (the same as the theory's unless a
+  // fault is seeded).
+  std::optional<ScalarModeModel> sim_scalar = scalar_model;
+  std::optional<VectorModeModel> sim_vector = vector_model;
+  if (seeded_gain_sign) {
+    if (plant.scalar())
+      sim_scalar = lyapunov::scalar_mode_model(plant.A(0, 0), plant.B(0, 0), simulated_L(0, 0), plant.W(0, 0),
+                                               plant.P0(0, 0), C, spec.channel.epsilon);
+    else
+      sim_vector = lyapunov::vector_mode_model(plant.A, plant.B, simulated_L, plant.W, plant.P0, C, spec.channel.epsilon);
+  }
   // Every step of the first 20 (where a stable loop's transient lives), then 40 evenly spaced.
   std::vector<std::int64_t> record;
   for (std::int64_t k = 1; k <= std::min<std::int64_t>(K, 20); ++k) record.push_back(k);
@@ -316,11 +360,15 @@ json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
   }
   const std::uint64_t seed = splitmix64(batch.seed ^ splitmix64(static_cast<std::uint64_t>(point.index) + 1));
   std::vector<double> means, errors;
+  Matrix correlation;  // between the recorded steps, from the per-path values (empty: none)
   std::string reason;
   bool heavy = false;
+  std::string heavy_note;
+  json weights = nullptr;
+  std::string degenerate_reason;
   if (batch.estimator == "enumerate") {
-    const std::vector<double> exact = scalar_model ? enumerate_second_moment(*scalar_model, chain, static_cast<int>(K))
-                                                   : enumerate_second_moment(*vector_model, chain, static_cast<int>(K));
+    const std::vector<double> exact = sim_scalar ? enumerate_second_moment(*sim_scalar, chain, static_cast<int>(K))
+                                                 : enumerate_second_moment(*sim_vector, chain, static_cast<int>(K));
     for (const auto k : record) {
       means.push_back(exact[k]);
       errors.push_back(0);
@@ -328,7 +376,7 @@ json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
   } else if (batch.estimator == "plain") {
     SimulationConfig config;
     config.plant = plant;
-    config.L = gain.L;
+    config.L = simulated_L;
     config.chain = chain;
     config.channel = spec.channel;
     config.quantizer = spec.simulation.quantizer;
@@ -351,26 +399,107 @@ json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
     sampling.record_steps = record;
     SwitchEstimate e;
     if (batch.estimator == "conditional") {
-      e = scalar_model ? conditional_estimate(*scalar_model, chain, sampling) : conditional_estimate(*vector_model, chain, sampling);
+      e = sim_scalar ? conditional_estimate(*sim_scalar, chain, sampling) : conditional_estimate(*sim_vector, chain, sampling);
+    } else if (sim_scalar) {
+      const lyapunov::TiltedChain tilt = lyapunov::exponential_tilt(chain, sim_scalar->a);
+      e = importance_estimate(*sim_scalar, chain, tilt.chain, sampling, "exponential tilt");
     } else {
-      const std::array<double, 2> a = scalar_model ? scalar_model->a
-                                                   : std::array<double, 2>{std::pow(spectral_norm(vector_model->F[0]), 2),
-                                                                           std::pow(spectral_norm(vector_model->F[1]), 2)};
-      const lyapunov::TiltedChain tilt = lyapunov::exponential_tilt(chain, a);
-      e = scalar_model ? importance_estimate(*scalar_model, chain, tilt.chain, sampling, "exponential tilt")
-                       : importance_estimate(*vector_model, chain, tilt.chain, sampling, "exponential tilt");
+      const ValueTilt tilt = lyapunov::value_tilt(chain, *sim_vector);
+      e = importance_estimate(*sim_vector, chain, tilt, sampling, "value tilt (Perron pair of the exact operator)");
     }
     for (const auto& xs : e.samples) {
       means.push_back(sample_mean(xs));
       errors.push_back(standard_error(xs));
     }
+    // Correlation of the per-path values between recorded steps (the same paths feed every step).
+    const Eigen::Index R = static_cast<Eigen::Index>(e.samples.size()), N = static_cast<Eigen::Index>(batch.trajectories);
+    if (N >= 2) {
+      // Accumulated over blocks of paths: the R x R cross products without an R x N copy.
+      constexpr Eigen::Index kBlock = 4096;
+      Matrix cross = Matrix::Zero(R, R), X(R, std::min(kBlock, N));
+      for (Eigen::Index begin = 0; begin < N; begin += kBlock) {
+        const Eigen::Index width = std::min(kBlock, N - begin);
+        for (Eigen::Index r = 0; r < R; ++r)
+          for (Eigen::Index i = 0; i < width; ++i) X(r, i) = e.samples[r][begin + i] - means[r];
+        cross.noalias() += X.leftCols(width) * X.leftCols(width).transpose();
+      }
+      if (cross.allFinite()) {
+        correlation = cross;
+        const Eigen::VectorXd sd = correlation.diagonal().cwiseSqrt();
+        for (Eigen::Index r = 0; r < R; ++r)
+          for (Eigen::Index t = 0; t < R; ++t)
+            correlation(r, t) = sd(r) > 0 && sd(t) > 0 ? correlation(r, t) / (sd(r) * sd(t)) : (r == t ? 1.0 : 0.0);
+      }
+    }
+    if (batch.estimator == "importance") {
+      // Weight degeneracy at any recorded step makes that step's error bar unreliable.
+      const std::size_t last = e.samples.size() - 1;
+      for (std::size_t r = 0; r < e.samples.size() && degenerate_reason.empty(); ++r) {
+        const WeightDiagnostics d = weight_diagnostics(e.samples[r]);
+        if (d.degenerate) degenerate_reason = d.reason + " at k = " + std::to_string(record[r]);
+      }
+      weights = {{"effective_sample_size", e.effective_sample_size[last]},
+                 {"largest_share", e.largest_share[last]},
+                 {"tail_index", number_or_null_json(e.tail_index[last])},
+                 {"degenerate", !degenerate_reason.empty()},
+                 {"reason", degenerate_reason}};
+    }
   }
   if (batch.estimator == "plain" || batch.estimator == "conditional") {
-    const std::array<double, 2> a = scalar_model ? scalar_model->a
-                                                 : std::array<double, 2>{std::pow(spectral_norm(G), 2),
-                                                                         std::pow(spectral_norm(plant.A), 2)};
-    heavy = lyapunov::fourth_moment_growth(chain, a) >= 1;
+    if (scalar_model) {
+      heavy = lyapunov::fourth_moment_growth(chain, sim_scalar->a) >= 1;
+      heavy_note = "E||x||^4 is infinite";
+    } else {
+      const lyapunov::FourthMomentGrowth g = lyapunov::fourth_moment_growth_exact(chain, sim_vector->F);
+      heavy = g.verdict != "finite";
+      heavy_note = g.verdict == "infinite" ? "E||x||^4 is infinite (fourth-moment operator rho = " + format_number(g.rho, 6) + ")"
+                                           : "whether E||x||^4 is finite is undetermined";
+    }
   }
+
+  // The Monte Carlo curve against the exact one, at every recorded step at once.
+  // It applies where the estimator samples the recursion the theory solves: the switch
+  // estimators always (the model), plain sample paths only at infinite capacity (at finite
+  // capacity they run the real quantizer, which the paper's noise model only approximates).
+  json comparison = {{"status", "not_applicable"}, {"worst_z", nullptr}, {"worst_k", nullptr},
+                     {"threshold_z", nullptr}, {"family_level", kFamilyLevel}, {"steps_compared", 0},
+                     {"method", "Bonferroni-simultaneous normal intervals mean +- z se over the recorded steps"}};
+  std::string comparison_status = "not_applicable";
+  if (batch.estimator != "plain" || !finite) {
+    double worst = 0;
+    std::int64_t worst_k = 0;
+    int compared = 0;
+    for (std::size_t r = 0; r < means.size(); ++r) {
+      const double exact = theory[record[r]];
+      if (!std::isfinite(exact) || !std::isfinite(means[r])) continue;
+      ++compared;
+      double z;
+      if (errors[r] > 0 && std::isfinite(errors[r])) z = (means[r] - exact) / errors[r];
+      else if (errors[r] == 0) z = std::abs(means[r] - exact) <= 1e-9 * std::abs(exact) ? 0.0 : kInfinity;
+      else z = 0;  // an infinite error bar contradicts nothing
+      if (!(std::abs(z) <= std::abs(worst))) {
+        worst = z;
+        worst_k = record[r];
+      }
+    }
+    if (compared > 0) {
+      const double threshold = bonferroni_z(compared, kFamilyLevel);
+      comparison["steps_compared"] = compared;
+      comparison["threshold_z"] = threshold;
+      comparison["worst_z"] = std::isfinite(worst) ? json(worst) : json(nullptr);
+      comparison["worst_k"] = worst_k;
+      if (heavy) comparison_status = "untrusted";
+      else if (!degenerate_reason.empty()) comparison_status = "untrusted";
+      else comparison_status = std::abs(worst) <= threshold ? "consistent" : "inconsistent";
+      comparison["status"] = comparison_status;
+    }
+  }
+  comparison["note"] = comparison_status == "untrusted"
+                           ? (heavy ? heavy_note + ": the " + batch.estimator + " error bars cannot be trusted"
+                                    : "importance weights degenerate: " + degenerate_reason)
+                           : std::string();
+  out["mc_vs_exact"] = comparison;
+  out["weights"] = weights;
 
   // Fit and verdict.
   std::string mc_verdict = "inconclusive";
@@ -385,8 +514,24 @@ json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
   } else {
     std::vector<double> ks(record.begin(), record.end());
     design::GrowthFitOptions fit_options;
-    fit_options.start_fraction = 0.01;  // from k ~ 3: past the subdominant modes of the first steps
-    const design::GrowthFit fit = design::fit_growth(ks, means, errors, fit_options);
+    fit_options.correlation = correlation;
+    // Fit windows, the widest first: from k ~ 3 (past the fastest subdominant modes; the
+    // transient of a fast stable loop is still in it), then the second half and the last
+    // quarter of the horizon, where slower subdominant modes have died out too. The first
+    // window whose reduced chi-square is acceptable is used (more data, smaller errors);
+    // if none is, the last one's misfit is reported.
+    design::GrowthFit fit;
+    double window_start = 0;
+    for (const double start_fraction : {0.01, 0.5, 0.75}) {
+      const auto first_used = std::find_if(ks.begin(), ks.end(), [&](double k) {
+        return k >= ks.front() + start_fraction * (ks.back() - ks.front());
+      });
+      if (start_fraction > 0.01 && ks.end() - first_used < 8) break;  // too few points left to judge a fit
+      fit_options.start_fraction = start_fraction;
+      fit = design::fit_growth(ks, means, errors, fit_options);
+      window_start = *first_used;
+      if (std::isfinite(fit.reduced_chi_square) && fit.reduced_chi_square <= kMaxReducedChiSquare) break;
+    }
     // An unidentified growth rate (a flat curve) is reported as null, not as a number.
     if (std::isfinite(fit.rho_se)) {
       rho_fitted = fit.rho;
@@ -394,41 +539,85 @@ json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
     }
     asymptote = fit.asymptote;
     asymptote_se = fit.asymptote_se;
+    const bool exact_data = batch.estimator == "enumerate";
+    const bool good_fit = exact_data || (std::isfinite(fit.reduced_chi_square) && fit.reduced_chi_square <= kMaxReducedChiSquare);
     fit_json = {{"method", fit.summary.method_used},
                 {"termination", std::string(to_string(fit.summary.termination))},
                 {"message", fit.summary.message},
                 {"iterations", fit.summary.iterations},
                 {"points", fit.points},
+                {"window_start", window_start},
+                {"degrees_of_freedom", fit.degrees_of_freedom},
                 {"reduced_chi_square", number_or_null_json(fit.reduced_chi_square)},
+                {"max_reduced_chi_square", kMaxReducedChiSquare},
+                {"good_fit", good_fit},
+                {"standard_errors", fit.standard_errors},
                 {"rho", number_or_null_json(fit.rho)},
                 {"amplitude", number_or_null_json(fit.amplitude)},
                 {"amplitude_se", number_or_null_json(fit.amplitude_se)}};
     const bool rho_known = std::isfinite(fit.rho_se);
     const bool flat = !(std::abs(fit.amplitude) > kVerdictSigmas * fit.amplitude_se) && fit.rho <= 1 + 1e-9;
+    std::string fit_verdict = "inconclusive", fit_reason;
     if (rho_known && fit.rho - kVerdictSigmas * fit.rho_se > 1) {
-      mc_verdict = "unstable";
+      fit_verdict = "unstable";
     } else if (rho_known && fit.rho + kVerdictSigmas * fit.rho_se < 1) {
-      mc_verdict = "stable";
+      fit_verdict = "stable";
     } else if (flat && std::isfinite(fit.asymptote) && fit.asymptote > 0) {
-      mc_verdict = "stable";
-      reason = "no significant transient over the fit window: the curve is bounded (rho not identifiable)";
+      fit_verdict = "stable";
+      fit_reason = "no significant transient over the fit window: the curve is bounded (rho not identifiable)";
     } else {
-      reason = "the budget cannot separate rho_fitted from 1 (rho_fitted = " + format_number(fit.rho, 6) +
-               " +/- " + format_number(fit.rho_se, 3) + ")";
+      fit_reason = "the budget cannot separate rho_fitted from 1 (rho_fitted = " + format_number(fit.rho, 6) +
+                   " +/- " + format_number(fit.rho_se, 3) + ")";
     }
+    fit_json["fit_verdict"] = fit_verdict;
+    const std::string agreement =
+        comparison_status == "consistent" || comparison_status == "inconsistent"
+            ? "; Monte Carlo vs exact curve: worst z = " +
+                  (comparison["worst_z"].is_null() ? std::string("infinity")
+                                                   : format_number(comparison["worst_z"].get<double>(), 3)) +
+                  " at k = " + std::to_string(comparison["worst_k"].get<std::int64_t>()) + " (simultaneous limit " +
+                  format_number(comparison["threshold_z"].get<double>(), 3) + ")"
+            : std::string();
+    if (!good_fit) {
+      reason = "the single-exponential growth fit does not describe the curve (reduced chi^2 = " +
+               format_number(fit.reduced_chi_square, 4) + " on " + std::to_string(fit.degrees_of_freedom) +
+               " degrees of freedom > " + format_number(kMaxReducedChiSquare, 2) + "): rho_fitted decides nothing";
+    } else if (!horizon_adequate) {
+      reason = "horizon too short: " + std::to_string(K) + " steps < " + format_number(kHorizonFactor, 2) +
+               "/|1 - rho_exact| = " + (needed_steps ? format_number(*needed_steps, 8) : std::string("infinity")) +
+               " steps, the asymptotic rate is not visible yet" +
+               (batch.auto_steps ? " (--auto-steps is capped at " + std::to_string(kAutoStepsCap) + ")"
+                                 : " (use --auto-steps or more steps)");
+    } else {
+      mc_verdict = fit_verdict;
+      reason = fit_reason;
+    }
+    reason += agreement;
     if (heavy && mc_verdict != "inconclusive") {
-      reason = "heavy tails: E||x||^4 is infinite, so the " + batch.estimator +
+      reason = "heavy tails: " + heavy_note + ", so the " + batch.estimator +
                " estimator's error bars cannot be trusted (use importance)";
       mc_verdict = "inconclusive";
     }
+    if (!degenerate_reason.empty() && mc_verdict != "inconclusive") {
+      reason = "importance weights degenerate (" + degenerate_reason + "): the error bars cannot be trusted";
+      mc_verdict = "inconclusive";
+    }
   }
+  if (comparison_status == "inconsistent") {
+    reason = "Monte Carlo differs from the exact E||x_k||^2 beyond its simultaneous " +
+             format_number(100 * kFamilyLevel, 4) + "% intervals: z = " +
+             (comparison["worst_z"].is_null() ? std::string("infinity") : format_number(comparison["worst_z"].get<double>(), 4)) +
+             " at k = " + std::to_string(comparison["worst_k"].get<std::int64_t>()) + " (limit " +
+             format_number(comparison["threshold_z"].get<double>(), 3) + ")";
+  }
+  if (seeded_gain_sign) reason += " [seeded fault: the simulated gain is -L]";
   out["mc_verdict"] = mc_verdict;
   out["rho_fitted"] = number_or_null_json(rho_fitted);
   out["rho_fitted_se"] = number_or_null_json(rho_se);
   out["asymptote_fitted"] = number_or_null_json(asymptote);
   out["asymptote_fitted_se"] = number_or_null_json(asymptote_se);
   out["fit_summary"] = fit_json;
-  out["classification"] = classify(exact_verdict, paper_verdict, mc_verdict);
+  out["classification"] = classify(exact_verdict, paper_verdict, mc_verdict, comparison_status);
   out["reason"] = reason;
   out["estimator"] = batch.estimator;
   out["seed"] = seed;

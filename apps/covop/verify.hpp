@@ -11,14 +11,23 @@
 //  * paper: Theorem 4 (scalar, finite C) or Theorem 7 (Bernoulli); Theorem 13 (scalar,
 //    finite C) or the Theorem 13/16 ratio test (Markov); "none" where the paper's
 //    premise fails (||A - BL||_2 >= 1).
+//  * mc_vs_exact: the Monte Carlo curve against the exact E||x_k||^2 (the model's recursion
+//    from P0) at every recorded step at once: z_k = (mean_k - exact_k) / se_k against the
+//    Bonferroni limit for a 99.9% family level. "consistent" / "inconsistent", "untrusted"
+//    when the error bars are not honest (heavy tails of plain/conditional, degenerate
+//    importance weights), "not_applicable" (plain sample paths at finite capacity run the
+//    real quantizer, not the paper's noise model).
 //  * mc: the growth rate fitted (Ceres, design/growth_fit.hpp) to the estimated
-//    E ||x_k||^2: "unstable" when rho_fitted - 3 se > 1, "stable" when rho_fitted + 3 se < 1
-//    or when the curve shows no significant transient over the fit window (bounded);
-//    "inconclusive" otherwise, with the reason (heavy tails for plain/conditional when
-//    E||x||^4 is infinite, or the budget).
-// classification, the first that applies: contradiction (mc decided and differs from
-// exact: a bug alarm), paper_wrong (paper decided, differs from exact, mc agrees with
-// exact), inconclusive (mc undecided), agrees.
+//    E ||x_k||^2, standard errors by the sandwich estimator over the per-path values (the
+//    steps of one path are correlated; plain: independent steps, said in fit_summary):
+//    "unstable" when rho_fitted - 3 se > 1, "stable" when rho_fitted + 3 se < 1 or when the
+//    curve shows no significant transient over the fit window (bounded); "inconclusive",
+//    with the reason, when the fit does not describe the data (reduced chi^2 > 4), the
+//    horizon is shorter than 3 / |1 - rho_exact| steps, the error bars cannot be trusted
+//    (heavy tails, degenerate weights), or the budget cannot separate rho from 1.
+// classification, the first that applies: contradiction (mc_vs_exact inconsistent, or mc
+// decided and differs from exact: a bug alarm), paper_wrong (paper decided, differs from
+// exact, mc agrees with exact), inconclusive (mc undecided), agrees.
 //
 // Randomness: point i of the batch uses the seed splitmix64(seed, i) for its paths, so
 // a point's result does not depend on which thread or MPI rank computes it.
@@ -47,7 +56,13 @@ struct Batch {
   std::int64_t trajectories = 20000;
   std::int64_t steps = 200;
   std::uint64_t seed = 1;
+  bool auto_steps = false;  ///< --auto-steps: extend each point's horizon (see kAutoStepsCap)
 };
+
+/// The horizon must reach kHorizonFactor / |1 - rho_exact| steps for the growth fit to see
+/// the asymptotic rate; --auto-steps extends a point's steps up to that, at most kAutoStepsCap.
+constexpr double kHorizonFactor = 3;
+constexpr std::int64_t kAutoStepsCap = 20000;
 
 /// Reads and validates a batch file (InputError naming the field, e.g. "systems[2]",
 /// "sweeps.p[1]"). Spec paths are relative to the batch file's folder or absolute.
@@ -70,6 +85,8 @@ std::vector<PointSpec> expand_points(const Batch& batch);
 nlohmann::json evaluate_point(const Batch& batch, const PointSpec& point, int threads);
 
 /// classification from the three verdicts (the header's order).
-std::string classify(const std::string& exact, const std::string& paper, const std::string& mc);
+/// mc_vs_exact: the status of the curve comparison ("inconsistent" is a contradiction).
+std::string classify(const std::string& exact, const std::string& paper, const std::string& mc,
+                     const std::string& mc_vs_exact = "");
 
 }  // namespace covop::app

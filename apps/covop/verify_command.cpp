@@ -32,6 +32,7 @@ struct VerifyOptions {
   std::string batch;
   int threads = 1;
   std::string out = "out/verify";
+  bool auto_steps = false;
 };
 
 /// Points drawn as curves in the report (the first ones, in batch order).
@@ -47,14 +48,17 @@ std::string cell(const json& v) {
 std::string csv_text(const json& points) {
   std::ostringstream csv;
   csv << "system,p,q,capacity_bits,exact_verdict,paper_verdict,mc_verdict,rho_exact,rho_fitted,rho_fitted_se,"
-         "classification,reason\n";
+         "classification,reason,mc_vs_exact,worst_z,reduced_chi_square,steps\n";
   for (const auto& pt : points) {
     std::string reason = pt["reason"].get<std::string>();
     std::replace(reason.begin(), reason.end(), ',', ';');
     csv << cell(pt["system"]) << "," << cell(pt["p"]) << "," << cell(pt["q"]) << "," << cell(pt["capacity_bits"]) << ","
         << cell(pt["exact_verdict"]) << "," << cell(pt["paper_verdict"]) << "," << cell(pt["mc_verdict"]) << ","
         << cell(pt["rho_exact"]) << "," << cell(pt["rho_fitted"]) << "," << cell(pt["rho_fitted_se"]) << ","
-        << cell(pt["classification"]) << "," << reason << "\n";
+        << cell(pt["classification"]) << "," << reason << "," << cell(pt["mc_vs_exact"]["status"]) << ","
+        << cell(pt["mc_vs_exact"]["worst_z"]) << ","
+        << (pt["fit_summary"].is_null() ? std::string() : cell(pt["fit_summary"]["reduced_chi_square"])) << ","
+        << cell(pt["steps"]) << "\n";
   }
   return csv.str();
 }
@@ -194,7 +198,8 @@ void run(const VerifyOptions& o, const GlobalOptions& global) {
   const Parallel parallel = parallel_start();
   try {
     if (o.threads < 1 || o.threads > 256) throw InputError("--threads", "must be in [1, 256]");
-    const Batch batch = load_batch(o.batch);
+    Batch batch = load_batch(o.batch);
+    batch.auto_steps = o.auto_steps;
     const std::vector<PointSpec> points = expand_points(batch);
     check_output_folder(o.out, "--out");
 
@@ -310,6 +315,8 @@ void register_verify(CLI::App& app, GlobalOptions& global) {
   cmd->add_option("batch", o->batch, "batch file (JSON): systems, sweeps, estimator, trajectories, steps, seed")->required();
   cmd->add_option("--threads", o->threads, "threads on this machine (default 1); results do not depend on it");
   cmd->add_option("--out", o->out, "output folder (default out/verify)");
+  cmd->add_flag("--auto-steps", o->auto_steps,
+                "extend each point's horizon to 3/|1 - rho_exact| steps (at most 20000) when the batch's is shorter");
   cmd->add_flag("--json", global.json, "JSON output (verify.json's content)");
   cmd->callback([o, &global] { run(*o, global); });
 }

@@ -9,6 +9,9 @@
 #include <thread>
 
 #include "covop/core/random.hpp"
+#include "covop/core/statistics.hpp"
+
+#include <cstdio>
 
 namespace covop {
 namespace {
@@ -87,13 +90,13 @@ void for_each_path(const SwitchSampling& sampling, Body body) {
 
 void finish(SwitchEstimate& e) {
   e.effective_sample_size.clear();
+  e.largest_share.clear();
+  e.tail_index.clear();
   for (const auto& xs : e.samples) {
-    double s = 0, s2 = 0;
-    for (double x : xs) {
-      s += x;
-      s2 += x * x;
-    }
-    e.effective_sample_size.push_back(s2 > 0 ? s * s / s2 : 0.0);
+    const WeightDiagnostics d = weight_diagnostics(xs);
+    e.effective_sample_size.push_back(d.effective_sample_size);
+    e.largest_share.push_back(d.largest_share);
+    e.tail_index.push_back(d.tail_index);
   }
 }
 
@@ -124,8 +127,55 @@ SwitchEstimate conditional(const Ops& ops, const SwitchChain& chain, const Switc
   return e;
 }
 
-template <class Ops>
-SwitchEstimate importance(const Ops& ops, const SwitchChain& chain, const SwitchChain& proposal,
+/// The homogeneous proposal: a two-state chain.
+struct ChainProposal {
+  const SwitchChain& proposal;
+  double initial(int s) const { return proposal.initial(s); }
+  int first(double u) const { return proposal.first(u); }
+  /// Draws the next mode, applies it to the segment state and returns log(T / T~).
+  template <class Ops>
+  int step(const Ops& ops, const SwitchChain& chain, int mode, typename Ops::State& segment, double u,
+           double& log_ratio) const {
+    const int next = proposal.next(mode, u);
+    // The proposal drew this transition, so its probability is positive.
+    log_ratio = std::log(chain.transition(mode, next) / proposal.transition(mode, next));
+    ops.apply(next, segment);
+    return next;
+  }
+};
+
+/// The state-dependent value proposal of ValueTilt (vector model only).
+struct ValueProposal {
+  const ValueTilt& tilt;
+  double initial(int s) const { return tilt.initial[s]; }
+  int first(double u) const { return u < tilt.initial[1] ? 1 : 0; }
+  int step(const VectorOps& ops, const SwitchChain& chain, int mode, VectorState& segment, double u,
+           double& log_ratio) const {
+    std::array<VectorState, 2> image = {segment, segment};
+    std::array<double, 2> mass{};
+    double total = 0;
+    for (int j = 0; j < 2; ++j) {
+      ops.apply(j, image[j]);
+      const double g = std::max(0.0, image[j].P.cwiseProduct(tilt.value[j]).sum());
+      mass[j] = chain.transition(mode, j) * (std::isfinite(g) ? g : 0.0);
+      total += mass[j];
+    }
+    int next;
+    if (!(total > 0) || !std::isfinite(total)) {
+      next = chain.next(mode, u);  // nothing to steer by: the loss chain's own row
+      log_ratio = 0.0;
+    } else {
+      next = u < mass[1] / total ? 1 : 0;
+      if (!(mass[next] > 0)) next = 1 - next;  // u fell on a boundary of a zero-mass move
+      log_ratio = std::log(chain.transition(mode, next) * total / mass[next]);
+    }
+    segment = std::move(image[next]);
+    return next;
+  }
+};
+
+template <class Ops, class Proposal>
+SwitchEstimate importance(const Ops& ops, const SwitchChain& chain, const Proposal& proposal,
                           const SwitchSampling& sampling, std::string tilt) {
   sampling.validate();
   const auto start = std::chrono::steady_clock::now();
@@ -143,6 +193,11 @@ SwitchEstimate importance(const Ops& ops, const SwitchChain& chain, const Switch
   auto ratio = [&](std::int64_t m, int s) {
     return (s ? off[m] : 1.0 - off[m]) / proposal.initial(s);
   };
+  // A chain started in its stationary law (Bernoulli, or Markov from pi): the marginals are
+  // constant up to rounding (1e-12 relative: a bias far below any Monte Carlo error).
+  bool stationary = true;
+  for (std::int64_t m = 1; m <= K && stationary; ++m)
+    stationary = std::abs(off[m] - off[0]) <= 1e-12 * std::max(off[0], 1.0 - off[0]);
   for_each_path(sampling, [&](std::int64_t path) {
     const PhiloxStream rng(sampling.seed, static_cast<std::uint64_t>(path));
     std::vector<double> h(K + 1, 0.0), init(K + 1, 0.0);
@@ -168,11 +223,9 @@ SwitchEstimate importance(const Ops& ops, const SwitchChain& chain, const Switch
         segment = ops.forcing(mode);
         log_segment = 0.0;
       } else {
-        const int next = proposal.next(mode, u);
-        // The proposal drew this transition, so its probability is positive.
-        log_w += std::log(chain.transition(mode, next) / proposal.transition(mode, next));
-        mode = next;
-        ops.apply(mode, segment);
+        double log_ratio = 0.0;
+        mode = proposal.step(ops, chain, mode, segment, u, log_ratio);
+        log_w += log_ratio;
       }
       normalise(segment, log_segment);
       h[L] = std::exp(log_w + log_segment) * Ops::value(segment);
@@ -180,11 +233,24 @@ SwitchEstimate importance(const Ops& ops, const SwitchChain& chain, const Switch
       normalise(from_start, log_from_start);
       init[L] = std::exp(log_w + log_from_start) * Ops::value(from_start);
     }
-    for (std::size_t r = 0; r < e.steps.size(); ++r) {
-      const std::int64_t k = e.steps[r];
-      double x = ratio(0, first) * init[k];
-      for (std::int64_t L = 1; L <= k; ++L) x += ratio(k - L, first) * h[L];
-      e.samples[r][path] = x;
+    if (stationary) {
+      // Constant segment-start ratios: sum_L ratio h[L] is a prefix sum, O(K) for all steps.
+      double prefix = 0.0;
+      std::size_t r = 0;
+      for (std::int64_t L = 1; L <= K && r < e.steps.size(); ++L) {
+        prefix += h[L];
+        while (r < e.steps.size() && e.steps[r] == L) {
+          e.samples[r][path] = ratio(0, first) * init[L] + ratio(0, first) * prefix;
+          ++r;
+        }
+      }
+    } else {
+      for (std::size_t r = 0; r < e.steps.size(); ++r) {
+        const std::int64_t k = e.steps[r];
+        double x = ratio(0, first) * init[k];
+        for (std::int64_t L = 1; L <= k; ++L) x += ratio(k - L, first) * h[L];
+        e.samples[r][path] = x;
+      }
     }
   });
   finish(e);
@@ -245,12 +311,53 @@ SwitchEstimate conditional_estimate(const VectorModeModel& model, const SwitchCh
 SwitchEstimate importance_estimate(const ScalarModeModel& model, const SwitchChain& chain,
                                    const SwitchChain& proposal, const SwitchSampling& sampling,
                                    std::string tilt_description) {
-  return importance(ScalarOps{model}, chain, proposal, sampling, std::move(tilt_description));
+  return importance(ScalarOps{model}, chain, ChainProposal{proposal}, sampling, std::move(tilt_description));
 }
 SwitchEstimate importance_estimate(const VectorModeModel& model, const SwitchChain& chain,
                                    const SwitchChain& proposal, const SwitchSampling& sampling,
                                    std::string tilt_description) {
-  return importance(VectorOps{model}, chain, proposal, sampling, std::move(tilt_description));
+  return importance(VectorOps{model}, chain, ChainProposal{proposal}, sampling, std::move(tilt_description));
+}
+SwitchEstimate importance_estimate(const VectorModeModel& model, const SwitchChain& chain,
+                                   const ValueTilt& tilt, const SwitchSampling& sampling,
+                                   std::string tilt_description) {
+  const int n = static_cast<int>(model.F[0].rows());
+  for (int j = 0; j < 2; ++j) {
+    if (tilt.value[j].rows() != n || tilt.value[j].cols() != n || !tilt.value[j].allFinite())
+      throw std::invalid_argument("importance_estimate: ValueTilt.value must be two finite n x n matrices");
+    if (!(tilt.initial[j] > 0)) throw std::invalid_argument("importance_estimate: ValueTilt.initial must be > 0");
+  }
+  return importance(VectorOps{model}, chain, ValueProposal{tilt}, sampling, std::move(tilt_description));
+}
+
+WeightDiagnostics weight_diagnostics(const std::vector<double>& values) {
+  WeightDiagnostics d;
+  double s = 0, s2 = 0, largest = 0;
+  for (const double x : values) {
+    s += x;
+    s2 += x * x;
+    largest = std::max(largest, x);
+  }
+  const double N = static_cast<double>(values.size());
+  d.effective_sample_size = s2 > 0 && std::isfinite(s2) ? s * s / s2 : 0.0;
+  d.largest_share = s > 0 && std::isfinite(s) ? largest / s : 0.0;
+  if (values.size() >= 4) d.tail_index = hill_tail_index(values, default_hill_top(static_cast<std::int64_t>(values.size())));
+  char text[200] = "";
+  if (!(s > 0) || !std::isfinite(s2) || values.size() < 100) {
+    // All zero (an exact zero, not degenerate), beyond the double range (reported
+    // elsewhere), or too few paths to tell a heavy tail from chance (the Hill estimate uses
+    // the top sqrt(N) values; one of N < 20 paths always carries > 5%).
+  } else if (d.tail_index && *d.tail_index < 2.0) {
+    std::snprintf(text, sizeof text, "the per-path estimates have a heavy tail (Hill index %.3g < 2: infinite variance)",
+                  *d.tail_index);
+  } else if (d.largest_share > 0.05) {
+    std::snprintf(text, sizeof text, "one path carries %.3g%% of the estimate", 100 * d.largest_share);
+  } else if (d.effective_sample_size < 1e-3 * N) {
+    std::snprintf(text, sizeof text, "effective sample size %.4g of %.0f paths", d.effective_sample_size, N);
+  }
+  d.reason = text;
+  d.degenerate = !d.reason.empty();
+  return d;
 }
 std::vector<double> enumerate_second_moment(const ScalarModeModel& model, const SwitchChain& chain, int steps) {
   return enumerate_all(ScalarOps{model}, chain, steps);

@@ -39,6 +39,8 @@ void GrowthFitOptions::validate() const {
   if (!(start_fraction >= 0 && start_fraction < 1))
     throw std::invalid_argument("GrowthFitOptions.start_fraction must be in [0, 1)");
   if (max_iterations < 1) throw std::invalid_argument("GrowthFitOptions.max_iterations must be >= 1");
+  if (correlation.size() > 0 && correlation.rows() != correlation.cols())
+    throw std::invalid_argument("GrowthFitOptions.correlation must be square");
 }
 
 GrowthFit fit_growth(const std::vector<double>& steps, const std::vector<double>& estimates,
@@ -46,6 +48,8 @@ GrowthFit fit_growth(const std::vector<double>& steps, const std::vector<double>
   options.validate();
   if (steps.size() != estimates.size() || steps.size() != standard_errors.size())
     throw std::invalid_argument("fit_growth: steps, estimates and standard_errors must have one length");
+  if (options.correlation.size() > 0 && static_cast<std::size_t>(options.correlation.rows()) != steps.size())
+    throw std::invalid_argument("fit_growth: the correlation matrix must have one row per estimate");
   const auto start = std::chrono::steady_clock::now();
   const double K = steps.empty() ? 0 : steps.back();
   const double first = steps.empty() ? 0 : steps.front() + options.start_fraction * (K - steps.front());
@@ -164,6 +168,7 @@ GrowthFit fit_growth(const std::vector<double>& steps, const std::vector<double>
   out.amplitude = best.parameters[1];
   out.asymptote = best.parameters[2];
   const int dof = std::max(1, out.points - 3);
+  out.degrees_of_freedom = out.points - 3;
   out.reduced_chi_square = 2 * best.summary.final_cost / dof;
   out.summary.relative_residual =
       best.summary.initial_cost > 0 ? best.summary.final_cost / best.summary.initial_cost : 0;
@@ -191,15 +196,31 @@ GrowthFit fit_growth(const std::vector<double>& steps, const std::vector<double>
   const Eigen::Matrix3d V = svd.matrixV();
   Eigen::Vector3d variance = Eigen::Vector3d::Zero();
   Eigen::Vector3d identified = Eigen::Vector3d::Ones();
+  Eigen::Matrix3d pseudo_inverse_root = Eigen::Matrix3d::Zero();  // V S^+ (columns kept)
   for (int k = 0; k < 3; ++k) {
     if (sigma(k) > 1e-10 * sigma(0)) {
       variance += (V.col(k).array().square() / (sigma(k) * sigma(k))).matrix();
+      pseudo_inverse_root.col(k) = V.col(k) / sigma(k);
     } else {
       for (int j = 0; j < 3; ++j)
         if (std::abs(V(j, k)) > 1e-6) identified(j) = 0;
     }
   }
-  const double chi = std::max(1.0, out.reduced_chi_square);
+  if (options.correlation.size() > 0) {
+    // Sandwich: (J^T J)^+ J^T C J (J^T J)^+ = V S^+ U^T C U S^+ V^T, with J = U S V^T.
+    Eigen::MatrixXd C(used.size(), used.size());
+    for (std::size_t r = 0; r < used.size(); ++r)
+      for (std::size_t t = 0; t < used.size(); ++t) C(r, t) = options.correlation(used[r], used[t]);
+    const Eigen::MatrixXd U = scaled * pseudo_inverse_root;  // = U S S^+ (zero where truncated)
+    const Eigen::Matrix3d middle = U.transpose() * C * U;
+    const Eigen::Matrix3d sandwich = pseudo_inverse_root * middle * pseudo_inverse_root.transpose();
+    for (int j = 0; j < 3; ++j) variance(j) = std::max(0.0, sandwich(j, j));
+    out.standard_errors = "sandwich (correlation between steps of the same paths)";
+  }
+  // Independent steps: inflate by the misfit when the reduced chi-square exceeds 1. The
+  // sandwich already carries the estimates' own covariance (a misfit is judged by the
+  // caller from reduced_chi_square), so it is not inflated again.
+  const double chi = options.correlation.size() > 0 ? 1.0 : std::max(1.0, out.reduced_chi_square);
   const auto se_of = [&](int j) {
     return identified(j) > 0 && scale(j) > 0 ? std::sqrt(variance(j) * chi) * scale(j) : kInfinity;
   };

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <stdexcept>
+#include <string>
 
 #include "covop/lyapunov/markov.hpp"
 #include "covop/lyapunov/paper.hpp"
@@ -51,6 +52,153 @@ TiltedChain exponential_tilt(const SwitchChain& chain, const std::array<double, 
 
 double fourth_moment_growth(const SwitchChain& chain, const std::array<double, 2>& a) {
   return exponential_tilt(chain, {a[0] * a[0], a[1] * a[1]}).rho;
+}
+
+ValueTilt value_tilt(const SwitchChain& chain, const VectorModeModel& model) {
+  const int n = static_cast<int>(model.F[0].rows());
+  const auto adjoint = [&](const std::array<Matrix, 2>& Z) {
+    std::array<Matrix, 2> image;
+    const std::array<Matrix, 2> pulled = {model.F[0].transpose() * Z[0] * model.F[0],
+                                          model.F[1].transpose() * Z[1] * model.F[1]};
+    for (int i = 0; i < 2; ++i) image[i] = chain.transition(i, 0) * pulled[0] + chain.transition(i, 1) * pulled[1];
+    return image;
+  };
+  std::array<Matrix, 2> Z = {Matrix::Identity(n, n), Matrix::Identity(n, n)};
+  double rho = 0;
+  for (int sweep = 0; sweep < 20000; ++sweep) {
+    const std::array<Matrix, 2> image = adjoint(Z);
+    const double size = Z[0].trace() + Z[1].trace();
+    const double estimate = (image[0].trace() + image[1].trace()) / size;
+    std::array<Matrix, 2> next = {image[0] + estimate * Z[0], image[1] + estimate * Z[1]};
+    const double next_size = next[0].trace() + next[1].trace();
+    if (!(next_size > 0) || !std::isfinite(next_size)) break;  // nilpotent: keep the last Z
+    for (auto& z : next) z *= 2.0 * n / next_size;
+    const double change = ((next[0] - Z[0]).norm() + (next[1] - Z[1]).norm()) / (2.0 * n);
+    Z = std::move(next);
+    rho = estimate;
+    if (change < 1e-12) break;
+  }
+  ValueTilt tilt;
+  const double floor = 1e-6 * (Z[0].trace() + Z[1].trace()) / (2.0 * n);
+  for (int j = 0; j < 2; ++j) {
+    Matrix z = 0.5 * (Z[j] + Z[j].transpose());
+    z.diagonal().array() += std::max(floor, 1e-300);
+    tilt.value[j] = z;
+  }
+  tilt.rho = rho;
+  // The first mode: pi(s) <Z_s, W>, half and half with the uniform law.
+  const double moves = chain.off_after_on + 1.0 - chain.off_after_off;  // p + q
+  const double pi_off = moves > 0 ? chain.off_after_on / moves : chain.initial_off;
+  const std::array<double, 2> mass = {(1 - pi_off) * std::max(0.0, tilt.value[0].cwiseProduct(model.W).sum()),
+                                      pi_off * std::max(0.0, tilt.value[1].cwiseProduct(model.W).sum())};
+  const double total = mass[0] + mass[1];
+  for (int s = 0; s < 2; ++s) tilt.initial[s] = 0.25 + (total > 0 && std::isfinite(total) ? 0.5 * mass[s] / total : 0.25);
+  return tilt;
+}
+
+namespace {
+
+/// X <- (F (x) F (x) F (x) F) X for a 4-tensor stored as n^4 values, index ((a n + b) n + c) n + d:
+/// F applied along each index in turn (O(4 n^5)).
+void apply_fourth(const Matrix& F, const std::vector<double>& X, std::vector<double>& out, std::vector<double>& work) {
+  const int n = static_cast<int>(F.rows());
+  const std::size_t N = static_cast<std::size_t>(n) * n * n * n;
+  std::vector<double>* src = &work;
+  std::vector<double>* dst = &out;
+  *src = X;
+  // Along axis `axis` with stride s: y[.. a ..] = sum_b F(a, b) x[.. b ..].
+  std::size_t stride = static_cast<std::size_t>(n) * n * n;
+  for (int axis = 0; axis < 4; ++axis, stride /= n) {
+    dst->assign(N, 0.0);
+    const std::size_t block = stride * n;
+    for (std::size_t base = 0; base < N; base += block)
+      for (std::size_t inner = 0; inner < stride; ++inner)
+        for (int a = 0; a < n; ++a) {
+          double sum = 0;
+          for (int b = 0; b < n; ++b) sum += F(a, b) * (*src)[base + b * stride + inner];
+          (*dst)[base + a * stride + inner] = sum;
+        }
+    std::swap(src, dst);
+  }
+  if (src != &out) out = *src;
+}
+
+}  // namespace
+
+FourthMomentGrowth fourth_moment_growth_exact(const SwitchChain& chain, const std::array<Matrix, 2>& F) {
+  FourthMomentGrowth g;
+  const int n = static_cast<int>(F[0].rows());
+  g.method = "spectral radius of the mode-coupled fourth-moment operator sum_i T_ij F_i^(x4) on symmetric 4-tensors "
+             "(dimension C(n+3,4) = " +
+             std::to_string((n + 3) * (n + 2) * (n + 1) * n / 24) + " per mode), shifted power iteration";
+  if (n > kMaxFourthMomentDimension) {
+    g.method += "; not run: n = " + std::to_string(n) + " > " + std::to_string(kMaxFourthMomentDimension);
+    return g;
+  }
+  const std::size_t N = static_cast<std::size_t>(n) * n * n * n;
+  const auto at = [n](int a, int b, int c, int d) { return ((static_cast<std::size_t>(a) * n + b) * n + c) * n + d; };
+  // The Gaussian moment tensor of N(0, I): d_ab d_cd + d_ac d_bd + d_ad d_bc.
+  std::vector<double> start(N, 0.0);
+  for (int a = 0; a < n; ++a)
+    for (int b = 0; b < n; ++b) {
+      start[at(a, a, b, b)] += 1;
+      start[at(a, b, a, b)] += 1;
+      start[at(a, b, b, a)] += 1;
+    }
+  // f(X) = sum_ab X_aabb (= E ||x||^4 for a moment tensor): positive on the cone.
+  const auto functional = [&](const std::vector<double>& X) {
+    double f = 0;
+    for (int a = 0; a < n; ++a)
+      for (int b = 0; b < n; ++b) f += X[at(a, a, b, b)];
+    return f;
+  };
+  std::array<std::vector<double>, 2> X = {start, start};
+  std::vector<double> work, image_i;
+  double previous = -1, estimate = 0;
+  constexpr int kSweeps = 50000;
+  for (int sweep = 0; sweep < kSweeps; ++sweep) {
+    std::array<std::vector<double>, 2> image = {std::vector<double>(N, 0.0), std::vector<double>(N, 0.0)};
+    for (int i = 0; i < 2; ++i) {
+      apply_fourth(F[i], X[i], image_i, work);
+      for (int j = 0; j < 2; ++j) {
+        const double t = chain.transition(i, j);
+        if (t == 0) continue;
+        for (std::size_t e = 0; e < N; ++e) image[j][e] += t * image_i[e];
+      }
+    }
+    const double size = functional(X[0]) + functional(X[1]);
+    estimate = (functional(image[0]) + functional(image[1])) / size;
+    if (!std::isfinite(estimate)) break;
+    double next_size = 0;
+    for (int j = 0; j < 2; ++j)
+      for (std::size_t e = 0; e < N; ++e) X[j][e] = image[j][e] + estimate * X[j][e];
+    next_size = functional(X[0]) + functional(X[1]);
+    if (!(next_size > 0) || !std::isfinite(next_size)) {
+      // The operator annihilated the start (nilpotent modes): no growth at all.
+      g.rho = 0;
+      g.converged = true;
+      g.verdict = "finite";
+      return g;
+    }
+    for (auto& x : X)
+      for (double& v : x) v /= next_size;
+    if (sweep > 10 && std::abs(estimate - previous) <= 1e-12 * std::max(estimate, 1e-300)) {
+      g.converged = true;
+      break;
+    }
+    previous = estimate;
+  }
+  g.rho = estimate;
+  if (g.converged) {
+    g.verdict = estimate < 1 ? "finite" : "infinite";
+  } else {
+    // Not converged: decide only when the estimate sits on one side of 1 by ten times its last change.
+    const double spread = std::abs(estimate - previous);
+    if (std::isfinite(estimate) && estimate + 10 * spread < 1) g.verdict = "finite";
+    else if (std::isfinite(estimate) && estimate - 10 * spread > 1) g.verdict = "infinite";
+    g.method += "; not converged in " + std::to_string(kSweeps) + " sweeps";
+  }
+  return g;
 }
 
 std::optional<double> markov_tail_index(const SwitchChain& chain, const std::array<double, 2>& a) {

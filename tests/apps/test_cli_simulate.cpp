@@ -1,6 +1,8 @@
 // End-to-end tests of `covop simulate` (issue 4's "What must hold", through the CLI).
 #include <gtest/gtest.h>
 
+#include <sstream>
+
 #include "apps/cli_runner.hpp"
 
 namespace covop {
@@ -161,8 +163,77 @@ TEST_F(CliSimulate, VectorImportanceSaysWhichTilt) {
   // is the theory; the tilt uses the surrogate ||F_i||_2^2 and says so.
   const json doc = RunJson({"simulate", Example("pendulum-2x2.json"), "--estimator", "importance",
                             "--trajectories", "20000", "--steps", "60", "--json", "--out", (work_ / "v").string()});
-  EXPECT_NE(doc["tilt"]["description"].get<std::string>().find("surrogate"), std::string::npos);
+  // The tilt comes from the exact mode-coupled operator (no longer the ||F_i||_2^2 surrogate):
+  // its eigenvalue is reported, and each recorded step carries the weight diagnostics.
+  EXPECT_EQ(doc["tilt"]["kind"], "value");
+  EXPECT_NE(doc["tilt"]["description"].get<std::string>().find("Perron"), std::string::npos);
   EXPECT_EQ(doc["theory"], "paper model");  // the pendulum spec has a finite channel (8 bits)
+  for (const auto& row : doc["effective_sample_size"]) {
+    EXPECT_TRUE(row["largest_share"].is_number());
+    EXPECT_TRUE(row.contains("tail_index"));
+    EXPECT_TRUE(row["degenerate"].is_boolean());
+  }
+}
+
+TEST_F(CliSimulate, OneTrajectoryForALogDoesNotClaimAnExplosion) {
+  // One path (what --log needs) has an estimate but no standard error: the interval is
+  // empty and the run says why, not that the second moment explodes.
+  const fs::path log = work_ / "one.csv";
+  const json doc = RunJson({"simulate", Example("cartpole-100hz.json"), "--trajectories", "1", "--steps", "100",
+                            "--json", "--out", (work_ / "o").string(), "--log", log.string()});
+  for (const auto& w : doc["warnings"]) EXPECT_EQ(w.get<std::string>().find("explodes"), std::string::npos) << w;
+  EXPECT_TRUE(HasWarning(doc, "one trajectory"));
+  EXPECT_TRUE(doc["final"]["mean"].is_number());
+  EXPECT_TRUE(doc["final"]["ci_low"].is_null());
+  EXPECT_TRUE(fs::exists(log));
+}
+
+TEST_F(CliSimulate, HoldHasNoZeroInputTheoryColumn) {
+  // With the last input held the zero-input recursion is not this loop's theory: no column
+  // or key may carry it as "exact".
+  const fs::path out = work_ / "h";
+  const RunResult r = Run({"simulate", Example("cartpole-100hz.json"), "--on-loss", "hold", "--trajectories", "200",
+                           "--steps", "50", "--out", out.string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(r.out.find("theory (exact)"), std::string::npos) << r.out;
+  const json doc = json::parse(ReadFile(out / "simulate.json"));
+  EXPECT_TRUE(doc["theory"].is_null());
+  EXPECT_TRUE(doc["theory_final"].is_null());
+  for (const auto& row : doc["moments"]) EXPECT_TRUE(row["theory"].is_null());
+  const std::string csv = ReadFile(out / "moments.csv");
+  std::istringstream lines(csv);
+  std::string line;
+  std::getline(lines, line);
+  while (std::getline(lines, line)) EXPECT_EQ(line.back(), ',') << line;  // the theory cell is empty
+  // The switch estimators sample the zero-input recursion: hold is refused for them.
+  const RunResult refused = Run({"simulate", Example("cartpole-100hz.json"), "--on-loss", "hold", "--estimator",
+                                 "importance", "--trajectories", "10", "--steps", "10", "--out", (work_ / "x").string()});
+  EXPECT_EQ(refused.exit_code, 2);
+  EXPECT_NE(refused.err.find("--on-loss"), std::string::npos) << refused.err;
+}
+
+TEST_F(CliSimulate, VectorHeavyTailWarningIsDecidedExactly) {
+  // The 100 Hz cart-pole at p = 0.1: ||A||_2 > 1 and ||A - BL||_2 > 1, so the old surrogate
+  // rho(diag(||F_i||_2^4) T) >= 1 claimed "E||x||^4 is infinite". The exact fourth-moment
+  // operator decides it (finite here), and the warning only states what it computed.
+  const json doc = RunJson({"simulate", Example("cartpole-100hz.json"), "--trajectories", "500", "--steps", "50",
+                            "--json", "--out", (work_ / "p").string()});
+  EXPECT_EQ(doc["fourth_moment"]["verdict"], "finite") << doc["fourth_moment"];
+  EXPECT_LT(doc["fourth_moment"]["rho"].get<double>(), 1.0);
+  EXPECT_FALSE(HasWarning(doc, "is infinite")) << doc["warnings"];
+  // Bursty losses on the same plant: rho of the fourth-moment operator above 1 — the warning
+  // says so as a fact, with the number.
+  json spec = json::parse(ReadFile(Example("cartpole-100hz.json")));
+  spec["loss"] = {{"model", "markov"}, {"p", 0.5}, {"q", 0.02}};
+  const std::string bursty = WriteSpec("bursty.json", spec.dump());
+  const json heavy = RunJson({"simulate", bursty, "--trajectories", "200", "--steps", "50", "--json", "--out",
+                              (work_ / "b").string()});
+  if (heavy["fourth_moment"]["verdict"] == "infinite") {
+    EXPECT_GE(heavy["fourth_moment"]["rho"].get<double>(), 1.0);
+    EXPECT_TRUE(HasWarning(heavy, "E||x||^4 is infinite"));
+  } else {
+    EXPECT_FALSE(HasWarning(heavy, "is infinite"));
+  }
 }
 
 TEST_F(CliSimulate, BadInputExitsTwoNamingTheFlag) {

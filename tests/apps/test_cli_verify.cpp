@@ -2,7 +2,9 @@
 // examples, outputs, determinism over threads and MPI ranks, and bad batches.
 #include "cli_runner.hpp"
 
+#include <cmath>
 #include <cstdlib>
+#include <iostream>
 
 namespace covop::cli_test {
 namespace {
@@ -15,7 +17,7 @@ const std::vector<std::string> kSixExamples = {
 /// The README's column contract for verify.csv (issue 6), then covop's own `reason`.
 const std::string kCsvHeader =
     "system,p,q,capacity_bits,exact_verdict,paper_verdict,mc_verdict,rho_exact,rho_fitted,rho_fitted_se,"
-    "classification,reason";
+    "classification,reason,mc_vs_exact,worst_z,reduced_chi_square,steps";
 
 std::vector<std::string> SplitLines(const std::string& text) {
   std::vector<std::string> lines;
@@ -54,7 +56,7 @@ TEST_F(VerifyCli, PaperExamplesClassifyBurstyAsPaperWrongAndNothingAsContradicti
   std::map<std::string, std::vector<std::string>> rows;
   for (std::size_t i = 1; i < lines.size(); ++i) {
     const auto cells = SplitCsv(lines[i]);
-    ASSERT_EQ(cells.size(), 12u) << lines[i];
+    ASSERT_EQ(cells.size(), 16u) << lines[i];
     rows[cells[0]] = cells;
     EXPECT_NE(cells[10], "contradiction") << lines[i];
   }
@@ -154,6 +156,105 @@ TEST_F(VerifyCli, DeadbeatGainFromDesignVerifies) {
   const json pt = json::parse(r.out)["points"][0];
   EXPECT_NEAR(pt["rho_exact"].get<double>(), 0.05 * 3.3 * 3.3, 1e-12);
   EXPECT_EQ(pt["classification"], "agrees") << pt.dump();
+}
+
+/// The 100 Hz cart-pole of examples/ (exact ZOH at dt = 0.01 s of M = 1 kg, m = 0.1 kg,
+/// l = 0.5 m, by tools/cartpole_zoh.py; LQR Q = diag(1, 0.1, 10, 0.1), R = 1): the Bernoulli
+/// spec as shipped and a Markov copy, swept over p in {0.1, 0.3, 0.45, 0.55, 0.7} and
+/// q in {0.5, 0.2}: 5 + 10 = 15 points, a slow loop (rho within 1-2% of 1).
+class CartpoleVerify : public VerifyCli {
+ protected:
+  std::string CartpoleBatch(std::int64_t trajectories, std::int64_t steps, bool with_markov = true) {
+    json markov = json::parse(ReadFile(Example("cartpole-100hz.json")));
+    markov["name"] = "cartpole-100hz-markov";
+    markov["loss"] = {{"model", "markov"}, {"p", 0.1}, {"q", 0.5}};
+    const std::string markov_path = WriteSpec("cartpole-markov.json", markov.dump());
+    const std::string systems = "\"" + Example("cartpole-100hz.json") + "\"" + (with_markov ? ", \"" + markov_path + "\"" : "");
+    return WriteSpec("cartpole-batch.json", "{\"systems\": [" + systems +
+                                                "], \"sweeps\": {\"p\": [0.1, 0.3, 0.45, 0.55, 0.7], \"q\": [0.5, 0.2]},"
+                                                " \"estimator\": \"importance\", \"trajectories\": " +
+                                                std::to_string(trajectories) + ", \"steps\": " + std::to_string(steps) +
+                                                ", \"seed\": 1}");
+  }
+};
+
+TEST_F(CartpoleVerify, SlowLoopBatchRaisesNoFalseContradiction) {
+  // The growth fit alone (a single exponential over 400 steps of a loop whose modes decay
+  // together) decides against the exact verdict at some points — the false alarm of the
+  // old classification — while the Monte Carlo curve lies on the exact one. Now a fit that
+  // does not describe the curve, or a horizon short of 3/|1 - rho|, is inconclusive, and
+  // mc_vs_exact reports the direct comparison.
+  const std::string batch = CartpoleBatch(2000, 400);
+  const fs::path out = work_ / "out";
+  const RunResult r = Run({"verify", batch, "--out", out.string(), "--threads", "2"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json result = json::parse(ReadFile(out / "verify.json"));
+  ASSERT_EQ(result["points"].size(), 15u);
+  EXPECT_EQ(result["counts"]["contradiction"], 0) << r.out;
+  int fit_alone_against_exact = 0;
+  for (const auto& pt : result["points"]) {
+    EXPECT_NE(pt["classification"], "contradiction") << pt["reason"];
+    // The curve comparison is made and the Monte Carlo curve is on the exact one.
+    const json& cmp = pt["mc_vs_exact"];
+    ASSERT_TRUE(cmp["worst_z"].is_number()) << cmp.dump();
+    EXPECT_EQ(cmp["status"], "consistent") << cmp.dump();
+    EXPECT_LE(std::abs(cmp["worst_z"].get<double>()), cmp["threshold_z"].get<double>());
+    // Goodness of fit is reported.
+    EXPECT_TRUE(pt["fit_summary"]["reduced_chi_square"].is_number());
+    EXPECT_EQ(pt["fit_summary"]["degrees_of_freedom"], pt["fit_summary"]["points"].get<int>() - 3);
+    const std::string fit = pt["fit_summary"]["fit_verdict"];
+    if ((fit == "stable" || fit == "unstable") && fit != pt["exact_verdict"]) {
+      ++fit_alone_against_exact;
+      EXPECT_EQ(pt["classification"], "inconclusive");
+      EXPECT_FALSE(pt["reason"].get<std::string>().empty());
+    }
+    // Where the horizon is short of 3/|1 - rho_exact| the point is inconclusive and says so.
+    if (!pt["horizon"]["adequate"].get<bool>()) {
+      EXPECT_EQ(pt["mc_verdict"], "inconclusive");
+    }
+  }
+  std::cout << "fit alone against the exact verdict at " << fit_alone_against_exact << " of 15 points\n";
+  EXPECT_FALSE(ContainsNan(ReadFile(out / "verify.json")));
+}
+
+TEST_F(CartpoleVerify, SeededGainSignBugIsStillAContradiction) {
+  // The verifier's self-test: simulating with -L while the theory keeps L must be caught.
+  ::setenv("COVOP_VERIFY_SEEDED_FAULT", "gain-sign", 1);
+  const RunResult r = Run({"verify", CartpoleBatch(1000, 200, false), "--out", (work_ / "out").string(), "--json"});
+  ::unsetenv("COVOP_VERIFY_SEEDED_FAULT");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json result = json::parse(r.out);
+  ASSERT_EQ(result["points"].size(), 5u);
+  for (const auto& pt : result["points"]) {
+    EXPECT_EQ(pt["classification"], "contradiction") << pt.dump();
+    EXPECT_NE(pt["reason"].get<std::string>().find("seeded fault"), std::string::npos);
+  }
+  EXPECT_EQ(result["counts"]["contradiction"], 5);
+}
+
+TEST_F(CartpoleVerify, ShortHorizonIsInconclusiveAndAutoStepsExtendsIt) {
+  const std::string batch = WriteSpec("short.json", "{\"systems\": [\"" + Example("cartpole-100hz.json") +
+                                                        "\"], \"trajectories\": 1000, \"steps\": 40, \"seed\": 2}");
+  const json short_run = json::parse(Run({"verify", batch, "--out", (work_ / "short").string(), "--json"}).out);
+  const json& pt = short_run["points"][0];
+  const double rho = pt["rho_exact"].get<double>();
+  // 3/|1 - rho| steps are needed (the README's horizon rule); 40 is short of it here.
+  const double needed = std::ceil(3 / std::abs(1 - rho));
+  ASSERT_GT(needed, 40) << rho;
+  EXPECT_EQ(pt["horizon"]["needed"].get<double>(), needed);
+  EXPECT_FALSE(pt["horizon"]["adequate"].get<bool>());
+  EXPECT_EQ(pt["mc_verdict"], "inconclusive");
+  EXPECT_NE(pt["classification"], "contradiction");
+  EXPECT_NE(pt["reason"].get<std::string>().find("horizon too short"), std::string::npos) << pt["reason"];
+
+  const RunResult r = Run({"verify", batch, "--auto-steps", "--out", (work_ / "auto").string(), "--json"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json& extended = json::parse(r.out)["points"][0];
+  EXPECT_EQ(extended["steps"].get<double>(), needed);  // below the 20000 cap
+  EXPECT_EQ(extended["horizon"]["steps_requested"], 40);
+  EXPECT_TRUE(extended["horizon"]["adequate"].get<bool>());
+  EXPECT_EQ(extended["curve"]["k"].back().get<double>(), needed);
+  EXPECT_NE(extended["classification"], "contradiction");
 }
 
 struct BadBatch {

@@ -4,11 +4,13 @@
 
 #include <cmath>
 #include <limits>
+#include <algorithm>
 #include <numeric>
 
 #include "covop/core/switch_estimators.hpp"
 #include "covop/lyapunov/markov.hpp"
 #include "covop/lyapunov/paper.hpp"
+#include "covop/lyapunov/stability.hpp"
 #include "covop/lyapunov/tilt.hpp"
 #include "lyapunov/fixtures.hpp"
 #include "support/tolerances.hpp"
@@ -195,6 +197,99 @@ TEST(Tilt, RowsSumToOneAndRhoIsThePerronRoot) {
   // (a zero factor, a deadbeat loop, is valid: DeadbeatGainHasAZeroModeFactor).
   EXPECT_THROW(exponential_tilt(chain, {-0.1, 1.0}), std::invalid_argument);
   EXPECT_THROW(exponential_tilt(chain, {0.5, INFINITY}), std::invalid_argument);
+}
+
+
+/// Dense fourth-moment operator restricted to symmetric 4-tensors, built here independently:
+/// M = (T^T (x) I) blockdiag(F_i^(x4)) on R^(2 n^4), times the symmetriser S (the average of
+/// the 24 index permutations, which commutes with every F^(x4)); the nonzero spectrum of M S
+/// is the spectrum of M on Sym^4. Dense eigenvalues, so only for small n.
+double dense_symmetric_fourth_rho(const SwitchChain& chain, const std::array<Matrix, 2>& F) {
+  const int n = static_cast<int>(F[0].rows());
+  const int N = n * n * n * n;
+  const auto kron = [](const Matrix& X, const Matrix& Y) {
+    Matrix K(X.rows() * Y.rows(), X.cols() * Y.cols());
+    for (int i = 0; i < X.rows(); ++i)
+      for (int j = 0; j < X.cols(); ++j) K.block(i * Y.rows(), j * Y.cols(), Y.rows(), Y.cols()) = X(i, j) * Y;
+    return K;
+  };
+  Matrix S = Matrix::Zero(N, N);
+  std::array<int, 4> perm = {0, 1, 2, 3};
+  do {
+    for (int e = 0; e < N; ++e) {
+      std::array<int, 4> idx = {e / (n * n * n), (e / (n * n)) % n, (e / n) % n, e % n};
+      std::array<int, 4> moved;
+      for (int t = 0; t < 4; ++t) moved[t] = idx[perm[t]];
+      S(((moved[0] * n + moved[1]) * n + moved[2]) * n + moved[3], e) += 1.0 / 24;
+    }
+  } while (std::next_permutation(perm.begin(), perm.end()));
+  Matrix M = Matrix::Zero(2 * N, 2 * N);
+  for (int i = 0; i < 2; ++i) {
+    const Matrix F4 = kron(kron(F[i], F[i]), kron(F[i], F[i])) * S;
+    for (int j = 0; j < 2; ++j) M.block(j * N, i * N, N, N) = chain.transition(i, j) * F4;
+  }
+  return M.eigenvalues().cwiseAbs().maxCoeff();
+}
+
+TEST(FourthMoment, MatrixFreeOperatorMatchesTheDenseSymmetricOperator) {
+  // n = 1 reduces to the closed form rho(diag(a^2) T) of the scalar loop (a = xi^2).
+  const SwitchChain bursty = SwitchChain::markov(0.05, 0.9, 0.0);
+  const FourthMomentGrowth scalar = fourth_moment_growth_exact(bursty, {Matrix::Constant(1, 1, 0.4), Matrix::Constant(1, 1, 3.3)});
+  EXPECT_TRUE(scalar.converged);
+  EXPECT_NEAR(scalar.rho, fourth_moment_growth(bursty, {0.16, 10.89}), 1e-9 * scalar.rho);
+  // The pendulum (n = 2) and a 3x3 two-input loop under Markov and Bernoulli switches
+  // against the dense operator on Sym^4 (an independent construction).
+  const covop::testing::Pendulum pendulum;
+  const Matrix A3{{1.1, 0.3, 0.0}, {0.0, 0.8, 0.4}, {0.2, 0.0, 1.05}};
+  const Matrix G3{{0.4, 0.1, -0.2}, {0.0, 0.7, 0.3}, {0.1, 0.05, 0.35}};
+  for (const SwitchChain& chain : {SwitchChain::bernoulli(0.1), SwitchChain::markov(0.1, 0.6, 0.1 / 0.7)}) {
+    for (const std::array<Matrix, 2>& F : {std::array<Matrix, 2>{pendulum.G, pendulum.A}, std::array<Matrix, 2>{G3, A3}}) {
+      const FourthMomentGrowth g = fourth_moment_growth_exact(chain, F);
+      ASSERT_TRUE(g.converged);
+      EXPECT_NEAR(g.rho, dense_symmetric_fourth_rho(chain, F), 1e-8 * g.rho);
+      EXPECT_EQ(g.verdict, g.rho < 1 ? "finite" : "infinite");
+    }
+  }
+}
+
+TEST(FourthMoment, SurrogateFailureIsNotInfinity) {
+  // A sheared closed loop: ||F||_2 > 1 makes the surrogate rho(diag(||F_i||^4) T) >= 1,
+  // while the exact operator's rho is below 1. F_ON = [[0.45, 1.8], [0, 0.4]] has spectral
+  // radius 0.45 but ||F_ON||_2 ~ 1.9: the surrogate cannot see that the shear is transient.
+  // With A = 1.05 I (commuting with everything) the exact rho is 0.95 0.45^4 + 0.05 1.05^4 = 0.0997.
+  const Matrix G{{0.45, 1.8}, {0.0, 0.4}};
+  const Matrix A = 1.05 * Matrix::Identity(2, 2);
+  const SwitchChain chain = SwitchChain::bernoulli(0.05);
+  const double surrogate = fourth_moment_growth(chain, {std::pow(G.operatorNorm(), 2), std::pow(A.operatorNorm(), 2)});
+  EXPECT_GE(surrogate, 1.0);
+  const FourthMomentGrowth g = fourth_moment_growth_exact(chain, {G, A});
+  ASSERT_TRUE(g.converged);
+  EXPECT_LT(g.rho, 1.0);
+  EXPECT_EQ(g.verdict, "finite");
+  EXPECT_NEAR(g.rho, dense_symmetric_fourth_rho(chain, {G, A}), 1e-8);
+  EXPECT_NEAR(g.rho, 0.95 * std::pow(0.45, 4) + 0.05 * std::pow(1.05, 4), 1e-9);
+  // Too large a state: undetermined, never a verdict.
+  const Matrix big = 0.5 * Matrix::Identity(kMaxFourthMomentDimension + 1, kMaxFourthMomentDimension + 1);
+  EXPECT_EQ(fourth_moment_growth_exact(chain, {big, big}).verdict, "undetermined");
+}
+
+TEST(Tilt, ValueTiltIsThePerronPairOfTheExactOperator) {
+  // Z solves sum_j T_ij F_j^T Z_j F_j = rho Z_i up to its floor, and rho is the exact
+  // operator's spectral radius (lyapunov/markov.hpp, an independent dense computation).
+  const covop::testing::Pendulum loop;
+  const SwitchChain chain = SwitchChain::markov(0.1, 0.6, 0.1 / 0.7);
+  const VectorModeModel model = vector_mode_model(loop.A, loop.B, loop.L, Matrix::Identity(2, 2),
+                                                  Matrix::Identity(2, 2), INFINITY, 0.0);
+  const ValueTilt tilt = value_tilt(chain, model);
+  EXPECT_NEAR(tilt.rho, spectral_radius(MarkovOperator(loop.A, loop.G, 0.1, 0.6)).value, 1e-9 * tilt.rho);
+  for (int i = 0; i < 2; ++i) {
+    Matrix image = Matrix::Zero(2, 2);
+    for (int j = 0; j < 2; ++j) image += chain.transition(i, j) * model.F[j].transpose() * tilt.value[j] * model.F[j];
+    // The floor 1e-6 (trace / n) I perturbs the eigen-equation by about that much.
+    EXPECT_LE((image - tilt.rho * tilt.value[i]).norm(), 1e-5 * tilt.rho * tilt.value[i].norm()) << "mode " << i;
+    EXPECT_GT(tilt.value[i].ldlt().vectorD().minCoeff(), 0.0);  // positive definite: every direction keeps mass
+  }
+  EXPECT_NEAR(tilt.initial[0] + tilt.initial[1], 1.0, 1e-15);
 }
 
 }  // namespace

@@ -77,6 +77,11 @@ struct SwitchEstimate {
   std::vector<std::vector<double>> samples;
   /// (sum x)^2 / sum x^2 of the per-path estimates at each recorded step.
   std::vector<double> effective_sample_size;
+  /// Weight-degeneracy diagnostics of the per-path estimates at each recorded step
+  /// (weight_diagnostics below): the largest path's share of the sum, and the Hill tail
+  /// index of the per-path values (nullopt where it is not defined).
+  std::vector<double> largest_share;
+  std::vector<std::optional<double>> tail_index;
   std::string tilt;  ///< how the proposal chain was chosen (importance only)
   double seconds = 0;
 };
@@ -93,6 +98,46 @@ SwitchEstimate importance_estimate(const ScalarModeModel& model, const SwitchCha
 SwitchEstimate importance_estimate(const VectorModeModel& model, const SwitchChain& chain,
                                    const SwitchChain& proposal, const SwitchSampling& sampling,
                                    std::string tilt_description);
+
+/// A state-dependent proposal for the vector importance estimator. From mode i, with the
+/// current segment state y (P, Delta^2), the next mode j is drawn with probability
+///   T~_ij(y) = T_ij g_j(y) / sum_l T_il g_l(y),   g_j(y) = <Z_j, P part of mode j applied to y>,
+/// and the likelihood ratio T_ij / T~_ij(y) is carried exactly, so the estimator is unbiased
+/// for any positive semidefinite Z (a transition with g_j = 0 leads only to a zero segment;
+/// where every g_l = 0 the loss chain's own row is used). When Z is the Perron
+/// eigenvector of the adjoint second-moment operator, sum_j T_ij F_j^T Z_j F_j = rho Z_i
+/// (lyapunov/tilt.hpp), the weighted value telescopes at infinite capacity:
+///   w_L <Z_end, P_L> = rho^(L-1) <Z_start, W>,
+/// so each per-path term is rho^(L-1) <Z_start, W> trace(P_L) / <Z_end, P_L>, bounded by the
+/// condition of Z: the mode-coupled analogue of the scalar exponential tilt. The first mode
+/// is drawn from `initial` (both entries > 0).
+struct ValueTilt {
+  std::array<Matrix, 2> value;     ///< Z_ON, Z_OFF (n x n, symmetric PSD)
+  std::array<double, 2> initial{0.5, 0.5};
+  double rho = 0;                  ///< the eigenvalue (reported only)
+};
+SwitchEstimate importance_estimate(const VectorModeModel& model, const SwitchChain& chain,
+                                   const ValueTilt& tilt, const SwitchSampling& sampling,
+                                   std::string tilt_description);
+
+/// Degeneracy of nonnegative per-path estimates x_1..x_N (importance weights times values):
+///  * effective_sample_size = (sum x)^2 / sum x^2,
+///  * largest_share = max x / sum x,
+///  * tail_index: Hill (1975) index of the x with the top floor(sqrt N) values; below 2
+///    the x have (by the estimate) an infinite variance, and a mean +- z se interval has no
+///    coverage guarantee,
+///  * degenerate: tail_index < 2, or largest_share > 0.05, or effective_sample_size < 0.001 N
+///    (a single path or a handful decide the mean: its standard error is itself unreliable);
+///    judged only from N >= 100 paths (below that a heavy tail cannot be told from chance).
+/// O(N) (the Hill estimate partially sorts a copy).
+struct WeightDiagnostics {
+  double effective_sample_size = 0;
+  double largest_share = 0;
+  std::optional<double> tail_index;
+  bool degenerate = false;
+  std::string reason;  ///< which rule fired, with the numbers; empty when not degenerate
+};
+WeightDiagnostics weight_diagnostics(const std::vector<double>& values);
 
 /// Exact E s_k (E trace P_k) for k = 0..steps by enumerating all 2^steps sequences
 /// (steps <= 20; std::invalid_argument otherwise).

@@ -14,12 +14,24 @@
 // (m_hat_k - m_k) / se_k, se_k the Monte Carlo standard error at step k (floored at
 // 1e-12 |m_hat_k|). Parameter standard errors: (J^T J)^{-1} of the whitened problem
 // (column-scaled, truncated SVD: unidentified parameters get +infinity), scaled by the
-// reduced chi-square when it exceeds 1. The estimates at different k come from the same paths and are correlated; the
-// standard errors ignore that (they are a diagnostic, not a certificate).
+// reduced chi-square when it exceeds 1. The estimates at different k come from the same
+// paths and are correlated: when the caller passes their correlation matrix (from the
+// per-path values), the parameter covariance is the sandwich (Huber-White) estimator
+//     Cov = (J^T J)^+ J^T C J (J^T J)^+     (J whitened by se, C the correlation),
+// which is what the weighted fit's estimate varies by when the steps are not
+// independent (not inflated by the reduced chi-square: a misfit is for the caller to judge
+// from reduced_chi_square); without it the steps are treated as independent and the
+// result says so.
+// The goodness of fit is the reduced chi-square with the weights 1/se_k^2 over
+// degrees_of_freedom = points - 3: far above 1 the single exponential does not describe
+// the data (several modes decaying together, a transient still running).
 #include <optional>
 #include <vector>
 
+#include <string>
+
 #include "covop/core/summary.hpp"
+#include "covop/core/types.hpp"
 
 namespace covop::design {
 
@@ -28,6 +40,9 @@ struct GrowthFitOptions {
   /// that the transient of a fast-converging stable loop is still in the window).
   double start_fraction = 0.05;
   int max_iterations = 200;
+  /// Correlation matrix of the estimates (size = number of estimates, unit diagonal), or
+  /// empty: the estimates are then treated as independent.
+  Matrix correlation;
   void validate() const;  ///< std::invalid_argument naming the field
 };
 
@@ -37,6 +52,9 @@ struct GrowthFit {
   double amplitude = 0, amplitude_se = 0;///< c, the transient's size at the reference step
   double reduced_chi_square = 0;
   int points = 0;
+  int degrees_of_freedom = 0;  ///< points - 3
+  /// "sandwich (correlation between steps of the same paths)" or "independent steps".
+  std::string standard_errors = "independent steps";
   /// method_used: "ceres levenberg-marquardt dense_qr"; iterations; relative_residual:
   /// the final cost / initial cost. rho_se is +infinity as well when the fitted
   /// transient is not significant (|c| <= 3 se(c)): a flat curve does not identify rho.

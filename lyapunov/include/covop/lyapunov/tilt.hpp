@@ -29,6 +29,41 @@ TiltedChain exponential_tilt(const SwitchChain& chain, const std::array<double, 
 /// or of sigma^2_{k|gamma} has no finite variance and its confidence interval is void.
 double fourth_moment_growth(const SwitchChain& chain, const std::array<double, 2>& a);
 
+/// The value tilt of the vector importance estimator (core ValueTilt): Z = (Z_ON, Z_OFF), the
+/// Perron eigenvector of the adjoint of the exact mode-coupled second-moment operator in
+/// the estimator's time order,
+///     A*(Z)_i = sum_j T_ij F_j^T Z_j F_j = rho Z_i,
+/// (the same spectrum as the operator Q_j <- sum_i T_ij F_i Q_i F_i^T of the exact recursion),
+/// found by power iteration shifted by the current eigenvalue estimate (the shift makes the
+/// Perron root the unique eigenvalue of largest modulus, so complex peripheral pairs of the
+/// closed loop cannot make it oscillate), from Z = (I, I), stopped at a relative change below
+/// 1e-12 or after 20000 sweeps. Z is then normalised to trace(Z_ON + Z_OFF) = 2n and given a
+/// floor of 1e-6 (trace / n) I, so that every direction of P keeps a positive proposal mass
+/// (the estimator stays unbiased whatever Z is; the floor only bounds the weights). The
+/// first mode is drawn in proportion to pi(s) <Z_s, W> (pi the loss chain's stationary law),
+/// mixed half and half with the uniform law. Only the covariance part (F_i) enters; at
+/// finite capacity the quantization noise is left to the exact likelihood ratio.
+ValueTilt value_tilt(const SwitchChain& chain, const VectorModeModel& model);
+
+/// Exact growth rate of the fourth moment of the vector loop, decided from the mode-coupled
+/// fourth-moment operator on symmetric 4-tensors (dimension C(n+3, 4) per mode),
+///     X_j <- sum_i T_ij (F_i (x) F_i (x) F_i (x) F_i) X_i,
+/// applied matrix-free (F applied along each of the four indices, O(n^5) per mode), by the same
+/// shifted power iteration from the Gaussian moment tensor of N(0, I) (an interior point of the
+/// cone of fourth-moment tensors, which the operator maps into itself, so the iteration stays
+/// symmetric and converges to that cone's Perron root). E ||x||^4 (and the second moment of
+/// the conditional covariance) stays bounded iff rho < 1.
+struct FourthMomentGrowth {
+  double rho = 0;            ///< the estimate (0 when not run)
+  bool converged = false;    ///< relative change of the estimate below 1e-12 within 50000 sweeps
+  /// "finite" (rho < 1), "infinite" (rho >= 1), or "undetermined" (not converged and the
+  /// last estimates straddle 1, or the state is too large: n > kMaxFourthMomentDimension).
+  std::string verdict = "undetermined";
+  std::string method;        ///< what was computed, for the report
+};
+constexpr int kMaxFourthMomentDimension = 8;  ///< n^4 = 4096 entries per mode, O(n^5) a sweep
+FourthMomentGrowth fourth_moment_growth_exact(const SwitchChain& chain, const std::array<Matrix, 2>& F);
+
 /// Kesten tail index kappa of the scalar loop under a switch chain: the positive root of
 /// rho(diag(a_i^(kappa/2)) T) = 1, a_i = xi_i^2 the modes' one-step second-moment factors
 /// (for i.i.d. switches this is p |alpha|^kappa + (1-p) |c|^kappa = 1). nullopt when the
