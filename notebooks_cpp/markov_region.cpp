@@ -6,8 +6,9 @@
 //   exact  the Markov jump linear system is mean-square stable iff rho(A_markov) < 1 with
 //          A_markov = (T^T (x) I) blockdiag(F_i (x) F_i) (Costa, Fragoso & Marques 2005,
 //          Thm 3.9). lyapunov::markov_region evaluates rho on the grid p, q in {1/N, ..., 1}
-//          (warm-started, certified Perron iterations) and traces the boundary rho = 1 in p
-//          for every grid q by bisection (to 1e-12 in p).
+//          (warm-started, certified Perron iterations) and traces the boundary rho = 1 as a
+//          contour: bisection in p along every grid row and in q along every grid column
+//          (to 1e-12), each point certified to |rho - 1| <= 1e-9, ordered along the curve.
 //   paper  Theorems 13/16: p/q < (1 - ||A - BL||_2^2)/(||A||_2^2 - 1), one straight line through
 //          the origin. It uses only the marginal pi_k of the chain and ignores the correlation of
 //          gamma_k with x_k, so even for a scalar loop it is exact only on p + q = 1 (i.i.d.
@@ -58,10 +59,6 @@ struct PlantRegion {
   std::string tag, title;
   Matrix A, G;
   lyap::MarkovRegion region;
-  /// The boundary traced the other way, in q for every grid p (q, p, rho): markov_region
-  /// traces only in p, which misses the parts of the boundary that run nearly parallel to
-  /// the p axis (the 3x3 plant's boundary is almost a line q = const).
-  std::vector<lyap::BoundaryPoint> boundary_in_q;
   double seconds = 0;
   std::vector<Marked> marks;
 };
@@ -69,32 +66,6 @@ struct PlantRegion {
 /// Exact rho at one (p, q): the Markov operator's spectral radius (dense svec eigensolve).
 double exact_rho(const Matrix& A, const Matrix& G, double p, double q) {
   return lyap::spectral_radius(lyap::MarkovOperator(A, G, p, q)).value;
-}
-
-/// For every grid p, every sign change of rho - 1 between consecutive grid q (q = 0 included
-/// as a bracket end), refined by bisection in q to 1e-12 with the exact rho.
-std::vector<lyap::BoundaryPoint> trace_in_q(const Matrix& A, const Matrix& G, const lyap::MarkovRegion& m) {
-  std::vector<lyap::BoundaryPoint> points;
-  const int N = static_cast<int>(m.p_grid.size());
-  for (int j = 0; j < N; ++j) {
-    const double p = m.p_grid[j];
-    double q_prev = 0, rho_prev = exact_rho(A, G, p, 0.0);
-    for (int i = 0; i < N; ++i) {
-      const double q_next = m.q_grid[i], rho_next = m.rho(i, j);
-      if ((rho_prev - 1) * (rho_next - 1) < 0) {
-        double lo = q_prev, hi = q_next;
-        const bool lo_stable = rho_prev < 1;
-        while (hi - lo > 1e-12) {
-          const double mid = 0.5 * (lo + hi);
-          ((exact_rho(A, G, p, mid) < 1) == lo_stable ? lo : hi) = mid;
-        }
-        const double q = 0.5 * (lo + hi);
-        points.push_back({q, p, exact_rho(A, G, p, q)});
-      }
-      q_prev = q_next, rho_prev = rho_next;
-    }
-  }
-  return points;
 }
 
 void write_and_plot(notebook::Notebook& nb, const PlantRegion& r) {
@@ -113,10 +84,18 @@ void write_and_plot(notebook::Notebook& nb, const PlantRegion& r) {
     image.push_back({});
   }
   nb.csv("region_" + r.tag + ".csv", "p,q,rho_exact,log10_rho_exact,exact_stable,paper_stable", image);
+  // Ordered along each curve; a blank line between curves (gnuplot then draws each as a
+  // line of its own), a closed curve repeats its first point.
   std::vector<std::vector<double>> boundary;
-  for (const lyap::BoundaryPoint& b : m.boundary) boundary.push_back({b.q, b.p, b.rho});
-  for (const lyap::BoundaryPoint& b : r.boundary_in_q) boundary.push_back({b.q, b.p, b.rho});
-  nb.csv("boundary_" + r.tag + ".csv", "q,p_exact_boundary,rho_at_point", boundary);
+  for (const lyap::BoundaryCurve& c : m.curves) {
+    for (std::size_t k = 0; k < c.count; ++k) {
+      const lyap::BoundaryPoint& b = m.boundary[c.first + k];
+      boundary.push_back({b.p, b.q, b.rho});
+    }
+    if (c.closed) boundary.push_back({m.boundary[c.first].p, m.boundary[c.first].q, m.boundary[c.first].rho});
+    boundary.push_back({});
+  }
+  nb.csv("boundary_" + r.tag + ".csv", "p_exact_boundary,q_exact_boundary,rho_at_point", boundary);
   std::vector<std::vector<double>> marks;
   for (const Marked& k : r.marks) marks.push_back({k.p, k.q});
   nb.csv("marked_" + r.tag + ".csv", "p,q", marks);
@@ -129,7 +108,7 @@ void write_and_plot(notebook::Notebook& nb, const PlantRegion& r) {
      << "set palette defined (-1 '#08306b', -0.001 '#c6dbef', 0.001 '#fcbba1', 1 '#67000d')\nset cbrange [" << -range << ":" << range << "]\n"
      << "set cblabel 'log10 rho (exact); rho < 1: mean-square stable'\nset key outside below center horizontal box\n"
      << "plot 'region_" << r.tag << ".csv' skip 1 using 1:2:4 with image notitle, "
-     << "'boundary_" << r.tag << ".csv' skip 1 using 2:1 with points pt 7 ps 0.35 lc rgb '#000000' title 'exact boundary rho = 1 (traced in p and in q)'";
+     << "'boundary_" << r.tag << ".csv' skip 1 using 1:2 with lines lw 2 lc rgb '#000000' title 'exact boundary rho = 1 (traced in p and in q)'";
   if (m.paper_ratio && std::isfinite(*m.paper_ratio) && *m.paper_ratio > 0)
     gp << ", x / " << number(*m.paper_ratio, 15) << " with lines lw 2 dt 2 lc rgb '#1b7837' title 'paper: p/q = "
        << number(*m.paper_ratio, 4) << " (Thm 13/16; stable to its left)'";
@@ -144,8 +123,8 @@ void report(std::ostringstream& md, const PlantRegion& r) {
   const lyap::MarkovRegion& m = r.region;
   md << "## " << r.title << "\n\n"
      << "- grid N = " << m.p_grid.size() << " (p, q in {1/N, ..., 1}), " << m.boundary.size()
-     << " boundary points traced in p (max abs(rho - 1) there: " << number(m.summary.relative_residual, 3) << ") and "
-     << r.boundary_in_q.size() << " traced in q by this notebook (bisection on `lyapunov::spectral_radius`), "
+     << " boundary points on " << m.curves.size() << " curve(s), traced in p and in q (max abs(rho - 1): "
+     << number(m.summary.relative_residual, 3) << "; " << m.boundary_dropped << " dropped as not certified), "
      << m.dense_fallbacks << " dense fallbacks, " << number(r.seconds, 3) << " s (`lyapunov::markov_region`).\n"
      << "- ||A||_2 = " << number(r.A.operatorNorm(), 6) << ", ||A - BL||_2 = " << number(r.G.operatorNorm(), 6)
      << "; paper's line (Theorems 13/16, `lyapunov::paper::markov_ratio_test`): "
@@ -187,7 +166,7 @@ int main(int argc, char** argv) {
     const covop::SpecFile f = covop::load_spec_file((notebook::examples_folder() / "paper-markov-scalar.json").string());
     const Matrix L = covop::design::resolve_gain(f.spec.plant, f.spec.gain).L;
     PlantRegion r{"scalar", "Paper scalar loop (alpha = 3.3, alpha - b l = 0.4), Markov losses", f.spec.plant.A,
-                  f.spec.plant.A - f.spec.plant.B * L, {}, {}, 0, {}};
+                  f.spec.plant.A - f.spec.plant.B * L, {}, 0, {}};
     r.marks = {{0.05, 0.95, "the paper's stable example (p + q = 1)"},
                {0.25, 0.95, "the paper's unstable example"},
                {0.05, 0.9, "`paper-markov-scalar-bursty.json`: paper says stable"},
@@ -199,7 +178,7 @@ int main(int argc, char** argv) {
     const Matrix L = covop::design::resolve_gain(f.spec.plant, f.spec.gain).L;  // LQR, Q = I, R = I
     const auto& loss = std::get<covop::MarkovLoss>(*f.spec.loss);
     PlantRegion r{"3x3", "two-input-3x3-markov.json (LQR gain), Markov losses", f.spec.plant.A,
-                  f.spec.plant.A - f.spec.plant.B * L, {}, {}, 0, {}};
+                  f.spec.plant.A - f.spec.plant.B * L, {}, 0, {}};
     r.marks = {{loss.p, loss.q, "the spec's losses"}};
     plants.push_back(r);
   }
@@ -207,14 +186,13 @@ int main(int argc, char** argv) {
   std::ostringstream md;
   md << "# markov_region — exact vs paper stability region in the (p, q) square\n\n"
      << "Exact: rho of the Markov jump system's second-moment operator (Costa, Fragoso & Marques 2005, Thm 3.9) on the grid, "
-        "the boundary rho = 1 traced in p for every grid q (`markov_region`) and in q for every grid p (this notebook). Paper: Theorems 13/16, p/q < (1 - ||A - BL||_2^2)/(||A||_2^2 - 1). "
+        "the boundary rho = 1 traced as a contour, in p along every grid row and in q along every grid column (`markov_region`). Paper: Theorems 13/16, p/q < (1 - ||A - BL||_2^2)/(||A||_2^2 - 1). "
         "Infinite capacity. Files per plant TAG in {scalar, 3x3}: `region_TAG.csv` (p, q, rho, log10 rho, verdicts), "
-        "`boundary_TAG.csv` (q, p), `marked_TAG.csv`, `region_TAG.{png,svg}`.\n\n";
+        "`boundary_TAG.csv` (p, q, rho along each curve), `marked_TAG.csv`, `region_TAG.{png,svg}`.\n\n";
   for (PlantRegion& r : plants) {
     const auto t0 = std::chrono::steady_clock::now();
     r.region = lyap::markov_region(r.A, r.G, options);
     r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    r.boundary_in_q = trace_in_q(r.A, r.G, r.region);
     write_and_plot(nb, r);
     report(md, r);
   }
@@ -228,9 +206,7 @@ int main(int argc, char** argv) {
     const double alpha = s.A(0, 0), c = s.G(0, 0);
     double worst = 0;
     int checked = 0;
-    std::vector<lyap::BoundaryPoint> all = s.region.boundary;
-    all.insert(all.end(), s.boundary_in_q.begin(), s.boundary_in_q.end());
-    for (const lyap::BoundaryPoint& b : all) {
+    for (const lyap::BoundaryPoint& b : s.region.boundary) {
       if (b.p <= 0) continue;
       const double closed_form = (1 - c * c) * (1 - (1 - b.q) * alpha * alpha) / (c * c * (alpha * alpha - 1));
       if (closed_form >= 1) continue;  // the whole row is stable; the trace reports no crossing there
@@ -269,7 +245,7 @@ int main(int argc, char** argv) {
        << "set label 2 'no p > 0 stable below q = 1 - 1/alpha^2 = " << number(1 - 1 / (alpha * alpha), 4)
        << "' at 0.2,0.897 front tc rgb '#ffffff'\n"
        << "plot 'region_scalar_zoom.csv' skip 1 using 1:2:3 with image notitle, "
-       << "'boundary_scalar.csv' skip 1 using 2:1 with points pt 7 ps 0.6 lc rgb '#000000' title 'exact boundary rho = 1 (traced in p and in q)', "
+       << "'boundary_scalar.csv' skip 1 using 1:2 with lines lw 2 lc rgb '#000000' title 'exact boundary rho = 1 (traced in p and in q)', "
        << "x / " << number(ratio, 15) << " with lines lw 2 dt 2 lc rgb '#1b7837' title 'paper: p/q = " << number(ratio, 4)
        << " (stable to its left)', 1 - x with lines lw 1 dt 3 lc rgb '#000000' title 'p + q = 1 (i.i.d. losses)', "
        << "'marked_scalar.csv' skip 1 using 1:2 with points pt 6 ps 2 lw 2 lc rgb '#e7298a' title 'examples (see the table)'\n";

@@ -1,6 +1,7 @@
 #pragma once
-// The one place where covop draws (issue 3): gnuplot scripts that render PNG (for
-// people) and SVG (for papers) from data files written beside them. Where gnuplot is
+// The one place where covop draws: gnuplot scripts that render PNG (for people), SVG
+// and PDF (for papers and reports; gnuplot's pdfcairo terminal) from data files written
+// beside them. Where gnuplot is
 // missing the data and the .gp script are still written, with a note on how to render.
 #include <filesystem>
 #include <string>
@@ -8,18 +9,18 @@
 namespace covop::app::plot {
 
 struct Figure {
-  std::string name;    ///< file stem: NAME.gp, NAME.png, NAME.svg in the output folder
+  std::string name;    ///< file stem: NAME.gp, NAME.png, NAME.svg, NAME.pdf in the output folder
   std::string script;  ///< gnuplot commands that draw the plot (data paths relative to the folder)
 };
 
 struct Rendered {
-  bool rendered = false;  ///< PNG and SVG exist
+  bool rendered = false;  ///< PNG, SVG and PDF exist
   std::string message;    ///< why not, and how to render by hand
 };
 
 bool gnuplot_available();
 
-/// Writes DIR/NAME.gp (PNG then SVG terminals around `script`) and runs gnuplot in DIR.
+/// Writes DIR/NAME.gp (PNG, then SVG and PDF terminals around `script`) and runs gnuplot in DIR.
 /// A gnuplot failure is reported in the message, never silently ignored.
 Rendered render(const std::filesystem::path& dir, const Figure& figure);
 

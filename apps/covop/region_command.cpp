@@ -1,9 +1,15 @@
 // `covop region SPEC [--model bernoulli|markov] [--grid N] [--capacity C] [--threads T]
-//                    [--out DIR] [--json]`: admissible loss regions, exact and paper.
+//                    [--out DIR] [--title TEXT] [--quiet] [--json]`: admissible loss
+// regions, exact and paper.
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <limits>
 #include <memory>
+#include <optional>
 #include <sstream>
+#include <utility>
+#include <vector>
 
 #include "cli_common.hpp"
 #include "commands.hpp"
@@ -15,6 +21,7 @@
 #include "covop/lyapunov/region.hpp"
 #include "covop/lyapunov/stability.hpp"
 #include "plot.hpp"
+#include "progress.hpp"
 
 namespace covop::app {
 namespace {
@@ -29,6 +36,8 @@ struct RegionOptions {
   std::optional<double> capacity;
   int threads = 1;
   std::string out = "out";
+  std::optional<std::string> title;
+  bool quiet = false;
 };
 
 std::string csv_number(double v) { return format_number(v, 15); }
@@ -43,33 +52,78 @@ json intervals_to_json(const std::vector<lyapunov::LossInterval>& intervals) {
 
 std::string plot_note(const plot::Rendered& r) { return r.rendered ? "" : r.message + "\n"; }
 
+/// Where to print a region's name on the figure: the grid point of the class (stable when
+/// `stable`) farthest from every point of the other class, on a subsampled grid (at most
+/// 40 x 40, so the search stays cheap for large grids). nullopt when the class is empty.
+std::optional<std::pair<double, double>> label_position(const lyapunov::MarkovRegion& region, bool stable) {
+  const int N = static_cast<int>(region.p_grid.size());
+  const int step = std::max(1, N / 40);
+  std::vector<std::pair<int, int>> mine, other;
+  for (int i = 0; i < N; i += step)
+    for (int j = 0; j < N; j += step) ((region.rho(i, j) < 1.0) == stable ? mine : other).push_back({i, j});
+  if (mine.empty()) return std::nullopt;
+  std::pair<int, int> best = mine.front();
+  double best_distance = -1;
+  for (const auto& [i, j] : mine) {
+    // Distance to the other class and to the square's edges (a label needs room).
+    double d = std::min({region.p_grid[j], 1.0 - region.p_grid[j] + 1.0 / N, region.q_grid[i],
+                         1.0 - region.q_grid[i] + 1.0 / N});
+    for (const auto& [k, l] : other)
+      d = std::min(d, std::hypot(region.p_grid[j] - region.p_grid[l], region.q_grid[i] - region.q_grid[k]));
+    if (d > best_distance) best_distance = d, best = {i, j};
+  }
+  return std::make_pair(region.p_grid[best.second], region.q_grid[best.first]);
+}
+
+/// The spec's loss as a point of the (p, q) square: Markov (p, q), or Bernoulli p as the
+/// i.i.d. chain (p, 1 - p); with the label it gets on the figure.
+std::optional<std::pair<std::pair<double, double>, std::string>> operating_point(const Spec& spec) {
+  if (!spec.loss) return std::nullopt;
+  if (const auto* m = std::get_if<MarkovLoss>(&*spec.loss))
+    return std::make_pair(std::make_pair(m->p, m->q),
+                          "spec: (p, q) = (" + format_number(m->p, 4) + ", " + format_number(m->q, 4) + ")");
+  const double p = std::get<BernoulliLoss>(*spec.loss).p;
+  return std::make_pair(std::make_pair(p, 1.0 - p),
+                        "spec: Bernoulli p = " + format_number(p, 4) + " (the chain with q = 1 - p)");
+}
+
 void run_markov(const RegionOptions& o, const SpecFile& file, const Matrix& G, const fs::path& dir,
                 const GlobalOptions& global) {
   const Spec& spec = file.spec;
   lyapunov::MarkovRegionOptions options;
   options.grid = o.grid;
   options.threads = o.threads;
-  const lyapunov::MarkovRegion region = lyapunov::markov_region(spec.plant.A, G, options);
+  const lyapunov::MarkovRegion region = [&] {
+    ProgressBar bar(o.quiet || global.json);  // erased when the grid is done, before any output
+    options.progress = [&bar](double fraction) { bar.update(fraction); };
+    lyapunov::MarkovRegion r = lyapunov::markov_region(spec.plant.A, G, options);
+    options.progress = nullptr;
+    return r;
+  }();
   const int N = o.grid;
+  const double closed_loop_norm = spectral_norm(G);
 
   std::ostringstream csv, boundary_csv, image;
   csv << "p,q,rho,exact_stable,paper_stable\n";
   for (int i = 0; i < N; ++i) {
     for (int j = 0; j < N; ++j) {
       const double p = region.p_grid[j], q = region.q_grid[i], rho = region.rho(i, j);
-      csv << csv_number(p) << "," << csv_number(q) << "," << csv_number(rho) << ","
-          << (rho < 1.0 ? 1 : 0) << "," << (lyapunov::paper_markov_stable(region.paper_ratio, p, q) ? 1 : 0)
-          << "\n";
+      const std::optional<bool> paper = lyapunov::paper_markov_verdict(region.paper_ratio, p, q);
+      csv << csv_number(p) << "," << csv_number(q) << "," << csv_number(rho) << "," << (rho < 1.0 ? 1 : 0) << ","
+          << (paper ? (*paper ? "1" : "0") : "") << "\n";
       image << csv_number(p) << "," << csv_number(q) << "," << csv_number(std::log10(std::max(rho, 1e-300))) << "\n";
     }
     image << "\n";
   }
-  boundary_csv << "q,p\n";
-  json boundary = json::array();
+  boundary_csv << "p,q,rho,curve,traced\n";
+  json boundary = json::array(), curves = json::array();
   for (const auto& b : region.boundary) {
-    boundary_csv << csv_number(b.q) << "," << csv_number(b.p) << "\n";
-    boundary.push_back({{"q", b.q}, {"p", b.p}, {"rho", b.rho}});
+    boundary_csv << csv_number(b.p) << "," << csv_number(b.q) << "," << csv_number(b.rho) << "," << b.curve << ","
+                 << lyapunov::to_string(b.traced) << "\n";
+    boundary.push_back({{"p", b.p}, {"q", b.q}, {"rho", b.rho}, {"curve", b.curve},
+                        {"traced", lyapunov::to_string(b.traced)}});
   }
+  for (const auto& c : region.curves) curves.push_back({{"points", c.count}, {"closed", c.closed}});
   json rho_rows = json::array();
   for (int i = 0; i < N; ++i) {
     json row = json::array();
@@ -81,46 +135,90 @@ void run_markov(const RegionOptions& o, const SpecFile& file, const Matrix& G, c
   doc["grid"] = {{"p", region.p_grid}, {"q", region.q_grid}};
   doc["rho"] = rho_rows;
   doc["boundary"] = boundary;
+  doc["boundary_curves"] = curves;
+  doc["boundary_dropped"] = region.boundary_dropped;
   doc["paper_line"] = region.paper_ratio
                           ? json{{"ratio", std::isinf(*region.paper_ratio) ? json("inf") : json(*region.paper_ratio)}}
                           : json(nullptr);
+  doc["closed_loop_spectral_norm"] = closed_loop_norm;
   doc["areas"] = {{"both_stable", region.areas.both_stable},
                   {"both_unstable", region.areas.both_unstable},
                   {"paper_stable_exact_unstable", region.areas.paper_stable_exact_unstable},
-                  {"paper_unstable_exact_stable", region.areas.paper_unstable_exact_stable}};
+                  {"paper_unstable_exact_stable", region.areas.paper_unstable_exact_stable},
+                  {"paper_no_verdict", region.areas.paper_no_verdict},
+                  {"exact_stable", region.areas.exact_stable}};
   doc["boundary_max_abs_rho_minus_one"] = region.summary.relative_residual;
   doc["dense_fallbacks"] = region.dense_fallbacks;
   doc["seconds"] = region.summary.seconds;
   doc["provenance"] = {{"rho", "exact: Markov-jump second-moment operator"},
+                       {"boundary", "exact: contour rho = 1, bisection in p along rows and in q along columns, "
+                                    "each point certified by the dense eigensolve (|rho - 1| <= 1e-9) or dropped"},
                        {"paper_line", "paper: Theorems 13/16, p/q < (1-||A-BL||^2)/(||A||^2-1)"}};
+
+  // The figure: the exact region shaded (blue stable, red unstable, with a jump at rho = 1),
+  // the boundary as lines, the paper's line or why it is absent, the spec's loss.
+  double extreme = 0.1;
+  for (int i = 0; i < N; ++i)
+    for (int j = 0; j < N; ++j) extreme = std::max(extreme, std::abs(std::log10(std::max(region.rho(i, j), 1e-300))));
+  extreme = std::min(extreme, 3.0);
+  std::ostringstream gp;
+  const std::string title = o.title ? *o.title : spec.name + ": mean-square stability under Markov losses";
+  gp << "set title " << plot::quoted(title) << " noenhanced\n"
+     << "set xlabel 'p = P(ON → OFF)'\nset ylabel 'q = P(OFF → ON)'\n"
+     << "set cblabel 'log_{10} ρ  (exact; below 0: mean-square stable)'\n"
+     << "set xrange [0:1]\nset yrange [0:1]\nset size ratio -1\n"
+     << "set cbrange [" << -extreme << ":" << extreme << "]\n"
+     << "set palette defined (-1 '#08306b', -0.001 '#c6dbef', 0.001 '#fcbba1', 1 '#67000d')\n"
+     << "set key outside below center vertical box opaque maxrows 3 height 0.5\nset bmargin 9\n"
+     << "set style textbox opaque noborder\n"
+     << "set datafile separator ','\n";
+  // Labels start at their point near the left edge and end there near the right one, so
+  // that they stay inside the square.
+  const auto align = [](double p) { return p < 0.3 ? " left" : (p > 0.7 ? " right" : " center"); };
+  if (const auto at = label_position(region, true))
+    gp << "set label 1 'mean-square stable (ρ < 1)' at " << format_number(at->first, 6) << ","
+       << format_number(at->second, 6) << align(at->first) << " front boxed tc rgb '#08306b'\n";
+  if (const auto at = label_position(region, false))
+    gp << "set label 2 'unstable (ρ ≥ 1)' at " << format_number(at->first, 6) << "," << format_number(at->second, 6)
+       << align(at->first) << " front boxed tc rgb '#67000d'\n";
+  // Curves as gnuplot data blocks: one block per curve, loops closed by repeating the first point.
+  gp << "$boundary << EOD\n";
+  for (const auto& c : region.curves) {
+    for (std::size_t k = 0; k < c.count; ++k) {
+      const auto& b = region.boundary[c.first + k];
+      gp << csv_number(b.p) << "," << csv_number(b.q) << "\n";
+    }
+    if (c.closed) gp << csv_number(region.boundary[c.first].p) << "," << csv_number(region.boundary[c.first].q) << "\n";
+    gp << "\n";
+  }
+  gp << "EOD\n";
+  std::string plots = "plot 'region_image.csv' using 1:2:3 with image notitle";
+  if (!region.boundary.empty())
+    plots += ", $boundary using 1:2 with lines lw 2.5 lc rgb 'black' title 'exact boundary ρ = 1'";
+  else
+    plots += ", NaN with lines lw 2.5 lc rgb 'black' title 'exact boundary: none in the square'";
+  if (region.boundary_dropped > 0)
+    plots += ", NaN with lines lc rgb 'white' title '" + std::to_string(region.boundary_dropped) +
+             " boundary points dropped (ρ not certified within 1e-9)'";
+  if (region.paper_ratio && std::isfinite(*region.paper_ratio) && *region.paper_ratio > 0)
+    plots += ", x / " + format_number(*region.paper_ratio, 15) +
+             " with lines lw 2 dt 2 lc rgb '#1b7837' title 'paper (Thm 13/16): p/q = " +
+             format_number(*region.paper_ratio, 4) + ", stable to its left'";
+  else if (region.paper_ratio)
+    plots += ", NaN with lines lw 2 dt 2 lc rgb '#1b7837' title 'paper (Thm 13/16): every (p, q) stable (||A||_2 ≤ 1)'";
+  else
+    plots += ", NaN with lines lw 2 dt 2 lc rgb '#1b7837' title 'paper line absent: ||A - BL||_2 = " +
+             format_number(closed_loop_norm, 4) + " ≥ 1, Thm 13/16 give no verdict'";
+  if (const auto op = operating_point(spec)) {
+    gp << "$spec << EOD\n" << csv_number(op->first.first) << "," << csv_number(op->first.second) << "\nEOD\n";
+    plots += ", $spec using 1:2 with points pt 9 ps 2.5 lc rgb '#e7298a' title " + plot::quoted(op->second);
+  }
+  gp << plots << "\n";
 
   write_output((dir / "region.csv").string(), csv.str());
   write_output((dir / "boundary.csv").string(), boundary_csv.str());
   write_output((dir / "region_image.csv").string(), image.str());
   write_output((dir / "region.json").string(), doc.dump(1) + "\n");
-
-  double extreme = 0.1;
-  for (int i = 0; i < N; ++i)
-    for (int j = 0; j < N; ++j) extreme = std::max(extreme, std::abs(std::log10(std::max(region.rho(i, j), 1e-300))));
-  extreme = std::min(extreme, 3.0);
-  std::string plots = "plot 'region_image.csv' using 1:2:3 with image notitle";
-  if (!region.boundary.empty())
-    plots += ", 'boundary.csv' using 2:1 skip 1 with points pt 7 ps 0.6 lc rgb 'black' title "
-             "'exact boundary {/Symbol r} = 1'";
-  if (region.paper_ratio && std::isfinite(*region.paper_ratio) && *region.paper_ratio > 0)
-    plots += ", x / " + format_number(*region.paper_ratio, 15) +
-             " with lines lw 2 dt 2 lc rgb '#1b7837' title 'paper: p/q = " +
-             format_number(*region.paper_ratio, 4) + "'";
-  std::ostringstream gp;
-  gp << "set title " << plot::quoted(spec.name + ": mean-square stability under Markov losses") << "\n"
-     << "set xlabel 'p = P(ON -> OFF)'\nset ylabel 'q = P(OFF -> ON)'\n"
-     << "set cblabel 'log_{10} {/Symbol r}  (exact; below 0: mean-square stable)'\n"
-     << "set xrange [0:1]\nset yrange [0:1]\nset size ratio -1\n"
-     << "set cbrange [" << -extreme << ":" << extreme << "]\n"
-     << "set palette defined (-1 '#2166ac', 0 '#f7f7f7', 1 '#b2182b')\n"
-     << "set key bottom right box opaque\n"
-     << "set datafile separator ','\n"
-     << plots << "\n";
   const plot::Rendered rendered = plot::render(dir, {"region", gp.str()});
 
   if (global.json) {
@@ -130,15 +228,22 @@ void run_markov(const RegionOptions& o, const SpecFile& file, const Matrix& G, c
     text << "covop region (markov): " << spec.name << ", " << N << " x " << N << " grid in "
          << format_number(region.summary.seconds, 3) << " s (" << region.dense_fallbacks
          << " dense fallbacks)\n"
-         << "  exact boundary: " << region.boundary.size() << " crossings, max |rho - 1| = "
-         << format_number(region.summary.relative_residual, 3) << "\n"
-         << "  paper line p/q = " << (region.paper_ratio ? format_number(*region.paper_ratio) : "none (||A-BL||_2 >= 1)")
+         << "  exact boundary: " << region.boundary.size() << " points on " << region.curves.size()
+         << " curves (traced in p and in q), max |rho - 1| = " << format_number(region.summary.relative_residual, 3)
          << "\n"
-         << "  fractions of the unit square: both stable " << format_number(region.areas.both_stable, 4)
+         << "  boundary points dropped (not certified to |rho - 1| <= 1e-9): " << region.boundary_dropped << "\n"
+         << "  paper line p/q = "
+         << (region.paper_ratio ? format_number(*region.paper_ratio)
+                                : "none (||A-BL||_2 = " + format_number(closed_loop_norm, 6) + " >= 1: no verdict)")
+         << "\n"
+         << "  fractions of the grid: exact stable " << format_number(region.areas.exact_stable, 4)
+         << "; paper vs exact: both stable " << format_number(region.areas.both_stable, 4)
          << ", both unstable " << format_number(region.areas.both_unstable, 4)
          << ", paper-stable-but-unstable " << format_number(region.areas.paper_stable_exact_unstable, 4)
-         << ", paper-unstable-but-stable " << format_number(region.areas.paper_unstable_exact_stable, 4) << "\n"
-         << "  files: " << (dir / "region.{csv,json,png,svg}").string() << ", " << (dir / "boundary.csv").string() << "\n"
+         << ", paper-unstable-but-stable " << format_number(region.areas.paper_unstable_exact_stable, 4)
+         << ", no paper verdict " << format_number(region.areas.paper_no_verdict, 4) << "\n"
+         << "  files: " << (dir / "region.{csv,json,png,svg,pdf}").string() << ", " << (dir / "boundary.csv").string()
+         << "\n"
          << plot_note(rendered);
     write_output(std::nullopt, text.str());
   }
@@ -157,19 +262,25 @@ void run_bernoulli(const RegionOptions& o, const SpecFile& file, const Matrix& L
     paper_capacity_p = lyapunov::paper::theorem4_critical_p(plant.A(0, 0), plant.B(0, 0), L(0, 0), capacity);
     data_rate_p = lyapunov::scalar_exact::erasure_critical_p(plant.A(0, 0), capacity);
   }
+  auto bar = std::make_unique<ProgressBar>(o.quiet || global.json);
   std::ostringstream csv;
   csv << "p,rho,exact_stable,paper_stable\n";
   json ps = json::array(), rhos = json::array();
+  double rho_min_positive = std::numeric_limits<double>::infinity(), rho_max = 0;
   for (int k = 0; k <= N; ++k) {
     const double p = double(k) / N;
     const lyapunov::SpectralRadius r = lyapunov::spectral_radius(lyapunov::BernoulliOperator(plant.A, G, p));
     if (!r.summary.converged()) throw std::runtime_error("spectral radius failed at p = " + format_number(p));
     const bool paper = t7.applies && p < *t7.bound;
     csv << csv_number(p) << "," << csv_number(r.value) << "," << (r.value < 1.0 ? 1 : 0) << ","
-        << (paper ? 1 : 0) << "\n";
+        << (t7.applies ? (paper ? "1" : "0") : "") << "\n";
     ps.push_back(p);
     rhos.push_back(finite_number(r.value, "rho"));
+    if (r.value > 0) rho_min_positive = std::min(rho_min_positive, r.value);
+    rho_max = std::max(rho_max, r.value);
+    bar->update(double(k + 1) / (N + 1));
   }
+  bar.reset();  // erased before any output
   json doc = provenance(file, "region");
   doc["model"] = "bernoulli";
   doc["grid"] = {{"p", ps}};
@@ -180,26 +291,65 @@ void run_bernoulli(const RegionOptions& o, const SpecFile& file, const Matrix& L
   doc["capacity"] = {{"bits", std::isfinite(capacity) ? json(capacity) : json(nullptr)},
                      {"paper_theorem4_critical_p", number_or_null(paper_capacity_p, "theorem4")},
                      {"data_rate_critical_p", number_or_null(data_rate_p, "data rate")}};
-  write_output((dir / "region.csv").string(), csv.str());
-  write_output((dir / "region.json").string(), doc.dump(1) + "\n");
 
+  // The y-range fitted to the data (and to the reference line rho = 1): logarithmic when
+  // rho spans more than a decade, linear otherwise; a zero rho (a deadbeat loop at p = 0)
+  // is below any logarithmic range and sits on its floor.
+  const double top = std::max(rho_max, 1.0), bottom = std::min(std::isfinite(rho_min_positive) ? rho_min_positive : 1.0, 1.0);
+  const bool logarithmic = top / bottom > 10.0;
   std::ostringstream gp;
-  gp << "set title " << plot::quoted(spec.name + ": spectral radius of the covariance operator (Bernoulli)") << "\n"
-     << "set xlabel 'loss probability p'\nset ylabel '{/Symbol r}(T_p)  (exact)'\n"
-     << "set logscale y\nset xrange [0:1]\nset grid\nset key top left box opaque\n"
-     << "set datafile separator ','\n"
-     << "set arrow from graph 0, first 1 to graph 1, first 1 nohead dt 3 lc rgb 'gray40'\n";
-  std::string plots = "plot 'region.csv' using 1:2 skip 1 with lines lw 2 lc rgb '#2166ac' title 'exact {/Symbol r}(T_p)'";
+  const std::string title = o.title ? *o.title : spec.name + ": spectral radius of the covariance operator (Bernoulli)";
+  gp << "set title " << plot::quoted(title) << " noenhanced\n"
+     << "set xlabel 'loss probability p'\nset ylabel 'ρ(T_p)  (exact)'\n"
+     << "set xrange [0:1]\nset grid\nset key top left box opaque\n"
+     << "set style textbox opaque noborder\n"
+     << "set datafile separator ','\n";
+  if (logarithmic)
+    gp << "set logscale y\nset yrange [" << format_number(bottom / 1.5, 6) << ":" << format_number(top * 1.5, 6) << "]\n";
+  else
+    gp << "set yrange [" << format_number(std::max(0.0, bottom - 0.05 * (top - bottom)), 6) << ":"
+       << format_number(top + 0.05 * (top - bottom), 6) << "]\n";
+  // Shading: the exact admissible intervals (rho < 1) light blue, the rest light red.
+  gp << "set object 1 rect from graph 0, graph 0 to graph 1, graph 1 behind fc rgb '#fde0dd' fs solid 0.6 noborder\n";
+  int object = 2;
+  for (const auto& i : crit.admissible) {
+    gp << "set object " << object++ << " rect from " << format_number(i.lower, 15) << ", graph 0 to "
+       << format_number(i.upper, 15) << ", graph 1 behind fc rgb '#deebf7' fs solid 1 noborder\n";
+    gp << "set label 'stable (ρ < 1)' at " << format_number(0.5 * (i.lower + i.upper), 15)
+       << ", graph 0.06 center front boxed tc rgb '#08306b'\n";
+  }
+  {
+    // The widest unstable interval gets the "unstable" label.
+    double from = 0, widest = -1, at = 0;
+    for (const auto& i : crit.admissible) {
+      if (i.lower - from > widest) widest = i.lower - from, at = 0.5 * (from + i.lower);
+      from = i.upper;
+    }
+    if (1.0 - from > widest) widest = 1.0 - from, at = 0.5 * (from + 1.0);
+    if (widest > 0)
+      gp << "set label 'unstable (ρ ≥ 1)' at " << format_number(at, 15) << ", graph 0.06 center front boxed tc rgb '#67000d'\n";
+  }
+  gp << "set arrow from graph 0, first 1 to graph 1, first 1 nohead dt 3 lw 1.5 lc rgb 'gray30' front\n";
+  std::string plots = "plot 'region.csv' using 1:2 skip 1 with lines lw 2 lc rgb '#2166ac' title 'exact ρ(T_p)'";
   auto vline = [&](double p, const std::string& color, const std::string& title) {
     gp << "set arrow from " << format_number(p, 15) << ", graph 0 to " << format_number(p, 15)
-       << ", graph 1 nohead lw 2 dt 2 lc rgb '" << color << "'\n";
-    gp << "set label " << plot::quoted(title) << " at " << format_number(p, 15) << ", graph 0.95 left offset 0.5,0 tc rgb '" << color << "'\n";
+       << ", graph 1 nohead lw 2 dt 2 lc rgb '" << color << "' front\n";
+    gp << "set label " << plot::quoted(title) << " at " << format_number(p, 15) << ", graph 0.95 left offset 0.5,0 front tc rgb '" << color << "'\n";
   };
   vline(crit.critical_p, "#2166ac", "exact p*");
   if (t7.applies) vline(*t7.bound, "#1b7837", "paper (Thm 7)");
+  else plots += ", NaN with lines lw 2 dt 2 lc rgb '#1b7837' title 'paper (Thm 7) absent: ||A - BL||_2 ≥ 1, no verdict'";
   if (paper_capacity_p) vline(*paper_capacity_p, "#b2182b", "paper Thm 4 at C");
   if (data_rate_p) vline(*data_rate_p, "#762a83", "data-rate at C");
+  if (spec.loss && std::holds_alternative<BernoulliLoss>(*spec.loss)) {
+    const double p = std::get<BernoulliLoss>(*spec.loss).p;
+    const double rho = lyapunov::spectral_radius(lyapunov::BernoulliOperator(plant.A, G, p)).value;
+    gp << "$spec << EOD\n" << csv_number(p) << "," << csv_number(std::max(rho, logarithmic ? bottom : 0.0)) << "\nEOD\n";
+    plots += ", $spec using 1:2 with points pt 9 ps 2.5 lc rgb '#e7298a' title 'spec: p = " + format_number(p, 4) + "'";
+  }
   gp << plots << "\n";
+  write_output((dir / "region.csv").string(), csv.str());
+  write_output((dir / "region.json").string(), doc.dump(1) + "\n");
   const plot::Rendered rendered = plot::render(dir, {"region", gp.str()});
 
   if (global.json) {
@@ -216,7 +366,7 @@ void run_bernoulli(const RegionOptions& o, const SpecFile& file, const Matrix& L
     if (paper_capacity_p)
       text << "  at C = " << format_number(capacity) << " bits: paper (Theorem 4) p < " << format_number(*paper_capacity_p)
            << ", data-rate theorem (exact, any coder) p < " << format_number(*data_rate_p) << "\n";
-    text << "  files: " << (dir / "region.{csv,json,png,svg}").string() << "\n" << plot_note(rendered);
+    text << "  files: " << (dir / "region.{csv,json,png,svg,pdf}").string() << "\n" << plot_note(rendered);
     write_output(std::nullopt, text.str());
   }
 }
@@ -254,6 +404,8 @@ void register_region(CLI::App& app, GlobalOptions& global) {
   cmd->add_option("--capacity", o->capacity, "channel capacity in bits for the scalar Bernoulli bounds");
   cmd->add_option("--threads", o->threads, "threads for the Markov grid (results identical for any count)");
   cmd->add_option("--out", o->out, "output folder (default out; created if missing)");
+  cmd->add_option("--title", o->title, "title of the figure (default: the spec's name and the model)");
+  cmd->add_flag("--quiet", o->quiet, "no progress bar");
   cmd->add_flag("--json", global.json, "print region.json to stdout");
   cmd->callback([o, &global] { run_region(*o, global); });
 }

@@ -105,10 +105,28 @@ std::vector<std::string> draw(const fs::path& dir, const json& points, std::vect
   write_output((dir / "rho.csv").string(), rho.str());
   write_output((dir / "curves.csv").string(), curves.str());
   std::vector<std::string> figures;
-  const plot::Rendered r1 = plot::render(
-      dir, {"rho", "set datafile separator ','\nset key top left\nset grid\nset xlabel 'exact rho'\n"
-                   "set ylabel 'fitted rho (Monte Carlo, +/- 3 se)'\nset arrow from graph 0,0 to graph 1,1 nohead dt 2\n"
-                   "plot 'rho.csv' skip 1 using 1:2:(3*$3) with yerrorbars pt 7 title 'points', x title 'rho_fitted = rho_exact' dt 2"});
+  // One range for both axes (the data, the error bars and rho = 1), square, so that the
+  // diagonal y = x is the 45-degree line; dotted reference lines at rho = 1 on both axes.
+  double lo = 1.0, hi = 1.0;
+  for (const auto& pt : points) {
+    if (pt["rho_fitted"].is_null() || !pt["rho_exact"].is_number()) continue;
+    const double exact = pt["rho_exact"].get<double>(), fitted = pt["rho_fitted"].get<double>();
+    const double se = pt["rho_fitted_se"].is_number() ? pt["rho_fitted_se"].get<double>() : 0.0;
+    lo = std::min({lo, exact, fitted - 3 * se});
+    hi = std::max({hi, exact, fitted + 3 * se});
+  }
+  const double pad = 0.05 * std::max(hi - lo, 1e-3);
+  std::ostringstream rho_gp;
+  rho_gp << "set datafile separator ','\nset key top left box opaque\nset grid\nset size ratio -1\n"
+         << "set xrange [" << format_number(lo - pad, 8) << ":" << format_number(hi + pad, 8) << "]\n"
+         << "set yrange [" << format_number(lo - pad, 8) << ":" << format_number(hi + pad, 8) << "]\n"
+         << "set xlabel 'exact ρ'\nset ylabel 'fitted ρ (Monte Carlo, ± 3 se)'\n"
+         << "set arrow from 1, graph 0 to 1, graph 1 nohead dt 3 lc rgb 'gray30'\n"
+         << "set arrow from graph 0, first 1 to graph 1, first 1 nohead dt 3 lc rgb 'gray30'\n"
+         << "plot 'rho.csv' skip 1 using 1:2:(3*$3) with yerrorbars pt 7 title 'points', "
+            "x with lines dt 2 lc rgb 'black' title 'fitted = exact (y = x)', "
+            "NaN with lines dt 3 lc rgb 'gray30' title 'ρ = 1'";
+  const plot::Rendered r1 = plot::render(dir, {"rho", rho_gp.str()});
   if (r1.rendered) figures.push_back("rho");
   else warnings.push_back(r1.message);
   for (std::size_t i = 0; i < std::min(points.size(), kCurvePoints); ++i) {

@@ -2,10 +2,13 @@
 #include "covop/lyapunov/region.hpp"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <mutex>
 #include <stdexcept>
+#include <string>
 #include <thread>
 
 #include <Eigen/Eigenvalues>
@@ -41,11 +44,51 @@ double MarkovPerronSolver::dense(const Matrix& M) {
   return lambda_;
 }
 
-double MarkovPerronSolver::spectral_radius(double p, double q) {
-  ++evaluations_;
+Matrix MarkovPerronSolver::assemble(double p, double q) const {
   const Eigen::Index d = MG_.rows();
   Matrix M(2 * d, 2 * d);
   M << (1.0 - p) * MG_, q * MA_, p * MG_, (1.0 - q) * MA_;
+  return M;
+}
+
+double MarkovPerronSolver::dense_spectral_radius(double p, double q) const {
+  Eigen::EigenSolver<Matrix> eig(assemble(p, q), /*computeEigenvectors=*/false);
+  if (eig.info() != Eigen::Success) return std::numeric_limits<double>::quiet_NaN();
+  return eig.eigenvalues().cwiseAbs().maxCoeff();
+}
+
+std::optional<std::pair<double, double>> MarkovPerronSolver::perron_bracket(double p, double q) const {
+  const Matrix M = assemble(p, q);
+  Eigen::EigenSolver<Matrix> eig(M, /*computeEigenvectors=*/true);
+  if (eig.info() != Eigen::Success) return std::nullopt;
+  Eigen::Index top = 0;
+  eig.eigenvalues().cwiseAbs().maxCoeff(&top);
+  Vector v = eig.eigenvectors().col(top).real();
+  if (v.sum() < 0) v = -v;
+  const Vector Tv = M * v;
+  const Eigen::Index d = MG_.rows();
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  Matrix V, TV;
+  for (int b = 0; b < 2; ++b) {
+    smat(v.data() + b * d, n_, V);
+    smat(Tv.data() + b * d, n_, TV);
+    Eigen::LLT<Matrix> llt(V);
+    if (llt.info() != Eigen::Success) return std::nullopt;
+    // L^{-1} T L^{-T}: the pencil (T, V) as a symmetric matrix.
+    const Matrix X = llt.matrixL().solve(llt.matrixL().solve(TV).transpose());
+    Eigen::SelfAdjointEigenSolver<Matrix> s(0.5 * (X + X.transpose()), Eigen::EigenvaluesOnly);
+    if (s.info() != Eigen::Success) return std::nullopt;
+    lo = std::min(lo, s.eigenvalues()(0));
+    hi = std::max(hi, s.eigenvalues()(n_ - 1));
+  }
+  if (!std::isfinite(lo) || !std::isfinite(hi)) return std::nullopt;
+  return std::make_pair(std::max(lo, 0.0), hi);
+}
+
+double MarkovPerronSolver::spectral_radius(double p, double q) {
+  ++evaluations_;
+  const Eigen::Index d = MG_.rows();
+  const Matrix M = assemble(p, q);
   if (!warm_) return dense(M);
 
   // Shift-and-invert from just above the neighbour's root: the Perron root is the
@@ -106,7 +149,10 @@ void MarkovRegionOptions::validate() const {
   if (grid < 2 || grid > 5000) throw std::invalid_argument("MarkovRegionOptions::grid: must be in [2, 5000]");
   if (threads < 1) throw std::invalid_argument("MarkovRegionOptions::threads: must be >= 1");
   if (!(boundary_tolerance > 0)) throw std::invalid_argument("MarkovRegionOptions::boundary_tolerance: must be > 0");
+  if (!(certify_tolerance > 0)) throw std::invalid_argument("MarkovRegionOptions::certify_tolerance: must be > 0");
 }
+
+const char* to_string(BoundaryTrace traced) { return traced == BoundaryTrace::kAlongP ? "p" : "q"; }
 
 bool paper_markov_stable(const std::optional<double>& ratio, double p, double q) {
   if (!ratio) return false;
@@ -115,33 +161,143 @@ bool paper_markov_stable(const std::optional<double>& ratio, double p, double q)
   return r < *ratio;
 }
 
+std::optional<bool> paper_markov_verdict(const std::optional<double>& ratio, double p, double q) {
+  if (!ratio) return std::nullopt;
+  return paper_markov_stable(ratio, p, q);
+}
+
 namespace {
 
-/// One q row: rho on the grid, then every crossing of rho = 1 in p refined by bisection.
-void solve_row(MarkovPerronSolver& solver, double q, const std::vector<double>& p_grid,
-               double tolerance, double* rho_row, std::vector<BoundaryPoint>& boundary) {
+/// A sign change of rho - 1 on one cell edge and what became of it.
+struct Crossing {
+  bool found = false;      ///< the verdicts at the edge's two nodes differ
+  bool certified = false;  ///< a point with |rho - 1| <= certify_tolerance was found
+  BoundaryPoint point;
+};
+
+/// rho = 1 on one cell edge: x in [lo, hi] is p (along_p, q = fixed) or q (p = fixed).
+/// Bisection with the warm solver to `boundary_tolerance`, then certification against the
+/// dense eigensolve; if that fails, bisection with the dense eigensolve alone inside the
+/// edge (whose dense verdicts must still differ) until |rho - 1| <= certify_tolerance or
+/// the bracket is two adjacent doubles.
+Crossing trace_edge(MarkovPerronSolver& solver, bool along_p, double fixed, double lo, double hi,
+                    bool lo_stable, const MarkovRegionOptions& options) {
+  auto warm_at = [&](double x) { return along_p ? solver.spectral_radius(x, fixed) : solver.spectral_radius(fixed, x); };
+  auto dense_at = [&](double x) {
+    return along_p ? solver.dense_spectral_radius(x, fixed) : solver.dense_spectral_radius(fixed, x);
+  };
+  auto make = [&](double x, double rho) {
+    Crossing c;
+    c.found = c.certified = true;
+    c.point.p = along_p ? x : fixed;
+    c.point.q = along_p ? fixed : x;
+    c.point.rho = rho;
+    c.point.traced = along_p ? BoundaryTrace::kAlongP : BoundaryTrace::kAlongQ;
+    return c;
+  };
+  // Certified: the Collatz-Wielandt bracket lies within certify_tolerance of 1 (a proof,
+  // up to the rounding of a few small products); where the Perron vector has a singular
+  // block and no bracket exists, the dense eigenvalue within certify_tolerance of 1.
+  const auto certified = [&](double x, double rho) {
+    if (!(std::abs(rho - 1.0) <= options.certify_tolerance)) return false;
+    const auto bracket = along_p ? solver.perron_bracket(x, fixed) : solver.perron_bracket(fixed, x);
+    if (!bracket) return true;
+    return bracket->first >= 1.0 - options.certify_tolerance && bracket->second <= 1.0 + options.certify_tolerance;
+  };
+  const double edge_lo = lo, edge_hi = hi;
   solver.cold();
-  // p = 0 first (a bracket end for crossings below the first grid point).
-  std::vector<double> ps = {0.0};
-  ps.insert(ps.end(), p_grid.begin(), p_grid.end());
-  std::vector<double> rho(ps.size());
-  for (std::size_t j = 0; j < ps.size(); ++j) rho[j] = solver.spectral_radius(ps[j], q);
-  for (std::size_t j = 1; j < ps.size(); ++j) rho_row[j - 1] = rho[j];
-  for (std::size_t j = 0; j + 1 < ps.size(); ++j) {
-    if ((rho[j] < 1.0) == (rho[j + 1] < 1.0)) continue;
-    double lo = ps[j], hi = ps[j + 1];
-    const bool lo_stable = rho[j] < 1.0;
-    double rho_mid = rho[j];
-    solver.cold();
-    solver.spectral_radius(lo, q);  // warm start at the bracket
-    while (hi - lo > tolerance) {
-      const double mid = 0.5 * (lo + hi);
-      rho_mid = solver.spectral_radius(mid, q);
-      ((rho_mid < 1.0) == lo_stable ? lo : hi) = mid;
-    }
-    const double p = 0.5 * (lo + hi);
-    boundary.push_back({q, p, solver.spectral_radius(p, q)});
+  warm_at(lo);  // warm start at the bracket
+  while (hi - lo > options.boundary_tolerance) {
+    const double mid = 0.5 * (lo + hi);
+    ((warm_at(mid) < 1.0) == lo_stable ? lo : hi) = mid;
   }
+  const double x = 0.5 * (lo + hi);
+  const double rho = dense_at(x);
+  if (certified(x, rho)) return make(x, rho);
+
+  // Refinement with the dense eigensolve alone (the warm verdicts may be what misled).
+  Crossing dropped;
+  dropped.found = true;
+  double a = edge_lo, b = edge_hi;
+  const double rho_a = dense_at(a), rho_b = dense_at(b);
+  if (!std::isfinite(rho_a) || !std::isfinite(rho_b)) return dropped;
+  const bool a_stable = rho_a < 1.0;
+  if (a_stable == (rho_b < 1.0)) return dropped;  // no sign change by the reference
+  while (true) {
+    const double mid = 0.5 * (a + b);
+    if (!(mid > a && mid < b)) return dropped;  // adjacent doubles: rho jumps across 1
+    const double r = dense_at(mid);
+    if (!std::isfinite(r)) return dropped;
+    if (certified(mid, r)) return make(mid, r);
+    ((r < 1.0) == a_stable ? a : b) = mid;
+  }
+}
+
+/// Joins the certified crossings into curves, marching-squares style, on the nodes
+/// p = a / N, q = b / N (a, b = 0..N). `row[b][a]`: the edge (a, b)-(a+1, b) along p;
+/// `col[a][b]`: the edge (a, b)-(a, b+1) along q; `stable(a, b)`: the node verdict;
+/// `centre_stable(a, b)`: the verdict at the centre of cell (a, b), for saddle cells.
+template <typename Stable, typename Centre>
+void chain_curves(int N, const std::vector<std::vector<Crossing>>& row, const std::vector<std::vector<Crossing>>& col,
+                  Stable stable, Centre centre_stable, MarkovRegion& region) {
+  // Vertex ids: row edges first (b-major), then column edges (a-major).
+  const auto row_id = [&](int a, int b) { return long(b) * N + a; };
+  const long column_base = long(N + 1) * N;
+  const auto col_id = [&](int a, int b) { return column_base + long(a) * N + b; };
+  const long vertices = 2 * column_base;
+  std::vector<std::array<long, 2>> link(vertices, {-1, -1});
+  const auto crossing = [&](long id) -> const Crossing& {
+    if (id < column_base) return row[id / N][id % N];
+    const long k = id - column_base;
+    return col[k / N][k % N];
+  };
+  const auto join = [&](long u, long v) {
+    if (!crossing(u).certified || !crossing(v).certified) return;  // a dropped point breaks the curve
+    (link[u][0] < 0 ? link[u][0] : link[u][1]) = v;
+    (link[v][0] < 0 ? link[v][0] : link[v][1]) = u;
+  };
+  for (int b = 0; b < N; ++b)
+    for (int a = 0; a < N; ++a) {
+      const long bottom = row_id(a, b), top = row_id(a, b + 1), left = col_id(a, b), right = col_id(a + 1, b);
+      std::vector<long> cut;
+      for (long e : {bottom, right, top, left})
+        if (crossing(e).found) cut.push_back(e);
+      if (cut.size() == 2) {
+        join(cut[0], cut[1]);
+      } else if (cut.size() == 4) {
+        // Saddle: the corners (a, b) and (a+1, b+1) agree, the other two differ from them.
+        if (centre_stable(a, b) == stable(a, b)) {
+          join(bottom, right);  // cut off corner (a+1, b)
+          join(top, left);      // and corner (a, b+1)
+        } else {
+          join(bottom, left);
+          join(top, right);
+        }
+      }
+    }
+  std::vector<char> visited(vertices, 0);
+  const auto walk = [&](long start) {
+    BoundaryCurve curve;
+    curve.first = region.boundary.size();
+    long previous = -1, at = start;
+    while (at >= 0 && !visited[at]) {
+      visited[at] = 1;
+      BoundaryPoint point = crossing(at).point;
+      point.curve = static_cast<int>(region.curves.size());
+      region.boundary.push_back(point);
+      const long next = link[at][0] != previous ? link[at][0] : link[at][1];
+      previous = at;
+      at = next;
+    }
+    curve.count = region.boundary.size() - curve.first;
+    curve.closed = at == start && curve.count >= 3;
+    region.curves.push_back(curve);
+  };
+  // Open curves first, from an end, then loops.
+  for (long id = 0; id < vertices; ++id)
+    if (crossing(id).certified && !visited[id] && (link[id][0] < 0 || link[id][1] < 0)) walk(id);
+  for (long id = 0; id < vertices; ++id)
+    if (crossing(id).certified && !visited[id]) walk(id);
 }
 
 }  // namespace
@@ -156,54 +312,99 @@ MarkovRegion markov_region(const Matrix& A, const Matrix& closed_loop,
     region.p_grid.push_back(double(k) / N);
     region.q_grid.push_back(double(k) / N);
   }
-  region.rho.resize(N, N);
   const paper::MarkovRatioTest test = paper::markov_ratio_test(A, closed_loop, 0.0, 1.0);
   if (test.applies) region.paper_ratio = test.ratio_bound;
 
-  // Rows are dealt to threads in a fixed interleaving; each row's work is independent.
-  const int threads = std::min(options.threads, N);
-  std::vector<std::vector<BoundaryPoint>> boundaries(N);
-  std::vector<long> fallbacks(threads, 0);
-  Matrix rho_rows_major(N, N);  // row i = q_grid[i]
-  auto work = [&](int t) {
-    MarkovPerronSolver solver(A, closed_loop);
-    for (int i = t; i < N; i += threads) {
-      Vector row(N);
-      solve_row(solver, region.q_grid[i], region.p_grid, options.boundary_tolerance, row.data(),
-                boundaries[i]);
-      rho_rows_major.row(i) = row.transpose();
-    }
-    fallbacks[t] = solver.dense_fallbacks();
-  };
-  if (threads == 1) {
-    work(0);
-  } else {
-    std::vector<std::thread> pool;
-    for (int t = 0; t < threads; ++t) pool.emplace_back(work, t);
-    for (auto& th : pool) th.join();
-  }
-  region.rho = rho_rows_major;
-  for (auto& b : boundaries) region.boundary.insert(region.boundary.end(), b.begin(), b.end());
-  for (long f : fallbacks) region.dense_fallbacks += f;
+  // Nodes p = a / N, q = b / N, a, b = 0..N: node(b, a). The grid proper is b, a >= 1.
+  const auto coordinate = [N](int k) { return double(k) / N; };
+  Matrix node(N + 1, N + 1);
+  std::vector<std::vector<Crossing>> row(N + 1, std::vector<Crossing>(N));  // row[b][a]: (a,b)-(a+1,b)
+  std::vector<std::vector<Crossing>> col(N + 1, std::vector<Crossing>(N));  // col[a][b]: (a,b)-(a,b+1)
 
-  long counts[4] = {0, 0, 0, 0};
+  // Lines (rows, then columns) are dealt to threads in a fixed interleaving; each line
+  // starts cold, so the results do not depend on the thread count.
+  const int threads = std::min(options.threads, N + 1);
+  std::vector<long> fallbacks(threads, 0);
+  long lines_done = 0;
+  std::mutex progress_mutex;
+  const double lines_total = 2.0 * (N + 1);
+  const auto tick = [&] {
+    if (!options.progress) return;
+    std::lock_guard<std::mutex> lock(progress_mutex);
+    options.progress(++lines_done / lines_total);
+  };
+  const auto stable = [&](int a, int b) { return node(b, a) < 1.0; };
+  auto run = [&](auto&& line) {
+    auto work = [&](int t) {
+      MarkovPerronSolver solver(A, closed_loop);
+      for (int k = t; k <= N; k += threads) {
+        line(solver, k);
+        tick();
+      }
+      fallbacks[t] += solver.dense_fallbacks();
+    };
+    if (threads == 1) {
+      work(0);
+    } else {
+      std::vector<std::thread> pool;
+      for (int t = 0; t < threads; ++t) pool.emplace_back(work, t);
+      for (auto& th : pool) th.join();
+    }
+  };
+  // Rows q = b / N: rho at every node (p = 0 first, a bracket end), then each crossing in p.
+  run([&](MarkovPerronSolver& solver, int b) {
+    const double q = coordinate(b);
+    solver.cold();
+    for (int a = 0; a <= N; ++a) node(b, a) = solver.spectral_radius(coordinate(a), q);
+    for (int a = 0; a < N; ++a)
+      if (stable(a, b) != stable(a + 1, b))
+        row[b][a] = trace_edge(solver, /*along_p=*/true, q, coordinate(a), coordinate(a + 1), stable(a, b), options);
+  });
+  // Columns p = a / N: each crossing in q (the nodes are known from the rows).
+  run([&](MarkovPerronSolver& solver, int a) {
+    const double p = coordinate(a);
+    for (int b = 0; b < N; ++b)
+      if (stable(a, b) != stable(a, b + 1))
+        col[a][b] = trace_edge(solver, /*along_p=*/false, p, coordinate(b), coordinate(b + 1), stable(a, b), options);
+  });
+  for (long f : fallbacks) region.dense_fallbacks += f;
+  region.rho = node.bottomRightCorner(N, N);
+
+  for (const auto& line : {&row, &col})
+    for (const auto& edges : *line)
+      for (const Crossing& c : edges) region.boundary_dropped += c.found && !c.certified;
+  MarkovPerronSolver centre(A, closed_loop);
+  chain_curves(
+      N, row, col, stable,
+      [&](int a, int b) { return centre.dense_spectral_radius((a + 0.5) / N, (b + 0.5) / N) < 1.0; }, region);
+
+  long both_stable = 0, both_unstable = 0, paper_only = 0, exact_only = 0, no_verdict = 0, exact_stable = 0;
   for (int i = 0; i < N; ++i)
     for (int j = 0; j < N; ++j) {
       const bool exact = region.rho(i, j) < 1.0;
-      const bool paper = paper_markov_stable(region.paper_ratio, region.p_grid[j], region.q_grid[i]);
-      ++counts[exact && paper ? 0 : (!exact && !paper ? 1 : (paper ? 2 : 3))];
+      exact_stable += exact;
+      const std::optional<bool> paper = paper_markov_verdict(region.paper_ratio, region.p_grid[j], region.q_grid[i]);
+      if (!paper) {
+        ++no_verdict;
+        continue;
+      }
+      ++(exact && *paper ? both_stable : (!exact && !*paper ? both_unstable : (*paper ? paper_only : exact_only)));
     }
   const double total = double(N) * N;
-  region.areas = {counts[0] / total, counts[1] / total, counts[2] / total, counts[3] / total};
+  region.areas = {both_stable / total, both_unstable / total, paper_only / total,
+                  exact_only / total,  no_verdict / total,    exact_stable / total};
 
   double worst = 0;
   for (const auto& b : region.boundary) worst = std::max(worst, std::abs(b.rho - 1.0));
   region.summary.method_requested = "auto";
   region.summary.method_used = "warm-started shift-invert Perron iteration";
-  region.summary.iterations = N * (N + 1);
+  region.summary.iterations = (N + 1) * (N + 1);
   region.summary.relative_residual = worst;
   region.summary.termination = Termination::kConverged;
-  region.summary.message = std::to_string(region.dense_fallbacks) + " dense fallbacks";
+  region.summary.message = std::to_string(region.dense_fallbacks) + " dense fallbacks, " +
+                           std::to_string(region.boundary.size()) + " boundary points on " +
+                           std::to_string(region.curves.size()) + " curves, " +
+                           std::to_string(region.boundary_dropped) + " crossings dropped (not certified)";
   region.summary.seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return region;

@@ -9,6 +9,7 @@
 #include <Eigen/Dense>
 #include <Eigen/Eigenvalues>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -18,6 +19,7 @@
 #include <set>
 #include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -371,6 +373,7 @@ TEST_F(CliRegion, BurstyMarkovGridFiles) {
     const double p = Number(row[0]), q = Number(row[1]), rho = Number(row[2]);
     const bool exact = row[3] == "1", paper = row[4] == "1";
     EXPECT_TRUE(row[3] == "0" || row[3] == "1") << row[3];
+    // ||A - BL||_2 = 0.4 < 1: the paper's test applies, so every cell holds a verdict.
     EXPECT_TRUE(row[4] == "0" || row[4] == "1") << row[4];
     EXPECT_EQ(exact, rho < 1.0) << "p = " << p << ", q = " << q;
     EXPECT_EQ(paper, p / q < kPaperRatio) << "p = " << p << ", q = " << q;
@@ -416,30 +419,51 @@ TEST_F(CliRegion, BurstyMarkovGridFiles) {
     sum += areas[keys[k]].get<double>();
   }
   EXPECT_NEAR(sum, 1.0, kAreaSum);
-  EXPECT_EQ(areas.size(), 4u) << areas.dump();
+  // The paper's test applies to this plant: no point without a verdict.
+  EXPECT_EQ(areas["paper_no_verdict"], 0.0);
+  EXPECT_TRUE(Near(areas["exact_stable"], (counts[0] + counts[3]) / double(N * N), kClosedForm));
+  EXPECT_EQ(areas.size(), 6u) << areas.dump();
 
-  // boundary.csv and region.json's boundary: the crossings of rho = 1 (one for each grid
-  // q above 1 - 1/alpha^2, DESIGN.md 2.2: q = 0.95 and q = 1 on this grid), each at the
-  // closed-form root p*(q) = (1 - c^2)(1 - (1-q) alpha^2) / (c^2 (alpha^2 - 1)).
+  // boundary.csv (p, q in region.csv's order) and region.json's boundary: the contour
+  // rho = 1, here the segment p = p*(q) = (1 - c^2)(1 - (1-q) alpha^2) / (c^2 (alpha^2 - 1))
+  // (DESIGN.md 2.2). Points traced along p (rows q = 0.95 and q = 1 on this grid) are
+  // at the root in p; points traced along q (the columns p = 0, 0.05, ..., 0.5, left of
+  // p*(1) = 0.5308) at the root in q.
   const Csv boundary = ReadCsv(dir / "boundary.csv");
-  EXPECT_EQ(boundary.header, "q,p");
+  EXPECT_EQ(boundary.header, "p,q,rho,curve,traced");
   ASSERT_TRUE(doc["boundary"].is_array());
   ASSERT_EQ(boundary.rows.size(), doc["boundary"].size());
-  ASSERT_EQ(doc["boundary"].size(), 2u) << doc["boundary"].dump();
+  int along_p = 0, along_q = 0;
   for (std::size_t k = 0; k < boundary.rows.size(); ++k) {
     const json& b = doc["boundary"][k];
     ASSERT_TRUE(b["q"].is_number() && b["p"].is_number()) << b.dump();
-    EXPECT_TRUE(Near(b["q"], Number(boundary.rows[k][0]), kCsvDigits));
-    EXPECT_TRUE(Near(b["p"], Number(boundary.rows[k][1]), kCsvDigits));
-    const double q = b["q"].get<double>();
-    const double p_root = (1 - kClosed2) * (1 - (1 - q) * kAlpha2) / (kClosed2 * (kAlpha2 - 1));
-    EXPECT_TRUE(Near(b["p"], p_root, kBoundaryP)) << b.dump();
-    if (b.contains("rho")) {
-      EXPECT_LE(std::abs(b["rho"].get<double>() - 1.0), kBoundaryRho) << b.dump();
+    ASSERT_EQ(boundary.rows[k].size(), 5u);
+    EXPECT_TRUE(Near(b["p"], Number(boundary.rows[k][0]), kCsvDigits));
+    EXPECT_TRUE(Near(b["q"], Number(boundary.rows[k][1]), kCsvDigits));
+    EXPECT_TRUE(Near(b["rho"], Number(boundary.rows[k][2]), kCsvDigits));
+    EXPECT_EQ(b["curve"], 0) << b.dump();  // one curve
+    EXPECT_EQ(boundary.rows[k][3], "0");
+    EXPECT_EQ(b["traced"], boundary.rows[k][4]);
+    EXPECT_LE(std::abs(b["rho"].get<double>() - 1.0), kBoundaryRho) << b.dump();
+    const double p = b["p"].get<double>(), q = b["q"].get<double>();
+    if (b["traced"] == "p") {
+      ++along_p;
+      EXPECT_TRUE(Near(b["p"], (1 - kClosed2) * (1 - (1 - q) * kAlpha2) / (kClosed2 * (kAlpha2 - 1)), kBoundaryP))
+          << b.dump();
+    } else {
+      ASSERT_EQ(b["traced"], "q") << b.dump();
+      ++along_q;
+      EXPECT_TRUE(Near(b["q"], 1 - (1 - p * kClosed2 * (kAlpha2 - 1) / (1 - kClosed2)) / kAlpha2, kBoundaryP))
+          << b.dump();
     }
   }
-  EXPECT_TRUE(Near(doc["boundary"][0]["q"], 0.95, kClosedForm));
-  EXPECT_TRUE(Near(doc["boundary"][1]["q"], 1.0, kClosedForm));
+  EXPECT_EQ(along_p, 2);   // q = 0.95, 1
+  EXPECT_EQ(along_q, 11);  // p = 0, 0.05, ..., 0.5
+  ASSERT_EQ(doc["boundary_curves"].size(), 1u) << doc["boundary_curves"].dump();
+  EXPECT_EQ(doc["boundary_curves"][0]["points"], 13);
+  EXPECT_EQ(doc["boundary_curves"][0]["closed"], false);
+  EXPECT_EQ(doc["boundary_dropped"], 0);
+  EXPECT_NE(r.out.find("boundary points dropped (not certified to |rho - 1| <= 1e-9): 0"), std::string::npos) << r.out;
 }
 
 TEST_F(CliRegion, MarkovPlotsAreValid) {
@@ -457,21 +481,161 @@ TEST_F(CliRegion, JsonFlagPrintsRegionJson) {
   EXPECT_EQ(printed["model"], "markov");
 }
 
-TEST_F(CliRegion, PendulumHasNoPaperLine) {
-  // ||A - BL||_2 >= 1 for the pendulum (issue 2): paper_line is null, nothing is paper-stable.
+TEST_F(CliRegion, PendulumHasNoPaperVerdict) {
+  // ||A - BL||_2 = 1.741887705921 >= 1 for the pendulum with its LQR gain: the paper's
+  // test does not apply, so its verdict is "none" -- an empty paper_stable cell, not 0 --,
+  // paper_line is null, the four paper fractions are 0 and paper_no_verdict is 1; the
+  // legend says why the paper's line is absent.
   const fs::path dir = work_ / "region";
   const RunResult r = Run({"region", Example("pendulum-2x2.json"), "--model", "markov", "--grid", "12", "--out",
                            dir.string()});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const json doc = json::parse(ReadFile(dir / "region.json"));
   EXPECT_TRUE(doc["paper_line"].is_null()) << doc["paper_line"].dump();
-  EXPECT_EQ(doc["areas"]["both_stable"], 0.0);
-  EXPECT_EQ(doc["areas"]["paper_stable_exact_unstable"], 0.0);
-  for (const json& b : doc["boundary"]) {
-    if (b.contains("rho")) {
-      EXPECT_LE(std::abs(b["rho"].get<double>() - 1.0), kBoundaryRho) << b.dump();
-    }
+  EXPECT_TRUE(Near(doc["closed_loop_spectral_norm"], 1.741887705921, kQuoted12Digits));
+  for (const char* key : {"both_stable", "both_unstable", "paper_stable_exact_unstable", "paper_unstable_exact_stable"})
+    EXPECT_EQ(doc["areas"][key], 0.0) << key;
+  EXPECT_EQ(doc["areas"]["paper_no_verdict"], 1.0);
+  const Csv csv = ReadCsv(dir / "region.csv");
+  ASSERT_EQ(csv.rows.size(), 144u);
+  long stable = 0;
+  for (const auto& row : csv.rows) {
+    ASSERT_EQ(row.size(), 5u);
+    EXPECT_EQ(row[4], "") << "paper_stable must be empty without a verdict";
+    stable += row[3] == "1";
   }
+  ASSERT_GT(stable, 0);
+  EXPECT_TRUE(Near(doc["areas"]["exact_stable"], stable / 144.0, kClosedForm));
+  for (const json& b : doc["boundary"]) EXPECT_LE(std::abs(b["rho"].get<double>() - 1.0), kBoundaryRho) << b.dump();
+  const std::string gp = ReadFile(dir / "region.gp");
+  EXPECT_NE(gp.find("paper line absent: ||A - BL||_2 = 1.742 ≥ 1, Thm 13/16 give no verdict"), std::string::npos) << gp;
+  EXPECT_NE(r.out.find("no paper verdict 1"), std::string::npos) << r.out;
+}
+
+/// Reads `region.json`'s boundary as (p, q) pairs.
+std::vector<std::pair<double, double>> BoundaryPoints(const json& doc) {
+  std::vector<std::pair<double, double>> points;
+  for (const json& b : doc["boundary"]) points.push_back({b["p"].get<double>(), b["q"].get<double>()});
+  return points;
+}
+
+/// Consecutive points of each curve lie on the edges of one grid cell (side 1/N), and
+/// boundary_curves partitions boundary: the points are ordered along the contour.
+void ExpectOrderedAlongCurves(const json& doc, int N) {
+  const double cell = 1.0 / N + 4 * kEps;  // one spacing, plus the rounding of k / N
+  std::size_t first = 0;
+  for (std::size_t c = 0; c < doc["boundary_curves"].size(); ++c) {
+    const std::size_t count = doc["boundary_curves"][c]["points"].get<std::size_t>();
+    for (std::size_t k = first; k < first + count; ++k) {
+      EXPECT_EQ(doc["boundary"][k]["curve"], c) << k;
+      if (k == first) continue;
+      const json &a = doc["boundary"][k - 1], &b = doc["boundary"][k];
+      EXPECT_LE(std::abs(a["p"].get<double>() - b["p"].get<double>()), cell) << "curve " << c << ", point " << k;
+      EXPECT_LE(std::abs(a["q"].get<double>() - b["q"].get<double>()), cell) << "curve " << c << ", point " << k;
+    }
+    first += count;
+  }
+  EXPECT_EQ(first, doc["boundary"].size());
+}
+
+/// Every cell of the grid's interior (both corners' coordinates in {1/N, ..., 1}) whose
+/// four corners do not share the verdict rho < 1 of region.json's `rho` has a boundary
+/// point on its edges. Returns the number of such cells.
+int ExpectAPointInEveryCrossedCell(const json& doc, int N) {
+  const auto points = BoundaryPoints(doc);
+  const auto stable = [&](int i, int j) { return doc["rho"][i][j].get<double>() < 1.0; };  // q index, p index
+  const double slack = 4 * kEps;
+  int crossed = 0;
+  for (int i = 0; i + 1 < N; ++i)
+    for (int j = 0; j + 1 < N; ++j) {
+      const bool s = stable(i, j);
+      if (s == stable(i + 1, j) && s == stable(i, j + 1) && s == stable(i + 1, j + 1)) continue;
+      ++crossed;
+      const double p0 = double(j + 1) / N, q0 = double(i + 1) / N;
+      const bool has = std::any_of(points.begin(), points.end(), [&](const auto& x) {
+        return x.first >= p0 - slack && x.first <= p0 + 1.0 / N + slack && x.second >= q0 - slack &&
+               x.second <= q0 + 1.0 / N + slack;
+      });
+      EXPECT_TRUE(has) << "no boundary point in the cell with corner (p, q) = (" << p0 << ", " << q0 << ")";
+    }
+  return crossed;
+}
+
+TEST_F(CliRegion, ScalarBoundaryIsACurveThroughEveryCrossedCell) {
+  // paper-markov-scalar.json on a 60 grid: the exact boundary, the segment from
+  // (0, 1 - 1/alpha^2) to (p*(1), 1) (DESIGN.md 2.2), runs at a slope dq/dp of about 0.17,
+  // so tracing in p along rows alone found 6 points. As a contour it crosses 37 cells
+  // (32 columns and 6 rows, one shared), each with a point, all on one ordered curve.
+  const int N = 60;
+  const fs::path dir = work_ / "region";
+  const RunResult r = Run({"region", Example("paper-markov-scalar.json"), "--grid", std::to_string(N), "--out",
+                           dir.string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json doc = json::parse(ReadFile(dir / "region.json"));
+  ASSERT_EQ(doc["boundary_curves"].size(), 1u) << doc["boundary_curves"].dump();
+  EXPECT_EQ(doc["boundary_dropped"], 0);
+  ExpectOrderedAlongCurves(doc, N);
+  EXPECT_GE(ExpectAPointInEveryCrossedCell(doc, N), 30);
+  EXPECT_GE(doc["boundary"].size(), 37u);
+  for (const json& b : doc["boundary"]) {
+    // The exact scalar test at the point: det(I - M) = 0 with M the 2x2 matrix
+    // [[(1-p) c^2, q alpha^2], [p c^2, (1-q) alpha^2]], i.e. its Perron root is 1.
+    const double p = b["p"].get<double>(), q = b["q"].get<double>();
+    const double t = (1 - p) * kClosed2 + (1 - q) * kAlpha2;
+    const double det = (1 - p) * kClosed2 * (1 - q) * kAlpha2 - p * q * kClosed2 * kAlpha2;
+    const double rho = 0.5 * (t + std::sqrt(t * t - 4 * det));
+    EXPECT_LE(std::abs(rho - 1.0), kBoundaryRho) << b.dump();
+  }
+}
+
+TEST_F(CliRegion, HorizontalBoundaryOfTheThreeByThreeIsTraced) {
+  // two-input-3x3-markov.json with its LQR gain: the boundary runs almost along q = const,
+  // so no grid row crossed it on a 20 grid and the old trace (in p only) found no point.
+  // Now every column crosses it; each point is checked against the dense Kronecker
+  // eigensolve done here (with the gain analyze reports).
+  const int N = 20;
+  const std::string spec = Example("two-input-3x3-markov.json");
+  const fs::path dir = work_ / "region";
+  const RunResult r = Run({"region", spec, "--grid", std::to_string(N), "--out", dir.string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json doc = json::parse(ReadFile(dir / "region.json"));
+  int along_q = 0;
+  for (const json& b : doc["boundary"]) along_q += b["traced"] == "q";
+  EXPECT_GE(along_q, N) << doc["boundary"].dump();
+  EXPECT_EQ(doc["boundary_dropped"], 0);
+  ExpectOrderedAlongCurves(doc, N);
+  EXPECT_GT(ExpectAPointInEveryCrossedCell(doc, N), 0);
+  const json analysis = RunJson({"analyze", spec, "--json"});
+  const json plant = json::parse(ReadFile(spec))["plant"];
+  const Eigen::MatrixXd A = ToMatrix(plant["A"]), B = ToMatrix(plant["B"]), L = ToMatrix(analysis["gain"]["L"]);
+  const Eigen::MatrixXd W = Eigen::MatrixXd::Identity(A.rows(), A.rows());
+  for (const json& b : doc["boundary"]) {
+    const double rho = DenseMarkov(A, B, L, W, b["p"].get<double>(), b["q"].get<double>()).rho;
+    EXPECT_LE(std::abs(rho - 1.0), kBoundaryRho + kDenseEigen) << b.dump();
+  }
+}
+
+TEST_F(CliRegion, MarkovFigureIsFitForAReport) {
+  // Shading with labels, the boundary as a line, the spec's operating point, the title
+  // from --title, the Greek rho in UTF-8 (no Symbol font), and a PDF beside PNG and SVG.
+  const fs::path dir = work_ / "region";
+  const RunResult r = Run({"region", Example("paper-markov-scalar-bursty.json"), "--grid", "20", "--out", dir.string(),
+                           "--title", "Bursty losses: where ρ < 1"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const std::string gp = ReadFile(dir / "region.gp");
+  EXPECT_NE(gp.find("set title 'Bursty losses: where ρ < 1'"), std::string::npos) << gp;
+  EXPECT_EQ(gp.find("{/Symbol"), std::string::npos) << gp;
+  EXPECT_NE(gp.find("set label 1 'mean-square stable (ρ < 1)'"), std::string::npos) << gp;
+  EXPECT_NE(gp.find("set label 2 'unstable (ρ ≥ 1)'"), std::string::npos) << gp;
+  EXPECT_NE(gp.find("$boundary using 1:2 with lines"), std::string::npos) << gp;
+  EXPECT_NE(gp.find("'spec: (p, q) = (0.05, 0.9)'"), std::string::npos) << gp;
+  EXPECT_NE(gp.find("paper (Thm 13/16): p/q = 0.08493"), std::string::npos) << gp;
+  EXPECT_NE(gp.find("set terminal pdfcairo"), std::string::npos) << gp;
+  if (!CheckPlots(dir, {"region"}, r.out)) GTEST_SKIP() << "gnuplot not installed: only the .gp script was checked";
+  EXPECT_EQ(ReadFile(dir / "region.pdf").compare(0, 5, "%PDF-"), 0);
+  const std::string svg = ReadFile(dir / "region.svg");
+  EXPECT_NE(svg.find("ρ"), std::string::npos) << "no UTF-8 rho in the SVG";
+  EXPECT_EQ(svg.find("Symbol"), std::string::npos) << "the SVG asks for the Symbol font";
 }
 
 // ---- region: Bernoulli ------------------------------------------------------------------
@@ -520,6 +684,65 @@ TEST_F(CliRegion, BernoulliScalarIntervalsAndCapacity) {
   }
   EXPECT_TRUE(found) << "no row p = 0.05";
   if (!CheckPlots(dir, {"region"}, r.out)) GTEST_SKIP() << "gnuplot not installed";
+}
+
+/// The two numbers of the first "set yrange [a:b]" in a gnuplot script.
+std::optional<std::pair<double, double>> YRange(const std::string& gp) {
+  const std::size_t at = gp.find("set yrange [");
+  if (at == std::string::npos) return std::nullopt;
+  const std::size_t colon = gp.find(':', at), close = gp.find(']', at);
+  if (colon == std::string::npos || close == std::string::npos) return std::nullopt;
+  return std::make_pair(std::stod(gp.substr(at + 12, colon - at - 12)), std::stod(gp.substr(colon + 1, close - colon - 1)));
+}
+
+TEST_F(CliRegion, BernoulliFigureFitsTheData) {
+  // paper-bernoulli-scalar.json: rho(p) = p alpha^2 + (1-p) c^2 runs from c^2 = 0.16 to
+  // alpha^2 = 10.89, so the y-range must hold [0.16, 10.89] (and rho = 1), logarithmic,
+  // and not waste decades: within a factor 2 of the data at both ends.
+  const fs::path dir = work_ / "region";
+  const RunResult r = Run({"region", Example("paper-bernoulli-scalar.json"), "--model", "bernoulli", "--grid", "20",
+                           "--out", dir.string(), "--title", "Bernoulli losses"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const std::string gp = ReadFile(dir / "region.gp");
+  EXPECT_NE(gp.find("set logscale y"), std::string::npos) << gp;
+  const auto range = YRange(gp);
+  ASSERT_TRUE(range.has_value()) << gp;
+  EXPECT_LT(range->first, kClosed2);
+  EXPECT_GT(range->first, kClosed2 / 2);
+  EXPECT_GT(range->second, kAlpha2);
+  EXPECT_LT(range->second, 2 * kAlpha2);
+  EXPECT_NE(gp.find("set title 'Bernoulli losses'"), std::string::npos) << gp;
+  EXPECT_NE(gp.find("'stable (ρ < 1)'"), std::string::npos) << gp;
+  EXPECT_NE(gp.find("'unstable (ρ ≥ 1)'"), std::string::npos) << gp;
+  EXPECT_NE(gp.find("'spec: p = 0.05'"), std::string::npos) << gp;
+  EXPECT_EQ(gp.find("{/Symbol"), std::string::npos) << gp;
+  if (!CheckPlots(dir, {"region"}, r.out)) GTEST_SKIP() << "gnuplot not installed";
+  EXPECT_EQ(ReadFile(dir / "region.pdf").compare(0, 5, "%PDF-"), 0);
+}
+
+TEST_F(CliRegion, ProgressOnlyOnATerminalAndNotWithQuiet) {
+  // The bar is drawn on stderr only when stderr is a terminal and the run takes more than
+  // about a second. A pipe (as here) never gets it; a pseudo-terminal (util-linux
+  // `script`) does, unless --quiet or --json.
+  const std::vector<std::string> args = {"region", Example("two-input-3x3-markov.json"), "--grid", "500",
+                                         "--threads", "1", "--out", (work_ / "region").string()};
+  const RunResult piped = Run(args);
+  ASSERT_EQ(piped.exit_code, 0) << piped.err;
+  EXPECT_TRUE(piped.err.empty()) << piped.err;
+  if (!fs::is_regular_file("/usr/bin/script")) GTEST_SKIP() << "no /usr/bin/script for a pseudo-terminal";
+  const auto on_terminal = [&](const std::string& extra) {
+    std::string command = COVOP_BINARY;
+    for (const std::string& a : args) command += " '" + a + "'";
+    return RunProgram("/usr/bin/script", {"-qec", command + extra, "/dev/null"});
+  };
+  const RunResult shown = on_terminal("");
+  ASSERT_EQ(shown.exit_code, 0) << shown.out << shown.err;
+  EXPECT_NE(shown.out.find("\r["), std::string::npos) << "no progress bar on a terminal: " << shown.out;
+  for (const std::string extra : {" --quiet", " --json"}) {
+    const RunResult silent = on_terminal(extra);
+    ASSERT_EQ(silent.exit_code, 0) << silent.out << silent.err;
+    EXPECT_EQ(silent.out.find("\r["), std::string::npos) << extra << ": " << silent.out.substr(0, 400);
+  }
 }
 
 // ---- region: bad input ------------------------------------------------------------------

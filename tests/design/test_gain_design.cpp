@@ -229,7 +229,7 @@ TEST(MaxLossTolerance, MarkovAreaBeatsTheLqrGain) {
   lyapunov::MarkovRegionOptions grid;
   grid.grid = 60;
   const auto exact = lyapunov::markov_region(A, A - B * r.L, grid);
-  const double grid_area = exact.areas.both_stable + exact.areas.paper_unstable_exact_stable;
+  const double grid_area = exact.areas.exact_stable;  // rho < 1 on the grid, whatever the paper says
   EXPECT_NEAR(*r.markov_region_area, grid_area, 2.0 / 60);
   EXPECT_FALSE(r.limits.critical_p_single_input);
 }

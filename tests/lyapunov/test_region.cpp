@@ -1,8 +1,8 @@
-// Admissible Markov loss regions (issue 3, "Regions and curves" and "What must hold";
-// DESIGN.md 2.2): the grid of rho(A_markov(p, q)) against the scalar closed form, the
-// exact boundary rho = 1 against the closed-form root in p, the areas against an
-// independent classification, thread-count invariance, and the warm-started Perron
-// solver against the dense eigensolve on vector plants.
+// Admissible Markov loss regions (DESIGN.md 2.2): the grid of rho(A_markov(p, q)) against
+// the scalar closed form, the exact boundary rho = 1 (a contour traced in p and in q,
+// ordered along its curves, every point certified) against the closed-form roots, the
+// areas against an independent classification, thread-count invariance, and the
+// warm-started Perron solver against the dense eigensolve on vector plants.
 #include <gtest/gtest.h>
 
 #include <Eigen/Eigenvalues>
@@ -163,15 +163,24 @@ TEST(RegionScalar, NoStablePointWithLongOffBursts) {
       for (int j = 0; j < N; ++j) EXPECT_GE(r.rho(i, j), 1.0) << "p = " << r.p_grid[j] << ", q = " << r.q_grid[i];
     }
     EXPECT_EQ(rows_checked, int(std::floor(kLongBurstQ * N)));
-    for (const BoundaryPoint& b : r.boundary) EXPECT_GT(b.q, kLongBurstQ) << "crossing at q = " << b.q;
+    // The boundary meets q = 1 - 1/alpha^2 only on the edge p = 0 (rho(0, q) =
+    // max(c^2, (1-q) alpha^2)); everywhere else it lies above.
+    for (const BoundaryPoint& b : r.boundary) {
+      if (b.p == 0.0) {
+        EXPECT_NEAR(b.q, kLongBurstQ, kBoundaryP);
+      } else {
+        EXPECT_GT(b.q, kLongBurstQ) << "crossing at q = " << b.q << ", p = " << b.p;
+      }
+    }
   }
 }
 
 TEST(RegionScalar, BoundaryPointsAreRootsOfTheClosedForm) {
   const int N = 100;
   const MarkovRegion r = ScalarRegion(N);
-  // One crossing for every grid q above the long-burst threshold: rho(p = 0) =
+  // Along p: one crossing for every grid q above the long-burst threshold: rho(p = 0) =
   // max(c^2, (1-q) alpha^2) < 1 there, rho(p = 1) > 1, and det(I - M) is linear in p.
+  // The row q = 0 has none: rho(p, 0) >= (1-0) alpha^2 > 1.
   std::vector<double> expected_q;
   for (double q : r.q_grid)
     if (q > kLongBurstQ) {
@@ -179,32 +188,160 @@ TEST(RegionScalar, BoundaryPointsAreRootsOfTheClosedForm) {
       ASSERT_LT(ScalarBoundaryP(q), 1.0);
       expected_q.push_back(q);
     }
-  ASSERT_EQ(r.boundary.size(), expected_q.size());
+  // Along q: one crossing for every column p = a / N (p = 0 included) left of the root at
+  // q = 1, p*(1) = (1 - c^2) / (c^2 (alpha^2 - 1)) ~ 0.5308, at the closed-form root in q.
+  const double p_top = ScalarBoundaryP(1.0);
+  std::vector<double> expected_p;
+  for (int a = 0; a <= N; ++a)
+    if (double(a) / N < p_top) expected_p.push_back(double(a) / N);
+  std::vector<BoundaryPoint> along_p, along_q;
+  for (const BoundaryPoint& b : r.boundary) (b.traced == BoundaryTrace::kAlongP ? along_p : along_q).push_back(b);
+  std::sort(along_p.begin(), along_p.end(), [](const auto& x, const auto& y) { return x.q < y.q; });
+  std::sort(along_q.begin(), along_q.end(), [](const auto& x, const auto& y) { return x.p < y.p; });
+  ASSERT_EQ(along_p.size(), expected_q.size());
+  ASSERT_EQ(along_q.size(), expected_p.size());
+  EXPECT_EQ(r.boundary_dropped, 0);
   double worst = 0;
-  for (std::size_t k = 0; k < r.boundary.size(); ++k) {
-    const BoundaryPoint& b = r.boundary[k];
-    SCOPED_TRACE("q = " + std::to_string(b.q));
+  for (std::size_t k = 0; k < along_p.size(); ++k) {
+    const BoundaryPoint& b = along_p[k];
+    SCOPED_TRACE("along p, q = " + std::to_string(b.q));
     EXPECT_EQ(b.q, expected_q[k]);  // grid values, copied
     EXPECT_LE(std::abs(b.rho - 1.0), kBoundaryRho);
     EXPECT_NEAR(b.p, ScalarBoundaryP(b.q), kBoundaryP);
     EXPECT_NEAR(markov_scalar_spectral_radius(kAlpha, kClosed, b.p, b.q), 1.0, kBoundaryRho);
-    worst = std::max(worst, std::abs(b.rho - 1.0));
   }
+  for (std::size_t k = 0; k < along_q.size(); ++k) {
+    const BoundaryPoint& b = along_q[k];
+    SCOPED_TRACE("along q, p = " + std::to_string(b.p));
+    EXPECT_EQ(b.p, expected_p[k]);  // grid values, copied
+    EXPECT_LE(std::abs(b.rho - 1.0), kBoundaryRho);
+    // The root in q of the same linear determinant: 1 - (1-q) alpha^2 = p c^2 (alpha^2 - 1) / (1 - c^2).
+    const double q_root = 1.0 - (1.0 - b.p * kClosed2 * (kAlpha2 - 1.0) / (1.0 - kClosed2)) / kAlpha2;
+    EXPECT_NEAR(b.q, q_root, kBoundaryP);
+    EXPECT_NEAR(markov_scalar_spectral_radius(kAlpha, kClosed, b.p, b.q), 1.0, kBoundaryRho);
+  }
+  for (const BoundaryPoint& b : r.boundary) worst = std::max(worst, std::abs(b.rho - 1.0));
   // The summary's residual is the worst |rho - 1| over the boundary (region.hpp).
   EXPECT_DOUBLE_EQ(r.summary.relative_residual, worst);
   EXPECT_LE(r.summary.relative_residual, kBoundaryRho);
 }
 
-TEST(RegionScalar, BoundaryIsSortedByQThenP) {
+/// The curves partition `boundary` in order, each point carries its curve's index, and
+/// consecutive points of a curve (and the last and first of a closed one) lie on the
+/// edges of one grid cell of side 1/N: they are neighbours along the contour.
+void ExpectOrderedAlongCurves(const MarkovRegion& r) {
+  const int N = static_cast<int>(r.p_grid.size());
+  // A cell's edges: both coordinates within one spacing (plus the rounding of k / N).
+  const double cell = 1.0 / N + 4 * kEps;
+  std::size_t next = 0;
+  for (std::size_t c = 0; c < r.curves.size(); ++c) {
+    const BoundaryCurve& curve = r.curves[c];
+    EXPECT_EQ(curve.first, next) << "curve " << c;
+    ASSERT_GT(curve.count, 0u) << "curve " << c;
+    next = curve.first + curve.count;
+    for (std::size_t k = curve.first; k < next; ++k) EXPECT_EQ(r.boundary[k].curve, int(c)) << k;
+    for (std::size_t k = curve.first + 1; k < next; ++k) {
+      EXPECT_LE(std::abs(r.boundary[k].p - r.boundary[k - 1].p), cell) << "curve " << c << ", point " << k;
+      EXPECT_LE(std::abs(r.boundary[k].q - r.boundary[k - 1].q), cell) << "curve " << c << ", point " << k;
+    }
+    if (curve.closed) {
+      EXPECT_GE(curve.count, 3u);
+      EXPECT_LE(std::abs(r.boundary[next - 1].p - r.boundary[curve.first].p), cell) << "curve " << c;
+      EXPECT_LE(std::abs(r.boundary[next - 1].q - r.boundary[curve.first].q), cell) << "curve " << c;
+    }
+  }
+  EXPECT_EQ(next, r.boundary.size());
+}
+
+/// Every grid cell [a/N, (a+1)/N] x [b/N, (b+1)/N] (a, b = 0..N-1, the edges p = 0 and
+/// q = 0 included) whose corners the predicate `stable` splits has a boundary point on its
+/// edges. Returns the number of such cells.
+template <typename Stable>
+int ExpectAPointInEveryCrossedCell(const MarkovRegion& r, Stable stable) {
+  const int N = static_cast<int>(r.p_grid.size());
+  const double slack = 4 * kEps;  // k / N rounding
+  int crossed = 0;
+  for (int b = 0; b < N; ++b)
+    for (int a = 0; a < N; ++a) {
+      const bool s = stable(double(a) / N, double(b) / N);
+      if (s == stable(double(a + 1) / N, double(b) / N) && s == stable(double(a) / N, double(b + 1) / N) &&
+          s == stable(double(a + 1) / N, double(b + 1) / N))
+        continue;
+      ++crossed;
+      const bool has = std::any_of(r.boundary.begin(), r.boundary.end(), [&](const BoundaryPoint& x) {
+        return x.p >= double(a) / N - slack && x.p <= double(a + 1) / N + slack && x.q >= double(b) / N - slack &&
+               x.q <= double(b + 1) / N + slack;
+      });
+      EXPECT_TRUE(has) << "no boundary point in the cell p in [" << a << ", " << a + 1 << "]/N, q in [" << b << ", "
+                       << b + 1 << "]/N";
+    }
+  return crossed;
+}
+
+TEST(RegionScalar, BoundaryIsOneCurveThroughEveryCrossedCell) {
+  // The paper's scalar loop: the exact boundary is the straight segment p = p*(q) from
+  // (0, 1 - 1/alpha^2) to (p*(1), 1), steep in the (p, q) square (dq/dp ~ 0.17): tracing
+  // in p along the rows alone gives one point per row above q = 0.908, i.e. 6 on a 60 grid.
+  // As a contour it is one open curve with a point in every cell it crosses.
+  const int N = 60;
+  const MarkovRegion r = ScalarRegion(N);
+  ASSERT_EQ(r.curves.size(), 1u);
+  EXPECT_FALSE(r.curves[0].closed);
+  EXPECT_EQ(r.boundary_dropped, 0);
+  ExpectOrderedAlongCurves(r);
+  const int crossed = ExpectAPointInEveryCrossedCell(r, ScalarExactStable);
+  // The segment spans p in [0, 0.531] (32 columns) and q in [0.908, 1] (6 rows).
+  EXPECT_GE(crossed, 32);
+  EXPECT_GT(r.boundary.size(), 30u);
+  for (const BoundaryPoint& b : r.boundary)
+    EXPECT_NEAR(markov_scalar_spectral_radius(kAlpha, kClosed, b.p, b.q), 1.0, kBoundaryRho) << b.p << ", " << b.q;
+  // Its ends: on the edge p = 0 at q = 1 - 1/alpha^2 (rho(0, q) = max(c^2, (1-q) alpha^2)),
+  // and on the top edge q = 1 at p*(1).
+  const BoundaryPoint &first = r.boundary.front(), &last = r.boundary.back();
+  const BoundaryPoint& at_p0 = first.p == 0.0 ? first : last;
+  const BoundaryPoint& at_top = first.p == 0.0 ? last : first;
+  EXPECT_EQ(at_p0.p, 0.0);
+  EXPECT_NEAR(at_p0.q, kLongBurstQ, kBoundaryP);
+  EXPECT_EQ(at_top.q, 1.0);
+  EXPECT_NEAR(at_top.p, ScalarBoundaryP(1.0), kBoundaryP);
+}
+
+TEST(RegionScalar, HorizontalBoundaryIsTracedInQ) {
+  // A deadbeat loop (c = 0): M = [[0, q alpha^2], [0, (1-q) alpha^2]], rho = (1-q) alpha^2
+  // whatever p is, so the boundary is the horizontal line q = 1 - 1/alpha^2 (0.5556 for
+  // alpha = 1.5). No row crosses it, so tracing in p finds nothing; in q every column does.
+  const double alpha = 1.5;
+  const double q_line = 1.0 - 1.0 / (alpha * alpha);
+  const int N = 20;
+  MarkovRegionOptions options;
+  options.grid = N;
+  const MarkovRegion r = markov_region(Matrix::Constant(1, 1, alpha), Matrix::Zero(1, 1), options);
+  ASSERT_EQ(r.boundary.size(), std::size_t(N + 1));  // the columns p = 0, 1/N, ..., 1
+  ASSERT_EQ(r.curves.size(), 1u);
+  EXPECT_EQ(r.boundary_dropped, 0);
+  ExpectOrderedAlongCurves(r);
+  for (const BoundaryPoint& b : r.boundary) {
+    EXPECT_EQ(b.traced, BoundaryTrace::kAlongQ);
+    EXPECT_NEAR(b.q, q_line, kBoundaryP) << "p = " << b.p;
+    EXPECT_LE(std::abs(b.rho - 1.0), kBoundaryRho) << "p = " << b.p;
+  }
+  // Ordered along the line: p runs monotonically from one end to the other.
+  const bool increasing = r.boundary.front().p < r.boundary.back().p;
+  for (std::size_t k = 1; k < r.boundary.size(); ++k)
+    EXPECT_EQ(r.boundary[k].p > r.boundary[k - 1].p, increasing) << k;
+  ExpectAPointInEveryCrossedCell(r, [&](double, double q) { return (1.0 - q) * alpha * alpha < 1.0; });
+}
+
+TEST(RegionVector, PendulumBoundaryIsOrderedAlongItsCurves) {
   const covop::testing::Pendulum pendulum;  // several crossings per row for some q
   MarkovRegionOptions options;
   options.grid = 40;
   const MarkovRegion r = markov_region(pendulum.A, pendulum.G, options);
   ASSERT_FALSE(r.boundary.empty());
-  for (std::size_t k = 1; k < r.boundary.size(); ++k) {
-    const BoundaryPoint &a = r.boundary[k - 1], &b = r.boundary[k];
-    EXPECT_TRUE(a.q < b.q || (a.q == b.q && a.p < b.p)) << k;
-  }
+  ExpectOrderedAlongCurves(r);
+  // The reference verdict for the crossed cells: the dense eigensolve at the corners.
+  ExpectAPointInEveryCrossedCell(
+      r, [&](double p, double q) { return spectral_radius(MarkovOperator(pendulum.A, pendulum.G, p, q)).value < 1.0; });
 }
 
 TEST(RegionScalar, AreasMatchAnIndependentClassification) {
@@ -226,8 +363,10 @@ TEST(RegionScalar, AreasMatchAnIndependentClassification) {
   EXPECT_DOUBLE_EQ(r.areas.both_unstable, both_unstable / total);
   EXPECT_DOUBLE_EQ(r.areas.paper_stable_exact_unstable, paper_only / total);
   EXPECT_DOUBLE_EQ(r.areas.paper_unstable_exact_stable, exact_only / total);
+  EXPECT_EQ(r.areas.paper_no_verdict, 0.0);  // ||A - BL||_2 = 0.4 < 1: a verdict everywhere
+  EXPECT_DOUBLE_EQ(r.areas.exact_stable, (both_stable + exact_only) / total);
   EXPECT_NEAR(r.areas.both_stable + r.areas.both_unstable + r.areas.paper_stable_exact_unstable +
-                  r.areas.paper_unstable_exact_stable,
+                  r.areas.paper_unstable_exact_stable + r.areas.paper_no_verdict,
               1.0, kAreaSum);
   // The paper's test is neither necessary nor sufficient (DESIGN.md 2.2): both kinds of
   // disagreement occur on this grid, e.g. (0.05, 0.9) and (0.5, 1.0) from issue 3.
@@ -256,7 +395,16 @@ void ExpectIdentical(const MarkovRegion& a, const MarkovRegion& b) {
     EXPECT_EQ(a.boundary[k].q, b.boundary[k].q) << k;
     EXPECT_EQ(a.boundary[k].p, b.boundary[k].p) << k;
     EXPECT_EQ(a.boundary[k].rho, b.boundary[k].rho) << k;
+    EXPECT_EQ(a.boundary[k].curve, b.boundary[k].curve) << k;
+    EXPECT_EQ(a.boundary[k].traced, b.boundary[k].traced) << k;
   }
+  ASSERT_EQ(a.curves.size(), b.curves.size());
+  for (std::size_t c = 0; c < a.curves.size(); ++c) {
+    EXPECT_EQ(a.curves[c].first, b.curves[c].first) << c;
+    EXPECT_EQ(a.curves[c].count, b.curves[c].count) << c;
+    EXPECT_EQ(a.curves[c].closed, b.curves[c].closed) << c;
+  }
+  EXPECT_EQ(a.boundary_dropped, b.boundary_dropped);
   EXPECT_EQ(a.areas.both_stable, b.areas.both_stable);
   EXPECT_EQ(a.areas.both_unstable, b.areas.both_unstable);
   EXPECT_EQ(a.areas.paper_stable_exact_unstable, b.areas.paper_stable_exact_unstable);
@@ -378,28 +526,35 @@ TEST(RegionVector, BoundaryAndGridAgreeWithDense) {
         const double dense = spectral_radius(MarkovOperator(A, G, r.p_grid[j], r.q_grid[i])).value;
         EXPECT_NEAR(r.rho(i, j), dense, kPerronVsDense * dense) << "p = " << r.p_grid[j] << ", q = " << r.q_grid[i];
       }
-    // Dense solves: one per row and one per crossing start cold by design (region.cpp);
-    // warm failures on top of those stay below as many again.
-    const long cold = options.grid + long(r.boundary.size());
+    // Dense solves by design (region.cpp): each of the N + 1 rows (q = 0 included) starts
+    // cold, the row q = 0 is block triangular (its Perron vector has a zero block, so no
+    // certificate: N + 1 more), and each traced crossing starts cold. Warm failures on top
+    // of those stay below as many again.
+    const long cold = 2L * (options.grid + 1) + long(r.boundary.size()) + r.boundary_dropped;
     EXPECT_LE(r.dense_fallbacks, 2 * cold) << r.dense_fallbacks << " fallbacks, " << cold << " cold starts";
   }
 }
 
-TEST(RegionVector, PendulumHasNoPaperLine) {
-  // ||A - BL||_2 = 1.741887705921 >= 1 (issue 2): the paper certifies nothing, so there
-  // is no line, no point is paper-stable, and the areas reduce to the exact split.
+TEST(RegionVector, PendulumHasNoPaperVerdict) {
+  // ||A - BL||_2 = 1.741887705921 >= 1: the paper's test does not apply, so its verdict is
+  // "none" at every grid point, not "unstable": the four paper classes are empty and
+  // paper_no_verdict is the whole grid; the exact split is kept in exact_stable.
   const covop::testing::Pendulum pendulum;
   MarkovRegionOptions options;
   options.grid = 20;
   const MarkovRegion r = markov_region(pendulum.A, pendulum.G, options);
   EXPECT_FALSE(r.paper_ratio.has_value());
   EXPECT_EQ(r.areas.both_stable, 0.0);
+  EXPECT_EQ(r.areas.both_unstable, 0.0);
   EXPECT_EQ(r.areas.paper_stable_exact_unstable, 0.0);
+  EXPECT_EQ(r.areas.paper_unstable_exact_stable, 0.0);
+  EXPECT_EQ(r.areas.paper_no_verdict, 1.0);
   long stable = 0;
   for (int i = 0; i < options.grid; ++i)
     for (int j = 0; j < options.grid; ++j) stable += r.rho(i, j) < 1.0;
-  EXPECT_DOUBLE_EQ(r.areas.paper_unstable_exact_stable, stable / 400.0);
-  EXPECT_NEAR(r.areas.both_unstable + r.areas.paper_unstable_exact_stable, 1.0, kAreaSum);
+  ASSERT_GT(stable, 0);
+  EXPECT_DOUBLE_EQ(r.areas.exact_stable, stable / 400.0);
+  EXPECT_FALSE(paper_markov_verdict(r.paper_ratio, 0.5, 0.5).has_value());
 }
 
 // ---- options and the paper's verdict ---------------------------------------------------
@@ -443,8 +598,33 @@ TEST(RegionOptions, DefaultsAreValid) {
   const MarkovRegionOptions options;
   EXPECT_EQ(options.grid, 100);
   EXPECT_EQ(options.threads, 1);
-  EXPECT_LE(options.boundary_tolerance, kBoundaryP);  // issue 3: 1e-10 in p
+  EXPECT_LE(options.boundary_tolerance, kBoundaryP);  // 1e-10 in p
+  EXPECT_EQ(options.certify_tolerance, kBoundaryRho);
   EXPECT_NO_THROW(options.validate());
+}
+
+TEST(RegionOptions, CertifyToleranceMustBePositive) {
+  MarkovRegionOptions options;
+  options.certify_tolerance = 0;
+  ExpectInvalidNaming([&] { options.validate(); }, "MarkovRegionOptions::certify_tolerance");
+}
+
+TEST(RegionOptions, ProgressReachesOneMonotonically) {
+  // The callback sees the fraction of lines (N + 1 rows, N + 1 columns) done, serialised,
+  // with any thread count.
+  const covop::testing::PaperScalar loop;
+  for (int threads : {1, 3}) {
+    std::vector<double> seen;
+    MarkovRegionOptions options;
+    options.grid = 10;
+    options.threads = threads;
+    options.progress = [&](double f) { seen.push_back(f); };
+    markov_region(loop.A, loop.G, options);
+    ASSERT_EQ(seen.size(), std::size_t(2 * (options.grid + 1))) << threads;
+    EXPECT_TRUE(std::is_sorted(seen.begin(), seen.end())) << threads;
+    EXPECT_GT(seen.front(), 0.0);
+    EXPECT_EQ(seen.back(), 1.0);
+  }
 }
 
 TEST(RegionPaperVerdict, NullRatioCertifiesNothing) {

@@ -1,10 +1,34 @@
 #pragma once
-// Admissible loss regions (issue 3, DESIGN.md 2.2).
+// Admissible loss regions (DESIGN.md 2.2).
 //
 // Markov: rho(A_markov(p, q)) on the grid p, q in {1/N, ..., 1}, the exact boundary
-// rho = 1 traced in p for every grid q by bracketing on the grid (p = 0 included) and
-// bisection, the paper's line p/q = ratio (Theorems 13/16), and the fractions of grid
-// points stable by both, unstable by both, or by only one of the two tests.
+// rho = 1 traced as a contour, the paper's line p/q = ratio (Theorems 13/16), and the
+// fractions of grid points stable by both, unstable by both, by only one of the two
+// tests, or without a paper verdict.
+//
+// Boundary: the nodes are the grid extended by the edges p = 0 and q = 0, i.e.
+// p, q in {0, 1/N, ..., 1}. Every cell edge whose two nodes differ in the verdict
+// rho < 1 holds a crossing: edges along p (q fixed) are bisected in p, edges along q
+// (p fixed) in q, each to `boundary_tolerance`. Tracing in one direction only misses the
+// parts of the contour that run nearly parallel to it (a boundary q ~ const crosses no
+// row edge at all). Within each cell the crossings on its edges are joined as in
+// marching squares (a cell with four crossings is split by the verdict at its centre),
+// and the joins are chained into curves: open curves from one end on the edge of the
+// square to the other, then closed ones. So a contour that crosses a cell has a point on
+// that cell's edges, and consecutive points of a curve are neighbours along it.
+//
+// Certification: a crossing is reported only if rho at the point is within
+// `certify_tolerance` (1e-9) of 1, proved by a Collatz-Wielandt bracket lo <= rho <= hi
+// (see perron_bracket) with 1 - tol <= lo and hi <= 1 + tol; where the Perron vector has
+// a singular block (a reducible map, e.g. on the edge q = 0) no bracket exists and the
+// dense eigenvalue within tol of 1 is the test. A crossing that fails is refined by
+// bisection with the dense eigensolve inside its cell edge (after checking that the dense
+// verdicts at the edge's ends still differ) down to adjacent doubles; one that still fails
+// is dropped and counted (`boundary_dropped`). That happens on defective plants (Jordan
+// blocks in A or A - BL): their Perron root is ill-conditioned, the eigensolver's error
+// grows like eps^(1/k) for a k x k Jordan block, so a warm verdict on the grid can be
+// wrong, a bisection can converge to a bracket end where rho is far from 1, and the
+// Perron vector is nearly singular, so no tight bracket exists.
 //
 // Speed: a dense eigensolve per grid point (~40-100 us at n = 4) is too slow for a
 // 200 x 200 grid, so each row warm-starts a shift-and-invert Perron iteration from its
@@ -13,9 +37,11 @@
 // eigenvector belongs to rho — Krein-Rutman); without that certificate the point falls
 // back to the dense eigensolve. The root is the two-sided Rayleigh quotient of the right
 // and left iterates, iterated until both eigen-residuals are below 1e-14 ||M||_inf.
-// Rows are independent (each starts cold), so results do
-// not depend on the thread count.
+// Rows and columns are independent (each starts cold), so results do not depend on the
+// thread count.
+#include <functional>
 #include <optional>
+#include <utility>
 #include <vector>
 
 #include "covop/core/summary.hpp"
@@ -31,11 +57,21 @@ class MarkovPerronSolver {
   /// shift-and-invert steps; `cold()` forgets it.
   double spectral_radius(double p, double q);
   void cold() { warm_ = false; }
+  /// rho(A_markov(p, q)) by the dense eigensolve alone (eigenvalues only); leaves the warm
+  /// state alone and is not counted as a fallback. The reference for certification.
+  double dense_spectral_radius(double p, double q) const;
+  /// A two-sided bound on rho(A_markov(p, q)) (Collatz-Wielandt for a map that preserves
+  /// the cone of pairs of positive semidefinite matrices): with V = (V_ON, V_OFF) positive
+  /// definite (the dense Perron vector), T(V) >= lo V and T(V) <= hi V in the Loewner order,
+  /// so lo <= rho <= hi, with lo, hi the extreme eigenvalues of V_j^{-1/2} T(V)_j V_j^{-1/2}.
+  /// nullopt when the Perron vector has a singular block (a reducible map, e.g. q = 0).
+  std::optional<std::pair<double, double>> perron_bracket(double p, double q) const;
   long dense_fallbacks() const { return dense_fallbacks_; }
   long evaluations() const { return evaluations_; }
 
  private:
   double dense(const Matrix& M);
+  Matrix assemble(double p, double q) const;
   Matrix MG_, MA_;  ///< svec forms of P -> G P G^T and P -> A P A^T
   int n_;
   bool warm_ = false;
@@ -47,36 +83,69 @@ class MarkovPerronSolver {
 struct MarkovRegionOptions {
   int grid = 100;     ///< N: p, q in {1/N, ..., 1}
   int threads = 1;    ///< rows are split over threads; results are identical for any count
-  /// Bisection stops at this width in p (issue 3 asks for 1e-10).
+  /// Bisection stops at this width in p (or q) (the boundary is asked to 1e-10).
   double boundary_tolerance = 1e-12;
+  /// A boundary point is reported only with |rho - 1| below this (else refined or dropped).
+  double certify_tolerance = 1e-9;
+  /// Called with the fraction of the work done (0..1), serialised across threads, after
+  /// each row and column; may be empty. For progress bars: it must not throw.
+  std::function<void(double)> progress;
   void validate() const;  ///< throws std::invalid_argument naming the field
 };
+
+/// How a boundary point was found: bisection in p along a row q = const, or in q along a
+/// column p = const.
+enum class BoundaryTrace { kAlongP, kAlongQ };
+const char* to_string(BoundaryTrace traced);  ///< "p" | "q"
 
 struct BoundaryPoint {
   double q = 0;
   double p = 0;
-  double rho = 0;  ///< rho at the reported point (|rho - 1| is the residual)
+  double rho = 0;  ///< rho at the reported point (dense eigensolve, inside the certified bracket)
+  BoundaryTrace traced = BoundaryTrace::kAlongP;
+  int curve = 0;   ///< index into MarkovRegion::curves
 };
 
+/// One connected piece of the contour rho = 1: boundary[first, first + count), in order.
+struct BoundaryCurve {
+  std::size_t first = 0;
+  std::size_t count = 0;
+  bool closed = false;  ///< the last point joins the first (the curve is a loop)
+};
+
+/// Fractions of the N^2 grid points; the five sum to 1. The four paper classes count only
+/// points where the paper's test gives a verdict; `paper_no_verdict` the others (the whole
+/// grid when ||A - BL||_2 >= 1, where Theorems 13/16 do not apply).
 struct RegionAreas {
   double both_stable = 0;
   double both_unstable = 0;
   double paper_stable_exact_unstable = 0;
   double paper_unstable_exact_stable = 0;
+  double paper_no_verdict = 0;
+  double exact_stable = 0;  ///< rho < 1, whatever the paper says
 };
 
 struct MarkovRegion {
   std::vector<double> p_grid, q_grid;
   Matrix rho;                            ///< rho(i, j) at (p = p_grid[j], q = q_grid[i])
-  std::vector<BoundaryPoint> boundary;   ///< every crossing, sorted by q then p
+  /// Certified crossings, curve after curve, each curve in order along it.
+  std::vector<BoundaryPoint> boundary;
+  std::vector<BoundaryCurve> curves;
+  /// Crossings found on the grid but not certified (|rho - 1| > certify_tolerance after
+  /// refinement), so left out of `boundary`.
+  long boundary_dropped = 0;
   std::optional<double> paper_ratio;     ///< null when ||A - BL||_2 >= 1 (no paper verdict)
   RegionAreas areas;
   long dense_fallbacks = 0;
-  Summary summary;  ///< relative_residual: max |rho - 1| over the boundary points
+  /// relative_residual: max |rho - 1| over the reported boundary points. Dropped
+  /// crossings are counted above and named in the message; they are not a failure.
+  Summary summary;
 };
 
 /// The paper's verdict at (p, q): p/q < ratio (false when it does not apply).
 bool paper_markov_stable(const std::optional<double>& ratio, double p, double q);
+/// The paper's verdict at (p, q), or nullopt where its test does not apply (no ratio).
+std::optional<bool> paper_markov_verdict(const std::optional<double>& ratio, double p, double q);
 
 MarkovRegion markov_region(const Matrix& A, const Matrix& closed_loop,
                            const MarkovRegionOptions& options = {});
