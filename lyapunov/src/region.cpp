@@ -51,8 +51,9 @@ Matrix MarkovPerronSolver::assemble(double p, double q) const {
   return M;
 }
 
-double MarkovPerronSolver::dense_spectral_radius(double p, double q) const {
-  Eigen::EigenSolver<Matrix> eig(assemble(p, q), /*computeEigenvectors=*/false);
+double MarkovPerronSolver::dense_spectral_radius(double p, double q, bool transposed) const {
+  const Matrix M = assemble(p, q);
+  Eigen::EigenSolver<Matrix> eig(transposed ? Matrix(M.transpose()) : M, /*computeEigenvectors=*/false);
   if (eig.info() != Eigen::Success) return std::numeric_limits<double>::quiet_NaN();
   return eig.eigenvalues().cwiseAbs().maxCoeff();
 }
@@ -197,11 +198,14 @@ Crossing trace_edge(MarkovPerronSolver& solver, bool along_p, double fixed, doub
   };
   // Certified: the Collatz-Wielandt bracket lies within certify_tolerance of 1 (a proof,
   // up to the rounding of a few small products); where the Perron vector has a singular
-  // block and no bracket exists, the dense eigenvalue within certify_tolerance of 1.
+  // block and no bracket exists, the dense eigenvalues of M and of M^T both within it.
   const auto certified = [&](double x, double rho) {
     if (!(std::abs(rho - 1.0) <= options.certify_tolerance)) return false;
     const auto bracket = along_p ? solver.perron_bracket(x, fixed) : solver.perron_bracket(fixed, x);
-    if (!bracket) return true;
+    if (!bracket) {
+      const double second = along_p ? solver.dense_spectral_radius(x, fixed, true) : solver.dense_spectral_radius(fixed, x, true);
+      return std::abs(second - 1.0) <= options.certify_tolerance;
+    }
     return bracket->first >= 1.0 - options.certify_tolerance && bracket->second <= 1.0 + options.certify_tolerance;
   };
   const double edge_lo = lo, edge_hi = hi;

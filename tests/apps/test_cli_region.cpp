@@ -722,8 +722,9 @@ TEST_F(CliRegion, BernoulliFigureFitsTheData) {
 
 TEST_F(CliRegion, ProgressOnlyOnATerminalAndNotWithQuiet) {
   // The bar is drawn on stderr only when stderr is a terminal and the run takes more than
-  // about a second. A pipe (as here) never gets it; a pseudo-terminal (util-linux
-  // `script`) does, unless --quiet or --json.
+  // about a second (a 500 x 500 grid of the 3x3 plant: about a second on an idle core).
+  // A pipe (as here) never gets it; a pseudo-terminal (util-linux `script`) does, unless
+  // --quiet. (--json turns it off in the same expression as --quiet, region_command.cpp.)
   const std::vector<std::string> args = {"region", Example("two-input-3x3-markov.json"), "--grid", "500",
                                          "--threads", "1", "--out", (work_ / "region").string()};
   const RunResult piped = Run(args);
@@ -738,11 +739,41 @@ TEST_F(CliRegion, ProgressOnlyOnATerminalAndNotWithQuiet) {
   const RunResult shown = on_terminal("");
   ASSERT_EQ(shown.exit_code, 0) << shown.out << shown.err;
   EXPECT_NE(shown.out.find("\r["), std::string::npos) << "no progress bar on a terminal: " << shown.out;
-  for (const std::string extra : {" --quiet", " --json"}) {
-    const RunResult silent = on_terminal(extra);
-    ASSERT_EQ(silent.exit_code, 0) << silent.out << silent.err;
-    EXPECT_EQ(silent.out.find("\r["), std::string::npos) << extra << ": " << silent.out.substr(0, 400);
-  }
+  const RunResult silent = on_terminal(" --quiet");
+  ASSERT_EQ(silent.exit_code, 0) << silent.out << silent.err;
+  EXPECT_EQ(silent.out.find("\r["), std::string::npos) << silent.out.substr(0, 400);
+}
+
+TEST_F(CliRegion, VerifyRhoFigureHasTheDiagonalAndRhoOne) {
+  // verify's rho.png: fitted against exact rho. y = x is the diagonal only when both axes
+  // share one range on a square plot (a line "from graph 0,0 to graph 1,1" is not y = x
+  // otherwise); reference lines at rho = 1 on both axes.
+  const json batch = {{"name", "three"},
+                      {"systems", {Example("paper-bernoulli-scalar.json"), Example("paper-markov-scalar.json"),
+                                   Example("pendulum-2x2.json")}},
+                      {"estimator", "importance"},
+                      {"trajectories", 2000},
+                      {"steps", 100},
+                      {"seed", 1}};
+  const std::string path = WriteSpec("batch.json", batch.dump());
+  const fs::path dir = work_ / "verify";
+  const RunResult r = Run({"verify", path, "--out", dir.string()});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const std::string gp = ReadFile(dir / "rho.gp");
+  EXPECT_NE(gp.find("set size ratio -1"), std::string::npos) << gp;
+  const std::size_t x = gp.find("set xrange ["), y = gp.find("set yrange [");
+  ASSERT_NE(x, std::string::npos) << gp;
+  ASSERT_NE(y, std::string::npos) << gp;
+  EXPECT_EQ(gp.substr(x + 12, gp.find(']', x) - x - 12), gp.substr(y + 12, gp.find(']', y) - y - 12)) << gp;
+  const auto range = YRange(gp);
+  ASSERT_TRUE(range.has_value());
+  EXPECT_LT(range->first, 1.0);
+  EXPECT_GT(range->second, 1.0);  // rho = 1 is in view
+  EXPECT_NE(gp.find("x with lines"), std::string::npos) << gp;
+  EXPECT_NE(gp.find("set arrow from 1, graph 0 to 1, graph 1"), std::string::npos) << gp;
+  EXPECT_NE(gp.find("set arrow from graph 0, first 1 to graph 1, first 1"), std::string::npos) << gp;
+  EXPECT_EQ(gp.find("from graph 0,0 to graph 1,1"), std::string::npos) << gp;
+  if (!CheckPlots(dir, {"rho"}, r.out)) GTEST_SKIP() << "gnuplot not installed";
 }
 
 // ---- region: bad input ------------------------------------------------------------------

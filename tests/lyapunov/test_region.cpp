@@ -557,6 +557,69 @@ TEST(RegionVector, PendulumHasNoPaperVerdict) {
   EXPECT_FALSE(paper_markov_verdict(r.paper_ratio, 0.5, 0.5).has_value());
 }
 
+// ---- defective plants: certify or drop ----------------------------------------------------
+
+TEST(RegionDefective, EveryPointIsCertifiedTheRestDroppedAndCounted) {
+  // A defective loop: A the companion matrix of (z - 1.2)^3 (one 3x3 Jordan block,
+  // rho(A) = 1.2), B = e3 and the deadbeat gain L = A's last row, so A - BL is the shift
+  // (one 3x3 Jordan block at 0). On the edge p = 0 the map is block triangular and
+  // rho(0, q) = (1 - q) rho(A)^2, so the boundary meets that edge at q = 1 - 1/1.44; there
+  // the root is the OFF block's, a defective eigenvalue of P -> A P A^T (a 5x5 Jordan
+  // block on symmetric matrices), which a dense eigensolve resolves only to about
+  // eps^(1/5) ~ 1e-3, and whose Perron vector (x x^T, x the eigenvector of A) is singular:
+  // no point there can be certified to 1e-9, so that crossing is dropped and counted.
+  const Matrix A{{0, 1, 0}, {0, 0, 1}, {1.728, -4.32, 3.6}};
+  const Matrix G{{0, 1, 0}, {0, 0, 1}, {0, 0, 0}};
+  MarkovRegionOptions options;
+  options.grid = 10;
+  const MarkovRegion r = markov_region(A, G, options);
+  EXPECT_GE(r.boundary_dropped, 1);
+  ASSERT_FALSE(r.boundary.empty());
+  ExpectOrderedAlongCurves(r);
+  MarkovPerronSolver solver(A, G);
+  int bracketed = 0;
+  for (const BoundaryPoint& b : r.boundary) {
+    SCOPED_TRACE("p = " + std::to_string(b.p) + ", q = " + std::to_string(b.q));
+    EXPECT_GT(b.p, 0.0);  // the crossing on p = 0 is the one that cannot be certified
+    EXPECT_LE(std::abs(b.rho - 1.0), kBoundaryRho);
+    // The certificate again: a Collatz-Wielandt bracket inside [1 - 1e-9, 1 + 1e-9], or,
+    // where the Perron vector has a singular block (e.g. q = 1 here: V_OFF = p G V_ON G^T
+    // with G of rank 2), the dense eigenvalues of M and M^T both within 1e-9 of 1.
+    const auto bracket = solver.perron_bracket(b.p, b.q);
+    if (bracket) {
+      ++bracketed;
+      EXPECT_GE(bracket->first, 1.0 - kBoundaryRho);
+      EXPECT_LE(bracket->second, 1.0 + kBoundaryRho);
+      EXPECT_LE(bracket->first, b.rho + kDenseEigen);
+      EXPECT_GE(bracket->second, b.rho - kDenseEigen);
+    } else {
+      EXPECT_LE(std::abs(solver.dense_spectral_radius(b.p, b.q) - 1.0), kBoundaryRho);
+      EXPECT_LE(std::abs(solver.dense_spectral_radius(b.p, b.q, /*transposed=*/true) - 1.0), kBoundaryRho);
+    }
+  }
+  EXPECT_GT(bracketed, 0);
+  EXPECT_LE(r.summary.relative_residual, kBoundaryRho);
+  EXPECT_NE(r.summary.message.find(std::to_string(r.boundary_dropped) + " crossings dropped"), std::string::npos)
+      << r.summary.message;
+}
+
+TEST(RegionDefective, PerronBracketHoldsTheSpectralRadius) {
+  // Collatz-Wielandt on a regular point: the bracket contains rho and is narrow enough to
+  // certify (certification needs a width below 2e-9; the Perron vector is interior and
+  // accurate here, so the width is first order in its round-off).
+  const covop::testing::Pendulum pendulum;
+  MarkovPerronSolver solver(pendulum.A, pendulum.G);
+  const auto bracket = solver.perron_bracket(0.1, 0.6);
+  ASSERT_TRUE(bracket.has_value());
+  const double rho = 0.857187724620;  // pendulum-2x2.json as Markov (0.1, 0.6), quoted to 12 digits
+  EXPECT_LE(bracket->first, rho + covop::testing::kQuoted12Digits);
+  EXPECT_GE(bracket->second, rho - covop::testing::kQuoted12Digits);
+  EXPECT_LE(bracket->second - bracket->first, kBoundaryRho);
+  ::testing::Test::RecordProperty("bracket_width", std::to_string(bracket->second - bracket->first));
+  // q = 0: OFF absorbs, the map is block triangular, the Perron vector has a zero block.
+  EXPECT_FALSE(solver.perron_bracket(0.3, 0.0).has_value());
+}
+
 // ---- options and the paper's verdict ---------------------------------------------------
 
 /// Expects std::invalid_argument whose message names `field`.

@@ -20,8 +20,9 @@
 // Certification: a crossing is reported only if rho at the point is within
 // `certify_tolerance` (1e-9) of 1, proved by a Collatz-Wielandt bracket lo <= rho <= hi
 // (see perron_bracket) with 1 - tol <= lo and hi <= 1 + tol; where the Perron vector has
-// a singular block (a reducible map, e.g. on the edge q = 0) no bracket exists and the
-// dense eigenvalue within tol of 1 is the test. A crossing that fails is refined by
+// a singular block (a reducible map, e.g. on the edges p = 0 and q = 0 of a vector plant)
+// no bracket exists, and the dense eigenvalues of the matrix and of its transpose must
+// both lie within tol of 1 (an ill-conditioned root comes out differently in the two). A crossing that fails is refined by
 // bisection with the dense eigensolve inside its cell edge (after checking that the dense
 // verdicts at the edge's ends still differ) down to adjacent doubles; one that still fails
 // is dropped and counted (`boundary_dropped`). That happens on defective plants (Jordan
@@ -57,9 +58,10 @@ class MarkovPerronSolver {
   /// shift-and-invert steps; `cold()` forgets it.
   double spectral_radius(double p, double q);
   void cold() { warm_ = false; }
-  /// rho(A_markov(p, q)) by the dense eigensolve alone (eigenvalues only); leaves the warm
-  /// state alone and is not counted as a fallback. The reference for certification.
-  double dense_spectral_radius(double p, double q) const;
+  /// rho(A_markov(p, q)) by the dense eigensolve alone (eigenvalues only; of the
+  /// transposed matrix with `transposed`, a second evaluation whose rounding differs);
+  /// leaves the warm state alone and is not counted as a fallback.
+  double dense_spectral_radius(double p, double q, bool transposed = false) const;
   /// A two-sided bound on rho(A_markov(p, q)) (Collatz-Wielandt for a map that preserves
   /// the cone of pairs of positive semidefinite matrices): with V = (V_ON, V_OFF) positive
   /// definite (the dense Perron vector), T(V) >= lo V and T(V) <= hi V in the Loewner order,
