@@ -45,10 +45,9 @@ Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrid
       throw std::runtime_error("spectral radius failed: " + a.operator_spectral_radius->summary.brief());
     a.mean_square_stable = a.operator_spectral_radius->value < 1.0;
     if (*a.mean_square_stable) {
+      // An ill-conditioned solve (rho within round-off of 1) is a status: the estimate,
+      // if any, is reported with its residual and the solver's warning.
       a.steady_state = lyapunov::solve_generalized_lyapunov(op, plant.W);
-      if (!a.steady_state->summary.converged())
-        throw std::runtime_error("steady-state solve failed although rho < 1: " +
-                                 a.steady_state->summary.brief());
     }
     if (scalar) a.tail_index = scalar_exact::tail_index(alpha, c, *a.bernoulli_p);
   }
@@ -67,9 +66,6 @@ Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrid
     m.mean_square_stable = m.operator_spectral_radius.value < 1.0;
     if (m.mean_square_stable && chain.p + chain.q > 0) {
       m.steady_state = lyapunov::markov_steady_state(op, plant.W);
-      if (!m.steady_state->summary.converged())
-        throw std::runtime_error("Markov steady state failed although rho < 1: " +
-                                 m.steady_state->summary.brief());
     }
     m.paper = paper::markov_ratio_test(plant.A, a.closed_loop, chain.p, chain.q);
     if (m.paper.mean_square_stable)
@@ -101,14 +97,25 @@ namespace {
 
 json opt(const std::optional<double>& v, const std::string& what) { return number_or_null(v, what); }
 
+/// The steady-state cell: the matrix (marked as an estimate when its solve did not reach
+/// the tolerance), or why there is none.
+std::string steady_state_text(const Matrix* P, const Summary* s) {
+  if (!P || !s) return "none (not mean-square stable)";
+  if (P->size() == 0) return "n/a: " + (s->message.empty() ? std::string(to_string(s->termination)) : s->message);
+  if (s->converged()) return format_matrix(*P);
+  return format_matrix(*P) + " (estimate, relative residual " +
+         (s->relative_residual >= 0 ? format_number(s->relative_residual, 3) : std::string("n/a")) + ")";
+}
+
 json summary_json(const Summary& s) {
   return {{"method", s.method_used},
           {"method_requested", s.method_requested},
           {"termination", std::string(to_string(s.termination))},
           {"message", s.message},
-          {"iterations", s.iterations},
-          {"relative_residual", finite_number(s.relative_residual, "summary.relative_residual")},
-          {"seconds", finite_number(s.seconds, "summary.seconds")}};
+          // -1 means "not computed": null, never the sentinel.
+          {"iterations", s.iterations >= 0 ? json(s.iterations) : json(nullptr)},
+          {"relative_residual", s.relative_residual >= 0 ? finite_number(s.relative_residual, "summary.relative_residual") : json(nullptr)},
+          {"seconds", s.seconds >= 0 ? finite_number(s.seconds, "summary.seconds") : json(nullptr)}};
 }
 
 json intervals_json(const std::vector<lyapunov::LossInterval>& intervals) {
@@ -169,7 +176,8 @@ json analysis_to_json(const Analysis& a) {
   bern["operator_spectral_radius"] =
       a.operator_spectral_radius ? finite_number(a.operator_spectral_radius->value, "rho") : json(nullptr);
   bern["mean_square_stable"] = a.mean_square_stable ? json(*a.mean_square_stable) : json(nullptr);
-  bern["steady_state_covariance"] = a.steady_state ? matrix_to_json(a.steady_state->P) : json(nullptr);
+  bern["steady_state_covariance"] =
+      a.steady_state && a.steady_state->P.size() > 0 ? matrix_to_json(a.steady_state->P) : json(nullptr);
   bern["critical_p_exact"] = finite_number(a.critical.critical_p, "bernoulli.critical_p_exact");
   bern["critical_p_paper"] = opt(a.theorem7.bound, "bernoulli.critical_p_paper");
   bern["critical_p_paper_applies"] = a.theorem7.applies;
@@ -193,9 +201,10 @@ json analysis_to_json(const Analysis& a) {
         m.p + m.q > 0 ? json(m.p / (m.p + m.q)) : json(nullptr);
     mk["operator_spectral_radius"] = finite_number(m.operator_spectral_radius.value, "markov.rho");
     mk["mean_square_stable"] = m.mean_square_stable;
-    mk["steady_state_covariance"] = m.steady_state ? matrix_to_json(m.steady_state->total) : json(nullptr);
+    const bool markov_p = m.steady_state && m.steady_state->total.size() > 0;
+    mk["steady_state_covariance"] = markov_p ? matrix_to_json(m.steady_state->total) : json(nullptr);
     mk["steady_state_covariance_per_mode"] =
-        m.steady_state ? json{{"closed", matrix_to_json(m.steady_state->closed)},
+        markov_p ? json{{"closed", matrix_to_json(m.steady_state->closed)},
                               {"open", matrix_to_json(m.steady_state->open)}}
                        : json(nullptr);
     mk["paper_test_applies"] = m.paper.applies;
@@ -318,8 +327,8 @@ std::string analysis_report(const Analysis& a) {
     if (a.theorem7.applies)
       paper_verdict = *a.bernoulli_p < *a.theorem7.bound ? "yes" : "no";
     bern.add("mean-square stable", yes_no(*a.mean_square_stable), paper_verdict);
-    bern.add("steady-state covariance",
-             a.steady_state ? format_matrix(a.steady_state->P) : "none (not mean-square stable)");
+    bern.add("steady-state covariance", steady_state_text(a.steady_state ? &a.steady_state->P : nullptr,
+                                                          a.steady_state ? &a.steady_state->summary : nullptr));
   }
   bern.add("critical p*", format_number(a.critical.critical_p),
            a.theorem7.applies ? format_number(*a.theorem7.bound) : "does not apply (||A-BL||_2 >= 1)");
@@ -330,9 +339,14 @@ std::string analysis_report(const Analysis& a) {
   out << bern.render();
   if (a.steady_state) {
     const Summary& s = a.steady_state->summary;  // no timings: reports are reproducible
-    out << "  steady-state solve: " << s.method_used << ", " << s.iterations << " iteration"
-        << (s.iterations == 1 ? "" : "s") << ", relative residual " << format_number(s.relative_residual, 3) << "\n";
+    out << "  steady-state solve: " << s.method_used << ", " << std::string(to_string(s.termination)) << ", "
+        << s.iterations << " iteration" << (s.iterations == 1 ? "" : "s") << ", relative residual "
+        << (s.relative_residual >= 0 ? format_number(s.relative_residual, 3) : std::string("n/a")) << "\n";
+    if (!s.message.empty()) out << "  warning: " << s.message << "\n";
   }
+  if (!a.critical.summary.converged())
+    out << "  warning: p* is an estimate (" << std::string(to_string(a.critical.summary.termination)) << "): "
+        << a.critical.summary.message << "\n";
   if (a.theorem7.applies && *a.theorem7.bound < a.critical.critical_p - 1e-12)
     out << "  Theorem 7 is conservative here: it certifies p < " << format_number(*a.theorem7.bound)
         << ", the exact limit is " << format_number(a.critical.critical_p) << ".\n";
@@ -354,7 +368,8 @@ std::string analysis_report(const Analysis& a) {
       mk.add("p/q vs bound", "", (m.q > 0 ? format_number(m.p / m.q) : std::string("inf")) +
                                      " vs " + format_number(*m.paper.ratio_bound));
     mk.add("steady-state covariance",
-           m.steady_state ? format_matrix(m.steady_state->total) : "none (not mean-square stable)",
+           steady_state_text(m.steady_state ? &m.steady_state->total : nullptr,
+                             m.steady_state ? &m.steady_state->summary : nullptr),
            m.paper_steady_state ? format_matrix(*m.paper_steady_state) : "-");
     if (m.paper_ratio_bound_at_capacity)
       mk.add("p/q bound at C (Theorem 13.2)", "", format_number(*m.paper_ratio_bound_at_capacity));

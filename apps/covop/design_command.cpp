@@ -1,10 +1,12 @@
 // `covop design SPEC --objective lqr|min-norm|norm-constrained-lqr|max-loss-tolerance|
 //                    min-cost-at-loss [--delta D] [--p-required P] [--p P] [--q Q]
-//                    [--max-evaluations N] [--json] [--write-spec FILE]`
+//                    [--margin M] [--cost-factor K] [--max-evaluations N] [--quiet]
+//                    [--json] [--write-spec FILE]`
 // Designs a gain, re-verifies it with the exact analysis, and reports the theoretical
 // limits beside it. --write-spec writes the spec with "gain": {"L": ...} (nothing is
 // written when no gain is found; the command still exits 0 and says so).
 #include <cmath>
+#include <limits>
 #include <filesystem>
 #include <iostream>
 #include <fstream>
@@ -18,6 +20,7 @@
 #include "covop/core/linalg.hpp"
 #include "covop/design/gain.hpp"
 #include "covop/design/gain_design.hpp"
+#include "progress.hpp"
 
 namespace covop::app {
 namespace {
@@ -33,7 +36,56 @@ struct DesignCommandOptions {
   LossOverrides overrides;
   int max_evaluations = 4000;
   std::optional<std::string> write_spec;
+  std::optional<double> margin;
+  double cost_factor = 10;
+  bool quiet = false;
 };
+
+/// How fast A - BL recovers after losses, as a time constant, and whether that is slow
+/// enough to call the gain nearly marginal. Steps: tau = -1/ln rho(A - BL) (e-folding
+/// time of the slowest closed-loop mode). The reference is the open loop's own time scale
+/// 1/|ln rho(A)| (the fastest unstable mode's e-folding time when rho(A) > 1): nearly
+/// marginal when tau exceeds kRelativeSlowness times it, or kAbsoluteSteps steps in any
+/// case (1 - rho < 1e-6: round-off in the second-moment operator starts to matter). A
+/// 100 Hz cart-pole's LQR loop (rho = 0.99325, tau = 148 steps, open-loop 21.5 steps) is
+/// not; a gain with rho = 1 - 2e-9 is.
+struct Recovery {
+  double time_constant_steps = 0;             ///< +inf when rho(A - BL) >= 1
+  std::optional<double> open_loop_time_constant_steps;  ///< none when rho(A) = 1
+  bool nearly_marginal = false;
+  std::string reason;
+};
+constexpr double kRelativeSlowness = 100;
+constexpr double kAbsoluteSteps = 1e6;
+
+Recovery recovery_of(double rho_closed, double rho_open) {
+  Recovery r;
+  r.time_constant_steps = rho_closed >= 1 ? std::numeric_limits<double>::infinity()
+                          : rho_closed == 0 ? 0.0
+                                            : -1 / std::log(rho_closed);
+  if (rho_open > 0 && rho_open != 1) r.open_loop_time_constant_steps = 1 / std::abs(std::log(rho_open));
+  if (rho_closed >= 1) {
+    r.nearly_marginal = true;
+    r.reason = "rho(A - BL) >= 1: the loop does not recover at all";
+  } else if (r.time_constant_steps > kAbsoluteSteps) {
+    r.nearly_marginal = true;
+    r.reason = "recovery time constant above " + format_number(kAbsoluteSteps) + " steps";
+  } else if (r.open_loop_time_constant_steps &&
+             r.time_constant_steps > kRelativeSlowness * *r.open_loop_time_constant_steps) {
+    r.nearly_marginal = true;
+    r.reason = "recovery more than " + format_number(kRelativeSlowness) + " times slower than the open loop's " +
+               (rho_open > 1 ? "unstable" : "own") + " time constant";
+  }
+  return r;
+}
+
+/// "142 steps = 1.42 s" (seconds only when the spec gives plant.dt).
+std::string steps_text(double steps, double dt) {
+  if (!std::isfinite(steps)) return "infinite";
+  std::string t = format_number(steps, 4) + " steps";
+  if (dt > 0) t += " = " + format_number(steps * dt, 4) + " s";
+  return t;
+}
 
 json optional_number(const std::optional<double>& v) { return v && std::isfinite(*v) ? json(*v) : json(nullptr); }
 /// Never NaN or Inf in the output: an undefined objective value (an unstable gain) is null.
@@ -41,6 +93,8 @@ json finite_or_null(double v) { return std::isfinite(v) ? json(v) : json(nullptr
 
 json result_to_json(const design::DesignResult& r, const SpecFile& file, const std::string& weights_source,
                     const design::LossChain& loss, const std::optional<std::string>& written) {
+  const Matrix& plant_A = file.spec.plant.A;
+  const double dt = file.spec.plant.dt;
   json out = provenance(file, "design");
   out["objective"] = std::string(design::to_string(r.objective));
   out["found"] = r.found;
@@ -51,6 +105,40 @@ json result_to_json(const design::DesignResult& r, const SpecFile& file, const s
   out["rho"] = r.found ? json(r.rho) : json(nullptr);
   // Loss-tolerant gains are often nearly marginal: say how close A - BL is to the unit circle.
   out["closed_loop_spectral_radius"] = r.found ? json(r.closed_loop_spectral_radius) : json(nullptr);
+  if (r.found) {
+    const Recovery rec = recovery_of(r.closed_loop_spectral_radius, spectral_radius(plant_A));
+    const auto seconds = [&](const std::optional<double>& steps) {
+      return steps && std::isfinite(*steps) && dt > 0 ? json(*steps * dt) : json(nullptr);
+    };
+    out["recovery"] = {
+        {"time_constant_steps", finite_or_null(rec.time_constant_steps)},
+        {"time_constant_seconds", seconds(rec.time_constant_steps)},
+        {"open_loop_time_constant_steps", optional_number(rec.open_loop_time_constant_steps)},
+        {"open_loop_time_constant_seconds", seconds(rec.open_loop_time_constant_steps)},
+        {"nearly_marginal", rec.nearly_marginal},
+        {"reason", rec.nearly_marginal ? json(rec.reason) : json(nullptr)}};
+  } else {
+    out["recovery"] = nullptr;
+  }
+  if (r.constraints) {
+    const auto& c = *r.constraints;
+    out["constraints"] = {{"margin", c.margin},
+                          {"margin_defaulted", c.margin_defaulted},
+                          {"spectral_radius_bound", 1 - c.margin},
+                          {"cost_factor", c.cost_factor},
+                          {"reference", c.reference},
+                          {"reference_cost", c.reference_cost},
+                          {"reference_spectral_radius", c.reference_spectral_radius},
+                          {"cost_bound", finite_or_null(c.cost_factor * c.reference_cost)},  // null: unbounded
+                          {"margin_active", c.margin_active},
+                          {"cost_active", c.cost_active}};
+  } else {
+    out["constraints"] = nullptr;
+  }
+  out["supremum"] = r.supremum ? json{{"value", *r.supremum}, {"source", r.supremum_source}, {"attained", false}}
+                               : json(nullptr);
+  out["supremum_fraction"] = optional_number(r.supremum_fraction);
+  out["clamped"] = r.clamp_note ? json(*r.clamp_note) : json(nullptr);
   out["spectral_norm_feasible"] = r.limits.min_norm.feasible;
   out["min_spectral_norm"] = r.limits.min_norm.spectral_norm;
   out["lq_cost"] = optional_number(r.found ? r.lq_cost : std::nullopt);
@@ -98,7 +186,7 @@ json result_to_json(const design::DesignResult& r, const SpecFile& file, const s
 }
 
 std::string report(const design::DesignResult& r, const std::string& weights_source, const design::LossChain& loss,
-                   const std::optional<std::string>& written) {
+                   const std::optional<std::string>& written, const Plant& plant) {
   std::ostringstream s;
   s << "objective        " << design::to_string(r.objective) << "\n";
   s << "losses           " << (loss.bernoulli ? "bernoulli p = " + format_number(loss.p)
@@ -106,12 +194,34 @@ std::string report(const design::DesignResult& r, const std::string& weights_sou
     << "; LQ weights: " << weights_source << "\n";
   if (r.found) {
     s << "gain L           " << format_matrix(r.L) << "\n";
-    if (r.critical_p_exact)
-      s << (loss.bernoulli ? "p* (exact)       " : "p_bar(q) (exact) ") << format_number(*r.critical_p_exact) << "\n";
+    if (r.critical_p_exact) {
+      s << (loss.bernoulli ? "p* (exact)       " : "p_bar(q) (exact) ") << format_number(*r.critical_p_exact);
+      if (r.supremum_fraction && r.supremum)
+        s << " = " << format_number(100 * *r.supremum_fraction, 4) << " % of the limit sup p* = "
+          << format_number(*r.supremum) << " (" << r.supremum_source << "; a limit, approached, not a result)";
+      s << "\n";
+    }
+    if (r.clamp_note) s << "note             " << *r.clamp_note << "\n";
     if (r.markov_region_area) s << "region area      " << format_number(*r.markov_region_area) << " (exact boundary, quadrature)\n";
     s << "||A - BL||_2     " << format_number(r.closed_loop_spectral_norm) << "\n";
-    s << "rho(A - BL)      " << format_number(r.closed_loop_spectral_radius)
-      << (r.closed_loop_spectral_radius > 0.95 ? " (nearly marginal: slow recovery after losses)" : "") << "\n";
+    const Recovery rec = recovery_of(r.closed_loop_spectral_radius, spectral_radius(plant.A));
+    s << "rho(A - BL)      " << format_number(r.closed_loop_spectral_radius) << "; recovery time constant "
+      << steps_text(rec.time_constant_steps, plant.dt);
+    if (rec.open_loop_time_constant_steps)
+      s << " (open loop " << (spectral_radius(plant.A) > 1 ? "unstable " : "") << "time constant "
+        << steps_text(*rec.open_loop_time_constant_steps, plant.dt) << ")";
+    s << "\n";
+    if (rec.nearly_marginal) s << "warning          nearly marginal: " << rec.reason << "; slow recovery after losses\n";
+    if (r.constraints) {
+      const auto& c = *r.constraints;
+      s << "usable gain      rho(A - BL) <= 1 - margin = " << format_number(1 - c.margin)
+        << (c.margin_defaulted ? " (default: 1 - sqrt(rho) of the reference gain)" : "")
+        << (c.margin_active ? " [active]" : "") << "; LQ cost <= " << format_number(c.cost_factor) << " x "
+        << format_number(c.reference_cost) << " (" << c.reference << ") = "
+        << (std::isfinite(c.cost_factor * c.reference_cost) ? format_number(c.cost_factor * c.reference_cost)
+                                                            : std::string("unbounded"))
+        << (c.cost_active ? " [active]" : "") << "\n";
+    }
     s << "rho(T) at spec   " << format_number(r.rho) << "\n";
     s << "LQ cost          " << (r.lq_cost ? format_number(*r.lq_cost) : std::string("infinite (not mean-square stable)")) << "\n";
   } else {
@@ -174,8 +284,17 @@ void run(const DesignCommandOptions& o, const GlobalOptions& global) {
   options.delta = o.delta;
   options.p_required = o.p_required;
   options.max_evaluations = o.max_evaluations;
+  options.margin = o.margin;
+  options.cost_factor = o.cost_factor;
   options.validate();
-  const design::DesignResult result = design::design_gain(problem, options);
+  // A progress bar on a terminal's stderr (never in JSON or piped output).
+  design::DesignResult result;
+  {
+    ProgressBar bar(o.quiet || global.json);  // erased before the report is printed
+    options.progress = [&bar](double fraction) { bar.update(fraction); };
+    result = design::design_gain(problem, options);
+    options.progress = nullptr;
+  }
 
   std::optional<std::string> written;
   if (o.write_spec && result.found) {
@@ -205,7 +324,7 @@ void run(const DesignCommandOptions& o, const GlobalOptions& global) {
   if (global.json)
     std::cout << result_to_json(result, file, weights_source, problem.loss, written).dump(2) << "\n";
   else
-    std::cout << report(result, weights_source, problem.loss, written);
+    std::cout << report(result, weights_source, problem.loss, written, plant);
 }
 
 }  // namespace
@@ -223,6 +342,12 @@ void register_design(CLI::App& app, GlobalOptions& global) {
   cmd->add_option("--p", o->overrides.p, "override the spec's loss probability p");
   cmd->add_option("--q", o->overrides.q, "override the Markov q");
   cmd->add_option("--max-evaluations", o->max_evaluations, "NLopt evaluations per start and stage (default 4000)");
+  cmd->add_option("--margin", o->margin,
+                  "max-loss-tolerance: rho(A - BL) <= 1 - margin (default 1 - sqrt(rho(A - B L_ref)), L_ref the "
+                  "optimal intermittent LQ gain)");
+  cmd->add_option("--cost-factor", o->cost_factor,
+                  "max-loss-tolerance: LQ cost <= factor x the optimal intermittent LQ cost (default 10)");
+  cmd->add_flag("--quiet", o->quiet, "no progress bar");
   cmd->add_option("--write-spec", o->write_spec, "write the spec with the designed gain to FILE");
   cmd->add_flag("--json", global.json, "JSON output");
   cmd->callback([o, &global] { run(*o, global); });

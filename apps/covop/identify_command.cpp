@@ -1,5 +1,6 @@
-// `covop identify LOG.csv --write-spec SPEC [--model bernoulli|markov]
-//   [--robust none|huber|cauchy] [--robust-scale S] [--name NAME] [--json]`
+// `covop identify LOG.csv [--write-spec SPEC] [--columns k=t,x1=pos,...,received=ok]
+//   [--model bernoulli|markov] [--robust none|huber|cauchy] [--robust-scale S]
+//   [--allow-partial-state] [--name NAME] [--json]`
 // A spec estimated from a logged run (issue 5): A, B by least squares with Ceres, W from
 // the residuals, the loss model from the received column, L from the received steps
 // (estimators and their assumptions: design/identify.hpp).
@@ -23,7 +24,9 @@ namespace fs = std::filesystem;
 
 struct IdentifyOptions {
   std::string log;
-  std::string write_spec;
+  std::optional<std::string> write_spec;
+  std::optional<std::string> columns;
+  bool allow_partial_state = false;
   std::string model = "bernoulli";
   std::string robust = "none";
   double robust_scale = 1;
@@ -38,7 +41,9 @@ design::IdentificationOptions check_flags(const IdentifyOptions& o) {
   if (!(std::isfinite(o.robust_scale) && o.robust_scale > 0))
     throw InputError("--robust-scale", "must be finite and > 0, got " + format_number(o.robust_scale));
   options.robust_scale = o.robust_scale;
-  const fs::path spec(o.write_spec);
+  options.allow_partial_state = o.allow_partial_state;
+  if (!o.write_spec) return options;
+  const fs::path spec(*o.write_spec);
   if (spec.empty()) throw InputError("--write-spec", "expected a file name");
   if (spec.has_parent_path() && !fs::is_directory(spec.parent_path()))
     throw InputError("--write-spec", "folder '" + spec.parent_path().string() + "' does not exist");
@@ -76,7 +81,7 @@ json loss_to_json(const design::LossEstimate& loss) {
 
 void run_identify(const IdentifyOptions& o, const GlobalOptions& global) {
   const design::IdentificationOptions options = check_flags(o);
-  const design::LogData log = design::read_log_csv(o.log);
+  const design::LogData log = design::read_log_csv(o.log, o.columns);
   const design::Identification id = [&] {
     try {
       return design::identify(log, options);
@@ -91,7 +96,7 @@ void run_identify(const IdentifyOptions& o, const GlobalOptions& global) {
                              id.summary.message + "); no spec written");
   const std::string name = o.name ? *o.name : fs::path(o.log).stem().string() + "-identified";
   const json spec = design::identified_spec(id, name);  // validated by parse_spec
-  write_output(o.write_spec, spec.dump(2) + "\n");
+  if (o.write_spec) write_output(*o.write_spec, spec.dump(2) + "\n");
 
   if (global.json) {
     json doc = {{"covop_version", kVersion}, {"command", "identify"}, {"log_path", o.log}, {"log_hash", log.hash}};
@@ -119,8 +124,25 @@ void run_identify(const IdentifyOptions& o, const GlobalOptions& global) {
                       {"relative_residual", finite_number(id.summary.relative_residual, "summary.relative_residual")},
                       {"seconds", finite_number(id.summary.seconds, "summary.seconds")},
                       {"message", id.summary.message}};
+    const auto& t = id.full_state;
+    doc["full_state"] = {{"passed", t.passed},
+                         {"reason", t.passed ? json(nullptr) : json(t.reason)},
+                         {"allowed_partial", !t.passed && o.allow_partial_state},
+                         {"whiteness_statistic", finite_number(t.whiteness_statistic, "full_state.whiteness_statistic")},
+                         {"whiteness_dof", t.whiteness_dof},
+                         {"whiteness_z", finite_number(t.whiteness_z, "full_state.whiteness_z")},
+                         {"gain_lag_z", t.gain_lag_z && std::isfinite(*t.gain_lag_z) ? json(*t.gain_lag_z) : json(nullptr)},
+                         {"gain_lag_explained", number_or_null(t.gain_lag_explained, "full_state.gain_lag_explained")},
+                         {"threshold_z", design::kFullStateZ}};
+    doc["critical_p"] = id.critical_p ? json{{"estimate", id.critical_p->estimate},
+                                             {"lower", id.critical_p->lower},
+                                             {"upper", id.critical_p->upper},
+                                             {"standard_error", id.critical_p->standard_error},
+                                             {"draws", id.critical_p->draws},
+                                             {"method", id.critical_p->method}}
+                                      : json(nullptr);
     doc["warnings"] = id.warnings;
-    doc["spec_path"] = o.write_spec;
+    doc["spec_path"] = o.write_spec ? json(*o.write_spec) : json(nullptr);
     write_output(std::nullopt, doc.dump(2) + "\n");
     return;
   }
@@ -141,10 +163,22 @@ void run_identify(const IdentifyOptions& o, const GlobalOptions& global) {
          << " received steps, relative residual " << format_number(id.gain->relative_residual, 3) << ")\n";
   else
     text << "  gain: not identifiable from the log; the spec designs LQR with Q = I, R = I\n";
-  text << "  channel: capacity is not identifiable from a log; the spec has infinite capacity\n"
+  text << "  channel: capacity is not identifiable from a log; the spec has infinite capacity\n";
+  if (id.critical_p)
+    text << "  p* (exact for the estimated model) = " << format_number(id.critical_p->estimate, 6) << ", 95 % interval ["
+         << format_number(id.critical_p->lower, 6) << ", " << format_number(id.critical_p->upper, 6) << "] ("
+         << id.critical_p->method << ")\n";
+  text << "  full state: " << (id.full_state.passed ? "consistent" : "NOT consistent")
+       << " (residual whiteness z = " << format_number(id.full_state.whiteness_z, 3);
+  if (id.full_state.gain_lag_z && std::isfinite(*id.full_state.gain_lag_z))
+    text << ", gain lag z = " << format_number(*id.full_state.gain_lag_z, 3);
+  text << "; refused above " << format_number(design::kFullStateZ) << ")\n"
        << "  ceres: " << id.summary.brief() << "\n";
   for (const std::string& warning : id.warnings) text << "  warning: " << warning << "\n";
-  text << "\n  spec written to " << o.write_spec << " (name " << name << ")\n";
+  if (o.write_spec)
+    text << "\n  spec written to " << *o.write_spec << " (name " << name << ")\n";
+  else
+    text << "\n  no spec written (give --write-spec FILE to write one)\n";
   write_output(std::nullopt, text.str());
 }
 
@@ -155,7 +189,11 @@ void register_identify(CLI::App& app, GlobalOptions& global) {
   CLI::App* cmd = app.add_subcommand("identify", "Estimate a spec (A, B, W, losses, gain) from a logged run");
   cmd->add_option("log", o->log, "log file (CSV k,x1..xn,u1..um,received, as `covop simulate --log` writes)")
       ->required();
-  cmd->add_option("--write-spec", o->write_spec, "write the identified spec here (all or nothing)")->required();
+  cmd->add_option("--write-spec", o->write_spec, "write the identified spec here (all or nothing; optional)");
+  cmd->add_option("--columns", o->columns,
+                  "map a log with its own header: covop=log pairs, e.g. k=t,x1=pos,x2=vel,u1=force,received=ok");
+  cmd->add_flag("--allow-partial-state", o->allow_partial_state,
+                "identify a log that fails the full-state test anyway (with a loud warning)");
   cmd->add_option("--model", o->model, "loss model: bernoulli (default) | markov");
   cmd->add_option("--robust", o->robust, "robust loss: none (default) | huber | cauchy");
   cmd->add_option("--robust-scale", o->robust_scale, "scale a of the robust loss, in units of ||r_k||_2 (default 1)");

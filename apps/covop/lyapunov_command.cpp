@@ -1,5 +1,6 @@
 // `covop lyapunov SPEC [--p P] [--method M] [--repeat N] [--json] [--output FILE]`
 #include <algorithm>
+#include <cmath>
 #include <memory>
 #include <sstream>
 
@@ -47,13 +48,18 @@ void run_lyapunov(const LyapunovOptions& o, const GlobalOptions& global) {
   }
   std::sort(seconds.begin(), seconds.end());
   const double median = seconds[seconds.size() / 2];
-  const bool have_p = solution.summary.converged() && stable;
+  // An ill-conditioned solve returns its best estimate (termination max_iterations, the
+  // residual and a condition warning in the message): shown, marked as an estimate.
+  const bool have_p = solution.P.size() > 0 && stable;
 
   std::string text;
   if (global.json) {
     nlohmann::json out = provenance(file, "lyapunov");
     out["p"] = p;
-    out["operator_spectral_radius"] = finite_number(rho.value, "operator_spectral_radius");
+    // -1 means "not computed" (a failed eigensolve): null, never the sentinel.
+    out["operator_spectral_radius"] = rho.summary.converged() && rho.value >= 0 && std::isfinite(rho.value)
+                                          ? finite_number(rho.value, "operator_spectral_radius")
+                                          : nlohmann::json(nullptr);
     out["mean_square_stable"] = stable;
     out["P"] = have_p ? matrix_to_json(solution.P) : nlohmann::json(nullptr);
     const Summary& s = solution.summary;
@@ -72,9 +78,15 @@ void run_lyapunov(const LyapunovOptions& o, const GlobalOptions& global) {
     std::ostringstream out;
     out << "covop lyapunov: " << spec.name << "  (" << file.hash << ")\n"
         << "P = p A P A' + (1-p) (A-BL) P (A-BL)' + W at p = " << format_number(p)
-        << ", rho(T_p) = " << format_number(rho.value) << " (exact)\n\n";
+        << ", rho(T_p) = "
+        << (rho.summary.converged() && rho.value >= 0 && std::isfinite(rho.value)
+                ? format_number(rho.value) + " (exact)"
+                : "n/a (the spectral radius was not computed: " + rho.summary.message + ")")
+        << "\n\n";
     if (have_p)
-      out << "P = " << format_matrix(solution.P) << "\n\n";
+      out << "P = " << format_matrix(solution.P) << "\n"
+          << (solution.summary.converged() ? "" : "warning: an estimate, not converged: " + solution.summary.message + "\n")
+          << "\n";
     else
       out << "No steady-state covariance: "
           << (stable ? solution.summary.message : "rho(T_p) >= 1, the loop is not mean-square stable")

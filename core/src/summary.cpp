@@ -1,5 +1,6 @@
 #include "covop/core/summary.hpp"
 
+#include <cmath>
 #include <cstdio>
 #include <sstream>
 
@@ -17,13 +18,25 @@ std::string_view to_string(Termination termination) {
   return "unknown";
 }
 
+namespace {
+
+/// A sentinel (-1: not computed) or a non-finite value is never printed as a number.
+std::string residual_text(double value, const char* format) {
+  if (!(value >= 0) || !std::isfinite(value)) return "n/a (not computed)";
+  char buffer[64];
+  std::snprintf(buffer, sizeof buffer, format, value);
+  return buffer;
+}
+
+}  // namespace
+
 std::string Summary::brief() const {
-  char buffer[256];
-  std::snprintf(buffer, sizeof buffer, "%s: %s after %d iteration%s, relative residual %.3g, %.3g s",
-                method_used.empty() ? "(none)" : method_used.c_str(),
-                std::string(to_string(termination)).c_str(), iterations,
-                iterations == 1 ? "" : "s", relative_residual, seconds);
-  std::string line = buffer;
+  std::string line = (method_used.empty() ? std::string("(none)") : method_used) + ": " +
+                     std::string(to_string(termination));
+  if (iterations >= 0)
+    line += " after " + std::to_string(iterations) + " iteration" + (iterations == 1 ? "" : "s");
+  line += ", relative residual " + residual_text(relative_residual, "%.3g");
+  if (seconds >= 0 && std::isfinite(seconds)) line += ", " + residual_text(seconds, "%.3g") + " s";
   if (!converged() && !message.empty()) line += " (" + message + ")";
   return line;
 }
@@ -33,12 +46,9 @@ std::string Summary::full() const {
   out << "  method requested   " << (method_requested.empty() ? "-" : method_requested) << "\n"
       << "  method used        " << (method_used.empty() ? "-" : method_used) << "\n"
       << "  termination        " << to_string(termination) << "\n"
-      << "  iterations         " << iterations << "\n";
-  char buffer[64];
-  std::snprintf(buffer, sizeof buffer, "%.3e", relative_residual);
-  out << "  relative residual  " << buffer << "\n";
-  std::snprintf(buffer, sizeof buffer, "%.6f", seconds);
-  out << "  seconds            " << buffer << "\n";
+      << "  iterations         " << (iterations >= 0 ? std::to_string(iterations) : std::string("n/a (not run)")) << "\n";
+  out << "  relative residual  " << residual_text(relative_residual, "%.3e") << "\n";
+  out << "  seconds            " << residual_text(seconds, "%.6f") << "\n";
   if (!message.empty()) out << "  message            " << message << "\n";
   return out.str();
 }

@@ -137,6 +137,29 @@ double spectral_norm_with_gradient(const Matrix& A, const Matrix& B, const Matri
   return svd.singularValues()(0);
 }
 
+double spectral_radius_with_gradient(const Matrix& A, const Matrix& B, const Matrix& L, Matrix* gradient) {
+  const Matrix G = A - B * L;
+  if (!gradient) return spectral_radius(G);
+  // |lambda| of the top eigenvalue: d lambda = w^T dG v / (w^T v) (v right, w left
+  // eigenvector), dG = -B dL, and d|lambda| = Re(conj(lambda) d lambda) / |lambda|.
+  const Eigen::EigenSolver<Matrix> right(G), left(Matrix(G.transpose()));
+  Eigen::Index top = 0;
+  right.eigenvalues().cwiseAbs().maxCoeff(&top);
+  const std::complex<double> lambda = right.eigenvalues()(top);
+  Eigen::Index match = 0;
+  (left.eigenvalues().array() - lambda).abs().minCoeff(&match);
+  const ComplexVector v = right.eigenvectors().col(top), w = left.eigenvectors().col(match);
+  const std::complex<double> inner = (w.transpose() * v)(0);
+  const double modulus = std::abs(lambda);
+  if (std::abs(inner) < 1e-300 || modulus == 0) {
+    *gradient = Matrix::Zero(L.rows(), L.cols());
+    return modulus;
+  }
+  const Eigen::MatrixXcd dlambda = -(B.transpose().cast<std::complex<double>>() * w) * v.transpose() / inner;
+  *gradient = (std::conj(lambda) * dlambda).real() / modulus;
+  return modulus;
+}
+
 std::string_view to_string(DesignObjective objective) {
   switch (objective) {
     case DesignObjective::kLqr: return "lqr";
@@ -165,6 +188,9 @@ void DesignOptions::validate() const {
   if (max_evaluations < 1) throw InputError("--max-evaluations", "must be >= 1");
   if (!(max_seconds > 0)) throw InputError("--max-seconds", "must be > 0");
   if (!(xtol_rel > 0)) throw InputError("xtol_rel", "must be > 0");
+  if (margin && !(*margin >= 0 && *margin < 1)) throw InputError("--margin", "must be in [0, 1), got " + format_number(*margin));
+  if (!(cost_factor >= 1) || !std::isfinite(cost_factor))
+    throw InputError("--cost-factor", "must be a finite number >= 1, got " + format_number(cost_factor));
 }
 
 MinNormGain min_norm_gain(const Matrix& A, const Matrix& B) {
@@ -227,17 +253,33 @@ double markov_critical_p(const Matrix& A, const Matrix& closed_loop, double q) {
     if (c > 0 && c < 1) candidates.push_back(c);
   }
   std::sort(candidates.begin(), candidates.end());
+  // The pencil's roots can be inaccurate (badly scaled operators): the returned root is
+  // polished on rho itself, between the stable midpoint below it and the unstable one above.
+  const auto polish = [&](double root, double stable_point, double unstable_point) {
+    const auto f = [&](double p) { return markov_rho(A, closed_loop, p, q) - 1; };
+    double f_root = f(root);
+    if (std::abs(f_root) <= 1e-10) return root;
+    double lo = stable_point, hi = unstable_point;
+    if (f_root < 0) lo = root; else hi = root;
+    if (!(f(lo) < 0 && f(hi) >= 0)) return root;  // no bracket: keep the candidate
+    for (int it = 0; it < 200 && hi - lo > 4 * std::numeric_limits<double>::epsilon() * hi; ++it) {
+      const double mid = 0.5 * (lo + hi);
+      (f(mid) < 0 ? lo : hi) = mid;
+    }
+    return lo;  // the largest point known to be stable
+  };
   // The first interval between candidates whose interior is unstable starts at p_bar.
-  double lower = 0;
+  double lower = 0, below = 0;
   if (markov_rho(A, closed_loop, 0, q) >= 1) return 0;
   for (const double c : candidates) {
     if (c - lower < 1e-14) continue;
     const double mid = 0.5 * (lower + c);
-    if (markov_rho(A, closed_loop, mid, q) >= 1) return lower;
+    if (markov_rho(A, closed_loop, mid, q) >= 1) return lower == 0 ? 0.0 : polish(lower, below, mid);
+    below = mid;
     lower = c;
   }
   const double mid = 0.5 * (lower + 1);
-  if (markov_rho(A, closed_loop, mid, q) >= 1) return lower;
+  if (markov_rho(A, closed_loop, mid, q) >= 1) return lower == 0 ? 0.0 : polish(lower, below, mid);
   return markov_rho(A, closed_loop, 1, q) < 1 ? 1.0 : (candidates.empty() ? 1.0 : std::max(lower, candidates.back()));
 }
 
@@ -319,8 +361,43 @@ DesignResult design_gain(const DesignProblem& problem, const DesignOptions& opti
           verify_gain(problem, s.final_gain, out);
         }
     }
+    // No printed p* may exceed a printed limit: compare exactly and clamp (with a note)
+    // when round-off in the root puts it above (a nearly marginal gain's p* sits at the
+    // supremum to ~1e-8).
+    if (out.found && problem.loss.bernoulli && out.critical_p_exact) {
+      double bound = out.limits.critical_p_upper_bound;
+      if (out.limits.critical_p_single_input) bound = std::min(bound, *out.limits.critical_p_single_input);
+      if (out.limits.critical_p_riccati) bound = std::min(bound, out.limits.critical_p_riccati->upper);
+      if (*out.critical_p_exact > bound) {
+        out.clamp_note = "the computed p* " + format_number(*out.critical_p_exact) + " exceeded the limit " +
+                         format_number(bound) + " by " + format_number(*out.critical_p_exact - bound) +
+                         " (round-off in the root): clamped to the limit";
+        out.critical_p_exact = bound;
+      }
+      if (out.supremum) {
+        out.supremum = std::max(*out.supremum, 0.0);
+        out.supremum_fraction = *out.supremum > 0 ? std::min(1.0, *out.critical_p_exact / *out.supremum) : 1.0;
+      }
+    }
     summary.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+    if (options.progress) options.progress(1.0);
     return out;
+  };
+  // "converged" only when the winner's last optimiser stage stopped on a tolerance; a run
+  // that ran out of evaluations or time says so.
+  const auto finish_limited = [&](const std::string& message) {
+    for (const auto& s : summary.starts) {
+      if (s.name != summary.winner) continue;
+      const auto last = s.result.rfind(" + ");
+      const std::string stage = last == std::string::npos ? s.result : s.result.substr(last + 3);
+      if (stage.find("MAXEVAL_REACHED") != std::string::npos || stage.find("MAXTIME_REACHED") != std::string::npos)
+        return finish(Termination::kMaxIterations,
+                      message + "; the optimiser stopped on its " +
+                          (stage.find("MAXTIME") != std::string::npos ? std::string("time limit")
+                                                                     : "evaluation limit (--max-evaluations)") +
+                          ": the best gain found so far, not a converged optimum");
+    }
+    return finish(Termination::kConverged, message);
   };
   OptimizationOptions nl;
   nl.max_evaluations = options.max_evaluations;
@@ -404,7 +481,9 @@ DesignResult design_gain(const DesignProblem& problem, const DesignOptions& opti
                   evaluate_cost(L0).cost.value_or(kInfinity));
         summary.starts.back().feasible = std::isfinite(summary.starts.back().initial_value);
       }
-      for (auto& s : summary.starts) {
+      for (std::size_t i = 0; i < summary.starts.size(); ++i) {
+        auto& s = summary.starts[i];
+        if (options.progress) options.progress(static_cast<double>(i) / summary.starts.size());
         nl.algorithm = "LD_SLSQP";
         optimise_start(s, op, nl, m, n);
         if (!s.feasible) {
@@ -416,16 +495,59 @@ DesignResult design_gain(const DesignProblem& problem, const DesignOptions& opti
     }
     case DesignObjective::kMaxLossTolerance: {
       const bool bernoulli = problem.loss.bernoulli;
+      // The reference gain and cost that define "usable" (see the header).
+      UsableGainConstraints usable;
+      Matrix L_ref;
+      LossChain cost_chain = problem.loss;
+      if (lq.summary.converged() && lq.cost) {
+        L_ref = lq.L;
+        usable.reference = "intermittent-lqr";
+      } else {
+        L_ref = dlqr(A, B, problem.Q, problem.R).L;
+        cost_chain = LossChain::bernoulli_loss(0);
+        usable.reference = "lqr (loss-free cost: the spec's losses leave no finite LQ cost)";
+      }
+      const LqEvaluation ref_ev = evaluate_lq(A, B, problem.Q, problem.R, problem.W, cost_chain, L_ref);
+      if (!ref_ev.cost) return no_finite_cost();
+      usable.reference_cost = *ref_ev.cost;
+      usable.reference_spectral_radius = spectral_radius(Matrix(A - B * L_ref));
+      usable.cost_factor = options.cost_factor;
+      usable.margin_defaulted = !options.margin;
+      usable.margin = options.margin ? *options.margin : 1 - std::sqrt(usable.reference_spectral_radius);
+      const double rho_bound = 1 - usable.margin;
+      const double cost_bound = usable.cost_factor * usable.reference_cost;
+      out.constraints = usable;
+
       const auto objective_of = [&](const Matrix& L) {
         return bernoulli ? negative_tolerance(A, B, L) : negative_area(A, B, L);
       };
-      summary.algorithm = bernoulli ? "NLopt LN_SBPLX + LD_SLSQP polish (analytic dp*/dL)" : "NLopt LN_SBPLX (exact region area)";
-      // Starting gains: the spec's own, nominal LQR, the intermittent LQ gain, the
-      // modified Riccati gain near p_c, deadbeat (one input), the min-norm gain.
+      const auto cost_of = [&](const Matrix& L, Matrix* gradient) {
+        const LqEvaluation ev = internal::evaluate_lq_unchecked(A, B, problem.Q, problem.R, problem.W, cost_chain, L,
+                                                                gradient != nullptr);
+        if (gradient && ev.cost) *gradient = ev.gradient;
+        return ev.cost.value_or(kInfinity);
+      };
+      // Constraint values, <= 0 when satisfied (relative: the cost one in units of the bound).
+      constexpr double kViolationCap = 1e6;  // COBYLA needs finite constraint values
+      const auto rho_violation = [&](const Matrix& L, Matrix* gradient) {
+        return spectral_radius_with_gradient(A, B, L, gradient) - rho_bound;
+      };
+      const auto cost_violation = [&](const Matrix& L, Matrix* gradient) {
+        const double J = cost_of(L, gradient);
+        if (gradient && std::isfinite(J)) *gradient /= cost_bound;
+        return std::isfinite(J) ? std::min(kViolationCap, J / cost_bound - 1) : kViolationCap;
+      };
+      const auto usable_gain = [&](const Matrix& L) {
+        return rho_violation(L, nullptr) <= 1e-10 && cost_violation(L, nullptr) <= 1e-9;
+      };
+      summary.algorithm = bernoulli ? "NLopt LN_SBPLX (barrier) + LN_COBYLA + LD_SLSQP polish (analytic gradients)"
+                                    : "NLopt LN_SBPLX (barrier) + LN_COBYLA (exact region area)";
+      // Starting gains: the reference, the spec's own, nominal LQR, the modified Riccati
+      // gain near p_c, deadbeat (one input), the min-norm gain.
       std::vector<std::pair<std::string, Matrix>> gains;
+      gains.emplace_back(usable.reference == "intermittent-lqr" ? "intermittent-lqr" : "lqr", L_ref);
       if (problem.spec_gain) gains.emplace_back("spec gain", *problem.spec_gain);
-      if (is_stabilizable(A, B)) gains.emplace_back("lqr", dlqr(A, B, problem.Q, problem.R).L);
-      if (lq.summary.converged()) gains.emplace_back("intermittent-lqr", lq.L);
+      if (usable.reference == "intermittent-lqr") gains.emplace_back("lqr", dlqr(A, B, problem.Q, problem.R).L);
       {
         double p_near = -1;
         if (out.limits.critical_p_single_input) p_near = 0.999 * *out.limits.critical_p_single_input;
@@ -441,13 +563,41 @@ DesignResult design_gain(const DesignProblem& problem, const DesignOptions& opti
       gains.emplace_back("min-norm", out.limits.min_norm.L);
       for (const auto& [name, L] : gains) {
         add_start(summary, name, L, -objective_of(L));
-        summary.starts.back().feasible = true;
+        summary.starts.back().feasible = usable_gain(L);
+        // Internally minimised: final_value holds the minimised value while optimising.
+        summary.starts.back().final_value = usable_gain(L) ? objective_of(L) : kInfinity;
       }
-      OptimizationProblem op;
-      op.dimension = static_cast<int>(m * n);
-      op.objective = [&](const Vector& x, Vector*) { return objective_of(to_gain(x, m, n)); };
+      // Extreme barrier for Subplex: every unusable gain scores above every usable one.
+      OptimizationProblem barrier;
+      barrier.dimension = static_cast<int>(m * n);
+      barrier.objective = [&](const Vector& x, Vector*) {
+        const Matrix L = to_gain(x, m, n);
+        const double v = std::max(0.0, rho_violation(L, nullptr)) / std::max(usable.margin, 1e-12) +
+                         std::max(0.0, cost_violation(L, nullptr));
+        if (v > 0) return 1 + v;
+        return objective_of(L);
+      };
+      OptimizationProblem constrained;
+      constrained.dimension = barrier.dimension;
+      constrained.objective = [&](const Vector& x, Vector*) { return objective_of(to_gain(x, m, n)); };
+      const auto add_constraints = [&](OptimizationProblem& op) {
+        op.inequality_constraints.push_back([&](const Vector& x, Vector* g) {
+          Matrix grad;
+          const double c = rho_violation(to_gain(x, m, n), g ? &grad : nullptr);
+          if (g) *g = to_vector(grad);
+          return c;
+        });
+        op.inequality_constraints.push_back([&](const Vector& x, Vector* g) {
+          Matrix grad;
+          const double c = cost_violation(to_gain(x, m, n), g ? &grad : nullptr);
+          if (g) *g = grad.size() > 0 ? to_vector(grad) : Vector::Zero(x.size());
+          return c;
+        });
+        op.constraint_names = {"rho(A - BL) <= 1 - margin", "J(L) <= cost_factor * J_ref"};
+      };
+      add_constraints(constrained);
       OptimizationProblem polish;
-      polish.dimension = op.dimension;
+      polish.dimension = barrier.dimension;
       polish.objective = [&](const Vector& x, Vector* g) {
         const Matrix L = to_gain(x, m, n);
         if (!g) return negative_tolerance(A, B, L);
@@ -460,8 +610,10 @@ DesignResult design_gain(const DesignProblem& problem, const DesignOptions& opti
         *g = -to_vector(cg.gradient);
         return -cg.critical_p;
       };
-      // Markov areas cost ~100 boundary solves each: a smaller budget per start.
-      if (!bernoulli) nl.max_evaluations = std::min(options.max_evaluations, 300);
+      add_constraints(polish);
+      // Markov areas cost ~100 boundary solves each: a smaller budget per start and stage
+      // (two stages of 150: the single stage of 300 this replaced).
+      if (!bernoulli) nl.max_evaluations = std::min(options.max_evaluations, 150);
       // The value no gain can beat: Elia's supremum (one input), the Riccati bracket's
       // upper end, or 1/rho(A)^2 — which also bounds the Markov area, since p_bar = 0
       // for q < 1 - 1/rho(A)^2 and p_bar <= 1.
@@ -472,33 +624,54 @@ DesignResult design_gain(const DesignProblem& problem, const DesignOptions& opti
       std::vector<std::size_t> order(summary.starts.size());
       for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
       std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
-        return summary.starts[a].initial_value > summary.starts[b].initial_value;
+        const auto& sa = summary.starts[a];
+        const auto& sb = summary.starts[b];
+        if (sa.feasible != sb.feasible) return sa.feasible;
+        return sa.initial_value > sb.initial_value;
       });
       bool limit_reached = false;
+      const double stages = bernoulli ? 3 : 2;
+      std::size_t done = 0;
       for (const std::size_t index : order) {
         DesignStart& s = summary.starts[index];
-        s.final_value = -s.final_value;  // minimised internally
+        if (options.progress) options.progress(static_cast<double>(done) / order.size());
         if (limit_reached) {
           s.result = "not run: another start reached the limit";
+          ++done;
           continue;
         }
-        nl.algorithm = "LN_SBPLX";
-        optimise_start(s, op, nl, m, n);
-        if (bernoulli && s.final_value < 0 && s.final_value > -1) {
-          nl.algorithm = "LD_SLSQP";
-          optimise_start(s, polish, nl, m, n);
+        int stage = 0;
+        const auto run_stage = [&](const OptimizationProblem& op, const char* algorithm) {
+          nl.algorithm = algorithm;
+          // A start that is not usable yet counts as infeasible: any usable result improves it.
+          s.feasible = s.feasible && std::isfinite(s.final_value);
+          optimise_start(s, op, nl, m, n);
+          ++stage;
+          if (options.progress) options.progress((done + stage / stages) / order.size());
+        };
+        run_stage(barrier, "LN_SBPLX");
+        // The barrier's values above 0 mark unusable gains: not a result (COBYLA starts
+        // again from the initial gain).
+        if (s.final_value > 0) {
+          s.feasible = false;
+          s.final_value = kInfinity;
+          s.final_gain = s.initial_gain;
         }
-        limit_reached = -s.final_value >= limit * (1 - 1e-10);
+        run_stage(constrained, "LN_COBYLA");
+        if (bernoulli && std::isfinite(s.final_value) && s.final_value < 0 && s.final_value > -1)
+          run_stage(polish, "LD_SLSQP");
+        limit_reached = std::isfinite(s.final_value) && -s.final_value >= limit * (1 - 1e-10);
+        ++done;
       }
       for (auto& s : summary.starts) {
-        s.final_value = -s.final_value;
-        if (s.final_value < 0) s.final_value = 0;  // "rho(G)^2 - 1" slope: p* = 0
-        if (s.initial_value < 0) s.initial_value = 0;
-        // A start counts only if it ends stabilizing without losses.
-        s.feasible = spectral_radius(Matrix(A - B * s.final_gain)) < 1;
+        // feasible: usable (both constraints) and stabilizing without losses; the value is
+        // the objective of the final gain either way (an unusable start keeps its gain).
+        s.feasible = usable_gain(s.final_gain) && spectral_radius(Matrix(A - B * s.final_gain)) < 1;
+        s.final_value = std::max(0.0, -objective_of(s.final_gain));
+        if (s.initial_value < 0) s.initial_value = 0;  // "rho(G)^2 - 1" slope: p* = 0
       }
-      // Maximised: the best start has the largest value.
-      // Ties (to 1e-12) go to the start that moved least: it was already optimal.
+      // Maximised: the usable start with the largest value wins. Ties (to 1e-12) go to the
+      // start that moved least: it was already optimal.
       summary.winner.clear();
       double best = -kInfinity, best_move = kInfinity;
       for (const auto& s : summary.starts) {
@@ -511,8 +684,22 @@ DesignResult design_gain(const DesignProblem& problem, const DesignOptions& opti
           summary.winner = s.name;
         }
       }
-      if (summary.winner.empty()) return finish(Termination::kNoSolution, "no start produced a stabilizing gain");
-      return finish(Termination::kConverged, "best of " + std::to_string(summary.starts.size()) + " starts: " + summary.winner);
+      if (summary.winner.empty())
+        return finish(Termination::kNoSolution,
+                      "no start produced a usable gain (rho(A - BL) <= " + format_number(rho_bound) +
+                          ", J <= " + format_number(cost_bound) + "): relax --margin or --cost-factor");
+      for (const auto& s : summary.starts)
+        if (s.name == summary.winner) {
+          const Matrix G = A - B * s.final_gain;
+          out.constraints->margin_active = std::abs(spectral_radius(G) - rho_bound) <= 1e-6 * rho_bound;
+          out.constraints->cost_active = std::abs(cost_of(s.final_gain, nullptr) - cost_bound) <= 1e-6 * cost_bound;
+        }
+      out.supremum = limit;
+      out.supremum_source = !bernoulli ? "1/rho(A)^2 (bounds the region's area)"
+                            : out.limits.critical_p_single_input ? "exact supremum for one input, 1/prod|lambda_u(A)|^2 (Elia 2005)"
+                            : out.limits.critical_p_riccati ? "upper end of the modified Riccati p_c bracket"
+                                                             : "upper bound 1/rho(A)^2";
+      return finish_limited("best usable gain of " + std::to_string(summary.starts.size()) + " starts: " + summary.winner);
     }
     case DesignObjective::kMinCostAtLoss: {
       const double required = *options.p_required;
@@ -570,7 +757,9 @@ DesignResult design_gain(const DesignProblem& problem, const DesignOptions& opti
       const LossChain at_required = bernoulli ? LossChain::bernoulli_loss(required) : LossChain::markov_loss(required, problem.loss.q);
       const IntermittentLqResult lq_required = intermittent_lqr(A, B, problem.Q, problem.R, problem.W, at_required);
       if (lq_required.summary.converged()) add("intermittent-lqr at p_required", lq_required.L);
-      for (auto& s : summary.starts) {
+      for (std::size_t i = 0; i < summary.starts.size(); ++i) {
+        auto& s = summary.starts[i];
+        if (options.progress) options.progress(static_cast<double>(i) / summary.starts.size());
         nl.algorithm = bernoulli ? "LD_SLSQP" : "LN_COBYLA";
         optimise_start(s, op, nl, m, n);
         if (bernoulli) {
@@ -592,7 +781,7 @@ DesignResult design_gain(const DesignProblem& problem, const DesignOptions& opti
   if (summary.winner.empty())
     return finish(Termination::kNoSolution, "no feasible gain with a finite cost was found from " +
                                                 std::to_string(summary.starts.size()) + " starts");
-  return finish(Termination::kConverged, "best of " + std::to_string(summary.starts.size()) + " starts: " + summary.winner);
+  return finish_limited("best of " + std::to_string(summary.starts.size()) + " starts: " + summary.winner);
 }
 
 }  // namespace covop::design

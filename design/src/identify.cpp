@@ -11,7 +11,10 @@
 #include <cstdio>
 #include <cstring>
 #include <limits>
+#include <map>
 #include <memory>
+#include <random>
+#include <set>
 #include <sstream>
 #include <stdexcept>
 #include <system_error>
@@ -20,6 +23,8 @@
 #include "covop/core/json_io.hpp"
 #include "covop/core/linalg.hpp"
 #include "covop/core/spec.hpp"
+#include "covop/design/dare.hpp"
+#include "covop/lyapunov/stability.hpp"
 
 namespace covop::design {
 
@@ -70,6 +75,8 @@ void IdentificationOptions::validate() const {
     throw InputError("robust_scale", "must be finite and > 0, got " + shown(robust_scale));
   if (max_iterations < 1)
     throw InputError("max_iterations", "must be >= 1, got " + std::to_string(max_iterations));
+  if (bootstrap_draws < 0)
+    throw InputError("bootstrap_draws", "must be >= 0, got " + std::to_string(bootstrap_draws));
 }
 
 // ---- the CSV log ---------------------------------------------------------------------------
@@ -102,7 +109,7 @@ std::string quoted(std::string_view text) {
 
 }  // namespace
 
-LogData read_log_csv(const std::string& path) {
+LogData read_log_csv(const std::string& path, const std::optional<std::string>& columns) {
   std::string bytes;
   {
     const auto fail = [&path](int error) {
@@ -130,25 +137,81 @@ LogData read_log_csv(const std::string& path) {
     }
   }
 
-  // Header: k, x1..xn, u1..um, received.
+  // The roles: column indices of k (optional), x1..xn, u1..um, received.
   const std::vector<std::string_view> header = split_commas(lines.front());
-  const std::string expected_header = "k,x1..xn,u1..um,received with n, m >= 1";
-  const auto bad_header = [&](const std::string& why) {
-    throw InputError(path, "line 1: expected the header " + expected_header + "; " + why + " (got " +
-                               quoted(lines.front()) + ")");
-  };
-  if (header.size() < 4 || header.front() != "k" || header.back() != "received")
-    bad_header("it must start with k and end with received, with at least one x and one u");
-  int n = 0, m = 0;
-  std::size_t column = 1;
-  while (column + 1 < header.size() && indexed_name(header[column], 'x') == n + 1) ++n, ++column;
-  while (column + 1 < header.size() && indexed_name(header[column], 'u') == m + 1) ++m, ++column;
-  if (n == 0) bad_header("no state columns x1, x2, ...");
-  if (m == 0) bad_header("no input columns u1, u2, ... after x" + std::to_string(n));
-  if (column + 1 != header.size())
-    bad_header("column " + std::to_string(column + 1) + " is " + quoted(header[column]) + ", expected " +
-               (m ? "u" + std::to_string(m + 1) : "x" + std::to_string(n + 1)) + " or received");
-  const std::size_t columns = header.size();
+  std::optional<std::size_t> k_column;
+  std::vector<std::size_t> x_columns, u_columns;
+  std::size_t received_column = 0;
+  if (!columns) {
+    const std::string expected_header = "k,x1..xn,u1..um,received with n, m >= 1";
+    const auto bad_header = [&](const std::string& why) {
+      throw InputError(path, "line 1: expected the header " + expected_header + "; " + why + " (got " +
+                                 quoted(lines.front()) + "); a log with its own column names needs --columns");
+    };
+    if (header.size() < 4 || header.front() != "k" || header.back() != "received")
+      bad_header("it must start with k and end with received, with at least one x and one u");
+    int n = 0, m = 0;
+    std::size_t column = 1;
+    while (column + 1 < header.size() && indexed_name(header[column], 'x') == n + 1) x_columns.push_back(column), ++n, ++column;
+    while (column + 1 < header.size() && indexed_name(header[column], 'u') == m + 1) u_columns.push_back(column), ++m, ++column;
+    if (n == 0) bad_header("no state columns x1, x2, ...");
+    if (m == 0) bad_header("no input columns u1, u2, ... after x" + std::to_string(n));
+    if (column + 1 != header.size())
+      bad_header("column " + std::to_string(column + 1) + " is " + quoted(header[column]) + ", expected " +
+                 (m ? "u" + std::to_string(m + 1) : "x" + std::to_string(n + 1)) + " or received");
+    k_column = 0;
+    received_column = header.size() - 1;
+  } else {
+    // covop=log pairs.
+    const auto bad = [](const std::string& why) { throw InputError("--columns", why + " (expected e.g. "
+                                                                   "k=t,x1=pos,x2=vel,u1=force,received=ok)"); };
+    std::map<int, std::size_t> xs, us;
+    std::optional<std::size_t> received;
+    std::set<std::string_view> used;
+    const auto find = [&](std::string_view name) -> std::size_t {
+      for (std::size_t c = 0; c < header.size(); ++c)
+        if (header[c] == name) return c;
+      throw InputError(path, "line 1: --columns names the column " + quoted(name) + ", which the header " +
+                                 quoted(lines.front()) + " does not have");
+    };
+    for (const std::string_view pair : split_commas(*columns)) {
+      const std::size_t eq = pair.find('=');
+      if (eq == std::string_view::npos || eq == 0 || eq + 1 == pair.size()) bad("'" + std::string(pair) + "' is not covop=log");
+      const std::string_view role = pair.substr(0, eq), name = pair.substr(eq + 1);
+      if (!used.insert(name).second) bad("the log column '" + std::string(name) + "' is mapped twice");
+      const std::size_t index = find(name);
+      if (role == "k") {
+        if (k_column) bad("k is mapped twice");
+        k_column = index;
+      } else if (role == "received") {
+        if (received) bad("received is mapped twice");
+        received = index;
+      } else if (const int xi = indexed_name(role, 'x'); xi > 0) {
+        if (!xs.emplace(xi, index).second) bad(std::string(role) + " is mapped twice");
+      } else if (const int ui = indexed_name(role, 'u'); ui > 0) {
+        if (!us.emplace(ui, index).second) bad(std::string(role) + " is mapped twice");
+      } else {
+        bad("unknown covop column '" + std::string(role) + "' (allowed: k, x1..xn, u1..um, received)");
+      }
+    }
+    if (xs.empty()) bad("no state column x1");
+    if (us.empty()) bad("no input column u1");
+    if (!received) bad("no received column");
+    for (const auto& [which, map] : {std::pair{'x', &xs}, std::pair{'u', &us}}) {
+      int expected = 1;
+      for (const auto& [index, column] : *map) {
+        const std::string letter(1, which);
+        if (index != expected)
+          bad(letter + std::to_string(expected) + " is missing (the " + letter +
+              " columns must be numbered 1, 2, ... without gaps)");
+        (which == 'x' ? x_columns : u_columns).push_back(column);
+        ++expected;
+      }
+    }
+    received_column = *received;
+  }
+  const int n = static_cast<int>(x_columns.size()), m = static_cast<int>(u_columns.size());
+  const std::size_t columns_count = header.size();
 
   std::size_t rows = lines.size() - 1;
   if (rows > 0 && lines.back().empty()) --rows;  // the final newline
@@ -163,46 +226,72 @@ LogData read_log_csv(const std::string& path) {
   log.u.resize(m, static_cast<Eigen::Index>(rows - 1));
   log.received.resize(rows - 1);
   std::vector<std::string_view> cells;
+  const auto number = [&](std::string_view cell, std::size_t column, const std::string& where) {
+    // from_chars takes no leading '+' (other writers than covop may emit one).
+    const std::string_view digits = cell.size() > 1 && cell[0] == '+' && cell[1] != '-' ? cell.substr(1) : cell;
+    double value = 0;
+    const auto [end, error] = std::from_chars(digits.data(), digits.data() + digits.size(), value);
+    if (error != std::errc() || end != digits.data() + digits.size() || !std::isfinite(value))
+      throw InputError(path, where + std::string(header[column]) + ": expected a finite number, got " + quoted(cell));
+    return value;
+  };
+  // A k column mapped by --columns may hold times (e.g. seconds): when its first two cells
+  // are not both integers, equally spaced to 1e-6 of the spacing, and the steps count from 0.
+  const auto is_integer = [](std::string_view cell) {
+    std::int64_t k = 0;
+    const auto [end, error] = std::from_chars(cell.data(), cell.data() + cell.size(), k);
+    return error == std::errc() && end == cell.data() + cell.size();
+  };
+  bool k_is_time = false;
+  if (k_column && columns) {
+    const auto first = split_commas(lines[1]), second = split_commas(lines[2]);
+    k_is_time = first.size() == columns_count && second.size() == columns_count &&
+                !(is_integer(first[*k_column]) && is_integer(second[*k_column]));
+  }
+  double t0 = 0, spacing = 0;
   for (std::size_t r = 0; r < rows; ++r) {
     const std::string where = "line " + std::to_string(r + 2) + ": ";
     const std::string_view line = lines[r + 1];
     if (line.empty()) throw InputError(path, where + "blank line inside the log");
     cells = split_commas(line);
-    if (cells.size() != columns)
-      throw InputError(path, where + "expected " + std::to_string(columns) + " columns (as the header), got " +
+    if (cells.size() != columns_count)
+      throw InputError(path, where + "expected " + std::to_string(columns_count) + " columns (as the header), got " +
                                  std::to_string(cells.size()));
-    // k: an integer one above the previous row's.
-    std::int64_t k = 0;
-    {
-      const auto cell = cells[0];
+    if (k_column && k_is_time) {
+      const std::string column_name(header[*k_column]);
+      const double t = number(cells[*k_column], *k_column, where);
+      if (r == 0) {
+        t0 = t;
+      } else if (r == 1) {
+        spacing = t - t0;
+        if (!(spacing > 0)) throw InputError(path, where + column_name + ": times must increase");
+      } else if (std::abs(t - (t0 + spacing * static_cast<double>(r))) > 1e-6 * spacing) {
+        throw InputError(path, where + column_name + ": expected " + shown(t0 + spacing * static_cast<double>(r)) +
+                                   " (rows must be equally spaced in time), got " + quoted(cells[*k_column]));
+      }
+    } else if (k_column) {
+      const auto cell = cells[*k_column];
+      std::int64_t k = 0;
       const auto [end, error] = std::from_chars(cell.data(), cell.data() + cell.size(), k);
       if (error != std::errc() || end != cell.data() + cell.size())
-        throw InputError(path, where + "k: expected an integer, got " + quoted(cell));
+        throw InputError(path, where + std::string(header[*k_column]) + ": expected an integer, got " + quoted(cell));
       if (r == 0) {
         log.first_step = k;
       } else if (k != log.first_step + static_cast<std::int64_t>(r)) {
-        throw InputError(path, where + "k: expected " + std::to_string(log.first_step + static_cast<std::int64_t>(r)) +
+        throw InputError(path, where + std::string(header[*k_column]) + ": expected " +
+                                   std::to_string(log.first_step + static_cast<std::int64_t>(r)) +
                                    " (rows must be consecutive steps), got " + quoted(cell));
       }
     }
-    for (std::size_t c = 1; c + 1 < columns; ++c) {
-      const auto cell = cells[c];
-      // from_chars takes no leading '+' (other writers than covop may emit one).
-      const std::string_view digits = cell.size() > 1 && cell[0] == '+' && cell[1] != '-' ? cell.substr(1) : cell;
-      double value = 0;
-      const auto [end, error] = std::from_chars(digits.data(), digits.data() + digits.size(), value);
-      if (error != std::errc() || end != digits.data() + digits.size() || !std::isfinite(value))
-        throw InputError(path, where + std::string(header[c]) + ": expected a finite number, got " + quoted(cell));
-      const int i = static_cast<int>(c) - 1;
-      if (i < n) {
-        log.x(i, static_cast<Eigen::Index>(r)) = value;
-      } else if (r + 1 < rows) {  // the last row's u is padding
-        log.u(i - n, static_cast<Eigen::Index>(r)) = value;
-      }
+    for (int i = 0; i < n; ++i)
+      log.x(i, static_cast<Eigen::Index>(r)) = number(cells[x_columns[i]], x_columns[i], where);
+    for (int i = 0; i < m; ++i) {
+      const double value = number(cells[u_columns[i]], u_columns[i], where);
+      if (r + 1 < rows) log.u(i, static_cast<Eigen::Index>(r)) = value;  // the last row's u is padding
     }
-    const auto cell = cells.back();
+    const auto cell = cells[received_column];
     if (cell != "0" && cell != "1")
-      throw InputError(path, where + "received: expected 0 or 1, got " + quoted(cell));
+      throw InputError(path, where + std::string(header[received_column]) + ": expected 0 or 1, got " + quoted(cell));
     if (r + 1 < rows) log.received[r] = cell == "1" ? 1 : 0;
   }
   return log;
@@ -435,8 +524,95 @@ std::optional<GainEstimate> estimate_gain(const LogData& log, std::vector<std::s
   gain.L = Lt.transpose();
   gain.rows = static_cast<std::int64_t>(rows.size());
   const double u_norm = U.norm();
-  gain.relative_residual = u_norm > 0 ? (U + X * Lt).norm() / u_norm : 0.0;
+  const Matrix E = U + X * Lt;
+  gain.relative_residual = u_norm > 0 ? E.norm() / u_norm : 0.0;
+  const double dof = static_cast<double>(rows.size()) - n;
+  gain.residual_covariance = dof > 0 ? Matrix(symmetrize(E.transpose() * E / dof)) : Matrix::Zero(m, m);
+  Eigen::Index rank = 0;
+  gain.inverse_gram = inverse_gram(X, rank);
   return gain;
+}
+
+/// Wilson-Hilferty: a chi^2(k) statistic as an approximately standard normal z-score.
+double chi_square_z(double statistic, double dof) {
+  if (!(dof > 0)) return 0;
+  const double c = 2 / (9 * dof);
+  return (std::cbrt(statistic / dof) - (1 - c)) / std::sqrt(c);
+}
+
+/// The whiteness part of FullStateTest on the residuals R (n x K).
+void whiteness_test(const Matrix& R, FullStateTest& test) {
+  const Eigen::Index n = R.rows(), K = R.cols();
+  const int lags = static_cast<int>(std::min<Eigen::Index>(kWhitenessLags, K / 4));
+  if (lags < 1) return;
+  const Matrix C0 = R * R.transpose() / static_cast<double>(K);
+  const Eigen::LDLT<Matrix> ldlt(C0);
+  if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().array() > 0).all()) return;
+  double Q = 0;
+  for (int h = 1; h <= lags; ++h) {
+    const Matrix Ch = R.rightCols(K - h) * R.leftCols(K - h).transpose() / static_cast<double>(K);
+    const Matrix a = ldlt.solve(Ch), b = ldlt.solve(Matrix(Ch.transpose()));
+    Q += (a * b).trace();  // tr(C0^-1 Ch C0^-1 Ch^T) = tr(Ch^T C0^-1 Ch C0^-1)
+  }
+  Q *= static_cast<double>(K);
+  test.whiteness_statistic = Q;
+  test.whiteness_dof = static_cast<int>(n * n * lags);
+  test.whiteness_z = chi_square_z(Q, test.whiteness_dof);
+}
+
+/// The gain part of FullStateTest: does x_{k-1} help explain u_k beyond x_k?
+void gain_lag_test(const LogData& log, FullStateTest& test) {
+  const int n = log.n(), m = log.m();
+  std::vector<Eigen::Index> rows;
+  for (std::size_t k = 1; k < log.received.size(); ++k)
+    if (log.received[k] == 1) rows.push_back(static_cast<Eigen::Index>(k));
+  const Eigen::Index N = static_cast<Eigen::Index>(rows.size());
+  if (N <= 2 * n + 1) return;
+  Matrix X1(N, n), X2(N, 2 * n), U(N, m);
+  for (Eigen::Index r = 0; r < N; ++r) {
+    X1.row(r) = log.x.col(rows[r]).transpose();
+    X2.row(r) << log.x.col(rows[r]).transpose(), log.x.col(rows[r] - 1).transpose();
+    U.row(r) = log.u.col(rows[r]).transpose();
+  }
+  const auto rss = [&](const Matrix& X) {
+    Vector norms;
+    const Matrix scaled = unit_columns(X, norms);
+    Eigen::ColPivHouseholderQR<Matrix> qr(scaled);
+    qr.setThreshold(kRankTolerance);
+    if (qr.rank() < X.cols()) return -1.0;
+    return (U - scaled * qr.solve(U)).squaredNorm();
+  };
+  const double rss1 = rss(X1), rss2 = rss(X2);
+  // An exact state feedback (residual at round-off) carries no evidence either way.
+  if (rss1 < 0 || rss2 < 0 || rss1 <= 1e-20 * U.squaredNorm()) return;
+  const double dof1 = static_cast<double>(n) * m, dof2 = static_cast<double>(N - 2 * n) * m;
+  const double F = rss2 > 0 ? ((rss1 - rss2) / dof1) / (rss2 / dof2) : std::numeric_limits<double>::infinity();
+  test.gain_lag_explained = std::max(0.0, (rss1 - rss2) / rss1);
+  test.gain_lag_z = std::isfinite(F) ? chi_square_z(F * dof1, dof1) : 1e300;
+}
+
+/// Percentile of sorted values (linear interpolation).
+double percentile(const std::vector<double>& sorted, double fraction) {
+  if (sorted.empty()) return 0;
+  const double position = fraction * static_cast<double>(sorted.size() - 1);
+  const auto below = static_cast<std::size_t>(std::floor(position));
+  const auto above = std::min(below + 1, sorted.size() - 1);
+  return sorted[below] + (position - static_cast<double>(below)) * (sorted[above] - sorted[below]);
+}
+
+/// p* of (A, B, L); LQR with Q = I, R = I when L is empty; 0 when A - BL is not Schur.
+double critical_p_of(const Matrix& A, const Matrix& B, const Matrix& L) {
+  Matrix gain = L;
+  if (gain.size() == 0) {
+    try {
+      gain = dlqr(A, B, Matrix::Identity(A.rows(), A.rows()), Matrix::Identity(B.cols(), B.cols())).L;
+    } catch (const std::exception&) {
+      return 0;  // not stabilizable (this draw): no gain, no tolerance
+    }
+  }
+  const Matrix G = A - B * gain;
+  if (!(spectral_radius(G) < 1)) return 0;
+  return lyapunov::critical_loss_probability(A, G).critical_p;
 }
 
 std::string method_requested(RobustLoss loss, double scale) {
@@ -540,6 +716,79 @@ Identification identify(const LogData& log, const IdentificationOptions& options
 
   result.loss = estimate_loss(log, options.loss_model, result.warnings);
   result.gain = estimate_gain(log, result.warnings);
+
+  // Does the log hold the full state?
+  FullStateTest& test = result.full_state;
+  whiteness_test(residuals * weights.cwiseSqrt().asDiagonal(), test);
+  gain_lag_test(log, test);
+  if (test.whiteness_z > kFullStateZ) {
+    test.passed = false;
+    test.reason = "the state-equation residuals are not white (portmanteau Q = " + shown(test.whiteness_statistic) +
+                  " on " + std::to_string(test.whiteness_dof) + " degrees of freedom, z = " + shown(test.whiteness_z) +
+                  " > " + shown(kFullStateZ) + ")";
+  }
+  if (test.gain_lag_z && *test.gain_lag_z > kFullStateZ && *test.gain_lag_explained > 0.5) {
+    test.passed = false;
+    test.reason += std::string(test.reason.empty() ? "" : "; ") + "u is not explained by -L x of the logged columns: x_{k-1} explains " +
+                   shown(100 * *test.gain_lag_explained) + " % of the rest (z = " + shown(*test.gain_lag_z) + ")";
+  }
+  if (!test.passed) {
+    const std::string message = "the log does not seem to hold the full state (" + std::to_string(n) +
+                                " logged state column" + (n == 1 ? "" : "s") + "): " + test.reason +
+                                ". A model fitted to part of the state is wrong, and so is its p*. Log every "
+                                "state, or pass --allow-partial-state to identify it anyway";
+    if (!options.allow_partial_state) throw InputError("log", message);
+    result.warnings.insert(result.warnings.begin(), "PARTIAL STATE: " + message.substr(0, message.find(". Log every")) +
+                                                        "; identified anyway (--allow-partial-state): do not trust "
+                                                        "this model or its p*");
+  }
+
+  // p* with a parametric bootstrap interval.
+  if (options.bootstrap_draws > 0) {
+    CriticalPEstimate estimate;
+    const Matrix L_hat = result.gain ? result.gain->L : Matrix();
+    estimate.estimate = critical_p_of(result.A, result.B, L_hat);
+    std::mt19937_64 rng(options.bootstrap_seed);
+    std::normal_distribution<double> normal;
+    const auto cholesky = [](const Matrix& M) {
+      // PSD square root by eigendecomposition (W or Sigma_e may be singular).
+      const Eigen::SelfAdjointEigenSolver<Matrix> es(symmetrize(M));
+      return Matrix(es.eigenvectors() * es.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal());
+    };
+    const Matrix LW = cholesky(result.W), LZ = cholesky(inverse);
+    Matrix LE, LX;
+    if (result.gain && result.gain->inverse_gram.size() > 0) {
+      LE = cholesky(result.gain->residual_covariance);
+      LX = cholesky(result.gain->inverse_gram);
+    }
+    std::vector<double> draws;
+    draws.reserve(static_cast<std::size_t>(options.bootstrap_draws));
+    const auto standard = [&](Eigen::Index rows, Eigen::Index cols) {
+      Matrix N(rows, cols);
+      for (Eigen::Index j = 0; j < cols; ++j)
+        for (Eigen::Index i = 0; i < rows; ++i) N(i, j) = normal(rng);
+      return N;
+    };
+    for (int d = 0; d < options.bootstrap_draws; ++d) {
+      const Matrix theta = Theta + LW * standard(n, p) * LZ.transpose();
+      Matrix L = L_hat;
+      if (LE.size() > 0) L = L_hat + LE * standard(m, n) * LX.transpose();
+      draws.push_back(critical_p_of(theta.leftCols(n), theta.rightCols(m), L));
+    }
+    std::sort(draws.begin(), draws.end());
+    double mean = 0, squares = 0;
+    for (const double v : draws) mean += v;
+    mean /= static_cast<double>(draws.size());
+    for (const double v : draws) squares += (v - mean) * (v - mean);
+    estimate.standard_error = draws.size() > 1 ? std::sqrt(squares / static_cast<double>(draws.size() - 1)) : 0.0;
+    estimate.lower = std::min(estimate.estimate, percentile(draws, 0.025));
+    estimate.upper = std::max(estimate.estimate, percentile(draws, 0.975));
+    estimate.draws = options.bootstrap_draws;
+    estimate.method = "parametric bootstrap, " + std::to_string(options.bootstrap_draws) + " draws of (A, B, L) from "
+                      "their least-squares sampling law, seed " + std::to_string(options.bootstrap_seed) +
+                      "; 2.5 and 97.5 percentiles";
+    result.critical_p = estimate;
+  }
   return result;
 }
 

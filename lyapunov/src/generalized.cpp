@@ -3,6 +3,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <numbers>
 #include <stdexcept>
 
@@ -101,20 +102,47 @@ GeneralizedSolution singular_splitting() {
   return result;
 }
 
+/// The paper's n(n+1)/2 system (I - M) svec(P) = svec(W). When I - T_p is nearly
+/// singular (rho(T_p) within round-off of 1, e.g. a nearly marginal gain, or entries
+/// spanning many orders of magnitude) the LU's rank test would call it singular although
+/// rho < 1 makes it invertible: the system is solved anyway, polished by iterative
+/// refinement (residuals in the operator form), and the LU's reciprocal condition
+/// estimate is reported in the message when it is small.
 GeneralizedSolution solve_kronecker(const BernoulliOperator& op, const Matrix& W) {
   GeneralizedSolution result;
   const int n = op.n();
   const Matrix M = op.to_dense_svec();
   const Matrix system = Matrix::Identity(M.rows(), M.cols()) - M;
   Eigen::FullPivLU<Matrix> lu(system);
+  lu.setThreshold(0.0);  // only an exactly zero pivot is singular here; accuracy is checked below
   result.summary.iterations = 1;
   if (!lu.isInvertible()) {
     result.summary.termination = Termination::kNoSolution;
     result.summary.message = "I - T_p is singular: 1 is an eigenvalue of T_p";
     return result;
   }
-  result.P = smat(lu.solve(svec(W)), n);
+  const Vector b = svec(W);
+  Vector x = lu.solve(b);
+  // Iterative refinement: a few steps of x += (I - M)^{-1} (b - (I - M) x).
+  constexpr int kRefinementSteps = 3;
+  for (int step = 0; step < kRefinementSteps && x.allFinite(); ++step) {
+    const Vector r = b - system * x;
+    if (r.norm() == 0.0) break;
+    x += lu.solve(r);
+    ++result.summary.iterations;
+  }
+  result.P = smat(x, n);
   result.summary.termination = Termination::kConverged;
+  const double rcond = lu.rcond();
+  // Below 1e-8 a solve keeps fewer than about 8 correct digits in the worst case.
+  if (rcond < 1e-8) {
+    char buffer[200];
+    std::snprintf(buffer, sizeof buffer,
+                  "ill-conditioned: I - T_p is nearly singular (reciprocal condition estimate %.2e); "
+                  "solved with iterative refinement",
+                  rcond);
+    result.summary.message = buffer;
+  }
   return result;
 }
 
@@ -324,6 +352,36 @@ double generalized_residual(const BernoulliOperator& op, const Matrix& P, const 
   return scale > 0 ? r / scale : r;
 }
 
+namespace {
+
+/// A relative residual above this is not reported as converged: a backward-stable dense
+/// solve lands near 1e-14, GMRES and the splitting stop at options.tolerance (1e-14).
+constexpr double kAcceptableResidual = 1e-8;
+
+/// Symmetrizes a converged P, computes its residual, and rejects non-finite or non-PSD
+/// answers (P emptied).
+void finish_solution(const BernoulliOperator& op, const Matrix& W, GeneralizedSolution& result) {
+  if (result.summary.converged()) {
+    result.P = symmetrize(result.P);
+    if (!result.P.allFinite()) {
+      result.summary.termination = Termination::kNumericalFailure;
+      result.summary.message = "non-finite solution";
+      result.P.resize(0, 0);
+    } else {
+      result.summary.relative_residual = generalized_residual(op, result.P, W);
+      if (!is_positive_semidefinite(result.P)) {
+        result.summary.termination = Termination::kNoSolution;
+        result.summary.message = "the solution is not PSD: rho(T_p) >= 1, no steady state";
+        result.P.resize(0, 0);
+      }
+    }
+  } else {
+    result.P.resize(0, 0);
+  }
+}
+
+}  // namespace
+
 GeneralizedSolution solve_generalized_lyapunov(const BernoulliOperator& op, const Matrix& W,
                                                const GeneralizedOptions& options) {
   options.validate();
@@ -356,23 +414,42 @@ GeneralizedSolution solve_generalized_lyapunov(const BernoulliOperator& op, cons
   }
   result.summary.method_requested = std::string(to_string(options.method));
   result.summary.method_used = std::string(to_string(method));
+  finish_solution(op, W, result);
 
-  if (result.summary.converged()) {
-    result.P = symmetrize(result.P);
-    if (!result.P.allFinite()) {
-      result.summary.termination = Termination::kNumericalFailure;
-      result.summary.message = "non-finite solution";
-      result.P.resize(0, 0);
-    } else {
-      result.summary.relative_residual = generalized_residual(op, result.P, W);
-      if (!is_positive_semidefinite(result.P)) {
-        result.summary.termination = Termination::kNoSolution;
-        result.summary.message = "the solution is not PSD: rho(T_p) >= 1, no steady state";
-        result.P.resize(0, 0);
-      }
+  // A nearly singular I - T_p: the dense solve may fail or leave a poor residual, and
+  // GMRES may stall. With auto, try the other paths (the Stein-preconditioned Krylov
+  // solve and the monotone splitting) and keep the smallest residual. If none reaches the
+  // tolerance bar, the best estimate is returned as kMaxIterations with its residual and
+  // a condition warning: a status, never a silent answer.
+  const auto poor = [&](const GeneralizedSolution& r) {
+    return !r.summary.converged() || !(r.summary.relative_residual <= kAcceptableResidual);
+  };
+  if (options.method == GeneralizedMethod::kAuto && poor(result) &&
+      result.summary.termination != Termination::kDiverged) {
+    GeneralizedSolution best = result;
+    for (const GeneralizedMethod other : {GeneralizedMethod::kKrylov, GeneralizedMethod::kSplitting,
+                                          GeneralizedMethod::kKronecker}) {
+      if (other == method || (other == GeneralizedMethod::kKronecker && n > 40)) continue;
+      GeneralizedSolution candidate = other == GeneralizedMethod::kKronecker ? solve_kronecker(op, W)
+                                      : other == GeneralizedMethod::kKrylov  ? solve_krylov(op, W, options)
+                                                                             : solve_splitting(op, W, options);
+      candidate.summary.method_requested = result.summary.method_requested;
+      candidate.summary.method_used = std::string(to_string(other));
+      finish_solution(op, W, candidate);
+      const bool better = candidate.P.size() > 0 &&
+                          (best.P.size() == 0 || candidate.summary.relative_residual < best.summary.relative_residual);
+      if (better) best = std::move(candidate);
+      if (!poor(best)) break;
     }
-  } else {
-    result.P.resize(0, 0);
+    result = std::move(best);
+  }
+  if (poor(result) && result.P.size() > 0) {
+    char buffer[200];
+    std::snprintf(buffer, sizeof buffer,
+                  "ill-conditioned: relative residual %.3g is above %.0e; the best estimate is returned", 
+                  result.summary.relative_residual, kAcceptableResidual);
+    result.summary.termination = Termination::kMaxIterations;
+    result.summary.message = buffer + (result.summary.message.empty() ? std::string() : "; " + result.summary.message);
   }
   result.summary.seconds = seconds_since(start);
   return result;

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 
 #include <Eigen/Eigenvalues>
@@ -181,12 +182,81 @@ SpectralRadius spectral_radius(const SecondMomentOperator& op, const SpectralRad
 
 namespace {
 
+/// A root c of rho(T_p) = 1 counts as converged when |rho(T_c) - 1| is at most this:
+/// rho itself is computed to ~1e-14 on well-scaled problems, and 1e-10 leaves room for
+/// operators whose entries span many orders of magnitude.
+constexpr double kRootResidual = 1e-10;
+
 double rho_at(const Matrix& A, const Matrix& G, double p, const SpectralRadiusOptions& options) {
   const SpectralRadius r = spectral_radius(BernoulliOperator(A, G, p), options);
   if (!r.summary.converged())
     throw std::runtime_error("critical_loss_probability: spectral radius failed at p = " +
                              std::to_string(p) + ": " + r.summary.message);
   return r.value;
+}
+
+/// Polishes a candidate root c of f(p) = rho(T_p) - 1 that lies between its neighbouring
+/// candidates `left` < c < `right`. The pencil's eigenvalues can be far off when A (x) A
+/// and G (x) G differ by many orders of magnitude (A = diag(1e8, 1e-8): a root quoted at
+/// 1.57e-16 for a truth of 1e-16), so every root is re-derived from rho itself: a sign
+/// change of f is bracketed between c and the midpoint towards a neighbour, then closed by
+/// Illinois regula falsi with a bisection step whenever the bracket fails to halve. A
+/// candidate without a sign change beside it (a tangency, where rho touches 1) is kept.
+/// `evaluations` counts the spectral-radius evaluations.
+double refine_root(const Matrix& A, const Matrix& G, double c, double left, double right,
+                   const SpectralRadiusOptions& options, int& evaluations) {
+  const double f_c = rho_at(A, G, c, options) - 1.0;
+  ++evaluations;
+  if (std::abs(f_c) <= kRootResidual || f_c == 0.0) return c;
+  double lo = 0, hi = 0, f_lo = 0, f_hi = 0;
+  bool bracketed = false;
+  for (const double neighbour : {left, right}) {
+    const double probe = 0.5 * (neighbour + c);
+    if (!(probe != c)) continue;
+    const double f_probe = rho_at(A, G, probe, options) - 1.0;
+    ++evaluations;
+    if ((f_probe < 0.0) != (f_c < 0.0)) {
+      lo = std::min(probe, c);
+      hi = std::max(probe, c);
+      f_lo = lo == c ? f_c : f_probe;
+      f_hi = hi == c ? f_c : f_probe;
+      bracketed = true;
+      break;
+    }
+  }
+  if (!bracketed) return c;
+  double best = std::abs(f_lo) < std::abs(f_hi) ? lo : hi;
+  double f_best = std::min(std::abs(f_lo), std::abs(f_hi));
+  int side = 0;
+  double width_before = hi - lo;
+  for (int it = 0; it < 200; ++it) {
+    const double width = hi - lo;
+    if (width <= 4 * std::numeric_limits<double>::epsilon() * std::abs(hi)) break;
+    double mid = (lo * f_hi - hi * f_lo) / (f_hi - f_lo);
+    // Every third step must halve the bracket; otherwise bisect (f can be very lopsided).
+    if (it % 3 == 2 && width > 0.5 * width_before) mid = 0.5 * (lo + hi);
+    if (it % 3 == 2) width_before = width;
+    if (!(mid > lo && mid < hi)) mid = 0.5 * (lo + hi);
+    const double f_mid = rho_at(A, G, mid, options) - 1.0;
+    ++evaluations;
+    if (std::abs(f_mid) < f_best) {
+      f_best = std::abs(f_mid);
+      best = mid;
+    }
+    if (f_mid == 0.0 || f_best <= kRootResidual * 1e-3) break;
+    if ((f_mid < 0.0) == (f_lo < 0.0)) {
+      lo = mid;
+      f_lo = f_mid;
+      if (side == -1) f_hi *= 0.5;
+      side = -1;
+    } else {
+      hi = mid;
+      f_hi = f_mid;
+      if (side == 1) f_lo *= 0.5;
+      side = 1;
+    }
+  }
+  return best;
 }
 
 /// Admissible intervals from sorted breakpoints in (0, 1): the sign of rho - 1 is
@@ -252,7 +322,15 @@ CriticalProbability critical_loss_probability(const Matrix& A, const Matrix& clo
                              [](double a, double b) { return std::abs(a - b) <= 1e-13; }),
                  breaks.end());
     result.candidates = breaks;
-    result.summary.iterations = static_cast<int>(breaks.size());
+    // Refine every root on rho itself (the pencil's roots can be inaccurate).
+    int evaluations = 0;
+    std::vector<double> refined(breaks.size());
+    for (std::size_t i = 0; i < breaks.size(); ++i)
+      refined[i] = refine_root(A, closed_loop, breaks[i], i == 0 ? 0.0 : breaks[i - 1],
+                               i + 1 == breaks.size() ? 1.0 : breaks[i + 1], options.spectral, evaluations);
+    std::sort(refined.begin(), refined.end());
+    breaks = refined;
+    result.summary.iterations = evaluations;
   } else {
     // Grid scan + bisection: features narrower than the grid can be missed.
     result.summary.method_used = "bisection";
@@ -300,7 +378,6 @@ CriticalProbability critical_loss_probability(const Matrix& A, const Matrix& clo
   if (result.stable_at_zero && !result.admissible.empty() && result.admissible.front().lower == 0.0)
     result.critical_p = result.admissible.front().upper;
   result.summary.method_requested = "auto";
-  result.summary.termination = Termination::kConverged;
   // Residual: how far rho is from 1 at the interval ends inside (0, 1) (each a root).
   double worst = 0;
   for (const LossInterval& piece : result.admissible)
@@ -308,6 +385,18 @@ CriticalProbability critical_loss_probability(const Matrix& A, const Matrix& clo
       if (end > 0.0 && end < 1.0)
         worst = std::max(worst, std::abs(rho_at(A, closed_loop, end, options.spectral) - 1.0));
   result.summary.relative_residual = worst;
+  // "converged" only when every end is a root to the tolerance.
+  if (worst <= kRootResidual) {
+    result.summary.termination = Termination::kConverged;
+  } else {
+    result.summary.termination = Termination::kMaxIterations;
+    char buffer[160];
+    std::snprintf(buffer, sizeof buffer,
+                  "root refinement stopped with |rho(T_p) - 1| = %.3g > %.0e at an interval end: "
+                  "the ends are estimates",
+                  worst, kRootResidual);
+    result.summary.message += (result.summary.message.empty() ? "" : "; ") + std::string(buffer);
+  }
   result.summary.seconds = seconds_since(start);
   return result;
 }

@@ -14,6 +14,7 @@
 #include <spawn.h>
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <chrono>
 #include <cmath>
@@ -247,9 +248,13 @@ TEST_F(DesignCli, MinNormFeasiblePlantSaysFeasible) {
 
 // ---- max-loss-tolerance ---------------------------------------------------------------------
 
+// The gain at Elia's limit is nearly marginal (rho(A - BL) ~ 0.99): the usable-gain
+// constraints are relaxed here (--margin 0, --cost-factor 1e300) to test that the optimiser
+// still gets there; MaxLossToleranceCartPoleReturnsAUsableGain tests the defaults.
 TEST_F(DesignCli, MaxLossTolerancePendulumReachesEliasLimit) {
   const std::string written = (work_ / "designed.json").string();
-  const json j = RunJson({"design", kPendulum, "--objective", "max-loss-tolerance", "--json", "--write-spec", written});
+  const json j = RunJson({"design", kPendulum, "--objective", "max-loss-tolerance", "--json", "--write-spec", written,
+                          "--margin", "0", "--cost-factor", "1e300"});
   ExpectProvenance(j, kPendulum);
   EXPECT_EQ(j["objective"], "max-loss-tolerance");
   EXPECT_EQ(j["found"], true);
@@ -789,6 +794,234 @@ TEST_F(DesignCliRegression, MarkovRegionAreaFollowsTheGain) {
   const double min_norm = DenseMarkovArea(A, A - B * ToMatrix(start["initial_gain"]), kAreaNodes);
   EXPECT_GE(designed, min_norm - kAreaAgreement)
       << "REGRESSION: the designed gain's area " << designed << " is below the min-norm start's " << min_norm;
+}
+
+// ---- usable gains, honest limits, clean specs (the 100 Hz cart-pole) ------------------------
+
+/// examples/cartpole-100hz.json: the cart-pole (M = 1 kg, m = 0.1 kg, l = 0.5 m) linearised
+/// upright and discretised by zero-order hold at dt = 0.01 s (the matrix exponential of
+/// [[Ac, Bc], [0, 0]] dt by its Taylor series, tools/cartpole_zoh.py), LQR weights
+/// Q = diag(1, 0.1, 10, 0.1), R = 1, Bernoulli p = 0.1. Eigenvalues of A: 1, 1,
+/// exp(+-sqrt((M + m) g / (M l)) dt) = 1.0476, 0.9546.
+const std::string kCartPole = Example("cartpole-100hz.json");
+/// The open-loop unstable eigenvalue exp(sqrt(21.582) * 0.01) (closed form above).
+const double kCartPoleUnstable = std::exp(std::sqrt(1.1 * 9.81 / 0.5) * 0.01);
+
+json ReadJsonFile(const std::string& path) { return json::parse(ReadFile(path)); }
+
+/// Every printed p* is at most every printed limit on p* (exact compare).
+::testing::AssertionResult NoPStarAboveItsBound(const json& j) {
+  if (!j["critical_p_exact"].is_number() || j["loss"]["model"] != "bernoulli") return ::testing::AssertionSuccess();
+  const double p = j["critical_p_exact"].get<double>();
+  std::vector<std::pair<std::string, json>> limits = {
+      {"limits.critical_p_upper_bound", j["limits"]["critical_p_upper_bound"]},
+      {"limits.critical_p_single_input", j["limits"]["critical_p_single_input"]}};
+  if (j["limits"]["critical_p_riccati"].is_object())
+    limits.push_back({"riccati upper", j["limits"]["critical_p_riccati"]["upper"]});
+  if (j["supremum"].is_object()) limits.push_back({"supremum", j["supremum"]["value"]});
+  for (const auto& [name, value] : limits)
+    if (value.is_number() && p > value.get<double>())
+      return ::testing::AssertionFailure() << "p* = " << p << " is above " << name << " = " << value;
+  return ::testing::AssertionSuccess();
+}
+
+/// A printed sentinel: -1 as a residual, 1e150.
+bool PrintsSentinel(const std::string& text) {
+  return text.find("-1.000e+00") != std::string::npos || text.find("residual -1") != std::string::npos ||
+         text.find("1e+150") != std::string::npos;
+}
+
+// The issue's case: max-loss-tolerance on the cart-pole returned rho(A - BL) = 1 - 2e-9 with
+// an LQ cost of 9e20. With the usable-gain constraints (defaults: margin 1 - sqrt(rho_ref),
+// cost factor 10) the gain keeps a stability margin and a bounded cost, p* never exceeds the
+// limits printed beside it, the supremum is a limit (attained: false), and the written spec
+// analyses cleanly.
+TEST_F(DesignCli, MaxLossToleranceCartPoleReturnsAUsableGain) {
+  const std::string written = (work_ / "designed.json").string();
+  const json j = RunJson({"design", kCartPole, "--objective", "max-loss-tolerance", "--json", "--write-spec", written,
+                          "--max-evaluations", "1000"});
+  ASSERT_EQ(j["found"], true) << j.dump(2);
+  ASSERT_TRUE(j["constraints"].is_object()) << j.dump(2);
+  const json& c = j["constraints"];
+  EXPECT_EQ(c["margin_defaulted"], true);
+  // The default margin: 1 - sqrt(rho of the reference gain).
+  EXPECT_NEAR(c["margin"].get<double>(), 1 - std::sqrt(c["reference_spectral_radius"].get<double>()), 4 * kEps);
+  // Independent re-check of both constraints on the returned gain (dense Kronecker here).
+  const json spec = ReadJsonFile(kCartPole);
+  const Eigen::MatrixXd A = ToMatrix(spec["plant"]["A"]);
+  const Eigen::MatrixXd B = ToMatrix(spec["plant"]["B"]);
+  const Eigen::MatrixXd L = ToMatrix(j["gain"]["L"]);
+  const Eigen::MatrixXd G = A - B * L;
+  const double rho_G = G.eigenvalues().cwiseAbs().maxCoeff();
+  EXPECT_LE(rho_G, c["spectral_radius_bound"].get<double>() + 1e-9) << "the stability margin is kept";
+  EXPECT_LT(rho_G, 1 - 1e-3) << "not nearly marginal (the issue's gain had 1 - 2e-9)";
+  const Eigen::MatrixXd Q = Eigen::Vector4d(1, 0.1, 10, 0.1).asDiagonal();
+  const double cost = DenseCost(A, B, Q, kR1, Eigen::MatrixXd::Identity(4, 4), L, 0.1);
+  EXPECT_LE(cost, c["cost_bound"].get<double>() * (1 + 1e-8)) << "the LQ cost bound is kept";
+  EXPECT_TRUE(Near(j["lq_cost"], cost, 1e-7));
+  // The limits and their honesty.
+  EXPECT_TRUE(NoPStarAboveItsBound(j));
+  ASSERT_TRUE(j["supremum"].is_object());
+  EXPECT_EQ(j["supremum"]["attained"], false);
+  EXPECT_NEAR(j["supremum"]["value"].get<double>(), 1 / (kCartPoleUnstable * kCartPoleUnstable), 1e-12)
+      << "Elia's single-input supremum 1/prod|lambda_u|^2 (the eigenvalues 1 add factors of 1)";
+  ASSERT_TRUE(j["supremum_fraction"].is_number());
+  EXPECT_NEAR(j["supremum_fraction"].get<double>(),
+              j["critical_p_exact"].get<double>() / j["supremum"]["value"].get<double>(), 4 * kEps);
+  // p* improves on the reference gain's (the intermittent LQ gain is one of the starts).
+  const json ref = StartNamed(j, "intermittent-lqr");
+  ASSERT_TRUE(ref.is_object()) << j["summary"].dump(2);
+  EXPECT_GE(j["critical_p_exact"].get<double>(), ref["initial_value"].get<double>());
+  // p*(L) is a root of rho(T_p) = 1 (dense check here).
+  EXPECT_NEAR(DenseRho(A, G, j["critical_p_exact"].get<double>()), 1.0, kRhoAtCritical);
+  EXPECT_EQ(j["recovery"]["nearly_marginal"], false) << j["recovery"].dump();
+  // The written spec analyses cleanly, and lyapunov prints no sentinel.
+  const RunResult analyzed = Run({"analyze", written});
+  EXPECT_EQ(analyzed.exit_code, 0) << analyzed.err;
+  EXPECT_FALSE(PrintsSentinel(analyzed.out)) << analyzed.out;
+  const RunResult lyap = Run({"lyapunov", written});
+  EXPECT_EQ(lyap.exit_code, 0) << lyap.err;
+  EXPECT_FALSE(PrintsSentinel(lyap.out)) << lyap.out;
+  // The text report states the supremum as a limit and p* as a fraction of it.
+  const RunResult text = Run({"design", kCartPole, "--objective", "max-loss-tolerance", "--max-evaluations", "300"});
+  EXPECT_EQ(text.exit_code, 0) << text.err;
+  EXPECT_NE(text.out.find("% of the limit sup p*"), std::string::npos) << text.out;
+  EXPECT_NE(text.out.find("usable gain"), std::string::npos) << text.out;
+}
+
+// Looser constraints trade usability for tolerance: a 100x cost factor reaches at least the
+// p* of cost factor 1; --margin and --cost-factor are validated (exit 2 naming the flag).
+TEST_F(DesignCli, MarginAndCostFactorFlags) {
+  const json tight = RunJson({"design", kCartPole, "--objective", "max-loss-tolerance", "--json", "--cost-factor", "1",
+                              "--max-evaluations", "300"});
+  const json loose = RunJson({"design", kCartPole, "--objective", "max-loss-tolerance", "--json", "--cost-factor", "100",
+                              "--margin", "1e-4", "--max-evaluations", "300"});
+  ASSERT_EQ(tight["found"], true) << tight.dump(2);
+  ASSERT_EQ(loose["found"], true) << loose.dump(2);
+  EXPECT_EQ(loose["constraints"]["margin_defaulted"], false);
+  EXPECT_EQ(loose["constraints"]["margin"], 1e-4);
+  EXPECT_EQ(loose["constraints"]["cost_factor"], 100.0);
+  // Cost factor 1: only the optimal LQ cost is allowed.
+  EXPECT_LE(tight["lq_cost"].get<double>(), tight["constraints"]["reference_cost"].get<double>() * (1 + 1e-8));
+  EXPECT_GE(loose["critical_p_exact"].get<double>(), tight["critical_p_exact"].get<double>());
+  EXPECT_TRUE(NoPStarAboveItsBound(tight));
+  EXPECT_TRUE(NoPStarAboveItsBound(loose));
+  for (const auto& [flag, value] :
+       {std::pair{"--margin", "1"}, std::pair{"--margin", "-0.1"}, std::pair{"--cost-factor", "0.5"}}) {
+    const RunResult r = Run({"design", kCartPole, "--objective", "max-loss-tolerance", flag, value});
+    EXPECT_EQ(r.exit_code, 2) << flag << " " << value << ": " << r.err;
+    EXPECT_NE(r.err.find(flag), std::string::npos) << r.err;
+  }
+}
+
+// "Nearly marginal" is relative: the cart-pole's intermittent LQ loop at 100 Hz (rho =
+// 0.99417, tau = -1/ln rho ~ 171 steps = 1.71 s, against the open loop's unstable
+// 1/ln 1.0476 = 21.5 steps) is not flagged; a loop with rho = 1 - 2e-9 (tau = 5e8 steps) is.
+TEST_F(DesignCli, NearlyMarginalIsATimeConstantWarning) {
+  const json j = RunJson({"design", kCartPole, "--objective", "lqr", "--json"});
+  ASSERT_EQ(j["found"], true);
+  const double rho = j["closed_loop_spectral_radius"].get<double>();
+  const json& r = j["recovery"];
+  EXPECT_NEAR(r["time_constant_steps"].get<double>(), -1 / std::log(rho), 1e-9);
+  EXPECT_NEAR(r["time_constant_seconds"].get<double>(), -0.01 / std::log(rho), 1e-11) << "dt = 0.01 s from plant.dt";
+  EXPECT_NEAR(r["open_loop_time_constant_steps"].get<double>(), 1 / std::log(kCartPoleUnstable), 1e-9);
+  EXPECT_EQ(r["nearly_marginal"], false) << r.dump();
+  EXPECT_GT(rho, 0.95) << "premise: the old absolute rule (rho > 0.95) fired here";
+  const RunResult text = Run({"design", kCartPole, "--objective", "lqr"});
+  EXPECT_EQ(text.exit_code, 0);
+  EXPECT_EQ(text.out.find("nearly marginal"), std::string::npos) << text.out;
+  EXPECT_NE(text.out.find(" s (open loop unstable time constant"), std::string::npos) << text.out;
+
+  // min-norm on A = diag(2, 1 - 2e-9), B = e1: L = B^+ A = [2, 0] and A - BL = diag(0, 1 - 2e-9)
+  // (closed form), tau = -1/ln(1 - 2e-9) = 5e8 steps > 1e6.
+  const std::string slow = WriteSpec("slow.json", R"({"name": "slow", "plant": {"A": [[2, 0], [0, 0.999999998]],
+      "B": [[1], [0]], "dt": 0.001}, "loss": {"model": "bernoulli", "p": 0.1}})");
+  const json s = RunJson({"design", slow, "--objective", "min-norm", "--json"});
+  EXPECT_EQ(s["recovery"]["nearly_marginal"], true) << s["recovery"].dump();
+  EXPECT_NEAR(s["recovery"]["time_constant_steps"].get<double>(), 5e8, 5e8 * 1e-6);
+  const RunResult slow_text = Run({"design", slow, "--objective", "min-norm"});
+  EXPECT_NE(slow_text.out.find("nearly marginal"), std::string::npos) << slow_text.out;
+}
+
+// Every spec --write-spec writes analyses cleanly (exit 0, no sentinel, no NaN): every
+// objective on every example, the 100 Hz cart-pole included. The optimisers get a small
+// budget (--max-evaluations 30) to keep the test fast; a budget stop must then say so
+// (termination max_iterations), never "converged".
+TEST_F(DesignCli, EveryWrittenSpecAnalysesCleanly) {
+  std::vector<std::string> examples;
+  for (const auto& entry : fs::directory_iterator(Example("")))
+    if (entry.path().extension() == ".json") examples.push_back(entry.path().string());
+  std::sort(examples.begin(), examples.end());
+  ASSERT_GE(examples.size(), 7u);
+  int written_count = 0, runs = 0;
+  for (const std::string& example : examples)
+    for (const std::string objective :
+         {"lqr", "min-norm", "norm-constrained-lqr", "max-loss-tolerance", "min-cost-at-loss"}) {
+      const std::string out = (work_ / ("w-" + std::to_string(runs++) + ".json")).string();
+      std::vector<std::string> args = {"design", example, "--objective", objective, "--json", "--write-spec", out,
+                                       "--max-evaluations", "30"};
+      if (objective == "min-cost-at-loss") args.insert(args.end(), {"--p-required", "0.01"});
+      const RunResult r = Run(args);
+      ASSERT_EQ(r.exit_code, 0) << r.command << "\n" << r.err;
+      const json j = json::parse(r.out);
+      EXPECT_TRUE(NoPStarAboveItsBound(j)) << r.command;
+      if (j["summary"]["termination"] == "converged")
+        EXPECT_EQ(j["summary"]["message"].get<std::string>().find("evaluation limit"), std::string::npos) << r.command;
+      if (!j["found"].get<bool>()) continue;
+      ASSERT_TRUE(fs::exists(out)) << r.command;
+      ++written_count;
+      const RunResult analyzed = Run({"analyze", out});
+      EXPECT_EQ(analyzed.exit_code, 0) << r.command << " -> analyze:\n" << analyzed.err;
+      EXPECT_FALSE(PrintsSentinel(analyzed.out)) << r.command << " -> analyze:\n" << analyzed.out;
+      const RunResult analyzed_json = Run({"analyze", out, "--json"});
+      EXPECT_EQ(analyzed_json.exit_code, 0) << analyzed_json.err;
+    }
+  EXPECT_GE(written_count, 20) << "most objectives find a gain on the examples (25 of 35 when this was written)";
+}
+
+// A valid but ill-conditioned spec is a status, never exit 1: G = [[1 - 1e-10, 1e3], [0, 0.5]]
+// (A = [[1.5, 1e3], [0, 0.5]], B = e1, L = [0.5 + 1e-10, 0]) has rho(G) = 1 - 1e-10 < 1 with
+// entries of G (x) G up to 1e6, so I - T_0 has pivots ~1e-10 against ~1e6: the dense LU's rank
+// test called it singular ("internal error: steady-state solve failed although rho < 1").
+TEST_F(DesignCli, IllConditionedSteadyStateIsAStatusNotAnInternalError) {
+  const std::string spec = WriteSpec("ill.json", R"({"name": "ill", "plant": {"A": [[1.5, 1000], [0, 0.5]], "B": [[1], [0]]},
+      "gain": {"L": [[0.5000000001, 0]]}, "loss": {"model": "bernoulli", "p": 0}})");
+  const RunResult text = Run({"analyze", spec});
+  EXPECT_EQ(text.exit_code, 0) << text.err;
+  EXPECT_FALSE(PrintsSentinel(text.out)) << text.out;
+  const json j = RunJson({"analyze", spec, "--json"});
+  ASSERT_TRUE(j["bernoulli"]["steady_state_summary"].is_object()) << j.dump(2);
+  const json& s = j["bernoulli"]["steady_state_summary"];
+  EXPECT_TRUE(s["relative_residual"].is_number()) << s.dump();
+  // Either converged with a residual at most 1e-8, or an estimate that says so.
+  if (s["termination"] == "converged") {
+    EXPECT_LE(s["relative_residual"].get<double>(), 1e-8) << s.dump();
+  } else {
+    EXPECT_NE(s["message"].get<std::string>().find("ill-conditioned"), std::string::npos) << s.dump();
+  }
+  EXPECT_NE(s["message"].get<std::string>().find("condition"), std::string::npos) << "a condition warning: " << s.dump();
+  const RunResult lyap = Run({"lyapunov", spec, "--p", "0"});
+  EXPECT_EQ(lyap.exit_code, 0) << lyap.err;
+  EXPECT_FALSE(PrintsSentinel(lyap.out)) << lyap.out;
+  const RunResult lyap_json = Run({"lyapunov", spec, "--p", "0", "--json"});
+  EXPECT_EQ(lyap_json.exit_code, 0) << lyap_json.err;
+}
+
+// An exact answer that was not: A = diag(1e8, 1e-8), B = [1; 1], p = 1.3e-16. The pencil's
+// root was 1.57e-16 (rho at p = 1.3e-16 is 1.3), reported as converged with residual 0.57.
+// rho(T_p) ~ p rho(A)^2 = p 1e16 dominates, so p* = 1e-16 to ~1e-6 relative. A p* must be
+// a root (|rho(T_p*) - 1| <= 1e-10) whenever the summary says converged.
+TEST_F(DesignCli, AnExactCriticalProbabilityIsARoot) {
+  const std::string spec = WriteSpec("wide.json", R"({"name": "wide", "plant": {"A": [[1e8, 0], [0, 1e-8]], "B": [[1], [1]]},
+      "loss": {"model": "bernoulli", "p": 1.3e-16}})");
+  const json j = RunJson({"analyze", spec, "--json"});
+  const double p_star = j["bernoulli"]["critical_p_exact"].get<double>();
+  EXPECT_NEAR(p_star, 1e-16, 1e-16 * 1e-6) << j["bernoulli"].dump(2);
+  const json& s = j["bernoulli"]["critical_p_summary"];
+  if (s["termination"] == "converged") {
+    EXPECT_LE(s["relative_residual"].get<double>(), 1e-10) << s.dump();
+  }
+  EXPECT_EQ(j["bernoulli"]["mean_square_stable"], false) << "p = 1.3e-16 > p* = 1e-16";
 }
 
 }  // namespace

@@ -5,6 +5,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
+#include <sstream>
+#include <set>
 
 #include "apps/cli_runner.hpp"
 #include "covop/core/spec.hpp"
@@ -203,7 +206,6 @@ TEST_F(CliIdentify, BadInputExitsTwoAndWritesNothing) {
       {{"identify", good, "--write-spec", spec, "--robust-scale", "-2"}, "--robust-scale"},
       // Huber weights a / ||r_k|| ~ 1e-12 sum below n + m: W cannot be estimated.
       {{"identify", good, "--write-spec", spec, "--robust", "huber", "--robust-scale", "1e-12"}, "--robust-scale"},
-      {{"identify", good}, "command line"},  // --write-spec is required
   };
   const std::set<std::string> before = WorkFiles();
   for (auto [args, field] : cases) {
@@ -216,6 +218,101 @@ TEST_F(CliIdentify, BadInputExitsTwoAndWritesNothing) {
     EXPECT_TRUE(r.out.empty()) << r.command << "\n" << r.out;
     EXPECT_EQ(WorkFiles(), before) << r.command;  // no spec, no temporary file
   }
+}
+
+
+/// Rewrites a `covop simulate --log` CSV (k,x1..x4,u1,received) keeping only the state
+/// columns `keep` (1-based) and renaming them x1, x2, ...
+std::string KeepStateColumns(const std::string& text, const std::vector<int>& keep, int n) {
+  std::istringstream in(text);
+  std::ostringstream out;
+  bool header = true;
+  for (std::string line; std::getline(in, line);) {
+    if (line.empty()) continue;
+    std::vector<std::string> cells;
+    std::stringstream row(line);
+    for (std::string cell; std::getline(row, cell, ',');) cells.push_back(cell);
+    std::vector<std::string> kept = {cells[0]};
+    for (std::size_t i = 0; i < keep.size(); ++i) kept.push_back(header ? "x" + std::to_string(i + 1) : cells[keep[i]]);
+    for (std::size_t c = 1 + n; c < cells.size(); ++c) kept.push_back(cells[c]);
+    for (std::size_t c = 0; c < kept.size(); ++c) out << (c ? "," : "") << kept[c];
+    out << "\n";
+    header = false;
+  }
+  return out.str();
+}
+
+// The case: a log of the 4-state cart-pole holding only the position and the angle
+// was identified as a stable 2-state model with p* = 1. Now it is refused (exit 2, field
+// "log", a message that says why), or identified with a loud warning on request.
+TEST_F(CliIdentify, APartialStateLogIsRefusedOrWarnedLoudly) {
+  const std::string full = SimulateLog(Example("cartpole-100hz.json"), "cartpole.csv");
+  const std::string partial = WriteSpec("partial.csv", KeepStateColumns(ReadFile(full), {1, 3}, 4));
+  const RunResult refused = Run({"identify", partial, "--json"});
+  EXPECT_EQ(refused.exit_code, 2) << refused.err;
+  const json error = ErrorObject(refused.err);
+  ASSERT_TRUE(error.is_object()) << refused.err;
+  EXPECT_EQ(error["error"]["field"], "log");
+  EXPECT_NE(refused.err.find("full state"), std::string::npos) << refused.err;
+  EXPECT_TRUE(refused.out.empty());
+
+  const json allowed = RunJson({"identify", partial, "--allow-partial-state", "--json"});
+  EXPECT_EQ(allowed["full_state"]["passed"], false);
+  EXPECT_EQ(allowed["full_state"]["allowed_partial"], true);
+  ASSERT_FALSE(allowed["warnings"].empty());
+  EXPECT_EQ(allowed["warnings"][0].get<std::string>().rfind("PARTIAL STATE", 0), 0u) << allowed["warnings"].dump();
+  const RunResult text = Run({"identify", partial, "--allow-partial-state"});
+  EXPECT_EQ(text.exit_code, 0) << text.err;
+  EXPECT_NE(text.out.find("warning: PARTIAL STATE"), std::string::npos) << text.out;
+  EXPECT_NE(text.out.find("full state: NOT consistent"), std::string::npos) << text.out;
+
+  // The full log passes, and its p* comes with an interval that holds the point estimate.
+  const json ok = RunJson({"identify", full, "--json"});
+  EXPECT_EQ(ok["full_state"]["passed"], true) << ok["full_state"].dump();
+  ASSERT_TRUE(ok["critical_p"].is_object());
+  EXPECT_LE(ok["critical_p"]["lower"].get<double>(), ok["critical_p"]["estimate"].get<double>());
+  EXPECT_GE(ok["critical_p"]["upper"].get<double>(), ok["critical_p"]["estimate"].get<double>());
+}
+
+// Without --write-spec the estimate is printed and nothing is written; a log with its own
+// header is read through --columns (here the pendulum log with the header
+// t,pos,vel,force,received and times in seconds) and gives the same estimates.
+TEST_F(CliIdentify, NamedColumnsAndNoSpecWritten) {
+  const std::string log = SimulateLog(Example("pendulum-2x2.json"), "pendulum.csv");
+  const std::set<std::string> before = WorkFiles();
+  const json plain = RunJson({"identify", log, "--json"});
+  EXPECT_TRUE(plain["spec_path"].is_null());
+  EXPECT_EQ(WorkFiles(), before) << "nothing written without --write-spec";
+  ASSERT_TRUE(plain["critical_p"].is_object());
+  const RunResult text = Run({"identify", log});
+  EXPECT_EQ(text.exit_code, 0) << text.err;
+  EXPECT_NE(text.out.find("no spec written"), std::string::npos) << text.out;
+  EXPECT_NE(text.out.find("95 % interval"), std::string::npos) << text.out;
+
+  // The same log with named columns: t in seconds (dt = 0.01), an extra column ignored.
+  std::istringstream in(ReadFile(log));
+  std::ostringstream named;
+  named << "t,pos,vel,force,received,note\n";
+  std::string line;
+  std::getline(in, line);  // k,x1,x2,u1,received
+  for (int k = 0; std::getline(in, line); ++k) {
+    if (line.empty()) continue;
+    char t[32];
+    std::snprintf(t, sizeof t, "%.2f", 0.01 * k);
+    named << t << line.substr(line.find(',')) << ",x\n";
+  }
+  const std::string renamed = WriteSpec("named.csv", named.str());
+  const json mapped =
+      RunJson({"identify", renamed, "--columns", "k=t,x1=pos,x2=vel,u1=force,received=received", "--json"});
+  EXPECT_EQ(mapped["A"], plain["A"]);
+  EXPECT_EQ(mapped["B"], plain["B"]);
+  EXPECT_EQ(mapped["loss"]["p"], plain["loss"]["p"]);
+  const RunResult bad = Run({"identify", renamed, "--columns", "x1=pos,received=received", "--json"});
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_EQ(ErrorObject(bad.err)["error"]["field"], "--columns") << bad.err;
+  const RunResult unmapped = Run({"identify", renamed, "--json"});
+  EXPECT_EQ(unmapped.exit_code, 2);
+  EXPECT_NE(unmapped.err.find("--columns"), std::string::npos) << "the header error points at --columns: " << unmapped.err;
 }
 
 }  // namespace

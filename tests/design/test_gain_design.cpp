@@ -154,9 +154,13 @@ TEST(SpectralNormGradient, MatchesFiniteDifferences) {
 
 TEST(MaxLossTolerance, PendulumReachesEliaLimit) {
   // Issue 5: p* within 1e-6 of 1/(1.2 * 1.1)^2 = 0.573921028466, at a finite gain, against
-  // the LQR gain's 0.413218139362.
+  // the LQR gain's 0.413218139362. The gain that gets there is nearly marginal (rho(A - BL)
+  // ~ 0.99), so the usable-gain constraints are relaxed here (margin 0, no cost bound to
+  // speak of); the defaults are tested below.
   DesignOptions options;
   options.objective = DesignObjective::kMaxLossTolerance;
+  options.margin = 0;
+  options.cost_factor = 1e300;
   const DesignProblem problem = pendulum(0.1);
   const DesignResult r = design_gain(problem, options);
   ASSERT_TRUE(r.found) << r.summary.message;
@@ -176,6 +180,27 @@ TEST(MaxLossTolerance, PendulumReachesEliaLimit) {
   EXPECT_TRUE(lqr_start);
   EXPECT_GE(r.summary.starts.size(), 3u);
   EXPECT_FALSE(r.summary.winner.empty());
+  expect_reverified(problem, r);
+}
+
+TEST(MaxLossTolerance, PendulumDefaultsKeepTheMargin) {
+  // With the default constraints the gain recovers at most twice as slowly as the optimal
+  // intermittent LQ gain and costs at most 10 times as much: p* lies between the LQ gain's
+  // and Elia's supremum, and the constraint that binds is reported.
+  DesignOptions options;
+  options.objective = DesignObjective::kMaxLossTolerance;
+  const DesignProblem problem = pendulum(0.1);
+  const DesignResult r = design_gain(problem, options);
+  ASSERT_TRUE(r.found) << r.summary.message;
+  ASSERT_TRUE(r.constraints);
+  EXPECT_LE(r.closed_loop_spectral_radius, 1 - r.constraints->margin + 1e-9);
+  ASSERT_TRUE(r.lq_cost);
+  EXPECT_LE(*r.lq_cost, 10 * r.constraints->reference_cost * (1 + 1e-8));
+  const IntermittentLqResult lq = intermittent_lqr(problem.A, problem.B, problem.Q, problem.R, problem.W, problem.loss);
+  const double p_lq = lyapunov::critical_loss_probability(problem.A, Matrix(problem.A - problem.B * lq.L)).critical_p;
+  EXPECT_GE(*r.critical_p_exact, p_lq);
+  EXPECT_LT(*r.critical_p_exact, 0.573921028466);
+  EXPECT_TRUE(r.constraints->margin_active || r.constraints->cost_active) << "the optimum sits on a constraint";
   expect_reverified(problem, r);
 }
 
@@ -406,6 +431,159 @@ TEST(NloptDriver, ReportsInfeasibleStopsAndMapsResults) {
   OptimizationOptions unknown;
   unknown.algorithm = "LD_NOPE";
   EXPECT_THROW(minimize(problem, Vector::Zero(2), unknown), std::invalid_argument);
+}
+
+
+// ---- usable gains (the 100 Hz cart-pole) ------------------------------------------------------
+
+/// The cart-pole (M = 1 kg, m = 0.1 kg, l = 0.5 m, g = 9.81) linearised upright, state
+/// [x, x', theta, theta'], input the force: x'' = (u - m g theta)/M, theta'' =
+/// ((M + m) g theta - u)/(M l). Discretised by zero-order hold at dt = 0.01 s: the
+/// matrix exponential of [[Ac, Bc], [0, 0]] dt, by its Taylor series (the norm of the
+/// argument is < 0.25, so 30 terms reach round-off), as tools/cartpole_zoh.py does.
+DesignProblem cartpole_100hz(double p) {
+  const double M = 1, m = 0.1, l = 0.5, g = 9.81, dt = 0.01;
+  Matrix Z = Matrix::Zero(5, 5);
+  Z(0, 1) = 1;
+  Z(1, 2) = -m * g / M;
+  Z(2, 3) = 1;
+  Z(3, 2) = (M + m) * g / (M * l);
+  Z(1, 4) = 1 / M;
+  Z(3, 4) = -1 / (M * l);
+  Z *= dt;
+  Matrix E = Matrix::Identity(5, 5), term = Matrix::Identity(5, 5);
+  for (int k = 1; k <= 30; ++k) {
+    term = term * Z / k;
+    E += term;
+  }
+  DesignProblem problem;
+  problem.A = E.topLeftCorner(4, 4);
+  problem.B = E.topRightCorner(4, 1);
+  problem.W = I(4);
+  problem.Q = Vector((Vector(4) << 1, 0.1, 10, 0.1).finished()).asDiagonal();
+  problem.R = I(1);
+  problem.loss = LossChain::bernoulli_loss(p);
+  problem.spec_gain = dlqr(problem.A, problem.B, problem.Q, problem.R).L;
+  return problem;
+}
+
+TEST(MaxLossTolerance, CartPoleGainKeepsItsMarginAndCost) {
+  // Unconstrained, the supremum 1/1.0476^2 is approached by rho(A - BL) -> 1 with LQ cost
+  // -> infinity (the issue's gain: 1 - 2e-9, 9e20). With the defaults (margin
+  // 1 - sqrt(rho_ref), cost factor 10) the gain is usable, recomputed here independently.
+  const DesignProblem problem = cartpole_100hz(0.1);
+  // Premise: the eigenvalues of A are 1, 1, exp(+-sqrt(21.582) 0.01) (closed form).
+  const double unstable = std::exp(std::sqrt(1.1 * 9.81 / 0.5) * 0.01);
+  EXPECT_NEAR(spectral_radius(problem.A), unstable, 1e-12);
+  DesignOptions options;
+  options.objective = DesignObjective::kMaxLossTolerance;
+  options.max_evaluations = 1000;  // per start and stage: enough to beat the reference, fast
+  const DesignResult r = design_gain(problem, options);
+  ASSERT_TRUE(r.found) << r.summary.message;
+  ASSERT_TRUE(r.constraints);
+  const IntermittentLqResult ref = intermittent_lqr(problem.A, problem.B, problem.Q, problem.R, problem.W, problem.loss);
+  ASSERT_TRUE(ref.summary.converged() && ref.cost);
+  const double rho_ref = spectral_radius(Matrix(problem.A - problem.B * ref.L));
+  EXPECT_NEAR(r.constraints->margin, 1 - std::sqrt(rho_ref), 1e-12);
+  EXPECT_NEAR(r.constraints->reference_cost, *ref.cost, 1e-9 * *ref.cost);
+  const double rho = spectral_radius(Matrix(problem.A - problem.B * r.L));
+  EXPECT_LE(rho, 1 - r.constraints->margin + 1e-9);
+  const LqEvaluation ev = evaluate_lq(problem.A, problem.B, problem.Q, problem.R, problem.W, problem.loss, r.L);
+  ASSERT_TRUE(ev.cost);
+  EXPECT_LE(*ev.cost, 10 * *ref.cost * (1 + 1e-8));
+  // Better than the reference, below the supremum (exact compare), reported as a fraction.
+  const double p_ref = lyapunov::critical_loss_probability(problem.A, Matrix(problem.A - problem.B * ref.L)).critical_p;
+  EXPECT_GE(*r.critical_p_exact, p_ref);
+  ASSERT_TRUE(r.supremum && r.supremum_fraction);
+  EXPECT_NEAR(*r.supremum, 1 / (unstable * unstable), 1e-12);
+  EXPECT_LE(*r.critical_p_exact, *r.supremum);
+  EXPECT_DOUBLE_EQ(*r.supremum_fraction, *r.critical_p_exact / *r.supremum);
+  // The steady state at the spec's losses is well conditioned enough to be converged.
+  const auto steady = lyapunov::solve_generalized_lyapunov(
+      lyapunov::BernoulliOperator(problem.A, problem.A - problem.B * r.L, 0.1), problem.W);
+  EXPECT_TRUE(steady.summary.converged()) << steady.summary.brief();
+  expect_reverified(problem, r);
+}
+
+TEST(MaxLossTolerance, NoPStarAboveItsPrintedLimitEvenUnconstrained) {
+  // margin 0 and a huge cost factor bring back the nearly marginal optimum; whatever the
+  // root's round-off, p* is never above the limits reported beside it (clamped, with a note).
+  const DesignProblem problem = cartpole_100hz(0.1);
+  DesignOptions options;
+  options.objective = DesignObjective::kMaxLossTolerance;
+  options.margin = 0;
+  options.cost_factor = 1e300;
+  options.max_evaluations = 500;
+  const DesignResult r = design_gain(problem, options);
+  ASSERT_TRUE(r.found);
+  ASSERT_TRUE(r.limits.critical_p_single_input);
+  EXPECT_LE(*r.critical_p_exact, *r.limits.critical_p_single_input);
+  EXPECT_LE(*r.critical_p_exact, r.limits.critical_p_upper_bound);
+  if (r.clamp_note) {
+    EXPECT_EQ(*r.critical_p_exact, *r.limits.critical_p_single_input);
+  }
+}
+
+TEST(DesignSummary, AnEvaluationLimitIsNotConvergence) {
+  // examples/two-input-3x3-markov.json with 5 evaluations per stage: the winner cannot have
+  // converged, and the summary says it stopped on the evaluation limit.
+  const Matrix A = make(3, 3, {1.1, 0.3, 0.0, 0.0, 0.8, 0.4, 0.2, 0.0, 1.05});
+  const Matrix B = make(3, 2, {1.0, 0.0, 0.0, 0.0, 0.0, 1.0});
+  DesignProblem problem;
+  problem.A = A;
+  problem.B = B;
+  problem.W = problem.Q = I(3);
+  problem.R = I(2);
+  problem.loss = LossChain::markov_loss(0.1, 0.6);
+  DesignOptions options;
+  options.objective = DesignObjective::kMaxLossTolerance;
+  options.riccati_bracket = false;
+  options.max_evaluations = 5;
+  double last = -1;
+  int calls = 0;
+  options.progress = [&](double f) {
+    EXPECT_GE(f, last - 1e-12) << "progress never goes back";
+    EXPECT_LE(f, 1.0);
+    last = f;
+    ++calls;
+  };
+  const DesignResult r = design_gain(problem, options);
+  ASSERT_TRUE(r.found) << r.summary.message;
+  EXPECT_EQ(r.summary.termination, Termination::kMaxIterations) << r.summary.message;
+  EXPECT_NE(r.summary.message.find("evaluation limit"), std::string::npos) << r.summary.message;
+  EXPECT_GT(calls, 1);
+  EXPECT_EQ(last, 1.0);
+}
+
+TEST(DesignOptions, MarginAndCostFactorAreValidated) {
+  DesignOptions options;
+  options.margin = 1;
+  EXPECT_THROW(options.validate(), InputError);
+  options.margin = -1e-3;
+  EXPECT_THROW(options.validate(), InputError);
+  options.margin = 0.01;
+  options.cost_factor = 0.99;
+  try {
+    options.validate();
+    ADD_FAILURE() << "cost factor below 1 accepted";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.field(), "--cost-factor");
+  }
+}
+
+TEST(SpectralRadiusGradient, MatchesFiniteDifferences) {
+  // d rho(A - BL)/dL from the top eigenpair vs central differences, on the pendulum with a
+  // gain whose closed-loop eigenvalues are real and distinct (a simple top eigenvalue).
+  const Matrix L0 = make(1, 2, {0.3, 1.0});
+  Matrix gradient;
+  const double rho = spectral_radius_with_gradient(kPendulumA, kPendulumB, L0, &gradient);
+  EXPECT_NEAR(rho, spectral_radius(Matrix(kPendulumA - kPendulumB * L0)), 1e-14);
+  const ScalarFunction f = [](const Vector& x, Vector*) {
+    return spectral_radius(Matrix(kPendulumA - kPendulumB * Eigen::Map<const Matrix>(x.data(), 1, 2)));
+  };
+  const Vector numeric = finite_difference_gradient(f, Eigen::Map<const Vector>(L0.data(), 2));
+  const Vector analytic = Eigen::Map<const Vector>(gradient.data(), 2);
+  EXPECT_LT((analytic - numeric).norm(), kFiniteDifference * analytic.norm());
 }
 
 }  // namespace

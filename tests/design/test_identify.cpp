@@ -19,7 +19,9 @@
 #include "covop/core/errors.hpp"
 #include "covop/core/random.hpp"
 #include "covop/core/spec.hpp"
+#include "covop/design/dare.hpp"
 #include "covop/design/identify.hpp"
+#include "covop/lyapunov/stability.hpp"
 #include "support/matrices.hpp"
 
 namespace covop::design {
@@ -648,6 +650,155 @@ TEST_F(LogCsv, BadRows) {
   ExpectBad("k,x1,u1,received\n0.5,1,2,1\n1,1,0,0\n", "line 2: k: expected an integer, got '0.5'");
   ExpectBad("k,x1,u1,received\n0,1,2,2\n1,1,0,0\n", "line 2: received: expected 0 or 1, got '2'");
   ExpectBad("k,x1,u1,received\n0,1,2,1\n1,1,0,yes\n", "line 3: received: expected 0 or 1, got 'yes'");
+}
+
+
+// ---- the full-state test, p* with an interval, named columns ------------------------------
+
+/// The 100 Hz cart-pole (M = 1 kg, m = 0.1 kg, l = 0.5 m; ZOH at dt = 0.01 s by the Taylor
+/// series of the matrix exponential of [[Ac, Bc], [0, 0]] dt, 30 terms, as
+/// tools/cartpole_zoh.py does) under its LQR gain (Q = diag(1, 0.1, 10, 0.1), R = 1),
+/// process noise W = diag(1e-4, 1e-2, 1e-4, 1e-2)^2: small on the positions, larger on the
+/// velocities (a force disturbance), so the velocities are visible in x_k - x_{k-1}.
+Loop cartpole_loop() {
+  const double M = 1, m = 0.1, l = 0.5, g = 9.81, dt = 0.01;
+  Matrix Z = Matrix::Zero(5, 5);
+  Z(0, 1) = 1;
+  Z(1, 2) = -m * g / M;
+  Z(2, 3) = 1;
+  Z(3, 2) = (M + m) * g / (M * l);
+  Z(1, 4) = 1 / M;
+  Z(3, 4) = -1 / (M * l);
+  Z *= dt;
+  Matrix E = Matrix::Identity(5, 5), term = Matrix::Identity(5, 5);
+  for (int k = 1; k <= 30; ++k) {
+    term = term * Z / k;
+    E += term;
+  }
+  Loop loop;
+  loop.A = E.topLeftCorner(4, 4);
+  loop.B = E.topRightCorner(4, 1);
+  const Matrix Q = Vector((Vector(4) << 1, 0.1, 10, 0.1).finished()).asDiagonal();
+  loop.L = dlqr(loop.A, loop.B, Q, Matrix::Identity(1, 1)).L;
+  loop.W_sqrt = Vector((Vector(4) << 1e-4, 1e-2, 1e-4, 1e-2).finished()).asDiagonal();
+  return loop;
+}
+
+/// Only the rows `keep` of the log's states (a log that does not hold the full state).
+LogData keep_states(const LogData& log, const std::vector<int>& keep) {
+  LogData out = log;
+  out.x.resize(static_cast<Eigen::Index>(keep.size()), log.x.cols());
+  for (std::size_t i = 0; i < keep.size(); ++i) out.x.row(static_cast<Eigen::Index>(i)) = log.x.row(keep[i]);
+  return out;
+}
+
+TEST(FullStateTest, TheFullCartPoleLogPasses) {
+  const Loop loop = cartpole_loop();
+  const LogData log = simulate_log(loop, bernoulli_switch(5000, 0.2, 31), 31);
+  const Identification id = identify(log);
+  EXPECT_TRUE(id.full_state.passed) << id.full_state.reason;
+  // White residuals: Q ~ chi^2(n^2 H) has mean n^2 H = 160 and SD sqrt(2 160) = 17.9.
+  EXPECT_EQ(id.full_state.whiteness_dof, 16 * kWhitenessLags);
+  EXPECT_LT(id.full_state.whiteness_z, 4.0);
+  EXPECT_TRUE(!id.full_state.gain_lag_z) << "an exact state feedback: no evidence either way";
+}
+
+TEST(FullStateTest, PositionAndAngleOnlyIsRefused) {
+  // The case: only x and theta of the 4-state cart-pole were logged. Identified as
+  // a 2-state model it looked stable with p* = 1 and a gain residual of 0.38. Here the
+  // missing velocities make the residuals strongly autocorrelated, and u depends on x_{k-1}.
+  const Loop loop = cartpole_loop();
+  const LogData full = simulate_log(loop, bernoulli_switch(5000, 0.2, 31), 31);
+  const LogData partial = keep_states(full, {0, 2});
+  try {
+    (void)identify(partial);
+    ADD_FAILURE() << "a log without the velocities was identified";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.field(), "log");
+    EXPECT_NE(std::string(e.what()).find("does not seem to hold the full state"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("--allow-partial-state"), std::string::npos) << e.what();
+  }
+  IdentificationOptions allow;
+  allow.allow_partial_state = true;
+  const Identification id = identify(partial, allow);
+  EXPECT_FALSE(id.full_state.passed);
+  EXPECT_GT(id.full_state.whiteness_z, kFullStateZ);
+  ASSERT_TRUE(id.full_state.gain_lag_z);
+  EXPECT_GT(*id.full_state.gain_lag_z, kFullStateZ);
+  EXPECT_GT(*id.full_state.gain_lag_explained, 0.5);
+  ASSERT_FALSE(id.warnings.empty());
+  EXPECT_EQ(id.warnings.front().rfind("PARTIAL STATE", 0), 0u) << id.warnings.front();
+}
+
+TEST(CriticalPInterval, CoversTheTrueLoopsPStar) {
+  // A 2x2 loop whose p* (0.530, by the exact pencil of lyapunov/) is away from both caps
+  // (1/rho(A)^2 = 0.59 and 1; near a cap p* is not smooth in (A, B) and the interval does
+  // not shrink like 1/sqrt(K)): the identified estimate and its bootstrap interval against
+  // it. Seeds fixed: deterministic.
+  Loop loop;
+  loop.A = make(2, 2, {1.3, 0.3, 0.0, 0.9});
+  loop.L = make(1, 2, {2.5, 1.5});  // rho(A - BL) = 0.7405
+  const double truth = lyapunov::critical_loss_probability(loop.A, Matrix(loop.A - loop.B * loop.L)).critical_p;
+  ASSERT_GT(truth, 0.2);  // premise: the logged p = 0.2 is tolerated
+  ASSERT_LT(truth, 0.59);  // premise: below the cap 1/1.3^2
+  double previous_width = std::numeric_limits<double>::infinity();
+  for (const std::int64_t K : {2000, 8000}) {
+    const LogData log = simulate_log(loop, bernoulli_switch(K, 0.2, 41), 41);
+    const Identification id = identify(log);
+    ASSERT_TRUE(id.critical_p);
+    const CriticalPEstimate& c = *id.critical_p;
+    const double point = lyapunov::critical_loss_probability(id.A, Matrix(id.A - id.B * id.gain->L)).critical_p;
+    EXPECT_DOUBLE_EQ(c.estimate, point);
+    EXPECT_LE(c.lower, c.estimate);
+    EXPECT_GE(c.upper, c.estimate);
+    EXPECT_GT(c.standard_error, 0);
+    EXPECT_LE(std::abs(c.estimate - truth), 4 * c.standard_error) << "K = " << K;
+    EXPECT_GE(truth, c.lower - c.standard_error) << "K = " << K;
+    EXPECT_LE(truth, c.upper + c.standard_error) << "K = " << K;
+    // Four times the data: about half the width (1/sqrt(K)); at least clearly narrower.
+    const double width = c.upper - c.lower;
+    EXPECT_LT(width, 0.75 * previous_width) << "K = " << K;
+    previous_width = width;
+    EXPECT_EQ(c.draws, 400);
+  }
+  // Repeatable (fixed seed), and skipped with 0 draws.
+  const LogData log = simulate_log(loop, bernoulli_switch(2000, 0.2, 41), 41);
+  EXPECT_EQ(identify(log).critical_p->lower, identify(log).critical_p->lower);
+  IdentificationOptions none;
+  none.bootstrap_draws = 0;
+  EXPECT_FALSE(identify(log, none).critical_p);
+}
+
+TEST_F(LogCsv, NamedColumnsAreMappedByColumns) {
+  const std::string path = Write(
+      "t,pos,vel,force,ok,comment\n"
+      "0.00,0.5,-1.25,0.75,1,7\n"
+      "0.01,1e-3,2,0,0,7\n"
+      "0.02,-3.5,0.125,-2,1,7\n"
+      "0.03,4,5,0,0,7\n");
+  const LogData log = read_log_csv(path, std::string("k=t,x1=pos,x2=vel,u1=force,received=ok"));
+  EXPECT_EQ(log.n(), 2);
+  EXPECT_EQ(log.m(), 1);
+  EXPECT_EQ(log.first_step, 0);  // times: steps count from 0
+  EXPECT_EQ(log.x, make(2, 4, {0.5, 1e-3, -3.5, 4, -1.25, 2, 0.125, 5}));
+  EXPECT_EQ(log.u, make(1, 3, {0.75, 0, -2}));
+  EXPECT_EQ(log.received, (std::vector<int>{1, 0, 1}));
+  // Without k the rows are consecutive steps; the order of the pairs does not matter.
+  EXPECT_EQ(read_log_csv(path, std::string("received=ok,u1=force,x2=vel,x1=pos")).x, log.x);
+  // Bad mappings name --columns (or the path, for a column the header lacks).
+  const auto bad = [&](const std::string& columns, const std::string& field, const std::string& needle) {
+    ExpectInputError([&] { read_log_csv(path, columns); }, field, needle);
+  };
+  bad("x1=pos,u1=force", "--columns", "no received column");
+  bad("x1=pos,x3=vel,u1=force,received=ok", "--columns", "x2 is missing");
+  bad("x1=pos,x2=pos,u1=force,received=ok", "--columns", "mapped twice");
+  bad("x1=pos,y1=vel,u1=force,received=ok", "--columns", "unknown covop column 'y1'");
+  bad("x1=pos,u1", "--columns", "is not covop=log");
+  bad("x1=speed,u1=force,received=ok", path, "does not have");
+  // Times that are not equally spaced.
+  const std::string uneven = Write("t,p,f,ok\n0,1,2,1\n0.01,1,0,0\n0.05,1,0,0\n");
+  ExpectInputError([&] { read_log_csv(uneven, std::string("k=t,x1=p,u1=f,received=ok")); }, uneven,
+                   "equally spaced in time");
 }
 
 }  // namespace

@@ -152,5 +152,24 @@ TEST(GeneralizedSolver, RejectsBadInput) {
   EXPECT_THROW(generalized_method_from_string("gmres", "--method"), std::invalid_argument);
 }
 
+
+TEST(GeneralizedLyapunov, NearlySingularButValidIsSolvedOrAStatus) {
+  // G = [[1 - 1e-10, 1e3], [0, 0.5]] at p = 0: rho(T_0) = rho(G)^2 = (1 - 1e-10)^2 < 1, so a
+  // unique PSD solution exists, but I - G(x)G has pivots ~2e-10 against ~1e6 (the dense LU's
+  // default rank test called it singular). Auto returns P with its residual; P >= W.
+  const Matrix G = (Matrix(2, 2) << 1 - 1e-10, 1e3, 0, 0.5).finished();
+  const Matrix A = (Matrix(2, 2) << 1.5, 1e3, 0, 0.5).finished();
+  const BernoulliOperator op(A, G, 0.0);
+  const Matrix W = Matrix::Identity(2, 2);
+  const GeneralizedSolution sol = solve_generalized_lyapunov(op, W);
+  ASSERT_GT(sol.P.size(), 0) << sol.summary.brief();
+  EXPECT_TRUE(sol.summary.relative_residual >= 0 && sol.summary.relative_residual <= 1e-8 || !sol.summary.converged())
+      << sol.summary.brief();
+  EXPECT_NE(sol.summary.message.find("condition"), std::string::npos) << sol.summary.brief();
+  EXPECT_TRUE(is_positive_semidefinite(Matrix(sol.P - W)));
+  // The (2, 2) entry solves the scalar equation P22 = 0.25 P22 + 1 exactly: 4/3.
+  EXPECT_NEAR(sol.P(1, 1), 4.0 / 3.0, 1e-9);
+}
+
 }  // namespace
 }  // namespace covop::lyapunov

@@ -145,5 +145,38 @@ TEST(CriticalProbability, RhoCrossesOneAtTheRoot) {
   EXPECT_GT(above, 1.0);
 }
 
+
+TEST(CriticalProbability, EveryRootIsRefinedOnRhoItself) {
+  // A = diag(1e8, 1e-8), B = [1; 1], L = [1e8, 0]: G = A - BL = [[0, 0], [-1e8, 1e-8]] is
+  // nilpotent up to 1e-8 (eigenvalues 0 and 1e-8), so rho(T_p) = rho(p A(x)A + (1-p) G(x)G)
+  // is p 1e16 plus terms below 1e-16 relative... A(x)A and G(x)G span 32 orders of
+  // magnitude and the pencil's root was off by 57 % (1.57e-16 for a truth of 1e-16,
+  // reported as converged). The refined root is a root of rho = 1 to 1e-10, and lies
+  // between points where rho is below and above 1.
+  const Matrix A = (Matrix(2, 2) << 1e8, 0, 0, 1e-8).finished();
+  const Matrix B = (Matrix(2, 1) << 1, 1).finished();
+  const Matrix L = (Matrix(1, 2) << 1e8, 0).finished();
+  const Matrix G = A - B * L;
+  const CriticalProbability crit = critical_loss_probability(A, G);
+  ASSERT_TRUE(crit.summary.converged()) << crit.summary.brief();
+  EXPECT_LE(crit.summary.relative_residual, 1e-10);
+  const double p = crit.critical_p;
+  EXPECT_NEAR(spectral_radius(BernoulliOperator(A, G, p)).value, 1.0, 1e-10);
+  EXPECT_LT(spectral_radius(BernoulliOperator(A, G, 0.99 * p)).value, 1.0);
+  EXPECT_GT(spectral_radius(BernoulliOperator(A, G, 1.01 * p)).value, 1.0);
+  EXPECT_NEAR(p, 1e-16, 1e-16 * 1e-6);  // rho ~ p rho(A)^2 = p 1e16
+}
+
+TEST(CriticalProbability, ConvergedOnlyWithASmallResidual) {
+  // On every fixture the summary says converged only with |rho(T_c) - 1| <= 1e-10 at the ends.
+  std::mt19937_64 rng(5);
+  for (int trial = 0; trial < 20; ++trial) {
+    const Matrix A = covop::testing::random_with_spectral_radius(3, 1.3, rng);
+    const Matrix G = covop::testing::random_with_spectral_radius(3, 0.7, rng);
+    const CriticalProbability crit = critical_loss_probability(A, G);
+    if (crit.summary.converged()) EXPECT_LE(crit.summary.relative_residual, 1e-10) << trial;
+  }
+}
+
 }  // namespace
 }  // namespace covop::lyapunov

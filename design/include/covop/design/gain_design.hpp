@@ -13,8 +13,18 @@
 //    NLopt SLSQP with analytic gradients: dJ/dL by the Lyapunov adjoint (riccati.hpp),
 //    d sigma_max(G)/dL = -B^T u_1 v_1^T (top singular pair, simple sigma_max).
 //  * max-loss-tolerance: maximise the exact critical probability p*(L) (Bernoulli) or the
-//    exact Markov region's area (Markov), from several starting gains; NLopt Subplex,
-//    then a gradient polish (Bernoulli): p*(L) is the root of rho(T_p(L)) = 1, so by
+//    exact Markov region's area (Markov) over the usable gains
+//        rho(A - B L) <= 1 - margin   and   J(L) <= cost_factor * J_ref,
+//    J the average LQ cost per step at the spec's losses and J_ref that of the optimal
+//    intermittent LQ gain L_ref (the nominal LQR gain and its loss-free cost when the
+//    spec's losses leave no finite LQ cost). Unconstrained, the supremum is approached by
+//    gains that are nearly marginal with astronomical cost (a cart-pole at 100 Hz:
+//    rho(A - BL) = 1 - 2e-9, cost 1e21). Default margin: 1 - sqrt(rho(A - B L_ref)), i.e.
+//    a recovery time constant at most twice L_ref's, so L_ref itself is always usable;
+//    default cost_factor 10. From several starting gains: NLopt Subplex on the objective
+//    with an extreme barrier (constraint violations score > 0, usable gains -p* <= 0),
+//    then COBYLA with the two constraints explicit, then (Bernoulli) a gradient polish
+//    under the same constraints: p*(L) is the root of rho(T_p(L)) = 1, so by
 //    the implicit function theorem and the Perron eigenpair (V right, U left) at p*,
 //        d rho/dp = <U, A V A^T - G V G^T>/<U,V>, d rho/dL = -2 (1-p) B^T U G V/<U,V>,
 //        dp*/dL = -(d rho/dL)/(d rho/dp)
@@ -24,6 +34,7 @@
 // Limits: sup_L p*(L) = 1/prod|lambda_u(A)|^2 for one input (Elia, Syst. Control Lett.
 // 54, 2005); 1/rho(A)^2 bounds it for any number of inputs; p_c of the modified Riccati
 // equation (bisection, riccati.hpp) is the exact supremum, bracketed.
+#include <functional>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -51,6 +62,11 @@ MinNormGain min_norm_gain(const Matrix& A, const Matrix& B);
 /// sigma_max(A - B L), and into `gradient` (when non-null) d sigma_max/dL = -B^T u_1 v_1^T
 /// (u_1, v_1 the top singular vectors; valid where sigma_max is simple).
 double spectral_norm_with_gradient(const Matrix& A, const Matrix& B, const Matrix& L, Matrix* gradient);
+
+/// rho(A - B L), and into `gradient` (when non-null) d rho/dL = Re(conj(lambda) d lambda/dL)/|lambda|
+/// with d lambda/dL = -(B^T w) v^T / (w^T v) for the top eigenvalue lambda (v right, w left
+/// eigenvector; valid where lambda is simple).
+double spectral_radius_with_gradient(const Matrix& A, const Matrix& B, const Matrix& L, Matrix* gradient);
 
 /// p*(L) with its gradient dp*/dL (m x n; empty where it does not exist: p* in {0, 1}
 /// or a Perron root that is not simple).
@@ -95,7 +111,26 @@ struct DesignOptions {
   double xtol_rel = 1e-10;
   /// Bracket the modified Riccati p_c by bisection for several inputs (slow near p_c).
   bool riccati_bracket = true;
-  void validate() const;  ///< InputError naming the flag ("--delta", "--p-required")
+  /// max-loss-tolerance: rho(A - BL) <= 1 - margin; unset: 1 - sqrt(rho(A - B L_ref))
+  /// (at most twice the reference gain's recovery time constant). In [0, 1).
+  std::optional<double> margin;
+  /// max-loss-tolerance: J(L) <= cost_factor * J_ref; >= 1 (1 keeps only L_ref's cost).
+  double cost_factor = 10;
+  /// Called with the fraction of the run done, in [0, 1] (for progress bars); may be empty.
+  std::function<void(double)> progress;
+  void validate() const;  ///< InputError naming the flag ("--delta", "--p-required", "--margin", "--cost-factor")
+};
+
+/// The usable-gain constraints of max-loss-tolerance, as applied.
+struct UsableGainConstraints {
+  double margin = 0;             ///< rho(A - BL) <= 1 - margin
+  bool margin_defaulted = false; ///< margin = 1 - sqrt(rho(A - B L_ref))
+  double cost_factor = 0;        ///< J(L) <= cost_factor * reference_cost
+  double reference_cost = 0;     ///< J_ref
+  std::string reference;         ///< "intermittent-lqr" | "lqr (loss-free cost)"
+  double reference_spectral_radius = 0;  ///< rho(A - B L_ref)
+  bool margin_active = false;    ///< the winner sits on rho = 1 - margin (to 1e-6 relative)
+  bool cost_active = false;      ///< the winner sits on J = cost_factor J_ref (to 1e-6 relative)
 };
 
 /// One starting gain and what the optimiser made of it.
@@ -132,6 +167,18 @@ struct DesignResult {
   double closed_loop_spectral_radius = 0;  ///< rho(A - BL): near 1, recovery after losses is slow
   double rho = 0;                          ///< of the covariance operator at the spec's losses
   std::optional<double> lq_cost;           ///< average cost per step; nullopt when infinite
+  /// max-loss-tolerance only: the constraints that define a usable gain.
+  std::optional<UsableGainConstraints> constraints;
+  /// The value no gain can exceed for this objective (Bernoulli: Elia's supremum for one
+  /// input, the modified Riccati bracket's upper end, else 1/rho(A)^2), reported as a
+  /// limit: it is approached, and attained only in special cases.
+  std::optional<double> supremum;
+  std::string supremum_source;             ///< how `supremum` was obtained
+  /// critical_p_exact / supremum (Bernoulli max-loss-tolerance).
+  std::optional<double> supremum_fraction;
+  /// Set when a computed p* exceeded a printed limit by round-off and was clamped to it
+  /// (the message says by how much).
+  std::optional<std::string> clamp_note;
   DesignLimits limits;
   DesignSummary summary;
 };

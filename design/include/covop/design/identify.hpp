@@ -100,8 +100,60 @@ struct IdentificationOptions {
   /// a of HuberLoss(a) / CauchyLoss(a), in the units of ||r_k||_2; finite and > 0.
   double robust_scale = 1;
   int max_iterations = 100;  ///< Levenberg-Marquardt iterations per Ceres solve, >= 1
-  /// Throws InputError naming the field ("robust_scale", "max_iterations").
+  /// A log that fails the full-state test (below) is refused (InputError on "log") unless
+  /// this is set; then the result carries a loud warning instead.
+  bool allow_partial_state = false;
+  /// Parametric bootstrap draws for the interval of p*; 0 skips it.
+  int bootstrap_draws = 400;
+  std::uint64_t bootstrap_seed = 1;  ///< fixed: the interval is repeatable
+  /// Throws InputError naming the field ("robust_scale", "max_iterations", "bootstrap_draws").
   void validate() const;
+};
+
+/// Does the log hold the full state? Two tests, either of which refuses it:
+///  * whiteness of the state-equation residuals r_k (weighted by sqrt(w_k) with a robust
+///    loss): with the full state, r_k = w_k + (Theta - Theta_hat) z_k is white; with states
+///    missing, the unlogged ones (velocities, say) enter r_k and are strongly
+///    autocorrelated. Portmanteau statistic (Hosking, JASA 75, 1980)
+///        Q = K sum_{h=1..H} tr(C_h^T C_0^{-1} C_h C_0^{-1}),  C_h = (1/K) sum_k r_{k+h} r_k^T,
+///    ~ chi^2(n^2 H) for white residuals, H = kWhitenessLags; converted to a z-score by
+///    the Wilson-Hilferty transform; refused above kFullStateZ.
+///  * the gain: a controller u = -L x of the full state is not explained by -L x_k of the
+///    logged columns, and the lagged logged state x_{k-1} (a proxy for the missing
+///    derivatives) explains much of the rest. On the received steps with k >= 1, the
+///    extra-sum-of-squares F statistic of adding x_{k-1} to the regression of u_k on x_k,
+///    as a z-score (Wilson-Hilferty on F dof1); refused when it is above kFullStateZ and
+///    x_{k-1} explains more than half of the residual sum of squares.
+/// A quantized controller (u = -L x_hat) leaves a residual but no lag structure; coloured
+/// process noise also fails the whiteness test (the model x+ = Ax + Bu + w with white w
+/// does not hold then either).
+inline constexpr int kWhitenessLags = 10;
+/// p ~ 1e-9 for one test: a full-state log is refused about once in 10^9.
+inline constexpr double kFullStateZ = 6;
+
+struct FullStateTest {
+  double whiteness_statistic = 0;  ///< Q
+  int whiteness_dof = 0;           ///< n^2 H
+  double whiteness_z = 0;          ///< Wilson-Hilferty z of Q
+  std::optional<double> gain_lag_z;          ///< z of the F statistic (none: too few rows, exact fit)
+  std::optional<double> gain_lag_explained;  ///< (RSS_1 - RSS_2) / RSS_1
+  bool passed = true;
+  std::string reason;              ///< why it failed ("" when passed)
+};
+
+/// p*(A_hat, A_hat - B_hat L_hat) with a parametric bootstrap interval: draws of Theta from
+/// N(Theta_hat, W_hat (x) (Z^T D Z)^{-1}) and of L from its least-squares sampling law
+/// (N(L_hat, Sigma_e (x) (X^T X)^{-1}), Sigma_e the gain residual covariance), p* of each
+/// draw (0 when A - BL is not Schur); the interval is the 2.5 and 97.5 percentiles. p does
+/// not enter p* (it is the tolerance of the loop, not the loss rate), so its SE does not
+/// either. Without an identified gain, each draw uses LQR with Q = I, R = I on its (A, B).
+struct CriticalPEstimate {
+  double estimate = 0;   ///< p* of the point estimates
+  double lower = 0;      ///< 2.5 % percentile of the draws
+  double upper = 0;      ///< 97.5 % percentile
+  double standard_error = 0;  ///< standard deviation of the draws
+  int draws = 0;
+  std::string method;    ///< "parametric bootstrap, N draws, seed S"
 };
 
 /// A logged run, as read by read_log_csv or built in code.
@@ -123,7 +175,14 @@ struct LogData {
 /// "line L: expected C columns (header), got D", a non-numeric or non-finite number
 /// ("line L: x2: expected a finite number, got 'nan'"), a k that is not an integer one
 /// above the previous row's, a received other than 0 or 1, fewer than two rows.
-LogData read_log_csv(const std::string& path);
+///
+/// `columns` maps covop's column names onto a log with its own header, as a comma list of
+/// covop=log pairs: "k=t,x1=pos,x2=vel,x3=ang,x4=rate,u1=force,received=ok". x1..xn and
+/// u1..um must be consecutive from 1, received is required, k optional (without it the
+/// rows are consecutive steps from 0; with it, the column holds consecutive integers, or
+/// equally spaced times, e.g. seconds, to 1e-6 of their spacing). Columns not named are
+/// ignored. Errors name "--columns" (a bad mapping) or the path (a name not in the header).
+LogData read_log_csv(const std::string& path, const std::optional<std::string>& columns = std::nullopt);
 
 /// The loss model's estimates. For Bernoulli q, q_se are empty.
 struct LossEstimate {
@@ -146,6 +205,8 @@ struct GainEstimate {
   Matrix L;                      ///< m x n
   double relative_residual = 0;  ///< ||U + X L^T||_F / ||U||_F (0 when U = 0)
   std::int64_t rows = 0;         ///< received steps used
+  Matrix residual_covariance;    ///< Sigma_e = E^T E / (rows - n), m x m
+  Matrix inverse_gram;           ///< (X^T X)^{-1}, n x n
 };
 
 struct Identification {
@@ -160,6 +221,8 @@ struct Identification {
   std::optional<GainEstimate> gain;  ///< empty: too few received steps (LQR fallback)
   RobustLoss robust_loss = RobustLoss::kNone;
   double robust_scale = 1;
+  FullStateTest full_state;
+  std::optional<CriticalPEstimate> critical_p;  ///< empty when bootstrap_draws = 0
   /// Things a reader must know: a fallback gain, a probability estimated at 0 or 1 (its
   /// binomial SE is then 0 and says nothing), Ceres not converging.
   std::vector<std::string> warnings;
