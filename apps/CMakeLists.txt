@@ -3,9 +3,9 @@
 # start under mpirun to check that it refuses).
 add_library(covop_cli OBJECT
   covop/cli_common.cpp covop/analyze.cpp covop/analyze_command.cpp
-  covop/lyapunov_command.cpp covop/bench_command.cpp covop/plot.cpp covop/region_command.cpp
+  covop/lyapunov_command.cpp covop/bench_command.cpp covop/plot.cpp covop/output_files.cpp covop/region_command.cpp
   covop/curves_command.cpp covop/simulate_command.cpp covop/design_command.cpp
-  covop/identify_command.cpp covop/verify.cpp covop/verify_command.cpp)
+  covop/identify_command.cpp covop/batch.cpp covop/verify.cpp covop/verify_command.cpp)
 target_link_libraries(covop_cli PUBLIC covop::design CLI11::CLI11)
 
 add_executable(covop covop/main.cpp)

@@ -26,6 +26,7 @@ void register_analyze(CLI::App& app, GlobalOptions& global) {
   cmd->add_option("--output", options->output, "write the report to FILE (all or nothing) instead of stdout");
   cmd->add_flag("--json", global.json, "JSON output");
   cmd->callback([options, &global] {
+    if (options->output) check_output_file(*options->output, "--output");  // before any work
     const Analysis analysis = run_analysis(options->spec, options->overrides);
     const std::string text =
         global.json ? analysis_to_json(analysis).dump(2) + "\n" : analysis_report(analysis);

@@ -10,6 +10,7 @@
 #include <unistd.h>
 
 #include "covop/core/errors.hpp"
+#include "covop/core/text.hpp"
 #include "covop/core/version.hpp"
 
 namespace covop::app {
@@ -47,9 +48,9 @@ SpecFile load_spec_with_overrides(const std::string& path, const LossOverrides& 
 nlohmann::json provenance(const SpecFile& spec, const std::string& command) {
   return {{"covop_version", kVersion},
           {"command", command},
-          {"name", spec.spec.name},
+          {"name", valid_utf8(spec.spec.name)},
           {"spec_hash", spec.hash},
-          {"spec_path", spec.path}};
+          {"spec_path", valid_utf8(spec.path)}};  // a path is any bytes; JSON needs UTF-8
 }
 
 std::string format_number(double value, int digits) {
@@ -70,49 +71,6 @@ std::string format_matrix(const Matrix& M, int digits) {
   }
   out << "]";
   return out.str();
-}
-
-void check_output_folder(const std::string& path, const std::string& flag) {
-  namespace fs = std::filesystem;
-  const fs::path dir(path);
-  if (dir.has_parent_path() && !fs::is_directory(dir.parent_path()))
-    throw InputError(flag, "parent folder '" + dir.parent_path().string() + "' does not exist");
-  if (fs::exists(dir) && !fs::is_directory(dir))
-    throw InputError(flag, "'" + dir.string() + "' exists and is not a folder");
-}
-
-void write_output(const std::optional<std::string>& path, const std::string& text) {
-  if (!path) {
-    std::cout << text;
-    std::cout.flush();
-    return;
-  }
-  namespace fs = std::filesystem;
-  const fs::path target(*path);
-  const fs::path folder = target.has_parent_path() ? target.parent_path() : fs::path(".");
-  if (!fs::is_directory(folder))
-    throw InputError("--output", "folder '" + folder.string() + "' does not exist");
-  if (fs::is_directory(target))
-    throw InputError("--output", "'" + target.string() + "' is a folder; give a file name");
-  const fs::path temporary =
-      folder / ("." + target.filename().string() + ".tmp" + std::to_string(::getpid()));
-  {
-    std::ofstream out(temporary, std::ios::binary | std::ios::trunc);
-    out << text;
-    out.close();
-    if (!out) {
-      std::error_code ignored;
-      fs::remove(temporary, ignored);
-      throw std::runtime_error("cannot write '" + temporary.string() + "'");
-    }
-  }
-  std::error_code error;
-  fs::rename(temporary, target, error);
-  if (error) {
-    std::error_code ignored;
-    fs::remove(temporary, ignored);
-    throw std::runtime_error("cannot replace '" + target.string() + "': " + error.message());
-  }
 }
 
 }  // namespace covop::app

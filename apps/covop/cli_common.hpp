@@ -29,12 +29,48 @@ std::string format_number(double value, int digits = 12);
 /// [[a, b], [c, d]] on one line.
 std::string format_matrix(const Matrix& M, int digits = 12);
 
-/// Checks that `path` can be an output folder (its parent exists; it is not a file);
-/// InputError naming `flag` otherwise. Creates nothing: call before any work is done.
+/// Checks that `path` can be an output folder (its parent exists; it is not a file; a file
+/// can be created in it, or in its parent when it does not exist yet); InputError naming
+/// `flag`, the path and the OS reason otherwise. Creates nothing that stays: call before
+/// any work is done. Also removes temporaries left there by killed covop runs.
 void check_output_folder(const std::string& path, const std::string& flag);
 
+/// The same for an output file (--output, --write-spec, --log): its folder exists and is
+/// writable, the path is not a folder.
+void check_output_file(const std::string& path, const std::string& flag);
+
 /// Writes `text` to `path` all-or-nothing (a temporary file in the same folder, then
-/// rename), or to stdout when no path is given. Throws std::runtime_error on I/O failure.
+/// rename), or to stdout when no path is given. Throws InputError naming the path and the
+/// OS reason when the file (or stdout) cannot be written. Inside an active OutputFolder
+/// the file goes to its staging folder.
 void write_output(const std::optional<std::string>& path, const std::string& text);
+
+/// An --out folder written all-or-nothing. Files are written into a staging folder (a
+/// hidden sibling `.<name>.covop-tmp<PID>` when the folder is new, a hidden
+/// `.covop-staging-<PID>` inside it when it exists); commit() renames the staging folder
+/// into place (new folder: one atomic rename) or moves each file in (existing folder:
+/// one rename per file, with SIGINT/SIGTERM held off). Without commit() — an exception, a
+/// SIGINT/SIGTERM/SIGHUP — the staging folder is removed and the folder stays as it was.
+/// While one is alive, write_output and staged_path redirect paths inside the folder.
+class OutputFolder {
+ public:
+  explicit OutputFolder(const std::string& path);
+  OutputFolder(const OutputFolder&) = delete;
+  OutputFolder& operator=(const OutputFolder&) = delete;
+  ~OutputFolder();
+  void commit();
+
+ private:
+  std::string path_;
+  bool committed_ = false;
+};
+
+/// Where a file or folder named by its final path is written now: inside the staging
+/// folder of an active OutputFolder, else `path` itself.
+std::string staged_path(const std::string& path);
+
+/// Holds SIGINT, SIGTERM and SIGHUP for a thread that removes covop's temporaries and
+/// staging folders, then ends the process by the same signal. Call once, first in main.
+void install_interrupt_cleanup();
 
 }  // namespace covop::app

@@ -112,7 +112,7 @@ void run_curves(const CurvesOptions& o, const GlobalOptions& global) {
   if (!std::isfinite(b) || b == 0.0) throw InputError("--b", "must be finite and non-zero");
   check_output_folder(o.out, "--out");
   const fs::path dir(o.out);
-  fs::create_directories(dir);
+  OutputFolder staged(o.out);  // the whole set appears at once, or none of it
 
   std::ostringstream csv;
   csv << "alpha,capacity_bits,p_paper,p_paper_best_gain,p_data_rate,pq_ratio_paper_markov\n";
@@ -190,6 +190,7 @@ void run_curves(const CurvesOptions& o, const GlobalOptions& global) {
   gpm << plots_markov << "\n";
   const plot::Rendered r1 = plot::render(dir, {"curves", gp.str()});
   const plot::Rendered r2 = plot::render(dir, {"curves_markov", gpm.str()});
+  staged.commit();
 
   if (global.json) {
     write_output(std::nullopt, doc.dump(2) + "\n");

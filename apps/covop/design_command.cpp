@@ -142,6 +142,7 @@ void run(const DesignCommandOptions& o, const GlobalOptions& global) {
     if (target.has_parent_path() && !fs::is_directory(target.parent_path()))
       throw InputError("--write-spec", "folder '" + target.parent_path().string() + "' does not exist");
     if (fs::is_directory(target)) throw InputError("--write-spec", "'" + target.string() + "' is a folder");
+    check_output_file(*o.write_spec, "--write-spec");
   }
   const SpecFile file = load_spec_with_overrides(o.spec, o.overrides);
   const Spec& spec = file.spec;

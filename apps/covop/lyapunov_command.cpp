@@ -24,6 +24,7 @@ struct LyapunovOptions {
 };
 
 void run_lyapunov(const LyapunovOptions& o, const GlobalOptions& global) {
+  if (o.output) check_output_file(*o.output, "--output");  // before any work
   const lyapunov::GeneralizedMethod method =
       lyapunov::generalized_method_from_string(o.method, "--method");
   if (o.repeat < 1) throw InputError("--repeat", "must be >= 1, got " + std::to_string(o.repeat));

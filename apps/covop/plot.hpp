@@ -2,6 +2,7 @@
 // The one place where covop draws (issue 3): gnuplot scripts that render PNG (for
 // people) and SVG (for papers) from data files written beside them. Where gnuplot is
 // missing the data and the .gp script are still written, with a note on how to render.
+#include <cstddef>
 #include <filesystem>
 #include <string>
 
@@ -23,7 +24,12 @@ bool gnuplot_available();
 /// A gnuplot failure is reported in the message, never silently ignored.
 Rendered render(const std::filesystem::path& dir, const Figure& figure);
 
-/// Quotes a string for a gnuplot script ('...').
+/// Longest text quoted into a script (titles, labels), in bytes.
+inline constexpr std::size_t kMaxTextBytes = 200;
+
+/// Quotes a string for a gnuplot script ('...'): one line (control characters become
+/// spaces, invalid UTF-8 is escaped), at most kMaxTextBytes, quotes doubled. Safe for any
+/// user text: nothing in it can end the string or run a command.
 std::string quoted(const std::string& text);
 
 }  // namespace covop::app::plot

@@ -236,11 +236,12 @@ void run_region(const RegionOptions& o, const GlobalOptions& global) {
   const Matrix G = spec.plant.A - spec.plant.B * gain.L;
   check_output_folder(o.out, "--out");
   const fs::path dir(o.out);
-  fs::create_directories(dir);
+  OutputFolder staged(o.out);  // the whole set appears at once, or none of it
   if (model == "markov")
     run_markov(o, file, G, dir, global);
   else
     run_bernoulli(o, file, gain.L, G, dir, global);
+  staged.commit();
 }
 
 }  // namespace

@@ -109,6 +109,7 @@ SimulateSetup prepare_simulation(const SimulateOptions& o) {
       if (log.has_parent_path() && !fs::is_directory(log.parent_path()))
         throw InputError("--log", "folder '" + log.parent_path().string() + "' does not exist");
       if (fs::is_directory(log)) throw InputError("--log", "'" + log.string() + "' is a folder");
+      check_output_file(*o.log, "--log");
     }
   }
   return s;
@@ -214,7 +215,6 @@ std::string text_cell(const std::optional<double>& v, int digits) {
 void write_outputs(const SimulateSetup& s, const SimulationOutput& out, const SimulateOptions& o,
                    const GlobalOptions& global) {
   const fs::path dir(o.out);
-  fs::create_directories(dir);
   std::ostringstream csv;
   csv << "k,estimate,ci_low,ci_high,median,theory\n";
   for (const MomentRow& r : out.rows)
@@ -333,7 +333,6 @@ void write_sample_paths(const SimulateSetup& s, const SimulateOptions& o, std::v
   const Spec& spec = s.file.spec;
   const SimulationConfig config = loop_config(s);
   const fs::path dir(o.out);
-  fs::create_directories(dir);
   const int n = spec.plant.n(), m = spec.plant.m();
   const std::int64_t shown = std::min<std::int64_t>(5, s.trajectories);
   std::ostringstream paths;
@@ -450,8 +449,10 @@ void run_simulate(const SimulateOptions& o, const GlobalOptions& global) {
                              "): they are left empty (null); the loop's second moment explodes there");
       break;
     }
+  OutputFolder staged(o.out);  // the whole set appears at once, or none of it
   write_sample_paths(setup, o, out.warnings);
   write_outputs(setup, out, o, global);
+  staged.commit();
 }
 
 }  // namespace

@@ -7,10 +7,13 @@
 #include <fstream>
 #include <limits>
 #include <sstream>
+#include <string_view>
 #include <variant>
 
 #include "cli_common.hpp"
 #include "covop/core/errors.hpp"
+#include "covop/core/json_io.hpp"
+#include "covop/core/text.hpp"
 #include "covop/core/linalg.hpp"
 #include "covop/core/simulator.hpp"
 #include "covop/core/statistics.hpp"
@@ -45,50 +48,6 @@ std::uint64_t splitmix64(std::uint64_t x) {
   return x ^ (x >> 31);
 }
 
-double checked_probability(const json& value, const std::string& field) {
-  if (!value.is_number()) throw InputError(field, "expected a number in [0, 1]");
-  const double v = value.get<double>();
-  if (!(v >= 0 && v <= 1)) throw InputError(field, "must be in [0, 1], got " + format_number(v));
-  return v;
-}
-
-std::vector<double> read_sweep(const json& sweeps, const std::string& key, bool capacity) {
-  const json& values = sweeps.at(key);
-  const std::string field = "sweeps." + key;
-  if (!values.is_array() || values.empty()) throw InputError(field, "expected a non-empty array");
-  std::vector<double> out;
-  for (std::size_t i = 0; i < values.size(); ++i) {
-    const std::string at = field + "[" + std::to_string(i) + "]";
-    if (capacity) {
-      if (values[i].is_string() && values[i] == "inf") {
-        out.push_back(kInfinity);
-        continue;
-      }
-      if (!values[i].is_number()) throw InputError(at, "expected a number of bits >= 0 or \"inf\"");
-      const double c = values[i].get<double>();
-      if (!(c >= 0) || !std::isfinite(c)) throw InputError(at, "must be >= 0 and finite (or \"inf\")");
-      out.push_back(c);
-    } else {
-      out.push_back(checked_probability(values[i], at));
-    }
-  }
-  return out;
-}
-
-std::int64_t read_count(const json& doc, const std::string& key, std::int64_t low, std::int64_t high,
-                        std::int64_t fallback) {
-  if (!doc.contains(key)) return fallback;
-  const json& v = doc.at(key);
-  // Integers, also written as integral doubles (1e4), as in spec files.
-  if (!v.is_number() || (v.is_number_float() && (std::floor(v.get<double>()) != v.get<double>() ||
-                                                 std::abs(v.get<double>()) > 9e15)))
-    throw InputError(key, "expected an integer");
-  const std::int64_t x = v.is_number_float() ? static_cast<std::int64_t>(v.get<double>()) : v.get<std::int64_t>();
-  if (x < low || x > high)
-    throw InputError(key, "must be in [" + std::to_string(low) + ", " + std::to_string(high) + "], got " + std::to_string(x));
-  return x;
-}
-
 /// rho of the 2-mode scalar recursion s+ = a_i s + b_i: E[s 1{j}]' = sum_i T_ij a_i E[s 1{i}].
 double two_mode_rho(const std::array<double, 2>& a, const SwitchChain& chain) {
   Matrix M(2, 2);
@@ -98,79 +57,6 @@ double two_mode_rho(const std::array<double, 2>& a, const SwitchChain& chain) {
 }
 
 }  // namespace
-
-Batch load_batch(const std::string& path) {
-  Batch batch;
-  batch.path = path;
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError("batch", "cannot read '" + path + "'");
-  std::stringstream text;
-  text << in.rdbuf();
-  batch.hash = content_hash(text.str());
-  json doc = json::parse(text.str(), nullptr, false);
-  if (doc.is_discarded()) throw InputError("batch", "'" + path + "' is not valid JSON");
-  if (!doc.is_object()) throw InputError("batch", "expected a JSON object");
-  for (const auto& [key, value] : doc.items()) {
-    static const std::vector<std::string> allowed = {"systems", "sweeps", "estimator", "trajectories",
-                                                     "steps", "seed", "name", "description"};
-    if (std::find(allowed.begin(), allowed.end(), key) == allowed.end())
-      throw InputError(key, "unknown key (allowed: systems, sweeps, estimator, trajectories, steps, seed, name, description)");
-  }
-  if (!doc.contains("systems")) throw InputError("systems", "required: a list of spec paths or inline specs");
-  const json& systems = doc.at("systems");
-  if (!systems.is_array() || systems.empty()) throw InputError("systems", "expected a non-empty array");
-  const fs::path folder = fs::path(path).parent_path();
-  for (std::size_t i = 0; i < systems.size(); ++i) {
-    const std::string field = "systems[" + std::to_string(i) + "]";
-    BatchSystem system;
-    try {
-      if (systems[i].is_string()) {
-        fs::path spec_path = systems[i].get<std::string>();
-        if (spec_path.is_relative()) spec_path = folder / spec_path;
-        system.label = systems[i].get<std::string>();
-        system.file = load_spec_file(spec_path.string());
-      } else if (systems[i].is_object()) {
-        system.file.spec = parse_spec(systems[i]);
-        system.file.path = path + "#" + field;
-        system.file.hash = content_hash(systems[i].dump());
-        system.label = field + " (inline)";
-      } else {
-        throw InputError(field, "expected a spec path (string) or an inline spec (object)");
-      }
-    } catch (const InputError& e) {
-      if (e.field().rfind(field, 0) == 0) throw;
-      throw InputError(field + (e.field().empty() ? "" : "." + e.field()), e.rule());
-    }
-    batch.systems.push_back(std::move(system));
-  }
-  if (doc.contains("sweeps")) {
-    const json& sweeps = doc.at("sweeps");
-    if (!sweeps.is_object()) throw InputError("sweeps", "expected an object with p, q, capacity_bits");
-    for (const auto& [key, value] : sweeps.items())
-      if (key != "p" && key != "q" && key != "capacity_bits")
-        throw InputError("sweeps." + key, "unknown sweep (allowed: p, q, capacity_bits)");
-    if (sweeps.contains("p")) batch.p = read_sweep(sweeps, "p", false);
-    if (sweeps.contains("q")) batch.q = read_sweep(sweeps, "q", false);
-    if (sweeps.contains("capacity_bits")) batch.capacity_bits = read_sweep(sweeps, "capacity_bits", true);
-  }
-  if (doc.contains("estimator")) {
-    if (!doc.at("estimator").is_string()) throw InputError("estimator", "expected a string");
-    batch.estimator = doc.at("estimator").get<std::string>();
-  }
-  if (batch.estimator != "plain" && batch.estimator != "conditional" && batch.estimator != "importance" &&
-      batch.estimator != "enumerate")
-    throw InputError("estimator", "unknown estimator '" + batch.estimator +
-                                      "' (allowed: plain, conditional, importance, enumerate)");
-  batch.trajectories = read_count(doc, "trajectories", 1, 100000000, batch.trajectories);
-  batch.steps = read_count(doc, "steps", 8, 1000000, batch.estimator == "enumerate" ? 20 : batch.steps);
-  if (batch.estimator == "enumerate" && batch.steps > 20)
-    throw InputError("steps", "enumerate visits all 2^k switch sequences: steps must be <= 20");
-  if (doc.contains("seed")) {
-    if (!doc.at("seed").is_number_unsigned()) throw InputError("seed", "expected an integer >= 0");
-    batch.seed = doc.at("seed").get<std::uint64_t>();
-  }
-  return batch;
-}
 
 std::vector<PointSpec> expand_points(const Batch& batch) {
   std::vector<PointSpec> points;

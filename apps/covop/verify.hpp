@@ -52,6 +52,9 @@ struct Batch {
 /// Reads and validates a batch file (InputError naming the field, e.g. "systems[2]",
 /// "sweeps.p[1]"). Spec paths are relative to the batch file's folder or absolute.
 Batch load_batch(const std::string& path);
+/// Parses batch text; `batch` carries the path (relative spec paths are resolved against
+/// its folder) and hash. Throws InputError. load_batch reads the file and calls this.
+Batch parse_batch(const std::string& text, Batch batch);
 
 /// One (system, p, q, capacity) to check.
 struct PointSpec {

@@ -83,6 +83,8 @@ std::string html_escape(const std::string& s) {
     if (c == '<') out += "&lt;";
     else if (c == '>') out += "&gt;";
     else if (c == '&') out += "&amp;";
+    else if (c == '"') out += "&quot;";
+    else if (c == '\'') out += "&#39;";
     else out += c;
   }
   return out;
@@ -180,7 +182,7 @@ std::string report_html(const json& result, const std::vector<std::string>& figu
   }
   h << "</table>\n";
   for (const auto& f : figures) {
-    std::ifstream png(dir / (f + ".png"), std::ios::binary);
+    std::ifstream png(staged_path((dir / (f + ".png")).string()), std::ios::binary);
     std::stringstream bytes;
     bytes << png.rdbuf();
     h << "<h3>" << f << "</h3>\n<img alt='" << f << "' src='data:image/png;base64," << base64(bytes.str()) << "'>\n";
@@ -243,7 +245,7 @@ void run(const VerifyOptions& o, const GlobalOptions& global) {
       ordered.push_back(pt);
     }
     const fs::path dir(o.out);
-    fs::create_directories(dir);
+    OutputFolder staged(o.out);  // the whole set appears at once, or none of it
     std::vector<std::string> warnings;
     write_output((dir / "verify.csv").string(), csv_text(ordered));
     const std::vector<std::string> figures = draw(dir, ordered, warnings);
@@ -267,6 +269,7 @@ void run(const VerifyOptions& o, const GlobalOptions& global) {
     write_output((dir / "verify.json").string(), result.dump(2) + "\n");
     write_output((dir / "report.md").string(), report_markdown(result, figures));
     write_output((dir / "report.html").string(), report_html(result, figures, dir));
+    staged.commit();
     if (global.json) {
       std::cout << result.dump(2) << "\n";
     } else {

@@ -3,10 +3,16 @@
 #include <cstdio>
 #include <cstdlib>
 
+#include "covop/core/text.hpp"
+
 namespace covop {
 
+// Messages quote user input, which may be any bytes: keep them valid UTF-8 so that every
+// error can be written as JSON.
 InputError::InputError(std::string field, const std::string& rule)
-    : std::invalid_argument(field + ": " + rule), field_(std::move(field)), rule_(rule) {}
+    : std::invalid_argument(valid_utf8(field) + ": " + valid_utf8(rule)),
+      field_(valid_utf8(field)),
+      rule_(valid_utf8(rule)) {}
 
 namespace internal {
 void demand_failed(const char* condition, const char* file, int line, const char* function) {

@@ -3,10 +3,17 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <memory>
+#include <set>
 #include <stdexcept>
+#include <vector>
 
 #include "covop/core/errors.hpp"
 #include "covop/core/linalg.hpp"
+#include "covop/core/text.hpp"
 
 namespace covop {
 
@@ -31,8 +38,9 @@ std::string describe_json(const json& value) {
     case json::value_t::number_float: return "number " + format_number(value.get<double>());
     case json::value_t::string: {
       const auto& text = value.get_ref<const std::string&>();
-      if (text.size() <= kMaxShown) return "string " + json(text).dump();
-      return "string " + json(text.substr(0, kMaxShown)).dump() + "...";
+      // printable_text cuts at a character boundary and keeps the message valid UTF-8.
+      const std::string shown = printable_text(text, kMaxShown);
+      return "string " + json(shown).dump(-1, ' ', false, json::error_handler_t::replace);
     }
     case json::value_t::array:
       return value.empty() ? "an empty array" : "array of " + std::to_string(value.size());
@@ -54,6 +62,216 @@ double number_from_json(const json& value, const std::string& field) {
     throw InputError(field, "must be finite, got " + internal::format_number(number));
   }
   return number;
+}
+
+std::uint64_t integer_from_json(const json& value, const std::string& field,
+                                std::uint64_t minimum, std::uint64_t maximum) {
+  const std::string rule = "must be an integer >= " + std::to_string(minimum);
+  const auto shown = [&value] {
+    if (value.is_number_float()) return internal::format_number(value.get<double>());
+    if (value.is_number()) return value.dump();  // unsigned values print as themselves
+    return internal::describe_json(value);
+  };
+  if (!value.is_number()) throw InputError(field, rule + ", got " + internal::describe_json(value));
+  std::optional<std::uint64_t> integer;
+  if (value.is_number_unsigned()) {
+    integer = value.get<std::uint64_t>();
+  } else if (value.is_number_integer()) {
+    const auto signed_value = value.get<std::int64_t>();
+    if (signed_value >= 0) integer = static_cast<std::uint64_t>(signed_value);
+  } else {
+    constexpr double kTwoTo64 = 18446744073709551616.0;  // first double above uint64 range
+    const double x = value.get<double>();
+    if (std::isfinite(x) && x >= 0 && x < kTwoTo64 && std::floor(x) == x) {
+      integer = static_cast<std::uint64_t>(x);
+    }
+  }
+  if (!integer || *integer < minimum) throw InputError(field, rule + ", got " + shown());
+  if (*integer > maximum) {
+    throw InputError(field, "must be at most " + std::to_string(maximum) + ", got " + shown());
+  }
+  return *integer;
+}
+
+namespace {
+
+/// nlohmann's parser accepts duplicate keys (the last wins) and any string length; this
+/// callback refuses both, and deep nesting, while the DOM is built.
+class StrictParse {
+ public:
+  explicit StrictParse(std::string what) : what_(std::move(what)) {}
+
+  bool operator()(int depth, json::parse_event_t event, json& parsed) {
+    using Event = json::parse_event_t;
+    if (static_cast<std::size_t>(depth) > kMaxNesting) {
+      throw InputError(what_, "nested deeper than " + std::to_string(kMaxNesting) +
+                                  " levels at " + path());
+    }
+    switch (event) {
+      case Event::object_start:
+        
+        frames_.push_back({true, {}, "", 0});
+        break;
+      case Event::array_start:
+        
+        frames_.push_back({false, {}, "", 0});
+        break;
+      case Event::key: {
+        Frame& frame = frames_.back();
+        const auto& key = parsed.get_ref<const std::string&>();
+        if (key.size() > kMaxStringBytes) {
+          throw InputError(what_, "a key longer than " + std::to_string(kMaxStringBytes) +
+                                      " bytes in " + path());
+        }
+        frame.key = key;
+        if (!frame.keys.insert(key).second) {
+          throw InputError(path(), "duplicate key (each key may appear once in an object)");
+        }
+        break;
+      }
+      case Event::object_end:
+      case Event::array_end:
+        frames_.pop_back();
+        advance();
+        break;
+      case Event::value:
+        if (parsed.is_string() && parsed.get_ref<const std::string&>().size() > kMaxStringBytes) {
+          throw InputError(path(), "string of " +
+                                       std::to_string(parsed.get_ref<const std::string&>().size()) +
+                                       " bytes is longer than the limit of " +
+                                       std::to_string(kMaxStringBytes));
+        }
+        advance();
+        break;
+    }
+    return true;
+  }
+
+ private:
+  struct Frame {
+    bool object;
+    std::set<std::string> keys;
+    std::string key;
+    std::size_t index;
+  };
+
+  /// An element of the innermost container is complete: arrays count their elements.
+  void advance() {
+    if (!frames_.empty() && !frames_.back().object) ++frames_.back().index;
+  }
+
+  std::string path() const {
+    std::string text;
+    for (const Frame& frame : frames_) {
+      if (frame.object) {
+        if (!frame.key.empty() || !frame.keys.empty()) text += (text.empty() ? "" : ".") + frame.key;
+      } else {
+        text += "[" + std::to_string(frame.index) + "]";
+      }
+    }
+    return text.empty() ? what_ : text;
+  }
+
+  std::string what_;
+  std::vector<Frame> frames_;
+};
+
+class ErrorLocator : public json::json_sax_t {
+ public:
+  std::size_t position() const { return position_; }
+
+  bool null() override { return true; }
+  bool boolean(bool) override { return true; }
+  bool number_integer(number_integer_t) override { return true; }
+  bool number_unsigned(number_unsigned_t) override { return true; }
+  bool number_float(number_float_t, const string_t&) override { return true; }
+  bool string(string_t&) override { return true; }
+  bool binary(binary_t&) override { return true; }
+  bool start_object(std::size_t) override { return true; }
+  bool key(string_t&) override { return true; }
+  bool end_object() override { return true; }
+  bool start_array(std::size_t) override { return true; }
+  bool end_array() override { return true; }
+  bool parse_error(std::size_t position, const std::string&, const json::exception&) override {
+    position_ = position;
+    return false;
+  }
+
+ private:
+  std::size_t position_ = 0;
+};
+
+/// "line L, column C" (1-based) of the character the parser failed on; `position` counts
+/// the characters it read, so that character is text[position - 1], or the end of input.
+/// Unlike nlohmann-json's own messages, a failing newline belongs to the line it ends
+/// ("line 2, column 15", not "line 3, column 0").
+std::string line_and_column(const std::string& text, std::size_t position) {
+  const std::size_t index = std::min(position == 0 ? 0 : position - 1, text.size());
+  std::size_t line = 1;
+  std::size_t line_start = 0;
+  for (std::size_t i = 0; i < index; ++i) {
+    if (text[i] == '\n') {
+      ++line;
+      line_start = i + 1;
+    }
+  }
+  return "line " + std::to_string(line) + ", column " + std::to_string(index - line_start + 1);
+}
+
+/// nlohmann's message without its "[json.exception.parse_error.101] parse error at line 1,
+/// column 2: " prefix, which repeats what line_and_column says.
+std::string parser_detail(const std::string& what) {
+  std::string detail = what;
+  if (detail.starts_with("[json.exception.")) {
+    if (const auto end = detail.find("] "); end != std::string::npos) detail.erase(0, end + 2);
+  }
+  if (detail.starts_with("parse error")) {
+    if (const auto colon = detail.find(": "); colon != std::string::npos) {
+      detail.erase(0, colon + 2);
+    }
+  }
+  return detail;
+}
+
+}  // namespace
+
+json parse_json_document(const std::string& text, const std::string& what) {
+  if (text.size() > kMaxDocumentBytes) {
+    throw InputError(what, "larger than the limit of " + std::to_string(kMaxDocumentBytes >> 20) +
+                               " MiB");
+  }
+  try {
+    StrictParse strict(what);
+    return json::parse(text, std::ref(strict));
+  } catch (const json::exception& error) {
+    ErrorLocator locator;
+    json::sax_parse(text, &locator);
+    throw InputError(what, "malformed JSON at " + line_and_column(text, locator.position()) +
+                               ": " + parser_detail(error.what()));
+  }
+}
+
+std::string read_document_file(const std::string& path, const std::string& what) {
+  const auto fail = [&](int error) {
+    throw InputError(what, "cannot read '" + path + "': " + std::strerror(error));
+  };
+  std::unique_ptr<std::FILE, int (*)(std::FILE*)> file(std::fopen(path.c_str(), "rb"),
+                                                       &std::fclose);
+  if (!file) fail(errno);
+  std::string bytes;
+  char buffer[1 << 16];
+  // Reads at most one byte past the limit: /dev/zero or a huge file stops here.
+  while (bytes.size() <= kMaxDocumentBytes) {
+    const std::size_t count = std::fread(buffer, 1, sizeof buffer, file.get());
+    if (count == 0) break;
+    bytes.append(buffer, count);
+  }
+  if (std::ferror(file.get())) fail(errno);  // e.g. EISDIR: fopen succeeds on a directory
+  if (bytes.size() > kMaxDocumentBytes) {
+    throw InputError(what, "'" + path + "' is larger than the limit of " +
+                               std::to_string(kMaxDocumentBytes >> 20) + " MiB");
+  }
+  return bytes;
 }
 
 Matrix matrix_from_json(const json& value, const std::string& field) {

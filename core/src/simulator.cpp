@@ -315,8 +315,12 @@ class ScalarBlock {
       } else {
         sigma2_next = controlled != 0 ? c2 * sigma2_[i] + sigma_w2 : a2 * sigma2_[i] + sigma_w2;
       }
-      const double clamp = delta2_next < kDeltaSquaredFloor ? 1.0 : 0.0;  // 0 for NaN; NaN freezes below
-      delta2_next = clamp != 0 ? kDeltaSquaredFloor : delta2_next;
+      // Only a quantizer has a step Delta: at infinite capacity delta2_next stays 0 unclamped.
+      double clamp = 0.0;
+      if constexpr (kMode != Mode::kInfinite) {
+        clamp = delta2_next < kDeltaSquaredFloor ? 1.0 : 0.0;  // 0 for NaN; NaN freezes below
+        delta2_next = clamp != 0 ? kDeltaSquaredFloor : delta2_next;
+      }
       // Freeze on any non-finite or runaway value (the comparisons are false for NaN).
       double healthy = (std::fabs(x_next) <= kFreezeState ? 1.0 : 0.0) * (sigma2_next <= kFreezeScale ? 1.0 : 0.0);
       if constexpr (kMode != Mode::kInfinite) healthy *= delta2_next <= kFreezeScale ? 1.0 : 0.0;

@@ -15,6 +15,7 @@
 #include "covop/core/errors.hpp"
 #include "covop/core/json_io.hpp"
 #include "covop/core/linalg.hpp"
+#include "covop/core/text.hpp"
 
 namespace covop {
 
@@ -77,24 +78,19 @@ std::string shape(Eigen::Index rows, Eigen::Index cols) {
 }
 std::string shape(const Matrix& M) { return shape(M.rows(), M.cols()); }
 
-/// A number as the user wrote it ("2.5", "-3"), anything else described by its type.
-std::string shown(const json& value) {
-  if (value.is_number_float()) return internal::format_number(value.get<double>());
-  if (value.is_number()) return value.dump();
-  return internal::describe_json(value);
-}
-
 void require_object(const json& value, const std::string& field) {
   if (!value.is_object()) {
     throw InputError(field, "expected an object, got " + internal::describe_json(value));
   }
 }
 
-/// Typo protection: every key must be one we read.
+/// Typo protection: every key must be one we read; a near miss is named.
 void check_keys(const json& object, const std::string& field, Keys allowed) {
   for (const auto& [key, value] : object.items()) {
     if (std::find(allowed.begin(), allowed.end(), key) == allowed.end()) {
-      throw InputError(child(field, key), "unknown key (allowed: " + list(allowed) + ")");
+      const std::string guess = closest_match(key, allowed.begin(), allowed.size());
+      throw InputError(child(field, key), "unknown key (allowed: " + list(allowed) + ")" +
+                                              (guess.empty() ? "" : "; did you mean '" + guess + "'?"));
     }
   }
 }
@@ -119,32 +115,9 @@ double read_probability(const json& value, const std::string& field) {
   return probability;
 }
 
-/// A whole number >= `minimum`. 1e4 is stored as a double by the JSON parser, so integral
-/// doubles are accepted when they convert exactly.
 std::uint64_t read_integer(const json& value, const std::string& field, std::uint64_t minimum,
                            std::uint64_t maximum) {
-  const std::string rule = "must be an integer >= " + std::to_string(minimum);
-  if (!value.is_number()) {
-    throw InputError(field, rule + ", got " + internal::describe_json(value));
-  }
-  std::optional<std::uint64_t> integer;
-  if (value.is_number_unsigned()) {
-    integer = value.get<std::uint64_t>();
-  } else if (value.is_number_integer()) {
-    const auto signed_value = value.get<std::int64_t>();
-    if (signed_value >= 0) integer = static_cast<std::uint64_t>(signed_value);
-  } else {
-    constexpr double kTwoTo64 = 18446744073709551616.0;  // first double above uint64 range
-    const double x = value.get<double>();
-    if (std::isfinite(x) && x >= 0 && x < kTwoTo64 && std::floor(x) == x) {
-      integer = static_cast<std::uint64_t>(x);
-    }
-  }
-  if (!integer || *integer < minimum) throw InputError(field, rule + ", got " + shown(value));
-  if (*integer > maximum) {
-    throw InputError(field, "must be at most " + std::to_string(maximum) + ", got " + shown(value));
-  }
-  return *integer;
+  return integer_from_json(value, field, minimum, maximum);
 }
 
 Matrix read_shaped(const json& value, const std::string& field, Eigen::Index rows,
@@ -340,93 +313,41 @@ SimulationOptions parse_simulation(const json& value) {
   return options;
 }
 
-/// Finds where nlohmann's parser stopped: its DOM parser drops the position of some errors
-/// (number overflow), the SAX interface reports it for all of them.
-class ErrorLocator : public json::json_sax_t {
- public:
-  std::size_t position() const { return position_; }
-
-  bool null() override { return true; }
-  bool boolean(bool) override { return true; }
-  bool number_integer(number_integer_t) override { return true; }
-  bool number_unsigned(number_unsigned_t) override { return true; }
-  bool number_float(number_float_t, const string_t&) override { return true; }
-  bool string(string_t&) override { return true; }
-  bool binary(binary_t&) override { return true; }
-  bool start_object(std::size_t) override { return true; }
-  bool key(string_t&) override { return true; }
-  bool end_object() override { return true; }
-  bool start_array(std::size_t) override { return true; }
-  bool end_array() override { return true; }
-  bool parse_error(std::size_t position, const std::string&, const json::exception&) override {
-    position_ = position;
-    return false;
-  }
-
- private:
-  std::size_t position_ = 0;
-};
-
-/// "line L, column C" (1-based) of the character the parser failed on; `position` counts
-/// the characters it read, so that character is text[position - 1], or the end of input.
-/// Unlike nlohmann-json's own messages, a failing newline belongs to the line it ends
-/// ("line 2, column 15", not "line 3, column 0").
-std::string line_and_column(const std::string& text, std::size_t position) {
-  const std::size_t index = std::min(position == 0 ? 0 : position - 1, text.size());
-  std::size_t line = 1;
-  std::size_t line_start = 0;
-  for (std::size_t i = 0; i < index; ++i) {
-    if (text[i] == '\n') {
-      ++line;
-      line_start = i + 1;
-    }
-  }
-  return "line " + std::to_string(line) + ", column " + std::to_string(index - line_start + 1);
-}
-
-/// nlohmann's message without its "[json.exception.parse_error.101] parse error at line 1,
-/// column 2: " prefix, which repeats what line_and_column says.
-std::string parser_detail(const std::string& what) {
-  std::string detail = what;
-  if (detail.starts_with("[json.exception.")) {
-    if (const auto end = detail.find("] "); end != std::string::npos) detail.erase(0, end + 2);
-  }
-  if (detail.starts_with("parse error")) {
-    if (const auto colon = detail.find(": "); colon != std::string::npos) {
-      detail.erase(0, colon + 2);
-    }
-  }
-  return detail;
-}
-
-json parse_document(const std::string& text) {
-  try {
-    return json::parse(text);
-  } catch (const json::exception& error) {
-    ErrorLocator locator;
-    json::sax_parse(text, &locator);
-    throw InputError("spec", "malformed JSON at " + line_and_column(text, locator.position()) +
-                                 ": " + parser_detail(error.what()));
-  }
-}
-
-std::string read_file(const std::string& path) {
-  const auto fail = [&path](int error) {
-    throw InputError("spec", "cannot read '" + path + "': " + std::strerror(error));
-  };
-  std::unique_ptr<std::FILE, int (*)(std::FILE*)> file(std::fopen(path.c_str(), "rb"),
-                                                       &std::fclose);
-  if (!file) fail(errno);
-  std::string bytes;
-  char buffer[1 << 16];
-  while (const std::size_t count = std::fread(buffer, 1, sizeof buffer, file.get())) {
-    bytes.append(buffer, count);
-  }
-  if (std::ferror(file.get())) fail(errno);  // e.g. EISDIR: fopen succeeds on a directory
-  return bytes;
-}
-
 }  // namespace
+
+void check_magnitudes(const Plant& plant, const Matrix& L) {
+  // Norms computed from scaled entries so they do not overflow themselves.
+  const auto norm = [](const Matrix& M) {
+    const double scale = M.size() ? M.cwiseAbs().maxCoeff() : 0.0;
+    if (!(scale > 0) || !std::isfinite(scale)) return scale;
+    return scale * (M / scale).norm();
+  };
+  const auto refuse = [](const std::string& field, const std::string& what, double value,
+                         double limit) {
+    throw InputError(field, what + " = " + computed(value) + " exceeds the limit " +
+                                computed(limit) +
+                                " (the analysis forms products of these entries; rescale the "
+                                "state or the input units)");
+  };
+  const double a = norm(plant.A);
+  if (!(a <= kMaxMatrixNorm)) refuse("plant.A", "||A||_F", a, kMaxMatrixNorm);
+  if (plant.B.size() && L.size() && L.rows() == plant.B.cols() && L.cols() == plant.A.rows()) {
+    const double b = norm(plant.B), l = norm(L);
+    // ||B L||_F <= ||B||_F ||L||_F; test the bound in logarithms (the product may overflow).
+    if (b > 0 && l > 0 && std::log10(b) + std::log10(l) > std::log10(kMaxMatrixNorm)) {
+      const double bl = norm(plant.B * (L / l)) * l;  // exact norm, scaled
+      if (!(bl <= kMaxMatrixNorm)) {
+        refuse("gain.L", "||B L||_F", bl, kMaxMatrixNorm);
+      }
+    }
+    const double g = norm(plant.A - plant.B * L);
+    if (!(g <= kMaxMatrixNorm)) refuse("gain.L", "||A - B L||_F", g, kMaxMatrixNorm);
+  }
+  const double w = norm(plant.W);
+  if (!(w <= kMaxCovarianceNorm)) refuse("plant.W", "||W||_F", w, kMaxCovarianceNorm);
+  const double p0 = norm(plant.P0);
+  if (!(p0 <= kMaxCovarianceNorm)) refuse("plant.P0", "||P0||_F", p0, kMaxCovarianceNorm);
+}
 
 Spec parse_spec(const json& document) {
   if (!document.is_object()) {
@@ -438,7 +359,23 @@ Spec parse_spec(const json& document) {
 
   Spec spec;
   spec.name = "unnamed";
-  if (const json* name = find(document, "name")) spec.name = read_string(*name, "name");
+  if (const json* name = find(document, "name")) {
+    spec.name = read_string(*name, "name");
+    for (std::size_t i = 0; i < spec.name.size(); ++i) {
+      const auto byte = static_cast<unsigned char>(spec.name[i]);
+      if (byte < 0x20 || byte == 0x7F) {
+        throw InputError("name", "must be one line of printable text (control character U+00" +
+                                     std::string(1, "0123456789ABCDEF"[byte >> 4]) +
+                                     std::string(1, "0123456789ABCDEF"[byte & 15]) + " at byte " +
+                                     std::to_string(i) + ")");
+      }
+    }
+    if (spec.name.size() > kMaxNameBytes) {
+      throw InputError("name", "must be at most " + std::to_string(kMaxNameBytes) +
+                                   " bytes (it titles reports and figures), got " +
+                                   std::to_string(spec.name.size()));
+    }
+  }
   if (const json* description = find(document, "description")) {
     spec.description = read_string(*description, "description");
   }
@@ -447,6 +384,7 @@ Spec parse_spec(const json& document) {
   if (!plant) throw InputError("plant", "required (an object with A and B)");
   spec.plant = parse_plant(*plant);
   spec.gain = parse_gain(find(document, "gain"), spec.plant.n(), spec.plant.m());
+  check_magnitudes(spec.plant, spec.gain.source == GainSpec::Source::kGiven ? spec.gain.L : Matrix());
   if (const json* loss = find(document, "loss")) spec.loss = parse_loss(*loss);
   if (const json* channel = find(document, "channel")) spec.channel = parse_channel(*channel);
   if (const json* simulation = find(document, "simulation")) {
@@ -455,11 +393,18 @@ Spec parse_spec(const json& document) {
   return spec;
 }
 
+Spec parse_spec_text(const std::string& bytes) {
+  return parse_spec(parse_json_document(bytes, "spec"));
+}
+
 SpecFile load_spec_file(const std::string& path) {
-  const std::string bytes = read_file(path);
-  const json document = parse_document(bytes);
+  const std::string bytes = read_document_file(path, "spec");
+  const json document = parse_json_document(bytes, "spec");
   SpecFile file{parse_spec(document), path, content_hash(bytes)};
-  if (!document.contains("name")) file.spec.name = std::filesystem::path(path).stem().string();
+  if (!document.contains("name")) {
+    // A file name is any bytes: keep the default name printable and within the limit.
+    file.spec.name = printable_text(std::filesystem::path(path).stem().string(), kMaxNameBytes);
+  }
   return file;
 }
 

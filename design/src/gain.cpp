@@ -6,6 +6,7 @@
 
 #include "covop/core/errors.hpp"
 #include "covop/core/linalg.hpp"
+#include "covop/core/spec.hpp"
 
 namespace covop::design {
 namespace {
@@ -77,6 +78,7 @@ ResolvedGain resolve_gain(const Plant& plant, const GainSpec& gain) {
   switch (gain.source) {
     case GainSpec::Source::kGiven:
       check_matrix(gain.L, plant.m(), plant.n(), "gain.L", "");
+      check_magnitudes(plant, gain.L);
       return {gain.L, gain.source, std::nullopt};
     case GainSpec::Source::kLqr: {
       const std::string prefix = gain.defaulted ? "default LQR gain (Q = I, R = I): " : "";
@@ -88,12 +90,23 @@ ResolvedGain resolve_gain(const Plant& plant, const GainSpec& gain) {
       check_lqr_inputs(plant, Q, R, prefix);
       DareResult solution = dare(plant.A, plant.B, Q, R);
       if (!solution.summary.converged()) {
-        // The inputs passed every check for which a stabilizing solution exists.
-        throw std::runtime_error(
-            "resolve_gain: internal failure, the DARE solver did not converge: " +
-            solution.summary.brief());
+        // The inputs pass every check for which a stabilizing solution exists, so what is
+        // left is conditioning: say so rather than fail as if covop were broken.
+        const Summary& summary = solution.summary;
+        std::string why = summary.method_used + ": " + std::string(to_string(summary.termination)) +
+                          " after " + std::to_string(summary.iterations) + " iterations";
+        if (summary.relative_residual >= 0) {
+          why += ", relative residual " + format_number(summary.relative_residual);
+        }
+        if (!summary.message.empty()) why += "; " + summary.message;
+        throw InputError(gain.defaulted ? "gain" : "gain.lqr",
+                         prefix + "the Riccati equation for the LQR gain could not be solved "
+                                  "to tolerance (" + why +
+                                  "): the problem is too ill-conditioned for an LQR design; "
+                                  "rescale the plant or give gain.L");
       }
       Matrix L = solution.L;
+      check_magnitudes(plant, L);
       return {std::move(L), gain.source, std::move(solution)};
     }
   }

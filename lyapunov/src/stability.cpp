@@ -6,6 +6,8 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <stdexcept>
+#include <string>
 
 #include <Eigen/Eigenvalues>
 
@@ -159,7 +161,14 @@ SpectralRadius spectral_radius(const SecondMomentOperator& op, const SpectralRad
     result = dense_spectral_radius(op);
   } else {
 #ifdef COVOP_WITH_SPECTRA
-    result = arnoldi_spectral_radius(op, options);
+    try {
+      result = arnoldi_spectral_radius(op, options);
+    } catch (const std::runtime_error& error) {
+      // Spectra throws when the Krylov space breaks down (a zero or nilpotent operator:
+      // "UpperHessenbergSchur: Schur decomposition failed"): that is no answer, not a crash.
+      result.summary.termination = Termination::kMaxIterations;
+      result.summary.message = std::string("Arnoldi failed (") + error.what() + ")";
+    }
     // Safeguard: an unconverged run or a poor eigenpair goes to a method that cannot
     // be fooled by several eigenvalues of equal modulus.
     constexpr double kEigenpairResidual = 1e-8;

@@ -57,20 +57,28 @@ std::optional<double> markov_tail_index(const SwitchChain& chain, const std::arr
   if (std::max(a[0], a[1]) <= 1.0 || std::min(a[0], a[1]) <= 0.0) return std::nullopt;
   // f(kappa) = log rho(diag(a^(kappa/2)) T) is convex with f(0) = 0; a root kappa > 0 exists
   // iff f decreases at 0 (almost-sure stability) and some mode expands.
-  auto f = [&](double kappa) {
-    return std::log(exponential_tilt(chain, {std::pow(a[0], 0.5 * kappa), std::pow(a[1], 0.5 * kappa)}).rho);
+  // a_i^(kappa/2) overflows for large kappa: f is then undefined (nullopt), not a crash.
+  auto f = [&](double kappa) -> std::optional<double> {
+    const std::array<double, 2> powers = {std::pow(a[0], 0.5 * kappa), std::pow(a[1], 0.5 * kappa)};
+    if (!std::isfinite(powers[0]) || !std::isfinite(powers[1])) return std::nullopt;
+    return std::log(exponential_tilt(chain, powers).rho);
   };
   constexpr double kSmall = 1e-6;
-  if (f(kSmall) >= 0.0) return std::nullopt;
+  const std::optional<double> at_small = f(kSmall);
+  if (!at_small || *at_small >= 0.0) return std::nullopt;
   double lo = kSmall, hi = 1.0;
-  while (f(hi) < 0.0) {
+  for (std::optional<double> at_hi = f(hi); !at_hi || *at_hi < 0.0; at_hi = f(hi)) {
+    // Still negative where a_i^(kappa/2) overflows (e.g. p = 0: the expanding mode is never
+    // visited): no finite tail index.
+    if (!at_hi) return std::nullopt;
     lo = hi;
     hi *= 2.0;
     if (hi > 1e4) return std::nullopt;
   }
   for (int i = 0; i < 200 && hi - lo > 1e-13 * hi; ++i) {
     const double mid = 0.5 * (lo + hi);
-    (f(mid) < 0.0 ? lo : hi) = mid;
+    const std::optional<double> at_mid = f(mid);
+    (at_mid && *at_mid < 0.0 ? lo : hi) = mid;
   }
   return 0.5 * (lo + hi);
 }

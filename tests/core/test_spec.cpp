@@ -12,6 +12,7 @@
 #include <unistd.h>  // getpid, for unique temp file names
 
 #include "covop/core/errors.hpp"
+#include "covop/core/json_io.hpp"
 #include "covop/core/spec.hpp"
 
 namespace covop {
@@ -343,7 +344,7 @@ TEST(SpecPlant, MustBeObject) {
 }
 
 TEST(SpecPlant, UnknownKey) {
-  EXPECT_TRUE(Rejects(With("/plant/foo", 1), "plant.foo", "unknown key (allowed: A, B, W, P0)"));
+  EXPECT_TRUE(Rejects(With("/plant/foo", 1), "plant.foo", "unknown key (allowed: A, B, W, P0, dt)"));
 }
 
 TEST(SpecPlant, ARequired) {
@@ -679,6 +680,136 @@ TEST(SpecSimulation, Parsed) {
   EXPECT_EQ(spec.simulation.trajectories, 3);
   EXPECT_EQ(spec.simulation.seed, 0u);
   EXPECT_EQ(spec.simulation.quantizer, QuantizerKind::kZoom);
+}
+
+
+// ---- hostile and extreme input ------------------------------------------------------------
+
+/// parse_spec_text's InputError, or a failure when the text is accepted.
+testing::AssertionResult RejectsText(const std::string& text, const std::string& field,
+                                     const std::string& part) {
+  try {
+    parse_spec_text(text);
+  } catch (const InputError& error) {
+    return HasError(error, field, part);
+  }
+  return testing::AssertionFailure() << "no InputError for " << text.substr(0, 200);
+}
+
+/// Every error message must serialise as JSON (with --json it is written as an object).
+bool SerialisesAsJson(const InputError& error) {
+  try {
+    (void)json{{"field", error.field()}, {"message", error.rule()}}.dump();
+    return true;
+  } catch (const json::exception&) {
+    return false;
+  }
+}
+
+TEST(SpecHostile, UnknownKeyNamesTheClosestKey) {
+  // "simulaton" is one deletion from "simulation"; "modle" a transposition of "model".
+  EXPECT_TRUE(Rejects(With("/simulaton", json::object()), "simulaton", "did you mean 'simulation'?"));
+  EXPECT_TRUE(Rejects(With("/loss", json::parse(R"({"modle": "bernoulli", "p": 0.1})")), "loss.modle",
+                      "did you mean 'model'?"));
+  // Nothing within a third of the word's length: no guess.
+  try {
+    parse_spec(With("/plant/foo", 1));
+    ADD_FAILURE() << "accepted plant.foo";
+  } catch (const InputError& error) {
+    EXPECT_EQ(std::string(error.rule()).find("did you mean"), std::string::npos) << error.what();
+  }
+}
+
+TEST(SpecHostile, InvalidUtf8IsEscapedInTheMessage) {
+  // A raw 0xFF byte inside the name, and UTF-16 text: nlohmann's message quotes the bytes.
+  const std::string bad_name = std::string(R"({"name": "a)") + '\xff' + R"(", "plant": {"A": 1, "B": 1}})";
+  std::string utf16;
+  for (const char c : std::string(R"({"plant": {"A": 1, "B": 1}})")) {
+    utf16 += c;
+    utf16 += '\0';
+  }
+  for (const std::string& text : {bad_name, std::string("\xff\xfe") + utf16, utf16,
+                                  std::string(R"({"plant")") + '\xff' + R"(: 1})"}) {
+    try {
+      parse_spec_text(text);
+      ADD_FAILURE() << "accepted invalid UTF-8";
+    } catch (const InputError& error) {
+      EXPECT_EQ(error.field(), "spec");
+      EXPECT_TRUE(SerialisesAsJson(error)) << error.what();
+    }
+  }
+  try {
+    parse_spec_text(bad_name);
+  } catch (const InputError& error) {
+    EXPECT_NE(std::string(error.rule()).find("\\xFF"), std::string::npos) << error.what();
+  }
+}
+
+TEST(SpecHostile, DuplicateKeysAreRefusedByPath) {
+  EXPECT_TRUE(RejectsText(R"({"plant": {"A": 1, "B": 1, "A": 2}})", "plant.A", "duplicate key"));
+  EXPECT_TRUE(RejectsText(R"({"name": "a", "name": "b", "plant": {"A": 1, "B": 1}})", "name",
+                          "duplicate key"));
+  // Equal keys in different objects are fine.
+  EXPECT_NO_THROW(parse_spec_text(
+      R"({"plant": {"A": 1, "B": 1}, "loss": {"model": "markov", "p": 0.1, "q": 0.5}})"));
+}
+
+TEST(SpecHostile, LongStringsAndDocumentsAreRefused) {
+  // A 5 MB name: refused by the document limit (8 MiB) only if larger; here by the string limit.
+  const std::string huge(5'000'000, 'x');
+  EXPECT_TRUE(RejectsText(R"({"name": ")" + huge + R"(", "plant": {"A": 1, "B": 1}})", "name",
+                          "longer than the limit of 4096"));
+  // A name within the string limit but over the name limit (256 bytes).
+  EXPECT_TRUE(Rejects(With("/name", std::string(300, 'n')), "name", "at most 256 bytes"));
+  EXPECT_TRUE(RejectsText(std::string(kMaxDocumentBytes + 1, ' '), "spec", "larger than the limit"));
+  // 100 nested arrays: deeper than the 64 levels allowed.
+  EXPECT_TRUE(RejectsText(R"({"plant": {"A": )" + std::string(100, '[') + std::string(100, ']') + "}}",
+                          "spec", "nested deeper than 64"));
+}
+
+TEST(SpecHostile, DevZeroStopsAtTheLimit) {
+  // /dev/zero never ends: the reader stops one buffer past 8 MiB instead of filling memory.
+  try {
+    load_spec_file("/dev/zero");
+    ADD_FAILURE() << "accepted /dev/zero";
+  } catch (const InputError& error) {
+    EXPECT_TRUE(HasError(error, "spec", "larger than the limit of 8 MiB"));
+  }
+}
+
+TEST(SpecHostile, NameIsOneLineOfText) {
+  // The gnuplot injection reproducer: a newline would start a new script line.
+  EXPECT_TRUE(Rejects(With("/name", "x\n!touch INJECTED\n#"), "name",
+                      "one line of printable text (control character U+000A at byte 1)"));
+  EXPECT_TRUE(Rejects(With("/name", "\x1b[31m"), "name", "U+001B"));
+  EXPECT_NO_THROW(parse_spec(With("/name", "`touch x` $(touch y) </script> !z 'q'")));
+}
+
+TEST(SpecHostile, OverflowingProductsAreRefusedNamingTheField) {
+  // A = 2 with L = 1e200: A - BL = -1e200, whose square overflows a double.
+  EXPECT_TRUE(Rejects(json::parse(R"({"plant": {"A": 2, "B": 1}, "gain": {"L": 1e200}})"), "gain.L",
+                      "||B L||_F = 1e+200 exceeds the limit 1e+38"));
+  // A 5-state Jordan block scaled by 1e154 (squares of its entries overflow).
+  json jordan = json::array();
+  for (int i = 0; i < 5; ++i) {
+    json row = json::array();
+    for (int j = 0; j < 5; ++j) row.push_back(i == j ? 1.1e154 : (j == i + 1 ? 1e154 : 0.0));
+    jordan.push_back(row);
+  }
+  json document = Minimal();
+  document["plant"] = {{"A", jordan}, {"B", json::array({{1}, {1}, {1}, {1}, {1}})}};
+  EXPECT_TRUE(Rejects(document, "plant.A", "||A||_F"));
+  EXPECT_TRUE(Rejects(With("/plant/W", json::parse("[[1e200, 0], [0, 1]]")), "plant.W", "||W||_F"));
+  // At the limits' scale of sensible plants nothing is refused.
+  EXPECT_NO_THROW(parse_spec(json::parse(R"({"plant": {"A": 1e20, "B": 1}, "gain": {"L": 1e20}})")));
+}
+
+TEST(SpecHostile, IntegralDoublesAndHugeCountsAreOneRule) {
+  // 1e3 is an integer written as a double: accepted as a seed, as in batches.
+  EXPECT_EQ(parse_spec(With("/simulation", json::parse(R"({"seed": 1e3})"))).simulation.seed, 1000u);
+  // 2^64 - 1 is reported as itself (never as -1).
+  EXPECT_TRUE(Rejects(With("/simulation", json::parse(R"({"trajectories": 18446744073709551615})")),
+                      "simulation.trajectories", "got 18446744073709551615"));
 }
 
 }  // namespace

@@ -5,6 +5,7 @@
 // stabilizability, detectability) are done when design/ resolves the gain.
 // Every failure throws covop::InputError naming the field, e.g.
 //   "plant.B: expected 2 rows to match A (2x2), got 3".
+#include <cstddef>
 #include <optional>
 #include <string>
 
@@ -24,8 +25,29 @@ struct Spec {
   SimulationOptions simulation;
 };
 
+/// Longest spec `name`, in bytes (names title reports and figures).
+inline constexpr std::size_t kMaxNameBytes = 256;
+
+/// Largest Frobenius norm of A, A - BL (and of B L) that covop analyses: the exact
+/// operators hold products of two such entries (1e76), fourth-moment factors square
+/// those (1e152) and the closed-form 2 x 2 tilts square them once more (1e304), which
+/// stays inside the double range (1.8e308).
+inline constexpr double kMaxMatrixNorm = 1e38;
+/// Largest Frobenius norm of W and P0 (the covariances are multiplied by ||A||^2 and
+/// summed over the horizon).
+inline constexpr double kMaxCovarianceNorm = 1e100;
+
+/// Refuses magnitudes whose products overflow: InputError naming the field (plant.A,
+/// gain.L, plant.W, plant.P0) and the limit. Called by parse_spec (given gains) and by
+/// design::resolve_gain (LQR gains).
+void check_magnitudes(const Plant& plant, const Matrix& L);
+
 /// Validates and converts a parsed JSON document. Throws InputError.
 Spec parse_spec(const nlohmann::json& document);
+
+/// Parses spec text (strictly: duplicate keys, over-long strings and documents refused,
+/// see json_io.hpp) and validates it. Throws InputError.
+Spec parse_spec_text(const std::string& bytes);
 
 /// A spec read from disk, with its text and a content hash for provenance.
 struct SpecFile {
