@@ -48,7 +48,7 @@ design::IdentificationOptions check_flags(const IdentifyOptions& o) {
   if (spec.has_parent_path() && !fs::is_directory(spec.parent_path()))
     throw InputError("--write-spec", "folder '" + spec.parent_path().string() + "' does not exist");
   if (fs::is_directory(spec)) throw InputError("--write-spec", "'" + spec.string() + "' is a folder; give a file name");
-  check_output_file(o.write_spec, "--write-spec");
+  check_output_file(*o.write_spec, "--write-spec");
   return options;
 }
 
