@@ -556,19 +556,22 @@ json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
                 {"amplitude", number_or_null_json(fit.amplitude)},
                 {"amplitude_se", number_or_null_json(fit.amplitude_se)}};
     const bool rho_known = std::isfinite(fit.rho_se);
-    const bool flat = !(std::abs(fit.amplitude) > kVerdictSigmas * fit.amplitude_se) && fit.rho <= 1 + 1e-9;
-    std::string fit_verdict = "inconclusive", fit_reason;
-    if (rho_known && fit.rho - kVerdictSigmas * fit.rho_se > 1) {
-      fit_verdict = "unstable";
-    } else if (rho_known && fit.rho + kVerdictSigmas * fit.rho_se < 1) {
-      fit_verdict = "stable";
-    } else if (flat && std::isfinite(fit.asymptote) && fit.asymptote > 0) {
-      fit_verdict = "stable";
+    // What a fit says alone: the rate 3 se away from 1, or a bounded curve.
+    const auto verdict_of = [](const design::GrowthFit& f) -> std::string {
+      const bool known = std::isfinite(f.rho_se);
+      const bool bounded = !(std::abs(f.amplitude) > kVerdictSigmas * f.amplitude_se) && f.rho <= 1 + 1e-9;
+      if (known && f.rho - kVerdictSigmas * f.rho_se > 1) return "unstable";
+      if (known && f.rho + kVerdictSigmas * f.rho_se < 1) return "stable";
+      if (bounded && std::isfinite(f.asymptote) && f.asymptote > 0) return "stable";
+      return "inconclusive";
+    };
+    const std::string fit_verdict = verdict_of(fit);
+    std::string fit_reason;
+    if (fit_verdict == "stable" && !(rho_known && fit.rho + kVerdictSigmas * fit.rho_se < 1))
       fit_reason = "no significant transient over the fit window: the curve is bounded (rho not identifiable)";
-    } else {
+    else if (fit_verdict == "inconclusive")
       fit_reason = "the budget cannot separate rho_fitted from 1 (rho_fitted = " + format_number(fit.rho, 6) +
                    " +/- " + format_number(fit.rho_se, 3) + ")";
-    }
     fit_json["fit_verdict"] = fit_verdict;
     const std::string agreement =
         comparison_status == "consistent" || comparison_status == "inconsistent"
@@ -578,6 +581,31 @@ json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
                   " at k = " + std::to_string(comparison["worst_k"].get<std::int64_t>()) + " (simultaneous limit " +
                   format_number(comparison["threshold_z"].get<double>(), 3) + ")"
             : std::string();
+    // The same fit on the exact curve over the same window with the same weights: when it
+    // does not return rho_exact (within the Monte Carlo fit's 3 se) the window shows a
+    // transient (slow subdominant or non-normal modes), not the asymptotic rate, and no
+    // growth fit over it can decide anything, whatever the Monte Carlo does.
+    std::optional<double> rho_of_exact_curve;
+    std::string exact_curve_verdict;
+    bool theory_finite = true;
+    std::vector<double> theory_at_record;
+    for (const auto k : record) {
+      theory_at_record.push_back(theory[k]);
+      theory_finite &= std::isfinite(theory[k]) && theory[k] >= 0;
+    }
+    if (theory_finite) {
+      try {
+        const design::GrowthFit exact_fit = design::fit_growth(ks, theory_at_record, errors, fit_options);
+        rho_of_exact_curve = exact_fit.rho;
+        exact_curve_verdict = verdict_of(exact_fit);
+      } catch (const std::invalid_argument&) {
+      }
+    }
+    // A perfect Monte Carlo (the exact curve, with these error bars) must reach the exact
+    // verdict over this window; otherwise the window shows a transient.
+    const bool asymptotic_visible = exact_curve_verdict.empty() || exact_curve_verdict == exact_verdict;
+    fit_json["rho_of_exact_curve"] = number_or_null_json(rho_of_exact_curve);
+    fit_json["exact_curve_verdict"] = exact_curve_verdict.empty() ? json(nullptr) : json(exact_curve_verdict);
     if (!good_fit) {
       reason = "the single-exponential growth fit does not describe the curve (reduced chi^2 = " +
                format_number(fit.reduced_chi_square, 4) + " on " + std::to_string(fit.degrees_of_freedom) +
@@ -588,11 +616,16 @@ json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
                " steps, the asymptotic rate is not visible yet" +
                (batch.auto_steps ? " (--auto-steps is capped at " + std::to_string(kAutoStepsCap) + ")"
                                  : " (use --auto-steps or more steps)");
+    } else if (!asymptotic_visible) {
+      reason = "horizon too short: over the fit window (k >= " + format_number(window_start, 8) +
+               ") the exact curve itself fits rate " + format_number(*rho_of_exact_curve, 6) + " (" +
+               exact_curve_verdict + "), not rho_exact = " + format_number(rho_exact, 6) +
+               " (a transient of slow subdominant modes), so the fitted rate decides nothing";
     } else {
       mc_verdict = fit_verdict;
       reason = fit_reason;
     }
-    reason += agreement;
+    reason += reason.empty() && !agreement.empty() ? agreement.substr(2) : agreement;  // no leading "; "
     if (heavy && mc_verdict != "inconclusive") {
       reason = "heavy tails: " + heavy_note + ", so the " + batch.estimator +
                " estimator's error bars cannot be trusted (use importance)";

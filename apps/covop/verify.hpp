@@ -23,7 +23,8 @@
 //    "unstable" when rho_fitted - 3 se > 1, "stable" when rho_fitted + 3 se < 1 or when the
 //    curve shows no significant transient over the fit window (bounded); "inconclusive",
 //    with the reason, when the fit does not describe the data (reduced chi^2 > 4), the
-//    horizon is shorter than 3 / |1 - rho_exact| steps, the error bars cannot be trusted
+//    horizon is shorter than 3 / |1 - rho_exact| steps or the same fit of the exact curve
+//    over the window misses rho_exact (a transient), the error bars cannot be trusted
 //    (heavy tails, degenerate weights), or the budget cannot separate rho from 1.
 // classification, the first that applies: contradiction (mc_vs_exact inconsistent, or mc
 // decided and differs from exact: a bug alarm), paper_wrong (paper decided, differs from

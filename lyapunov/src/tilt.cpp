@@ -1,6 +1,9 @@
 #include "covop/lyapunov/tilt.hpp"
 
+#include <algorithm>
 #include <cmath>
+
+#include <Eigen/Eigenvalues>
 #include <stdexcept>
 #include <string>
 
@@ -128,76 +131,54 @@ void apply_fourth(const Matrix& F, const std::vector<double>& X, std::vector<dou
 FourthMomentGrowth fourth_moment_growth_exact(const SwitchChain& chain, const std::array<Matrix, 2>& F) {
   FourthMomentGrowth g;
   const int n = static_cast<int>(F[0].rows());
+  // Symmetric 4-tensors are coordinated by their entries at sorted indices a <= b <= c <= d
+  // (the basis tensor E_m has ones at every permutation of the multiset m).
+  std::vector<std::array<int, 4>> multisets;
+  for (int a = 0; a < n; ++a)
+    for (int b = a; b < n; ++b)
+      for (int c = b; c < n; ++c)
+        for (int d = c; d < n; ++d) multisets.push_back({a, b, c, d});
+  const int D = static_cast<int>(multisets.size());  // C(n + 3, 4)
   g.method = "spectral radius of the mode-coupled fourth-moment operator sum_i T_ij F_i^(x4) on symmetric 4-tensors "
-             "(dimension C(n+3,4) = " +
-             std::to_string((n + 3) * (n + 2) * (n + 1) * n / 24) + " per mode), shifted power iteration";
+             "(dimension C(n+3,4) = " + std::to_string(D) + " per mode; columns applied matrix-free, dense eigenvalues)";
   if (n > kMaxFourthMomentDimension) {
     g.method += "; not run: n = " + std::to_string(n) + " > " + std::to_string(kMaxFourthMomentDimension);
     return g;
   }
   const std::size_t N = static_cast<std::size_t>(n) * n * n * n;
-  const auto at = [n](int a, int b, int c, int d) { return ((static_cast<std::size_t>(a) * n + b) * n + c) * n + d; };
-  // The Gaussian moment tensor of N(0, I): d_ab d_cd + d_ac d_bd + d_ad d_bc.
-  std::vector<double> start(N, 0.0);
-  for (int a = 0; a < n; ++a)
-    for (int b = 0; b < n; ++b) {
-      start[at(a, a, b, b)] += 1;
-      start[at(a, b, a, b)] += 1;
-      start[at(a, b, b, a)] += 1;
-    }
-  // f(X) = sum_ab X_aabb (= E ||x||^4 for a moment tensor): positive on the cone.
-  const auto functional = [&](const std::vector<double>& X) {
-    double f = 0;
-    for (int a = 0; a < n; ++a)
-      for (int b = 0; b < n; ++b) f += X[at(a, a, b, b)];
-    return f;
+  const auto at = [n](const std::array<int, 4>& i) {
+    return ((static_cast<std::size_t>(i[0]) * n + i[1]) * n + i[2]) * n + i[3];
   };
-  std::array<std::vector<double>, 2> X = {start, start};
-  std::vector<double> work, image_i;
-  double previous = -1, estimate = 0;
-  constexpr int kSweeps = 50000;
-  for (int sweep = 0; sweep < kSweeps; ++sweep) {
-    std::array<std::vector<double>, 2> image = {std::vector<double>(N, 0.0), std::vector<double>(N, 0.0)};
+  Matrix M = Matrix::Zero(2 * D, 2 * D);
+  std::vector<double> basis(N), image, work;
+  for (int m = 0; m < D; ++m) {
+    std::fill(basis.begin(), basis.end(), 0.0);
+    std::array<int, 4> perm = multisets[m];  // sorted: next_permutation visits every distinct order
+    do basis[at(perm)] = 1.0;
+    while (std::next_permutation(perm.begin(), perm.end()));
     for (int i = 0; i < 2; ++i) {
-      apply_fourth(F[i], X[i], image_i, work);
+      apply_fourth(F[i], basis, image, work);
       for (int j = 0; j < 2; ++j) {
         const double t = chain.transition(i, j);
         if (t == 0) continue;
-        for (std::size_t e = 0; e < N; ++e) image[j][e] += t * image_i[e];
+        for (int r = 0; r < D; ++r) M(j * D + r, i * D + m) = t * image[at(multisets[r])];
       }
     }
-    const double size = functional(X[0]) + functional(X[1]);
-    estimate = (functional(image[0]) + functional(image[1])) / size;
-    if (!std::isfinite(estimate)) break;
-    double next_size = 0;
-    for (int j = 0; j < 2; ++j)
-      for (std::size_t e = 0; e < N; ++e) X[j][e] = image[j][e] + estimate * X[j][e];
-    next_size = functional(X[0]) + functional(X[1]);
-    if (!(next_size > 0) || !std::isfinite(next_size)) {
-      // The operator annihilated the start (nilpotent modes): no growth at all.
-      g.rho = 0;
-      g.converged = true;
-      g.verdict = "finite";
-      return g;
-    }
-    for (auto& x : X)
-      for (double& v : x) v /= next_size;
-    if (sweep > 10 && std::abs(estimate - previous) <= 1e-12 * std::max(estimate, 1e-300)) {
-      g.converged = true;
-      break;
-    }
-    previous = estimate;
   }
-  g.rho = estimate;
-  if (g.converged) {
-    g.verdict = estimate < 1 ? "finite" : "infinite";
-  } else {
-    // Not converged: decide only when the estimate sits on one side of 1 by ten times its last change.
-    const double spread = std::abs(estimate - previous);
-    if (std::isfinite(estimate) && estimate + 10 * spread < 1) g.verdict = "finite";
-    else if (std::isfinite(estimate) && estimate - 10 * spread > 1) g.verdict = "infinite";
-    g.method += "; not converged in " + std::to_string(kSweeps) + " sweeps";
+  if (!M.allFinite()) {
+    g.method += "; the operator overflows the double range";
+    return g;
   }
+  const Eigen::EigenSolver<Matrix> solver(M, false);
+  if (solver.info() != Eigen::Success) {
+    g.method += "; the dense eigensolve failed";
+    return g;
+  }
+  g.rho = solver.eigenvalues().cwiseAbs().maxCoeff();
+  g.converged = true;
+  // Within rounding of 1 the sign of rho - 1 is not decided by a dense eigensolve.
+  if (std::abs(g.rho - 1) <= 1e-9) g.verdict = "undetermined";
+  else g.verdict = g.rho < 1 ? "finite" : "infinite";
   return g;
 }
 

@@ -219,21 +219,19 @@ TEST_F(CliSimulate, VectorHeavyTailWarningIsDecidedExactly) {
   const json doc = RunJson({"simulate", Example("cartpole-100hz.json"), "--trajectories", "500", "--steps", "50",
                             "--json", "--out", (work_ / "p").string()});
   EXPECT_EQ(doc["fourth_moment"]["verdict"], "finite") << doc["fourth_moment"];
-  EXPECT_LT(doc["fourth_moment"]["rho"].get<double>(), 1.0);
+  // The exact operator's rho quoted as 0.969 (3 digits) for this loop in the bug report.
+  EXPECT_NEAR(doc["fourth_moment"]["rho"].get<double>(), 0.969, 5e-4);
   EXPECT_FALSE(HasWarning(doc, "is infinite")) << doc["warnings"];
-  // Bursty losses on the same plant: rho of the fourth-moment operator above 1 — the warning
-  // says so as a fact, with the number.
+  // Bursty losses on the same plant (mean OFF burst 1/q = 50 steps, E x^2 finite or not):
+  // rho of the fourth-moment operator is 1.19 > 1, and the warning says so as a fact.
   json spec = json::parse(ReadFile(Example("cartpole-100hz.json")));
   spec["loss"] = {{"model", "markov"}, {"p", 0.5}, {"q", 0.02}};
   const std::string bursty = WriteSpec("bursty.json", spec.dump());
   const json heavy = RunJson({"simulate", bursty, "--trajectories", "200", "--steps", "50", "--json", "--out",
                               (work_ / "b").string()});
-  if (heavy["fourth_moment"]["verdict"] == "infinite") {
-    EXPECT_GE(heavy["fourth_moment"]["rho"].get<double>(), 1.0);
-    EXPECT_TRUE(HasWarning(heavy, "E||x||^4 is infinite"));
-  } else {
-    EXPECT_FALSE(HasWarning(heavy, "is infinite"));
-  }
+  EXPECT_EQ(heavy["fourth_moment"]["verdict"], "infinite") << heavy["fourth_moment"];
+  EXPECT_GE(heavy["fourth_moment"]["rho"].get<double>(), 1.0);
+  EXPECT_TRUE(HasWarning(heavy, "E||x||^4 is infinite"));
 }
 
 TEST_F(CliSimulate, BadInputExitsTwoNamingTheFlag) {

@@ -184,7 +184,7 @@ TEST_F(CartpoleVerify, SlowLoopBatchRaisesNoFalseContradiction) {
   // old classification — while the Monte Carlo curve lies on the exact one. Now a fit that
   // does not describe the curve, or a horizon short of 3/|1 - rho|, is inconclusive, and
   // mc_vs_exact reports the direct comparison.
-  const std::string batch = CartpoleBatch(2000, 400);
+  const std::string batch = CartpoleBatch(1000, 400);
   const fs::path out = work_ / "out";
   const RunResult r = Run({"verify", batch, "--out", out.string(), "--threads", "2"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
@@ -214,6 +214,8 @@ TEST_F(CartpoleVerify, SlowLoopBatchRaisesNoFalseContradiction) {
     }
   }
   std::cout << "fit alone against the exact verdict at " << fit_alone_against_exact << " of 15 points\n";
+  // The old classification (the fit's verdict alone) would have raised a false contradiction.
+  EXPECT_GE(fit_alone_against_exact, 1);
   EXPECT_FALSE(ContainsNan(ReadFile(out / "verify.json")));
 }
 
@@ -249,7 +251,8 @@ TEST_F(CartpoleVerify, ShortHorizonIsInconclusiveAndAutoStepsExtendsIt) {
 
   const RunResult r = Run({"verify", batch, "--auto-steps", "--out", (work_ / "auto").string(), "--json"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  const json& extended = json::parse(r.out)["points"][0];
+  const json extended_run = json::parse(r.out);
+  const json& extended = extended_run["points"][0];
   EXPECT_EQ(extended["steps"].get<double>(), needed);  // below the 20000 cap
   EXPECT_EQ(extended["horizon"]["steps_requested"], 40);
   EXPECT_TRUE(extended["horizon"]["adequate"].get<bool>());

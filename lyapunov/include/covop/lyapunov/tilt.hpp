@@ -47,21 +47,21 @@ ValueTilt value_tilt(const SwitchChain& chain, const VectorModeModel& model);
 
 /// Exact growth rate of the fourth moment of the vector loop, decided from the mode-coupled
 /// fourth-moment operator on symmetric 4-tensors (dimension C(n+3, 4) per mode),
-///     X_j <- sum_i T_ij (F_i (x) F_i (x) F_i (x) F_i) X_i,
-/// applied matrix-free (F applied along each of the four indices, O(n^5) per mode), by the same
-/// shifted power iteration from the Gaussian moment tensor of N(0, I) (an interior point of the
-/// cone of fourth-moment tensors, which the operator maps into itself, so the iteration stays
-/// symmetric and converges to that cone's Perron root). E ||x||^4 (and the second moment of
-/// the conditional covariance) stays bounded iff rho < 1.
+///     X_j <- sum_i T_ij (F_i (x) F_i (x) F_i (x) F_i) X_i.
+/// The operator maps symmetric tensors to symmetric tensors; in the coordinates of the
+/// entries at sorted indices a <= b <= c <= d its 2 C(n+3, 4) square matrix is built column
+/// by column, each column F applied matrix-free along the four indices (O(n^5)), and its
+/// spectral radius is found by a dense eigensolve (O((2 C(n+3,4))^3): n = 4: 70, n = 8: 660).
+/// E ||x||^4 (and the second moment of the conditional covariance) stays bounded iff rho < 1.
 struct FourthMomentGrowth {
-  double rho = 0;            ///< the estimate (0 when not run)
-  bool converged = false;    ///< relative change of the estimate below 1e-12 within 50000 sweeps
-  /// "finite" (rho < 1), "infinite" (rho >= 1), or "undetermined" (not converged and the
-  /// last estimates straddle 1, or the state is too large: n > kMaxFourthMomentDimension).
+  double rho = 0;            ///< the spectral radius (0 when not computed)
+  bool converged = false;    ///< the eigensolve succeeded
+  /// "finite" (rho < 1), "infinite" (rho > 1), or "undetermined" (|rho - 1| <= 1e-9, the
+  /// eigensolve failed, or the state is too large: n > kMaxFourthMomentDimension).
   std::string verdict = "undetermined";
   std::string method;        ///< what was computed, for the report
 };
-constexpr int kMaxFourthMomentDimension = 8;  ///< n^4 = 4096 entries per mode, O(n^5) a sweep
+constexpr int kMaxFourthMomentDimension = 8;  ///< 2 C(11, 4) = 660 unknowns
 FourthMomentGrowth fourth_moment_growth_exact(const SwitchChain& chain, const std::array<Matrix, 2>& F);
 
 /// Kesten tail index kappa of the scalar loop under a switch chain: the positive root of
