@@ -5,13 +5,12 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <stdexcept>
 #include <thread>
 
 #include "covop/core/random.hpp"
 #include "covop/core/statistics.hpp"
-
-#include <cstdio>
 
 namespace covop {
 namespace {
