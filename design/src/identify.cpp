@@ -540,8 +540,23 @@ double chi_square_z(double statistic, double dof) {
   return (std::cbrt(statistic / dof) - (1 - c)) / std::sqrt(c);
 }
 
-/// The whiteness part of FullStateTest on the residuals R (n x K).
-void whiteness_test(const Matrix& R, FullStateTest& test) {
+/// The whiteness part of FullStateTest on the residuals (n x K). Each component is first
+/// winsorized at kWinsorize robust standard deviations (1.4826 x the median absolute
+/// residual): a glitched logged state is the response of one transition and the regressor
+/// of the next, so it leaves two large residuals side by side that would look like
+/// autocorrelation; missing states make the residuals autocorrelated throughout, which
+/// clipping a few of them does not hide. For Gaussian white residuals 0.3 % are clipped.
+void whiteness_test(const Matrix& residuals, FullStateTest& test) {
+  constexpr double kWinsorize = 3;
+  Matrix R = residuals;
+  for (Eigen::Index i = 0; i < R.rows(); ++i) {
+    std::vector<double> magnitudes(static_cast<std::size_t>(R.cols()));
+    for (Eigen::Index k = 0; k < R.cols(); ++k) magnitudes[static_cast<std::size_t>(k)] = std::abs(R(i, k));
+    const auto middle = magnitudes.begin() + static_cast<std::ptrdiff_t>(magnitudes.size() / 2);
+    std::nth_element(magnitudes.begin(), middle, magnitudes.end());
+    const double bound = kWinsorize * 1.4826 * *middle;
+    if (bound > 0) R.row(i) = R.row(i).cwiseMax(-bound).cwiseMin(bound);
+  }
   const Eigen::Index n = R.rows(), K = R.cols();
   const int lags = static_cast<int>(std::min<Eigen::Index>(kWhitenessLags, K / 4));
   if (lags < 1) return;
@@ -719,7 +734,7 @@ Identification identify(const LogData& log, const IdentificationOptions& options
 
   // Does the log hold the full state?
   FullStateTest& test = result.full_state;
-  whiteness_test(residuals * weights.cwiseSqrt().asDiagonal(), test);
+  whiteness_test(residuals, test);
   gain_lag_test(log, test);
   if (test.whiteness_z > kFullStateZ) {
     test.passed = false;

@@ -111,8 +111,10 @@ struct IdentificationOptions {
 };
 
 /// Does the log hold the full state? Two tests, either of which refuses it:
-///  * whiteness of the state-equation residuals r_k (weighted by sqrt(w_k) with a robust
-///    loss): with the full state, r_k = w_k + (Theta - Theta_hat) z_k is white; with states
+///  * whiteness of the state-equation residuals r_k (each component winsorized at 3 robust
+///    standard deviations, 1.4826 x its median absolute value, so that a few glitched
+///    logged states, which leave two large residuals side by side, do not count as
+///    autocorrelation): with the full state, r_k = w_k + (Theta - Theta_hat) z_k is white; with states
 ///    missing, the unlogged ones (velocities, say) enter r_k and are strongly
 ///    autocorrelated. Portmanteau statistic (Hosking, JASA 75, 1980)
 ///        Q = K sum_{h=1..H} tr(C_h^T C_0^{-1} C_h C_0^{-1}),  C_h = (1/K) sum_k r_{k+h} r_k^T,
