@@ -246,6 +246,7 @@ TEST(MaxLossTolerance, MarkovAreaBeatsTheLqrGain) {
   DesignOptions options;
   options.objective = DesignObjective::kMaxLossTolerance;
   options.riccati_bracket = false;
+  options.max_evaluations = 60;  // per start and stage: the area costs ~100 boundary solves
   const DesignResult r = design_gain(problem, options);
   ASSERT_TRUE(r.found);
   ASSERT_TRUE(r.markov_region_area);
