@@ -87,7 +87,9 @@ Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrid
   a.data_rate_floor_bits = data_rate_floor_bits(plant.A);
   if (scalar && spec.channel.finite()) {
     a.paper_critical_p = paper::theorem4_critical_p(alpha, b, l, a.capacity_bits);
-    a.paper_floor_bits = paper::theorem4_floor_bits(alpha);
+    // (1/2) log2(pi e alpha^2 / 6) is -inf at alpha = 0: the paper then sets no floor.
+    if (const double floor = paper::theorem4_floor_bits(alpha); std::isfinite(floor))
+      a.paper_floor_bits = floor;
     a.erasure_critical_p = scalar_exact::erasure_critical_p(alpha, a.capacity_bits);
     a.erasure_floor_bits = std::max(0.0, std::log2(std::abs(alpha)));
     if (a.bernoulli_p)

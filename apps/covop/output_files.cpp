@@ -128,11 +128,11 @@ void check_output_folder(const std::string& path, const std::string& flag) {
     throw InputError(flag, "parent folder '" + dir.parent_path().string() + "' does not exist");
   if (fs::exists(dir, error) && !fs::is_directory(dir, error))
     throw InputError(flag, "'" + dir.string() + "' exists and is not a folder");
+  remove_stale_temporaries(parent_or_dot(dir));  // staging folders of new sets live beside it
   if (fs::is_directory(dir, error)) {
     remove_stale_temporaries(dir);
     probe_writable(dir, flag, dir.string());
   } else {
-    remove_stale_temporaries(parent_or_dot(dir));
     probe_writable(parent_or_dot(dir), flag, parent_or_dot(dir).string());
   }
 }

@@ -10,6 +10,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdint>
 #include <filesystem>
 #include <fstream>
 #include <set>
@@ -231,6 +232,74 @@ TEST_F(CliHostile, OverflowingProductsAreBadInputInEveryCommand) {
   const RunResult r = Run({"analyze", WriteSpec("big.json", big.dump())});
   EXPECT_EQ(r.exit_code, 2) << r.err;
   EXPECT_NE(r.err.find("plant.A: ||A||_F"), std::string::npos) << r.err;
+}
+
+// ---- valid but extreme input gets an answer, or bad input, never an internal error ---------
+
+TEST_F(CliHostile, DegeneratePlantsAndChainsGetAnswers) {
+  // A zero 20 x 20 plant: its covariance operator is 0 and the Krylov space breaks down
+  // ("UpperHessenbergSchur: Schur decomposition failed", exit 1); rho = 0 exactly.
+  json zero = {{"plant", {{"A", json::array()}, {"B", json::array()}}},
+               {"loss", {{"model", "bernoulli"}, {"p", 0.1}}}};
+  for (int i = 0; i < 20; ++i) {
+    zero["plant"]["A"].push_back(std::vector<double>(20, 0.0));
+    zero["plant"]["B"].push_back({1.0});
+  }
+  const RunResult region = Run({"region", WriteSpec("zero.json", zero.dump()), "--grid", "4", "--json", "--out",
+                                (work_ / "r").string()});
+  EXPECT_EQ(region.exit_code, 0) << region.err;
+  // Bernoulli p = 0 and p = 1e-300, an alternating chain (p = q = 1), a chain that almost
+  // never leaves ON: the heavy-tail index a^(kappa/2) overflowed in the tilt (exit 1).
+  const std::vector<json> losses = {{{"model", "bernoulli"}, {"p", 0.0}},
+                                    {{"model", "bernoulli"}, {"p", 1e-300}},
+                                    {{"model", "markov"}, {"p", 1.0}, {"q", 1.0}},
+                                    {{"model", "markov"}, {"p", 1e-300}, {"q", 1.0}}};
+  int index = 0;
+  for (const json& loss : losses) {
+    json spec = Scalar("extreme");
+    spec["loss"] = loss;
+    const std::string path = WriteSpec("loss" + std::to_string(index++) + ".json", spec.dump());
+    for (const std::string estimator : {"plain", "conditional", "importance", "enumerate"}) {
+      const RunResult r = Run({"simulate", path, "--estimator", estimator, "--trajectories", "100", "--steps",
+                               estimator == "enumerate" ? "6" : "10", "--quiet", "--out", (work_ / "s").string()});
+      EXPECT_EQ(r.exit_code, 0) << loss.dump() << " " << estimator << "\n" << r.err;
+    }
+  }
+  // Scalar plain run at infinite capacity: there is no quantizer step to clamp.
+  const RunResult plain = Run({"simulate", WriteSpec("plain.json", Scalar("plain").dump()), "--trajectories", "200",
+                               "--steps", "20", "--quiet", "--json", "--out", (work_ / "p").string()});
+  EXPECT_EQ(plain.exit_code, 0) << plain.err;
+  EXPECT_EQ((plain.out + plain.err).find("fell below 0"), std::string::npos) << plain.out << plain.err;
+  // A = B = 0 with a finite channel: the paper's floor (1/2) log2(pi e a^2 / 6) is -inf, so
+  // there is none (null), not an internal "non-finite value in output".
+  const json stuck = {{"plant", {{"A", 0.0}, {"B", 0.0}}}, {"loss", {{"model", "bernoulli"}, {"p", 0.1}}},
+                      {"channel", {{"capacity_bits", 6}}}};
+  const json doc = RunJson({"analyze", WriteSpec("stuck.json", stuck.dump()), "--json"});
+  ASSERT_TRUE(doc.is_object());
+  EXPECT_TRUE(doc["capacity"]["paper_floor_bits"].is_null()) << doc["capacity"].dump();
+}
+
+TEST_F(CliHostile, AnIllConditionedLqrIsAStatusNotAnInternalError) {
+  // A random 80-state plant with entries uniform in [-1.7, 1.7] (spectral radius about 9)
+  // and one input: the DARE solver fails to converge ("did not converge", exit 1 before).
+  std::uint64_t state = 12345;
+  const auto uniform = [&state] {  // 64-bit LCG (Knuth's MMIX constants), top 53 bits
+    state = state * 6364136223846793005ULL + 1442695040888963407ULL;
+    return static_cast<double>(state >> 11) / 9007199254740992.0;
+  };
+  json A = json::array(), B = json::array();
+  for (int i = 0; i < 80; ++i) {
+    json row = json::array();
+    for (int j = 0; j < 80; ++j) row.push_back(3.4 * uniform() - 1.7);
+    A.push_back(row);
+    B.push_back({3.4 * uniform() - 1.7});
+  }
+  const json spec = {{"plant", {{"A", A}, {"B", B}}}, {"loss", {{"model", "bernoulli"}, {"p", 0.01}}},
+                     {"channel", {{"capacity_bits", 1e300}}}};
+  const RunResult r = Run({"design", WriteSpec("r80.json", spec.dump()), "--objective", "lqr"});
+  EXPECT_TRUE(r.exit_code == 0 || r.exit_code == 2) << r.exit_code << "\n" << r.err;
+  if (r.exit_code == 2) EXPECT_NE(r.err.find("covop: gain"), std::string::npos) << r.err;
+  EXPECT_EQ(r.err.find("internal error"), std::string::npos) << r.err;
 }
 
 // ---- bounded inputs -----------------------------------------------------------------------

@@ -8,7 +8,8 @@ command with small, fast settings. Each run is classified:
 
   crash   killed by a signal (SIGSEGV, SIGABRT, a sanitizer abort), or a sanitizer report
   hang    still running after --timeout seconds
-  nan     "nan"/"inf" printed as a number in stdout or in a written file
+  nan     "nan" printed in stdout or in a written file
+  inf     "inf" printed (infinite capacities and bounds are written so: examined, not failed)
   exit1   exit code 1 (an internal error: each one is a bug, or documented as internal)
   other   any exit code but 0, 1, 2
   ok      exit 0 or 2 (an answer, or bad input named with its rule)
@@ -39,8 +40,13 @@ EXTREME_NUMBERS = [0, -0.0, 1, -1, 0.5, 1e-300, -1e-300, 5e-324, 1e-16, 1 - 1e-1
 HOSTILE_STRINGS = ["", "x\n!touch INJECTED\n#", "a'b", "`touch INJECTED`", "$(touch INJECTED)", "!touch INJECTED",
                    "</script><script>alert(1)</script>", "\u0000", "\u001b[31mred", "é" * 50, "x" * 5000,
                    "inf", "nan", "-inf", "bernoulli", "markov", "ideal", "zoom", "finite", "\\", "%s%n"]
-# Numbers whose printed form would be a non-finite value: "nan", "-nan", "inf", "-inf" as a token.
-NAN_PATTERN = re.compile(rb"(?<![A-Za-z_])-?(nan|inf|infinity)(?![A-Za-z_(])", re.IGNORECASE)
+# A NaN printed as a word ("nan", "-nan", "NaN"): never an answer.
+NAN_PATTERN = re.compile(rb"(?<![A-Za-z_])-?nan(?![A-Za-z_(])", re.IGNORECASE)
+# "inf" as a word: covop writes infinite capacity and infinite bounds as "inf" (documented),
+# so these are counted apart ("inf") for a person to examine, and do not fail the run.
+INF_PATTERN = re.compile(rb"(?<![A-Za-z_])-?(inf|infinity)(?![A-Za-z_(])", re.IGNORECASE)
+# Embedded figures (base64) contain any letters.
+BASE64_PATTERN = re.compile(rb"data:image/png;base64,[A-Za-z0-9+/=]*")
 SANITIZER_PATTERN = re.compile(rb"(AddressSanitizer|UndefinedBehaviorSanitizer|runtime error:|LeakSanitizer)")
 
 
@@ -106,7 +112,9 @@ def random_matrix(rng, rows, cols, scale):
 
 def mutate_plant(rng, doc):
     """Plants the fuzz rounds found interesting: zero, defective, scaled, large."""
-    plant = doc.setdefault("plant", {})
+    if not isinstance(doc.get("plant"), dict):
+        doc["plant"] = {"A": 2.0, "B": 1.0}
+    plant = doc["plant"]
     kind = rng.randrange(6)
     if kind == 0:  # a zero n x n plant
         n = rng.choice([1, 2, 5, 20])
@@ -249,8 +257,9 @@ def command_for(rng, kind, spec_path, out_dir):
     return ["curves", spec_path, "--capacity", "0:4:1", "--out", os.path.join(out_dir, "c")] + json_flag
 
 
-def find_non_finite(blob):
-    match = NAN_PATTERN.search(blob)
+def find_non_finite(blob, pattern=NAN_PATTERN):
+    blob = BASE64_PATTERN.sub(b"", blob)
+    match = pattern.search(blob)
     return None if not match else blob[max(0, match.start() - 60):match.end() + 20].decode("utf-8", "replace")
 
 
@@ -305,6 +314,10 @@ def run_case(covop, case_id, kind, text, rng_seed, timeout, report_dir, env):
             found = find_non_finite(out) or find_non_finite(files)
             if found:
                 status, detail = "nan", found
+            else:
+                found = find_non_finite(out, INF_PATTERN) or find_non_finite(files, INF_PATTERN)
+                if found:
+                    status, detail = "inf", found
         if status == "ok" and rc == 2 and b"--json" in b" ".join(a.encode() for a in argv):
             # With --json the error object must always be written (and be JSON).
             last = err.strip().splitlines()[-1:] or [b""]
@@ -347,7 +360,10 @@ def main():
         seed_doc = rng.choice(batches if is_batch else specs)
         doc = seed_doc
         for _ in range(rng.choice([1, 1, 2, 3])):
-            doc = mutate_document(rng, doc, is_batch)
+            try:
+                doc = mutate_document(rng, doc, is_batch)
+            except (TypeError, KeyError, IndexError, AttributeError):
+                pass  # a mutation that does not fit what earlier ones left: skip it
         if is_batch:  # keep verify runs short whatever the mutation did
             doc.setdefault("trajectories", 200)
             doc.setdefault("steps", 16)
