@@ -35,11 +35,15 @@ std::vector<std::string> SplitCsv(const std::string& line) {
 class VerifyCli : public CliFixture {
  protected:
   /// A batch over the six examples (absolute paths), small budget.
+  /// `extra` (", \"trajectories\": 4000, ...") replaces the default trajectories and steps:
+  /// batches refuse a key given twice.
   std::string SixExampleBatch(const std::string& extra = "") {
     std::string systems;
     for (const auto& e : kSixExamples) systems += (systems.empty() ? "\"" : ", \"") + Example(e) + "\"";
-    return WriteSpec("batch.json", "{\"systems\": [" + systems + "], \"trajectories\": 20000, \"steps\": 200" +
-                                       extra + "}");
+    const json overrides = json::parse("{" + (extra.empty() ? std::string() : extra.substr(extra.find(',') + 1)) + "}");
+    json batch = json::parse("{\"systems\": [" + systems + "], \"trajectories\": 20000, \"steps\": 200}");
+    batch.update(overrides);
+    return WriteSpec("batch.json", batch.dump());
   }
 };
 
