@@ -154,6 +154,9 @@ json result_to_json(const design::DesignResult& r, const SpecFile& file, const s
   } else {
     limits["critical_p_riccati"] = nullptr;
   }
+  // Markov: the region's area is at most 1/rho(A)^2 (no q <= 1 - 1/rho(A)^2 is stable).
+  limits["markov_region_area_upper_bound"] =
+      loss.bernoulli ? json(nullptr) : json(r.limits.critical_p_upper_bound);
   out["limits"] = limits;
   json starts = json::array();
   for (const auto& s : r.summary.starts)
@@ -227,7 +230,16 @@ std::string report(const design::DesignResult& r, const std::string& weights_sou
   } else {
     s << "gain             none: " << r.summary.message << "\n";
   }
-  s << "limits           sup p* <= 1/rho(A)^2 = " << format_number(r.limits.critical_p_upper_bound);
+  if (!loss.bernoulli) {
+    // Markov losses: the OFF block (1 - q) A (x) A of the mode-coupled operator alone must be
+    // stable, so no q <= 1 - 1/rho(A)^2 is, and the region's area is at most 1/rho(A)^2. The
+    // Bernoulli limits below bound the Bernoulli p*, not p_bar(q).
+    s << "limits           Markov: region area <= 1/rho(A)^2 = " << format_number(r.limits.critical_p_upper_bound)
+      << " (no q <= 1 - 1/rho(A)^2 is stable); under Bernoulli losses: ";
+  } else {
+    s << "limits           ";
+  }
+  s << "sup p* <= 1/rho(A)^2 = " << format_number(r.limits.critical_p_upper_bound);
   if (r.limits.critical_p_single_input) s << "; one input: sup p* = 1/prod|lambda_u|^2 = " << format_number(*r.limits.critical_p_single_input);
   if (r.limits.critical_p_riccati)
     s << "; modified Riccati p_c in [" << format_number(r.limits.critical_p_riccati->lower) << ", "

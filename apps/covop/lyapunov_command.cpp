@@ -31,7 +31,10 @@ void run_lyapunov(const LyapunovOptions& o, const GlobalOptions& global) {
   if (o.repeat < 1) throw InputError("--repeat", "must be >= 1, got " + std::to_string(o.repeat));
   const SpecFile file = load_spec_with_overrides(o.spec, LossOverrides{o.p, std::nullopt});
   const Spec& spec = file.spec;
-  if (!spec.loss || !std::holds_alternative<BernoulliLoss>(*spec.loss))
+  if (spec.loss && !std::holds_alternative<BernoulliLoss>(*spec.loss))
+    throw InputError("loss.model", "lyapunov solves the Bernoulli equation and the spec's losses are "
+                                   "Markov (covop analyze gives the Markov steady state)");
+  if (!spec.loss)
     throw InputError("--p", "no Bernoulli loss probability: give --p or a bernoulli loss in the spec");
   const double p = std::get<BernoulliLoss>(*spec.loss).p;
   const design::ResolvedGain gain = design::resolve_gain(spec.plant, spec.gain);

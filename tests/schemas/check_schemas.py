@@ -115,7 +115,7 @@ ERRORS = [
     ("error: region --grid 1", ["region", "{examples}/pendulum-2x2.json", "--grid", "1", "--out", "{scratch}/region-bad", "--json"], "--grid"),
     ("error: simulate unknown estimator", ["simulate", "{examples}/paper-bernoulli-scalar.json", "--estimator", "magic", "--out", "{scratch}/sim-bad", "--json"], "--estimator"),
     ("error: simulate without a loss model", ["simulate", "{scratch}/specs/minimal.json", "--out", "{scratch}/sim-bad", "--json"], "loss"),
-    ("error: lyapunov on a Markov spec", ["lyapunov", "{examples}/two-input-3x3-markov.json", "--json"], "--p"),
+    ("error: lyapunov on a Markov spec", ["lyapunov", "{examples}/two-input-3x3-markov.json", "--json"], "loss.model"),
     ("error: bench lyapunov without --n", ["bench", "lyapunov", "--json"], "command line"),
 ]
 BAD_FILES = {
