@@ -38,9 +38,15 @@ std::string describe_json(const json& value) {
     case json::value_t::number_float: return "number " + format_number(value.get<double>());
     case json::value_t::string: {
       const auto& text = value.get_ref<const std::string&>();
-      // printable_text cuts at a character boundary and keeps the message valid UTF-8.
-      const std::string shown = printable_text(text, kMaxShown);
-      return "string " + json(shown).dump(-1, ' ', false, json::error_handler_t::replace);
+      // Invalid UTF-8 is replaced rather than thrown on; a long string is cut at a
+      // character boundary (printable_text), its "..." outside the quotes.
+      const auto quoted = [](const std::string& t) {
+        return json(t).dump(-1, ' ', false, json::error_handler_t::replace);
+      };
+      if (text.size() <= kMaxShown) return "string " + quoted(text);
+      std::string cut = printable_text(text, kMaxShown);
+      if (cut.ends_with("...")) cut.resize(cut.size() - 3);
+      return "string " + quoted(cut) + "...";
     }
     case json::value_t::array:
       return value.empty() ? "an empty array" : "array of " + std::to_string(value.size());
