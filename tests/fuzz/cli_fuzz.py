@@ -136,7 +136,7 @@ def mutate_plant(rng, doc):
                 plant[key] = json.loads(json.dumps(plant[key]), parse_float=lambda s: float(s) * scale,
                                         parse_int=lambda s: float(s) * scale)
     elif kind == 3:  # a random larger plant with LQR
-        n = rng.choice([6, 12, 30, 80])
+        n = rng.choice([size for size in (6, 12, 30, 80) if size <= MAX_STATES] or [6])
         plant["A"] = [[rng.gauss(0, 1.0 / n ** 0.5) * 1.5 for _ in range(n)] for _ in range(n)]
         plant["B"] = [[rng.gauss(0, 1)] for _ in range(n)]
         plant.pop("W", None), plant.pop("P0", None)
@@ -339,6 +339,9 @@ def run_case(covop, case_id, kind, text, rng_seed, timeout, report_dir, env):
         shutil.rmtree(work, ignore_errors=True)
 
 
+MAX_STATES = 80  # --max-states
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--covop", required=True)
@@ -349,7 +352,11 @@ def main():
     parser.add_argument("--budget", type=float, default=0, help="stop starting cases after this many seconds")
     parser.add_argument("--report", default="", help="folder for reproducers of non-ok cases")
     parser.add_argument("--strict", action="store_true", help="exit 1 cases fail the run too")
+    parser.add_argument("--max-states", type=int, default=80,
+                        help="largest random plant (30 and 80 states take minutes in region: slow, not hung)")
     args = parser.parse_args()
+    global MAX_STATES
+    MAX_STATES = args.max_states
     covop = os.path.abspath(args.covop)
     specs, batches = load_seeds()
     rng = random.Random(args.seed)
