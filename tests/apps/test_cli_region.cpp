@@ -427,7 +427,7 @@ TEST_F(CliRegion, BurstyMarkovGridFiles) {
 
   // boundary.csv (p, q in region.csv's order) and region.json's boundary: the contour
   // rho = 1, here the segment p = p*(q) = (1 - c^2)(1 - (1-q) alpha^2) / (c^2 (alpha^2 - 1))
-  // (DESIGN.md 2.2). Points traced along p (rows q = 0.95 and q = 1 on this grid) are
+  // (the exact scalar Markov test). Points traced along p (rows q = 0.95 and q = 1 on this grid) are
   // at the root in p; points traced along q (the columns p = 0, 0.05, ..., 0.5, left of
   // p*(1) = 0.5308) at the root in q.
   const Csv boundary = ReadCsv(dir / "boundary.csv");
@@ -564,7 +564,7 @@ int ExpectAPointInEveryCrossedCell(const json& doc, int N) {
 
 TEST_F(CliRegion, ScalarBoundaryIsACurveThroughEveryCrossedCell) {
   // paper-markov-scalar.json on a 60 grid: the exact boundary, the segment from
-  // (0, 1 - 1/alpha^2) to (p*(1), 1) (DESIGN.md 2.2), runs at a slope dq/dp of about 0.17,
+  // (0, 1 - 1/alpha^2) to (p*(1), 1), runs at a slope dq/dp of about 0.17,
   // so tracing in p along rows alone found 6 points. As a contour it crosses 37 cells
   // (32 columns and 6 rows, one shared), each with a point, all on one ordered curve.
   const int N = 60;
