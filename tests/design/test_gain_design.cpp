@@ -443,20 +443,7 @@ TEST(NloptDriver, ReportsInfeasibleStopsAndMapsResults) {
 /// matrix exponential of [[Ac, Bc], [0, 0]] dt, by its Taylor series (the norm of the
 /// argument is < 0.25, so 30 terms reach round-off), as tools/cartpole_zoh.py does.
 DesignProblem cartpole_100hz(double p) {
-  const double M = 1, m = 0.1, l = 0.5, g = 9.81, dt = 0.01;
-  Matrix Z = Matrix::Zero(5, 5);
-  Z(0, 1) = 1;
-  Z(1, 2) = -m * g / M;
-  Z(2, 3) = 1;
-  Z(3, 2) = (M + m) * g / (M * l);
-  Z(1, 4) = 1 / M;
-  Z(3, 4) = -1 / (M * l);
-  Z *= dt;
-  Matrix E = Matrix::Identity(5, 5), term = Matrix::Identity(5, 5);
-  for (int k = 1; k <= 30; ++k) {
-    term = term * Z / k;
-    E += term;
-  }
+  const Matrix E = covop::testing::cartpole_100hz_zoh();
   DesignProblem problem;
   problem.A = E.topLeftCorner(4, 4);
   problem.B = E.topRightCorner(4, 1);

@@ -661,20 +661,7 @@ TEST_F(LogCsv, BadRows) {
 /// process noise W = diag(1e-4, 1e-2, 1e-4, 1e-2)^2: small on the positions, larger on the
 /// velocities (a force disturbance), so the velocities are visible in x_k - x_{k-1}.
 Loop cartpole_loop() {
-  const double M = 1, m = 0.1, l = 0.5, g = 9.81, dt = 0.01;
-  Matrix Z = Matrix::Zero(5, 5);
-  Z(0, 1) = 1;
-  Z(1, 2) = -m * g / M;
-  Z(2, 3) = 1;
-  Z(3, 2) = (M + m) * g / (M * l);
-  Z(1, 4) = 1 / M;
-  Z(3, 4) = -1 / (M * l);
-  Z *= dt;
-  Matrix E = Matrix::Identity(5, 5), term = Matrix::Identity(5, 5);
-  for (int k = 1; k <= 30; ++k) {
-    term = term * Z / k;
-    E += term;
-  }
+  const Matrix E = covop::testing::cartpole_100hz_zoh();
   Loop loop;
   loop.A = E.topLeftCorner(4, 4);
   loop.B = E.topRightCorner(4, 1);
