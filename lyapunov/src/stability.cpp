@@ -204,6 +204,26 @@ double rho_at(const Matrix& A, const Matrix& G, double p, const SpectralRadiusOp
   return r.value;
 }
 
+/// One Illinois (modified regula falsi) update of a bracket [lo, hi] of a sign change of f,
+/// given f(mid) = f_mid: the end on f_mid's side moves to mid, and when the same end moves
+/// twice running the other end's value is halved, so the next secant point is pulled
+/// towards it (superlinear where f is smooth, never stuck on one side). `side` remembers
+/// which end moved last (-1: lo, 1: hi, 0: none yet).
+void illinois_update(double mid, double f_mid, double& lo, double& f_lo, double& hi, double& f_hi,
+                     int& side) {
+  if ((f_mid < 0.0) == (f_lo < 0.0)) {
+    lo = mid;
+    f_lo = f_mid;
+    if (side == -1) f_hi *= 0.5;
+    side = -1;
+  } else {
+    hi = mid;
+    f_hi = f_mid;
+    if (side == 1) f_lo *= 0.5;
+    side = 1;
+  }
+}
+
 /// Polishes a candidate root c of f(p) = rho(T_p) - 1 that lies between its neighbouring
 /// candidates `left` < c < `right`. The pencil's eigenvalues can be far off when A (x) A
 /// and G (x) G differ by many orders of magnitude (A = diag(1e8, 1e-8): a root quoted at
@@ -253,17 +273,7 @@ double refine_root(const Matrix& A, const Matrix& G, double c, double left, doub
       best = mid;
     }
     if (f_mid == 0.0 || f_best <= kRootResidual * 1e-3) break;
-    if ((f_mid < 0.0) == (f_lo < 0.0)) {
-      lo = mid;
-      f_lo = f_mid;
-      if (side == -1) f_hi *= 0.5;
-      side = -1;
-    } else {
-      hi = mid;
-      f_hi = f_mid;
-      if (side == 1) f_lo *= 0.5;
-      side = 1;
-    }
+    illinois_update(mid, f_mid, lo, f_lo, hi, f_hi, side);
   }
   return best;
 }
@@ -363,17 +373,7 @@ CriticalProbability critical_loss_probability(const Matrix& A, const Matrix& clo
           lo = hi = mid;
           break;
         }
-        if ((f_mid < 0.0) == (f_lo < 0.0)) {
-          lo = mid;
-          f_lo = f_mid;
-          if (side == -1) f_hi *= 0.5;
-          side = -1;
-        } else {
-          hi = mid;
-          f_hi = f_mid;
-          if (side == 1) f_lo *= 0.5;
-          side = 1;
-        }
+        illinois_update(mid, f_mid, lo, f_lo, hi, f_hi, side);
         if (evaluations > 400) break;  // safety net; the bracket is still valid
       }
       breaks.push_back(0.5 * (lo + hi));

@@ -1,4 +1,4 @@
-// Admissible Markov loss regions (DESIGN.md 2.2): the grid of rho(A_markov(p, q)) against
+// Admissible Markov loss regions (the exact mode-coupled operator, Costa, Fragoso & Marques 2005, Thm 3.9): the grid of rho(A_markov(p, q)) against
 // the scalar closed form, the exact boundary rho = 1 (a contour traced in p and in q,
 // ordered along its curves, every point certified) against the closed-form roots, the
 // areas against an independent classification, thread-count invariance, and the

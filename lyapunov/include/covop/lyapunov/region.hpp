@@ -1,5 +1,6 @@
 #pragma once
-// Admissible loss regions (DESIGN.md 2.2).
+// Admissible loss regions: the (p, q) set where the exact mode-coupled second-moment operator
+// (Costa, Fragoso & Marques 2005, Thm 3.9) has spectral radius below 1.
 //
 // Markov: rho(A_markov(p, q)) on the grid p, q in {1/N, ..., 1}, the exact boundary
 // rho = 1 traced as a contour, the paper's line p/q = ratio (Theorems 13/16), and the
