@@ -109,6 +109,12 @@ std::string steady_state_text(const Matrix* P, const Summary* s) {
          (s->relative_residual >= 0 ? format_number(s->relative_residual, 3) : std::string("n/a")) + ")";
 }
 
+/// [lower, upper]: a certified bracket of rho (closed form or Collatz-Wielandt), or null.
+json bracket_json(const lyapunov::SpectralRadius& r) {
+  if (!r.lower || !r.upper || !std::isfinite(*r.lower) || !std::isfinite(*r.upper)) return nullptr;
+  return json::array({*r.lower, *r.upper});
+}
+
 json summary_json(const Summary& s) {
   return {{"method", s.method_used},
           {"method_requested", s.method_requested},
@@ -117,7 +123,10 @@ json summary_json(const Summary& s) {
           // -1 means "not computed": null, never the sentinel.
           {"iterations", s.iterations >= 0 ? json(s.iterations) : json(nullptr)},
           {"relative_residual", s.relative_residual >= 0 ? finite_number(s.relative_residual, "summary.relative_residual") : json(nullptr)},
-          {"seconds", s.seconds >= 0 ? finite_number(s.seconds, "summary.seconds") : json(nullptr)}};
+          {"seconds", s.seconds >= 0 ? finite_number(s.seconds, "summary.seconds") : json(nullptr)},
+          // Matrix-free work where the solver counts it (null: not counted).
+          {"operator_applications", s.operator_applications >= 0 ? json(s.operator_applications) : json(nullptr)},
+          {"stein_solves", s.stein_solves >= 0 ? json(s.stein_solves) : json(nullptr)}};
 }
 
 json intervals_json(const std::vector<lyapunov::LossInterval>& intervals) {
@@ -188,8 +197,10 @@ json analysis_to_json(const Analysis& a) {
   bern["almost_sure_critical_p"] = opt(a.almost_sure_critical_p, "bernoulli.almost_sure_critical_p");
   bern["tail_index"] = opt(a.tail_index, "bernoulli.tail_index");
   bern["critical_p_summary"] = summary_json(a.critical.summary);
-  if (a.operator_spectral_radius)
+  if (a.operator_spectral_radius) {
     bern["operator_spectral_radius_summary"] = summary_json(a.operator_spectral_radius->summary);
+    bern["operator_spectral_radius_bracket"] = bracket_json(*a.operator_spectral_radius);
+  }
   if (a.steady_state) bern["steady_state_summary"] = summary_json(a.steady_state->summary);
   out["bernoulli"] = bern;
 
@@ -220,6 +231,7 @@ json analysis_to_json(const Analysis& a) {
     mk["paper_ratio_bound_at_capacity"] = opt(m.paper_ratio_bound_at_capacity, "markov.paper_ratio_bound_at_capacity");
     mk["paper_variance_at_capacity"] = opt(m.paper_variance_at_capacity, "markov.paper_variance_at_capacity");
     mk["operator_spectral_radius_summary"] = summary_json(m.operator_spectral_radius.summary);
+    mk["operator_spectral_radius_bracket"] = bracket_json(m.operator_spectral_radius);
     if (m.steady_state) mk["steady_state_summary"] = summary_json(m.steady_state->summary);
     out["markov"] = mk;
   } else {

@@ -1,6 +1,6 @@
 // `covop bench lyapunov --n N [--seed S] [--repeat R] [--json]`: speed of the
 // generalized Lyapunov solvers against one one-term Stein solve, in one run.
-// Problem (issue 2): A = randn(n, n) scaled to rho(A) = 1.2, B = randn(n, 1) (Philox
+// Problem: A = randn(n, n) scaled to rho(A) = 1.2, B = randn(n, 1) (Philox
 // streams 0 and 1 under the seed), LQR gain with Q = I, R = 1, p = p*/2, W = I.
 #include <algorithm>
 #include <chrono>
@@ -21,6 +21,12 @@
 #include "covop/core/simulator.hpp"
 #include "covop/lyapunov/region.hpp"
 #include "covop/lyapunov/stein.hpp"
+#include "analyze.hpp"
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <unistd.h>
 
 namespace covop::app {
 namespace {
@@ -137,6 +143,189 @@ void run_bench_lyapunov(const BenchOptions& o, const GlobalOptions& global) {
         << "  splitting / stein   " << format_number(splitting_over_stein, 4) << "\n";
     if (kronecker_over_krylov)
       out << "  kronecker / krylov  " << format_number(*kronecker_over_krylov, 4) << "\n";
+    text = out.str();
+  }
+  write_output(std::nullopt, text);
+}
+
+struct BenchAnalyzeOptions {
+  int n = 40;
+  std::string model = "bernoulli";
+  std::uint64_t seed = 1;
+  int repeat = 0;  ///< 0: 3 up to n = 80, 1 above
+  std::optional<std::string> export_problem;
+};
+
+/// One timed part of `analyze`: median wall time, the solver's residual and its work.
+struct PartTiming {
+  double median_seconds = 0;
+  Summary summary;
+};
+
+template <class Run>
+PartTiming time_part(int repeat, Run run) {
+  PartTiming t;
+  std::vector<double> seconds;
+  for (int r = 0; r < repeat; ++r) {
+    const auto start = std::chrono::steady_clock::now();
+    t.summary = run();
+    seconds.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+  }
+  std::sort(seconds.begin(), seconds.end());
+  t.median_seconds = seconds[seconds.size() / 2];
+  return t;
+}
+
+/// `covop bench analyze`: the seeded problem of `bench lyapunov` (A = randn scaled to
+/// rho(A) = 1.2, B = randn(n, 1), LQR gain Q = I, R = I) with Bernoulli losses p = 0.05 or
+/// Markov losses (p, q) = (0.05, 0.5): `analyze` end to end on a spec of it, then each
+/// part alone on the same matrices, and for n <= 40 the dense n(n+1)/2 references.
+void run_bench_analyze(const BenchAnalyzeOptions& o, const GlobalOptions& global) {
+  if (o.n < 2 || o.n > 400) throw InputError("--n", "must be in [2, 400], got " + std::to_string(o.n));
+  if (o.model != "bernoulli" && o.model != "markov")
+    throw InputError("--model", "must be bernoulli or markov, got '" + o.model + "'");
+  if (o.repeat < 0) throw InputError("--repeat", "must be >= 1");
+  const int n = o.n;
+  const int repeat = o.repeat > 0 ? o.repeat : (n <= 80 ? 3 : 1);
+  const bool markov = o.model == "markov";
+  const double p = 0.05, q = 0.5;
+  Matrix A = standard_normal_matrix(n, n, o.seed, 0);
+  A *= 1.2 / spectral_radius(A);
+  const Matrix B = standard_normal_matrix(n, 1, o.seed, 1);
+  const Matrix W = Matrix::Identity(n, n);
+
+  // The spec a user would write: the plant, W = I, the losses; the default gain is the
+  // LQR gain with Q = I, R = I.
+  nlohmann::json spec = {{"name", "bench-analyze"},
+                         {"plant", {{"A", matrix_to_json(A)}, {"B", matrix_to_json(B)}, {"W", matrix_to_json(W)}}}};
+  spec["loss"] = markov ? nlohmann::json{{"model", "markov"}, {"p", p}, {"q", q}}
+                        : nlohmann::json{{"model", "bernoulli"}, {"p", p}};
+  std::string spec_path = (std::filesystem::temp_directory_path() /
+                           ("covop-bench-analyze-" + std::to_string(::getpid()) + ".json")).string();
+  {
+    std::ofstream file(spec_path);
+    file << spec.dump();
+    if (!file) throw std::runtime_error("cannot write the benchmark's spec to " + spec_path);
+  }
+  struct Remove {
+    std::string path;
+    ~Remove() { std::remove(path.c_str()); }
+  } remove{spec_path};
+
+  Analysis analysis;
+  std::vector<double> total;
+  for (int r = 0; r < repeat; ++r) {
+    const auto start = std::chrono::steady_clock::now();
+    analysis = run_analysis(spec_path, LossOverrides{});
+    total.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+  }
+  std::sort(total.begin(), total.end());
+  const double total_seconds = total[total.size() / 2];
+  const Matrix& G = analysis.closed_loop;
+
+  std::vector<std::pair<std::string, PartTiming>> parts;
+  double rho = 0;
+  if (markov) {
+    const lyapunov::MarkovOperator op(A, G, p, q);
+    parts.emplace_back("spectral_radius", time_part(repeat, [&] {
+      const auto r = lyapunov::spectral_radius(op);
+      rho = r.value;
+      return r.summary;
+    }));
+    parts.emplace_back("critical_p", time_part(repeat, [&] {
+      return lyapunov::critical_loss_probability(A, G).summary;
+    }));
+    if (rho < 1)
+      parts.emplace_back("steady_state", time_part(repeat, [&] {
+        return lyapunov::markov_steady_state(op, W).summary;
+      }));
+  } else {
+    const lyapunov::BernoulliOperator op(A, G, p);
+    parts.emplace_back("spectral_radius", time_part(repeat, [&] {
+      const auto r = lyapunov::spectral_radius(op);
+      rho = r.value;
+      return r.summary;
+    }));
+    parts.emplace_back("critical_p", time_part(repeat, [&] {
+      return lyapunov::critical_loss_probability(A, G).summary;
+    }));
+    if (rho < 1)
+      parts.emplace_back("steady_state", time_part(repeat, [&] {
+        return lyapunov::solve_generalized_lyapunov(op, W).summary;
+      }));
+  }
+  const double critical_p = analysis.critical.critical_p;
+
+  // Dense references (O(n^6)): the QZ pencil and the dense eigensolve of the n(n+1)/2 form.
+  std::optional<bool> agrees;
+  std::optional<double> dense_critical_p, dense_rho;
+  if (n <= 40) {
+    lyapunov::CriticalProbabilityOptions options;
+    options.method = lyapunov::CriticalMethod::kPencil;
+    options.spectral.dense_max_n = 40;
+    dense_critical_p = lyapunov::critical_loss_probability(A, G, options).critical_p;
+    lyapunov::SpectralRadiusOptions dense;
+    dense.dense_max_n = 40;
+    dense_rho = markov ? lyapunov::spectral_radius(lyapunov::MarkovOperator(A, G, p, q), dense).value
+                       : lyapunov::spectral_radius(lyapunov::BernoulliOperator(A, G, p), dense).value;
+    auto close = [](double a, double b) { return std::abs(a - b) <= 1e-10 * std::max(std::abs(b), 1e-300); };
+    agrees = close(critical_p, *dense_critical_p) && close(rho, *dense_rho);
+  }
+
+  if (o.export_problem) {
+    nlohmann::json problem = {{"n", n}, {"seed", o.seed}, {"model", o.model}, {"p", p},
+                              {"A", matrix_to_json(A)}, {"G", matrix_to_json(G)},
+                              {"covop", {{"critical_p", finite_number(critical_p, "critical_p")},
+                                         {"spectral_radius", finite_number(rho, "spectral_radius")}}}};
+    if (markov) problem["q"] = q;
+    write_output(*o.export_problem, problem.dump() + "\n");
+  }
+
+  std::string text;
+  if (global.json) {
+    nlohmann::json out = {{"covop_version", kVersion}, {"command", "bench analyze"}, {"n", n},
+                          {"model", o.model}, {"seed", o.seed}, {"repeat", repeat}, {"p", p},
+                          {"critical_p", finite_number(critical_p, "critical_p")},
+                          {"spectral_radius", finite_number(rho, "spectral_radius")},
+                          {"total_seconds", finite_number(total_seconds, "total_seconds")}};
+    if (markov) out["q"] = q;
+    nlohmann::json jparts = nlohmann::json::object();
+    for (const auto& [name, t] : parts) {
+      const Summary& s = t.summary;
+      jparts[name] = {{"median_seconds", finite_number(t.median_seconds, "median_seconds")},
+                      {"method", s.method_used},
+                      {"termination", std::string(to_string(s.termination))},
+                      {"relative_residual", s.relative_residual >= 0 ? nlohmann::json(s.relative_residual) : nlohmann::json(nullptr)},
+                      {"iterations", s.iterations >= 0 ? nlohmann::json(s.iterations) : nlohmann::json(nullptr)},
+                      {"operator_applications", s.operator_applications >= 0 ? nlohmann::json(s.operator_applications) : nlohmann::json(nullptr)},
+                      {"stein_solves", s.stein_solves >= 0 ? nlohmann::json(s.stein_solves) : nlohmann::json(nullptr)}};
+    }
+    out["parts"] = jparts;
+    out["dense_reference_agrees"] = agrees ? nlohmann::json(*agrees) : nlohmann::json(nullptr);
+    out["dense_reference"] = {{"critical_p", number_or_null(dense_critical_p, "critical_p")},
+                              {"spectral_radius", number_or_null(dense_rho, "spectral_radius")}};
+    text = out.dump(2) + "\n";
+  } else {
+    std::ostringstream out;
+    out << "covop bench analyze: n = " << n << ", " << o.model << " losses (p = " << p
+        << (markov ? ", q = " + format_number(q, 3) : std::string()) << "), seed " << o.seed
+        << ", median of " << repeat << "\n\n"
+        << "  analyze end to end   " << format_number(total_seconds, 4) << " s\n";
+    char line[200];
+    for (const auto& [name, t] : parts) {
+      std::snprintf(line, sizeof line, "  %-20s %10.4f s  %-14s residual %9.2e  %ld products, %ld Stein solves\n",
+                    name.c_str(), t.median_seconds, t.summary.method_used.c_str(),
+                    t.summary.relative_residual, std::max(0L, t.summary.operator_applications),
+                    std::max(0L, t.summary.stein_solves));
+      out << line;
+    }
+    out << "\n  p* = " << format_number(critical_p, 12) << ", rho(T) = " << format_number(rho, 12) << "\n";
+    if (agrees)
+      out << "  dense reference: p* = " << format_number(*dense_critical_p, 12) << ", rho = "
+          << format_number(*dense_rho, 12) << (*agrees ? " (agrees to 1e-10)" : " (DISAGREES)") << "\n";
+    else
+      out << "  dense reference skipped (n > 40: O(n^6))\n";
+    out << "  compare: tools/scipy_peer.py (ARPACK + brentq on --export-problem's matrices)\n";
     text = out.str();
   }
   write_output(std::nullopt, text);
@@ -271,6 +460,18 @@ void register_bench(CLI::App& app, GlobalOptions& global) {
   lyap->add_option("--repeat", options->repeat, "solves per method; medians are reported (default 7)");
   lyap->add_flag("--json", global.json, "JSON output");
   lyap->callback([options, &global] { run_bench_lyapunov(*options, global); });
+
+  auto analyze = std::make_shared<BenchAnalyzeOptions>();
+  CLI::App* an = bench->add_subcommand(
+      "analyze", "analyze end to end and each exact part on a seeded n-state problem");
+  an->add_option("--n", analyze->n, "state dimension")->required();
+  an->add_option("--model", analyze->model, "bernoulli (p = 0.05) or markov (p = 0.05, q = 0.5)");
+  an->add_option("--seed", analyze->seed, "seed of the Philox streams (default 1)");
+  an->add_option("--repeat", analyze->repeat, "runs per part; medians are reported (default 3 up to n = 80, 1 above)");
+  an->add_option("--export-problem", analyze->export_problem,
+                 "write A, G and covop's results to this JSON file (for tools/scipy_peer.py)");
+  an->add_flag("--json", global.json, "JSON output");
+  an->callback([analyze, &global] { run_bench_analyze(*analyze, global); });
 
   auto region = std::make_shared<BenchRegionOptions>();
   CLI::App* reg = bench->add_subcommand("region", "Markov admissible region of a seeded n-state system");

@@ -49,6 +49,9 @@ std::string Summary::full() const {
       << "  iterations         " << (iterations >= 0 ? std::to_string(iterations) : std::string("n/a (not run)")) << "\n";
   out << "  relative residual  " << residual_text(relative_residual, "%.3e") << "\n";
   out << "  seconds            " << residual_text(seconds, "%.6f") << "\n";
+  if (operator_applications >= 0)
+    out << "  operator products  " << operator_applications << "\n";
+  if (stein_solves >= 0) out << "  Stein solves       " << stein_solves << "\n";
   if (!message.empty()) out << "  message            " << message << "\n";
   return out.str();
 }

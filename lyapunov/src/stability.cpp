@@ -6,14 +6,20 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <functional>
 #include <limits>
+#include <map>
+#include <memory>
 #include <stdexcept>
 #include <string>
 
+#include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 
 #include "covop/core/errors.hpp"
 #include "covop/core/linalg.hpp"
+#include "covop/lyapunov/markov.hpp"
+#include "schur_pair.hpp"
 
 #ifdef COVOP_WITH_SPECTRA
 #include <Spectra/GenEigsSolver.h>
@@ -25,6 +31,50 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double seconds_since(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+/// An Arnoldi eigenpair counts as accurate when ||T v - lambda v|| <= this * |lambda| ||v||.
+constexpr double kEigenpairResidual = 1e-8;
+
+SpectralRadius exact_value(double value, const char* why) {
+  SpectralRadius result;
+  result.value = value;
+  result.lower = result.upper = value;
+  result.summary.method_used = "closed-form";
+  result.summary.iterations = 1;
+  result.summary.relative_residual = 0;
+  result.summary.termination = Termination::kConverged;
+  result.summary.message = why;
+  return result;
+}
+
+/// The cases where rho is an n x n eigenvalue problem: rho(F (x) F) = rho(F)^2 on the
+/// symmetric matrices (the Perron vector of a complex top eigenvalue lambda, eigenvector
+/// v, is Re(v v^H), PSD, with eigenvalue |lambda|^2). Exact for defective and nilpotent F,
+/// where any eigensolver of the n(n+1)/2 form loses digits.
+std::optional<SpectralRadius> closed_form(const SecondMomentOperator& op) {
+  if (const auto* b = dynamic_cast<const BernoulliOperator*>(&op)) {
+    const Matrix& A = b->A();
+    const Matrix& G = b->closed_loop();
+    const double p = b->p();
+    auto squared = [](const Matrix& F) {
+      const double r = covop::spectral_radius(F);
+      return r * r;
+    };
+    if (p == 0.0 || A == G) return exact_value(squared(G), "rho(G)^2: T_p = G(x)G");
+    if (p == 1.0) return exact_value(squared(A), "rho(A)^2: T_1 = A(x)A");
+    if (A.isZero(0.0)) return exact_value((1.0 - p) * squared(G), "(1 - p) rho(G)^2: A = 0");
+    if (G.isZero(0.0)) return exact_value(p * squared(A), "p rho(A)^2: G = 0");
+  }
+  if (const auto* m = dynamic_cast<const MarkovOperator*>(&op)) {
+    // One mode matrix F for both: the total second moment follows F(x)F and the mode
+    // difference (1 - p - q) F(x)F, so rho = rho(F)^2 max(1, |1 - p - q|) = rho(F)^2.
+    if (m->A() == m->closed_loop()) {
+      const double r = covop::spectral_radius(m->A());
+      return exact_value(r * r, "rho(F)^2: both modes are F");
+    }
+  }
+  return std::nullopt;
 }
 
 SpectralRadius dense_spectral_radius(const SecondMomentOperator& op) {
@@ -50,21 +100,68 @@ SpectralRadius dense_spectral_radius(const SecondMomentOperator& op) {
   return result;
 }
 
+/// Collatz-Wielandt bracket of a positive map from a candidate Perron vector V (stacked
+/// svec blocks) and its image TV: with every block V_j positive definite, lo V <= T(V) <=
+/// hi V in the Loewner order for lo, hi the extreme eigenvalues of V_j^{-1/2} T(V)_j
+/// V_j^{-1/2}, and then lo <= rho <= hi. The sign of V is chosen so that its trace is
+/// positive. nullopt when a block is not positive definite.
+std::optional<std::pair<double, double>> cone_bracket(const double* v, const double* tv, int n,
+                                                      int blocks) {
+  const int size = svec_size(n);
+  double trace = 0;
+  for (int b = 0; b < blocks; ++b) {
+    int k = 0;
+    for (int j = 0; j < n; ++j) {
+      trace += v[b * size + k];
+      k += n - j;
+    }
+  }
+  const double sign = trace >= 0 ? 1.0 : -1.0;
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  Matrix V, TV;
+  for (int b = 0; b < blocks; ++b) {
+    smat(v + b * size, n, V);
+    smat(tv + b * size, n, TV);
+    V *= sign;
+    TV *= sign;
+    const Eigen::LLT<Matrix> llt(V);
+    if (llt.info() != Eigen::Success) return std::nullopt;
+    // L^{-1} TV L^{-T}: congruent to V^{-1/2} TV V^{-1/2} (same eigenvalues).
+    Matrix M = llt.matrixL().solve(TV);
+    M = llt.matrixL().solve(M.transpose()).transpose();
+    const Vector mu =
+        Eigen::SelfAdjointEigenSolver<Matrix>(symmetrize(M), Eigen::EigenvaluesOnly).eigenvalues();
+    if (!mu.allFinite()) return std::nullopt;
+    lo = std::min(lo, mu(0));
+    hi = std::max(hi, mu(n - 1));
+  }
+  if (!(lo <= hi)) return std::nullopt;
+  return std::make_pair(std::max(lo, 0.0), hi);
+}
+
 /// Cone-based safeguard: for X > 0, the extreme eigenvalues of X^{-1/2} T(X) X^{-1/2}
 /// bracket rho(T) for a positive map T (a Collatz-Wielandt bound); power iteration from
 /// the identity drives X towards the Perron eigenvector and tightens the bracket. Only
-/// for single-block operators.
-SpectralRadius power_bracket(const SecondMomentOperator& op, int max_iterations) {
+/// for single-block operators. Stops at max_iterations or after `budget_seconds`.
+SpectralRadius power_bracket(const SecondMomentOperator& op, int max_iterations, double budget_seconds) {
+  const auto start = Clock::now();
   SpectralRadius result;
   result.summary.method_used = "power";
   const int n = op.n();
   std::vector<Matrix> X{Matrix::Identity(n, n)}, Y(1);
   double lower = 0, upper = std::numeric_limits<double>::infinity();
   int it = 0;
+  bool out_of_time = false;
   for (; it < max_iterations; ++it) {
     op.apply(X, Y);
+    if (!Y[0].allFinite()) break;
+    if (Y[0].norm() == 0.0) {  // T^k(I) = 0: T is nilpotent on the cone, rho = 0
+      lower = upper = 0;
+      break;
+    }
+    out_of_time = seconds_since(start) > budget_seconds;
     // The bracket costs two eigensolves: evaluate it every 25 power steps only.
-    if (it % 25 != 24 && it + 1 < max_iterations) {
+    if (it % 25 != 24 && it + 1 < max_iterations && !out_of_time) {
       X[0] = symmetrize(Y[0]) / Y[0].norm();
       continue;
     }
@@ -78,79 +175,241 @@ SpectralRadius power_bracket(const SecondMomentOperator& op, int max_iterations)
             .eigenvalues();
     lower = std::max(lower, mu(0));
     upper = std::min(upper, mu(n - 1));
-    if (upper - lower <= 1e-13 * upper) break;
+    if (upper - lower <= 1e-13 * upper || out_of_time) break;
     X[0] = symmetrize(Y[0]) / Y[0].norm() + 1e-300 * Matrix::Identity(n, n);
   }
   result.value = 0.5 * (lower + upper);
   result.summary.iterations = it + 1;
-  result.summary.relative_residual = (upper - lower) / std::max(upper, 1e-300);
-  result.summary.termination = std::isfinite(upper) && result.summary.relative_residual < 1e-8
-                                   ? Termination::kConverged
-                                   : Termination::kMaxIterations;
-  result.summary.message = "cone bracket [" + std::to_string(lower) + ", " + std::to_string(upper) + "]";
+  result.summary.operator_applications = it + 1;
+  result.summary.relative_residual = upper > 0 ? (upper - lower) / upper : 0.0;
+  const bool tight = std::isfinite(upper) && result.summary.relative_residual < 1e-8;
+  result.summary.termination = tight ? Termination::kConverged : Termination::kMaxIterations;
+  if (std::isfinite(upper)) {
+    result.lower = lower;
+    result.upper = upper;
+  }
+  char buffer[160];
+  std::snprintf(buffer, sizeof buffer, "cone bracket [%.12g, %.12g]%s", lower, upper,
+                out_of_time && !tight ? " when the time budget ran out" : "");
+  result.summary.message = buffer;
   return result;
 }
 
 #ifdef COVOP_WITH_SPECTRA
-/// Spectra's matrix-free operator concept (perform_op on the svec form).
+/// Spectra's matrix-free operator concept for any SecondMomentOperator (allocates).
 class SvecProduct {
  public:
   using Scalar = double;
   explicit SvecProduct(const SecondMomentOperator& op) : op_(op) {}
   Eigen::Index rows() const { return op_.svec_dimension(); }
   Eigen::Index cols() const { return op_.svec_dimension(); }
-  void perform_op(const double* x, double* y) const { op_.apply_svec(x, y); }
+  int n() const { return op_.n(); }
+  int blocks() const { return op_.blocks(); }
+  void perform_op(const double* x, double* y) const {
+    ++applications;
+    op_.apply_svec(x, y);
+  }
+  mutable long applications = 0;
 
  private:
   const SecondMomentOperator& op_;
 };
 
-SpectralRadius arnoldi_spectral_radius(const SecondMomentOperator& op,
-                                       const SpectralRadiusOptions& options) {
-  SpectralRadius result;
-  result.summary.method_used = "arnoldi";
-  SvecProduct product(op);
-  const Eigen::Index d = op.svec_dimension();
-  const Eigen::Index nev = std::min<Eigen::Index>(options.arnoldi_eigenvalues, d - 2);
-  // Clustered top moduli (G (x) G of a lightly damped G has many eigenvalues near rho)
-  // slow a small Krylov space down badly: retry with a larger one before giving up.
-  int total_restarts = 0;
-  for (Eigen::Index ncv = std::max<Eigen::Index>(2 * nev + 1, 40);; ncv *= 2) {
+/// T_p = p A(x)A + (1 - p) G(x)G in the Schur basis of G, on svec.
+class BernoulliSchurProduct {
+ public:
+  using Scalar = double;
+  BernoulliSchurProduct(const internal::SchurPair& pair, double p) : pair_(pair), p_(p) {}
+  Eigen::Index rows() const { return svec_size(pair_.n()); }
+  Eigen::Index cols() const { return rows(); }
+  int n() const { return pair_.n(); }
+  int blocks() const { return 1; }
+  void set_p(double p) { p_ = p; }
+  void perform_op(const double* x, double* y) const {
+    ++applications;
+    smat(x, pair_.n(), X_);
+    pair_.congruences_lower(X_, p_, 1.0 - p_, Y_);
+    internal::svec_lower(Y_, y);
+  }
+  mutable long applications = 0;
+
+ private:
+  const internal::SchurPair& pair_;
+  double p_;
+  mutable Matrix X_, Y_;
+};
+
+/// The Markov mode-coupled operator (markov.hpp) in the Schur basis of G: block 0 = ON,
+/// Q_ON' = (1-p) T Q_ON T^T + q A^ Q_OFF A^^T, Q_OFF' = p T Q_ON T^T + (1-q) A^ Q_OFF A^^T.
+class MarkovSchurProduct {
+ public:
+  using Scalar = double;
+  MarkovSchurProduct(const internal::SchurPair& pair, double p, double q) : pair_(pair), p_(p), q_(q) {}
+  Eigen::Index rows() const { return 2 * svec_size(pair_.n()); }
+  Eigen::Index cols() const { return rows(); }
+  int n() const { return pair_.n(); }
+  int blocks() const { return 2; }
+  void perform_op(const double* x, double* y) const {
+    ++applications;
+    const int n = pair_.n();
+    const int size = svec_size(n);
+    smat(x, n, X_);
+    pair_.congruence_G_lower(X_, closed_);
+    smat(x + size, n, X_);
+    pair_.congruence_A_lower(X_, open_);
+    Y_.resize(n, n);
+    Y_.triangularView<Eigen::Lower>() = (1.0 - p_) * closed_ + q_ * open_;
+    internal::svec_lower(Y_, y);
+    Y_.triangularView<Eigen::Lower>() = p_ * closed_ + (1.0 - q_) * open_;
+    internal::svec_lower(Y_, y + size);
+  }
+  mutable long applications = 0;
+
+ private:
+  const internal::SchurPair& pair_;
+  double p_, q_;
+  mutable Matrix X_, Y_, closed_, open_;
+};
+
+/// What one Arnoldi run returns: the Ritz pairs (all converged), or why there are none.
+struct RitzPairs {
+  bool converged = false;
+  ComplexVector values;
+  Eigen::MatrixXcd vectors;
+  long restarts = 0;
+  Eigen::Index subspace = 0;
+  std::string message;
+};
+
+/// Implicitly restarted Arnoldi for nev eigenvalues by `rule`, widening the Krylov
+/// subspace (x2, up to 320 or the dimension) when a run does not converge: clustered
+/// moduli (G (x) G of a lightly damped G) slow a small subspace down badly. `start`
+/// (optional) is the starting vector; Spectra's own deterministic random start otherwise.
+template <class Op>
+RitzPairs arnoldi(const Op& op, Eigen::Index nev, Spectra::SortRule rule, const Vector* start,
+                  int max_restarts, double tolerance, Eigen::Index first_subspace = 20) {
+  RitzPairs out;
+  const Eigen::Index d = op.rows();
+  nev = std::max<Eigen::Index>(1, std::min(nev, d - 2));
+  for (Eigen::Index ncv = std::max(2 * nev + 1, first_subspace);; ncv *= 2) {
     ncv = std::min(ncv, d);
-    Spectra::GenEigsSolver<SvecProduct> eigs(product, nev, ncv);
-    eigs.init();
-    eigs.compute(Spectra::SortRule::LargestMagn, options.arnoldi_max_restarts, options.arnoldi_tolerance);
-    total_restarts += static_cast<int>(eigs.num_iterations());
-    if (eigs.info() == Spectra::CompInfo::Successful) {
-      const ComplexVector values = eigs.eigenvalues();
-      const Eigen::MatrixXcd vectors = eigs.eigenvectors();
-      Eigen::Index top = 0;
-      values.cwiseAbs().maxCoeff(&top);
-      const std::complex<double> lambda = values(top);
-      // Residual of the Perron pair through the operator itself (independent of Spectra).
-      const Vector re = vectors.col(top).real(), im = vectors.col(top).imag();
-      Vector y_re(d), y_im(d);
-      op.apply_svec(re.data(), y_re.data());
-      op.apply_svec(im.data(), y_im.data());
-      const ComplexVector v = vectors.col(top);
-      const ComplexVector Tv = y_re.cast<std::complex<double>>() +
-                               std::complex<double>(0, 1) * y_im.cast<std::complex<double>>();
-      const double scale = std::max(std::abs(lambda), std::numeric_limits<double>::min());
-      result.value = std::abs(lambda);
-      result.summary.iterations = total_restarts;
-      result.summary.relative_residual = (Tv - lambda * v).norm() / (scale * v.norm());
-      result.summary.termination = Termination::kConverged;
-      result.summary.message = "Krylov subspace " + std::to_string(ncv);
-      return result;
+    out.subspace = ncv;
+    try {
+      Spectra::GenEigsSolver<const Op> eigs(op, nev, ncv);
+      if (start && start->size() == d && start->norm() > 0)
+        eigs.init(start->data());
+      else
+        eigs.init();
+      eigs.compute(rule, max_restarts, tolerance, rule);
+      out.restarts += static_cast<long>(eigs.num_iterations());
+      if (eigs.info() == Spectra::CompInfo::Successful) {
+        out.values = eigs.eigenvalues();
+        out.vectors = eigs.eigenvectors();
+        out.converged = true;
+        return out;
+      }
+      out.message = "Arnoldi did not converge";
+    } catch (const std::runtime_error& error) {
+      // Spectra throws when the Krylov space breaks down (a zero or nilpotent operator:
+      // "UpperHessenbergSchur: Schur decomposition failed"): no answer, not a crash.
+      out.message = std::string("Arnoldi failed (") + error.what() + ")";
     }
     if (ncv == d || ncv >= 320) break;
   }
-  result.summary.iterations = total_restarts;
-  result.summary.termination = Termination::kMaxIterations;
-  result.summary.message = "Arnoldi did not converge";
+  return out;
+}
+
+/// The real vector of a Ritz pair with a real eigenvalue: the larger of its real and
+/// imaginary parts (Spectra's eigenvectors carry an arbitrary complex phase).
+Vector real_vector(const ComplexVector& v) {
+  const Vector re = v.real(), im = v.imag();
+  Vector out = re.norm() >= im.norm() ? re : im;
+  const double norm = out.norm();
+  if (norm > 0) out /= norm;
+  return out;
+}
+
+/// rho by Arnoldi on a Schur-basis (or generic) product, with the eigenpair's residual
+/// through the operator and the cone bracket of its eigenvector. `perron` (optional)
+/// receives the real Perron vector (for warm starts).
+template <class Op>
+SpectralRadius arnoldi_spectral_radius(const Op& product, const SpectralRadiusOptions& options,
+                                       const Vector* start, Vector* perron = nullptr) {
+  SpectralRadius result;
+  result.summary.method_used = "arnoldi";
+  const Eigen::Index d = product.rows();
+  const RitzPairs ritz = arnoldi(product, options.arnoldi_eigenvalues, Spectra::SortRule::LargestMagn,
+                                 start, options.arnoldi_max_restarts, options.arnoldi_tolerance,
+                                 options.arnoldi_subspace);
+  result.summary.iterations = static_cast<int>(ritz.restarts);
+  if (!ritz.converged) {
+    result.summary.termination = Termination::kMaxIterations;
+    result.summary.message = ritz.message;
+    result.summary.operator_applications = product.applications;
+    return result;
+  }
+  // The Perron root is real and of largest modulus; a complex pair of the same modulus
+  // (to rounding) may be listed first, so prefer the real Ritz value at the top modulus.
+  const double top = ritz.values.cwiseAbs().maxCoeff();
+  Eigen::Index pick = 0;
+  double best_imag = std::numeric_limits<double>::infinity();
+  for (Eigen::Index k = 0; k < ritz.values.size(); ++k) {
+    if (std::abs(ritz.values(k)) < top * (1 - 1e-10)) continue;
+    const double imag = std::abs(ritz.values(k).imag());
+    if (imag < best_imag) {
+      best_imag = imag;
+      pick = k;
+    }
+  }
+  const std::complex<double> lambda = ritz.values(pick);
+  const ComplexVector v = ritz.vectors.col(pick);
+  const Vector re = v.real(), im = v.imag();
+  Vector y_re(d), y_im(d);
+  product.perform_op(re.data(), y_re.data());
+  product.perform_op(im.data(), y_im.data());
+  const ComplexVector Tv = y_re.cast<std::complex<double>>() +
+                           std::complex<double>(0, 1) * y_im.cast<std::complex<double>>();
+  const double scale = std::max(std::abs(lambda), std::numeric_limits<double>::min());
+  result.value = top;
+  result.summary.relative_residual = (Tv - lambda * v).norm() / (scale * v.norm());
+  result.summary.termination = Termination::kConverged;
+  result.summary.message = "Krylov subspace " + std::to_string(ritz.subspace);
+  // Certificate from the Perron vector (real eigenvalue only).
+  if (best_imag <= 1e-10 * top) {
+    const Vector x = real_vector(v);
+    Vector tx(d);
+    product.perform_op(x.data(), tx.data());
+    if (perron) *perron = x;
+    if (const auto bracket = cone_bracket(x.data(), tx.data(), product.n(), product.blocks())) {
+      result.lower = bracket->first;
+      result.upper = bracket->second;
+      // A Ritz value outside a valid bracket is wrong (a defective operator's eigenvalue
+      // is ill-conditioned): the bracket is the better answer.
+      result.value = std::clamp(result.value, bracket->first, bracket->second);
+    }
+  }
+  result.summary.operator_applications = product.applications;
   return result;
 }
 #endif
+
+/// The safeguard ladder after a failed or poor Arnoldi run: dense for n <= 40 (or a
+/// multi-block operator small enough), the power bracket otherwise.
+SpectralRadius fallback(const SecondMomentOperator& op, const SpectralRadiusOptions& options,
+                        const std::string& why) {
+  SpectralRadius result;
+  if (op.n() <= 40 || (op.blocks() > 1 && op.svec_dimension() <= 2000))
+    result = dense_spectral_radius(op);
+  else if (op.blocks() == 1)
+    result = power_bracket(op, 20000, options.fallback_seconds);
+  else {
+    result.summary.method_used = "arnoldi";
+    result.summary.termination = Termination::kMaxIterations;
+  }
+  result.summary.message = why + "; fell back to " + result.summary.method_used +
+                           (result.summary.message.empty() ? "" : " (" + result.summary.message + ")");
+  return result;
+}
 
 }  // namespace
 
@@ -158,30 +417,46 @@ SpectralRadius spectral_radius(const SecondMomentOperator& op, const SpectralRad
   const auto start = Clock::now();
   SpectralRadius result;
   const bool dense = op.n() <= options.dense_max_n || op.svec_dimension() <= 24;
-  if (dense) {
+  if (auto exact = closed_form(op)) {
+    result = *exact;
+  } else if (dense) {
     result = dense_spectral_radius(op);
   } else {
 #ifdef COVOP_WITH_SPECTRA
+    const int n = op.n();
+    // The identity (stacked over the blocks) starts the run inside the cone.
+    Vector identity = Vector::Zero(op.svec_dimension());
+    for (int b = 0; b < op.blocks(); ++b) {
+      int k = b * svec_size(n);
+      for (int j = 0; j < n; ++j) {
+        identity(k) = 1.0;
+        k += n - j;
+      }
+    }
     try {
-      result = arnoldi_spectral_radius(op, options);
+      if (const auto* b = dynamic_cast<const BernoulliOperator*>(&op)) {
+        const internal::SchurPair pair(b->A(), b->closed_loop());
+        result = arnoldi_spectral_radius(BernoulliSchurProduct(pair, b->p()), options, &identity);
+      } else if (const auto* m = dynamic_cast<const MarkovOperator*>(&op)) {
+        const internal::SchurPair pair(m->A(), m->closed_loop());
+        result = arnoldi_spectral_radius(MarkovSchurProduct(pair, m->p(), m->q()), options, &identity);
+      } else {
+        result = arnoldi_spectral_radius(SvecProduct(op), options, &identity);
+      }
     } catch (const std::runtime_error& error) {
-      // Spectra throws when the Krylov space breaks down (a zero or nilpotent operator:
-      // "UpperHessenbergSchur: Schur decomposition failed"): that is no answer, not a crash.
       result.summary.termination = Termination::kMaxIterations;
       result.summary.message = std::string("Arnoldi failed (") + error.what() + ")";
     }
     // Safeguard: an unconverged run or a poor eigenpair goes to a method that cannot
     // be fooled by several eigenvalues of equal modulus.
-    constexpr double kEigenpairResidual = 1e-8;
     if (!result.summary.converged() || result.summary.relative_residual > kEigenpairResidual) {
-      const std::string why = result.summary.message.empty() ? "poor Arnoldi eigenpair"
-                                                             : result.summary.message;
-      result = op.n() <= 40 || op.blocks() > 1 ? dense_spectral_radius(op)
-                                               : power_bracket(op, 20000);
-      result.summary.message = why + "; fell back to " + result.summary.method_used;
+      const std::string why = result.summary.message.empty() || result.summary.converged()
+                                  ? "poor Arnoldi eigenpair"
+                                  : result.summary.message;
+      result = fallback(op, options, why);
     }
 #else
-    result = op.n() <= 40 || op.blocks() > 1 ? dense_spectral_radius(op) : power_bracket(op, 20000);
+    result = fallback(op, options, "built without Spectra");
 #endif
   }
   result.summary.method_requested = "auto";
@@ -196,13 +471,74 @@ namespace {
 /// operators whose entries span many orders of magnitude.
 constexpr double kRootResidual = 1e-10;
 
-double rho_at(const Matrix& A, const Matrix& G, double p, const SpectralRadiusOptions& options) {
-  const SpectralRadius r = spectral_radius(BernoulliOperator(A, G, p), options);
-  if (!r.summary.converged())
-    throw std::runtime_error("critical_loss_probability: spectral radius failed at p = " +
-                             std::to_string(p) + ": " + r.summary.message);
-  return r.value;
-}
+/// rho(T_s) for one pair (A, G) at many s: the closed forms at s = 0 and 1, the dense
+/// eigensolve for small n, and above it Arnoldi on the Schur-basis product sharing one
+/// Schur factorization of G, warm-started from the previous Perron vector; the full
+/// safeguarded spectral_radius when that run is poor. Values are memoized.
+class RhoEvaluator {
+ public:
+  RhoEvaluator(const Matrix& A, const Matrix& G, const SpectralRadiusOptions& options)
+      : A_(A), G_(G), options_(options) {}
+
+  double operator()(double s) {
+    if (const auto it = memo_.find(s); it != memo_.end()) return it->second;
+    ++evaluations_;
+    const BernoulliOperator op(A_, G_, s);
+    const bool small = op.n() <= options_.dense_max_n || op.svec_dimension() <= 24;
+    SpectralRadius r;
+    if (auto exact = closed_form(op)) {
+      r = *exact;
+    } else if (small) {
+      r = spectral_radius(op, options_);
+    } else {
+#ifdef COVOP_WITH_SPECTRA
+      try {
+        if (!pair_) pair_ = std::make_unique<internal::SchurPair>(A_, G_);
+        const BernoulliSchurProduct product(*pair_, s);
+        Vector start = warm_;
+        if (start.size() != product.rows()) {
+          start = Vector::Zero(product.rows());
+          for (int j = 0, k = 0; j < op.n(); k += op.n() - j, ++j) start(k) = 1.0;
+        }
+        r = arnoldi_spectral_radius(product, options_, &start, &warm_);
+        applications_ += product.applications;
+      } catch (const std::runtime_error& error) {
+        r.summary.termination = Termination::kNumericalFailure;
+        r.summary.message = error.what();
+      }
+      if (!r.summary.converged() || r.summary.relative_residual > kEigenpairResidual)
+        r = spectral_radius(op, options_);
+#else
+      r = spectral_radius(op, options_);
+#endif
+    }
+    if (!r.summary.converged())
+      throw std::runtime_error("critical_loss_probability: spectral radius failed at p = " +
+                               std::to_string(s) + ": " + r.summary.message);
+    if (r.summary.operator_applications > 0 && r.summary.method_used != "arnoldi")
+      applications_ += r.summary.operator_applications;
+    memo_[s] = r.value;
+    return r.value;
+  }
+  /// Records a value known otherwise (a certified crossing).
+  void remember(double s, double value) { memo_[s] = value; }
+  /// The next Arnoldi run starts from v (svec, Schur basis of G): a Perron vector nearby.
+  void warm(const Vector& v) { warm_ = v; }
+  int evaluations() const { return evaluations_; }
+  long applications() const { return applications_; }
+
+ private:
+  const Matrix& A_;
+  const Matrix& G_;
+  SpectralRadiusOptions options_;
+#ifdef COVOP_WITH_SPECTRA
+  std::unique_ptr<internal::SchurPair> pair_;
+#endif
+  Vector warm_;
+  std::map<double, double> memo_;
+  int evaluations_ = 0;
+  long applications_ = 0;
+};
 
 /// One Illinois (modified regula falsi) update of a bracket [lo, hi] of a sign change of f,
 /// given f(mid) = f_mid: the end on f_mid's side moves to mid, and when the same end moves
@@ -231,19 +567,15 @@ void illinois_update(double mid, double f_mid, double& lo, double& f_lo, double&
 /// change of f is bracketed between c and the midpoint towards a neighbour, then closed by
 /// Illinois regula falsi with a bisection step whenever the bracket fails to halve. A
 /// candidate without a sign change beside it (a tangency, where rho touches 1) is kept.
-/// `evaluations` counts the spectral-radius evaluations.
-double refine_root(const Matrix& A, const Matrix& G, double c, double left, double right,
-                   const SpectralRadiusOptions& options, int& evaluations) {
-  const double f_c = rho_at(A, G, c, options) - 1.0;
-  ++evaluations;
+double refine_root(RhoEvaluator& rho, double c, double left, double right) {
+  const double f_c = rho(c) - 1.0;
   if (std::abs(f_c) <= kRootResidual || f_c == 0.0) return c;
   double lo = 0, hi = 0, f_lo = 0, f_hi = 0;
   bool bracketed = false;
   for (const double neighbour : {left, right}) {
     const double probe = 0.5 * (neighbour + c);
     if (!(probe != c)) continue;
-    const double f_probe = rho_at(A, G, probe, options) - 1.0;
-    ++evaluations;
+    const double f_probe = rho(probe) - 1.0;
     if ((f_probe < 0.0) != (f_c < 0.0)) {
       lo = std::min(probe, c);
       hi = std::max(probe, c);
@@ -266,8 +598,7 @@ double refine_root(const Matrix& A, const Matrix& G, double c, double left, doub
     if (it % 3 == 2 && width > 0.5 * width_before) mid = 0.5 * (lo + hi);
     if (it % 3 == 2) width_before = width;
     if (!(mid > lo && mid < hi)) mid = 0.5 * (lo + hi);
-    const double f_mid = rho_at(A, G, mid, options) - 1.0;
-    ++evaluations;
+    const double f_mid = rho(mid) - 1.0;
     if (std::abs(f_mid) < f_best) {
       f_best = std::abs(f_mid);
       best = mid;
@@ -279,23 +610,223 @@ double refine_root(const Matrix& A, const Matrix& G, double c, double left, doub
 }
 
 /// Admissible intervals from sorted breakpoints in (0, 1): the sign of rho - 1 is
-/// constant between consecutive roots, so one evaluation per piece decides it.
-std::vector<LossInterval> intervals_from_breakpoints(const Matrix& A, const Matrix& G,
-                                                     std::vector<double> breaks,
-                                                     bool stable_at_zero, bool stable_at_one,
-                                                     const SpectralRadiusOptions& options) {
+/// constant between consecutive roots. With a complete list (every p in (0, 1) where 1
+/// is an eigenvalue of T_p, as the pencils give) the outer pieces take the sign at their
+/// end p = 0 or 1 (closed forms) unless rho is exactly 1 there; otherwise, and for the
+/// inner pieces, one evaluation at the piece's midpoint decides.
+std::vector<LossInterval> intervals_from_breakpoints(RhoEvaluator& rho, std::vector<double> breaks,
+                                                     bool complete, bool stable_at_zero,
+                                                     bool stable_at_one) {
   breaks.insert(breaks.begin(), 0.0);
   breaks.push_back(1.0);
   std::vector<LossInterval> out;
   for (std::size_t i = 0; i + 1 < breaks.size(); ++i) {
     const double a = breaks[i], b = breaks[i + 1];
     if (!(b > a)) continue;
-    const double mid = 0.5 * (a + b);
-    if (rho_at(A, G, mid, options) >= 1.0) continue;
-    LossInterval piece{a, b, a == 0.0 && stable_at_zero, b == 1.0 && stable_at_one};
-    out.push_back(piece);
+    double value;
+    if (complete && a == 0.0 && rho(0.0) != 1.0)
+      value = rho(0.0);
+    else if (complete && b == 1.0 && rho(1.0) != 1.0)
+      value = rho(1.0);
+    else
+      value = rho(0.5 * (a + b));
+    if (value >= 1.0) continue;
+    // A breakpoint with stable pieces on both sides where rho itself is below 1 is no
+    // boundary (a root of the pencil perturbed off p = 0 where rho(T_0) = 1, say): merge.
+    if (!out.empty() && out.back().upper == a && rho(a) < 1.0) {
+      out.back().upper = b;
+      out.back().upper_closed = b == 1.0 && stable_at_one;
+      continue;
+    }
+    out.push_back(LossInterval{a, b, a == 0.0 && stable_at_zero, b == 1.0 && stable_at_one});
   }
   return out;
+}
+
+/// The real roots in (0, 1) of the dense pencil (I - G(x)G) v = p (A(x)A - G(x)G) v by
+/// QZ; nullopt when QZ fails.
+std::optional<std::vector<double>> dense_pencil_roots(const Matrix& A, const Matrix& G) {
+  const Matrix M0 = congruence_svec(G);
+  const Matrix M1 = congruence_svec(A);
+  const Matrix lhs = Matrix::Identity(M0.rows(), M0.cols()) - M0;
+  const Matrix rhs = M1 - M0;
+  Eigen::GeneralizedEigenSolver<Matrix> pencil(lhs, rhs, /*computeEigenvectors=*/false);
+  if (pencil.info() != Eigen::Success) return std::nullopt;
+  // Real, finite roots in (0, 1). 1e-7 relative imaginary part: QZ puts a real double
+  // root's two copies at +-sqrt(eps) apart in the complex plane.
+  constexpr double kRealRoot = 1e-7;
+  std::vector<double> roots;
+  for (Eigen::Index k = 0; k < pencil.alphas().size(); ++k) {
+    const std::complex<double> alpha = pencil.alphas()(k);
+    const double beta = pencil.betas()(k);
+    if (beta == 0.0) continue;
+    const std::complex<double> root = alpha / beta;
+    if (!std::isfinite(root.real()) || std::abs(root.imag()) > kRealRoot * std::max(1.0, std::abs(root)))
+      continue;
+    if (root.real() > 0.0 && root.real() < 1.0) roots.push_back(root.real());
+  }
+  return roots;
+}
+
+void sort_unique(std::vector<double>& values) {
+  std::sort(values.begin(), values.end());
+  values.erase(std::unique(values.begin(), values.end(),
+                           [](double a, double b) { return std::abs(a - b) <= 1e-13; }),
+               values.end());
+}
+
+#ifdef COVOP_WITH_SPECTRA
+/// M = (I - T(x)T)^{-1} (A^(x)A^ - T(x)T) on svec in the Schur basis of a SchurPair: two
+/// congruences and one Stein solve an application.
+class PencilProduct {
+ public:
+  using Scalar = double;
+  explicit PencilProduct(const internal::SchurPair& pair) : pair_(pair) {}
+  Eigen::Index rows() const { return svec_size(pair_.n()); }
+  Eigen::Index cols() const { return rows(); }
+  void perform_op(const double* x, double* y) const {
+    smat(x, pair_.n(), X_);
+    pair_.congruences_lower(X_, 1.0, -1.0, Y_);
+    pair_.stein_solve(Y_);
+    internal::svec_lower(Y_, y);
+  }
+
+ private:
+  const internal::SchurPair& pair_;
+  mutable Matrix X_, Y_;
+};
+
+/// An eigenvector X (trace-normalized) counts as indefinite when lambda_min(X) < -this *
+/// max |lambda(X)|: far beyond the Ritz vector's error for a PSD Perron vector.
+constexpr double kIndefinite = 1e-6;
+
+struct PencilKrylov {
+  bool complete = false;          ///< every real eigenvalue >= 1 of M was resolved
+  /// p in (0, 1) with 1 an eigenvalue of T_p: all of them, and those whose eigenvector
+  /// is PSD (to kIndefinite), the only ones that can be crossings.
+  std::vector<double> all_candidates, candidates;
+  /// The PSD eigenvectors (svec, Schur basis of G; not for the mirrored pencil): Perron
+  /// vectors of T_p at the candidates, warm starts for rho there.
+  std::map<double, Vector> vectors;
+  /// Candidates whose eigenvector is positive definite with a cone bracket of T_p within
+  /// kRootResidual of 1: certified crossings (rho(T_p) = 1), with that bracket's midpoint.
+  std::map<double, double> certified;
+  long applications = 0;
+  long stein_solves = 0;
+  long eigenvalues = 0;
+  std::string message;
+};
+
+/// Candidates from the eigenvalues of M of largest real part, widening the run until the
+/// smallest real part it resolves is below 1 (then every real eigenvalue >= 1 is among
+/// them). Mirrored (Schur basis of A, t = 1 - p) when G's Stein equation is singular.
+PencilKrylov pencil_krylov(const Matrix& A, const Matrix& G, const CriticalProbabilityOptions& options) {
+  PencilKrylov out;
+  bool mirrored = false;
+  auto pair = std::make_unique<internal::SchurPair>(A, G);
+  if (!pair->stein().solvable()) {
+    pair = std::make_unique<internal::SchurPair>(G, A);
+    mirrored = true;
+    if (!pair->stein().solvable()) {
+      out.message = "both G and A have eigenvalue products lambda_i lambda_j = 1: no pencil";
+      return out;
+    }
+  }
+  const int n = pair->n();
+  const PencilProduct product(*pair);
+  const Eigen::Index d = product.rows();
+  const Eigen::Index cap = std::min<Eigen::Index>(options.krylov_max_eigenvalues, d - 3);
+  Eigen::Index nev = std::min<Eigen::Index>(std::max(1, options.krylov_first_eigenvalues), cap);
+  RitzPairs ritz;
+  for (;;) {
+    ritz = arnoldi(product, nev, Spectra::SortRule::LargestReal, nullptr,
+                   options.spectral.arnoldi_max_restarts, options.krylov_tolerance);
+    if (!ritz.converged) {
+      out.message = "pencil Krylov run: " + ritz.message;
+      break;
+    }
+    out.eigenvalues = ritz.values.size();
+    if (ritz.values.real().minCoeff() < 1.0 || ritz.values.size() >= d - 2) {
+      out.complete = true;
+      break;
+    }
+    if (nev >= cap) {
+      out.message = "the pencil's " + std::to_string(ritz.values.size()) +
+                    " eigenvalues of largest real part all have real part >= 1: candidates may be incomplete";
+      break;
+    }
+    nev = std::min(2 * nev, cap);
+  }
+  out.applications = pair->congruences();
+  out.stein_solves = pair->stein_solves();
+  if (!ritz.converged) return out;
+  constexpr double kRealRoot = 1e-7;
+  for (Eigen::Index k = 0; k < ritz.values.size(); ++k) {
+    const std::complex<double> mu = ritz.values(k);
+    if (!(mu.real() > 1.0) || std::abs(mu.imag()) > kRealRoot * std::max(1.0, std::abs(mu))) continue;
+    const double s = mirrored ? 1.0 - 1.0 / mu.real() : 1.0 / mu.real();
+    if (!(s > 0.0 && s < 1.0)) continue;
+    // The eigenvector X of M is the eigenvector of T_s for the eigenvalue 1.
+    const Vector x = real_vector(ritz.vectors.col(k));
+    Matrix X, Y;
+    smat(x.data(), n, X);
+    if (mirrored)
+      pair->congruences_lower(X, 1.0 - s, s, Y);  // A^ is G here, T is A's Schur form
+    else
+      pair->congruences_lower(X, s, 1.0 - s, Y);
+    Vector tx(d);
+    internal::svec_lower(Y, tx.data());
+    out.all_candidates.push_back(s);
+    // At a crossing rho(T_s) = 1 and the eigenvalue 1 of T_s has a PSD (Perron)
+    // eigenvector; a clearly indefinite eigenvector belongs to another eigenvalue 1 of
+    // T_s with rho(T_s) > 1 (simple eigenvalues assumed; the caller checks the signs).
+    const Vector lambda = Eigen::SelfAdjointEigenSolver<Matrix>(X, Eigen::EigenvaluesOnly).eigenvalues();
+    const double sign = X.trace() >= 0 ? 1.0 : -1.0;
+    const double smallest = sign > 0 ? lambda(0) : -lambda(n - 1);
+    const double largest = lambda.cwiseAbs().maxCoeff();
+    // A multiple eigenvalue's Ritz vectors are arbitrary combinations (decoupled copies
+    // of one subsystem, say): only an isolated eigenvalue is judged by its vector.
+    bool isolated = true;
+    for (Eigen::Index j = 0; j < ritz.values.size() && isolated; ++j)
+      if (j != k && std::abs(ritz.values(j) - mu) <= 1e-6 * std::abs(mu)) isolated = false;
+    if (isolated && !(smallest >= -kIndefinite * largest)) continue;
+    out.candidates.push_back(s);
+    if (!mirrored) out.vectors[s] = sign * x;
+    if (const auto bracket = cone_bracket(x.data(), tx.data(), n, 1);
+        bracket && std::abs(bracket->first - 1.0) <= kRootResidual &&
+        std::abs(bracket->second - 1.0) <= kRootResidual)
+      out.certified[s] = 0.5 * (bracket->first + bracket->second);
+  }
+  out.applications = pair->congruences();
+  sort_unique(out.candidates);
+  sort_unique(out.all_candidates);
+  return out;
+}
+#endif
+
+/// Grid scan + Illinois refinement of every sign change of rho(T_p) - 1.
+std::vector<double> scan_breakpoints(RhoEvaluator& rho, const CriticalProbabilityOptions& options) {
+  const int N = options.scan_points;
+  std::vector<double> values(N + 1), breaks;
+  for (int i = 0; i <= N; ++i) values[i] = rho(double(i) / N);
+  for (int i = 0; i < N; ++i) {
+    if ((values[i] < 1.0) == (values[i + 1] < 1.0)) continue;
+    double lo = double(i) / N, hi = double(i + 1) / N;
+    double f_lo = values[i] - 1.0, f_hi = values[i + 1] - 1.0;
+    int side = 0, steps = 0;
+    while (hi - lo > options.bisection_tolerance && steps++ < 400) {
+      double mid = (lo * f_hi - hi * f_lo) / (f_hi - f_lo);
+      if (!(mid > lo && mid < hi)) mid = 0.5 * (lo + hi);
+      const double f_mid = rho(mid) - 1.0;
+      if (f_mid == 0.0) {
+        lo = hi = mid;
+        break;
+      }
+      illinois_update(mid, f_mid, lo, f_lo, hi, f_hi, side);
+    }
+    breaks.push_back(0.5 * (lo + hi));
+  }
+  return breaks;
 }
 
 }  // namespace
@@ -310,80 +841,72 @@ CriticalProbability critical_loss_probability(const Matrix& A, const Matrix& clo
   // rho(T_0) = rho(G (x) G) = rho(G)^2 and rho(T_1) = rho(A)^2 exactly.
   result.stable_at_zero = covop::spectral_radius(closed_loop) < 1.0;
   const bool stable_at_one = covop::spectral_radius(A) < 1.0;
+  RhoEvaluator rho(A, closed_loop, options.spectral);
 
+  CriticalMethod method = options.method;
+  if (method == CriticalMethod::kAuto)
+    method = n <= options.dense_max_n ? CriticalMethod::kPencil : CriticalMethod::kPencilKrylov;
+#ifndef COVOP_WITH_SPECTRA
+  if (method == CriticalMethod::kPencilKrylov) method = CriticalMethod::kBisection;
+#endif
   std::vector<double> breaks;
-  if (n <= options.dense_max_n) {
+  std::map<double, Vector> warm_vectors;
+  bool complete = false;
+  if (method == CriticalMethod::kPencil) {
     result.summary.method_used = "pencil";
-    const Matrix M0 = congruence_svec(closed_loop);
-    const Matrix M1 = congruence_svec(A);
-    const Matrix lhs = Matrix::Identity(M0.rows(), M0.cols()) - M0;
-    const Matrix rhs = M1 - M0;
-    Eigen::GeneralizedEigenSolver<Matrix> pencil(lhs, rhs, /*computeEigenvectors=*/false);
-    if (pencil.info() != Eigen::Success) {
+    const auto roots = dense_pencil_roots(A, closed_loop);
+    if (!roots) {
       result.summary.termination = Termination::kNumericalFailure;
       result.summary.message = "QZ failed on the (I - G(x)G, A(x)A - G(x)G) pencil";
       return result;
     }
-    // Real, finite roots in (0, 1). 1e-8 relative imaginary part: QZ puts a real
-    // double root's two copies at +-sqrt(eps) apart in the complex plane.
-    constexpr double kRealRoot = 1e-7;
-    for (Eigen::Index k = 0; k < pencil.alphas().size(); ++k) {
-      const std::complex<double> alpha = pencil.alphas()(k);
-      const double beta = pencil.betas()(k);
-      if (beta == 0.0) continue;
-      const std::complex<double> root = alpha / beta;
-      if (!std::isfinite(root.real()) || std::abs(root.imag()) > kRealRoot * std::max(1.0, std::abs(root)))
-        continue;
-      if (root.real() > 0.0 && root.real() < 1.0) breaks.push_back(root.real());
+    breaks = *roots;
+    sort_unique(breaks);
+    complete = true;
+  }
+#ifdef COVOP_WITH_SPECTRA
+  if (method == CriticalMethod::kPencilKrylov) {
+    const PencilKrylov krylov = pencil_krylov(A, closed_loop, options);
+    result.summary.operator_applications = krylov.applications;
+    result.summary.stein_solves = krylov.stein_solves;
+    if (krylov.complete) {
+      result.summary.method_used = "pencil-krylov";
+      result.summary.message = std::to_string(krylov.eigenvalues) + " eigenvalues of the pencil, " +
+                               std::to_string(krylov.all_candidates.size()) + " real in (0, 1), " +
+                               std::to_string(krylov.candidates.size()) + " with a PSD eigenvector (" +
+                               std::to_string(krylov.certified.size()) + " certified by it)";
+      breaks = krylov.candidates;
+      for (const auto& [s, value] : krylov.certified) rho.remember(s, value);
+      warm_vectors = krylov.vectors;
+      complete = true;
+    } else {
+      result.summary.message = krylov.message + "; fell back to the scan";
+      method = CriticalMethod::kBisection;
     }
-    std::sort(breaks.begin(), breaks.end());
-    breaks.erase(std::unique(breaks.begin(), breaks.end(),
-                             [](double a, double b) { return std::abs(a - b) <= 1e-13; }),
-                 breaks.end());
-    result.candidates = breaks;
-    // Refine every root on rho itself (the pencil's roots can be inaccurate).
-    int evaluations = 0;
+  }
+#endif
+  result.candidates = breaks;
+  if (complete) {
+    // Refine every root on rho itself (the pencil's roots can be inaccurate); certified
+    // ones return at once.
     std::vector<double> refined(breaks.size());
-    for (std::size_t i = 0; i < breaks.size(); ++i)
-      refined[i] = refine_root(A, closed_loop, breaks[i], i == 0 ? 0.0 : breaks[i - 1],
-                               i + 1 == breaks.size() ? 1.0 : breaks[i + 1], options.spectral, evaluations);
+    for (std::size_t i = 0; i < breaks.size(); ++i) {
+      if (const auto it = warm_vectors.find(breaks[i]); it != warm_vectors.end()) rho.warm(it->second);
+      refined[i] = refine_root(rho, breaks[i], i == 0 ? 0.0 : breaks[i - 1],
+                               i + 1 == breaks.size() ? 1.0 : breaks[i + 1]);
+    }
     std::sort(refined.begin(), refined.end());
     breaks = refined;
-    result.summary.iterations = evaluations;
   } else {
     // Grid scan + bisection: features narrower than the grid can be missed.
     result.summary.method_used = "bisection";
-    const int N = options.scan_points;
-    std::vector<double> rho(N + 1);
-    for (int i = 0; i <= N; ++i) rho[i] = rho_at(A, closed_loop, double(i) / N, options.spectral);
-    int evaluations = N + 1;
-    for (int i = 0; i < N; ++i) {
-      if ((rho[i] < 1.0) == (rho[i + 1] < 1.0)) continue;
-      // Illinois regula falsi on f(p) = rho(T_p) - 1: bracketed like bisection,
-      // superlinear where f is smooth (each evaluation is an Arnoldi run).
-      double lo = double(i) / N, hi = double(i + 1) / N;
-      double f_lo = rho[i] - 1.0, f_hi = rho[i + 1] - 1.0;
-      int side = 0;
-      while (hi - lo > options.bisection_tolerance) {
-        double mid = (lo * f_hi - hi * f_lo) / (f_hi - f_lo);
-        if (!(mid > lo && mid < hi)) mid = 0.5 * (lo + hi);
-        const double f_mid = rho_at(A, closed_loop, mid, options.spectral) - 1.0;
-        ++evaluations;
-        if (f_mid == 0.0) {
-          lo = hi = mid;
-          break;
-        }
-        illinois_update(mid, f_mid, lo, f_lo, hi, f_hi, side);
-        if (evaluations > 400) break;  // safety net; the bracket is still valid
-      }
-      breaks.push_back(0.5 * (lo + hi));
-    }
+    breaks = scan_breakpoints(rho, options);
     result.candidates = breaks;
-    result.summary.iterations = evaluations;
-    result.summary.message = "grid of " + std::to_string(N) + " + bisection";
+    result.summary.message += (result.summary.message.empty() ? "" : "; ") + std::string("grid of ") +
+                              std::to_string(options.scan_points) + " + bisection";
   }
-  result.admissible = intervals_from_breakpoints(A, closed_loop, breaks, result.stable_at_zero,
-                                                 stable_at_one, options.spectral);
+  result.admissible =
+      intervals_from_breakpoints(rho, breaks, complete, result.stable_at_zero, stable_at_one);
   if (result.stable_at_zero && !result.admissible.empty() && result.admissible.front().lower == 0.0)
     result.critical_p = result.admissible.front().upper;
   result.summary.method_requested = "auto";
@@ -391,9 +914,12 @@ CriticalProbability critical_loss_probability(const Matrix& A, const Matrix& clo
   double worst = 0;
   for (const LossInterval& piece : result.admissible)
     for (double end : {piece.lower, piece.upper})
-      if (end > 0.0 && end < 1.0)
-        worst = std::max(worst, std::abs(rho_at(A, closed_loop, end, options.spectral) - 1.0));
+      if (end > 0.0 && end < 1.0) worst = std::max(worst, std::abs(rho(end) - 1.0));
   result.summary.relative_residual = worst;
+  result.summary.iterations = rho.evaluations();
+  if (rho.applications() > 0)
+    result.summary.operator_applications =
+        std::max<long>(result.summary.operator_applications, 0) + rho.applications();
   // "converged" only when every end is a root to the tolerance.
   if (worst <= kRootResidual) {
     result.summary.termination = Termination::kConverged;

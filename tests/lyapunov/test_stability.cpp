@@ -95,9 +95,15 @@ TEST(CriticalProbability, PendulumReference) {
   const CriticalProbability crit = critical_loss_probability(loop.A, loop.G);
   EXPECT_NEAR(crit.critical_p, 0.413218139362, 1e-10);
   EXPECT_EQ(crit.summary.method_used, "pencil");
-  // Bisection reaches the same root.
+  // The large-n paths reach the same root: the Krylov pencil (the default above
+  // dense_max_n) and the grid scan with bisection.
+  CriticalProbabilityOptions large;
+  large.dense_max_n = 0;
+  const CriticalProbability by_krylov = critical_loss_probability(loop.A, loop.G, large);
+  EXPECT_EQ(by_krylov.summary.method_used, "pencil-krylov");
+  EXPECT_NEAR(by_krylov.critical_p, crit.critical_p, 1e-12);
   CriticalProbabilityOptions bisect;
-  bisect.dense_max_n = 0;
+  bisect.method = CriticalMethod::kBisection;
   const CriticalProbability by_bisection = critical_loss_probability(loop.A, loop.G, bisect);
   EXPECT_EQ(by_bisection.summary.method_used, "bisection");
   EXPECT_NEAR(by_bisection.critical_p, crit.critical_p, 1e-12);

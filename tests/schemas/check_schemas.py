@@ -91,6 +91,8 @@ COMMANDS = [
     Command("design cartpole-100hz max-loss-tolerance", ["design", "{examples}/cartpole-100hz.json", "--objective", "max-loss-tolerance", "--max-evaluations", "50", "--json"], "design.schema.json"),
     Command("lyapunov cartpole-100hz", ["lyapunov", "{examples}/cartpole-100hz.json", "--json"], "lyapunov.schema.json"),
     Command("bench lyapunov --n 6", ["bench", "lyapunov", "--n", "6", "--repeat", "1", "--json"], "bench-lyapunov.schema.json"),
+    Command("bench analyze --n 6", ["bench", "analyze", "--n", "6", "--repeat", "1", "--json"], "bench-analyze.schema.json"),
+    Command("bench analyze --n 6 markov", ["bench", "analyze", "--n", "6", "--model", "markov", "--repeat", "1", "--json"], "bench-analyze.schema.json"),
     Command("bench region --grid 20 --n 3", ["bench", "region", "--grid", "20", "--n", "3", "--json"], "bench-region.schema.json"),
     Command("bench simulate", ["bench", "simulate", "--trajectories", "1000", "--steps", "20", "--json"], "bench-simulate.schema.json"),
     Command("verify batch", ["verify", "{scratch}/batch.json", "--out", "{scratch}/verify", "--json"], "verify.schema.json",
@@ -228,6 +230,8 @@ MUTATIONS = [
     ("identify pendulum log", "/robust/scale", 1.0),
     ("identify pendulum log", "/loss/q", 0.5),
     ("bench lyapunov --n 6", "/methods/kronecker", DELETE),
+    ("bench analyze --n 6", "/parts/critical_p/median_seconds", -1.0),
+    ("bench analyze --n 6", "/dense_reference_agrees", "yes"),
     ("bench region --grid 20 --n 3", "/identical_across_thread_counts", False),
     ("bench simulate", "/normals_per_second", None),
 ]

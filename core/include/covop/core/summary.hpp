@@ -25,6 +25,10 @@ struct Summary {
   int iterations = -1;            ///< sweeps, Krylov iterations, doublings, ...; -1: not run
   double relative_residual = -1;  ///< method-specific, documented by each solver; -1: not run
   double seconds = -1;            ///< wall-clock time of the solve; -1: not run
+  /// Matrix-free work, for solvers that count it (-1: not counted): applications of a
+  /// second-moment operator or congruence, and Stein (Bartels-Stewart) solves.
+  long operator_applications = -1;
+  long stein_solves = -1;
 
   bool converged() const { return termination == Termination::kConverged; }
   /// One line: "krylov: converged in 14 iterations, residual 3.1e-15, 0.0021 s".

@@ -1,20 +1,42 @@
 #pragma once
 // Exact mean-square stability of the Bernoulli loop (DESIGN.md 2.1).
-//   * rho(T_p): spectral radius of the covariance operator. Dense eigensolve of the
-//     n(n+1)/2 form for small n; Arnoldi (Spectra, matrix-free) above, safeguarded:
-//     the Perron eigenvalue is real with a PSD eigenvector (Krein-Rutman), and other
-//     eigenvalues may share its modulus (complex pairs of G (x) G), where plain power
-//     iteration oscillates. The safeguard checks the Arnoldi eigenpair's residual and
-//     falls back to the dense eigensolve (n <= 40) or to a cone-based power bracket.
+//   * rho(T_p): spectral radius of the covariance operator.
+//     - Closed forms where they are exact: rho(T_0) = rho(G)^2, rho(T_1) = rho(A)^2, and
+//       T_p = (1 - p) G(x)G when A = 0, p A(x)A when G = 0, G(x)G when A = G (an n x n
+//       eigenproblem; exact also for defective and nilpotent loops, where eigensolvers of
+//       the n(n+1)/2 form lose digits like eps^(1/k) for a k x k Jordan block).
+//     - Dense eigensolve of the n(n+1)/2 form for small n (the reference and test oracle).
+//     - Above: implicitly restarted Arnoldi (Spectra) on the matrix-free operator in the
+//       real Schur basis of G (about 6 n^3 flops an application, schur_pair.hpp), started
+//       from the identity, which has a positive component along the Perron vector (the
+//       dominant eigenvalue of a positive map has a PSD eigenvector, Krein-Rutman).
+//       Other eigenvalues may share its modulus (complex pairs of G (x) G): the eigenpair
+//       is checked through the operator itself, and its eigenvector, when positive
+//       definite, gives a Collatz-Wielandt bracket lower <= rho <= upper (X > 0 with
+//       lower X <= T(X) <= upper X in the Loewner order). A failed or poor Arnoldi run
+//       falls back to the dense eigensolve (n <= 40) or to a cone-based power bracket
+//       with a time budget.
 //   * exact MSS  <=>  rho(T_p) < 1.
 //   * critical loss probability p* = sup{p in [0,1] : rho(T_s) < 1 for all s <= p} and
 //     the whole admissible set {p : rho(T_p) < 1} as disjoint open intervals (closed at
 //     0 or 1 when those ends are stable). Where rho(T_p) = 1, 1 is an eigenvalue, so the
 //     endpoints are among the real roots of the generalized eigenproblem
-//       (I - G(x)G) v = p (A(x)A - G(x)G) v      (symmetric-reduced),
-//     each verified by evaluating rho between candidates. For large n (no dense pencil),
-//     a scan of rho on a grid plus bracketed root refinement (Illinois regula falsi)
-//     to `bisection_tolerance`; features narrower than the grid can be missed.
+//       (I - G(x)G) X = p (A(x)A - G(x)G) X,   i.e. 1/p an eigenvalue of
+//       M = (I - G(x)G)^{-1} (A(x)A - G(x)G),
+//     each verified by evaluating rho at it and between candidates.
+//     - "pencil" (small n): the dense pencil by QZ.
+//     - "pencil-krylov": Arnoldi for the eigenvalues of M of largest real part; applying M
+//       is two congruences and one Stein solve in the Schur basis of G, O(n^3). The
+//       Krylov run is widened until the smallest real part it resolves is below 1, so
+//       that every real eigenvalue >= 1 (every candidate p in (0, 1]) is among them.
+//       When G has lambda_i lambda_j = 1 (no unique Stein solve) the mirrored pencil
+//       (I - A(x)A) X = (1 - p) (G(x)G - A(x)A) X in the Schur basis of A is used.
+//       1/p* is the largest real eigenvalue of M when G is stable (a larger one would be
+//       a crossing below p*).
+//     - "bisection": a scan of rho on a grid plus bracketed root refinement (Illinois
+//       regula falsi), only when neither pencil can be formed or the Krylov run fails;
+//       features narrower than the grid can be missed (the Summary says so).
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -26,16 +48,30 @@ namespace covop::lyapunov {
 
 struct SpectralRadiusOptions {
   int dense_max_n = 12;        ///< dense eigensolve of the svec form up to this n
-  int arnoldi_eigenvalues = 6; ///< eigenvalues Arnoldi resolves (>= 1)
+  /// Eigenvalues Arnoldi resolves (>= 1). One suffices for the value: rho is the largest
+  /// modulus whichever eigenvalue of that modulus converges first, and asking for more
+  /// makes the run wait for the clustered ones behind it (3-8x the products at n = 80).
+  int arnoldi_eigenvalues = 1;
+  int arnoldi_subspace = 20;   ///< first Krylov subspace size (widened x2 on failure)
   int arnoldi_max_restarts = 1000;
   /// Arnoldi convergence tolerance (Spectra's relative Ritz residual). 1e-12 gives
   /// rho to ~1e-12 relative for a well-separated Perron root.
   double arnoldi_tolerance = 1e-12;
+  /// Wall-clock budget of the power-bracket fallback, in seconds (it stops with the
+  /// bracket it has, termination max_iterations, when that is spent).
+  double fallback_seconds = 20;
 };
 
 struct SpectralRadius {
   double value = -1;  ///< rho(T); -1: not computed
-  Summary summary;    ///< method_used: "dense" | "arnoldi" | "power"; residual of the eigenpair
+  /// A certified bracket lower <= rho <= upper where one was found: equal to `value` for
+  /// the closed forms, a Collatz-Wielandt bracket from a positive definite Perron vector
+  /// otherwise. Empty when the Perron vector is singular (reducible or defective maps).
+  std::optional<double> lower, upper;
+  /// method_used: "closed-form" | "dense" | "arnoldi" | "power"; relative_residual:
+  /// ||T v - lambda v|| / (|lambda| ||v||) of the eigenpair (the bracket's relative width
+  /// for "power"); operator_applications counted for "arnoldi" and "power".
+  Summary summary;
 };
 
 SpectralRadius spectral_radius(const SecondMomentOperator& op,
@@ -49,8 +85,22 @@ struct LossInterval {
   bool upper_closed = false;  ///< true when upper == 1 and p = 1 itself is stable
 };
 
+enum class CriticalMethod { kAuto, kPencil, kPencilKrylov, kBisection };
+
 struct CriticalProbabilityOptions {
+  /// kAuto: the dense pencil up to dense_max_n, pencil-krylov above (bisection only as
+  /// its fallback). The others force one path (the dense pencil at any n: O(n^6)).
+  CriticalMethod method = CriticalMethod::kAuto;
   int dense_max_n = 12;        ///< dense generalized eigenproblem up to this n
+  /// Largest number of eigenvalues of M the Krylov run resolves while widening.
+  int krylov_max_eigenvalues = 96;
+  /// Spectra's relative Ritz tolerance for the pencil's eigenvalues. Every candidate is
+  /// polished on rho itself afterwards (to |rho - 1| <= 1e-10), so this only has to
+  /// separate the eigenvalues, not resolve them to round-off.
+  double krylov_tolerance = 1e-10;
+  /// First number of eigenvalues the pencil's Krylov run asks for (doubled while the
+  /// smallest real part it resolves is still >= 1).
+  int krylov_first_eigenvalues = 6;
   int scan_points = 32;        ///< grid for the large-n scan
   /// Root refinement (Illinois regula falsi) stops at this bracket width in p.
   double bisection_tolerance = 1e-14;
@@ -62,8 +112,10 @@ struct CriticalProbability {
   bool stable_at_zero = false; ///< rho(T_0) = rho(G)^2 < 1
   std::vector<LossInterval> admissible;  ///< all of {p : rho(T_p) < 1}
   std::vector<double> candidates;        ///< roots of the pencil in (0, 1), verified or not
-  /// method_used: "pencil" | "bisection"; relative_residual: max |rho(T_c) - 1| over the
-  /// interval ends c inside (0, 1) (each should be a root of rho = 1).
+  /// method_used: "pencil" | "pencil-krylov" | "bisection"; relative_residual: max
+  /// |rho(T_c) - 1| over the interval ends c inside (0, 1) (each should be a root of
+  /// rho = 1); iterations: spectral-radius evaluations; operator_applications and
+  /// stein_solves: the pencil's Krylov run (pencil-krylov).
   Summary summary;
 };
 
