@@ -676,8 +676,10 @@ void sort_unique(std::vector<double>& values) {
 }
 
 #ifdef COVOP_WITH_SPECTRA
-/// M = (I - T(x)T)^{-1} (A^(x)A^ - T(x)T) on svec in the Schur basis of a SchurPair: two
-/// congruences and one Stein solve an application.
+/// M = (I - T(x)T)^{-1} (A^(x)A^ - T(x)T) on svec in the Schur basis of a SchurPair. With
+/// S(C) the solution Z of Z - T Z T^T = C, S(T X T^T) = S(X) - X, so
+///     M(X) = S(A^ X A^^T - X) + X:
+/// one congruence and one Stein solve an application.
 class PencilProduct {
  public:
   using Scalar = double;
@@ -686,8 +688,10 @@ class PencilProduct {
   Eigen::Index cols() const { return rows(); }
   void perform_op(const double* x, double* y) const {
     smat(x, pair_.n(), X_);
-    pair_.congruences_lower(X_, 1.0, -1.0, Y_);
+    pair_.congruence_A_lower(X_, Y_);
+    Y_.triangularView<Eigen::Lower>() -= X_;
     pair_.stein_solve(Y_);
+    Y_ += X_;
     internal::svec_lower(Y_, y);
   }
 
@@ -733,10 +737,18 @@ PencilKrylov pencil_krylov(const Matrix& A, const Matrix& G, const CriticalProba
     }
   }
   const int n = pair->n();
+  // Which eigenvalues can be crossings: T_p >= p A(x)A and T_p >= (1 - p) G(x)G in the
+  // cone order, so rho(T_p) >= max(p rho(A)^2, (1 - p) rho(G)^2), and rho(T_p) = 1 needs
+  // p <= 1 / rho(A)^2, i.e. mu = 1/p >= rho(A)^2 (mirrored: mu = 1/(1 - p) >= rho(G)^2).
+  // The run is complete once its smallest real part is below max(1, that bound).
+  const double rho_other = covop::spectral_radius(mirrored ? G : A);
+  const double threshold = std::max(1.0, rho_other * rho_other);
   const PencilProduct product(*pair);
   const Eigen::Index d = product.rows();
   const Eigen::Index cap = std::min<Eigen::Index>(options.krylov_max_eigenvalues, d - 3);
-  Eigen::Index nev = std::min<Eigen::Index>(std::max(1, options.krylov_first_eigenvalues), cap);
+  // Large plants have many eigenvalues of large real part (about n / 2 at n = 200 for
+  // the benchmark's random plants); widening from a handful would repeat most of the work.
+  Eigen::Index nev = std::min<Eigen::Index>(std::max(options.krylov_first_eigenvalues, n / 2), cap);
   RitzPairs ritz;
   for (;;) {
     ritz = arnoldi(product, nev, Spectra::SortRule::LargestReal, nullptr,
@@ -746,13 +758,14 @@ PencilKrylov pencil_krylov(const Matrix& A, const Matrix& G, const CriticalProba
       break;
     }
     out.eigenvalues = ritz.values.size();
-    if (ritz.values.real().minCoeff() < 1.0 || ritz.values.size() >= d - 2) {
+    if (ritz.values.real().minCoeff() < threshold || ritz.values.size() >= d - 2) {
       out.complete = true;
       break;
     }
     if (nev >= cap) {
       out.message = "the pencil's " + std::to_string(ritz.values.size()) +
-                    " eigenvalues of largest real part all have real part >= 1: candidates may be incomplete";
+                    " eigenvalues of largest real part all have real part >= " + std::to_string(threshold) +
+                    ": candidates may be incomplete";
       break;
     }
     nev = std::min(2 * nev, cap);
@@ -763,7 +776,9 @@ PencilKrylov pencil_krylov(const Matrix& A, const Matrix& G, const CriticalProba
   constexpr double kRealRoot = 1e-7;
   for (Eigen::Index k = 0; k < ritz.values.size(); ++k) {
     const std::complex<double> mu = ritz.values(k);
-    if (!(mu.real() > 1.0) || std::abs(mu.imag()) > kRealRoot * std::max(1.0, std::abs(mu))) continue;
+    if (!(mu.real() >= threshold * (1 - 1e-12) && mu.real() > 1.0) ||
+        std::abs(mu.imag()) > kRealRoot * std::max(1.0, std::abs(mu)))
+      continue;
     const double s = mirrored ? 1.0 - 1.0 / mu.real() : 1.0 / mu.real();
     if (!(s > 0.0 && s < 1.0)) continue;
     // The eigenvector X of M is the eigenvector of T_s for the eigenvalue 1.

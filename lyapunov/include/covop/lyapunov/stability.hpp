@@ -92,14 +92,15 @@ struct CriticalProbabilityOptions {
   /// its fallback). The others force one path (the dense pencil at any n: O(n^6)).
   CriticalMethod method = CriticalMethod::kAuto;
   int dense_max_n = 12;        ///< dense generalized eigenproblem up to this n
-  /// Largest number of eigenvalues of M the Krylov run resolves while widening.
-  int krylov_max_eigenvalues = 96;
+  /// Largest number of eigenvalues of M the Krylov run resolves while widening (its
+  /// basis holds about twice as many vectors of n(n+1)/2 doubles: 130 MB at n = 200).
+  int krylov_max_eigenvalues = 400;
   /// Spectra's relative Ritz tolerance for the pencil's eigenvalues. Every candidate is
   /// polished on rho itself afterwards (to |rho - 1| <= 1e-10), so this only has to
   /// separate the eigenvalues, not resolve them to round-off.
   double krylov_tolerance = 1e-10;
-  /// First number of eigenvalues the pencil's Krylov run asks for (doubled while the
-  /// smallest real part it resolves is still >= 1).
+  /// First number of eigenvalues the pencil's Krylov run asks for, at least n / 2
+  /// (doubled while the smallest real part it resolves can still be a crossing).
   int krylov_first_eigenvalues = 6;
   int scan_points = 32;        ///< grid for the large-n scan
   /// Root refinement (Illinois regula falsi) stops at this bracket width in p.
