@@ -52,6 +52,29 @@ SpectralRadius exact_value(double value, const char* why) {
 /// symmetric matrices (the Perron vector of a complex top eigenvalue lambda, eigenvector
 /// v, is Re(v v^H), PSD, with eigenvalue |lambda|^2). Exact for defective and nilpotent F,
 /// where any eigensolver of the n(n+1)/2 form loses digits.
+/// Both upper or both lower triangular (exactly): then A(x)A and G(x)G are triangular in
+/// one ordering of the basis E_ij of the symmetric matrices, and the eigenvalues of T_p
+/// are f_ij(p) = p a_ii a_jj + (1 - p) g_ii g_jj, i <= j. Jordan blocks and shifts are of
+/// this kind; their n(n+1)/2 forms are so non-normal that Krylov methods return Ritz values
+/// far from any eigenvalue with small residuals.
+bool jointly_triangular(const Matrix& A, const Matrix& G) {
+  const bool upper = A.triangularView<Eigen::StrictlyLower>().toDenseMatrix().isZero(0.0) &&
+                     G.triangularView<Eigen::StrictlyLower>().toDenseMatrix().isZero(0.0);
+  const bool lower = A.triangularView<Eigen::StrictlyUpper>().toDenseMatrix().isZero(0.0) &&
+                     G.triangularView<Eigen::StrictlyUpper>().toDenseMatrix().isZero(0.0);
+  return upper || lower;
+}
+
+/// max_{i <= j} |f_ij(p)| for a jointly triangular pair (see jointly_triangular).
+double triangular_spectral_radius(const Matrix& A, const Matrix& G, double p) {
+  const Vector a = A.diagonal(), g = G.diagonal();
+  double rho = 0;
+  for (Eigen::Index j = 0; j < a.size(); ++j)
+    for (Eigen::Index i = 0; i <= j; ++i)
+      rho = std::max(rho, std::abs(p * a(i) * a(j) + (1.0 - p) * g(i) * g(j)));
+  return rho;
+}
+
 std::optional<SpectralRadius> closed_form(const SecondMomentOperator& op) {
   if (const auto* b = dynamic_cast<const BernoulliOperator*>(&op)) {
     const Matrix& A = b->A();
@@ -65,6 +88,9 @@ std::optional<SpectralRadius> closed_form(const SecondMomentOperator& op) {
     if (p == 1.0) return exact_value(squared(A), "rho(A)^2: T_1 = A(x)A");
     if (A.isZero(0.0)) return exact_value((1.0 - p) * squared(G), "(1 - p) rho(G)^2: A = 0");
     if (G.isZero(0.0)) return exact_value(p * squared(A), "p rho(A)^2: G = 0");
+    if (jointly_triangular(A, G))
+      return exact_value(triangular_spectral_radius(A, G, p),
+                         "max |p a_ii a_jj + (1 - p) g_ii g_jj|: A and G triangular");
   }
   if (const auto* m = dynamic_cast<const MarkovOperator*>(&op)) {
     // One mode matrix F for both: the total second moment follows F(x)F and the mode
@@ -867,7 +893,24 @@ CriticalProbability critical_loss_probability(const Matrix& A, const Matrix& clo
   std::vector<double> breaks;
   std::map<double, Vector> warm_vectors;
   bool complete = false;
-  if (method == CriticalMethod::kPencil) {
+  if (options.method == CriticalMethod::kAuto && jointly_triangular(A, closed_loop)) {
+    // rho(T_p) = max |f_ij(p)| with f_ij affine in p: every crossing is a root of some
+    // f_ij = +-1, an exact list of candidates (sorted, verified like a pencil's roots).
+    result.summary.method_used = "closed-form";
+    const Vector a = A.diagonal(), g = closed_loop.diagonal();
+    for (Eigen::Index j = 0; j < a.size(); ++j)
+      for (Eigen::Index i = 0; i <= j; ++i) {
+        const double f0 = g(i) * g(j), slope = a(i) * a(j) - f0;
+        if (slope == 0.0) continue;
+        for (const double level : {1.0, -1.0}) {
+          const double root = (level - f0) / slope;
+          if (root > 0.0 && root < 1.0) breaks.push_back(root);
+        }
+      }
+    sort_unique(breaks);
+    complete = true;
+    method = CriticalMethod::kPencil;  // skip the other paths below
+  } else if (method == CriticalMethod::kPencil) {
     result.summary.method_used = "pencil";
     const auto roots = dense_pencil_roots(A, closed_loop);
     if (!roots) {

@@ -201,6 +201,28 @@ TEST(SpectralRadiusHard, JordanBlockClosedLoopsAreExact) {
   }
 }
 
+/// G = J_n(0.99) and A = G + 0.1 e_n e_n^T, both upper triangular: T_p is triangular in
+/// the basis E_ij with eigenvalues p a_i a_j + (1 - p) g_i g_j, the largest at i = j = n:
+/// rho(T_p) = 1.09^2 p + 0.99^2 (1 - p), and p* solves it = 1: p* = (1 - 0.99^2) / (1.09^2 -
+/// 0.99^2) = 0.0199 / 0.208. Krylov methods on this non-normal operator returned 2.2 (n = 30)
+/// and 3.3 (n = 100) for rho(T_0.1) = 1.0009.
+TEST(SpectralRadiusHard, JordanBlockPairsAreExactAtAnyP) {
+  for (int n : {4, 10, 30, 100}) {
+    Matrix G = 0.99 * Matrix::Identity(n, n);
+    for (int i = 0; i + 1 < n; ++i) G(i, i + 1) = 1.0;
+    Matrix A = G;
+    A(n - 1, n - 1) += 0.1;
+    for (double p : {0.05, 0.1, 0.5}) {
+      const SpectralRadius r = spectral_radius(BernoulliOperator(A, G, p));
+      EXPECT_NEAR(r.value, 1.09 * 1.09 * p + 0.99 * 0.99 * (1 - p), 1e-14) << "n = " << n;
+    }
+    const CriticalProbability critical = critical_loss_probability(A, G);
+    EXPECT_TRUE(critical.summary.converged()) << critical.summary.brief();
+    EXPECT_NEAR(critical.critical_p, 0.0199 / 0.208, 1e-14) << "n = " << n;
+    ASSERT_EQ(critical.admissible.size(), 1u);
+  }
+}
+
 /// The shift matrix S (ones on the superdiagonal) is nilpotent: rho(S(x)S) = 0.
 TEST(SpectralRadiusHard, NilpotentClosedLoopHasZeroRadius) {
   for (int n : {20, 50}) {

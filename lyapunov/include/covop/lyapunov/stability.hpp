@@ -4,7 +4,9 @@
 //     - Closed forms where they are exact: rho(T_0) = rho(G)^2, rho(T_1) = rho(A)^2, and
 //       T_p = (1 - p) G(x)G when A = 0, p A(x)A when G = 0, G(x)G when A = G (an n x n
 //       eigenproblem; exact also for defective and nilpotent loops, where eigensolvers of
-//       the n(n+1)/2 form lose digits like eps^(1/k) for a k x k Jordan block).
+//       the n(n+1)/2 form lose digits like eps^(1/k) for a k x k Jordan block), and
+//       max_{i<=j} |p a_ii a_jj + (1 - p) g_ii g_jj| when A and G are both upper (or both
+//       lower) triangular (Jordan blocks, shifts), where T_p is triangular too.
 //     - Dense eigensolve of the n(n+1)/2 form for small n (the reference and test oracle).
 //     - Above: implicitly restarted Arnoldi (Spectra) on the matrix-free operator in the
 //       real Schur basis of G (about 6 n^3 flops an application, schur_pair.hpp), started
@@ -24,6 +26,8 @@
 //       (I - G(x)G) X = p (A(x)A - G(x)G) X,   i.e. 1/p an eigenvalue of
 //       M = (I - G(x)G)^{-1} (A(x)A - G(x)G),
 //     each verified by evaluating rho at it and between candidates.
+//     - "closed-form": A and G jointly triangular: the candidates are the roots of
+//       p a_ii a_jj + (1 - p) g_ii g_jj = +-1.
 //     - "pencil" (small n): the dense pencil by QZ.
 //     - "pencil-krylov": Arnoldi for the eigenvalues of M of largest real part; applying M
 //       is two congruences and one Stein solve in the Schur basis of G, O(n^3). The
@@ -113,7 +117,7 @@ struct CriticalProbability {
   bool stable_at_zero = false; ///< rho(T_0) = rho(G)^2 < 1
   std::vector<LossInterval> admissible;  ///< all of {p : rho(T_p) < 1}
   std::vector<double> candidates;        ///< roots of the pencil in (0, 1), verified or not
-  /// method_used: "pencil" | "pencil-krylov" | "bisection"; relative_residual: max
+  /// method_used: "closed-form" | "pencil" | "pencil-krylov" | "bisection"; relative_residual: max
   /// |rho(T_c) - 1| over the interval ends c inside (0, 1) (each should be a root of
   /// rho = 1); iterations: spectral-radius evaluations; operator_applications and
   /// stein_solves: the pencil's Krylov run (pencil-krylov).
