@@ -11,14 +11,12 @@ namespace {
 
 constexpr double kEpsilon = std::numeric_limits<double>::epsilon();
 
-/// Rank threshold of the PBH test, relative to max(1, ||[A, B]||_2): the SVD is backward
-/// stable (error ~ n * eps * ||M||), and an eigenvalue computed with error delta lowers
-/// sigma_min by about delta; 1e4 * eps leaves headroom for both at the sizes covop handles.
+/// Rank threshold of the PBH test, relative to max(1, ||[A, B / ||B||_2]||_2): the SVD is
+/// backward stable (error ~ n * eps * ||M||), and an eigenvalue computed with error delta
+/// lowers sigma_min by about delta; 1e4 * eps leaves headroom for both at the sizes covop
+/// handles. B is normalized first, so the threshold compares like with like: A's scale
+/// is meaningful (it places the eigenvalues relative to the unit circle), B's is not.
 constexpr double kRankTolerance = 1e4 * kEpsilon;
-
-/// Eigenvalues this close inside the unit circle are treated as marginal, i.e. they must be
-/// controllable too: a computed |lambda| = 1 - 1e-12 may well be an exact 1.
-constexpr double kMarginalMargin = 1e-10;
 
 /// Extreme eigenvalues of the symmetric part, from one eigenvalue-only solve (for a
 /// symmetric matrix ||M||_2 = max |lambda|, so no SVD is needed for the scale).
@@ -30,8 +28,6 @@ std::pair<double, double> symmetric_extremes(const Matrix& M) {
   return {solver.eigenvalues().minCoeff(), solver.eigenvalues().cwiseAbs().maxCoeff()};
 }
 
-double psd_threshold(double norm) { return kPsdTolerance * std::max(1.0, norm); }
-
 }  // namespace
 
 bool all_finite(const Matrix& M) { return M.allFinite(); }
@@ -40,7 +36,9 @@ bool is_symmetric(const Matrix& M) {
   if (M.rows() != M.cols()) return false;
   if (M.size() == 0) return true;
   if (!all_finite(M)) return false;
-  const double scale = std::max(1.0, M.cwiseAbs().maxCoeff());
+  // Relative to the largest entry, with no floor: 1e-13 * [[1, 1], [0, 1]] is as
+  // unsymmetric as [[1, 1], [0, 1]]. The zero matrix passes (0 <= 0).
+  const double scale = M.cwiseAbs().maxCoeff();
   return (M - M.transpose()).cwiseAbs().maxCoeff() <= kPsdTolerance * scale;
 }
 
@@ -54,14 +52,16 @@ double min_symmetric_eigenvalue(const Matrix& M) {
 
 bool is_positive_semidefinite(const Matrix& M) {
   if (M.size() == 0 || !is_symmetric(M)) return false;
+  if (M.isZero(0.0)) return true;  // exactly zero: PSD at any tolerance
   const auto [smallest, norm] = symmetric_extremes(M);
-  return smallest >= -psd_threshold(norm);
+  return smallest >= -kPsdTolerance * norm;
 }
 
 bool is_positive_definite(const Matrix& M) {
   if (M.size() == 0 || !is_symmetric(M)) return false;
+  if (M.isZero(0.0)) return false;  // exactly zero: never definite, whatever the scale
   const auto [smallest, norm] = symmetric_extremes(M);
-  return smallest > psd_threshold(norm);
+  return smallest > kDefiniteTolerancePerDimension * static_cast<double>(M.rows()) * norm;
 }
 
 double spectral_norm(const Matrix& M) {
@@ -100,14 +100,14 @@ bool is_stabilizable(const Matrix& A, const Matrix& B) {
   if (n == 0) return true;
 
   Matrix AB(n, n + m);
-  AB << A, B;
+  AB << A, internal::normalized_input(B);
   const double threshold = kRankTolerance * std::max(1.0, spectral_norm(AB));
 
   // Popov-Belevitch-Hautus: (A, B) is stabilizable iff [A - lambda I, B] has full row
   // rank n for every eigenvalue lambda of A outside the open unit disc.
   ComplexMatrix pencil = AB.cast<std::complex<double>>();
   for (const auto& lambda : eigenvalues(A)) {
-    if (std::abs(lambda) < 1.0 - kMarginalMargin) continue;
+    if (std::abs(lambda) < 1.0 - internal::kMarginalMargin) continue;
     pencil.leftCols(n) = A.cast<std::complex<double>>();
     pencil.leftCols(n).diagonal().array() -= lambda;
     // n x (n + m) with n <= n + m: the n singular values decide the row rank.
@@ -136,5 +136,15 @@ Matrix symmetrize(const Matrix& M) {
   COVOP_DEMAND(M.rows() == M.cols());
   return 0.5 * (M + M.transpose());
 }
+
+namespace internal {
+
+Matrix normalized_input(const Matrix& B) {
+  if (B.size() == 0) return B;
+  const double norm = spectral_norm(B);
+  return norm > 0 ? Matrix(B / norm) : B;
+}
+
+}  // namespace internal
 
 }  // namespace covop

@@ -14,8 +14,6 @@
 namespace covop::design {
 namespace {
 
-constexpr double kEps = std::numeric_limits<double>::epsilon();
-
 std::string shape(const Matrix& M) {
   return std::to_string(M.rows()) + " x " + std::to_string(M.cols());
 }
@@ -240,16 +238,17 @@ namespace internal {
 
 std::optional<std::complex<double>> least_controllable_unstable_mode(const Matrix& A,
                                                                      const Matrix& B) {
-  // Eigenvalues a round-off away from the unit circle count as on it, as in the PBH test.
-  constexpr double kUnitCircleSlack = 1e4 * kEps;
+  // The eigenvalues and the unit-scale B that is_stabilizable checks, so that the mode
+  // named is one that test found wanting (B's scale would otherwise tilt the choice).
   const Eigen::Index n = A.rows();
+  const Matrix unit_B = covop::internal::normalized_input(B);
   std::optional<std::complex<double>> worst;
   double worst_singular_value = std::numeric_limits<double>::infinity();
   ComplexMatrix pbh(n, n + B.cols());
   for (const auto& lambda : eigenvalues(A)) {
-    if (std::abs(lambda) < 1 - kUnitCircleSlack) continue;
+    if (std::abs(lambda) < 1 - covop::internal::kMarginalMargin) continue;
     pbh.leftCols(n) = A.cast<std::complex<double>>() - lambda * ComplexMatrix::Identity(n, n);
-    pbh.rightCols(B.cols()) = B.cast<std::complex<double>>();
+    pbh.rightCols(B.cols()) = unit_B.cast<std::complex<double>>();
     const double smallest = Eigen::BDCSVD<ComplexMatrix>(pbh).singularValues()(n - 1);
     if (smallest < worst_singular_value) {
       worst_singular_value = smallest;

@@ -73,11 +73,58 @@ TEST(LinalgDefiniteness, SemidefiniteAndDefinite) {
 }
 
 TEST(LinalgDefiniteness, ToleranceIsRelativeToScale) {
-  // Threshold kPsdTolerance * max(1, ||M||_2) ~ 2.2e-13 for ||M||_2 = 1.
+  // Threshold kPsdTolerance * ||M||_2 ~ 2.2e-13 for ||M||_2 = 1.
   EXPECT_TRUE(is_positive_semidefinite(Diagonal({1, -1e-14})));
   EXPECT_FALSE(is_positive_semidefinite(Diagonal({1, -1e-12})));
   // At scale 1e6 the threshold is ~2.2e-7, so -1e-8 is round-off.
   EXPECT_TRUE(is_positive_semidefinite(Diagonal({1e6, -1e-8})));
+  // At scale 1e-12 it is ~2.2e-25: -1e-20 is a relative -1e-8, not round-off (an absolute
+  // floor of 1 would have let it pass).
+  EXPECT_TRUE(is_positive_semidefinite(Diagonal({1e-12, -1e-26})));
+  EXPECT_FALSE(is_positive_semidefinite(Diagonal({1e-12, -1e-20})));
+}
+
+TEST(LinalgDefiniteness, EveryAnswerIsInvariantToScaling) {
+  // Multiplying M by c > 0 multiplies its eigenvalues and entries by c: each verdict
+  // below is the one of the unscaled matrix (the hand-computed eigenvalues are stated
+  // in SemidefiniteAndDefinite), from 1e-13 to 1e12.
+  for (const double c : {1e-13, 1e-12, 1e-6, 1.0, 1e6, 1e12}) {
+    SCOPED_TRACE("scale " + std::to_string(c));
+    EXPECT_TRUE(is_positive_definite(c * M2(2, 1, 1, 2)));         // {1, 3}
+    EXPECT_TRUE(is_positive_semidefinite(c * Diagonal({1, 0})));   // {0, 1}
+    EXPECT_FALSE(is_positive_definite(c * Diagonal({1, 0})));
+    EXPECT_FALSE(is_positive_semidefinite(c * M2(1, 2, 2, 1)));    // {-1, 3}
+    EXPECT_FALSE(is_positive_definite(c * M2(1, 2, 2, 1)));
+    EXPECT_TRUE(is_symmetric(c * M2(1, 0.5, 0.5, 1)));
+    EXPECT_FALSE(is_symmetric(c * M2(1, 1, 0, 1)));                 // not symmetric at any scale
+    EXPECT_FALSE(is_positive_semidefinite(c * M2(1, 1, 0, 1)));
+    EXPECT_TRUE(is_positive_definite(Matrix::Constant(1, 1, c)));   // a positive scalar
+  }
+}
+
+TEST(LinalgDefiniteness, ZeroMatrixIsSemidefiniteNotDefinite) {
+  EXPECT_TRUE(is_symmetric(Matrix::Zero(2, 2)));
+  EXPECT_TRUE(is_positive_semidefinite(Matrix::Zero(2, 2)));
+  EXPECT_FALSE(is_positive_definite(Matrix::Zero(2, 2)));
+  EXPECT_FALSE(is_positive_definite(Matrix::Zero(1, 1)));
+}
+
+TEST(LinalgDefiniteness, IllConditionedDefiniteIsDefinite) {
+  // Threshold kDefiniteTolerancePerDimension * n * ||M||_2 = 10 * 2 * eps ~ 4.4e-15 for
+  // n = 2, ||M||_2 = 1: condition numbers of 1e13 and 1e14 pass (the former limit,
+  // 1e3 eps, refused anything above 4.5e12).
+  EXPECT_TRUE(is_positive_definite(Diagonal({1, 1e-13})));
+  EXPECT_TRUE(is_positive_definite(Diagonal({1e6, 1e-8})));  // cond 1e14, ||M||_2 = 1e6
+  // [[1, 1], [1, 1 + d]] with d = 2^-42 (exact in binary): eigenvalues
+  // (2 + d -+ sqrt(4 + d^2)) / 2, the smaller ~ d/2 = 1.1e-13, cond ~ 1.8e13.
+  const double d = std::ldexp(1.0, -42);
+  EXPECT_TRUE(is_positive_definite(M2(1, 1, 1, 1 + d)));
+  // Genuinely singular or indefinite: refused at any scale.
+  for (const double c : {1e-13, 1.0, 1e6}) {
+    EXPECT_FALSE(is_positive_definite(c * M2(1, 1, 1, 1)));  // eigenvalues {0, 2}
+    EXPECT_FALSE(is_positive_definite(c * Diagonal({1, 1e-17})));  // below round-off
+    EXPECT_FALSE(is_positive_definite(c * Diagonal({1, -1e-13})));
+  }
 }
 
 TEST(LinalgNorms, SpectralNorm) {
@@ -139,6 +186,30 @@ TEST(LinalgDetectability, DualOfStabilizability) {
   sees_stable << 0, 1;
   EXPECT_TRUE(is_detectable(sees_unstable, A));
   EXPECT_FALSE(is_detectable(sees_stable, A));  // the mode 2 is invisible
+}
+
+TEST(LinalgStabilizability, InvariantToScalingTheInput) {
+  // (A, c B) has the controllable modes of (A, B) for every c != 0 (the PBH matrix
+  // [A - lambda I, c B] has the row rank of [A - lambda I, B]). The pendulum plant
+  // A = [[1.2, 1], [0, 1.1]], B = [0; 1] is controllable ([B, AB] = [[0, 1], [1, 1.1]]);
+  // B = [1; 0] leaves the mode 1.1 unreachable ([B, AB] = [[1, 1.2], [0, 0]]).
+  const Matrix A = M2(1.2, 1, 0, 1.1);
+  for (const double c : {1e-14, 1e-12, 1e-6, 1.0, 1e8, 1e12}) {
+    SCOPED_TRACE("scale " + std::to_string(c));
+    EXPECT_TRUE(is_stabilizable(A, c * Column(0, 1)));
+    EXPECT_FALSE(is_stabilizable(A, c * Column(1, 0)));
+  }
+}
+
+TEST(LinalgDetectability, InvariantToScalingTheWeight) {
+  // (c Q, A) is detectable iff (Q, A) is, for c > 0: Q = c I sees every mode of the
+  // pendulum A (eigenvalues 1.2, 1.1); Q = c diag(1, 0) misses the mode 2 of diag(0.5, 2).
+  const Matrix pendulum = M2(1.2, 1, 0, 1.1);
+  for (const double c : {1e-14, 1e-12, 1e-6, 1.0, 1e8, 1e12}) {
+    SCOPED_TRACE("scale " + std::to_string(c));
+    EXPECT_TRUE(is_detectable(c * Matrix::Identity(2, 2), pendulum));
+    EXPECT_FALSE(is_detectable(c * Diagonal({1, 0}), Diagonal({0.5, 2})));
+  }
 }
 
 TEST(LinalgDataRate, SumsLogsOfUnstableModes) {
