@@ -144,6 +144,14 @@ DoublingOutcome structure_preserving_doubling(const Matrix& A, const Matrix& B, 
   return out;
 }
 
+/// Newton refinement continues past its first step only while the relative residual is
+/// above this: random systems up to n = 30 land at most at 2e-14 after one step, so they
+/// take exactly one; 1e3 eps is still far below any tolerance a caller checks.
+constexpr double kNewtonTarget = 1e3 * std::numeric_limits<double>::epsilon();
+/// At most this many Newton steps after the first (quadratic convergence: from a 1e-9
+/// residual, one or two reach round-off).
+constexpr int kExtraNewtonSteps = 3;
+
 /// One Newton step (Hewer 1971): with L the gain of S and F = A - B L, the next iterate
 /// solves the closed-loop Stein equation S' = F^T S' F + Q + L^T R L. It is the exact
 /// cost of the gain L, so it removes the doubling's accumulated round-off. Empty when
@@ -195,19 +203,25 @@ DareResult dare(const Matrix& A, const Matrix& B, const Matrix& Q, const Matrix&
   if (summary.converged()) {
     summary.relative_residual = relative_residual(A, B, Q, result.S, result.L);
     if (options.newton_refinement) {
-      ++summary.iterations;
-      Matrix refined = newton_step(A, B, Q, R, result.L);
-      Matrix refined_gain = refined.size() > 0 ? optimal_gain(A, B, R, refined) : Matrix();
-      // Keep the Newton iterate only where it helps: at round-off level it may not.
+      // One Newton step, then up to kExtraNewtonSteps more while the residual is above
+      // kNewtonTarget and still falling. The extra steps matter where B R^{-1} B^T is
+      // ill-conditioned: for R = [[1, 1], [1, 1 + 2^-42]] (condition 1.8e13) the first step
+      // from the doubling's answer leaves 1.5e-9, the second 8e-16 (Newton uses R itself,
+      // not its inverse, and converges quadratically).
       bool kept = false;
-      if (refined_gain.size() > 0) {
+      for (int step = 0; step <= kExtraNewtonSteps; ++step) {
+        if (step > 0 && !(summary.relative_residual > kNewtonTarget)) break;
+        ++summary.iterations;
+        Matrix refined = newton_step(A, B, Q, R, result.L);
+        Matrix refined_gain = refined.size() > 0 ? optimal_gain(A, B, R, refined) : Matrix();
+        // Keep a Newton iterate only where it helps: at round-off level it may not.
+        if (refined_gain.size() == 0) break;
         const double refined_residual = relative_residual(A, B, Q, refined, refined_gain);
-        if (refined_residual < summary.relative_residual) {
-          result.S = std::move(refined);
-          result.L = std::move(refined_gain);
-          summary.relative_residual = refined_residual;
-          kept = true;
-        }
+        if (!(refined_residual < summary.relative_residual)) break;
+        result.S = std::move(refined);
+        result.L = std::move(refined_gain);
+        summary.relative_residual = refined_residual;
+        kept = true;
       }
       if (kept) {
         summary.method_used = "sda+newton";

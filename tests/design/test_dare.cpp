@@ -4,12 +4,14 @@
 
 #include "support/matrices.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <complex>
 #include <limits>
 #include <random>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include "covop/design/dare.hpp"
 
@@ -287,7 +289,8 @@ TEST(DareSummary, ReportsMethodAndWork) {
   EXPECT_EQ(sda_only.summary.method_requested, "sda");
   EXPECT_EQ(sda_only.summary.method_used, "sda");
   verify_dare(sys.A, sys.B, sys.Q, sys.R, sda_only, kResidualTolerance);
-  // The Newton step adds exactly one iteration to the same doubling.
+  // The Newton step adds exactly one iteration to the same doubling (a well-conditioned
+  // system reaches the 1e3 eps Newton target in one step).
   EXPECT_EQ(refined.summary.iterations, sda_only.summary.iterations + 1);
 }
 
@@ -311,6 +314,85 @@ TEST(DareSummary, ZeroWeightOnStablePlantGivesZero) {
   EXPECT_EQ(result.S.norm(), 0);
   EXPECT_EQ(result.L.norm(), 0);
   EXPECT_EQ(result.summary.relative_residual, 0);
+}
+
+// Scaling Q and R by one c > 0 scales the DARE's S by c and leaves L unchanged (divide
+// the equation by c). Doubling and Newton see the same problem in other units, so the
+// gains agree to round-off: measured within 3.1e-16 relative (S within 6e-16) on the
+// pendulum for c from 1e-13 to 1e12, and 2.3e-15 between Q = 1e-12 I, R = 1 and
+// Q = I, R = 1e12; 1e-9 leaves room for other platforms' round-off while any
+// scale-dependent treatment (a refused input, a different gain) is far above it.
+constexpr double kScaledGainTolerance = 1e-9;
+
+class DareScale : public ::testing::Test {
+ protected:
+  // The pendulum example (examples/pendulum-2x2.json): A = [[1.2, 1], [0, 1.1]], B = [0; 1].
+  Matrix A = make(2, 2, {1.2, 1.0, 0.0, 1.1});
+  Matrix B = make(2, 1, {0.0, 1.0});
+};
+
+TEST_F(DareScale, WeightsScaledTogetherGiveTheSameGain) {
+  const Matrix Q = Matrix::Identity(2, 2);
+  const Matrix R = scalar(1);
+  const DareResult unscaled = dare(A, B, Q, R);
+  verify_dare(A, B, Q, R, unscaled, kResidualTolerance);
+  for (const double c : {1e-13, 1e-12, 1e-6, 1e6, 1e12}) {
+    SCOPED_TRACE("scale " + std::to_string(c));
+    const DareResult scaled = dare(A, B, c * Q, c * R);  // formerly refused below c ~ 1e-11
+    verify_dare(A, B, c * Q, c * R, scaled, kResidualTolerance);
+    EXPECT_LE((scaled.L - unscaled.L).norm(), kScaledGainTolerance * unscaled.L.norm());
+    EXPECT_LE((scaled.S - c * unscaled.S).norm(), kScaledGainTolerance * c * unscaled.S.norm());
+  }
+}
+
+TEST(DareScaleScalar, TinyInputWeightMatchesClosedForm) {
+  // r = 1e-13 (formerly refused as "not positive definite"): the scalar closed form above;
+  // as r -> 0 the gain tends to the deadbeat a / b.
+  for (const double r : {1e-13, 1e-30}) {
+    const DareResult result = dare(scalar(3.3), scalar(1), scalar(1), scalar(r));
+    ASSERT_TRUE(result.summary.converged()) << result.summary.full();
+    const double s = scalar_dare_closed_form(3.3, 1, 1, r);
+    const double l = 3.3 * s / (r + s);
+    EXPECT_NEAR(result.S(0, 0), s, kScalarTolerance * s);
+    EXPECT_NEAR(result.L(0, 0), l, kScalarTolerance * l);
+  }
+}
+
+TEST_F(DareScale, TinyStateWeightIsDetectable) {
+  // Q = 1e-12 I, R = 1 (formerly refused: "(Q, A) not detectable: mode 1.2 unobservable").
+  // It is the problem Q = I, R = 1e12 in other units, so L is that problem's gain; and as
+  // Q / R -> 0 the closed-loop poles tend to the stable roots of
+  // det(zI - A) det(z^{-1} I - A) = 0 (the symmetric root locus of Chang and Letov: the
+  // poles are the stable roots of that product plus a term of order Q / R), i.e. the
+  // unstable eigenvalues reflected into the disc: eig(A - B L) -> {1 / 1.2, 1 / 1.1}.
+  const Matrix Q = 1e-12 * Matrix::Identity(2, 2);
+  const Matrix R = scalar(1);
+  const DareResult tiny = dare(A, B, Q, R);
+  verify_dare(A, B, Q, R, tiny, kResidualTolerance);
+  const DareResult rescaled = dare(A, B, Matrix::Identity(2, 2), scalar(1e12));
+  EXPECT_LE((tiny.L - rescaled.L).norm(), kScaledGainTolerance * rescaled.L.norm());
+  std::vector<double> moduli;
+  for (const auto& lambda : tiny.closed_loop_eigenvalues) moduli.push_back(std::abs(lambda));
+  std::sort(moduli.begin(), moduli.end());
+  // The distance to the limit is of order Q / R = 1e-12 times the poles' sensitivity:
+  // measured 1.5e-10 and 7.1e-11; 1e-9 holds that, while the gain of Q = I, R = 1
+  // (poles of modulus ~0.33 and ~0.46) is far outside it.
+  EXPECT_NEAR(moduli[0], 1 / 1.2, 1e-9);
+  EXPECT_NEAR(moduli[1], 1 / 1.1, 1e-9);
+}
+
+TEST_F(DareScale, IllConditionedInputWeightIsAccepted) {
+  // Two inputs, R positive definite with condition numbers 1e13 and ~1.8e13 (above the
+  // former limit of 4.5e12): diag(1e6, 1e-7), and [[1, 1], [1, 1 + 2^-42]] whose
+  // eigenvalues are (2 + d -+ sqrt(4 + d^2)) / 2, d = 2^-42.
+  const Matrix B2 = Matrix::Identity(2, 2);
+  const Matrix Q = Matrix::Identity(2, 2);
+  const double d = std::ldexp(1.0, -42);
+  for (const Matrix& R : {make(2, 2, {1e6, 0, 0, 1e-7}), make(2, 2, {1, 1, 1, 1 + d})}) {
+    const DareResult result = dare(A, B2, Q, R);
+    verify_dare(A, B2, Q, R, result, kResidualTolerance);
+    expect_stein_fixed_point(A, B2, Q, R, result);
+  }
 }
 
 /// Runs f, expects std::invalid_argument whose message starts with "dare: " and
@@ -359,6 +441,14 @@ TEST_F(DareThrows, RNotPositiveDefinite) {
   expect_dare_throw([&] { dare(A, B, Q, scalar(0)); }, "R must be symmetric positive definite");
   expect_dare_throw([&] { dare(A, B, Q, scalar(-1)); }, "smallest eigenvalue -1");
 }
+TEST_F(DareThrows, RSingularAtAnyScale) {
+  // [[1, 1], [1, 1]] has eigenvalues {0, 2}: singular, whatever the units.
+  const Matrix B2 = Matrix::Identity(2, 2);
+  for (const double c : {1e-13, 1.0, 1e13}) {
+    expect_dare_throw([&] { dare(A, B2, Q, c * make(2, 2, {1, 1, 1, 1})); },
+                      "R must be symmetric positive definite");
+  }
+}
 TEST_F(DareThrows, RNotSymmetric) {
   const Matrix B2 = Matrix::Identity(2, 2);
   expect_dare_throw([&] { dare(A, B2, Q, make(2, 2, {1, 0.5, 0, 1})); }, "not symmetric");
@@ -379,12 +469,15 @@ TEST_F(DareThrows, NotStabilizable) {
       "(A, B) must be stabilizable: mode lambda = 2 is uncontrollable");
 }
 TEST_F(DareThrows, NotDetectable) {
-  // Mode 2 of diag(0.5, 2) is invisible to Q = diag(1, 0) (and controllable by B).
-  expect_dare_throw(
-      [&] {
-        dare(make(2, 2, {0.5, 0, 0, 2}), B, make(2, 2, {1, 0, 0, 0}), R);
-      },
-      "(Q, A) must be detectable: mode lambda = 2 is unobservable");
+  // Mode 2 of diag(0.5, 2) is invisible to Q = c diag(1, 0) (and controllable by B),
+  // at any scale c of the weights.
+  for (const double c : {1e-12, 1.0, 1e12}) {
+    expect_dare_throw(
+        [&] {
+          dare(make(2, 2, {0.5, 0, 0, 2}), B, c * make(2, 2, {1, 0, 0, 0}), c * R);
+        },
+        "(Q, A) must be detectable: mode lambda = 2 is unobservable");
+  }
 }
 TEST(DareOptionsValidate, RejectsBadValues) {
   DareOptions options;

@@ -8,8 +8,14 @@
 // A - B L is Schur.
 // Method: structure-preserving doubling (SDA; Chu, Fan, Lin & Wang, Int. J. Control 77,
 // 2004; convergence: Lin & Xu, SIAM J. Matrix Anal. Appl. 28, 2006) with
-// quadratic convergence, followed by one Newton (Hewer 1971) refinement step, whose
-// Stein solve uses lyapunov::solve_stein.
+// quadratic convergence, followed by Newton (Hewer 1971) refinement, whose Stein solves
+// use lyapunov::solve_stein: one step, and up to 3 more while the relative residual is
+// above 1e3 eps and falling (an ill-conditioned R, e.g. condition 1e13, leaves the
+// doubling near 1e-9; Newton uses R itself, not R^{-1}). An iterate is kept only if it
+// lowers the residual.
+// Every input check is relative to the data's own scale (core/linalg.hpp): scaling Q
+// and R by one c > 0 gives c S and the same L, so Q = 1e-12 I with R = 1e-12 is solved
+// exactly as Q = I with R = 1 is.
 #include <complex>
 #include <optional>
 #include <string>
@@ -34,7 +40,7 @@ struct DareResult {
   Matrix L;  ///< (R + B^T S B)^{-1} B^T S A
   std::vector<std::complex<double>> closed_loop_eigenvalues;  ///< of A - B L
   /// relative_residual = ||S - (A^T S A - A^T S B (R+B^T S B)^{-1} B^T S A + Q)||_F / ||S||_F;
-  /// iterations = doublings (+1 for the Newton step).
+  /// iterations = doublings + Newton steps tried (1 to 4 with newton_refinement).
   Summary summary;
 };
 
