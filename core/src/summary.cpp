@@ -14,6 +14,7 @@ std::string_view to_string(Termination termination) {
     case Termination::kDiverged: return "diverged";
     case Termination::kNoSolution: return "no_solution";
     case Termination::kNumericalFailure: return "numerical_failure";
+    case Termination::kInaccurate: return "inaccurate";
   }
   return "unknown";
 }

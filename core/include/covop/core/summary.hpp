@@ -13,6 +13,9 @@ enum class Termination {
   kDiverged,          ///< the iteration grew without bound (e.g. an unstable operator)
   kNoSolution,        ///< the problem has no (unique, PSD) solution, e.g. rho >= 1
   kNumericalFailure,  ///< a factorization or eigensolve failed or produced non-finite values
+  /// An answer was computed, but its residual stays above the solver's tolerance (after
+  /// any refinement): it is returned as an estimate, with the residual and the reason.
+  kInaccurate,
 };
 
 std::string_view to_string(Termination termination);
