@@ -161,7 +161,11 @@ Matrix newton_step(const Matrix& A, const Matrix& B, const Matrix& Q, const Matr
   const Matrix closed_loop = A - B * L;
   const Matrix cost = symmetrize(Q + L.transpose() * R * L);
   lyapunov::SteinSolution solution = lyapunov::solve_stein(closed_loop.transpose(), cost);
-  if (!solution.summary.converged() || !all_finite(solution.X)) return {};
+  // An inaccurate Stein solve is still a candidate: the caller keeps it only if it lowers
+  // the DARE residual, which it measures itself.
+  const bool usable = solution.summary.converged() ||
+                      solution.summary.termination == Termination::kInaccurate;
+  if (!usable || !all_finite(solution.X)) return {};
   return symmetrize(solution.X);
 }
 

@@ -21,12 +21,31 @@
 // by row blocks I from the bottom:
 //     Z_I - s A_II Z_I D^T = E_I + s (sum_{K>I} A_IK Z_K) D^T,
 // an (e*d) x (e*d) system, e, d in {1, 2}: (I - s D (x) A_II) vec(Z_I) = vec(rhs).
+// These small systems are solved by LU with full pivoting (factored once per pair when
+// cached), never through a precomputed inverse: near resonance, s lambda_i lambda_j = 1
+// - 2e-10, the inverse has entries ~5e9 and multiplying by it leaves a residual of
+// cond * eps (~1e-6) where elimination leaves eps. Pairs whose pivots span more than
+// 1e8 get one step of iterative refinement on top.
+//
+// The symmetric path solves a diagonal base block with both triangles and then
+// averages Y and Y^T: the Stein operator commutes with transposition, so the average
+// keeps the residual of the general solve (it is the symmetric part of that residual).
+// Copying one triangle onto the other instead would discard the skew part of the
+// round-off, which near resonance is amplified by 1 / (1 - s |lambda|^2) (a rotation of
+// radius sqrt(1 - 2e-10): relative residual 1.8e-7 against 1.4e-17 with the average).
+//
+// solve_stein() checks its residual in the original basis and, when it is above the
+// tolerance, refines: X += S(C - (X - s F X F^T)), at most three steps, each kept only
+// if it lowers the residual.
 #include "covop/lyapunov/stein.hpp"
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <limits>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
 #include <Eigen/Eigenvalues>
@@ -117,60 +136,126 @@ SteinSchurSolver::SteinSchurSolver(const Matrix& F, double weight) : weight_(wei
 }
 
 void SteinSchurSolver::cache_block_solves() {
-  // The inverses of every (row block, column block) pair that involves a 2x2 block;
+  // The LU factors of every (row block, column block) pair that involves a 2x2 block;
   // skipped for huge n, where the cache would dominate memory.
   const int num_blocks = static_cast<int>(blocks_.size()) - 1;
   constexpr int kMaxCachedBlocks = 400;
-  if (!solvable_ || num_blocks <= 0 || num_blocks > kMaxCachedBlocks || !pair_inverses_.empty())
+  if (!solvable_ || num_blocks <= 0 || num_blocks > kMaxCachedBlocks || !pair_factors_.empty())
     return;
-  pair_inverses_.resize(static_cast<std::size_t>(num_blocks) * num_blocks);
+  pair_factors_.resize(static_cast<std::size_t>(num_blocks) * num_blocks);
   for (int bi = 0; bi < num_blocks; ++bi)
     for (int bj = 0; bj < num_blocks; ++bj)
       if (blocks_[bi + 1] - blocks_[bi] == 2 || blocks_[bj + 1] - blocks_[bj] == 2)
-        pair_inverses_[bi * num_blocks + bj] = pair_inverse(bi, bj);
+        pair_factors_[bi * num_blocks + bj] = pair_factor(bi, bj);
 }
 
 namespace {
 
-/// Solves M Z = B in place (M: Size x Size column-major, leading dimension 4; B:
-/// Size x nrhs, leading dimension 4) by Gaussian elimination with partial pivoting.
+/// Pivots of a pair system spanning more than this ratio mark it as near resonance
+/// (s lambda_i lambda_j within ~1e-8 of 1 relative to its other entries): its solves get
+/// one step of iterative refinement.
+constexpr double kRefinePivotRatio = 1e-8;
+
+/// In-place LU with full pivoting of the Size x Size matrix M (column-major, leading
+/// dimension 4): rows k and row_swap[k], then columns k and column_swap[k], are exchanged
+/// at step k; on exit M holds the unit-lower L below the diagonal and U on and above.
 /// Fixed sizes so that the compiler unrolls it: it runs once per block pair.
 template <int Size>
-void solve_small(double* M, double* B, int nrhs) {
+void factor_full_pivot(double* M, int* row_swap, int* column_swap) {
   for (int k = 0; k < Size; ++k) {
-    int pivot = k;
-    for (int i = k + 1; i < Size; ++i)
-      if (std::abs(M[i + 4 * k]) > std::abs(M[pivot + 4 * k])) pivot = i;
-    if (pivot != k) {
-      for (int j = k; j < Size; ++j) std::swap(M[k + 4 * j], M[pivot + 4 * j]);
-      for (int j = 0; j < nrhs; ++j) std::swap(B[k + 4 * j], B[pivot + 4 * j]);
-    }
-    M[k + 4 * k] = 1.0 / M[k + 4 * k];  // stored reciprocal of the pivot
+    int pivot_row = k, pivot_column = k;
+    double largest = -1;
+    for (int j = k; j < Size; ++j)
+      for (int i = k; i < Size; ++i)
+        if (std::abs(M[i + 4 * j]) > largest) {
+          largest = std::abs(M[i + 4 * j]);
+          pivot_row = i;
+          pivot_column = j;
+        }
+    row_swap[k] = pivot_row;
+    column_swap[k] = pivot_column;
+    if (pivot_row != k)
+      for (int j = 0; j < Size; ++j) std::swap(M[k + 4 * j], M[pivot_row + 4 * j]);
+    if (pivot_column != k)
+      for (int i = 0; i < Size; ++i) std::swap(M[i + 4 * k], M[i + 4 * pivot_column]);
+    const double pivot = M[k + 4 * k];
+    if (pivot == 0.0) continue;  // an exactly singular rest; the solvability test excludes it
     for (int i = k + 1; i < Size; ++i) {
-      const double factor = M[i + 4 * k] * M[k + 4 * k];
+      const double factor = (M[i + 4 * k] /= pivot);
       for (int j = k + 1; j < Size; ++j) M[i + 4 * j] -= factor * M[k + 4 * j];
-      for (int j = 0; j < nrhs; ++j) B[i + 4 * j] -= factor * B[k + 4 * j];
     }
   }
-  for (int j = 0; j < nrhs; ++j)
-    for (int k = Size - 1; k >= 0; --k) {
-      double sum = B[k + 4 * j];
-      for (int i = k + 1; i < Size; ++i) sum -= M[k + 4 * i] * B[i + 4 * j];
-      B[k + 4 * j] = sum * M[k + 4 * k];
-    }
 }
 
-void solve_small(int size, double* M, double* B, int nrhs) {
-  if (size == 4) {
-    solve_small<4>(M, B, nrhs);
-  } else if (size == 2) {
-    solve_small<2>(M, B, nrhs);
-  } else {
-    for (int j = 0; j < nrhs; ++j) B[4 * j] /= M[0];
+/// Solves M z = b in place with the factors of factor_full_pivot.
+template <int Size>
+void solve_factored(const double* LU, const int* row_swap, const int* column_swap, double* b) {
+  for (int k = 0; k < Size; ++k)
+    if (row_swap[k] != k) std::swap(b[k], b[row_swap[k]]);
+  for (int i = 1; i < Size; ++i) {
+    double sum = b[i];
+    for (int j = 0; j < i; ++j) sum -= LU[i + 4 * j] * b[j];
+    b[i] = sum;
   }
+  for (int i = Size - 1; i >= 0; --i) {
+    double sum = b[i];
+    for (int j = i + 1; j < Size; ++j) sum -= LU[i + 4 * j] * b[j];
+    b[i] = sum / LU[i + 4 * i];
+  }
+  for (int k = Size - 1; k >= 0; --k)
+    if (column_swap[k] != k) std::swap(b[k], b[column_swap[k]]);
 }
 
 }  // namespace
+
+SteinSchurSolver::PairFactor SteinSchurSolver::pair_factor(int bi, int bj) const {
+  PairFactor f;
+  f.size = (blocks_[bi + 1] - blocks_[bi]) * (blocks_[bj + 1] - blocks_[bj]);
+  pair_system(bi, bj, f.lu);
+  switch (f.size) {
+    case 4: factor_full_pivot<4>(f.lu, f.row_swap, f.column_swap); break;
+    case 2: factor_full_pivot<2>(f.lu, f.row_swap, f.column_swap); break;
+    default: factor_full_pivot<1>(f.lu, f.row_swap, f.column_swap); break;
+  }
+  // Full pivoting puts the largest entry first, so |U_00| >= |U_kk|.
+  double smallest = std::abs(f.lu[0]);
+  for (int k = 1; k < f.size; ++k) smallest = std::min(smallest, std::abs(f.lu[k + 4 * k]));
+  f.refine = smallest < kRefinePivotRatio * std::abs(f.lu[0]);
+  return f;
+}
+
+void SteinSchurSolver::pair_solve(int bi, int bj, const double* rhs, double* z) const {
+  const int num_blocks = static_cast<int>(blocks_.size()) - 1;
+  PairFactor local;
+  const PairFactor* f = nullptr;
+  if (!pair_factors_.empty()) {
+    f = &pair_factors_[bi * num_blocks + bj];
+  } else {
+    local = pair_factor(bi, bj);
+    f = &local;
+  }
+  const int size = f->size;
+  const auto solve = [&](double* b) {
+    switch (size) {
+      case 4: solve_factored<4>(f->lu, f->row_swap, f->column_swap, b); break;
+      case 2: solve_factored<2>(f->lu, f->row_swap, f->column_swap, b); break;
+      default: solve_factored<1>(f->lu, f->row_swap, f->column_swap, b); break;
+    }
+  };
+  std::copy_n(rhs, size, z);
+  solve(z);
+  if (!f->refine) return;
+  // One refinement step: z += M^{-1} (rhs - M z), M rebuilt from T (16 entries).
+  double system[16], correction[4];
+  pair_system(bi, bj, system);
+  for (int r = 0; r < size; ++r) {
+    double sum = rhs[r];
+    for (int c = 0; c < size; ++c) sum -= system[r + 4 * c] * z[c];
+    correction[r] = sum;
+  }
+  solve(correction);
+  for (int r = 0; r < size; ++r) z[r] += correction[r];
+}
 
 void SteinSchurSolver::pair_system(int bi, int bj, double* system) const {
   // I - s D (x) T_II for row block I, column block J (column-major vec), leading dim 4:
@@ -191,15 +276,6 @@ void SteinSchurSolver::pair_system(int bi, int bj, double* system) const {
         for (int r2 = 0; r2 < e; ++r2)
           system[(c * e + r) + 4 * (c2 * e + r2)] =
               (c == c2 && r == r2 ? 1.0 : 0.0) - weight_ * b[c][c2] * a[r][r2];
-}
-
-Eigen::Matrix4d SteinSchurSolver::pair_inverse(int bi, int bj) const {
-  const int size = (blocks_[bi + 1] - blocks_[bi]) * (blocks_[bj + 1] - blocks_[bj]);
-  double system[16];
-  pair_system(bi, bj, system);
-  Eigen::Matrix4d inverse = Eigen::Matrix4d::Identity();
-  solve_small(size, system, inverse.data(), size);
-  return inverse;
 }
 
 /// The recursive blocked solver of the file comment. Blocks of T are addressed by
@@ -233,24 +309,6 @@ struct SteinSchurSolver::Recursion {
     int mid = size / 2;
     if (solver.blocks_[solver.block_of_[offset + mid]] != offset + mid) ++mid;
     return mid;
-  }
-
-  /// z = (I - s D (x) A_II)^{-1} rhs (column-major vec, length e * d).
-  void pair_solve(int bi, int bj, int size, const double* rhs, double* z) const {
-    const int num_blocks = static_cast<int>(solver.blocks_.size()) - 1;
-    if (!solver.pair_inverses_.empty()) {
-      const Eigen::Matrix4d& inverse = solver.pair_inverses_[bi * num_blocks + bj];
-      for (int r = 0; r < size; ++r) {
-        double sum = 0;
-        for (int c = 0; c < size; ++c) sum += inverse(r, c) * rhs[c];
-        z[r] = sum;
-      }
-      return;
-    }
-    double system[16];
-    solver.pair_system(bi, bj, system);
-    std::copy_n(rhs, size, z);
-    solve_small(size, system, z, 1);
   }
 
   /// X - s A X B^T = F by the column recurrence; m, k <= kBaseSize.
@@ -305,7 +363,7 @@ struct SteinSchurSolver::Recursion {
               for (int c2 = 0; c2 < d; ++c2) acc += TZ[c2][il + r] * D[c][c2];
               rhs[c * e + r] = E[c][il + r] + s * acc;
             }
-          pair_solve(bi, bj, e * d, rhs, z);
+          solver.pair_solve(bi, bj, rhs, z);
         }
         for (int c = 0; c < d; ++c)
           for (int r = 0; r < e; ++r) x[il + r + (jl + c) * ldx] = z[c * e + r];
@@ -351,13 +409,19 @@ struct SteinSchurSolver::Recursion {
     for (Eigen::Index j = 0; j < Y.cols(); ++j)
       for (Eigen::Index i = j + 1; i < Y.rows(); ++i) Y(j, i) = Y(i, j);
   }
+  /// Y <- (Y + Y^T) / 2, exactly symmetric.
+  static void average_with_transpose(MatrixView Y) {
+    for (Eigen::Index j = 0; j < Y.cols(); ++j)
+      for (Eigen::Index i = j + 1; i < Y.rows(); ++i) Y(j, i) = Y(i, j) = 0.5 * (Y(i, j) + Y(j, i));
+  }
 
   /// Y - s T Y T^T = C for T = T(offset.., offset..) and a symmetric C (both triangles
   /// held); Y exactly symmetric on exit.
   void stein_symmetric(int offset, int size, MatrixView Y, double* work) const {
     if (size <= kBaseSize) {
+      // Both triangles solved, then averaged (not mirrored): see the file comment.
       kernel(offset, size, offset, size, Y.data(), Y.outerStride());
-      mirror_lower(Y);
+      average_with_transpose(Y);
       return;
     }
     const int n1 = split(offset, size), n2 = size - n1;
@@ -452,38 +516,91 @@ Matrix SteinSchurSolver::solve(const Matrix& C) const {
   return U_ * Y * U_.transpose();
 }
 
+namespace {
+
+/// R = C - (X - s F X F^T); returns ||R||_F. When X is exactly symmetric (the symmetric
+/// path), F X F^T is formed from its lower triangle and mirrored, so R is exactly
+/// symmetric when C is and a correction solve takes the symmetric path again.
+double stein_residual(const Matrix& F, const Matrix& X, const Matrix& C, double s, Matrix& R) {
+  const Eigen::Index n = F.rows();
+  const Matrix FX = F * X;
+  Matrix congruence(n, n);
+  if ((X.array() == X.transpose().array()).all()) {
+    congruence.triangularView<Eigen::Lower>() = s * FX * F.transpose();
+    mirror_lower(congruence);
+  } else {
+    congruence.noalias() = s * FX * F.transpose();
+  }
+  R = C - X + congruence;
+  return R.norm();
+}
+
+double relative(double residual_norm, const Matrix& X) {
+  const double scale = X.norm();
+  return scale > 0 ? residual_norm / scale : residual_norm;
+}
+
+}  // namespace
+
 SteinSolution solve_stein(const Matrix& F, const Matrix& C, double weight) {
   if (F.rows() != F.cols()) throw std::invalid_argument("solve_stein: F must be square");
   if (C.rows() != F.rows() || C.cols() != F.cols())
     throw std::invalid_argument("solve_stein: C must have the shape of F");
   const auto start = std::chrono::steady_clock::now();
   SteinSolution result;
-  result.summary.method_requested = "bartels-stewart";
-  result.summary.method_used = "bartels-stewart";
+  Summary& summary = result.summary;
+  summary.method_requested = "bartels-stewart";
+  summary.method_used = "bartels-stewart";
   SteinSchurSolver solver(F, weight);
   if (!solver.solvable()) {
-    result.summary.termination = Termination::kNoSolution;
-    result.summary.message = "s * lambda_i(F) * lambda_j(F) = 1 for some pair: no unique solution";
+    summary.termination = Termination::kNoSolution;
+    summary.message = "s * lambda_i(F) * lambda_j(F) = 1 for some pair: no unique solution";
   } else {
     result.X = solver.solve(C);
-    Matrix congruence(F.rows(), F.cols());
-    const Matrix FX = F * result.X;
-    if ((result.X.array() == result.X.transpose().array()).all()) {
-      // Symmetric X (the symmetric path): F X F^T is symmetric, compute its lower half.
-      congruence.triangularView<Eigen::Lower>() = weight * FX * F.transpose();
-      mirror_lower(congruence);
-    } else {
-      congruence.noalias() = weight * FX * F.transpose();
+    Matrix R;
+    double residual = relative(stein_residual(F, result.X, C, weight, R), result.X);
+    summary.iterations = 1;
+    int refinements = 0;
+    // Iterative refinement, only when the first solve misses the tolerance (near
+    // resonance or a far-from-normal F): X += S(R), kept only if it lowers the residual.
+    while (residual > kSteinTolerance && refinements < kSteinRefinementSteps &&
+           std::isfinite(residual)) {
+      ++refinements;
+      Matrix candidate = result.X + solver.solve(R);
+      Matrix candidate_residual;
+      const double r = relative(stein_residual(F, candidate, C, weight, candidate_residual), candidate);
+      if (!(r < residual)) break;
+      result.X = std::move(candidate);
+      R = std::move(candidate_residual);
+      residual = r;
     }
-    const Matrix residual = result.X - congruence - C;
-    const double scale = result.X.norm();
-    result.summary.iterations = 1;
-    result.summary.relative_residual = scale > 0 ? residual.norm() / scale : residual.norm();
-    const bool finite = result.X.allFinite();
-    result.summary.termination = finite ? Termination::kConverged : Termination::kNumericalFailure;
-    if (!finite) result.summary.message = "non-finite solution";
+    summary.iterations += refinements;
+    summary.relative_residual = residual;
+    if (!result.X.allFinite()) {
+      summary.termination = Termination::kNumericalFailure;
+      summary.message = "non-finite solution";
+    } else if (residual <= kSteinTolerance) {
+      summary.termination = Termination::kConverged;
+    } else {
+      // An estimate: say how far it is from the round-off level of its own residual,
+      // eps || |X| + s |F| |X| |F|^T + |C| ||_F / ||X||_F.
+      const Matrix absF = F.cwiseAbs();
+      const double roundoff =
+          std::numeric_limits<double>::epsilon() *
+          relative((result.X.cwiseAbs() + weight * absF * result.X.cwiseAbs() * absF.transpose() +
+                    C.cwiseAbs()).norm(),
+                   result.X);
+      char buffer[320];
+      std::snprintf(buffer, sizeof buffer,
+                    "relative residual %.2e is above the tolerance %.0e after %d refinement step%s "
+                    "(the residual's own round-off level is %.1e): X is an estimate; "
+                    "s lambda_i lambda_j is close to 1 or F is far from normal",
+                    residual, kSteinTolerance, refinements, refinements == 1 ? "" : "s", roundoff);
+      summary.termination = Termination::kInaccurate;
+      summary.message = buffer;
+    }
   }
-  result.summary.seconds =
+  summary.seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return result;
 }

@@ -1,7 +1,10 @@
 // One-term Stein solver: closed forms, residuals, agreement with the Kronecker form.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <random>
+#include <string>
+#include <vector>
 
 #include "covop/lyapunov/stein.hpp"
 #include "support/random_systems.hpp"
@@ -174,6 +177,185 @@ TEST(SteinSchurSolver, SymmetricGeneralAndCachedPathsAgree) {
     const Matrix rhs = cached_general;
     solver.solve_in_schur_basis(cached_general);
     EXPECT_LE(stein_residual(T, cached_general, rhs, 0.7), kSolverResidual) << "n = " << n;
+  }
+}
+
+// ---- near resonance: s lambda_i lambda_j = 1 - 2e-10 ------------------------------------
+
+/// r R(theta), R the rotation by theta: eigenvalues r e^{+-i theta}.
+Matrix scaled_rotation(double theta, double r) {
+  Matrix F(2, 2);
+  F << r * std::cos(theta), -r * std::sin(theta), r * std::sin(theta), r * std::cos(theta);
+  return F;
+}
+
+Matrix random_orthogonal(int n, std::mt19937_64& rng) {
+  return covop::testing::random_matrix(n, n, rng).householderQr().householderQ();
+}
+
+struct HardStein {
+  std::string name;
+  Matrix F;
+};
+
+/// Matrices with lambda_i lambda_j = 1 - 2e-10 for some pair (|lambda| = 1 - 1e-10, or a
+/// complex pair of modulus sqrt(1 - 2e-10)), normal and not, 2x2 to 80x80.
+std::vector<HardStein> near_resonant_cases() {
+  std::mt19937_64 rng(20260101);  // fixed seed: the cases are reproducible
+  const double l = 1 - 1e-10, r = std::sqrt(1 - 2e-10);
+  std::vector<HardStein> cases;
+  for (const double theta : {0.7, 2.0, 0.01})
+    cases.push_back({"rotation " + std::to_string(theta), scaled_rotation(theta, r)});
+  {
+    const Matrix Q = random_orthogonal(2, rng);
+    cases.push_back({"rotated rotation", Q * scaled_rotation(0.7, r) * Q.transpose()});
+  }
+  {
+    const Matrix Q = random_orthogonal(2, rng);
+    cases.push_back({"diag(l, -l) rotated", Q * Matrix(Eigen::Vector2d(l, -l).asDiagonal()) * Q.transpose()});
+  }
+  {
+    Matrix T(2, 2);
+    T << l, 3, 0, -l;
+    const Matrix Q = random_orthogonal(2, rng);
+    cases.push_back({"[[l, 3], [0, -l]] rotated", Q * T * Q.transpose()});
+  }
+  {
+    Matrix D = Matrix::Zero(4, 4);
+    D.topLeftCorner(2, 2) = scaled_rotation(0.7, r);
+    D.bottomRightCorner(2, 2) = scaled_rotation(1.9, r);
+    D.topRightCorner(2, 2) = covop::testing::random_matrix(2, 2, rng);
+    const Matrix Q = random_orthogonal(4, rng);
+    cases.push_back({"4x4, two near pairs", Q * D * Q.transpose()});
+  }
+  {
+    Matrix D = Matrix::Zero(4, 4);
+    D.diagonal() << l, -l, l, -l;
+    D.triangularView<Eigen::StrictlyUpper>() = covop::testing::random_matrix(4, 4, rng);
+    const Matrix Q = random_orthogonal(4, rng);
+    cases.push_back({"4x4, +-l twice", Q * D * Q.transpose()});
+  }
+  {
+    Matrix D = Matrix::Zero(4, 4);
+    D.triangularView<Eigen::StrictlyUpper>() = covop::testing::random_matrix(4, 4, rng);
+    D(0, 0) = l;
+    D(1, 1) = -l;
+    D.bottomRightCorner(2, 2) = scaled_rotation(0.7, r);
+    const Matrix Q = random_orthogonal(4, rng);
+    cases.push_back({"4x4, +-l and a near pair", Q * D * Q.transpose()});
+  }
+  for (const int n : {30, 80}) {
+    // Upper triangular with 2x2 rotation blocks of radius 0.9, two of them near resonance.
+    Matrix D = 0.3 * covop::testing::random_matrix(n, n, rng);
+    D.triangularView<Eigen::StrictlyLower>().setZero();
+    for (int i = 0; i + 1 < n; i += 2)
+      D.block(i, i, 2, 2) = scaled_rotation(0.3 + 2.5 * i / n, i == 0 || i == n / 2 ? r : 0.9);
+    const Matrix Q = random_orthogonal(n, rng);
+    cases.push_back({"n = " + std::to_string(n) + ", two near pairs", Q * D * Q.transpose()});
+  }
+  return cases;
+}
+
+TEST(SteinNearResonance, ConvergedMeansResidualWithinTolerance) {
+  // Before the pair solves used full-pivot LU and the symmetric path averaged its base
+  // blocks, these gave relative residuals up to 4e-7 (rotation 0.7: 1.8e-7; 4x4 with two
+  // near pairs: 4e-7; n = 80: 3.7e-10), all reported as converged. Measured now: at most
+  // 9e-15. The rule checked: a solve that says converged has relative residual
+  // <= kSteinTolerance, recomputed here.
+  std::mt19937_64 rng(77);
+  for (const HardStein& c : near_resonant_cases()) {
+    const int n = static_cast<int>(c.F.rows());
+    const Matrix C_identity = Matrix::Identity(n, n);
+    const Matrix C_spd = covop::testing::random_spd(n, rng);
+    const Matrix C_general = covop::testing::random_matrix(n, n, rng);
+    for (const Matrix* C : {&C_identity, &C_spd, &C_general}) {
+      SCOPED_TRACE(c.name);
+      const SteinSolution sol = solve_stein(c.F, *C);
+      ASSERT_EQ(sol.X.rows(), n) << sol.summary.brief();
+      const double residual = stein_residual(c.F, sol.X, *C, 1.0);
+      if (sol.summary.converged()) {
+        EXPECT_LE(sol.summary.relative_residual, kSteinTolerance) << sol.summary.brief();
+        EXPECT_LE(residual, kSteinTolerance) << sol.summary.brief();
+      }
+      // And here they do converge, without needing refinement: 1 - s |lambda|^2 = 2e-10 is
+      // far from the solvability margin 1e3 eps.
+      EXPECT_TRUE(sol.summary.converged()) << sol.summary.brief();
+      EXPECT_LE(residual, kSolverResidual) << sol.summary.brief();
+    }
+  }
+}
+
+TEST(SteinNearResonance, RotationMatchesClosedForm) {
+  // F = [[a, -b], [b, a]] (as stored) has F F^T = (a^2 + b^2) I, so X = F X F^T + I is
+  // X = I / (1 - a^2 - b^2), 1 - a^2 - b^2 ~ 2e-10, evaluated in long double (64-bit
+  // significand: a^2 + b^2 to ~1e-19, so the reference is good to ~5e-10 relative). The
+  // solve's forward error is bounded by cond * eps ~ 5e9 * 2.2e-16 ~ 1.1e-6; 1e-5 is that
+  // bound with headroom, and a wrong solve (or a residual of 1e-7) is far outside it.
+  for (const double theta : {0.7, 2.0, 0.01}) {
+    const Matrix F = scaled_rotation(theta, std::sqrt(1 - 2e-10));
+    const long double a = F(0, 0), b = F(1, 0);
+    const double x = static_cast<double>(1.0L / (1.0L - a * a - b * b));
+    const SteinSolution sol = solve_stein(F, Matrix::Identity(2, 2));
+    ASSERT_TRUE(sol.summary.converged()) << sol.summary.brief();
+    EXPECT_LE((sol.X - x * Matrix::Identity(2, 2)).norm() / (x * std::sqrt(2.0)), 1e-5)
+        << "theta = " << theta;
+  }
+}
+
+TEST(SteinNearResonance, CachedPairSolvesKeepTheResidual) {
+  // The cached small solves were precomputed inverses; near resonance their products left
+  // Schur-basis residuals of 1.3e-7 (4x4, two near pairs) where elimination leaves ~eps.
+  std::mt19937_64 rng(78);
+  for (const HardStein& c : near_resonant_cases()) {
+    SCOPED_TRACE(c.name);
+    const int n = static_cast<int>(c.F.rows());
+    SteinSchurSolver solver(c.F);
+    ASSERT_TRUE(solver.solvable());
+    solver.cache_block_solves();
+    const Matrix C = covop::testing::random_spd(n, rng);
+    Matrix C_hat = solver.U().transpose() * C * solver.U();
+    C_hat = (0.5 * (C_hat + C_hat.transpose())).eval();
+    Matrix symmetric = C_hat, general = C_hat;
+    solver.solve_symmetric_in_schur_basis(symmetric);
+    solver.solve_in_schur_basis(general);
+    EXPECT_LE(stein_residual(solver.T(), symmetric, C_hat, 1.0), kSolverResidual);
+    EXPECT_LE(stein_residual(solver.T(), general, C_hat, 1.0), kSolverResidual);
+  }
+}
+
+TEST(SteinSolver, FarFromNormalIsAnEstimateNotConverged) {
+  // F = Q T Q^T, T upper bidiagonal with diagonal 0.95 cos(0.3 i) and superdiagonal 1e4:
+  // F X F^T is formed from products ~1e8 ||X||, so the residual cannot be evaluated below
+  // ~1e-8 relative. The solver must not call that converged: an estimate (kInaccurate)
+  // with X, its residual above the tolerance, and the round-off level in the message.
+  std::mt19937_64 rng(79);
+  const int n = 6;
+  Matrix T = Matrix::Zero(n, n);
+  for (int i = 0; i < n; ++i) T(i, i) = 0.95 * std::cos(0.3 * i);
+  for (int i = 0; i + 1 < n; ++i) T(i, i + 1) = 1e4;
+  const Matrix Q = random_orthogonal(n, rng);
+  const Matrix F = Q * T * Q.transpose();
+  const SteinSolution sol = solve_stein(F, covop::testing::random_spd(n, rng));
+  EXPECT_EQ(sol.summary.termination, Termination::kInaccurate) << sol.summary.brief();
+  EXPECT_GT(sol.summary.relative_residual, kSteinTolerance);
+  ASSERT_EQ(sol.X.rows(), n);
+  EXPECT_TRUE(sol.X.allFinite());
+  EXPECT_GE(sol.summary.iterations, 2) << "refinement is tried before giving up";
+  EXPECT_LE(sol.summary.iterations, 1 + kSteinRefinementSteps);
+  EXPECT_NE(sol.summary.message.find("round-off level"), std::string::npos) << sol.summary.message;
+}
+
+TEST(SteinSolver, WellConditionedSolvesNeedNoRefinement) {
+  // The common path is unchanged: one solve, no refinement, residual at round-off.
+  std::mt19937_64 rng(80);
+  for (const int n : {5, 30, 80}) {
+    const Matrix F = covop::testing::random_with_spectral_radius(n, 0.95, rng);
+    for (const Matrix& C : {covop::testing::random_spd(n, rng), covop::testing::random_matrix(n, n, rng)}) {
+      const SteinSolution sol = solve_stein(F, C);
+      ASSERT_TRUE(sol.summary.converged()) << sol.summary.brief();
+      EXPECT_EQ(sol.summary.iterations, 1) << "n = " << n;
+      EXPECT_LE(sol.summary.relative_residual, kSolverResidual) << "n = " << n;
+    }
   }
 }
 

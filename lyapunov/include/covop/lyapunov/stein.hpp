@@ -14,12 +14,29 @@
 // Cost: one real Schur decomposition (~25 n^3 flops) per factorization, then
 // ~2-3 n^3 flops per right-hand side in the Schur basis (mostly GEMM) plus ~6-8 n^3 for
 // the two basis changes.
+//
+// Accuracy near resonance (s lambda_i lambda_j = 1 - 2e-10, e.g. eigenvalues
+// +-(1 - 1e-10) or a complex pair of modulus sqrt(1 - 2e-10)): the solution is then
+// ~5e9 times C and its forward error ~cond * eps, but the residual stays at round-off:
+// the 1x1 / 2x2 block-pair systems are solved by LU with full pivoting (one refinement
+// step where their pivots span more than 1e8), never through a precomputed inverse, and
+// the symmetric path averages each diagonal base block with its transpose rather than
+// copying one triangle (which would keep the amplified skew round-off as a residual).
+// solve_stein() then checks the residual in the original basis and refines (below).
 #include <vector>
 
 #include "covop/core/summary.hpp"
 #include "covop/core/types.hpp"
 
 namespace covop::lyapunov {
+
+/// solve_stein() calls a solve converged only if relative_residual <= this. 1e-12 =
+/// 4500 eps: backward-stable solves land at ~1e-16..1e-14 for n <= 100; a residual
+/// above it means resonance or non-normality the first solve did not absorb.
+inline constexpr double kSteinTolerance = 1e-12;
+/// Iterative-refinement steps solve_stein() may add when the first solve misses
+/// kSteinTolerance (each: one residual in the original basis and one solve).
+inline constexpr int kSteinRefinementSteps = 3;
 
 /// A real Schur factorization of F reused across right-hand sides.
 class SteinSchurSolver {
@@ -47,15 +64,27 @@ class SteinSchurSolver {
   /// and Y is exactly symmetric on exit. About 2/3 of the general solve's flops.
   void solve_symmetric_in_schur_basis(Matrix& Y) const;
 
-  /// Caches the small (1x1/2x2 pair) block solves so that repeated solves (GMRES, the
-  /// splitting) do no factorizations. Costs about one solve; worth it from the second.
+  /// Caches the LU factors of the small (2x2-block pair) systems so that repeated
+  /// solves (GMRES, the splitting) do no factorizations. Costs about one solve; worth
+  /// it from the second. Cached or not, the answers are the same to round-off.
   void cache_block_solves();
 
  private:
   struct Recursion;  // the recursive blocked solver (stein.cpp)
+  /// LU with full pivoting of one pair system I - s T_JJ (x) T_II.
+  struct PairFactor {
+    double lu[16];        ///< column-major, leading dimension 4; size x size used
+    int row_swap[4];      ///< step k exchanged rows k and row_swap[k] ...
+    int column_swap[4];   ///< ... then columns k and column_swap[k]
+    int size = 0;         ///< e * d, e and d the two blocks' sizes
+    bool refine = false;  ///< pivots span more than 1e8: one refinement step per solve
+  };
   /// I - s T_JJ (x) T_II (column-major 4 x 4 storage; the leading e*d x e*d used).
   void pair_system(int row_block, int column_block, double* system) const;
-  Eigen::Matrix4d pair_inverse(int row_block, int column_block) const;
+  PairFactor pair_factor(int row_block, int column_block) const;
+  /// z = (I - s T_JJ (x) T_II)^{-1} rhs (column-major vec, length e * d), from the cached
+  /// factors when there are any.
+  void pair_solve(int row_block, int column_block, const double* rhs, double* z) const;
 
   Matrix U_;
   Matrix T_;
@@ -63,19 +92,27 @@ class SteinSchurSolver {
   bool solvable_ = true;
   std::vector<int> blocks_;       ///< start of each diagonal block of T, then n
   std::vector<int> block_of_;     ///< index in blocks_ of the block holding row i
-  std::vector<Eigen::Matrix4d, Eigen::aligned_allocator<Eigen::Matrix4d>> pair_inverses_;
+  std::vector<PairFactor> pair_factors_;
   mutable std::vector<double> work_;  ///< recursion workspace (products, couplings)
 };
 
 struct SteinSolution {
   Matrix X;
-  /// relative_residual = ||X - s F X F^T - C||_F / ||X||_F; iterations = 1.
+  /// relative_residual = ||X - s F X F^T - C||_F / ||X||_F, computed in the original
+  /// basis; iterations = 1 + refinement steps taken.
   Summary summary;
 };
 
 /// Solves X = s F X F^T + C once (factorization included in `summary.seconds`).
 /// Non-square or mismatched inputs throw std::invalid_argument; a singular equation
 /// (s lambda_i lambda_j = 1) is reported as Termination::kNoSolution.
+/// When the first solve's relative residual is above kSteinTolerance, up to
+/// kSteinRefinementSteps steps of iterative refinement follow (X += S(C - X + s F X F^T),
+/// each kept only if it lowers the residual); the common case pays nothing for them.
+/// converged means relative_residual <= kSteinTolerance, never more; a finite X above it
+/// is returned as Termination::kInaccurate (an estimate), with the residual's round-off
+/// level eps || |X| + s |F||X||F|^T + |C| ||_F / ||X||_F in the message (far from normal
+/// F, e.g. entries of 1e4, can put that level itself above the tolerance).
 SteinSolution solve_stein(const Matrix& F, const Matrix& C, double weight = 1.0);
 
 }  // namespace covop::lyapunov
