@@ -52,8 +52,8 @@ void run_lyapunov(const LyapunovOptions& o, const GlobalOptions& global) {
   }
   std::sort(seconds.begin(), seconds.end());
   const double median = seconds[seconds.size() / 2];
-  // An ill-conditioned solve returns its best estimate (termination max_iterations, the
-  // residual and a condition warning in the message): shown, marked as an estimate.
+  // An ill-conditioned solve returns its best estimate (termination inaccurate, the
+  // residual and the reason in the message): shown, marked as an estimate.
   const bool have_p = solution.P.size() > 0 && stable;
 
   std::string text;

@@ -4,11 +4,16 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <numbers>
+#include <optional>
 #include <stdexcept>
+#include <utility>
+#include <vector>
 
 #include "covop/core/errors.hpp"
 #include "covop/core/linalg.hpp"
+#include "covop/lyapunov/stability.hpp"
 #include "covop/lyapunov/stein.hpp"
 
 namespace covop::lyapunov {
@@ -94,32 +99,73 @@ void unpack_lower(const double* in, Matrix& X) {
 }
 
 /// The status when (1-p) lambda_i(G) lambda_j(G) = 1: the splitting's Stein equation
-/// (the preconditioner of GMRES) has no unique solution.
+/// (the preconditioner of GMRES) has no unique solution, so this method cannot run; the
+/// generalized equation itself may still be uniquely solvable (auto tries the dense one).
 GeneralizedSolution singular_splitting() {
   GeneralizedSolution result;
-  result.summary.termination = Termination::kNoSolution;
-  result.summary.message = "(1-p) lambda_i(G) lambda_j(G) = 1: the splitting's Stein equation is singular";
+  result.summary.termination = Termination::kNumericalFailure;
+  result.summary.message =
+      "(1-p) lambda_i(G) lambda_j(G) = 1: the splitting's Stein equation is singular, so this "
+      "method cannot be used";
   return result;
 }
 
-/// The paper's n(n+1)/2 system (I - M) svec(P) = svec(W). When I - T_p is nearly
-/// singular (rho(T_p) within round-off of 1, e.g. a nearly marginal gain, or entries
-/// spanning many orders of magnitude) the LU's rank test would call it singular although
-/// rho < 1 makes it invertible: the system is solved anyway, polished by iterative
-/// refinement (residuals in the operator form), and the LU's reciprocal condition
-/// estimate is reported in the message when it is small.
-GeneralizedSolution solve_kronecker(const BernoulliOperator& op, const Matrix& W) {
-  GeneralizedSolution result;
+std::string format(const char* pattern, double a, double b = 0, double c = 0) {
+  char buffer[400];
+  std::snprintf(buffer, sizeof buffer, pattern, a, b, c);
+  return buffer;
+}
+
+/// A solve with what auto needs to judge it beyond its Summary.
+struct Attempt {
+  GeneralizedSolution solution;
+  GeneralizedMethod method = GeneralizedMethod::kAuto;
+  double rcond = -1;              ///< dense LU's reciprocal condition estimate; -1: not dense
+  double backward_error = -1;     ///< normwise, see finish_attempt(); -1: not computed
+  double componentwise = -1;      ///< componentwise backward error; -1: not computed
+  bool unstable_established = false;  ///< rho(T_p) >= 1 was established (no retry helps)
+};
+
+/// Below this reciprocal condition estimate the dense solve's forward error may exceed
+/// eps / rcond ~ 1e-8 relative even where its residual is tiny (the residual does not
+/// see the error along nearly singular directions of I - T_p), so auto prefers the
+/// Schur-based solvers, which work with G's triangular form instead.
+constexpr double kDenseReliableRcond = 1e-8;
+
+/// The paper's n(n+1)/2 system (I - M) svec(P) = svec(W) by LU with full pivoting,
+/// polished by iterative refinement (residuals in the svec form). A zero pivot is not
+/// taken as proof that 1 is an eigenvalue of T_p: entries spanning many orders of
+/// magnitude (G = [[0.9, 1e4], [0, 0.9]]) make I - T_p ill-conditioned while
+/// rho(T_p) = 0.81. Singularity is decided from rho(T_p) (stability.hpp) instead; an
+/// ill-conditioned system is reported with its reciprocal condition estimate.
+Attempt solve_kronecker(const BernoulliOperator& op, const Matrix& W) {
+  Attempt attempt;
+  attempt.method = GeneralizedMethod::kKronecker;
+  GeneralizedSolution& result = attempt.solution;
   const int n = op.n();
   const Matrix M = op.to_dense_svec();
   const Matrix system = Matrix::Identity(M.rows(), M.cols()) - M;
   Eigen::FullPivLU<Matrix> lu(system);
-  lu.setThreshold(0.0);  // only an exactly zero pivot is singular here; accuracy is checked below
+  lu.setThreshold(0.0);  // only an exactly zero pivot stops the solve; accuracy is checked below
   result.summary.iterations = 1;
+  attempt.rcond = lu.isInvertible() ? lu.rcond() : 0.0;
   if (!lu.isInvertible()) {
-    result.summary.termination = Termination::kNoSolution;
-    result.summary.message = "I - T_p is singular: 1 is an eigenvalue of T_p";
-    return result;
+    const SpectralRadius rho = spectral_radius(op);
+    if (rho.summary.converged() && rho.value >= 1.0) {
+      result.summary.termination = Termination::kNoSolution;
+      result.summary.message =
+          format("rho(T_p) = %.6g >= 1: I - T_p is singular or T_p unstable, no steady state", rho.value);
+      attempt.unstable_established = true;
+    } else {
+      result.summary.termination = Termination::kNumericalFailure;
+      result.summary.message =
+          rho.summary.converged()
+              ? format("the dense n(n+1)/2 system has a zero pivot, yet rho(T_p) = %.6g < 1: "
+                       "I - T_p is ill-conditioned, not singular",
+                       rho.value)
+              : std::string("the dense n(n+1)/2 system has a zero pivot (and rho(T_p) was not computed)");
+    }
+    return attempt;
   }
   const Vector b = svec(W);
   Vector x = lu.solve(b);
@@ -133,17 +179,13 @@ GeneralizedSolution solve_kronecker(const BernoulliOperator& op, const Matrix& W
   }
   result.P = smat(x, n);
   result.summary.termination = Termination::kConverged;
-  const double rcond = lu.rcond();
-  // Below 1e-8 a solve keeps fewer than about 8 correct digits in the worst case.
-  if (rcond < 1e-8) {
-    char buffer[200];
-    std::snprintf(buffer, sizeof buffer,
-                  "ill-conditioned: I - T_p is nearly singular (reciprocal condition estimate %.2e); "
-                  "solved with iterative refinement",
-                  rcond);
-    result.summary.message = buffer;
+  if (attempt.rcond < kDenseReliableRcond) {
+    result.summary.message = format(
+        "ill-conditioned: the dense n(n+1)/2 system I - T_p has reciprocal condition estimate %.2e "
+        "(solved with iterative refinement; its forward error may reach eps / rcond)",
+        attempt.rcond);
   }
-  return result;
+  return attempt;
 }
 
 GeneralizedSolution solve_splitting(const BernoulliOperator& op, const Matrix& W,
@@ -226,12 +268,30 @@ GeneralizedSolution solve_krylov(const BernoulliOperator& op, const Matrix& W,
   int total = 0;
   bool converged = false;
   double residual_norm = 0;
+  // GMRES's recurrence tracks the true residual only as well as the operator is applied;
+  // far from normal G (G = [[0.9, 1e4], [0, 0.9]], p = 0.3: S(V) ~ 1e10 V, and
+  // p A~ S(V) A~^T is formed from products 1e8 times larger) the two part completely
+  // (recurrence 6e-25, true residual 1.36 of 1.41). So a cycle's claim of convergence is
+  // verified by the true residual at the next restart and refined by further cycles while
+  // that keeps halving (at most kRefinementCycles). A residual that stops falling within
+  // kFloorAcceptance of the scale is at its round-off floor and goes to the caller, which
+  // judges the answer's backward error; one that stops above it is a failure.
+  constexpr int kRefinementCycles = 3;
+  constexpr double kFloorAcceptance = 1e-8;
+  bool claimed = false;
+  bool disagreement = false;
+  int refinement_cycles = 0;
+  double cycle_start_residual = std::numeric_limits<double>::infinity();
+  // apply() leaves S(V) in Y; after a restart's true residual, Y = S(x) is the answer
+  // itself, so the verification costs one second term, not one more Stein solve.
+  bool y_is_answer = false;
   for (int cycle = 0; !converged && total < options.max_krylov_iterations; ++cycle) {
     if (cycle == 0) {
       r = b;
     } else {  // restart (or refinement): the true residual
       apply(x.data(), w.data());
       r = b - w;
+      y_is_answer = true;
     }
     const double beta = r.norm();
     residual_norm = beta;
@@ -240,6 +300,16 @@ GeneralizedSolution solve_krylov(const BernoulliOperator& op, const Matrix& W,
       converged = true;
       break;
     }
+    if (claimed) {
+      if (!(beta < 0.5 * cycle_start_residual) || refinement_cycles >= kRefinementCycles) {
+        converged = beta <= kFloorAcceptance * scale;
+        disagreement = !converged;
+        break;
+      }
+      ++refinement_cycles;
+    }
+    cycle_start_residual = beta;
+    y_is_answer = false;  // the cycle below moves x and overwrites Y
     basis.col(0) = r / beta;
     g.setZero();
     g(0) = beta;
@@ -284,20 +354,35 @@ GeneralizedSolution solve_krylov(const BernoulliOperator& op, const Matrix& W,
     // x += V y with H(0:j, 0:j) y = g(0:j).
     const Vector y = H.topLeftCorner(j, j).triangularView<Eigen::Upper>().solve(g.head(j));
     x.noalias() += basis.leftCols(j) * y;
-    // GMRES's recurrence tracks the true residual to round-off; the caller recomputes
-    // it in the original basis and reports it.
-    converged = cycle_converged;
+    if (cycle_converged) claimed = true;
   }
   result.summary.iterations = total;
+  // Out of iterations while refining a claimed answer: it is still an answer to judge.
+  if (!converged && !disagreement && claimed && std::isfinite(residual_norm) &&
+      residual_norm <= kFloorAcceptance * scale)
+    converged = true;
   if (!converged) {
-    result.summary.termination = std::isfinite(residual_norm) ? Termination::kMaxIterations
-                                                               : Termination::kNumericalFailure;
-    result.summary.message = "GMRES did not reach the tolerance";
+    if (disagreement) {
+      result.summary.termination = Termination::kNumericalFailure;
+      result.summary.message = format(
+          "GMRES's recurrence claimed convergence but the true residual stays at %.2e relative "
+          "to the answer's scale: the Stein-preconditioned operator is too ill-conditioned here "
+          "(G far from normal)",
+          residual_norm / scale);
+    } else {
+      result.summary.termination = std::isfinite(residual_norm) ? Termination::kMaxIterations
+                                                                 : Termination::kNumericalFailure;
+      result.summary.message = "GMRES did not reach the tolerance";
+    }
     return result;
   }
-  unpack_lower(x.data(), Vmat);
-  split.stein(Vmat);
-  result.P = split.to_original_basis(Vmat);
+  if (y_is_answer) {
+    result.P = split.to_original_basis(Y);
+  } else {
+    unpack_lower(x.data(), Vmat);
+    split.stein(Vmat);
+    result.P = split.to_original_basis(Vmat);
+  }
   result.summary.termination = Termination::kConverged;
   return result;
 }
@@ -354,30 +439,162 @@ double generalized_residual(const BernoulliOperator& op, const Matrix& P, const 
 
 namespace {
 
-/// A relative residual above this is not reported as converged: a backward-stable dense
-/// solve lands near 1e-14, GMRES and the splitting stop at options.tolerance (1e-14).
-constexpr double kAcceptableResidual = 1e-8;
+/// The componentwise magnitude of the residual's terms,
+///   || |P| + p |A| |P| |A|^T + (1-p) |G| |P| |G|^T + |W| ||_F:
+/// rounding in forming P - T_p(P) - W is of order n eps times it, so a residual is judged
+/// against it (a backward error), not against ||P|| alone. For moderate entries the two
+/// differ by a small factor; for G = [[0.5, 1e4], [0, 0.3]] rotated, with P of rank 1,
+/// G P G^T = P / 4 is formed from products of size 1e8 ||P|| and no P has a relative
+/// residual below ~1e-8.
+double residual_magnitude(const BernoulliOperator& op, const Matrix& P, const Matrix& W) {
+  const Matrix absP = P.cwiseAbs(), absA = op.A().cwiseAbs(), absG = op.closed_loop().cwiseAbs();
+  return (absP + op.p() * absA * absP * absA.transpose() +
+          (1.0 - op.p()) * absG * absP * absG.transpose() + W.cwiseAbs())
+      .norm();
+}
 
-/// Symmetrizes a converged P, computes its residual, and rejects non-finite or non-PSD
-/// answers (P emptied).
-void finish_solution(const BernoulliOperator& op, const Matrix& W, GeneralizedSolution& result) {
-  if (result.summary.converged()) {
-    result.P = symmetrize(result.P);
-    if (!result.P.allFinite()) {
-      result.summary.termination = Termination::kNumericalFailure;
-      result.summary.message = "non-finite solution";
-      result.P.resize(0, 0);
-    } else {
-      result.summary.relative_residual = generalized_residual(op, result.P, W);
-      if (!is_positive_semidefinite(result.P)) {
-        result.summary.termination = Termination::kNoSolution;
-        result.summary.message = "the solution is not PSD: rho(T_p) >= 1, no steady state";
-        result.P.resize(0, 0);
-      }
-    }
-  } else {
+/// A converged solve whose backward error ||P - T_p(P) - W||_F / residual_magnitude is
+/// above this is an estimate (Termination::kInaccurate): 1e-12 = 4500 eps, far above the
+/// round-off of a backward-stable solve, far below any error worth reporting as an answer.
+constexpr double kConvergedBackwardError = 1e-12;
+
+Attempt run_method(GeneralizedMethod method, const BernoulliOperator& op, const Matrix& W,
+                   const GeneralizedOptions& options) {
+  if (method == GeneralizedMethod::kKronecker) return solve_kronecker(op, W);
+  Attempt attempt;
+  attempt.method = method;
+  attempt.solution = method == GeneralizedMethod::kSplitting ? solve_splitting(op, W, options)
+                                                             : solve_krylov(op, W, options);
+  attempt.unstable_established = attempt.solution.summary.termination == Termination::kDiverged;
+  return attempt;
+}
+
+void finish_attempt(const BernoulliOperator& op, const Matrix& W, const GeneralizedOptions& options,
+                    Attempt& attempt, bool check_psd);
+
+/// The PSD test of a converged P, allowing P's own error level. With R the residual
+/// (exact plus its rounding, bounded by ||R||_F + n eps residual_magnitude) and
+/// X = (I - T_p)^{-1}(I): T_p is positive and rho(T_p) < 1, so -||R||_2 X <= P* - P <=
+/// ||R||_2 X in the PSD order, and along P's eigenvector v of its smallest eigenvalue
+/// lambda_min(P) >= -||R||_2 v^T X v must hold if the exact P* is PSD. X costs one more
+/// solve with the same method, spent only when lambda_min(P) < -kPsdTolerance ||P||_2.
+/// A P within its level is kept (a rank-deficient steady state, e.g. W = b b^T with
+/// (G, b) not controllable); one beyond it is a failed solve, and "rho(T_p) >= 1" is
+/// said only where rho(T_p) was computed and is >= 1.
+void check_semidefinite(const BernoulliOperator& op, const Matrix& W, const GeneralizedOptions& options,
+                        Attempt& attempt) {
+  GeneralizedSolution& result = attempt.solution;
+  // Eigenvalues only on the common path; the eigenvector only when it is needed.
+  if (is_positive_semidefinite(result.P)) return;
+  const Eigen::SelfAdjointEigenSolver<Matrix> eig(result.P);
+  if (eig.info() != Eigen::Success) {
+    result.summary.termination = Termination::kNumericalFailure;
+    result.summary.message = "the eigensolve of the computed P failed";
     result.P.resize(0, 0);
+    return;
   }
+  const double smallest = eig.eigenvalues()(0);
+
+  const int n = op.n();
+  const double residual_bound =
+      (result.P - op.apply(result.P) - W).norm() +
+      n * std::numeric_limits<double>::epsilon() * residual_magnitude(op, result.P, W);
+  Attempt unit = run_method(attempt.method, op, Matrix::Identity(n, n), options);
+  finish_attempt(op, Matrix::Identity(n, n), options, unit, /*check_psd=*/false);
+  std::optional<double> error_level;
+  if (unit.solution.P.size() > 0) {
+    // X >= I, so v^T X v >= 1 for the unit v: a smaller value means X itself is not
+    // accurate enough to bound anything.
+    const Vector v = eig.eigenvectors().col(0);
+    const double along = v.dot(unit.solution.P * v);
+    if (along >= 1.0 - kPsdTolerance * unit.solution.P.norm()) error_level = residual_bound * along;
+  }
+  if (error_level && smallest >= -*error_level) {
+    const std::string note =
+        format("P is PSD within its error level: smallest eigenvalue %.2e, error level %.2e "
+               "(a singular or nearly singular steady state)",
+               smallest, *error_level);
+    result.summary.message = result.summary.message.empty() ? note : result.summary.message + "; " + note;
+    return;
+  }
+  const SpectralRadius rho = spectral_radius(op);
+  const std::string level = error_level ? format("beyond its error level %.2e", *error_level)
+                                        : std::string("(its error level could not be estimated: the "
+                                                      "solve for (I - T_p)^{-1}(I) is itself inaccurate)");
+  if (rho.summary.converged() && rho.value >= 1.0) {
+    result.summary.termination = Termination::kNoSolution;
+    result.summary.message = format("rho(T_p) = %.6g >= 1: no PSD steady state (the computed P has "
+                                    "smallest eigenvalue %.2e)",
+                                    rho.value, smallest);
+    attempt.unstable_established = true;
+  } else {
+    result.summary.termination = Termination::kNumericalFailure;
+    result.summary.message =
+        format("the computed P is not PSD: smallest eigenvalue %.2e ", smallest) + level +
+        (rho.summary.converged()
+             ? format(", although rho(T_p) = %.6g < 1 makes the exact steady state PSD", rho.value)
+             : std::string());
+  }
+  result.P.resize(0, 0);
+}
+
+/// Symmetrizes a converged P, computes its residual and backward error, and checks it is
+/// PSD within its error level (P emptied when not). Unconverged attempts lose P.
+void finish_attempt(const BernoulliOperator& op, const Matrix& W, const GeneralizedOptions& options,
+                    Attempt& attempt, bool check_psd) {
+  GeneralizedSolution& result = attempt.solution;
+  if (!result.summary.converged()) {
+    result.P.resize(0, 0);
+    return;
+  }
+  result.P = symmetrize(result.P);
+  if (!result.P.allFinite()) {
+    result.summary.termination = Termination::kNumericalFailure;
+    result.summary.message = "non-finite solution";
+    result.P.resize(0, 0);
+    return;
+  }
+  const double relative = generalized_residual(op, result.P, W);
+  result.summary.relative_residual = relative;
+  // The magnitude is >= ||P||_F, so the backward error is <= the relative residual: it
+  // is computed only when the relative residual alone does not pass.
+  if (relative <= kConvergedBackwardError) {
+    attempt.backward_error = relative;
+  } else {
+    const double magnitude = residual_magnitude(op, result.P, W);
+    const double scale = result.P.norm();
+    attempt.backward_error = magnitude > 0 ? relative * scale / magnitude : relative;
+  }
+  if (check_psd) check_semidefinite(op, W, options, attempt);
+}
+
+/// max_ij |R_ij| / D_ij over D_ij > 0, R = P - T_p(P) - W and D the entrywise magnitude
+/// of residual_magnitude (Oettli-Prager): the rounded exact solution has O(n eps) here,
+/// and so does every answer whose small entries are right. A normwise small residual can
+/// hide an entry of P that is wrong in its 8th digit when P's entries span orders of
+/// magnitude (A = [[0, 1e4], [0, 0]], p = 0.1: P = diag(1e8 + 1, 1), GMRES's P22 =
+/// 1 - 9.4e-8 with relative residual 1.4e-15). Entries with D_ij = 0 have R_ij = 0 exactly.
+double componentwise_backward_error(const BernoulliOperator& op, const Matrix& P, const Matrix& W) {
+  const Matrix absP = P.cwiseAbs(), absA = op.A().cwiseAbs(), absG = op.closed_loop().cwiseAbs();
+  const Matrix D = absP + op.p() * absA * absP * absA.transpose() +
+                   (1.0 - op.p()) * absG * absP * absG.transpose() + W.cwiseAbs();
+  const Matrix R = P - op.apply(P) - W;
+  double worst = 0;
+  for (Eigen::Index j = 0; j < P.cols(); ++j)
+    for (Eigen::Index i = 0; i < P.rows(); ++i)
+      if (D(i, j) > 0) worst = std::max(worst, std::abs(R(i, j)) / D(i, j));
+  return worst;
+}
+
+/// Candidates whose componentwise backward errors are both below this are tied on it
+/// (4500 eps, the normwise bar too); ties go to the Schur-based solvers.
+constexpr double kComponentwiseTie = 1e-12;
+
+bool has_answer(const Attempt& a) { return a.solution.summary.converged() && a.solution.P.size() > 0; }
+bool accurate(const Attempt& a) { return has_answer(a) && a.backward_error <= kConvergedBackwardError; }
+/// Accurate, and not a dense solve whose condition makes its forward error doubtful.
+bool reliable(const Attempt& a) {
+  return accurate(a) && !(a.method == GeneralizedMethod::kKronecker && a.rcond < kDenseReliableRcond);
 }
 
 }  // namespace
@@ -392,64 +609,85 @@ GeneralizedSolution solve_generalized_lyapunov(const BernoulliOperator& op, cons
     throw std::invalid_argument("solve_generalized_lyapunov: W must be symmetric PSD");
 
   const auto start = Clock::now();
-  GeneralizedMethod method = options.method;
-  if (method == GeneralizedMethod::kAuto)
-    method = n <= options.auto_kronecker_max_n ? GeneralizedMethod::kKronecker
-                                               : GeneralizedMethod::kKrylov;
-  GeneralizedSolution result;
-  switch (method) {
-    case GeneralizedMethod::kKronecker: result = solve_kronecker(op, W); break;
-    case GeneralizedMethod::kSplitting: result = solve_splitting(op, W, options); break;
-    case GeneralizedMethod::kKrylov:
-    case GeneralizedMethod::kAuto: result = solve_krylov(op, W, options); break;
-  }
-  if (options.method == GeneralizedMethod::kAuto && method == GeneralizedMethod::kKrylov &&
-      result.summary.termination == Termination::kMaxIterations) {
-    method = GeneralizedMethod::kSplitting;  // GMRES stalled: the splitting is monotone
-    const int krylov_iterations = result.summary.iterations;
-    result = solve_splitting(op, W, options);
-    result.summary.message += (result.summary.message.empty() ? "" : "; ") +
-                              std::string("GMRES stalled after ") +
-                              std::to_string(krylov_iterations) + " iterations, fell back";
-  }
-  result.summary.method_requested = std::string(to_string(options.method));
-  result.summary.method_used = std::string(to_string(method));
-  finish_solution(op, W, result);
+  const bool automatic = options.method == GeneralizedMethod::kAuto;
+  const GeneralizedMethod first_method =
+      !automatic ? options.method
+                 : (n <= options.auto_kronecker_max_n ? GeneralizedMethod::kKronecker
+                                                      : GeneralizedMethod::kKrylov);
+  std::vector<Attempt> attempts;
+  attempts.push_back(run_method(first_method, op, W, options));
+  finish_attempt(op, W, options, attempts.back(), /*check_psd=*/true);
 
-  // A nearly singular I - T_p: the dense solve may fail or leave a poor residual, and
-  // GMRES may stall. With auto, try the other paths (the Stein-preconditioned Krylov
-  // solve and the monotone splitting) and keep the smallest residual. If none reaches the
-  // tolerance bar, the best estimate is returned as kMaxIterations with its residual and
-  // a condition warning: a status, never a silent answer.
-  const auto poor = [&](const GeneralizedSolution& r) {
-    return !r.summary.converged() || !(r.summary.relative_residual <= kAcceptableResidual);
-  };
-  if (options.method == GeneralizedMethod::kAuto && poor(result) &&
-      result.summary.termination != Termination::kDiverged) {
-    GeneralizedSolution best = result;
+  // auto: when the first answer is missing, inaccurate, or a dense solve of doubtful
+  // condition, try the Schur-based solvers (Krylov, then the monotone splitting) and the
+  // dense system (up to n = 40); keep the first reliable answer, else the best estimate.
+  // No retry where rho(T_p) >= 1 has been established (no steady state exists).
+  const Attempt* chosen = nullptr;
+  if (automatic && !reliable(attempts.front()) && !attempts.front().unstable_established) {
+    // The fallback: every other method (the dense one up to n = 40), stopping early at a
+    // reliable answer that is also componentwise accurate.
+    const auto judge = [&](Attempt& a) {
+      if (accurate(a)) a.componentwise = componentwise_backward_error(op, a.solution.P, W);
+    };
+    judge(attempts.front());
     for (const GeneralizedMethod other : {GeneralizedMethod::kKrylov, GeneralizedMethod::kSplitting,
                                           GeneralizedMethod::kKronecker}) {
-      if (other == method || (other == GeneralizedMethod::kKronecker && n > 40)) continue;
-      GeneralizedSolution candidate = other == GeneralizedMethod::kKronecker ? solve_kronecker(op, W)
-                                      : other == GeneralizedMethod::kKrylov  ? solve_krylov(op, W, options)
-                                                                             : solve_splitting(op, W, options);
-      candidate.summary.method_requested = result.summary.method_requested;
-      candidate.summary.method_used = std::string(to_string(other));
-      finish_solution(op, W, candidate);
-      const bool better = candidate.P.size() > 0 &&
-                          (best.P.size() == 0 || candidate.summary.relative_residual < best.summary.relative_residual);
-      if (better) best = std::move(candidate);
-      if (!poor(best)) break;
+      if (other == first_method || (other == GeneralizedMethod::kKronecker && n > 40)) continue;
+      attempts.push_back(run_method(other, op, W, options));
+      Attempt& a = attempts.back();
+      finish_attempt(op, W, options, a, /*check_psd=*/true);
+      judge(a);
+      if ((reliable(a) && a.componentwise <= kComponentwiseTie) || a.unstable_established) break;
     }
-    result = std::move(best);
+    // The choice among accurate answers: the smallest componentwise backward error (both
+    // below kComponentwiseTie count as equal), then one that is not an ill-conditioned
+    // dense solve, then the order tried.
+    const auto key = [](const Attempt& a) {
+      return std::pair{a.componentwise <= kComponentwiseTie ? 0.0 : a.componentwise, reliable(a) ? 0 : 1};
+    };
+    for (const auto& a : attempts)
+      if (accurate(a) && (!chosen || key(a) < key(*chosen))) chosen = &a;
+  } else if (accurate(attempts.front())) {
+    chosen = &attempts.front();
   }
-  if (poor(result) && result.P.size() > 0) {
-    char buffer[200];
-    std::snprintf(buffer, sizeof buffer,
-                  "ill-conditioned: relative residual %.3g is above %.0e; the best estimate is returned", 
-                  result.summary.relative_residual, kAcceptableResidual);
-    result.summary.termination = Termination::kMaxIterations;
-    result.summary.message = buffer + (result.summary.message.empty() ? std::string() : "; " + result.summary.message);
+  // No accurate answer: an established instability; else the estimate with the smallest
+  // backward error; else the first attempt's failure.
+  for (const auto& a : attempts)
+    if (!chosen && a.unstable_established) chosen = &a;
+  if (!chosen) {
+    for (const auto& a : attempts)
+      if (has_answer(a) && (!chosen || a.backward_error < chosen->backward_error)) chosen = &a;
+  }
+  if (!chosen) chosen = &attempts.front();
+
+  GeneralizedSolution result = chosen->solution;
+  result.summary.method_requested = std::string(to_string(options.method));
+  result.summary.method_used = std::string(to_string(chosen->method));
+  // Say what auto did when the first method's answer was not kept.
+  if (chosen != &attempts.front()) {
+    const Attempt& first = attempts.front();
+    std::string why = std::string(to_string(first.method)) + " ";
+    if (first.method == GeneralizedMethod::kKrylov &&
+        first.solution.summary.termination == Termination::kMaxIterations)
+      why += "stalled after " + std::to_string(first.solution.summary.iterations) + " iterations";
+    else if (!has_answer(first))
+      why += "failed (" + first.solution.summary.message + ")";
+    else if (first.method == GeneralizedMethod::kKronecker && first.rcond < kDenseReliableRcond)
+      why += format("was ill-conditioned (reciprocal condition estimate %.2e)", first.rcond);
+    else if (!accurate(first))
+      why += format("left backward error %.2e", first.backward_error);
+    else
+      why += format("left componentwise backward error %.2e", first.componentwise);
+    const std::string note = why + "; solved by " + std::string(to_string(chosen->method)) + " instead";
+    result.summary.message = result.summary.message.empty() ? note : result.summary.message + "; " + note;
+  }
+  if (has_answer(*chosen) && !accurate(*chosen)) {
+    result.summary.termination = Termination::kInaccurate;
+    const std::string note =
+        format("relative residual %.3g (backward error %.2e) is above the tolerance %.0e: the best "
+               "estimate is returned",
+               result.summary.relative_residual, chosen->backward_error, kConvergedBackwardError);
+    result.summary.message = result.summary.message.empty() ? note : note + "; " + result.summary.message;
   }
   result.summary.seconds = seconds_since(start);
   return result;
