@@ -3,8 +3,13 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <limits>
+#include <optional>
 #include <stdexcept>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include "covop/core/errors.hpp"
 #include "covop/core/linalg.hpp"
@@ -42,16 +47,158 @@ Matrix MarkovOperator::to_dense_svec() const {
 
 namespace {
 
+/// Relative residual ||Q - A_markov(Q) - rhs||_F / ||Q||_F over both blocks, and the
+/// residual itself in R when asked.
 double markov_residual(const MarkovOperator& op, const std::vector<Matrix>& Q,
-                       const std::array<double, 2>& pi, const Matrix& W) {
+                       const std::vector<Matrix>& rhs, std::vector<Matrix>* R = nullptr) {
   std::vector<Matrix> image;
   op.apply(Q, image);
   double r2 = 0, s2 = 0;
+  if (R) R->resize(2);
   for (int j = 0; j < 2; ++j) {
-    r2 += (Q[j] - image[j] - pi[j] * W).squaredNorm();
+    const Matrix residual = Q[j] - image[j] - rhs[j];
+    r2 += residual.squaredNorm();
     s2 += Q[j].squaredNorm();
+    if (R) (*R)[j] = residual;
   }
   return s2 > 0 ? std::sqrt(r2 / s2) : std::sqrt(r2);
+}
+
+/// The componentwise magnitude of the residual's terms over both blocks,
+/// || (|Q_j| + sum_i T_ij |F_i||Q_i||F_i|^T + |rhs_j|)_j ||_F: the residual is judged
+/// against it (its rounding is of order n eps times it), as in generalized.cpp.
+double markov_magnitude(const MarkovOperator& op, const std::vector<Matrix>& Q,
+                        const std::vector<Matrix>& rhs) {
+  const Matrix absG = op.closed_loop().cwiseAbs(), absA = op.A().cwiseAbs();
+  const Matrix from_on = absG * Q[0].cwiseAbs() * absG.transpose();
+  const Matrix from_off = absA * Q[1].cwiseAbs() * absA.transpose();
+  const double on = (Q[0].cwiseAbs() + (1.0 - op.p()) * from_on + op.q() * from_off + rhs[0].cwiseAbs()).squaredNorm();
+  const double off = (Q[1].cwiseAbs() + op.p() * from_on + (1.0 - op.q()) * from_off + rhs[1].cwiseAbs()).squaredNorm();
+  return std::sqrt(on + off);
+}
+
+/// A steady-state answer whose backward error (residual over markov_magnitude) is above
+/// this is an estimate (kInaccurate): 1e-12 = 4500 eps, as for the Bernoulli solvers.
+constexpr double kConvergedBackwardError = 1e-12;
+/// Below this reciprocal condition estimate the dense solve is cross-checked by the
+/// block splitting (its forward error may reach eps / rcond although its residual is small).
+constexpr double kDenseReliableRcond = 1e-8;
+constexpr int kDenseMaxN = 12;
+
+struct BlockSolve {
+  std::vector<Matrix> Q;  ///< empty when the method could not run
+  std::string method;
+  int iterations = 0;
+  double rcond = -1;      ///< dense only
+  bool exhausted = false; ///< the splitting used its whole sweep budget
+  std::string failure;    ///< why Q is empty
+};
+
+/// (I - M) [svec Q_ON; svec Q_OFF] = [svec rhs_ON; svec rhs_OFF] by LU with full pivoting
+/// and 3 steps of iterative refinement.
+BlockSolve solve_dense(const MarkovOperator& op, const std::vector<Matrix>& rhs) {
+  BlockSolve out;
+  out.method = "kronecker";
+  const int n = op.n();
+  const Matrix M = op.to_dense_svec();
+  const Eigen::Index d = M.rows() / 2;
+  const Matrix system = Matrix::Identity(2 * d, 2 * d) - M;
+  Eigen::FullPivLU<Matrix> lu(system);
+  lu.setThreshold(0.0);  // only an exactly zero pivot stops it; rho < 1 is already known
+  out.iterations = 1;
+  if (!lu.isInvertible()) {
+    out.rcond = 0;
+    out.failure = "the dense system has a zero pivot (ill-conditioned: rho < 1 was established)";
+    return out;
+  }
+  out.rcond = lu.rcond();
+  Vector b(2 * d);
+  b << svec(rhs[0]), svec(rhs[1]);
+  Vector x = lu.solve(b);
+  for (int step = 0; step < 3 && x.allFinite(); ++step) {
+    const Vector r = b - system * x;
+    if (r.norm() == 0.0) break;
+    x += lu.solve(r);
+    ++out.iterations;
+  }
+  out.Q = {smat(Vector(x.head(d)), n), smat(Vector(x.tail(d)), n)};
+  return out;
+}
+
+/// Block Gauss-Seidel, a regular splitting (converges iff rho < 1):
+///   Q_ON  = (1-p) G Q_ON G^T + [q A Q_OFF A^T + rhs_ON]
+///   Q_OFF = (1-q) A Q_OFF A^T + [p G Q_ON G^T + rhs_OFF]
+BlockSolve solve_block_splitting(const MarkovOperator& op, const std::vector<Matrix>& rhs) {
+  BlockSolve out;
+  out.method = "splitting";
+  const int n = op.n();
+  const SteinSchurSolver on(op.closed_loop(), 1.0 - op.p());
+  const SteinSchurSolver off(op.A(), 1.0 - op.q());
+  if (!on.solvable() || !off.solvable()) {
+    out.failure = "a mode's Stein equation is singular";
+    return out;
+  }
+  std::vector<Matrix> Q = {Matrix::Zero(n, n), Matrix::Zero(n, n)};
+  constexpr int kMaxSweeps = 5000;
+  constexpr double kTolerance = 1e-14;
+  out.exhausted = true;
+  for (int sweep = 1; sweep <= kMaxSweeps; ++sweep) {
+    Q[0] = symmetrize(on.solve(op.q() * op.A() * Q[1] * op.A().transpose() + rhs[0]));
+    Q[1] = symmetrize(off.solve(op.p() * op.closed_loop() * Q[0] * op.closed_loop().transpose() + rhs[1]));
+    out.iterations = sweep;
+    if (markov_residual(op, Q, rhs) <= kTolerance) {
+      out.exhausted = false;
+      break;
+    }
+  }
+  out.Q = std::move(Q);
+  return out;
+}
+
+struct Judged {
+  BlockSolve solve;
+  double relative_residual = -1;
+  double backward_error = -1;
+};
+
+Judged judge(const MarkovOperator& op, const std::vector<Matrix>& rhs, BlockSolve solve) {
+  Judged j;
+  if (solve.Q.size() == 2) {
+    solve.Q[0] = symmetrize(solve.Q[0]);
+    solve.Q[1] = symmetrize(solve.Q[1]);
+    if (!solve.Q[0].allFinite() || !solve.Q[1].allFinite()) {
+      solve.failure = "non-finite solution";
+      solve.Q.clear();
+    }
+  }
+  if (solve.Q.size() == 2) {
+    j.relative_residual = markov_residual(op, solve.Q, rhs);
+    const double scale = std::sqrt(solve.Q[0].squaredNorm() + solve.Q[1].squaredNorm());
+    const double magnitude = markov_magnitude(op, solve.Q, rhs);
+    j.backward_error = j.relative_residual <= kConvergedBackwardError || !(magnitude > 0)
+                           ? j.relative_residual
+                           : j.relative_residual * scale / magnitude;
+  }
+  j.solve = std::move(solve);
+  return j;
+}
+
+bool accurate(const Judged& j) {
+  return j.solve.Q.size() == 2 && j.backward_error <= kConvergedBackwardError;
+}
+
+/// The steady state for the right-hand sides rhs: dense up to n = 12 (cross-checked by
+/// the block splitting when ill-conditioned or inaccurate), the splitting above.
+Judged solve_blocks(const MarkovOperator& op, const std::vector<Matrix>& rhs) {
+  if (op.n() > kDenseMaxN) return judge(op, rhs, solve_block_splitting(op, rhs));
+  Judged dense = judge(op, rhs, solve_dense(op, rhs));
+  if (accurate(dense) && dense.solve.rcond >= kDenseReliableRcond) return dense;
+  Judged split = judge(op, rhs, solve_block_splitting(op, rhs));
+  if (accurate(split)) return split;
+  if (accurate(dense)) return dense;
+  if (split.solve.Q.size() == 2 && (dense.solve.Q.size() != 2 || split.backward_error < dense.backward_error))
+    return split;
+  return dense.solve.Q.size() == 2 ? dense : split;
 }
 
 }  // namespace
@@ -76,50 +223,87 @@ MarkovSteadyState markov_steady_state(const MarkovOperator& op, const Matrix& W)
   if (!rho.summary.converged()) return finish(Termination::kNumericalFailure, rho.summary.message);
   if (rho.value >= 1.0)
     return finish(Termination::kNoSolution, "rho >= 1: not mean-square stable, no steady state");
-  const std::array<double, 2> pi = {op.q() / (op.p() + op.q()), op.p() / (op.p() + op.q())};
+  const double pi_on = op.q() / (op.p() + op.q()), pi_off = op.p() / (op.p() + op.q());
+  const std::vector<Matrix> rhs = {pi_on * W, pi_off * W};
 
-  std::vector<Matrix> Q(2);
-  constexpr int kDenseMaxN = 12;
-  if (n <= kDenseMaxN) {
-    result.summary.method_used = "kronecker";
-    const Matrix M = op.to_dense_svec();
-    const Eigen::Index d = M.rows() / 2;
-    Vector rhs(2 * d);
-    rhs << pi[0] * svec(W), pi[1] * svec(W);
-    const Vector x = (Matrix::Identity(2 * d, 2 * d) - M).partialPivLu().solve(rhs);
-    Q[0] = smat(Vector(x.head(d)), n);
-    Q[1] = smat(Vector(x.tail(d)), n);
-    result.summary.iterations = 1;
-  } else {
-    // Block Gauss-Seidel, a regular splitting (converges iff rho < 1):
-    //   Q_ON  = (1-p) G Q_ON G^T + [q A Q_OFF A^T + pi_ON W]
-    //   Q_OFF = (1-q) A Q_OFF A^T + [p G Q_ON G^T + pi_OFF W]
-    result.summary.method_used = "splitting";
-    const SteinSchurSolver on(op.closed_loop(), 1.0 - op.p());
-    const SteinSchurSolver off(op.A(), 1.0 - op.q());
-    if (!on.solvable() || !off.solvable())
-      return finish(Termination::kNumericalFailure, "a mode's Stein equation is singular");
-    Q[0] = Matrix::Zero(n, n);
-    Q[1] = Matrix::Zero(n, n);
-    constexpr int kMaxSweeps = 5000;
-    constexpr double kTolerance = 1e-14;
-    for (int sweep = 1; sweep <= kMaxSweeps; ++sweep) {
-      Q[0] = symmetrize(on.solve(op.q() * op.A() * Q[1] * op.A().transpose() + pi[0] * W));
-      Q[1] = symmetrize(off.solve(op.p() * op.closed_loop() * Q[0] * op.closed_loop().transpose() +
-                                  pi[1] * W));
-      result.summary.iterations = sweep;
-      if (markov_residual(op, Q, pi, W) <= kTolerance) break;
+  const Judged solved = solve_blocks(op, rhs);
+  result.summary.method_used = solved.solve.method;
+  result.summary.iterations = solved.solve.iterations;
+  std::string note;
+  if (solved.solve.method == "splitting" && n <= kDenseMaxN)
+    note = "the dense system was ill-conditioned or inaccurate; solved by the block splitting";
+  else if (solved.solve.method == "kronecker" && solved.solve.rcond < kDenseReliableRcond) {
+    char buffer[200];
+    std::snprintf(buffer, sizeof buffer,
+                  "ill-conditioned: the dense system has reciprocal condition estimate %.2e", solved.solve.rcond);
+    note = buffer;
+  }
+  if (solved.solve.Q.size() != 2) return finish(Termination::kNumericalFailure, solved.solve.failure);
+  result.closed = solved.solve.Q[0];
+  result.open = solved.solve.Q[1];
+  result.total = result.closed + result.open;
+  result.summary.relative_residual = solved.relative_residual;
+
+  // PSD within the answer's error level (as generalized.cpp argues): with X the steady
+  // state for right-hand sides (I, I) and r >= max_j ||R_j||_2, the exact Q_j are within
+  // +-r X_j of the computed ones, so lambda_min(total) >= -r v^T (X_ON + X_OFF) v must hold.
+  // rho < 1 is established, so the exact total is PSD: a violation is a failed solve.
+  if (!is_positive_semidefinite(result.total)) {
+    const Eigen::SelfAdjointEigenSolver<Matrix> eig(result.total);
+    std::optional<double> level;
+    double smallest = 0;
+    if (eig.info() == Eigen::Success) {
+      smallest = eig.eigenvalues()(0);
+      std::vector<Matrix> R;
+      markov_residual(op, {result.closed, result.open}, rhs, &R);
+      const double r = std::max(R[0].norm(), R[1].norm()) +
+                       n * std::numeric_limits<double>::epsilon() *
+                           markov_magnitude(op, {result.closed, result.open}, rhs);
+      const Judged unit = solve_blocks(op, {Matrix::Identity(n, n), Matrix::Identity(n, n)});
+      if (unit.solve.Q.size() == 2) {
+        // X_ON + X_OFF >= 2 I: a smaller quadratic form means X is itself too inaccurate.
+        const Matrix X = unit.solve.Q[0] + unit.solve.Q[1];
+        const Vector v = eig.eigenvectors().col(0);
+        const double along = v.dot(X * v);
+        if (along >= 2.0 * (1.0 - kPsdTolerance * X.norm())) level = r * along;
+      }
+    }
+    char buffer[320];
+    if (level && smallest >= -*level) {
+      std::snprintf(buffer, sizeof buffer,
+                    "the total is PSD within its error level: smallest eigenvalue %.2e, error "
+                    "level %.2e (a singular or nearly singular steady state)",
+                    smallest, *level);
+      note = note.empty() ? buffer : note + "; " + buffer;
+    } else {
+      if (level) {
+        std::snprintf(buffer, sizeof buffer,
+                      "the computed steady state is not PSD: smallest eigenvalue %.2e beyond its "
+                      "error level %.2e, although rho = %.6g < 1 makes the exact one PSD",
+                      smallest, *level, rho.value);
+      } else {
+        std::snprintf(buffer, sizeof buffer,
+                      "the computed steady state is not PSD (smallest eigenvalue %.2e) and its error "
+                      "level could not be estimated, although rho = %.6g < 1 makes the exact one PSD",
+                      smallest, rho.value);
+      }
+      result.total.resize(0, 0);
+      result.closed.resize(0, 0);
+      result.open.resize(0, 0);
+      return finish(Termination::kNumericalFailure, buffer);
     }
   }
-  result.closed = symmetrize(Q[0]);
-  result.open = symmetrize(Q[1]);
-  result.total = result.closed + result.open;
-  result.summary.relative_residual = markov_residual(op, {result.closed, result.open}, pi, W);
-  if (!result.total.allFinite()) return finish(Termination::kNumericalFailure, "non-finite solution");
-  constexpr double kAccepted = 1e-10;  // far above round-off; a failed splitting lands far above it
-  if (result.summary.relative_residual > kAccepted)
-    return finish(Termination::kMaxIterations, "block splitting did not reach the tolerance");
-  return finish(Termination::kConverged, "");
+  if (!accurate(solved)) {
+    char buffer[300];
+    std::snprintf(buffer, sizeof buffer,
+                  "%srelative residual %.3g (backward error %.2e) is above the tolerance %.0e: the "
+                  "best estimate is returned",
+                  solved.solve.exhausted ? "block splitting used its whole sweep budget; " : "",
+                  solved.relative_residual, solved.backward_error, kConvergedBackwardError);
+    return finish(solved.solve.exhausted ? Termination::kMaxIterations : Termination::kInaccurate,
+                  note.empty() ? buffer : std::string(buffer) + "; " + note);
+  }
+  return finish(Termination::kConverged, note);
 }
 
 std::vector<Matrix> markov_transient(const MarkovOperator& op, const Matrix& W, const Matrix& P0,

@@ -4,6 +4,8 @@
 
 #include <cmath>
 #include <random>
+#include <string>
+#include <utility>
 
 #include "covop/core/linalg.hpp"
 #include "covop/lyapunov/markov.hpp"
@@ -204,6 +206,40 @@ TEST(MarkovPaper, TransientsConvergeToThePaperSteadyStates) {
       paper::markov_variance_transient_paper(3.3, 1.0, 2.9, 0.05, 0.95, 0.0, 1.0, 1.0, 6.0, 1e-6, 400);
   EXPECT_NEAR(finite.back(), *paper::theorem13_variance(3.3, 1.0, 2.9, 0.05, 0.95, 6.0, 1e-6, 1.0),
               1e-9);
+}
+
+
+TEST(MarkovHard, RankDeficientSteadyStateIsKept) {
+  // Both modes equal G = A = diag(0.5, 0.3): the total P_k = Q_ON + Q_OFF then follows
+  // P_{k+1} = G P_k G^T + W whatever the chain, so with W = e1 e1^T the stationary total is
+  // e1 e1^T / (1 - 0.25) = diag(4/3, 0), rank 1: kept, converged.
+  const Matrix G = Eigen::Vector2d(0.5, 0.3).asDiagonal();
+  Matrix W = Matrix::Zero(2, 2);
+  W(0, 0) = 1;
+  const Matrix expected = W / 0.75;
+  for (const auto& [p, q] : {std::pair{0.3, 0.6}, std::pair{0.05, 0.9}}) {
+    const MarkovSteadyState ss = markov_steady_state(MarkovOperator(G, G, p, q), W);
+    ASSERT_TRUE(ss.summary.converged()) << ss.summary.brief();
+    EXPECT_LE((ss.total - expected).norm() / expected.norm(), kSolverResidual);
+  }
+}
+
+TEST(MarkovHard, IllConditionedDenseSystemIsCrossChecked) {
+  // Both modes G = A = Q [[0.5, 1e4], [0, 0.3]] Q^T, Q the rotation by 0.3, W = b b^T with
+  // b = Q e1: G b = 0.5 b, so the total is (4/3) b b^T as above. The dense system has
+  // reciprocal condition ~1e-19 (its answer was once reported as "block splitting did not
+  // reach the tolerance" although no splitting had run); the block splitting solves it.
+  // The residual cannot be evaluated below ~1e-8 relative here (products 1e8 ||P||), so the
+  // answer is judged by its backward error; measured error 4e-9, bar 1e-6.
+  const double theta = 0.3;
+  const Matrix Q = (Matrix(2, 2) << std::cos(theta), -std::sin(theta), std::sin(theta), std::cos(theta)).finished();
+  const Matrix G = Q * (Matrix(2, 2) << 0.5, 1e4, 0, 0.3).finished() * Q.transpose();
+  const Vector b = Q.col(0);
+  const Matrix W = b * b.transpose();
+  const MarkovSteadyState ss = markov_steady_state(MarkovOperator(G, G, 0.3, 0.6), W);
+  ASSERT_TRUE(ss.summary.converged()) << ss.summary.brief();
+  EXPECT_LE((ss.total - (4.0 / 3.0) * W).norm() / W.norm(), 1e-6);
+  EXPECT_EQ(ss.summary.message.find("rho >= 1"), std::string::npos) << ss.summary.message;
 }
 
 }  // namespace

@@ -52,8 +52,16 @@ struct MarkovSteadyState {
 };
 
 /// Steady state for the stationary chain (requires p + q > 0 and rho < 1; otherwise
-/// Termination::kNoSolution with the reason). Dense svec solve up to n = 12, block
-/// splitting in the Schur bases of the modes above.
+/// Termination::kNoSolution with the reason). Dense svec solve (LU with full pivoting,
+/// iterative refinement) up to n = 12, block Gauss-Seidel splitting in the Schur bases
+/// of the modes above; a dense solve with reciprocal condition below 1e-8 or a poor
+/// residual is cross-checked by the splitting and the better answer kept (the message
+/// says so). The accuracy contract is generalized.hpp's: converged means backward error
+/// ||R||_F / || (|Q_j| + sum_i T_ij |F_i||Q_i||F_i|^T + pi_j |W|)_j ||_F <= 1e-12, a
+/// finite answer above it is Termination::kInaccurate (an estimate), and the total is
+/// checked PSD within its own error level (one more solve, only when its smallest
+/// eigenvalue is below -kPsdTolerance ||P||_2); since rho < 1 is established first, a
+/// violation is a failed solve (kNumericalFailure), never "rho >= 1".
 MarkovSteadyState markov_steady_state(const MarkovOperator& op, const Matrix& W);
 
 /// E[x_k x_k^T] for k = 0..steps from P0 and pi0 = P(gamma_0 = OFF) (exact recursion).
