@@ -14,8 +14,6 @@
 namespace covop::design {
 namespace {
 
-constexpr double kEps = std::numeric_limits<double>::epsilon();
-
 std::string shape(const Matrix& M) {
   return std::to_string(M.rows()) + " x " + std::to_string(M.cols());
 }
@@ -146,6 +144,14 @@ DoublingOutcome structure_preserving_doubling(const Matrix& A, const Matrix& B, 
   return out;
 }
 
+/// Newton refinement continues past its first step only while the relative residual is
+/// above this: random systems up to n = 30 land at most at 2e-14 after one step, so they
+/// take exactly one; 1e3 eps is still far below any tolerance a caller checks.
+constexpr double kNewtonTarget = 1e3 * std::numeric_limits<double>::epsilon();
+/// At most this many Newton steps after the first (quadratic convergence: from a 1e-9
+/// residual, one or two reach round-off).
+constexpr int kExtraNewtonSteps = 3;
+
 /// One Newton step (Hewer 1971): with L the gain of S and F = A - B L, the next iterate
 /// solves the closed-loop Stein equation S' = F^T S' F + Q + L^T R L. It is the exact
 /// cost of the gain L, so it removes the doubling's accumulated round-off. Empty when
@@ -155,7 +161,11 @@ Matrix newton_step(const Matrix& A, const Matrix& B, const Matrix& Q, const Matr
   const Matrix closed_loop = A - B * L;
   const Matrix cost = symmetrize(Q + L.transpose() * R * L);
   lyapunov::SteinSolution solution = lyapunov::solve_stein(closed_loop.transpose(), cost);
-  if (!solution.summary.converged() || !all_finite(solution.X)) return {};
+  // An inaccurate Stein solve is still a candidate: the caller keeps it only if it lowers
+  // the DARE residual, which it measures itself.
+  const bool usable = solution.summary.converged() ||
+                      solution.summary.termination == Termination::kInaccurate;
+  if (!usable || !all_finite(solution.X)) return {};
   return symmetrize(solution.X);
 }
 
@@ -197,19 +207,25 @@ DareResult dare(const Matrix& A, const Matrix& B, const Matrix& Q, const Matrix&
   if (summary.converged()) {
     summary.relative_residual = relative_residual(A, B, Q, result.S, result.L);
     if (options.newton_refinement) {
-      ++summary.iterations;
-      Matrix refined = newton_step(A, B, Q, R, result.L);
-      Matrix refined_gain = refined.size() > 0 ? optimal_gain(A, B, R, refined) : Matrix();
-      // Keep the Newton iterate only where it helps: at round-off level it may not.
+      // One Newton step, then up to kExtraNewtonSteps more while the residual is above
+      // kNewtonTarget and still falling. The extra steps matter where B R^{-1} B^T is
+      // ill-conditioned: for R = [[1, 1], [1, 1 + 2^-42]] (condition 1.8e13) the first step
+      // from the doubling's answer leaves 1.5e-9, the second 8e-16 (Newton uses R itself,
+      // not its inverse, and converges quadratically).
       bool kept = false;
-      if (refined_gain.size() > 0) {
+      for (int step = 0; step <= kExtraNewtonSteps; ++step) {
+        if (step > 0 && !(summary.relative_residual > kNewtonTarget)) break;
+        ++summary.iterations;
+        Matrix refined = newton_step(A, B, Q, R, result.L);
+        Matrix refined_gain = refined.size() > 0 ? optimal_gain(A, B, R, refined) : Matrix();
+        // Keep a Newton iterate only where it helps: at round-off level it may not.
+        if (refined_gain.size() == 0) break;
         const double refined_residual = relative_residual(A, B, Q, refined, refined_gain);
-        if (refined_residual < summary.relative_residual) {
-          result.S = std::move(refined);
-          result.L = std::move(refined_gain);
-          summary.relative_residual = refined_residual;
-          kept = true;
-        }
+        if (!(refined_residual < summary.relative_residual)) break;
+        result.S = std::move(refined);
+        result.L = std::move(refined_gain);
+        summary.relative_residual = refined_residual;
+        kept = true;
       }
       if (kept) {
         summary.method_used = "sda+newton";
@@ -240,16 +256,17 @@ namespace internal {
 
 std::optional<std::complex<double>> least_controllable_unstable_mode(const Matrix& A,
                                                                      const Matrix& B) {
-  // Eigenvalues a round-off away from the unit circle count as on it, as in the PBH test.
-  constexpr double kUnitCircleSlack = 1e4 * kEps;
+  // The eigenvalues and the unit-scale B that is_stabilizable checks, so that the mode
+  // named is one that test found wanting (B's scale would otherwise tilt the choice).
   const Eigen::Index n = A.rows();
+  const Matrix unit_B = covop::internal::normalized_input(B);
   std::optional<std::complex<double>> worst;
   double worst_singular_value = std::numeric_limits<double>::infinity();
   ComplexMatrix pbh(n, n + B.cols());
   for (const auto& lambda : eigenvalues(A)) {
-    if (std::abs(lambda) < 1 - kUnitCircleSlack) continue;
+    if (std::abs(lambda) < 1 - covop::internal::kMarginalMargin) continue;
     pbh.leftCols(n) = A.cast<std::complex<double>>() - lambda * ComplexMatrix::Identity(n, n);
-    pbh.rightCols(B.cols()) = B.cast<std::complex<double>>();
+    pbh.rightCols(B.cols()) = unit_B.cast<std::complex<double>>();
     const double smallest = Eigen::BDCSVD<ComplexMatrix>(pbh).singularValues()(n - 1);
     if (smallest < worst_singular_value) {
       worst_singular_value = smallest;
