@@ -188,6 +188,13 @@ Attempt solve_kronecker(const BernoulliOperator& op, const Matrix& W) {
   return attempt;
 }
 
+/// An iterative solve whose residual stops falling (at its round-off floor, far from
+/// normal G) is handed to the caller's backward-error judgement when the residual is
+/// within this of the answer's scale; above it, it is a failure.
+constexpr double kFloorAcceptance = 1e-8;
+/// Sweeps without a new smallest residual after which the splitting counts as stalled.
+constexpr int kStallSweeps = 20;
+
 GeneralizedSolution solve_splitting(const BernoulliOperator& op, const Matrix& W,
                                     const GeneralizedOptions& options) {
   GeneralizedSolution result;
@@ -202,6 +209,8 @@ GeneralizedSolution solve_splitting(const BernoulliOperator& op, const Matrix& W
   // Divergence guard: the iterates increase in the PSD order from S(W); growth by 1e12
   // over the first iterate means rho(split) >= 1 (or 1 - rho < ~1e-12).
   constexpr double kDivergenceGrowth = 1e12;
+  double best = std::numeric_limits<double>::infinity();
+  int since_best = 0;
   for (int sweep = 1; sweep <= options.max_sweeps; ++sweep) {
     Y = K + split.W_tilde();
     split.stein(Y);
@@ -223,6 +232,17 @@ GeneralizedSolution solve_splitting(const BernoulliOperator& op, const Matrix& W
     }
     if (residual <= options.tolerance) {
       result.summary.termination = Termination::kConverged;
+      result.P = split.to_original_basis(Y);
+      return result;
+    }
+    // A linearly converging residual keeps setting new minima; one that has not for
+    // kStallSweeps sweeps, below kFloorAcceptance, sits at its round-off floor.
+    if (residual < best) {
+      best = residual;
+      since_best = 0;
+    } else if (++since_best >= kStallSweeps && best <= kFloorAcceptance) {
+      result.summary.termination = Termination::kConverged;
+      result.summary.message = format("the splitting's residual stalled at %.2e (its round-off floor)", best);
       result.P = split.to_original_basis(Y);
       return result;
     }
@@ -277,7 +297,6 @@ GeneralizedSolution solve_krylov(const BernoulliOperator& op, const Matrix& W,
   // kFloorAcceptance of the scale is at its round-off floor and goes to the caller, which
   // judges the answer's backward error; one that stops above it is a failure.
   constexpr int kRefinementCycles = 3;
-  constexpr double kFloorAcceptance = 1e-8;
   bool claimed = false;
   bool disagreement = false;
   int refinement_cycles = 0;

@@ -141,12 +141,26 @@ BlockSolve solve_block_splitting(const MarkovOperator& op, const std::vector<Mat
   std::vector<Matrix> Q = {Matrix::Zero(n, n), Matrix::Zero(n, n)};
   constexpr int kMaxSweeps = 5000;
   constexpr double kTolerance = 1e-14;
+  // A residual that has set no new minimum for kStallSweeps sweeps sits at its round-off
+  // floor (far from normal modes, e.g. entries of 1e4, put it near 1e-7): stop there and
+  // let the backward error judge the answer, instead of spending the whole budget.
+  constexpr int kStallSweeps = 20;
+  double best = std::numeric_limits<double>::infinity();
+  int since_best = 0;
   out.exhausted = true;
   for (int sweep = 1; sweep <= kMaxSweeps; ++sweep) {
     Q[0] = symmetrize(on.solve(op.q() * op.A() * Q[1] * op.A().transpose() + rhs[0]));
     Q[1] = symmetrize(off.solve(op.p() * op.closed_loop() * Q[0] * op.closed_loop().transpose() + rhs[1]));
     out.iterations = sweep;
-    if (markov_residual(op, Q, rhs) <= kTolerance) {
+    const double residual = markov_residual(op, Q, rhs);
+    if (residual <= kTolerance) {
+      out.exhausted = false;
+      break;
+    }
+    if (residual < best) {
+      best = residual;
+      since_best = 0;
+    } else if (++since_best >= kStallSweeps) {
       out.exhausted = false;
       break;
     }

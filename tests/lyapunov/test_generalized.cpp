@@ -295,7 +295,7 @@ TEST(GeneralizedHard, RankDeficientNonNormalSteadyStateIsKept) {
   // rotation by 1, b = Q e1: G b = 0.5 b, P = (4/3) b b^T, rank 1. Round-off makes the
   // computed P slightly indefinite (smallest eigenvalue ~-1e-9 against ||P|| = 4/3, once
   // rejected as "not PSD: rho(T_p) >= 1"); it is PSD within its own error level, kept.
-  // Measured errors: dense 9e-9, Schur-based below 1e-10; 1e-7 is the bar.
+  // Measured errors: dense 9e-9, Schur-based below 1e-12; 1e-7 is the bar.
   const Matrix Q = rotation(1.0);
   const Matrix G = Q * (Matrix(2, 2) << 0.5, 100, 0, 0.3).finished() * Q.transpose();
   const Vector b = Q.col(0);

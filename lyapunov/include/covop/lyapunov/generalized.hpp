@@ -18,7 +18,9 @@
 //  * splitting: P_{j+1} = Stein_{sqrt(1-p) G}(p A P_j A^T + W), a regular splitting of
 //    T_p, which converges iff rho(T_p) < 1 (rate: the spectral radius of the split
 //    operator). One real Schur decomposition of G, then ~3 n^3 + 4 n^3 flops a sweep,
-//    all in the Schur basis of G.
+//    all in the Schur basis of G. A residual that sets no new minimum for 20 sweeps while
+//    below 1e-8 is at its round-off floor: the iterate is returned for the accuracy
+//    contract below to judge, instead of running out the sweep budget.
 //  * krylov: restarted GMRES on the same splitting, right-preconditioned by the Stein
 //    solve (V - p A~ S(V) A~^T = W~, P = S(V), in the Schur basis of G): the GMRES
 //    residual *is* the generalized residual, so the stopping test is exact in exact

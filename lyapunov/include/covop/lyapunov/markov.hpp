@@ -54,7 +54,9 @@ struct MarkovSteadyState {
 /// Steady state for the stationary chain (requires p + q > 0 and rho < 1; otherwise
 /// Termination::kNoSolution with the reason). Dense svec solve (LU with full pivoting,
 /// iterative refinement) up to n = 12, block Gauss-Seidel splitting in the Schur bases
-/// of the modes above; a dense solve with reciprocal condition below 1e-8 or a poor
+/// of the modes above (stopped at 1e-14 relative residual, or when the residual has set
+/// no new minimum for 20 sweeps: its round-off floor); a dense solve with reciprocal
+/// condition below 1e-8 or a poor
 /// residual is cross-checked by the splitting and the better answer kept (the message
 /// says so). The accuracy contract is generalized.hpp's: converged means backward error
 /// ||R||_F / || (|Q_j| + sum_i T_ij |F_i||Q_i||F_i|^T + pi_j |W|)_j ||_F <= 1e-12, a
