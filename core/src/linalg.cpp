@@ -103,16 +103,33 @@ bool is_stabilizable(const Matrix& A, const Matrix& B) {
   AB << A, internal::normalized_input(B);
   const double threshold = kRankTolerance * std::max(1.0, spectral_norm(AB));
 
+  // B of full row rank (an LQR weight Q = I in the detectability test, say): every
+  // [A - lambda I, B] has full row rank, one SVD instead of one per eigenvalue.
+  if (m >= n) {
+    const Eigen::BDCSVD<Matrix> svd(AB.rightCols(m));
+    if (svd.singularValues()(n - 1) > threshold) return true;
+  }
   // Popov-Belevitch-Hautus: (A, B) is stabilizable iff [A - lambda I, B] has full row
-  // rank n for every eigenvalue lambda of A outside the open unit disc.
+  // rank n for every eigenvalue lambda of A outside the open unit disc. A conjugate pair
+  // is tested once ([A - conj(lambda) I, B] is the conjugate matrix, with the same
+  // singular values), a real eigenvalue in real arithmetic (about 4x cheaper).
   ComplexMatrix pencil = AB.cast<std::complex<double>>();
+  Matrix real_pencil = AB;
   for (const auto& lambda : eigenvalues(A)) {
     if (std::abs(lambda) < 1.0 - internal::kMarginalMargin) continue;
-    pencil.leftCols(n) = A.cast<std::complex<double>>();
-    pencil.leftCols(n).diagonal().array() -= lambda;
-    // n x (n + m) with n <= n + m: the n singular values decide the row rank.
-    Eigen::BDCSVD<ComplexMatrix> svd(pencil);
-    if (svd.singularValues()(n - 1) <= threshold) return false;
+    if (lambda.imag() < 0.0) continue;
+    double smallest;
+    if (lambda.imag() == 0.0) {
+      real_pencil.leftCols(n) = A;
+      real_pencil.leftCols(n).diagonal().array() -= lambda.real();
+      smallest = Eigen::BDCSVD<Matrix>(real_pencil).singularValues()(n - 1);
+    } else {
+      pencil.leftCols(n) = A.cast<std::complex<double>>();
+      pencil.leftCols(n).diagonal().array() -= lambda;
+      // n x (n + m) with n <= n + m: the n singular values decide the row rank.
+      smallest = Eigen::BDCSVD<ComplexMatrix>(pencil).singularValues()(n - 1);
+    }
+    if (smallest <= threshold) return false;
   }
   return true;
 }

@@ -747,6 +747,12 @@ TEST_F(CliRegion, ProgressOnlyOnATerminalAndNotWithQuiet) {
   if (seconds < 1.5) GTEST_SKIP() << "the grid took " << seconds << " s, too short for the bar";
   const RunResult shown = on_terminal("");
   ASSERT_EQ(shown.exit_code, 0) << shown.out << shown.err;
+  // The machine's load changes between runs: judge this run by the grid time it reports
+  // ("... grid in X s"; the process's wall time also counts drawing the figures).
+  const std::size_t at = shown.out.find(" grid in ");
+  ASSERT_NE(at, std::string::npos) << shown.out;
+  const double grid_seconds = std::stod(shown.out.substr(at + 9));
+  if (grid_seconds < 1.5) GTEST_SKIP() << "the grid took " << grid_seconds << " s on the terminal run";
   EXPECT_NE(shown.out.find("\r["), std::string::npos) << "no progress bar on a terminal: " << shown.out;
 }
 
