@@ -595,7 +595,9 @@ void illinois_update(double mid, double f_mid, double& lo, double& f_lo, double&
 /// candidate without a sign change beside it (a tangency, where rho touches 1) is kept.
 double refine_root(RhoEvaluator& rho, double c, double left, double right) {
   const double f_c = rho(c) - 1.0;
-  if (std::abs(f_c) <= kRootResidual || f_c == 0.0) return c;
+  // Polished well below kRootResidual: |rho - 1| <= 1e-10 alone leaves p uncertain by
+  // 1e-10 / |d rho / dp|, about 1e-9 relative for a slope of 0.1.
+  if (std::abs(f_c) <= kRootResidual * 1e-3 || f_c == 0.0) return c;
   double lo = 0, hi = 0, f_lo = 0, f_hi = 0;
   bool bracketed = false;
   for (const double neighbour : {left, right}) {
