@@ -184,7 +184,7 @@ void run_bench_analyze(const BenchAnalyzeOptions& o, const GlobalOptions& global
   if (o.n < 2 || o.n > 400) throw InputError("--n", "must be in [2, 400], got " + std::to_string(o.n));
   if (o.model != "bernoulli" && o.model != "markov")
     throw InputError("--model", "must be bernoulli or markov, got '" + o.model + "'");
-  if (o.repeat < 0) throw InputError("--repeat", "must be >= 1");
+  if (o.repeat < 0) throw InputError("--repeat", "must be >= 1 (or 0 for the default: 3 runs up to n = 80, 1 above), got " + std::to_string(o.repeat));
   const int n = o.n;
   const int repeat = o.repeat > 0 ? o.repeat : (n <= 80 ? 3 : 1);
   const bool markov = o.model == "markov";
