@@ -13,13 +13,88 @@
 
 #include <Eigen/Eigenvalues>
 
+#include "covop/core/linalg.hpp"
 #include "covop/lyapunov/markov.hpp"
 #include "covop/lyapunov/operator.hpp"
+#include "covop/lyapunov/stability.hpp"
+#include "krylov.hpp"
+#include "schur_pair.hpp"
 
 namespace covop::lyapunov {
 
+/// The matrix-free state: the Schur pair, rho(G)^2 and rho(A)^2 for the edge closed forms.
+struct MarkovPerronSolver::Krylov {
+  Krylov(const Matrix& A, const Matrix& G)
+      : pair(A, G), rho_G2(std::pow(covop::spectral_radius(G), 2)), rho_A2(std::pow(covop::spectral_radius(A), 2)) {}
+  internal::SchurPair pair;
+  double rho_G2, rho_A2;
+  /// rho on the edges, where the map is block triangular: at p = 0 (ON is absorbing, OFF
+  /// feeds ON) Q_ON' = G Q_ON G^T + q A Q_OFF A^T, Q_OFF' = (1 - q) A Q_OFF A^T, so
+  /// rho = max(rho(G)^2, (1 - q) rho(A)^2); at q = 0 (OFF absorbing) likewise
+  /// max((1 - p) rho(G)^2, rho(A)^2).
+  std::optional<double> closed_form(double p, double q) const {
+    if (p == 0.0) return std::max(rho_G2, (1.0 - q) * rho_A2);
+    if (q == 0.0) return std::max((1.0 - p) * rho_G2, rho_A2);
+    return std::nullopt;
+  }
+  /// The identity in both blocks (svec, Schur basis): inside the cone, so it has a
+  /// positive component along the Perron vector.
+  Vector identity() const {
+    const int n = pair.n(), size = svec_size(n);
+    Vector v = Vector::Zero(2 * size);
+    for (int b = 0; b < 2; ++b)
+      for (int j = 0, k = b * size; j < n; k += n - j, ++j) v(k) = 1.0;
+    return v;
+  }
+#ifdef COVOP_WITH_SPECTRA
+  /// One Arnoldi run of `product` from `start`; the result carries a bracket only when
+  /// the Perron vector is positive definite in both blocks.
+  template <class Op>
+  static SpectralRadius run_on(const Op& product, const Vector& start, double tolerance, int subspace,
+                               Vector* perron, long& applications) {
+    SpectralRadiusOptions options;
+    options.arnoldi_tolerance = tolerance;
+    options.arnoldi_subspace = subspace;
+    SpectralRadius r;
+    try {
+      r = internal::arnoldi_spectral_radius(product, options, &start, perron);
+    } catch (const std::runtime_error& error) {
+      r.summary.termination = Termination::kNumericalFailure;
+      r.summary.message = error.what();
+    }
+    applications += product.applications;
+    return r;
+  }
+  SpectralRadius run(double p, double q, const Vector& start, double tolerance, int subspace,
+                     Vector* perron, long& applications) const {
+    return run_on(internal::MarkovSchurProduct(pair, p, q), start, tolerance, subspace, perron, applications);
+  }
+#endif
+};
+
+/// Arnoldi tolerances of the matrix-free mode: the grid and bisection runs, and the
+/// certification run (the bracket's width is about the eigen-residual over the smallest
+/// eigenvalue of the Perron blocks, and certification needs it below 2e-9).
+constexpr double kWarmTolerance = 1e-13;
+constexpr double kReferenceTolerance = 1e-14;
+/// Krylov subspace of a warm-started run (the start is nearly the answer) and of a cold one.
+constexpr int kWarmSubspace = 12;
+constexpr int kColdSubspace = 20;
+
 MarkovPerronSolver::MarkovPerronSolver(const Matrix& A, const Matrix& closed_loop)
-    : MG_(congruence_svec(closed_loop)), MA_(congruence_svec(A)), n_(static_cast<int>(A.rows())) {}
+    : A_(A), G_(closed_loop), n_(static_cast<int>(A.rows())) {
+#ifdef COVOP_WITH_SPECTRA
+  if (n_ >= kMatrixFreeMinN) krylov_ = std::make_unique<Krylov>(A, closed_loop);
+#endif
+  if (!krylov_) {
+    MG_ = congruence_svec(closed_loop);
+    MA_ = congruence_svec(A);
+  }
+}
+
+MarkovPerronSolver::~MarkovPerronSolver() = default;
+MarkovPerronSolver::MarkovPerronSolver(MarkovPerronSolver&&) noexcept = default;
+MarkovPerronSolver& MarkovPerronSolver::operator=(MarkovPerronSolver&&) noexcept = default;
 
 double MarkovPerronSolver::dense(const Matrix& M) {
   ++dense_fallbacks_;
@@ -45,6 +120,7 @@ double MarkovPerronSolver::dense(const Matrix& M) {
 }
 
 Matrix MarkovPerronSolver::assemble(double p, double q) const {
+  if (krylov_) return MarkovOperator(A_, G_, p, q).to_dense_svec();
   const Eigen::Index d = MG_.rows();
   Matrix M(2 * d, 2 * d);
   M << (1.0 - p) * MG_, q * MA_, p * MG_, (1.0 - q) * MA_;
@@ -52,42 +128,114 @@ Matrix MarkovPerronSolver::assemble(double p, double q) const {
 }
 
 double MarkovPerronSolver::dense_spectral_radius(double p, double q, bool transposed) const {
+  constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+  if (krylov_ && !transposed) {
+    if (const auto exact = krylov_->closed_form(p, q)) return *exact;
+#ifdef COVOP_WITH_SPECTRA
+    const Vector start = warm_ ? v_ : krylov_->identity();
+    const SpectralRadius r = krylov_->run(p, q, start, kReferenceTolerance, kColdSubspace, nullptr, applications_);
+    if (r.summary.converged() && r.summary.relative_residual <= internal::kEigenpairResidual) return r.value;
+#endif
+    const SpectralRadius safe = covop::lyapunov::spectral_radius(MarkovOperator(A_, G_, p, q));
+    return safe.summary.converged() ? safe.value : kNaN;
+  }
+  if (krylov_ && 2 * svec_size(n_) > 2000) return kNaN;
   const Matrix M = assemble(p, q);
   Eigen::EigenSolver<Matrix> eig(transposed ? Matrix(M.transpose()) : M, /*computeEigenvectors=*/false);
-  if (eig.info() != Eigen::Success) return std::numeric_limits<double>::quiet_NaN();
+  if (eig.info() != Eigen::Success) return kNaN;
   return eig.eigenvalues().cwiseAbs().maxCoeff();
 }
 
 std::optional<std::pair<double, double>> MarkovPerronSolver::perron_bracket(double p, double q) const {
+  if (krylov_) {
+    if (const auto exact = krylov_->closed_form(p, q)) return std::make_pair(*exact, *exact);
+#ifdef COVOP_WITH_SPECTRA
+    const Vector start = warm_ ? v_ : krylov_->identity();
+    const SpectralRadius r = krylov_->run(p, q, start, kReferenceTolerance, kColdSubspace, nullptr, applications_);
+    if (r.summary.converged() && r.lower && r.upper) return std::make_pair(*r.lower, *r.upper);
+#endif
+    return std::nullopt;
+  }
   const Matrix M = assemble(p, q);
   Eigen::EigenSolver<Matrix> eig(M, /*computeEigenvectors=*/true);
   if (eig.info() != Eigen::Success) return std::nullopt;
   Eigen::Index top = 0;
   eig.eigenvalues().cwiseAbs().maxCoeff(&top);
   Vector v = eig.eigenvectors().col(top).real();
-  if (v.sum() < 0) v = -v;
   const Vector Tv = M * v;
-  const Eigen::Index d = MG_.rows();
-  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
-  Matrix V, TV;
-  for (int b = 0; b < 2; ++b) {
-    smat(v.data() + b * d, n_, V);
-    smat(Tv.data() + b * d, n_, TV);
-    Eigen::LLT<Matrix> llt(V);
-    if (llt.info() != Eigen::Success) return std::nullopt;
-    // L^{-1} T L^{-T}: the pencil (T, V) as a symmetric matrix.
-    const Matrix X = llt.matrixL().solve(llt.matrixL().solve(TV).transpose());
-    Eigen::SelfAdjointEigenSolver<Matrix> s(0.5 * (X + X.transpose()), Eigen::EigenvaluesOnly);
-    if (s.info() != Eigen::Success) return std::nullopt;
-    lo = std::min(lo, s.eigenvalues()(0));
-    hi = std::max(hi, s.eigenvalues()(n_ - 1));
+  return internal::cone_bracket(v.data(), Tv.data(), n_, 2);
+}
+
+bool MarkovPerronSolver::certify(double p, double q, double tolerance) const {
+  if (!krylov_) {
+    // Dense: the Collatz-Wielandt bracket; where the Perron vector has a singular block,
+    // the dense eigenvalues of M and of M^T both within the tolerance.
+    if (const auto bracket = perron_bracket(p, q))
+      return bracket->first >= 1.0 - tolerance && bracket->second <= 1.0 + tolerance;
+    return std::abs(dense_spectral_radius(p, q) - 1.0) <= tolerance &&
+           std::abs(dense_spectral_radius(p, q, /*transposed=*/true) - 1.0) <= tolerance;
   }
-  if (!std::isfinite(lo) || !std::isfinite(hi)) return std::nullopt;
-  return std::make_pair(std::max(lo, 0.0), hi);
+  if (const auto exact = krylov_->closed_form(p, q)) return std::abs(*exact - 1.0) <= tolerance;
+#ifdef COVOP_WITH_SPECTRA
+  const Vector start = warm_ ? v_ : krylov_->identity();
+  Vector v;
+  const SpectralRadius right = krylov_->run(p, q, start, kReferenceTolerance, kColdSubspace, &v, applications_);
+  if (!right.summary.converged() || v.size() != start.size()) return false;
+  if (right.lower && right.upper && *right.lower >= 1.0 - tolerance && *right.upper <= 1.0 + tolerance)
+    return true;
+  // No tight bracket: a nearly singular Perron vector (a nearly reducible map; the bracket's
+  // width is the eigen-residual over the smallest eigenvalue of its blocks, 1e-10 relative
+  // on lightly coupled random plants). Then the first-order error bound of a simple
+  // eigenvalue, |lambda - rho| <~ kappa ||T v - lambda v|| with kappa = 1 / |u^T v| for
+  // unit right and left Perron vectors v, u (u from Arnoldi on the adjoint), and the
+  // left run's eigenvalue must agree.
+  Vector u;
+  const internal::MarkovSchurAdjoint adjoint(krylov_->pair, p, q);
+  const SpectralRadius left =
+      Krylov::run_on(adjoint, krylov_->identity(), kReferenceTolerance, kColdSubspace, &u, applications_);
+  if (!left.summary.converged() || u.size() != v.size()) return false;
+  const internal::MarkovSchurProduct product(krylov_->pair, p, q);
+  Vector tv(v.size());
+  product.perform_op(v.data(), tv.data());
+  applications_ += product.applications;
+  const double overlap = std::abs(u.dot(v));
+  if (!(overlap > 0)) return false;
+  const double lambda = u.dot(tv) / u.dot(v);
+  const double error = (tv - lambda * v).norm() / overlap;
+  return std::abs(lambda - 1.0) + error <= tolerance && std::abs(left.value - lambda) <= tolerance;
+#else
+  return false;
+#endif
+}
+
+double MarkovPerronSolver::matrix_free_radius(double p, double q) {
+  if (const auto exact = krylov_->closed_form(p, q)) return *exact;  // warm state kept
+#ifdef COVOP_WITH_SPECTRA
+  const Vector start = warm_ ? v_ : krylov_->identity();
+  Vector perron;
+  const SpectralRadius r =
+      krylov_->run(p, q, start, kWarmTolerance, warm_ ? kWarmSubspace : kColdSubspace, &perron, applications_);
+  // Accepted only with the cone certificate (a positive definite Perron vector); its
+  // eigenvector then seeds the next point.
+  if (r.summary.converged() && r.summary.relative_residual <= internal::kEigenpairResidual && r.lower &&
+      perron.size() == start.size()) {
+    v_ = perron;
+    lambda_ = r.value;
+    warm_ = true;
+    return r.value;
+  }
+#endif
+  ++dense_fallbacks_;
+  warm_ = false;
+  // The safeguarded path (dense up to 2 n(n+1)/2 = 2000, else Arnoldi with a budgeted
+  // power bracket): its value is its best estimate even when not converged.
+  const SpectralRadius safe = covop::lyapunov::spectral_radius(MarkovOperator(A_, G_, p, q));
+  return safe.value >= 0 ? safe.value : std::numeric_limits<double>::quiet_NaN();
 }
 
 double MarkovPerronSolver::spectral_radius(double p, double q) {
   ++evaluations_;
+  if (krylov_) return matrix_free_radius(p, q);
   const Eigen::Index d = MG_.rows();
   const Matrix M = assemble(p, q);
   if (!warm_) return dense(M);
@@ -177,7 +325,7 @@ struct Crossing {
 };
 
 /// rho = 1 on one cell edge: x in [lo, hi] is p (along_p, q = fixed) or q (p = fixed).
-/// Bisection with the warm solver to `boundary_tolerance`, then certification against the
+/// Safeguarded regula falsi with the warm solver to `boundary_tolerance`, then certification against the
 /// dense eigensolve; if that fails, bisection with the dense eigensolve alone inside the
 /// edge (whose dense verdicts must still differ) until |rho - 1| <= certify_tolerance or
 /// the bracket is two adjacent doubles.
@@ -201,21 +349,45 @@ Crossing trace_edge(MarkovPerronSolver& solver, bool along_p, double fixed, doub
   // block and no bracket exists, the dense eigenvalues of M and of M^T both within it.
   const auto certified = [&](double x, double rho) {
     if (!(std::abs(rho - 1.0) <= options.certify_tolerance)) return false;
-    const auto bracket = along_p ? solver.perron_bracket(x, fixed) : solver.perron_bracket(fixed, x);
-    if (!bracket) {
-      const double second = along_p ? solver.dense_spectral_radius(x, fixed, true) : solver.dense_spectral_radius(fixed, x, true);
-      return std::abs(second - 1.0) <= options.certify_tolerance;
-    }
-    return bracket->first >= 1.0 - options.certify_tolerance && bracket->second <= 1.0 + options.certify_tolerance;
+    return along_p ? solver.certify(x, fixed, options.certify_tolerance)
+                   : solver.certify(fixed, x, options.certify_tolerance);
   };
   const double edge_lo = lo, edge_hi = hi;
   solver.cold();
-  warm_at(lo);  // warm start at the bracket
-  while (hi - lo > options.boundary_tolerance) {
-    const double mid = 0.5 * (lo + hi);
-    ((warm_at(mid) < 1.0) == lo_stable ? lo : hi) = mid;
+  // Illinois regula falsi on f = rho - 1 (warm start at the bracket end), with a
+  // bisection step whenever a step fails to halve the bracket: superlinear on the smooth
+  // simple roots of a Perron root, never slower than half the speed of bisection. It
+  // stops at the bracket width `boundary_tolerance`, or at a point where |f| is at the
+  // rounding level of rho (the root is then located as well as rho allows).
+  double f_lo = warm_at(lo) - 1.0, f_hi = warm_at(hi) - 1.0;
+  double x = 0.5 * (lo + hi);
+  bool located = false;
+  int side = 0;  // +1: the last two steps moved lo, -1: hi (Illinois halves the other's f)
+  double width = hi - lo;
+  bool bisect = !(std::isfinite(f_lo) && std::isfinite(f_hi)) || (f_lo < 0) != lo_stable || (f_hi < 0) == lo_stable;
+  for (int step = 0; step < 200 && hi - lo > options.boundary_tolerance; ++step) {
+    x = bisect ? 0.5 * (lo + hi) : (lo * f_hi - hi * f_lo) / (f_hi - f_lo);
+    if (!(x > lo && x < hi)) x = 0.5 * (lo + hi);
+    const double f = warm_at(x) - 1.0;
+    if (std::abs(f) <= 8 * std::numeric_limits<double>::epsilon()) {
+      located = true;
+      break;
+    }
+    if ((f < 0.0) == lo_stable) {
+      lo = x;
+      f_lo = f;
+      if (side == 1) f_hi *= 0.5;
+      side = 1;
+    } else {
+      hi = x;
+      f_hi = f;
+      if (side == -1) f_lo *= 0.5;
+      side = -1;
+    }
+    bisect = !(hi - lo <= 0.5 * width) || !std::isfinite(f_lo) || !std::isfinite(f_hi);
+    width = hi - lo;
   }
-  const double x = 0.5 * (lo + hi);
+  if (!located) x = 0.5 * (lo + hi);
   const double rho = dense_at(x);
   if (certified(x, rho)) return make(x, rho);
 
@@ -328,7 +500,7 @@ MarkovRegion markov_region(const Matrix& A, const Matrix& closed_loop,
   // Lines (rows, then columns) are dealt to threads in a fixed interleaving; each line
   // starts cold, so the results do not depend on the thread count.
   const int threads = std::min(options.threads, N + 1);
-  std::vector<long> fallbacks(threads, 0);
+  std::vector<long> fallbacks(threads, 0), applied(threads, 0);
   long lines_done = 0;
   std::mutex progress_mutex;
   const double lines_total = 2.0 * (N + 1);
@@ -346,6 +518,7 @@ MarkovRegion markov_region(const Matrix& A, const Matrix& closed_loop,
         tick();
       }
       fallbacks[t] += solver.dense_fallbacks();
+      applied[t] += solver.operator_applications();
     };
     if (threads == 1) {
       work(0);
@@ -372,6 +545,8 @@ MarkovRegion markov_region(const Matrix& A, const Matrix& closed_loop,
         col[a][b] = trace_edge(solver, /*along_p=*/false, p, coordinate(b), coordinate(b + 1), stable(a, b), options);
   });
   for (long f : fallbacks) region.dense_fallbacks += f;
+  long applications = 0;
+  for (long a : applied) applications += a;
   region.rho = node.bottomRightCorner(N, N);
 
   for (const auto& line : {&row, &col})
@@ -401,7 +576,10 @@ MarkovRegion markov_region(const Matrix& A, const Matrix& closed_loop,
   double worst = 0;
   for (const auto& b : region.boundary) worst = std::max(worst, std::abs(b.rho - 1.0));
   region.summary.method_requested = "auto";
-  region.summary.method_used = "warm-started shift-invert Perron iteration";
+  region.summary.method_used = centre.matrix_free()
+                                   ? "warm-started Arnoldi (matrix-free, Schur basis)"
+                                   : "warm-started shift-invert Perron iteration";
+  region.summary.operator_applications = applications + centre.operator_applications();
   region.summary.iterations = (N + 1) * (N + 1);
   region.summary.relative_residual = worst;
   region.summary.termination = Termination::kConverged;

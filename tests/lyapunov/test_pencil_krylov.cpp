@@ -11,27 +11,13 @@
 #include "covop/design/dare.hpp"
 #include "covop/lyapunov/markov.hpp"
 #include "covop/lyapunov/stability.hpp"
-#include "support/random_systems.hpp"
+#include "support/random_loops.hpp"
 
 namespace covop::lyapunov {
 namespace {
 
-/// The seeded problem of the benchmarks: A = randn scaled to rho(A) = 1.2, B = randn(n, m),
-/// the LQR gain for Q = I, R = I.
-struct RandomLoop {
-  Matrix A, G;
-};
-RandomLoop random_loop(int n, int m, std::uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  RandomLoop loop;
-  loop.A = testing::random_with_spectral_radius(n, 1.2, rng);
-  const Matrix B = testing::random_matrix(n, m, rng);
-  const design::DareResult lqr =
-      design::dare(loop.A, B, Matrix::Identity(n, n), Matrix::Identity(m, m));
-  EXPECT_TRUE(lqr.summary.converged()) << lqr.summary.brief();
-  loop.G = loop.A - B * lqr.L;
-  return loop;
-}
+using testing::random_loop;
+using testing::RandomLoop;
 
 double relative(double a, double b) { return std::abs(a - b) / std::max(std::abs(b), 1e-300); }
 

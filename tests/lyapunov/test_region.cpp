@@ -20,6 +20,7 @@
 #include "covop/lyapunov/region.hpp"
 #include "covop/lyapunov/stability.hpp"
 #include "lyapunov/fixtures.hpp"
+#include "support/random_loops.hpp"
 #include "support/random_systems.hpp"
 #include "support/tolerances.hpp"
 
@@ -721,6 +722,119 @@ TEST(RegionPaperVerdict, StrictInequalityAndAgreementWithRatioTest) {
       EXPECT_EQ(paper_markov_stable(t.ratio_bound, p, q), t.mean_square_stable) << p << ", " << q;
       EXPECT_EQ(paper_markov_stable(kPaperRatio, p, q), p == 0.0 || (q > 0 && p / q < kPaperRatio)) << p << ", " << q;
     }
+}
+
+// ---- matrix-free solver (n >= MarkovPerronSolver::kMatrixFreeMinN) ------------------------
+
+/// Matrix-free values (Arnoldi at tolerance 1e-13 in the Schur basis) against the dense
+/// eigensolve of the 2 n(n+1)/2 form: the large-n paths' correctness bar, 1e-10 relative.
+constexpr double kArnoldiVsDense = 1e-10;
+
+/// A 10-state seeded loop (the benchmarks' generator): matrix-free in the region solver,
+/// while the dense eigensolve of its 110 x 110 Markov matrix is still a cheap reference.
+/// rho(A) = 1.2, so the edge p = 0 is unstable for q < 1 - 1/1.44 and the boundary
+/// crosses the grid.
+testing::RandomLoop TenStateLoop() { return testing::random_loop(10, 1, 3); }
+
+double DenseMarkovRadius(const Matrix& A, const Matrix& G, double p, double q) {
+  const SpectralRadius r = spectral_radius(MarkovOperator(A, G, p, q));
+  EXPECT_EQ(r.summary.method_used, "dense");
+  return r.value;
+}
+
+TEST(RegionMatrixFree, GridAndBoundaryAgreeWithDense) {
+  const testing::RandomLoop loop = TenStateLoop();
+  ASSERT_TRUE(MarkovPerronSolver(loop.A, loop.G).matrix_free());
+  MarkovRegionOptions options;
+  options.grid = 8;
+  const MarkovRegion r = markov_region(loop.A, loop.G, options);
+  EXPECT_NE(r.summary.method_used.find("Arnoldi"), std::string::npos) << r.summary.method_used;
+  EXPECT_GT(r.summary.operator_applications, 0);
+  for (int i = 0; i < options.grid; ++i)
+    for (int j = 0; j < options.grid; ++j) {
+      const double dense = DenseMarkovRadius(loop.A, loop.G, r.p_grid[j], r.q_grid[i]);
+      EXPECT_NEAR(r.rho(i, j), dense, kArnoldiVsDense * dense) << "p = " << r.p_grid[j] << ", q = " << r.q_grid[i];
+    }
+  ASSERT_FALSE(r.boundary.empty());
+  EXPECT_EQ(r.boundary_dropped, 0);
+  for (const BoundaryPoint& b : r.boundary) {
+    EXPECT_LE(std::abs(b.rho - 1.0), kBoundaryRho) << "q = " << b.q << ", p = " << b.p;
+    EXPECT_LE(std::abs(DenseMarkovRadius(loop.A, loop.G, b.p, b.q) - 1.0), kBoundaryRho + kArnoldiVsDense)
+        << "q = " << b.q << ", p = " << b.p;
+  }
+  ExpectOrderedAlongCurves(r);
+}
+
+TEST(RegionMatrixFree, EdgesAreTheBlockTriangularClosedForms) {
+  // p = 0: Q_OFF' = (1 - q) A Q_OFF A^T does not see Q_ON, so rho = max(rho(G)^2,
+  // (1 - q) rho(A)^2); q = 0: likewise max((1 - p) rho(G)^2, rho(A)^2) (region.hpp).
+  const testing::RandomLoop loop = TenStateLoop();
+  const double g2 = std::pow(loop.G.eigenvalues().cwiseAbs().maxCoeff(), 2);
+  const double a2 = std::pow(loop.A.eigenvalues().cwiseAbs().maxCoeff(), 2);
+  MarkovPerronSolver solver(loop.A, loop.G);
+  for (double x : {0.1, 0.5, 1.0}) {
+    SCOPED_TRACE("x = " + std::to_string(x));
+    const double on_edge = solver.spectral_radius(0.0, x), off_edge = solver.spectral_radius(x, 0.0);
+    EXPECT_NEAR(on_edge, std::max(g2, (1.0 - x) * a2), 8 * kEps);
+    EXPECT_NEAR(off_edge, std::max((1.0 - x) * g2, a2), 8 * kEps);
+    // And against the dense eigensolve of the whole map (an independent computation).
+    EXPECT_NEAR(on_edge, DenseMarkovRadius(loop.A, loop.G, 0.0, x), kArnoldiVsDense * on_edge);
+    EXPECT_NEAR(off_edge, DenseMarkovRadius(loop.A, loop.G, x, 0.0), kArnoldiVsDense * off_edge);
+    // The closed form is exact, so its bracket is the point itself.
+    const auto bracket = solver.perron_bracket(0.0, x);
+    ASSERT_TRUE(bracket.has_value());
+    EXPECT_EQ(bracket->first, on_edge);
+    EXPECT_EQ(bracket->second, on_edge);
+  }
+  EXPECT_EQ(solver.dense_fallbacks(), 0);
+  EXPECT_EQ(solver.operator_applications(), 0);  // no Arnoldi run on the edges
+}
+
+TEST(RegionMatrixFree, WarmRowsAgreeWithDenseWithoutFallbacks) {
+  // A row walked as markov_region walks it: each point warm-started from its neighbour's
+  // Perron vector; every value certified by a Collatz-Wielandt bracket, none falls back.
+  const testing::RandomLoop loop = TenStateLoop();
+  MarkovPerronSolver solver(loop.A, loop.G);
+  const long before = solver.operator_applications();
+  for (double q : {0.4, 0.8}) {
+    solver.cold();
+    for (int a = 1; a <= 10; ++a) {
+      const double p = a / 10.0;
+      const double dense = DenseMarkovRadius(loop.A, loop.G, p, q);
+      EXPECT_NEAR(solver.spectral_radius(p, q), dense, kArnoldiVsDense * dense) << "p = " << p << ", q = " << q;
+    }
+  }
+  EXPECT_EQ(solver.dense_fallbacks(), 0);
+  EXPECT_GT(solver.operator_applications(), before);
+}
+
+TEST(RegionMatrixFree, CertifyAcceptsCrossingsOnly) {
+  const testing::RandomLoop loop = TenStateLoop();
+  MarkovRegionOptions options;
+  options.grid = 6;
+  const MarkovRegion r = markov_region(loop.A, loop.G, options);
+  ASSERT_FALSE(r.boundary.empty());
+  MarkovPerronSolver solver(loop.A, loop.G);
+  for (const BoundaryPoint& b : r.boundary) EXPECT_TRUE(solver.certify(b.p, b.q, kBoundaryRho)) << b.p << ", " << b.q;
+  // Grid points are at least 1e-3 away from 1 here (checked), so none may be certified.
+  int checked = 0;
+  for (int i = 0; i < options.grid; ++i)
+    for (int j = 0; j < options.grid; ++j)
+      if (std::abs(r.rho(i, j) - 1.0) > 1e-3) {
+        ++checked;
+        EXPECT_FALSE(solver.certify(r.p_grid[j], r.q_grid[i], kBoundaryRho));
+      }
+  EXPECT_GT(checked, 0);
+}
+
+TEST(RegionMatrixFree, ResultsIdenticalForOneAndTwoThreads) {
+  const testing::RandomLoop loop = TenStateLoop();
+  MarkovRegionOptions options;
+  options.grid = 6;
+  options.threads = 1;
+  const MarkovRegion one = markov_region(loop.A, loop.G, options);
+  options.threads = 2;
+  ExpectIdentical(one, markov_region(loop.A, loop.G, options));
 }
 
 }  // namespace

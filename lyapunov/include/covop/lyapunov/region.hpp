@@ -9,8 +9,10 @@
 //
 // Boundary: the nodes are the grid extended by the edges p = 0 and q = 0, i.e.
 // p, q in {0, 1/N, ..., 1}. Every cell edge whose two nodes differ in the verdict
-// rho < 1 holds a crossing: edges along p (q fixed) are bisected in p, edges along q
-// (p fixed) in q, each to `boundary_tolerance`. Tracing in one direction only misses the
+// rho < 1 holds a crossing: edges along p (q fixed) are searched in p, edges along q
+// (p fixed) in q (Illinois regula falsi on rho - 1 with bisection steps as a safeguard),
+// each to a bracket of width `boundary_tolerance` or a point where |rho - 1| is at the
+// rounding level of rho. Tracing in one direction only misses the
 // parts of the contour that run nearly parallel to it (a boundary q ~ const crosses no
 // row edge at all). Within each cell the crossings on its edges are joined as in
 // marching squares (a cell with four crossings is split by the verdict at its centre),
@@ -23,8 +25,12 @@
 // (see perron_bracket) with 1 - tol <= lo and hi <= 1 + tol; where the Perron vector has
 // a singular block (a reducible map, e.g. on the edges p = 0 and q = 0 of a vector plant)
 // no bracket exists, and the dense eigenvalues of the matrix and of its transpose must
-// both lie within tol of 1 (an ill-conditioned root comes out differently in the two). A crossing that fails is refined by
-// bisection with the dense eigensolve inside its cell edge (after checking that the dense
+// both lie within tol of 1 (an ill-conditioned root comes out differently in the two).
+// Matrix-free (larger plants, see Speed) the edges are closed forms, and where a nearly
+// singular Perron vector makes the bracket too wide, a first-order error bound from the
+// right and left Perron vectors stands in for it (MarkovPerronSolver::certify); that is
+// an estimate, not a proof. A crossing that fails is refined by
+// bisection with the reference eigensolve inside its cell edge (after checking that the dense
 // verdicts at the edge's ends still differ) down to adjacent doubles; one that still fails
 // is dropped and counted (`boundary_dropped`). That happens on defective plants (Jordan
 // blocks in A or A - BL): their Perron root is ill-conditioned, the eigensolver's error
@@ -33,15 +39,28 @@
 // Perron vector is nearly singular, so no tight bracket exists.
 //
 // Speed: a dense eigensolve per grid point (~40-100 us at n = 4) is too slow for a
-// 200 x 200 grid, so each row warm-starts a shift-and-invert Perron iteration from its
-// neighbour's root and eigenvector. An eigenvector with positive definite blocks proves
-// that its eigenvalue is the spectral radius (a cone-preserving map's interior
-// eigenvector belongs to rho — Krein-Rutman); without that certificate the point falls
-// back to the dense eigensolve. The root is the two-sided Rayleigh quotient of the right
-// and left iterates, iterated until both eigen-residuals are below 1e-14 ||M||_inf.
+// 200 x 200 grid, so each row warm-starts from its neighbour's root and eigenvector.
+//   * Small plants (n < MarkovPerronSolver::kMatrixFreeMinN): a shift-and-invert Perron
+//     iteration on the dense 2 n(n+1)/2 matrix. An eigenvector with positive definite
+//     blocks proves that its eigenvalue is the spectral radius (a cone-preserving map's
+//     interior eigenvector belongs to rho — Krein-Rutman); without that certificate the
+//     point falls back to the dense eigensolve. The root is the two-sided Rayleigh
+//     quotient of the right and left iterates, iterated until both eigen-residuals are
+//     below 1e-14 ||M||_inf.
+//   * Larger plants: the dense matrix (and its O(n^6) eigensolve) is never formed.
+//     Arnoldi (Spectra) runs on the matrix-free mode-coupled operator in the real Schur
+//     basis of A - BL (O(n^3) an application), started from the neighbour's Perron vector
+//     (the identity pair when cold); a root is accepted only with a Collatz-Wielandt
+//     bracket from its positive definite eigenvector, otherwise the safeguarded
+//     spectral_radius (stability.hpp) decides. The edges p = 0 and q = 0 are block
+//     triangular and take their closed forms, max(rho(G)^2, (1 - q) rho(A)^2) and
+//     max((1 - p) rho(G)^2, rho(A)^2), with the degenerate bracket [rho, rho]. The
+//     "dense" reference of the certification is then a cold Arnoldi run at a tighter
+//     tolerance (the dense eigensolve only where no bracket exists and the matrix is small).
 // Rows and columns are independent (each starts cold), so results do not depend on the
 // thread count.
 #include <functional>
+#include <memory>
 #include <optional>
 #include <utility>
 #include <vector>
@@ -54,39 +73,68 @@ namespace covop::lyapunov {
 /// Perron root of the Markov operator for one plant over many (p, q), warm-started.
 class MarkovPerronSolver {
  public:
+  /// From this state dimension on, the solver is matrix-free (see the header comment);
+  /// below it, dense (the 2 n(n+1)/2 matrix is at most 90 x 90).
+  static constexpr int kMatrixFreeMinN = 9;
+
   MarkovPerronSolver(const Matrix& A, const Matrix& closed_loop);
+  ~MarkovPerronSolver();
+  MarkovPerronSolver(MarkovPerronSolver&&) noexcept;
+  MarkovPerronSolver& operator=(MarkovPerronSolver&&) noexcept;
   /// rho(A_markov(p, q)). With a warm start (the last call's state) it runs a few
-  /// shift-and-invert steps; `cold()` forgets it.
+  /// shift-and-invert steps (dense) or a short Arnoldi run (matrix-free); `cold()`
+  /// forgets it.
   double spectral_radius(double p, double q);
   void cold() { warm_ = false; }
-  /// rho(A_markov(p, q)) by the dense eigensolve alone (eigenvalues only; of the
-  /// transposed matrix with `transposed`, a second evaluation whose rounding differs);
-  /// leaves the warm state alone and is not counted as a fallback.
+  bool matrix_free() const { return static_cast<bool>(krylov_); }
+  /// The reference value of rho(A_markov(p, q)) for certification: the dense eigensolve
+  /// alone (eigenvalues only; of the transposed matrix with `transposed`, a second
+  /// evaluation whose rounding differs). Matrix-free: a tight Arnoldi run (the closed
+  /// forms on the edges), and with `transposed` the dense eigensolve of M^T when
+  /// 2 n(n+1)/2 <= 2000, NaN (no second opinion) above. Leaves the warm state alone and
+  /// is not counted as a fallback.
   double dense_spectral_radius(double p, double q, bool transposed = false) const;
   /// A two-sided bound on rho(A_markov(p, q)) (Collatz-Wielandt for a map that preserves
   /// the cone of pairs of positive semidefinite matrices): with V = (V_ON, V_OFF) positive
-  /// definite (the dense Perron vector), T(V) >= lo V and T(V) <= hi V in the Loewner order,
+  /// definite (the Perron vector), T(V) >= lo V and T(V) <= hi V in the Loewner order,
   /// so lo <= rho <= hi, with lo, hi the extreme eigenvalues of V_j^{-1/2} T(V)_j V_j^{-1/2}.
-  /// nullopt when the Perron vector has a singular block (a reducible map, e.g. q = 0).
+  /// nullopt when the Perron vector has a singular block (a reducible map, e.g. q = 0),
+  /// except in matrix-free mode on the edges p = 0 and q = 0, where the closed form is
+  /// exact and the bracket is [rho, rho].
   std::optional<std::pair<double, double>> perron_bracket(double p, double q) const;
+  /// Whether rho(A_markov(p, q)) is proved (or, where no proof exists, estimated) to lie
+  /// within `tolerance` of 1. Dense: the bracket above inside [1 - tol, 1 + tol]; without
+  /// one, the dense eigenvalues of M and of M^T both within tol. Matrix-free: the closed
+  /// form on the edges; else the bracket of a tight Arnoldi run; else (a nearly singular
+  /// Perron vector makes the bracket wide) the first-order error bound |lambda - 1| +
+  /// ||T v - lambda v|| / |u^T v| <= tol with unit right and left Perron vectors v, u (the
+  /// left one from Arnoldi on the adjoint, whose eigenvalue must agree within tol).
+  bool certify(double p, double q, double tolerance) const;
   long dense_fallbacks() const { return dense_fallbacks_; }
   long evaluations() const { return evaluations_; }
+  /// Operator applications of the matrix-free mode (0 when dense).
+  long operator_applications() const { return applications_; }
 
  private:
+  struct Krylov;  ///< the matrix-free state (region.cpp)
   double dense(const Matrix& M);
+  double matrix_free_radius(double p, double q);
   Matrix assemble(double p, double q) const;
-  Matrix MG_, MA_;  ///< svec forms of P -> G P G^T and P -> A P A^T
+  Matrix A_, G_;    ///< kept for the safeguarded fallback of the matrix-free mode
+  Matrix MG_, MA_;  ///< svec forms of P -> G P G^T and P -> A P A^T (dense mode only)
   int n_;
+  std::unique_ptr<Krylov> krylov_;
   bool warm_ = false;
   double lambda_ = 0;
   Vector v_, u_;  ///< right and left Perron vectors of the last point
   long dense_fallbacks_ = 0, evaluations_ = 0;
+  mutable long applications_ = 0;
 };
 
 struct MarkovRegionOptions {
   int grid = 100;     ///< N: p, q in {1/N, ..., 1}
   int threads = 1;    ///< rows are split over threads; results are identical for any count
-  /// Bisection stops at this width in p (or q) (the boundary is asked to 1e-10).
+  /// The root search stops at this bracket width in p (or q) (the boundary is asked to 1e-10).
   double boundary_tolerance = 1e-12;
   /// A boundary point is reported only with |rho - 1| below this (else refined or dropped).
   double certify_tolerance = 1e-9;
