@@ -18,6 +18,12 @@ endif()
 option(COVOP_BUILD_TESTS "Build covop's tests" ${COVOP_TOP_LEVEL})
 option(COVOP_WITH_SPECTRA "Use Spectra (Arnoldi) for spectral radii of large operators" ON)
 option(COVOP_WITH_MPI "covop verify splits batches across MPI ranks (Open MPI) when MPI is found" ON)
+# Opt-in: code tuned to this machine's CPU. The large-n operator products are dense matrix
+# products, 2-3x faster with AVX2/FMA than with the x86-64 baseline (SSE2). Off by default:
+# Eigen's object layout depends on the vector width, so every program that links covop's
+# libraries must then be compiled with the same flag (a mismatch crashes), and FMA changes
+# the rounding that some bit-for-bit tests pin down.
+option(COVOP_NATIVE "Compile for this machine's CPU (-march=native)" OFF)
 
 # All dependencies come from Debian packages (scripts/install-deps); nothing is downloaded.
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
@@ -45,6 +51,19 @@ if(COVOP_WITH_MPI)
 endif()
 
 add_compile_options(-Wall -Wextra -Wpedantic)
+if(COVOP_NATIVE)
+  include(CheckCXXCompilerFlag)
+  check_cxx_compiler_flag(-march=native COVOP_HAS_MARCH_NATIVE)
+  if(COVOP_HAS_MARCH_NATIVE)
+    add_compile_options(-march=native)
+    # g++ 12 warns about AVX-512 intrinsics inside Eigen's kernels (a false positive).
+    if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+      add_compile_options(-Wno-maybe-uninitialized)
+    endif()
+  else()
+    message(STATUS "covop: the compiler does not accept -march=native; building for its default target")
+  endif()
+endif()
 # g++ 12 reports false positives inside Eigen's aligned allocator and std::string (PR 105329).
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   add_compile_options(-Wno-use-after-free -Wno-restrict)

@@ -28,6 +28,8 @@
 #include <fstream>
 #include <unistd.h>
 
+#include <Eigen/Eigenvalues>
+
 namespace covop::app {
 namespace {
 
@@ -157,6 +159,30 @@ struct BenchAnalyzeOptions {
 };
 
 /// One timed part of `analyze`: median wall time, the solver's residual and its work.
+/// The dense reference's Perron root, polished: the two-sided Rayleigh quotient
+/// u^T M v / u^T v of the dense right and left Perron vectors (of M and M^T). Its error is
+/// second order in the eigenvector errors, where the eigenvalue the dense QR returns is
+/// first order (eps ||M|| kappa: 1e-10 relative and worse at n = 20 for the seeded
+/// plants, whose operators are strongly non-normal). `slope` receives u^T D v / u^T v,
+/// the derivative of rho along M + t D, when D is given.
+double polished_dense_rho(const Matrix& M, const Matrix* D = nullptr, double* slope = nullptr) {
+  const auto perron = [](const Matrix& X) {
+    Eigen::EigenSolver<Matrix> eig(X, /*computeEigenvectors=*/true);
+    Eigen::Index top = 0;
+    eig.eigenvalues().cwiseAbs().maxCoeff(&top);
+    Vector v = eig.eigenvectors().col(top).real();
+    if (v.norm() < 1e-300) v = eig.eigenvectors().col(top).imag();
+    return std::make_pair(std::abs(eig.eigenvalues()(top)), Vector(v / v.norm()));
+  };
+  const auto [lambda, v] = perron(M);
+  const auto [lambda_left, u] = perron(M.transpose());
+  (void)lambda_left;
+  const double overlap = u.dot(v);
+  if (!(std::abs(overlap) > 1e-12)) return lambda;  // no usable left vector: unpolished
+  if (D && slope) *slope = u.dot(*D * v) / overlap;
+  return u.dot(M * v) / overlap;
+}
+
 struct PartTiming {
   double median_seconds = 0;
   Summary summary;
@@ -254,13 +280,25 @@ void run_bench_analyze(const BenchAnalyzeOptions& o, const GlobalOptions& global
     options.method = lyapunov::CriticalMethod::kPencil;
     options.spectral.dense_max_n = 40;
     dense_critical_p = lyapunov::critical_loss_probability(A, G, options).critical_p;
-    lyapunov::SpectralRadiusOptions dense;
-    dense.dense_max_n = 40;
-    dense_rho = markov ? lyapunov::spectral_radius(lyapunov::MarkovOperator(A, G, p, q), dense).value
-                       : lyapunov::spectral_radius(lyapunov::BernoulliOperator(A, G, p), dense).value;
-    // 1e-9 relative: the dense eigensolve of the n(n+1)/2 form is itself only that good
-    // when the Perron root is ill-conditioned (seen at n = 20, seed 1: 2.8e-10 off, where the
-    // Krylov values are consistent with the slope of rho to 1e-13).
+    // The QZ root polished by Newton steps on the polished dense rho of the dense
+    // T_s = G(x)G + s (A(x)A - G(x)G) (d rho / ds from the left and right Perron vectors).
+    if (*dense_critical_p > 0 && *dense_critical_p < 1) {
+      const Matrix GG = lyapunov::BernoulliOperator(A, G, 0.0).to_dense_svec();
+      const Matrix D = lyapunov::BernoulliOperator(A, G, 1.0).to_dense_svec() - GG;
+      for (int step = 0; step < 3; ++step) {
+        double slope = 0;
+        const double r = polished_dense_rho(GG + *dense_critical_p * D, &D, &slope);
+        if (!(std::abs(slope) > 0) || !std::isfinite(r)) break;
+        const double next = *dense_critical_p - (r - 1.0) / slope;
+        if (!(next > 0 && next < 1) || std::abs(next - *dense_critical_p) > 1e-6 * *dense_critical_p) break;
+        dense_critical_p = next;
+      }
+    }
+    dense_rho = markov ? polished_dense_rho(lyapunov::MarkovOperator(A, G, p, q).to_dense_svec())
+                       : polished_dense_rho(lyapunov::BernoulliOperator(A, G, p).to_dense_svec());
+    // 1e-9 relative: the bar of a reference that is itself only that good when the
+    // Perron root is ill-conditioned (the unpolished dense eigenvalue at n = 20, seed 1,
+    // was 5e-10 off; polished, the two agree to about 1e-13).
     auto difference = [](double a, double b) { return std::abs(a - b) / std::max(std::abs(b), 1e-300); };
     critical_difference = difference(critical_p, *dense_critical_p);
     rho_difference = difference(rho, *dense_rho);

@@ -208,29 +208,16 @@ CriticalProbabilityGradient critical_p_with_gradient(const Matrix& A, const Matr
   const double p = lyapunov::critical_loss_probability(A, G).critical_p;
   out.critical_p = p;
   if (!(p > 0 && p < 1)) return out;
-  const int n = static_cast<int>(A.rows());
-  const Matrix M = lyapunov::BernoulliOperator(A, G, p).to_dense_svec();
-  const Eigen::EigenSolver<Matrix> right(M), left(M.transpose());
-  const auto nearest_one = [](const Eigen::EigenSolver<Matrix>& es, double& gap) {
-    Eigen::Index best = 0;
-    gap = kInfinity;
-    for (Eigen::Index i = 0; i < es.eigenvalues().size(); ++i) {
-      const double d = std::abs(es.eigenvalues()(i) - std::complex<double>(1, 0));
-      if (d < gap) { gap = d; best = i; }
-    }
-    return best;
-  };
-  double gap_r, gap_l;
-  const Eigen::Index ir = nearest_one(right, gap_r), il = nearest_one(left, gap_l);
-  // The Perron root must be simple: the next eigenvalue well away from 1.
-  int near = 0;
-  for (Eigen::Index i = 0; i < right.eigenvalues().size(); ++i)
-    if (std::abs(right.eigenvalues()(i) - std::complex<double>(1, 0)) < 1e-6) ++near;
-  if (near != 1) return out;
-  const Matrix V = lyapunov::smat(Vector(right.eigenvectors().col(ir).real()), n);
-  const Matrix U = lyapunov::smat(Vector(left.eigenvectors().col(il).real()), n);
+  // d rho = <U, dT(V)> / <U, V> from the right and left Perron vectors of T_{p*}
+  // (matrix-free above small n: no n(n+1)/2 matrix is formed).
+  const lyapunov::PerronPair perron = lyapunov::bernoulli_perron_pair(lyapunov::BernoulliOperator(A, G, p));
+  if (!perron.converged || !perron.simple) return out;
+  const Matrix& V = perron.right;
+  const Matrix& U = perron.left;
   const double inner = (U * V).trace();
-  if (std::abs(inner) < 1e-300) return out;
+  // Unit-norm U, V: a tiny overlap is a (nearly) defective Perron root, where the
+  // derivative does not exist.
+  if (!(std::abs(inner) > 1e-10)) return out;
   const double drho_dp = (U * (A * V * A.transpose() - G * V * G.transpose())).trace() / inner;
   if (std::abs(drho_dp) < 1e-300) return out;
   const Matrix drho_dL = -2 * (1 - p) * B.transpose() * U * G * V / inner;

@@ -148,6 +148,33 @@ class MarkovSchurProduct {
   mutable Matrix X_, Y_, closed_, open_;
 };
 
+/// The adjoint of BernoulliSchurProduct under the trace inner product:
+/// Y -> p A^^T Y A^ + (1 - p) T^T Y T.
+class BernoulliSchurAdjoint {
+ public:
+  using Scalar = double;
+  BernoulliSchurAdjoint(const internal::SchurPair& pair, double p) : pair_(pair), p_(p) {}
+  Eigen::Index rows() const { return svec_size(pair_.n()); }
+  Eigen::Index cols() const { return rows(); }
+  int n() const { return pair_.n(); }
+  int blocks() const { return 1; }
+  void perform_op(const double* x, double* y) const {
+    ++applications;
+    smat(x, pair_.n(), X_);
+    W_.noalias() = pair_.A_hat().transpose() * X_;
+    Y_.noalias() = p_ * W_ * pair_.A_hat();
+    W_.noalias() = pair_.T().transpose() * X_;
+    Y_.noalias() += (1.0 - p_) * W_ * pair_.T();
+    internal::svec_lower(Y_, y);
+  }
+  mutable long applications = 0;
+
+ private:
+  const internal::SchurPair& pair_;
+  double p_;
+  mutable Matrix X_, W_, Y_;
+};
+
 /// The adjoint of MarkovSchurProduct under the trace inner product (svec is an isometry,
 /// so this is the transpose of its svec matrix): with T* Y = T^T Y T and A^* Y = A^^T Y A^,
 /// Y_ON' = T*((1-p) Y_ON + p Y_OFF), Y_OFF' = A^*(q Y_ON + (1-q) Y_OFF). Its Perron vector

@@ -261,6 +261,60 @@ SpectralRadius spectral_radius(const SecondMomentOperator& op, const SpectralRad
   return result;
 }
 
+PerronPair bernoulli_perron_pair(const BernoulliOperator& op, const SpectralRadiusOptions& options) {
+  PerronPair out;
+  const int n = op.n();
+  // Unit Frobenius norm, positive trace (svec is an isometry: the vector's norm is ||X||_F).
+  const auto normalize = [](Matrix X) {
+    X = symmetrize(X);
+    const double norm = X.norm();
+    if (norm > 0) X /= (X.trace() < 0 ? -norm : norm);
+    return X;
+  };
+  if (n <= options.dense_max_n || op.svec_dimension() <= 24) {
+    const Matrix M = op.to_dense_svec();
+    const Eigen::EigenSolver<Matrix> right(M), left(M.transpose());
+    if (right.info() != Eigen::Success || left.info() != Eigen::Success) return out;
+    Eigen::Index r = 0, l = 0;
+    right.eigenvalues().cwiseAbs().maxCoeff(&r);
+    left.eigenvalues().cwiseAbs().maxCoeff(&l);
+    const std::complex<double> lambda = right.eigenvalues()(r);
+    if (std::abs(lambda.imag()) > 1e-10 * std::abs(lambda)) return out;
+    out.rho = lambda.real();
+    int near = 0;
+    for (Eigen::Index i = 0; i < right.eigenvalues().size(); ++i)
+      near += std::abs(right.eigenvalues()(i) - lambda) < 1e-6 * std::abs(lambda);
+    out.simple = near == 1;
+    out.right = normalize(smat(Vector(right.eigenvectors().col(r).real()), n));
+    out.left = normalize(smat(Vector(left.eigenvectors().col(l).real()), n));
+    out.converged = true;
+    return out;
+  }
+#ifdef COVOP_WITH_SPECTRA
+  const internal::SchurPair pair(op.A(), op.closed_loop());
+  Vector identity = Vector::Zero(op.svec_dimension());
+  for (int j = 0, k = 0; j < n; k += n - j, ++j) identity(k) = 1.0;
+  Vector v, u;
+  try {
+    const SpectralRadius right =
+        arnoldi_spectral_radius(BernoulliSchurProduct(pair, op.p()), options, &identity, &v);
+    const SpectralRadius left =
+        arnoldi_spectral_radius(internal::BernoulliSchurAdjoint(pair, op.p()), options, &identity, &u);
+    if (!right.summary.converged() || !left.summary.converged() || v.size() != identity.size() ||
+        u.size() != identity.size())
+      return out;
+    out.rho = right.value;
+  } catch (const std::runtime_error&) {
+    return out;
+  }
+  const Matrix& U = pair.U();
+  out.right = normalize(U * smat(v, n) * U.transpose());
+  out.left = normalize(U * smat(u, n) * U.transpose());
+  out.converged = true;
+#endif
+  return out;
+}
+
 namespace {
 
 /// A root c of rho(T_p) = 1 counts as converged when |rho(T_c) - 1| is at most this:

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include "support/matrices.hpp"
+#include "support/random_loops.hpp"
 
 #include <cmath>
 #include <limits>
@@ -136,6 +137,44 @@ TEST(CriticalPGradient, MatchesFiniteDifferences) {
   const Vector analytic = cg.gradient.transpose();
   EXPECT_LT((analytic - numeric).norm(), kFiniteDifference * analytic.norm())
       << analytic.transpose() << " vs " << numeric.transpose();
+}
+
+TEST(CriticalPGradient, MatrixFreeAboveSmallNMatchesFiniteDifferences) {
+  // n = 14 is above the dense limit (12): the Perron pair comes from Arnoldi on the
+  // operator and its adjoint in the Schur basis. Checked against finite differences of
+  // p* itself and the pair against the dense eigensolve forced at n = 14.
+  // A from the benchmarks' generator, two random inputs, the LQR gain for them.
+  const covop::testing::RandomLoop loop = covop::testing::random_loop(14, 1, 5);
+  std::mt19937_64 rng(7);
+  const Matrix Bn = covop::testing::random_matrix(14, 2, rng);
+  const Matrix L0 = dlqr(loop.A, Bn, I(14), I(2)).L;
+  const auto cg = critical_p_with_gradient(loop.A, Bn, L0);
+  ASSERT_GT(cg.critical_p, 0.0);
+  ASSERT_LT(cg.critical_p, 1.0);
+  ASSERT_EQ(cg.gradient.rows(), 2);
+  ASSERT_EQ(cg.gradient.cols(), 14);
+  const ScalarFunction p_star = [&](const Vector& x, Vector*) {
+    return lyapunov::critical_loss_probability(loop.A, loop.A - Bn * Eigen::Map<const Matrix>(x.data(), 2, 14))
+        .critical_p;
+  };
+  const Vector numeric = finite_difference_gradient(p_star, Eigen::Map<const Vector>(L0.data(), 28));
+  const Vector analytic = Eigen::Map<const Vector>(cg.gradient.data(), 28);
+  EXPECT_LT((analytic - numeric).norm(), kFiniteDifference * analytic.norm())
+      << analytic.transpose() << " vs " << numeric.transpose();
+
+  const lyapunov::BernoulliOperator op(loop.A, loop.A - Bn * L0, cg.critical_p);
+  const lyapunov::PerronPair krylov = lyapunov::bernoulli_perron_pair(op);
+  lyapunov::SpectralRadiusOptions dense;
+  dense.dense_max_n = 14;
+  const lyapunov::PerronPair reference = lyapunov::bernoulli_perron_pair(op, dense);
+  ASSERT_TRUE(krylov.converged);
+  ASSERT_TRUE(reference.converged);
+  EXPECT_NEAR(krylov.rho, 1.0, 1e-9);  // T at p* has rho = 1 (p* is polished to 1e-10 or better)
+  EXPECT_NEAR(krylov.rho, reference.rho, 1e-10);
+  // Unit-norm, positive-trace eigenvectors of a simple root: unique, so they agree to the
+  // eigenvector's conditioning (1e-6 leaves room for gap ~1e-3 at tolerance 1e-12).
+  EXPECT_LT((krylov.right - reference.right).norm(), 1e-6);
+  EXPECT_LT((krylov.left - reference.left).norm(), 1e-6);
 }
 
 TEST(SpectralNormGradient, MatchesFiniteDifferences) {

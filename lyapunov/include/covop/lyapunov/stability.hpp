@@ -81,6 +81,25 @@ struct SpectralRadius {
 SpectralRadius spectral_radius(const SecondMomentOperator& op,
                                const SpectralRadiusOptions& options = {});
 
+/// The right and left Perron eigenvectors of T_p (T_p(V) = rho V, T_p*(U) = rho U, with
+/// T_p*(U) = p A^T U A + (1 - p) G^T U G the adjoint under the trace inner product), for
+/// derivatives: d rho = <U, dT(V)> / <U, V> for a simple Perron root. Dense eigensolves
+/// of the n(n+1)/2 form up to options.dense_max_n; above, Arnoldi on the matrix-free
+/// operator and on its adjoint in the Schur basis of G (O(n^3) a product), mapped back to
+/// the original basis. V and U are symmetric, PSD up to rounding, scaled to unit
+/// Frobenius norm with positive trace. `converged` false (and the matrices empty) when
+/// either run fails or the top eigenvalue is not real.
+struct PerronPair {
+  bool converged = false;
+  /// The dense path also checks that rho is a simple eigenvalue (no other within 1e-6 rho);
+  /// false there means the derivative formula does not apply. The Krylov path cannot
+  /// count eigenvalues and leaves it true; a defective root shows as a small <U, V>.
+  bool simple = true;
+  double rho = 0;
+  Matrix right, left;  ///< V and U
+};
+PerronPair bernoulli_perron_pair(const BernoulliOperator& op, const SpectralRadiusOptions& options = {});
+
 /// A maximal interval of loss probabilities with rho(T_p) < 1.
 struct LossInterval {
   double lower = 0;
