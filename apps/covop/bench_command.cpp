@@ -163,9 +163,8 @@ struct BenchAnalyzeOptions {
 /// u^T M v / u^T v of the dense right and left Perron vectors (of M and M^T). Its error is
 /// second order in the eigenvector errors, where the eigenvalue the dense QR returns is
 /// first order (eps ||M|| kappa: 1e-10 relative and worse at n = 20 for the seeded
-/// plants, whose operators are strongly non-normal). `slope` receives u^T D v / u^T v,
-/// the derivative of rho along M + t D, when D is given.
-double polished_dense_rho(const Matrix& M, const Matrix* D = nullptr, double* slope = nullptr) {
+/// plants, whose operators are strongly non-normal).
+double polished_dense_rho(const Matrix& M) {
   const auto perron = [](const Matrix& X) {
     Eigen::EigenSolver<Matrix> eig(X, /*computeEigenvectors=*/true);
     Eigen::Index top = 0;
@@ -179,7 +178,6 @@ double polished_dense_rho(const Matrix& M, const Matrix* D = nullptr, double* sl
   (void)lambda_left;
   const double overlap = u.dot(v);
   if (!(std::abs(overlap) > 1e-12)) return lambda;  // no usable left vector: unpolished
-  if (D && slope) *slope = u.dot(*D * v) / overlap;
   return u.dot(M * v) / overlap;
 }
 
@@ -274,35 +272,27 @@ void run_bench_analyze(const BenchAnalyzeOptions& o, const GlobalOptions& global
 
   // Dense references (O(n^6)): the QZ pencil and the dense eigensolve of the n(n+1)/2 form.
   std::optional<bool> agrees;
-  std::optional<double> dense_critical_p, dense_rho, critical_difference, rho_difference;
+  std::optional<double> dense_critical_p, dense_rho, critical_difference, rho_difference, dense_rho_at_critical;
   if (n <= 40) {
     lyapunov::CriticalProbabilityOptions options;
     options.method = lyapunov::CriticalMethod::kPencil;
     options.spectral.dense_max_n = 40;
     dense_critical_p = lyapunov::critical_loss_probability(A, G, options).critical_p;
-    // The QZ root polished by Newton steps on the polished dense rho of the dense
-    // T_s = G(x)G + s (A(x)A - G(x)G) (d rho / ds from the left and right Perron vectors).
-    if (*dense_critical_p > 0 && *dense_critical_p < 1) {
-      const Matrix GG = lyapunov::BernoulliOperator(A, G, 0.0).to_dense_svec();
-      const Matrix D = lyapunov::BernoulliOperator(A, G, 1.0).to_dense_svec() - GG;
-      for (int step = 0; step < 3; ++step) {
-        double slope = 0;
-        const double r = polished_dense_rho(GG + *dense_critical_p * D, &D, &slope);
-        if (!(std::abs(slope) > 0) || !std::isfinite(r)) break;
-        const double next = *dense_critical_p - (r - 1.0) / slope;
-        if (!(next > 0 && next < 1) || std::abs(next - *dense_critical_p) > 1e-6 * *dense_critical_p) break;
-        dense_critical_p = next;
-      }
-    }
     dense_rho = markov ? polished_dense_rho(lyapunov::MarkovOperator(A, G, p, q).to_dense_svec())
                        : polished_dense_rho(lyapunov::BernoulliOperator(A, G, p).to_dense_svec());
-    // 1e-9 relative: the bar of a reference that is itself only that good when the
-    // Perron root is ill-conditioned (the unpolished dense eigenvalue at n = 20, seed 1,
-    // was 5e-10 off; polished, the two agree to about 1e-13).
+    // Agreement: the same rho to 1e-9 relative, and covop's p* a root by the dense
+    // reference: |rho_dense(T_{p*}) - 1| <= 1e-9 (the polished dense rho at covop's p*),
+    // with the QZ root within 1e-6 relative of it (the same root, not another one).
+    // Roots are not compared to 1e-9 directly: where the Perron root is ill-conditioned
+    // (n = 20, seed 1: the dense rho near p* moves by 4e-10 between p values 5e-17
+    // apart) the QZ root carries that noise divided by the slope of rho.
+    const Matrix at_critical = lyapunov::BernoulliOperator(A, G, critical_p).to_dense_svec();
+    dense_rho_at_critical = polished_dense_rho(at_critical);
     auto difference = [](double a, double b) { return std::abs(a - b) / std::max(std::abs(b), 1e-300); };
     critical_difference = difference(critical_p, *dense_critical_p);
     rho_difference = difference(rho, *dense_rho);
-    agrees = *critical_difference <= 1e-9 && *rho_difference <= 1e-9;
+    agrees = *critical_difference <= 1e-6 && *rho_difference <= 1e-9 &&
+             std::abs(*dense_rho_at_critical - 1.0) <= 1e-9;
   }
 
   if (o.export_problem) {
@@ -338,7 +328,8 @@ void run_bench_analyze(const BenchAnalyzeOptions& o, const GlobalOptions& global
     out["dense_reference"] = {{"critical_p", number_or_null(dense_critical_p, "critical_p")},
                               {"spectral_radius", number_or_null(dense_rho, "spectral_radius")},
                               {"critical_p_relative_difference", number_or_null(critical_difference, "difference")},
-                              {"spectral_radius_relative_difference", number_or_null(rho_difference, "difference")}};
+                              {"spectral_radius_relative_difference", number_or_null(rho_difference, "difference")},
+                              {"spectral_radius_at_critical_p", number_or_null(dense_rho_at_critical, "spectral_radius")}};
     text = out.dump(2) + "\n";
   } else {
     std::ostringstream out;
@@ -358,7 +349,8 @@ void run_bench_analyze(const BenchAnalyzeOptions& o, const GlobalOptions& global
     if (agrees)
       out << "  dense reference: p* = " << format_number(*dense_critical_p, 12) << ", rho = "
           << format_number(*dense_rho, 12) << " (relative differences " << format_number(*critical_difference, 2)
-          << ", " << format_number(*rho_difference, 2) << (*agrees ? ": agrees to 1e-9)" : ": DISAGREES)") << "\n";
+          << ", " << format_number(*rho_difference, 2) << "; dense rho at covop's p* - 1 = "
+          << format_number(*dense_rho_at_critical - 1.0, 2) << (*agrees ? ": agrees)" : ": DISAGREES)") << "\n";
     else
       out << "  dense reference skipped (n > 40: O(n^6))\n";
     out << "  compare: tools/scipy_peer.py (ARPACK + brentq on --export-problem's matrices)\n";
