@@ -92,15 +92,27 @@ class SvecProduct {
   const SecondMomentOperator& op_;
 };
 
-/// T_p = p A(x)A + (1 - p) G(x)G in the Schur basis of G, on svec.
-class BernoulliSchurProduct {
+/// The part of Spectra's operator concept that the Schur-basis operators share: `Blocks`
+/// blocks of svec(n) doubles, the pair, and a count of applications.
+template <int Blocks>
+class SchurOperator {
  public:
   using Scalar = double;
-  BernoulliSchurProduct(const internal::SchurPair& pair, double p) : pair_(pair), p_(p) {}
-  Eigen::Index rows() const { return svec_size(pair_.n()); }
+  explicit SchurOperator(const internal::SchurPair& pair) : pair_(pair) {}
+  Eigen::Index rows() const { return Blocks * svec_size(pair_.n()); }
   Eigen::Index cols() const { return rows(); }
   int n() const { return pair_.n(); }
-  int blocks() const { return 1; }
+  int blocks() const { return Blocks; }
+  mutable long applications = 0;
+
+ protected:
+  const internal::SchurPair& pair_;
+};
+
+/// T_p = p A(x)A + (1 - p) G(x)G in the Schur basis of G, on svec.
+class BernoulliSchurProduct : public SchurOperator<1> {
+ public:
+  BernoulliSchurProduct(const internal::SchurPair& pair, double p) : SchurOperator(pair), p_(p) {}
   void set_p(double p) { p_ = p; }
   void perform_op(const double* x, double* y) const {
     ++applications;
@@ -108,24 +120,17 @@ class BernoulliSchurProduct {
     pair_.congruences_lower(X_, p_, 1.0 - p_, Y_);
     internal::svec_lower(Y_, y);
   }
-  mutable long applications = 0;
 
  private:
-  const internal::SchurPair& pair_;
   double p_;
   mutable Matrix X_, Y_;
 };
 
 /// The Markov mode-coupled operator (markov.hpp) in the Schur basis of G: block 0 = ON,
 /// Q_ON' = (1-p) T Q_ON T^T + q A^ Q_OFF A^^T, Q_OFF' = p T Q_ON T^T + (1-q) A^ Q_OFF A^^T.
-class MarkovSchurProduct {
+class MarkovSchurProduct : public SchurOperator<2> {
  public:
-  using Scalar = double;
-  MarkovSchurProduct(const internal::SchurPair& pair, double p, double q) : pair_(pair), p_(p), q_(q) {}
-  Eigen::Index rows() const { return 2 * svec_size(pair_.n()); }
-  Eigen::Index cols() const { return rows(); }
-  int n() const { return pair_.n(); }
-  int blocks() const { return 2; }
+  MarkovSchurProduct(const internal::SchurPair& pair, double p, double q) : SchurOperator(pair), p_(p), q_(q) {}
   void perform_op(const double* x, double* y) const {
     ++applications;
     const int n = pair_.n();
@@ -140,24 +145,17 @@ class MarkovSchurProduct {
     Y_.triangularView<Eigen::Lower>() = p_ * closed_ + (1.0 - q_) * open_;
     internal::svec_lower(Y_, y + size);
   }
-  mutable long applications = 0;
 
  private:
-  const internal::SchurPair& pair_;
   double p_, q_;
   mutable Matrix X_, Y_, closed_, open_;
 };
 
 /// The adjoint of BernoulliSchurProduct under the trace inner product:
 /// Y -> p A^^T Y A^ + (1 - p) T^T Y T.
-class BernoulliSchurAdjoint {
+class BernoulliSchurAdjoint : public SchurOperator<1> {
  public:
-  using Scalar = double;
-  BernoulliSchurAdjoint(const internal::SchurPair& pair, double p) : pair_(pair), p_(p) {}
-  Eigen::Index rows() const { return svec_size(pair_.n()); }
-  Eigen::Index cols() const { return rows(); }
-  int n() const { return pair_.n(); }
-  int blocks() const { return 1; }
+  BernoulliSchurAdjoint(const internal::SchurPair& pair, double p) : SchurOperator(pair), p_(p) {}
   void perform_op(const double* x, double* y) const {
     ++applications;
     smat(x, pair_.n(), X_);
@@ -167,10 +165,8 @@ class BernoulliSchurAdjoint {
     Y_.noalias() += (1.0 - p_) * W_ * pair_.T();
     internal::svec_lower(Y_, y);
   }
-  mutable long applications = 0;
 
  private:
-  const internal::SchurPair& pair_;
   double p_;
   mutable Matrix X_, W_, Y_;
 };
@@ -179,14 +175,9 @@ class BernoulliSchurAdjoint {
 /// so this is the transpose of its svec matrix): with T* Y = T^T Y T and A^* Y = A^^T Y A^,
 /// Y_ON' = T*((1-p) Y_ON + p Y_OFF), Y_OFF' = A^*(q Y_ON + (1-q) Y_OFF). Its Perron vector
 /// is the left Perron vector of the Markov operator (a PSD pair as well).
-class MarkovSchurAdjoint {
+class MarkovSchurAdjoint : public SchurOperator<2> {
  public:
-  using Scalar = double;
-  MarkovSchurAdjoint(const internal::SchurPair& pair, double p, double q) : pair_(pair), p_(p), q_(q) {}
-  Eigen::Index rows() const { return 2 * svec_size(pair_.n()); }
-  Eigen::Index cols() const { return rows(); }
-  int n() const { return pair_.n(); }
-  int blocks() const { return 2; }
+  MarkovSchurAdjoint(const internal::SchurPair& pair, double p, double q) : SchurOperator(pair), p_(p), q_(q) {}
   void perform_op(const double* x, double* y) const {
     ++applications;
     const int n = pair_.n();
@@ -202,10 +193,8 @@ class MarkovSchurAdjoint {
     Y_.noalias() = W_ * pair_.A_hat();
     internal::svec_lower(Y_, y + size);
   }
-  mutable long applications = 0;
 
  private:
-  const internal::SchurPair& pair_;
   double p_, q_;
   mutable Matrix on_, off_, X_, W_, Y_;
 };
