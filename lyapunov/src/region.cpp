@@ -215,13 +215,17 @@ double MarkovPerronSolver::matrix_free_radius(double p, double q) {
   Vector perron;
   const SpectralRadius r =
       krylov_->run(p, q, start, kWarmTolerance, warm_ ? kWarmSubspace : kColdSubspace, &perron, applications_);
-  // Accepted only with the cone certificate (a positive definite Perron vector); its
-  // eigenvector then seeds the next point.
-  if (r.summary.converged() && r.summary.relative_residual <= internal::kEigenpairResidual && r.lower &&
-      perron.size() == start.size()) {
-    v_ = perron;
+  // A converged run with an accurate eigenpair gives rho: Arnoldi resolves the largest
+  // modulus, whichever eigenvector carries it. A real top eigenvector seeds the next point
+  // (its blocks need not be numerically definite: on nearly reducible maps the Perron
+  // vector's smallest eigenvalues are ~1e-10 of its norm, below rounding; certification
+  // of boundary points is separate, see certify).
+  if (r.summary.converged() && r.summary.relative_residual <= internal::kEigenpairResidual && r.value >= 0) {
+    if (perron.size() == start.size()) {
+      v_ = perron;
+      warm_ = true;
+    }
     lambda_ = r.value;
-    warm_ = true;
     return r.value;
   }
 #endif

@@ -50,9 +50,11 @@
 //   * Larger plants: the dense matrix (and its O(n^6) eigensolve) is never formed.
 //     Arnoldi (Spectra) runs on the matrix-free mode-coupled operator in the real Schur
 //     basis of A - BL (O(n^3) an application), started from the neighbour's Perron vector
-//     (the identity pair when cold); a root is accepted only with a Collatz-Wielandt
-//     bracket from its positive definite eigenvector, otherwise the safeguarded
-//     spectral_radius (stability.hpp) decides. The edges p = 0 and q = 0 are block
+//     (the identity pair when cold); a converged run whose eigenpair residual is below
+//     1e-8 gives rho (the largest modulus), otherwise the safeguarded spectral_radius
+//     (stability.hpp) decides. (A positive definite eigenvector is not required there:
+//     on nearly reducible maps the Perron vector's smallest eigenvalues are below
+//     rounding; boundary points are certified separately.) The edges p = 0 and q = 0 are block
 //     triangular and take their closed forms, max(rho(G)^2, (1 - q) rho(A)^2) and
 //     max((1 - p) rho(G)^2, rho(A)^2), with the degenerate bracket [rho, rho]. The
 //     "dense" reference of the certification is then a cold Arnoldi run at a tighter
