@@ -174,8 +174,7 @@ double polished_dense_rho(const Matrix& M) {
     return std::make_pair(std::abs(eig.eigenvalues()(top)), Vector(v / v.norm()));
   };
   const auto [lambda, v] = perron(M);
-  const auto [lambda_left, u] = perron(M.transpose());
-  (void)lambda_left;
+  const Vector u = perron(M.transpose()).second;
   const double overlap = u.dot(v);
   if (!(std::abs(overlap) > 1e-12)) return lambda;  // no usable left vector: unpolished
   return u.dot(M * v) / overlap;

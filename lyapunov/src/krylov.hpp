@@ -33,6 +33,17 @@ namespace covop::lyapunov::internal {
 /// An Arnoldi eigenpair counts as accurate when ||T v - lambda v|| <= this * |lambda| ||v||.
 constexpr double kEigenpairResidual = 1e-8;
 
+/// The identity in each of `blocks` blocks, as stacked svec vectors (in any orthonormal
+/// basis, the Schur basis included): inside the cone, so it has a positive component along
+/// the Perron vector; Arnoldi runs start there when cold.
+inline Vector svec_identity(int n, int blocks) {
+  const int size = svec_size(n);
+  Vector v = Vector::Zero(blocks * size);
+  for (int b = 0; b < blocks; ++b)
+    for (int j = 0, k = b * size; j < n; k += n - j, ++j) v(k) = 1.0;
+  return v;
+}
+
 /// Collatz-Wielandt bracket of a positive map from a candidate Perron vector V (stacked
 /// svec blocks) and its image TV: with every block V_j positive definite, lo V <= T(V) <=
 /// hi V in the Loewner order for lo, hi the extreme eigenvalues of V_j^{-1/2} T(V)_j

@@ -37,15 +37,8 @@ struct MarkovPerronSolver::Krylov {
     if (q == 0.0) return std::max((1.0 - p) * rho_G2, rho_A2);
     return std::nullopt;
   }
-  /// The identity in both blocks (svec, Schur basis): inside the cone, so it has a
-  /// positive component along the Perron vector.
-  Vector identity() const {
-    const int n = pair.n(), size = svec_size(n);
-    Vector v = Vector::Zero(2 * size);
-    for (int b = 0; b < 2; ++b)
-      for (int j = 0, k = b * size; j < n; k += n - j, ++j) v(k) = 1.0;
-    return v;
-  }
+  /// The identity pair (svec, Schur basis): the cold start.
+  Vector identity() const { return internal::svec_identity(pair.n(), 2); }
 #ifdef COVOP_WITH_SPECTRA
   /// One Arnoldi run of `product` from `start`; the result carries a bracket only when
   /// the Perron vector is positive definite in both blocks.
@@ -93,6 +86,8 @@ MarkovPerronSolver::MarkovPerronSolver(const Matrix& A, const Matrix& closed_loo
 }
 
 MarkovPerronSolver::~MarkovPerronSolver() = default;
+
+Vector MarkovPerronSolver::start_vector() const { return warm_ ? v_ : krylov_->identity(); }
 MarkovPerronSolver::MarkovPerronSolver(MarkovPerronSolver&&) noexcept = default;
 MarkovPerronSolver& MarkovPerronSolver::operator=(MarkovPerronSolver&&) noexcept = default;
 
@@ -132,7 +127,7 @@ double MarkovPerronSolver::dense_spectral_radius(double p, double q, bool transp
   if (krylov_ && !transposed) {
     if (const auto exact = krylov_->closed_form(p, q)) return *exact;
 #ifdef COVOP_WITH_SPECTRA
-    const Vector start = warm_ ? v_ : krylov_->identity();
+    const Vector start = start_vector();
     const SpectralRadius r = krylov_->run(p, q, start, kReferenceTolerance, kColdSubspace, nullptr, applications_);
     if (r.summary.converged() && r.summary.relative_residual <= internal::kEigenpairResidual) return r.value;
 #endif
@@ -150,7 +145,7 @@ std::optional<std::pair<double, double>> MarkovPerronSolver::perron_bracket(doub
   if (krylov_) {
     if (const auto exact = krylov_->closed_form(p, q)) return std::make_pair(*exact, *exact);
 #ifdef COVOP_WITH_SPECTRA
-    const Vector start = warm_ ? v_ : krylov_->identity();
+    const Vector start = start_vector();
     const SpectralRadius r = krylov_->run(p, q, start, kReferenceTolerance, kColdSubspace, nullptr, applications_);
     if (r.summary.converged() && r.lower && r.upper) return std::make_pair(*r.lower, *r.upper);
 #endif
@@ -177,7 +172,7 @@ bool MarkovPerronSolver::certify(double p, double q, double tolerance) const {
   }
   if (const auto exact = krylov_->closed_form(p, q)) return std::abs(*exact - 1.0) <= tolerance;
 #ifdef COVOP_WITH_SPECTRA
-  const Vector start = warm_ ? v_ : krylov_->identity();
+  const Vector start = start_vector();
   Vector v;
   const SpectralRadius right = krylov_->run(p, q, start, kReferenceTolerance, kColdSubspace, &v, applications_);
   if (!right.summary.converged() || v.size() != start.size()) return false;
@@ -211,7 +206,7 @@ bool MarkovPerronSolver::certify(double p, double q, double tolerance) const {
 double MarkovPerronSolver::matrix_free_radius(double p, double q) {
   if (const auto exact = krylov_->closed_form(p, q)) return *exact;  // warm state kept
 #ifdef COVOP_WITH_SPECTRA
-  const Vector start = warm_ ? v_ : krylov_->identity();
+  const Vector start = start_vector();
   Vector perron;
   const SpectralRadius r =
       krylov_->run(p, q, start, kWarmTolerance, warm_ ? kWarmSubspace : kColdSubspace, &perron, applications_);

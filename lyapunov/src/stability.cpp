@@ -220,16 +220,7 @@ SpectralRadius spectral_radius(const SecondMomentOperator& op, const SpectralRad
     result = dense_spectral_radius(op);
   } else {
 #ifdef COVOP_WITH_SPECTRA
-    const int n = op.n();
-    // The identity (stacked over the blocks) starts the run inside the cone.
-    Vector identity = Vector::Zero(op.svec_dimension());
-    for (int b = 0; b < op.blocks(); ++b) {
-      int k = b * svec_size(n);
-      for (int j = 0; j < n; ++j) {
-        identity(k) = 1.0;
-        k += n - j;
-      }
-    }
+    const Vector identity = internal::svec_identity(op.n(), op.blocks());
     try {
       if (const auto* b = dynamic_cast<const BernoulliOperator*>(&op)) {
         const internal::SchurPair pair(b->A(), b->closed_loop());
@@ -292,8 +283,7 @@ PerronPair bernoulli_perron_pair(const BernoulliOperator& op, const SpectralRadi
   }
 #ifdef COVOP_WITH_SPECTRA
   const internal::SchurPair pair(op.A(), op.closed_loop());
-  Vector identity = Vector::Zero(op.svec_dimension());
-  for (int j = 0, k = 0; j < n; k += n - j, ++j) identity(k) = 1.0;
+  const Vector identity = internal::svec_identity(n, 1);
   Vector v, u;
   try {
     const SpectralRadius right =
@@ -347,10 +337,7 @@ class RhoEvaluator {
         if (!pair_) pair_ = std::make_unique<internal::SchurPair>(A_, G_);
         const BernoulliSchurProduct product(*pair_, s);
         Vector start = warm_;
-        if (start.size() != product.rows()) {
-          start = Vector::Zero(product.rows());
-          for (int j = 0, k = 0; j < op.n(); k += op.n() - j, ++j) start(k) = 1.0;
-        }
+        if (start.size() != product.rows()) start = internal::svec_identity(op.n(), 1);
         r = arnoldi_spectral_radius(product, options_, &start, &warm_);
         applications_ += product.applications;
       } catch (const std::runtime_error& error) {

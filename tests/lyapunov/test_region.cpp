@@ -816,7 +816,8 @@ TEST(RegionMatrixFree, CertifyAcceptsCrossingsOnly) {
   ASSERT_FALSE(r.boundary.empty());
   MarkovPerronSolver solver(loop.A, loop.G);
   for (const BoundaryPoint& b : r.boundary) EXPECT_TRUE(solver.certify(b.p, b.q, kBoundaryRho)) << b.p << ", " << b.q;
-  // Grid points are at least 1e-3 away from 1 here (checked), so none may be certified.
+  // Grid points with |rho - 1| > 1e-3 (a million times the tolerance) must not be
+  // certified; at least one such point must exist for the check to mean anything.
   int checked = 0;
   for (int i = 0; i < options.grid; ++i)
     for (int j = 0; j < options.grid; ++j)

@@ -121,6 +121,8 @@ class MarkovPerronSolver {
   struct Krylov;  ///< the matrix-free state (region.cpp)
   double dense(const Matrix& M);
   double matrix_free_radius(double p, double q);
+  /// Matrix-free: the last Perron vector when warm, the identity pair when cold.
+  Vector start_vector() const;
   Matrix assemble(double p, double q) const;
   Matrix A_, G_;    ///< kept for the safeguarded fallback of the matrix-free mode
   Matrix MG_, MA_;  ///< svec forms of P -> G P G^T and P -> A P A^T (dense mode only)
