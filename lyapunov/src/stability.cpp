@@ -109,6 +109,12 @@ std::optional<SpectralRadius> closed_form(const SecondMomentOperator& op) {
   return std::nullopt;
 }
 
+/// Whether the dense eigensolve of the svec form is the path (small n, or an operator so
+/// small that Arnoldi's subspace would not fit: svec dimension <= 24).
+bool dense_path(const SecondMomentOperator& op, const SpectralRadiusOptions& options) {
+  return op.n() <= options.dense_max_n || op.svec_dimension() <= 24;
+}
+
 SpectralRadius dense_spectral_radius(const SecondMomentOperator& op) {
   SpectralRadius result;
   result.summary.method_used = "dense";
@@ -213,7 +219,7 @@ SpectralRadius fallback(const SecondMomentOperator& op, const SpectralRadiusOpti
 SpectralRadius spectral_radius(const SecondMomentOperator& op, const SpectralRadiusOptions& options) {
   const auto start = Clock::now();
   SpectralRadius result;
-  const bool dense = op.n() <= options.dense_max_n || op.svec_dimension() <= 24;
+  const bool dense = dense_path(op, options);
   if (auto exact = closed_form(op)) {
     result = *exact;
   } else if (dense) {
@@ -262,7 +268,7 @@ PerronPair bernoulli_perron_pair(const BernoulliOperator& op, const SpectralRadi
     if (norm > 0) X /= (X.trace() < 0 ? -norm : norm);
     return X;
   };
-  if (n <= options.dense_max_n || op.svec_dimension() <= 24) {
+  if (dense_path(op, options)) {
     const Matrix M = op.to_dense_svec();
     const Eigen::EigenSolver<Matrix> right(M), left(M.transpose());
     if (right.info() != Eigen::Success || left.info() != Eigen::Success) return out;
@@ -325,7 +331,7 @@ class RhoEvaluator {
     if (const auto it = memo_.find(s); it != memo_.end()) return it->second;
     ++evaluations_;
     const BernoulliOperator op(A_, G_, s);
-    const bool small = op.n() <= options_.dense_max_n || op.svec_dimension() <= 24;
+    const bool small = dense_path(op, options_);
     SpectralRadius r;
     if (auto exact = closed_form(op)) {
       r = *exact;
