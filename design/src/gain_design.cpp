@@ -66,10 +66,6 @@ Matrix deadbeat_gain(const Matrix& A, const Matrix& B) {
 /// recomputed for the winner; ~4x fewer p_bar evaluations.
 constexpr double kOptimisationAreaTolerance = 1e-5;
 
-double markov_rho(const Matrix& A, const Matrix& G, double p, double q) {
-  return lyapunov::spectral_radius(lyapunov::MarkovOperator(A, G, p, q)).value;
-}
-
 /// Bernoulli objective of max-loss-tolerance, minimised: -p*(L) when G is Schur, else
 /// rho(G)^2 - 1 >= 0 (a slope toward stability where p* is flat at 0).
 double negative_tolerance(const Matrix& A, const Matrix& B, const Matrix& L) {
@@ -227,47 +223,7 @@ CriticalProbabilityGradient critical_p_with_gradient(const Matrix& A, const Matr
 
 double markov_critical_p(const Matrix& A, const Matrix& closed_loop, double q) {
   if (!(q >= 0 && q <= 1)) throw std::invalid_argument("markov_critical_p: q must be in [0, 1]");
-  const Matrix M0 = lyapunov::MarkovOperator(A, closed_loop, 0, q).to_dense_svec();
-  const Matrix M1 = lyapunov::MarkovOperator(A, closed_loop, 1, q).to_dense_svec() - M0;
-  // rho(M0 + p M1) = 1 needs 1 to be an eigenvalue: (I - M0) v = p M1 v.
-  const Eigen::GeneralizedEigenSolver<Matrix> pencil(Matrix::Identity(M0.rows(), M0.cols()) - M0, M1, false);
-  std::vector<double> candidates;
-  for (Eigen::Index i = 0; i < pencil.alphas().size(); ++i) {
-    const std::complex<double> alpha = pencil.alphas()(i);
-    const double beta = pencil.betas()(i);
-    if (std::abs(beta) < 1e-300 || std::abs(alpha.imag()) > 1e-9 * std::max(1.0, std::abs(alpha))) continue;
-    const double c = alpha.real() / beta;
-    if (c > 0 && c < 1) candidates.push_back(c);
-  }
-  std::sort(candidates.begin(), candidates.end());
-  // The pencil's roots can be inaccurate (badly scaled operators): the returned root is
-  // polished on rho itself, between the stable midpoint below it and the unstable one above.
-  const auto polish = [&](double root, double stable_point, double unstable_point) {
-    const auto f = [&](double p) { return markov_rho(A, closed_loop, p, q) - 1; };
-    double f_root = f(root);
-    if (std::abs(f_root) <= 1e-10) return root;
-    double lo = stable_point, hi = unstable_point;
-    if (f_root < 0) lo = root; else hi = root;
-    if (!(f(lo) < 0 && f(hi) >= 0)) return root;  // no bracket: keep the candidate
-    for (int it = 0; it < 200 && hi - lo > 4 * std::numeric_limits<double>::epsilon() * hi; ++it) {
-      const double mid = 0.5 * (lo + hi);
-      (f(mid) < 0 ? lo : hi) = mid;
-    }
-    return lo;  // the largest point known to be stable
-  };
-  // The first interval between candidates whose interior is unstable starts at p_bar.
-  double lower = 0, below = 0;
-  if (markov_rho(A, closed_loop, 0, q) >= 1) return 0;
-  for (const double c : candidates) {
-    if (c - lower < 1e-14) continue;
-    const double mid = 0.5 * (lower + c);
-    if (markov_rho(A, closed_loop, mid, q) >= 1) return lower == 0 ? 0.0 : polish(lower, below, mid);
-    below = mid;
-    lower = c;
-  }
-  const double mid = 0.5 * (lower + 1);
-  if (markov_rho(A, closed_loop, mid, q) >= 1) return lower == 0 ? 0.0 : polish(lower, below, mid);
-  return markov_rho(A, closed_loop, 1, q) < 1 ? 1.0 : (candidates.empty() ? 1.0 : std::max(lower, candidates.back()));
+  return lyapunov::markov_critical_probability(A, closed_loop, q).critical_p;
 }
 
 namespace {
@@ -599,8 +555,9 @@ DesignResult design_gain(const DesignProblem& problem, const DesignOptions& opti
       };
       add_constraints(polish);
       // Markov areas cost ~100 boundary solves each: a smaller budget per start and stage
-      // (two stages of 150: the single stage of 300 this replaced).
-      if (!bernoulli) nl.max_evaluations = std::min(options.max_evaluations, 150);
+      // (two stages of 250; 150 stopped the example two-input Markov design short of
+      // COBYLA's tolerance at an unchanged optimum).
+      if (!bernoulli) nl.max_evaluations = std::min(options.max_evaluations, 250);
       // The value no gain can beat: Elia's supremum (one input), the Riccati bracket's
       // upper end, or 1/rho(A)^2 — which also bounds the Markov area, since p_bar = 0
       // for q < 1 - 1/rho(A)^2 and p_bar <= 1.

@@ -20,6 +20,7 @@
 #include "covop/core/linalg.hpp"
 #include "covop/lyapunov/markov.hpp"
 #include "krylov.hpp"
+#include "roots.hpp"
 #include "schur_pair.hpp"
 
 namespace covop::lyapunov {
@@ -29,6 +30,7 @@ using internal::cone_bracket;
 using internal::kEigenpairResidual;
 #ifdef COVOP_WITH_SPECTRA
 using internal::arnoldi;
+using internal::illinois_update;
 using internal::arnoldi_spectral_radius;
 using internal::BernoulliSchurProduct;
 using internal::MarkovSchurProduct;
@@ -383,26 +385,6 @@ class RhoEvaluator {
   int evaluations_ = 0;
   long applications_ = 0;
 };
-
-/// One Illinois (modified regula falsi) update of a bracket [lo, hi] of a sign change of f,
-/// given f(mid) = f_mid: the end on f_mid's side moves to mid, and when the same end moves
-/// twice running the other end's value is halved, so the next secant point is pulled
-/// towards it (superlinear where f is smooth, never stuck on one side). `side` remembers
-/// which end moved last (-1: lo, 1: hi, 0: none yet).
-void illinois_update(double mid, double f_mid, double& lo, double& f_lo, double& hi, double& f_hi,
-                     int& side) {
-  if ((f_mid < 0.0) == (f_lo < 0.0)) {
-    lo = mid;
-    f_lo = f_mid;
-    if (side == -1) f_hi *= 0.5;
-    side = -1;
-  } else {
-    hi = mid;
-    f_hi = f_mid;
-    if (side == 1) f_lo *= 0.5;
-    side = 1;
-  }
-}
 
 /// Polishes a candidate root c of f(p) = rho(T_p) - 1 that lies between its neighbouring
 /// candidates `left` < c < `right`. The pencil's eigenvalues can be far off when A (x) A

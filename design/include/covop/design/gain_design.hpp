@@ -77,8 +77,8 @@ struct CriticalProbabilityGradient {
 CriticalProbabilityGradient critical_p_with_gradient(const Matrix& A, const Matrix& B, const Matrix& L);
 
 /// Markov: p_bar(q) = sup{p : rho(A_markov(s, q)) < 1 for all s <= p} for one q in
-/// [0, 1] (exact, from the pencil of the affine family p -> A_markov(p, q), candidates
-/// verified between), and the region's area int_0^1 p_bar(q) dq by adaptive Simpson
+/// [0, 1] (exact: lyapunov::markov_critical_probability, the pencil of the affine family
+/// p -> A_markov(p, q), dense for small n and matrix-free Krylov above), and the region's area int_0^1 p_bar(q) dq by adaptive Simpson
 /// quadrature to absolute `tolerance` on [q0, 1], q0 = 1 - 1/rho(A)^2 (p_bar = 0 below:
 /// the OFF mode alone diverges). p_bar typically rises from 0 to 1 over a narrow band of
 /// q with kinks at both ends, which a fixed rule steps over; the adaptive rule refines

@@ -70,6 +70,47 @@ MarkovSteadyState markov_steady_state(const MarkovOperator& op, const Matrix& W)
 std::vector<Matrix> markov_transient(const MarkovOperator& op, const Matrix& W, const Matrix& P0,
                                      double pi0, int steps);
 
+/// The exact Markov boundary along p at a fixed recovery probability q:
+///     p_bar(q) = sup{p' in [0, 1] : rho(A_markov(p, q)) < 1 for every p in [0, p')},
+/// 0 when p = 0 is already unstable (rho(G) >= 1 or (1 - q) rho(A)^2 >= 1: at p = 0 the
+/// map is block triangular with rho = max(rho(G)^2, (1 - q) rho(A)^2)), 1 when no
+/// p < 1 is unstable.
+///
+/// Method. Eliminating Q_OFF = p S_A G(x)G Q_ON, S_A = (I - (1-q) A(x)A)^{-1}, from the
+/// eigenvalue-1 equations of the Markov operator leaves the pencil
+///     (I - G(x)G) Q_ON = p (q A(x)A S_A - I) G(x)G Q_ON,
+/// so 1 is an eigenvalue of A_markov(p, q) iff 1/p is an eigenvalue of
+/// K = (I - G(x)G)^{-1} (q A(x)A S_A - I) G(x)G on n(n+1)/2 unknowns. Every p with
+/// rho(A_markov(p, q)) = 1 is such a root (the Perron root is an eigenvalue), and rho >= 1
+/// at every root, so p_bar is the smallest root in (0, 1) where rho is 1 (the first
+/// unstable stretch starts there). "pencil" (n <= dense_max_n): the dense
+/// 2 n(n+1)/2 generalized eigenproblem by QZ, the small-n reference. "pencil-krylov"
+/// (above): Arnoldi on K, applied matrix-free in the Schur bases of G and A (two Stein
+/// solves and four congruences, O(n^3)), for its eigenvalues of largest real part,
+/// widened until the largest real one is found or every real part left is below 1. The
+/// smallest root is accepted outright when the cone bracket of its eigenvector pair
+/// (Q_ON, Q_OFF) puts rho within 1e-10 of 1; otherwise candidates are checked in order
+/// by rho between them and the answer polished on rho (Illinois regula falsi).
+/// "bisection" (the fallback, or asked for): a scan of rho on scan_points + 1 points and
+/// Illinois on the first sign change (a narrow unstable stretch between grid points can
+/// be missed; the message says so).
+struct MarkovCriticalProbability {
+  double critical_p = 0;
+  /// Roots p in (0, 1) of the pencil that were resolved (the Krylov run stops at the
+  /// first accepted one), sorted.
+  std::vector<double> candidates;
+  /// |rho(A_markov(p_bar, q)) - 1| <= 1e-10 shown (cone bracket or a rho evaluation);
+  /// true as well for p_bar = 0 or 1 decided by the closed forms at the ends.
+  bool certified = false;
+  /// method_used: "closed-form" | "pencil" | "pencil-krylov" | "bisection";
+  /// relative_residual: |rho(p_bar) - 1| where it was evaluated inside (0, 1) (0 when the
+  /// cone bracket certified it; -1 at the ends); iterations: rho evaluations;
+  /// operator_applications and stein_solves: the pencil's Krylov run.
+  Summary summary;
+};
+MarkovCriticalProbability markov_critical_probability(const Matrix& A, const Matrix& closed_loop, double q,
+                                                      const CriticalProbabilityOptions& options = {});
+
 /// Exact scalar test (DESIGN.md 2.2), c = alpha - b l:
 /// (1-p) c^2 < 1, (1-q) alpha^2 < 1 and (1 - (1-p) c^2)(1 - (1-q) alpha^2) > p q c^2 alpha^2.
 /// Lemmas 5 and 14 (exact): the covariance conditioned on a realised switch sequence,
