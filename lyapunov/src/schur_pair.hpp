@@ -34,6 +34,7 @@ class SchurPair {
   /// The lower triangle of Y = a A_hat X A_hat^T + g T X T^T for symmetric X (full
   /// storage); Y's strict upper triangle is left unspecified. Either weight may be 0
   /// (that congruence is then skipped). About 3 n^3 flops per congruence.
+  /// With the AVX2/FMA kernels (simd_gemm.hpp) the products run on zero-padded copies.
   void congruences_lower(const Matrix& X, double a, double g, Matrix& Y) const;
   /// The lower triangle of Y = A_hat X A_hat^T (g = 0) or T X T^T (a = 0), for one of them.
   void congruence_A_lower(const Matrix& X, Matrix& Y) const { congruences_lower(X, 1.0, 0.0, Y); }
@@ -46,9 +47,13 @@ class SchurPair {
   void stein_solve(Matrix& Y) const;
 
  private:
+  void congruences_lower_simd(const Matrix& X, double a, double g, Matrix& Y) const;
+
   SteinSchurSolver stein_;
   Matrix A_hat_;
   mutable Matrix work_;
+  /// The kernels' zero-padded operands (built on first use) and workspaces.
+  mutable Matrix A_pad_, T_pad_, X_pad_, W_pad_, Y_pad_;
   mutable long congruences_ = 0;
   mutable long stein_solves_ = 0;
 };
