@@ -38,7 +38,7 @@ double dense_rho(const Matrix& A, const Matrix& G, double p, double q) {
 // several recovery probabilities: the Krylov boundary equals the dense pencil's to 1e-10
 // relative, is certified, and rho there is 1 to 1e-9 by the dense eigensolve.
 TEST(MarkovCritical, KrylovMatchesTheDensePencil) {
-  for (const int n : {5, 10, 16}) {
+  for (const int n : {5, 10, 20}) {
     for (const int m : {1, 2}) {
       const RandomLoop loop = random_loop(n, m, 100 + 7 * n + m);
       for (const double q : {0.45, 0.6, 0.9, 1.0}) {
