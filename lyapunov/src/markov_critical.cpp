@@ -27,9 +27,6 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-/// A root c counts as a boundary point when |rho(c) - 1| is at most this (as for the
-/// Bernoulli p*, stability.cpp).
-constexpr double kRootResidual = 1e-10;
 /// A Ritz value is real when its imaginary part is below this relative to its modulus
 /// (a real double root's two copies split by about sqrt(eps)).
 constexpr double kRealRoot = 1e-7;
@@ -59,107 +56,10 @@ class LineRho {
   int evaluations_ = 0;
 };
 
-struct Outcome {
-  double p = 0;
-  double residual = -1;  ///< |rho(p) - 1| where evaluated inside (0, 1)
-  bool certified = false;
-  std::string message;
-};
-
-/// Closes the root of rho - 1 next to a candidate `root` in [stable, unstable] (rho < 1 at
-/// `stable`, >= 1 at `unstable`): the candidate itself when |rho - 1| <= kRootResidual
-/// there, else Illinois regula falsi with a bisection step every fourth step.
-Outcome polish(LineRho& rho, double root, double stable, double unstable) {
-  Outcome out;
-  const double f_root = rho(root) - 1;
-  if (root > 0 && std::abs(f_root) <= kRootResidual) return Outcome{root, std::abs(f_root), true, ""};
-  double lo = stable, hi = unstable;
-  if (root > stable && root < unstable) (f_root < 0 ? lo : hi) = root;
-  double f_lo = lo == root ? f_root : rho(lo) - 1, f_hi = hi == root ? f_root : rho(hi) - 1;
-  if (!(f_lo < 0 && f_hi >= 0)) {
-    // No sign change to close (rho touches 1 at the candidate): keep it, unverified.
-    out.p = root;
-    out.residual = root > 0 ? std::abs(f_root) : -1;
-    out.message = "rho - 1 has no sign change beside the candidate root (a tangency): kept unverified";
-    return out;
-  }
-  int side = 0;
-  for (int step = 0; step < 200 && hi - lo > 4 * std::numeric_limits<double>::epsilon() * hi; ++step) {
-    double mid = (lo * f_hi - hi * f_lo) / (f_hi - f_lo);
-    if (!(mid > lo && mid < hi) || step % 4 == 3) mid = 0.5 * (lo + hi);  // a bisection step now and then
-    const double f_mid = rho(mid) - 1;
-    if (std::abs(f_mid) <= kRootResidual * 1e-3 || f_mid == 0.0) {
-      lo = hi = mid;
-      f_lo = f_hi = f_mid;
-      break;
-    }
-    internal::illinois_update(mid, f_mid, lo, f_lo, hi, f_hi, side);
-  }
-  const bool pick_lo = std::abs(f_lo) <= std::abs(f_hi);
-  out.p = pick_lo ? lo : hi;
-  out.residual = std::abs(pick_lo ? f_lo : f_hi);
-  out.certified = out.residual <= kRootResidual;
-  if (!out.certified) {
-    char buffer[160];
-    std::snprintf(buffer, sizeof buffer, "the root search ended at |rho - 1| = %.2e", out.residual);
-    out.message = buffer;
-  }
-  return out;
-}
-
-/// The first unstable stretch from sorted candidate roots: between consecutive roots the
-/// sign of rho - 1 is constant, so one evaluation at each midpoint decides, and the root
-/// before the first unstable midpoint is polished on rho. A stretch that turns out
-/// unstable with no candidate at its start (a root the candidate list missed) is closed
-/// by the same root search, between the last stable point and the unstable one.
-Outcome first_unstable(LineRho& rho, const std::vector<double>& candidates) {
-  double lower = 0, below = 0;
-  for (const double c : candidates) {
-    if (c - lower < 1e-14) continue;
-    const double mid = 0.5 * (lower + c);
-    if (rho(mid) >= 1) return polish(rho, lower, below, mid);
-    below = mid;
-    lower = c;
-  }
-  const double mid = 0.5 * (lower + 1);
-  if (rho(mid) >= 1) return polish(rho, lower, below, mid);
-  if (rho(1) < 1) return Outcome{1.0, -1, true, ""};
-  return polish(rho, 1.0, mid, 1.0);
-}
-
-/// The bisection fallback: rho on a grid, then the root search on the first sign change.
-Outcome scan(LineRho& rho, int points) {
-  double previous = 0;
-  for (int i = 1; i <= points; ++i) {
-    const double p = double(i) / points;
-    if (rho(p) >= 1) {
-      Outcome out = polish(rho, previous, previous, p);
-      out.message += std::string(out.message.empty() ? "" : "; ") + "grid scan of " +
-                     std::to_string(points) + " steps (a narrow unstable stretch between grid points is missed)";
-      return out;
-    }
-    previous = p;
-  }
-  return Outcome{1.0, -1, true, "grid scan of " + std::to_string(points) + " steps found no unstable p"};
-}
-
 std::vector<double> dense_candidates(const Matrix& A, const Matrix& G, double q, bool& ok) {
   const Matrix M0 = MarkovOperator(A, G, 0, q).to_dense_svec();
   const Matrix M1 = MarkovOperator(A, G, 1, q).to_dense_svec() - M0;
-  // rho(M0 + p M1) = 1 needs 1 to be an eigenvalue: (I - M0) v = p M1 v.
-  const Eigen::GeneralizedEigenSolver<Matrix> pencil(Matrix::Identity(M0.rows(), M0.cols()) - M0, M1, false);
-  ok = pencil.info() == Eigen::Success;
-  std::vector<double> candidates;
-  if (!ok) return candidates;
-  for (Eigen::Index i = 0; i < pencil.alphas().size(); ++i) {
-    const std::complex<double> alpha = pencil.alphas()(i);
-    const double beta = pencil.betas()(i);
-    if (std::abs(beta) < 1e-300 || std::abs(alpha.imag()) > 1e-9 * std::max(1.0, std::abs(alpha))) continue;
-    const double c = alpha.real() / beta;
-    if (c > 0 && c < 1) candidates.push_back(c);
-  }
-  std::sort(candidates.begin(), candidates.end());
-  return candidates;
+  return internal::affine_pencil_roots(M0, M1, ok);
 }
 
 #ifdef COVOP_WITH_SPECTRA
@@ -252,7 +152,7 @@ MarkovCriticalProbability markov_critical_probability(const Matrix& A, const Mat
                   rho_G >= 1 ? "rho(G) >= 1: unstable at p = 0" : "(1 - q) rho(A)^2 >= 1: the OFF mode alone diverges");
   }
   LineRho rho(A, closed_loop, q, n > options.spectral.dense_max_n, options.spectral);
-  const auto take = [&](const Outcome& outcome, const char* method, std::string note) {
+  const auto take = [&](const internal::RootOutcome& outcome, const char* method, std::string note) {
     result.critical_p = outcome.p;
     result.certified = outcome.certified;
     result.summary.relative_residual = outcome.residual;
@@ -267,7 +167,7 @@ MarkovCriticalProbability markov_critical_probability(const Matrix& A, const Mat
   if (method == CriticalMethod::kPencil) {
     bool ok = false;
     result.candidates = dense_candidates(A, closed_loop, q, ok);
-    if (ok) return take(first_unstable(rho, result.candidates), "pencil", "");
+    if (ok) return take(internal::first_unstable(rho, result.candidates), "pencil", "");
     note = "QZ failed on the dense pencil";
     method = CriticalMethod::kBisection;
   }
@@ -318,7 +218,7 @@ MarkovCriticalProbability markov_critical_probability(const Matrix& A, const Mat
           v.tail(d) = c * svec(S);
           internal::MarkovSchurProduct(pair, c, q).perform_op(v.data(), tv.data());
           const auto bracket = internal::cone_bracket(v.data(), tv.data(), n, 2);
-          if (bracket && std::abs(bracket->first - 1) <= kRootResidual && std::abs(bracket->second - 1) <= kRootResidual) {
+          if (bracket && std::abs(bracket->first - 1) <= internal::kRootResidual && std::abs(bracket->second - 1) <= internal::kRootResidual) {
             result.candidates = roots;
             result.critical_p = c;
             result.certified = true;
@@ -335,7 +235,7 @@ MarkovCriticalProbability markov_critical_probability(const Matrix& A, const Mat
                                                                std::to_string(ritz.values.size()) +
                                                                " eigenvalues of largest real part; checked on rho"
                                                          : "";
-          return take(first_unstable(rho, roots), "pencil-krylov", incomplete);
+          return take(internal::first_unstable(rho, roots), "pencil-krylov", incomplete);
         }
         nev = std::min(2 * nev, cap);
       }
@@ -349,7 +249,7 @@ MarkovCriticalProbability markov_critical_probability(const Matrix& A, const Mat
     method = CriticalMethod::kBisection;
   }
 #endif
-  return take(scan(rho, options.scan_points), "bisection", note);
+  return take(internal::scan(rho, options.scan_points), "bisection", note);
 }
 
 }  // namespace covop::lyapunov

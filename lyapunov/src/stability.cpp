@@ -315,10 +315,9 @@ PerronPair bernoulli_perron_pair(const BernoulliOperator& op, const SpectralRadi
 
 namespace {
 
-/// A root c of rho(T_p) = 1 counts as converged when |rho(T_c) - 1| is at most this:
-/// rho itself is computed to ~1e-14 on well-scaled problems, and 1e-10 leaves room for
-/// operators whose entries span many orders of magnitude.
-constexpr double kRootResidual = 1e-10;
+/// A root c of rho(T_p) = 1 counts as converged when |rho(T_c) - 1| <= kRootResidual
+/// (roots.hpp: 1e-10 leaves room for operators whose entries span many orders of magnitude).
+using internal::kRootResidual;
 
 /// rho(T_s) for one pair (A, G) at many s: the closed forms at s = 0 and 1, the dense
 /// eigensolve for small n, and above it Arnoldi on the Schur-basis product sharing one

@@ -1,0 +1,95 @@
+#pragma once
+// The networked loop as one Markov jump linear system (MJLS).
+//
+// At step k: plant state x_k; the sensor link delivers x_k (gamma^s_k = 1) or not; the
+// controller forms a command c_k; the actuator link delivers c_k (gamma^a_k = 1) or not;
+// the applied input is u_k; x_{k+1} = A x_k + B u_k + w_k, w_k ~ (0, W).
+//   sensor policy when x_k is lost:   zero: c_k = 0 (the paper);  hold: c_k = c_{k-1};
+//   when x_k arrives:                 c_k = -L x_k;
+//   actuator policy when c_k is lost: zero: u_k = 0;  hold: u_k = u_{k-1};  else u_k = c_k.
+// Each link's losses come from a SwitchProcess: a finite Markov chain s_k with transition
+// matrix P and a loss probability per state; given s_k the packet is lost with probability
+// loss(s_k), independently of everything else. The two links are independent.
+//
+// The jump system. The augmented state is z_k = [x_k; c_{k-1} (sensor hold); u_{k-1}
+// (actuator hold)] (N = n, n + m or n + 2m), and the mode theta_k = (sensor chain state,
+// sensor delivery, actuator chain state, actuator delivery) — only the combinations of
+// positive probability given the chain states. Then z_{k+1} = F_theta z_k + E w_k,
+// u_k = K_theta z_k, with E = [I; 0], and the modes form a Markov chain with
+//     P(theta -> theta') = P_s(s, s') P(delivery' | s') P_a(a, a') P(delivery' | a').
+// Its exact second moments Q_j(k) = E[z_k z_k^T 1{theta_k = j}] obey (Costa, Fragoso &
+// Marques, Discrete-Time Markov Jump Linear Systems, 2005, Ch. 3)
+//     Q_j(k+1) = sum_i P_ij (F_i Q_i(k) F_i^T + pi_i(k) E W E^T),
+// and the loop is mean-square stable iff the spectral radius of Q -> (sum_i P_ij F_i Q_i
+// F_i^T)_j is below 1 (lyapunov/jump.hpp).
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "covop/core/types.hpp"
+
+namespace covop {
+
+/// A finite-state loss process (see the header comment).
+struct SwitchProcess {
+  Matrix transition;  ///< k x k, row-stochastic: transition(i, j) = P(s_{k+1} = j | s_k = i)
+  Vector loss;        ///< k: P(packet lost | state)
+  Vector initial;     ///< k: distribution of s_0
+
+  /// i.i.d. losses with probability p (one state).
+  static SwitchProcess bernoulli(double p);
+  /// The paper's two-state chain over (ON, OFF), lost iff OFF: p = P(ON -> OFF),
+  /// q = P(OFF -> ON); pi0 = P(s_0 = OFF), default the stationary p / (p + q).
+  static SwitchProcess markov(double p, double q, std::optional<double> pi0 = std::nullopt);
+  /// Gilbert-Elliott: two states (good, bad), p = P(good -> bad), q = P(bad -> good),
+  /// lost with probability loss_good / loss_bad in the current state; pi0 = P(s_0 = bad),
+  /// default the stationary p / (p + q).
+  static SwitchProcess gilbert_elliott(double p, double q, double loss_good, double loss_bad,
+                                       std::optional<double> pi0 = std::nullopt);
+
+  int states() const { return static_cast<int>(loss.size()); }
+  /// A stationary distribution (the left Perron vector of the transition matrix, summing to 1).
+  Vector stationary() const;
+  /// Throws InputError naming `field` (e.g. "network.sensor.loss") when the shapes
+  /// disagree, a row is not a probability distribution (to 1e-12), or a probability is
+  /// outside [0, 1].
+  void validate(const std::string& field) const;
+};
+
+enum class OnLoss { kZero, kHold };
+
+struct Link {
+  SwitchProcess loss = SwitchProcess::bernoulli(0);
+  OnLoss on_loss = OnLoss::kZero;
+};
+
+struct Network {
+  Link sensor, actuator;
+};
+
+/// The loop as a jump system (see the header comment).
+struct JumpSystem {
+  int n = 0;                    ///< plant states
+  int m = 0;                    ///< inputs
+  std::vector<Matrix> F;        ///< per mode, N x N
+  std::vector<Matrix> K;        ///< per mode, m x N: the applied input u_k = K_theta z_k
+  Matrix transition;            ///< modes x modes, row-stochastic
+  Vector initial;               ///< distribution of theta_0
+  Matrix noise;                 ///< N x N: E W E^T (the same in every mode)
+  std::vector<std::string> labels;  ///< what each mode means, e.g. "sensor s0 delivered, actuator lost"
+  int N() const { return F.empty() ? 0 : static_cast<int>(F.front().rows()); }
+  int modes() const { return static_cast<int>(F.size()); }
+  /// The stationary distribution of the mode chain.
+  Vector stationary() const;
+};
+
+/// Builds the jump system of the loop (A, B, L, W) over `network`. A n x n, B n x m,
+/// L m x n, W n x n; std::invalid_argument on mismatched shapes; the processes are
+/// validated (InputError naming network.sensor.loss / network.actuator.loss).
+/// `keep_all_deliveries`: keep both delivery outcomes of every chain state even where
+/// one has probability 0 (then the mode set does not depend on the loss probabilities,
+/// as the affine families along a parameter need).
+JumpSystem build_jump_system(const Matrix& A, const Matrix& B, const Matrix& L, const Matrix& W,
+                             const Network& network, bool keep_all_deliveries = false);
+
+}  // namespace covop

@@ -1,0 +1,163 @@
+// The networked loop as a Markov jump system (see network.hpp).
+#include "covop/core/network.hpp"
+
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+#include <Eigen/Eigenvalues>
+
+#include "covop/core/errors.hpp"
+
+namespace covop {
+
+namespace {
+
+bool probability(double x) { return x >= 0.0 && x <= 1.0; }
+
+/// The stationary distribution of a row-stochastic matrix: the eigenvector of P^T for
+/// the eigenvalue closest to 1, normalised to sum 1 (for a reducible chain, one of its
+/// stationary distributions).
+Vector stationary_of(const Matrix& P) {
+  const Eigen::Index k = P.rows();
+  if (k == 1) return Vector::Ones(1);
+  // Solve pi^T (P - I) = 0, sum pi = 1 in the least-squares sense (exact for a chain with
+  // one recurrent class; the minimum-norm combination otherwise).
+  Matrix M(k + 1, k);
+  M.topRows(k) = (P - Matrix::Identity(k, k)).transpose();
+  M.row(k).setOnes();
+  Vector rhs = Vector::Zero(k + 1);
+  rhs(k) = 1.0;
+  Vector pi = M.colPivHouseholderQr().solve(rhs);
+  pi = pi.cwiseMax(0.0);
+  return pi / pi.sum();
+}
+
+}  // namespace
+
+SwitchProcess SwitchProcess::bernoulli(double p) {
+  SwitchProcess s;
+  s.transition = Matrix::Ones(1, 1);
+  s.loss = Vector::Constant(1, p);
+  s.initial = Vector::Ones(1);
+  return s;
+}
+
+SwitchProcess SwitchProcess::gilbert_elliott(double p, double q, double loss_good, double loss_bad,
+                                             std::optional<double> pi0) {
+  SwitchProcess s;
+  s.transition.resize(2, 2);
+  s.transition << 1 - p, p, q, 1 - q;
+  s.loss.resize(2);
+  s.loss << loss_good, loss_bad;
+  const double bad = pi0 ? *pi0 : (p + q > 0 ? p / (p + q) : 0.0);
+  s.initial.resize(2);
+  s.initial << 1 - bad, bad;
+  return s;
+}
+
+SwitchProcess SwitchProcess::markov(double p, double q, std::optional<double> pi0) {
+  return gilbert_elliott(p, q, 0.0, 1.0, pi0);
+}
+
+Vector SwitchProcess::stationary() const { return stationary_of(transition); }
+
+void SwitchProcess::validate(const std::string& field) const {
+  const Eigen::Index k = loss.size();
+  if (k < 1) throw InputError(field, "needs at least one state");
+  if (transition.rows() != k || transition.cols() != k)
+    throw InputError(field + ".transition", "must be " + std::to_string(k) + " x " + std::to_string(k) +
+                                                " (one row and column per state)");
+  if (initial.size() != k) throw InputError(field + ".initial", "must have " + std::to_string(k) + " entries");
+  for (Eigen::Index i = 0; i < k; ++i) {
+    if (!probability(loss(i))) throw InputError(field + ".loss", "entries must be probabilities in [0, 1]");
+    if (!probability(initial(i))) throw InputError(field + ".initial", "entries must be probabilities in [0, 1]");
+    for (Eigen::Index j = 0; j < k; ++j)
+      if (!probability(transition(i, j)))
+        throw InputError(field + ".transition", "entries must be probabilities in [0, 1]");
+    if (std::abs(transition.row(i).sum() - 1.0) > 1e-12)
+      throw InputError(field + ".transition", "row " + std::to_string(i) + " must sum to 1");
+  }
+  if (std::abs(initial.sum() - 1.0) > 1e-12) throw InputError(field + ".initial", "must sum to 1");
+}
+
+Vector JumpSystem::stationary() const { return stationary_of(transition); }
+
+JumpSystem build_jump_system(const Matrix& A, const Matrix& B, const Matrix& L, const Matrix& W,
+                             const Network& network, bool keep_all_deliveries) {
+  const Eigen::Index n = A.rows(), m = B.cols();
+  if (A.cols() != n || B.rows() != n || L.rows() != m || L.cols() != n || W.rows() != n || W.cols() != n)
+    throw std::invalid_argument("build_jump_system: A n x n, B n x m, L m x n and W n x n are required");
+  network.sensor.loss.validate("network.sensor.loss");
+  network.actuator.loss.validate("network.actuator.loss");
+  const bool hold_c = network.sensor.on_loss == OnLoss::kHold;
+  const bool hold_u = network.actuator.on_loss == OnLoss::kHold;
+  // z = [x; c_prev (hold_c); u_prev (hold_u)].
+  const Eigen::Index c_at = n, u_at = n + (hold_c ? m : 0);
+  const Eigen::Index N = u_at + (hold_u ? m : 0);
+
+  struct Outcome {
+    int state;
+    bool delivered;
+    double probability;  ///< P(delivered or not | state)
+  };
+  const auto outcomes = [&](const SwitchProcess& s) {
+    std::vector<Outcome> out;
+    for (int i = 0; i < s.states(); ++i)
+      for (const bool delivered : {true, false}) {
+        const double pr = delivered ? 1.0 - s.loss(i) : s.loss(i);
+        if (pr > 0.0 || keep_all_deliveries) out.push_back({i, delivered, pr});
+      }
+    return out;
+  };
+  const SwitchProcess& S = network.sensor.loss;
+  const SwitchProcess& Aq = network.actuator.loss;
+  const std::vector<Outcome> sensor = outcomes(S), actuator = outcomes(Aq);
+
+  JumpSystem out;
+  out.n = static_cast<int>(n);
+  out.m = static_cast<int>(m);
+  out.noise = Matrix::Zero(N, N);
+  out.noise.topLeftCorner(n, n) = W;
+  const Eigen::Index modes = static_cast<Eigen::Index>(sensor.size() * actuator.size());
+  out.transition.resize(modes, modes);
+  out.initial.resize(modes);
+  for (const Outcome& s : sensor)
+    for (const Outcome& a : actuator) {
+      // c_k and u_k as rows acting on z.
+      Matrix c = Matrix::Zero(m, N), u = Matrix::Zero(m, N);
+      if (s.delivered)
+        c.leftCols(n) = -L;
+      else if (hold_c)
+        c.middleCols(c_at, m).setIdentity();
+      if (a.delivered)
+        u = c;
+      else if (hold_u)
+        u.middleCols(u_at, m).setIdentity();
+      Matrix F = Matrix::Zero(N, N);
+      F.topLeftCorner(n, n) = A;
+      F.topRows(n) += B * u;
+      if (hold_c) F.middleRows(c_at, m) = c;
+      if (hold_u) F.middleRows(u_at, m) = u;
+      out.F.push_back(std::move(F));
+      out.K.push_back(std::move(u));
+      out.labels.push_back("sensor s" + std::to_string(s.state) + (s.delivered ? " delivered" : " lost") +
+                           ", actuator s" + std::to_string(a.state) + (a.delivered ? " delivered" : " lost"));
+    }
+  Eigen::Index i = 0;
+  for (const Outcome& s : sensor)
+    for (const Outcome& a : actuator) {
+      out.initial(i) = S.initial(s.state) * s.probability * Aq.initial(a.state) * a.probability;
+      Eigen::Index j = 0;
+      for (const Outcome& s2 : sensor)
+        for (const Outcome& a2 : actuator) {
+          out.transition(i, j) = S.transition(s.state, s2.state) * s2.probability *
+                                 Aq.transition(a.state, a2.state) * a2.probability;
+          ++j;
+        }
+      ++i;
+    }
+  return out;
+}
+
+}  // namespace covop

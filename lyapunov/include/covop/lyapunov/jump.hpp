@@ -1,0 +1,75 @@
+#pragma once
+// Exact second moments of the networked loop as a Markov jump system (core/network.hpp):
+//     Q_j(k+1) = sum_i P_ij (F_i Q_i(k) F_i^T + pi_i(k) E W E^T),   Q_j = E[z z^T 1{theta = j}].
+// Mean-square stable iff rho(J) < 1 for J(Q)_j = sum_i P_ij F_i Q_i F_i^T (Costa, Fragoso &
+// Marques 2005, Thm 3.9). The paper's loop (sensor link, zero input, Bernoulli or two-state
+// losses) is the special case that BernoulliOperator / MarkovOperator handle with their
+// fast paths; this operator serves every network.
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "covop/core/network.hpp"
+#include "covop/core/summary.hpp"
+#include "covop/core/types.hpp"
+#include "covop/lyapunov/operator.hpp"
+#include "covop/lyapunov/stability.hpp"
+
+namespace covop::lyapunov {
+
+/// J(Q)_j = sum_i P_ij F_i Q_i F_i^T on one N x N block per mode.
+class JumpOperator final : public SecondMomentOperator {
+ public:
+  explicit JumpOperator(JumpSystem system);
+  int n() const override { return system_.N(); }
+  int blocks() const override { return system_.modes(); }
+  void apply(const std::vector<Matrix>& in, std::vector<Matrix>& out) const override;
+  /// Block (j, i) = P_ij congruence_svec(F_i).
+  Matrix to_dense_svec() const override;
+  const JumpSystem& system() const { return system_; }
+
+ private:
+  JumpSystem system_;
+};
+
+struct JumpSteadyState {
+  std::vector<Matrix> modes;  ///< lim Q_j for the stationary chain (N x N each)
+  Matrix augmented;           ///< sum_j Q_j: lim E[z z^T]
+  Matrix state;               ///< its n x n plant block: lim E[x x^T]
+  /// method_used "kronecker" (the dense svec system, LU with partial pivoting and two
+  /// refinement steps); relative_residual = ||Q - J(Q) - pi W||_F / ||Q||_F over the blocks.
+  /// kNoSolution when rho >= 1; kNotRun above kJumpDenseMaxDimension unknowns (no
+  /// matrix-free solver for general jump systems yet).
+  Summary summary;
+};
+
+/// Largest number of svec unknowns (modes x N(N+1)/2) the dense steady-state solve takes.
+inline constexpr int kJumpDenseMaxDimension = 2500;
+
+JumpSteadyState jump_steady_state(const JumpSystem& system, const SpectralRadiusOptions& options = {});
+
+/// lim E[x^T Q x + u^T R u] with the applied input u_k = K_theta z_k:
+/// sum_j tr((E^T Q E + K_j^T R K_j) Q_j). nullopt when the steady state is not available.
+std::optional<double> jump_lq_cost(const JumpSystem& system, const JumpSteadyState& steady, const Matrix& Q,
+                                   const Matrix& R);
+
+/// The critical value of a scalar loss parameter t in [0, 1] of which the jump system is
+/// an affine function (a loss probability of one link, a transition probability, ...):
+///     t* = sup{t' : rho(J(t)) < 1 for every t in [0, t')},
+/// from the roots of the dense pencil (I - J(0)) v = t (J(1) - J(0)) v (every t where 1 is
+/// an eigenvalue), checked and polished on rho (as markov_critical_probability). `family`
+/// must build the system with keep_all_deliveries = true, so that the mode set does not
+/// depend on t. Dense: for modes x N(N+1)/2 up to kJumpDenseMaxDimension.
+struct JumpCritical {
+  double critical = 0;
+  std::vector<double> candidates;
+  bool certified = false;  ///< |rho(t*) - 1| <= 1e-10 shown, or t* in {0, 1} by rho at the ends
+  /// method_used "pencil"; relative_residual |rho(t*) - 1| (-1 at the ends); iterations:
+  /// rho evaluations.
+  Summary summary;
+};
+JumpCritical jump_critical_parameter(const std::function<JumpSystem(double)>& family,
+                                     const SpectralRadiusOptions& options = {});
+
+}  // namespace covop::lyapunov

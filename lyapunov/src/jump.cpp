@@ -1,0 +1,168 @@
+// Exact second moments of the networked loop as a jump system (see jump.hpp).
+#include "covop/lyapunov/jump.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <stdexcept>
+#include <string>
+#include <utility>
+
+#include <Eigen/LU>
+
+#include "covop/core/linalg.hpp"
+#include "roots.hpp"
+
+namespace covop::lyapunov {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double seconds_since(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+}  // namespace
+
+JumpOperator::JumpOperator(JumpSystem system) : system_(std::move(system)) {
+  const int k = system_.modes();
+  if (k < 1) throw std::invalid_argument("JumpOperator: the jump system has no modes");
+  if (system_.transition.rows() != k || system_.transition.cols() != k)
+    throw std::invalid_argument("JumpOperator: the transition matrix must be modes x modes");
+  for (const Matrix& F : system_.F)
+    if (F.rows() != system_.N() || F.cols() != system_.N())
+      throw std::invalid_argument("JumpOperator: every mode matrix must be N x N");
+}
+
+void JumpOperator::apply(const std::vector<Matrix>& in, std::vector<Matrix>& out) const {
+  const int k = blocks(), N = n();
+  if (static_cast<int>(in.size()) != k) throw std::invalid_argument("JumpOperator::apply: one block per mode");
+  out.assign(k, Matrix::Zero(N, N));
+  for (int i = 0; i < k; ++i) {
+    const Matrix image = system_.F[i] * in[i] * system_.F[i].transpose();
+    for (int j = 0; j < k; ++j)
+      if (system_.transition(i, j) != 0.0) out[j] += system_.transition(i, j) * image;
+  }
+}
+
+Matrix JumpOperator::to_dense_svec() const {
+  const int k = blocks(), d = svec_size(n());
+  Matrix M = Matrix::Zero(static_cast<Eigen::Index>(k) * d, static_cast<Eigen::Index>(k) * d);
+  for (int i = 0; i < k; ++i) {
+    const Matrix C = congruence_svec(system_.F[i]);
+    for (int j = 0; j < k; ++j)
+      if (system_.transition(i, j) != 0.0)
+        M.block(static_cast<Eigen::Index>(j) * d, static_cast<Eigen::Index>(i) * d, d, d) = system_.transition(i, j) * C;
+  }
+  return M;
+}
+
+JumpSteadyState jump_steady_state(const JumpSystem& system, const SpectralRadiusOptions& options) {
+  const auto start = Clock::now();
+  JumpSteadyState out;
+  out.summary.method_requested = "auto";
+  const auto finish = [&](Termination termination, std::string message) {
+    out.summary.termination = termination;
+    out.summary.message = std::move(message);
+    out.summary.seconds = seconds_since(start);
+    return out;
+  };
+  const JumpOperator op(system);
+  const int k = op.blocks(), N = op.n(), d = svec_size(N);
+  const SpectralRadius rho = spectral_radius(op, options);
+  if (!(rho.value >= 0)) return finish(Termination::kNumericalFailure, "spectral radius: " + rho.summary.message);
+  if (rho.value >= 1.0) return finish(Termination::kNoSolution, "rho >= 1: not mean-square stable, no steady state");
+  if (op.svec_dimension() > kJumpDenseMaxDimension)
+    return finish(Termination::kNotRun, std::to_string(op.svec_dimension()) +
+                                            " unknowns: above the dense solve's limit of " +
+                                            std::to_string(kJumpDenseMaxDimension));
+  out.summary.method_used = "kronecker";
+  const Vector pi = system.stationary();
+  const Vector w = svec(system.noise);
+  Vector b(static_cast<Eigen::Index>(k) * d);
+  for (int j = 0; j < k; ++j) b.segment(static_cast<Eigen::Index>(j) * d, d) = pi(j) * w;
+  const Matrix system_matrix = Matrix::Identity(b.size(), b.size()) - op.to_dense_svec();
+  const Eigen::PartialPivLU<Matrix> lu(system_matrix);
+  Vector x = lu.solve(b);
+  out.summary.iterations = 1;
+  for (int step = 0; step < 2 && x.allFinite(); ++step) {
+    x += lu.solve(b - system_matrix * x);
+    ++out.summary.iterations;
+  }
+  if (!x.allFinite()) return finish(Termination::kNumericalFailure, "the dense solve produced non-finite values");
+  out.modes.resize(k);
+  out.augmented = Matrix::Zero(N, N);
+  for (int j = 0; j < k; ++j) {
+    out.modes[j] = smat(Vector(x.segment(static_cast<Eigen::Index>(j) * d, d)), N);
+    out.augmented += out.modes[j];
+  }
+  out.state = out.augmented.topLeftCorner(system.n, system.n);
+  // Residual in matrix form, independent of the svec system.
+  std::vector<Matrix> image;
+  op.apply(out.modes, image);
+  double r2 = 0, s2 = 0;
+  for (int j = 0; j < k; ++j) {
+    r2 += (out.modes[j] - image[j] - pi(j) * system.noise).squaredNorm();
+    s2 += out.modes[j].squaredNorm();
+  }
+  out.summary.relative_residual = s2 > 0 ? std::sqrt(r2 / s2) : std::sqrt(r2);
+  return finish(out.summary.relative_residual <= 1e-12 ? Termination::kConverged : Termination::kInaccurate, "");
+}
+
+std::optional<double> jump_lq_cost(const JumpSystem& system, const JumpSteadyState& steady, const Matrix& Q,
+                                   const Matrix& R) {
+  if (Q.rows() != system.n || Q.cols() != system.n || R.rows() != system.m || R.cols() != system.m)
+    throw std::invalid_argument("jump_lq_cost: Q must be n x n and R m x m");
+  if (static_cast<int>(steady.modes.size()) != system.modes()) return std::nullopt;
+  double cost = 0;
+  for (int j = 0; j < system.modes(); ++j) {
+    const Matrix& X = steady.modes[j];
+    cost += (Q * X.topLeftCorner(system.n, system.n)).trace() +
+            (R * system.K[j] * X * system.K[j].transpose()).trace();
+  }
+  return std::isfinite(cost) ? std::optional<double>(cost) : std::nullopt;
+}
+
+JumpCritical jump_critical_parameter(const std::function<JumpSystem(double)>& family,
+                                     const SpectralRadiusOptions& options) {
+  const auto start = Clock::now();
+  JumpCritical out;
+  out.summary.method_requested = "pencil";
+  const JumpOperator at_zero(family(0.0)), at_one(family(1.0));
+  if (at_zero.blocks() != at_one.blocks() || at_zero.n() != at_one.n())
+    throw std::invalid_argument("jump_critical_parameter: the family's mode set must not depend on the parameter");
+  int evaluations = 0;
+  const auto rho = [&](double t) {
+    ++evaluations;
+    return spectral_radius(JumpOperator(family(t)), options).value;
+  };
+  const auto finish = [&](Termination termination, std::string message) {
+    out.summary.iterations = evaluations;
+    out.summary.termination = termination;
+    out.summary.message = std::move(message);
+    out.summary.seconds = seconds_since(start);
+    return out;
+  };
+  if (at_zero.svec_dimension() > kJumpDenseMaxDimension)
+    return finish(Termination::kNotRun, "above the dense pencil's limit of " + std::to_string(kJumpDenseMaxDimension) +
+                                            " unknowns");
+  out.summary.method_used = "pencil";
+  if (rho(0.0) >= 1.0) {
+    out.critical = 0;
+    out.certified = true;
+    return finish(Termination::kConverged, "unstable at 0");
+  }
+  const Matrix M0 = at_zero.to_dense_svec();
+  const Matrix M1 = at_one.to_dense_svec() - M0;
+  bool ok = false;
+  out.candidates = internal::affine_pencil_roots(M0, M1, ok);
+  if (!ok) return finish(Termination::kNumericalFailure, "QZ failed on the dense pencil");
+  const internal::RootOutcome root = internal::first_unstable(rho, out.candidates);
+  out.critical = root.p;
+  out.certified = root.certified;
+  out.summary.relative_residual = root.residual;
+  return finish(root.certified ? Termination::kConverged : Termination::kInaccurate, root.message);
+}
+
+}  // namespace covop::lyapunov

@@ -1,0 +1,182 @@
+// The networked loop as a Markov jump system (core/network.hpp, lyapunov/jump.hpp):
+// identities with the paper's loop, the pendulum's public values on the actuator link with
+// hold, and the svec operator against the full-vec Kronecker form of Costa, Fragoso &
+// Marques (2005, Thm 3.9).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+#include <unsupported/Eigen/KroneckerProduct>
+
+#include "covop/core/errors.hpp"
+#include "covop/core/linalg.hpp"
+#include "covop/core/network.hpp"
+#include "covop/design/dare.hpp"
+#include "covop/lyapunov/generalized.hpp"
+#include "covop/lyapunov/jump.hpp"
+#include "covop/lyapunov/markov.hpp"
+#include "covop/lyapunov/stability.hpp"
+#include "support/random_systems.hpp"
+
+namespace covop::lyapunov {
+namespace {
+
+double relative(double a, double b) { return std::abs(a - b) / std::max(std::abs(b), 1e-300); }
+
+struct Pendulum {
+  Matrix A = (Matrix(2, 2) << 1.2, 1.0, 0.0, 1.1).finished();
+  Matrix B = (Matrix(2, 1) << 0.0, 1.0).finished();
+  Matrix W = Matrix::Identity(2, 2);
+  design::DareResult lqr = design::dare(A, B, Matrix::Identity(2, 2), Matrix::Identity(1, 1));
+};
+
+Network links(SwitchProcess sensor, OnLoss sensor_policy, SwitchProcess actuator, OnLoss actuator_policy) {
+  Network net;
+  net.sensor = {std::move(sensor), sensor_policy};
+  net.actuator = {std::move(actuator), actuator_policy};
+  return net;
+}
+
+double rho(const JumpSystem& system) { return spectral_radius(JumpOperator(system)).value; }
+
+// Sensor zero + actuator zero, Bernoulli p_s and p_a: the command reaches the plant iff both
+// packets arrive, so the loop is the paper's with p = 1 - (1 - p_s)(1 - p_a).
+TEST(JumpSystem, TwoZeroLinksAreOneBernoulliLink) {
+  const Pendulum pendulum;
+  const Matrix& L = pendulum.lqr.L;
+  const Matrix G = pendulum.A - pendulum.B * L;
+  const double ps = 0.1, pa = 0.15, p = 1 - (1 - ps) * (1 - pa);
+  const JumpSystem system = build_jump_system(
+      pendulum.A, pendulum.B, L, pendulum.W,
+      links(SwitchProcess::bernoulli(ps), OnLoss::kZero, SwitchProcess::bernoulli(pa), OnLoss::kZero));
+  EXPECT_EQ(system.modes(), 4);
+  EXPECT_EQ(system.N(), 2);
+  const BernoulliOperator paper(pendulum.A, G, p);
+  EXPECT_LE(relative(rho(system), spectral_radius(paper).value), 1e-12);
+  const JumpSteadyState steady = jump_steady_state(system);
+  ASSERT_TRUE(steady.summary.converged()) << steady.summary.brief();
+  const GeneralizedSolution reference = solve_generalized_lyapunov(paper, pendulum.W);
+  ASSERT_TRUE(reference.summary.converged());
+  EXPECT_LE((steady.state - reference.P).norm() / reference.P.norm(), 1e-12);
+  // p* along the actuator's p: 1 - (1 - p*)/(1 - p_s) for the paper's p*.
+  const double paper_p = critical_loss_probability(pendulum.A, G).critical_p;
+  const JumpCritical along_actuator = jump_critical_parameter([&](double t) {
+    return build_jump_system(
+        pendulum.A, pendulum.B, L, pendulum.W,
+        links(SwitchProcess::bernoulli(ps), OnLoss::kZero, SwitchProcess::bernoulli(t), OnLoss::kZero), true);
+  });
+  EXPECT_TRUE(along_actuator.certified) << along_actuator.summary.brief();
+  EXPECT_LE(relative(along_actuator.critical, 1 - (1 - paper_p) / (1 - ps)), 1e-12);
+}
+
+// Gilbert-Elliott with loss_good = 0, loss_bad = 1 and a two-state chain are the paper's
+// two-state Markov losses (ON = good, OFF = bad).
+TEST(JumpSystem, GilbertElliottAndTwoStateChainAreMarkov) {
+  std::mt19937_64 rng(9);
+  const int n = 4;
+  const Matrix A = testing::random_with_spectral_radius(n, 1.15, rng);
+  const Matrix B = testing::random_matrix(n, 1, rng);
+  const design::DareResult lqr = design::dare(A, B, Matrix::Identity(n, n), Matrix::Identity(1, 1));
+  const Matrix G = A - B * lqr.L;
+  const double p = 0.2, q = 0.6;
+  const SwitchProcess ge = SwitchProcess::gilbert_elliott(p, q, 0.0, 1.0);
+  SwitchProcess chain;
+  chain.transition = (Matrix(2, 2) << 1 - p, p, q, 1 - q).finished();
+  chain.loss = (Vector(2) << 0.0, 1.0).finished();
+  chain.initial = (Vector(2) << q / (p + q), p / (p + q)).finished();
+  const double markov = spectral_radius(MarkovOperator(A, G, p, q)).value;
+  const MarkovSteadyState markov_steady = markov_steady_state(MarkovOperator(A, G, p, q), Matrix::Identity(n, n));
+  ASSERT_TRUE(markov_steady.summary.converged());
+  for (const SwitchProcess& process : {ge, chain}) {
+    const JumpSystem system = build_jump_system(
+        A, B, lqr.L, Matrix::Identity(n, n),
+        links(process, OnLoss::kZero, SwitchProcess::bernoulli(0), OnLoss::kZero));
+    EXPECT_EQ(system.modes(), 2);  // (good, delivered), (bad, lost): the other two have probability 0
+    EXPECT_LE(relative(rho(system), markov), 1e-12);
+    const JumpSteadyState steady = jump_steady_state(system);
+    ASSERT_TRUE(steady.summary.converged());
+    EXPECT_LE((steady.state - markov_steady.total).norm() / markov_steady.total.norm(), 1e-12);
+  }
+}
+
+// The pendulum (pendulum-2x2.json: A = [[1.2, 1], [0, 1.1]], B = [0; 1], LQR gain Q = I,
+// R = 1) with Bernoulli losses on the actuator link. Public values from independent dense
+// computations on the augmented state [x; u_{k-1}]: holding the last input, p* =
+// 0.151276420593 and rho(J) at p = 0.1 = 0.772736302865; with zero input p* is the paper
+// loop's 0.413218139362. The LQ cost at p = 0 is trace(S W) with S the DARE solution:
+// 10.504579508143.
+TEST(JumpSystem, PendulumActuatorHoldPublicValues) {
+  const Pendulum pendulum;
+  const Matrix& L = pendulum.lqr.L;
+  const auto family = [&](OnLoss policy) {
+    return [&, policy](double p) {
+      return build_jump_system(
+          pendulum.A, pendulum.B, L, pendulum.W,
+          links(SwitchProcess::bernoulli(0), OnLoss::kZero, SwitchProcess::bernoulli(p), policy), true);
+    };
+  };
+  const JumpCritical hold = jump_critical_parameter(family(OnLoss::kHold));
+  EXPECT_TRUE(hold.certified) << hold.summary.brief();
+  EXPECT_NEAR(hold.critical, 0.151276420593, 1e-11);
+  const JumpCritical zero = jump_critical_parameter(family(OnLoss::kZero));
+  EXPECT_NEAR(zero.critical, 0.413218139362, 1e-11);
+  const JumpSystem at_01 = family(OnLoss::kHold)(0.1);
+  EXPECT_EQ(at_01.N(), 3);  // [x; u_{k-1}]
+  EXPECT_NEAR(rho(at_01), 0.772736302865, 1e-11);
+  const JumpSystem lossless = build_jump_system(
+      pendulum.A, pendulum.B, L, pendulum.W,
+      links(SwitchProcess::bernoulli(0), OnLoss::kZero, SwitchProcess::bernoulli(0), OnLoss::kHold));
+  const JumpSteadyState steady = jump_steady_state(lossless);
+  ASSERT_TRUE(steady.summary.converged()) << steady.summary.brief();
+  const std::optional<double> cost =
+      jump_lq_cost(lossless, steady, Matrix::Identity(2, 2), Matrix::Identity(1, 1));
+  ASSERT_TRUE(cost.has_value());
+  EXPECT_NEAR(*cost, 10.504579508143, 1e-10);
+  EXPECT_NEAR(*cost, (pendulum.lqr.S * pendulum.W).trace(), 1e-10 * *cost);
+}
+
+// Sensor hold and actuator hold with Markov / Gilbert-Elliott losses: the svec operator's
+// rho equals that of the full-vec form (P^T (x) I) blockdiag(F_i (x) F_i), built here from
+// the jump system's matrices by Kronecker products (no svec code).
+TEST(JumpSystem, SvecOperatorMatchesTheFullVecForm) {
+  std::mt19937_64 rng(21);
+  const int n = 3, m = 2;
+  const Matrix A = testing::random_with_spectral_radius(n, 1.1, rng);
+  const Matrix B = testing::random_matrix(n, m, rng);
+  const design::DareResult lqr = design::dare(A, B, Matrix::Identity(n, n), Matrix::Identity(m, m));
+  const JumpSystem system = build_jump_system(
+      A, B, lqr.L, Matrix::Identity(n, n),
+      links(SwitchProcess::gilbert_elliott(0.1, 0.4, 0.05, 0.7), OnLoss::kHold, SwitchProcess::markov(0.05, 0.5),
+            OnLoss::kHold));
+  EXPECT_EQ(system.N(), n + 2 * m);
+  EXPECT_EQ(system.modes(), 4 * 2);  // GE: 2 states x 2 outcomes; Markov: (ON, delivered), (OFF, lost)
+  const int N = system.N(), k = system.modes();
+  Matrix full = Matrix::Zero(k * N * N, k * N * N);
+  for (int i = 0; i < k; ++i)
+    for (int j = 0; j < k; ++j)
+      full.block(j * N * N, i * N * N, N * N, N * N) =
+          system.transition(i, j) * Eigen::kroneckerProduct(system.F[i], system.F[i]).eval();
+  const double reference = Eigen::EigenSolver<Matrix>(full, false).eigenvalues().cwiseAbs().maxCoeff();
+  EXPECT_LE(relative(rho(system), reference), 1e-10);
+  // Rows of the mode chain are distributions; the initial distribution sums to 1.
+  for (int i = 0; i < k; ++i) EXPECT_NEAR(system.transition.row(i).sum(), 1.0, 1e-15);
+  EXPECT_NEAR(system.initial.sum(), 1.0, 1e-15);
+}
+
+TEST(JumpSystem, RejectsBadProcesses) {
+  const Pendulum pendulum;
+  SwitchProcess bad = SwitchProcess::markov(0.2, 0.5);
+  bad.transition(0, 1) = 0.3;  // row 0 sums to 1.1
+  try {
+    build_jump_system(pendulum.A, pendulum.B, pendulum.lqr.L, pendulum.W,
+                      links(bad, OnLoss::kZero, SwitchProcess::bernoulli(0), OnLoss::kZero));
+    FAIL() << "an invalid transition matrix was accepted";
+  } catch (const InputError& error) {
+    EXPECT_EQ(error.field(), "network.sensor.loss.transition");
+  }
+  EXPECT_THROW(build_jump_system(pendulum.A, pendulum.B, Matrix::Zero(2, 2), pendulum.W, Network{}),
+               std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace covop::lyapunov
