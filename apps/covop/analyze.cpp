@@ -79,6 +79,31 @@ Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrid
     a.markov = std::move(m);
   }
 
+  if (spec.network) {
+    Analysis::NetworkPart net;
+    const NetworkSpec& network = *spec.network;
+    net.system = build_jump_system(plant.A, plant.B, a.gain.L, plant.W, network.network());
+    net.operator_spectral_radius = lyapunov::spectral_radius(lyapunov::JumpOperator(net.system));
+    if (!net.operator_spectral_radius.summary.converged())
+      throw std::runtime_error("network spectral radius failed: " + net.operator_spectral_radius.summary.brief());
+    net.mean_square_stable = net.operator_spectral_radius.value < 1.0;
+    const bool lqr = spec.gain.source == GainSpec::Source::kLqr;
+    net.lq_cost_weights = lqr ? "gain.lqr" : "identity";
+    if (net.mean_square_stable) {
+      net.steady_state = lyapunov::jump_steady_state(net.system);
+      const Matrix Q = lqr ? spec.gain.Q : Matrix::Identity(plant.n(), plant.n());
+      const Matrix R = lqr ? spec.gain.R : Matrix::Identity(plant.m(), plant.m());
+      net.lq_cost = lyapunov::jump_lq_cost(net.system, *net.steady_state, Q, R);
+    }
+    for (const std::string& path : network.parameter_paths()) {
+      const auto family = [&](double t) {
+        return build_jump_system(plant.A, plant.B, a.gain.L, plant.W, network.with(path, t).network(), true);
+      };
+      net.critical.emplace_back(path, lyapunov::jump_critical_parameter(family));
+    }
+    a.network = std::move(net);
+  }
+
   a.capacity_bits = spec.channel.capacity_bits;
   a.data_rate_floor_bits = data_rate_floor_bits(plant.A);
   if (scalar && spec.channel.finite()) {
@@ -249,6 +274,36 @@ json analysis_to_json(const Analysis& a) {
   cap["erasure_floor_bits"] = opt(a.erasure_floor_bits, "capacity.erasure_floor_bits");
   out["capacity"] = cap;
 
+  if (a.network) {
+    const auto& nw = *a.network;
+    json net;
+    net["modes"] = {{"count", nw.system.modes()}, {"labels", nw.system.labels}};
+    net["augmented_states"] = nw.system.N();
+    net["operator_spectral_radius"] = finite_number(nw.operator_spectral_radius.value, "network.rho");
+    net["operator_spectral_radius_summary"] = summary_json(nw.operator_spectral_radius.summary);
+    net["mean_square_stable"] = nw.mean_square_stable;
+    const bool solved = nw.steady_state && !nw.steady_state->modes.empty();
+    net["steady_state_covariance"] = solved ? matrix_to_json(nw.steady_state->state) : json(nullptr);
+    net["augmented_steady_state_covariance"] =
+        solved && nw.system.N() > nw.system.n ? matrix_to_json(nw.steady_state->augmented) : json(nullptr);
+    if (nw.steady_state) net["steady_state_summary"] = summary_json(nw.steady_state->summary);
+    net["lq_cost"] = nw.lq_cost ? finite_number(*nw.lq_cost, "network.lq_cost") : json(nullptr);
+    net["lq_cost_weights"] = nw.lq_cost_weights;
+    json critical = json::object();
+    for (const auto& [path, c] : nw.critical) {
+      const bool known = c.summary.termination != Termination::kNotRun &&
+                         c.summary.termination != Termination::kNumericalFailure;
+      critical[path] = {{"value", known ? json(c.critical) : json(nullptr)},
+                        {"certified", c.certified},
+                        {"candidates", c.candidates},
+                        {"summary", summary_json(c.summary)}};
+    }
+    net["critical"] = critical;
+    out["network"] = net;
+  } else {
+    out["network"] = nullptr;
+  }
+
   // What each number is: exact, or the paper's bound/approximation.
   out["provenance"] = {
       {"bernoulli.operator_spectral_radius", "exact: rho(p A(x)A + (1-p) G(x)G)"},
@@ -267,6 +322,10 @@ json analysis_to_json(const Analysis& a) {
       {"markov.paper_ratio_bound_at_capacity",
        "paper: Theorem 13 part 2, with the proof's floor (1/2) log2(pi e a^2/6) (the theorem "
        "prints (1/2) log2(a^2/(6 pi e)), a slip)"},
+      {"network.operator_spectral_radius",
+       "exact: rho of the jump system's second-moment operator (both links, policies, channel chains)"},
+      {"network.lq_cost", "exact: sum_j tr((E'QE + K_j'R K_j) Q_j) at the jump system's steady state"},
+      {"network.critical", "exact: sup{t : rho < 1 on [0, t)} along each loss parameter (dense pencil, checked on rho)"},
       {"capacity.data_rate_floor_bits", "exact: sum of log2|lambda| over unstable eigenvalues of A"},
       {"capacity.paper_critical_p", "paper: Theorem 4 parts 2-3 (its quantization-noise model)"},
       {"capacity.paper_floor_bits", "paper: Theorem 4 part 3, (1/2) log2(pi e a^2 / 6)"},
@@ -367,6 +426,27 @@ std::string analysis_report(const Analysis& a) {
   if (a.bernoulli_p && a.almost_sure_critical_p && !*a.mean_square_stable &&
       *a.bernoulli_p < *a.almost_sure_critical_p)
     out << "  At this p sample paths converge almost surely, yet the second moment diverges.\n";
+  if (a.network) {
+    const auto& nw = *a.network;
+    out << "\nNetwork (both links as one jump system: " << nw.system.modes() << " modes, augmented state of "
+        << nw.system.N() << ")\n";
+    Table net;
+    net.add("", "exact", "paper");
+    net.add("spectral radius", format_number(nw.operator_spectral_radius.value),
+            "n/a: the paper covers only the sensor link with zero input");
+    net.add("mean-square stable", yes_no(nw.mean_square_stable));
+    net.add("LQ cost of the gain (" + nw.lq_cost_weights + " weights)",
+            nw.lq_cost ? format_number(*nw.lq_cost) : std::string(nw.mean_square_stable ? "not computed" : "- (unstable)"));
+    for (const auto& [path, c] : nw.critical) {
+      const bool known = c.summary.termination != Termination::kNotRun &&
+                         c.summary.termination != Termination::kNumericalFailure;
+      net.add("critical " + path, known ? format_number(c.critical) + (c.certified ? "" : " (unverified)")
+                                        : "not computed: " + c.summary.message);
+    }
+    out << net.render();
+    if (nw.steady_state && !nw.steady_state->summary.converged() && !nw.steady_state->summary.message.empty())
+      out << "  steady state: " << nw.steady_state->summary.message << "\n";
+  }
   if (a.markov) {
     const auto& m = *a.markov;
     out << "  The spec's loss model is Markov: the per-p Bernoulli rows above are left empty.\n";

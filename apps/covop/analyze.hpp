@@ -9,6 +9,7 @@
 #include "covop/core/spec.hpp"
 #include "covop/design/gain.hpp"
 #include "covop/lyapunov/generalized.hpp"
+#include "covop/lyapunov/jump.hpp"
 #include "covop/lyapunov/markov.hpp"
 #include "covop/lyapunov/paper.hpp"
 #include "covop/lyapunov/stability.hpp"
@@ -46,6 +47,18 @@ struct Analysis {
     std::optional<double> paper_variance_at_capacity;     ///< Theorem 13 part 2 variance
   };
   std::optional<MarkovPart> markov;
+  // The `network` section as one jump system (core/network.hpp); present for such specs.
+  struct NetworkPart {
+    JumpSystem system;
+    lyapunov::SpectralRadius operator_spectral_radius;  ///< exact
+    bool mean_square_stable = false;
+    std::optional<lyapunov::JumpSteadyState> steady_state;
+    std::optional<double> lq_cost;      ///< lim E[x'Qx + u'Ru] of the given gain, applied u
+    std::string lq_cost_weights;        ///< "gain.lqr" | "identity"
+    /// The critical value along each scalar loss parameter, by path.
+    std::vector<std::pair<std::string, lyapunov::JumpCritical>> critical;
+  };
+  std::optional<NetworkPart> network;
 
   // Capacity (DESIGN.md 2.3, 2.4).
   double capacity_bits = 0;  ///< inf when infinite

@@ -11,6 +11,7 @@
 #include "covop/core/errors.hpp"
 #include "covop/core/json_io.hpp"
 #include "covop/core/text.hpp"
+#include "cli_common.hpp"
 #include "verify.hpp"
 
 namespace covop::app {
@@ -110,6 +111,7 @@ Batch parse_batch(const std::string& text, Batch batch) {
       } else {
         throw InputError(field, "expected a spec path (string) or an inline spec (object)");
       }
+      refuse_network(system.file, "verify");
     } catch (const InputError& e) {
       if (e.field().rfind(field, 0) == 0) throw;
       throw InputError(field + (e.field().empty() ? "" : "." + e.field()), e.rule());

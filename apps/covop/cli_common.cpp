@@ -23,11 +23,20 @@ void check_probability(const std::optional<double>& value, const std::string& fl
 
 }  // namespace
 
-SpecFile load_spec_with_overrides(const std::string& path, const LossOverrides& overrides) {
+void refuse_network(const SpecFile& file, const std::string& command) {
+  if (file.spec.network)
+    throw InputError("network", "is analysed by `covop analyze` only in this version; `covop " + command +
+                                    "` would treat the loop as the paper's (sensor link, zero input): use loss instead");
+}
+
+SpecFile load_spec_with_overrides(const std::string& path, const LossOverrides& overrides, const char* command) {
   check_probability(overrides.p, "--p");
   check_probability(overrides.q, "--q");
   SpecFile file = load_spec_file(path);
+  if (command) refuse_network(file, command);
   Spec& spec = file.spec;
+  if (spec.network && (overrides.p || overrides.q))
+    throw InputError(overrides.p ? "--p" : "--q", "applies to the loss shorthand; the spec gives network");
   const bool markov = spec.loss && std::holds_alternative<MarkovLoss>(*spec.loss);
   if (markov) {
     auto& chain = std::get<MarkovLoss>(*spec.loss);

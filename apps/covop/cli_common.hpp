@@ -19,7 +19,12 @@ struct LossOverrides {
 /// Loads SPEC and applies the overrides: --p replaces the Bernoulli p (or, for a
 /// bernoulli-less spec, creates a Bernoulli loss) or the Markov chain's p; --q applies
 /// to Markov specs only. Ranges are checked with InputError naming the flag.
-SpecFile load_spec_with_overrides(const std::string& path, const LossOverrides& overrides);
+/// Loads a spec and applies --p / --q. `command` (when given) names a command that does
+/// not take the `network` section yet: such a spec is refused (InputError "network").
+SpecFile load_spec_with_overrides(const std::string& path, const LossOverrides& overrides,
+                                  const char* command = nullptr);
+/// InputError when the spec has a `network` section, which `command` does not take yet.
+void refuse_network(const SpecFile& file, const std::string& command);
 
 /// {"covop_version", "command", "name", "spec_hash", "spec_path"}: every JSON output starts so.
 nlohmann::json provenance(const SpecFile& spec, const std::string& command);

@@ -97,7 +97,7 @@ void run_curves(const CurvesOptions& o, const GlobalOptions& global) {
   std::optional<SpecFile> file;
   if (o.spec) {
     if (o.closed_loop || o.b) throw InputError("--closed-loop", "give either a spec or --closed-loop/--b, not both");
-    file = load_spec_with_overrides(*o.spec, {});
+    file = load_spec_with_overrides(*o.spec, {}, "curves");
     const Plant& plant = file->spec.plant;
     if (!plant.scalar()) throw InputError("plant", "curves need a scalar plant (n = m = 1)");
     const design::ResolvedGain gain = design::resolve_gain(plant, file->spec.gain);

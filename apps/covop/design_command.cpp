@@ -266,7 +266,7 @@ void run(const DesignCommandOptions& o, const GlobalOptions& global) {
     if (fs::is_directory(target)) throw InputError("--write-spec", "'" + target.string() + "' is a folder");
     check_output_file(*o.write_spec, "--write-spec");
   }
-  const SpecFile file = load_spec_with_overrides(o.spec, o.overrides);
+  const SpecFile file = load_spec_with_overrides(o.spec, o.overrides, "design");
   const Spec& spec = file.spec;
   const Plant& plant = spec.plant;
   const design::ResolvedGain resolved = design::resolve_gain(plant, spec.gain);

@@ -29,7 +29,7 @@ void run_lyapunov(const LyapunovOptions& o, const GlobalOptions& global) {
   const lyapunov::GeneralizedMethod method =
       lyapunov::generalized_method_from_string(o.method, "--method");
   if (o.repeat < 1) throw InputError("--repeat", "must be >= 1, got " + std::to_string(o.repeat));
-  const SpecFile file = load_spec_with_overrides(o.spec, LossOverrides{o.p, std::nullopt});
+  const SpecFile file = load_spec_with_overrides(o.spec, LossOverrides{o.p, std::nullopt}, "lyapunov");
   const Spec& spec = file.spec;
   if (spec.loss && !std::holds_alternative<BernoulliLoss>(*spec.loss))
     throw InputError("loss.model", "lyapunov solves the Bernoulli equation and the spec's losses are "

@@ -377,7 +377,7 @@ void run_region(const RegionOptions& o, const GlobalOptions& global) {
   if (o.capacity && !(*o.capacity >= 0)) throw InputError("--capacity", "must be >= 0");
   if (o.model && *o.model != "bernoulli" && *o.model != "markov")
     throw InputError("--model", "unknown model '" + *o.model + "' (allowed: bernoulli, markov)");
-  const SpecFile file = load_spec_with_overrides(o.spec, {});
+  const SpecFile file = load_spec_with_overrides(o.spec, {}, "region");
   const Spec& spec = file.spec;
   const std::string model = o.model ? *o.model
                             : (spec.loss && std::holds_alternative<MarkovLoss>(*spec.loss)) ? "markov"

@@ -59,7 +59,7 @@ std::vector<std::int64_t> parse_steps(const std::string& text, std::int64_t K) {
 
 SimulateSetup prepare_simulation(const SimulateOptions& o) {
   SimulateSetup s;
-  s.file = load_spec_with_overrides(o.spec, {});
+  s.file = load_spec_with_overrides(o.spec, {}, "simulate");
   const Spec& spec = s.file.spec;
   if (!spec.loss) throw InputError("loss", "simulate needs a loss model (bernoulli or markov) in the spec");
   s.estimator = o.estimator;

@@ -1,7 +1,9 @@
 // The networked loop as a Markov jump system (see network.hpp).
 #include "covop/core/network.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <utility>
 #include <stdexcept>
 #include <string>
 
@@ -79,6 +81,60 @@ void SwitchProcess::validate(const std::string& field) const {
       throw InputError(field + ".transition", "row " + std::to_string(i) + " must sum to 1");
   }
   if (std::abs(initial.sum() - 1.0) > 1e-12) throw InputError(field + ".initial", "must sum to 1");
+}
+
+SwitchProcess LossSpec::process() const {
+  if (model == "bernoulli") return SwitchProcess::bernoulli(p);
+  if (model == "markov") return SwitchProcess::markov(p, q, pi0);
+  if (model == "gilbert-elliott") return SwitchProcess::gilbert_elliott(p, q, loss_good, loss_bad, pi0);
+  SwitchProcess s;
+  s.transition = transition;
+  s.loss = loss;
+  s.initial = initial;
+  return s;
+}
+
+std::vector<std::string> LossSpec::parameters() const {
+  if (model == "bernoulli") return {"p"};
+  if (model == "markov") return {"p", "q"};
+  if (model == "gilbert-elliott") return {"p", "q", "loss_good", "loss_bad"};
+  return {};
+}
+
+LossSpec LossSpec::with(const std::string& parameter, double value) const {
+  const std::vector<std::string> names = parameters();
+  if (std::find(names.begin(), names.end(), parameter) == names.end())
+    throw std::invalid_argument("LossSpec::with: model " + model + " has no parameter " + parameter);
+  LossSpec out = *this;
+  (parameter == "p" ? out.p : parameter == "q" ? out.q : parameter == "loss_good" ? out.loss_good : out.loss_bad) = value;
+  return out;
+}
+
+Network NetworkSpec::network() const {
+  Network net;
+  net.sensor = {sensor.loss.process(), sensor.on_loss};
+  net.actuator = {actuator.loss.process(), actuator.on_loss};
+  return net;
+}
+
+NetworkSpec NetworkSpec::with(const std::string& path, double value) const {
+  NetworkSpec out = *this;
+  for (const auto& [name, link] : {std::pair{"sensor", &out.sensor}, std::pair{"actuator", &out.actuator}}) {
+    const std::string prefix = std::string("network.") + name + ".loss.";
+    if (path.rfind(prefix, 0) == 0) {
+      link->loss = link->loss.with(path.substr(prefix.size()), value);
+      return out;
+    }
+  }
+  throw std::invalid_argument("NetworkSpec::with: unknown parameter path " + path);
+}
+
+std::vector<std::string> NetworkSpec::parameter_paths() const {
+  std::vector<std::string> out;
+  for (const auto& [name, link] : {std::pair{"sensor", &sensor}, std::pair{"actuator", &actuator}})
+    for (const std::string& parameter : link->loss.parameters())
+      out.push_back(std::string("network.") + name + ".loss." + parameter);
+  return out;
 }
 
 Vector JumpSystem::stationary() const { return stationary_of(transition); }

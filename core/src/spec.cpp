@@ -256,6 +256,99 @@ LossModel parse_loss(const json& value) {
   throw InputError("loss.model", "unknown model '" + name + "' (allowed: bernoulli, markov)");
 }
 
+/// A vector of k numbers: a flat array, or one row or one column.
+Vector read_vector(const json& value, const std::string& field) {
+  if (value.is_array() && !value.empty() && !value.front().is_array()) {
+    Vector v(static_cast<Eigen::Index>(value.size()));
+    for (std::size_t i = 0; i < value.size(); ++i)
+      v(static_cast<Eigen::Index>(i)) = number_from_json(value[i], field + "[" + std::to_string(i) + "]");
+    return v;
+  }
+  const Matrix M = matrix_from_json(value, field);
+  if (M.rows() != 1 && M.cols() != 1) throw InputError(field, "expected a vector, got " + shape(M));
+  return M.rows() == 1 ? Vector(M.row(0).transpose()) : Vector(M.col(0));
+}
+
+LossSpec parse_link_loss(const json& value, const std::string& field) {
+  require_object(value, field);
+  const json* model = find(value, "model");
+  if (!model) throw InputError(child(field, "model"), "required (one of bernoulli, markov, gilbert-elliott, chain)");
+  LossSpec loss;
+  loss.model = read_string(*model, child(field, "model"));
+  const auto probability = [&](std::string_view key) {
+    const json* entry = find(value, key);
+    const std::string where = child(field, key);
+    if (!entry) throw InputError(where, "required for model " + loss.model);
+    return read_probability(*entry, where);
+  };
+  if (loss.model == "bernoulli") {
+    check_keys(value, field, {"model", "p"});
+    loss.p = probability("p");
+  } else if (loss.model == "markov" || loss.model == "gilbert-elliott") {
+    const bool ge = loss.model == "gilbert-elliott";
+    if (ge)
+      check_keys(value, field, {"model", "p", "q", "loss_good", "loss_bad", "pi0"});
+    else
+      check_keys(value, field, {"model", "p", "q", "pi0"});
+    loss.p = probability("p");
+    loss.q = probability("q");
+    if (ge) {
+      loss.loss_good = probability("loss_good");
+      loss.loss_bad = probability("loss_bad");
+    }
+    if (const json* pi0 = find(value, "pi0")) loss.pi0 = read_probability(*pi0, child(field, "pi0"));
+    if (loss.p + loss.q == 0 && !loss.pi0)
+      throw InputError(field, "no stationary distribution (p = q = 0), give pi0");
+  } else if (loss.model == "chain") {
+    check_keys(value, field, {"model", "transition", "loss", "initial"});
+    for (const auto key : {"transition", "loss", "initial"})
+      if (!find(value, key)) throw InputError(child(field, key), "required for model chain");
+    loss.transition = matrix_from_json(*find(value, "transition"), child(field, "transition"));
+    loss.loss = read_vector(*find(value, "loss"), child(field, "loss"));
+    loss.initial = read_vector(*find(value, "initial"), child(field, "initial"));
+  } else {
+    throw InputError(child(field, "model"),
+                     "unknown model '" + loss.model + "' (allowed: bernoulli, markov, gilbert-elliott, chain)");
+  }
+  loss.process().validate(field);
+  return loss;
+}
+
+LinkSpec parse_link(const json* value, const std::string& field, bool sensor) {
+  LinkSpec link;  // absent: a lossless link
+  if (!value) return link;
+  require_object(*value, field);
+  check_keys(*value, field, {"loss", "on_loss"});
+  if (const json* loss = find(*value, "loss")) link.loss = parse_link_loss(*loss, child(field, "loss"));
+  if (const json* policy = find(*value, "on_loss")) {
+    const std::string name = read_string(*policy, child(field, "on_loss"));
+    if (name == "zero") {
+      link.on_loss = OnLoss::kZero;
+    } else if (name == "hold") {
+      link.on_loss = OnLoss::kHold;
+    } else if (sensor && name == "predict") {
+      throw InputError(child(field, "on_loss"), "'predict' is not supported yet (allowed: zero, hold)");
+    } else {
+      throw InputError(child(field, "on_loss"), "unknown policy '" + name + "' (allowed: zero, hold)");
+    }
+  }
+  return link;
+}
+
+NetworkSpec parse_network(const json& value) {
+  require_object(value, "network");
+  check_keys(value, "network", {"sensor", "actuator", "acknowledged"});
+  NetworkSpec network;
+  network.sensor = parse_link(find(value, "sensor"), "network.sensor", true);
+  network.actuator = parse_link(find(value, "actuator"), "network.actuator", false);
+  if (const json* ack = find(value, "acknowledged")) {
+    if (!ack->is_boolean())
+      throw InputError("network.acknowledged", "expected true or false, got " + internal::describe_json(*ack));
+    network.acknowledged = ack->get<bool>();
+  }
+  return network;
+}
+
 Channel parse_channel(const json& value) {
   require_object(value, "channel");
   check_keys(value, "channel", {"capacity_bits", "epsilon"});
@@ -355,7 +448,7 @@ Spec parse_spec(const json& document) {
                                  internal::describe_json(document));
   }
   check_keys(document, "",
-             {"name", "description", "plant", "gain", "loss", "channel", "simulation"});
+             {"name", "description", "plant", "gain", "loss", "network", "channel", "simulation"});
 
   Spec spec;
   spec.name = "unnamed";
@@ -386,6 +479,11 @@ Spec parse_spec(const json& document) {
   spec.gain = parse_gain(find(document, "gain"), spec.plant.n(), spec.plant.m());
   check_magnitudes(spec.plant, spec.gain.source == GainSpec::Source::kGiven ? spec.gain.L : Matrix());
   if (const json* loss = find(document, "loss")) spec.loss = parse_loss(*loss);
+  if (const json* network = find(document, "network")) {
+    if (spec.loss)
+      throw InputError("network", "give either loss (the sensor link's shorthand, on_loss zero) or network, not both");
+    spec.network = parse_network(*network);
+  }
   if (const json* channel = find(document, "channel")) spec.channel = parse_channel(*channel);
   if (const json* simulation = find(document, "simulation")) {
     spec.simulation = parse_simulation(*simulation);

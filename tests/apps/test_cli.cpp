@@ -535,5 +535,58 @@ TEST_F(CliBench, SameSeedSameProblem) {
   EXPECT_EQ(a["seed"], 3);
 }
 
+
+// ---- the network section ----------------------------------------------------------------
+
+class CliNetwork : public CliFixture {};
+
+// The pendulum (pendulum-2x2.json's plant and LQR gain) with Bernoulli losses p = 0.1 on
+// the actuator link, holding the last input. Public values from independent dense
+// computations on the augmented state [x; u_{k-1}]: rho = 0.772736302865, p* along the
+// actuator's p = 0.151276420593 (zero input: 0.413218139362, the paper loop's p*).
+TEST_F(CliNetwork, PendulumActuatorHold) {
+  const std::string spec = WriteSpec("pendulum-hold.json", R"({
+    "plant": {"A": [[1.2, 1.0], [0.0, 1.1]], "B": [[0.0], [1.0]]},
+    "gain": {"lqr": {"Q": [[1, 0], [0, 1]], "R": [[1]]}},
+    "network": {"actuator": {"loss": {"model": "bernoulli", "p": 0.1}, "on_loss": "hold"}}})");
+  const json j = RunJson({"analyze", spec, "--json"});
+  const json& net = j["network"];
+  ASSERT_TRUE(net.is_object()) << j.dump(2);
+  EXPECT_EQ(net["modes"]["count"], 2);
+  EXPECT_EQ(net["augmented_states"], 3);
+  EXPECT_NEAR(net["operator_spectral_radius"].get<double>(), 0.772736302865, 1e-11);
+  EXPECT_EQ(net["mean_square_stable"], true);
+  EXPECT_TRUE(net["lq_cost"].is_number());
+  EXPECT_EQ(net["lq_cost_weights"], "gain.lqr");
+  const json& along = net["critical"]["network.actuator.loss.p"];
+  EXPECT_NEAR(along["value"].get<double>(), 0.151276420593, 1e-11);
+  EXPECT_EQ(along["certified"], true);
+  // The paper's loop (sensor link, zero input) is still reported beside it.
+  EXPECT_NEAR(j["bernoulli"]["critical_p_exact"].get<double>(), 0.413218139362, 1e-11);
+  const RunResult text = Run({"analyze", spec});
+  EXPECT_EQ(text.exit_code, 0) << text.err;
+  EXPECT_NE(text.out.find("n/a: the paper covers only the sensor link"), std::string::npos) << text.out;
+}
+
+// The commands that do not take the network section yet refuse it (exit 2, field
+// "network") instead of analysing the paper's loop in its place; loss and network together
+// are refused by the parser.
+TEST_F(CliNetwork, OtherCommandsRefuseTheNetworkSection) {
+  const std::string spec = WriteSpec("net.json", R"({"plant": {"A": 2, "B": 1},
+    "network": {"sensor": {"loss": {"model": "bernoulli", "p": 0.1}}}})");
+  for (const std::vector<std::string>& args :
+       {std::vector<std::string>{"lyapunov", spec}, {"region", spec, "--grid", "5", "--out", (work_ / "r").string()},
+        {"simulate", spec, "--out", (work_ / "s").string()}, {"design", spec}}) {
+    const RunResult r = Run(args);
+    EXPECT_EQ(r.exit_code, 2) << args[0] << ": " << r.err;
+    EXPECT_NE(r.err.find("network"), std::string::npos) << args[0] << ": " << r.err;
+  }
+  const std::string both = WriteSpec("both.json", R"({"plant": {"A": 2, "B": 1},
+    "loss": {"model": "bernoulli", "p": 0.1}, "network": {}})");
+  const RunResult r = Run({"analyze", both});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("either loss"), std::string::npos) << r.err;
+}
+
 }  // namespace
 }  // namespace covop

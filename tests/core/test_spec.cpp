@@ -323,7 +323,7 @@ TEST(SpecTopLevel, MustBeObject) {
 
 TEST(SpecTopLevel, UnknownKey) {
   EXPECT_TRUE(Rejects(With("/simulaton", json::object()), "simulaton",
-                      "unknown key (allowed: name, description, plant, gain, loss, channel, "
+                      "unknown key (allowed: name, description, plant, gain, loss, network, channel, "
                       "simulation)"));
 }
 

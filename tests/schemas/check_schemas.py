@@ -54,6 +54,7 @@ COMMANDS = [
     Command("analyze two-input-3x3-markov --p 0.5 --q 1", ["analyze", "{examples}/two-input-3x3-markov.json", "--p", "0.5", "--q", "1", "--json"], "analyze.schema.json"),
     Command("analyze minimal spec (no loss, LQR defaults)", ["analyze", "{scratch}/specs/minimal.json", "--json"], "analyze.schema.json"),
     Command("analyze frozen Markov chain (p = q = 0, ratio bound inf)", ["analyze", "{scratch}/specs/frozen-markov.json", "--json"], "analyze.schema.json"),
+    Command("analyze network (actuator hold, Gilbert-Elliott sensor)", ["analyze", "{scratch}/specs/network.json", "--json"], "analyze.schema.json"),
     Command("lyapunov paper-bernoulli-scalar", ["lyapunov", "{examples}/paper-bernoulli-scalar.json", "--json"], "lyapunov.schema.json"),
     Command("lyapunov pendulum-2x2 --method krylov --repeat 3", ["lyapunov", "{examples}/pendulum-2x2.json", "--method", "krylov", "--repeat", "3", "--json"], "lyapunov.schema.json"),
     Command("lyapunov pendulum-2x2 --p 0.9 (no steady state)", ["lyapunov", "{examples}/pendulum-2x2.json", "--p", "0.9", "--json"], "lyapunov.schema.json"),
@@ -103,6 +104,9 @@ COMMANDS = [
 SCRATCH_SPECS = {
     "minimal": {"plant": {"A": 2, "B": 1}},
     "frozen-markov": {"plant": {"A": 0.5, "B": 1}, "loss": {"model": "markov", "p": 0, "q": 0, "pi0": 1}},
+    "network": {"plant": {"A": [[1.2, 1], [0, 1.1]], "B": [[0], [1]]},
+                "network": {"sensor": {"loss": {"model": "gilbert-elliott", "p": 0.05, "q": 0.5, "loss_good": 0.01, "loss_bad": 0.6}},
+                            "actuator": {"loss": {"model": "bernoulli", "p": 0.1}, "on_loss": "hold"}}},
 }
 
 # Bad invocations: (name, args, the field the error must name). Each must exit 2, print
@@ -117,6 +121,7 @@ ERRORS = [
     ("error: region --grid 1", ["region", "{examples}/pendulum-2x2.json", "--grid", "1", "--out", "{scratch}/region-bad", "--json"], "--grid"),
     ("error: simulate unknown estimator", ["simulate", "{examples}/paper-bernoulli-scalar.json", "--estimator", "magic", "--out", "{scratch}/sim-bad", "--json"], "--estimator"),
     ("error: simulate without a loss model", ["simulate", "{scratch}/specs/minimal.json", "--out", "{scratch}/sim-bad", "--json"], "loss"),
+    ("error: simulate on a network spec", ["simulate", "{scratch}/specs/network.json", "--out", "{scratch}/sim-bad", "--json"], "network"),
     ("error: lyapunov on a Markov spec", ["lyapunov", "{examples}/two-input-3x3-markov.json", "--json"], "loss.model"),
     ("error: bench lyapunov without --n", ["bench", "lyapunov", "--json"], "command line"),
 ]
@@ -134,6 +139,9 @@ VALID_SPECS = [
     ("capacity null, epsilon", {"plant": {"A": 2, "B": 1}, "channel": {"capacity_bits": None, "epsilon": 1e-3}}),
     ("lqr with Q only", {"plant": {"A": [[1.2, 1], [0, 1.1]], "B": [[0], [1]]}, "gain": {"lqr": {"Q": [[2, 0], [0, 1]]}}}),
     ("markov p = q = 0 with pi0", {"plant": {"A": 0.5, "B": 1}, "loss": {"model": "markov", "p": 0, "q": 0, "pi0": 1}}),
+    ("network: chain sensor, markov actuator with hold", {"plant": {"A": 2, "B": 1}, "network": {
+        "sensor": {"loss": {"model": "chain", "transition": [[0.9, 0.1], [0.5, 0.5]], "loss": [0, 0.8], "initial": [1, 0]}},
+        "actuator": {"loss": {"model": "markov", "p": 0.1, "q": 0.6}, "on_loss": "hold"}, "acknowledged": False}}),
     ("simulation with 1e4 trajectories", "{\"plant\": {\"A\": 2, \"B\": 1}, \"loss\": {\"model\": \"bernoulli\", \"p\": 0.1},"
                                          " \"simulation\": {\"steps\": 10, \"trajectories\": 1e4, \"seed\": 0, \"quantizer\": \"zoom\"}}"),
 ]
@@ -168,6 +176,11 @@ INVALID_SPECS = [
     ("simulation steps 0", {"plant": {"A": 2, "B": 1}, "simulation": {"steps": 0}}),
     ("simulation steps 2.5", {"plant": {"A": 2, "B": 1}, "simulation": {"steps": 2.5}}),
     ("simulation seed negative", {"plant": {"A": 2, "B": 1}, "simulation": {"seed": -1}}),
+    ("loss and network together", {"plant": {"A": 2, "B": 1}, "loss": {"model": "bernoulli", "p": 0.1}, "network": {}}),
+    ("network: unknown link", {"plant": {"A": 2, "B": 1}, "network": {"controller": {}}}),
+    ("network: unknown policy", {"plant": {"A": 2, "B": 1}, "network": {"actuator": {"on_loss": "predict"}}}),
+    ("network: gilbert-elliott without loss_bad", {"plant": {"A": 2, "B": 1}, "network": {"sensor": {"loss": {"model": "gilbert-elliott", "p": 0.1, "q": 0.5, "loss_good": 0}}}}),
+    ("network: chain loss above 1", {"plant": {"A": 2, "B": 1}, "network": {"sensor": {"loss": {"model": "chain", "transition": [[1]], "loss": [1.5], "initial": [1]}}}}),
     ("unknown quantizer", {"plant": {"A": 2, "B": 1}, "simulation": {"quantizer": "midrise"}}),
 ]
 

@@ -67,6 +67,41 @@ struct Network {
   Link sensor, actuator;
 };
 
+/// A link's loss model as a spec gives it (network.<link>.loss), keeping its named scalar
+/// parameters so that any one can be swept:
+///   bernoulli {p}; markov {p, q, pi0}; gilbert-elliott {p, q, loss_good, loss_bad, pi0};
+///   chain {transition (k x k row-stochastic), loss (k probabilities), initial (k)}.
+struct LossSpec {
+  std::string model = "bernoulli";
+  double p = 0, q = 0, loss_good = 0, loss_bad = 1;
+  std::optional<double> pi0;
+  Matrix transition;  ///< chain only
+  Vector loss;        ///< chain only
+  Vector initial;     ///< chain only
+  SwitchProcess process() const;
+  /// The scalar parameters a sweep may vary, in spec order: bernoulli {p}; markov {p, q};
+  /// gilbert-elliott {p, q, loss_good, loss_bad}; chain: none.
+  std::vector<std::string> parameters() const;
+  /// A copy with one scalar parameter set (std::invalid_argument for an unknown name).
+  LossSpec with(const std::string& parameter, double value) const;
+};
+
+struct LinkSpec {
+  LossSpec loss;
+  OnLoss on_loss = OnLoss::kZero;
+};
+
+/// The spec's `network` section.
+struct NetworkSpec {
+  LinkSpec sensor, actuator;
+  bool acknowledged = true;  ///< TCP-like (used by the predict policy; recorded for now)
+  Network network() const;
+  /// A copy with `path` ("network.actuator.loss.p", ...) set to value.
+  NetworkSpec with(const std::string& path, double value) const;
+  /// Every sweepable path, "network.sensor.loss.p", ... (sensor first).
+  std::vector<std::string> parameter_paths() const;
+};
+
 /// The loop as a jump system (see the header comment).
 struct JumpSystem {
   int n = 0;                    ///< plant states

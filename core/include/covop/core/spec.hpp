@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "covop/core/model.hpp"
+#include "covop/core/network.hpp"
 
 namespace covop {
 
@@ -21,6 +22,9 @@ struct Spec {
   Plant plant;
   GainSpec gain;
   std::optional<LossModel> loss;  ///< absent: per-p results are null
+  /// The `network` section (both links, policies, finite-state channels); exclusive with
+  /// `loss`, the sensor link's shorthand with on_loss zero.
+  std::optional<NetworkSpec> network;
   Channel channel;                ///< absent: infinite capacity
   SimulationOptions simulation;
 };
