@@ -88,11 +88,11 @@ Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrid
       throw std::runtime_error("network spectral radius failed: " + net.operator_spectral_radius.summary.brief());
     net.mean_square_stable = net.operator_spectral_radius.value < 1.0;
     const bool lqr = spec.gain.source == GainSpec::Source::kLqr;
-    net.lq_cost_weights = lqr ? "gain.lqr" : "identity";
+    net.lq_cost_weights = spec.cost ? "cost" : lqr ? "gain.lqr" : "identity";
     if (net.mean_square_stable) {
       net.steady_state = lyapunov::jump_steady_state(net.system);
-      const Matrix Q = lqr ? spec.gain.Q : Matrix::Identity(plant.n(), plant.n());
-      const Matrix R = lqr ? spec.gain.R : Matrix::Identity(plant.m(), plant.m());
+      const Matrix Q = spec.cost ? spec.cost->Q : lqr ? spec.gain.Q : Matrix::Identity(plant.n(), plant.n());
+      const Matrix R = spec.cost ? spec.cost->R : lqr ? spec.gain.R : Matrix::Identity(plant.m(), plant.m());
       net.lq_cost = lyapunov::jump_lq_cost(net.system, *net.steady_state, Q, R);
     }
     for (const std::string& path : network.parameter_paths()) {
@@ -180,7 +180,17 @@ std::string interval_text(const std::vector<lyapunov::LossInterval>& intervals) 
 json analysis_to_json(const Analysis& a) {
   const Spec& spec = a.spec.spec;
   json out = provenance(a.spec, "analyze");
-  out["plant"] = {{"n", spec.plant.n()}, {"m", spec.plant.m()}};
+  out["plant"] = {{"n", spec.plant.n()}, {"m", spec.plant.m()},
+                  {"Ts", spec.plant.dt > 0 ? json(spec.plant.dt) : json(nullptr)}};
+  if (spec.plant.continuous()) {
+    // The model as given and its zero-order-hold discretisation, which every result uses.
+    out["plant"]["continuous"] = {{"A", matrix_to_json(spec.plant.A_continuous)},
+                                  {"B", matrix_to_json(spec.plant.B_continuous)},
+                                  {"W", matrix_to_json(spec.plant.W_continuous)}};
+    out["plant"]["discrete"] = {{"A", matrix_to_json(spec.plant.A)},
+                                {"B", matrix_to_json(spec.plant.B)},
+                                {"W", matrix_to_json(spec.plant.W)}};
+  }
   json loss = nullptr;
   if (spec.loss) {
     if (const auto* bern = std::get_if<BernoulliLoss>(&*spec.loss))
@@ -381,6 +391,15 @@ std::string analysis_report(const Analysis& a) {
   if (a.gain.lqr)
     out << "  [DARE " << a.gain.lqr->summary.method_used << ", residual "
         << format_number(a.gain.lqr->summary.relative_residual, 3) << "]";
+  if (plant.continuous())
+    out << "\nContinuous-time model (A_c = " << format_matrix(plant.A_continuous) << ", B_c = "
+        << format_matrix(plant.B_continuous) << ", W_c = " << format_matrix(plant.W_continuous)
+        << ") discretised by zero-order hold at Ts = " << format_number(plant.dt) << " s: A = "
+        << format_matrix(plant.A) << ", B = " << format_matrix(plant.B) << ", W = " << format_matrix(plant.W)
+        << " (Van Loan).";
+  if (plant.C.size() > 0)
+    out << "\nplant.C" << (plant.D.size() > 0 ? " and plant.D are" : " is")
+        << " validated but not used: the analysis is of state feedback, u = -L x.";
   out << "\n\nNorms\n";
   Table norms;
   norms.add("||A||_2", format_number(a.A_spectral_norm));

@@ -248,10 +248,11 @@ json parse_json_document(const std::string& text, const std::string& what) {
   }
   try {
     StrictParse strict(what);
-    return json::parse(text, std::ref(strict));
+    // JSON with // and /* */ comments (what the README's own examples use) is accepted.
+    return json::parse(text, std::ref(strict), /*allow_exceptions=*/true, /*ignore_comments=*/true);
   } catch (const json::exception& error) {
     ErrorLocator locator;
-    json::sax_parse(text, &locator);
+    json::sax_parse(text, &locator, json::input_format_t::json, /*strict=*/true, /*ignore_comments=*/true);
     throw InputError(what, "malformed JSON at " + line_and_column(text, locator.position()) +
                                ": " + parser_detail(error.what()));
   }

@@ -12,6 +12,8 @@
 #include <memory>
 #include <optional>
 
+#include <unsupported/Eigen/MatrixFunctions>
+
 #include "covop/core/errors.hpp"
 #include "covop/core/json_io.hpp"
 #include "covop/core/linalg.hpp"
@@ -157,9 +159,52 @@ Matrix read_covariance(const json* value, std::string_view name, Eigen::Index n)
   return M;
 }
 
+/// A matrix whose shape the plant implies: a flat array of `length` numbers is read as a
+/// column (`column`) or a row (what MATLAB's jsonencode writes for vectors).
+Matrix read_implied(const json& value, const std::string& field, Eigen::Index length, bool column) {
+  if (value.is_array() && !value.empty() &&
+      std::all_of(value.begin(), value.end(), [](const json& e) { return e.is_number(); })) {
+    if (static_cast<Eigen::Index>(value.size()) != length)
+      throw InputError(field, "a flat array must have " + std::to_string(length) + " numbers here, got " +
+                                  std::to_string(value.size()));
+    Matrix M(column ? length : 1, column ? 1 : length);
+    for (Eigen::Index i = 0; i < length; ++i)
+      M(column ? i : 0, column ? 0 : i) = number_from_json(value[static_cast<std::size_t>(i)], field);
+    return M;
+  }
+  return matrix_from_json(value, field);
+}
+
+/// Zero-order hold at Ts of x' = Ac x + Bc u + w, E w w' = Wc dt (Van Loan, IEEE TAC 1978):
+/// exp([[Ac, Bc], [0, 0]] Ts) = [[A, B], [0, I]]; exp([[-Ac, Wc], [0, Ac^T]] Ts) =
+/// [[., F12], [0, F22]] with A = F22^T and W = F22^T F12 = int_0^Ts e^{Ac s} Wc e^{Ac^T s} ds.
+void discretise_zoh(Plant& plant) {
+  const Eigen::Index n = plant.A.rows(), m = plant.B.cols();
+  const double Ts = plant.dt;
+  Matrix M = Matrix::Zero(n + m, n + m);
+  M.topLeftCorner(n, n) = plant.A * Ts;
+  M.topRightCorner(n, m) = plant.B * Ts;
+  const Matrix E = M.exp();
+  Matrix H = Matrix::Zero(2 * n, 2 * n);
+  H.topLeftCorner(n, n) = -plant.A * Ts;
+  H.topRightCorner(n, n) = plant.W * Ts;
+  H.bottomRightCorner(n, n) = plant.A.transpose() * Ts;
+  const Matrix F = H.exp();
+  plant.A_continuous = plant.A;
+  plant.B_continuous = plant.B;
+  plant.W_continuous = plant.W;
+  plant.A = E.topLeftCorner(n, n);
+  plant.B = E.topRightCorner(n, m);
+  const Matrix F22t = F.bottomRightCorner(n, n).transpose();
+  plant.W = F22t * F.topRightCorner(n, n);
+  plant.W = 0.5 * (plant.W + plant.W.transpose()).eval();
+  if (!plant.A.allFinite() || !plant.B.allFinite() || !plant.W.allFinite())
+    throw InputError("plant.continuous", "the zero-order-hold discretisation overflowed (A Ts too large)");
+}
+
 Plant parse_plant(const json& value) {
   require_object(value, "plant");
-  check_keys(value, "plant", {"A", "B", "W", "P0", "dt"});
+  check_keys(value, "plant", {"A", "B", "W", "P0", "dt", "Ts", "C", "D", "continuous"});
   const json* A = find(value, "A");
   const json* B = find(value, "B");
   if (!A) throw InputError("plant.A", "required (the n x n state matrix)");
@@ -171,18 +216,42 @@ Plant parse_plant(const json& value) {
     throw InputError("plant.A", "must be square, got " + shape(plant.A));
   }
   const Eigen::Index n = plant.A.rows();
-  plant.B = matrix_from_json(*B, "plant.B");
+  plant.B = read_implied(*B, "plant.B", n, /*column=*/true);
   if (plant.B.rows() != n) {
     throw InputError("plant.B", "expected " + std::to_string(n) + " rows to match A (" +
                                     shape(plant.A) + "), got " + std::to_string(plant.B.rows()));
   }
   plant.W = read_covariance(find(value, "W"), "W", n);
   plant.P0 = read_covariance(find(value, "P0"), "P0", n);
-  if (const json* dt = find(value, "dt")) {
-    plant.dt = number_from_json(*dt, "plant.dt");
+  const json* dt = find(value, "dt");
+  const json* Ts = find(value, "Ts");
+  if (dt && Ts) throw InputError("plant.dt", "give the sample time once: Ts (dt is its older name)");
+  if (const json* sample = Ts ? Ts : dt) {
+    const std::string field = Ts ? "plant.Ts" : "plant.dt";
+    plant.dt = number_from_json(*sample, field);
     if (!(plant.dt > 0)) {
-      throw InputError("plant.dt", "must be > 0 (the sample time in seconds), got " +
-                                       internal::format_number(plant.dt));
+      throw InputError(field, "must be > 0 (the sample time in seconds), got " +
+                                  internal::format_number(plant.dt));
+    }
+  }
+  const Eigen::Index m = plant.B.cols();
+  if (const json* C = find(value, "C")) {
+    plant.C = read_implied(*C, "plant.C", n, /*column=*/false);
+    if (plant.C.cols() != n)
+      throw InputError("plant.C", "expected " + std::to_string(n) + " columns to match A, got " + shape(plant.C));
+  }
+  if (const json* D = find(value, "D")) {
+    if (plant.C.size() == 0) throw InputError("plant.D", "needs plant.C (y = C x + D u)");
+    plant.D = matrix_from_json(*D, "plant.D");
+    if (plant.D.rows() != plant.C.rows() || plant.D.cols() != m)
+      throw InputError("plant.D", "expected " + shape(plant.C.rows(), m) + " (p x m), got " + shape(plant.D));
+  }
+  if (const json* continuous = find(value, "continuous")) {
+    if (!continuous->is_boolean())
+      throw InputError("plant.continuous", "expected true or false, got " + internal::describe_json(*continuous));
+    if (continuous->get<bool>()) {
+      if (!(plant.dt > 0)) throw InputError("plant.continuous", "needs plant.Ts (the hold's sample time)");
+      discretise_zoh(plant);
     }
   }
   return plant;
@@ -198,6 +267,7 @@ GainSpec parse_gain(const json* value, Eigen::Index n, Eigen::Index m) {
     return gain;
   }
   require_object(*value, "gain");
+  if (find(*value, "K")) throw InputError("gain.K", "covop calls the gain L, u = -L x: write gain.L");
   check_keys(*value, "gain", {"L", "lqr"});
   const json* L = find(*value, "L");
   const json* lqr = find(*value, "lqr");
@@ -206,7 +276,9 @@ GainSpec parse_gain(const json* value, Eigen::Index n, Eigen::Index m) {
 
   if (L) {
     gain.source = GainSpec::Source::kGiven;
-    gain.L = read_shaped(*L, "gain.L", m, n, "m x n");
+    gain.L = m == 1 ? read_implied(*L, "gain.L", n, /*column=*/false) : matrix_from_json(*L, "gain.L");
+    if (gain.L.rows() != m || gain.L.cols() != n)
+      throw InputError("gain.L", "expected " + shape(m, n) + " (m x n), got " + shape(gain.L));
     return gain;
   }
   // Only shapes here: Q PSD, R PD and detectability are design/'s checks (spec.hpp).
@@ -448,7 +520,7 @@ Spec parse_spec(const json& document) {
                                  internal::describe_json(document));
   }
   check_keys(document, "",
-             {"name", "description", "plant", "gain", "loss", "network", "channel", "simulation"});
+             {"name", "description", "plant", "gain", "loss", "network", "cost", "channel", "simulation"});
 
   Spec spec;
   spec.name = "unnamed";
@@ -483,6 +555,17 @@ Spec parse_spec(const json& document) {
     if (spec.loss)
       throw InputError("network", "give either loss (the sensor link's shorthand, on_loss zero) or network, not both");
     spec.network = parse_network(*network);
+  }
+  if (const json* cost = find(document, "cost")) {
+    require_object(*cost, "cost");
+    check_keys(*cost, "cost", {"Q", "R"});
+    const Eigen::Index n = spec.plant.n(), m = spec.plant.m();
+    CostWeights weights{Matrix::Identity(n, n), Matrix::Identity(m, m)};
+    if (const json* Q = find(*cost, "Q")) weights.Q = read_shaped(*Q, "cost.Q", n, n, "n x n");
+    if (const json* R = find(*cost, "R")) weights.R = read_shaped(*R, "cost.R", m, m, "m x m");
+    if (!is_positive_semidefinite(weights.Q)) throw InputError("cost.Q", "must be symmetric positive semidefinite");
+    if (!is_positive_semidefinite(weights.R)) throw InputError("cost.R", "must be symmetric positive semidefinite");
+    spec.cost = weights;
   }
   if (const json* channel = find(document, "channel")) spec.channel = parse_channel(*channel);
   if (const json* simulation = find(document, "simulation")) {

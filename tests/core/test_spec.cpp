@@ -323,7 +323,7 @@ TEST(SpecTopLevel, MustBeObject) {
 
 TEST(SpecTopLevel, UnknownKey) {
   EXPECT_TRUE(Rejects(With("/simulaton", json::object()), "simulaton",
-                      "unknown key (allowed: name, description, plant, gain, loss, network, channel, "
+                      "unknown key (allowed: name, description, plant, gain, loss, network, cost, channel, "
                       "simulation)"));
 }
 
@@ -344,7 +344,7 @@ TEST(SpecPlant, MustBeObject) {
 }
 
 TEST(SpecPlant, UnknownKey) {
-  EXPECT_TRUE(Rejects(With("/plant/foo", 1), "plant.foo", "unknown key (allowed: A, B, W, P0, dt)"));
+  EXPECT_TRUE(Rejects(With("/plant/foo", 1), "plant.foo", "unknown key (allowed: A, B, W, P0, dt, Ts, C, D, continuous)"));
 }
 
 TEST(SpecPlant, ARequired) {
@@ -443,8 +443,57 @@ TEST(SpecGain, MustBeObject) {
 }
 
 TEST(SpecGain, UnknownKey) {
-  EXPECT_TRUE(Rejects(With("/gain", json::parse(R"({"K": [[1, 1]]})")), "gain.K",
+  EXPECT_TRUE(Rejects(With("/gain", json::parse(R"({"G": [[1, 1]]})")), "gain.G",
                       "unknown key (allowed: L, lqr)"));
+  // MATLAB users write K: the message says what covop calls it.
+  EXPECT_TRUE(Rejects(With("/gain", json::parse(R"({"K": [[1, 1]]})")), "gain.K", "covop calls the gain L, u = -L x"));
+}
+
+// What MATLAB's jsonencode writes for a 4-state single-input plant: B and L as flat arrays
+// (their shapes are implied: B has n rows, L has n columns), and a C row.
+TEST(SpecMatlab, FlatVectorsWhereTheShapeIsImplied) {
+  const Spec spec = parse_spec(json::parse(R"({
+    "plant": {"A": [[1, 0.1, 0, 0], [0, 1, 0, 0], [0, 0, 0.9, 0.1], [0, 0, 0, 0.8]],
+              "B": [0, 0.1, 0, 1], "C": [1, 0, 0, 0], "D": 0, "Ts": 0.01},
+    "gain": {"L": [0.5, 0.9, 0.1, 0.2]}})"));
+  EXPECT_EQ(spec.plant.B.rows(), 4);
+  EXPECT_EQ(spec.plant.B.cols(), 1);
+  EXPECT_EQ(spec.plant.B(3, 0), 1.0);
+  EXPECT_EQ(spec.gain.L.rows(), 1);
+  EXPECT_EQ(spec.gain.L.cols(), 4);
+  EXPECT_EQ(spec.gain.L(0, 1), 0.9);
+  EXPECT_EQ(spec.plant.C.rows(), 1);
+  EXPECT_EQ(spec.plant.dt, 0.01);
+  EXPECT_TRUE(Rejects(With("/plant/B", json::parse("[1, 2, 3]")), "plant.B", "must have 2 numbers"));
+  json both = With("/plant/Ts", 0.1);
+  both["plant"]["dt"] = 0.1;
+  EXPECT_TRUE(Rejects(both, "plant.dt", "give the sample time once"));
+}
+
+// JSON comments (// and /* */), as in the README's own spec example.
+TEST(SpecMatlab, CommentsAreAccepted) {
+  const Spec spec = parse_spec_text(R"({ /* a pendulum */
+    "plant": { "A": [[1.2, 1], [0, 1.1]], "B": [[0], [1]] },  // W, P0 default to I
+    "loss": { "model": "bernoulli", "p": 0.1 } })");
+  EXPECT_EQ(spec.plant.n(), 2);
+}
+
+// Zero-order hold of the continuous double integrator x'' = u + w at Ts = 0.1 with
+// W_c = diag(0, q): A = [[1, Ts], [0, 1]], B = [Ts^2/2, Ts], and Van Loan's
+// W = q [[Ts^3/3, Ts^2/2], [Ts^2/2, Ts]] (closed forms of the integrals).
+TEST(SpecContinuous, DoubleIntegratorZeroOrderHold) {
+  const double q = 2.0, Ts = 0.1;
+  const Spec spec = parse_spec(json::parse(R"({
+    "plant": {"A": [[0, 1], [0, 0]], "B": [[0], [1]], "W": [[0, 0], [0, 2]], "Ts": 0.1, "continuous": true}})"));
+  const Matrix A = (Matrix(2, 2) << 1, Ts, 0, 1).finished();
+  const Matrix B = (Matrix(2, 1) << Ts * Ts / 2, Ts).finished();
+  const Matrix W = q * (Matrix(2, 2) << Ts * Ts * Ts / 3, Ts * Ts / 2, Ts * Ts / 2, Ts).finished();
+  EXPECT_LE((spec.plant.A - A).norm(), 1e-15);
+  EXPECT_LE((spec.plant.B - B).norm(), 1e-15);
+  EXPECT_LE((spec.plant.W - W).norm(), 1e-15);
+  EXPECT_TRUE(spec.plant.continuous());
+  EXPECT_EQ(spec.plant.A_continuous(0, 1), 1.0);
+  EXPECT_TRUE(Rejects(With("/plant/continuous", true), "plant.continuous", "needs plant.Ts"));
 }
 
 TEST(SpecGain, BothSources) {

@@ -113,7 +113,7 @@ SCRATCH_SPECS = {
 # nothing on stdout and one error object on stderr. {bad:KEY} is a file of BAD_FILES.
 ERRORS = [
     ("error: B rows do not match A", ["analyze", "{bad:b-rows}", "--json"], "plant.B"),
-    ("error: unknown spec key", ["analyze", "{bad:unknown-key}", "--json"], "plant.C"),
+    ("error: unknown spec key", ["analyze", "{bad:unknown-key}", "--json"], "plant.E"),
     ("error: malformed JSON", ["analyze", "{bad:malformed}", "--json"], "spec"),
     ("error: missing spec file", ["analyze", "{scratch}/does-not-exist.json", "--json"], "spec"),
     ("error: unknown flag", ["analyze", "{examples}/pendulum-2x2.json", "--bogus", "--json"], "command line"),
@@ -127,7 +127,7 @@ ERRORS = [
 ]
 BAD_FILES = {
     "b-rows": '{"plant": {"A": [[1, 0], [0, 1]], "B": [[1], [0], [0]]}}\n',
-    "unknown-key": '{"plant": {"A": 2, "B": 1, "C": 1}}\n',
+    "unknown-key": '{"plant": {"A": 2, "B": 1, "E": 1}}\n',
     "malformed": '{"plant": {"A": 2, "B": 1}\n',
 }
 
@@ -142,6 +142,11 @@ VALID_SPECS = [
     ("network: chain sensor, markov actuator with hold", {"plant": {"A": 2, "B": 1}, "network": {
         "sensor": {"loss": {"model": "chain", "transition": [[0.9, 0.1], [0.5, 0.5]], "loss": [0, 0.8], "initial": [1, 0]}},
         "actuator": {"loss": {"model": "markov", "p": 0.1, "q": 0.6}, "on_loss": "hold"}, "acknowledged": False}}),
+    ("MATLAB jsonencode: flat B and L, Ts, C, cost", {"plant": {"A": [[1, 0.1, 0, 0], [0, 1, 0, 0], [0, 0, 0.9, 0.1], [0, 0, 0, 0.8]],
+        "B": [0, 0.1, 0, 1], "C": [1, 0, 0, 0], "Ts": 0.01}, "gain": {"L": [0.5, 0.9, 0.1, 0.2]},
+        "cost": {"Q": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], "R": 2}}),
+    ("continuous double integrator", {"plant": {"A": [[0, 1], [0, 0]], "B": [[0], [1]], "W": [[0, 0], [0, 1]],
+        "Ts": 0.1, "continuous": True}}),
     ("simulation with 1e4 trajectories", "{\"plant\": {\"A\": 2, \"B\": 1}, \"loss\": {\"model\": \"bernoulli\", \"p\": 0.1},"
                                          " \"simulation\": {\"steps\": 10, \"trajectories\": 1e4, \"seed\": 0, \"quantizer\": \"zoom\"}}"),
 ]
@@ -150,7 +155,7 @@ INVALID_SPECS = [
     ("unknown top-level key", {"plant": {"A": 2, "B": 1}, "plnat": {}}),
     ("missing plant", {"name": "x"}),
     ("missing plant.B", {"plant": {"A": 2}}),
-    ("unknown plant key", {"plant": {"A": 2, "B": 1, "C": 1}}),
+    ("unknown plant key", {"plant": {"A": 2, "B": 1, "E": 1}}),
     ("flat array matrix", {"plant": {"A": [1, 2], "B": 1}}),
     ("empty matrix", {"plant": {"A": [], "B": 1}}),
     ("empty row", {"plant": {"A": [[]], "B": 1}}),
@@ -181,6 +186,8 @@ INVALID_SPECS = [
     ("network: unknown policy", {"plant": {"A": 2, "B": 1}, "network": {"actuator": {"on_loss": "predict"}}}),
     ("network: gilbert-elliott without loss_bad", {"plant": {"A": 2, "B": 1}, "network": {"sensor": {"loss": {"model": "gilbert-elliott", "p": 0.1, "q": 0.5, "loss_good": 0}}}}),
     ("network: chain loss above 1", {"plant": {"A": 2, "B": 1}, "network": {"sensor": {"loss": {"model": "chain", "transition": [[1]], "loss": [1.5], "initial": [1]}}}}),
+    ("gain.K instead of gain.L", {"plant": {"A": 2, "B": 1}, "gain": {"K": 1}}),
+    ("continuous without Ts", {"plant": {"A": 2, "B": 1, "continuous": True}}),
     ("unknown quantizer", {"plant": {"A": 2, "B": 1}, "simulation": {"quantizer": "midrise"}}),
 ]
 

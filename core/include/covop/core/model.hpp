@@ -20,9 +20,17 @@ struct Plant {
   Matrix B;   ///< n x m
   Matrix W;   ///< n x n noise covariance, PSD (default I)
   Matrix P0;  ///< n x n initial covariance, PSD (default I)
-  /// Sample time in seconds (spec `plant.dt`), used only to express step counts as times
-  /// in reports; 0 when the spec gives none.
+  /// Sample time in seconds (spec `plant.Ts`, or its older name `plant.dt`): step counts
+  /// are expressed as times in reports, and a continuous model is discretised at it; 0
+  /// when the spec gives none.
   double dt = 0;
+  /// Output matrices (spec plant.C, plant.D): validated, used by output feedback later;
+  /// state feedback ignores them. Empty when absent.
+  Matrix C, D;
+  /// The continuous-time model the spec gave (plant.continuous = true), before its
+  /// zero-order-hold discretisation at dt into A, B, W. Empty otherwise.
+  Matrix A_continuous, B_continuous, W_continuous;
+  bool continuous() const { return A_continuous.size() > 0; }
   int n() const { return static_cast<int>(A.rows()); }
   int m() const { return static_cast<int>(B.cols()); }
   bool scalar() const { return n() == 1 && m() == 1; }
@@ -58,6 +66,11 @@ struct MarkovLoss {
 };
 
 using LossModel = std::variant<BernoulliLoss, MarkovLoss>;
+
+/// Stage cost x^T Q x + u^T R u of a loop (spec `cost`), Q and R PSD.
+struct CostWeights {
+  Matrix Q, R;
+};
 
 struct Channel {
   double capacity_bits = std::numeric_limits<double>::infinity();
