@@ -23,12 +23,6 @@ void check_probability(const std::optional<double>& value, const std::string& fl
 
 }  // namespace
 
-void refuse_network(const SpecFile& file, const std::string& command) {
-  if (file.spec.network)
-    throw InputError("network", "is analysed by `covop analyze` only in this version; `covop " + command +
-                                    "` would treat the loop as the paper's (sensor link, zero input): use loss instead");
-}
-
 SpecFile load_spec_with_overrides(const std::string& path, const LossOverrides& overrides, const char* command) {
   check_probability(overrides.p, "--p");
   check_probability(overrides.q, "--q");

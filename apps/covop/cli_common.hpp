@@ -6,6 +6,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "covop/core/errors.hpp"
 #include "covop/core/spec.hpp"
 
 namespace covop::app {
@@ -23,8 +24,13 @@ struct LossOverrides {
 /// not take the `network` section yet: such a spec is refused (InputError "network").
 SpecFile load_spec_with_overrides(const std::string& path, const LossOverrides& overrides,
                                   const char* command = nullptr);
-/// InputError when the spec has a `network` section, which `command` does not take yet.
-void refuse_network(const SpecFile& file, const std::string& command);
+/// InputError when the spec has a `network` section, which `command` does not take yet
+/// (inline: the parser fuzzers link batch.cpp without this file's other code).
+inline void refuse_network(const SpecFile& file, const std::string& command) {
+  if (file.spec.network)
+    throw InputError("network", "is analysed by `covop analyze` only in this version; `covop " + command +
+                                    "` would treat the loop as the paper's (sensor link, zero input): use loss instead");
+}
 
 /// {"covop_version", "command", "name", "spec_hash", "spec_path"}: every JSON output starts so.
 nlohmann::json provenance(const SpecFile& spec, const std::string& command);

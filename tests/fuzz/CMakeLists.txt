@@ -15,7 +15,7 @@ find_package(nlohmann_json 3.10 REQUIRED)
 set(ROOT ${CMAKE_CURRENT_SOURCE_DIR}/../..)
 set(SAN -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
 set(PARSER_SOURCES ${ROOT}/core/src/errors.cpp ${ROOT}/core/src/text.cpp ${ROOT}/core/src/linalg.cpp
-    ${ROOT}/core/src/json_io.cpp ${ROOT}/core/src/spec.cpp)
+    ${ROOT}/core/src/json_io.cpp ${ROOT}/core/src/spec.cpp ${ROOT}/core/src/network.cpp)
 
 # The parsers once, shared by both targets (-fsanitize=fuzzer-no-link: coverage without main).
 add_library(covop_parsers OBJECT ${PARSER_SOURCES} ${ROOT}/apps/covop/batch.cpp)
