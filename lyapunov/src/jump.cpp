@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <stdexcept>
 #include <string>
 #include <utility>
@@ -21,6 +22,85 @@ using Clock = std::chrono::steady_clock;
 
 double seconds_since(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+struct GmresResult {
+  Vector x;
+  int iterations = 0;
+  bool converged = false;  ///< the recurrence's residual reached tolerance * ||b||
+};
+
+/// Restarted GMRES(restart) for (I - J) x = b from x = 0 (modified Gram-Schmidt with one
+/// reorthogonalisation, Givens rotations; Saad & Schultz 1986). `apply` computes J(v).
+GmresResult gmres(const JumpOperator& op, const Vector& b, int restart, int max_iterations, double tolerance) {
+  const Eigen::Index d = b.size();
+  GmresResult out;
+  out.x = Vector::Zero(d);
+  const double b_norm = b.norm();
+  if (b_norm == 0.0) {
+    out.converged = true;
+    return out;
+  }
+  Matrix V(d, restart + 1);
+  Matrix H = Matrix::Zero(restart + 1, restart);
+  Vector g(restart + 1), cs(restart), sn(restart), w(d), Jw(d);
+  const auto residual_of = [&](const Vector& x) {
+    op.apply_svec(x.data(), Jw.data());
+    return Vector(b - (x - Jw));
+  };
+  Vector r = b;
+  double previous = std::numeric_limits<double>::infinity();
+  while (out.iterations < max_iterations) {
+    const double beta = r.norm();
+    if (beta <= tolerance * b_norm) {
+      out.converged = true;
+      return out;
+    }
+    // A restart cycle that did not halve the true residual has reached the round-off floor
+    // (about eps ||x|| ||I - J||): stop there and let the caller judge the residual.
+    if (!(beta < 0.5 * previous)) break;
+    previous = beta;
+    V.col(0) = r / beta;
+    g.setZero();
+    g(0) = beta;
+    H.setZero();
+    int k = 0;
+    for (; k < restart && out.iterations < max_iterations; ++k) {
+      ++out.iterations;
+      op.apply_svec(V.col(k).data(), Jw.data());
+      w = V.col(k) - Jw;
+      for (int pass = 0; pass < 2; ++pass)
+        for (int i = 0; i <= k; ++i) {
+          const double h = V.col(i).dot(w);
+          H(i, k) += h;
+          w -= h * V.col(i);
+        }
+      H(k + 1, k) = w.norm();
+      if (H(k + 1, k) > 0) V.col(k + 1) = w / H(k + 1, k);
+      for (int i = 0; i < k; ++i) {
+        const double t = cs(i) * H(i, k) + sn(i) * H(i + 1, k);
+        H(i + 1, k) = -sn(i) * H(i, k) + cs(i) * H(i + 1, k);
+        H(i, k) = t;
+      }
+      const double rho = std::hypot(H(k, k), H(k + 1, k));
+      cs(k) = rho > 0 ? H(k, k) / rho : 1.0;
+      sn(k) = rho > 0 ? H(k + 1, k) / rho : 0.0;
+      H(k, k) = rho;
+      H(k + 1, k) = 0;
+      g(k + 1) = -sn(k) * g(k);
+      g(k) = cs(k) * g(k);
+      if (std::abs(g(k + 1)) <= tolerance * b_norm || (H(k + 1, k) == 0.0 && rho == 0.0)) {
+        ++k;
+        break;
+      }
+    }
+    // x += V_k y, H_k y = g_k (upper triangular).
+    const Vector y = H.topLeftCorner(k, k).triangularView<Eigen::Upper>().solve(g.head(k));
+    out.x += V.leftCols(k) * y;
+    r = residual_of(out.x);  // the true residual, not the recurrence's
+  }
+  out.converged = r.norm() <= tolerance * b_norm;
+  return out;
 }
 
 }  // namespace
@@ -73,24 +153,30 @@ JumpSteadyState jump_steady_state(const JumpSystem& system, const SpectralRadius
   const SpectralRadius rho = spectral_radius(op, options);
   if (!(rho.value >= 0)) return finish(Termination::kNumericalFailure, "spectral radius: " + rho.summary.message);
   if (rho.value >= 1.0) return finish(Termination::kNoSolution, "rho >= 1: not mean-square stable, no steady state");
-  if (op.svec_dimension() > kJumpDenseMaxDimension)
-    return finish(Termination::kNotRun, std::to_string(op.svec_dimension()) +
-                                            " unknowns: above the dense solve's limit of " +
-                                            std::to_string(kJumpDenseMaxDimension));
-  out.summary.method_used = "kronecker";
   const Vector pi = system.stationary();
   const Vector w = svec(system.noise);
   Vector b(static_cast<Eigen::Index>(k) * d);
   for (int j = 0; j < k; ++j) b.segment(static_cast<Eigen::Index>(j) * d, d) = pi(j) * w;
-  const Matrix system_matrix = Matrix::Identity(b.size(), b.size()) - op.to_dense_svec();
-  const Eigen::PartialPivLU<Matrix> lu(system_matrix);
-  Vector x = lu.solve(b);
-  out.summary.iterations = 1;
-  for (int step = 0; step < 2 && x.allFinite(); ++step) {
-    x += lu.solve(b - system_matrix * x);
-    ++out.summary.iterations;
+  Vector x;
+  if (op.svec_dimension() > kJumpDenseMaxDimension) {
+    // Matrix-free: restarted GMRES on (I - J) x = b, one operator application per step.
+    out.summary.method_used = "gmres";
+    const GmresResult solved = gmres(op, b, 60, kJumpGmresMaxIterations, 1e-13);
+    out.summary.iterations = solved.iterations;
+    out.summary.operator_applications = solved.iterations;
+    x = solved.x;
+  } else {
+    out.summary.method_used = "kronecker";
+    const Matrix system_matrix = Matrix::Identity(b.size(), b.size()) - op.to_dense_svec();
+    const Eigen::PartialPivLU<Matrix> lu(system_matrix);
+    x = lu.solve(b);
+    out.summary.iterations = 1;
+    for (int step = 0; step < 2 && x.allFinite(); ++step) {
+      x += lu.solve(b - system_matrix * x);
+      ++out.summary.iterations;
+    }
   }
-  if (!x.allFinite()) return finish(Termination::kNumericalFailure, "the dense solve produced non-finite values");
+  if (!x.allFinite()) return finish(Termination::kNumericalFailure, "the solve produced non-finite values");
   out.modes.resize(k);
   out.augmented = Matrix::Zero(N, N);
   for (int j = 0; j < k; ++j) {
@@ -107,7 +193,12 @@ JumpSteadyState jump_steady_state(const JumpSystem& system, const SpectralRadius
     s2 += out.modes[j].squaredNorm();
   }
   out.summary.relative_residual = s2 > 0 ? std::sqrt(r2 / s2) : std::sqrt(r2);
-  return finish(out.summary.relative_residual <= 1e-12 ? Termination::kConverged : Termination::kInaccurate, "");
+  if (out.summary.relative_residual <= 1e-12) return finish(Termination::kConverged, "");
+  char buffer[160];
+  std::snprintf(buffer, sizeof buffer, "relative residual %.2e is above 1e-12: an estimate%s",
+                out.summary.relative_residual,
+                out.summary.method_used == "gmres" ? " (GMRES stopped at its iteration budget)" : "");
+  return finish(out.summary.method_used == "gmres" ? Termination::kMaxIterations : Termination::kInaccurate, buffer);
 }
 
 std::optional<double> jump_lq_cost(const JumpSystem& system, const JumpSteadyState& steady, const Matrix& Q,

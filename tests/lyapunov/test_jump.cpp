@@ -180,3 +180,34 @@ TEST(JumpSystem, RejectsBadProcesses) {
 
 }  // namespace
 }  // namespace covop::lyapunov
+
+namespace covop::lyapunov {
+namespace {
+
+// Above kJumpDenseMaxDimension unknowns the steady state is matrix-free (GMRES): a 36-state
+// loop over two zero links (4 modes x 666 = 2664 unknowns) against the paper loop's
+// Bernoulli solve at p = 1 - (1 - p_s)(1 - p_a), the identity of TwoZeroLinksAreOneBernoulliLink.
+TEST(JumpSystem, MatrixFreeSteadyStateMatchesTheBernoulliSolve) {
+  std::mt19937_64 rng(36);
+  const int n = 36;
+  const Matrix A = testing::random_with_spectral_radius(n, 1.05, rng);
+  const Matrix B = testing::random_matrix(n, 1, rng);
+  const design::DareResult lqr = design::dare(A, B, Matrix::Identity(n, n), Matrix::Identity(1, 1));
+  const double ps = 0.02, pa = 0.03, p = 1 - (1 - ps) * (1 - pa);
+  const JumpSystem system = build_jump_system(
+      A, B, lqr.L, Matrix::Identity(n, n),
+      links(SwitchProcess::bernoulli(ps), OnLoss::kZero, SwitchProcess::bernoulli(pa), OnLoss::kZero));
+  ASSERT_GT(JumpOperator(system).svec_dimension(), kJumpDenseMaxDimension);
+  const JumpSteadyState steady = jump_steady_state(system);
+  ASSERT_TRUE(steady.summary.converged()) << steady.summary.brief();
+  EXPECT_EQ(steady.summary.method_used, "gmres");
+  EXPECT_LE(steady.summary.relative_residual, 1e-12);
+  const BernoulliOperator paper(A, A - B * lqr.L, p);
+  ASSERT_LT(spectral_radius(paper).value, 1);
+  const GeneralizedSolution reference = solve_generalized_lyapunov(paper, Matrix::Identity(n, n));
+  ASSERT_TRUE(reference.summary.converged()) << reference.summary.brief();
+  EXPECT_LE((steady.state - reference.P).norm() / reference.P.norm(), 1e-11);
+}
+
+}  // namespace
+}  // namespace covop::lyapunov

@@ -38,14 +38,17 @@ struct JumpSteadyState {
   Matrix augmented;           ///< sum_j Q_j: lim E[z z^T]
   Matrix state;               ///< its n x n plant block: lim E[x x^T]
   /// method_used "kronecker" (the dense svec system, LU with partial pivoting and two
-  /// refinement steps); relative_residual = ||Q - J(Q) - pi W||_F / ||Q||_F over the blocks.
-  /// kNoSolution when rho >= 1; kNotRun above kJumpDenseMaxDimension unknowns (no
-  /// matrix-free solver for general jump systems yet).
+  /// refinement steps) up to kJumpDenseMaxDimension unknowns, "gmres" above (restarted
+  /// GMRES(60) on (I - J) x = pi W, matrix-free, at most kJumpGmresMaxIterations
+  /// operator applications); relative_residual = ||Q - J(Q) - pi W||_F / ||Q||_F over the
+  /// blocks, converged when <= 1e-12. kNoSolution when rho >= 1.
   Summary summary;
 };
 
 /// Largest number of svec unknowns (modes x N(N+1)/2) the dense steady-state solve takes.
 inline constexpr int kJumpDenseMaxDimension = 2500;
+/// Operator applications the matrix-free steady-state solve may spend.
+inline constexpr int kJumpGmresMaxIterations = 20000;
 
 JumpSteadyState jump_steady_state(const JumpSystem& system, const SpectralRadiusOptions& options = {});
 
