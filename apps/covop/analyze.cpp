@@ -305,6 +305,7 @@ json analysis_to_json(const Analysis& a) {
                          c.summary.termination != Termination::kNumericalFailure;
       critical[path] = {{"value", known ? json(c.critical) : json(nullptr)},
                         {"certified", c.certified},
+                        {"admissible", intervals_json(c.admissible)},
                         {"candidates", c.candidates},
                         {"summary", summary_json(c.summary)}};
     }

@@ -424,8 +424,10 @@ void run_bench_simulate(const BenchSimulateOptions& o, const GlobalOptions& glob
   if (o.trajectories < 1 || o.trajectories > 100000000) throw InputError("--trajectories", "must be in [1, 1e8]");
   if (o.steps < 1 || o.steps > 100000) throw InputError("--steps", "must be in [1, 1e5]");
   SimulationConfig config;
-  config.plant = Plant{Matrix::Constant(1, 1, 3.3), Matrix::Constant(1, 1, 1.0), Matrix::Constant(1, 1, 1.0),
-                       Matrix::Constant(1, 1, 4.0)};
+  config.plant.A = Matrix::Constant(1, 1, 3.3);
+  config.plant.B = Matrix::Constant(1, 1, 1.0);
+  config.plant.W = Matrix::Constant(1, 1, 1.0);
+  config.plant.P0 = Matrix::Constant(1, 1, 4.0);
   config.L = Matrix::Constant(1, 1, 2.9);
   config.chain = SwitchChain::bernoulli(0.05);
   config.channel.capacity_bits = 6;

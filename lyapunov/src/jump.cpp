@@ -250,6 +250,36 @@ JumpCritical jump_critical_parameter(const std::function<JumpSystem(double)>& fa
   out.candidates = internal::affine_pencil_roots(M0, M1, ok);
   if (!ok) return finish(Termination::kNumericalFailure, "QZ failed on the dense pencil");
   const internal::RootOutcome root = internal::first_unstable(rho, out.candidates);
+  // The admissible set: pieces between consecutive roots, judged at their midpoints; a
+  // root between two stable pieces where rho < 1 is no boundary (merged). Inner ends
+  // are polished on rho between the piece's midpoint and its neighbour's.
+  std::vector<double> points = {0.0};
+  for (const double c : out.candidates)
+    if (c - points.back() > 1e-14) points.push_back(c);
+  if (1.0 - points.back() > 1e-14) points.push_back(1.0);
+  const bool stable_at_zero = rho(0.0) < 1, stable_at_one = rho(1.0) < 1;
+  std::vector<bool> stable_piece;
+  std::vector<double> mids;
+  for (std::size_t i = 0; i + 1 < points.size(); ++i) {
+    mids.push_back(0.5 * (points[i] + points[i + 1]));
+    stable_piece.push_back(rho(mids.back()) < 1);
+  }
+  for (std::size_t i = 0; i < stable_piece.size(); ++i) {
+    if (!stable_piece[i]) continue;
+    double lower = points[i], upper = points[i + 1];
+    if (i > 0) {
+      // Unstable on the left, stable on the right: polish on the reflected parameter 1 - t,
+      // where the root search's bracket runs from its stable end upwards.
+      const auto reflected = [&](double u) { return rho(1.0 - u); };
+      lower = 1.0 - internal::polish(reflected, 1.0 - lower, 1.0 - mids[i], 1.0 - mids[i - 1]).p;
+    }
+    std::size_t j = i;
+    while (j + 1 < stable_piece.size() && stable_piece[j + 1] && rho(points[j + 1]) < 1) ++j;  // no boundary
+    upper = points[j + 1];
+    if (j + 1 < stable_piece.size()) upper = internal::polish(rho, upper, mids[j], mids[j + 1]).p;
+    out.admissible.push_back(LossInterval{lower, upper, lower == 0.0 && stable_at_zero, upper == 1.0 && stable_at_one});
+    i = j;
+  }
   out.critical = root.p;
   out.certified = root.certified;
   out.summary.relative_residual = root.residual;

@@ -561,6 +561,12 @@ TEST_F(CliNetwork, PendulumActuatorHold) {
   const json& along = net["critical"]["network.actuator.loss.p"];
   EXPECT_NEAR(along["value"].get<double>(), 0.151276420593, 1e-11);
   EXPECT_EQ(along["certified"], true);
+  // The admissible set along the actuator's p: one interval [0, p*) (the pencil's other
+  // root, 0.9457, lies inside the unstable stretch).
+  ASSERT_EQ(along["admissible"].size(), 1u) << along.dump();
+  EXPECT_EQ(along["admissible"][0]["lower"], 0.0);
+  EXPECT_EQ(along["admissible"][0]["lower_closed"], true);
+  EXPECT_NEAR(along["admissible"][0]["upper"].get<double>(), 0.151276420593, 1e-11);
   // The paper's loop (sensor link, zero input) is still reported beside it.
   EXPECT_NEAR(j["bernoulli"]["critical_p_exact"].get<double>(), 0.413218139362, 1e-11);
   const RunResult text = Run({"analyze", spec});

@@ -67,6 +67,14 @@ TEST(JumpSystem, TwoZeroLinksAreOneBernoulliLink) {
   });
   EXPECT_TRUE(along_actuator.certified) << along_actuator.summary.brief();
   EXPECT_LE(relative(along_actuator.critical, 1 - (1 - paper_p) / (1 - ps)), 1e-12);
+  // The admissible set maps the same way: the paper loop's is [0, p*) (one interval).
+  const std::vector<LossInterval> paper_set = critical_loss_probability(pendulum.A, G).admissible;
+  ASSERT_EQ(paper_set.size(), 1u);
+  ASSERT_EQ(along_actuator.admissible.size(), 1u);
+  EXPECT_EQ(along_actuator.admissible[0].lower, 0.0);
+  EXPECT_TRUE(along_actuator.admissible[0].lower_closed);
+  EXPECT_LE(relative(along_actuator.admissible[0].upper, 1 - (1 - paper_set[0].upper) / (1 - ps)), 1e-12);
+  EXPECT_FALSE(along_actuator.admissible[0].upper_closed);
 }
 
 // Gilbert-Elliott with loss_good = 0, loss_bad = 1 and a two-state chain are the paper's

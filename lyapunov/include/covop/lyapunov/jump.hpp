@@ -67,6 +67,11 @@ std::optional<double> jump_lq_cost(const JumpSystem& system, const JumpSteadySta
 struct JumpCritical {
   double critical = 0;
   std::vector<double> candidates;
+  /// The whole admissible set {t in [0, 1] : rho(J(t)) < 1} as disjoint intervals: the
+  /// pencil's roots split [0, 1] into pieces of constant sign of rho - 1 (one evaluation
+  /// at each piece's midpoint decides), each inner end polished on rho. Empty when the
+  /// pencil could not run.
+  std::vector<LossInterval> admissible;
   bool certified = false;  ///< |rho(t*) - 1| <= 1e-10 shown, or t* in {0, 1} by rho at the ends
   /// method_used "pencil"; relative_residual |rho(t*) - 1| (-1 at the ends); iterations:
   /// rho evaluations.
