@@ -9,7 +9,10 @@
 #include <string>
 #include <utility>
 
+#include <Eigen/Eigenvalues>
 #include <Eigen/LU>
+
+#include "covop/core/random.hpp"
 
 #include "covop/core/linalg.hpp"
 #include "roots.hpp"
@@ -199,6 +202,98 @@ JumpSteadyState jump_steady_state(const JumpSystem& system, const SpectralRadius
                 out.summary.relative_residual,
                 out.summary.method_used == "gmres" ? " (GMRES stopped at its iteration budget)" : "");
   return finish(out.summary.method_used == "gmres" ? Termination::kMaxIterations : Termination::kInaccurate, buffer);
+}
+
+std::vector<Matrix> jump_transient(const JumpSystem& system, const Matrix& P0, int steps) {
+  const JumpOperator op(system);
+  const int k = op.blocks(), N = op.n(), n = system.n;
+  if (P0.rows() != n || P0.cols() != n) throw std::invalid_argument("jump_transient: P0 must be n x n");
+  Matrix Z0 = Matrix::Zero(N, N);
+  Z0.topLeftCorner(n, n) = P0;
+  std::vector<Matrix> Q(k), next;
+  Vector pi = system.initial;
+  for (int j = 0; j < k; ++j) Q[j] = pi(j) * Z0;
+  std::vector<Matrix> out;
+  out.reserve(steps + 1);
+  const auto state = [&] {
+    Matrix X = Matrix::Zero(n, n);
+    for (const Matrix& q : Q) X += q.topLeftCorner(n, n);
+    return X;
+  };
+  out.push_back(state());
+  for (int step = 0; step < steps; ++step) {
+    op.apply(Q, next);
+    // Noise enters after the mode's step: E[w w^T 1{theta_k = i, theta_{k+1} = j}] = pi_i(k) P_ij W.
+    const Vector pi_next = system.transition.transpose() * pi;
+    for (int j = 0; j < k; ++j) next[j] += pi_next(j) * system.noise;
+    Q.swap(next);
+    pi = pi_next;
+    out.push_back(state());
+  }
+  return out;
+}
+
+JumpMonteCarlo simulate_jump(const JumpSystem& system, const Matrix& W, const Matrix& P0, int steps,
+                             int trajectories, std::uint64_t seed) {
+  const int n = system.n, N = system.N(), k = system.modes();
+  if (W.rows() != n || P0.rows() != n || steps < 0 || trajectories < 2)
+    throw std::invalid_argument("simulate_jump: W and P0 n x n, steps >= 0, trajectories >= 2");
+  // Square-root factors of the PSD covariances (eigendecomposition: W may be singular).
+  const auto root = [](const Matrix& S) {
+    const Eigen::SelfAdjointEigenSolver<Matrix> eig(S);
+    return Matrix(eig.eigenvectors() * eig.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal());
+  };
+  const Matrix w_root = root(W), p0_root = root(P0);
+  // Cumulative rows for drawing the next mode by inversion.
+  Matrix cumulative = system.transition;
+  for (int i = 0; i < k; ++i)
+    for (int j = 1; j < k; ++j) cumulative(i, j) += cumulative(i, j - 1);
+  Vector initial_cumulative = system.initial;
+  for (int j = 1; j < k; ++j) initial_cumulative(j) += initial_cumulative(j - 1);
+  const auto draw = [&](auto row, double u) {
+    int j = 0;
+    while (j + 1 < k && u > row(j)) ++j;
+    return j;
+  };
+  std::vector<double> sum(steps + 1, 0.0), sum_sq(steps + 1, 0.0);
+  // Counters per step: ceil(n / 2) normal pairs for w_k, then one uniform for the mode.
+  const std::uint64_t pairs = (n + 1) / 2, stride = pairs + 1;
+  Vector z(N), w(n), next(N);
+  for (int t = 0; t < trajectories; ++t) {
+    const PhiloxStream stream(seed, static_cast<std::uint64_t>(t));
+    const auto normals = [&](std::uint64_t base, Vector& out) {
+      for (std::uint64_t c = 0; c < pairs; ++c) {
+        const auto [a, b] = stream.normal_pair(base + c);
+        out(static_cast<Eigen::Index>(2 * c)) = a;
+        if (2 * c + 1 < static_cast<std::uint64_t>(n)) out(static_cast<Eigen::Index>(2 * c + 1)) = b;
+      }
+    };
+    // Step "-1" holds x_0 and theta_0.
+    z.setZero();
+    normals(0, w);
+    z.head(n) = p0_root * w;
+    int mode = draw(initial_cumulative, stream.uniform(pairs));
+    for (int step = 0; step <= steps; ++step) {
+      const double e = z.head(n).squaredNorm();
+      sum[step] += e;
+      sum_sq[step] += e * e;
+      if (step == steps) break;
+      const std::uint64_t base = stride * static_cast<std::uint64_t>(step + 1);
+      normals(base, w);
+      next.noalias() = system.F[mode] * z;
+      next.head(n) += w_root * w;
+      z.swap(next);
+      mode = draw(cumulative.row(mode), stream.uniform(base + pairs));
+    }
+  }
+  JumpMonteCarlo out;
+  for (int step = 0; step <= steps; ++step) {
+    const double mean = sum[step] / trajectories;
+    const double variance = std::max(0.0, (sum_sq[step] - trajectories * mean * mean) / (trajectories - 1));
+    out.mean.push_back(mean);
+    out.standard_error.push_back(std::sqrt(variance / trajectories));
+  }
+  return out;
 }
 
 std::optional<double> jump_lq_cost(const JumpSystem& system, const JumpSteadyState& steady, const Matrix& Q,

@@ -219,3 +219,74 @@ TEST(JumpSystem, MatrixFreeSteadyStateMatchesTheBernoulliSolve) {
 
 }  // namespace
 }  // namespace covop::lyapunov
+
+namespace covop::lyapunov {
+namespace {
+
+/// max over k = 1..steps of |MC mean - exact E||x_k||^2| / its standard error.
+double worst_z(const JumpMonteCarlo& mc, const std::vector<Matrix>& exact) {
+  double worst = 0;
+  for (std::size_t k = 1; k < exact.size(); ++k)
+    worst = std::max(worst, std::abs(mc.mean[k] - exact[k].trace()) / mc.standard_error[k]);
+  return worst;
+}
+
+// Monte Carlo against the exact transient for one loop of each policy and each loss model
+// (P0 = W = I, 15 steps, 100 000 seeded paths): every step within 4.5 standard errors
+// (per-step two-sided level 7e-6; 15 correlated steps). The plant is open-loop stable
+// (A = [[0.9, 0.5], [0, 0.8]], B = [0; 1], LQR gain) and the horizon short: bursty losses
+// with hold make ||x_k||^2 heavy-tailed as k grows, and plain Monte Carlo's standard
+// errors then understate the error (Markov (0.1, 0.4) on the actuator with hold: 40 000
+// paths sat 3-6 standard errors low at some step of 40 for three seeds, while 400 000
+// paths agree within 2 up to step 12; the pendulum with sensor Markov (0.02, 0.8) and
+// hold: 400 000 paths of one seed 14% high at step 40). Those are for the heavy-tail
+// estimators, not for this check. And the check can fail: paths simulated with twice the
+// noise are far outside the exact curve.
+TEST(JumpSystem, MonteCarloAgreesWithTheExactTransient) {
+  const Matrix A = (Matrix(2, 2) << 0.9, 0.5, 0.0, 0.8).finished();
+  const Matrix B = (Matrix(2, 1) << 0.0, 1.0).finished();
+  const Matrix I = Matrix::Identity(2, 2);
+  const design::DareResult lqr = design::dare(A, B, I, Matrix::Identity(1, 1));
+  SwitchProcess chain;
+  chain.transition = (Matrix(3, 3) << 0.8, 0.15, 0.05, 0.3, 0.6, 0.1, 0.2, 0.3, 0.5).finished();
+  chain.loss = (Vector(3) << 0.0, 0.3, 0.9).finished();
+  chain.initial = (Vector(3) << 1.0, 0.0, 0.0).finished();
+  const SwitchProcess none = SwitchProcess::bernoulli(0);
+  const std::vector<std::pair<std::string, Network>> loops = {
+      {"sensor bernoulli, zero", links(SwitchProcess::bernoulli(0.3), OnLoss::kZero, none, OnLoss::kZero)},
+      {"sensor markov, hold", links(SwitchProcess::markov(0.1, 0.4), OnLoss::kHold, none, OnLoss::kZero)},
+      {"actuator gilbert-elliott, hold",
+       links(none, OnLoss::kZero, SwitchProcess::gilbert_elliott(0.1, 0.4, 0.05, 0.8), OnLoss::kHold)},
+      {"sensor chain zero, actuator bernoulli hold",
+       links(chain, OnLoss::kZero, SwitchProcess::bernoulli(0.2), OnLoss::kHold)},
+  };
+  for (std::size_t i = 0; i < loops.size(); ++i) {
+    const JumpSystem system = build_jump_system(A, B, lqr.L, I, loops[i].second);
+    ASSERT_LT(rho(system), 1) << loops[i].first;
+    const std::vector<Matrix> exact = jump_transient(system, I, 15);
+    const JumpMonteCarlo mc = simulate_jump(system, I, I, 15, 100000, 17 + i);
+    EXPECT_LE(worst_z(mc, exact), 4.5) << loops[i].first;
+    EXPECT_NEAR(mc.mean[0], 2.0, 0.05) << loops[i].first;  // E||x_0||^2 = tr P0
+  }
+  // A seeded bug: paths driven by 2 W against the exact curve for W.
+  const JumpSystem system = build_jump_system(A, B, lqr.L, I, loops[1].second);
+  const JumpMonteCarlo wrong = simulate_jump(system, 2 * I, I, 15, 4000, 99);
+  EXPECT_GT(worst_z(wrong, jump_transient(system, I, 15)), 10.0);
+}
+
+// The exact transient of the paper's Markov loop (markov_transient) is the jump system's.
+TEST(JumpSystem, TransientMatchesMarkovTransient) {
+  const Pendulum pendulum;
+  const Matrix I = Matrix::Identity(2, 2);
+  const JumpSystem system = build_jump_system(
+      pendulum.A, pendulum.B, pendulum.lqr.L, I,
+      links(SwitchProcess::markov(0.1, 0.6, 0.25), OnLoss::kZero, SwitchProcess::bernoulli(0), OnLoss::kZero));
+  const std::vector<Matrix> ours = jump_transient(system, I, 30);
+  const std::vector<Matrix> reference =
+      markov_transient(MarkovOperator(pendulum.A, pendulum.A - pendulum.B * pendulum.lqr.L, 0.1, 0.6), I, I, 0.25, 30);
+  for (int k = 0; k <= 30; ++k) EXPECT_LE((ours[k] - reference[k]).norm() / reference[k].norm(), 1e-12) << k;
+}
+
+}  // namespace
+}  // namespace covop::lyapunov
+

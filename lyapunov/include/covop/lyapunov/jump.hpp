@@ -5,6 +5,7 @@
 // Marques 2005, Thm 3.9). The paper's loop (sensor link, zero input, Bernoulli or two-state
 // losses) is the special case that BernoulliOperator / MarkovOperator handle with their
 // fast paths; this operator serves every network.
+#include <cstdint>
 #include <functional>
 #include <optional>
 #include <string>
@@ -51,6 +52,21 @@ inline constexpr int kJumpDenseMaxDimension = 2500;
 inline constexpr int kJumpGmresMaxIterations = 20000;
 
 JumpSteadyState jump_steady_state(const JumpSystem& system, const SpectralRadiusOptions& options = {});
+
+/// E[x_k x_k^T] for k = 0..steps (exact recursion): x_0 ~ (0, P0), the held values of an
+/// augmented state start at 0, theta_0 ~ system.initial.
+std::vector<Matrix> jump_transient(const JumpSystem& system, const Matrix& P0, int steps);
+
+/// Plain Monte Carlo of the jump system (counter-based: trajectory t uses Philox stream t
+/// of `seed`, so the result does not depend on how the work is split): the sample mean of
+/// ||x_k||^2 for k = 0..steps over `trajectories` paths, with x_0 ~ N(0, P0),
+/// w_k ~ N(0, W), theta_0 ~ initial and theta_{k+1} ~ transition(theta_k, .), and the
+/// standard error of each mean.
+struct JumpMonteCarlo {
+  std::vector<double> mean, standard_error;
+};
+JumpMonteCarlo simulate_jump(const JumpSystem& system, const Matrix& W, const Matrix& P0, int steps,
+                             int trajectories, std::uint64_t seed);
 
 /// lim E[x^T Q x + u^T R u] with the applied input u_k = K_theta z_k:
 /// sum_j tr((E^T Q E + K_j^T R K_j) Q_j). nullopt when the steady state is not available.
