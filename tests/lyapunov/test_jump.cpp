@@ -39,6 +39,20 @@ Network links(SwitchProcess sensor, OnLoss sensor_policy, SwitchProcess actuator
 
 double rho(const JumpSystem& system) { return spectral_radius(JumpOperator(system)).value; }
 
+/// A seeded single-input loop: A = randn(n, n) scaled to rho(A) = radius, B = randn(n, 1),
+/// the LQR gain for Q = I, R = 1.
+struct RandomLoop {
+  Matrix A, B, L;
+};
+RandomLoop random_lqr_loop(int n, double radius, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  RandomLoop loop;
+  loop.A = testing::random_with_spectral_radius(n, radius, rng);
+  loop.B = testing::random_matrix(n, 1, rng);
+  loop.L = design::dare(loop.A, loop.B, Matrix::Identity(n, n), Matrix::Identity(1, 1)).L;
+  return loop;
+}
+
 // Sensor zero + actuator zero, Bernoulli p_s and p_a: the command reaches the plant iff both
 // packets arrive, so the loop is the paper's with p = 1 - (1 - p_s)(1 - p_a).
 TEST(JumpSystem, TwoZeroLinksAreOneBernoulliLink) {
@@ -80,12 +94,10 @@ TEST(JumpSystem, TwoZeroLinksAreOneBernoulliLink) {
 // Gilbert-Elliott with loss_good = 0, loss_bad = 1 and a two-state chain are the paper's
 // two-state Markov losses (ON = good, OFF = bad).
 TEST(JumpSystem, GilbertElliottAndTwoStateChainAreMarkov) {
-  std::mt19937_64 rng(9);
   const int n = 4;
-  const Matrix A = testing::random_with_spectral_radius(n, 1.15, rng);
-  const Matrix B = testing::random_matrix(n, 1, rng);
-  const design::DareResult lqr = design::dare(A, B, Matrix::Identity(n, n), Matrix::Identity(1, 1));
-  const Matrix G = A - B * lqr.L;
+  const RandomLoop loop = random_lqr_loop(n, 1.15, 9);
+  const Matrix& A = loop.A;
+  const Matrix G = A - loop.B * loop.L;
   const double p = 0.2, q = 0.6;
   const SwitchProcess ge = SwitchProcess::gilbert_elliott(p, q, 0.0, 1.0);
   SwitchProcess chain;
@@ -97,7 +109,7 @@ TEST(JumpSystem, GilbertElliottAndTwoStateChainAreMarkov) {
   ASSERT_TRUE(markov_steady.summary.converged());
   for (const SwitchProcess& process : {ge, chain}) {
     const JumpSystem system = build_jump_system(
-        A, B, lqr.L, Matrix::Identity(n, n),
+        A, loop.B, loop.L, Matrix::Identity(n, n),
         links(process, OnLoss::kZero, SwitchProcess::bernoulli(0), OnLoss::kZero));
     EXPECT_EQ(system.modes(), 2);  // (good, delivered), (bad, lost): the other two have probability 0
     EXPECT_LE(relative(rho(system), markov), 1e-12);
@@ -186,42 +198,28 @@ TEST(JumpSystem, RejectsBadProcesses) {
                std::invalid_argument);
 }
 
-}  // namespace
-}  // namespace covop::lyapunov
-
-namespace covop::lyapunov {
-namespace {
 
 // Above kJumpDenseMaxDimension unknowns the steady state is matrix-free (GMRES): a 36-state
 // loop over two zero links (4 modes x 666 = 2664 unknowns) against the paper loop's
 // Bernoulli solve at p = 1 - (1 - p_s)(1 - p_a), the identity of TwoZeroLinksAreOneBernoulliLink.
 TEST(JumpSystem, MatrixFreeSteadyStateMatchesTheBernoulliSolve) {
-  std::mt19937_64 rng(36);
   const int n = 36;
-  const Matrix A = testing::random_with_spectral_radius(n, 1.05, rng);
-  const Matrix B = testing::random_matrix(n, 1, rng);
-  const design::DareResult lqr = design::dare(A, B, Matrix::Identity(n, n), Matrix::Identity(1, 1));
+  const RandomLoop loop = random_lqr_loop(n, 1.05, 36);
   const double ps = 0.02, pa = 0.03, p = 1 - (1 - ps) * (1 - pa);
   const JumpSystem system = build_jump_system(
-      A, B, lqr.L, Matrix::Identity(n, n),
+      loop.A, loop.B, loop.L, Matrix::Identity(n, n),
       links(SwitchProcess::bernoulli(ps), OnLoss::kZero, SwitchProcess::bernoulli(pa), OnLoss::kZero));
   ASSERT_GT(JumpOperator(system).svec_dimension(), kJumpDenseMaxDimension);
   const JumpSteadyState steady = jump_steady_state(system);
   ASSERT_TRUE(steady.summary.converged()) << steady.summary.brief();
   EXPECT_EQ(steady.summary.method_used, "gmres");
   EXPECT_LE(steady.summary.relative_residual, 1e-12);
-  const BernoulliOperator paper(A, A - B * lqr.L, p);
+  const BernoulliOperator paper(loop.A, loop.A - loop.B * loop.L, p);
   ASSERT_LT(spectral_radius(paper).value, 1);
   const GeneralizedSolution reference = solve_generalized_lyapunov(paper, Matrix::Identity(n, n));
   ASSERT_TRUE(reference.summary.converged()) << reference.summary.brief();
   EXPECT_LE((steady.state - reference.P).norm() / reference.P.norm(), 1e-11);
 }
-
-}  // namespace
-}  // namespace covop::lyapunov
-
-namespace covop::lyapunov {
-namespace {
 
 /// max over k = 1..steps of |MC mean - exact E||x_k||^2| / its standard error.
 double worst_z(const JumpMonteCarlo& mc, const std::vector<Matrix>& exact) {
