@@ -1,9 +1,11 @@
 #include "analyze.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 #include <vector>
 
+#include "covop/core/errors.hpp"
 #include "covop/core/json_io.hpp"
 #include "covop/core/linalg.hpp"
 #include "covop/core/version.hpp"
@@ -14,7 +16,8 @@ using nlohmann::json;
 namespace paper = lyapunov::paper;
 namespace scalar_exact = lyapunov::scalar_exact;
 
-Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrides) {
+Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrides,
+                      const std::optional<std::string>& along) {
   Analysis a;
   a.spec = load_spec_with_overrides(spec_path, overrides);
   const Spec& spec = a.spec.spec;
@@ -79,9 +82,21 @@ Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrid
     a.markov = std::move(m);
   }
 
+  if (along && !spec.network)
+    throw InputError("--along", "applies to specs with a network section (a loss parameter path)");
   if (spec.network) {
     Analysis::NetworkPart net;
     const NetworkSpec& network = *spec.network;
+    std::vector<std::string> paths = network.parameter_paths();
+    if (along) {
+      if (std::find(paths.begin(), paths.end(), *along) == paths.end()) {
+        std::string allowed;
+        for (const std::string& path : paths) allowed += (allowed.empty() ? "" : ", ") + path;
+        throw InputError("--along", "unknown parameter path '" + *along + "' (allowed: " +
+                                        (allowed.empty() ? "none: the links' losses have no scalar parameters" : allowed) + ")");
+      }
+      paths = {*along};
+    }
     net.system = build_jump_system(plant.A, plant.B, a.gain.L, plant.W, network.network());
     net.operator_spectral_radius = lyapunov::spectral_radius(lyapunov::JumpOperator(net.system));
     if (!net.operator_spectral_radius.summary.converged())
@@ -95,7 +110,7 @@ Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrid
       const Matrix R = spec.cost ? spec.cost->R : lqr ? spec.gain.R : Matrix::Identity(plant.m(), plant.m());
       net.lq_cost = lyapunov::jump_lq_cost(net.system, *net.steady_state, Q, R);
     }
-    for (const std::string& path : network.parameter_paths()) {
+    for (const std::string& path : paths) {
       const auto family = [&](double t) {
         return build_jump_system(plant.A, plant.B, a.gain.L, plant.W, network.with(path, t).network(), true);
       };

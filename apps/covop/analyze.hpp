@@ -70,7 +70,10 @@ struct Analysis {
   std::optional<double> erasure_floor_bits;    ///< log2|alpha| (scalar, finite C)
 };
 
-Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrides);
+/// `along`: for network specs, the one parameter path of `critical` (InputError "--along"
+/// naming the allowed paths otherwise); every path when absent.
+Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrides,
+                      const std::optional<std::string>& along = std::nullopt);
 nlohmann::json analysis_to_json(const Analysis& analysis);
 std::string analysis_report(const Analysis& analysis);
 

@@ -572,6 +572,13 @@ TEST_F(CliNetwork, PendulumActuatorHold) {
   const RunResult text = Run({"analyze", spec});
   EXPECT_EQ(text.exit_code, 0) << text.err;
   EXPECT_NE(text.out.find("n/a: the paper covers only the sensor link"), std::string::npos) << text.out;
+  // --along PATH: that path only, the same value; an unknown path names the allowed ones.
+  const json one = RunJson({"analyze", spec, "--along", "network.actuator.loss.p", "--json"});
+  ASSERT_EQ(one["network"]["critical"].size(), 1u);
+  EXPECT_EQ(one["network"]["critical"]["network.actuator.loss.p"]["value"], along["value"]);
+  const RunResult bad = Run({"analyze", spec, "--along", "network.actuator.loss.q"});
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.err.find("allowed: network.sensor.loss.p, network.actuator.loss.p"), std::string::npos) << bad.err;
 }
 
 // The commands that do not take the network section yet refuse it (exit 2, field
