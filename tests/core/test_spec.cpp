@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <limits>
 #include <string>
 #include <variant>
@@ -476,6 +477,24 @@ TEST(SpecMatlab, CommentsAreAccepted) {
     "plant": { "A": [[1.2, 1], [0, 1.1]], "B": [[0], [1]] },  // W, P0 default to I
     "loss": { "model": "bernoulli", "p": 0.1 } })");
   EXPECT_EQ(spec.plant.n(), 2);
+}
+
+// The README's commented example (the jsonc block after the spec-example marker) parses.
+TEST(SpecMatlab, TheReadmeExampleParses) {
+  std::ifstream file(COVOP_EXAMPLES_DIR "/../README.md");
+  ASSERT_TRUE(file) << "README.md not found";
+  const std::string text((std::istreambuf_iterator<char>(file)), std::istreambuf_iterator<char>());
+  const std::size_t marker = text.find("<!-- spec-example -->");
+  ASSERT_NE(marker, std::string::npos);
+  const std::size_t open = text.find("```jsonc\n", marker), close = text.find("```", open + 8);
+  ASSERT_NE(open, std::string::npos);
+  ASSERT_NE(close, std::string::npos);
+  const Spec spec = parse_spec_text(text.substr(open + 9, close - open - 9));
+  EXPECT_EQ(spec.name, "pendulum-with-comments");
+  EXPECT_EQ(spec.plant.B.rows(), 2);
+  EXPECT_EQ(spec.plant.dt, 0.01);
+  ASSERT_TRUE(spec.loss.has_value());
+  EXPECT_TRUE(std::holds_alternative<MarkovLoss>(*spec.loss));
 }
 
 // Zero-order hold of the continuous double integrator x'' = u + w at Ts = 0.1 with
