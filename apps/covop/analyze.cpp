@@ -98,14 +98,16 @@ Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrid
       paths = {*along};
     }
     net.system = build_jump_system(plant.A, plant.B, a.gain.L, plant.W, network.network());
-    net.operator_spectral_radius = lyapunov::spectral_radius(lyapunov::JumpOperator(net.system));
+    // The steady-state solve decides rho first: one spectral radius for both.
+    lyapunov::JumpSteadyState steady = lyapunov::jump_steady_state(net.system);
+    net.operator_spectral_radius = steady.spectral_radius;
     if (!net.operator_spectral_radius.summary.converged())
       throw std::runtime_error("network spectral radius failed: " + net.operator_spectral_radius.summary.brief());
     net.mean_square_stable = net.operator_spectral_radius.value < 1.0;
     const bool lqr = spec.gain.source == GainSpec::Source::kLqr;
     net.lq_cost_weights = spec.cost ? "cost" : lqr ? "gain.lqr" : "identity";
     if (net.mean_square_stable) {
-      net.steady_state = lyapunov::jump_steady_state(net.system);
+      net.steady_state = std::move(steady);
       const Matrix Q = spec.cost ? spec.cost->Q : lqr ? spec.gain.Q : Matrix::Identity(plant.n(), plant.n());
       const Matrix R = spec.cost ? spec.cost->R : lqr ? spec.gain.R : Matrix::Identity(plant.m(), plant.m());
       net.lq_cost = lyapunov::jump_lq_cost(net.system, *net.steady_state, Q, R);

@@ -7,7 +7,7 @@
 #include <stdexcept>
 #include <string>
 
-#include <Eigen/Eigenvalues>
+#include <Eigen/QR>
 
 #include "covop/core/errors.hpp"
 
@@ -17,14 +17,12 @@ namespace {
 
 bool probability(double x) { return x >= 0.0 && x <= 1.0; }
 
-/// The stationary distribution of a row-stochastic matrix: the eigenvector of P^T for
-/// the eigenvalue closest to 1, normalised to sum 1 (for a reducible chain, one of its
-/// stationary distributions).
+/// The stationary distribution of a row-stochastic matrix: pi^T (P - I) = 0 with
+/// sum pi = 1, by least squares (exact for a chain with one recurrent class; for a
+/// reducible chain, one of its stationary distributions).
 Vector stationary_of(const Matrix& P) {
   const Eigen::Index k = P.rows();
   if (k == 1) return Vector::Ones(1);
-  // Solve pi^T (P - I) = 0, sum pi = 1 in the least-squares sense (exact for a chain with
-  // one recurrent class; the minimum-norm combination otherwise).
   Matrix M(k + 1, k);
   M.topRows(k) = (P - Matrix::Identity(k, k)).transpose();
   M.row(k).setOnes();

@@ -159,18 +159,33 @@ Matrix read_covariance(const json* value, std::string_view name, Eigen::Index n)
   return M;
 }
 
+/// A flat array of numbers ([1, 2, 3]) as a vector; nullopt for anything else.
+std::optional<Vector> flat_array(const json& value, const std::string& field) {
+  if (!value.is_array() || value.empty() ||
+      !std::all_of(value.begin(), value.end(), [](const json& e) { return e.is_number(); }))
+    return std::nullopt;
+  Vector v(static_cast<Eigen::Index>(value.size()));
+  for (std::size_t i = 0; i < value.size(); ++i)
+    v(static_cast<Eigen::Index>(i)) = number_from_json(value[i], field + "[" + std::to_string(i) + "]");
+  return v;
+}
+
+/// A vector of k numbers: a flat array, or one row or one column.
+Vector read_vector(const json& value, const std::string& field) {
+  if (auto v = flat_array(value, field)) return *v;
+  const Matrix M = matrix_from_json(value, field);
+  if (M.rows() != 1 && M.cols() != 1) throw InputError(field, "expected a vector, got " + shape(M));
+  return M.rows() == 1 ? Vector(M.row(0).transpose()) : Vector(M.col(0));
+}
+
 /// A matrix whose shape the plant implies: a flat array of `length` numbers is read as a
 /// column (`column`) or a row (what MATLAB's jsonencode writes for vectors).
 Matrix read_implied(const json& value, const std::string& field, Eigen::Index length, bool column) {
-  if (value.is_array() && !value.empty() &&
-      std::all_of(value.begin(), value.end(), [](const json& e) { return e.is_number(); })) {
-    if (static_cast<Eigen::Index>(value.size()) != length)
+  if (const auto v = flat_array(value, field)) {
+    if (v->size() != length)
       throw InputError(field, "a flat array must have " + std::to_string(length) + " numbers here, got " +
-                                  std::to_string(value.size()));
-    Matrix M(column ? length : 1, column ? 1 : length);
-    for (Eigen::Index i = 0; i < length; ++i)
-      M(column ? i : 0, column ? 0 : i) = number_from_json(value[static_cast<std::size_t>(i)], field);
-    return M;
+                                  std::to_string(v->size()));
+    return column ? Matrix(*v) : Matrix(v->transpose());
   }
   return matrix_from_json(value, field);
 }
@@ -326,19 +341,6 @@ LossModel parse_loss(const json& value) {
     return markov;
   }
   throw InputError("loss.model", "unknown model '" + name + "' (allowed: bernoulli, markov)");
-}
-
-/// A vector of k numbers: a flat array, or one row or one column.
-Vector read_vector(const json& value, const std::string& field) {
-  if (value.is_array() && !value.empty() && !value.front().is_array()) {
-    Vector v(static_cast<Eigen::Index>(value.size()));
-    for (std::size_t i = 0; i < value.size(); ++i)
-      v(static_cast<Eigen::Index>(i)) = number_from_json(value[i], field + "[" + std::to_string(i) + "]");
-    return v;
-  }
-  const Matrix M = matrix_from_json(value, field);
-  if (M.rows() != 1 && M.cols() != 1) throw InputError(field, "expected a vector, got " + shape(M));
-  return M.rows() == 1 ? Vector(M.row(0).transpose()) : Vector(M.col(0));
 }
 
 LossSpec parse_link_loss(const json& value, const std::string& field) {

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <map>
 #include <stdexcept>
 #include <string>
 #include <utility>
@@ -153,7 +154,8 @@ JumpSteadyState jump_steady_state(const JumpSystem& system, const SpectralRadius
   };
   const JumpOperator op(system);
   const int k = op.blocks(), N = op.n(), d = svec_size(N);
-  const SpectralRadius rho = spectral_radius(op, options);
+  out.spectral_radius = spectral_radius(op, options);
+  const SpectralRadius& rho = out.spectral_radius;
   if (!(rho.value >= 0)) return finish(Termination::kNumericalFailure, "spectral radius: " + rho.summary.message);
   if (rho.value >= 1.0) return finish(Termination::kNoSolution, "rho >= 1: not mean-square stable, no steady state");
   const Vector pi = system.stationary();
@@ -318,10 +320,13 @@ JumpCritical jump_critical_parameter(const std::function<JumpSystem(double)>& fa
   const JumpOperator at_zero(family(0.0)), at_one(family(1.0));
   if (at_zero.blocks() != at_one.blocks() || at_zero.n() != at_one.n())
     throw std::invalid_argument("jump_critical_parameter: the family's mode set must not depend on the parameter");
+  // Memoized: the root search, the pieces' midpoints and the merge test revisit points.
   int evaluations = 0;
+  std::map<double, double> known;
   const auto rho = [&](double t) {
+    if (const auto it = known.find(t); it != known.end()) return it->second;
     ++evaluations;
-    return spectral_radius(JumpOperator(family(t)), options).value;
+    return known[t] = spectral_radius(JumpOperator(family(t)), options).value;
   };
   const auto finish = [&](Termination termination, std::string message) {
     out.summary.iterations = evaluations;

@@ -98,12 +98,14 @@ class MarkovPencilProduct {
   void perform_op(const double* x, double* y) const {
     ++applications;
     smat(x, pair_.n(), X_);
-    open_block(X_, GX_, S_);
     if (q_ > 0) {
+      open_block(X_, GX_, S_);
       pair_.congruence_A_lower(S_, W_);
       W_.triangularView<Eigen::Lower>() = q_ * W_ - GX_;
     } else {
-      W_ = -GX_;
+      // q = 0: K = -(I - G(x)G)^{-1} G(x)G, no OFF block to solve for.
+      pair_.congruence_G_lower(X_, W_);
+      W_.triangularView<Eigen::Lower>() = -W_;
     }
     pair_.stein_solve(W_);
     ++stein_solves;

@@ -38,6 +38,9 @@ struct JumpSteadyState {
   std::vector<Matrix> modes;  ///< lim Q_j for the stationary chain (N x N each)
   Matrix augmented;           ///< sum_j Q_j: lim E[z z^T]
   Matrix state;               ///< its n x n plant block: lim E[x x^T]
+  /// rho of the jump system's operator, decided first (the steady state exists iff < 1);
+  /// callers that report rho take it from here instead of computing it again.
+  SpectralRadius spectral_radius;
   /// method_used "kronecker" (the dense svec system, LU with partial pivoting and two
   /// refinement steps) up to kJumpDenseMaxDimension unknowns, "gmres" above (restarted
   /// GMRES(60) on (I - J) x = pi W, matrix-free, at most kJumpGmresMaxIterations
