@@ -5,6 +5,7 @@
 #include <complex>
 #include <cstdio>
 #include <limits>
+#include <map>
 #include <optional>
 #include <stdexcept>
 #include <string>
@@ -40,10 +41,12 @@ class LineRho {
       : A_(A), G_(G), q_(q), options_(options) {
     if (warm) solver_.emplace(A, G);
   }
+  /// Memoized: the root search revisits the midpoints that bracketed it.
   double operator()(double p) {
+    if (const auto it = known_.find(p); it != known_.end()) return it->second;
     ++evaluations_;
-    if (solver_) return solver_->spectral_radius(p, q_);
-    return spectral_radius(MarkovOperator(A_, G_, p, q_), options_).value;
+    return known_[p] = solver_ ? solver_->spectral_radius(p, q_)
+                               : spectral_radius(MarkovOperator(A_, G_, p, q_), options_).value;
   }
   int evaluations() const { return evaluations_; }
 
@@ -53,6 +56,7 @@ class LineRho {
   double q_;
   SpectralRadiusOptions options_;
   std::optional<MarkovPerronSolver> solver_;
+  std::map<double, double> known_;
   int evaluations_ = 0;
 };
 
