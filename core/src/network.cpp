@@ -112,6 +112,7 @@ Network NetworkSpec::network() const {
   Network net;
   net.sensor = {sensor.loss.process(), sensor.on_loss};
   net.actuator = {actuator.loss.process(), actuator.on_loss};
+  net.acknowledged = acknowledged;
   return net;
 }
 
@@ -144,10 +145,13 @@ JumpSystem build_jump_system(const Matrix& A, const Matrix& B, const Matrix& L, 
     throw std::invalid_argument("build_jump_system: A n x n, B n x m, L m x n and W n x n are required");
   network.sensor.loss.validate("network.sensor.loss");
   network.actuator.loss.validate("network.actuator.loss");
+  if (network.actuator.on_loss == OnLoss::kPredict)
+    throw InputError("network.actuator.on_loss", "'predict' is a sensor policy (allowed here: zero, hold)");
+  const bool predict = network.sensor.on_loss == OnLoss::kPredict;
   const bool hold_c = network.sensor.on_loss == OnLoss::kHold;
   const bool hold_u = network.actuator.on_loss == OnLoss::kHold;
-  // z = [x; c_prev (hold_c); u_prev (hold_u)].
-  const Eigen::Index c_at = n, u_at = n + (hold_c ? m : 0);
+  // z = [x; xb (predict); c_prev (hold_c); u_prev (hold_u)].
+  const Eigen::Index xb_at = n, c_at = n + (predict ? n : 0), u_at = c_at + (hold_c ? m : 0);
   const Eigen::Index N = u_at + (hold_u ? m : 0);
 
   struct Outcome {
@@ -178,10 +182,14 @@ JumpSystem build_jump_system(const Matrix& A, const Matrix& B, const Matrix& L, 
   out.initial.resize(modes);
   for (const Outcome& s : sensor)
     for (const Outcome& a : actuator) {
-      // c_k and u_k as rows acting on z.
-      Matrix c = Matrix::Zero(m, N), u = Matrix::Zero(m, N);
+      // The controller's state estimate, c_k and u_k as rows acting on z.
+      Matrix xhat = Matrix::Zero(n, N), c = Matrix::Zero(m, N), u = Matrix::Zero(m, N);
       if (s.delivered)
-        c.leftCols(n) = -L;
+        xhat.leftCols(n).setIdentity();
+      else if (predict)
+        xhat.middleCols(xb_at, n).setIdentity();
+      if (s.delivered || predict)
+        c = -L * xhat;
       else if (hold_c)
         c.middleCols(c_at, m).setIdentity();
       if (a.delivered)
@@ -191,6 +199,7 @@ JumpSystem build_jump_system(const Matrix& A, const Matrix& B, const Matrix& L, 
       Matrix F = Matrix::Zero(N, N);
       F.topLeftCorner(n, n) = A;
       F.topRows(n) += B * u;
+      if (predict) F.middleRows(xb_at, n) = A * xhat + B * (network.acknowledged ? u : c);
       if (hold_c) F.middleRows(c_at, m) = c;
       if (hold_u) F.middleRows(u_at, m) = u;
       out.F.push_back(std::move(F));

@@ -401,9 +401,12 @@ LinkSpec parse_link(const json* value, const std::string& field, bool sensor) {
     } else if (name == "hold") {
       link.on_loss = OnLoss::kHold;
     } else if (sensor && name == "predict") {
-      throw InputError(child(field, "on_loss"), "'predict' is not supported yet (allowed: zero, hold)");
+      link.on_loss = OnLoss::kPredict;
+    } else if (!sensor && name == "predict") {
+      throw InputError(child(field, "on_loss"), "'predict' is a sensor policy (allowed here: zero, hold)");
     } else {
-      throw InputError(child(field, "on_loss"), "unknown policy '" + name + "' (allowed: zero, hold)");
+      throw InputError(child(field, "on_loss"), std::string("unknown policy '") + name + "' (allowed: zero, hold" +
+                                                    (sensor ? ", predict)" : ")"));
     }
   }
   return link;

@@ -581,6 +581,27 @@ TEST_F(CliNetwork, PendulumActuatorHold) {
   EXPECT_NE(bad.err.find("allowed: network.sensor.loss.p, network.actuator.loss.p"), std::string::npos) << bad.err;
 }
 
+// The pendulum with the sensor link predicting (xh_k = A xh_{k-1} + B u_{k-1} on loss) and
+// a lossless actuator: the prediction error evolves alone (TCP-like separation), so p* along
+// the sensor's p is 1 / rho(A)^2 = 1 / 1.2^2 (the zero-input loop's is 0.413218139362).
+TEST_F(CliNetwork, SensorPredict) {
+  const std::string spec = WriteSpec("pendulum-predict.json", R"({
+    "plant": {"A": [[1.2, 1.0], [0.0, 1.1]], "B": [[0.0], [1.0]]},
+    "network": {"sensor": {"loss": {"model": "bernoulli", "p": 0.2}, "on_loss": "predict"}}})");
+  const json j = RunJson({"analyze", spec, "--json"});
+  const json& net = j["network"];
+  ASSERT_TRUE(net.is_object()) << j.dump(2);
+  EXPECT_EQ(net["augmented_states"], 4);
+  EXPECT_EQ(net["mean_square_stable"], true);
+  EXPECT_NEAR(net["critical"]["network.sensor.loss.p"]["value"].get<double>(), 1 / 1.44, 1e-12);
+  const std::string bad = WriteSpec("actuator-predict.json", R"({"plant": {"A": 2, "B": 1},
+    "network": {"actuator": {"loss": {"model": "bernoulli", "p": 0.1}, "on_loss": "predict"}}})");
+  const RunResult r = Run({"analyze", bad});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("network.actuator.on_loss"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("sensor policy"), std::string::npos) << r.err;
+}
+
 // The commands that do not take the network section yet refuse it (exit 2, field
 // "network") instead of analysing the paper's loop in its place; loss and network together
 // are refused by the parser.

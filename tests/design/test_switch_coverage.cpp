@@ -7,8 +7,9 @@
 //
 // The reduced run here takes seconds. The full measurement (the table in the README) is the
 // same code with COVOP_COVERAGE_SEEDS, COVOP_COVERAGE_PATHS and COVOP_COVERAGE_STEPS set, e.g.
-//   COVOP_COVERAGE_SEEDS=50 COVOP_COVERAGE_PATHS=20000 COVOP_COVERAGE_STEPS=400 \
-//     build/tests/test_design --gtest_filter='SwitchCoverage.*'
+//   COVOP_COVERAGE_SEEDS=50 COVOP_COVERAGE_PATHS=20000 COVOP_COVERAGE_STEPS=400
+//   build/tests/test_design --gtest_filter='SwitchCoverage.*'
+// (one command line).
 #include <gtest/gtest.h>
 
 #include <cmath>

@@ -257,6 +257,8 @@ TEST(JumpSystem, MonteCarloAgreesWithTheExactTransient) {
        links(none, OnLoss::kZero, SwitchProcess::gilbert_elliott(0.1, 0.4, 0.05, 0.8), OnLoss::kHold)},
       {"sensor chain zero, actuator bernoulli hold",
        links(chain, OnLoss::kZero, SwitchProcess::bernoulli(0.2), OnLoss::kHold)},
+      {"sensor markov predict, actuator bernoulli zero (acknowledged)",
+       links(SwitchProcess::markov(0.2, 0.5), OnLoss::kPredict, SwitchProcess::bernoulli(0.2), OnLoss::kZero)},
   };
   for (std::size_t i = 0; i < loops.size(); ++i) {
     const JumpSystem system = build_jump_system(A, B, lqr.L, I, loops[i].second);
@@ -270,6 +272,92 @@ TEST(JumpSystem, MonteCarloAgreesWithTheExactTransient) {
   const JumpSystem system = build_jump_system(A, B, lqr.L, I, loops[1].second);
   const JumpMonteCarlo wrong = simulate_jump(system, 2 * I, I, 15, 4000, 99);
   EXPECT_GT(worst_z(wrong, jump_transient(system, I, 15)), 10.0);
+}
+
+// The predict policy in error coordinates. With eps_k = x_k - xb_k (xb_k the controller's
+// prediction of x_k) and Bernoulli links (gamma^s, gamma^a the delivery flags, zero input on
+// actuator loss), c_k = -L x_k + (1 - gamma^s) L eps_k, u_k = gamma^a c_k and
+//   x_{k+1}   = A x_k + B u_k + w_k,
+//   eps_{k+1} = (1 - gamma^s) A eps_k + B (u_k - v_k) + w_k,
+// v = u when acknowledged (so eps evolves alone), v = c otherwise. This hand-built system
+// on [x; eps] (noise [W, W; W, W]) is a similarity transform of the builder's [x; xb], so
+// rho and the stationary covariance of x agree.
+JumpSystem predict_in_error_coordinates(const Matrix& A, const Matrix& B, const Matrix& L, const Matrix& W,
+                                        double ps, double pa, bool acknowledged) {
+  const Eigen::Index n = A.rows();
+  JumpSystem out;
+  out.n = static_cast<int>(n);
+  out.m = static_cast<int>(B.cols());
+  out.noise.resize(2 * n, 2 * n);
+  out.noise << W, W, W, W;
+  std::vector<double> probability;
+  for (const int gs : {1, 0})
+    for (const int ga : {1, 0}) {
+      Matrix c(B.cols(), 2 * n), u, v;
+      c << -L, (1 - gs) * L;
+      u = ga * c;
+      v = acknowledged ? u : c;
+      Matrix F = Matrix::Zero(2 * n, 2 * n);
+      F.topLeftCorner(n, n) = A;
+      F.topRows(n) += B * u;
+      F.bottomRightCorner(n, n) = (1 - gs) * A;
+      F.bottomRows(n) += B * (u - v);
+      out.F.push_back(F);
+      out.K.push_back(u);
+      probability.push_back((gs ? 1 - ps : ps) * (ga ? 1 - pa : pa));
+    }
+  out.transition = Matrix::Zero(4, 4);
+  out.initial = Vector::Map(probability.data(), 4);
+  out.transition.rowwise() = out.initial.transpose();
+  out.labels.assign(4, "");
+  return out;
+}
+
+TEST(JumpSystem, PredictIsTheErrorSystem) {
+  const Pendulum pendulum;
+  const Matrix& L = pendulum.lqr.L;
+  for (const bool acknowledged : {true, false}) {
+    Network net = links(SwitchProcess::bernoulli(0.2), OnLoss::kPredict, SwitchProcess::bernoulli(0.1), OnLoss::kZero);
+    net.acknowledged = acknowledged;
+    const JumpSystem built = build_jump_system(pendulum.A, pendulum.B, L, pendulum.W, net);
+    EXPECT_EQ(built.N(), 4);
+    const JumpSystem hand = predict_in_error_coordinates(pendulum.A, pendulum.B, L, pendulum.W, 0.2, 0.1, acknowledged);
+    EXPECT_LE(relative(rho(built), rho(hand)), 1e-12) << acknowledged;
+    const JumpSteadyState ours = jump_steady_state(built), reference = jump_steady_state(hand);
+    ASSERT_TRUE(ours.summary.converged() && reference.summary.converged());
+    EXPECT_LE((ours.state - reference.state).norm() / reference.state.norm(), 1e-12) << acknowledged;
+  }
+  // TCP-like separation: eps evolves alone, so rho = max(rho of the x loop over the actuator
+  // link, p_s rho(A)^2), and along the sensor's p (actuator lossless) p* = 1 / rho(A)^2
+  // (the pendulum's rho(A) = 1.2) when A - BL is Schur.
+  const Matrix G = pendulum.A - pendulum.B * L;
+  for (const double ps : {0.3, 0.6}) {
+    const JumpSystem built = build_jump_system(
+        pendulum.A, pendulum.B, L, pendulum.W,
+        links(SwitchProcess::bernoulli(ps), OnLoss::kPredict, SwitchProcess::bernoulli(0.2), OnLoss::kZero));
+    const double x_loop = spectral_radius(BernoulliOperator(pendulum.A, G, 0.2)).value;
+    EXPECT_LE(relative(rho(built), std::max(x_loop, ps * 1.44)), 1e-12) << ps;
+  }
+  const JumpCritical along_sensor = jump_critical_parameter([&](double t) {
+    return build_jump_system(
+        pendulum.A, pendulum.B, L, pendulum.W,
+        links(SwitchProcess::bernoulli(t), OnLoss::kPredict, SwitchProcess::bernoulli(0), OnLoss::kZero), true);
+  });
+  EXPECT_TRUE(along_sensor.certified) << along_sensor.summary.brief();
+  EXPECT_LE(relative(along_sensor.critical, 1 / 1.44), 1e-12);
+  // Predicting beats zero input on this loop: the paper's p* is 0.413218139362.
+  EXPECT_GT(along_sensor.critical, 0.5);
+}
+
+TEST(JumpSystem, PredictIsASensorPolicy) {
+  const Pendulum pendulum;
+  try {
+    build_jump_system(pendulum.A, pendulum.B, pendulum.lqr.L, pendulum.W,
+                      links(SwitchProcess::bernoulli(0), OnLoss::kZero, SwitchProcess::bernoulli(0.1), OnLoss::kPredict));
+    FAIL() << "predict on the actuator link was accepted";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.field(), "network.actuator.on_loss");
+  }
 }
 
 // The exact transient of the paper's Markov loop (markov_transient) is the jump system's.

@@ -142,6 +142,8 @@ VALID_SPECS = [
     ("network: chain sensor, markov actuator with hold", {"plant": {"A": 2, "B": 1}, "network": {
         "sensor": {"loss": {"model": "chain", "transition": [[0.9, 0.1], [0.5, 0.5]], "loss": [0, 0.8], "initial": [1, 0]}},
         "actuator": {"loss": {"model": "markov", "p": 0.1, "q": 0.6}, "on_loss": "hold"}, "acknowledged": False}}),
+    ("network: sensor predict, UDP-like", {"plant": {"A": 2, "B": 1}, "network": {
+        "sensor": {"loss": {"model": "bernoulli", "p": 0.2}, "on_loss": "predict"}, "acknowledged": False}}),
     ("MATLAB jsonencode: flat B and L, Ts, C, cost", {"plant": {"A": [[1, 0.1, 0, 0], [0, 1, 0, 0], [0, 0, 0.9, 0.1], [0, 0, 0, 0.8]],
         "B": [0, 0.1, 0, 1], "C": [1, 0, 0, 0], "Ts": 0.01}, "gain": {"L": [0.5, 0.9, 0.1, 0.2]},
         "cost": {"Q": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], "R": 2}}),
@@ -183,7 +185,8 @@ INVALID_SPECS = [
     ("simulation seed negative", {"plant": {"A": 2, "B": 1}, "simulation": {"seed": -1}}),
     ("loss and network together", {"plant": {"A": 2, "B": 1}, "loss": {"model": "bernoulli", "p": 0.1}, "network": {}}),
     ("network: unknown link", {"plant": {"A": 2, "B": 1}, "network": {"controller": {}}}),
-    ("network: unknown policy", {"plant": {"A": 2, "B": 1}, "network": {"actuator": {"on_loss": "predict"}}}),
+    ("network: predict on the actuator link", {"plant": {"A": 2, "B": 1}, "network": {"actuator": {"on_loss": "predict"}}}),
+    ("network: unknown policy", {"plant": {"A": 2, "B": 1}, "network": {"sensor": {"on_loss": "extrapolate"}}}),
     ("network: gilbert-elliott without loss_bad", {"plant": {"A": 2, "B": 1}, "network": {"sensor": {"loss": {"model": "gilbert-elliott", "p": 0.1, "q": 0.5, "loss_good": 0}}}}),
     ("network: chain loss above 1", {"plant": {"A": 2, "B": 1}, "network": {"sensor": {"loss": {"model": "chain", "transition": [[1]], "loss": [1.5], "initial": [1]}}}}),
     ("gain.K instead of gain.L", {"plant": {"A": 2, "B": 1}, "gain": {"K": 1}}),

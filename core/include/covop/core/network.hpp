@@ -5,14 +5,20 @@
 // controller forms a command c_k; the actuator link delivers c_k (gamma^a_k = 1) or not;
 // the applied input is u_k; x_{k+1} = A x_k + B u_k + w_k, w_k ~ (0, W).
 //   sensor policy when x_k is lost:   zero: c_k = 0 (the paper);  hold: c_k = c_{k-1};
-//   when x_k arrives:                 c_k = -L x_k;
+//                                     predict: xh_k = A xh_{k-1} + B v_{k-1}, c_k = -L xh_k,
+//                                     with v the applied input u when the network is
+//                                     acknowledged (TCP-like), the command c otherwise
+//                                     (UDP-like);
+//   when x_k arrives:                 c_k = -L x_k (and xh_k = x_k);
 //   actuator policy when c_k is lost: zero: u_k = 0;  hold: u_k = u_{k-1};  else u_k = c_k.
 // Each link's losses come from a SwitchProcess: a finite Markov chain s_k with transition
 // matrix P and a loss probability per state; given s_k the packet is lost with probability
 // loss(s_k), independently of everything else. The two links are independent.
 //
-// The jump system. The augmented state is z_k = [x_k; c_{k-1} (sensor hold); u_{k-1}
-// (actuator hold)] (N = n, n + m or n + 2m), and the mode theta_k = (sensor chain state,
+// The jump system. The augmented state is z_k = [x_k; xb_k (sensor predict); c_{k-1}
+// (sensor hold); u_{k-1} (actuator hold)], where xb_k = A xh_{k-1} + B v_{k-1} is the
+// controller's prediction of x_k (so xh_k = x_k when delivered, xb_k when lost; xb_0 = 0),
+// N = n, n + m, n + 2m, 2n or 2n + m, and the mode theta_k = (sensor chain state,
 // sensor delivery, actuator chain state, actuator delivery) — only the combinations of
 // positive probability given the chain states. Then z_{k+1} = F_theta z_k + E w_k,
 // u_k = K_theta z_k, with E = [I; 0], and the modes form a Markov chain with
@@ -56,7 +62,8 @@ struct SwitchProcess {
   void validate(const std::string& field) const;
 };
 
-enum class OnLoss { kZero, kHold };
+/// What a link's receiver does with a lost packet; kPredict is for the sensor link only.
+enum class OnLoss { kZero, kHold, kPredict };
 
 struct Link {
   SwitchProcess loss = SwitchProcess::bernoulli(0);
@@ -65,6 +72,9 @@ struct Link {
 
 struct Network {
   Link sensor, actuator;
+  /// TCP-like: the controller learns whether its command arrived, so the predict policy
+  /// propagates the applied input; UDP-like (false): the commanded one.
+  bool acknowledged = true;
 };
 
 /// A link's loss model as a spec gives it (network.<link>.loss), keeping its named scalar
@@ -94,7 +104,7 @@ struct LinkSpec {
 /// The spec's `network` section.
 struct NetworkSpec {
   LinkSpec sensor, actuator;
-  bool acknowledged = true;  ///< TCP-like (used by the predict policy; recorded for now)
+  bool acknowledged = true;  ///< TCP-like (see Network::acknowledged)
   Network network() const;
   /// A copy with `path` ("network.actuator.loss.p", ...) set to value.
   NetworkSpec with(const std::string& path, double value) const;
@@ -120,7 +130,8 @@ struct JumpSystem {
 
 /// Builds the jump system of the loop (A, B, L, W) over `network`. A n x n, B n x m,
 /// L m x n, W n x n; std::invalid_argument on mismatched shapes; the processes are
-/// validated (InputError naming network.sensor.loss / network.actuator.loss).
+/// validated (InputError naming network.sensor.loss / network.actuator.loss);
+/// kPredict on the actuator link is an InputError naming network.actuator.on_loss.
 /// `keep_all_deliveries`: keep both delivery outcomes of every chain state even where
 /// one has probability 0 (then the mode set does not depend on the loss probabilities,
 /// as the affine families along a parameter need).
