@@ -1,6 +1,8 @@
 // Exact second moments of the networked loop as a jump system (see jump.hpp).
 #include "covop/lyapunov/jump.hpp"
 
+#include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -8,10 +10,12 @@
 #include <map>
 #include <stdexcept>
 #include <string>
+#include <thread>
 #include <utility>
 
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
+#include <unsupported/Eigen/KroneckerProduct>
 
 #include "covop/core/random.hpp"
 
@@ -206,23 +210,26 @@ JumpSteadyState jump_steady_state(const JumpSystem& system, const SpectralRadius
   return finish(out.summary.method_used == "gmres" ? Termination::kMaxIterations : Termination::kInaccurate, buffer);
 }
 
-std::vector<Matrix> jump_transient(const JumpSystem& system, const Matrix& P0, int steps) {
+namespace {
+
+/// The exact recursion of jump_transient, handing E[x_k x_k^T] of every step to `visit`.
+template <class Visit>
+void run_transient(const JumpSystem& system, const Matrix& P0, int steps, const char* who, Visit&& visit) {
   const JumpOperator op(system);
   const int k = op.blocks(), N = op.n(), n = system.n;
-  if (P0.rows() != n || P0.cols() != n) throw std::invalid_argument("jump_transient: P0 must be n x n");
+  if (P0.rows() != n || P0.cols() != n) throw std::invalid_argument(std::string(who) + ": P0 must be n x n");
   Matrix Z0 = Matrix::Zero(N, N);
   Z0.topLeftCorner(n, n) = P0;
   std::vector<Matrix> Q(k), next;
   Vector pi = system.initial;
   for (int j = 0; j < k; ++j) Q[j] = pi(j) * Z0;
-  std::vector<Matrix> out;
-  out.reserve(steps + 1);
+  Matrix X(n, n);
   const auto state = [&] {
-    Matrix X = Matrix::Zero(n, n);
+    X.setZero();
     for (const Matrix& q : Q) X += q.topLeftCorner(n, n);
     return X;
   };
-  out.push_back(state());
+  visit(state());
   for (int step = 0; step < steps; ++step) {
     op.apply(Q, next);
     // Noise enters after the mode's step: E[w w^T 1{theta_k = i, theta_{k+1} = j}] = pi_i(k) P_ij W.
@@ -230,16 +237,31 @@ std::vector<Matrix> jump_transient(const JumpSystem& system, const Matrix& P0, i
     for (int j = 0; j < k; ++j) next[j] += pi_next(j) * system.noise;
     Q.swap(next);
     pi = pi_next;
-    out.push_back(state());
+    visit(state());
   }
+}
+
+}  // namespace
+
+std::vector<Matrix> jump_transient(const JumpSystem& system, const Matrix& P0, int steps) {
+  std::vector<Matrix> out;
+  out.reserve(static_cast<std::size_t>(steps) + 1);
+  run_transient(system, P0, steps, "jump_transient", [&](const Matrix& X) { out.push_back(X); });
+  return out;
+}
+
+std::vector<double> jump_transient_trace(const JumpSystem& system, const Matrix& P0, int steps) {
+  std::vector<double> out;
+  out.reserve(static_cast<std::size_t>(steps) + 1);
+  run_transient(system, P0, steps, "jump_transient_trace", [&](const Matrix& X) { out.push_back(X.trace()); });
   return out;
 }
 
 JumpMonteCarlo simulate_jump(const JumpSystem& system, const Matrix& W, const Matrix& P0, int steps,
-                             int trajectories, std::uint64_t seed) {
+                             int trajectories, std::uint64_t seed, int threads) {
   const int n = system.n, N = system.N(), k = system.modes();
-  if (W.rows() != n || P0.rows() != n || steps < 0 || trajectories < 2)
-    throw std::invalid_argument("simulate_jump: W and P0 n x n, steps >= 0, trajectories >= 2");
+  if (W.rows() != n || P0.rows() != n || steps < 0 || trajectories < 2 || threads < 1)
+    throw std::invalid_argument("simulate_jump: W and P0 n x n, steps >= 0, trajectories >= 2, threads >= 1");
   // Square-root factors of the PSD covariances (eigendecomposition: W may be singular).
   const auto root = [](const Matrix& S) {
     const Eigen::SelfAdjointEigenSolver<Matrix> eig(S);
@@ -252,50 +274,101 @@ JumpMonteCarlo simulate_jump(const JumpSystem& system, const Matrix& W, const Ma
     for (int j = 1; j < k; ++j) cumulative(i, j) += cumulative(i, j - 1);
   Vector initial_cumulative = system.initial;
   for (int j = 1; j < k; ++j) initial_cumulative(j) += initial_cumulative(j - 1);
-  const auto draw = [&](auto row, double u) {
+  const auto draw = [k](const auto& row, double u) {
     int j = 0;
     while (j + 1 < k && u > row(j)) ++j;
     return j;
   };
-  std::vector<double> sum(steps + 1, 0.0), sum_sq(steps + 1, 0.0);
   // Counters per step: ceil(n / 2) normal pairs for w_k, then one uniform for the mode.
   const std::uint64_t pairs = (n + 1) / 2, stride = pairs + 1;
-  Vector z(N), w(n), next(N);
-  for (int t = 0; t < trajectories; ++t) {
-    const PhiloxStream stream(seed, static_cast<std::uint64_t>(t));
-    const auto normals = [&](std::uint64_t base, Vector& out) {
-      for (std::uint64_t c = 0; c < pairs; ++c) {
-        const auto [a, b] = stream.normal_pair(base + c);
-        out(static_cast<Eigen::Index>(2 * c)) = a;
-        if (2 * c + 1 < static_cast<std::uint64_t>(n)) out(static_cast<Eigen::Index>(2 * c + 1)) = b;
+  const int blocks = (trajectories + kJumpMonteCarloBlock - 1) / kJumpMonteCarloBlock;
+  const std::size_t width = static_cast<std::size_t>(steps) + 1;
+  // Per block: sums of ||x_k||^2 and of its square, combined in block order at the end.
+  std::vector<double> block_sum(static_cast<std::size_t>(blocks) * width, 0.0), block_sq(block_sum.size(), 0.0);
+  const auto run_block = [&](int b) {
+    Vector z(N), w(n), next(N);
+    double* sum = block_sum.data() + static_cast<std::size_t>(b) * width;
+    double* sum_sq = block_sq.data() + static_cast<std::size_t>(b) * width;
+    const int end = std::min(trajectories, (b + 1) * kJumpMonteCarloBlock);
+    for (int t = b * kJumpMonteCarloBlock; t < end; ++t) {
+      const PhiloxStream stream(seed, static_cast<std::uint64_t>(t));
+      const auto normals = [&](std::uint64_t base, Vector& out) {
+        for (std::uint64_t c = 0; c < pairs; ++c) {
+          const auto [a, b2] = stream.normal_pair(base + c);
+          out(static_cast<Eigen::Index>(2 * c)) = a;
+          if (2 * c + 1 < static_cast<std::uint64_t>(n)) out(static_cast<Eigen::Index>(2 * c + 1)) = b2;
+        }
+      };
+      // Step "-1" holds x_0 and theta_0.
+      z.setZero();
+      normals(0, w);
+      z.head(n) = p0_root * w;
+      int mode = draw(initial_cumulative, stream.uniform(pairs));
+      for (int step = 0; step <= steps; ++step) {
+        const double e = z.head(n).squaredNorm();
+        sum[step] += e;
+        sum_sq[step] += e * e;
+        if (step == steps) break;
+        const std::uint64_t base = stride * static_cast<std::uint64_t>(step + 1);
+        normals(base, w);
+        next.noalias() = system.F[mode] * z;
+        next.head(n) += w_root * w;
+        z.swap(next);
+        mode = draw(cumulative.row(mode), stream.uniform(base + pairs));
       }
-    };
-    // Step "-1" holds x_0 and theta_0.
-    z.setZero();
-    normals(0, w);
-    z.head(n) = p0_root * w;
-    int mode = draw(initial_cumulative, stream.uniform(pairs));
-    for (int step = 0; step <= steps; ++step) {
-      const double e = z.head(n).squaredNorm();
-      sum[step] += e;
-      sum_sq[step] += e * e;
-      if (step == steps) break;
-      const std::uint64_t base = stride * static_cast<std::uint64_t>(step + 1);
-      normals(base, w);
-      next.noalias() = system.F[mode] * z;
-      next.head(n) += w_root * w;
-      z.swap(next);
-      mode = draw(cumulative.row(mode), stream.uniform(base + pairs));
     }
+  };
+  const int workers = std::min(threads, blocks);
+  if (workers <= 1) {
+    for (int b = 0; b < blocks; ++b) run_block(b);
+  } else {
+    std::atomic<int> next_block{0};
+    std::vector<std::thread> pool;
+    for (int t = 0; t < workers; ++t)
+      pool.emplace_back([&] {
+        for (int b = next_block++; b < blocks; b = next_block++) run_block(b);
+      });
+    for (std::thread& worker : pool) worker.join();
   }
   JumpMonteCarlo out;
-  for (int step = 0; step <= steps; ++step) {
-    const double mean = sum[step] / trajectories;
-    const double variance = std::max(0.0, (sum_sq[step] - trajectories * mean * mean) / (trajectories - 1));
+  for (std::size_t step = 0; step < width; ++step) {
+    double sum = 0, sum_sq = 0;
+    for (int b = 0; b < blocks; ++b) {
+      sum += block_sum[static_cast<std::size_t>(b) * width + step];
+      sum_sq += block_sq[static_cast<std::size_t>(b) * width + step];
+    }
+    const double mean = sum / trajectories;
+    const double variance = std::max(0.0, (sum_sq - trajectories * mean * mean) / (trajectories - 1));
+    if (!std::isfinite(mean) || !std::isfinite(sum_sq)) out.diverged = true;
     out.mean.push_back(mean);
     out.standard_error.push_back(std::sqrt(variance / trajectories));
   }
   return out;
+}
+
+FourthMomentGrowth jump_fourth_moment_growth(const JumpSystem& system) {
+  FourthMomentGrowth g;
+  const int N = system.N();
+  g.method = "spectral radius of the mode-coupled operator of z (x) z, sum_i P_ij (F_i (x) F_i) Q_i (F_i (x) F_i)^T "
+             "(Arnoldi on " + std::to_string(system.modes()) + " blocks of " + std::to_string(N * N) + " x " +
+             std::to_string(N * N) + ")";
+  if (N > kJumpFourthMomentMaxDimension) {
+    g.method += "; not run: augmented state " + std::to_string(N) + " > " + std::to_string(kJumpFourthMomentMaxDimension);
+    return g;
+  }
+  JumpSystem squared = system;
+  for (Matrix& F : squared.F) F = Matrix(Eigen::kroneckerProduct(F, F));
+  squared.noise = Matrix::Zero(N * N, N * N);
+  squared.K.clear();  // inputs are not defined on z (x) z
+  const SpectralRadius r = spectral_radius(JumpOperator(std::move(squared)));
+  g.converged = r.summary.converged();
+  if (!g.converged || !std::isfinite(r.value)) {
+    g.method += "; the eigensolve did not converge";
+    return g;
+  }
+  g.rho = r.value;
+  g.verdict = std::abs(g.rho - 1) <= 1e-9 ? "undetermined" : g.rho < 1 ? "finite" : "infinite";
+  return g;
 }
 
 std::optional<double> jump_lq_cost(const JumpSystem& system, const JumpSteadyState& steady, const Matrix& Q,

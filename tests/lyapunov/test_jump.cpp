@@ -360,6 +360,43 @@ TEST(JumpSystem, PredictIsASensorPolicy) {
   }
 }
 
+// The traces-only transient is the trace of the full one; the Monte Carlo is the same bits
+// for any thread count (fixed blocks of paths summed in order).
+TEST(JumpSystem, TraceTransientAndThreadInvariantMonteCarlo) {
+  const Pendulum pendulum;
+  const Matrix I = Matrix::Identity(2, 2);
+  const JumpSystem system = build_jump_system(
+      pendulum.A, pendulum.B, pendulum.lqr.L, I,
+      links(SwitchProcess::markov(0.1, 0.5), OnLoss::kPredict, SwitchProcess::bernoulli(0.1), OnLoss::kHold));
+  const std::vector<Matrix> full = jump_transient(system, I, 25);
+  const std::vector<double> traces = jump_transient_trace(system, I, 25);
+  ASSERT_EQ(traces.size(), full.size());
+  for (std::size_t k = 0; k < full.size(); ++k) EXPECT_EQ(traces[k], full[k].trace()) << k;
+  const int paths = 3 * kJumpMonteCarloBlock + 17;
+  const JumpMonteCarlo one = simulate_jump(system, I, I, 25, paths, 5, 1);
+  const JumpMonteCarlo three = simulate_jump(system, I, I, 25, paths, 5, 3);
+  EXPECT_EQ(one.mean, three.mean);
+  EXPECT_EQ(one.standard_error, three.standard_error);
+  EXPECT_FALSE(one.diverged);
+}
+
+// The scalar loop with i.i.d. sensor losses and zero input: x+ = alpha x (lost) or c x, so
+// E[x^4]+ = (p alpha^4 + (1 - p) c^4) E[x^4] + lower moments, and the fourth-moment
+// operator's rho is p alpha^4 + (1 - p) c^4 (closed form).
+TEST(JumpSystem, FourthMomentGrowthOfTheScalarLoop) {
+  const double alpha = 1.3, b = 1.0, l = 0.8, c = alpha - b * l;
+  for (const double p : {0.2, 0.5}) {
+    const JumpSystem system = build_jump_system(
+        Matrix::Constant(1, 1, alpha), Matrix::Constant(1, 1, b), Matrix::Constant(1, 1, l), Matrix::Identity(1, 1),
+        links(SwitchProcess::bernoulli(p), OnLoss::kZero, SwitchProcess::bernoulli(0), OnLoss::kZero));
+    const FourthMomentGrowth g = jump_fourth_moment_growth(system);
+    const double expected = p * std::pow(alpha, 4) + (1 - p) * std::pow(c, 4);
+    ASSERT_TRUE(g.converged) << g.method;
+    EXPECT_LE(relative(g.rho, expected), 1e-12) << p;
+    EXPECT_EQ(g.verdict, expected < 1 ? "finite" : "infinite") << p;
+  }
+}
+
 // The exact transient of the paper's Markov loop (markov_transient) is the jump system's.
 TEST(JumpSystem, TransientMatchesMarkovTransient) {
   const Pendulum pendulum;

@@ -16,6 +16,7 @@
 #include "covop/core/types.hpp"
 #include "covop/lyapunov/operator.hpp"
 #include "covop/lyapunov/stability.hpp"
+#include "covop/lyapunov/tilt.hpp"
 
 namespace covop::lyapunov {
 
@@ -59,17 +60,33 @@ JumpSteadyState jump_steady_state(const JumpSystem& system, const SpectralRadius
 /// E[x_k x_k^T] for k = 0..steps (exact recursion): x_0 ~ (0, P0), the held values of an
 /// augmented state start at 0, theta_0 ~ system.initial.
 std::vector<Matrix> jump_transient(const JumpSystem& system, const Matrix& P0, int steps);
+/// E||x_k||^2 = tr E[x_k x_k^T] for k = 0..steps: the same recursion as jump_transient,
+/// keeping only the traces (memory O(steps), not O(steps n^2)).
+std::vector<double> jump_transient_trace(const JumpSystem& system, const Matrix& P0, int steps);
 
 /// Plain Monte Carlo of the jump system (counter-based: trajectory t uses Philox stream t
-/// of `seed`, so the result does not depend on how the work is split): the sample mean of
-/// ||x_k||^2 for k = 0..steps over `trajectories` paths, with x_0 ~ N(0, P0),
-/// w_k ~ N(0, W), theta_0 ~ initial and theta_{k+1} ~ transition(theta_k, .), and the
-/// standard error of each mean.
+/// of `seed`): the sample mean of ||x_k||^2 for k = 0..steps over `trajectories` paths, with
+/// x_0 ~ N(0, P0), w_k ~ N(0, W), theta_0 ~ initial and theta_{k+1} ~ transition(theta_k, .),
+/// and the standard error of each mean. The paths are summed in fixed blocks of
+/// kJumpMonteCarloBlock, and the blocks in order, so the result is the same bits for any
+/// `threads`. `diverged`: some path left the double range (its values are then inf/NaN).
 struct JumpMonteCarlo {
   std::vector<double> mean, standard_error;
+  bool diverged = false;
 };
+inline constexpr int kJumpMonteCarloBlock = 1024;
 JumpMonteCarlo simulate_jump(const JumpSystem& system, const Matrix& W, const Matrix& P0, int steps,
-                             int trajectories, std::uint64_t seed);
+                             int trajectories, std::uint64_t seed, int threads = 1);
+
+/// Whether E||z_k||^4 stays bounded: the spectral radius of the mode-coupled operator of
+/// z (x) z, J4(Q)_j = sum_i P_ij (F_i (x) F_i) Q_i (F_i (x) F_i)^T (the second moments of
+/// the vector z (x) z, whose entries are the products z_a z_b); the noise adds only lower
+/// moments. Below 1: "finite"; above: "infinite" (E||z||^4 grows, so the sample variance of
+/// ||x||^2 does not estimate its error); within 1e-9 of 1, or for an augmented state beyond
+/// kJumpFourthMomentMaxDimension, "undetermined". Conservative where some directions of z
+/// (x) z are never reached (the operator then may see growth the paths never show).
+inline constexpr int kJumpFourthMomentMaxDimension = 12;
+FourthMomentGrowth jump_fourth_moment_growth(const JumpSystem& system);
 
 /// lim E[x^T Q x + u^T R u] with the applied input u_k = K_theta z_k:
 /// sum_j tr((E^T Q E + K_j^T R K_j) Q_j). nullopt when the steady state is not available.
