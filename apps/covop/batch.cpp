@@ -111,7 +111,6 @@ Batch parse_batch(const std::string& text, Batch batch) {
       } else {
         throw InputError(field, "expected a spec path (string) or an inline spec (object)");
       }
-      refuse_network(system.file, "verify");
     } catch (const InputError& e) {
       if (e.field().rfind(field, 0) == 0) throw;
       throw InputError(field + (e.field().empty() ? "" : "." + e.field()), e.rule());
@@ -121,9 +120,13 @@ Batch parse_batch(const std::string& text, Batch batch) {
   if (doc.contains("sweeps")) {
     const json& sweeps = doc.at("sweeps");
     if (!sweeps.is_object()) throw InputError("sweeps", "expected an object with p, q, capacity_bits");
-    for (const auto& [key, value] : sweeps.items())
-      if (key != "p" && key != "q" && key != "capacity_bits")
-        unknown_key("sweeps." + key, key, {"p", "q", "capacity_bits"});
+    for (const auto& [key, value] : sweeps.items()) {
+      if (key.rfind("network.", 0) == 0) {
+        batch.path_sweeps.emplace_back(key, read_sweep(sweeps, key, false));
+      } else if (key != "p" && key != "q" && key != "capacity_bits") {
+        unknown_key("sweeps." + key, key, {"p", "q", "capacity_bits", "network.<link>.loss.<parameter>"});
+      }
+    }
     if (sweeps.contains("p")) batch.p = read_sweep(sweeps, "p", false);
     if (sweeps.contains("q")) batch.q = read_sweep(sweeps, "q", false);
     if (sweeps.contains("capacity_bits")) batch.capacity_bits = read_sweep(sweeps, "capacity_bits", true);
@@ -131,6 +134,7 @@ Batch parse_batch(const std::string& text, Batch batch) {
   if (doc.contains("estimator")) {
     if (!doc.at("estimator").is_string()) throw InputError("estimator", "expected a string");
     batch.estimator = doc.at("estimator").get<std::string>();
+    batch.estimator_given = true;
   }
   if (batch.estimator != "plain" && batch.estimator != "conditional" && batch.estimator != "importance" &&
       batch.estimator != "enumerate")

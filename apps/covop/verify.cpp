@@ -22,6 +22,8 @@
 #include "covop/core/switching.hpp"
 #include "covop/design/gain.hpp"
 #include "covop/design/growth_fit.hpp"
+#include "covop/core/network.hpp"
+#include "covop/lyapunov/jump.hpp"
 #include "covop/lyapunov/markov.hpp"
 #include "covop/lyapunov/paper.hpp"
 #include "covop/lyapunov/stability.hpp"
@@ -67,11 +69,78 @@ double two_mode_rho(const std::array<double, 2>& a, const SwitchChain& chain) {
 
 }  // namespace
 
+namespace {
+
+/// The points of one network system: the grid of the path sweeps over its network.
+void expand_network_points(const Batch& batch, std::size_t s, std::vector<PointSpec>& points) {
+  const Spec& base = batch.systems[s].file.spec;
+  const std::string field = "systems[" + std::to_string(s) + "]";
+  const NetworkSpec& network = *base.network;
+  const std::string other = " (" + field + " has a network section: sweep its parameter paths instead)";
+  if (batch.p) throw InputError("sweeps.p", "sets the paper loop's loss, which a network spec does not have" + other);
+  if (batch.q) throw InputError("sweeps.q", "sets the paper loop's loss, which a network spec does not have" + other);
+  const auto finite = [](double c) { return std::isfinite(c); };
+  if (batch.capacity_bits && std::any_of(batch.capacity_bits->begin(), batch.capacity_bits->end(), finite))
+    throw InputError("sweeps.capacity_bits", "a network spec is verified at infinite capacity (its jump system has no "
+                                             "quantizer); " + field + " has a network section");
+  if (base.channel.finite())
+    throw InputError(field + ".channel.capacity_bits",
+                     "a network spec is verified at infinite capacity (its jump system has no quantizer)");
+  if (batch.estimator_given && batch.estimator != "plain")
+    throw InputError("estimator", "'" + batch.estimator + "' samples the paper's loop; " + field +
+                                      " has a network section, whose Monte Carlo is the plain estimator of its jump "
+                                      "system (allowed: plain)");
+  const std::vector<std::string> paths = network.parameter_paths();
+  std::string allowed;
+  for (const std::string& path : paths) allowed += (allowed.empty() ? "" : ", ") + path;
+  for (const auto& [path, values] : batch.path_sweeps)
+    if (std::find(paths.begin(), paths.end(), path) == paths.end())
+      throw InputError("sweeps." + path, "not a parameter of " + field + " (allowed: " +
+                                             (allowed.empty() ? std::string("none") : allowed) + ")");
+  // The grid, the last sweep varying fastest.
+  std::vector<std::size_t> at(batch.path_sweeps.size(), 0);
+  while (true) {
+    PointSpec point;
+    point.index = static_cast<int>(points.size());
+    point.system = static_cast<int>(s);
+    point.spec = base;
+    NetworkSpec swept = network;
+    for (std::size_t d = 0; d < at.size(); ++d)
+      swept = swept.with(batch.path_sweeps[d].first, batch.path_sweeps[d].second[at[d]]);
+    try {  // the chains must still be valid at the swept values
+      const Network built = swept.network();
+      built.sensor.loss.validate("network.sensor.loss");
+      built.actuator.loss.validate("network.actuator.loss");
+    } catch (const InputError& e) {
+      throw InputError(field + "." + e.field(), e.rule() + " (at batch point " + std::to_string(points.size()) + ")");
+    }
+    point.spec.network = swept;
+    points.push_back(std::move(point));
+    std::size_t d = at.size();
+    while (d > 0 && ++at[d - 1] == batch.path_sweeps[d - 1].second.size()) at[--d] = 0;
+    if (d == 0) break;
+  }
+}
+
+}  // namespace
+
 std::vector<PointSpec> expand_points(const Batch& batch) {
   std::vector<PointSpec> points;
+  for (const auto& [path, values] : batch.path_sweeps) {
+    const bool applies = std::any_of(batch.systems.begin(), batch.systems.end(),
+                                     [](const BatchSystem& s) { return s.file.spec.network.has_value(); });
+    if (!applies) throw InputError("sweeps." + path, "no system of the batch has a network section to apply it to");
+  }
   for (std::size_t s = 0; s < batch.systems.size(); ++s) {
     const Spec& base = batch.systems[s].file.spec;
     const std::string field = "systems[" + std::to_string(s) + "]";
+    if (base.network) {
+      expand_network_points(batch, s, points);
+      continue;
+    }
+    if (!batch.path_sweeps.empty())
+      throw InputError("sweeps." + batch.path_sweeps.front().first,
+                       "applies to network specs; " + field + " has no network section (sweep p, q instead)");
     const bool markov = base.loss && std::holds_alternative<MarkovLoss>(*base.loss);
     if (!base.loss && !batch.p)
       throw InputError(field, "the spec has no loss model: give one, or sweeps.p");
@@ -116,23 +185,402 @@ std::string classify(const std::string& exact, const std::string& paper, const s
   return "agrees";
 }
 
+namespace {
+
+/// What a point's model contributes to its verdicts: the exact theory, the paper's
+/// verdict and the Monte Carlo estimates at the recorded steps (judge turns them into
+/// mc_vs_exact, the fit, the mc verdict and the classification).
+struct Evidence {
+  std::string estimator;   ///< the estimator that ran
+  bool finite = false;     ///< finite capacity
+  bool seeded_gain_sign = false;
+  double rho_exact = 0;
+  std::string exact_verdict, paper_verdict;
+  std::int64_t K = 0;
+  std::optional<double> needed_steps;
+  bool horizon_adequate = false;
+  std::vector<double> theory;          ///< exact E||x_k||^2, k = 0..K
+  std::vector<std::int64_t> record;    ///< the recorded steps
+  std::vector<double> means, errors;   ///< Monte Carlo at the recorded steps
+  Matrix correlation;                  ///< between the recorded steps (empty: independent)
+  std::string reason;
+  bool heavy = false;
+  std::string heavy_note;
+  std::string heavy_remedy = " (use importance)";  ///< appended to the heavy-tail reason
+  json weights = nullptr;
+  std::string degenerate_reason;
+  std::uint64_t seed = 0;
+  std::chrono::steady_clock::time_point start;
+};
+
+/// The horizon of a point: the asymptotic rate shows only after a few time constants
+/// 1/|1 - rho| of the slowest mode (for growth: the curve has grown by e^3 = 20 over it; for
+/// decay: the transient is down to e^-3 = 5%). Sets K, needed_steps, horizon_adequate and
+/// the recorded steps (every step of the first 20, where a stable loop's transient lives,
+/// then kRecordedSteps evenly spaced), and reports them under "horizon".
+void set_horizon(const Batch& batch, bool extendable, Evidence& ev, json& out) {
+  const double gap = std::abs(1 - ev.rho_exact);
+  ev.needed_steps = gap > 0 ? std::optional<double>(std::ceil(kHorizonFactor / gap)) : std::nullopt;
+  ev.K = batch.steps;
+  if (batch.auto_steps && extendable) {
+    const double want = ev.needed_steps ? *ev.needed_steps : static_cast<double>(kAutoStepsCap);
+    ev.K = std::max<std::int64_t>(ev.K, static_cast<std::int64_t>(std::min<double>(want, kAutoStepsCap)));
+  }
+  ev.horizon_adequate = ev.needed_steps && static_cast<double>(ev.K) >= *ev.needed_steps;
+  out["horizon"] = {{"steps", ev.K},
+                    {"steps_requested", batch.steps},
+                    {"needed", number_or_null_json(ev.needed_steps)},
+                    {"factor", kHorizonFactor},
+                    {"adequate", ev.horizon_adequate},
+                    {"auto_steps", batch.auto_steps},
+                    {"cap", kAutoStepsCap}};
+  ev.record.clear();
+  for (std::int64_t k = 1; k <= std::min<std::int64_t>(ev.K, 20); ++k) ev.record.push_back(k);
+  for (int j = 1; j <= kRecordedSteps; ++j) {
+    const std::int64_t k = std::max<std::int64_t>(1, (ev.K * j) / kRecordedSteps);
+    if (ev.record.empty() || k > ev.record.back()) ev.record.push_back(k);
+  }
+}
+
+std::uint64_t point_seed(const Batch& batch, const PointSpec& point) {
+  return splitmix64(batch.seed ^ splitmix64(static_cast<std::uint64_t>(point.index) + 1));
+}
+
+/// mc_vs_exact, the growth fit, the mc verdict and the classification of a point.
+void judge(const Batch& batch, Evidence& ev, json& out) {
+  const std::string& estimator = ev.estimator;
+  const bool finite = ev.finite, seeded_gain_sign = ev.seeded_gain_sign, heavy = ev.heavy;
+  const double rho_exact = ev.rho_exact;
+  const std::string &exact_verdict = ev.exact_verdict, &paper_verdict = ev.paper_verdict;
+  const std::int64_t K = ev.K;
+  const std::optional<double>& needed_steps = ev.needed_steps;
+  const bool horizon_adequate = ev.horizon_adequate;
+  const std::vector<double>& theory = ev.theory;
+  const std::vector<std::int64_t>& record = ev.record;
+  const std::vector<double>&means = ev.means, &errors = ev.errors;
+  const Matrix& correlation = ev.correlation;
+  std::string& reason = ev.reason;
+  const std::string &heavy_note = ev.heavy_note, &degenerate_reason = ev.degenerate_reason;
+  const json& weights = ev.weights;
+  const std::uint64_t seed = ev.seed;
+  const auto start = ev.start;
+  // The Monte Carlo curve against the exact one, at every recorded step at once.
+  // It applies where the estimator samples the recursion the theory solves: the switch
+  // estimators always (the model), plain sample paths only at infinite capacity (at finite
+  // capacity they run the real quantizer, which the paper's noise model only approximates).
+  json comparison = {{"status", "not_applicable"}, {"worst_z", nullptr}, {"worst_k", nullptr},
+                     {"threshold_z", nullptr}, {"family_level", kFamilyLevel}, {"steps_compared", 0},
+                     {"method", "Bonferroni-simultaneous normal intervals mean +- z se over the recorded steps"}};
+  std::string comparison_status = "not_applicable";
+  if (estimator != "plain" || !finite) {
+    double worst = 0;
+    std::int64_t worst_k = 0;
+    int compared = 0;
+    for (std::size_t r = 0; r < means.size(); ++r) {
+      const double exact = theory[record[r]];
+      if (!std::isfinite(exact) || !std::isfinite(means[r])) continue;
+      ++compared;
+      double z;
+      if (errors[r] > 0 && std::isfinite(errors[r])) z = (means[r] - exact) / errors[r];
+      else if (errors[r] == 0) z = std::abs(means[r] - exact) <= 1e-9 * std::abs(exact) ? 0.0 : kInfinity;
+      else z = 0;  // an infinite error bar contradicts nothing
+      if (!(std::abs(z) <= std::abs(worst))) {
+        worst = z;
+        worst_k = record[r];
+      }
+    }
+    if (compared > 0) {
+      const double threshold = bonferroni_z(compared, kFamilyLevel);
+      comparison["steps_compared"] = compared;
+      comparison["threshold_z"] = threshold;
+      comparison["worst_z"] = std::isfinite(worst) ? json(worst) : json(nullptr);
+      comparison["worst_k"] = worst_k;
+      if (heavy) comparison_status = "untrusted";
+      else if (!degenerate_reason.empty()) comparison_status = "untrusted";
+      else comparison_status = std::abs(worst) <= threshold ? "consistent" : "inconsistent";
+      comparison["status"] = comparison_status;
+    }
+  }
+  comparison["note"] = comparison_status == "untrusted"
+                           ? (heavy ? heavy_note + ": the " + estimator + " error bars cannot be trusted"
+                                    : "importance weights degenerate: " + degenerate_reason)
+                           : std::string();
+  out["mc_vs_exact"] = comparison;
+  out["weights"] = weights;
+
+  // Fit and verdict.
+  std::string mc_verdict = "inconclusive";
+  json fit_json = nullptr;
+  std::optional<double> rho_fitted, rho_se, asymptote, asymptote_se;
+  bool usable = true;
+  for (std::size_t i = 0; i < means.size(); ++i) usable &= std::isfinite(means[i]) && std::isfinite(errors[i]);
+  if (!usable) {
+    // Estimates beyond the double range: the second moment exploded over the horizon.
+    mc_verdict = "unstable";
+    reason = "the estimates overflowed the double range";
+  } else {
+    std::vector<double> ks(record.begin(), record.end());
+    design::GrowthFitOptions fit_options;
+    fit_options.correlation = correlation;
+    // Fit windows, the widest first: from k ~ 3 (past the fastest subdominant modes; the
+    // transient of a fast stable loop is still in it), then the second half and the last
+    // quarter of the horizon, where slower subdominant modes have died out too. The first
+    // window whose reduced chi-square is acceptable is used (more data, smaller errors);
+    // if none is, the last one's misfit is reported.
+    design::GrowthFit fit;
+    double window_start = 0;
+    for (const double start_fraction : {0.01, 0.5, 0.75}) {
+      const auto first_used = std::find_if(ks.begin(), ks.end(), [&](double k) {
+        return k >= ks.front() + start_fraction * (ks.back() - ks.front());
+      });
+      if (start_fraction > 0.01 && ks.end() - first_used < 8) break;  // too few points left to judge a fit
+      fit_options.start_fraction = start_fraction;
+      fit = design::fit_growth(ks, means, errors, fit_options);
+      window_start = *first_used;
+      if (std::isfinite(fit.reduced_chi_square) && fit.reduced_chi_square <= kMaxReducedChiSquare) break;
+    }
+    // An unidentified growth rate (a flat curve) is reported as null, not as a number.
+    if (std::isfinite(fit.rho_se)) {
+      rho_fitted = fit.rho;
+      rho_se = fit.rho_se;
+    }
+    asymptote = fit.asymptote;
+    asymptote_se = fit.asymptote_se;
+    const bool exact_data = estimator == "enumerate";
+    const bool good_fit = exact_data || (std::isfinite(fit.reduced_chi_square) && fit.reduced_chi_square <= kMaxReducedChiSquare);
+    fit_json = {{"method", fit.summary.method_used},
+                {"termination", std::string(to_string(fit.summary.termination))},
+                {"message", fit.summary.message},
+                {"iterations", fit.summary.iterations},
+                {"points", fit.points},
+                {"window_start", window_start},
+                {"degrees_of_freedom", fit.degrees_of_freedom},
+                {"reduced_chi_square", number_or_null_json(fit.reduced_chi_square)},
+                {"max_reduced_chi_square", kMaxReducedChiSquare},
+                {"good_fit", good_fit},
+                {"standard_errors", fit.standard_errors},
+                {"rho", number_or_null_json(fit.rho)},
+                {"amplitude", number_or_null_json(fit.amplitude)},
+                {"amplitude_se", number_or_null_json(fit.amplitude_se)}};
+    const bool rho_known = std::isfinite(fit.rho_se);
+    // What a fit says alone: the rate 3 se away from 1, or a bounded curve.
+    const auto verdict_of = [](const design::GrowthFit& f) -> std::string {
+      const bool known = std::isfinite(f.rho_se);
+      const bool bounded = !(std::abs(f.amplitude) > kVerdictSigmas * f.amplitude_se) && f.rho <= 1 + 1e-9;
+      if (known && f.rho - kVerdictSigmas * f.rho_se > 1) return "unstable";
+      if (known && f.rho + kVerdictSigmas * f.rho_se < 1) return "stable";
+      if (bounded && std::isfinite(f.asymptote) && f.asymptote > 0) return "stable";
+      return "inconclusive";
+    };
+    const std::string fit_verdict = verdict_of(fit);
+    std::string fit_reason;
+    if (fit_verdict == "stable" && !(rho_known && fit.rho + kVerdictSigmas * fit.rho_se < 1))
+      fit_reason = "no significant transient over the fit window: the curve is bounded (rho not identifiable)";
+    else if (fit_verdict == "inconclusive")
+      fit_reason = "the budget cannot separate rho_fitted from 1 (rho_fitted = " + format_number(fit.rho, 6) +
+                   " +/- " + format_number(fit.rho_se, 3) + ")";
+    fit_json["fit_verdict"] = fit_verdict;
+    const std::string agreement =
+        comparison_status == "consistent" || comparison_status == "inconsistent"
+            ? "; Monte Carlo vs exact curve: worst z = " +
+                  (comparison["worst_z"].is_null() ? std::string("infinity")
+                                                   : format_number(comparison["worst_z"].get<double>(), 3)) +
+                  " at k = " + std::to_string(comparison["worst_k"].get<std::int64_t>()) + " (simultaneous limit " +
+                  format_number(comparison["threshold_z"].get<double>(), 3) + ")"
+            : std::string();
+    // The same fit on the exact curve over the same window with the same weights: when it
+    // does not return rho_exact (within the Monte Carlo fit's 3 se) the window shows a
+    // transient (slow subdominant or non-normal modes), not the asymptotic rate, and no
+    // growth fit over it can decide anything, whatever the Monte Carlo does.
+    std::optional<double> rho_of_exact_curve;
+    std::string exact_curve_verdict;
+    bool theory_finite = true;
+    std::vector<double> theory_at_record;
+    for (const auto k : record) {
+      theory_at_record.push_back(theory[k]);
+      theory_finite &= std::isfinite(theory[k]) && theory[k] >= 0;
+    }
+    if (theory_finite) {
+      try {
+        const design::GrowthFit exact_fit = design::fit_growth(ks, theory_at_record, errors, fit_options);
+        rho_of_exact_curve = exact_fit.rho;
+        exact_curve_verdict = verdict_of(exact_fit);
+      } catch (const std::invalid_argument&) {
+      }
+    }
+    // A perfect Monte Carlo (the exact curve, with these error bars) must reach the exact
+    // verdict over this window; otherwise the window shows a transient.
+    const bool asymptotic_visible = exact_curve_verdict.empty() || exact_curve_verdict == exact_verdict;
+    fit_json["rho_of_exact_curve"] = number_or_null_json(rho_of_exact_curve);
+    fit_json["exact_curve_verdict"] = exact_curve_verdict.empty() ? json(nullptr) : json(exact_curve_verdict);
+    if (!good_fit) {
+      reason = "the single-exponential growth fit does not describe the curve (reduced chi^2 = " +
+               format_number(fit.reduced_chi_square, 4) + " on " + std::to_string(fit.degrees_of_freedom) +
+               " degrees of freedom > " + format_number(kMaxReducedChiSquare, 2) + "): rho_fitted decides nothing";
+    } else if (!horizon_adequate) {
+      reason = "horizon too short: " + std::to_string(K) + " steps < " + format_number(kHorizonFactor, 2) +
+               "/|1 - rho_exact| = " + (needed_steps ? format_number(*needed_steps, 8) : std::string("infinity")) +
+               " steps, the asymptotic rate is not visible yet" +
+               (batch.auto_steps ? " (--auto-steps is capped at " + std::to_string(kAutoStepsCap) + ")"
+                                 : " (use --auto-steps or more steps)");
+    } else if (!asymptotic_visible) {
+      reason = "horizon too short: over the fit window (k >= " + format_number(window_start, 8) +
+               ") the exact curve itself fits rate " + format_number(*rho_of_exact_curve, 6) + " (" +
+               exact_curve_verdict + "), not rho_exact = " + format_number(rho_exact, 6) +
+               " (a transient of slow subdominant modes), so the fitted rate decides nothing";
+    } else {
+      mc_verdict = fit_verdict;
+      reason = fit_reason;
+    }
+    reason += reason.empty() && !agreement.empty() ? agreement.substr(2) : agreement;  // no leading "; "
+    if (heavy && mc_verdict != "inconclusive") {
+      reason = "heavy tails: " + heavy_note + ", so the " + estimator + " estimator's error bars cannot be trusted" +
+               ev.heavy_remedy;
+      mc_verdict = "inconclusive";
+    }
+    if (!degenerate_reason.empty() && mc_verdict != "inconclusive") {
+      reason = "importance weights degenerate (" + degenerate_reason + "): the error bars cannot be trusted";
+      mc_verdict = "inconclusive";
+    }
+  }
+  if (comparison_status == "inconsistent") {
+    reason = "Monte Carlo differs from the exact E||x_k||^2 beyond its simultaneous " +
+             format_number(100 * kFamilyLevel, 4) + "% intervals: z = " +
+             (comparison["worst_z"].is_null() ? std::string("infinity") : format_number(comparison["worst_z"].get<double>(), 4)) +
+             " at k = " + std::to_string(comparison["worst_k"].get<std::int64_t>()) + " (limit " +
+             format_number(comparison["threshold_z"].get<double>(), 3) + ")";
+  }
+  if (seeded_gain_sign) reason += " [seeded fault: the simulated gain is -L]";
+  out["mc_verdict"] = mc_verdict;
+  out["rho_fitted"] = number_or_null_json(rho_fitted);
+  out["rho_fitted_se"] = number_or_null_json(rho_se);
+  out["asymptote_fitted"] = number_or_null_json(asymptote);
+  out["asymptote_fitted_se"] = number_or_null_json(asymptote_se);
+  out["fit_summary"] = fit_json;
+  out["classification"] = classify(exact_verdict, paper_verdict, mc_verdict, comparison_status);
+  out["reason"] = reason;
+  out["estimator"] = estimator;
+  out["seed"] = seed;
+  out["trajectories"] = batch.trajectories;
+  out["steps"] = K;
+  json curve = {{"k", record}, {"mc_mean", json::array()}, {"mc_se", json::array()}, {"theory", json::array()}};
+  for (std::size_t i = 0; i < record.size(); ++i) {
+    curve["mc_mean"].push_back(number_or_null_json(i < means.size() ? std::optional<double>(means[i]) : std::nullopt));
+    curve["mc_se"].push_back(number_or_null_json(i < errors.size() ? std::optional<double>(errors[i]) : std::nullopt));
+    curve["theory"].push_back(number_or_null_json(theory[record[i]]));
+  }
+  out["curve"] = curve;
+  out["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+bool seeded_fault_gain_sign() {
+  // Self-test of the verifier: COVOP_VERIFY_SEEDED_FAULT=gain-sign simulates the loop with
+  // -L while the theory keeps L (a bug a verification tool must catch as a contradiction).
+  const char* fault = std::getenv("COVOP_VERIFY_SEEDED_FAULT");
+  return fault && std::string(fault) == "gain-sign";
+}
+
+/// A point of a spec with a network section: the exact theory of its jump system
+/// (lyapunov/jump.hpp) against the plain Monte Carlo of the same jump system.
+json evaluate_network_point(const Batch& batch, const PointSpec& point, int threads) {
+  Evidence ev;
+  ev.start = std::chrono::steady_clock::now();
+  ev.estimator = "plain";
+  ev.seeded_gain_sign = seeded_fault_gain_sign();
+  const Spec& spec = point.spec;
+  const Plant& plant = spec.plant;
+  const NetworkSpec& network = *spec.network;
+  const design::ResolvedGain gain = design::resolve_gain(plant, spec.gain);
+  const JumpSystem system = build_jump_system(plant.A, plant.B, gain.L, plant.W, network.network());
+
+  json out;
+  out["index"] = point.index;
+  out["system"] = spec.name.empty() ? batch.systems[point.system].label : spec.name;
+  out["system_index"] = point.system;
+  out["model"] = "network";
+  out["p"] = nullptr;
+  out["q"] = nullptr;
+  // The point's coordinates: the swept paths and their values here.
+  json parameters = json::object();
+  for (const auto& [path, values] : batch.path_sweeps) {
+    const std::string name = path.substr(path.rfind('.') + 1);
+    const LossSpec& loss = path.rfind("network.sensor.", 0) == 0 ? network.sensor.loss : network.actuator.loss;
+    parameters[path] = name == "p" ? loss.p : name == "q" ? loss.q : name == "loss_good" ? loss.loss_good : loss.loss_bad;
+  }
+  out["parameters"] = parameters;
+  out["capacity_bits"] = "inf";
+
+  const lyapunov::SpectralRadius rho = lyapunov::spectral_radius(lyapunov::JumpOperator(system));
+  if (!rho.summary.converged() || !std::isfinite(rho.value))
+    throw std::runtime_error("network spectral radius failed: " + rho.summary.brief());
+  ev.rho_exact = rho.value;
+  ev.exact_verdict = ev.rho_exact < 1 ? "stable" : "unstable";
+  out["rho_exact"] = ev.rho_exact;
+  out["exact_of"] = "the loop's jump system (network section, infinite capacity)";
+  out["exact_verdict"] = ev.exact_verdict;
+  set_horizon(batch, true, ev, out);
+  if (ev.K > std::numeric_limits<int>::max() - 1) throw InputError("steps", "too many steps for a network point");
+  const int K = static_cast<int>(ev.K);
+  ev.theory = lyapunov::jump_transient_trace(system, plant.P0, K);
+  std::optional<double> asymptote_exact;
+  if (ev.rho_exact < 1) {
+    const lyapunov::JumpSteadyState steady = lyapunov::jump_steady_state(system);
+    if (steady.summary.converged()) asymptote_exact = steady.state.trace();
+  }
+  out["asymptote_exact"] = number_or_null_json(asymptote_exact);
+  ev.paper_verdict = "none";
+  out["paper_verdict"] = "none";
+  out["paper_rule"] = "n/a: the paper covers only the sensor link with zero input (give the loss section for its verdicts)";
+  out["paper_bound"] = nullptr;
+
+  // Plain Monte Carlo of the jump system with the simulated gain.
+  const JumpSystem simulated =
+      ev.seeded_gain_sign ? build_jump_system(plant.A, plant.B, -gain.L, plant.W, network.network()) : system;
+  ev.seed = point_seed(batch, point);
+  if (batch.trajectories > std::numeric_limits<int>::max())
+    throw InputError("trajectories", "too many paths for a network point");
+  const lyapunov::JumpMonteCarlo mc =
+      lyapunov::simulate_jump(simulated, plant.W, plant.P0, K, static_cast<int>(batch.trajectories), ev.seed, threads);
+  for (const std::int64_t k : ev.record) {
+    ev.means.push_back(mc.mean[static_cast<std::size_t>(k)]);
+    ev.errors.push_back(mc.standard_error[static_cast<std::size_t>(k)]);
+  }
+  if (mc.diverged) ev.reason = "sample paths diverged (they left the double range)";
+  // Whether the error bars are honest is a property of the loop the theory describes: the
+  // curve comparison tests the hypothesis that the paths sample that loop, so its tails are
+  // the theory's (a simulation bug then shows as a contradiction, not as heavy tails).
+  const lyapunov::FourthMomentGrowth g = lyapunov::jump_fourth_moment_growth(system);
+  ev.heavy = g.verdict != "finite";
+  ev.heavy_remedy = " (a network point runs only the plain estimator: the curve comparison and the fit stay "
+                    "undecided; analyze gives the exact answer)";
+  ev.heavy_note = g.verdict == "infinite"
+                      ? "E||z||^4 is infinite (fourth-moment operator rho = " + format_number(g.rho, 6) + ")"
+                      : "whether E||z||^4 is finite is undetermined (" + g.method + ")";
+  judge(batch, ev, out);
+  return out;
+}
+
+}  // namespace
+
 json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
-  const auto start = std::chrono::steady_clock::now();
+  if (point.spec.network) return evaluate_network_point(batch, point, threads);
+  Evidence ev;
+  ev.start = std::chrono::steady_clock::now();
+  ev.estimator = batch.estimator;
   const Spec& spec = point.spec;
   const Plant& plant = spec.plant;
   const design::ResolvedGain gain = design::resolve_gain(plant, spec.gain);
   const Matrix G = plant.A - plant.B * gain.L;
   // Self-test of the verifier: COVOP_VERIFY_SEEDED_FAULT=gain-sign simulates the loop with
   // -L while the theory keeps L (a bug a verification tool must catch as a contradiction).
-  const char* fault = std::getenv("COVOP_VERIFY_SEEDED_FAULT");
-  const bool seeded_gain_sign = fault && std::string(fault) == "gain-sign";
+  const bool seeded_gain_sign = ev.seeded_gain_sign = seeded_fault_gain_sign();
   const Matrix simulated_L = seeded_gain_sign ? Matrix(-gain.L) : gain.L;
   const SwitchChain chain = SwitchChain::from_loss(*spec.loss);
   const bool markov = std::holds_alternative<MarkovLoss>(*spec.loss);
   const double p = markov ? std::get<MarkovLoss>(*spec.loss).p : std::get<BernoulliLoss>(*spec.loss).p;
   const std::optional<double> q = markov ? std::optional<double>(std::get<MarkovLoss>(*spec.loss).q) : std::nullopt;
   const double C = spec.channel.capacity_bits;
-  const bool finite = spec.channel.finite();
+  const bool finite = ev.finite = spec.channel.finite();
 
   json out;
   out["index"] = point.index;
@@ -144,10 +592,9 @@ json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
   out["capacity_bits"] = finite ? json(C) : json("inf");
 
   // Exact: rho of the recursion the estimators sample (see the header).
-  double rho_exact = 0;
+  double& rho_exact = ev.rho_exact;
   std::optional<ScalarModeModel> scalar_model;
   std::optional<VectorModeModel> vector_model;
-  std::vector<double> theory;
   if (plant.scalar()) {
     scalar_model = lyapunov::scalar_mode_model(plant.A(0, 0), plant.B(0, 0), gain.L(0, 0), plant.W(0, 0),
                                                plant.P0(0, 0), C, spec.channel.epsilon);
@@ -160,28 +607,11 @@ json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
     rho_exact = rho_covariance;
     if (vector_model->quantized()) rho_exact = std::max(rho_covariance, two_mode_rho(vector_model->step_factor, chain));
   }
-  // Horizon: the asymptotic rate shows only after a few time constants 1/|1 - rho| of the
-  // slowest mode (for growth: the curve has grown by e^3 = 20 over it; for decay: the
-  // transient is down to e^-3 = 5%).
-  const double gap = std::abs(1 - rho_exact);
-  const std::optional<double> needed_steps =
-      gap > 0 ? std::optional<double>(std::ceil(kHorizonFactor / gap)) : std::nullopt;
-  std::int64_t K = batch.steps;
-  if (batch.auto_steps && batch.estimator != "enumerate") {
-    const double want = needed_steps ? *needed_steps : static_cast<double>(kAutoStepsCap);
-    K = std::max<std::int64_t>(K, static_cast<std::int64_t>(std::min<double>(want, kAutoStepsCap)));
-  }
-  const bool horizon_adequate = needed_steps && static_cast<double>(K) >= *needed_steps;
-  theory = scalar_model ? lyapunov::scalar_model_second_moment(*scalar_model, chain, K)
-                        : lyapunov::vector_model_second_moment(*vector_model, chain, K);
-  out["horizon"] = {{"steps", K},
-                    {"steps_requested", batch.steps},
-                    {"needed", number_or_null_json(needed_steps)},
-                    {"factor", kHorizonFactor},
-                    {"adequate", horizon_adequate},
-                    {"auto_steps", batch.auto_steps},
-                    {"cap", kAutoStepsCap}};
-  const std::string exact_verdict = rho_exact < 1 ? "stable" : "unstable";
+  set_horizon(batch, batch.estimator != "enumerate", ev, out);
+  const std::int64_t K = ev.K;
+  ev.theory = scalar_model ? lyapunov::scalar_model_second_moment(*scalar_model, chain, K)
+                           : lyapunov::vector_model_second_moment(*vector_model, chain, K);
+  const std::string exact_verdict = ev.exact_verdict = rho_exact < 1 ? "stable" : "unstable";
   out["rho_exact"] = rho_exact;
   out["exact_of"] = finite ? "the paper's quantization-noise model at this capacity (what the switch estimators sample)"
                            : "the loop (infinite capacity)";
@@ -198,7 +628,9 @@ json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
   out["asymptote_exact"] = number_or_null_json(asymptote_exact);
 
   // The paper's verdict.
-  std::string paper_verdict = "none", paper_rule;
+  std::string& paper_verdict = ev.paper_verdict;
+  paper_verdict = "none";
+  std::string paper_rule;
   std::optional<double> paper_bound;
   const double alpha = plant.A(0, 0);
   if (!markov) {
@@ -237,21 +669,15 @@ json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
     else
       sim_vector = lyapunov::vector_mode_model(plant.A, plant.B, simulated_L, plant.W, plant.P0, C, spec.channel.epsilon);
   }
-  // Every step of the first 20 (where a stable loop's transient lives), then 40 evenly spaced.
-  std::vector<std::int64_t> record;
-  for (std::int64_t k = 1; k <= std::min<std::int64_t>(K, 20); ++k) record.push_back(k);
-  for (int j = 1; j <= kRecordedSteps; ++j) {
-    const std::int64_t k = std::max<std::int64_t>(1, (K * j) / kRecordedSteps);
-    if (record.empty() || k > record.back()) record.push_back(k);
-  }
-  const std::uint64_t seed = splitmix64(batch.seed ^ splitmix64(static_cast<std::uint64_t>(point.index) + 1));
-  std::vector<double> means, errors;
-  Matrix correlation;  // between the recorded steps, from the per-path values (empty: none)
-  std::string reason;
-  bool heavy = false;
-  std::string heavy_note;
-  json weights = nullptr;
-  std::string degenerate_reason;
+  const std::vector<std::int64_t>& record = ev.record;
+  const std::uint64_t seed = ev.seed = point_seed(batch, point);
+  std::vector<double>&means = ev.means, &errors = ev.errors;
+  Matrix& correlation = ev.correlation;  // between the recorded steps, from the per-path values (empty: none)
+  std::string& reason = ev.reason;
+  bool& heavy = ev.heavy;
+  std::string& heavy_note = ev.heavy_note;
+  json& weights = ev.weights;
+  std::string& degenerate_reason = ev.degenerate_reason;
   if (batch.estimator == "enumerate") {
     const std::vector<double> exact = sim_scalar ? enumerate_second_moment(*sim_scalar, chain, static_cast<int>(K))
                                                  : enumerate_second_moment(*sim_vector, chain, static_cast<int>(K));
@@ -342,214 +768,7 @@ json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
                                            : "whether E||x||^4 is finite is undetermined";
     }
   }
-
-  // The Monte Carlo curve against the exact one, at every recorded step at once.
-  // It applies where the estimator samples the recursion the theory solves: the switch
-  // estimators always (the model), plain sample paths only at infinite capacity (at finite
-  // capacity they run the real quantizer, which the paper's noise model only approximates).
-  json comparison = {{"status", "not_applicable"}, {"worst_z", nullptr}, {"worst_k", nullptr},
-                     {"threshold_z", nullptr}, {"family_level", kFamilyLevel}, {"steps_compared", 0},
-                     {"method", "Bonferroni-simultaneous normal intervals mean +- z se over the recorded steps"}};
-  std::string comparison_status = "not_applicable";
-  if (batch.estimator != "plain" || !finite) {
-    double worst = 0;
-    std::int64_t worst_k = 0;
-    int compared = 0;
-    for (std::size_t r = 0; r < means.size(); ++r) {
-      const double exact = theory[record[r]];
-      if (!std::isfinite(exact) || !std::isfinite(means[r])) continue;
-      ++compared;
-      double z;
-      if (errors[r] > 0 && std::isfinite(errors[r])) z = (means[r] - exact) / errors[r];
-      else if (errors[r] == 0) z = std::abs(means[r] - exact) <= 1e-9 * std::abs(exact) ? 0.0 : kInfinity;
-      else z = 0;  // an infinite error bar contradicts nothing
-      if (!(std::abs(z) <= std::abs(worst))) {
-        worst = z;
-        worst_k = record[r];
-      }
-    }
-    if (compared > 0) {
-      const double threshold = bonferroni_z(compared, kFamilyLevel);
-      comparison["steps_compared"] = compared;
-      comparison["threshold_z"] = threshold;
-      comparison["worst_z"] = std::isfinite(worst) ? json(worst) : json(nullptr);
-      comparison["worst_k"] = worst_k;
-      if (heavy) comparison_status = "untrusted";
-      else if (!degenerate_reason.empty()) comparison_status = "untrusted";
-      else comparison_status = std::abs(worst) <= threshold ? "consistent" : "inconsistent";
-      comparison["status"] = comparison_status;
-    }
-  }
-  comparison["note"] = comparison_status == "untrusted"
-                           ? (heavy ? heavy_note + ": the " + batch.estimator + " error bars cannot be trusted"
-                                    : "importance weights degenerate: " + degenerate_reason)
-                           : std::string();
-  out["mc_vs_exact"] = comparison;
-  out["weights"] = weights;
-
-  // Fit and verdict.
-  std::string mc_verdict = "inconclusive";
-  json fit_json = nullptr;
-  std::optional<double> rho_fitted, rho_se, asymptote, asymptote_se;
-  bool usable = true;
-  for (std::size_t i = 0; i < means.size(); ++i) usable &= std::isfinite(means[i]) && std::isfinite(errors[i]);
-  if (!usable) {
-    // Estimates beyond the double range: the second moment exploded over the horizon.
-    mc_verdict = "unstable";
-    reason = "the estimates overflowed the double range";
-  } else {
-    std::vector<double> ks(record.begin(), record.end());
-    design::GrowthFitOptions fit_options;
-    fit_options.correlation = correlation;
-    // Fit windows, the widest first: from k ~ 3 (past the fastest subdominant modes; the
-    // transient of a fast stable loop is still in it), then the second half and the last
-    // quarter of the horizon, where slower subdominant modes have died out too. The first
-    // window whose reduced chi-square is acceptable is used (more data, smaller errors);
-    // if none is, the last one's misfit is reported.
-    design::GrowthFit fit;
-    double window_start = 0;
-    for (const double start_fraction : {0.01, 0.5, 0.75}) {
-      const auto first_used = std::find_if(ks.begin(), ks.end(), [&](double k) {
-        return k >= ks.front() + start_fraction * (ks.back() - ks.front());
-      });
-      if (start_fraction > 0.01 && ks.end() - first_used < 8) break;  // too few points left to judge a fit
-      fit_options.start_fraction = start_fraction;
-      fit = design::fit_growth(ks, means, errors, fit_options);
-      window_start = *first_used;
-      if (std::isfinite(fit.reduced_chi_square) && fit.reduced_chi_square <= kMaxReducedChiSquare) break;
-    }
-    // An unidentified growth rate (a flat curve) is reported as null, not as a number.
-    if (std::isfinite(fit.rho_se)) {
-      rho_fitted = fit.rho;
-      rho_se = fit.rho_se;
-    }
-    asymptote = fit.asymptote;
-    asymptote_se = fit.asymptote_se;
-    const bool exact_data = batch.estimator == "enumerate";
-    const bool good_fit = exact_data || (std::isfinite(fit.reduced_chi_square) && fit.reduced_chi_square <= kMaxReducedChiSquare);
-    fit_json = {{"method", fit.summary.method_used},
-                {"termination", std::string(to_string(fit.summary.termination))},
-                {"message", fit.summary.message},
-                {"iterations", fit.summary.iterations},
-                {"points", fit.points},
-                {"window_start", window_start},
-                {"degrees_of_freedom", fit.degrees_of_freedom},
-                {"reduced_chi_square", number_or_null_json(fit.reduced_chi_square)},
-                {"max_reduced_chi_square", kMaxReducedChiSquare},
-                {"good_fit", good_fit},
-                {"standard_errors", fit.standard_errors},
-                {"rho", number_or_null_json(fit.rho)},
-                {"amplitude", number_or_null_json(fit.amplitude)},
-                {"amplitude_se", number_or_null_json(fit.amplitude_se)}};
-    const bool rho_known = std::isfinite(fit.rho_se);
-    // What a fit says alone: the rate 3 se away from 1, or a bounded curve.
-    const auto verdict_of = [](const design::GrowthFit& f) -> std::string {
-      const bool known = std::isfinite(f.rho_se);
-      const bool bounded = !(std::abs(f.amplitude) > kVerdictSigmas * f.amplitude_se) && f.rho <= 1 + 1e-9;
-      if (known && f.rho - kVerdictSigmas * f.rho_se > 1) return "unstable";
-      if (known && f.rho + kVerdictSigmas * f.rho_se < 1) return "stable";
-      if (bounded && std::isfinite(f.asymptote) && f.asymptote > 0) return "stable";
-      return "inconclusive";
-    };
-    const std::string fit_verdict = verdict_of(fit);
-    std::string fit_reason;
-    if (fit_verdict == "stable" && !(rho_known && fit.rho + kVerdictSigmas * fit.rho_se < 1))
-      fit_reason = "no significant transient over the fit window: the curve is bounded (rho not identifiable)";
-    else if (fit_verdict == "inconclusive")
-      fit_reason = "the budget cannot separate rho_fitted from 1 (rho_fitted = " + format_number(fit.rho, 6) +
-                   " +/- " + format_number(fit.rho_se, 3) + ")";
-    fit_json["fit_verdict"] = fit_verdict;
-    const std::string agreement =
-        comparison_status == "consistent" || comparison_status == "inconsistent"
-            ? "; Monte Carlo vs exact curve: worst z = " +
-                  (comparison["worst_z"].is_null() ? std::string("infinity")
-                                                   : format_number(comparison["worst_z"].get<double>(), 3)) +
-                  " at k = " + std::to_string(comparison["worst_k"].get<std::int64_t>()) + " (simultaneous limit " +
-                  format_number(comparison["threshold_z"].get<double>(), 3) + ")"
-            : std::string();
-    // The same fit on the exact curve over the same window with the same weights: when it
-    // does not return rho_exact (within the Monte Carlo fit's 3 se) the window shows a
-    // transient (slow subdominant or non-normal modes), not the asymptotic rate, and no
-    // growth fit over it can decide anything, whatever the Monte Carlo does.
-    std::optional<double> rho_of_exact_curve;
-    std::string exact_curve_verdict;
-    bool theory_finite = true;
-    std::vector<double> theory_at_record;
-    for (const auto k : record) {
-      theory_at_record.push_back(theory[k]);
-      theory_finite &= std::isfinite(theory[k]) && theory[k] >= 0;
-    }
-    if (theory_finite) {
-      try {
-        const design::GrowthFit exact_fit = design::fit_growth(ks, theory_at_record, errors, fit_options);
-        rho_of_exact_curve = exact_fit.rho;
-        exact_curve_verdict = verdict_of(exact_fit);
-      } catch (const std::invalid_argument&) {
-      }
-    }
-    // A perfect Monte Carlo (the exact curve, with these error bars) must reach the exact
-    // verdict over this window; otherwise the window shows a transient.
-    const bool asymptotic_visible = exact_curve_verdict.empty() || exact_curve_verdict == exact_verdict;
-    fit_json["rho_of_exact_curve"] = number_or_null_json(rho_of_exact_curve);
-    fit_json["exact_curve_verdict"] = exact_curve_verdict.empty() ? json(nullptr) : json(exact_curve_verdict);
-    if (!good_fit) {
-      reason = "the single-exponential growth fit does not describe the curve (reduced chi^2 = " +
-               format_number(fit.reduced_chi_square, 4) + " on " + std::to_string(fit.degrees_of_freedom) +
-               " degrees of freedom > " + format_number(kMaxReducedChiSquare, 2) + "): rho_fitted decides nothing";
-    } else if (!horizon_adequate) {
-      reason = "horizon too short: " + std::to_string(K) + " steps < " + format_number(kHorizonFactor, 2) +
-               "/|1 - rho_exact| = " + (needed_steps ? format_number(*needed_steps, 8) : std::string("infinity")) +
-               " steps, the asymptotic rate is not visible yet" +
-               (batch.auto_steps ? " (--auto-steps is capped at " + std::to_string(kAutoStepsCap) + ")"
-                                 : " (use --auto-steps or more steps)");
-    } else if (!asymptotic_visible) {
-      reason = "horizon too short: over the fit window (k >= " + format_number(window_start, 8) +
-               ") the exact curve itself fits rate " + format_number(*rho_of_exact_curve, 6) + " (" +
-               exact_curve_verdict + "), not rho_exact = " + format_number(rho_exact, 6) +
-               " (a transient of slow subdominant modes), so the fitted rate decides nothing";
-    } else {
-      mc_verdict = fit_verdict;
-      reason = fit_reason;
-    }
-    reason += reason.empty() && !agreement.empty() ? agreement.substr(2) : agreement;  // no leading "; "
-    if (heavy && mc_verdict != "inconclusive") {
-      reason = "heavy tails: " + heavy_note + ", so the " + batch.estimator +
-               " estimator's error bars cannot be trusted (use importance)";
-      mc_verdict = "inconclusive";
-    }
-    if (!degenerate_reason.empty() && mc_verdict != "inconclusive") {
-      reason = "importance weights degenerate (" + degenerate_reason + "): the error bars cannot be trusted";
-      mc_verdict = "inconclusive";
-    }
-  }
-  if (comparison_status == "inconsistent") {
-    reason = "Monte Carlo differs from the exact E||x_k||^2 beyond its simultaneous " +
-             format_number(100 * kFamilyLevel, 4) + "% intervals: z = " +
-             (comparison["worst_z"].is_null() ? std::string("infinity") : format_number(comparison["worst_z"].get<double>(), 4)) +
-             " at k = " + std::to_string(comparison["worst_k"].get<std::int64_t>()) + " (limit " +
-             format_number(comparison["threshold_z"].get<double>(), 3) + ")";
-  }
-  if (seeded_gain_sign) reason += " [seeded fault: the simulated gain is -L]";
-  out["mc_verdict"] = mc_verdict;
-  out["rho_fitted"] = number_or_null_json(rho_fitted);
-  out["rho_fitted_se"] = number_or_null_json(rho_se);
-  out["asymptote_fitted"] = number_or_null_json(asymptote);
-  out["asymptote_fitted_se"] = number_or_null_json(asymptote_se);
-  out["fit_summary"] = fit_json;
-  out["classification"] = classify(exact_verdict, paper_verdict, mc_verdict, comparison_status);
-  out["reason"] = reason;
-  out["estimator"] = batch.estimator;
-  out["seed"] = seed;
-  out["trajectories"] = batch.trajectories;
-  out["steps"] = K;
-  json curve = {{"k", record}, {"mc_mean", json::array()}, {"mc_se", json::array()}, {"theory", json::array()}};
-  for (std::size_t i = 0; i < record.size(); ++i) {
-    curve["mc_mean"].push_back(number_or_null_json(i < means.size() ? std::optional<double>(means[i]) : std::nullopt));
-    curve["mc_se"].push_back(number_or_null_json(i < errors.size() ? std::optional<double>(errors[i]) : std::nullopt));
-    curve["theory"].push_back(number_or_null_json(theory[record[i]]));
-  }
-  out["curve"] = curve;
-  out["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  judge(batch, ev, out);
   return out;
 }
 

@@ -35,6 +35,7 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -53,7 +54,11 @@ struct Batch {
   std::string hash;
   std::vector<BatchSystem> systems;
   std::optional<std::vector<double>> p, q, capacity_bits;
+  /// Sweeps of network parameter paths ("network.actuator.loss.p", ...), in key order;
+  /// they apply to the systems with a network section (see expand_points).
+  std::vector<std::pair<std::string, std::vector<double>>> path_sweeps;
   std::string estimator = "importance";
+  bool estimator_given = false;  ///< the batch names its estimator (else network points run plain)
   std::int64_t trajectories = 20000;
   std::int64_t steps = 200;
   std::uint64_t seed = 1;
@@ -72,16 +77,25 @@ Batch load_batch(const std::string& path);
 /// its folder) and hash. Throws InputError. load_batch reads the file and calls this.
 Batch parse_batch(const std::string& text, Batch batch);
 
-/// One (system, p, q, capacity) to check.
+/// One (system, p, q, capacity) to check, or for a network system one combination of its
+/// swept parameter paths.
 struct PointSpec {
   int index = 0;
   int system = 0;
-  Spec spec;  ///< with the point's loss and capacity applied
+  Spec spec;  ///< with the point's loss and capacity (or network parameters) applied
 };
+/// The points of the batch, systems in order, each system's sweeps as a grid.
+/// A system with a network section takes the path sweeps (each must be one of its
+/// parameter paths) and refuses sweeps.p / sweeps.q (they set the paper loop's loss) and a
+/// finite capacity (the jump system has no quantizer); its Monte Carlo is the plain
+/// estimator of the jump system, so a batch naming another estimator is refused for it.
+/// A path sweep with no network system to apply to is refused. InputError names the field.
 std::vector<PointSpec> expand_points(const Batch& batch);
 
 /// Everything verify reports about a point, as JSON (the unit that MPI ranks exchange).
-/// Keys: index, system, system_index, model, p, q, capacity_bits, exact_verdict,
+/// Keys: index, system, system_index, model ("bernoulli", "markov", or "network"), p, q
+/// (null for network points), parameters (network points: the swept parameter paths with
+/// their values at the point), capacity_bits, exact_verdict,
 /// paper_verdict, mc_verdict, rho_exact, exact_of, rho_fitted, rho_fitted_se,
 /// asymptote_fitted, asymptote_fitted_se, asymptote_exact, paper_rule, paper_bound,
 /// classification, reason, estimator, seed, trajectories, steps, seconds, curve

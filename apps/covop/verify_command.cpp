@@ -45,10 +45,31 @@ std::string cell(const json& v) {
   return v.dump();
 }
 
+/// A network point's loss parameters, "network.actuator.loss.p = 0.1<sep>...", or "".
+std::string parameters_text(const json& pt, const std::string& separator) {
+  if (!pt.contains("parameters")) return "";
+  std::string out;
+  for (const auto& [path, value] : pt["parameters"].items())
+    out += (out.empty() ? "" : separator) + path + " = " + cell(value);
+  return out;
+}
+
+/// "p = 0.1, q = 0.5" for the paper's loops, the parameters for network points.
+std::string point_label(const json& pt) {
+  if (pt["p"].is_null()) {
+    const std::string swept = parameters_text(pt, ", ");
+    return swept.empty() ? "(the spec's network)" : swept;
+  }
+  return "p = " + cell(pt["p"]) + (pt["q"].is_null() ? "" : ", q = " + cell(pt["q"]));
+}
+
+/// The report tables' p column: p, or a network point's parameters.
+std::string p_cell(const json& pt) { return pt["p"].is_null() ? parameters_text(pt, ", ") : cell(pt["p"]); }
+
 std::string csv_text(const json& points) {
   std::ostringstream csv;
   csv << "system,p,q,capacity_bits,exact_verdict,paper_verdict,mc_verdict,rho_exact,rho_fitted,rho_fitted_se,"
-         "classification,reason,mc_vs_exact,worst_z,reduced_chi_square,steps\n";
+         "classification,reason,mc_vs_exact,worst_z,reduced_chi_square,steps,parameters\n";
   for (const auto& pt : points) {
     std::string reason = pt["reason"].get<std::string>();
     std::replace(reason.begin(), reason.end(), ',', ';');
@@ -58,7 +79,7 @@ std::string csv_text(const json& points) {
         << cell(pt["classification"]) << "," << reason << "," << cell(pt["mc_vs_exact"]["status"]) << ","
         << cell(pt["mc_vs_exact"]["worst_z"]) << ","
         << (pt["fit_summary"].is_null() ? std::string() : cell(pt["fit_summary"]["reduced_chi_square"])) << ","
-        << cell(pt["steps"]) << "\n";
+        << cell(pt["steps"]) << "," << parameters_text(pt, ";") << "\n";
   }
   return csv.str();
 }
@@ -139,8 +160,7 @@ std::vector<std::string> draw(const fs::path& dir, const json& points, std::vect
     const int index = points[i]["index"].get<int>();
     const std::string name = "curve-" + std::to_string(index);
     std::ostringstream title;
-    title << points[i]["system"].get<std::string>() << "  p = " << cell(points[i]["p"])
-          << (points[i]["q"].is_null() ? "" : "  q = " + cell(points[i]["q"])) << "  C = " << cell(points[i]["capacity_bits"])
+    title << points[i]["system"].get<std::string>() << "  " << point_label(points[i]) << "  C = " << cell(points[i]["capacity_bits"])
           << "  (" << points[i]["classification"].get<std::string>() << ")";
     std::ostringstream gp;
     gp << "set datafile separator ','\nset logscale y\nset grid\nset key top left\nset xlabel 'step k'\n"
@@ -167,7 +187,7 @@ std::string report_markdown(const json& result, const std::vector<std::string>& 
   md << "\n| # | system | p | q | C | exact | paper | Monte Carlo | rho exact | rho fitted (se) | classification | reason |\n"
      << "|---|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& pt : result["points"]) {
-    md << "| " << pt["index"] << " | " << cell(pt["system"]) << " | " << cell(pt["p"]) << " | " << cell(pt["q"]) << " | "
+    md << "| " << pt["index"] << " | " << cell(pt["system"]) << " | " << p_cell(pt) << " | " << cell(pt["q"]) << " | "
        << cell(pt["capacity_bits"]) << " | " << cell(pt["exact_verdict"]) << " | " << cell(pt["paper_verdict"]) << " | "
        << cell(pt["mc_verdict"]) << " | " << format_number(pt["rho_exact"].get<double>(), 6) << " | "
        << (pt["rho_fitted"].is_null() ? std::string("-") : format_number(pt["rho_fitted"].get<double>(), 6)) << " ("
@@ -196,7 +216,7 @@ std::string report_html(const json& result, const std::vector<std::string>& figu
        "<th>paper</th><th>Monte Carlo</th><th>rho exact</th><th>rho fitted</th><th>se</th><th>classification</th><th>reason</th></tr>\n";
   for (const auto& pt : result["points"]) {
     h << "<tr class='" << cell(pt["classification"]) << "'><td>" << pt["index"] << "</td><td>" << html_escape(cell(pt["system"]))
-      << "</td><td>" << cell(pt["p"]) << "</td><td>" << cell(pt["q"]) << "</td><td>" << cell(pt["capacity_bits"])
+      << "</td><td>" << html_escape(p_cell(pt)) << "</td><td>" << cell(pt["q"]) << "</td><td>" << cell(pt["capacity_bits"])
       << "</td><td>" << cell(pt["exact_verdict"]) << "</td><td>" << cell(pt["paper_verdict"]) << "</td><td>"
       << cell(pt["mc_verdict"]) << "</td><td>" << cell(pt["rho_exact"]) << "</td><td>" << cell(pt["rho_fitted"])
       << "</td><td>" << cell(pt["rho_fitted_se"]) << "</td><td><b>" << cell(pt["classification"]) << "</b></td><td>"
@@ -301,8 +321,7 @@ void run(const VerifyOptions& o, const GlobalOptions& global) {
       std::cout << " (" << format_number(result["timing"]["seconds"].get<double>(), 3) << " s, " << parallel.size
                 << " rank(s) x " << o.threads << " thread(s))\n";
       for (const auto& pt : ordered)
-        std::cout << "  " << pt["index"] << "  " << cell(pt["system"]) << "  p = " << cell(pt["p"])
-                  << (pt["q"].is_null() ? "" : ", q = " + cell(pt["q"])) << ": exact " << cell(pt["exact_verdict"])
+        std::cout << "  " << pt["index"] << "  " << cell(pt["system"]) << "  " << point_label(pt) << ": exact " << cell(pt["exact_verdict"])
                   << ", paper " << cell(pt["paper_verdict"]) << ", Monte Carlo " << cell(pt["mc_verdict"]) << " -> "
                   << cell(pt["classification"]) << "\n";
       std::cout << "wrote " << (dir / "verify.csv").string() << ", verify.json, report.md, report.html\n";

@@ -14,10 +14,11 @@ const std::vector<std::string> kSixExamples = {
     "paper-bernoulli-scalar.json", "paper-bernoulli-scalar-trajectory.json", "paper-markov-scalar.json",
     "paper-markov-scalar-bursty.json", "pendulum-2x2.json", "two-input-3x3-markov.json"};
 
-/// The README's column contract for verify.csv (issue 6), then covop's own `reason`.
+/// The README's column contract for verify.csv, with covop's own `reason`, and after `steps`
+/// the network points' `parameters`.
 const std::string kCsvHeader =
     "system,p,q,capacity_bits,exact_verdict,paper_verdict,mc_verdict,rho_exact,rho_fitted,rho_fitted_se,"
-    "classification,reason,mc_vs_exact,worst_z,reduced_chi_square,steps";
+    "classification,reason,mc_vs_exact,worst_z,reduced_chi_square,steps,parameters";
 
 std::vector<std::string> SplitLines(const std::string& text) {
   std::vector<std::string> lines;
@@ -60,7 +61,7 @@ TEST_F(VerifyCli, PaperExamplesClassifyBurstyAsPaperWrongAndNothingAsContradicti
   std::map<std::string, std::vector<std::string>> rows;
   for (std::size_t i = 1; i < lines.size(); ++i) {
     const auto cells = SplitCsv(lines[i]);
-    ASSERT_EQ(cells.size(), 16u) << lines[i];
+    ASSERT_EQ(cells.size(), 17u) << lines[i];
     rows[cells[0]] = cells;
     EXPECT_NE(cells[10], "contradiction") << lines[i];
   }
@@ -281,6 +282,8 @@ TEST_F(VerifyCli, BadBatchesExitTwoNamingTheFieldAndWriteNothing) {
       {"bad_estimator", "{\"systems\": [\"" + spec + "\"], \"estimator\": \"magic\"}", "estimator"},
       {"bad_steps", "{\"systems\": [\"" + spec + "\"], \"steps\": 2}", "steps"},
       {"not_json", "{\"systems\": [", "batch"},
+      {"path_sweep_without_network", "{\"systems\": [\"" + spec + "\"], \"sweeps\": {\"network.sensor.loss.p\": [0.1]}}",
+       "sweeps.network.sensor.loss.p"},
   };
   for (const auto& c : cases) {
     const std::string batch = WriteSpec(c.name + ".json", c.text);
@@ -327,6 +330,119 @@ TEST_F(VerifyCli, BuildWithoutMpiRefusesUnderMpirun) {
   EXPECT_EQ(alone.exit_code, 0) << alone.err;
 }
 #endif
+
+
+// ---- specs with a network section -----------------------------------------------------------
+
+class NetworkVerify : public CliFixture {
+ protected:
+  /// One loop of each policy (zero, hold, predict TCP-like and UDP-like) and each loss model
+  /// (bernoulli, markov, gilbert-elliott, chain) on the open-loop-stable plant
+  /// A = [[0.9, 0.5], [0, 0.8]], B = [0; 1] with its LQR gain. The losses are mild enough that
+  /// E||z||^4 stays finite (the plain estimator's error bars are honest there).
+  std::string PolicyBatch(int seed) {
+    const json plant = json::parse(R"({"A": [[0.9, 0.5], [0.0, 0.8]], "B": [[0.0], [1.0]]})");
+    const auto system = [&](const std::string& name, const std::string& network) {
+      return json{{"name", name}, {"plant", plant}, {"network", json::parse(network)}};
+    };
+    json systems = json::array();
+    systems.push_back(system("sensor bernoulli zero", R"({"sensor": {"loss": {"model": "bernoulli", "p": 0.3}}})"));
+    systems.push_back(system("sensor markov hold",
+                             R"({"sensor": {"loss": {"model": "markov", "p": 0.1, "q": 0.7}, "on_loss": "hold"}})"));
+    systems.push_back(system("actuator gilbert-elliott hold", R"({"actuator": {"loss": {"model": "gilbert-elliott",
+        "p": 0.1, "q": 0.6, "loss_good": 0.05, "loss_bad": 0.5}, "on_loss": "hold"}})"));
+    systems.push_back(system("sensor chain zero, actuator bernoulli hold", R"({"sensor": {"loss": {"model": "chain",
+        "transition": [[0.8, 0.15, 0.05], [0.3, 0.6, 0.1], [0.2, 0.3, 0.5]], "loss": [0, 0.3, 0.9], "initial": [1, 0, 0]}},
+        "actuator": {"loss": {"model": "bernoulli", "p": 0.2}, "on_loss": "hold"}})"));
+    systems.push_back(system("sensor markov predict, TCP-like", R"({"sensor": {"loss": {"model": "markov", "p": 0.2,
+        "q": 0.5}, "on_loss": "predict"}, "actuator": {"loss": {"model": "bernoulli", "p": 0.1}}})"));
+    systems.push_back(system("sensor bernoulli predict, UDP-like, actuator hold", R"({"sensor": {"loss": {"model":
+        "bernoulli", "p": 0.3}, "on_loss": "predict"}, "actuator": {"loss": {"model": "bernoulli", "p": 0.2},
+        "on_loss": "hold"}, "acknowledged": false})"));
+    const json batch = {{"systems", systems}, {"trajectories", 20000}, {"steps", 200}, {"seed", seed}};
+    return WriteSpec("network-" + std::to_string(seed) + ".json", batch.dump());
+  }
+};
+
+// The Monte Carlo of every network loop agrees with its exact curve (simultaneous 99.9%
+// intervals over the recorded steps, and the growth fit), for two seeds; the verifier's
+// seeded fault (the paths simulated with -L) is caught as a contradiction at every point.
+TEST_F(NetworkVerify, EveryPolicyAndLossModelAgrees) {
+  for (const int seed : {3, 4}) {
+    const RunResult r = Run({"verify", PolicyBatch(seed), "--out", (work_ / ("out" + std::to_string(seed))).string(),
+                             "--threads", "2", "--json"});
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    const json result = json::parse(r.out);
+    ASSERT_EQ(result["points"].size(), 6u);
+    for (const auto& pt : result["points"]) {
+      EXPECT_EQ(pt["classification"], "agrees") << seed << ": " << pt["system"] << ": " << pt["reason"];
+      EXPECT_EQ(pt["mc_vs_exact"]["status"], "consistent") << pt["system"];
+      EXPECT_EQ(pt["model"], "network");
+      EXPECT_EQ(pt["estimator"], "plain");
+      EXPECT_TRUE(pt["p"].is_null());
+      EXPECT_EQ(pt["paper_verdict"], "none");
+      EXPECT_EQ(pt["exact_verdict"], "stable");
+    }
+  }
+  ::setenv("COVOP_VERIFY_SEEDED_FAULT", "gain-sign", 1);
+  const RunResult bad = Run({"verify", PolicyBatch(3), "--out", (work_ / "fault").string(), "--json"});
+  ::unsetenv("COVOP_VERIFY_SEEDED_FAULT");
+  ASSERT_EQ(bad.exit_code, 0) << bad.err;
+  for (const auto& pt : json::parse(bad.out)["points"])
+    EXPECT_EQ(pt["classification"], "contradiction") << pt["system"] << ": " << pt["reason"];
+}
+
+// A sweep of a parameter path: the pendulum holding its input over a Bernoulli actuator link.
+// rho at p = 0.1 is the public 0.772736302865 (an independent dense computation on [x; u_{k-1}]),
+// and p* = 0.151276420593 separates the stable point from the unstable one.
+TEST_F(NetworkVerify, SweepsAParameterPath) {
+  const std::string spec = WriteSpec("pendulum-hold.json", R"({
+    "plant": {"A": [[1.2, 1.0], [0.0, 1.1]], "B": [[0.0], [1.0]]},
+    "network": {"actuator": {"loss": {"model": "bernoulli", "p": 0.1}, "on_loss": "hold"}}})");
+  const std::string batch = WriteSpec("sweep.json", "{\"systems\": [\"" + spec +
+      "\"], \"sweeps\": {\"network.actuator.loss.p\": [0.1, 0.3]}, \"trajectories\": 2000, \"steps\": 60}");
+  const fs::path out = work_ / "out";
+  const RunResult r = Run({"verify", batch, "--out", out.string(), "--json"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json result = json::parse(r.out);
+  ASSERT_EQ(result["points"].size(), 2u);
+  const json& first = result["points"][0];
+  EXPECT_EQ(first["parameters"]["network.actuator.loss.p"], 0.1);
+  EXPECT_NEAR(first["rho_exact"].get<double>(), 0.772736302865, 1e-11);
+  EXPECT_EQ(first["exact_verdict"], "stable");
+  EXPECT_EQ(result["points"][1]["exact_verdict"], "unstable");
+  // Nothing is claimed that the evidence cannot carry: these paths have E||z||^4 = infinity.
+  for (const auto& pt : result["points"]) EXPECT_NE(pt["classification"], "contradiction") << pt["reason"];
+  const auto lines = SplitLines(ReadFile(out / "verify.csv"));
+  ASSERT_EQ(lines.size(), 3u);
+  EXPECT_NE(lines[1].find("network.actuator.loss.p = 0.1"), std::string::npos) << lines[1];
+  EXPECT_FALSE(ContainsNan(ReadFile(out / "verify.json")));
+}
+
+TEST_F(NetworkVerify, BadBatchesNameTheField) {
+  const std::string spec = WriteSpec("net.json", R"({"plant": {"A": 2, "B": 1},
+    "network": {"sensor": {"loss": {"model": "bernoulli", "p": 0.1}}}})");
+  const std::string quantized = WriteSpec("net-c.json", R"({"plant": {"A": 2, "B": 1}, "channel": {"capacity_bits": 4},
+    "network": {"sensor": {"loss": {"model": "bernoulli", "p": 0.1}}}})");
+  const std::string systems = "{\"systems\": [\"" + spec + "\"]";
+  const std::vector<BadBatch> cases = {
+      {"p_sweep", systems + ", \"sweeps\": {\"p\": [0.1]}}", "sweeps.p"},
+      {"unknown_path", systems + ", \"sweeps\": {\"network.sensor.loss.q\": [0.1]}}", "sweeps.network.sensor.loss.q"},
+      {"path_out_of_range", systems + ", \"sweeps\": {\"network.sensor.loss.p\": [1.5]}}", "sweeps.network.sensor.loss.p[0]"},
+      {"importance", systems + ", \"estimator\": \"importance\"}", "estimator"},
+      {"finite_capacity", "{\"systems\": [\"" + quantized + "\"]}", "systems[0].channel.capacity_bits"},
+      {"capacity_sweep", systems + ", \"sweeps\": {\"capacity_bits\": [3]}}", "sweeps.capacity_bits"},
+  };
+  for (const auto& c : cases) {
+    const std::string batch = WriteSpec(c.name + ".json", c.text);
+    const fs::path out = work_ / ("out-" + c.name);
+    const RunResult r = Run({"verify", batch, "--out", out.string(), "--json"});
+    EXPECT_EQ(r.exit_code, 2) << c.name << ": " << r.err;
+    const json error = ErrorObject(r.err);
+    EXPECT_EQ(error["error"]["field"].get<std::string>(), c.field) << c.name << ": " << r.err;
+    EXPECT_FALSE(fs::exists(out)) << c.name;
+  }
+}
 
 }  // namespace
 }  // namespace covop::cli_test
