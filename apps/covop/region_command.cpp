@@ -7,7 +7,9 @@
 #include <limits>
 #include <memory>
 #include <optional>
+#include <atomic>
 #include <sstream>
+#include <thread>
 #include <utility>
 #include <vector>
 
@@ -17,6 +19,7 @@
 #include "covop/core/json_io.hpp"
 #include "covop/core/linalg.hpp"
 #include "covop/design/gain.hpp"
+#include "covop/lyapunov/jump.hpp"
 #include "covop/lyapunov/paper.hpp"
 #include "covop/lyapunov/region.hpp"
 #include "covop/lyapunov/stability.hpp"
@@ -38,6 +41,7 @@ struct RegionOptions {
   std::string out = "out";
   std::optional<std::string> title;
   bool quiet = false;
+  std::optional<std::string> x, y;  ///< network specs: the parameter paths on the axes
 };
 
 std::string csv_number(double v) { return format_number(v, 15); }
@@ -371,14 +375,139 @@ void run_bernoulli(const RegionOptions& o, const SpecFile& file, const Matrix& L
   }
 }
 
+/// A spec with a network section: rho of its jump system on the (N + 1) x (N + 1) grid of two
+/// loss parameters x, y in {0, 1/N, ..., 1} (exact; the paper has no region for this loop).
+/// Rows of the grid are split over threads; every point is computed alone, so the result
+/// does not depend on the thread count.
+void run_network(const RegionOptions& o, const SpecFile& file, const Matrix& L, const fs::path& dir,
+                 const GlobalOptions& global) {
+  const Spec& spec = file.spec;
+  const Plant& plant = spec.plant;
+  const NetworkSpec& network = *spec.network;
+  const std::vector<std::string> paths = network.parameter_paths();
+  std::string allowed;
+  for (const std::string& path : paths) allowed += (allowed.empty() ? "" : ", ") + path;
+  const auto check = [&](const std::optional<std::string>& given, const char* flag) {
+    if (given && std::find(paths.begin(), paths.end(), *given) == paths.end())
+      throw InputError(flag, "unknown parameter path '" + *given + "' (allowed: " +
+                                 (allowed.empty() ? std::string("none") : allowed) + ")");
+  };
+  check(o.x, "--x");
+  check(o.y, "--y");
+  // Defaults: the first two paths of the spec (sensor before actuator), skipping the other axis.
+  std::vector<std::string> rest;
+  for (const std::string& path : paths)
+    if (path != o.x.value_or("") && path != o.y.value_or("")) rest.push_back(path);
+  std::size_t next = 0;
+  const std::string x = o.x ? *o.x : next < rest.size() ? rest[next++] : "";
+  const std::string y = o.y ? *o.y : next < rest.size() ? rest[next++] : "";
+  if (x.empty() || y.empty())
+    throw InputError(o.x ? "--y" : "--x", "a network region needs two loss parameters; this spec has " +
+                                              std::to_string(paths.size()) + (allowed.empty() ? "" : " (" + allowed + ")"));
+  if (x == y) throw InputError("--y", "must differ from --x (" + x + ")");
+  const int N = o.grid;
+  const int points = (N + 1) * (N + 1);
+  std::vector<double> rho(static_cast<std::size_t>(points), 0.0);
+  std::vector<std::string> failures(static_cast<std::size_t>(N + 1));
+  auto bar = std::make_unique<ProgressBar>(o.quiet || global.json);
+  std::atomic<int> next_row{0}, done{0};
+  const auto work = [&] {
+    for (int i = next_row++; i <= N; i = next_row++) {
+      for (int j = 0; j <= N && failures[i].empty(); ++j) {
+        try {
+          const NetworkSpec at = network.with(x, double(i) / N).with(y, double(j) / N);
+          const JumpSystem system = build_jump_system(plant.A, plant.B, L, plant.W, at.network());
+          const lyapunov::SpectralRadius r = lyapunov::spectral_radius(lyapunov::JumpOperator(system));
+          if (!r.summary.converged() || !std::isfinite(r.value))
+            failures[i] = "spectral radius failed at " + x + " = " + format_number(double(i) / N) + ", " + y + " = " +
+                          format_number(double(j) / N) + ": " + r.summary.brief();
+          rho[static_cast<std::size_t>(i) * (N + 1) + j] = r.value;
+        } catch (const InputError& e) {
+          // A chain the parameters make invalid (a Markov p = q = 0 without pi0 has no
+          // stationary start): the point has no loop to analyse.
+          failures[i] = e.what();
+        }
+      }
+      ++done;
+    }
+  };
+  {
+    std::vector<std::thread> pool;
+    for (int t = 1; t < std::min(o.threads, N + 1); ++t) pool.emplace_back(work);
+    work();
+    for (std::thread& worker : pool) worker.join();
+    bar->update(1.0);
+  }
+  bar.reset();
+  for (const std::string& failure : failures)
+    if (!failure.empty()) throw std::runtime_error("network region: " + failure);
+
+  std::ostringstream csv;
+  csv << "x,y,rho,exact_stable\n";
+  json xs = json::array(), ys = json::array(), rows = json::array();
+  int stable = 0;
+  for (int i = 0; i <= N; ++i) {
+    xs.push_back(double(i) / N);
+    ys.push_back(double(i) / N);
+    json row = json::array();
+    for (int j = 0; j <= N; ++j) {
+      const double r = rho[static_cast<std::size_t>(i) * (N + 1) + j];
+      csv << csv_number(double(i) / N) << "," << csv_number(double(j) / N) << "," << csv_number(r) << ","
+          << (r < 1.0 ? 1 : 0) << "\n";
+      row.push_back(finite_number(r, "rho"));
+      stable += r < 1.0;
+    }
+    rows.push_back(row);
+  }
+  json doc = provenance(file, "region");
+  doc["model"] = "network";
+  doc["x"] = x;
+  doc["y"] = y;
+  doc["operating_point"] = {{"x", network.value(x)}, {"y", network.value(y)}};
+  doc["grid"] = {{"x", xs}, {"y", ys}};
+  doc["rho"] = rows;
+  doc["rho_layout"] = "rho[i][j] at x = grid.x[i], y = grid.y[j]";
+  doc["exact"] = {{"stable_fraction", double(stable) / points},
+                  {"method", "rho of the jump system's mode-coupled operator at every grid point"}};
+  doc["paper"] = {{"applies", false}, {"note", "n/a: the paper covers only the sensor link with zero input"}};
+  write_output((dir / "region.csv").string(), csv.str());
+
+  std::ostringstream gp;
+  gp << "set datafile separator ','\nset xlabel " << plot::quoted(x) << " noenhanced\nset ylabel " << plot::quoted(y)
+     << " noenhanced\nset xrange [0:1]\nset yrange [0:1]\nset size ratio -1\nset title "
+     << plot::quoted(o.title ? *o.title : (spec.name.empty() ? std::string("network") : spec.name) +
+                                               ": exact mean-square stable region (rho < 1)")
+     << " noenhanced\nset palette defined (0 '#9fd89f', 1 '#f4b0b0')\nset cbrange [0:1]\nunset colorbox\n"
+     << "set label 'green: stable (rho < 1), red: unstable' at graph 0.5, graph 0.95 center front\n"
+     << "set label 2 'the spec' at " << csv_number(network.value(x)) << "," << csv_number(network.value(y))
+     << " point pt 7 ps 1.5 lc rgb 'black' offset 1,1 front\n"
+     << "plot 'region.csv' skip 1 using 1:2:($4 == 1 ? 0 : 1) with image notitle\n";
+  const plot::Rendered r = plot::render(dir, {"region", gp.str()});
+  doc["figures"] = r.rendered ? json::array({"region"}) : json::array();
+  write_output((dir / "region.json").string(), doc.dump(1) + "\n");
+  if (global.json) {
+    write_output(std::nullopt, doc.dump(2) + "\n");
+    return;
+  }
+  std::ostringstream text;
+  text << "network region over " << x << " x " << y << " (" << (N + 1) << " x " << (N + 1)
+       << " grid, exact): stable at " << stable << " of " << points << " points\n"
+       << plot_note(r) << "  files: " << (dir / "region.csv").string() << ", " << (dir / "region.json").string()
+       << (r.rendered ? ", " + (dir / "region.{png,svg}").string() : std::string()) << "\n";
+  write_output(std::nullopt, text.str());
+}
+
 void run_region(const RegionOptions& o, const GlobalOptions& global) {
   if (o.grid < 2 || o.grid > 2000) throw InputError("--grid", "must be in [2, 2000], got " + std::to_string(o.grid));
   if (o.threads < 1 || o.threads > 256) throw InputError("--threads", "must be in [1, 256]");
   if (o.capacity && !(*o.capacity >= 0)) throw InputError("--capacity", "must be >= 0");
   if (o.model && *o.model != "bernoulli" && *o.model != "markov")
     throw InputError("--model", "unknown model '" + *o.model + "' (allowed: bernoulli, markov)");
-  const SpecFile file = load_spec_with_overrides(o.spec, {}, "region");
+  const SpecFile file = load_spec_with_overrides(o.spec, {});
   const Spec& spec = file.spec;
+  if (!spec.network && (o.x || o.y))
+    throw InputError(o.x ? "--x" : "--y", "applies to specs with a network section (a loss parameter path)");
+  if (spec.network && o.model) throw InputError("--model", "applies to the paper's loop; this spec has a network section");
   const std::string model = o.model ? *o.model
                             : (spec.loss && std::holds_alternative<MarkovLoss>(*spec.loss)) ? "markov"
                                                                                              : "bernoulli";
@@ -387,7 +516,9 @@ void run_region(const RegionOptions& o, const GlobalOptions& global) {
   check_output_folder(o.out, "--out");
   const fs::path dir(o.out);
   OutputFolder staged(o.out);  // the whole set appears at once, or none of it
-  if (model == "markov")
+  if (spec.network)
+    run_network(o, file, gain.L, dir, global);
+  else if (model == "markov")
     run_markov(o, file, G, dir, global);
   else
     run_bernoulli(o, file, gain.L, G, dir, global);
@@ -406,6 +537,8 @@ void register_region(CLI::App& app, GlobalOptions& global) {
   cmd->add_option("--threads", o->threads, "threads for the Markov grid (results identical for any count)");
   cmd->add_option("--out", o->out, "output folder (default out; created if missing)");
   cmd->add_option("--title", o->title, "title of the figure (default: the spec's name and the model)");
+  cmd->add_option("--x", o->x, "network specs: the loss parameter path on the x axis (default: the spec's first)");
+  cmd->add_option("--y", o->y, "network specs: the loss parameter path on the y axis (default: the next one)");
   cmd->add_flag("--quiet", o->quiet, "no progress bar");
   cmd->add_flag("--json", global.json, "print region.json to stdout");
   cmd->callback([o, &global] { run_region(*o, global); });

@@ -502,11 +502,7 @@ json evaluate_network_point(const Batch& batch, const PointSpec& point, int thre
   out["q"] = nullptr;
   // The point's coordinates: the swept paths and their values here.
   json parameters = json::object();
-  for (const auto& [path, values] : batch.path_sweeps) {
-    const std::string name = path.substr(path.rfind('.') + 1);
-    const LossSpec& loss = path.rfind("network.sensor.", 0) == 0 ? network.sensor.loss : network.actuator.loss;
-    parameters[path] = name == "p" ? loss.p : name == "q" ? loss.q : name == "loss_good" ? loss.loss_good : loss.loss_bad;
-  }
+  for (const auto& [path, values] : batch.path_sweeps) parameters[path] = network.value(path);
   out["parameters"] = parameters;
   out["capacity_bits"] = "inf";
 

@@ -108,6 +108,13 @@ LossSpec LossSpec::with(const std::string& parameter, double value) const {
   return out;
 }
 
+double LossSpec::value(const std::string& parameter) const {
+  const std::vector<std::string> names = parameters();
+  if (std::find(names.begin(), names.end(), parameter) == names.end())
+    throw std::invalid_argument("LossSpec::value: model " + model + " has no parameter " + parameter);
+  return parameter == "p" ? p : parameter == "q" ? q : parameter == "loss_good" ? loss_good : loss_bad;
+}
+
 Network NetworkSpec::network() const {
   Network net;
   net.sensor = {sensor.loss.process(), sensor.on_loss};
@@ -126,6 +133,14 @@ NetworkSpec NetworkSpec::with(const std::string& path, double value) const {
     }
   }
   throw std::invalid_argument("NetworkSpec::with: unknown parameter path " + path);
+}
+
+double NetworkSpec::value(const std::string& path) const {
+  for (const auto& [name, link] : {std::pair{"sensor", &sensor}, std::pair{"actuator", &actuator}}) {
+    const std::string prefix = std::string("network.") + name + ".loss.";
+    if (path.rfind(prefix, 0) == 0) return link->loss.value(path.substr(prefix.size()));
+  }
+  throw std::invalid_argument("NetworkSpec::value: unknown parameter path " + path);
 }
 
 std::vector<std::string> NetworkSpec::parameter_paths() const {

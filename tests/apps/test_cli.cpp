@@ -602,6 +602,56 @@ TEST_F(CliNetwork, SensorPredict) {
   EXPECT_NE(r.err.find("sensor policy"), std::string::npos) << r.err;
 }
 
+// region over two parameter paths. Two zero-input Bernoulli links deliver the command iff both
+// packets arrive, so the loop is the paper's with p = 1 - (1 - x)(1 - y): stable iff that p is
+// below the pendulum's p* = 0.413218139362 (the paper loop's exact critical value). With the
+// actuator holding its input, the row of a lossless sensor ends at p* = 0.151276420593.
+TEST_F(CliNetwork, RegionOverTwoParameterPaths) {
+  const double p_star = 0.413218139362;
+  const std::string zero = WriteSpec("two-zero.json", R"({
+    "plant": {"A": [[1.2, 1.0], [0.0, 1.1]], "B": [[0.0], [1.0]]},
+    "network": {"sensor": {"loss": {"model": "bernoulli", "p": 0.1}}, "actuator": {"loss": {"model": "bernoulli", "p": 0.1}}}})");
+  const json j = RunJson({"region", zero, "--grid", "20", "--threads", "2", "--out", (work_ / "zero").string(), "--quiet", "--json"});
+  EXPECT_EQ(j["model"], "network");
+  EXPECT_EQ(j["x"], "network.sensor.loss.p");
+  EXPECT_EQ(j["y"], "network.actuator.loss.p");
+  ASSERT_EQ(j["rho"].size(), 21u);
+  int checked = 0;
+  for (int i = 0; i <= 20; ++i)
+    for (int k = 0; k <= 20; ++k) {
+      const double x = j["grid"]["x"][i].get<double>(), y = j["grid"]["y"][k].get<double>();
+      const double p = 1 - (1 - x) * (1 - y);
+      if (std::abs(p - p_star) < 1e-9) continue;
+      EXPECT_EQ(j["rho"][i][k].get<double>() < 1, p < p_star) << x << ", " << y;
+      ++checked;
+    }
+  EXPECT_EQ(checked, 441);
+  // The same file for one thread.
+  Run({"region", zero, "--grid", "20", "--threads", "1", "--out", (work_ / "zero1").string(), "--quiet"});
+  EXPECT_EQ(ReadFile(work_ / "zero1" / "region.csv"), ReadFile(work_ / "zero" / "region.csv"));
+
+  const std::string hold = WriteSpec("hold.json", R"({
+    "plant": {"A": [[1.2, 1.0], [0.0, 1.1]], "B": [[0.0], [1.0]]},
+    "network": {"sensor": {"loss": {"model": "bernoulli", "p": 0.0}},
+                "actuator": {"loss": {"model": "bernoulli", "p": 0.1}, "on_loss": "hold"}}})");
+  const json h = RunJson({"region", hold, "--x", "network.actuator.loss.p", "--grid", "40", "--out",
+                          (work_ / "hold").string(), "--quiet", "--json"});
+  EXPECT_EQ(h["x"], "network.actuator.loss.p");
+  EXPECT_EQ(h["y"], "network.sensor.loss.p");
+  EXPECT_EQ(h["operating_point"]["x"], 0.1);
+  for (int i = 0; i <= 40; ++i)
+    EXPECT_EQ(h["rho"][i][0].get<double>() < 1, i / 40.0 < 0.151276420593) << i;
+  // Paths the spec does not have, and --x on a spec without a network section.
+  const RunResult bad = Run({"region", hold, "--y", "network.sensor.loss.q", "--out", (work_ / "bad").string()});
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.err.find("--y"), std::string::npos) << bad.err;
+  EXPECT_FALSE(fs::exists(work_ / "bad"));
+  const RunResult paper = Run({"region", Example("pendulum-2x2.json"), "--x", "network.sensor.loss.p", "--out",
+                               (work_ / "paper").string()});
+  EXPECT_EQ(paper.exit_code, 2);
+  EXPECT_NE(paper.err.find("--x"), std::string::npos) << paper.err;
+}
+
 // The commands that do not take the network section yet refuse it (exit 2, field
 // "network") instead of analysing the paper's loop in its place; loss and network together
 // are refused by the parser.
@@ -609,8 +659,7 @@ TEST_F(CliNetwork, OtherCommandsRefuseTheNetworkSection) {
   const std::string spec = WriteSpec("net.json", R"({"plant": {"A": 2, "B": 1},
     "network": {"sensor": {"loss": {"model": "bernoulli", "p": 0.1}}}})");
   for (const std::vector<std::string>& args :
-       {std::vector<std::string>{"lyapunov", spec}, {"region", spec, "--grid", "5", "--out", (work_ / "r").string()},
-        {"simulate", spec, "--out", (work_ / "s").string()}, {"design", spec}}) {
+       {std::vector<std::string>{"lyapunov", spec}, {"simulate", spec, "--out", (work_ / "s").string()}, {"design", spec}}) {
     const RunResult r = Run(args);
     EXPECT_EQ(r.exit_code, 2) << args[0] << ": " << r.err;
     EXPECT_NE(r.err.find("network"), std::string::npos) << args[0] << ": " << r.err;

@@ -64,6 +64,8 @@ COMMANDS = [
     Command("region paper-bernoulli-scalar --grid 20", ["region", "{examples}/paper-bernoulli-scalar.json", "--grid", "20", "--out", "{scratch}/region-bernoulli", "--json"], "region.schema.json",
             (("{scratch}/region-bernoulli/region.json", "region.schema.json"),)),
     Command("region pendulum-2x2 --model markov --grid 20", ["region", "{examples}/pendulum-2x2.json", "--model", "markov", "--grid", "20", "--out", "{scratch}/region-pendulum", "--json"], "region.schema.json"),
+    Command("region network (two links) --grid 8", ["region", "{scratch}/specs/network.json", "--grid", "8", "--threads", "2", "--out", "{scratch}/region-network", "--json"], "region.schema.json",
+            (("{scratch}/region-network/region.json", "region.schema.json"),)),
     Command("region frozen Markov chain --grid 10", ["region", "{scratch}/specs/frozen-markov.json", "--grid", "10", "--out", "{scratch}/region-frozen", "--json"], "region.schema.json"),
     Command("curves (no spec)", ["curves", "--capacity", "0:12:0.5", "--out", "{scratch}/curves", "--json"], "curves.schema.json",
             (("{scratch}/curves/curves.json", "curves.schema.json"),)),

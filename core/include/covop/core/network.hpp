@@ -94,6 +94,8 @@ struct LossSpec {
   std::vector<std::string> parameters() const;
   /// A copy with one scalar parameter set (std::invalid_argument for an unknown name).
   LossSpec with(const std::string& parameter, double value) const;
+  /// The value of one scalar parameter (std::invalid_argument for an unknown name).
+  double value(const std::string& parameter) const;
 };
 
 struct LinkSpec {
@@ -108,6 +110,8 @@ struct NetworkSpec {
   Network network() const;
   /// A copy with `path` ("network.actuator.loss.p", ...) set to value.
   NetworkSpec with(const std::string& path, double value) const;
+  /// The value at `path` (std::invalid_argument for an unknown path).
+  double value(const std::string& path) const;
   /// Every sweepable path, "network.sensor.loss.p", ... (sensor first).
   std::vector<std::string> parameter_paths() const;
 };
