@@ -13,6 +13,7 @@
 #include <thread>
 #include <utility>
 
+#include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 #include <unsupported/Eigen/KroneckerProduct>
@@ -20,6 +21,8 @@
 #include "covop/core/random.hpp"
 
 #include "covop/core/linalg.hpp"
+#include "jump_iid.hpp"
+#include "krylov.hpp"
 #include "roots.hpp"
 
 namespace covop::lyapunov {
@@ -146,6 +149,50 @@ Matrix JumpOperator::to_dense_svec() const {
   return M;
 }
 
+namespace {
+
+/// Fills the steady state from the per-mode blocks and judges it by its residual in matrix
+/// form, independent of how the blocks were solved.
+JumpSteadyState& judge_steady_state(const JumpSystem& system, const JumpOperator& op, std::vector<Matrix> modes,
+                                    const Vector& pi, JumpSteadyState& out, Clock::time_point start) {
+  const int k = op.blocks(), N = op.n();
+  out.modes = std::move(modes);
+  out.augmented = Matrix::Zero(N, N);
+  for (int j = 0; j < k; ++j) out.augmented += out.modes[j];
+  out.state = out.augmented.topLeftCorner(system.n, system.n);
+  std::vector<Matrix> image;
+  op.apply(out.modes, image);
+  double r2 = 0, s2 = 0;
+  for (int j = 0; j < k; ++j) {
+    r2 += (out.modes[j] - image[j] - pi(j) * system.noise).squaredNorm();
+    s2 += out.modes[j].squaredNorm();
+  }
+  out.summary.relative_residual = s2 > 0 ? std::sqrt(r2 / s2) : std::sqrt(r2);
+  out.summary.seconds = seconds_since(start);
+  if (out.summary.relative_residual <= 1e-12) {
+    out.summary.termination = Termination::kConverged;
+    out.summary.message.clear();
+    return out;
+  }
+  char buffer[160];
+  std::snprintf(buffer, sizeof buffer, "relative residual %.2e is above 1e-12: an estimate%s",
+                out.summary.relative_residual,
+                out.summary.method_used == "gmres" ? " (GMRES stopped at its iteration budget)" : "");
+  out.summary.termination = out.summary.method_used == "gmres" ? Termination::kMaxIterations : Termination::kInaccurate;
+  out.summary.message = buffer;
+  return out;
+}
+
+/// The i.i.d. steady state Q_j = pi_j X, judged as any other.
+JumpSteadyState& finish_steady_state(const JumpSystem& system, const JumpOperator& op, const Matrix& X,
+                                     const Vector& pi, JumpSteadyState& out, Clock::time_point start) {
+  std::vector<Matrix> modes(op.blocks());
+  for (int j = 0; j < op.blocks(); ++j) modes[j] = pi(j) * X;
+  return judge_steady_state(system, op, std::move(modes), pi, out, start);
+}
+
+}  // namespace
+
 JumpSteadyState jump_steady_state(const JumpSystem& system, const SpectralRadiusOptions& options) {
   const auto start = Clock::now();
   JumpSteadyState out;
@@ -158,6 +205,24 @@ JumpSteadyState jump_steady_state(const JumpSystem& system, const SpectralRadius
   };
   const JumpOperator op(system);
   const int k = op.blocks(), N = op.n(), d = svec_size(N);
+  if (const std::optional<Vector> pi = iid_mode_distribution(system)) {
+    const IidJumpOperator collapsed(system.F, *pi);
+    if (collapsed.low_rank() <= kIidMaxLowRank) {
+      out.summary.method_used = "iid-woodbury";
+      out.spectral_radius = spectral_radius(collapsed, options);
+      const SpectralRadius& rho = out.spectral_radius;
+      if (!(rho.value >= 0)) return finish(Termination::kNumericalFailure, "spectral radius: " + rho.summary.message);
+      if (rho.value >= 1.0) return finish(Termination::kNoSolution, "rho >= 1: not mean-square stable, no steady state");
+      const internal::IidResolvent resolvent(collapsed);
+      if (resolvent.ok()) {
+        const Matrix X = resolvent.solve(system.noise);
+        out.summary.iterations = 1;
+        out.summary.stein_solves = resolvent.stein_solves();
+        if (X.allFinite()) return finish_steady_state(system, op, X, *pi, out, start);
+      }
+      out.summary.method_used.clear();  // the generic solve below decides
+    }
+  }
   out.spectral_radius = spectral_radius(op, options);
   const SpectralRadius& rho = out.spectral_radius;
   if (!(rho.value >= 0)) return finish(Termination::kNumericalFailure, "spectral radius: " + rho.summary.message);
@@ -186,28 +251,9 @@ JumpSteadyState jump_steady_state(const JumpSystem& system, const SpectralRadius
     }
   }
   if (!x.allFinite()) return finish(Termination::kNumericalFailure, "the solve produced non-finite values");
-  out.modes.resize(k);
-  out.augmented = Matrix::Zero(N, N);
-  for (int j = 0; j < k; ++j) {
-    out.modes[j] = smat(Vector(x.segment(static_cast<Eigen::Index>(j) * d, d)), N);
-    out.augmented += out.modes[j];
-  }
-  out.state = out.augmented.topLeftCorner(system.n, system.n);
-  // Residual in matrix form, independent of the svec system.
-  std::vector<Matrix> image;
-  op.apply(out.modes, image);
-  double r2 = 0, s2 = 0;
-  for (int j = 0; j < k; ++j) {
-    r2 += (out.modes[j] - image[j] - pi(j) * system.noise).squaredNorm();
-    s2 += out.modes[j].squaredNorm();
-  }
-  out.summary.relative_residual = s2 > 0 ? std::sqrt(r2 / s2) : std::sqrt(r2);
-  if (out.summary.relative_residual <= 1e-12) return finish(Termination::kConverged, "");
-  char buffer[160];
-  std::snprintf(buffer, sizeof buffer, "relative residual %.2e is above 1e-12: an estimate%s",
-                out.summary.relative_residual,
-                out.summary.method_used == "gmres" ? " (GMRES stopped at its iteration budget)" : "");
-  return finish(out.summary.method_used == "gmres" ? Termination::kMaxIterations : Termination::kInaccurate, buffer);
+  std::vector<Matrix> modes(k);
+  for (int j = 0; j < k; ++j) modes[j] = smat(Vector(x.segment(static_cast<Eigen::Index>(j) * d, d)), N);
+  return judge_steady_state(system, op, std::move(modes), pi, out, start);
 }
 
 namespace {
@@ -385,44 +431,206 @@ std::optional<double> jump_lq_cost(const JumpSystem& system, const JumpSteadySta
   return std::isfinite(cost) ? std::optional<double>(cost) : std::nullopt;
 }
 
+namespace {
+
+#ifdef COVOP_WITH_SPECTRA
+/// The collapsed pencil's product X -> (I - L(0))^{-1} (L(1) - L(0)) X on svec, in Spectra's
+/// operator concept: its eigenvalue mu is a root t = 1/mu of L(0) + t (L(1) - L(0)).
+class IidPencilProduct {
+ public:
+  using Scalar = double;
+  IidPencilProduct(const IidJumpOperator& zero, const IidJumpOperator& one, const internal::IidResolvent& resolvent)
+      : zero_(zero), one_(one), resolvent_(resolvent), N_(zero.n()) {}
+  Eigen::Index rows() const { return svec_size(N_); }
+  Eigen::Index cols() const { return rows(); }
+  void perform_op(const double* x, double* y) const {
+    ++applications;
+    smat(x, N_, X_);
+    svec(resolvent_.solve(one_.apply(X_) - zero_.apply(X_)), y);
+  }
+  mutable long applications = 0;
+
+ private:
+  const IidJumpOperator &zero_, &one_;
+  const internal::IidResolvent& resolvent_;
+  int N_;
+  mutable Matrix X_;
+};
+#endif
+
+/// The same mode matrices (the collapsed pencil needs L(t) = sum_i pi_i(t) F_i (.) F_i^T).
+bool same_modes(const JumpSystem& a, const JumpSystem& b) {
+  if (a.modes() != b.modes()) return false;
+  for (int i = 0; i < a.modes(); ++i)
+    if (a.F[i] != b.F[i]) return false;
+  return true;
+}
+
+}  // namespace
+
 JumpCritical jump_critical_parameter(const std::function<JumpSystem(double)>& family,
                                      const SpectralRadiusOptions& options) {
   const auto start = Clock::now();
   JumpCritical out;
   out.summary.method_requested = "pencil";
-  const JumpOperator at_zero(family(0.0)), at_one(family(1.0));
+  const JumpSystem system_zero = family(0.0), system_one = family(1.0);
+  const JumpOperator at_zero(system_zero), at_one(system_one);
   if (at_zero.blocks() != at_one.blocks() || at_zero.n() != at_one.n())
     throw std::invalid_argument("jump_critical_parameter: the family's mode set must not depend on the parameter");
+  // The collapsed operators when the modes are i.i.d. along the whole family (both ends
+  // i.i.d. with the same mode matrices: the rows are affine in t, so every t is i.i.d.).
+  const std::optional<Vector> pi_zero = iid_mode_distribution(system_zero), pi_one = iid_mode_distribution(system_one);
+  const bool iid = pi_zero && pi_one && same_modes(system_zero, system_one);
   // Memoized: the root search, the pieces' midpoints and the merge test revisit points.
   int evaluations = 0;
   std::map<double, double> known;
+  Matrix warm_start;  // the last Perron vector (original basis), for the i.i.d. path
+  // The Krylov pencil listed every root in (0, 1): rho < 1 on [0, t1) follows from rho(0) < 1.
+  bool complete_roots = false;
   const auto rho = [&](double t) {
     if (const auto it = known.find(t); it != known.end()) return it->second;
     ++evaluations;
+    if (iid) {
+      // Warm started from the Perron vector of the point before (or the pencil's eigenvector
+      // at its first root): neighbouring points have nearby Perron vectors.
+      Matrix perron;
+      const SpectralRadius r = internal::iid_spectral_radius(
+          IidJumpOperator(system_zero.F, (1 - t) * *pi_zero + t * *pi_one), options,
+          warm_start.size() > 0 ? &warm_start : nullptr, &perron);
+      if (perron.size() > 0) warm_start = perron;
+      return known[t] = r.value;
+    }
     return known[t] = spectral_radius(JumpOperator(family(t)), options).value;
   };
+  // Whether rho(t) < 1, without an eigenvalue run where the modes are i.i.d.: for the
+  // positive map L, rho(L) < 1 iff the solution X of X - L(X) = I is positive definite (if
+  // rho < 1, X = sum_k L^k(I) > 0; if rho > 1, pairing with the dual Perron vector Z >= 0
+  // gives (1 - rho) <Z, X> = tr Z > 0, so X is not PSD). One Woodbury solve and a Cholesky.
+  std::map<double, bool> known_stable;
+  int lyapunov_tests = 0;
+  const auto stable = [&](double t) {
+    if (const auto it = known.find(t); it != known.end()) return it->second < 1;
+    if (const auto it = known_stable.find(t); it != known_stable.end()) return it->second;
+    if (iid) {
+      const IidJumpOperator at(system_zero.F, (1 - t) * *pi_zero + t * *pi_one);
+      if (at.low_rank() <= kIidMaxLowRank) {
+        const internal::IidResolvent resolvent(at);
+        if (resolvent.ok()) {
+          const Matrix X = resolvent.solve(Matrix::Identity(at.n(), at.n()));
+          if (X.allFinite()) {
+            ++lyapunov_tests;
+            return known_stable[t] = Eigen::LLT<Matrix>(X).info() == Eigen::Success;
+          }
+        }
+      }
+    }
+    return rho(t) < 1;
+  };
   const auto finish = [&](Termination termination, std::string message) {
+    if (lyapunov_tests > 0)
+      message += (message.empty() ? "" : "; ") + std::to_string(lyapunov_tests) +
+                 " stability tests by the Lyapunov solve X - L(X) = I (X > 0 iff rho < 1)";
     out.summary.iterations = evaluations;
     out.summary.termination = termination;
     out.summary.message = std::move(message);
     out.summary.seconds = seconds_since(start);
     return out;
   };
-  if (at_zero.svec_dimension() > kJumpDenseMaxDimension)
+  if (at_zero.svec_dimension() > kJumpDenseMaxDimension) {
+#ifdef COVOP_WITH_SPECTRA
+    std::optional<IidJumpOperator> zero, one;
+    if (iid) {
+      zero.emplace(system_zero.F, *pi_zero);
+      one.emplace(system_one.F, *pi_one);
+    }
+    if (!zero || zero->low_rank() > kIidMaxLowRank || one->low_rank() > kIidMaxLowRank)
+      return finish(Termination::kNotRun, "above the dense pencil's limit of " + std::to_string(kJumpDenseMaxDimension) +
+                                              " unknowns, and the modes are not i.i.d. with a low-rank spread (no "
+                                              "matrix-free pencil for this family)");
+    out.summary.method_used = "pencil-krylov";
+    if (!stable(0.0)) {
+      out.critical = 0;
+      out.certified = true;
+      return finish(Termination::kConverged, "unstable at 0");
+    }
+    const internal::IidResolvent resolvent(*zero);
+    if (!resolvent.ok()) return finish(Termination::kNumericalFailure, "the Woodbury system of I - L(0) is singular");
+    const IidPencilProduct product(*zero, *one, resolvent);
+    const Eigen::Index d = product.rows();
+    const Eigen::Index cap = std::min<Eigen::Index>(400, d - 3);
+    Eigen::Index nev = std::min<Eigen::Index>(6, cap);
+    for (;;) {
+      const internal::RitzPairs ritz = internal::arnoldi(product, nev, Spectra::SortRule::LargestReal, nullptr,
+                                                         options.arnoldi_max_restarts, 1e-10);
+      if (!ritz.converged) {
+        out.summary.operator_applications = product.applications;
+        return finish(Termination::kNumericalFailure, "pencil Krylov run: " + ritz.message);
+      }
+      // Real mu > 1 are the roots t = 1/mu in (0, 1). The list holds every eigenvalue of
+      // real part above its smallest; once that is below 1, no root is missing.
+      std::vector<double> roots;
+      for (Eigen::Index k = 0; k < ritz.values.size(); ++k) {
+        const std::complex<double> mu = ritz.values(k);
+        if (mu.real() > 1 && std::abs(mu.imag()) <= internal::kRealRoot * std::abs(mu)) roots.push_back(1 / mu.real());
+      }
+      const bool complete = ritz.values.real().minCoeff() < 1 || ritz.values.size() >= d - 2;
+      if (complete || nev >= cap) {
+        std::sort(roots.begin(), roots.end());
+        out.candidates = roots;
+        if (!complete) out.summary.message = "the pencil's eigenvalues above 1 may be incomplete (widening capped)";
+        complete_roots = complete;
+        if (complete && !roots.empty()) {
+          // The smallest root's eigenvector X satisfies L(t1) X = X: when it is definite, its
+          // Collatz-Wielandt bracket pins rho(t1) = 1 without an Arnoldi run of its own.
+          Eigen::Index best = -1;
+          for (Eigen::Index k = 0; k < ritz.values.size(); ++k)
+            if (std::abs(1 / ritz.values(k).real() - roots.front()) <= 1e-15 * roots.front() &&
+                std::abs(ritz.values(k).imag()) <= internal::kRealRoot * std::abs(ritz.values(k)))
+              best = k;
+          if (best >= 0) {
+            const double t1 = roots.front();
+            const Vector x = internal::real_vector(ritz.vectors.col(best));
+            Matrix X;
+            smat(x.data(), zero->n(), X);
+            const IidJumpOperator at_root(system_zero.F, (1 - t1) * *pi_zero + t1 * *pi_one);
+            const Vector tx = svec(at_root.apply(X));
+            if (const auto bracket = internal::cone_bracket(x.data(), tx.data(), zero->n(), 1);
+                bracket && std::abs(bracket->first - 1) <= internal::kRootResidual &&
+                std::abs(bracket->second - 1) <= internal::kRootResidual)
+              known[t1] = 0.5 * (bracket->first + bracket->second);
+            else
+              warm_start = X;  // rho(t1) is then computed, from this start
+          }
+        }
+        break;
+      }
+      nev = std::min(2 * nev, cap);
+    }
+    out.summary.operator_applications = product.applications;
+    out.summary.stein_solves = resolvent.stein_solves();
+#else
     return finish(Termination::kNotRun, "above the dense pencil's limit of " + std::to_string(kJumpDenseMaxDimension) +
-                                            " unknowns");
-  out.summary.method_used = "pencil";
-  if (rho(0.0) >= 1.0) {
-    out.critical = 0;
-    out.certified = true;
-    return finish(Termination::kConverged, "unstable at 0");
+                                            " unknowns (built without Spectra: no matrix-free pencil)");
+#endif
+  } else {
+    out.summary.method_used = "pencil";
+    if (rho(0.0) >= 1.0) {
+      out.critical = 0;
+      out.certified = true;
+      return finish(Termination::kConverged, "unstable at 0");
+    }
+    const Matrix M0 = at_zero.to_dense_svec();
+    const Matrix M1 = at_one.to_dense_svec() - M0;
+    bool ok = false;
+    out.candidates = internal::affine_pencil_roots(M0, M1, ok);
+    if (!ok) return finish(Termination::kNumericalFailure, "QZ failed on the dense pencil");
   }
-  const Matrix M0 = at_zero.to_dense_svec();
-  const Matrix M1 = at_one.to_dense_svec() - M0;
-  bool ok = false;
-  out.candidates = internal::affine_pencil_roots(M0, M1, ok);
-  if (!ok) return finish(Termination::kNumericalFailure, "QZ failed on the dense pencil");
-  const internal::RootOutcome root = internal::first_unstable(rho, out.candidates);
+  // With every root listed, rho < 1 on [0, t1) and rho(t1) >= 1 (1 is an eigenvalue of
+  // L(t1)): t1 is the critical value, and only its residual is to be shown.
+  const internal::RootOutcome root =
+      complete_roots && !out.candidates.empty()
+          ? internal::polish(rho, out.candidates.front(), 0.0, out.candidates.front())
+          : internal::first_unstable(rho, out.candidates);
   // The admissible set: pieces between consecutive roots, judged at their midpoints; a
   // root between two stable pieces where rho < 1 is no boundary (merged). Inner ends
   // are polished on rho between the piece's midpoint and its neighbour's.
@@ -430,12 +638,13 @@ JumpCritical jump_critical_parameter(const std::function<JumpSystem(double)>& fa
   for (const double c : out.candidates)
     if (c - points.back() > 1e-14) points.push_back(c);
   if (1.0 - points.back() > 1e-14) points.push_back(1.0);
-  const bool stable_at_zero = rho(0.0) < 1, stable_at_one = rho(1.0) < 1;
+  const bool stable_at_zero = stable(0.0);
+  const auto stable_at_one = [&] { return stable(1.0); };  // asked only of a stable last piece
   std::vector<bool> stable_piece;
   std::vector<double> mids;
   for (std::size_t i = 0; i + 1 < points.size(); ++i) {
     mids.push_back(0.5 * (points[i] + points[i + 1]));
-    stable_piece.push_back(rho(mids.back()) < 1);
+    stable_piece.push_back((i == 0 && complete_roots && stable_at_zero) || stable(mids.back()));
   }
   for (std::size_t i = 0; i < stable_piece.size(); ++i) {
     if (!stable_piece[i]) continue;
@@ -447,16 +656,18 @@ JumpCritical jump_critical_parameter(const std::function<JumpSystem(double)>& fa
       lower = 1.0 - internal::polish(reflected, 1.0 - lower, 1.0 - mids[i], 1.0 - mids[i - 1]).p;
     }
     std::size_t j = i;
-    while (j + 1 < stable_piece.size() && stable_piece[j + 1] && rho(points[j + 1]) < 1) ++j;  // no boundary
+    while (j + 1 < stable_piece.size() && stable_piece[j + 1] && stable(points[j + 1])) ++j;  // no boundary
     upper = points[j + 1];
     if (j + 1 < stable_piece.size()) upper = internal::polish(rho, upper, mids[j], mids[j + 1]).p;
-    out.admissible.push_back(LossInterval{lower, upper, lower == 0.0 && stable_at_zero, upper == 1.0 && stable_at_one});
+    out.admissible.push_back(LossInterval{lower, upper, lower == 0.0 && stable_at_zero, upper == 1.0 && stable_at_one()});
     i = j;
   }
   out.critical = root.p;
   out.certified = root.certified;
   out.summary.relative_residual = root.residual;
-  return finish(root.certified ? Termination::kConverged : Termination::kInaccurate, root.message);
+  std::string message = out.summary.message;
+  if (!root.message.empty()) message += (message.empty() ? "" : "; ") + root.message;
+  return finish(root.certified ? Termination::kConverged : Termination::kInaccurate, message);
 }
 
 }  // namespace covop::lyapunov

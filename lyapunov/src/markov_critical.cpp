@@ -28,10 +28,6 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-/// A Ritz value is real when its imaginary part is below this relative to its modulus
-/// (a real double root's two copies split by about sqrt(eps)).
-constexpr double kRealRoot = 1e-7;
-
 /// rho(A_markov(p, q)) along p for one plant and q, with the count of evaluations: warm
 /// started (MarkovPerronSolver) on the matrix-free path, the safeguarded spectral_radius
 /// from scratch otherwise (a value that does not depend on the evaluations before it).
@@ -205,7 +201,7 @@ MarkovCriticalProbability markov_critical_probability(const Matrix& A, const Mat
         Eigen::Index best = -1;
         for (Eigen::Index k = 0; k < ritz.values.size(); ++k) {
           const std::complex<double> mu = ritz.values(k);
-          if (!(mu.real() > 1) || std::abs(mu.imag()) > kRealRoot * std::abs(mu)) continue;
+          if (!(mu.real() > 1) || std::abs(mu.imag()) > internal::kRealRoot * std::abs(mu)) continue;
           roots.push_back(1 / mu.real());
           if (best < 0 || mu.real() > ritz.values(best).real()) best = k;
         }

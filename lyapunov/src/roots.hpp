@@ -21,6 +21,11 @@ namespace covop::lyapunov::internal {
 /// entries span many orders of magnitude).
 constexpr double kRootResidual = 1e-10;
 
+/// A pencil or Ritz eigenvalue counts as real when its imaginary part is below this
+/// relative to its modulus (QZ and Arnoldi split a real double root's two copies about
+/// sqrt(eps) apart in the complex plane).
+constexpr double kRealRoot = 1e-7;
+
 /// One Illinois (modified regula falsi) update of a bracket [lo, hi] of a sign change of f,
 /// given f(mid) = f_mid: the end on f_mid's side moves to mid, and when the same end moves
 /// twice running the other end's value is halved, so the next secant point is pulled

@@ -20,6 +20,7 @@
 #include "covop/core/linalg.hpp"
 #include "covop/lyapunov/markov.hpp"
 #include "krylov.hpp"
+#include "jump_iid.hpp"
 #include "roots.hpp"
 #include "schur_pair.hpp"
 
@@ -236,6 +237,8 @@ SpectralRadius spectral_radius(const SecondMomentOperator& op, const SpectralRad
       } else if (const auto* m = dynamic_cast<const MarkovOperator*>(&op)) {
         const internal::SchurPair pair(m->A(), m->closed_loop());
         result = arnoldi_spectral_radius(MarkovSchurProduct(pair, m->p(), m->q()), options, &identity);
+      } else if (const auto* c = dynamic_cast<const IidJumpOperator*>(&op)) {
+        result = arnoldi_spectral_radius(internal::IidSchurProduct(*c), options, &identity);
       } else {
         result = arnoldi_spectral_radius(SvecProduct(op), options, &identity);
       }
@@ -479,9 +482,9 @@ std::optional<std::vector<double>> dense_pencil_roots(const Matrix& A, const Mat
   const Matrix rhs = M1 - M0;
   Eigen::GeneralizedEigenSolver<Matrix> pencil(lhs, rhs, /*computeEigenvectors=*/false);
   if (pencil.info() != Eigen::Success) return std::nullopt;
-  // Real, finite roots in (0, 1). 1e-7 relative imaginary part: QZ puts a real double
-  // root's two copies at +-sqrt(eps) apart in the complex plane.
-  constexpr double kRealRoot = 1e-7;
+  // Real, finite roots in (0, 1) (internal::kRealRoot: QZ puts a real double root's two
+  // copies at +-sqrt(eps) apart in the complex plane).
+  using internal::kRealRoot;
   std::vector<double> roots;
   for (Eigen::Index k = 0; k < pencil.alphas().size(); ++k) {
     const std::complex<double> alpha = pencil.alphas()(k);

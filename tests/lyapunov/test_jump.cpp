@@ -202,7 +202,7 @@ TEST(JumpSystem, RejectsBadProcesses) {
 // Above kJumpDenseMaxDimension unknowns the steady state is matrix-free (GMRES): a 36-state
 // loop over two zero links (4 modes x 666 = 2664 unknowns) against the paper loop's
 // Bernoulli solve at p = 1 - (1 - p_s)(1 - p_a), the identity of TwoZeroLinksAreOneBernoulliLink.
-TEST(JumpSystem, MatrixFreeSteadyStateMatchesTheBernoulliSolve) {
+TEST(JumpSystem, IidSteadyStateMatchesTheBernoulliSolve) {
   const int n = 36;
   const RandomLoop loop = random_lqr_loop(n, 1.05, 36);
   const double ps = 0.02, pa = 0.03, p = 1 - (1 - ps) * (1 - pa);
@@ -212,13 +212,101 @@ TEST(JumpSystem, MatrixFreeSteadyStateMatchesTheBernoulliSolve) {
   ASSERT_GT(JumpOperator(system).svec_dimension(), kJumpDenseMaxDimension);
   const JumpSteadyState steady = jump_steady_state(system);
   ASSERT_TRUE(steady.summary.converged()) << steady.summary.brief();
-  EXPECT_EQ(steady.summary.method_used, "gmres");
+  // Both links Bernoulli: i.i.d. modes, solved on the collapsed operator.
+  EXPECT_EQ(steady.summary.method_used, "iid-woodbury");
   EXPECT_LE(steady.summary.relative_residual, 1e-12);
   const BernoulliOperator paper(loop.A, loop.A - loop.B * loop.L, p);
   ASSERT_LT(spectral_radius(paper).value, 1);
   const GeneralizedSolution reference = solve_generalized_lyapunov(paper, Matrix::Identity(n, n));
   ASSERT_TRUE(reference.summary.converged()) << reference.summary.brief();
   EXPECT_LE((steady.state - reference.P).norm() / reference.P.norm(), 1e-11);
+}
+
+// Markov sensor losses are not i.i.d.: above the dense limit the steady state is restarted
+// GMRES on the mode-coupled operator, against the Markov loop's own solver (markov.hpp).
+TEST(JumpSystem, MatrixFreeSteadyStateMatchesTheMarkovSolve) {
+  const int n = 50;
+  const RandomLoop loop = random_lqr_loop(n, 1.05, 50);
+  const double p = 0.03, q = 0.6;
+  const JumpSystem system = build_jump_system(
+      loop.A, loop.B, loop.L, Matrix::Identity(n, n),
+      links(SwitchProcess::markov(p, q), OnLoss::kZero, SwitchProcess::bernoulli(0), OnLoss::kZero));
+  ASSERT_FALSE(iid_mode_distribution(system).has_value());
+  ASSERT_GT(JumpOperator(system).svec_dimension(), kJumpDenseMaxDimension);
+  const JumpSteadyState steady = jump_steady_state(system);
+  ASSERT_TRUE(steady.summary.converged()) << steady.summary.brief();
+  EXPECT_EQ(steady.summary.method_used, "gmres");
+  const MarkovSteadyState reference =
+      markov_steady_state(MarkovOperator(loop.A, loop.A - loop.B * loop.L, p, q), Matrix::Identity(n, n));
+  ASSERT_TRUE(reference.summary.converged()) << reference.summary.brief();
+  EXPECT_LE((steady.state - reference.total).norm() / reference.total.norm(), 1e-10);
+}
+
+// The collapsed operator of i.i.d. modes: its dense svec form is sum_i pi_i F_i (x) F_i on
+// svec (the mean-plus-low-rank storage changes nothing), and rho is the mode-coupled
+// operator's (the nonzero spectra agree: Q_j = pi_j X).
+TEST(JumpSystem, CollapsedIidOperatorIsTheModeCoupledOne) {
+  const int n = 5;
+  const RandomLoop loop = random_lqr_loop(n, 1.1, 5);
+  const JumpSystem system = build_jump_system(
+      loop.A, loop.B, loop.L, Matrix::Identity(n, n),
+      links(SwitchProcess::bernoulli(0.2), OnLoss::kHold, SwitchProcess::bernoulli(0.15), OnLoss::kHold));
+  const std::optional<Vector> pi = iid_mode_distribution(system);
+  ASSERT_TRUE(pi.has_value());
+  const IidJumpOperator collapsed(system.F, *pi);
+  Matrix reference = Matrix::Zero(svec_size(system.N()), svec_size(system.N()));
+  for (int i = 0; i < system.modes(); ++i) reference += (*pi)(i) * congruence_svec(system.F[i]);
+  EXPECT_LE((collapsed.to_dense_svec() - reference).norm() / reference.norm(), 1e-13);
+  EXPECT_LE(collapsed.low_rank(), system.modes() * 3);  // each F_i - mean has rank <= 2 here
+  SpectralRadiusOptions matrix_free;
+  matrix_free.dense_max_n = 0;  // the Schur-basis Arnoldi product, not the dense eigensolve
+  const double rho_collapsed = spectral_radius(collapsed, matrix_free).value;
+  EXPECT_LE(relative(rho_collapsed, rho(system)), 1e-11);
+  // A Markov chain is not i.i.d.
+  EXPECT_FALSE(iid_mode_distribution(build_jump_system(
+      loop.A, loop.B, loop.L, Matrix::Identity(n, n),
+      links(SwitchProcess::markov(0.2, 0.5), OnLoss::kZero, SwitchProcess::bernoulli(0), OnLoss::kZero))));
+}
+
+// Above the dense limit the critical value of an i.i.d. family comes from the collapsed
+// pencil by Arnoldi (pencil-krylov); the reference is the dense QZ of the same collapsed
+// pencil (666 unknowns), and the admissible set's verdicts by the Lyapunov test X - L(X) = I
+// agree with rho.
+TEST(JumpSystem, KrylovPencilOfIidFamiliesMatchesTheDenseCollapsedPencil) {
+  const int n = 35;  // N = n + 1: 4 modes x 666 svec unknowns > kJumpDenseMaxDimension
+  const RandomLoop loop = random_lqr_loop(n, 1.08, 35);
+  const double ps = 0.05;
+  const auto family = [&](double t) {
+    return build_jump_system(
+        loop.A, loop.B, loop.L, Matrix::Identity(n, n),
+        links(SwitchProcess::bernoulli(ps), OnLoss::kZero, SwitchProcess::bernoulli(t), OnLoss::kHold), true);
+  };
+  ASSERT_GT(JumpOperator(family(0)).svec_dimension(), kJumpDenseMaxDimension);
+  const JumpCritical krylov = jump_critical_parameter(family);
+  ASSERT_EQ(krylov.summary.method_used, "pencil-krylov") << krylov.summary.brief();
+  ASSERT_TRUE(krylov.certified) << krylov.summary.brief();
+  const JumpSystem zero = family(0), one = family(1);
+  const Matrix M0 = IidJumpOperator(zero.F, *iid_mode_distribution(zero)).to_dense_svec();
+  const Matrix M1 = IidJumpOperator(one.F, *iid_mode_distribution(one)).to_dense_svec() - M0;
+  const Eigen::GeneralizedEigenSolver<Matrix> qz(Matrix::Identity(M0.rows(), M0.cols()) - M0, M1, false);
+  ASSERT_EQ(qz.info(), Eigen::Success);
+  double first = 1;
+  for (Eigen::Index i = 0; i < qz.alphas().size(); ++i) {
+    const double beta = qz.betas()(i);
+    if (std::abs(beta) < 1e-300 || std::abs(qz.alphas()(i).imag()) > 1e-7 * std::abs(qz.alphas()(i))) continue;
+    const double t = qz.alphas()(i).real() / beta;
+    if (t > 0 && t < first) first = t;
+  }
+  ASSERT_LT(first, 1);
+  EXPECT_LE(relative(krylov.critical, first), 1e-10);
+  ASSERT_FALSE(krylov.admissible.empty());
+  EXPECT_EQ(krylov.admissible[0].upper, krylov.critical);
+  // Inside and outside the admissible set, rho agrees with the verdict.
+  for (const double t : {0.5 * krylov.critical, 0.5 * (krylov.critical + 1)}) {
+    bool inside = false;
+    for (const LossInterval& interval : krylov.admissible) inside |= t > interval.lower && t < interval.upper;
+    EXPECT_EQ(rho(family(t)) < 1, inside) << t;
+  }
 }
 
 /// max over k = 1..steps of |MC mean - exact E||x_k||^2| / its standard error.

@@ -35,6 +35,52 @@ class JumpOperator final : public SecondMomentOperator {
   JumpSystem system_;
 };
 
+/// The modes' distribution when they are i.i.d.: every row of the transition matrix is the
+/// same distribution pi (to 1e-15; both links Bernoulli, for instance). nullopt otherwise.
+std::optional<Vector> iid_mode_distribution(const JumpSystem& system);
+
+/// The collapsed operator of a jump system with i.i.d. modes (distribution pi):
+///     L(X) = sum_i pi_i F_i X F_i^T   on one N x N block.
+/// Then J(Q)_j = pi_j sum_i F_i Q_i F_i^T, so the nonzero eigenvalues of J are those of L
+/// (an eigenvector X of L gives Q_j = pi_j X), rho(J) = rho(L), and the steady state is
+/// Q_j = pi_j X with X = L(X) + E W E^T. Stored around the mean Fm = sum_i pi_i F_i: with
+/// D_i = F_i - Fm = U_i V_i^T (rank r_i, from an SVD; sum_i pi_i D_i = 0 cancels the cross
+/// terms)
+///     L(X) = Fm X Fm^T + sum_i pi_i U_i (V_i^T X V_i) U_i^T,
+/// one dense congruence and low-rank terms per application; and X - L(X) = C is solved
+/// exactly by one Stein solve of Fm plus a Woodbury system of low_rank() unknowns
+/// (lyapunov/src/jump_iid.cpp).
+class IidJumpOperator final : public SecondMomentOperator {
+ public:
+  /// F: the mode matrices (N x N each), pi: their distribution (normalised here); modes of
+  /// probability 0 are dropped. std::invalid_argument on mismatched sizes or a pi that is
+  /// not a distribution.
+  IidJumpOperator(const std::vector<Matrix>& F, const Vector& pi);
+  int n() const override { return static_cast<int>(mean_.rows()); }
+  int blocks() const override { return 1; }
+  void apply(const std::vector<Matrix>& in, std::vector<Matrix>& out) const override;
+  /// L(X) for one symmetric X.
+  Matrix apply(const Matrix& X) const;
+  Matrix to_dense_svec() const override;
+  const Matrix& mean() const { return mean_; }
+  /// Unknowns of the Woodbury system: sum_i r_i (r_i + 1) / 2.
+  int low_rank() const;
+
+  struct Term {
+    double weight;  ///< pi_i
+    Matrix U, V;    ///< D_i = U V^T
+  };
+  const std::vector<Term>& terms() const { return terms_; }
+
+ private:
+  Matrix mean_;
+  std::vector<Term> terms_;
+};
+
+/// Largest IidJumpOperator::low_rank() the steady state and the critical values solve by
+/// Woodbury (each unknown costs one Stein solve up front); above it the generic paths run.
+inline constexpr int kIidMaxLowRank = 120;
+
 struct JumpSteadyState {
   std::vector<Matrix> modes;  ///< lim Q_j for the stationary chain (N x N each)
   Matrix augmented;           ///< sum_j Q_j: lim E[z z^T]
@@ -42,8 +88,11 @@ struct JumpSteadyState {
   /// rho of the jump system's operator, decided first (the steady state exists iff < 1);
   /// callers that report rho take it from here instead of computing it again.
   SpectralRadius spectral_radius;
-  /// method_used "kronecker" (the dense svec system, LU with partial pivoting and two
-  /// refinement steps) up to kJumpDenseMaxDimension unknowns, "gmres" above (restarted
+  /// method_used "iid-woodbury" for i.i.d. modes (iid_mode_distribution) whose collapsed
+  /// operator has low_rank() <= kIidMaxLowRank (rho and the solve on the collapsed operator;
+  /// stein_solves counts the Stein solves); else "kronecker" (the dense svec system, LU with
+  /// partial pivoting and two refinement steps) up to kJumpDenseMaxDimension unknowns,
+  /// "gmres" above (restarted
   /// GMRES(60) on (I - J) x = pi W, matrix-free, at most kJumpGmresMaxIterations
   /// operator applications); relative_residual = ||Q - J(Q) - pi W||_F / ||Q||_F over the
   /// blocks, converged when <= 1e-12. kNoSolution when rho >= 1.
@@ -99,7 +148,13 @@ std::optional<double> jump_lq_cost(const JumpSystem& system, const JumpSteadySta
 /// from the roots of the dense pencil (I - J(0)) v = t (J(1) - J(0)) v (every t where 1 is
 /// an eigenvalue), checked and polished on rho (as markov_critical_probability). `family`
 /// must build the system with keep_all_deliveries = true, so that the mode set does not
-/// depend on t. Dense: for modes x N(N+1)/2 up to kJumpDenseMaxDimension.
+/// depend on t. Candidates: the dense pencil for modes x N(N+1)/2 up to
+/// kJumpDenseMaxDimension ("pencil"); above it, when the modes are i.i.d. at t = 0 and
+/// t = 1 with the collapsed operators' low_rank() <= kIidMaxLowRank, the collapsed pencil
+/// (I - L(0)) X = t (L(1) - L(0)) X by Arnoldi on (I - L(0))^{-1} (L(1) - L(0)) (largest
+/// real parts, widened until every eigenvalue mu > 1 is in the list; t = 1/mu),
+/// "pencil-krylov"; otherwise kNotRun. rho is evaluated on the collapsed operator where the
+/// modes are i.i.d.
 struct JumpCritical {
   double critical = 0;
   std::vector<double> candidates;
@@ -109,8 +164,9 @@ struct JumpCritical {
   /// pencil could not run.
   std::vector<LossInterval> admissible;
   bool certified = false;  ///< |rho(t*) - 1| <= 1e-10 shown, or t* in {0, 1} by rho at the ends
-  /// method_used "pencil"; relative_residual |rho(t*) - 1| (-1 at the ends); iterations:
-  /// rho evaluations.
+  /// method_used "pencil" or "pencil-krylov"; relative_residual |rho(t*) - 1| (-1 at the
+  /// ends); iterations: rho evaluations; operator_applications: applications of the
+  /// collapsed pencil's product (pencil-krylov).
   Summary summary;
 };
 JumpCritical jump_critical_parameter(const std::function<JumpSystem(double)>& family,
