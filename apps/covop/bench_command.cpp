@@ -156,6 +156,7 @@ struct BenchAnalyzeOptions {
   std::uint64_t seed = 1;
   int repeat = 0;  ///< 0: 3 up to n = 80, 1 above
   std::optional<std::string> export_problem;
+  bool network = false;  ///< also the two-link loop with actuator hold (see run_bench_analyze)
 };
 
 /// One timed part of `analyze`: median wall time, the solver's residual and its work.
@@ -246,6 +247,48 @@ void run_bench_analyze(const BenchAnalyzeOptions& o, const GlobalOptions& global
   const double total_seconds = total[total.size() / 2];
   const Matrix& G = analysis.closed_loop;
 
+  // --network: the same plant and gain with both links Bernoulli and the actuator holding
+  // its last input (4 modes, z = [x; u_{k-1}]), each link at a quarter of the single-link
+  // p* (so that the loop is stable and its critical values are inner roots), analyzed end
+  // to end in the same run, alternating with the single-link spec so that the ratio sees
+  // the same machine.
+  std::optional<Analysis> network_analysis;
+  std::optional<double> network_seconds, network_ratio;
+  double link_p = 0;
+  if (o.network) {
+    nlohmann::json two = spec;
+    two.erase("loss");
+    two["name"] = "bench-analyze-network";
+    link_p = 0.25 * analysis.critical.critical_p;
+    two["network"] = {{"sensor", {{"loss", {{"model", "bernoulli"}, {"p", link_p}}}}},
+                      {"actuator", {{"loss", {{"model", "bernoulli"}, {"p", link_p}}}, {"on_loss", "hold"}}}};
+    const std::string two_path = spec_path + ".network.json";
+    {
+      std::ofstream file(two_path);
+      file << two.dump();
+      if (!file) throw std::runtime_error("cannot write the benchmark's spec to " + two_path);
+    }
+    struct Remove {
+      std::string path;
+      ~Remove() { std::remove(path.c_str()); }
+    } remove_two{two_path};
+    std::vector<double> seconds, ratios;
+    for (int r = 0; r < repeat; ++r) {
+      const auto start = std::chrono::steady_clock::now();
+      network_analysis = run_analysis(two_path, LossOverrides{});
+      const double t_two = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      const auto mid = std::chrono::steady_clock::now();
+      (void)run_analysis(spec_path, LossOverrides{});
+      const double t_one = std::chrono::duration<double>(std::chrono::steady_clock::now() - mid).count();
+      seconds.push_back(t_two);
+      ratios.push_back(t_two / t_one);
+    }
+    std::sort(seconds.begin(), seconds.end());
+    std::sort(ratios.begin(), ratios.end());
+    network_seconds = seconds[seconds.size() / 2];
+    network_ratio = ratios[ratios.size() / 2];
+  }
+
   std::vector<std::pair<std::string, PartTiming>> parts;
   double rho = 0;
   // The same three parts for either operator; `steady` solves its steady state.
@@ -323,6 +366,27 @@ void run_bench_analyze(const BenchAnalyzeOptions& o, const GlobalOptions& global
                       {"stein_solves", s.stein_solves >= 0 ? nlohmann::json(s.stein_solves) : nlohmann::json(nullptr)}};
     }
     out["parts"] = jparts;
+    if (network_analysis) {
+      const auto& nw = *network_analysis->network;
+      nlohmann::json critical = nlohmann::json::object();
+      for (const auto& [path, c] : nw.critical)
+        critical[path] = {{"value", finite_number(c.critical, "critical")}, {"certified", c.certified},
+                          {"method", c.summary.method_used}, {"seconds", c.summary.seconds},
+                          {"rho_evaluations", c.summary.iterations},
+                          {"pencil_products", c.summary.operator_applications},
+                          {"message", c.summary.message}};
+      out["network"] = {{"link_p", link_p},
+                        {"total_seconds", finite_number(*network_seconds, "network seconds")},
+                        {"ratio_to_single_link", finite_number(*network_ratio, "ratio")},
+                        {"modes", nw.system.modes()},
+                        {"augmented_states", nw.system.N()},
+                        {"spectral_radius", finite_number(nw.operator_spectral_radius.value, "rho")},
+                        {"steady_state_method", nw.steady_state ? nlohmann::json(nw.steady_state->summary.method_used)
+                                                                : nlohmann::json(nullptr)},
+                        {"spectral_radius_seconds", nw.operator_spectral_radius.summary.seconds},
+                        {"spectral_radius_products", nw.operator_spectral_radius.summary.operator_applications},
+                        {"critical", critical}};
+    }
     out["dense_reference_agrees"] = agrees ? nlohmann::json(*agrees) : nlohmann::json(nullptr);
     out["dense_reference"] = {{"critical_p", number_or_null(dense_critical_p, "critical_p")},
                               {"spectral_radius", number_or_null(dense_rho, "spectral_radius")},
@@ -353,6 +417,15 @@ void run_bench_analyze(const BenchAnalyzeOptions& o, const GlobalOptions& global
     else
       out << "  dense reference skipped (n > 40: O(n^6))\n";
     out << "  compare: tools/scipy_peer.py (ARPACK + brentq on --export-problem's matrices)\n";
+    if (network_analysis) {
+      const auto& nw = *network_analysis->network;
+      out << "\n  two links (Bernoulli p = " << format_number(link_p, 4) << " each = p*/4, actuator hold; " << nw.system.modes()
+          << " modes, " << nw.system.N() << " augmented states): analyze " << format_number(*network_seconds, 4)
+          << " s, " << format_number(*network_ratio, 3) << "x the single-link analyze (median ratio of alternating runs)\n";
+      for (const auto& [path, c] : nw.critical)
+        out << "    critical " << path << " = " << format_number(c.critical, 12) << " (" << c.summary.method_used
+            << (c.certified ? ", certified" : ", not certified") << ", " << format_number(c.summary.seconds, 3) << " s)\n";
+    }
     text = out.str();
   }
   write_output(std::nullopt, text);
@@ -499,6 +572,8 @@ void register_bench(CLI::App& app, GlobalOptions& global) {
   an->add_option("--repeat", analyze->repeat, "runs per part; medians are reported (default 3 up to n = 80, 1 above)");
   an->add_option("--export-problem", analyze->export_problem,
                  "write A, G and covop's results to this JSON file (for tools/scipy_peer.py)");
+  an->add_flag("--network", analyze->network,
+               "also the two-link loop (both links Bernoulli at p*/4, actuator hold) and its time ratio");
   an->add_flag("--json", global.json, "JSON output");
   an->callback([analyze, &global] { run_bench_analyze(*analyze, global); });
 

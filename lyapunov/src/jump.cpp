@@ -536,17 +536,29 @@ JumpCritical jump_critical_parameter(const std::function<JumpSystem(double)>& fa
     out.summary.seconds = seconds_since(start);
     return out;
   };
-  if (at_zero.svec_dimension() > kJumpDenseMaxDimension) {
+  // i.i.d. families: the collapsed pencil, dense while it is small, else by Arnoldi (a
+  // dense pencil of all the modes' blocks would be modes^3 times the work).
+  const bool collapsed_dense = iid && svec_size(at_zero.n()) <= kIidDensePencilMaxDimension;
+  std::optional<IidJumpOperator> zero, one;
+  if (iid && !collapsed_dense) {
+    zero.emplace(system_zero.F, *pi_zero);
+    one.emplace(system_one.F, *pi_one);
+  }
+  bool krylov = zero && zero->low_rank() <= kIidMaxLowRank && one->low_rank() <= kIidMaxLowRank;
+#ifndef COVOP_WITH_SPECTRA
+  krylov = false;
+#endif
+  if (!collapsed_dense && !krylov && at_zero.svec_dimension() > kJumpDenseMaxDimension)
+    return finish(Termination::kNotRun, "above the dense pencil's limit of " + std::to_string(kJumpDenseMaxDimension) +
+                                            " unknowns, and no matrix-free pencil for this family (it needs i.i.d. "
+                                            "modes with a low-rank spread" +
 #ifdef COVOP_WITH_SPECTRA
-    std::optional<IidJumpOperator> zero, one;
-    if (iid) {
-      zero.emplace(system_zero.F, *pi_zero);
-      one.emplace(system_one.F, *pi_one);
-    }
-    if (!zero || zero->low_rank() > kIidMaxLowRank || one->low_rank() > kIidMaxLowRank)
-      return finish(Termination::kNotRun, "above the dense pencil's limit of " + std::to_string(kJumpDenseMaxDimension) +
-                                              " unknowns, and the modes are not i.i.d. with a low-rank spread (no "
-                                              "matrix-free pencil for this family)");
+                                            std::string(")"));
+#else
+                                            std::string(" and a build with Spectra)"));
+#endif
+  if (krylov) {
+#ifdef COVOP_WITH_SPECTRA
     out.summary.method_used = "pencil-krylov";
     if (!stable(0.0)) {
       out.critical = 0;
@@ -608,9 +620,6 @@ JumpCritical jump_critical_parameter(const std::function<JumpSystem(double)>& fa
     }
     out.summary.operator_applications = product.applications;
     out.summary.stein_solves = resolvent.stein_solves();
-#else
-    return finish(Termination::kNotRun, "above the dense pencil's limit of " + std::to_string(kJumpDenseMaxDimension) +
-                                            " unknowns (built without Spectra: no matrix-free pencil)");
 #endif
   } else {
     out.summary.method_used = "pencil";
@@ -619,10 +628,17 @@ JumpCritical jump_critical_parameter(const std::function<JumpSystem(double)>& fa
       out.certified = true;
       return finish(Termination::kConverged, "unstable at 0");
     }
-    const Matrix M0 = at_zero.to_dense_svec();
-    const Matrix M1 = at_one.to_dense_svec() - M0;
+    const Matrix M0 = collapsed_dense ? IidJumpOperator(system_zero.F, *pi_zero).to_dense_svec() : at_zero.to_dense_svec();
+    const Matrix M1 = (collapsed_dense ? IidJumpOperator(system_one.F, *pi_one).to_dense_svec() : at_one.to_dense_svec()) - M0;
     bool ok = false;
     out.candidates = internal::affine_pencil_roots(M0, M1, ok);
+    // Eigen's QZ can stall on pencils with many infinite eigenvalues (a low-rank M1): the
+    // transposed pencil has the same eigenvalues, and the modes' full pencil the same roots.
+    if (!ok) out.candidates = internal::affine_pencil_roots(M0.transpose(), M1.transpose(), ok);
+    if (!ok && collapsed_dense && at_zero.svec_dimension() <= kJumpDenseMaxDimension) {
+      const Matrix F0 = at_zero.to_dense_svec();
+      out.candidates = internal::affine_pencil_roots(F0, at_one.to_dense_svec() - F0, ok);
+    }
     if (!ok) return finish(Termination::kNumericalFailure, "QZ failed on the dense pencil");
   }
   // With every root listed, rho < 1 on [0, t1) and rho(t1) >= 1 (1 is an eigenvalue of

@@ -80,6 +80,9 @@ class IidJumpOperator final : public SecondMomentOperator {
 /// Largest IidJumpOperator::low_rank() the steady state and the critical values solve by
 /// Woodbury (each unknown costs one Stein solve up front); above it the generic paths run.
 inline constexpr int kIidMaxLowRank = 120;
+/// Largest svec dimension N(N+1)/2 of an i.i.d. family's collapsed pencil solved by dense
+/// QZ (N <= 27); above it the collapsed pencil runs matrix-free.
+inline constexpr int kIidDensePencilMaxDimension = 400;
 
 struct JumpSteadyState {
   std::vector<Matrix> modes;  ///< lim Q_j for the stationary chain (N x N each)
@@ -148,12 +151,13 @@ std::optional<double> jump_lq_cost(const JumpSystem& system, const JumpSteadySta
 /// from the roots of the dense pencil (I - J(0)) v = t (J(1) - J(0)) v (every t where 1 is
 /// an eigenvalue), checked and polished on rho (as markov_critical_probability). `family`
 /// must build the system with keep_all_deliveries = true, so that the mode set does not
-/// depend on t. Candidates: the dense pencil for modes x N(N+1)/2 up to
-/// kJumpDenseMaxDimension ("pencil"); above it, when the modes are i.i.d. at t = 0 and
-/// t = 1 with the collapsed operators' low_rank() <= kIidMaxLowRank, the collapsed pencil
-/// (I - L(0)) X = t (L(1) - L(0)) X by Arnoldi on (I - L(0))^{-1} (L(1) - L(0)) (largest
-/// real parts, widened until every eigenvalue mu > 1 is in the list; t = 1/mu),
-/// "pencil-krylov"; otherwise kNotRun. rho is evaluated on the collapsed operator where the
+/// depend on t. Candidates: when the modes are i.i.d. along the family (at t = 0 and t = 1,
+/// with the same mode matrices), the collapsed pencil (I - L(0)) X = t (L(1) - L(0)) X —
+/// dense QZ up to kIidDensePencilMaxDimension unknowns ("pencil"), else, with the collapsed
+/// operators' low_rank() <= kIidMaxLowRank, Arnoldi on (I - L(0))^{-1} (L(1) - L(0))
+/// (largest real parts, widened until every eigenvalue mu > 1 is in the list; t = 1/mu;
+/// "pencil-krylov"); otherwise the dense pencil of all the modes' blocks up to
+/// kJumpDenseMaxDimension unknowns ("pencil"), and kNotRun above. rho is evaluated on the collapsed operator where the
 /// modes are i.i.d.
 struct JumpCritical {
   double critical = 0;
