@@ -433,31 +433,6 @@ std::optional<double> jump_lq_cost(const JumpSystem& system, const JumpSteadySta
 
 namespace {
 
-#ifdef COVOP_WITH_SPECTRA
-/// The collapsed pencil's product X -> (I - L(0))^{-1} (L(1) - L(0)) X on svec, in Spectra's
-/// operator concept: its eigenvalue mu is a root t = 1/mu of L(0) + t (L(1) - L(0)).
-class IidPencilProduct {
- public:
-  using Scalar = double;
-  IidPencilProduct(const IidJumpOperator& zero, const IidJumpOperator& one, const internal::IidResolvent& resolvent)
-      : zero_(zero), one_(one), resolvent_(resolvent), N_(zero.n()) {}
-  Eigen::Index rows() const { return svec_size(N_); }
-  Eigen::Index cols() const { return rows(); }
-  void perform_op(const double* x, double* y) const {
-    ++applications;
-    smat(x, N_, X_);
-    svec(resolvent_.solve(one_.apply(X_) - zero_.apply(X_)), y);
-  }
-  mutable long applications = 0;
-
- private:
-  const IidJumpOperator &zero_, &one_;
-  const internal::IidResolvent& resolvent_;
-  int N_;
-  mutable Matrix X_;
-};
-#endif
-
 /// The same mode matrices (the collapsed pencil needs L(t) = sum_i pi_i(t) F_i (.) F_i^T).
 bool same_modes(const JumpSystem& a, const JumpSystem& b) {
   if (a.modes() != b.modes()) return false;
@@ -565,9 +540,8 @@ JumpCritical jump_critical_parameter(const std::function<JumpSystem(double)>& fa
       out.certified = true;
       return finish(Termination::kConverged, "unstable at 0");
     }
-    const internal::IidResolvent resolvent(*zero);
-    if (!resolvent.ok()) return finish(Termination::kNumericalFailure, "the Woodbury system of I - L(0) is singular");
-    const IidPencilProduct product(*zero, *one, resolvent);
+    const internal::IidPencilSchurProduct product(system_zero.F, *pi_zero, *pi_one);
+    if (!product.ok()) return finish(Termination::kNumericalFailure, "the Woodbury system of I - L(0) is singular");
     const Eigen::Index d = product.rows();
     const Eigen::Index cap = std::min<Eigen::Index>(400, d - 3);
     Eigen::Index nev = std::min<Eigen::Index>(6, cap);
@@ -601,9 +575,11 @@ JumpCritical jump_critical_parameter(const std::function<JumpSystem(double)>& fa
               best = k;
           if (best >= 0) {
             const double t1 = roots.front();
-            const Vector x = internal::real_vector(ritz.vectors.col(best));
+            const Vector x_hat = internal::real_vector(ritz.vectors.col(best));
             Matrix X;
-            smat(x.data(), zero->n(), X);
+            smat(x_hat.data(), zero->n(), X);
+            X = product.basis() * X * product.basis().transpose();  // back to the original basis
+            const Vector x = svec(X);
             const IidJumpOperator at_root(system_zero.F, (1 - t1) * *pi_zero + t1 * *pi_one);
             const Vector tx = svec(at_root.apply(X));
             if (const auto bracket = internal::cone_bracket(x.data(), tx.data(), zero->n(), 1);
@@ -619,7 +595,7 @@ JumpCritical jump_critical_parameter(const std::function<JumpSystem(double)>& fa
       nev = std::min(2 * nev, cap);
     }
     out.summary.operator_applications = product.applications;
-    out.summary.stein_solves = resolvent.stein_solves();
+    out.summary.stein_solves = product.stein_solves();
 #endif
   } else {
     out.summary.method_used = "pencil";

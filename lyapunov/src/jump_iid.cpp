@@ -168,6 +168,110 @@ void IidSchurProduct::perform_op(const double* x, double* y) const {
   svec_lower(Y_, y);
 }
 
+namespace {
+
+/// D = U V^T from a thin SVD, singular values below `cutoff` dropped (U carries them).
+bool low_rank_factor(const Matrix& D, double cutoff, Matrix& U, Matrix& V) {
+  const Eigen::JacobiSVD<Matrix> svd(D, Eigen::ComputeThinU | Eigen::ComputeThinV);
+  Eigen::Index r = 0;
+  while (r < svd.singularValues().size() && svd.singularValues()(r) > cutoff) ++r;
+  if (r == 0) return false;
+  U = svd.matrixU().leftCols(r) * svd.singularValues().head(r).asDiagonal();
+  V = svd.matrixV().leftCols(r);
+  return true;
+}
+
+Matrix weighted_mean(const std::vector<Matrix>& F, const Vector& pi) {
+  Matrix M = Matrix::Zero(F.front().rows(), F.front().cols());
+  for (std::size_t i = 0; i < F.size(); ++i) M += pi(static_cast<Eigen::Index>(i)) * F[i];
+  return M;
+}
+
+}  // namespace
+
+IidPencilSchurProduct::IidPencilSchurProduct(const std::vector<Matrix>& F, const Vector& pi0, const Vector& pi1)
+    : N_(static_cast<int>(F.front().rows())), stein_(weighted_mean(F, pi0 / pi0.sum())) {
+  if (!stein_.solvable()) return;
+  stein_.cache_block_solves();
+  const Vector w0 = pi0 / pi0.sum(), w1 = pi1 / pi1.sum();
+  const Matrix& Q = stein_.U();
+  const Matrix mean0 = weighted_mean(F, w0);
+  double scale = 0;
+  for (const Matrix& f : F) scale = std::max(scale, f.norm());
+  const double cutoff = 64 * std::numeric_limits<double>::epsilon() * std::max(scale, 1.0);
+  Matrix U, V;
+  for (std::size_t i = 0; i < F.size(); ++i) {
+    const double a = w0(static_cast<Eigen::Index>(i)), change = w1(static_cast<Eigen::Index>(i)) - a;
+    if ((a == 0.0 && change == 0.0) || !low_rank_factor(F[i] - mean0, cutoff, U, V)) continue;
+    const Matrix U_hat = Q.transpose() * U, V_hat = Q.transpose() * V;
+    if (a != 0.0) zero_terms_.push_back({a, U_hat, V_hat});
+    if (change != 0.0) change_terms_.push_back({change, U_hat, V_hat});
+  }
+  if (low_rank_factor(weighted_mean(F, w1) - mean0, cutoff, U, V)) {
+    dF_left_ = Q.transpose() * U;
+    dF_right_ = Q.transpose() * V;
+  }
+  // The Woodbury system of I - L(0) in the Schur basis (IidResolvent's, without basis changes).
+  for (int i = 0; i < static_cast<int>(zero_terms_.size()); ++i) {
+    const Matrix& Ui = zero_terms_[i].U;
+    for (int a = 0; a < Ui.cols(); ++a)
+      for (int b = a; b < Ui.cols(); ++b) {
+        unknowns_.push_back({i, a, b});
+        Matrix B = Ui.col(a) * Ui.col(b).transpose();
+        if (a != b) B += Ui.col(b) * Ui.col(a).transpose();
+        stein_.solve_symmetric_in_schur_basis(B);
+        basis_.push_back(std::move(B));
+        ++stein_solves_;
+      }
+  }
+  const Eigen::Index R = static_cast<Eigen::Index>(unknowns_.size());
+  Matrix K = Matrix::Identity(R, R);
+  for (Eigen::Index col = 0; col < R; ++col)
+    for (Eigen::Index row = 0; row < R; ++row) {
+      const Unknown& v = unknowns_[row];
+      const Matrix& Vv = zero_terms_[v.term].V;
+      K(row, col) -= zero_terms_[unknowns_[col].term].weight * Vv.col(v.a).dot(basis_[col] * Vv.col(v.b));
+    }
+  if (!K.allFinite()) return;
+  system_.compute(K);
+  const double rcond = system_.rcond();
+  ok_ = std::isfinite(rcond) && rcond > 1e3 * std::numeric_limits<double>::epsilon();
+}
+
+void IidPencilSchurProduct::perform_op(const double* x, double* y) const {
+  ++applications;
+  smat(x, N_, X_);
+  // (L(1) - L(0)) X^: the mean's cross terms and the change of the low-rank terms.
+  Y_.setZero(N_, N_);
+  if (dF_left_.size() > 0) {
+    W_.noalias() = X_ * dF_right_;
+    Z_.noalias() = stein_.T() * W_;
+    Y_.noalias() = Z_ * dF_left_.transpose();
+    Y_ += Y_.transpose().eval();
+  }
+  for (const Term& t : change_terms_) {
+    W_.noalias() = X_ * t.V;
+    Z_.noalias() = t.V.transpose() * W_;
+    W_.noalias() = t.U * Z_;
+    Y_.noalias() += t.weight * (W_ * t.U.transpose());
+  }
+  // (I - L(0))^{-1} by Woodbury around the Stein solve of T.
+  stein_.solve_symmetric_in_schur_basis(Y_);
+  ++stein_solves_;
+  const Eigen::Index R = static_cast<Eigen::Index>(unknowns_.size());
+  if (R > 0) {
+    Vector rhs(R);
+    for (Eigen::Index row = 0; row < R; ++row) {
+      const Unknown& v = unknowns_[row];
+      const Matrix& Vv = zero_terms_[v.term].V;
+      rhs(row) = Vv.col(v.a).dot(Y_ * Vv.col(v.b));
+    }
+    const Vector z = system_.solve(rhs);
+    for (Eigen::Index col = 0; col < R; ++col) Y_ += (zero_terms_[unknowns_[col].term].weight * z(col)) * basis_[col];
+  }
+  svec(Y_, y);
+}
+
 SpectralRadius iid_spectral_radius(const IidJumpOperator& op, const SpectralRadiusOptions& options,
                                    const Matrix* start, Matrix* perron) {
 #ifdef COVOP_WITH_SPECTRA

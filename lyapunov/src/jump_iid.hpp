@@ -71,6 +71,47 @@ class IidSchurProduct {
   mutable Matrix X_, Y_, Z_, W_;
 };
 
+/// The collapsed pencil of an affine i.i.d. family, L(t) = sum_i pi_i(t) F_i (.) F_i^T with
+/// pi(t) = (1 - t) pi0 + t pi1: the product X -> (I - L(0))^{-1} (L(1) - L(0)) X on svec, in
+/// the real Schur basis of the mean Fm0 = Q T Q^T of L(0), in Spectra's operator concept.
+/// Its eigenvalues mu are the roots t = 1/mu. Since sum_i (pi1_i - pi0_i) = 0,
+///     L(1) - L(0) = Fm0 X dF^T + dF X Fm0^T + sum_i dpi_i D_i X D_i^T,
+/// dF = Fm1 - Fm0 and D_i = F_i - Fm0 low rank: O(N^2 r) per application; the resolvent is
+/// IidResolvent's Woodbury system with the Stein solve in the Schur basis (no basis change).
+class IidPencilSchurProduct {
+ public:
+  using Scalar = double;
+  IidPencilSchurProduct(const std::vector<Matrix>& F, const Vector& pi0, const Vector& pi1);
+  /// False when Fm0's Stein equation is singular or the Woodbury system is.
+  bool ok() const { return ok_; }
+  Eigen::Index rows() const { return svec_size(N_); }
+  Eigen::Index cols() const { return rows(); }
+  void perform_op(const double* x, double* y) const;
+  /// The Schur basis Q (X^ = Q^T X Q).
+  const Matrix& basis() const { return stein_.U(); }
+  int stein_solves() const { return stein_solves_; }
+  mutable long applications = 0;
+
+ private:
+  struct Term {
+    double weight;
+    Matrix U, V;  ///< in the Schur basis
+  };
+  struct Unknown {
+    int term, a, b;
+  };
+  int N_;
+  SteinSchurSolver stein_;
+  std::vector<Term> zero_terms_, change_terms_;
+  Matrix dF_left_, dF_right_;  ///< dF^ = left right^T (Schur basis)
+  std::vector<Unknown> unknowns_;
+  std::vector<Matrix> basis_;  ///< S^(U^_i E_ab U^_i^T)
+  Eigen::PartialPivLU<Matrix> system_;
+  bool ok_ = false;
+  mutable int stein_solves_ = 0;
+  mutable Matrix X_, Y_, W_, Z_;
+};
+
 /// rho of the collapsed operator by Arnoldi on IidSchurProduct, started from `start` (a
 /// symmetric N x N matrix in the original basis, e.g. the Perron vector of a nearby t) when
 /// given; `perron` (optional) receives the Perron vector in the original basis. Falls back to
