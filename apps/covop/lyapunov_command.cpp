@@ -10,7 +10,9 @@
 #include "covop/core/errors.hpp"
 #include "covop/core/json_io.hpp"
 #include "covop/design/gain.hpp"
+#include "covop/core/network.hpp"
 #include "covop/lyapunov/generalized.hpp"
+#include "covop/lyapunov/jump.hpp"
 #include "covop/lyapunov/stability.hpp"
 
 namespace covop::app {
@@ -24,13 +26,81 @@ struct LyapunovOptions {
   std::optional<std::string> output;
 };
 
+/// A spec with a network section: the steady state of its jump system (lyapunov/jump.hpp).
+void run_network_lyapunov(const LyapunovOptions& o, const SpecFile& file, const GlobalOptions& global) {
+  if (o.method != "auto")
+    throw InputError("--method", "the methods name the Bernoulli equation's solvers; a network spec's steady state "
+                                 "picks its own (allowed here: auto)");
+  const Spec& spec = file.spec;
+  const Plant& plant = spec.plant;
+  const design::ResolvedGain gain = design::resolve_gain(plant, spec.gain);
+  const JumpSystem system = build_jump_system(plant.A, plant.B, gain.L, plant.W, spec.network->network());
+  lyapunov::JumpSteadyState steady;
+  std::vector<double> seconds;
+  for (int r = 0; r < o.repeat; ++r) {
+    steady = lyapunov::jump_steady_state(system);
+    seconds.push_back(steady.summary.seconds);
+  }
+  std::sort(seconds.begin(), seconds.end());
+  const double median = seconds[seconds.size() / 2];
+  const lyapunov::SpectralRadius& rho = steady.spectral_radius;
+  const bool rho_known = rho.summary.converged() && rho.value >= 0 && std::isfinite(rho.value);
+  const bool stable = rho_known && rho.value < 1.0;
+  const bool have_p = stable && !steady.modes.empty() && steady.state.allFinite();
+  const bool augmented = system.N() > system.n;
+  std::string text;
+  if (global.json) {
+    nlohmann::json out = provenance(file, "lyapunov");
+    out["model"] = "network";
+    out["p"] = nullptr;
+    out["operator_spectral_radius"] = rho_known ? finite_number(rho.value, "operator_spectral_radius") : nlohmann::json(nullptr);
+    out["mean_square_stable"] = stable;
+    out["P"] = have_p ? matrix_to_json(steady.state) : nlohmann::json(nullptr);
+    out["augmented_P"] = have_p && augmented ? matrix_to_json(steady.augmented) : nlohmann::json(nullptr);
+    const Summary& s = steady.summary;
+    out["summary"] = {{"method", s.method_used},
+                      {"method_requested", "auto"},
+                      {"termination", std::string(to_string(s.termination))},
+                      {"message", s.message},
+                      {"iterations", s.iterations},
+                      {"relative_residual", have_p && s.relative_residual >= 0 ? finite_number(s.relative_residual, "residual")
+                                                                               : nlohmann::json(nullptr)},
+                      {"median_seconds", finite_number(median, "median_seconds")},
+                      {"repeat", o.repeat}};
+    text = out.dump(2) + "\n";
+  } else {
+    std::ostringstream out;
+    out << "covop lyapunov: " << spec.name << "  (" << file.hash << ")\n"
+        << "the network's jump system (" << system.modes() << " modes, augmented state of " << system.N()
+        << "): Q_j = sum_i P_ij (F_i Q_i F_i' + pi_i E W E'), rho = "
+        << (rho_known ? format_number(rho.value) + " (exact)" : "n/a (" + rho.summary.message + ")") << "\n\n";
+    if (have_p) {
+      out << "P = lim E[x x'] = " << format_matrix(steady.state) << "\n";
+      if (augmented) out << "augmented (z = [x; held values]) = " << format_matrix(steady.augmented) << "\n";
+      out << (steady.summary.converged() ? "" : "warning: an estimate, not converged: " + steady.summary.message + "\n")
+          << "\n";
+    } else {
+      out << "No steady-state covariance: "
+          << (stable ? steady.summary.message : "rho >= 1, the loop is not mean-square stable") << "\n\n";
+    }
+    out << "Summary\n" << steady.summary.full();
+    if (o.repeat > 1) out << "  median seconds     " << format_number(median, 6) << " over " << o.repeat << " solves\n";
+    text = out.str();
+  }
+  write_output(o.output, text);
+}
+
 void run_lyapunov(const LyapunovOptions& o, const GlobalOptions& global) {
   if (o.output) check_output_file(*o.output, "--output");  // before any work
   const lyapunov::GeneralizedMethod method =
       lyapunov::generalized_method_from_string(o.method, "--method");
   if (o.repeat < 1) throw InputError("--repeat", "must be >= 1, got " + std::to_string(o.repeat));
-  const SpecFile file = load_spec_with_overrides(o.spec, LossOverrides{o.p, std::nullopt}, "lyapunov");
+  const SpecFile file = load_spec_with_overrides(o.spec, LossOverrides{o.p, std::nullopt});
   const Spec& spec = file.spec;
+  if (spec.network) {
+    run_network_lyapunov(o, file, global);
+    return;
+  }
   if (spec.loss && !std::holds_alternative<BernoulliLoss>(*spec.loss))
     throw InputError("loss.model", "lyapunov solves the Bernoulli equation and the spec's losses are "
                                    "Markov (covop analyze gives the Markov steady state)");

@@ -652,6 +652,37 @@ TEST_F(CliNetwork, RegionOverTwoParameterPaths) {
   EXPECT_NE(paper.err.find("--x"), std::string::npos) << paper.err;
 }
 
+// lyapunov on a network spec: the jump system's steady state. Two zero-input Bernoulli links
+// are the paper's loop at p = 1 - (1 - p_s)(1 - p_a) (the command reaches the plant iff both
+// packets arrive), so P equals the Bernoulli equation's solution at that p (a different
+// solver: generalized.hpp).
+TEST_F(CliNetwork, LyapunovOfTwoZeroLinksIsTheBernoulliEquation) {
+  const std::string two = WriteSpec("two.json", R"({"plant": {"A": [[1.2, 1.0], [0.0, 1.1]], "B": [[0.0], [1.0]]},
+    "network": {"sensor": {"loss": {"model": "bernoulli", "p": 0.1}}, "actuator": {"loss": {"model": "bernoulli", "p": 0.15}}}})");
+  const std::string one = WriteSpec("one.json", R"({"plant": {"A": [[1.2, 1.0], [0.0, 1.1]], "B": [[0.0], [1.0]]},
+    "loss": {"model": "bernoulli", "p": 0.235}})");
+  const json j = RunJson({"lyapunov", two, "--json"});
+  const json ref = RunJson({"lyapunov", one, "--json"});
+  EXPECT_EQ(j["model"], "network");
+  EXPECT_TRUE(j["p"].is_null());
+  EXPECT_TRUE(j["augmented_P"].is_null());  // zero input: no held values, z = x
+  ASSERT_TRUE(j["P"].is_array()) << j.dump(2);
+  for (int r = 0; r < 2; ++r)
+    for (int c = 0; c < 2; ++c)
+      EXPECT_NEAR(j["P"][r][c].get<double>(), ref["P"][r][c].get<double>(), 1e-12 * std::abs(ref["P"][r][c].get<double>()));
+  EXPECT_NEAR(j["operator_spectral_radius"].get<double>(), ref["operator_spectral_radius"].get<double>(), 1e-12);
+  // The hold loop reports the augmented covariance too; --method is the Bernoulli solvers'.
+  const std::string hold = WriteSpec("hold.json", R"({"plant": {"A": [[1.2, 1.0], [0.0, 1.1]], "B": [[0.0], [1.0]]},
+    "network": {"actuator": {"loss": {"model": "bernoulli", "p": 0.1}, "on_loss": "hold"}}})");
+  const json h = RunJson({"lyapunov", hold, "--json"});
+  ASSERT_TRUE(h["augmented_P"].is_array());
+  EXPECT_EQ(h["augmented_P"].size(), 3u);
+  EXPECT_NEAR(h["operator_spectral_radius"].get<double>(), 0.772736302865, 1e-11);
+  const RunResult bad = Run({"lyapunov", hold, "--method", "krylov"});
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.err.find("--method"), std::string::npos) << bad.err;
+}
+
 // The commands that do not take the network section yet refuse it (exit 2, field
 // "network") instead of analysing the paper's loop in its place; loss and network together
 // are refused by the parser.
@@ -659,7 +690,7 @@ TEST_F(CliNetwork, OtherCommandsRefuseTheNetworkSection) {
   const std::string spec = WriteSpec("net.json", R"({"plant": {"A": 2, "B": 1},
     "network": {"sensor": {"loss": {"model": "bernoulli", "p": 0.1}}}})");
   for (const std::vector<std::string>& args :
-       {std::vector<std::string>{"lyapunov", spec}, {"simulate", spec, "--out", (work_ / "s").string()}, {"design", spec}}) {
+       {std::vector<std::string>{"simulate", spec, "--out", (work_ / "s").string()}, {"design", spec}}) {
     const RunResult r = Run(args);
     EXPECT_EQ(r.exit_code, 2) << args[0] << ": " << r.err;
     EXPECT_NE(r.err.find("network"), std::string::npos) << args[0] << ": " << r.err;

@@ -64,6 +64,7 @@ COMMANDS = [
     Command("region paper-bernoulli-scalar --grid 20", ["region", "{examples}/paper-bernoulli-scalar.json", "--grid", "20", "--out", "{scratch}/region-bernoulli", "--json"], "region.schema.json",
             (("{scratch}/region-bernoulli/region.json", "region.schema.json"),)),
     Command("region pendulum-2x2 --model markov --grid 20", ["region", "{examples}/pendulum-2x2.json", "--model", "markov", "--grid", "20", "--out", "{scratch}/region-pendulum", "--json"], "region.schema.json"),
+    Command("lyapunov network (actuator hold)", ["lyapunov", "{scratch}/specs/network.json", "--json"], "lyapunov.schema.json"),
     Command("region network (two links) --grid 8", ["region", "{scratch}/specs/network.json", "--grid", "8", "--threads", "2", "--out", "{scratch}/region-network", "--json"], "region.schema.json",
             (("{scratch}/region-network/region.json", "region.schema.json"),)),
     Command("region frozen Markov chain --grid 10", ["region", "{scratch}/specs/frozen-markov.json", "--grid", "10", "--out", "{scratch}/region-frozen", "--json"], "region.schema.json"),
