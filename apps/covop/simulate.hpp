@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 
+#include "covop/core/network.hpp"
 #include "covop/core/spec.hpp"
 #include "covop/core/switch_estimators.hpp"
 #include "covop/core/switching.hpp"
@@ -47,6 +48,9 @@ struct SimulateSetup {
   /// fourth-moment operator); only "infinite" is stated as a fact.
   std::string fourth_moment_verdict = "undetermined";
   std::string fourth_moment_note;
+  /// A spec with a network section: its jump system (simulated by the plain estimator of
+  /// the jump system; theory = its exact transient).
+  std::optional<JumpSystem> network;
 };
 
 /// One row of moments.csv.

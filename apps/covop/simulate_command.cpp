@@ -4,6 +4,7 @@
 // Monte Carlo evidence for the second moment, with the estimator and the theory it is
 // compared with named in every output (issue 4, DESIGN.md 2.5).
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <limits>
@@ -20,6 +21,7 @@
 #include "covop/core/switch_estimators.hpp"
 #include "covop/design/gain.hpp"
 #include "covop/lyapunov/paper.hpp"
+#include "covop/lyapunov/jump.hpp"
 #include "covop/lyapunov/tilt.hpp"
 #include "plot.hpp"
 #include "progress.hpp"
@@ -57,10 +59,56 @@ std::vector<std::int64_t> parse_steps(const std::string& text, std::int64_t K) {
 
 }  // namespace
 
+namespace {
+
+/// A spec with a network section: the plain Monte Carlo of its jump system against the
+/// jump system's exact transient. The paper loop's options do not apply and are refused.
+void prepare_network_simulation(const SimulateOptions& o, SimulateSetup& s) {
+  const Spec& spec = s.file.spec;
+  if (s.estimator != "plain")
+    throw InputError("--estimator", "a network spec is simulated by the plain estimator of its jump system (allowed: "
+                                    "plain; the switch estimators sample the paper's loop)");
+  if (o.quantizer) throw InputError("--quantizer", "a network spec is simulated at infinite capacity (no quantizer)");
+  if (spec.channel.finite())
+    throw InputError("channel.capacity_bits", "a network spec is simulated at infinite capacity (its jump system has "
+                                              "no quantizer)");
+  if (o.on_loss != "zero")
+    throw InputError("--on-loss", "the network section sets the policies (network.<link>.on_loss)");
+  if (o.log) throw InputError("--log", "no trajectory log for network specs in this version");
+  if (s.trajectories > std::numeric_limits<int>::max() || s.steps > std::numeric_limits<int>::max() - 1)
+    throw InputError("--trajectories", "too many paths or steps for a network spec");
+  const Plant& plant = spec.plant;
+  s.network = build_jump_system(plant.A, plant.B, s.gain.L, plant.W, spec.network->network());
+  s.theory = lyapunov::jump_transient_trace(*s.network, plant.P0, static_cast<int>(s.steps));
+  s.theory_label = "exact";
+  const lyapunov::FourthMomentGrowth g = lyapunov::jump_fourth_moment_growth(*s.network);
+  s.fourth_moment_growth = g.rho;
+  s.fourth_moment_verdict = g.verdict;
+  s.fourth_moment_note = "rho = " + format_number(g.rho, 4) + " of the " + g.method;
+}
+
+}  // namespace
+
 SimulateSetup prepare_simulation(const SimulateOptions& o) {
   SimulateSetup s;
-  s.file = load_spec_with_overrides(o.spec, {}, "simulate");
+  s.file = load_spec_with_overrides(o.spec, {});
   const Spec& spec = s.file.spec;
+  if (spec.network) {
+    s.estimator = o.estimator;
+    s.trajectories = o.trajectories ? *o.trajectories : spec.simulation.trajectories;
+    s.steps = o.steps ? *o.steps : spec.simulation.steps;
+    s.seed = o.seed ? *o.seed : spec.simulation.seed;
+    if (s.trajectories < 1 || s.trajectories > 100000000)
+      throw InputError("--trajectories", "must be in [1, 1e8], got " + std::to_string(s.trajectories));
+    if (s.steps < 1 || s.steps > 10000000) throw InputError("--steps", "must be in [1, 1e7], got " + std::to_string(s.steps));
+    if (o.threads < 1 || o.threads > 256) throw InputError("--threads", "must be in [1, 256]");
+    s.threads = o.threads;
+    s.record = o.record ? parse_steps(*o.record, s.steps) : default_record_steps(s.steps);
+    s.gain = design::resolve_gain(spec.plant, spec.gain);
+    prepare_network_simulation(o, s);
+    check_output_folder(o.out, "--out");
+    return s;
+  }
   if (!spec.loss) throw InputError("loss", "simulate needs a loss model (bernoulli or markov) in the spec");
   s.estimator = o.estimator;
   if (s.estimator != "plain" && s.estimator != "conditional" && s.estimator != "importance" &&
@@ -296,7 +344,7 @@ void write_outputs(const SimulateSetup& s, const SimulationOutput& out, const Si
   doc["tail_index"] = number_or_null(out.tail_index, "tail_index");
   // Kesten's kappa of the scalar loop at infinite capacity (the multipliers xi^2 = c^2, alpha^2).
   std::optional<double> kappa;
-  if (spec.plant.scalar()) {
+  if (spec.plant.scalar() && !spec.network) {
     const double alpha = spec.plant.A(0, 0), c = alpha - spec.plant.B(0, 0) * s.gain.L(0, 0);
     kappa = lyapunov::markov_tail_index(s.chain, {c * c, alpha * alpha});
   }
@@ -338,8 +386,9 @@ void write_outputs(const SimulateSetup& s, const SimulationOutput& out, const Si
   }
   for (const std::string& w : out.warnings) text << "\n  warning: " << w << "\n";
   text << "\n  files: " << (dir / "moments.csv").string() << ", " << (dir / "simulate.json").string() << ", "
-       << (dir / "variance.{png,svg}").string() << ", " << (dir / "trajectories.csv").string() << ", "
-       << (dir / "trajectory.{png,svg}").string() << "\n";
+       << (dir / "variance.{png,svg}").string();
+  if (!s.network) text << ", " << (dir / "trajectories.csv").string() << ", " << (dir / "trajectory.{png,svg}").string();
+  text << "\n";
   if (!rendered.rendered) text << rendered.message << "\n";
   write_output(std::nullopt, text.str());
 }
@@ -475,12 +524,57 @@ SimulationOutput run_plain(const SimulateSetup& s, const SimulateOptions& /*o*/,
   return out;
 }
 
+/// A network spec: plain Monte Carlo of its jump system (lyapunov::simulate_jump: counter-
+/// based, the same bits for any thread count), the moments with the median, the final
+/// quantiles and the Hill tail index of ||x_K|| from the per-path values.
+SimulationOutput run_network_plain(const SimulateSetup& s) {
+  const Plant& plant = s.file.spec.plant;
+  std::vector<int> record(s.record.begin(), s.record.end());
+  std::vector<std::vector<double>> per_path;
+  const auto start = std::chrono::steady_clock::now();
+  const lyapunov::JumpMonteCarlo mc =
+      lyapunov::simulate_jump(*s.network, plant.W, plant.P0, static_cast<int>(s.steps), static_cast<int>(s.trajectories),
+                              s.seed, s.threads, &record, &per_path);
+  SimulationOutput out;
+  out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  out.trajectory_steps = s.trajectories * s.steps;
+  const double z = inverse_normal_cdf(0.975);
+  for (std::size_t r = 0; r < record.size(); ++r) {
+    const double mean = mc.mean[static_cast<std::size_t>(record[r])];
+    const double se = mc.standard_error[static_cast<std::size_t>(record[r])];
+    out.rows.push_back({s.record[r], mean, mean - z * se, mean + z * se, median(per_path[r]), theory_at(s, s.record[r])});
+  }
+  out.diverged = mc.diverged;
+  if (mc.diverged) out.warnings.push_back("some sample paths left the double range: the loop diverges");
+  std::vector<double> norms(per_path.back().size());
+  for (std::size_t t = 0; t < norms.size(); ++t) norms[t] = std::sqrt(per_path.back()[t]);
+  out.tail_index = hill_tail_index(norms, default_hill_top(static_cast<std::int64_t>(norms.size())));
+  if (s.fourth_moment_verdict == "infinite")
+    out.warnings.push_back("heavy tails: E||z||^4 is infinite (" + s.fourth_moment_note +
+                           " >= 1): the mean of ||x_k||^2 converges slowly and its confidence interval cannot be "
+                           "trusted; read the median and quantiles");
+  else if (s.fourth_moment_verdict == "undetermined")
+    out.warnings.push_back("whether E||z||^4 is finite is undetermined (" + s.fourth_moment_note +
+                           "); if it is not, the confidence interval of the mean of ||x_k||^2 cannot be trusted");
+  const std::vector<double> probs = {0.05, 0.25, 0.5, 0.75, 0.95, 0.98, 0.99};
+  const std::vector<double> q = quantiles(per_path.back(), probs);
+  out.extra["final_quantiles"] = {{"q05", q[0]}, {"q25", q[1]}, {"median", q[2]}, {"q75", q[3]},
+                                  {"q95", q[4]}, {"q98", q[5]}, {"q99", q[6]}};
+  const auto unbounded = std::count_if(per_path.back().begin(), per_path.back().end(), [](double e) { return !std::isfinite(e); });
+  out.extra["diverged_fraction"] = double(unbounded) / double(per_path.back().size());
+  out.extra["bits_used"] = nullptr;  // infinite capacity: nothing is quantized
+  out.extra["network"] = {{"modes", s.network->modes()}, {"augmented_states", s.network->N()},
+                          {"labels", s.network->labels}};
+  return out;
+}
+
 void run_simulate(const SimulateOptions& o, const GlobalOptions& global) {
   const SimulateSetup setup = prepare_simulation(o);
   SimulationOutput out;
   {
     ProgressBar bar(o.quiet);
-    out = setup.estimator == "plain" ? run_plain(setup, o, bar) : run_switch_estimator(setup, bar);
+    out = setup.network ? run_network_plain(setup)
+          : setup.estimator == "plain" ? run_plain(setup, o, bar) : run_switch_estimator(setup, bar);
   }
   if (setup.trajectories < 2 && setup.estimator != "enumerate") {
     // One path gives an estimate but no error bar: its interval is empty, not an explosion.
@@ -495,7 +589,7 @@ void run_simulate(const SimulateOptions& o, const GlobalOptions& global) {
       break;
     }
   OutputFolder staged(o.out);  // the whole set appears at once, or none of it
-  write_sample_paths(setup, o, out.warnings);
+  if (!setup.network) write_sample_paths(setup, o, out.warnings);  // the paper loop's paths
   write_outputs(setup, out, o, global);
   staged.commit();
 }

@@ -304,10 +304,17 @@ std::vector<double> jump_transient_trace(const JumpSystem& system, const Matrix&
 }
 
 JumpMonteCarlo simulate_jump(const JumpSystem& system, const Matrix& W, const Matrix& P0, int steps,
-                             int trajectories, std::uint64_t seed, int threads) {
+                             int trajectories, std::uint64_t seed, int threads, const std::vector<int>* record,
+                             std::vector<std::vector<double>>* per_path) {
   const int n = system.n, N = system.N(), k = system.modes();
-  if (W.rows() != n || P0.rows() != n || steps < 0 || trajectories < 2 || threads < 1)
-    throw std::invalid_argument("simulate_jump: W and P0 n x n, steps >= 0, trajectories >= 2, threads >= 1");
+  if (W.rows() != n || P0.rows() != n || steps < 0 || trajectories < 1 || threads < 1)
+    throw std::invalid_argument("simulate_jump: W and P0 n x n, steps >= 0, trajectories >= 1, threads >= 1");
+  if (record && per_path) {
+    for (std::size_t r = 0; r < record->size(); ++r)
+      if ((*record)[r] < 0 || (*record)[r] > steps || (r > 0 && (*record)[r] <= (*record)[r - 1]))
+        throw std::invalid_argument("simulate_jump: record must be increasing steps in [0, steps]");
+    per_path->assign(record->size(), std::vector<double>(static_cast<std::size_t>(trajectories)));
+  }
   // Square-root factors of the PSD covariances (eigendecomposition: W may be singular).
   const auto root = [](const Matrix& S) {
     const Eigen::SelfAdjointEigenSolver<Matrix> eig(S);
@@ -350,10 +357,13 @@ JumpMonteCarlo simulate_jump(const JumpSystem& system, const Matrix& W, const Ma
       normals(0, w);
       z.head(n) = p0_root * w;
       int mode = draw(initial_cumulative, stream.uniform(pairs));
+      std::size_t next_record = 0;
       for (int step = 0; step <= steps; ++step) {
         const double e = z.head(n).squaredNorm();
         sum[step] += e;
         sum_sq[step] += e * e;
+        if (per_path && record && next_record < record->size() && (*record)[next_record] == step)
+          (*per_path)[next_record++][static_cast<std::size_t>(t)] = e;
         if (step == steps) break;
         const std::uint64_t base = stride * static_cast<std::uint64_t>(step + 1);
         normals(base, w);
@@ -384,7 +394,9 @@ JumpMonteCarlo simulate_jump(const JumpSystem& system, const Matrix& W, const Ma
       sum_sq += block_sq[static_cast<std::size_t>(b) * width + step];
     }
     const double mean = sum / trajectories;
-    const double variance = std::max(0.0, (sum_sq - trajectories * mean * mean) / (trajectories - 1));
+    const double variance =
+        trajectories > 1 ? std::max(0.0, (sum_sq - trajectories * mean * mean) / (trajectories - 1))
+                         : std::numeric_limits<double>::quiet_NaN();  // no error bar from one path
     if (!std::isfinite(mean) || !std::isfinite(sum_sq)) out.diverged = true;
     out.mean.push_back(mean);
     out.standard_error.push_back(std::sqrt(variance / trajectories));

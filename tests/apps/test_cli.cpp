@@ -683,6 +683,47 @@ TEST_F(CliNetwork, LyapunovOfTwoZeroLinksIsTheBernoulliEquation) {
   EXPECT_NE(bad.err.find("--method"), std::string::npos) << bad.err;
 }
 
+// simulate on a network spec: the plain Monte Carlo of the jump system beside its exact
+// transient. The sensor predicts (UDP-like) and the actuator holds, on an open-loop-stable
+// plant whose E||z||^4 is finite (honest error bars): every recorded estimate lies within
+// 4 standard errors of the exact curve (about the 99.9% simultaneous limit for 10 steps),
+// the exact curve reaches the steady state of `covop lyapunov` (trace P), and the files are
+// the same for 1 and 2 threads.
+TEST_F(CliNetwork, SimulateAgreesWithTheExactTransient) {
+  const std::string spec = WriteSpec("udp.json", R"({"plant": {"A": [[0.9, 0.5], [0.0, 0.8]], "B": [[0.0], [1.0]]},
+    "network": {"sensor": {"loss": {"model": "bernoulli", "p": 0.3}, "on_loss": "predict"},
+                "actuator": {"loss": {"model": "bernoulli", "p": 0.2}, "on_loss": "hold"}, "acknowledged": false}})");
+  const json j = RunJson({"simulate", spec, "--trajectories", "20000", "--steps", "200", "--threads", "2", "--out",
+                          (work_ / "two").string(), "--json"});
+  EXPECT_EQ(j["estimator"], "plain");
+  EXPECT_EQ(j["theory"], "exact");
+  EXPECT_EQ(j["fourth_moment"]["verdict"], "finite");
+  EXPECT_EQ(j["network"]["augmented_states"], 5);  // z = [x; prediction; u_{k-1}]
+  ASSERT_EQ(j["moments"].size(), 10u);
+  for (const json& row : j["moments"]) {
+    const double se = (row["ci_high"].get<double>() - row["ci_low"].get<double>()) / (2 * 1.959963984540054);
+    EXPECT_LE(std::abs(row["estimate"].get<double>() - row["theory"].get<double>()), 4 * se) << row.dump();
+  }
+  const json steady = RunJson({"lyapunov", spec, "--json"});
+  const double trace = steady["P"][0][0].get<double>() + steady["P"][1][1].get<double>();
+  EXPECT_NEAR(j["theory_final"].get<double>(), trace, 1e-9 * trace);
+  Run({"simulate", spec, "--trajectories", "20000", "--steps", "200", "--threads", "1", "--out", (work_ / "one").string(),
+       "--quiet"});
+  EXPECT_EQ(ReadFile(work_ / "one" / "moments.csv"), ReadFile(work_ / "two" / "moments.csv"));
+  EXPECT_FALSE(fs::exists(work_ / "two" / "trajectories.csv"));  // the paper loop's sample paths only
+  // The paper loop's options are refused, naming the flag, and nothing is written.
+  for (const std::vector<std::string>& extra :
+       {std::vector<std::string>{"--estimator", "importance"}, {"--on-loss", "hold"}, {"--quantizer", "zoom"},
+        {"--log", (work_ / "log.csv").string()}}) {
+    std::vector<std::string> args = {"simulate", spec, "--out", (work_ / "bad").string()};
+    args.insert(args.end(), extra.begin(), extra.end());
+    const RunResult r = Run(args);
+    EXPECT_EQ(r.exit_code, 2) << extra[0] << ": " << r.err;
+    EXPECT_NE(r.err.find(extra[0]), std::string::npos) << r.err;
+    EXPECT_FALSE(fs::exists(work_ / "bad")) << extra[0];
+  }
+}
+
 // The commands that do not take the network section yet refuse it (exit 2, field
 // "network") instead of analysing the paper's loop in its place; loss and network together
 // are refused by the parser.
@@ -690,7 +731,7 @@ TEST_F(CliNetwork, OtherCommandsRefuseTheNetworkSection) {
   const std::string spec = WriteSpec("net.json", R"({"plant": {"A": 2, "B": 1},
     "network": {"sensor": {"loss": {"model": "bernoulli", "p": 0.1}}}})");
   for (const std::vector<std::string>& args :
-       {std::vector<std::string>{"simulate", spec, "--out", (work_ / "s").string()}, {"design", spec}}) {
+       {std::vector<std::string>{"design", spec}}) {
     const RunResult r = Run(args);
     EXPECT_EQ(r.exit_code, 2) << args[0] << ": " << r.err;
     EXPECT_NE(r.err.find("network"), std::string::npos) << args[0] << ": " << r.err;

@@ -127,8 +127,12 @@ struct JumpMonteCarlo {
   bool diverged = false;
 };
 inline constexpr int kJumpMonteCarloBlock = 1024;
+/// `record` (optional, increasing steps in 0..steps) with `per_path`: per_path[r][t] receives
+/// ||x_k||^2 of path t at step record[r] (for medians, quantiles and tail indices).
 JumpMonteCarlo simulate_jump(const JumpSystem& system, const Matrix& W, const Matrix& P0, int steps,
-                             int trajectories, std::uint64_t seed, int threads = 1);
+                             int trajectories, std::uint64_t seed, int threads = 1,
+                             const std::vector<int>* record = nullptr,
+                             std::vector<std::vector<double>>* per_path = nullptr);
 
 /// Whether E||z_k||^4 stays bounded: the spectral radius of the mode-coupled operator of
 /// z (x) z, J4(Q)_j = sum_i P_ij (F_i (x) F_i) Q_i (F_i (x) F_i)^T (the second moments of
