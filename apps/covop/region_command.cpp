@@ -417,7 +417,7 @@ void run_network(const RegionOptions& o, const SpecFile& file, const Matrix& L, 
         try {
           const NetworkSpec at = network.with(x, double(i) / N).with(y, double(j) / N);
           const JumpSystem system = build_jump_system(plant.A, plant.B, L, plant.W, at.network());
-          const lyapunov::SpectralRadius r = lyapunov::spectral_radius(lyapunov::JumpOperator(system));
+          const lyapunov::SpectralRadius r = lyapunov::jump_spectral_radius(system);
           if (!r.summary.converged() || !std::isfinite(r.value))
             failures[i] = "spectral radius failed at " + x + " = " + format_number(double(i) / N) + ", " + y + " = " +
                           format_number(double(j) / N) + ": " + r.summary.brief();

@@ -506,7 +506,7 @@ json evaluate_network_point(const Batch& batch, const PointSpec& point, int thre
   out["parameters"] = parameters;
   out["capacity_bits"] = "inf";
 
-  const lyapunov::SpectralRadius rho = lyapunov::spectral_radius(lyapunov::JumpOperator(system));
+  const lyapunov::SpectralRadius rho = lyapunov::jump_spectral_radius(system);
   if (!rho.summary.converged() || !std::isfinite(rho.value))
     throw std::runtime_error("network spectral radius failed: " + rho.summary.brief());
   ev.rho_exact = rho.value;

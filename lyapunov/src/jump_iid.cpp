@@ -22,6 +22,11 @@ std::optional<Vector> iid_mode_distribution(const JumpSystem& system) {
   return Vector(system.transition.row(0).transpose());
 }
 
+SpectralRadius jump_spectral_radius(const JumpSystem& system, const SpectralRadiusOptions& options) {
+  if (const std::optional<Vector> pi = iid_mode_distribution(system)) return spectral_radius(IidJumpOperator(system.F, *pi), options);
+  return spectral_radius(JumpOperator(system), options);
+}
+
 IidJumpOperator::IidJumpOperator(const std::vector<Matrix>& F, const Vector& pi) {
   if (F.empty() || static_cast<Eigen::Index>(F.size()) != pi.size())
     throw std::invalid_argument("IidJumpOperator: one probability per mode matrix is required");

@@ -262,6 +262,7 @@ TEST(JumpSystem, CollapsedIidOperatorIsTheModeCoupledOne) {
   matrix_free.dense_max_n = 0;  // the Schur-basis Arnoldi product, not the dense eigensolve
   const double rho_collapsed = spectral_radius(collapsed, matrix_free).value;
   EXPECT_LE(relative(rho_collapsed, rho(system)), 1e-11);
+  EXPECT_LE(relative(jump_spectral_radius(system).value, rho(system)), 1e-11);
   // A Markov chain is not i.i.d.
   EXPECT_FALSE(iid_mode_distribution(build_jump_system(
       loop.A, loop.B, loop.L, Matrix::Identity(n, n),

@@ -77,6 +77,10 @@ class IidJumpOperator final : public SecondMomentOperator {
   std::vector<Term> terms_;
 };
 
+/// rho of the jump system's operator: on the collapsed operator when the modes are i.i.d.
+/// (the same value, one block instead of modes()), on JumpOperator otherwise.
+SpectralRadius jump_spectral_radius(const JumpSystem& system, const SpectralRadiusOptions& options = {});
+
 /// Largest IidJumpOperator::low_rank() the steady state and the critical values solve by
 /// Woodbury (each unknown costs one Stein solve up front); above it the generic paths run.
 inline constexpr int kIidMaxLowRank = 120;
