@@ -118,6 +118,11 @@ Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrid
       };
       net.critical.emplace_back(path, lyapunov::jump_critical_parameter(family));
     }
+    // The paper's loop: losses on the sensor link only, zero input, Bernoulli or two-state.
+    const Vector actuator_loss = network.actuator.loss.process().loss;
+    if (network.sensor.on_loss == OnLoss::kZero && (actuator_loss.array() == 0.0).all() &&
+        (network.sensor.loss.model == "bernoulli" || network.sensor.loss.model == "markov"))
+      net.paper_model = network.sensor.loss.model;
     a.network = std::move(net);
   }
 
@@ -327,6 +332,18 @@ json analysis_to_json(const Analysis& a) {
                         {"summary", summary_json(c.summary)}};
     }
     net["critical"] = critical;
+    // Where the paper's hypotheses hold, its Bernoulli bound on the sensor's p (Theorem 7,
+    // sufficient) is shown beside the exact critical value; elsewhere it says why not.
+    json paper = {{"applies", !nw.paper_model.empty()}};
+    if (nw.paper_model.empty()) {
+      paper["note"] = "n/a: the paper covers only the sensor link with zero input and Bernoulli or two-state losses";
+    } else if (nw.paper_model == "bernoulli") {
+      paper["note"] = "the paper's loop: Theorem 7 bounds network.sensor.loss.p (sufficient, needs ||A-BL||_2 < 1)";
+      paper["theorem7_bound"] = a.theorem7.applies && a.theorem7.bound ? json(*a.theorem7.bound) : json(nullptr);
+    } else {
+      paper["note"] = "the paper's loop with two-state losses: give it as `loss` for the Theorems 13/16 verdicts";
+    }
+    net["paper"] = paper;
     out["network"] = net;
   } else {
     out["network"] = nullptr;
@@ -470,15 +487,20 @@ std::string analysis_report(const Analysis& a) {
     Table net;
     net.add("", "exact", "paper");
     net.add("spectral radius", format_number(nw.operator_spectral_radius.value),
-            "n/a: the paper covers only the sensor link with zero input");
+            nw.paper_model.empty() ? "n/a: the paper covers only the sensor link with zero input"
+                                   : "the paper's loop (" + nw.paper_model + " sensor losses, zero input)");
     net.add("mean-square stable", yes_no(nw.mean_square_stable));
     net.add("LQ cost of the gain (" + nw.lq_cost_weights + " weights)",
             nw.lq_cost ? format_number(*nw.lq_cost) : std::string(nw.mean_square_stable ? "not computed" : "- (unstable)"));
     for (const auto& [path, c] : nw.critical) {
       const bool known = c.summary.termination != Termination::kNotRun &&
                          c.summary.termination != Termination::kNumericalFailure;
+      const bool theorem7 = nw.paper_model == "bernoulli" && path == "network.sensor.loss.p";
       net.add("critical " + path, known ? format_number(c.critical) + (c.certified ? "" : " (unverified)")
-                                        : "not computed: " + c.summary.message);
+                                        : "not computed: " + c.summary.message,
+              !theorem7 ? std::string()
+              : a.theorem7.applies && a.theorem7.bound ? "Theorem 7: p < " + format_number(*a.theorem7.bound) + " (sufficient)"
+                                                       : "Theorem 7: no verdict (needs ||A-BL||_2 < 1)");
     }
     out << net.render();
     if (nw.steady_state && !nw.steady_state->summary.converged() && !nw.steady_state->summary.message.empty())

@@ -569,6 +569,17 @@ TEST_F(CliNetwork, PendulumActuatorHold) {
   EXPECT_NEAR(along["admissible"][0]["upper"].get<double>(), 0.151276420593, 1e-11);
   // The paper's loop (sensor link, zero input) is still reported beside it.
   EXPECT_NEAR(j["bernoulli"]["critical_p_exact"].get<double>(), 0.413218139362, 1e-11);
+  EXPECT_EQ(net["paper"]["applies"], false);
+  // Losses on the sensor link only, zero input: the paper's loop, whose exact p* along the
+  // sensor's p is the Bernoulli section's (the same number by two computations).
+  const std::string paper = WriteSpec("pendulum-sensor.json", R"({
+    "plant": {"A": [[1.2, 1.0], [0.0, 1.1]], "B": [[0.0], [1.0]]},
+    "network": {"sensor": {"loss": {"model": "bernoulli", "p": 0.1}}}})");
+  const json pj = RunJson({"analyze", paper, "--json"});
+  EXPECT_EQ(pj["network"]["paper"]["applies"], true);
+  EXPECT_TRUE(pj["network"]["paper"]["theorem7_bound"].is_null());  // ||A - BL||_2 >= 1 here: no verdict
+  EXPECT_NEAR(pj["network"]["critical"]["network.sensor.loss.p"]["value"].get<double>(),
+              pj["bernoulli"]["critical_p_exact"].get<double>(), 1e-12);
   const RunResult text = Run({"analyze", spec});
   EXPECT_EQ(text.exit_code, 0) << text.err;
   EXPECT_NE(text.out.find("n/a: the paper covers only the sensor link"), std::string::npos) << text.out;
