@@ -150,6 +150,20 @@ void run_bench_lyapunov(const BenchOptions& o, const GlobalOptions& global) {
   write_output(std::nullopt, text);
 }
 
+/// A file removed when this goes out of scope.
+struct TemporaryFile {
+  std::string path;
+  ~TemporaryFile() { std::remove(path.c_str()); }
+};
+
+/// Writes a benchmark's spec to `path` (removed with the returned handle).
+TemporaryFile write_temporary_spec(const nlohmann::json& spec, const std::string& path) {
+  std::ofstream file(path);
+  file << spec.dump();
+  if (!file) throw std::runtime_error("cannot write the benchmark's spec to " + path);
+  return TemporaryFile{path};
+}
+
 struct BenchAnalyzeOptions {
   int n = 40;
   std::string model = "bernoulli";
@@ -226,15 +240,7 @@ void run_bench_analyze(const BenchAnalyzeOptions& o, const GlobalOptions& global
                         : nlohmann::json{{"model", "bernoulli"}, {"p", p}};
   std::string spec_path = (std::filesystem::temp_directory_path() /
                            ("covop-bench-analyze-" + std::to_string(::getpid()) + ".json")).string();
-  {
-    std::ofstream file(spec_path);
-    file << spec.dump();
-    if (!file) throw std::runtime_error("cannot write the benchmark's spec to " + spec_path);
-  }
-  struct Remove {
-    std::string path;
-    ~Remove() { std::remove(path.c_str()); }
-  } remove{spec_path};
+  const TemporaryFile remove = write_temporary_spec(spec, spec_path);
 
   Analysis analysis;
   std::vector<double> total;
@@ -263,15 +269,7 @@ void run_bench_analyze(const BenchAnalyzeOptions& o, const GlobalOptions& global
     two["network"] = {{"sensor", {{"loss", {{"model", "bernoulli"}, {"p", link_p}}}}},
                       {"actuator", {{"loss", {{"model", "bernoulli"}, {"p", link_p}}}, {"on_loss", "hold"}}}};
     const std::string two_path = spec_path + ".network.json";
-    {
-      std::ofstream file(two_path);
-      file << two.dump();
-      if (!file) throw std::runtime_error("cannot write the benchmark's spec to " + two_path);
-    }
-    struct Remove {
-      std::string path;
-      ~Remove() { std::remove(path.c_str()); }
-    } remove_two{two_path};
+    const TemporaryFile remove_two = write_temporary_spec(two, two_path);
     std::vector<double> seconds, ratios;
     for (int r = 0; r < repeat; ++r) {
       const auto start = std::chrono::steady_clock::now();

@@ -26,6 +26,20 @@ struct LyapunovOptions {
   std::optional<std::string> output;
 };
 
+/// The JSON summary of a solve: its residual only where there is a P.
+nlohmann::json summary_json(const Summary& s, const std::string& method_requested, bool have_p, double median,
+                            int repeat) {
+  return {{"method", s.method_used},
+          {"method_requested", method_requested},
+          {"termination", std::string(to_string(s.termination))},
+          {"message", s.message},
+          {"iterations", s.iterations},
+          {"relative_residual",
+           have_p && s.relative_residual >= 0 ? finite_number(s.relative_residual, "residual") : nlohmann::json(nullptr)},
+          {"median_seconds", finite_number(median, "median_seconds")},
+          {"repeat", repeat}};
+}
+
 /// A spec with a network section: the steady state of its jump system (lyapunov/jump.hpp).
 void run_network_lyapunov(const LyapunovOptions& o, const SpecFile& file, const GlobalOptions& global) {
   if (o.method != "auto")
@@ -58,15 +72,7 @@ void run_network_lyapunov(const LyapunovOptions& o, const SpecFile& file, const 
     out["P"] = have_p ? matrix_to_json(steady.state) : nlohmann::json(nullptr);
     out["augmented_P"] = have_p && augmented ? matrix_to_json(steady.augmented) : nlohmann::json(nullptr);
     const Summary& s = steady.summary;
-    out["summary"] = {{"method", s.method_used},
-                      {"method_requested", "auto"},
-                      {"termination", std::string(to_string(s.termination))},
-                      {"message", s.message},
-                      {"iterations", s.iterations},
-                      {"relative_residual", have_p && s.relative_residual >= 0 ? finite_number(s.relative_residual, "residual")
-                                                                               : nlohmann::json(nullptr)},
-                      {"median_seconds", finite_number(median, "median_seconds")},
-                      {"repeat", o.repeat}};
+    out["summary"] = summary_json(s, "auto", have_p, median, o.repeat);
     text = out.dump(2) + "\n";
   } else {
     std::ostringstream out;
@@ -137,16 +143,7 @@ void run_lyapunov(const LyapunovOptions& o, const GlobalOptions& global) {
     out["mean_square_stable"] = stable;
     out["P"] = have_p ? matrix_to_json(solution.P) : nlohmann::json(nullptr);
     const Summary& s = solution.summary;
-    out["summary"] = {{"method", s.method_used},
-                      {"method_requested", s.method_requested},
-                      {"termination", std::string(to_string(s.termination))},
-                      {"message", s.message},
-                      {"iterations", s.iterations},
-                      {"relative_residual", have_p && s.relative_residual >= 0
-                                                ? finite_number(s.relative_residual, "residual")
-                                                : nlohmann::json(nullptr)},
-                      {"median_seconds", finite_number(median, "median_seconds")},
-                      {"repeat", o.repeat}};
+    out["summary"] = summary_json(s, s.method_requested, have_p, median, o.repeat);
     text = out.dump(2) + "\n";
   } else {
     std::ostringstream out;

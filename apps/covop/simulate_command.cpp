@@ -61,6 +61,16 @@ std::vector<std::int64_t> parse_steps(const std::string& text, std::int64_t K) {
 
 namespace {
 
+/// --trajectories, --steps and --seed (or the spec's simulation defaults), validated.
+void read_run_size(const SimulateOptions& o, const Spec& spec, SimulateSetup& s) {
+  s.trajectories = o.trajectories ? *o.trajectories : spec.simulation.trajectories;
+  s.steps = o.steps ? *o.steps : spec.simulation.steps;
+  s.seed = o.seed ? *o.seed : spec.simulation.seed;
+  if (s.trajectories < 1 || s.trajectories > 100000000)
+    throw InputError("--trajectories", "must be in [1, 1e8], got " + std::to_string(s.trajectories));
+  if (s.steps < 1 || s.steps > 10000000) throw InputError("--steps", "must be in [1, 1e7], got " + std::to_string(s.steps));
+}
+
 /// A spec with a network section: the plain Monte Carlo of its jump system against the
 /// jump system's exact transient. The paper loop's options do not apply and are refused.
 void prepare_network_simulation(const SimulateOptions& o, SimulateSetup& s) {
@@ -95,12 +105,7 @@ SimulateSetup prepare_simulation(const SimulateOptions& o) {
   const Spec& spec = s.file.spec;
   if (spec.network) {
     s.estimator = o.estimator;
-    s.trajectories = o.trajectories ? *o.trajectories : spec.simulation.trajectories;
-    s.steps = o.steps ? *o.steps : spec.simulation.steps;
-    s.seed = o.seed ? *o.seed : spec.simulation.seed;
-    if (s.trajectories < 1 || s.trajectories > 100000000)
-      throw InputError("--trajectories", "must be in [1, 1e8], got " + std::to_string(s.trajectories));
-    if (s.steps < 1 || s.steps > 10000000) throw InputError("--steps", "must be in [1, 1e7], got " + std::to_string(s.steps));
+    read_run_size(o, spec, s);
     if (o.threads < 1 || o.threads > 256) throw InputError("--threads", "must be in [1, 256]");
     s.threads = o.threads;
     s.record = o.record ? parse_steps(*o.record, s.steps) : default_record_steps(s.steps);
@@ -115,12 +120,7 @@ SimulateSetup prepare_simulation(const SimulateOptions& o) {
       s.estimator != "enumerate")
     throw InputError("--estimator", "unknown estimator '" + s.estimator +
                                         "' (allowed: plain, conditional, importance, enumerate)");
-  s.trajectories = o.trajectories ? *o.trajectories : spec.simulation.trajectories;
-  s.steps = o.steps ? *o.steps : spec.simulation.steps;
-  s.seed = o.seed ? *o.seed : spec.simulation.seed;
-  if (s.trajectories < 1 || s.trajectories > 100000000)
-    throw InputError("--trajectories", "must be in [1, 1e8], got " + std::to_string(s.trajectories));
-  if (s.steps < 1 || s.steps > 10000000) throw InputError("--steps", "must be in [1, 1e7], got " + std::to_string(s.steps));
+  read_run_size(o, spec, s);
   if (s.estimator == "enumerate" && s.steps > 20)
     throw InputError("--steps", "enumerate visits all 2^k switch sequences: k must be <= 20, got " +
                                     std::to_string(s.steps));
@@ -191,6 +191,19 @@ struct SimulationOutput {
   json extra = json::object();
   std::vector<std::string> warnings;
 };
+
+/// The warning that the mean's interval cannot be trusted when `moment` (the fourth moment)
+/// is infinite or undetermined; `remedy` is appended to the advice.
+void add_heavy_tail_warning(const SimulateSetup& s, const std::string& moment, const std::string& remedy,
+                            std::vector<std::string>& warnings) {
+  if (s.fourth_moment_verdict == "infinite")
+    warnings.push_back("heavy tails: " + moment + " is infinite (" + s.fourth_moment_note +
+                       " >= 1): the mean of ||x_k||^2 converges slowly and its confidence interval cannot be "
+                       "trusted; read the median and quantiles" + remedy);
+  else if (s.fourth_moment_verdict == "undetermined")
+    warnings.push_back("whether " + moment + " is finite is undetermined (" + s.fourth_moment_note +
+                       "); if it is not, the confidence interval of the mean of ||x_k||^2 cannot be trusted");
+}
 
 /// The theory's E||x_k||^2; null where none exists or where it overflows a double
 /// (an unstable loop over many steps).
@@ -497,15 +510,8 @@ SimulationOutput run_plain(const SimulateSetup& s, const SimulateOptions& /*o*/,
     check.push_back({{"k", c.k}, {"mean", c.mean}, {"ci_low", c.ci_low}, {"ci_high", c.ci_high}});
   out.model_check = r.model_check.empty() ? json(nullptr) : check;
   out.warnings = r.warnings;
-  if (s.hold) {
-    // Moments of the zero-input loop say nothing about the hold loop's.
-  } else if (s.fourth_moment_verdict == "infinite")
-    out.warnings.push_back("heavy tails: E||x||^4 is infinite (" + s.fourth_moment_note +
-                           " >= 1): the mean of ||x_k||^2 converges slowly and its confidence interval cannot be "
-                           "trusted; read the median and quantiles, or use --estimator importance");
-  else if (s.fourth_moment_verdict == "undetermined")
-    out.warnings.push_back("whether E||x||^4 is finite is undetermined (" + s.fourth_moment_note +
-                           "); if it is not, the confidence interval of the mean of ||x_k||^2 cannot be trusted");
+  // (With the last input held, the zero-input loop's moments say nothing about the loop.)
+  if (!s.hold) add_heavy_tail_warning(s, "E||x||^4", ", or use --estimator importance", out.warnings);
   const MomentEstimate& last = r.moments.back();
   out.extra["final_quantiles"] = {{"q05", last.q05}, {"q25", last.q25}, {"median", last.median},
                                   {"q75", last.q75}, {"q95", last.q95}, {"q98", last.q98},
@@ -549,13 +555,7 @@ SimulationOutput run_network_plain(const SimulateSetup& s) {
   std::vector<double> norms(per_path.back().size());
   for (std::size_t t = 0; t < norms.size(); ++t) norms[t] = std::sqrt(per_path.back()[t]);
   out.tail_index = hill_tail_index(norms, default_hill_top(static_cast<std::int64_t>(norms.size())));
-  if (s.fourth_moment_verdict == "infinite")
-    out.warnings.push_back("heavy tails: E||z||^4 is infinite (" + s.fourth_moment_note +
-                           " >= 1): the mean of ||x_k||^2 converges slowly and its confidence interval cannot be "
-                           "trusted; read the median and quantiles");
-  else if (s.fourth_moment_verdict == "undetermined")
-    out.warnings.push_back("whether E||z||^4 is finite is undetermined (" + s.fourth_moment_note +
-                           "); if it is not, the confidence interval of the mean of ||x_k||^2 cannot be trusted");
+  add_heavy_tail_warning(s, "E||z||^4", "", out.warnings);
   const std::vector<double> probs = {0.05, 0.25, 0.5, 0.75, 0.95, 0.98, 0.99};
   const std::vector<double> q = quantiles(per_path.back(), probs);
   out.extra["final_quantiles"] = {{"q05", q[0]}, {"q25", q[1]}, {"median", q[2]}, {"q75", q[3]},

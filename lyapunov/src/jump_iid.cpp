@@ -103,6 +103,25 @@ Matrix IidJumpOperator::to_dense_svec() const {
 }
 
 namespace internal {
+namespace {
+
+/// The Woodbury step of X - L(X) = C after the Stein solve X = S(C): the small unknowns
+/// z = Z_i[a][b] from Z_i = V_i^T X V_i, then X += sum pi_i z S(U_i E_ab U_i^T).
+template <class Terms, class Unknowns>
+void woodbury_correction(const Terms& terms, const Unknowns& unknowns, const Eigen::PartialPivLU<Matrix>& system,
+                         const std::vector<Matrix>& basis, Matrix& X) {
+  const Eigen::Index R = static_cast<Eigen::Index>(unknowns.size());
+  Vector rhs(R);
+  for (Eigen::Index row = 0; row < R; ++row) {
+    const auto& v = unknowns[row];
+    const Matrix& V = terms[v.term].V;
+    rhs(row) = V.col(v.a).dot(X * V.col(v.b));
+  }
+  const Vector z = system.solve(rhs);
+  for (Eigen::Index col = 0; col < R; ++col) X += (terms[unknowns[col].term].weight * z(col)) * basis[col];
+}
+
+}  // namespace
 
 IidResolvent::IidResolvent(const IidJumpOperator& op) : op_(op), stein_(op.mean()) {
   if (!stein_.solvable()) return;
@@ -144,15 +163,7 @@ Matrix IidResolvent::solve(const Matrix& C) const {
   ++stein_solves_;
   const Eigen::Index R = static_cast<Eigen::Index>(unknowns_.size());
   if (R == 0) return X;
-  const auto& terms = op_.terms();
-  Vector rhs(R);
-  for (Eigen::Index row = 0; row < R; ++row) {
-    const Unknown& v = unknowns_[row];
-    const auto& V = terms[v.term].V;
-    rhs(row) = V.col(v.a).dot(X * V.col(v.b));
-  }
-  const Vector z = system_.solve(rhs);
-  for (Eigen::Index col = 0; col < R; ++col) X += (terms[unknowns_[col].term].weight * z(col)) * basis_[col];
+  woodbury_correction(op_.terms(), unknowns_, system_, basis_, X);
   return symmetrize(X);
 }
 
@@ -263,17 +274,7 @@ void IidPencilSchurProduct::perform_op(const double* x, double* y) const {
   // (I - L(0))^{-1} by Woodbury around the Stein solve of T.
   stein_.solve_symmetric_in_schur_basis(Y_);
   ++stein_solves_;
-  const Eigen::Index R = static_cast<Eigen::Index>(unknowns_.size());
-  if (R > 0) {
-    Vector rhs(R);
-    for (Eigen::Index row = 0; row < R; ++row) {
-      const Unknown& v = unknowns_[row];
-      const Matrix& Vv = zero_terms_[v.term].V;
-      rhs(row) = Vv.col(v.a).dot(Y_ * Vv.col(v.b));
-    }
-    const Vector z = system_.solve(rhs);
-    for (Eigen::Index col = 0; col < R; ++col) Y_ += (zero_terms_[unknowns_[col].term].weight * z(col)) * basis_[col];
-  }
+  if (!unknowns_.empty()) woodbury_correction(zero_terms_, unknowns_, system_, basis_, Y_);
   svec(Y_, y);
 }
 

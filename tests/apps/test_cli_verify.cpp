@@ -35,8 +35,26 @@ std::vector<std::string> SplitCsv(const std::string& line) {
   return cells;
 }
 
+/// A batch that must be refused: exit 2, an error naming `field` (a prefix of the error's
+/// field), nothing written.
+struct BadBatch {
+  std::string name, text, field;
+};
+
 class VerifyCli : public CliFixture {
  protected:
+  void ExpectRefused(const std::vector<BadBatch>& cases) {
+    for (const auto& c : cases) {
+      const std::string batch = WriteSpec(c.name + ".json", c.text);
+      const fs::path out = work_ / ("out-" + c.name);
+      const RunResult r = Run({"verify", batch, "--out", out.string(), "--json"});
+      EXPECT_EQ(r.exit_code, 2) << c.name << ": " << r.err;
+      const json error = ErrorObject(r.err);
+      EXPECT_EQ(error["error"]["field"].get<std::string>().rfind(c.field, 0), 0u) << c.name << ": " << r.err;
+      EXPECT_FALSE(fs::exists(out)) << c.name;
+    }
+  }
+
   /// A batch over the six examples (absolute paths), small budget.
   /// `extra` (", \"trajectories\": 4000, ...") replaces the default trajectories and steps:
   /// batches refuse a key given twice.
@@ -265,10 +283,6 @@ TEST_F(CartpoleVerify, ShortHorizonIsInconclusiveAndAutoStepsExtendsIt) {
   EXPECT_NE(extended["classification"], "contradiction");
 }
 
-struct BadBatch {
-  std::string name, text, field;
-};
-
 TEST_F(VerifyCli, BadBatchesExitTwoNamingTheFieldAndWriteNothing) {
   const std::string spec = Example("pendulum-2x2.json");
   const std::vector<BadBatch> cases = {
@@ -285,15 +299,7 @@ TEST_F(VerifyCli, BadBatchesExitTwoNamingTheFieldAndWriteNothing) {
       {"path_sweep_without_network", "{\"systems\": [\"" + spec + "\"], \"sweeps\": {\"network.sensor.loss.p\": [0.1]}}",
        "sweeps.network.sensor.loss.p"},
   };
-  for (const auto& c : cases) {
-    const std::string batch = WriteSpec(c.name + ".json", c.text);
-    const fs::path out = work_ / ("out-" + c.name);
-    const RunResult r = Run({"verify", batch, "--out", out.string(), "--json"});
-    EXPECT_EQ(r.exit_code, 2) << c.name << ": " << r.err;
-    const json error = ErrorObject(r.err);
-    EXPECT_EQ(error["error"]["field"].get<std::string>().rfind(c.field, 0), 0u) << c.name << ": " << r.err;
-    EXPECT_FALSE(fs::exists(out)) << c.name;
-  }
+  ExpectRefused(cases);
 }
 
 #if defined(COVOP_MPIEXEC) && defined(COVOP_NOMPI_BINARY)
@@ -334,7 +340,7 @@ TEST_F(VerifyCli, BuildWithoutMpiRefusesUnderMpirun) {
 
 // ---- specs with a network section -----------------------------------------------------------
 
-class NetworkVerify : public CliFixture {
+class NetworkVerify : public VerifyCli {
  protected:
   /// One loop of each policy (zero, hold, predict TCP-like and UDP-like) and each loss model
   /// (bernoulli, markov, gilbert-elliott, chain) on the open-loop-stable plant
@@ -433,15 +439,7 @@ TEST_F(NetworkVerify, BadBatchesNameTheField) {
       {"finite_capacity", "{\"systems\": [\"" + quantized + "\"]}", "systems[0].channel.capacity_bits"},
       {"capacity_sweep", systems + ", \"sweeps\": {\"capacity_bits\": [3]}}", "sweeps.capacity_bits"},
   };
-  for (const auto& c : cases) {
-    const std::string batch = WriteSpec(c.name + ".json", c.text);
-    const fs::path out = work_ / ("out-" + c.name);
-    const RunResult r = Run({"verify", batch, "--out", out.string(), "--json"});
-    EXPECT_EQ(r.exit_code, 2) << c.name << ": " << r.err;
-    const json error = ErrorObject(r.err);
-    EXPECT_EQ(error["error"]["field"].get<std::string>(), c.field) << c.name << ": " << r.err;
-    EXPECT_FALSE(fs::exists(out)) << c.name;
-  }
+  ExpectRefused(cases);
 }
 
 }  // namespace
