@@ -411,7 +411,8 @@ void run_network(const RegionOptions& o, const SpecFile& file, const Matrix& L, 
   std::vector<std::string> failures(static_cast<std::size_t>(N + 1));
   auto bar = std::make_unique<ProgressBar>(o.quiet || global.json);
   std::atomic<int> next_row{0}, done{0};
-  const auto work = [&] {
+  // Rows are taken in turn by every thread; only the calling thread (report) draws the bar.
+  const auto work = [&](bool report) {
     for (int i = next_row++; i <= N; i = next_row++) {
       for (int j = 0; j <= N && failures[i].empty(); ++j) {
         try {
@@ -429,12 +430,13 @@ void run_network(const RegionOptions& o, const SpecFile& file, const Matrix& L, 
         }
       }
       ++done;
+      if (report) bar->update(double(done) / (N + 1));
     }
   };
   {
     std::vector<std::thread> pool;
-    for (int t = 1; t < std::min(o.threads, N + 1); ++t) pool.emplace_back(work);
-    work();
+    for (int t = 1; t < std::min(o.threads, N + 1); ++t) pool.emplace_back(work, false);
+    work(true);
     for (std::thread& worker : pool) worker.join();
     bar->update(1.0);
   }

@@ -85,8 +85,7 @@ void prepare_network_simulation(const SimulateOptions& o, SimulateSetup& s) {
   if (o.on_loss != "zero")
     throw InputError("--on-loss", "the network section sets the policies (network.<link>.on_loss)");
   if (o.log) throw InputError("--log", "no trajectory log for network specs in this version");
-  if (s.trajectories > std::numeric_limits<int>::max() || s.steps > std::numeric_limits<int>::max() - 1)
-    throw InputError("--trajectories", "too many paths or steps for a network spec");
+  // read_run_size's limits (1e8 paths, 1e7 steps) fit the jump simulator's int counts.
   const Plant& plant = spec.plant;
   s.network = build_jump_system(plant.A, plant.B, s.gain.L, plant.W, spec.network->network());
   s.theory = lyapunov::jump_transient_trace(*s.network, plant.P0, static_cast<int>(s.steps));

@@ -506,7 +506,10 @@ json evaluate_network_point(const Batch& batch, const PointSpec& point, int thre
   out["parameters"] = parameters;
   out["capacity_bits"] = "inf";
 
-  const lyapunov::SpectralRadius rho = lyapunov::jump_spectral_radius(system);
+  // The steady-state solve decides rho first (and stops there when rho >= 1): one eigenvalue
+  // run for both.
+  const lyapunov::JumpSteadyState steady = lyapunov::jump_steady_state(system);
+  const lyapunov::SpectralRadius& rho = steady.spectral_radius;
   if (!rho.summary.converged() || !std::isfinite(rho.value))
     throw std::runtime_error("network spectral radius failed: " + rho.summary.brief());
   ev.rho_exact = rho.value;
@@ -515,14 +518,11 @@ json evaluate_network_point(const Batch& batch, const PointSpec& point, int thre
   out["exact_of"] = "the loop's jump system (network section, infinite capacity)";
   out["exact_verdict"] = ev.exact_verdict;
   set_horizon(batch, true, ev, out);
-  if (ev.K > std::numeric_limits<int>::max() - 1) throw InputError("steps", "too many steps for a network point");
+  // The batch's limits (steps <= 1e6, and kAutoStepsCap; trajectories <= 1e8) fit in an int.
   const int K = static_cast<int>(ev.K);
   ev.theory = lyapunov::jump_transient_trace(system, plant.P0, K);
   std::optional<double> asymptote_exact;
-  if (ev.rho_exact < 1) {
-    const lyapunov::JumpSteadyState steady = lyapunov::jump_steady_state(system);
-    if (steady.summary.converged()) asymptote_exact = steady.state.trace();
-  }
+  if (ev.rho_exact < 1 && steady.summary.converged()) asymptote_exact = steady.state.trace();
   out["asymptote_exact"] = number_or_null_json(asymptote_exact);
   ev.paper_verdict = "none";
   out["paper_verdict"] = "none";
@@ -533,8 +533,6 @@ json evaluate_network_point(const Batch& batch, const PointSpec& point, int thre
   const JumpSystem simulated =
       ev.seeded_gain_sign ? build_jump_system(plant.A, plant.B, -gain.L, plant.W, network.network()) : system;
   ev.seed = point_seed(batch, point);
-  if (batch.trajectories > std::numeric_limits<int>::max())
-    throw InputError("trajectories", "too many paths for a network point");
   const lyapunov::JumpMonteCarlo mc =
       lyapunov::simulate_jump(simulated, plant.W, plant.P0, K, static_cast<int>(batch.trajectories), ev.seed, threads);
   for (const std::int64_t k : ev.record) {

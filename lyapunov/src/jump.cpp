@@ -567,9 +567,12 @@ JumpCritical jump_critical_parameter(const std::function<JumpSystem(double)>& fa
       // Real mu > 1 are the roots t = 1/mu in (0, 1). The list holds every eigenvalue of
       // real part above its smallest; once that is below 1, no root is missing.
       std::vector<double> roots;
+      Eigen::Index best = -1;  // the largest real mu: the smallest root
       for (Eigen::Index k = 0; k < ritz.values.size(); ++k) {
         const std::complex<double> mu = ritz.values(k);
-        if (mu.real() > 1 && std::abs(mu.imag()) <= internal::kRealRoot * std::abs(mu)) roots.push_back(1 / mu.real());
+        if (!(mu.real() > 1) || std::abs(mu.imag()) > internal::kRealRoot * std::abs(mu)) continue;
+        roots.push_back(1 / mu.real());
+        if (best < 0 || mu.real() > ritz.values(best).real()) best = k;
       }
       const bool complete = ritz.values.real().minCoeff() < 1 || ritz.values.size() >= d - 2;
       if (complete || nev >= cap) {
@@ -580,12 +583,7 @@ JumpCritical jump_critical_parameter(const std::function<JumpSystem(double)>& fa
         if (complete && !roots.empty()) {
           // The smallest root's eigenvector X satisfies L(t1) X = X: when it is definite, its
           // Collatz-Wielandt bracket pins rho(t1) = 1 without an Arnoldi run of its own.
-          Eigen::Index best = -1;
-          for (Eigen::Index k = 0; k < ritz.values.size(); ++k)
-            if (std::abs(1 / ritz.values(k).real() - roots.front()) <= 1e-15 * roots.front() &&
-                std::abs(ritz.values(k).imag()) <= internal::kRealRoot * std::abs(ritz.values(k)))
-              best = k;
-          if (best >= 0) {
+          {
             const double t1 = roots.front();
             const Vector x_hat = internal::real_vector(ritz.vectors.col(best));
             Matrix X;
