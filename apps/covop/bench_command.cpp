@@ -337,7 +337,8 @@ void run_bench_analyze(const BenchAnalyzeOptions& o, const GlobalOptions& global
 
   if (o.export_problem) {
     nlohmann::json problem = {{"n", n}, {"seed", o.seed}, {"model", o.model}, {"p", p},
-                              {"A", matrix_to_json(A)}, {"G", matrix_to_json(G)},
+                              {"A", matrix_to_json(A)}, {"B", matrix_to_json(B)},
+                              {"L", matrix_to_json(analysis.gain.L)}, {"G", matrix_to_json(G)},
                               {"covop", {{"critical_p", finite_number(critical_p, "critical_p")},
                                          {"spectral_radius", finite_number(rho, "spectral_radius")}}}};
     if (markov) problem["q"] = q;
@@ -569,7 +570,7 @@ void register_bench(CLI::App& app, GlobalOptions& global) {
   an->add_option("--seed", analyze->seed, "seed of the Philox streams (default 1)");
   an->add_option("--repeat", analyze->repeat, "runs per part; medians are reported (default 3 up to n = 80, 1 above)");
   an->add_option("--export-problem", analyze->export_problem,
-                 "write A, G and covop's results to this JSON file (for tools/scipy_peer.py)");
+                 "write A, B, L, G and covop's results to this JSON file (for tools/scipy_peer.py)");
   an->add_flag("--network", analyze->network,
                "also the two-link loop (both links Bernoulli at p*/4, actuator hold) and its time ratio");
   an->add_flag("--json", global.json, "JSON output");

@@ -554,9 +554,23 @@ JumpCritical jump_critical_parameter(const std::function<JumpSystem(double)>& fa
     }
     const internal::IidPencilSchurProduct product(system_zero.F, *pi_zero, *pi_one);
     if (!product.ok()) return finish(Termination::kNumericalFailure, "the Woodbury system of I - L(0) is singular");
+    // Which eigenvalues mu = 1/t can be crossings: each term is a positive map, so
+    // rho(L(t)) >= pi_i(t) rho(F_i)^2 with pi_i(t) = a_i + b_i t, and rho(L(t)) = 1 needs
+    // a_i + b_i / mu <= 1 / rho(F_i)^2: for b_i > 0, mu >= b_i / (1 / rho(F_i)^2 - a_i).
+    // The run is complete once its smallest real part is below the largest such bound.
+    const Vector w0 = *pi_zero / pi_zero->sum(), w1 = *pi_one / pi_one->sum();
+    double threshold = 1.0;
+    for (int i = 0; i < system_zero.modes(); ++i) {
+      const double a = w0(i), b = w1(i) - a;
+      if (!(b > 0)) continue;
+      const double r = covop::spectral_radius(system_zero.F[i]);
+      if (const double room = 1 / (r * r) - a; room > 0 && std::isfinite(room)) threshold = std::max(threshold, b / room);
+    }
     const Eigen::Index d = product.rows();
     const Eigen::Index cap = std::min<Eigen::Index>(400, d - 3);
-    Eigen::Index nev = std::min<Eigen::Index>(6, cap);
+    // Large loops have many eigenvalues of large real part (about N / 2 for random
+    // plants): widening from a handful would repeat most of the work.
+    Eigen::Index nev = std::min<Eigen::Index>(std::max<Eigen::Index>(6, zero->n() / 2), cap);
     for (;;) {
       const internal::RitzPairs ritz = internal::arnoldi(product, nev, Spectra::SortRule::LargestReal, nullptr,
                                                          options.arnoldi_max_restarts, 1e-10);
@@ -564,45 +578,53 @@ JumpCritical jump_critical_parameter(const std::function<JumpSystem(double)>& fa
         out.summary.operator_applications = product.applications;
         return finish(Termination::kNumericalFailure, "pencil Krylov run: " + ritz.message);
       }
-      // Real mu > 1 are the roots t = 1/mu in (0, 1). The list holds every eigenvalue of
-      // real part above its smallest; once that is below 1, no root is missing.
+      const bool complete = ritz.values.real().minCoeff() < threshold || ritz.values.size() >= d - 2;
+      if (!complete && nev < cap) {
+        nev = std::min(2 * nev, cap);
+        continue;
+      }
+      // Real mu > 1 are the roots t = 1/mu in (0, 1). At a crossing rho(L(t)) = 1 and the
+      // eigenvalue 1 of L(t) has the PSD Perron vector: a root whose eigenvector is
+      // isolated and clearly indefinite belongs to another eigenvalue 1 of L(t) and cannot
+      // change the sign of rho - 1 (kIndefinite), so only the others split [0, 1].
       std::vector<double> roots;
-      Eigen::Index best = -1;  // the largest real mu: the smallest root
+      int real_roots = 0;
       for (Eigen::Index k = 0; k < ritz.values.size(); ++k) {
         const std::complex<double> mu = ritz.values(k);
         if (!(mu.real() > 1) || std::abs(mu.imag()) > internal::kRealRoot * std::abs(mu)) continue;
-        roots.push_back(1 / mu.real());
-        if (best < 0 || mu.real() > ritz.values(best).real()) best = k;
-      }
-      const bool complete = ritz.values.real().minCoeff() < 1 || ritz.values.size() >= d - 2;
-      if (complete || nev >= cap) {
-        std::sort(roots.begin(), roots.end());
-        out.candidates = roots;
-        if (!complete) out.summary.message = "the pencil's eigenvalues above 1 may be incomplete (widening capped)";
-        complete_roots = complete;
-        if (complete && !roots.empty()) {
-          // The smallest root's eigenvector X satisfies L(t1) X = X: when it is definite, its
-          // Collatz-Wielandt bracket pins rho(t1) = 1 without an Arnoldi run of its own.
-          {
-            const double t1 = roots.front();
-            const Vector x_hat = internal::real_vector(ritz.vectors.col(best));
-            Matrix X;
-            smat(x_hat.data(), zero->n(), X);
-            X = product.basis() * X * product.basis().transpose();  // back to the original basis
-            const Vector x = svec(X);
-            const IidJumpOperator at_root(system_zero.F, (1 - t1) * *pi_zero + t1 * *pi_one);
-            const Vector tx = svec(at_root.apply(X));
-            if (const auto bracket = internal::cone_bracket(x.data(), tx.data(), zero->n(), 1);
-                bracket && std::abs(bracket->first - 1) <= internal::kRootResidual &&
-                std::abs(bracket->second - 1) <= internal::kRootResidual)
-              known[t1] = 0.5 * (bracket->first + bracket->second);
-            else
-              warm_start = X;  // rho(t1) is then computed, from this start
-          }
+        ++real_roots;
+        const double t = 1 / mu.real();
+        const Vector x_hat = internal::real_vector(ritz.vectors.col(k));
+        Matrix X;
+        smat(x_hat.data(), zero->n(), X);
+        bool isolated = true;
+        for (Eigen::Index j = 0; j < ritz.values.size() && isolated; ++j)
+          if (j != k && std::abs(ritz.values(j) - mu) <= internal::kIsolatedEigenvalue * std::abs(mu)) isolated = false;
+        if (isolated && !internal::nearly_semidefinite(X)) continue;
+        if (roots.empty() || t < roots.front()) {
+          // The smallest crossing's eigenvector X satisfies L(t) X = X: when it is
+          // definite, its Collatz-Wielandt bracket pins rho(t) = 1 without an Arnoldi run.
+          X = product.basis() * X * product.basis().transpose();  // back to the original basis
+          const Vector x = svec(X);
+          const IidJumpOperator at_root(system_zero.F, (1 - t) * *pi_zero + t * *pi_one);
+          const Vector tx = svec(at_root.apply(X));
+          if (const auto bracket = internal::cone_bracket(x.data(), tx.data(), zero->n(), 1);
+              bracket && std::abs(bracket->first - 1) <= internal::kRootResidual &&
+              std::abs(bracket->second - 1) <= internal::kRootResidual)
+            known[t] = 0.5 * (bracket->first + bracket->second);
+          else
+            warm_start = X;  // rho(t) is then computed, from this start
         }
-        break;
+        roots.push_back(t);
       }
-      nev = std::min(2 * nev, cap);
+      std::sort(roots.begin(), roots.end());
+      out.candidates = roots;
+      complete_roots = complete;
+      out.summary.message = std::to_string(ritz.values.size()) + " eigenvalues of the pencil, " +
+                            std::to_string(real_roots) + " real in (0, 1), " + std::to_string(roots.size()) +
+                            " with a PSD eigenvector";
+      if (!complete) out.summary.message += "; the pencil's eigenvalues above 1 may be incomplete (widening capped)";
+      break;
     }
     out.summary.operator_applications = product.applications;
     out.summary.stein_solves = product.stein_solves();

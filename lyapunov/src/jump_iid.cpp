@@ -141,6 +141,10 @@ IidResolvent::IidResolvent(const IidJumpOperator& op) : op_(op), stein_(op.mean(
       }
   }
   const Eigen::Index R = static_cast<Eigen::Index>(unknowns_.size());
+  if (R == 0) {  // no spread: the Stein solve alone is the resolvent
+    ok_ = true;
+    return;
+  }
   Matrix K = Matrix::Identity(R, R);
   for (Eigen::Index col = 0; col < R; ++col) {
     const Unknown& u = unknowns_[col];
@@ -241,6 +245,10 @@ IidPencilSchurProduct::IidPencilSchurProduct(const std::vector<Matrix>& F, const
       }
   }
   const Eigen::Index R = static_cast<Eigen::Index>(unknowns_.size());
+  if (R == 0) {  // L(0) has no spread (one mode at t = 0): (I - L(0))^{-1} is the Stein solve
+    ok_ = true;
+    return;
+  }
   Matrix K = Matrix::Identity(R, R);
   for (Eigen::Index col = 0; col < R; ++col)
     for (Eigen::Index row = 0; row < R; ++row) {

@@ -26,6 +26,26 @@ constexpr double kRootResidual = 1e-10;
 /// sqrt(eps) apart in the complex plane).
 constexpr double kRealRoot = 1e-7;
 
+/// A pencil eigenvector X (a symmetric matrix) counts as indefinite when lambda_min(X) <
+/// -this * max |lambda(X)| (sign chosen by the trace): far beyond a Ritz vector's error for
+/// a PSD Perron vector. At a root t of the pencil 1 is an eigenvalue of the positive map
+/// L(t); when rho(L(t)) = 1 its eigenvector is the Perron vector, which is PSD, so a root
+/// with an isolated, clearly indefinite eigenvector is no crossing of rho = 1.
+constexpr double kIndefinite = 1e-6;
+
+/// A Ritz value counts as isolated when no other is within this relative distance: only
+/// an isolated eigenvalue's vector is judged (a multiple one's are arbitrary combinations).
+constexpr double kIsolatedEigenvalue = 1e-6;
+
+/// Whether a symmetric X is definite up to kIndefinite (either sign, chosen by the trace).
+inline bool nearly_semidefinite(const Matrix& X) {
+  const Vector lambda = Eigen::SelfAdjointEigenSolver<Matrix>(X, Eigen::EigenvaluesOnly).eigenvalues();
+  if (lambda.size() == 0) return false;
+  const double sign = X.trace() >= 0 ? 1.0 : -1.0;
+  const double smallest = sign > 0 ? lambda(0) : -lambda(lambda.size() - 1);
+  return smallest >= -kIndefinite * lambda.cwiseAbs().maxCoeff();
+}
+
 /// One Illinois (modified regula falsi) update of a bracket [lo, hi] of a sign change of f,
 /// given f(mid) = f_mid: the end on f_mid's side moves to mid, and when the same end moves
 /// twice running the other end's value is halved, so the next secant point is pulled

@@ -530,10 +530,6 @@ class PencilProduct {
   mutable Matrix X_, Y_;
 };
 
-/// An eigenvector X (trace-normalized) counts as indefinite when lambda_min(X) < -this *
-/// max |lambda(X)|: far beyond the Ritz vector's error for a PSD Perron vector.
-constexpr double kIndefinite = 1e-6;
-
 struct PencilKrylov {
   bool complete = false;          ///< every real eigenvalue >= 1 of M was resolved
   /// p in (0, 1) with 1 an eigenvalue of T_p: all of them, and those whose eigenvector
@@ -625,16 +621,13 @@ PencilKrylov pencil_krylov(const Matrix& A, const Matrix& G, const CriticalProba
     // At a crossing rho(T_s) = 1 and the eigenvalue 1 of T_s has a PSD (Perron)
     // eigenvector; a clearly indefinite eigenvector belongs to another eigenvalue 1 of
     // T_s with rho(T_s) > 1 (simple eigenvalues assumed; the caller checks the signs).
-    const Vector lambda = Eigen::SelfAdjointEigenSolver<Matrix>(X, Eigen::EigenvaluesOnly).eigenvalues();
     const double sign = X.trace() >= 0 ? 1.0 : -1.0;
-    const double smallest = sign > 0 ? lambda(0) : -lambda(n - 1);
-    const double largest = lambda.cwiseAbs().maxCoeff();
     // A multiple eigenvalue's Ritz vectors are arbitrary combinations (decoupled copies
     // of one subsystem, say): only an isolated eigenvalue is judged by its vector.
     bool isolated = true;
     for (Eigen::Index j = 0; j < ritz.values.size() && isolated; ++j)
-      if (j != k && std::abs(ritz.values(j) - mu) <= 1e-6 * std::abs(mu)) isolated = false;
-    if (isolated && !(smallest >= -kIndefinite * largest)) continue;
+      if (j != k && std::abs(ritz.values(j) - mu) <= internal::kIsolatedEigenvalue * std::abs(mu)) isolated = false;
+    if (isolated && !internal::nearly_semidefinite(X)) continue;
     out.candidates.push_back(s);
     if (!mirrored) out.vectors[s] = sign * x;
     if (const auto bracket = cone_bracket(x.data(), tx.data(), n, 1);

@@ -271,18 +271,18 @@ TEST(JumpSystem, CollapsedIidOperatorIsTheModeCoupledOne) {
 
 // Above the dense limit the critical value of an i.i.d. family comes from the collapsed
 // pencil by Arnoldi (pencil-krylov); the reference is the dense QZ of the same collapsed
-// pencil (666 unknowns), and the admissible set's verdicts by the Lyapunov test X - L(X) = I
-// agree with rho.
+// pencil (435 unknowns) with every real root, and rho at each piece's midpoint. This loop
+// has 7 roots in (0, 1), 6 of them with indefinite eigenvectors (no crossings).
 TEST(JumpSystem, KrylovPencilOfIidFamiliesMatchesTheDenseCollapsedPencil) {
-  const int n = 35;  // N = n + 1: 4 modes x 666 svec unknowns > kJumpDenseMaxDimension
-  const RandomLoop loop = random_lqr_loop(n, 1.08, 35);
-  const double ps = 0.05;
+  const int n = 28;  // N = n + 1: svec(29) = 435 unknowns > kIidDensePencilMaxDimension
+  const RandomLoop loop = random_lqr_loop(n, 1.2, 3);
+  const double ps = 0.02;
   const auto family = [&](double t) {
     return build_jump_system(
         loop.A, loop.B, loop.L, Matrix::Identity(n, n),
         links(SwitchProcess::bernoulli(ps), OnLoss::kZero, SwitchProcess::bernoulli(t), OnLoss::kHold), true);
   };
-  ASSERT_GT(JumpOperator(family(0)).svec_dimension(), kJumpDenseMaxDimension);
+  ASSERT_GT(svec_size(family(0).N()), kIidDensePencilMaxDimension);
   const JumpCritical krylov = jump_critical_parameter(family);
   ASSERT_EQ(krylov.summary.method_used, "pencil-krylov") << krylov.summary.brief();
   ASSERT_TRUE(krylov.certified) << krylov.summary.brief();
@@ -291,23 +291,83 @@ TEST(JumpSystem, KrylovPencilOfIidFamiliesMatchesTheDenseCollapsedPencil) {
   const Matrix M1 = IidJumpOperator(one.F, *iid_mode_distribution(one)).to_dense_svec() - M0;
   const Eigen::GeneralizedEigenSolver<Matrix> qz(Matrix::Identity(M0.rows(), M0.cols()) - M0, M1, false);
   ASSERT_EQ(qz.info(), Eigen::Success);
-  double first = 1;
+  std::vector<double> roots;  // every real root in (0, 1), sorted
   for (Eigen::Index i = 0; i < qz.alphas().size(); ++i) {
     const double beta = qz.betas()(i);
     if (std::abs(beta) < 1e-300 || std::abs(qz.alphas()(i).imag()) > 1e-7 * std::abs(qz.alphas()(i))) continue;
     const double t = qz.alphas()(i).real() / beta;
-    if (t > 0 && t < first) first = t;
+    if (t > 0 && t < 1) roots.push_back(t);
   }
-  ASSERT_LT(first, 1);
-  EXPECT_LE(relative(krylov.critical, first), 1e-10);
-  ASSERT_FALSE(krylov.admissible.empty());
+  std::sort(roots.begin(), roots.end());
+  ASSERT_FALSE(roots.empty());
+  EXPECT_LE(relative(krylov.critical, roots.front()), 1e-10);
+  // Krylov keeps only the roots whose eigenvector is PSD (the others cannot be crossings):
+  // each is a dense root, and this loop has indefinite ones that were dropped.
+  for (const double c : krylov.candidates) {
+    double nearest = 1;
+    for (const double t : roots) nearest = std::min(nearest, std::abs(t - c));
+    EXPECT_LE(nearest, 1e-9 * c) << c;
+  }
+  EXPECT_LT(krylov.candidates.size(), roots.size());
+  // The admissible set from every dense root: pieces between consecutive roots, judged by
+  // rho at their midpoints, stable neighbours merged where rho < 1 at the root between.
+  std::vector<double> points = {0.0};
+  points.insert(points.end(), roots.begin(), roots.end());
+  points.push_back(1.0);
+  std::vector<LossInterval> reference;
+  for (std::size_t i = 0; i + 1 < points.size(); ++i) {
+    if (!(rho(family(0.5 * (points[i] + points[i + 1]))) < 1)) continue;
+    if (!reference.empty() && reference.back().upper == points[i] && rho(family(points[i])) < 1)
+      reference.back().upper = points[i + 1];
+    else
+      reference.push_back(LossInterval{points[i], points[i + 1], false, false});
+  }
+  ASSERT_EQ(krylov.admissible.size(), reference.size());
+  for (std::size_t i = 0; i < reference.size(); ++i) {
+    EXPECT_NEAR(krylov.admissible[i].lower, reference[i].lower, 1e-9) << i;
+    EXPECT_NEAR(krylov.admissible[i].upper, reference[i].upper, 1e-9) << i;
+  }
   EXPECT_EQ(krylov.admissible[0].upper, krylov.critical);
-  // Inside and outside the admissible set, rho agrees with the verdict.
-  for (const double t : {0.5 * krylov.critical, 0.5 * (krylov.critical + 1)}) {
-    bool inside = false;
-    for (const LossInterval& interval : krylov.admissible) inside |= t > interval.lower && t < interval.upper;
-    EXPECT_EQ(rho(family(t)) < 1, inside) << t;
-  }
+}
+
+// Stable at both ends, unstable in the middle (pencil-krylov, so the stable piece after
+// the unstable one is found from the Krylov roots): two modes with i.i.d. probabilities
+// (1 - t, t) whose 2 x 2 blocks are c e1 e2^T and c e2 e1^T on top of a common stable part
+// R. On the block, X11 and X22 feed each other: rho = c^2 sqrt(t (1 - t)), which is 1 at
+// t = (1 -+ sqrt(1 - 4 / c^4)) / 2: with c^2 = 2.5, t = 0.2 and 0.8 exactly. R (rho 0.5)
+// and the cross blocks (|eigenvalues| <= c * 0.5 * 0.5 < 1) add no roots.
+TEST(JumpSystem, KrylovPencilFindsAStablePieceAfterAnUnstableOne) {
+  const int N = 30;  // svec(30) = 465 > kIidDensePencilMaxDimension: the Krylov path
+  const RandomLoop loop = random_lqr_loop(N - 2, 0.5, 7);
+  Matrix R = loop.A;
+  R *= 0.5 / covop::spectral_radius(R);
+  const double c = std::sqrt(2.5);
+  Matrix F0 = Matrix::Zero(N, N), F1 = Matrix::Zero(N, N);
+  F0(0, 1) = c;
+  F1(1, 0) = c;
+  F0.bottomRightCorner(N - 2, N - 2) = R;
+  F1.bottomRightCorner(N - 2, N - 2) = R;
+  const auto family = [&](double t) {
+    JumpSystem s;
+    s.n = N;
+    s.m = 0;
+    s.F = {F0, F1};
+    s.noise = Matrix::Identity(N, N);
+    s.transition = (Matrix(2, 2) << 1 - t, t, 1 - t, t).finished();
+    s.initial = (Vector(2) << 1 - t, t).finished();
+    return s;
+  };
+  const JumpCritical krylov = jump_critical_parameter(family);
+  ASSERT_EQ(krylov.summary.method_used, "pencil-krylov") << krylov.summary.brief();
+  EXPECT_TRUE(krylov.certified) << krylov.summary.brief();
+  ASSERT_EQ(krylov.admissible.size(), 2u) << krylov.summary.brief();
+  EXPECT_NEAR(krylov.critical, 0.2, 1e-10);
+  EXPECT_EQ(krylov.admissible[0].lower, 0.0);
+  EXPECT_TRUE(krylov.admissible[0].lower_closed);
+  EXPECT_NEAR(krylov.admissible[0].upper, 0.2, 1e-10);
+  EXPECT_NEAR(krylov.admissible[1].lower, 0.8, 1e-10);
+  EXPECT_EQ(krylov.admissible[1].upper, 1.0);
+  EXPECT_TRUE(krylov.admissible[1].upper_closed);
 }
 
 /// max over k = 1..steps of |MC mean - exact E||x_k||^2| / its standard error.
@@ -501,4 +561,3 @@ TEST(JumpSystem, TransientMatchesMarkovTransient) {
 
 }  // namespace
 }  // namespace covop::lyapunov
-
