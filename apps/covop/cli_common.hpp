@@ -28,7 +28,7 @@ SpecFile load_spec_with_overrides(const std::string& path, const LossOverrides& 
 /// (inline: the parser fuzzers link batch.cpp without this file's other code).
 inline void refuse_network(const SpecFile& file, const std::string& command) {
   if (file.spec.network)
-    throw InputError("network", "is taken by `covop analyze`, `verify`, `region`, `lyapunov` and `simulate` only in this version; `covop " + command +
+    throw InputError("network", "is taken by `covop analyze`, `verify`, `region`, `lyapunov`, `simulate` and `design` only in this version; `covop " + command +
                                     "` would treat the loop as the paper's (sensor link, zero input): use loss instead");
 }
 

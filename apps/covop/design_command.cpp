@@ -5,6 +5,7 @@
 // Designs a gain, re-verifies it with the exact analysis, and reports the theoretical
 // limits beside it. --write-spec writes the spec with "gain": {"L": ...} (nothing is
 // written when no gain is found; the command still exits 0 and says so).
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <filesystem>
@@ -20,6 +21,7 @@
 #include "covop/core/linalg.hpp"
 #include "covop/design/gain.hpp"
 #include "covop/design/gain_design.hpp"
+#include "covop/design/network_design.hpp"
 #include "progress.hpp"
 
 namespace covop::app {
@@ -39,6 +41,7 @@ struct DesignCommandOptions {
   std::optional<double> margin;
   double cost_factor = 10;
   bool quiet = false;
+  std::optional<std::string> along;  ///< network specs: the loss parameter path of t*
 };
 
 /// How fast A - BL recovers after losses, as a time constant, and whether that is slow
@@ -92,7 +95,9 @@ json optional_number(const std::optional<double>& v) { return v && std::isfinite
 json finite_or_null(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
 
 json result_to_json(const design::DesignResult& r, const SpecFile& file, const std::string& weights_source,
-                    const design::LossChain& loss, const std::optional<std::string>& written) {
+                    const design::LossChain& loss, const std::optional<std::string>& written,
+                    const std::optional<std::string>& along) {
+  const bool network = file.spec.network.has_value();
   const Matrix& plant_A = file.spec.plant.A;
   const double dt = file.spec.plant.dt;
   json out = provenance(file, "design");
@@ -142,8 +147,17 @@ json result_to_json(const design::DesignResult& r, const SpecFile& file, const s
   out["spectral_norm_feasible"] = r.limits.min_norm.feasible;
   out["min_spectral_norm"] = r.limits.min_norm.spectral_norm;
   out["lq_cost"] = optional_number(r.found ? r.lq_cost : std::nullopt);
-  out["loss"] = loss.bernoulli ? json{{"model", "bernoulli"}, {"p", loss.p}}
-                               : json{{"model", "markov"}, {"p", loss.p}, {"q", loss.q}};
+  if (network) {
+    out["loss"] = nullptr;
+    out["network"] = {{"along", along ? json(*along) : json(nullptr)},
+                      {"critical", optional_number(r.found ? r.critical_p_exact : std::nullopt)},
+                      {"operator_spectral_radius", r.found ? json(r.rho) : json(nullptr)},
+                      {"lq_cost", optional_number(r.found ? r.lq_cost : std::nullopt)}};
+  } else {
+    out["loss"] = loss.bernoulli ? json{{"model", "bernoulli"}, {"p", loss.p}}
+                                 : json{{"model", "markov"}, {"p", loss.p}, {"q", loss.q}};
+    out["network"] = nullptr;
+  }
   out["weights_source"] = weights_source;
   json limits = {{"critical_p_upper_bound", r.limits.critical_p_upper_bound},
                  {"critical_p_single_input", optional_number(r.limits.critical_p_single_input)}};
@@ -177,9 +191,11 @@ json result_to_json(const design::DesignResult& r, const SpecFile& file, const s
                     {"starts_tried", r.summary.starts.size()},
                     {"winner", r.summary.winner.empty() ? json(nullptr) : json(r.summary.winner)},
                     {"starts", starts}};
-  out["provenance"] = {{"critical_p_exact", "exact: rho(T_p(L)) = 1 crossing (Bernoulli) / Markov boundary at the spec's q"},
+  out["provenance"] = {{"critical_p_exact", network ? "exact: the critical value along network.along (jump system's pencil, checked on rho)"
+                                                    : "exact: rho(T_p(L)) = 1 crossing (Bernoulli) / Markov boundary at the spec's q"},
                        {"markov_region_area", "exact boundary p_bar(q), adaptive Simpson quadrature in q (absolute tolerance 1e-7)"},
-                       {"lq_cost", "exact: average cost per step, coupled Lyapunov equations"},
+                       {"lq_cost", network ? "exact: average cost per step of the jump system, lim E[x'Qx + u'Ru] with the applied u"
+                                           : "exact: average cost per step, coupled Lyapunov equations"},
                        {"limits.critical_p_upper_bound", "exact bound 1/rho(A)^2"},
                        {"limits.critical_p_single_input", "exact supremum for one input (Elia 2005)"},
                        {"limits.critical_p_riccati", "exact supremum, bracketed by modified Riccati bisection"},
@@ -189,18 +205,24 @@ json result_to_json(const design::DesignResult& r, const SpecFile& file, const s
 }
 
 std::string report(const design::DesignResult& r, const std::string& weights_source, const design::LossChain& loss,
-                   const std::optional<std::string>& written, const Plant& plant) {
+                   const std::optional<std::string>& written, const Plant& plant,
+                   const std::optional<std::string>& along, bool network) {
   std::ostringstream s;
   s << "objective        " << design::to_string(r.objective) << "\n";
-  s << "losses           " << (loss.bernoulli ? "bernoulli p = " + format_number(loss.p)
-                                              : "markov p = " + format_number(loss.p) + ", q = " + format_number(loss.q))
-    << "; LQ weights: " << weights_source << "\n";
+  if (network)
+    s << "losses           network (the exact jump system)" << (along ? "; critical value along " + *along : "")
+      << "; LQ weights: " << weights_source << "\n";
+  else
+    s << "losses           " << (loss.bernoulli ? "bernoulli p = " + format_number(loss.p)
+                                                : "markov p = " + format_number(loss.p) + ", q = " + format_number(loss.q))
+      << "; LQ weights: " << weights_source << "\n";
   if (r.found) {
     s << "gain L           " << format_matrix(r.L) << "\n";
     if (r.critical_p_exact) {
-      s << (loss.bernoulli ? "p* (exact)       " : "p_bar(q) (exact) ") << format_number(*r.critical_p_exact);
+      s << (network ? "t* (exact)       " : loss.bernoulli ? "p* (exact)       " : "p_bar(q) (exact) ")
+        << format_number(*r.critical_p_exact);
       if (r.supremum_fraction && r.supremum)
-        s << " = " << format_number(100 * *r.supremum_fraction, 4) << " % of the limit sup p* = "
+        s << " = " << format_number(100 * *r.supremum_fraction, 4) << " % of the limit " << (network ? "sup t*" : "sup p*") << " = "
           << format_number(*r.supremum) << " (" << r.supremum_source << "; a limit, approached, not a result)";
       s << "\n";
     }
@@ -230,7 +252,9 @@ std::string report(const design::DesignResult& r, const std::string& weights_sou
   } else {
     s << "gain             none: " << r.summary.message << "\n";
   }
-  if (!loss.bernoulli) {
+  if (network) {
+    s << "limits           of the paper's loop (sensor link, zero input), for reference: ";
+  } else if (!loss.bernoulli) {
     // Markov losses: the OFF block (1 - q) A (x) A of the mode-coupled operator alone must be
     // stable, so no q <= 1 - 1/rho(A)^2 is, and the region's area is at most 1/rho(A)^2. The
     // Bernoulli limits below bound the Bernoulli p*, not p_bar(q).
@@ -266,7 +290,7 @@ void run(const DesignCommandOptions& o, const GlobalOptions& global) {
     if (fs::is_directory(target)) throw InputError("--write-spec", "'" + target.string() + "' is a folder");
     check_output_file(*o.write_spec, "--write-spec");
   }
-  const SpecFile file = load_spec_with_overrides(o.spec, o.overrides, "design");
+  const SpecFile file = load_spec_with_overrides(o.spec, o.overrides);
   const Spec& spec = file.spec;
   const Plant& plant = spec.plant;
   const design::ResolvedGain resolved = design::resolve_gain(plant, spec.gain);
@@ -287,9 +311,41 @@ void run(const DesignCommandOptions& o, const GlobalOptions& global) {
   }
   if (n > design::kMaxDesignStates)
     throw InputError("plant.A", "gain design supports n <= " + std::to_string(design::kMaxDesignStates) + " states");
-  problem.loss = design::LossChain::from(spec.loss);
-  if (!(problem.loss.p + problem.loss.q > 0))
-    throw InputError("loss", "p + q must be > 0 for gain design (a chain that never moves has no average cost)");
+  if (o.along && !spec.network)
+    throw InputError("--along", "applies to specs with a network section (a loss parameter path)");
+  std::optional<design::NetworkDesignProblem> network_problem;
+  std::optional<std::string> along;
+  if (spec.network) {
+    design::NetworkDesignProblem& np = network_problem.emplace();
+    np.A = plant.A;
+    np.B = plant.B;
+    np.W = plant.W;
+    np.Q = spec.cost ? spec.cost->Q : problem.Q;
+    np.R = spec.cost ? spec.cost->R : problem.R;
+    if (spec.cost) weights_source = "the spec's cost Q and R";
+    np.network = *spec.network;
+    np.spec_gain = resolved.L;
+    const std::vector<std::string> paths = spec.network->parameter_paths();
+    std::string allowed;
+    for (const std::string& path : paths) allowed += (allowed.empty() ? "" : ", ") + path;
+    if (o.along) {
+      if (std::find(paths.begin(), paths.end(), *o.along) == paths.end())
+        throw InputError("--along", "unknown parameter path '" + *o.along + "' (allowed: " +
+                                        (allowed.empty() ? "none: the links' losses have no scalar parameters" : allowed) + ")");
+      along = *o.along;
+    } else if (!paths.empty()) {
+      along = paths.front();  // the sensor's first parameter when it has one
+    }
+    if (!along && (objective == design::DesignObjective::kMaxLossTolerance ||
+                   objective == design::DesignObjective::kMinCostAtLoss))
+      throw InputError("--along", std::string(design::to_string(objective)) +
+                                      " needs a loss parameter path, and the spec's links have none (chain models)");
+    np.along = along.value_or("");
+  } else {
+    problem.loss = design::LossChain::from(spec.loss);
+    if (!(problem.loss.p + problem.loss.q > 0))
+      throw InputError("loss", "p + q must be > 0 for gain design (a chain that never moves has no average cost)");
+  }
   problem.spec_gain = resolved.L;
 
   design::DesignOptions options;
@@ -305,7 +361,8 @@ void run(const DesignCommandOptions& o, const GlobalOptions& global) {
   {
     ProgressBar bar(o.quiet || global.json);  // erased before the report is printed
     options.progress = [&bar](double fraction) { bar.update(fraction); };
-    result = design::design_gain(problem, options);
+    result = network_problem ? design::design_network_gain(*network_problem, options)
+                             : design::design_gain(problem, options);
     options.progress = nullptr;
   }
 
@@ -317,7 +374,7 @@ void run(const DesignCommandOptions& o, const GlobalOptions& global) {
     json document = json::parse(text.str());
     document["gain"] = {{"L", matrix_to_json(result.L)}};
     // The gain was designed for the losses after --p/--q: the written spec carries them.
-    if (o.overrides.p || o.overrides.q) {
+    if (!spec.network && (o.overrides.p || o.overrides.q)) {
       if (const auto* m = std::get_if<MarkovLoss>(&*spec.loss)) {
         document["loss"] = {{"model", "markov"}, {"p", m->p}, {"q", m->q}};
         if (m->pi0) document["loss"]["pi0"] = *m->pi0;
@@ -335,9 +392,9 @@ void run(const DesignCommandOptions& o, const GlobalOptions& global) {
     std::cerr << "covop design: no gain found; " << *o.write_spec << " not written\n";
   }
   if (global.json)
-    std::cout << result_to_json(result, file, weights_source, problem.loss, written).dump(2) << "\n";
+    std::cout << result_to_json(result, file, weights_source, problem.loss, written, along).dump(2) << "\n";
   else
-    std::cout << report(result, weights_source, problem.loss, written, plant);
+    std::cout << report(result, weights_source, problem.loss, written, plant, along, spec.network.has_value());
 }
 
 }  // namespace
@@ -360,6 +417,9 @@ void register_design(CLI::App& app, GlobalOptions& global) {
                   "optimal intermittent LQ gain)");
   cmd->add_option("--cost-factor", o->cost_factor,
                   "max-loss-tolerance: LQ cost <= factor x the optimal intermittent LQ cost (default 10)");
+  cmd->add_option("--along", o->along,
+                  "network specs: the loss parameter path of t* for max-loss-tolerance and min-cost-at-loss "
+                  "(network.actuator.loss.p, ...; default the spec's first path)");
   cmd->add_flag("--quiet", o->quiet, "no progress bar");
   cmd->add_option("--write-spec", o->write_spec, "write the spec with the designed gain to FILE");
   cmd->add_flag("--json", global.json, "JSON output");

@@ -16,10 +16,16 @@
 #include "covop/lyapunov/markov.hpp"
 #include "covop/lyapunov/operator.hpp"
 #include "covop/lyapunov/stability.hpp"
+#include "design_internal.hpp"
 
 namespace covop::design {
 namespace {
 
+using internal::add_start;
+using internal::deadbeat_gain;
+using internal::optimise_start;
+using internal::to_gain;
+using internal::to_vector;
 using Clock = std::chrono::steady_clock;
 constexpr double kInfinity = std::numeric_limits<double>::infinity();
 
@@ -29,37 +35,12 @@ std::string format_number(double value) {
   return buffer;
 }
 
-Vector to_vector(const Matrix& L) { return Eigen::Map<const Vector>(L.data(), L.size()); }
-Matrix to_gain(const Vector& x, Eigen::Index m, Eigen::Index n) {
-  return Eigen::Map<const Matrix>(x.data(), m, n);
-}
-
-
 /// 1/prod|lambda_u(A)|^2 over the eigenvalues with |lambda| >= 1 (1 when there are none).
 double single_input_limit(const Matrix& A) {
   double product = 1;
   for (const auto& lambda : eigenvalues(A))
     if (std::abs(lambda) >= 1) product *= std::abs(lambda);
   return std::min(1.0, 1 / (product * product));
-}
-
-/// Ackermann's formula for one input: the gain placing every eigenvalue of A - B L at 0,
-/// L = e_n^T C^{-1} A^n with C the controllability matrix. Empty when C is singular.
-Matrix deadbeat_gain(const Matrix& A, const Matrix& B) {
-  const Eigen::Index n = A.rows();
-  if (B.cols() != 1) return {};
-  Matrix C(n, n);
-  Matrix column = B;
-  for (Eigen::Index i = 0; i < n; ++i) {
-    C.col(i) = column;
-    column = A * column;
-  }
-  const Eigen::FullPivLU<Matrix> lu(C);
-  if (!lu.isInvertible()) return {};
-  Matrix power = Matrix::Identity(n, n);
-  for (Eigen::Index i = 0; i < n; ++i) power = power * A;
-  const Matrix last_row = lu.solve(Matrix::Identity(n, n)).row(n - 1);
-  return last_row * power;
 }
 
 /// The region area inside the optimiser: coarser than the reported area (1e-7), which is
@@ -98,30 +79,6 @@ void verify_gain(const DesignProblem& problem, const Matrix& L, DesignResult& ou
   const LqEvaluation ev = evaluate_lq(problem.A, problem.B, problem.Q, problem.R, problem.W, problem.loss, L);
   out.rho = ev.rho;
   out.lq_cost = ev.cost;
-}
-
-void add_start(DesignSummary& summary, std::string name, const Matrix& L, double value) {
-  DesignStart start;
-  start.name = std::move(name);
-  start.initial_gain = L;
-  start.initial_value = value;
-  start.final_gain = L;
-  start.final_value = value;
-  summary.starts.push_back(std::move(start));
-}
-
-/// Runs one NLopt stage on a start, keeping the better of the start and the result.
-void optimise_start(DesignStart& start, const OptimizationProblem& problem, const OptimizationOptions& options,
-                    Eigen::Index m, Eigen::Index n) {
-  const OptimizationResult r = minimize(problem, to_vector(start.final_gain), options);
-  start.evaluations += r.evaluations;
-  start.result += (start.result.empty() ? "" : " + ") + options.algorithm + ": " + r.nlopt_result;
-  const bool improves = r.feasible && (!start.feasible || r.value < start.final_value);
-  if (improves) {
-    start.final_gain = to_gain(r.x, m, n);
-    start.final_value = r.value;
-    start.feasible = true;
-  }
 }
 
 }  // namespace

@@ -695,3 +695,157 @@ JumpCritical jump_critical_parameter(const std::function<JumpSystem(double)>& fa
 }
 
 }  // namespace covop::lyapunov
+
+namespace covop::lyapunov {
+namespace {
+
+/// The eigenvector of the eigenvalue of largest modulus of M, when that eigenvalue is real.
+std::optional<std::pair<double, Vector>> dense_perron(const Matrix& M) {
+  const Eigen::EigenSolver<Matrix> eig(M, /*computeEigenvectors=*/true);
+  if (eig.info() != Eigen::Success) return std::nullopt;
+  Eigen::Index top = 0;
+  eig.eigenvalues().cwiseAbs().maxCoeff(&top);
+  const std::complex<double> lambda = eig.eigenvalues()(top);
+  if (std::abs(lambda.imag()) > internal::kRealRoot * std::max(1.0, std::abs(lambda))) return std::nullopt;
+  return std::make_pair(lambda.real(), Vector(eig.eigenvectors().col(top).real()));
+}
+
+/// Unit norm over the blocks, positive total trace.
+void normalize_blocks(std::vector<Matrix>& blocks) {
+  double norm = 0, trace = 0;
+  for (Matrix& X : blocks) {
+    X = symmetrize(X);
+    norm += X.squaredNorm();
+    trace += X.trace();
+  }
+  norm = std::sqrt(norm);
+  if (!(norm > 0)) return;
+  const double scale = trace < 0 ? -1 / norm : 1 / norm;
+  for (Matrix& X : blocks) X *= scale;
+}
+
+std::vector<Matrix> blocks_of(const Vector& v, int N, int modes) {
+  std::vector<Matrix> out(static_cast<std::size_t>(modes));
+  const int size = svec_size(N);
+  for (int j = 0; j < modes; ++j) smat(v.data() + static_cast<Eigen::Index>(j) * size, N, out[j]);
+  return out;
+}
+
+Vector stacked_svec(const std::vector<Matrix>& blocks) {
+  const int N = static_cast<int>(blocks.front().rows()), size = svec_size(N);
+  Vector v(static_cast<Eigen::Index>(size) * static_cast<Eigen::Index>(blocks.size()));
+  for (std::size_t j = 0; j < blocks.size(); ++j) v.segment(static_cast<Eigen::Index>(j) * size, size) = svec(blocks[j]);
+  return v;
+}
+
+}  // namespace
+
+JumpPerronPair jump_perron_pair(const JumpSystem& system) {
+  JumpPerronPair out;
+  const int N = system.N(), k = system.modes();
+  if (const std::optional<Vector> pi = iid_mode_distribution(system)) {
+    const IidJumpOperator op(system.F, *pi);
+    std::vector<Matrix> Ft;
+    for (const Matrix& F : system.F) Ft.push_back(F.transpose());
+    const IidJumpOperator adjoint(Ft, *pi);
+    Matrix V, U;
+    double rho = 0;
+    if (svec_size(N) <= kJumpPerronDenseDimension) {
+      out.method = "dense (collapsed operator)";
+      const Matrix M = op.to_dense_svec();
+      const auto right = dense_perron(M), left = dense_perron(M.transpose());
+      if (!right || !left) {
+        out.message = "the top eigenvalue of the collapsed operator is not real, or the eigensolve failed";
+        return out;
+      }
+      rho = right->first;
+      V = smat(right->second, N);
+      U = smat(left->second, N);
+    } else {
+      out.method = "arnoldi (collapsed operator and its adjoint)";
+      SpectralRadiusOptions options;
+      options.dense_max_n = 0;
+      const SpectralRadius r = internal::iid_spectral_radius(op, options, nullptr, &V);
+      const SpectralRadius l = internal::iid_spectral_radius(adjoint, options, nullptr, &U);
+      if (!r.summary.converged() || !l.summary.converged() || V.size() == 0 || U.size() == 0) {
+        out.message = "Arnoldi on the collapsed operator: " + r.summary.brief() + "; on its adjoint: " + l.summary.brief();
+        return out;
+      }
+      rho = r.value;
+    }
+    if (!(rho > 0)) {
+      out.message = "rho = 0: no Perron direction";
+      return out;
+    }
+    const Vector w = *pi / pi->sum();
+    for (int j = 0; j < k; ++j) {
+      out.right.push_back(w(j) * V);
+      out.left.push_back(system.F[j].transpose() * U * system.F[j] / rho);
+    }
+    out.rho = rho;
+  } else {
+    out.method = "dense (mode-coupled operator)";
+    const JumpOperator op(system);
+    if (op.svec_dimension() > kJumpDenseMaxDimension) {
+      out.message = "above the dense limit of " + std::to_string(kJumpDenseMaxDimension) +
+                    " unknowns and the modes are not i.i.d.: no Perron pair";
+      return out;
+    }
+    const Matrix M = op.to_dense_svec();
+    const auto right = dense_perron(M), left = dense_perron(M.transpose());
+    if (!right || !left) {
+      out.message = "the top eigenvalue is not real, or the eigensolve failed";
+      return out;
+    }
+    out.rho = right->first;
+    out.right = blocks_of(right->second, N, k);
+    out.left = blocks_of(left->second, N, k);
+  }
+  normalize_blocks(out.right);
+  normalize_blocks(out.left);
+  for (int j = 0; j < k; ++j) out.inner += (out.left[j] * out.right[j]).trace();
+  out.converged = std::isfinite(out.inner);
+  return out;
+}
+
+std::optional<std::vector<Matrix>> jump_adjoint_solve(const JumpSystem& system, const std::vector<Matrix>& C) {
+  const int N = system.N(), k = system.modes();
+  if (static_cast<int>(C.size()) != k) throw std::invalid_argument("jump_adjoint_solve: one block of C per mode");
+  for (const Matrix& c : C)
+    if (c.rows() != N || c.cols() != N) throw std::invalid_argument("jump_adjoint_solve: every block of C must be N x N");
+  std::vector<Matrix> Y;
+  if (const std::optional<Vector> pi = iid_mode_distribution(system)) {
+    std::vector<Matrix> Ft;
+    for (const Matrix& F : system.F) Ft.push_back(F.transpose());
+    const IidJumpOperator adjoint(Ft, *pi);
+    const Vector w = *pi / pi->sum();
+    Matrix Cbar = Matrix::Zero(N, N);
+    for (int i = 0; i < k; ++i) Cbar += w(i) * C[i];
+    Matrix Ybar;
+    if (adjoint.low_rank() <= kIidMaxLowRank) {
+      const internal::IidResolvent resolvent(adjoint);
+      if (!resolvent.ok()) return std::nullopt;
+      Ybar = resolvent.solve(symmetrize(Cbar));
+    } else if (svec_size(N) <= kJumpDenseMaxDimension) {
+      const Matrix M = adjoint.to_dense_svec();
+      const Vector y = (Matrix::Identity(M.rows(), M.cols()) - M).partialPivLu().solve(svec(symmetrize(Cbar)));
+      Ybar = smat(y, N);
+    } else {
+      return std::nullopt;
+    }
+    for (int i = 0; i < k; ++i) Y.push_back(symmetrize(Matrix(system.F[i].transpose() * Ybar * system.F[i] + C[i])));
+  } else {
+    const JumpOperator op(system);
+    if (op.svec_dimension() > kJumpDenseMaxDimension) return std::nullopt;
+    const Matrix M = op.to_dense_svec();
+    std::vector<Matrix> Cs;
+    for (const Matrix& c : C) Cs.push_back(symmetrize(c));
+    const Vector y = (Matrix::Identity(M.rows(), M.cols()) - M.transpose()).partialPivLu().solve(stacked_svec(Cs));
+    Y = blocks_of(y, N, k);
+  }
+  for (const Matrix& y : Y)
+    if (!y.allFinite()) return std::nullopt;
+  return Y;
+}
+
+}  // namespace covop::lyapunov

@@ -735,14 +735,50 @@ TEST_F(CliNetwork, SimulateAgreesWithTheExactTransient) {
   }
 }
 
-// The commands that do not take the network section yet refuse it (exit 2, field
-// "network") instead of analysing the paper's loop in its place; loss and network together
-// are refused by the parser.
+// design on the network: the most loss-tolerant usable gain along the actuator's p for the
+// pendulum with actuator hold tolerates more than the LQR gain's public 0.151276420593 and
+// at most 1/rho(A)^2 = 1/1.44 (the modes that lose the actuator's packet grow like
+// rho(A)^2 whatever the gain); analyze on the written spec finds the same t* and cost (the
+// same library computations on the gain after its JSON round trip). A bad --along is
+// refused naming it, and nothing is written.
+TEST_F(CliNetwork, DesignAlongTheActuatorsLossProbability) {
+  const std::string spec = WriteSpec("pendulum-hold.json", R"({
+    "plant": {"A": [[1.2, 1.0], [0.0, 1.1]], "B": [[0.0], [1.0]]},
+    "gain": {"lqr": {"Q": [[1, 0], [0, 1]], "R": [[1]]}},
+    "network": {"actuator": {"loss": {"model": "bernoulli", "p": 0.05}, "on_loss": "hold"}}})");
+  const std::string written = (work_ / "designed.json").string();
+  const json d = RunJson({"design", spec, "--objective", "max-loss-tolerance", "--along", "network.actuator.loss.p",
+                          "--json", "--write-spec", written, "--quiet"});
+  ASSERT_EQ(d["found"], true) << d.dump(2);
+  EXPECT_EQ(d["network"]["along"], "network.actuator.loss.p");
+  EXPECT_TRUE(d["loss"].is_null());
+  const double t = d["critical_p_exact"].get<double>();
+  EXPECT_EQ(d["network"]["critical"].get<double>(), t);
+  EXPECT_GT(t, 1.05 * 0.151276420593);
+  EXPECT_LE(t, 1 / 1.44);
+  EXPECT_DOUBLE_EQ(d["supremum"]["value"].get<double>(), 1 / 1.44);
+  const json a = RunJson({"analyze", written, "--json"});
+  EXPECT_NEAR(a["network"]["critical"]["network.actuator.loss.p"]["value"].get<double>(), t, 1e-12 * t);
+  EXPECT_NEAR(a["network"]["lq_cost"].get<double>(), d["lq_cost"].get<double>(), 1e-12 * d["lq_cost"].get<double>());
+  const std::string never = (work_ / "never.json").string();
+  const RunResult bad = Run({"design", spec, "--objective", "max-loss-tolerance", "--along", "network.actuator.loss.q",
+                             "--write-spec", never});
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.err.find("--along"), std::string::npos) << bad.err;
+  EXPECT_FALSE(fs::exists(never));
+  const RunResult paper = Run({"design", COVOP_EXAMPLES_DIR "/pendulum-2x2.json", "--along", "network.sensor.loss.p"});
+  EXPECT_EQ(paper.exit_code, 2);
+  EXPECT_NE(paper.err.find("--along"), std::string::npos) << paper.err;
+}
+
+// The commands that do not take the network section refuse it (exit 2, field "network")
+// instead of analysing the paper's loop in its place (curves: the paper's scalar
+// finite-capacity curves); loss and network together are refused by the parser.
 TEST_F(CliNetwork, OtherCommandsRefuseTheNetworkSection) {
   const std::string spec = WriteSpec("net.json", R"({"plant": {"A": 2, "B": 1},
     "network": {"sensor": {"loss": {"model": "bernoulli", "p": 0.1}}}})");
   for (const std::vector<std::string>& args :
-       {std::vector<std::string>{"design", spec}}) {
+       {std::vector<std::string>{"curves", spec}}) {
     const RunResult r = Run(args);
     EXPECT_EQ(r.exit_code, 2) << args[0] << ": " << r.err;
     EXPECT_NE(r.err.find("network"), std::string::npos) << args[0] << ": " << r.err;

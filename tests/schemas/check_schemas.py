@@ -66,6 +66,7 @@ COMMANDS = [
     Command("region pendulum-2x2 --model markov --grid 20", ["region", "{examples}/pendulum-2x2.json", "--model", "markov", "--grid", "20", "--out", "{scratch}/region-pendulum", "--json"], "region.schema.json"),
     Command("simulate network (actuator hold) --trajectories 2000", ["simulate", "{scratch}/specs/network.json", "--trajectories", "2000", "--steps", "50", "--out", "{scratch}/sim-network", "--json"], "simulate.schema.json",
             (("{scratch}/sim-network/simulate.json", "simulate.schema.json"),)),
+    Command("design network (actuator hold) max-loss-tolerance", ["design", "{scratch}/specs/network.json", "--objective", "max-loss-tolerance", "--along", "network.sensor.loss.p", "--max-evaluations", "40", "--json"], "design.schema.json"),
     Command("lyapunov network (actuator hold)", ["lyapunov", "{scratch}/specs/network.json", "--json"], "lyapunov.schema.json"),
     Command("region network (two links) --grid 8", ["region", "{scratch}/specs/network.json", "--grid", "8", "--threads", "2", "--out", "{scratch}/region-network", "--json"], "region.schema.json",
             (("{scratch}/region-network/region.json", "region.schema.json"),)),

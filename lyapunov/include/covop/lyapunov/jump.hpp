@@ -153,6 +153,34 @@ FourthMomentGrowth jump_fourth_moment_growth(const JumpSystem& system);
 std::optional<double> jump_lq_cost(const JumpSystem& system, const JumpSteadyState& steady, const Matrix& Q,
                                    const Matrix& R);
 
+/// The right and left Perron eigenvectors of the jump operator, for derivatives:
+///     J(V) = rho V,   J*(U) = rho U,   J*(U)_i = F_i^T (sum_j P_ij U_j) F_i
+/// (J* the adjoint under <U, Q> = sum_j tr(U_j Q_j)); then for a simple Perron root
+///     d rho = <U, dJ(V)> / <U, V>,   <U, dJ(V)> = sum_ij dP_ij <U_j, F_i V_i F_i^T>
+///                                                + 2 sum_i <dF_i, (sum_j P_ij U_j) F_i V_i>.
+/// i.i.d. modes: from the collapsed operator L and its adjoint L*(Y) = sum_i pi_i F_i^T Y F_i
+/// (V_j = pi_j V_L, U_j = F_j^T U_L F_j / rho): dense up to kJumpPerronDenseDimension svec
+/// unknowns, Arnoldi above. Otherwise the dense svec form of J (and its transpose, the
+/// adjoint: svec is an isometry) up to kJumpDenseMaxDimension unknowns; `converged` false
+/// above, with `message` saying so, and when the top eigenvalue is not real.
+struct JumpPerronPair {
+  bool converged = false;
+  double rho = 0;
+  std::vector<Matrix> right, left;  ///< V_j and U_j per mode, PSD up to rounding, positive traces
+  double inner = 0;                 ///< <U, V> = sum_j tr(U_j V_j)
+  std::string method, message;
+};
+inline constexpr int kJumpPerronDenseDimension = 300;
+JumpPerronPair jump_perron_pair(const JumpSystem& system);
+
+/// The adjoint steady-state equation Y = J*(Y) + C (one N x N block per mode): with X the
+/// steady state and a cost <C, X>, the cost's derivative along a change of the mode
+/// matrices is <dC, X> + <Y, dJ(X)> (gradients of the LQ cost). i.i.d. modes: the collapsed
+/// adjoint's Woodbury solve (Y_i = F_i^T Ybar F_i + C_i, Ybar = L*(Ybar) + sum_i pi_i C_i);
+/// otherwise the dense svec system up to kJumpDenseMaxDimension unknowns. nullopt where
+/// neither applies or the solve is not finite (rho >= 1 has no solution).
+std::optional<std::vector<Matrix>> jump_adjoint_solve(const JumpSystem& system, const std::vector<Matrix>& C);
+
 /// The critical value of a scalar loss parameter t in [0, 1] of which the jump system is
 /// an affine function (a loss probability of one link, a transition probability, ...):
 ///     t* = sup{t' : rho(J(t)) < 1 for every t in [0, t')},
