@@ -9,6 +9,7 @@
 #include <stdexcept>
 #include <thread>
 
+#include "covop/core/network.hpp"
 #include "covop/core/random.hpp"
 #include "covop/core/statistics.hpp"
 
@@ -23,7 +24,7 @@ struct ScalarOps {
   State initial() const { return m.s0; }
   State forcing(int i) const { return m.b[i]; }
   void apply(int i, State& y) const { y *= m.a[i]; }
-  static double value(const State& y) { return y; }
+  double value(const State& y) const { return y; }
 };
 
 /// (P, Delta^2) of the vector model, an affine state: only the operations the
@@ -56,7 +57,71 @@ struct VectorOps {
     }
     y.P = std::move(next);
   }
-  static double value(const State& y) { return y.P.trace(); }
+  double value(const State& y) const { return y.P.trace(); }
+};
+
+/// The jump system's conditional second moment of z given the modes (network.hpp):
+/// Z+ = F_i Z F_i^T + E W E^T, Z_0 = diag(P0, 0); the value is the trace of the plant block.
+struct JumpOps {
+  const JumpSystem& s;
+  Matrix Z0;
+  using State = Matrix;
+  State initial() const { return Z0; }
+  State forcing(int) const { return s.noise; }
+  void apply(int i, State& y) const { y = s.F[i] * y * s.F[i].transpose(); }
+  double value(const State& y) const { return y.topLeftCorner(s.n, s.n).trace(); }
+};
+
+/// The paper's two-state loss chain as the estimators' mode chain.
+struct TwoStateChain {
+  const SwitchChain& c;
+  int modes() const { return 2; }
+  double transition(int i, int j) const { return c.transition(i, j); }
+  double initial(int s) const { return c.initial(s); }
+  int next(int i, double u) const { return c.next(i, u); }
+  int first(double u) const { return c.first(u); }
+  /// P(mode_m = s) for m = 0..steps.
+  std::vector<std::vector<double>> marginals(std::int64_t steps) const {
+    const std::vector<double> off = off_marginals(c, steps);
+    std::vector<std::vector<double>> out;
+    for (const double o : off) out.push_back({1.0 - o, o});
+    return out;
+  }
+};
+
+/// The jump system's mode chain: draws by the cumulative rows (as lyapunov::simulate_jump).
+struct JumpChain {
+  const JumpSystem& s;
+  Matrix cumulative;
+  Vector initial_cumulative;
+  explicit JumpChain(const JumpSystem& system) : s(system) {
+    const int k = s.modes();
+    cumulative = s.transition;
+    for (int i = 0; i < k; ++i)
+      for (int j = 1; j < k; ++j) cumulative(i, j) += cumulative(i, j - 1);
+    initial_cumulative = s.initial;
+    for (int j = 1; j < k; ++j) initial_cumulative(j) += initial_cumulative(j - 1);
+  }
+  int modes() const { return s.modes(); }
+  double transition(int i, int j) const { return s.transition(i, j); }
+  double initial(int j) const { return s.initial(j); }
+  template <class Row>
+  int draw(const Row& row, double u) const {
+    int j = 0;
+    while (j + 1 < modes() && u > row(j)) ++j;
+    return j;
+  }
+  int next(int i, double u) const { return draw(cumulative.row(i), u); }
+  int first(double u) const { return draw(initial_cumulative, u); }
+  std::vector<std::vector<double>> marginals(std::int64_t steps) const {
+    std::vector<std::vector<double>> out;
+    Vector mu = s.initial;
+    for (std::int64_t m = 0; m <= steps; ++m) {
+      out.emplace_back(mu.data(), mu.data() + mu.size());
+      mu = (mu.transpose() * s.transition).transpose();
+    }
+    return out;
+  }
 };
 
 std::int64_t last_step(const SwitchSampling& s) { return s.record_steps.back(); }
@@ -99,8 +164,8 @@ void finish(SwitchEstimate& e) {
   }
 }
 
-template <class Ops>
-SwitchEstimate conditional(const Ops& ops, const SwitchChain& chain, const SwitchSampling& sampling) {
+template <class Ops, class Chain>
+SwitchEstimate conditional(const Ops& ops, const Chain& chain, const SwitchSampling& sampling) {
   sampling.validate();
   const auto start = std::chrono::steady_clock::now();
   SwitchEstimate e;
@@ -118,7 +183,7 @@ SwitchEstimate conditional(const Ops& ops, const SwitchChain& chain, const Switc
       mode = k == 0 ? chain.first(u) : chain.next(mode, u);
       ops.apply(mode, y);
       y += ops.forcing(mode);
-      while (r < e.steps.size() && e.steps[r] == k + 1) e.samples[r++][path] = Ops::value(y);
+      while (r < e.steps.size() && e.steps[r] == k + 1) e.samples[r++][path] = ops.value(y);
     }
   });
   finish(e);
@@ -132,8 +197,8 @@ struct ChainProposal {
   double initial(int s) const { return proposal.initial(s); }
   int first(double u) const { return proposal.first(u); }
   /// Draws the next mode, applies it to the segment state and returns log(T / T~).
-  template <class Ops>
-  int step(const Ops& ops, const SwitchChain& chain, int mode, typename Ops::State& segment, double u,
+  template <class Ops, class Chain>
+  int step(const Ops& ops, const Chain& chain, int mode, typename Ops::State& segment, double u,
            double& log_ratio) const {
     const int next = proposal.next(mode, u);
     // The proposal drew this transition, so its probability is positive.
@@ -148,7 +213,7 @@ struct ValueProposal {
   const ValueTilt& tilt;
   double initial(int s) const { return tilt.initial[s]; }
   int first(double u) const { return u < tilt.initial[1] ? 1 : 0; }
-  int step(const VectorOps& ops, const SwitchChain& chain, int mode, VectorState& segment, double u,
+  int step(const VectorOps& ops, const TwoStateChain& chain, int mode, VectorState& segment, double u,
            double& log_ratio) const {
     std::array<VectorState, 2> image = {segment, segment};
     std::array<double, 2> mass{};
@@ -173,8 +238,53 @@ struct ValueProposal {
   }
 };
 
-template <class Ops, class Proposal>
-SwitchEstimate importance(const Ops& ops, const SwitchChain& chain, const Proposal& proposal,
+/// The value proposal over a jump system's modes (JumpValueTilt): the next mode j with
+/// probability proportional to P_ij <G_j, Y>, G_j = F_j^T Z_j F_j (= <Z_j, F_j Y F_j^T>,
+/// precomputed so that only the drawn mode is applied to Y).
+struct JumpValueProposal {
+  const JumpValueTilt& tilt;
+  std::vector<Matrix> G;
+  Vector initial_cumulative;
+  JumpValueProposal(const JumpValueTilt& t, const JumpSystem& s) : tilt(t) {
+    for (int j = 0; j < s.modes(); ++j) G.push_back(s.F[j].transpose() * t.value[j] * s.F[j]);
+    initial_cumulative = t.initial;
+    for (Eigen::Index j = 1; j < initial_cumulative.size(); ++j) initial_cumulative(j) += initial_cumulative(j - 1);
+  }
+  double initial(int s) const { return tilt.initial(s); }
+  int first(double u) const {
+    int j = 0;
+    while (j + 1 < initial_cumulative.size() && u > initial_cumulative(j)) ++j;
+    return j;
+  }
+  int step(const JumpOps& ops, const JumpChain& chain, int mode, Matrix& segment, double u, double& log_ratio) const {
+    const int k = chain.modes();
+    std::vector<double> mass(static_cast<std::size_t>(k), 0.0);
+    double total = 0;
+    for (int j = 0; j < k; ++j) {
+      const double t = chain.transition(mode, j);
+      if (t == 0.0) continue;
+      const double g = std::max(0.0, G[j].cwiseProduct(segment).sum());
+      mass[j] = t * (std::isfinite(g) ? g : 0.0);
+      total += mass[j];
+    }
+    int next;
+    if (!(total > 0) || !std::isfinite(total)) {
+      next = chain.next(mode, u);  // nothing to steer by: the chain's own row
+      log_ratio = 0.0;
+    } else {
+      next = 0;
+      double cumulative = mass[0] / total;
+      while (next + 1 < k && (u > cumulative || mass[next] == 0.0)) cumulative += mass[++next] / total;
+      while (mass[next] == 0.0 && next > 0) --next;  // u at the very top: the last move of positive mass
+      log_ratio = std::log(chain.transition(mode, next) * total / mass[next]);
+    }
+    ops.apply(next, segment);
+    return next;
+  }
+};
+
+template <class Ops, class Chain, class Proposal>
+SwitchEstimate importance(const Ops& ops, const Chain& chain, const Proposal& proposal,
                           const SwitchSampling& sampling, std::string tilt) {
   sampling.validate();
   const auto start = std::chrono::steady_clock::now();
@@ -185,18 +295,19 @@ SwitchEstimate importance(const Ops& ops, const SwitchChain& chain, const Propos
   e.samples.assign(e.steps.size(), std::vector<double>(sampling.paths));
   const std::int64_t K = last_step(sampling);
   // r_m(s) = pi_m(s) / q~(s): the start of a segment beginning at time m.
-  const std::vector<double> off = off_marginals(chain, K);
-  for (int s = 0; s < 2; ++s)
+  const std::vector<std::vector<double>> marginal = chain.marginals(K);
+  for (int s = 0; s < chain.modes(); ++s)
     if (proposal.initial(s) <= 0)
-      throw std::invalid_argument("importance_estimate: the proposal must start in both states");
-  auto ratio = [&](std::int64_t m, int s) {
-    return (s ? off[m] : 1.0 - off[m]) / proposal.initial(s);
-  };
+      throw std::invalid_argument("importance_estimate: the proposal must start in every state");
+  auto ratio = [&](std::int64_t m, int s) { return marginal[m][s] / proposal.initial(s); };
   // A chain started in its stationary law (Bernoulli, or Markov from pi): the marginals are
   // constant up to rounding (1e-12 relative: a bias far below any Monte Carlo error).
+  double largest = 0;
+  for (const double v : marginal[0]) largest = std::max(largest, v);
   bool stationary = true;
   for (std::int64_t m = 1; m <= K && stationary; ++m)
-    stationary = std::abs(off[m] - off[0]) <= 1e-12 * std::max(off[0], 1.0 - off[0]);
+    for (int s = 0; s < chain.modes() && stationary; ++s)
+      stationary = std::abs(marginal[m][s] - marginal[0][s]) <= 1e-12 * largest;
   for_each_path(sampling, [&](std::int64_t path) {
     const PhiloxStream rng(sampling.seed, static_cast<std::uint64_t>(path));
     std::vector<double> h(K + 1, 0.0), init(K + 1, 0.0);
@@ -207,8 +318,8 @@ SwitchEstimate importance(const Ops& ops, const SwitchChain& chain, const Propos
     double log_w = 0.0;  // log of the transitions' likelihood ratio so far (w'_L)
     typename Ops::State segment, from_start = ops.initial();
     double log_segment = 0.0, log_from_start = 0.0;
-    auto normalise = [](typename Ops::State& y, double& log_scale) {
-      const double v = Ops::value(y);
+    auto normalise = [&ops](typename Ops::State& y, double& log_scale) {
+      const double v = ops.value(y);
       if (v > 0 && std::isfinite(v)) {
         y /= v;
         log_scale += std::log(v);
@@ -227,10 +338,10 @@ SwitchEstimate importance(const Ops& ops, const SwitchChain& chain, const Propos
         log_w += log_ratio;
       }
       normalise(segment, log_segment);
-      h[L] = std::exp(log_w + log_segment) * Ops::value(segment);
+      h[L] = std::exp(log_w + log_segment) * ops.value(segment);
       ops.apply(mode, from_start);  // prod_{j < L} a_{gamma_j} applied to s_0 (P_0)
       normalise(from_start, log_from_start);
-      init[L] = std::exp(log_w + log_from_start) * Ops::value(from_start);
+      init[L] = std::exp(log_w + log_from_start) * ops.value(from_start);
     }
     if (stationary) {
       // Constant segment-start ratios: sum_L ratio h[L] is a prefix sum, O(K) for all steps.
@@ -260,7 +371,7 @@ SwitchEstimate importance(const Ops& ops, const SwitchChain& chain, const Propos
 template <class Ops>
 void enumerate(const Ops& ops, const SwitchChain& chain, int depth, int steps, int mode,
                double probability, const typename Ops::State& y, std::vector<double>& out) {
-  out[depth] += probability * Ops::value(y);
+  out[depth] += probability * ops.value(y);
   if (depth == steps) return;
   for (int next = 0; next < 2; ++next) {
     const double p = depth == 0 ? chain.initial(next) : chain.transition(mode, next);
@@ -301,21 +412,21 @@ std::vector<double> off_marginals(const SwitchChain& chain, std::int64_t steps) 
 
 SwitchEstimate conditional_estimate(const ScalarModeModel& model, const SwitchChain& chain,
                                     const SwitchSampling& sampling) {
-  return conditional(ScalarOps{model}, chain, sampling);
+  return conditional(ScalarOps{model}, TwoStateChain{chain}, sampling);
 }
 SwitchEstimate conditional_estimate(const VectorModeModel& model, const SwitchChain& chain,
                                     const SwitchSampling& sampling) {
-  return conditional(VectorOps{model}, chain, sampling);
+  return conditional(VectorOps{model}, TwoStateChain{chain}, sampling);
 }
 SwitchEstimate importance_estimate(const ScalarModeModel& model, const SwitchChain& chain,
                                    const SwitchChain& proposal, const SwitchSampling& sampling,
                                    std::string tilt_description) {
-  return importance(ScalarOps{model}, chain, ChainProposal{proposal}, sampling, std::move(tilt_description));
+  return importance(ScalarOps{model}, TwoStateChain{chain}, ChainProposal{proposal}, sampling, std::move(tilt_description));
 }
 SwitchEstimate importance_estimate(const VectorModeModel& model, const SwitchChain& chain,
                                    const SwitchChain& proposal, const SwitchSampling& sampling,
                                    std::string tilt_description) {
-  return importance(VectorOps{model}, chain, ChainProposal{proposal}, sampling, std::move(tilt_description));
+  return importance(VectorOps{model}, TwoStateChain{chain}, ChainProposal{proposal}, sampling, std::move(tilt_description));
 }
 SwitchEstimate importance_estimate(const VectorModeModel& model, const SwitchChain& chain,
                                    const ValueTilt& tilt, const SwitchSampling& sampling,
@@ -326,7 +437,38 @@ SwitchEstimate importance_estimate(const VectorModeModel& model, const SwitchCha
       throw std::invalid_argument("importance_estimate: ValueTilt.value must be two finite n x n matrices");
     if (!(tilt.initial[j] > 0)) throw std::invalid_argument("importance_estimate: ValueTilt.initial must be > 0");
   }
-  return importance(VectorOps{model}, chain, ValueProposal{tilt}, sampling, std::move(tilt_description));
+  return importance(VectorOps{model}, TwoStateChain{chain}, ValueProposal{tilt}, sampling, std::move(tilt_description));
+}
+
+namespace {
+
+Matrix initial_augmented(const JumpSystem& system, const Matrix& P0) {
+  if (P0.rows() != system.n || P0.cols() != system.n || !P0.allFinite())
+    throw std::invalid_argument("jump estimators: P0 must be a finite n x n matrix");
+  Matrix Z0 = Matrix::Zero(system.N(), system.N());
+  Z0.topLeftCorner(system.n, system.n) = P0;
+  return Z0;
+}
+
+}  // namespace
+
+SwitchEstimate conditional_estimate(const JumpSystem& system, const Matrix& P0, const SwitchSampling& sampling) {
+  return conditional(JumpOps{system, initial_augmented(system, P0)}, JumpChain(system), sampling);
+}
+
+SwitchEstimate importance_estimate(const JumpSystem& system, const Matrix& P0, const JumpValueTilt& tilt,
+                                   const SwitchSampling& sampling, std::string tilt_description) {
+  const int N = system.N(), k = system.modes();
+  if (static_cast<int>(tilt.value.size()) != k || tilt.initial.size() != k)
+    throw std::invalid_argument("importance_estimate: JumpValueTilt needs one value matrix and one start probability per mode");
+  for (const Matrix& Z : tilt.value)
+    if (Z.rows() != N || Z.cols() != N || !Z.allFinite())
+      throw std::invalid_argument("importance_estimate: JumpValueTilt.value must be finite N x N matrices");
+  if (!((tilt.initial.array() > 0).all()) || std::abs(tilt.initial.sum() - 1) > 1e-12)
+    throw std::invalid_argument("importance_estimate: JumpValueTilt.initial must be a distribution with every entry > 0");
+  const JumpChain chain(system);
+  return importance(JumpOps{system, initial_augmented(system, P0)}, chain, JumpValueProposal(tilt, system), sampling,
+                    std::move(tilt_description));
 }
 
 WeightDiagnostics weight_diagnostics(const std::vector<double>& values) {

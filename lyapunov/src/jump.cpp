@@ -849,3 +849,42 @@ std::optional<std::vector<Matrix>> jump_adjoint_solve(const JumpSystem& system, 
 }
 
 }  // namespace covop::lyapunov
+
+namespace covop::lyapunov {
+
+JumpTilt jump_value_tilt(const JumpSystem& system) {
+  JumpTilt out;
+  const int N = system.N(), k = system.modes();
+  const JumpPerronPair pair = jump_perron_pair(system);
+  std::vector<Matrix>& Z = out.tilt.value;
+  if (pair.converged) {
+    for (int i = 0; i < k; ++i) {
+      Matrix z = Matrix::Zero(N, N);
+      for (int j = 0; j < k; ++j)
+        if (system.transition(i, j) != 0.0) z += system.transition(i, j) * pair.left[j];
+      Z.push_back(symmetrize(z));
+    }
+    out.tilt.rho = pair.rho;
+    out.description = "value tilt: the next mode drawn in proportion to P_ij <Z_j, F_j Y F_j^T>, Z_i = sum_j P_ij U_j "
+                      "with U the left Perron vector of the exact jump operator (rho = " +
+                      std::to_string(pair.rho) + ", " + pair.method + ")";
+  } else {
+    Z.assign(static_cast<std::size_t>(k), Matrix::Identity(N, N));
+    out.description = "value tilt with Z_i = I (no Perron pair: " + pair.message + "); unbiased, not variance-reduced";
+  }
+  double trace = 0;
+  for (const Matrix& z : Z) trace += z.trace();
+  const double scale = trace > 0 && std::isfinite(trace) ? k * N / trace : 1.0;
+  for (Matrix& z : Z) z = z * scale + 1e-6 * Matrix::Identity(N, N);
+  const Vector pi = system.stationary();
+  Vector start(k);
+  for (int i = 0; i < k; ++i) start(i) = std::max(0.0, pi(i)) * std::max(0.0, Z[i].cwiseProduct(system.noise).sum());
+  const double total = start.sum();
+  out.tilt.initial = Vector::Constant(k, 0.5 / k);
+  if (total > 0 && std::isfinite(total)) out.tilt.initial += 0.5 * start / total;
+  else out.tilt.initial = Vector::Constant(k, 1.0 / k);
+  out.tilt.initial /= out.tilt.initial.sum();
+  return out;
+}
+
+}  // namespace covop::lyapunov

@@ -11,6 +11,8 @@
 #include "covop/core/errors.hpp"
 #include "covop/core/linalg.hpp"
 #include "covop/core/network.hpp"
+#include "covop/core/statistics.hpp"
+#include "covop/core/switch_estimators.hpp"
 #include "covop/design/dare.hpp"
 #include "covop/lyapunov/generalized.hpp"
 #include "covop/lyapunov/jump.hpp"
@@ -421,6 +423,62 @@ TEST(JumpSystem, MonteCarloAgreesWithTheExactTransient) {
   const JumpSystem system = build_jump_system(A, B, lqr.L, I, loops[1].second);
   const JumpMonteCarlo wrong = simulate_jump(system, 2 * I, I, 15, 4000, 99);
   EXPECT_GT(worst_z(wrong, jump_transient(system, I, 15)), 10.0);
+}
+
+// The switch-sequence estimators of the jump system (conditional: modes from the chain;
+// importance: the value tilt of the left Perron vector) against the exact transient, for
+// the pendulum with bursty losses over 40 steps (where plain Monte Carlo of ||x_k||^2 is
+// heavy-tailed): every recorded step within 4.5 standard errors (per-step two-sided level
+// 7e-6) for both, and near the critical loss the importance estimator's standard error at
+// k = 40 below the conditional one's for the same number of paths. The same seed gives the same bits with 1 and 2 threads. And the check
+// can fail: the importance values against the exact curve of the loop with half the noise.
+TEST(JumpSystem, SwitchEstimatorsAgreeWithTheExactTransient) {
+  const Pendulum pendulum;
+  const Matrix& L = pendulum.lqr.L;
+  const Matrix I = Matrix::Identity(2, 2);
+  const SwitchProcess none = SwitchProcess::bernoulli(0);
+  const std::vector<std::pair<std::string, Network>> loops = {
+      {"actuator bernoulli, hold", links(none, OnLoss::kZero, SwitchProcess::bernoulli(0.1), OnLoss::kHold)},
+      {"sensor markov, hold", links(SwitchProcess::markov(0.02, 0.8), OnLoss::kHold, none, OnLoss::kZero)},
+      {"actuator gilbert-elliott, hold",
+       links(none, OnLoss::kZero, SwitchProcess::gilbert_elliott(0.02, 0.8, 0.01, 0.4), OnLoss::kHold)},
+  };
+  SwitchSampling sampling;
+  sampling.paths = 20000;
+  sampling.record_steps = {1, 2, 5, 10, 20, 30, 40};
+  for (std::size_t i = 0; i < loops.size(); ++i) {
+    const JumpSystem system = build_jump_system(pendulum.A, pendulum.B, L, I, loops[i].second);
+    ASSERT_LT(rho(system), 1) << loops[i].first;
+    const std::vector<double> exact = jump_transient_trace(system, I, 40);
+    sampling.seed = 31 + i;
+    sampling.threads = 1;
+    const SwitchEstimate conditional = conditional_estimate(system, I, sampling);
+    const JumpTilt tilt = jump_value_tilt(system);
+    const SwitchEstimate importance = importance_estimate(system, I, tilt.tilt, sampling, tilt.description);
+    for (std::size_t r = 0; r < sampling.record_steps.size(); ++r) {
+      const double k_exact = exact[sampling.record_steps[r]];
+      for (const SwitchEstimate* e : {&conditional, &importance}) {
+        const double z = std::abs(sample_mean(e->samples[r]) - k_exact) / standard_error(e->samples[r]);
+        EXPECT_LE(z, 4.5) << loops[i].first << " " << e->estimator << " k = " << sampling.record_steps[r];
+      }
+    }
+    // Near the critical loss the tilt pays (hold on the actuator at p = 0.1, p* = 0.151: 3x
+    // smaller; the sensor's bursty Markov chain: 2.3x); on the mild Gilbert-Elliott loop the
+    // plain switch sequences are not heavy-tailed and the conditional estimator is 2x better.
+    if (i < 2) {
+      EXPECT_LT(1.5 * standard_error(importance.samples.back()), standard_error(conditional.samples.back()))
+          << loops[i].first;
+    }
+    sampling.threads = 2;
+    const SwitchEstimate again = importance_estimate(system, I, tilt.tilt, sampling, tilt.description);
+    EXPECT_EQ(again.samples, importance.samples) << loops[i].first;
+    if (i == 0) {
+      const std::vector<double> half = jump_transient_trace(
+          build_jump_system(pendulum.A, pendulum.B, L, 0.5 * I, loops[i].second), I, 40);
+      const std::size_t last = sampling.record_steps.size() - 1;
+      EXPECT_GT(std::abs(sample_mean(importance.samples[last]) - half[40]) / standard_error(importance.samples[last]), 10.0);
+    }
+  }
 }
 
 // The predict policy in error coordinates. With eps_k = x_k - xb_k (xb_k the controller's

@@ -120,6 +120,26 @@ SwitchEstimate importance_estimate(const VectorModeModel& model, const SwitchCha
                                    const ValueTilt& tilt, const SwitchSampling& sampling,
                                    std::string tilt_description);
 
+/// The same estimators for the networked loop's jump system (network.hpp), any number of
+/// modes: given the modes theta_0.., the second moment of z is exact,
+///     Z_{k+1} = F_theta_k Z_k F_theta_k^T + E W E^T,   Z_0 = diag(P0, 0),
+/// and the per-path value is the trace of its plant block (E of it: E||x_k||^2). conditional:
+/// the modes drawn from the jump system's chain (theta_0 ~ initial). importance: the
+/// per-term estimator above, segments started in the marginal law of their start time, the
+/// next mode drawn in proportion to P_ij <Z_j, F_j Y F_j^T> (Y the segment's state) and the
+/// likelihood ratio carried exactly, so it is unbiased for any PSD Z; with Z_i = sum_j P_ij
+/// U_j, U the left Perron vector of the jump operator (lyapunov::jump_value_tilt), the
+/// weighted value telescopes as in ValueTilt. Randomness and threads as above.
+struct JumpSystem;
+struct JumpValueTilt {
+  std::vector<Matrix> value;  ///< Z_i per mode (N x N, symmetric PSD)
+  Vector initial;             ///< the first mode's proposal law (every entry > 0, sum 1)
+  double rho = 0;             ///< the eigenvalue (reported only)
+};
+SwitchEstimate conditional_estimate(const JumpSystem& system, const Matrix& P0, const SwitchSampling& sampling);
+SwitchEstimate importance_estimate(const JumpSystem& system, const Matrix& P0, const JumpValueTilt& tilt,
+                                   const SwitchSampling& sampling, std::string tilt_description);
+
 /// Degeneracy of nonnegative per-path estimates x_1..x_N (importance weights times values):
 ///  * effective_sample_size = (sum x)^2 / sum x^2,
 ///  * largest_share = max x / sum x,

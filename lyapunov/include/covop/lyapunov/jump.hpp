@@ -13,6 +13,7 @@
 
 #include "covop/core/network.hpp"
 #include "covop/core/summary.hpp"
+#include "covop/core/switch_estimators.hpp"
 #include "covop/core/types.hpp"
 #include "covop/lyapunov/operator.hpp"
 #include "covop/lyapunov/stability.hpp"
@@ -172,6 +173,20 @@ struct JumpPerronPair {
 };
 inline constexpr int kJumpPerronDenseDimension = 300;
 JumpPerronPair jump_perron_pair(const JumpSystem& system);
+
+/// The value tilt of the jump system's importance estimator (core switch_estimators.hpp):
+/// Z_i = sum_j P_ij U_j with U the left Perron vector of the jump operator (then
+/// sum_j P_ij F_j^T Z_j F_j = rho Z_i: the estimator's weighted value telescopes),
+/// normalised to sum_i tr Z_i = modes x N and given a floor of 1e-6 I, so that every
+/// direction keeps a positive proposal mass (the estimator is unbiased whatever Z is; the
+/// floor only bounds the weights). The first mode is drawn in proportion to pi_i <Z_i, E W
+/// E^T> (pi the stationary law), mixed half and half with the uniform law. Without a Perron
+/// pair (jump_perron_pair's limits) Z_i = I, still unbiased, with `description` saying so.
+struct JumpTilt {
+  JumpValueTilt tilt;
+  std::string description;
+};
+JumpTilt jump_value_tilt(const JumpSystem& system);
 
 /// The adjoint steady-state equation Y = J*(Y) + C (one N x N block per mode): with X the
 /// steady state and a cost <C, X>, the cost's derivative along a change of the mode
