@@ -1,5 +1,5 @@
 covop_add_library(lyapunov
-  SOURCES src/stein.cpp src/operator.cpp src/generalized.cpp src/stability.cpp src/schur_pair.cpp src/paper.cpp src/markov.cpp src/markov_critical.cpp src/region.cpp src/tilt.cpp src/simd_gemm.cpp src/jump.cpp src/jump_iid.cpp
+  SOURCES src/stein.cpp src/operator.cpp src/generalized.cpp src/stability.cpp src/schur_pair.cpp src/paper.cpp src/markov.cpp src/markov_critical.cpp src/region.cpp src/tilt.cpp src/simd_gemm.cpp src/jump.cpp src/jump_iid.cpp src/switch_run.cpp
   PUBLIC_DEPS covop::core)
 if(COVOP_WITH_SPECTRA)
   target_link_libraries(covop_lyapunov PRIVATE Spectra::Spectra)

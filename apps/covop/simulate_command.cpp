@@ -75,9 +75,9 @@ void read_run_size(const SimulateOptions& o, const Spec& spec, SimulateSetup& s)
 /// jump system's exact transient. The paper loop's options do not apply and are refused.
 void prepare_network_simulation(const SimulateOptions& o, SimulateSetup& s) {
   const Spec& spec = s.file.spec;
-  if (s.estimator != "plain")
-    throw InputError("--estimator", "a network spec is simulated by the plain estimator of its jump system (allowed: "
-                                    "plain; the switch estimators sample the paper's loop)");
+  if (s.estimator != "plain" && s.estimator != "conditional" && s.estimator != "importance")
+    throw InputError("--estimator", "unknown estimator '" + s.estimator + "' for a network spec (allowed: plain, "
+                                    "conditional, importance; enumerate visits the paper loop's 2^k switch sequences)");
   if (o.quantizer) throw InputError("--quantizer", "a network spec is simulated at infinite capacity (no quantizer)");
   if (spec.channel.finite())
     throw InputError("channel.capacity_bits", "a network spec is simulated at infinite capacity (its jump system has "
@@ -229,39 +229,35 @@ SimulationOutput run_switch_estimator(const SimulateSetup& s, ProgressBar& bar) 
   sampling.threads = s.threads;
   sampling.record_steps = s.record;
   sampling.progress = [&bar](double fraction) { bar.update(fraction); };
-  SwitchEstimate e;
+  lyapunov::SwitchModel model;
+  model.chain = &s.chain;
+  model.scalar = s.scalar_model ? &*s.scalar_model : nullptr;
+  model.vector = s.vector_model ? &*s.vector_model : nullptr;
+  model.jump = s.network ? &*s.network : nullptr;
+  model.P0 = &s.file.spec.plant.P0;
+  const lyapunov::SwitchRun run = lyapunov::run_switch_estimator(s.estimator, model, sampling);
+  const SwitchEstimate& e = run.estimate;
   if (s.estimator == "conditional") {
-    e = s.scalar_model ? conditional_estimate(*s.scalar_model, s.chain, sampling)
-                       : conditional_estimate(*s.vector_model, s.chain, sampling);
+    const std::string recursion = s.network ? "the conditional second moment of z" : "sigma^2_{k|gamma}";
     if (s.fourth_moment_verdict == "infinite")
       out.warnings.push_back(
-          "heavy tails: sigma^2_{k|gamma} is a Kesten recursion whose second moment is infinite (" +
+          "heavy tails: " + recursion + " is a Kesten recursion whose second moment is infinite (" +
           s.fourth_moment_note + " >= 1); the mean converges slowly and its confidence interval cannot be trusted "
           "— use --estimator importance");
     else if (s.fourth_moment_verdict == "undetermined")
-      out.warnings.push_back("whether the second moment of sigma^2_{k|gamma} (and E||x||^4) is finite is undetermined (" +
+      out.warnings.push_back("whether the second moment of " + recursion + " (and E||x||^4) is finite is undetermined (" +
                              s.fourth_moment_note + "); if it is not, the confidence interval cannot be trusted");
+  } else if (run.tilted_chain) {
+    out.extra["tilt"] = {{"kind", run.tilt_kind},
+                         {"description", run.tilt_description},
+                         {"rho", run.tilt_rho},
+                         {"off_after_on", run.tilted_chain->off_after_on},
+                         {"off_after_off", run.tilted_chain->off_after_off},
+                         {"initial_off", run.tilted_chain->initial_off}};
   } else {
-    if (s.scalar_model) {
-      const std::array<double, 2> a = s.scalar_model->a;
-      const std::string how = "exponential tilt with the modes' second-moment factors a = (" + format_number(a[0], 6) +
-                              ", " + format_number(a[1], 6) + ")";
-      const lyapunov::TiltedChain tilt = lyapunov::exponential_tilt(s.chain, a);
-      e = importance_estimate(*s.scalar_model, s.chain, tilt.chain, sampling, how);
-      out.extra["tilt"] = {{"kind", "exponential"},
-                           {"description", how},
-                           {"rho", tilt.rho},
-                           {"off_after_on", tilt.chain.off_after_on},
-                           {"off_after_off", tilt.chain.off_after_off},
-                           {"initial_off", tilt.chain.initial_off}};
-    } else {
-      const ValueTilt tilt = lyapunov::value_tilt(s.chain, *s.vector_model);
-      const std::string how =
-          "value tilt: the next mode drawn in proportion to T_ij <Z_j, F_j P F_j^T>, Z the Perron eigenvector of the "
-          "adjoint of the exact mode-coupled second-moment operator (rho = " + format_number(tilt.rho, 6) + ")";
-      e = importance_estimate(*s.vector_model, s.chain, tilt, sampling, how);
-      out.extra["tilt"] = {{"kind", "value"}, {"description", how}, {"rho", tilt.rho}, {"initial_off", tilt.initial[1]}};
-    }
+    out.extra["tilt"] = {{"kind", run.tilt_kind}, {"description", run.tilt_description}, {"rho", run.tilt_rho},
+                         {"initial_off", run.initial_off ? json(*run.initial_off) : json(nullptr)}};
+    if (!run.initial.empty()) out.extra["tilt"]["initial"] = run.initial;  // a network's modes
   }
   const double z = inverse_normal_cdf(0.975);
   json ess = json::array();
@@ -572,8 +568,11 @@ void run_simulate(const SimulateOptions& o, const GlobalOptions& global) {
   SimulationOutput out;
   {
     ProgressBar bar(o.quiet);
-    out = setup.network ? run_network_plain(setup)
-          : setup.estimator == "plain" ? run_plain(setup, o, bar) : run_switch_estimator(setup, bar);
+    out = setup.estimator == "plain" ? (setup.network ? run_network_plain(setup) : run_plain(setup, o, bar))
+                                     : run_switch_estimator(setup, bar);
+    if (setup.network && setup.estimator != "plain")
+      out.extra["network"] = {{"modes", setup.network->modes()}, {"augmented_states", setup.network->N()},
+                              {"labels", setup.network->labels}};
   }
   if (setup.trajectories < 2 && setup.estimator != "enumerate") {
     // One path gives an estimate but no error bar: its interval is empty, not an explosion.

@@ -875,7 +875,10 @@ JumpTilt jump_value_tilt(const JumpSystem& system) {
   double trace = 0;
   for (const Matrix& z : Z) trace += z.trace();
   const double scale = trace > 0 && std::isfinite(trace) ? k * N / trace : 1.0;
-  for (Matrix& z : Z) z = z * scale + 1e-6 * Matrix::Identity(N, N);
+  for (Matrix& z : Z) {
+    z = z * scale + 1e-6 * Matrix::Identity(N, N);
+    z.topLeftCorner(system.n, system.n) += kJumpTiltEstimandWeight * Matrix::Identity(system.n, system.n);
+  }
   const Vector pi = system.stationary();
   Vector start(k);
   for (int i = 0; i < k; ++i) start(i) = std::max(0.0, pi(i)) * std::max(0.0, Z[i].cwiseProduct(system.noise).sum());

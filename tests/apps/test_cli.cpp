@@ -722,9 +722,26 @@ TEST_F(CliNetwork, SimulateAgreesWithTheExactTransient) {
        "--quiet"});
   EXPECT_EQ(ReadFile(work_ / "one" / "moments.csv"), ReadFile(work_ / "two" / "moments.csv"));
   EXPECT_FALSE(fs::exists(work_ / "two" / "trajectories.csv"));  // the paper loop's sample paths only
+  // The switch estimators over the joint chain agree with the same exact curve, and the
+  // importance estimator's tilt comes from the jump operator's Perron pair (one first-mode
+  // probability per mode: 4 modes of two Bernoulli links).
+  for (const std::string estimator : {"conditional", "importance"}) {
+    const json e = RunJson({"simulate", spec, "--estimator", estimator, "--trajectories", "20000", "--steps", "200",
+                            "--threads", "2", "--out", (work_ / estimator).string(), "--json", "--quiet"});
+    EXPECT_EQ(e["estimator"], estimator);
+    ASSERT_EQ(e["moments"].size(), 10u);
+    for (const json& row : e["moments"]) {
+      const double se = (row["ci_high"].get<double>() - row["ci_low"].get<double>()) / (2 * 1.959963984540054);
+      EXPECT_LE(std::abs(row["estimate"].get<double>() - row["theory"].get<double>()), 4 * se) << estimator << row.dump();
+    }
+    if (estimator == "importance") {
+      EXPECT_EQ(e["tilt"]["kind"], "value");
+      EXPECT_EQ(e["tilt"]["initial"].size(), 4u);
+    }
+  }
   // The paper loop's options are refused, naming the flag, and nothing is written.
   for (const std::vector<std::string>& extra :
-       {std::vector<std::string>{"--estimator", "importance"}, {"--on-loss", "hold"}, {"--quantizer", "zoom"},
+       {std::vector<std::string>{"--estimator", "enumerate"}, {"--on-loss", "hold"}, {"--quantizer", "zoom"},
         {"--log", (work_ / "log.csv").string()}}) {
     std::vector<std::string> args = {"simulate", spec, "--out", (work_ / "bad").string()};
     args.insert(args.end(), extra.begin(), extra.end());

@@ -67,6 +67,8 @@ COMMANDS = [
     Command("simulate network (actuator hold) --trajectories 2000", ["simulate", "{scratch}/specs/network.json", "--trajectories", "2000", "--steps", "50", "--out", "{scratch}/sim-network", "--json"], "simulate.schema.json",
             (("{scratch}/sim-network/simulate.json", "simulate.schema.json"),)),
     Command("design network (actuator hold) max-loss-tolerance", ["design", "{scratch}/specs/network.json", "--objective", "max-loss-tolerance", "--along", "network.sensor.loss.p", "--max-evaluations", "40", "--json"], "design.schema.json"),
+    Command("simulate network (actuator hold) importance", ["simulate", "{scratch}/specs/network.json", "--estimator", "importance", "--trajectories", "500", "--steps", "30", "--out", "{scratch}/sim-network-importance", "--json"], "simulate.schema.json",
+            (("{scratch}/sim-network-importance/simulate.json", "simulate.schema.json"),)),
     Command("lyapunov network (actuator hold)", ["lyapunov", "{scratch}/specs/network.json", "--json"], "lyapunov.schema.json"),
     Command("region network (two links) --grid 8", ["region", "{scratch}/specs/network.json", "--grid", "8", "--threads", "2", "--out", "{scratch}/region-network", "--json"], "region.schema.json",
             (("{scratch}/region-network/region.json", "region.schema.json"),)),
@@ -127,7 +129,7 @@ ERRORS = [
     ("error: region --grid 1", ["region", "{examples}/pendulum-2x2.json", "--grid", "1", "--out", "{scratch}/region-bad", "--json"], "--grid"),
     ("error: simulate unknown estimator", ["simulate", "{examples}/paper-bernoulli-scalar.json", "--estimator", "magic", "--out", "{scratch}/sim-bad", "--json"], "--estimator"),
     ("error: simulate without a loss model", ["simulate", "{scratch}/specs/minimal.json", "--out", "{scratch}/sim-bad", "--json"], "loss"),
-    ("error: simulate importance on a network spec", ["simulate", "{scratch}/specs/network.json", "--estimator", "importance", "--out", "{scratch}/sim-bad", "--json"], "--estimator"),
+    ("error: simulate enumerate on a network spec", ["simulate", "{scratch}/specs/network.json", "--estimator", "enumerate", "--out", "{scratch}/sim-bad", "--json"], "--estimator"),
     ("error: lyapunov on a Markov spec", ["lyapunov", "{examples}/two-input-3x3-markov.json", "--json"], "loss.model"),
     ("error: bench lyapunov without --n", ["bench", "lyapunov", "--json"], "command line"),
 ]

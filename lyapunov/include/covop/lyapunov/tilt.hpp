@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "covop/core/network.hpp"
 #include "covop/core/switch_estimators.hpp"
 #include "covop/core/switching.hpp"
 
@@ -89,5 +90,32 @@ std::vector<double> scalar_model_second_moment(const ScalarModeModel& model,
 /// (E[P 1{gamma = j}], E[Delta^2 1{gamma = j}]) — exact for the model.
 std::vector<double> vector_model_second_moment(const VectorModeModel& model,
                                                const SwitchChain& chain, std::int64_t steps);
+
+/// The loop a switch estimator samples: the paper's scalar or vector mode model over its
+/// two-state loss chain, or a network's jump system (core/network.hpp) from x_0 ~ (0, P0).
+/// Exactly one of scalar, vector, jump is set.
+struct SwitchModel {
+  const SwitchChain* chain = nullptr;  ///< the paper's loop
+  const ScalarModeModel* scalar = nullptr;
+  const VectorModeModel* vector = nullptr;
+  const JumpSystem* jump = nullptr;     ///< a network
+  const Matrix* P0 = nullptr;           ///< with jump
+};
+
+/// A switch estimator's run and the proposal it used.
+struct SwitchRun {
+  SwitchEstimate estimate;
+  std::string tilt_kind;  ///< "exponential" (scalar), "value" (vector, jump); empty for conditional
+  std::string tilt_description;
+  double tilt_rho = 0;
+  std::optional<SwitchChain> tilted_chain;  ///< the exponential tilt's chain
+  std::optional<double> initial_off;        ///< the vector value tilt's first-mode OFF probability
+  std::vector<double> initial;              ///< the jump value tilt's first-mode law, one entry per mode
+};
+
+/// `estimator`: "conditional" or "importance" (std::invalid_argument otherwise). The
+/// importance proposal: the exponential tilt with the modes' factors a (scalar), the value
+/// tilt of the mode-coupled operator (vector), the jump value tilt (jump_value_tilt).
+SwitchRun run_switch_estimator(const std::string& estimator, const SwitchModel& model, const SwitchSampling& sampling);
 
 }  // namespace covop::lyapunov
