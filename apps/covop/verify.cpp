@@ -86,10 +86,9 @@ void expand_network_points(const Batch& batch, std::size_t s, std::vector<PointS
   if (base.channel.finite())
     throw InputError(field + ".channel.capacity_bits",
                      "a network spec is verified at infinite capacity (its jump system has no quantizer)");
-  if (batch.estimator_given && batch.estimator != "plain")
-    throw InputError("estimator", "'" + batch.estimator + "' samples the paper's loop; " + field +
-                                      " has a network section, whose Monte Carlo is the plain estimator of its jump "
-                                      "system (allowed: plain)");
+  if (batch.estimator == "enumerate")
+    throw InputError("estimator", "'enumerate' visits the paper loop's 2^k switch sequences; " + field +
+                                      " has a network section (allowed: plain, conditional, importance)");
   const std::vector<std::string> paths = network.parameter_paths();
   std::string allowed;
   for (const std::string& path : paths) allowed += (allowed.empty() ? "" : ", ") + path;
@@ -480,12 +479,67 @@ bool seeded_fault_gain_sign() {
   return fault && std::string(fault) == "gain-sign";
 }
 
+/// The switch estimators' evidence at a point (conditional or importance, the batch's):
+/// the means and standard errors at the recorded steps, the correlation of the per-path
+/// values between them, and for importance the weight diagnostics.
+void switch_evidence(const Batch& batch, const lyapunov::SwitchModel& model, int threads, Evidence& ev) {
+  SwitchSampling sampling;
+  sampling.paths = batch.trajectories;
+  sampling.seed = ev.seed;
+  sampling.threads = threads;
+  sampling.record_steps = ev.record;
+  const lyapunov::SwitchRun run = lyapunov::run_switch_estimator(batch.estimator, model, sampling);
+  const SwitchEstimate& e = run.estimate;
+  std::vector<double>&means = ev.means, &errors = ev.errors;
+  Matrix& correlation = ev.correlation;
+  const std::vector<std::int64_t>& record = ev.record;
+  std::string& degenerate_reason = ev.degenerate_reason;
+  json& weights = ev.weights;
+  for (const auto& xs : e.samples) {
+    means.push_back(sample_mean(xs));
+    errors.push_back(standard_error(xs));
+  }
+  // Correlation of the per-path values between recorded steps (the same paths feed every step).
+  const Eigen::Index R = static_cast<Eigen::Index>(e.samples.size()), N = static_cast<Eigen::Index>(batch.trajectories);
+  if (N >= 2) {
+    // Accumulated over blocks of paths: the R x R cross products without an R x N copy.
+    constexpr Eigen::Index kBlock = 4096;
+    Matrix cross = Matrix::Zero(R, R), X(R, std::min(kBlock, N));
+    for (Eigen::Index begin = 0; begin < N; begin += kBlock) {
+      const Eigen::Index width = std::min(kBlock, N - begin);
+      for (Eigen::Index r = 0; r < R; ++r)
+        for (Eigen::Index i = 0; i < width; ++i) X(r, i) = e.samples[r][begin + i] - means[r];
+      cross.noalias() += X.leftCols(width) * X.leftCols(width).transpose();
+    }
+    if (cross.allFinite()) {
+      correlation = cross;
+      const Eigen::VectorXd sd = correlation.diagonal().cwiseSqrt();
+      for (Eigen::Index r = 0; r < R; ++r)
+        for (Eigen::Index t = 0; t < R; ++t)
+          correlation(r, t) = sd(r) > 0 && sd(t) > 0 ? correlation(r, t) / (sd(r) * sd(t)) : (r == t ? 1.0 : 0.0);
+    }
+  }
+  if (batch.estimator == "importance") {
+    // Weight degeneracy at any recorded step makes that step's error bar unreliable.
+    const std::size_t last = e.samples.size() - 1;
+    for (std::size_t r = 0; r < e.samples.size() && degenerate_reason.empty(); ++r) {
+      const WeightDiagnostics d = weight_diagnostics(e.samples[r]);
+      if (d.degenerate) degenerate_reason = d.reason + " at k = " + std::to_string(record[r]);
+    }
+    weights = {{"effective_sample_size", e.effective_sample_size[last]},
+               {"largest_share", e.largest_share[last]},
+               {"tail_index", number_or_null_json(e.tail_index[last])},
+               {"degenerate", !degenerate_reason.empty()},
+               {"reason", degenerate_reason}};
+  }
+}
+
 /// A point of a spec with a network section: the exact theory of its jump system
 /// (lyapunov/jump.hpp) against the plain Monte Carlo of the same jump system.
 json evaluate_network_point(const Batch& batch, const PointSpec& point, int threads) {
   Evidence ev;
   ev.start = std::chrono::steady_clock::now();
-  ev.estimator = "plain";
+  ev.estimator = batch.estimator;
   ev.seeded_gain_sign = seeded_fault_gain_sign();
   const Spec& spec = point.spec;
   const Plant& plant = spec.plant;
@@ -529,24 +583,30 @@ json evaluate_network_point(const Batch& batch, const PointSpec& point, int thre
   out["paper_rule"] = "n/a: the paper covers only the sensor link with zero input (give the loss section for its verdicts)";
   out["paper_bound"] = nullptr;
 
-  // Plain Monte Carlo of the jump system with the simulated gain.
+  // Monte Carlo of the jump system with the simulated gain: plain paths, or switch
+  // sequences of its joint chain (conditional, importance).
   const JumpSystem simulated =
       ev.seeded_gain_sign ? build_jump_system(plant.A, plant.B, -gain.L, plant.W, network.network()) : system;
   ev.seed = point_seed(batch, point);
-  const lyapunov::JumpMonteCarlo mc =
-      lyapunov::simulate_jump(simulated, plant.W, plant.P0, K, static_cast<int>(batch.trajectories), ev.seed, threads);
-  for (const std::int64_t k : ev.record) {
-    ev.means.push_back(mc.mean[static_cast<std::size_t>(k)]);
-    ev.errors.push_back(mc.standard_error[static_cast<std::size_t>(k)]);
+  if (batch.estimator == "plain") {
+    const lyapunov::JumpMonteCarlo mc =
+        lyapunov::simulate_jump(simulated, plant.W, plant.P0, K, static_cast<int>(batch.trajectories), ev.seed, threads);
+    for (const std::int64_t k : ev.record) {
+      ev.means.push_back(mc.mean[static_cast<std::size_t>(k)]);
+      ev.errors.push_back(mc.standard_error[static_cast<std::size_t>(k)]);
+    }
+    if (mc.diverged) ev.reason = "sample paths diverged (they left the double range)";
+  } else {
+    lyapunov::SwitchModel model;
+    model.jump = &simulated;
+    model.P0 = &plant.P0;
+    switch_evidence(batch, model, threads, ev);
   }
-  if (mc.diverged) ev.reason = "sample paths diverged (they left the double range)";
   // Whether the error bars are honest is a property of the loop the theory describes: the
   // curve comparison tests the hypothesis that the paths sample that loop, so its tails are
   // the theory's (a simulation bug then shows as a contradiction, not as heavy tails).
   const lyapunov::FourthMomentGrowth g = lyapunov::jump_fourth_moment_growth(system);
-  ev.heavy = g.verdict != "finite";
-  ev.heavy_remedy = " (a network point runs only the plain estimator: the curve comparison and the fit stay "
-                    "undecided; analyze gives the exact answer)";
+  ev.heavy = batch.estimator != "importance" && g.verdict != "finite";
   ev.heavy_note = g.verdict == "infinite"
                       ? "E||z||^4 is infinite (fourth-moment operator rho = " + format_number(g.rho, 6) + ")"
                       : "whether E||z||^4 is finite is undetermined (" + g.method + ")";
@@ -666,12 +726,9 @@ json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
   const std::vector<std::int64_t>& record = ev.record;
   const std::uint64_t seed = ev.seed = point_seed(batch, point);
   std::vector<double>&means = ev.means, &errors = ev.errors;
-  Matrix& correlation = ev.correlation;  // between the recorded steps, from the per-path values (empty: none)
   std::string& reason = ev.reason;
   bool& heavy = ev.heavy;
   std::string& heavy_note = ev.heavy_note;
-  json& weights = ev.weights;
-  std::string& degenerate_reason = ev.degenerate_reason;
   if (batch.estimator == "enumerate") {
     const std::vector<double> exact = sim_scalar ? enumerate_second_moment(*sim_scalar, chain, static_cast<int>(K))
                                                  : enumerate_second_moment(*sim_vector, chain, static_cast<int>(K));
@@ -698,58 +755,11 @@ json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
     }
     if (r.diverged) reason = "sample paths diverged (the loop left the divergence threshold)";
   } else {
-    SwitchSampling sampling;
-    sampling.paths = batch.trajectories;
-    sampling.seed = seed;
-    sampling.threads = threads;
-    sampling.record_steps = record;
-    SwitchEstimate e;
-    if (batch.estimator == "conditional") {
-      e = sim_scalar ? conditional_estimate(*sim_scalar, chain, sampling) : conditional_estimate(*sim_vector, chain, sampling);
-    } else if (sim_scalar) {
-      const lyapunov::TiltedChain tilt = lyapunov::exponential_tilt(chain, sim_scalar->a);
-      e = importance_estimate(*sim_scalar, chain, tilt.chain, sampling, "exponential tilt");
-    } else {
-      const ValueTilt tilt = lyapunov::value_tilt(chain, *sim_vector);
-      e = importance_estimate(*sim_vector, chain, tilt, sampling, "value tilt (Perron pair of the exact operator)");
-    }
-    for (const auto& xs : e.samples) {
-      means.push_back(sample_mean(xs));
-      errors.push_back(standard_error(xs));
-    }
-    // Correlation of the per-path values between recorded steps (the same paths feed every step).
-    const Eigen::Index R = static_cast<Eigen::Index>(e.samples.size()), N = static_cast<Eigen::Index>(batch.trajectories);
-    if (N >= 2) {
-      // Accumulated over blocks of paths: the R x R cross products without an R x N copy.
-      constexpr Eigen::Index kBlock = 4096;
-      Matrix cross = Matrix::Zero(R, R), X(R, std::min(kBlock, N));
-      for (Eigen::Index begin = 0; begin < N; begin += kBlock) {
-        const Eigen::Index width = std::min(kBlock, N - begin);
-        for (Eigen::Index r = 0; r < R; ++r)
-          for (Eigen::Index i = 0; i < width; ++i) X(r, i) = e.samples[r][begin + i] - means[r];
-        cross.noalias() += X.leftCols(width) * X.leftCols(width).transpose();
-      }
-      if (cross.allFinite()) {
-        correlation = cross;
-        const Eigen::VectorXd sd = correlation.diagonal().cwiseSqrt();
-        for (Eigen::Index r = 0; r < R; ++r)
-          for (Eigen::Index t = 0; t < R; ++t)
-            correlation(r, t) = sd(r) > 0 && sd(t) > 0 ? correlation(r, t) / (sd(r) * sd(t)) : (r == t ? 1.0 : 0.0);
-      }
-    }
-    if (batch.estimator == "importance") {
-      // Weight degeneracy at any recorded step makes that step's error bar unreliable.
-      const std::size_t last = e.samples.size() - 1;
-      for (std::size_t r = 0; r < e.samples.size() && degenerate_reason.empty(); ++r) {
-        const WeightDiagnostics d = weight_diagnostics(e.samples[r]);
-        if (d.degenerate) degenerate_reason = d.reason + " at k = " + std::to_string(record[r]);
-      }
-      weights = {{"effective_sample_size", e.effective_sample_size[last]},
-                 {"largest_share", e.largest_share[last]},
-                 {"tail_index", number_or_null_json(e.tail_index[last])},
-                 {"degenerate", !degenerate_reason.empty()},
-                 {"reason", degenerate_reason}};
-    }
+    lyapunov::SwitchModel model;
+    model.chain = &chain;
+    model.scalar = sim_scalar ? &*sim_scalar : nullptr;
+    model.vector = sim_vector ? &*sim_vector : nullptr;
+    switch_evidence(batch, model, threads, ev);
   }
   if (batch.estimator == "plain" || batch.estimator == "conditional") {
     if (scalar_model) {

@@ -346,7 +346,7 @@ class NetworkVerify : public VerifyCli {
   /// (bernoulli, markov, gilbert-elliott, chain) on the open-loop-stable plant
   /// A = [[0.9, 0.5], [0, 0.8]], B = [0; 1] with its LQR gain. The losses are mild enough that
   /// E||z||^4 stays finite (the plain estimator's error bars are honest there).
-  std::string PolicyBatch(int seed) {
+  std::string PolicyBatch(int seed, const std::string& estimator = "") {
     const json plant = json::parse(R"({"A": [[0.9, 0.5], [0.0, 0.8]], "B": [[0.0], [1.0]]})");
     const auto system = [&](const std::string& name, const std::string& network) {
       return json{{"name", name}, {"plant", plant}, {"network", json::parse(network)}};
@@ -365,18 +365,22 @@ class NetworkVerify : public VerifyCli {
     systems.push_back(system("sensor bernoulli predict, UDP-like, actuator hold", R"({"sensor": {"loss": {"model":
         "bernoulli", "p": 0.3}, "on_loss": "predict"}, "actuator": {"loss": {"model": "bernoulli", "p": 0.2},
         "on_loss": "hold"}, "acknowledged": false})"));
-    const json batch = {{"systems", systems}, {"trajectories", 20000}, {"steps", 200}, {"seed", seed}};
-    return WriteSpec("network-" + std::to_string(seed) + ".json", batch.dump());
+    json batch = {{"systems", systems}, {"trajectories", 20000}, {"steps", 200}, {"seed", seed}};
+    if (!estimator.empty()) batch["estimator"] = estimator;
+    return WriteSpec("network-" + std::to_string(seed) + estimator + ".json", batch.dump());
   }
 };
 
 // The Monte Carlo of every network loop agrees with its exact curve (simultaneous 99.9%
-// intervals over the recorded steps, and the growth fit), for two seeds; the verifier's
-// seeded fault (the paths simulated with -L) is caught as a contradiction at every point.
+// intervals over the recorded steps, and the growth fit): the batch's default estimator
+// (importance over the joint chain) for two seeds, plain paths and conditional switch
+// sequences for one; the verifier's seeded fault (the paths simulated with -L) is caught as
+// a contradiction at every point.
 TEST_F(NetworkVerify, EveryPolicyAndLossModelAgrees) {
-  for (const int seed : {3, 4}) {
-    const RunResult r = Run({"verify", PolicyBatch(seed), "--out", (work_ / ("out" + std::to_string(seed))).string(),
-                             "--threads", "2", "--json"});
+  for (const auto& [seed, estimator] : std::vector<std::pair<int, std::string>>{
+           {3, ""}, {4, ""}, {3, "plain"}, {3, "conditional"}}) {
+    const RunResult r = Run({"verify", PolicyBatch(seed, estimator), "--out",
+                             (work_ / ("out" + std::to_string(seed) + estimator)).string(), "--threads", "2", "--json"});
     ASSERT_EQ(r.exit_code, 0) << r.err;
     const json result = json::parse(r.out);
     ASSERT_EQ(result["points"].size(), 6u);
@@ -384,7 +388,7 @@ TEST_F(NetworkVerify, EveryPolicyAndLossModelAgrees) {
       EXPECT_EQ(pt["classification"], "agrees") << seed << ": " << pt["system"] << ": " << pt["reason"];
       EXPECT_EQ(pt["mc_vs_exact"]["status"], "consistent") << pt["system"];
       EXPECT_EQ(pt["model"], "network");
-      EXPECT_EQ(pt["estimator"], "plain");
+      EXPECT_EQ(pt["estimator"], estimator.empty() ? "importance" : estimator);
       EXPECT_TRUE(pt["p"].is_null());
       EXPECT_EQ(pt["paper_verdict"], "none");
       EXPECT_EQ(pt["exact_verdict"], "stable");
@@ -435,7 +439,7 @@ TEST_F(NetworkVerify, BadBatchesNameTheField) {
       {"p_sweep", systems + ", \"sweeps\": {\"p\": [0.1]}}", "sweeps.p"},
       {"unknown_path", systems + ", \"sweeps\": {\"network.sensor.loss.q\": [0.1]}}", "sweeps.network.sensor.loss.q"},
       {"path_out_of_range", systems + ", \"sweeps\": {\"network.sensor.loss.p\": [1.5]}}", "sweeps.network.sensor.loss.p[0]"},
-      {"importance", systems + ", \"estimator\": \"importance\"}", "estimator"},
+      {"enumerate", systems + ", \"estimator\": \"enumerate\"}", "estimator"},
       {"finite_capacity", "{\"systems\": [\"" + quantized + "\"]}", "systems[0].channel.capacity_bits"},
       {"capacity_sweep", systems + ", \"sweeps\": {\"capacity_bits\": [3]}}", "sweeps.capacity_bits"},
   };
