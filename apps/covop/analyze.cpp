@@ -119,10 +119,7 @@ Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrid
       net.critical.emplace_back(path, lyapunov::jump_critical_parameter(family));
     }
     // The paper's loop: losses on the sensor link only, zero input, Bernoulli or two-state.
-    const Vector actuator_loss = network.actuator.loss.process().loss;
-    if (network.sensor.on_loss == OnLoss::kZero && (actuator_loss.array() == 0.0).all() &&
-        (network.sensor.loss.model == "bernoulli" || network.sensor.loss.model == "markov"))
-      net.paper_model = network.sensor.loss.model;
+    if (network.is_paper_loop()) net.paper_model = network.sensor.loss.model;
     a.network = std::move(net);
   }
 

@@ -69,18 +69,6 @@ std::vector<double> parse_range(const std::string& text, const std::string& flag
   return values;
 }
 
-/// sup p of the paper's Theorem 4 model with the best scalar gain: minimising
-/// (alpha - u)^2 + eta u^2 / 12 over u = b l gives u* = alpha / (1 + eta / 12) and
-/// omega_0^2 = alpha^2 eta / (12 + eta); stable for p < (1 - w0) / (alpha^2 - w0).
-/// Its floor is (1/2) log2(pi e (alpha^2 - 1) / 6) (DESIGN.md 2.3).
-std::optional<double> best_gain_p(double alpha, double capacity) {
-  const double eta = paper::eta(capacity);
-  const double w0 = alpha * alpha * eta / (12.0 + eta);
-  if (w0 >= 1.0) return std::nullopt;
-  if (alpha * alpha <= 1.0) return 1.0;
-  return (1.0 - w0) / (alpha * alpha - w0);
-}
-
 std::optional<double> positive(const std::optional<double>& v) {
   if (v && *v > 0) return v;
   return std::nullopt;
@@ -124,7 +112,7 @@ void run_curves(const CurvesOptions& o, const GlobalOptions& global) {
     json impossible = json::array();  // capacities where the paper's model beats every coder
     for (double C : capacities) {
       const auto a = positive(paper::theorem4_critical_p(alpha, b, l, C));
-      const auto best = positive(best_gain_p(alpha, C));
+      const auto best = positive(paper::theorem4_best_gain_critical_p(alpha, C));
       const auto rate = positive(lyapunov::scalar_exact::erasure_critical_p(alpha, C));
       const auto ratio = positive(paper::theorem13_ratio_bound(alpha, b, l, C));
       csv << format_number(alpha, 15) << "," << format_number(C, 15) << "," << cell(a) << "," << cell(best)

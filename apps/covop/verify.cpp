@@ -59,14 +59,6 @@ std::uint64_t splitmix64(std::uint64_t x) {
   return x ^ (x >> 31);
 }
 
-/// rho of the 2-mode scalar recursion s+ = a_i s + b_i: E[s 1{j}]' = sum_i T_ij a_i E[s 1{i}].
-double two_mode_rho(const std::array<double, 2>& a, const SwitchChain& chain) {
-  Matrix M(2, 2);
-  for (int i = 0; i < 2; ++i)
-    for (int j = 0; j < 2; ++j) M(j, i) = chain.transition(i, j) * a[i];
-  return spectral_radius(M);
-}
-
 }  // namespace
 
 namespace {
@@ -578,10 +570,23 @@ json evaluate_network_point(const Batch& batch, const PointSpec& point, int thre
   std::optional<double> asymptote_exact;
   if (ev.rho_exact < 1 && steady.summary.converged()) asymptote_exact = steady.state.trace();
   out["asymptote_exact"] = number_or_null_json(asymptote_exact);
-  ev.paper_verdict = "none";
-  out["paper_verdict"] = "none";
-  out["paper_rule"] = "n/a: the paper covers only the sensor link with zero input (give the loss section for its verdicts)";
-  out["paper_bound"] = nullptr;
+  // The paper's verdict where its hypotheses hold (the sensor's p, and q for two states).
+  if (network.is_paper_loop()) {
+    const std::optional<double> q =
+        network.sensor.loss.model == "markov" ? std::optional<double>(network.sensor.loss.q) : std::nullopt;
+    const lyapunov::paper::Verdict paper =
+        lyapunov::paper::verdict(plant.A, plant.B, gain.L, network.sensor.loss.p, q, spec.channel.capacity_bits);
+    ev.paper_verdict = paper.verdict;
+    out["paper_verdict"] = paper.verdict;
+    out["paper_rule"] = paper.rule;
+    out["paper_bound"] = number_or_null_json(paper.bound);
+  } else {
+    ev.paper_verdict = "none";
+    out["paper_verdict"] = "none";
+    out["paper_rule"] =
+        "n/a: the paper covers only the sensor link with zero input and Bernoulli or two-state losses";
+    out["paper_bound"] = nullptr;
+  }
 
   // Monte Carlo of the jump system with the simulated gain: plain paths, or switch
   // sequences of its joint chain (conditional, importance).
@@ -652,14 +657,14 @@ json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
   if (plant.scalar()) {
     scalar_model = lyapunov::scalar_mode_model(plant.A(0, 0), plant.B(0, 0), gain.L(0, 0), plant.W(0, 0),
                                                plant.P0(0, 0), C, spec.channel.epsilon);
-    rho_exact = two_mode_rho(scalar_model->a, chain);
+    rho_exact = lyapunov::product_growth(chain, scalar_model->a);
   } else {
     vector_model = lyapunov::vector_mode_model(plant.A, plant.B, gain.L, plant.W, plant.P0, C, spec.channel.epsilon);
     const double rho_covariance =
         markov ? lyapunov::spectral_radius(lyapunov::MarkovOperator(plant.A, G, p, *q)).value
                : lyapunov::spectral_radius(lyapunov::BernoulliOperator(plant.A, G, p)).value;
     rho_exact = rho_covariance;
-    if (vector_model->quantized()) rho_exact = std::max(rho_covariance, two_mode_rho(vector_model->step_factor, chain));
+    if (vector_model->quantized()) rho_exact = std::max(rho_covariance, lyapunov::product_growth(chain, vector_model->step_factor));
   }
   set_horizon(batch, batch.estimator != "enumerate", ev, out);
   const std::int64_t K = ev.K;
@@ -682,32 +687,11 @@ json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
   out["asymptote_exact"] = number_or_null_json(asymptote_exact);
 
   // The paper's verdict.
+  const lyapunov::paper::Verdict paper = lyapunov::paper::verdict(plant.A, plant.B, gain.L, p, q, C);
   std::string& paper_verdict = ev.paper_verdict;
-  paper_verdict = "none";
-  std::string paper_rule;
-  std::optional<double> paper_bound;
-  const double alpha = plant.A(0, 0);
-  if (!markov) {
-    if (plant.scalar() && finite) {
-      paper_rule = "Theorem 4: p < (1 - c^2 - eta G)/(alpha^2 - c^2 - eta G)";
-      paper_bound = lyapunov::paper::theorem4_critical_p(alpha, plant.B(0, 0), gain.L(0, 0), C);
-    } else {
-      paper_rule = "Theorem 7: p < (1 - ||A-BL||^2)/(||A||^2 - ||A-BL||^2), needs ||A-BL||_2 < 1";
-      const auto t7 = lyapunov::paper::theorem7(plant.A, G);
-      if (t7.applies) paper_bound = t7.bound;
-    }
-    if (paper_bound) paper_verdict = p < *paper_bound ? "stable" : "unstable";
-  } else {
-    if (plant.scalar() && finite) {
-      paper_rule = "Theorem 13: p/q < ratio bound at capacity C";
-      paper_bound = lyapunov::paper::theorem13_ratio_bound(alpha, plant.B(0, 0), gain.L(0, 0), C);
-    } else {
-      paper_rule = "Theorems 13/16: p/q < (1 - ||A-BL||^2)/(||A||^2 - 1), needs ||A-BL||_2 < 1";
-      const auto test = lyapunov::paper::markov_ratio_test(plant.A, G, p, *q);
-      if (test.applies) paper_bound = test.ratio_bound;
-    }
-    if (paper_bound) paper_verdict = (*q > 0 ? p / *q : kInfinity) < *paper_bound ? "stable" : "unstable";
-  }
+  paper_verdict = paper.verdict;
+  const std::string& paper_rule = paper.rule;
+  const std::optional<double>& paper_bound = paper.bound;
   out["paper_verdict"] = paper_verdict;
   out["paper_rule"] = paper_rule;
   out["paper_bound"] = number_or_null_json(paper_bound);

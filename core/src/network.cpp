@@ -143,6 +143,11 @@ double NetworkSpec::value(const std::string& path) const {
   throw std::invalid_argument("NetworkSpec::value: unknown parameter path " + path);
 }
 
+bool NetworkSpec::is_paper_loop() const {
+  return sensor.on_loss == OnLoss::kZero && (actuator.loss.process().loss.array() == 0.0).all() &&
+         (sensor.loss.model == "bernoulli" || sensor.loss.model == "markov");
+}
+
 std::vector<std::string> NetworkSpec::parameter_paths() const {
   std::vector<std::string> out;
   for (const auto& [name, link] : {std::pair{"sensor", &sensor}, std::pair{"actuator", &actuator}})

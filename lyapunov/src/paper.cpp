@@ -1,9 +1,11 @@
 #include "covop/lyapunov/paper.hpp"
 
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 #include "covop/core/linalg.hpp"
+#include "covop/lyapunov/markov.hpp"
 
 namespace covop::lyapunov {
 namespace {
@@ -65,6 +67,45 @@ std::optional<double> theorem4_variance(double alpha, double b, double l, double
   const double rate = omega2 + eta(capacity_bits) * G * (1.0 - p);
   if (rate >= 1.0) return std::nullopt;
   return (noise_variance + G * (1.0 - p) * epsilon) / (1.0 - rate);
+}
+
+std::optional<double> theorem4_best_gain_critical_p(double alpha, double capacity_bits) {
+  const double e = eta(capacity_bits);
+  const double w0 = alpha * alpha * e / (12.0 + e);
+  if (w0 >= 1.0) return std::nullopt;
+  if (alpha * alpha <= 1.0) return 1.0;
+  return (1.0 - w0) / (alpha * alpha - w0);
+}
+
+Verdict verdict(const Matrix& A, const Matrix& B, const Matrix& L, double p, std::optional<double> q,
+                double capacity_bits) {
+  Verdict out;
+  const Matrix G = A - B * L;
+  const bool scalar = A.rows() == 1 && B.cols() == 1;
+  const bool finite = std::isfinite(capacity_bits);
+  if (!q) {
+    if (scalar && finite) {
+      out.rule = "Theorem 4: p < (1 - c^2 - eta G)/(alpha^2 - c^2 - eta G)";
+      out.bound = theorem4_critical_p(A(0, 0), B(0, 0), L(0, 0), capacity_bits);
+    } else {
+      out.rule = "Theorem 7: p < (1 - ||A-BL||^2)/(||A||^2 - ||A-BL||^2), needs ||A-BL||_2 < 1";
+      const Theorem7 t7 = theorem7(A, G);
+      if (t7.applies) out.bound = t7.bound;
+    }
+    if (out.bound) out.verdict = p < *out.bound ? "stable" : "unstable";
+  } else {
+    if (scalar && finite) {
+      out.rule = "Theorem 13: p/q < ratio bound at capacity C";
+      out.bound = theorem13_ratio_bound(A(0, 0), B(0, 0), L(0, 0), capacity_bits);
+    } else {
+      out.rule = "Theorems 13/16: p/q < (1 - ||A-BL||^2)/(||A||^2 - 1), needs ||A-BL||_2 < 1";
+      const MarkovRatioTest test = markov_ratio_test(A, G, p, *q);
+      if (test.applies) out.bound = test.ratio_bound;
+    }
+    const double ratio = *q > 0 ? p / *q : std::numeric_limits<double>::infinity();
+    if (out.bound) out.verdict = ratio < *out.bound ? "stable" : "unstable";
+  }
+  return out;
 }
 
 }  // namespace paper

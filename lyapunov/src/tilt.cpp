@@ -53,8 +53,12 @@ TiltedChain exponential_tilt(const SwitchChain& chain, const std::array<double, 
   return t;
 }
 
+double product_growth(const SwitchChain& chain, const std::array<double, 2>& a) {
+  return exponential_tilt(chain, a).rho;
+}
+
 double fourth_moment_growth(const SwitchChain& chain, const std::array<double, 2>& a) {
-  return exponential_tilt(chain, {a[0] * a[0], a[1] * a[1]}).rho;
+  return product_growth(chain, {a[0] * a[0], a[1] * a[1]});
 }
 
 ValueTilt value_tilt(const SwitchChain& chain, const VectorModeModel& model) {

@@ -429,6 +429,32 @@ TEST_F(NetworkVerify, SweepsAParameterPath) {
   EXPECT_FALSE(ContainsNan(ReadFile(out / "verify.json")));
 }
 
+// Where a network is the paper's loop (sensor link only, zero input, Bernoulli or two-state
+// losses) its points carry the paper's verdict, rule and bound, the same as the same loop
+// written with the loss shorthand; elsewhere "n/a".
+TEST_F(NetworkVerify, ThePapersVerdictWhereItsHypothesesHold) {
+  const std::string network = WriteSpec("scalar-net.json", R"({"plant": {"A": 2, "B": 1},
+    "network": {"sensor": {"loss": {"model": "markov", "p": 0.1, "q": 0.6}}}})");
+  const std::string shorthand = WriteSpec("scalar-loss.json", R"({"plant": {"A": 2, "B": 1},
+    "loss": {"model": "markov", "p": 0.1, "q": 0.6}})");
+  const std::string held = WriteSpec("scalar-hold.json", R"({"plant": {"A": 2, "B": 1},
+    "network": {"sensor": {"loss": {"model": "markov", "p": 0.1, "q": 0.6}, "on_loss": "hold"}}})");
+  const std::string batch = WriteSpec("paper.json", "{\"systems\": [\"" + network + "\", \"" + shorthand + "\", \"" + held +
+                                                        "\"], \"trajectories\": 2000, \"steps\": 40}");
+  const RunResult r = Run({"verify", batch, "--out", (work_ / "out").string(), "--json"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json points = json::parse(r.out)["points"];
+  ASSERT_EQ(points.size(), 3u);
+  EXPECT_EQ(points[0]["model"], "network");
+  EXPECT_EQ(points[1]["model"], "markov");
+  EXPECT_NE(points[0]["paper_verdict"], "none") << points[0].dump(2);
+  EXPECT_EQ(points[0]["paper_verdict"], points[1]["paper_verdict"]);
+  EXPECT_EQ(points[0]["paper_rule"], points[1]["paper_rule"]);
+  EXPECT_EQ(points[0]["paper_bound"], points[1]["paper_bound"]);
+  EXPECT_EQ(points[2]["paper_verdict"], "none");
+  EXPECT_EQ(points[2]["paper_rule"].get<std::string>().rfind("n/a", 0), 0u) << points[2]["paper_rule"];
+}
+
 TEST_F(NetworkVerify, BadBatchesNameTheField) {
   const std::string spec = WriteSpec("net.json", R"({"plant": {"A": 2, "B": 1},
     "network": {"sensor": {"loss": {"model": "bernoulli", "p": 0.1}}}})");

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 #include "covop/lyapunov/paper.hpp"
@@ -83,6 +84,54 @@ TEST(ScalarExact, TailIndex) {
   EXPECT_NEAR(*scalar_exact::tail_index(kAlpha, kClosed, 0.078285181733458), 2.0, 1e-9);
   // Not almost surely stable: no stationary law, no tail index.
   EXPECT_FALSE(scalar_exact::tail_index(kAlpha, kClosed, 0.5).has_value());
+}
+
+// The paper's verdict on its own loop, by closed forms: with A = diag(1.2, 0.5), B = I and
+// L = diag(1, 0), G = A - BL = diag(0.2, 0.5), so ||G||_2 = 0.5 and ||A||_2 = 1.2; Theorem 7
+// bounds p by (1 - 0.25)/(1.44 - 0.25) = 0.75/1.19, Theorems 13/16 bound p/q by
+// (1 - 0.25)/(1.44 - 1) = 0.75/0.44. A gain with ||A - BL||_2 >= 1 gets no verdict, and the
+// scalar plant at finite capacity is judged by Theorem 4 (its part-2 bound).
+TEST(PaperVerdict, TheTheoremThatAppliesAndItsBound) {
+  const Matrix A = (Matrix(2, 2) << 1.2, 0.0, 0.0, 0.5).finished();
+  const Matrix B = Matrix::Identity(2, 2);
+  const Matrix L = (Matrix(2, 2) << 1.0, 0.0, 0.0, 0.0).finished();
+  const double inf = std::numeric_limits<double>::infinity();
+  const paper::Verdict stable = paper::verdict(A, B, L, 0.5, std::nullopt, inf);
+  ASSERT_TRUE(stable.bound.has_value());
+  EXPECT_NEAR(*stable.bound, 0.75 / 1.19, 1e-14);
+  EXPECT_EQ(stable.verdict, "stable");
+  EXPECT_NE(stable.rule.find("Theorem 7"), std::string::npos);
+  EXPECT_EQ(paper::verdict(A, B, L, 0.7, std::nullopt, inf).verdict, "unstable");
+  const paper::Verdict markov = paper::verdict(A, B, L, 0.1, 0.5, inf);
+  ASSERT_TRUE(markov.bound.has_value());
+  EXPECT_NEAR(*markov.bound, 0.75 / 0.44, 1e-13);
+  EXPECT_EQ(markov.verdict, "stable");  // p/q = 0.2
+  EXPECT_EQ(paper::verdict(A, B, L, 0.9, 0.5, inf).verdict, "unstable");  // p/q = 1.8
+  const paper::Verdict none = paper::verdict(A, B, Matrix::Zero(2, 2), 0.1, std::nullopt, inf);
+  EXPECT_EQ(none.verdict, "none");  // ||A||_2 = 1.2 >= 1: Theorem 7's premise fails
+  EXPECT_FALSE(none.bound.has_value());
+  const Matrix a = Matrix::Constant(1, 1, 3.3), b = Matrix::Constant(1, 1, 1.0), l = Matrix::Constant(1, 1, 2.9);
+  const paper::Verdict scalar = paper::verdict(a, b, l, 0.05, std::nullopt, 6.0);
+  EXPECT_NE(scalar.rule.find("Theorem 4"), std::string::npos);
+  ASSERT_TRUE(scalar.bound.has_value());
+  EXPECT_EQ(*scalar.bound, paper::theorem4_critical_p(3.3, 1.0, 2.9, 6.0));
+}
+
+// Theorem 4's model with the best scalar gain: no gain l on a fine grid does better than
+// the closed form, and the best grid gain comes within the grid's resolution; at infinite
+// capacity it is 1/alpha^2 (the deadbeat gain); below the floor no gain works.
+TEST(PaperVerdict, BestGainCriticalProbabilityIsTheMaximumOverGains) {
+  const double alpha = 3.3;
+  for (const double C : {4.0, 6.0, 10.0}) {
+    const std::optional<double> best = paper::theorem4_best_gain_critical_p(alpha, C);
+    ASSERT_TRUE(best.has_value()) << C;
+    double grid = 0;
+    for (int i = 0; i <= 20000; ++i) grid = std::max(grid, paper::theorem4_critical_p(alpha, 1.0, 2.0 + 1.5 * i / 20000, C));
+    EXPECT_LE(grid, *best * (1 + 1e-12)) << C;
+    EXPECT_GE(grid, *best * (1 - 1e-6)) << C;
+  }
+  EXPECT_NEAR(*paper::theorem4_best_gain_critical_p(alpha, std::numeric_limits<double>::infinity()), 1 / (alpha * alpha), 1e-15);
+  EXPECT_FALSE(paper::theorem4_best_gain_critical_p(alpha, 1.0).has_value());
 }
 
 }  // namespace

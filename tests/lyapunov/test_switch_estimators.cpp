@@ -292,5 +292,24 @@ TEST(Tilt, ValueTiltIsThePerronPairOfTheExactOperator) {
   EXPECT_NEAR(tilt.initial[0] + tilt.initial[1], 1.0, 1e-15);
 }
 
+// rho(diag(a) T), the growth of E[prod a]: for i.i.d. switches (both rows of T the same
+// law) it is sum_i pi_i a_i; for a Markov chain, the Perron root of the 2 x 2 matrix
+// computed here by Eigen's eigensolver.
+TEST(ProductGrowth, ClosedFormAndDenseEigenvalue) {
+  SwitchChain iid;
+  iid.off_after_on = iid.off_after_off = iid.initial_off = 0.3;
+  EXPECT_NEAR(product_growth(iid, {0.16, 10.89}), 0.7 * 0.16 + 0.3 * 10.89, 1e-13);
+  SwitchChain bursty;
+  bursty.off_after_on = 0.05;
+  bursty.off_after_off = 0.6;
+  bursty.initial_off = 0.1;
+  const std::array<double, 2> a = {0.16, 10.89};
+  Matrix M(2, 2);
+  for (int i = 0; i < 2; ++i)
+    for (int j = 0; j < 2; ++j) M(i, j) = a[i] * bursty.transition(i, j);
+  EXPECT_NEAR(product_growth(bursty, a), M.eigenvalues().cwiseAbs().maxCoeff(), 1e-13);
+  EXPECT_DOUBLE_EQ(fourth_moment_growth(bursty, a), product_growth(bursty, {a[0] * a[0], a[1] * a[1]}));
+}
+
 }  // namespace
 }  // namespace covop::lyapunov

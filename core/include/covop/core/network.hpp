@@ -114,6 +114,10 @@ struct NetworkSpec {
   double value(const std::string& path) const;
   /// Every sweepable path, "network.sensor.loss.p", ... (sensor first).
   std::vector<std::string> parameter_paths() const;
+  /// Whether this is the paper's loop, where its theorems speak: losses on the sensor link
+  /// only (the actuator's loss probabilities are all 0), zero input, Bernoulli or two-state
+  /// Markov losses (`sensor.loss.model`).
+  bool is_paper_loop() const;
 };
 
 /// The loop as a jump system (see the header comment).

@@ -8,6 +8,7 @@
 // namespace `scalar_exact` is exact for the scalar loop x+ = alpha x + b u + w.
 // Logarithms are base 2 (the paper's convention).
 #include <optional>
+#include <string>
 
 #include "covop/core/types.hpp"
 
@@ -44,6 +45,27 @@ std::optional<double> theorem4_variance(double alpha, double b, double l, double
                                         double capacity_bits, double epsilon, double noise_variance);
 /// Part 3's floor, (1/2) log2(pi e alpha^2 / 6) bits.
 double theorem4_floor_bits(double alpha);
+/// sup p of Theorem 4's model with the best scalar gain at capacity C: minimising
+/// (alpha - u)^2 + eta u^2 / 12 over u = b l gives u* = alpha / (1 + eta / 12) and
+/// omega_0^2 = alpha^2 eta / (12 + eta); stable for p < (1 - w0) / (alpha^2 - w0) (1 when
+/// alpha^2 <= 1), nullopt when w0 >= 1 (no gain works at this capacity). The capacity
+/// where w0 = 1 is the floor (1/2) log2(pi e (alpha^2 - 1) / 6).
+std::optional<double> theorem4_best_gain_critical_p(double alpha, double capacity_bits);
+
+/// The paper's verdict on its own loop (sensor link, zero input) with Bernoulli losses p
+/// (q empty) or its two-state chain (p, q) at capacity C (+inf: none): the theorem that
+/// applies, its bound and what it says at p: Theorem 4 (scalar plant, finite C: p below
+/// the part-2 bound), Theorem 7 (otherwise, Bernoulli: needs ||A - BL||_2 < 1), Theorem 13
+/// (scalar plant, finite C, Markov: p/q below the ratio bound), Theorems 13/16 (otherwise,
+/// Markov: needs ||A - BL||_2 < 1). `verdict` "stable" | "unstable", or "none" where the
+/// theorem's premise fails (no bound).
+struct Verdict {
+  std::string verdict = "none";
+  std::string rule;
+  std::optional<double> bound;
+};
+Verdict verdict(const Matrix& A, const Matrix& B, const Matrix& L, double p, std::optional<double> q,
+                double capacity_bits);
 
 }  // namespace paper
 

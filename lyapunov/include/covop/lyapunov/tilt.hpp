@@ -24,6 +24,10 @@ struct TiltedChain {
 };
 TiltedChain exponential_tilt(const SwitchChain& chain, const std::array<double, 2>& a);
 
+/// rho(diag(a) T): the growth rate of E[prod_j a_{gamma_j}], i.e. the spectral radius of the
+/// two-mode scalar recursion s+ = a_i s + b_i (E[s_{k+1} 1{j}] = sum_i T_ij a_i E[s_k 1{i}]).
+double product_growth(const SwitchChain& chain, const std::array<double, 2>& a);
+
 /// rho(diag(a^2) T): the growth rate of E[prod a_{gamma_j}^2] — the stationary second
 /// moment of the Kesten recursion s+ = a s + b (i.e. E sigma^4, and E x^4 = 3 E sigma^4
 /// for the Gaussian loop) is finite iff it is < 1. When it is >= 1 a plain mean of x^2
