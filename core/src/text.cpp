@@ -39,6 +39,12 @@ std::string hex_byte(unsigned char b) {
 
 }  // namespace
 
+std::string significant(double value, int digits) {
+  char buffer[48];
+  std::snprintf(buffer, sizeof buffer, "%.*g", digits, value);
+  return buffer;
+}
+
 std::string valid_utf8(std::string_view text) {
   std::string out;
   out.reserve(text.size());

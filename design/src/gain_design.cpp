@@ -23,17 +23,12 @@ namespace {
 
 using internal::add_start;
 using internal::deadbeat_gain;
+using internal::format_number;
 using internal::optimise_start;
 using internal::to_gain;
 using internal::to_vector;
 using Clock = std::chrono::steady_clock;
 constexpr double kInfinity = std::numeric_limits<double>::infinity();
-
-std::string format_number(double value) {
-  char buffer[32];
-  std::snprintf(buffer, sizeof buffer, "%.12g", value);
-  return buffer;
-}
 
 /// 1/prod|lambda_u(A)|^2 over the eigenvalues with |lambda| >= 1 (1 when there are none).
 double single_input_limit(const Matrix& A) {
@@ -46,22 +41,6 @@ double single_input_limit(const Matrix& A) {
 /// The region area inside the optimiser: coarser than the reported area (1e-7), which is
 /// recomputed for the winner; ~4x fewer p_bar evaluations.
 constexpr double kOptimisationAreaTolerance = 1e-5;
-
-/// Bernoulli objective of max-loss-tolerance, minimised: -p*(L) when G is Schur, else
-/// rho(G)^2 - 1 >= 0 (a slope toward stability where p* is flat at 0).
-double negative_tolerance(const Matrix& A, const Matrix& B, const Matrix& L) {
-  const Matrix G = A - B * L;
-  const double rho_G = spectral_radius(G);
-  if (rho_G >= 1) return rho_G * rho_G - 1;
-  return -lyapunov::critical_loss_probability(A, G).critical_p;
-}
-
-double negative_area(const Matrix& A, const Matrix& B, const Matrix& L) {
-  const Matrix G = A - B * L;
-  const double rho_G = spectral_radius(G);
-  if (rho_G >= 1) return rho_G * rho_G - 1;
-  return -markov_region_area(A, G, kOptimisationAreaTolerance);
-}
 
 /// Everything the result reports about one gain, recomputed by lyapunov/.
 void verify_gain(const DesignProblem& problem, const Matrix& L, DesignResult& out) {
@@ -330,10 +309,7 @@ DesignResult design_gain(const DesignProblem& problem, const DesignOptions& opti
     }
     case DesignObjective::kMinNorm: {
       summary.algorithm = "closed form L = B^+ A";
-      add_start(summary, "pseudo-inverse", out.limits.min_norm.L, out.limits.min_norm.spectral_norm);
-      summary.starts.back().feasible = true;
-      summary.starts.back().result = "closed form";
-      summary.winner = "pseudo-inverse";
+      internal::add_min_norm_start(summary, out.limits.min_norm);
       return finish(Termination::kConverged,
                     out.limits.min_norm.feasible
                         ? "min ||A - BL||_2 = " + format_number(out.limits.min_norm.spectral_norm) + " < 1: spectral-norm-feasible gains exist"
@@ -358,26 +334,14 @@ DesignResult design_gain(const DesignProblem& problem, const DesignOptions& opti
         if (g) *g = to_vector(ev.gradient);
         return *ev.cost;
       };
-      op.inequality_constraints.push_back([&](const Vector& x, Vector* g) {
-        Matrix grad;
-        const double s = spectral_norm_with_gradient(A, B, to_gain(x, m, n), g ? &grad : nullptr);
-        if (g) *g = to_vector(grad);
-        return s - bound;
-      });
-      op.constraint_names = {"||A - BL||_2 <= 1 - delta"};
+      internal::add_norm_constraint(op, A, B, bound);
       // Starts: the min-norm gain (feasible), and the LQ gain pulled toward it until feasible.
       add_start(summary, "min-norm", out.limits.min_norm.L, evaluate_cost(out.limits.min_norm.L).cost.value_or(kInfinity));
       summary.starts.back().feasible = std::isfinite(summary.starts.back().initial_value);
       if (lq.summary.converged()) {
-        double lo = 0, hi = 1;  // t: L = (1 - t) L_min + t L_lq
-        const auto blend = [&](double t) { return Matrix((1 - t) * out.limits.min_norm.L + t * lq.L); };
-        if (spectral_norm(A - B * lq.L) <= bound) lo = 1;
-        for (int i = 0; i < 60 && lo < 1; ++i) {
-          const double mid = 0.5 * (lo + hi);
-          (spectral_norm(A - B * blend(mid)) <= bound ? lo : hi) = mid;
-        }
-        const Matrix L0 = blend(lo);
-        add_start(summary, lo == 1 ? "intermittent-lqr" : "intermittent-lqr pulled into the norm ball", L0,
+        bool inside = false;
+        const Matrix L0 = internal::pull_into_norm_ball(A, B, out.limits.min_norm.L, lq.L, bound, inside);
+        add_start(summary, inside ? "intermittent-lqr" : "intermittent-lqr pulled into the norm ball", L0,
                   evaluate_cost(L0).cost.value_or(kInfinity));
         summary.starts.back().feasible = std::isfinite(summary.starts.back().initial_value);
       }
@@ -418,28 +382,27 @@ DesignResult design_gain(const DesignProblem& problem, const DesignOptions& opti
       const double cost_bound = usable.cost_factor * usable.reference_cost;
       out.constraints = usable;
 
-      const auto objective_of = [&](const Matrix& L) {
-        return bernoulli ? negative_tolerance(A, B, L) : negative_area(A, B, L);
-      };
-      const auto cost_of = [&](const Matrix& L, Matrix* gradient) {
+      internal::UsableSearch search;
+      search.A = A;
+      search.B = B;
+      search.cost = [&](const Matrix& L, Matrix* gradient) {
         const LqEvaluation ev = internal::evaluate_lq_unchecked(A, B, problem.Q, problem.R, problem.W, cost_chain, L,
                                                                 gradient != nullptr);
         if (gradient && ev.cost) *gradient = ev.gradient;
         return ev.cost.value_or(kInfinity);
       };
-      // Constraint values, <= 0 when satisfied (relative: the cost one in units of the bound).
-      constexpr double kViolationCap = 1e6;  // COBYLA needs finite constraint values
-      const auto rho_violation = [&](const Matrix& L, Matrix* gradient) {
-        return spectral_radius_with_gradient(A, B, L, gradient) - rho_bound;
+      search.tolerance = [&](const Matrix& L) {
+        const Matrix G = A - B * L;
+        return bernoulli ? lyapunov::critical_loss_probability(A, G).critical_p
+                         : markov_region_area(A, G, kOptimisationAreaTolerance);
       };
-      const auto cost_violation = [&](const Matrix& L, Matrix* gradient) {
-        const double J = cost_of(L, gradient);
-        if (gradient && std::isfinite(J)) *gradient /= cost_bound;
-        return std::isfinite(J) ? std::min(kViolationCap, J / cost_bound - 1) : kViolationCap;
-      };
-      const auto usable_gain = [&](const Matrix& L) {
-        return rho_violation(L, nullptr) <= 1e-10 && cost_violation(L, nullptr) <= 1e-9;
-      };
+      if (bernoulli)
+        search.tolerance_with_gradient = [&](const Matrix& L) {
+          const CriticalProbabilityGradient cg = critical_p_with_gradient(A, B, L);
+          return std::make_pair(cg.critical_p, cg.gradient);
+        };
+      search.margin = usable.margin;
+      search.cost_bound = cost_bound;
       summary.algorithm = bernoulli ? "NLopt LN_SBPLX (barrier) + LN_COBYLA + LD_SLSQP polish (analytic gradients)"
                                     : "NLopt LN_SBPLX (barrier) + LN_COBYLA (exact region area)";
       // Starting gains: the reference, the spec's own, nominal LQR, the modified Riccati
@@ -461,56 +424,7 @@ DesignResult design_gain(const DesignProblem& problem, const DesignOptions& opti
       }
       if (const Matrix d = deadbeat_gain(A, B); d.size() > 0) gains.emplace_back("deadbeat", d);
       gains.emplace_back("min-norm", out.limits.min_norm.L);
-      for (const auto& [name, L] : gains) {
-        add_start(summary, name, L, -objective_of(L));
-        summary.starts.back().feasible = usable_gain(L);
-        // Internally minimised: final_value holds the minimised value while optimising.
-        summary.starts.back().final_value = usable_gain(L) ? objective_of(L) : kInfinity;
-      }
-      // Extreme barrier for Subplex: every unusable gain scores above every usable one.
-      OptimizationProblem barrier;
-      barrier.dimension = static_cast<int>(m * n);
-      barrier.objective = [&](const Vector& x, Vector*) {
-        const Matrix L = to_gain(x, m, n);
-        const double v = std::max(0.0, rho_violation(L, nullptr)) / std::max(usable.margin, 1e-12) +
-                         std::max(0.0, cost_violation(L, nullptr));
-        if (v > 0) return 1 + v;
-        return objective_of(L);
-      };
-      OptimizationProblem constrained;
-      constrained.dimension = barrier.dimension;
-      constrained.objective = [&](const Vector& x, Vector*) { return objective_of(to_gain(x, m, n)); };
-      const auto add_constraints = [&](OptimizationProblem& op) {
-        op.inequality_constraints.push_back([&](const Vector& x, Vector* g) {
-          Matrix grad;
-          const double c = rho_violation(to_gain(x, m, n), g ? &grad : nullptr);
-          if (g) *g = to_vector(grad);
-          return c;
-        });
-        op.inequality_constraints.push_back([&](const Vector& x, Vector* g) {
-          Matrix grad;
-          const double c = cost_violation(to_gain(x, m, n), g ? &grad : nullptr);
-          if (g) *g = grad.size() > 0 ? to_vector(grad) : Vector::Zero(x.size());
-          return c;
-        });
-        op.constraint_names = {"rho(A - BL) <= 1 - margin", "J(L) <= cost_factor * J_ref"};
-      };
-      add_constraints(constrained);
-      OptimizationProblem polish;
-      polish.dimension = barrier.dimension;
-      polish.objective = [&](const Vector& x, Vector* g) {
-        const Matrix L = to_gain(x, m, n);
-        if (!g) return negative_tolerance(A, B, L);
-        if (spectral_radius(Matrix(A - B * L)) >= 1) return kInfinity;
-        const CriticalProbabilityGradient cg = critical_p_with_gradient(A, B, L);
-        if (cg.gradient.size() == 0) {
-          if (cg.critical_p >= 1) { g->setZero(); return -1.0; }
-          return kInfinity;
-        }
-        *g = -to_vector(cg.gradient);
-        return -cg.critical_p;
-      };
-      add_constraints(polish);
+      internal::add_usable_starts(summary, search, gains);
       // Markov areas cost ~100 boundary solves each: a smaller budget per start and stage
       // (two stages of 250; 150 stopped the example two-input Markov design short of
       // COBYLA's tolerance at an unchanged optimum).
@@ -521,80 +435,12 @@ DesignResult design_gain(const DesignProblem& problem, const DesignOptions& opti
       double limit = out.limits.critical_p_upper_bound;
       if (bernoulli && out.limits.critical_p_single_input) limit = *out.limits.critical_p_single_input;
       else if (bernoulli && out.limits.critical_p_riccati) limit = out.limits.critical_p_riccati->upper;
-      // Best-first: once a start reaches the limit, the others are not run.
-      std::vector<std::size_t> order(summary.starts.size());
-      for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
-      std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
-        const auto& sa = summary.starts[a];
-        const auto& sb = summary.starts[b];
-        if (sa.feasible != sb.feasible) return sa.feasible;
-        return sa.initial_value > sb.initial_value;
-      });
-      bool limit_reached = false;
-      const double stages = bernoulli ? 3 : 2;
-      std::size_t done = 0;
-      for (const std::size_t index : order) {
-        DesignStart& s = summary.starts[index];
-        if (options.progress) options.progress(static_cast<double>(done) / order.size());
-        if (limit_reached) {
-          s.result = "not run: another start reached the limit";
-          ++done;
-          continue;
-        }
-        int stage = 0;
-        const auto run_stage = [&](const OptimizationProblem& op, const char* algorithm) {
-          nl.algorithm = algorithm;
-          // A start that is not usable yet counts as infeasible: any usable result improves it.
-          s.feasible = s.feasible && std::isfinite(s.final_value);
-          optimise_start(s, op, nl, m, n);
-          ++stage;
-          if (options.progress) options.progress((done + stage / stages) / order.size());
-        };
-        run_stage(barrier, "LN_SBPLX");
-        // The barrier's values above 0 mark unusable gains: not a result (COBYLA starts
-        // again from the initial gain).
-        if (s.final_value > 0) {
-          s.feasible = false;
-          s.final_value = kInfinity;
-          s.final_gain = s.initial_gain;
-        }
-        run_stage(constrained, "LN_COBYLA");
-        if (bernoulli && std::isfinite(s.final_value) && s.final_value < 0 && s.final_value > -1)
-          run_stage(polish, "LD_SLSQP");
-        limit_reached = std::isfinite(s.final_value) && -s.final_value >= limit * (1 - 1e-10);
-        ++done;
-      }
-      for (auto& s : summary.starts) {
-        // feasible: usable (both constraints) and stabilizing without losses; the value is
-        // the objective of the final gain either way (an unusable start keeps its gain).
-        s.feasible = usable_gain(s.final_gain) && spectral_radius(Matrix(A - B * s.final_gain)) < 1;
-        s.final_value = std::max(0.0, -objective_of(s.final_gain));
-        if (s.initial_value < 0) s.initial_value = 0;  // "rho(G)^2 - 1" slope: p* = 0
-      }
-      // Maximised: the usable start with the largest value wins. Ties (to 1e-12) go to the
-      // start that moved least: it was already optimal.
-      summary.winner.clear();
-      double best = -kInfinity, best_move = kInfinity;
-      for (const auto& s : summary.starts) {
-        if (!s.feasible) continue;
-        const double move = (s.final_gain - s.initial_gain).norm();
-        const bool tie = std::abs(s.final_value - best) <= 1e-12 * std::max(1.0, std::abs(best));
-        if ((!tie && s.final_value > best) || (tie && move < best_move)) {
-          best = std::max(best, s.final_value);
-          best_move = move;
-          summary.winner = s.name;
-        }
-      }
+      search.limit = limit;
+      internal::run_usable_search(summary, search, nl, options.progress, *out.constraints);
       if (summary.winner.empty())
         return finish(Termination::kNoSolution,
                       "no start produced a usable gain (rho(A - BL) <= " + format_number(rho_bound) +
                           ", J <= " + format_number(cost_bound) + "): relax --margin or --cost-factor");
-      for (const auto& s : summary.starts)
-        if (s.name == summary.winner) {
-          const Matrix G = A - B * s.final_gain;
-          out.constraints->margin_active = std::abs(spectral_radius(G) - rho_bound) <= 1e-6 * rho_bound;
-          out.constraints->cost_active = std::abs(cost_of(s.final_gain, nullptr) - cost_bound) <= 1e-6 * cost_bound;
-        }
       out.supremum = limit;
       out.supremum_source = !bernoulli ? "1/rho(A)^2 (bounds the region's area)"
                             : out.limits.critical_p_single_input ? "exact supremum for one input, 1/prod|lambda_u(A)|^2 (Elia 2005)"

@@ -2,6 +2,8 @@
 // assumptions are in identify.hpp.
 #include "covop/design/identify.hpp"
 
+#include "covop/core/text.hpp"
+
 #include <ceres/ceres.h>
 
 #include <algorithm>
@@ -62,11 +64,7 @@ RobustLoss robust_loss_from_string(std::string_view name, const std::string& fie
 namespace {
 
 /// Six significant digits, for messages and the spec's description.
-std::string shown(double value) {
-  char buffer[32];
-  std::snprintf(buffer, sizeof buffer, "%.6g", value);
-  return buffer;
-}
+std::string shown(double value) { return significant(value, 6); }
 
 }  // namespace
 

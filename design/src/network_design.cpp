@@ -17,17 +17,12 @@ namespace covop::design {
 namespace {
 
 using internal::add_start;
+using internal::format_number;
 using internal::optimise_start;
 using internal::to_gain;
 using internal::to_vector;
 using Clock = std::chrono::steady_clock;
 constexpr double kInfinity = std::numeric_limits<double>::infinity();
-
-std::string format_number(double value) {
-  char buffer[32];
-  std::snprintf(buffer, sizeof buffer, "%.12g", value);
-  return buffer;
-}
 
 /// sum of the entrywise products: <X, Y>_F.
 double frobenius(const Matrix& X, const Matrix& Y) { return X.cwiseProduct(Y).sum(); }
@@ -287,10 +282,7 @@ DesignResult design_network_gain(const NetworkDesignProblem& problem, const Desi
     }
     case DesignObjective::kMinNorm: {
       summary.algorithm = "closed form L = B^+ A";
-      add_start(summary, "pseudo-inverse", out.limits.min_norm.L, out.limits.min_norm.spectral_norm);
-      summary.starts.back().feasible = true;
-      summary.starts.back().result = "closed form";
-      summary.winner = "pseudo-inverse";
+      internal::add_min_norm_start(summary, out.limits.min_norm);
       return finish(Termination::kConverged,
                     "min ||A - BL||_2 = " + format_number(out.limits.min_norm.spectral_norm) + " (a plant property)");
     }
@@ -302,23 +294,12 @@ DesignResult design_network_gain(const NetworkDesignProblem& problem, const Desi
                                                     format_number(out.limits.min_norm.spectral_norm) +
                                                     " > 1 - delta = " + format_number(norm_bound));
       OptimizationProblem op = cost_problem;
-      op.inequality_constraints.push_back([&](const Vector& x, Vector* g) {
-        Matrix grad;
-        const double s = spectral_norm_with_gradient(A, B, to_gain(x, m, n), g ? &grad : nullptr);
-        if (g) *g = to_vector(grad);
-        return s - norm_bound;
-      });
-      op.constraint_names = {"||A - BL||_2 <= 1 - delta"};
+      internal::add_norm_constraint(op, A, B, norm_bound);
       // The min-norm gain (feasible) and the LQR gain pulled toward it until feasible.
-      double lo = 0, hi = 1;
-      const auto blend = [&](double t) { return Matrix((1 - t) * out.limits.min_norm.L + t * L_lqr); };
-      if (spectral_norm(A - B * L_lqr) <= norm_bound) lo = 1;
-      for (int i = 0; i < 60 && lo < 1; ++i) {
-        const double mid = 0.5 * (lo + hi);
-        (spectral_norm(A - B * blend(mid)) <= norm_bound ? lo : hi) = mid;
-      }
+      bool inside = false;
+      const Matrix pulled = internal::pull_into_norm_ball(A, B, out.limits.min_norm.L, L_lqr, norm_bound, inside);
       minimise_cost(summary, {{"min-norm", out.limits.min_norm.L},
-                              {lo == 1 ? "lqr" : "lqr pulled into the norm ball", blend(lo)}}, op);
+                              {inside ? "lqr" : "lqr pulled into the norm ball", pulled}}, op);
       pick_lowest();
       return finish_optimised("best of " + std::to_string(summary.starts.size()) + " starts: " + summary.winner);
     }
@@ -394,138 +375,31 @@ DesignResult design_network_gain(const NetworkDesignProblem& problem, const Desi
   const double rho_bound = 1 - usable.margin, cost_bound = usable.cost_factor * J_ref;
   out.constraints = usable;
   summary.algorithm = "NLopt LN_SBPLX (barrier) + LN_COBYLA + LD_SLSQP polish (analytic dt*/dL) on the exact jump system";
-  constexpr double kViolationCap = 1e6;  // COBYLA needs finite constraint values
-  const auto rho_violation = [&](const Matrix& L, Matrix* gradient) {
-    return spectral_radius_with_gradient(A, B, L, gradient) - rho_bound;
+  internal::UsableSearch search;
+  search.A = A;
+  search.B = B;
+  search.cost = cost_of;
+  search.tolerance = critical_of;
+  search.tolerance_with_gradient = [&](const Matrix& L) {
+    const NetworkCritical c = network_critical_with_gradient(problem, L, true);
+    return std::make_pair(c.critical, c.gradient);
   };
-  const auto cost_violation = [&](const Matrix& L, Matrix* gradient) {
-    const double J = cost_of(L, gradient);
-    if (gradient && std::isfinite(J) && gradient->size() > 0) *gradient /= cost_bound;
-    return std::isfinite(J) ? std::min(kViolationCap, J / cost_bound - 1) : kViolationCap;
-  };
-  const auto usable_gain = [&](const Matrix& L) {
-    return rho_violation(L, nullptr) <= 1e-10 && cost_violation(L, nullptr) <= 1e-9;
-  };
-  const auto objective_of = [&](const Matrix& L) {
-    const double rho_G = spectral_radius(Matrix(A - B * L));
-    if (rho_G >= 1) return rho_G * rho_G - 1;  // a slope toward stability where t* is 0
-    return -critical_of(L);
-  };
+  search.margin = usable.margin;
+  search.cost_bound = cost_bound;
+  search.limit = bound.value_or(1.0);
   std::vector<std::pair<std::string, Matrix>> gains = {{"network-lqr", L_ref}, {"lqr", L_lqr}};
   if (problem.spec_gain && !problem.spec_gain->isApprox(L_lqr)) gains.emplace_back("spec gain", *problem.spec_gain);
   if (const Matrix d = internal::deadbeat_gain(A, B); d.size() > 0) gains.emplace_back("deadbeat", d);
   gains.emplace_back("min-norm", out.limits.min_norm.L);
   summary.starts.clear();
-  for (const auto& [name, L] : gains) {
-    add_start(summary, name, L, -objective_of(L));
-    summary.starts.back().feasible = usable_gain(L);
-    summary.starts.back().final_value = usable_gain(L) ? objective_of(L) : kInfinity;
-  }
-  OptimizationProblem barrier;
-  barrier.dimension = static_cast<int>(m * n);
-  barrier.objective = [&](const Vector& x, Vector*) {
-    const Matrix L = to_gain(x, m, n);
-    const double v = std::max(0.0, rho_violation(L, nullptr)) / std::max(usable.margin, 1e-12) +
-                     std::max(0.0, cost_violation(L, nullptr));
-    return v > 0 ? 1 + v : objective_of(L);
-  };
-  const auto add_constraints = [&](OptimizationProblem& op) {
-    op.inequality_constraints.push_back([&](const Vector& x, Vector* g) {
-      Matrix grad;
-      const double c = rho_violation(to_gain(x, m, n), g ? &grad : nullptr);
-      if (g) *g = to_vector(grad);
-      return c;
-    });
-    op.inequality_constraints.push_back([&](const Vector& x, Vector* g) {
-      Matrix grad;
-      const double c = cost_violation(to_gain(x, m, n), g ? &grad : nullptr);
-      if (g) *g = grad.size() > 0 ? to_vector(grad) : Vector::Zero(x.size());
-      return c;
-    });
-    op.constraint_names = {"rho(A - BL) <= 1 - margin", "J(L) <= cost_factor * J_ref"};
-  };
-  OptimizationProblem constrained;
-  constrained.dimension = barrier.dimension;
-  constrained.objective = [&](const Vector& x, Vector*) { return objective_of(to_gain(x, m, n)); };
-  add_constraints(constrained);
-  OptimizationProblem polish;
-  polish.dimension = barrier.dimension;
-  polish.objective = [&](const Vector& x, Vector* g) {
-    const Matrix L = to_gain(x, m, n);
-    if (!g) return objective_of(L);
-    if (spectral_radius(Matrix(A - B * L)) >= 1) return kInfinity;
-    const NetworkCritical c = network_critical_with_gradient(problem, L, true);
-    if (c.gradient.size() == 0) {
-      if (c.critical >= 1) {
-        g->setZero();
-        return -1.0;
-      }
-      return kInfinity;
-    }
-    *g = -to_vector(c.gradient);
-    return -c.critical;
-  };
-  add_constraints(polish);
-  const double limit = bound.value_or(1.0);
-  std::vector<std::size_t> order(summary.starts.size());
-  for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
-  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
-    const auto& sa = summary.starts[a];
-    const auto& sb = summary.starts[b];
-    if (sa.feasible != sb.feasible) return sa.feasible;
-    return sa.initial_value > sb.initial_value;
-  });
-  bool limit_reached = false;
-  std::size_t done = 0;
-  for (const std::size_t index : order) {
-    DesignStart& s = summary.starts[index];
-    if (options.progress) options.progress(0.5 + 0.5 * static_cast<double>(done++) / order.size());
-    if (limit_reached) {
-      s.result = "not run: another start reached the limit";
-      continue;
-    }
-    const auto run_stage = [&](const OptimizationProblem& op, const char* algorithm) {
-      nl.algorithm = algorithm;
-      s.feasible = s.feasible && std::isfinite(s.final_value);
-      optimise_start(s, op, nl, m, n);
-    };
-    run_stage(barrier, "LN_SBPLX");
-    if (s.final_value > 0) {  // the barrier's values above 0 mark unusable gains
-      s.feasible = false;
-      s.final_value = kInfinity;
-      s.final_gain = s.initial_gain;
-    }
-    run_stage(constrained, "LN_COBYLA");
-    if (std::isfinite(s.final_value) && s.final_value < 0 && s.final_value > -1) run_stage(polish, "LD_SLSQP");
-    limit_reached = std::isfinite(s.final_value) && -s.final_value >= limit * (1 - 1e-10);
-  }
-  for (auto& s : summary.starts) {
-    s.feasible = usable_gain(s.final_gain) && spectral_radius(Matrix(A - B * s.final_gain)) < 1;
-    s.final_value = std::max(0.0, -objective_of(s.final_gain));
-    if (s.initial_value < 0) s.initial_value = 0;
-  }
-  summary.winner.clear();
-  double best = -kInfinity, best_move = kInfinity;
-  for (const auto& s : summary.starts) {
-    if (!s.feasible) continue;
-    const double move = (s.final_gain - s.initial_gain).norm();
-    const bool tie = std::abs(s.final_value - best) <= 1e-12 * std::max(1.0, std::abs(best));
-    if ((!tie && s.final_value > best) || (tie && move < best_move)) {
-      best = std::max(best, s.final_value);
-      best_move = move;
-      summary.winner = s.name;
-    }
-  }
+  internal::add_usable_starts(summary, search, gains);
+  internal::run_usable_search(summary, search, nl, [&](double fraction) {
+    if (options.progress) options.progress(0.5 + 0.5 * fraction);
+  }, *out.constraints);
   if (summary.winner.empty())
     return finish(Termination::kNoSolution, "no start produced a usable gain (rho(A - BL) <= " +
                                                 format_number(rho_bound) + ", J <= " + format_number(cost_bound) +
                                                 "): relax --margin or --cost-factor");
-  for (const auto& s : summary.starts)
-    if (s.name == summary.winner) {
-      out.constraints->margin_active =
-          std::abs(spectral_radius(Matrix(A - B * s.final_gain)) - rho_bound) <= 1e-6 * rho_bound;
-      out.constraints->cost_active = std::abs(cost_of(s.final_gain, nullptr) - cost_bound) <= 1e-6 * cost_bound;
-    }
   return finish_optimised("best usable gain of " + std::to_string(summary.starts.size()) + " starts: " + summary.winner);
 }
 

@@ -19,6 +19,7 @@
 #include <unsupported/Eigen/KroneckerProduct>
 
 #include "covop/core/random.hpp"
+#include "covop/core/text.hpp"
 
 #include "covop/core/linalg.hpp"
 #include "jump_iid.hpp"
@@ -867,7 +868,7 @@ JumpTilt jump_value_tilt(const JumpSystem& system) {
     out.tilt.rho = pair.rho;
     out.description = "value tilt: the next mode drawn in proportion to P_ij <Z_j, F_j Y F_j^T>, Z_i = sum_j P_ij U_j "
                       "with U the left Perron vector of the exact jump operator (rho = " +
-                      std::to_string(pair.rho) + ", " + pair.method + ")";
+                      significant(pair.rho, 6) + ", " + pair.method + ")";
   } else {
     Z.assign(static_cast<std::size_t>(k), Matrix::Identity(N, N));
     out.description = "value tilt with Z_i = I (no Perron pair: " + pair.message + "); unbiased, not variance-reduced";

@@ -1,22 +1,12 @@
 // The switch estimators with their proposals chosen from the exact analysis (tilt.hpp:
 // run_switch_estimator): one dispatch for every command that samples switch sequences.
-#include <cstdio>
 #include <stdexcept>
 
+#include "covop/core/text.hpp"
 #include "covop/lyapunov/jump.hpp"
 #include "covop/lyapunov/tilt.hpp"
 
 namespace covop::lyapunov {
-namespace {
-
-std::string six_digits(double v) {
-  char buffer[32];
-  std::snprintf(buffer, sizeof buffer, "%.6g", v);
-  return buffer;
-}
-
-}  // namespace
-
 SwitchRun run_switch_estimator(const std::string& estimator, const SwitchModel& model, const SwitchSampling& sampling) {
   const int set = (model.scalar != nullptr) + (model.vector != nullptr) + (model.jump != nullptr);
   if (set != 1) throw std::invalid_argument("run_switch_estimator: exactly one of scalar, vector, jump must be set");
@@ -36,8 +26,8 @@ SwitchRun run_switch_estimator(const std::string& estimator, const SwitchModel& 
     const std::array<double, 2> a = model.scalar->a;
     const TiltedChain tilt = exponential_tilt(*model.chain, a);
     run.tilt_kind = "exponential";
-    run.tilt_description = "exponential tilt with the modes' second-moment factors a = (" + six_digits(a[0]) + ", " +
-                           six_digits(a[1]) + ")";
+    run.tilt_description = "exponential tilt with the modes' second-moment factors a = (" + significant(a[0], 6) + ", " +
+                           significant(a[1], 6) + ")";
     run.tilt_rho = tilt.rho;
     run.tilted_chain = tilt.chain;
     run.estimate = importance_estimate(*model.scalar, *model.chain, tilt.chain, sampling, run.tilt_description);
@@ -46,7 +36,7 @@ SwitchRun run_switch_estimator(const std::string& estimator, const SwitchModel& 
     run.tilt_kind = "value";
     run.tilt_description =
         "value tilt: the next mode drawn in proportion to T_ij <Z_j, F_j P F_j^T>, Z the Perron eigenvector of the "
-        "adjoint of the exact mode-coupled second-moment operator (rho = " + six_digits(tilt.rho) + ")";
+        "adjoint of the exact mode-coupled second-moment operator (rho = " + significant(tilt.rho, 6) + ")";
     run.tilt_rho = tilt.rho;
     run.initial_off = tilt.initial[1];
     run.estimate = importance_estimate(*model.vector, *model.chain, tilt, sampling, run.tilt_description);

@@ -12,6 +12,9 @@ namespace covop {
 /// result is valid UTF-8 and still shows which bytes were there.
 std::string valid_utf8(std::string_view text);
 
+/// `value` with `digits` significant digits ("%.*g"), for messages and descriptions.
+std::string significant(double value, int digits);
+
 /// One line of plain text for a figure title or a report cell: valid_utf8, control
 /// characters (U+0000-U+001F, U+007F) replaced by spaces, at most `max_bytes` bytes (cut
 /// at a character boundary, "..." appended when cut).
