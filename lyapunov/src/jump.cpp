@@ -536,15 +536,47 @@ JumpCritical jump_critical_parameter(const std::function<JumpSystem(double)>& fa
 #ifndef COVOP_WITH_SPECTRA
   krylov = false;
 #endif
-  if (!collapsed_dense && !krylov && at_zero.svec_dimension() > kJumpDenseMaxDimension)
-    return finish(Termination::kNotRun, "above the dense pencil's limit of " + std::to_string(kJumpDenseMaxDimension) +
-                                            " unknowns, and no matrix-free pencil for this family (it needs i.i.d. "
-                                            "modes with a low-rank spread" +
-#ifdef COVOP_WITH_SPECTRA
-                                            std::string(")"));
-#else
-                                            std::string(" and a build with Spectra)"));
-#endif
+  if (!collapsed_dense && !krylov && at_zero.svec_dimension() > kJumpDenseMaxDimension) {
+    // No pencil: rho on a grid of kJumpScanPoints steps, each sign change closed by the
+    // root search on rho (upward crossings directly, downward ones on the reflected
+    // parameter 1 - t). Every end is a root of rho = 1, but a stretch narrower than the
+    // grid can be missed, so nothing is certified.
+    out.summary.method_used = "bisection";
+    std::vector<double> grid, values;
+    for (int i = 0; i <= kJumpScanPoints; ++i) {
+      grid.push_back(static_cast<double>(i) / kJumpScanPoints);
+      values.push_back(rho(grid.back()));
+    }
+    const auto reflected = [&](double u) { return rho(1.0 - u); };
+    bool stable_now = values[0] < 1;
+    double lower = 0.0, worst = 0.0;
+    for (int i = 0; i < kJumpScanPoints; ++i) {
+      if ((values[i] < 1) == (values[i + 1] < 1)) continue;
+      internal::RootOutcome root;
+      if (values[i] < 1) {
+        root = internal::polish(rho, grid[i], grid[i], grid[i + 1]);
+      } else {
+        root = internal::polish(reflected, 1.0 - grid[i + 1], 1.0 - grid[i + 1], 1.0 - grid[i]);
+        root.p = 1.0 - root.p;
+      }
+      worst = std::max(worst, root.residual);
+      out.candidates.push_back(root.p);
+      if (stable_now) out.admissible.push_back(LossInterval{lower, root.p, lower == 0.0, false});
+      lower = root.p;
+      stable_now = !stable_now;
+    }
+    if (stable_now) out.admissible.push_back(LossInterval{lower, 1.0, lower == 0.0, values.back() < 1});
+    out.critical = !out.admissible.empty() && out.admissible.front().lower == 0.0 && values[0] < 1
+                       ? out.admissible.front().upper
+                       : 0.0;
+    out.certified = false;
+    out.summary.relative_residual = out.candidates.empty() ? -1 : worst;
+    return finish(worst <= internal::kRootResidual ? Termination::kConverged : Termination::kInaccurate,
+                  "above the dense pencil's limit of " + std::to_string(kJumpDenseMaxDimension) +
+                      " unknowns and the modes are not i.i.d.: grid of " + std::to_string(kJumpScanPoints) +
+                      " steps + root search on rho (every end is a root of rho = 1; an unstable stretch narrower "
+                      "than the grid can be missed: not certified)");
+  }
   if (krylov) {
 #ifdef COVOP_WITH_SPECTRA
     out.summary.method_used = "pencil-krylov";

@@ -372,6 +372,34 @@ TEST(JumpSystem, KrylovPencilFindsAStablePieceAfterAnUnstableOne) {
   EXPECT_TRUE(krylov.admissible[1].upper_closed);
 }
 
+// Above the dense pencil's limit a family whose modes are not i.i.d. (Markov chains on both
+// links, both holding: 16 modes on 18 augmented states, 2736 svec unknowns) gets its
+// critical value from a grid scan of rho and the root search: the value is a root of
+// rho = 1 (checked here on rho itself, with the modes' operator), rho is below 1 just
+// before it and above just after, and the method says it is not certified.
+TEST(JumpSystem, LargeMarkovFamiliesGetAScannedCriticalValue) {
+  const int n = 16;
+  const RandomLoop loop = random_lqr_loop(n, 1.05, 16);
+  const auto family = [&](double t) {
+    return build_jump_system(
+        loop.A, loop.B, loop.L, Matrix::Identity(n, n),
+        links(SwitchProcess::markov(0.05, 0.6), OnLoss::kHold, SwitchProcess::markov(t, 0.5), OnLoss::kHold), true);
+  };
+  ASSERT_GT(JumpOperator(family(0)).svec_dimension(), kJumpDenseMaxDimension);
+  ASSERT_FALSE(iid_mode_distribution(family(0.1)).has_value());
+  const JumpCritical scanned = jump_critical_parameter(family);
+  EXPECT_EQ(scanned.summary.method_used, "bisection") << scanned.summary.brief();
+  EXPECT_FALSE(scanned.certified);
+  ASSERT_GT(scanned.critical, 0) << scanned.summary.brief();
+  ASSERT_LT(scanned.critical, 1) << scanned.summary.brief();
+  EXPECT_LE(std::abs(rho(family(scanned.critical)) - 1), 1e-9);
+  EXPECT_LT(rho(family(0.99 * scanned.critical)), 1);
+  EXPECT_GT(rho(family(std::min(1.0, 1.01 * scanned.critical))), 1);
+  ASSERT_FALSE(scanned.admissible.empty());
+  EXPECT_EQ(scanned.admissible[0].lower, 0.0);
+  EXPECT_EQ(scanned.admissible[0].upper, scanned.critical);
+}
+
 /// max over k = 1..steps of |MC mean - exact E||x_k||^2| / its standard error.
 double worst_z(const JumpMonteCarlo& mc, const std::vector<Matrix>& exact) {
   double worst = 0;

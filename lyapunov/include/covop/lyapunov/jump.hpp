@@ -215,8 +215,10 @@ std::optional<std::vector<Matrix>> jump_adjoint_solve(const JumpSystem& system, 
 /// operators' low_rank() <= kIidMaxLowRank, Arnoldi on (I - L(0))^{-1} (L(1) - L(0))
 /// (largest real parts, widened until every eigenvalue mu > 1 is in the list; t = 1/mu;
 /// "pencil-krylov"); otherwise the dense pencil of all the modes' blocks up to
-/// kJumpDenseMaxDimension unknowns ("pencil"), and kNotRun above. rho is evaluated on the collapsed operator where the
-/// modes are i.i.d.
+/// kJumpDenseMaxDimension unknowns ("pencil"), and above it a grid scan of rho with the
+/// root search on each sign change ("bisection": every end is a root, but a stretch
+/// narrower than the grid can be missed, so it is never `certified`). rho is evaluated on
+/// the collapsed operator where the modes are i.i.d.
 struct JumpCritical {
   double critical = 0;
   std::vector<double> candidates;
@@ -226,11 +228,14 @@ struct JumpCritical {
   /// pencil could not run.
   std::vector<LossInterval> admissible;
   bool certified = false;  ///< |rho(t*) - 1| <= 1e-10 shown, or t* in {0, 1} by rho at the ends
-  /// method_used "pencil" or "pencil-krylov"; relative_residual |rho(t*) - 1| (-1 at the
+  /// method_used "pencil", "pencil-krylov" or "bisection"; relative_residual |rho(t*) - 1| (-1 at the
   /// ends); iterations: rho evaluations; operator_applications: applications of the
   /// collapsed pencil's product (pencil-krylov).
   Summary summary;
 };
+/// Steps of the grid scan that replaces the pencil for families above kJumpDenseMaxDimension
+/// svec unknowns whose modes are not i.i.d. (method "bisection", never certified).
+inline constexpr int kJumpScanPoints = 32;
 JumpCritical jump_critical_parameter(const std::function<JumpSystem(double)>& family,
                                      const SpectralRadiusOptions& options = {});
 
