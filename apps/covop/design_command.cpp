@@ -334,7 +334,13 @@ void run(const DesignCommandOptions& o, const GlobalOptions& global) {
                                         (allowed.empty() ? "none: the links' losses have no scalar parameters" : allowed) + ")");
       along = *o.along;
     } else if (!paths.empty()) {
-      along = paths.front();  // the sensor's first parameter when it has one
+      // The first parameter that is not 0 (a link that loses packets, say), else the first.
+      along = paths.front();
+      for (const std::string& path : paths)
+        if (spec.network->value(path) != 0.0) {
+          along = path;
+          break;
+        }
     }
     if (!along && (objective == design::DesignObjective::kMaxLossTolerance ||
                    objective == design::DesignObjective::kMinCostAtLoss))
@@ -419,7 +425,7 @@ void register_design(CLI::App& app, GlobalOptions& global) {
                   "max-loss-tolerance: LQ cost <= factor x the optimal intermittent LQ cost (default 10)");
   cmd->add_option("--along", o->along,
                   "network specs: the loss parameter path of t* for max-loss-tolerance and min-cost-at-loss "
-                  "(network.actuator.loss.p, ...; default the spec's first path)");
+                  "(network.actuator.loss.p, ...; default the spec's first path whose value is not 0, else its first)");
   cmd->add_flag("--quiet", o->quiet, "no progress bar");
   cmd->add_option("--write-spec", o->write_spec, "write the spec with the designed gain to FILE");
   cmd->add_flag("--json", global.json, "JSON output");

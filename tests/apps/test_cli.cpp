@@ -777,6 +777,10 @@ TEST_F(CliNetwork, DesignAlongTheActuatorsLossProbability) {
   const json a = RunJson({"analyze", written, "--json"});
   EXPECT_NEAR(a["network"]["critical"]["network.actuator.loss.p"]["value"].get<double>(), t, 1e-12 * t);
   EXPECT_NEAR(a["network"]["lq_cost"].get<double>(), d["lq_cost"].get<double>(), 1e-12 * d["lq_cost"].get<double>());
+  // Without --along: the first path whose value is not 0 (the lossless sensor's p is 0).
+  const json lqr = RunJson({"design", spec, "--json", "--quiet"});
+  EXPECT_EQ(lqr["network"]["along"], "network.actuator.loss.p");
+  EXPECT_LE(lqr["lq_cost"].get<double>(), d["lq_cost"].get<double>());  // the cheapest gain is cheaper
   const std::string never = (work_ / "never.json").string();
   const RunResult bad = Run({"design", spec, "--objective", "max-loss-tolerance", "--along", "network.actuator.loss.q",
                              "--write-spec", never});
