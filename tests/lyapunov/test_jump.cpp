@@ -400,6 +400,48 @@ TEST(JumpSystem, LargeMarkovFamiliesGetAScannedCriticalValue) {
   EXPECT_EQ(scanned.admissible[0].upper, scanned.critical);
 }
 
+// The Perron pair of the jump operator satisfies its eigen-equations, J(V) = rho V and
+// J*(U)_i = F_i^T (sum_j P_ij U_j) F_i = rho U_i (the adjoint written out here), with PSD
+// blocks, on the i.i.d. path (both links Bernoulli: the collapsed operator) and the
+// mode-coupled one (a Markov sensor); and the adjoint solve Y = J*(Y) + C satisfies its
+// equation. rho is the operator's own (spectral_radius of JumpOperator).
+TEST(JumpSystem, PerronPairAndAdjointSolveSatisfyTheirEquations) {
+  const Pendulum pendulum;
+  const Matrix I = Matrix::Identity(2, 2);
+  for (const Network& net :
+       {links(SwitchProcess::bernoulli(0.1), OnLoss::kZero, SwitchProcess::bernoulli(0.05), OnLoss::kHold),
+        links(SwitchProcess::markov(0.05, 0.6), OnLoss::kHold, SwitchProcess::bernoulli(0.05), OnLoss::kZero)}) {
+    const JumpSystem s = build_jump_system(pendulum.A, pendulum.B, pendulum.lqr.L, I, net);
+    const JumpPerronPair pair = jump_perron_pair(s);
+    ASSERT_TRUE(pair.converged) << pair.message;
+    EXPECT_LE(relative(pair.rho, rho(s)), 1e-10) << pair.method;
+    const auto adjoint = [&](const std::vector<Matrix>& U) {
+      std::vector<Matrix> out;
+      for (int i = 0; i < s.modes(); ++i) {
+        Matrix mixed = Matrix::Zero(s.N(), s.N());
+        for (int j = 0; j < s.modes(); ++j) mixed += s.transition(i, j) * U[j];
+        out.push_back(s.F[i].transpose() * mixed * s.F[i]);
+      }
+      return out;
+    };
+    std::vector<Matrix> JV;
+    JumpOperator(s).apply(pair.right, JV);
+    const std::vector<Matrix> JU = adjoint(pair.left);
+    for (int j = 0; j < s.modes(); ++j) {
+      EXPECT_LE((JV[j] - pair.rho * pair.right[j]).norm(), 1e-10) << pair.method << " mode " << j;
+      EXPECT_LE((JU[j] - pair.rho * pair.left[j]).norm(), 1e-10) << pair.method << " mode " << j;
+      EXPECT_GE(Eigen::SelfAdjointEigenSolver<Matrix>(pair.right[j]).eigenvalues().minCoeff(), -1e-10);
+      EXPECT_GE(Eigen::SelfAdjointEigenSolver<Matrix>(pair.left[j]).eigenvalues().minCoeff(), -1e-10);
+    }
+    EXPECT_GT(pair.inner, 0);
+    std::vector<Matrix> C(static_cast<std::size_t>(s.modes()), Matrix::Identity(s.N(), s.N()));
+    const std::optional<std::vector<Matrix>> Y = jump_adjoint_solve(s, C);
+    ASSERT_TRUE(Y.has_value());
+    const std::vector<Matrix> JY = adjoint(*Y);
+    for (int j = 0; j < s.modes(); ++j) EXPECT_LE(((*Y)[j] - JY[j] - C[j]).norm(), 1e-10 * (*Y)[j].norm()) << j;
+  }
+}
+
 /// max over k = 1..steps of |MC mean - exact E||x_k||^2| / its standard error.
 double worst_z(const JumpMonteCarlo& mc, const std::vector<Matrix>& exact) {
   double worst = 0;
