@@ -143,6 +143,13 @@ double NetworkSpec::value(const std::string& path) const {
   throw std::invalid_argument("NetworkSpec::value: unknown parameter path " + path);
 }
 
+ModeSampler::ModeSampler(const JumpSystem& system) : cumulative(system.transition), initial_cumulative(system.initial) {
+  const Eigen::Index k = cumulative.rows();
+  for (Eigen::Index i = 0; i < k; ++i)
+    for (Eigen::Index j = 1; j < k; ++j) cumulative(i, j) += cumulative(i, j - 1);
+  for (Eigen::Index j = 1; j < initial_cumulative.size(); ++j) initial_cumulative(j) += initial_cumulative(j - 1);
+}
+
 bool NetworkSpec::is_paper_loop() const {
   return sensor.on_loss == OnLoss::kZero && (actuator.loss.process().loss.array() == 0.0).all() &&
          (sensor.loss.model == "bernoulli" || sensor.loss.model == "markov");

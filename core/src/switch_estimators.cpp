@@ -89,30 +89,16 @@ struct TwoStateChain {
   }
 };
 
-/// The jump system's mode chain: draws by the cumulative rows (as lyapunov::simulate_jump).
+/// The jump system's mode chain, drawn as lyapunov::simulate_jump draws it (ModeSampler).
 struct JumpChain {
   const JumpSystem& s;
-  Matrix cumulative;
-  Vector initial_cumulative;
-  explicit JumpChain(const JumpSystem& system) : s(system) {
-    const int k = s.modes();
-    cumulative = s.transition;
-    for (int i = 0; i < k; ++i)
-      for (int j = 1; j < k; ++j) cumulative(i, j) += cumulative(i, j - 1);
-    initial_cumulative = s.initial;
-    for (int j = 1; j < k; ++j) initial_cumulative(j) += initial_cumulative(j - 1);
-  }
+  ModeSampler sampler;
+  explicit JumpChain(const JumpSystem& system) : s(system), sampler(system) {}
   int modes() const { return s.modes(); }
   double transition(int i, int j) const { return s.transition(i, j); }
   double initial(int j) const { return s.initial(j); }
-  template <class Row>
-  int draw(const Row& row, double u) const {
-    int j = 0;
-    while (j + 1 < modes() && u > row(j)) ++j;
-    return j;
-  }
-  int next(int i, double u) const { return draw(cumulative.row(i), u); }
-  int first(double u) const { return draw(initial_cumulative, u); }
+  int next(int i, double u) const { return sampler.next(i, u); }
+  int first(double u) const { return sampler.first(u); }
   std::vector<std::vector<double>> marginals(std::int64_t steps) const {
     std::vector<std::vector<double>> out;
     Vector mu = s.initial;
@@ -251,11 +237,7 @@ struct JumpValueProposal {
     for (Eigen::Index j = 1; j < initial_cumulative.size(); ++j) initial_cumulative(j) += initial_cumulative(j - 1);
   }
   double initial(int s) const { return tilt.initial(s); }
-  int first(double u) const {
-    int j = 0;
-    while (j + 1 < initial_cumulative.size() && u > initial_cumulative(j)) ++j;
-    return j;
-  }
+  int first(double u) const { return ModeSampler::draw(initial_cumulative, u); }
   int step(const JumpOps& ops, const JumpChain& chain, int mode, Matrix& segment, double u, double& log_ratio) const {
     const int k = chain.modes();
     std::vector<double> mass(static_cast<std::size_t>(k), 0.0);

@@ -52,18 +52,6 @@ Matrix gain_gradient(const NetworkDesignProblem& p, const Network& network, bool
   return G;
 }
 
-/// sum_j P_ij Y_j for every i.
-std::vector<Matrix> mixed(const JumpSystem& s, const std::vector<Matrix>& Y) {
-  std::vector<Matrix> out;
-  for (int i = 0; i < s.modes(); ++i) {
-    Matrix M = Matrix::Zero(s.N(), s.N());
-    for (int j = 0; j < s.modes(); ++j)
-      if (s.transition(i, j) != 0.0) M += s.transition(i, j) * Y[j];
-    out.push_back(std::move(M));
-  }
-  return out;
-}
-
 }  // namespace
 
 NetworkCost network_lq_cost(const NetworkDesignProblem& problem, const Matrix& L, bool with_gradient) {
@@ -84,7 +72,7 @@ NetworkCost network_lq_cost(const NetworkDesignProblem& problem, const Matrix& L
   }
   const std::optional<std::vector<Matrix>> Y = lyapunov::jump_adjoint_solve(s, C);
   if (!Y) return out;
-  const std::vector<Matrix> Ybar = mixed(s, *Y);
+  const std::vector<Matrix> Ybar = lyapunov::mix_by_transition(s, *Y);
   std::vector<Matrix> MF, MK;
   for (int i = 0; i < s.modes(); ++i) {
     MF.push_back(Ybar[i] * s.F[i] * steady.modes[i]);
@@ -120,7 +108,7 @@ NetworkCritical network_critical_with_gradient(const NetworkDesignProblem& probl
   }
   drho_dt /= pair.inner;
   if (!(std::abs(drho_dt) > 1e-12)) return out;
-  const std::vector<Matrix> Ubar = mixed(at, pair.left);
+  const std::vector<Matrix> Ubar = lyapunov::mix_by_transition(at, pair.left);
   std::vector<Matrix> MF;
   for (int i = 0; i < at.modes(); ++i) MF.push_back(Ubar[i] * at.F[i] * pair.right[i] / pair.inner);
   const Matrix drho_dL = gain_gradient(problem, network_at(t), true, MF, nullptr);
@@ -246,10 +234,10 @@ DesignResult design_network_gain(const NetworkDesignProblem& problem, const Desi
     if (g) *g = grad.size() > 0 ? to_vector(grad) : Vector::Zero(x.size());
     return J;
   };
-  // Whether the adjoint gradient exists for this network (i.i.d. modes, or a mode-coupled
-  // operator small enough for the dense adjoint solve): a property of the network, not of L.
-  const bool cost_gradient = network_lq_cost(problem, L_lqr, true).gradient.size() > 0 ||
-                             (problem.spec_gain && network_lq_cost(problem, *problem.spec_gain, true).gradient.size() > 0);
+  // Whether the adjoint gradient exists for this network: a property of its structure, the
+  // same for every gain.
+  const bool cost_gradient =
+      lyapunov::jump_adjoint_available(build_jump_system(A, B, L_lqr, problem.W, problem.network.network()));
   const char* cost_algorithm = cost_gradient ? "LD_SLSQP" : "LN_COBYLA";
   // The network's min J(L) from the nominal LQR gain and the spec's gain: SLSQP on the
   // adjoint gradient (COBYLA without one), COBYLA where a start has no finite cost.
@@ -326,19 +314,18 @@ DesignResult design_network_gain(const NetworkDesignProblem& problem, const Desi
   for (auto& s : summary.starts) s.name = "network-lqr from " + s.name;
   const std::string ref_name = "network-lqr from " + summary.winner;
 
-  OptimizationProblem critical_constraint_problem;
-  critical_constraint_problem.dimension = static_cast<int>(m * n);
-
   if (options.objective == DesignObjective::kMinCostAtLoss) {
     const double required = *options.p_required;
     summary.algorithm = "NLopt LD_SLSQP (analytic gradients of J and t*; LN_COBYLA fallback)";
     if (bound && required > *bound * (1 + 1e-12))
       return finish(Termination::kNoSolution, "infeasible: p_required = " + format_number(required) +
                                                   " > sup_L t*(L) <= 1/rho(A)^2 = " + format_number(*bound));
-    summary.winner = ref_name;
-    for (auto& s : summary.starts) s.feasible = s.feasible && critical_of(s.final_gain) >= required;
-    if (critical_of(L_ref) >= required)
+    if (critical_of(L_ref) >= required) {
+      for (auto& s : summary.starts)
+        s.feasible = s.feasible && (s.name == ref_name || critical_of(s.final_gain) >= required);
+      summary.winner = ref_name;
       return finish(Termination::kConverged, "the network's cheapest gain already tolerates p_required");
+    }
     OptimizationProblem op = cost_problem;
     op.inequality_constraints.push_back([&](const Vector& x, Vector* g) {
       const NetworkCritical c = network_critical_with_gradient(problem, to_gain(x, m, n), g != nullptr);

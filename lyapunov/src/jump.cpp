@@ -307,7 +307,7 @@ std::vector<double> jump_transient_trace(const JumpSystem& system, const Matrix&
 JumpMonteCarlo simulate_jump(const JumpSystem& system, const Matrix& W, const Matrix& P0, int steps,
                              int trajectories, std::uint64_t seed, int threads, const std::vector<int>* record,
                              std::vector<std::vector<double>>* per_path) {
-  const int n = system.n, N = system.N(), k = system.modes();
+  const int n = system.n, N = system.N();
   if (W.rows() != n || P0.rows() != n || steps < 0 || trajectories < 1 || threads < 1)
     throw std::invalid_argument("simulate_jump: W and P0 n x n, steps >= 0, trajectories >= 1, threads >= 1");
   if (record && per_path) {
@@ -322,17 +322,7 @@ JumpMonteCarlo simulate_jump(const JumpSystem& system, const Matrix& W, const Ma
     return Matrix(eig.eigenvectors() * eig.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal());
   };
   const Matrix w_root = root(W), p0_root = root(P0);
-  // Cumulative rows for drawing the next mode by inversion.
-  Matrix cumulative = system.transition;
-  for (int i = 0; i < k; ++i)
-    for (int j = 1; j < k; ++j) cumulative(i, j) += cumulative(i, j - 1);
-  Vector initial_cumulative = system.initial;
-  for (int j = 1; j < k; ++j) initial_cumulative(j) += initial_cumulative(j - 1);
-  const auto draw = [k](const auto& row, double u) {
-    int j = 0;
-    while (j + 1 < k && u > row(j)) ++j;
-    return j;
-  };
+  const ModeSampler modes(system);
   // Counters per step: ceil(n / 2) normal pairs for w_k, then one uniform for the mode.
   const std::uint64_t pairs = (n + 1) / 2, stride = pairs + 1;
   const int blocks = (trajectories + kJumpMonteCarloBlock - 1) / kJumpMonteCarloBlock;
@@ -357,7 +347,7 @@ JumpMonteCarlo simulate_jump(const JumpSystem& system, const Matrix& W, const Ma
       z.setZero();
       normals(0, w);
       z.head(n) = p0_root * w;
-      int mode = draw(initial_cumulative, stream.uniform(pairs));
+      int mode = modes.first(stream.uniform(pairs));
       std::size_t next_record = 0;
       for (int step = 0; step <= steps; ++step) {
         const double e = z.head(n).squaredNorm();
@@ -371,7 +361,7 @@ JumpMonteCarlo simulate_jump(const JumpSystem& system, const Matrix& W, const Ma
         next.noalias() = system.F[mode] * z;
         next.head(n) += w_root * w;
         z.swap(next);
-        mode = draw(cumulative.row(mode), stream.uniform(base + pairs));
+        mode = modes.next(mode, stream.uniform(base + pairs));
       }
     }
   };
@@ -841,6 +831,28 @@ JumpPerronPair jump_perron_pair(const JumpSystem& system) {
   return out;
 }
 
+bool jump_adjoint_available(const JumpSystem& system) {
+  if (const std::optional<Vector> pi = iid_mode_distribution(system)) {
+    std::vector<Matrix> Ft;
+    for (const Matrix& F : system.F) Ft.push_back(F.transpose());
+    return IidJumpOperator(Ft, *pi).low_rank() <= kIidMaxLowRank || svec_size(system.N()) <= kJumpDenseMaxDimension;
+  }
+  return JumpOperator(system).svec_dimension() <= kJumpDenseMaxDimension;
+}
+
+std::vector<Matrix> mix_by_transition(const JumpSystem& system, const std::vector<Matrix>& Y) {
+  if (static_cast<int>(Y.size()) != system.modes())
+    throw std::invalid_argument("mix_by_transition: one block per mode");
+  std::vector<Matrix> out;
+  for (int i = 0; i < system.modes(); ++i) {
+    Matrix M = Matrix::Zero(system.N(), system.N());
+    for (int j = 0; j < system.modes(); ++j)
+      if (system.transition(i, j) != 0.0) M += system.transition(i, j) * Y[j];
+    out.push_back(std::move(M));
+  }
+  return out;
+}
+
 std::optional<std::vector<Matrix>> jump_adjoint_solve(const JumpSystem& system, const std::vector<Matrix>& C) {
   const int N = system.N(), k = system.modes();
   if (static_cast<int>(C.size()) != k) throw std::invalid_argument("jump_adjoint_solve: one block of C per mode");
@@ -891,12 +903,7 @@ JumpTilt jump_value_tilt(const JumpSystem& system) {
   const JumpPerronPair pair = jump_perron_pair(system);
   std::vector<Matrix>& Z = out.tilt.value;
   if (pair.converged) {
-    for (int i = 0; i < k; ++i) {
-      Matrix z = Matrix::Zero(N, N);
-      for (int j = 0; j < k; ++j)
-        if (system.transition(i, j) != 0.0) z += system.transition(i, j) * pair.left[j];
-      Z.push_back(symmetrize(z));
-    }
+    for (const Matrix& z : mix_by_transition(system, pair.left)) Z.push_back(symmetrize(z));
     out.tilt.rho = pair.rho;
     out.description = "value tilt: the next mode drawn in proportion to P_ij <Z_j, F_j Y F_j^T>, Z_i = sum_j P_ij U_j "
                       "with U the left Perron vector of the exact jump operator (rho = " +

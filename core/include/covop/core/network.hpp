@@ -136,6 +136,24 @@ struct JumpSystem {
   Vector stationary() const;
 };
 
+/// Draws a jump system's modes by inverting cumulative rows, for a uniform u in (0, 1):
+/// first(u) ~ initial, next(i, u) ~ transition(i, .) (the smallest j whose cumulative
+/// probability reaches u). The same draw for every sampler of the jump system.
+struct ModeSampler {
+  explicit ModeSampler(const JumpSystem& system);
+  int first(double u) const { return draw(initial_cumulative, u); }
+  int next(int mode, double u) const { return draw(cumulative.row(mode), u); }
+  Matrix cumulative;         ///< row i: partial sums of transition(i, .)
+  Vector initial_cumulative; ///< partial sums of initial
+  /// The inversion itself, for any row of partial sums.
+  template <class Row>
+  static int draw(const Row& row, double u) {
+    int j = 0;
+    while (j + 1 < row.size() && u > row(j)) ++j;
+    return j;
+  }
+};
+
 /// Builds the jump system of the loop (A, B, L, W) over `network`. A n x n, B n x m,
 /// L m x n, W n x n; std::invalid_argument on mismatched shapes; the processes are
 /// validated (InputError naming network.sensor.loss / network.actuator.loss);

@@ -202,6 +202,14 @@ JumpTilt jump_value_tilt(const JumpSystem& system);
 /// otherwise the dense svec system up to kJumpDenseMaxDimension unknowns. nullopt where
 /// neither applies or the solve is not finite (rho >= 1 has no solution).
 std::optional<std::vector<Matrix>> jump_adjoint_solve(const JumpSystem& system, const std::vector<Matrix>& C);
+/// Whether jump_adjoint_solve has a method for this system's structure (the modes' chain and
+/// sizes; not whether rho < 1): i.i.d. modes within the Woodbury or dense limits, else at
+/// most kJumpDenseMaxDimension svec unknowns.
+bool jump_adjoint_available(const JumpSystem& system);
+
+/// sum_j P_ij Y_j for every mode i: what the adjoint J*(Y)_i = F_i^T (sum_j P_ij Y_j) F_i and
+/// the derivative formulas above pull back through F_i.
+std::vector<Matrix> mix_by_transition(const JumpSystem& system, const std::vector<Matrix>& Y);
 
 /// The critical value of a scalar loss parameter t in [0, 1] of which the jump system is
 /// an affine function (a loss probability of one link, a transition probability, ...):
