@@ -90,7 +90,7 @@ NamedGain named(const std::string& name, const PlantStudy& s, const Matrix& L) {
 }
 
 std::optional<double> lq_cost(const PlantStudy& s, const Matrix& L, double p) {
-  return design::evaluate_lq(s.A, s.B, s.Q, s.R, s.W, design::LossChain::bernoulli_loss(p), L).cost;
+  return design::evaluate_lq(s.A, s.B, s.Q, s.R, s.W, covop::LossSpec::bernoulli(p), L).cost;
 }
 
 /// Designs the max-loss-tolerance gain, collects the gains to compare and writes the CSVs
@@ -103,7 +103,7 @@ void study(PlantStudy& s, const notebook::Notebook& nb, const std::vector<std::p
   problem.W = s.W;
   problem.Q = s.Q;
   problem.R = s.R;
-  problem.loss = design::LossChain::bernoulli_loss(s.design_p);
+  problem.loss = covop::LossSpec::bernoulli(s.design_p);
   problem.spec_gain = s.spec_gain;
   design::DesignOptions options;
   options.objective = design::DesignObjective::kMaxLossTolerance;
@@ -242,7 +242,7 @@ int main(int argc, char** argv) {
     s.W = spec.plant.W;
     s.Q = spec.gain.Q;
     s.R = spec.gain.R;
-    s.design_p = std::get<covop::BernoulliLoss>(*spec.loss).p;
+    s.design_p = spec.loss->p;
     s.spec_gain = design::resolve_gain(spec.plant, spec.gain).L;
     s.p_max_plot = 0.7;
     s.cost_ps = {0.0, 0.1, 0.2, 0.3, 0.4, 0.5};
@@ -256,7 +256,7 @@ int main(int argc, char** argv) {
     problem.W = s.W;
     problem.Q = s.Q;
     problem.R = s.R;
-    problem.loss = design::LossChain::bernoulli_loss(s.design_p);
+    problem.loss = covop::LossSpec::bernoulli(s.design_p);
     problem.spec_gain = s.spec_gain;
     design::DesignOptions options;
     options.objective = design::DesignObjective::kMinCostAtLoss;
@@ -316,7 +316,7 @@ int main(int argc, char** argv) {
         problem.W = s.W;
         problem.Q = s.Q;
         problem.R = s.R;
-        problem.loss = design::LossChain::bernoulli_loss(s.design_p);
+        problem.loss = covop::LossSpec::bernoulli(s.design_p);
         design::DesignOptions options;
         options.objective = design::DesignObjective::kMaxLossTolerance;
         const auto t0 = std::chrono::steady_clock::now();

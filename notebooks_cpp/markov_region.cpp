@@ -176,7 +176,7 @@ int main(int argc, char** argv) {
   {
     const covop::SpecFile f = covop::load_spec_file((notebook::examples_folder() / "two-input-3x3-markov.json").string());
     const Matrix L = covop::design::resolve_gain(f.spec.plant, f.spec.gain).L;  // LQR, Q = I, R = I
-    const auto& loss = std::get<covop::MarkovLoss>(*f.spec.loss);
+    const covop::LossSpec& loss = *f.spec.loss;
     PlantRegion r{"3x3", "two-input-3x3-markov.json (LQR gain), Markov losses", f.spec.plant.A,
                   f.spec.plant.A - f.spec.plant.B * L, {}, 0, {}};
     r.marks = {{loss.p, loss.q, "the spec's losses"}};

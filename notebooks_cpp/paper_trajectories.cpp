@@ -79,7 +79,7 @@ Path run(const Case& c, const covop::SpecFile& file, double l, std::int64_t step
   covop::SimulationConfig config;
   config.plant = spec.plant;
   config.L = Matrix::Constant(1, 1, l);
-  config.chain = c.markov ? covop::SwitchChain::markov(c.p, c.q, std::get<covop::MarkovLoss>(*spec.loss).initial_off_probability())
+  config.chain = c.markov ? covop::SwitchChain::markov(c.p, c.q, spec.loss->initial_loss_probability())
                           : covop::SwitchChain::bernoulli(c.p);
   config.channel = spec.channel;
   config.quantizer = covop::QuantizerKind::kIdeal;  // the paper's Algorithm 1 quantizer

@@ -297,7 +297,7 @@ int main(int argc, char** argv) {
 
   // ---- Markov: sigma_0^2 = 1, the chain starts ON ----------------------------------------
   const int markov_steps = 1000;
-  const double pi0 = mark.spec.loss ? std::get<covop::MarkovLoss>(*mark.spec.loss).initial_off_probability() : 0.0;
+  const double pi0 = mark.spec.loss ? mark.spec.loss->initial_loss_probability() : 0.0;
   const std::vector<Case> markov_cases = {{"(p, q) = (0.05, 0.95)", true, 0.05, 0.95, pi0},
                                           {"(p, q) = (0.25, 0.95)", true, 0.25, 0.95, pi0},
                                           {"(p, q) = (0.05, 0.9)", true, 0.05, 0.9, pi0}};

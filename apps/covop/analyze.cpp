@@ -31,8 +31,7 @@ Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrid
 
   a.critical = lyapunov::critical_loss_probability(plant.A, a.closed_loop);
   a.theorem7 = paper::theorem7(plant.A, a.closed_loop);
-  if (spec.loss && std::holds_alternative<BernoulliLoss>(*spec.loss))
-    a.bernoulli_p = std::get<BernoulliLoss>(*spec.loss).p;
+  if (spec.loss && spec.loss->model == LossModel::kBernoulli) a.bernoulli_p = spec.loss->p;
 
   const bool scalar = plant.scalar();
   const double alpha = plant.A(0, 0);
@@ -55,8 +54,8 @@ Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrid
     if (scalar) a.tail_index = scalar_exact::tail_index(alpha, c, *a.bernoulli_p);
   }
 
-  if (spec.loss && std::holds_alternative<MarkovLoss>(*spec.loss)) {
-    const auto& chain = std::get<MarkovLoss>(*spec.loss);
+  if (spec.loss && spec.loss->model == LossModel::kMarkov) {
+    const LossSpec& chain = *spec.loss;
     Analysis::MarkovPart m;
     m.p = chain.p;
     m.q = chain.q;
@@ -212,13 +211,8 @@ json analysis_to_json(const Analysis& a) {
   }
   json loss = nullptr;
   if (spec.loss) {
-    if (const auto* bern = std::get_if<BernoulliLoss>(&*spec.loss))
-      loss = {{"model", "bernoulli"}, {"p", bern->p}};
-    else {
-      const auto& chain = std::get<MarkovLoss>(*spec.loss);
-      loss = {{"model", "markov"}, {"p", chain.p}, {"q", chain.q},
-              {"pi0", chain.pi0 ? json(*chain.pi0) : json(nullptr)}};
-    }
+    loss = loss_to_json(*spec.loss);
+    if (spec.loss->model == LossModel::kMarkov && !spec.loss->pi0) loss["pi0"] = nullptr;  // stationary
   }
   out["loss"] = loss;
 
@@ -331,10 +325,10 @@ json analysis_to_json(const Analysis& a) {
     net["critical"] = critical;
     // Where the paper's hypotheses hold, its Bernoulli bound on the sensor's p (Theorem 7,
     // sufficient) is shown beside the exact critical value; elsewhere it says why not.
-    json paper = {{"applies", !nw.paper_model.empty()}};
-    if (nw.paper_model.empty()) {
+    json paper = {{"applies", nw.paper_model.has_value()}};
+    if (!nw.paper_model) {
       paper["note"] = "n/a: the paper covers only the sensor link with zero input and Bernoulli or two-state losses";
-    } else if (nw.paper_model == "bernoulli") {
+    } else if (nw.paper_model == LossModel::kBernoulli) {
       paper["note"] = "the paper's loop: Theorem 7 bounds network.sensor.loss.p (sufficient, needs ||A-BL||_2 < 1)";
       paper["theorem7_bound"] = a.theorem7.applies && a.theorem7.bound ? json(*a.theorem7.bound) : json(nullptr);
     } else {
@@ -484,15 +478,15 @@ std::string analysis_report(const Analysis& a) {
     Table net;
     net.add("", "exact", "paper");
     net.add("spectral radius", format_number(nw.operator_spectral_radius.value),
-            nw.paper_model.empty() ? "n/a: the paper covers only the sensor link with zero input"
-                                   : "the paper's loop (" + nw.paper_model + " sensor losses, zero input)");
+            !nw.paper_model ? "n/a: the paper covers only the sensor link with zero input"
+                            : "the paper's loop (" + std::string(to_string(*nw.paper_model)) + " sensor losses, zero input)");
     net.add("mean-square stable", yes_no(nw.mean_square_stable));
     net.add("LQ cost of the gain (" + nw.lq_cost_weights + " weights)",
             nw.lq_cost ? format_number(*nw.lq_cost) : std::string(nw.mean_square_stable ? "not computed" : "- (unstable)"));
     for (const auto& [path, c] : nw.critical) {
       const bool known = c.summary.termination != Termination::kNotRun &&
                          c.summary.termination != Termination::kNumericalFailure;
-      const bool theorem7 = nw.paper_model == "bernoulli" && path == "network.sensor.loss.p";
+      const bool theorem7 = nw.paper_model == LossModel::kBernoulli && path == "network.sensor.loss.p";
       net.add("critical " + path, known ? format_number(c.critical) + (c.certified ? "" : " (unverified)")
                                         : "not computed: " + c.summary.message,
               !theorem7 ? std::string()

@@ -58,8 +58,8 @@ struct Analysis {
     /// The critical value along each scalar loss parameter, by path.
     std::vector<std::pair<std::string, lyapunov::JumpCritical>> critical;
     /// The paper's hypotheses hold (sensor link only, zero input, Bernoulli or two-state
-    /// losses): its model, "bernoulli" or "markov"; empty otherwise.
-    std::string paper_model;
+    /// losses): its model, bernoulli or markov; empty otherwise.
+    std::optional<LossModel> paper_model;
   };
   std::optional<NetworkPart> network;
 

@@ -31,9 +31,9 @@ SpecFile load_spec_with_overrides(const std::string& path, const LossOverrides& 
   Spec& spec = file.spec;
   if (spec.network && (overrides.p || overrides.q))
     throw InputError(overrides.p ? "--p" : "--q", "applies to the loss shorthand; the spec gives network");
-  const bool markov = spec.loss && std::holds_alternative<MarkovLoss>(*spec.loss);
+  const bool markov = spec.loss && spec.loss->model == LossModel::kMarkov;
   if (markov) {
-    auto& chain = std::get<MarkovLoss>(*spec.loss);
+    LossSpec& chain = *spec.loss;
     if (overrides.p) chain.p = *overrides.p;
     if (overrides.q) chain.q = *overrides.q;
     if (chain.p + chain.q == 0.0 && !chain.pi0)
@@ -43,7 +43,7 @@ SpecFile load_spec_with_overrides(const std::string& path, const LossOverrides& 
     if (overrides.q)
       throw InputError("--q", std::string("applies to Markov losses only; the spec's loss is ") +
                                   (spec.loss ? "bernoulli" : "absent"));
-    if (overrides.p) spec.loss = BernoulliLoss{*overrides.p};
+    if (overrides.p) spec.loss = LossSpec::bernoulli(*overrides.p);
   }
   return file;
 }

@@ -95,7 +95,7 @@ json optional_number(const std::optional<double>& v) { return v && std::isfinite
 json finite_or_null(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
 
 json result_to_json(const design::DesignResult& r, const SpecFile& file, const std::string& weights_source,
-                    const design::LossChain& loss, const std::optional<std::string>& written,
+                    const LossSpec& loss, const std::optional<std::string>& written,
                     const std::optional<std::string>& along) {
   const bool network = file.spec.network.has_value();
   const Matrix& plant_A = file.spec.plant.A;
@@ -154,8 +154,7 @@ json result_to_json(const design::DesignResult& r, const SpecFile& file, const s
                       {"operator_spectral_radius", r.found ? json(r.rho) : json(nullptr)},
                       {"lq_cost", optional_number(r.found ? r.lq_cost : std::nullopt)}};
   } else {
-    out["loss"] = loss.bernoulli ? json{{"model", "bernoulli"}, {"p", loss.p}}
-                                 : json{{"model", "markov"}, {"p", loss.p}, {"q", loss.q}};
+    out["loss"] = loss_to_json(loss);
     out["network"] = nullptr;
   }
   out["weights_source"] = weights_source;
@@ -170,7 +169,7 @@ json result_to_json(const design::DesignResult& r, const SpecFile& file, const s
   }
   // Markov: the region's area is at most 1/rho(A)^2 (no q <= 1 - 1/rho(A)^2 is stable).
   limits["markov_region_area_upper_bound"] =
-      loss.bernoulli ? json(nullptr) : json(r.limits.critical_p_upper_bound);
+      (loss.model == LossModel::kBernoulli) ? json(nullptr) : json(r.limits.critical_p_upper_bound);
   out["limits"] = limits;
   json starts = json::array();
   for (const auto& s : r.summary.starts)
@@ -204,7 +203,7 @@ json result_to_json(const design::DesignResult& r, const SpecFile& file, const s
   return out;
 }
 
-std::string report(const design::DesignResult& r, const std::string& weights_source, const design::LossChain& loss,
+std::string report(const design::DesignResult& r, const std::string& weights_source, const LossSpec& loss,
                    const std::optional<std::string>& written, const Plant& plant,
                    const std::optional<std::string>& along, bool network) {
   std::ostringstream s;
@@ -213,13 +212,13 @@ std::string report(const design::DesignResult& r, const std::string& weights_sou
     s << "losses           network (the exact jump system)" << (along ? "; critical value along " + *along : "")
       << "; LQ weights: " << weights_source << "\n";
   else
-    s << "losses           " << (loss.bernoulli ? "bernoulli p = " + format_number(loss.p)
+    s << "losses           " << ((loss.model == LossModel::kBernoulli) ? "bernoulli p = " + format_number(loss.p)
                                                 : "markov p = " + format_number(loss.p) + ", q = " + format_number(loss.q))
       << "; LQ weights: " << weights_source << "\n";
   if (r.found) {
     s << "gain L           " << format_matrix(r.L) << "\n";
     if (r.critical_p_exact) {
-      s << (network ? "t* (exact)       " : loss.bernoulli ? "p* (exact)       " : "p_bar(q) (exact) ")
+      s << (network ? "t* (exact)       " : (loss.model == LossModel::kBernoulli) ? "p* (exact)       " : "p_bar(q) (exact) ")
         << format_number(*r.critical_p_exact);
       if (r.supremum_fraction && r.supremum)
         s << " = " << format_number(100 * *r.supremum_fraction, 4) << " % of the limit " << (network ? "sup t*" : "sup p*") << " = "
@@ -254,7 +253,7 @@ std::string report(const design::DesignResult& r, const std::string& weights_sou
   }
   if (network) {
     s << "limits           of the paper's loop (sensor link, zero input), for reference: ";
-  } else if (!loss.bernoulli) {
+  } else if (!(loss.model == LossModel::kBernoulli)) {
     // Markov losses: the OFF block (1 - q) A (x) A of the mode-coupled operator alone must be
     // stable, so no q <= 1 - 1/rho(A)^2 is, and the region's area is at most 1/rho(A)^2. The
     // Bernoulli limits below bound the Bernoulli p*, not p_bar(q).
@@ -348,8 +347,8 @@ void run(const DesignCommandOptions& o, const GlobalOptions& global) {
                                       " needs a loss parameter path, and the spec's links have none (chain models)");
     np.along = along.value_or("");
   } else {
-    problem.loss = design::LossChain::from(spec.loss);
-    if (!(problem.loss.p + problem.loss.q > 0))
+    problem.loss = spec.loss.value_or(LossSpec::bernoulli(0));
+    if (problem.loss.model == LossModel::kMarkov && !(problem.loss.p + problem.loss.q > 0))
       throw InputError("loss", "p + q must be > 0 for gain design (a chain that never moves has no average cost)");
   }
   problem.spec_gain = resolved.L;
@@ -381,12 +380,7 @@ void run(const DesignCommandOptions& o, const GlobalOptions& global) {
     document["gain"] = {{"L", matrix_to_json(result.L)}};
     // The gain was designed for the losses after --p/--q: the written spec carries them.
     if (!spec.network && (o.overrides.p || o.overrides.q)) {
-      if (const auto* m = std::get_if<MarkovLoss>(&*spec.loss)) {
-        document["loss"] = {{"model", "markov"}, {"p", m->p}, {"q", m->q}};
-        if (m->pi0) document["loss"]["pi0"] = *m->pi0;
-      } else {
-        document["loss"] = {{"model", "bernoulli"}, {"p", std::get<BernoulliLoss>(*spec.loss).p}};
-      }
+      document["loss"] = loss_to_json(*spec.loss);
     }
     document["description"] = document.value("description", std::string()) +
                               (document.value("description", std::string()).empty() ? "" : " ") +

@@ -36,7 +36,7 @@ struct IdentifyOptions {
 /// The flags, checked before any work (InputError naming the flag).
 design::IdentificationOptions check_flags(const IdentifyOptions& o) {
   design::IdentificationOptions options;
-  options.loss_model = design::loss_model_from_string(o.model, "--model");
+  options.loss_model = loss_model_from_string(o.model, "--model", design::kIdentifiableLossModels);
   options.robust_loss = design::robust_loss_from_string(o.robust, "--robust");
   if (!(std::isfinite(o.robust_scale) && o.robust_scale > 0))
     throw InputError("--robust-scale", "must be finite and > 0, got " + format_number(o.robust_scale));
@@ -68,15 +68,15 @@ std::string with_errors(const Matrix& M, const Matrix& se) {
 }
 
 json loss_to_json(const design::LossEstimate& loss) {
-  return {{"model", std::string(design::to_string(loss.model))},
+  return {{"model", std::string(covop::to_string(loss.model))},
           {"p", finite_number(loss.p, "loss.p")},
           {"p_se", finite_number(loss.p_se, "loss.p_se")},
           {"q", number_or_null(loss.q, "loss.q")},
           {"q_se", number_or_null(loss.q_se, "loss.q_se")},
           {"steps", loss.steps},
           {"off_steps", loss.off_steps},
-          {"on_pairs", loss.model == design::LossModelKind::kMarkov ? json(loss.on_pairs) : json(nullptr)},
-          {"off_pairs", loss.model == design::LossModelKind::kMarkov ? json(loss.off_pairs) : json(nullptr)},
+          {"on_pairs", loss.model == LossModel::kMarkov ? json(loss.on_pairs) : json(nullptr)},
+          {"off_pairs", loss.model == LossModel::kMarkov ? json(loss.off_pairs) : json(nullptr)},
           {"initial_off", loss.initial_off}};
 }
 
@@ -155,7 +155,7 @@ void run_identify(const IdentifyOptions& o, const GlobalOptions& global) {
        << "  W (residual covariance): " << format_matrix(id.W, 6) << "\n"
        << "  P0 = W (the initial covariance is not identifiable from one trajectory)\n";
   const design::LossEstimate& loss = id.loss;
-  text << "  loss (" << design::to_string(loss.model) << "): p = " << format_number(loss.p, 6) << " +- "
+  text << "  loss (" << covop::to_string(loss.model) << "): p = " << format_number(loss.p, 6) << " +- "
        << format_number(loss.p_se, 2);
   if (loss.q) text << ", q = " << format_number(*loss.q, 6) << " +- " << format_number(*loss.q_se, 2);
   text << "  (" << loss.off_steps << " of " << loss.steps << " steps OFF)\n";

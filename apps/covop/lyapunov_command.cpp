@@ -107,12 +107,12 @@ void run_lyapunov(const LyapunovOptions& o, const GlobalOptions& global) {
     run_network_lyapunov(o, file, global);
     return;
   }
-  if (spec.loss && !std::holds_alternative<BernoulliLoss>(*spec.loss))
+  if (spec.loss && spec.loss->model != LossModel::kBernoulli)
     throw InputError("loss.model", "lyapunov solves the Bernoulli equation and the spec's losses are "
                                    "Markov (covop analyze gives the Markov steady state)");
   if (!spec.loss)
     throw InputError("--p", "no Bernoulli loss probability: give --p or a bernoulli loss in the spec");
-  const double p = std::get<BernoulliLoss>(*spec.loss).p;
+  const double p = spec.loss->p;
   const design::ResolvedGain gain = design::resolve_gain(spec.plant, spec.gain);
   const lyapunov::BernoulliOperator op(spec.plant.A, spec.plant.A - spec.plant.B * gain.L, p);
   const lyapunov::SpectralRadius rho = lyapunov::spectral_radius(op);

@@ -83,10 +83,11 @@ std::optional<std::pair<double, double>> label_position(const lyapunov::MarkovRe
 /// i.i.d. chain (p, 1 - p); with the label it gets on the figure.
 std::optional<std::pair<std::pair<double, double>, std::string>> operating_point(const Spec& spec) {
   if (!spec.loss) return std::nullopt;
-  if (const auto* m = std::get_if<MarkovLoss>(&*spec.loss))
-    return std::make_pair(std::make_pair(m->p, m->q),
-                          "spec: (p, q) = (" + format_number(m->p, 4) + ", " + format_number(m->q, 4) + ")");
-  const double p = std::get<BernoulliLoss>(*spec.loss).p;
+  const LossSpec& loss = *spec.loss;
+  if (loss.model == LossModel::kMarkov)
+    return std::make_pair(std::make_pair(loss.p, loss.q),
+                          "spec: (p, q) = (" + format_number(loss.p, 4) + ", " + format_number(loss.q, 4) + ")");
+  const double p = loss.p;
   return std::make_pair(std::make_pair(p, 1.0 - p),
                         "spec: Bernoulli p = " + format_number(p, 4) + " (the chain with q = 1 - p)");
 }
@@ -345,8 +346,8 @@ void run_bernoulli(const RegionOptions& o, const SpecFile& file, const Matrix& L
   else plots += ", NaN with lines lw 2 dt 2 lc rgb '#1b7837' title 'paper (Thm 7) absent: ||A - BL||_2 ≥ 1, no verdict'";
   if (paper_capacity_p) vline(*paper_capacity_p, "#b2182b", "paper Thm 4 at C");
   if (data_rate_p) vline(*data_rate_p, "#762a83", "data-rate at C");
-  if (spec.loss && std::holds_alternative<BernoulliLoss>(*spec.loss)) {
-    const double p = std::get<BernoulliLoss>(*spec.loss).p;
+  if (spec.loss && spec.loss->model == LossModel::kBernoulli) {
+    const double p = spec.loss->p;
     const double rho = lyapunov::spectral_radius(lyapunov::BernoulliOperator(plant.A, G, p)).value;
     gp << "$spec << EOD\n" << csv_number(p) << "," << csv_number(std::max(rho, logarithmic ? bottom : 0.0)) << "\nEOD\n";
     plots += ", $spec using 1:2 with points pt 9 ps 2.5 lc rgb '#e7298a' title 'spec: p = " + format_number(p, 4) + "'";
@@ -503,16 +504,15 @@ void run_region(const RegionOptions& o, const GlobalOptions& global) {
   if (o.grid < 2 || o.grid > 2000) throw InputError("--grid", "must be in [2, 2000], got " + std::to_string(o.grid));
   if (o.threads < 1 || o.threads > 256) throw InputError("--threads", "must be in [1, 256]");
   if (o.capacity && !(*o.capacity >= 0)) throw InputError("--capacity", "must be >= 0");
-  if (o.model && *o.model != "bernoulli" && *o.model != "markov")
-    throw InputError("--model", "unknown model '" + *o.model + "' (allowed: bernoulli, markov)");
+  if (o.model) loss_model_from_string(*o.model, "--model", {LossModel::kBernoulli, LossModel::kMarkov});
   const SpecFile file = load_spec_with_overrides(o.spec, {});
   const Spec& spec = file.spec;
   if (!spec.network && (o.x || o.y))
     throw InputError(o.x ? "--x" : "--y", "applies to specs with a network section (a loss parameter path)");
   if (spec.network && o.model) throw InputError("--model", "applies to the paper's loop; this spec has a network section");
   const std::string model = o.model ? *o.model
-                            : (spec.loss && std::holds_alternative<MarkovLoss>(*spec.loss)) ? "markov"
-                                                                                             : "bernoulli";
+                            : (spec.loss && spec.loss->model == LossModel::kMarkov) ? "markov"
+                                                                                     : "bernoulli";
   const design::ResolvedGain gain = design::resolve_gain(spec.plant, spec.gain);
   const Matrix G = spec.plant.A - spec.plant.B * gain.L;
   check_output_folder(o.out, "--out");

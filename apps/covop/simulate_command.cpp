@@ -134,7 +134,7 @@ SimulateSetup prepare_simulation(const SimulateOptions& o) {
                                   "zero-input model's recursion)");
   s.record = o.record ? parse_steps(*o.record, s.steps) : default_record_steps(s.steps);
   s.gain = design::resolve_gain(spec.plant, spec.gain);
-  s.chain = SwitchChain::from_loss(*spec.loss);
+  s.chain = SwitchChain::of(spec.loss->process());
   s.theory_label = spec.channel.finite() ? "paper model" : "exact";
   // The exact (infinite C) or paper-model (finite C, scalar) mean second moment.
   const Plant& plant = spec.plant;
@@ -314,8 +314,8 @@ void write_outputs(const SimulateSetup& s, const SimulationOutput& out, const Si
   std::optional<double> asymptote;  // the paper's steady-state formula, for the plot
   if (spec.plant.scalar() && spec.loss) {
     const double alpha = spec.plant.A(0, 0), b = spec.plant.B(0, 0), l = s.gain.L(0, 0);
-    if (const auto* bern = std::get_if<BernoulliLoss>(&*spec.loss))
-      asymptote = lyapunov::paper::theorem4_variance(alpha, b, l, bern->p, spec.channel.capacity_bits,
+    if (spec.loss->model == LossModel::kBernoulli)
+      asymptote = lyapunov::paper::theorem4_variance(alpha, b, l, spec.loss->p, spec.channel.capacity_bits,
                                                      spec.channel.epsilon, spec.plant.W(0, 0));
   }
   std::ostringstream gp;

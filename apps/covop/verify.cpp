@@ -132,13 +132,13 @@ std::vector<PointSpec> expand_points(const Batch& batch) {
     if (!batch.path_sweeps.empty())
       throw InputError("sweeps." + batch.path_sweeps.front().first,
                        "applies to network specs; " + field + " has no network section (sweep p, q instead)");
-    const bool markov = base.loss && std::holds_alternative<MarkovLoss>(*base.loss);
+    const bool markov = base.loss && base.loss->model == LossModel::kMarkov;
     if (!base.loss && !batch.p)
       throw InputError(field, "the spec has no loss model: give one, or sweeps.p");
     std::vector<double> ps, qs, caps;
     if (batch.p) ps = *batch.p;
-    else ps = {markov ? std::get<MarkovLoss>(*base.loss).p : std::get<BernoulliLoss>(*base.loss).p};
-    if (markov) qs = batch.q ? *batch.q : std::vector<double>{std::get<MarkovLoss>(*base.loss).q};
+    else ps = {base.loss->p};
+    if (markov) qs = batch.q ? *batch.q : std::vector<double>{base.loss->q};
     else qs = {-1};  // Bernoulli: no q
     caps = batch.capacity_bits ? *batch.capacity_bits : std::vector<double>{base.channel.capacity_bits};
     for (const double c : caps)
@@ -149,14 +149,10 @@ std::vector<PointSpec> expand_points(const Batch& batch) {
           point.system = static_cast<int>(s);
           point.spec = base;
           if (markov) {
-            MarkovLoss loss = std::get<MarkovLoss>(*base.loss);
-            loss.p = p;
-            loss.q = q;
             if (!(p + q > 0)) throw InputError(field, "Markov point with p + q = 0 (the chain never moves)");
-            loss.pi0.reset();  // the stationary start, for every point alike
-            point.spec.loss = loss;
+            point.spec.loss = LossSpec::markov(p, q);  // the stationary start, for every point alike
           } else {
-            point.spec.loss = BernoulliLoss{p};
+            point.spec.loss = LossSpec::bernoulli(p);
           }
           point.spec.channel.capacity_bits = c;
           points.push_back(std::move(point));
@@ -573,7 +569,7 @@ json evaluate_network_point(const Batch& batch, const PointSpec& point, int thre
   // The paper's verdict where its hypotheses hold (the sensor's p, and q for two states).
   if (network.is_paper_loop()) {
     const std::optional<double> q =
-        network.sensor.loss.model == "markov" ? std::optional<double>(network.sensor.loss.q) : std::nullopt;
+        network.sensor.loss.model == LossModel::kMarkov ? std::optional<double>(network.sensor.loss.q) : std::nullopt;
     const lyapunov::paper::Verdict paper =
         lyapunov::paper::verdict(plant.A, plant.B, gain.L, network.sensor.loss.p, q, spec.channel.capacity_bits);
     ev.paper_verdict = paper.verdict;
@@ -634,10 +630,10 @@ json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
   // -L while the theory keeps L (a bug a verification tool must catch as a contradiction).
   const bool seeded_gain_sign = ev.seeded_gain_sign = seeded_fault_gain_sign();
   const Matrix simulated_L = seeded_gain_sign ? Matrix(-gain.L) : gain.L;
-  const SwitchChain chain = SwitchChain::from_loss(*spec.loss);
-  const bool markov = std::holds_alternative<MarkovLoss>(*spec.loss);
-  const double p = markov ? std::get<MarkovLoss>(*spec.loss).p : std::get<BernoulliLoss>(*spec.loss).p;
-  const std::optional<double> q = markov ? std::optional<double>(std::get<MarkovLoss>(*spec.loss).q) : std::nullopt;
+  const SwitchChain chain = SwitchChain::of(spec.loss->process());
+  const bool markov = spec.loss->model == LossModel::kMarkov;
+  const double p = spec.loss->p;
+  const std::optional<double> q = markov ? std::optional<double>(spec.loss->q) : std::nullopt;
   const double C = spec.channel.capacity_bits;
   const bool finite = ev.finite = spec.channel.finite();
 

@@ -81,10 +81,40 @@ void SwitchProcess::validate(const std::string& field) const {
   if (std::abs(initial.sum() - 1.0) > 1e-12) throw InputError(field + ".initial", "must sum to 1");
 }
 
+LossSpec LossSpec::bernoulli(double p) {
+  LossSpec s;
+  s.p = p;
+  return s;
+}
+
+LossSpec LossSpec::markov(double p, double q, std::optional<double> pi0) {
+  LossSpec s;
+  s.model = LossModel::kMarkov;
+  s.p = p;
+  s.q = q;
+  s.pi0 = pi0;
+  return s;
+}
+
+double LossSpec::initial_loss_probability() const {
+  const SwitchProcess s = process();
+  return s.initial.dot(s.loss);
+}
+
+double LossSpec::stationary_loss_probability() const {
+  const SwitchProcess s = process();
+  // A two-state chain that never moves (p = q = 0) stays where it starts.
+  if ((model == LossModel::kMarkov || model == LossModel::kGilbertElliott) && p + q == 0) return s.initial.dot(s.loss);
+  return s.stationary().dot(s.loss);
+}
+
 SwitchProcess LossSpec::process() const {
-  if (model == "bernoulli") return SwitchProcess::bernoulli(p);
-  if (model == "markov") return SwitchProcess::markov(p, q, pi0);
-  if (model == "gilbert-elliott") return SwitchProcess::gilbert_elliott(p, q, loss_good, loss_bad, pi0);
+  switch (model) {
+    case LossModel::kBernoulli: return SwitchProcess::bernoulli(p);
+    case LossModel::kMarkov: return SwitchProcess::markov(p, q, pi0);
+    case LossModel::kGilbertElliott: return SwitchProcess::gilbert_elliott(p, q, loss_good, loss_bad, pi0);
+    case LossModel::kChain: break;
+  }
   SwitchProcess s;
   s.transition = transition;
   s.loss = loss;
@@ -93,16 +123,19 @@ SwitchProcess LossSpec::process() const {
 }
 
 std::vector<std::string> LossSpec::parameters() const {
-  if (model == "bernoulli") return {"p"};
-  if (model == "markov") return {"p", "q"};
-  if (model == "gilbert-elliott") return {"p", "q", "loss_good", "loss_bad"};
+  switch (model) {
+    case LossModel::kBernoulli: return {"p"};
+    case LossModel::kMarkov: return {"p", "q"};
+    case LossModel::kGilbertElliott: return {"p", "q", "loss_good", "loss_bad"};
+    case LossModel::kChain: break;
+  }
   return {};
 }
 
 LossSpec LossSpec::with(const std::string& parameter, double value) const {
   const std::vector<std::string> names = parameters();
   if (std::find(names.begin(), names.end(), parameter) == names.end())
-    throw std::invalid_argument("LossSpec::with: model " + model + " has no parameter " + parameter);
+    throw std::invalid_argument("LossSpec::with: model " + std::string(to_string(model)) + " has no parameter " + parameter);
   LossSpec out = *this;
   (parameter == "p" ? out.p : parameter == "q" ? out.q : parameter == "loss_good" ? out.loss_good : out.loss_bad) = value;
   return out;
@@ -111,7 +144,7 @@ LossSpec LossSpec::with(const std::string& parameter, double value) const {
 double LossSpec::value(const std::string& parameter) const {
   const std::vector<std::string> names = parameters();
   if (std::find(names.begin(), names.end(), parameter) == names.end())
-    throw std::invalid_argument("LossSpec::value: model " + model + " has no parameter " + parameter);
+    throw std::invalid_argument("LossSpec::value: model " + std::string(to_string(model)) + " has no parameter " + parameter);
   return parameter == "p" ? p : parameter == "q" ? q : parameter == "loss_good" ? loss_good : loss_bad;
 }
 
@@ -152,7 +185,7 @@ ModeSampler::ModeSampler(const JumpSystem& system) : cumulative(system.transitio
 
 bool NetworkSpec::is_paper_loop() const {
   return sensor.on_loss == OnLoss::kZero && (actuator.loss.process().loss.array() == 0.0).all() &&
-         (sensor.loss.model == "bernoulli" || sensor.loss.model == "markov");
+         sensor.loss.paper_model();
 }
 
 std::vector<std::string> NetworkSpec::parameter_paths() const {

@@ -48,14 +48,24 @@ QuantizerKind quantizer_from_string(std::string_view name, const std::string& fi
                    "unknown quantizer '" + std::string(name) + "' (allowed: ideal, finite, zoom)");
 }
 
-double MarkovLoss::stationary_off_probability() const {
-  // The stationary law of T = [[1-p, p], [q, 1-q]] solves pi_OFF * q = pi_ON * p.
-  COVOP_DEMAND(p + q > 0);
-  return p / (p + q);
+std::string_view to_string(LossModel model) {
+  switch (model) {
+    case LossModel::kBernoulli: return "bernoulli";
+    case LossModel::kMarkov: return "markov";
+    case LossModel::kGilbertElliott: return "gilbert-elliott";
+    case LossModel::kChain: return "chain";
+  }
+  return "unknown";
 }
 
-double MarkovLoss::initial_off_probability() const {
-  return pi0 ? *pi0 : stationary_off_probability();
+LossModel loss_model_from_string(std::string_view name, const std::string& field,
+                                 std::initializer_list<LossModel> allowed) {
+  std::string names;
+  for (const LossModel model : allowed) {
+    if (name == to_string(model)) return model;
+    names += (names.empty() ? "" : ", ") + std::string(to_string(model));
+  }
+  throw InputError(field, "unknown model '" + std::string(name) + "' (allowed: " + names + ")");
 }
 
 // ---- spec parsing ------------------------------------------------------------------------
@@ -69,11 +79,13 @@ std::string child(const std::string& parent, std::string_view key) {
   return parent.empty() ? std::string(key) : parent + "." + std::string(key);
 }
 
-std::string list(Keys keys) {
+template <class Names>
+std::string list(const Names& keys) {
   std::string text;
   for (const auto key : keys) text += (text.empty() ? "" : ", ") + std::string(key);
   return text;
 }
+std::string list(Keys keys) { return list<Keys>(keys); }
 
 std::string shape(Eigen::Index rows, Eigen::Index cols) {
   return std::to_string(rows) + "x" + std::to_string(cols);
@@ -307,82 +319,73 @@ GainSpec parse_gain(const json* value, Eigen::Index n, Eigen::Index m) {
   return gain;
 }
 
-LossModel parse_loss(const json& value) {
-  require_object(value, "loss");
-  check_keys(value, "loss", {"model", "p", "q", "pi0"});
-  const json* model = find(value, "model");
-  if (!model) throw InputError("loss.model", "required (one of bernoulli, markov)");
-  const std::string name = read_string(*model, "loss.model");
-
-  const auto required_probability = [&](std::string_view key) {
-    const json* entry = find(value, key);
-    const std::string field = child("loss", key);
-    if (!entry) throw InputError(field, "required for model " + name);
-    return read_probability(*entry, field);
-  };
-
-  if (name == "bernoulli") {
-    for (const auto key : {"q", "pi0"}) {
-      if (find(value, key)) {
-        throw InputError(child("loss", key), "not used by model bernoulli (allowed: model, p)");
-      }
-    }
-    return BernoulliLoss{required_probability("p")};
-  }
-  if (name == "markov") {
-    MarkovLoss markov;
-    markov.p = required_probability("p");
-    markov.q = required_probability("q");
-    if (const json* pi0 = find(value, "pi0")) markov.pi0 = read_probability(*pi0, "loss.pi0");
-    if (markov.p + markov.q == 0 && !markov.pi0) {
-      // T = I: every distribution is stationary, so the start must be given.
-      throw InputError("loss", "no stationary distribution (p = q = 0), give pi0");
-    }
-    return markov;
-  }
-  throw InputError("loss.model", "unknown model '" + name + "' (allowed: bernoulli, markov)");
-}
-
-LossSpec parse_link_loss(const json& value, const std::string& field) {
+/// A loss model (the top-level `loss`, field "loss", allows bernoulli and markov; a link's
+/// `loss` allows every model). Keys of another model are refused with the model's own
+/// keys listed; keys of no model with every allowed key listed.
+LossSpec parse_loss(const json& value, const std::string& field, std::initializer_list<LossModel> allowed) {
   require_object(value, field);
+  const auto keys_of = [](LossModel model) -> std::vector<std::string_view> {
+    switch (model) {
+      case LossModel::kBernoulli: return {"model", "p"};
+      case LossModel::kMarkov: return {"model", "p", "q", "pi0"};
+      case LossModel::kGilbertElliott: return {"model", "p", "q", "loss_good", "loss_bad", "pi0"};
+      case LossModel::kChain: return {"model", "transition", "loss", "initial"};
+    }
+    return {};
+  };
+  std::vector<std::string_view> every;
+  for (const LossModel model : allowed)
+    for (const std::string_view key : keys_of(model))
+      if (std::find(every.begin(), every.end(), key) == every.end()) every.push_back(key);
+  for (const auto& [key, entry] : value.items()) {
+    if (std::find(every.begin(), every.end(), key) == every.end()) {
+      const std::string guess = closest_match(key, every.data(), every.size());
+      throw InputError(child(field, key), "unknown key (allowed: " + list(every) + ")" +
+                                              (guess.empty() ? "" : "; did you mean '" + guess + "'?"));
+    }
+  }
   const json* model = find(value, "model");
-  if (!model) throw InputError(child(field, "model"), "required (one of bernoulli, markov, gilbert-elliott, chain)");
+  std::string names;
+  for (const LossModel m : allowed) names += (names.empty() ? "" : ", ") + std::string(to_string(m));
+  if (!model) throw InputError(child(field, "model"), "required (one of " + names + ")");
   LossSpec loss;
-  loss.model = read_string(*model, child(field, "model"));
+  const std::string name = read_string(*model, child(field, "model"));
+  loss.model = loss_model_from_string(name, child(field, "model"), allowed);
+  const std::vector<std::string_view> used = keys_of(loss.model);
+  for (const auto& [key, entry] : value.items()) {
+    if (std::find(used.begin(), used.end(), key) == used.end())
+      throw InputError(child(field, key), "not used by model " + name + " (allowed: " + list(used) + ")");
+  }
   const auto probability = [&](std::string_view key) {
     const json* entry = find(value, key);
     const std::string where = child(field, key);
-    if (!entry) throw InputError(where, "required for model " + loss.model);
+    if (!entry) throw InputError(where, "required for model " + name);
     return read_probability(*entry, where);
   };
-  if (loss.model == "bernoulli") {
-    check_keys(value, field, {"model", "p"});
-    loss.p = probability("p");
-  } else if (loss.model == "markov" || loss.model == "gilbert-elliott") {
-    const bool ge = loss.model == "gilbert-elliott";
-    if (ge)
-      check_keys(value, field, {"model", "p", "q", "loss_good", "loss_bad", "pi0"});
-    else
-      check_keys(value, field, {"model", "p", "q", "pi0"});
-    loss.p = probability("p");
-    loss.q = probability("q");
-    if (ge) {
-      loss.loss_good = probability("loss_good");
-      loss.loss_bad = probability("loss_bad");
-    }
-    if (const json* pi0 = find(value, "pi0")) loss.pi0 = read_probability(*pi0, child(field, "pi0"));
-    if (loss.p + loss.q == 0 && !loss.pi0)
-      throw InputError(field, "no stationary distribution (p = q = 0), give pi0");
-  } else if (loss.model == "chain") {
-    check_keys(value, field, {"model", "transition", "loss", "initial"});
-    for (const auto key : {"transition", "loss", "initial"})
-      if (!find(value, key)) throw InputError(child(field, key), "required for model chain");
-    loss.transition = matrix_from_json(*find(value, "transition"), child(field, "transition"));
-    loss.loss = read_vector(*find(value, "loss"), child(field, "loss"));
-    loss.initial = read_vector(*find(value, "initial"), child(field, "initial"));
-  } else {
-    throw InputError(child(field, "model"),
-                     "unknown model '" + loss.model + "' (allowed: bernoulli, markov, gilbert-elliott, chain)");
+  switch (loss.model) {
+    case LossModel::kBernoulli:
+      loss.p = probability("p");
+      break;
+    case LossModel::kMarkov:
+    case LossModel::kGilbertElliott:
+      loss.p = probability("p");
+      loss.q = probability("q");
+      if (loss.model == LossModel::kGilbertElliott) {
+        loss.loss_good = probability("loss_good");
+        loss.loss_bad = probability("loss_bad");
+      }
+      if (const json* pi0 = find(value, "pi0")) loss.pi0 = read_probability(*pi0, child(field, "pi0"));
+      // T = I: every distribution is stationary, so the start must be given.
+      if (loss.p + loss.q == 0 && !loss.pi0)
+        throw InputError(field, "no stationary distribution (p = q = 0), give pi0");
+      break;
+    case LossModel::kChain:
+      for (const auto key : {"transition", "loss", "initial"})
+        if (!find(value, key)) throw InputError(child(field, key), "required for model chain");
+      loss.transition = matrix_from_json(*find(value, "transition"), child(field, "transition"));
+      loss.loss = read_vector(*find(value, "loss"), child(field, "loss"));
+      loss.initial = read_vector(*find(value, "initial"), child(field, "initial"));
+      break;
   }
   loss.process().validate(field);
   return loss;
@@ -393,7 +396,7 @@ LinkSpec parse_link(const json* value, const std::string& field, bool sensor) {
   if (!value) return link;
   require_object(*value, field);
   check_keys(*value, field, {"loss", "on_loss"});
-  if (const json* loss = find(*value, "loss")) link.loss = parse_link_loss(*loss, child(field, "loss"));
+  if (const json* loss = find(*value, "loss")) link.loss = parse_loss(*loss, child(field, "loss"), {LossModel::kBernoulli, LossModel::kMarkov, LossModel::kGilbertElliott, LossModel::kChain});
   if (const json* policy = find(*value, "on_loss")) {
     const std::string name = read_string(*policy, child(field, "on_loss"));
     if (name == "zero") {
@@ -555,7 +558,7 @@ Spec parse_spec(const json& document) {
   spec.plant = parse_plant(*plant);
   spec.gain = parse_gain(find(document, "gain"), spec.plant.n(), spec.plant.m());
   check_magnitudes(spec.plant, spec.gain.source == GainSpec::Source::kGiven ? spec.gain.L : Matrix());
-  if (const json* loss = find(document, "loss")) spec.loss = parse_loss(*loss);
+  if (const json* loss = find(document, "loss")) spec.loss = parse_loss(*loss, "loss", {LossModel::kBernoulli, LossModel::kMarkov});
   if (const json* network = find(document, "network")) {
     if (spec.loss)
       throw InputError("network", "give either loss (the sensor link's shorthand, on_loss zero) or network, not both");
@@ -592,6 +595,30 @@ SpecFile load_spec_file(const std::string& path) {
     file.spec.name = printable_text(std::filesystem::path(path).stem().string(), kMaxNameBytes);
   }
   return file;
+}
+
+nlohmann::json loss_to_json(const LossSpec& loss) {
+  nlohmann::json out = {{"model", std::string(to_string(loss.model))}};
+  switch (loss.model) {
+    case LossModel::kBernoulli:
+      out["p"] = loss.p;
+      break;
+    case LossModel::kGilbertElliott:
+      out["loss_good"] = loss.loss_good;
+      out["loss_bad"] = loss.loss_bad;
+      [[fallthrough]];
+    case LossModel::kMarkov:
+      out["p"] = loss.p;
+      out["q"] = loss.q;
+      if (loss.pi0) out["pi0"] = *loss.pi0;
+      break;
+    case LossModel::kChain:
+      out["transition"] = matrix_to_json(loss.transition);
+      out["loss"] = matrix_to_json(Matrix(loss.loss.transpose()))[0];
+      out["initial"] = matrix_to_json(Matrix(loss.initial.transpose()))[0];
+      break;
+  }
+  return out;
 }
 
 std::string content_hash(const std::string& bytes) {

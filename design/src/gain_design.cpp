@@ -49,7 +49,7 @@ void verify_gain(const DesignProblem& problem, const Matrix& L, DesignResult& ou
   out.found = true;
   out.closed_loop_spectral_norm = spectral_norm(G);
   out.closed_loop_spectral_radius = spectral_radius(G);
-  if (problem.loss.bernoulli) {
+  if ((problem.loss.model == LossModel::kBernoulli)) {
     out.critical_p_exact = lyapunov::critical_loss_probability(problem.A, G).critical_p;
   } else {
     out.critical_p_exact = markov_critical_p(problem.A, G, problem.loss.q);
@@ -214,7 +214,7 @@ DesignLimits design_limits(const Matrix& A, const Matrix& B, bool riccati_bracke
 
 DesignResult design_gain(const DesignProblem& problem, const DesignOptions& options) {
   options.validate();
-  problem.loss.validate();
+  validate_two_state_loss(problem.loss);
   const auto start = Clock::now();
   const Matrix& A = problem.A;
   const Matrix& B = problem.B;
@@ -243,7 +243,7 @@ DesignResult design_gain(const DesignProblem& problem, const DesignOptions& opti
     // No printed p* may exceed a printed limit: compare exactly and clamp (with a note)
     // when round-off in the root puts it above (a nearly marginal gain's p* sits at the
     // supremum to ~1e-8).
-    if (out.found && problem.loss.bernoulli && out.critical_p_exact) {
+    if (out.found && (problem.loss.model == LossModel::kBernoulli) && out.critical_p_exact) {
       double bound = out.limits.critical_p_upper_bound;
       if (out.limits.critical_p_single_input) bound = std::min(bound, *out.limits.critical_p_single_input);
       if (out.limits.critical_p_riccati) bound = std::min(bound, out.limits.critical_p_riccati->upper);
@@ -358,17 +358,17 @@ DesignResult design_gain(const DesignProblem& problem, const DesignOptions& opti
       break;
     }
     case DesignObjective::kMaxLossTolerance: {
-      const bool bernoulli = problem.loss.bernoulli;
+      const bool bernoulli = (problem.loss.model == LossModel::kBernoulli);
       // The reference gain and cost that define "usable" (see the header).
       UsableGainConstraints usable;
       Matrix L_ref;
-      LossChain cost_chain = problem.loss;
+      LossSpec cost_chain = problem.loss;
       if (lq.summary.converged() && lq.cost) {
         L_ref = lq.L;
         usable.reference = "intermittent-lqr";
       } else {
         L_ref = dlqr(A, B, problem.Q, problem.R).L;
-        cost_chain = LossChain::bernoulli_loss(0);
+        cost_chain = LossSpec::bernoulli(0);
         usable.reference = "lqr (loss-free cost: the spec's losses leave no finite LQ cost)";
       }
       const LqEvaluation ref_ev = evaluate_lq(A, B, problem.Q, problem.R, problem.W, cost_chain, L_ref);
@@ -450,7 +450,7 @@ DesignResult design_gain(const DesignProblem& problem, const DesignOptions& opti
     }
     case DesignObjective::kMinCostAtLoss: {
       const double required = *options.p_required;
-      const bool bernoulli = problem.loss.bernoulli;
+      const bool bernoulli = (problem.loss.model == LossModel::kBernoulli);
       summary.algorithm = bernoulli ? "NLopt LD_SLSQP (analytic gradients; LN_COBYLA fallback)" : "NLopt LN_COBYLA";
       if (!cost_defined) return no_finite_cost();
       const double limit = out.limits.critical_p_single_input.value_or(out.limits.critical_p_upper_bound);
@@ -501,7 +501,7 @@ DesignResult design_gain(const DesignProblem& problem, const DesignOptions& opti
           return finish(Termination::kConverged, "the optimal intermittent LQ gain already tolerates p_required");
         }
       }
-      const LossChain at_required = bernoulli ? LossChain::bernoulli_loss(required) : LossChain::markov_loss(required, problem.loss.q);
+      const LossSpec at_required = problem.loss.with("p", required);
       const IntermittentLqResult lq_required = intermittent_lqr(A, B, problem.Q, problem.R, problem.W, at_required);
       if (lq_required.summary.converged()) add("intermittent-lqr at p_required", lq_required.L);
       for (std::size_t i = 0; i < summary.starts.size(); ++i) {

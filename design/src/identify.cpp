@@ -32,14 +32,6 @@ namespace covop::design {
 
 // ---- enums and options ---------------------------------------------------------------------
 
-std::string_view to_string(LossModelKind kind) {
-  switch (kind) {
-    case LossModelKind::kBernoulli: return "bernoulli";
-    case LossModelKind::kMarkov: return "markov";
-  }
-  return "unknown";
-}
-
 std::string_view to_string(RobustLoss loss) {
   switch (loss) {
     case RobustLoss::kNone: return "none";
@@ -47,12 +39,6 @@ std::string_view to_string(RobustLoss loss) {
     case RobustLoss::kCauchy: return "cauchy";
   }
   return "unknown";
-}
-
-LossModelKind loss_model_from_string(std::string_view name, const std::string& field) {
-  for (const auto kind : {LossModelKind::kBernoulli, LossModelKind::kMarkov})
-    if (name == to_string(kind)) return kind;
-  throw InputError(field, "unknown loss model '" + std::string(name) + "' (allowed: bernoulli, markov)");
 }
 
 RobustLoss robust_loss_from_string(std::string_view name, const std::string& field) {
@@ -448,7 +434,9 @@ void check_log(const LogData& log) {
                                            std::to_string(log.received[k]));
 }
 
-LossEstimate estimate_loss(const LogData& log, LossModelKind model, std::vector<std::string>& warnings) {
+LossEstimate estimate_loss(const LogData& log, LossModel model, std::vector<std::string>& warnings) {
+  if (model != LossModel::kBernoulli && model != LossModel::kMarkov)
+    throw InputError("loss_model", "a log identifies bernoulli or markov losses, not " + std::string(to_string(model)));
   const std::int64_t K = log.transitions();
   LossEstimate loss;
   loss.model = model;
@@ -461,7 +449,7 @@ LossEstimate estimate_loss(const LogData& log, LossModelKind model, std::vector<
       warnings.push_back(what + " is estimated at " + shown(value) + " from " + std::to_string(count) +
                          " steps: its binomial standard error is 0, which says nothing about its uncertainty");
   };
-  if (model == LossModelKind::kBernoulli) {
+  if (model == LossModel::kBernoulli) {
     loss.p = static_cast<double>(loss.off_steps) / static_cast<double>(K);
     loss.p_se = std::sqrt(loss.p * (1 - loss.p) / static_cast<double>(K));
     note_boundary("p = P(OFF)", loss.p, K);

@@ -118,7 +118,7 @@ NetworkCritical network_critical_with_gradient(const NetworkDesignProblem& probl
 
 std::optional<double> network_critical_upper_bound(const NetworkDesignProblem& problem) {
   const auto bernoulli_p = [&](const char* link, const LinkSpec& spec) {
-    return problem.along == std::string("network.") + link + ".loss.p" && spec.loss.model == "bernoulli";
+    return problem.along == std::string("network.") + link + ".loss.p" && spec.loss.model == LossModel::kBernoulli;
   };
   if (!bernoulli_p("sensor", problem.network.sensor) && !bernoulli_p("actuator", problem.network.actuator))
     return std::nullopt;

@@ -58,13 +58,24 @@ struct Modes {
   Matrix closed, open;  // S_ON, S_OFF
 };
 
+/// The chain's two transition probabilities: p = P(ON -> OFF), q = P(OFF -> ON);
+/// Bernoulli losses are the chain with q = 1 - p.
+struct OnOff {
+  double p, q;
+};
+OnOff on_off(const LossSpec& loss) {
+  return {loss.p, loss.model == LossModel::kBernoulli ? 1 - loss.p : loss.q};
+}
+
 /// E_ON = (1-p) S_ON + p S_OFF, E_OFF = q S_ON + (1-q) S_OFF (the header's expectations
 /// of the next step's cost-to-go given the current mode).
-Matrix expected_next_closed(const Modes& S, const LossChain& loss) {
-  return (1 - loss.p) * S.closed + loss.p * S.open;
+Matrix expected_next_closed(const Modes& S, const LossSpec& loss) {
+  const double p = on_off(loss).p;
+  return (1 - p) * S.closed + p * S.open;
 }
-Matrix expected_next_open(const Modes& S, const LossChain& loss) {
-  return loss.q * S.closed + (1 - loss.q) * S.open;
+Matrix expected_next_open(const Modes& S, const LossSpec& loss) {
+  const double q = on_off(loss).q;
+  return q * S.closed + (1 - q) * S.open;
 }
 
 /// (R + B^T E B)^{-1} B^T E A; empty when the Cholesky factorization fails.
@@ -77,7 +88,7 @@ Matrix riccati_gain(const Matrix& A, const Matrix& B, const Matrix& R, const Mat
 
 /// One value-iteration step: the right-hand sides of the coupled Riccati equations.
 Modes riccati_map(const Matrix& A, const Matrix& B, const Matrix& Q, const Matrix& R,
-                  const LossChain& loss, const Modes& S, Matrix& gain) {
+                  const LossSpec& loss, const Modes& S, Matrix& gain) {
   const Matrix E_on = expected_next_closed(S, loss);
   const Matrix E_off = expected_next_open(S, loss);
   gain = riccati_gain(A, B, R, E_on);
@@ -89,7 +100,7 @@ Modes riccati_map(const Matrix& A, const Matrix& B, const Matrix& Q, const Matri
 }
 
 double coupled_residual(const Matrix& A, const Matrix& B, const Matrix& Q, const Matrix& R,
-                        const LossChain& loss, const Modes& S) {
+                        const LossSpec& loss, const Modes& S) {
   Matrix gain;
   const Modes image = riccati_map(A, B, Q, R, loss, S, gain);
   const double residual = std::hypot((S.closed - image.closed).norm(), (S.open - image.open).norm());
@@ -101,18 +112,15 @@ bool all_finite_modes(const Modes& S) { return all_finite(S.closed) && all_finit
 
 }  // namespace
 
-LossChain LossChain::from(const std::optional<LossModel>& loss) {
-  if (!loss) return bernoulli_loss(0);
-  if (const auto* b = std::get_if<BernoulliLoss>(&*loss)) return bernoulli_loss(b->p);
-  const auto& m = std::get<MarkovLoss>(*loss);
-  return markov_loss(m.p, m.q);
-}
-
-void LossChain::validate() const {
-  if (!(p >= 0 && p <= 1)) throw std::invalid_argument("LossChain: p must be in [0, 1], got " + format_number(p));
-  if (!(q >= 0 && q <= 1)) throw std::invalid_argument("LossChain: q must be in [0, 1], got " + format_number(q));
-  if (!(p + q > 0))
-    throw std::invalid_argument("LossChain: p + q must be > 0 (a chain that never moves has no average cost)");
+void validate_two_state_loss(const LossSpec& loss) {
+  if (!loss.paper_model())
+    throw std::invalid_argument("the coupled Riccati equations take bernoulli or markov losses, got " +
+                                std::string(to_string(loss.model)));
+  const OnOff chain = on_off(loss);
+  if (!(chain.p >= 0 && chain.p <= 1)) throw std::invalid_argument("loss: p must be in [0, 1], got " + format_number(chain.p));
+  if (!(chain.q >= 0 && chain.q <= 1)) throw std::invalid_argument("loss: q must be in [0, 1], got " + format_number(chain.q));
+  if (!(chain.p + chain.q > 0))
+    throw std::invalid_argument("loss: p + q must be > 0 (a chain that never moves has no average cost)");
 }
 
 void IntermittentLqOptions::validate() const {
@@ -123,10 +131,10 @@ void IntermittentLqOptions::validate() const {
 }
 
 LqEvaluation evaluate_lq(const Matrix& A, const Matrix& B, const Matrix& Q, const Matrix& R,
-                         const Matrix& W, const LossChain& loss, const Matrix& L,
+                         const Matrix& W, const LossSpec& loss, const Matrix& L,
                          bool with_gradient) {
   check_problem("evaluate_lq", A, B, Q, R, W);
-  loss.validate();
+  validate_two_state_loss(loss);
   if (L.rows() != B.cols() || L.cols() != A.rows())
     throw std::invalid_argument("evaluate_lq: L must be m x n, got " + shape(L));
   if (!all_finite(L)) throw std::invalid_argument("evaluate_lq: L must be finite");
@@ -134,7 +142,7 @@ LqEvaluation evaluate_lq(const Matrix& A, const Matrix& B, const Matrix& Q, cons
 }
 
 LqEvaluation internal::evaluate_lq_unchecked(const Matrix& A, const Matrix& B, const Matrix& Q,
-                                             const Matrix& R, const Matrix& W, const LossChain& loss,
+                                             const Matrix& R, const Matrix& W, const LossSpec& loss,
                                              const Matrix& L, bool with_gradient) {
   const int n = static_cast<int>(A.rows());
   const int d = lyapunov::svec_size(n);
@@ -142,7 +150,8 @@ LqEvaluation internal::evaluate_lq_unchecked(const Matrix& A, const Matrix& B, c
   LqEvaluation out;
   // Bernoulli losses are the chain with q = 1 - p; the mode-coupled operator then has
   // the spectrum of T_p plus zeros, so one code path serves both.
-  const lyapunov::MarkovOperator op(A, G, loss.p, loss.q);
+  const OnOff chain = on_off(loss);
+  const lyapunov::MarkovOperator op(A, G, chain.p, chain.q);
   const Matrix M = op.to_dense_svec();
   // The dense M is needed for the solves anyway: its eigenvalues give rho directly where
   // lyapunov::spectral_radius would itself go dense (n <= 12); Arnoldi above.
@@ -151,7 +160,7 @@ LqEvaluation internal::evaluate_lq_unchecked(const Matrix& A, const Matrix& B, c
   if (!out.mean_square_stable) return out;
 
   const Eigen::PartialPivLU<Matrix> lu(Matrix::Identity(2 * d, 2 * d) - M);
-  const double pi_off = loss.off_probability();
+  const double pi_off = chain.p / (chain.p + chain.q);
   Vector noise(2 * d), weights(2 * d);
   noise << (1 - pi_off) * lyapunov::svec(W), pi_off * lyapunov::svec(W);
   weights << lyapunov::svec(Q + L.transpose() * R * L), lyapunov::svec(Q);
@@ -168,7 +177,7 @@ LqEvaluation internal::evaluate_lq_unchecked(const Matrix& A, const Matrix& B, c
   }
   out.cost = cost;
   if (with_gradient) {
-    const Matrix E_on = (1 - loss.p) * out.S_closed + loss.p * out.S_open;
+    const Matrix E_on = expected_next_closed({out.S_closed, out.S_open}, loss);
     const Matrix BtE = B.transpose() * E_on;
     out.gradient = 2 * ((R + BtE * B) * L - BtE * A) * out.X_closed;
   }
@@ -176,14 +185,14 @@ LqEvaluation internal::evaluate_lq_unchecked(const Matrix& A, const Matrix& B, c
 }
 
 IntermittentLqResult intermittent_lqr(const Matrix& A, const Matrix& B, const Matrix& Q,
-                                      const Matrix& R, const Matrix& W, const LossChain& loss,
+                                      const Matrix& R, const Matrix& W, const LossSpec& loss,
                                       const IntermittentLqOptions& options) {
   check_problem("intermittent_lqr", A, B, Q, R, W);
-  loss.validate();
+  validate_two_state_loss(loss);
   options.validate();
   const auto start = Clock::now();
   IntermittentLqResult out;
-  out.summary.method_requested = loss.bernoulli ? "modified Riccati" : "coupled Riccati";
+  out.summary.method_requested = (loss.model == LossModel::kBernoulli) ? "modified Riccati" : "coupled Riccati";
   out.summary.method_used = "value iteration";
   const auto finish = [&](Termination termination, std::string message, int iterations) {
     out.summary.termination = termination;
@@ -195,11 +204,11 @@ IntermittentLqResult intermittent_lqr(const Matrix& A, const Matrix& B, const Ma
 
   // Exact certificates of non-existence: the OFF mode on its own diverges in mean square.
   const double rho_A = spectral_radius(A);
-  const double stay_off = loss.bernoulli ? loss.p : 1 - loss.q;
+  const double stay_off = 1 - on_off(loss).q;
   if (stay_off * rho_A * rho_A >= 1) {
     return finish(Termination::kNoSolution,
                   std::string("no stabilizing solution: ") +
-                      (loss.bernoulli ? "p rho(A)^2 = " : "(1 - q) rho(A)^2 = ") +
+                      ((loss.model == LossModel::kBernoulli) ? "p rho(A)^2 = " : "(1 - q) rho(A)^2 = ") +
                       format_number(stay_off * rho_A * rho_A) +
                       " >= 1 (runs of losses alone diverge in mean square)",
                   0);

@@ -111,16 +111,54 @@ TEST(SpecModel, UnknownQuantizerName) {
 }
 
 TEST(SpecModel, MarkovProbabilities) {
-  // Stationary P(OFF) = p / (p + q) = 0.1 / 0.7; the quotient is the same double.
-  const MarkovLoss markov{0.1, 0.6, std::nullopt};
-  EXPECT_EQ(markov.stationary_off_probability(), 0.1 / 0.7);
-  EXPECT_EQ(markov.initial_off_probability(), 0.1 / 0.7);
-  EXPECT_EQ((MarkovLoss{0.1, 0.6, 0.0}).initial_off_probability(), 0.0);  // pi0 wins
+  // Stationary P(OFF) = p / (p + q) = 0.1 / 0.7 (the left Perron vector of T).
+  const LossSpec markov = LossSpec::markov(0.1, 0.6);
+  EXPECT_NEAR(markov.stationary_loss_probability(), 0.1 / 0.7, 1e-15);
+  EXPECT_NEAR(markov.initial_loss_probability(), 0.1 / 0.7, 1e-15);
+  EXPECT_EQ(LossSpec::markov(0.1, 0.6, 0.0).initial_loss_probability(), 0.0);  // pi0 wins
+  EXPECT_EQ(LossSpec::bernoulli(0.3).stationary_loss_probability(), 0.3);
 }
 
-TEST(SpecModelDeathTest, StationaryNeedsPositiveRates) {
-  const MarkovLoss frozen{0.0, 0.0, 1.0};  // T = I: no unique stationary law
-  EXPECT_DEATH(frozen.stationary_off_probability(), "internal invariant failed");
+TEST(SpecModel, FrozenChainStaysWhereItStarts) {
+  // T = I has no unique stationary law: the chain keeps its initial state forever.
+  EXPECT_EQ(LossSpec::markov(0.0, 0.0, 1.0).stationary_loss_probability(), 1.0);
+  EXPECT_EQ(LossSpec::markov(0.0, 0.0, 0.0).stationary_loss_probability(), 0.0);
+}
+
+TEST(SpecModel, LossModelNames) {
+  for (const LossModel m : {LossModel::kBernoulli, LossModel::kMarkov, LossModel::kGilbertElliott, LossModel::kChain})
+    EXPECT_EQ(loss_model_from_string(to_string(m), "f"), m);
+  try {
+    loss_model_from_string("chain", "--model", {LossModel::kBernoulli, LossModel::kMarkov});
+    ADD_FAILURE() << "no InputError for a model outside the allowed ones";
+  } catch (const InputError& error) {
+    EXPECT_TRUE(HasError(error, "--model", "unknown model 'chain' (allowed: bernoulli, markov)"));
+  }
+}
+
+TEST(SpecModel, LossToJsonReadsBack) {
+  // Every model written in the spec's form parses to the same LossSpec.
+  LossSpec chain;
+  chain.model = LossModel::kChain;
+  chain.transition = (Matrix(3, 3) << 0.9, 0.1, 0, 0, 0.5, 0.5, 0.2, 0, 0.8).finished();
+  chain.loss = (Vector(3) << 0, 0.5, 1).finished();
+  chain.initial = (Vector(3) << 1, 0, 0).finished();
+  LossSpec ge = LossSpec::markov(0.2, 0.7, 0.25);
+  ge.model = LossModel::kGilbertElliott;
+  ge.loss_good = 0.01;
+  ge.loss_bad = 0.6;
+  for (const LossSpec& loss : {LossSpec::bernoulli(0.25), LossSpec::markov(0.1, 0.6), LossSpec::markov(0.1, 0.6, 0.5), ge, chain}) {
+    json doc = With("/network", json::object());
+    doc["network"]["sensor"]["loss"] = loss_to_json(loss);
+    const LossSpec back = parse_spec(doc).network->sensor.loss;
+    EXPECT_EQ(back.model, loss.model);
+    EXPECT_EQ(back.p, loss.p);
+    EXPECT_EQ(back.q, loss.q);
+    EXPECT_EQ(back.pi0, loss.pi0);
+    EXPECT_EQ(back.process().transition, loss.process().transition);
+    EXPECT_EQ(back.process().loss, loss.process().loss);
+    EXPECT_EQ(back.process().initial, loss.process().initial);
+  }
 }
 
 // ---- defaults ------------------------------------------------------------------------------
@@ -181,7 +219,7 @@ TEST(SpecDefaults, IntegersWrittenAsDoubles) {
 TEST(SpecDefaults, MarkovFrozenChainWithStart) {
   const Spec spec =
       parse_spec(With("/loss", json::parse(R"({"model": "markov", "p": 0, "q": 0, "pi0": 1})")));
-  EXPECT_EQ(std::get<MarkovLoss>(*spec.loss).initial_off_probability(), 1.0);
+  EXPECT_EQ(spec.loss->initial_loss_probability(), 1.0);
 }
 
 // ---- the example files --------------------------------------------------------------------
@@ -207,7 +245,7 @@ TEST(SpecExamples, PaperBernoulliScalar) {
   EXPECT_EQ(spec.gain.source, GainSpec::Source::kGiven);
   EXPECT_TRUE(Same(spec.gain.L, Matrix::Constant(1, 1, 2.9)));
   ASSERT_TRUE(spec.loss.has_value());
-  EXPECT_EQ(std::get<BernoulliLoss>(*spec.loss).p, 0.05);
+  EXPECT_EQ(spec.loss->p, 0.05);
   EXPECT_TRUE(spec.channel.finite());
   EXPECT_EQ(spec.channel.capacity_bits, 6.0);
   EXPECT_EQ(spec.channel.epsilon, 1e-6);
@@ -223,7 +261,7 @@ TEST(SpecExamples, Pendulum) {
   EXPECT_FALSE(spec.gain.defaulted);
   EXPECT_TRUE(Same(spec.gain.Q, Matrix::Identity(2, 2)));
   EXPECT_TRUE(Same(spec.gain.R, Matrix::Identity(1, 1)));
-  EXPECT_EQ(std::get<BernoulliLoss>(*spec.loss).p, 0.1);
+  EXPECT_EQ(spec.loss->p, 0.1);
   EXPECT_EQ(spec.channel.capacity_bits, 8.0);
 }
 
@@ -237,20 +275,22 @@ TEST(SpecExamples, TwoInputMarkov) {
   EXPECT_TRUE(Same(spec.gain.R, Matrix::Identity(2, 2)));
   EXPECT_TRUE(Same(spec.plant.W, Matrix::Identity(3, 3)));
   EXPECT_TRUE(Same(spec.plant.P0, Matrix::Identity(3, 3)));
-  const auto& markov = std::get<MarkovLoss>(*spec.loss);
+  const LossSpec& markov = *spec.loss;
+  EXPECT_EQ(markov.model, LossModel::kMarkov);
   EXPECT_EQ(markov.p, 0.1);
   EXPECT_EQ(markov.q, 0.6);
   EXPECT_FALSE(markov.pi0.has_value());
-  EXPECT_EQ(markov.initial_off_probability(), 0.1 / 0.7);  // stationary p / (p + q)
+  EXPECT_NEAR(markov.initial_loss_probability(), 0.1 / 0.7, 1e-15);  // stationary p / (p + q)
   EXPECT_FALSE(spec.channel.finite());
 }
 
 TEST(SpecExamples, PaperMarkovStartsOn) {
   // examples/paper-markov-scalar.json: pi0 = 0 given, so the switch starts ON.
   const Spec spec = load_spec_file(Example("paper-markov-scalar")).spec;
-  const auto& markov = std::get<MarkovLoss>(*spec.loss);
+  const LossSpec& markov = *spec.loss;
+  EXPECT_EQ(markov.model, LossModel::kMarkov);
   EXPECT_EQ(markov.q, 0.95);
-  EXPECT_EQ(markov.initial_off_probability(), 0.0);
+  EXPECT_EQ(markov.initial_loss_probability(), 0.0);
 }
 
 // ---- files and hashes ----------------------------------------------------------------------
@@ -494,7 +534,7 @@ TEST(SpecMatlab, TheReadmeExampleParses) {
   EXPECT_EQ(spec.plant.B.rows(), 2);
   EXPECT_EQ(spec.plant.dt, 0.01);
   ASSERT_TRUE(spec.loss.has_value());
-  EXPECT_TRUE(std::holds_alternative<MarkovLoss>(*spec.loss));
+  EXPECT_EQ(spec.loss->model, LossModel::kMarkov);
 }
 
 // Zero-order hold of the continuous double integrator x'' = u + w at Ts = 0.1 with

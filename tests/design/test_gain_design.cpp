@@ -49,7 +49,7 @@ DesignProblem pendulum(double p) {
   problem.W = I(2);
   problem.Q = I(2);
   problem.R = I(1);
-  problem.loss = LossChain::bernoulli_loss(p);
+  problem.loss = LossSpec::bernoulli(p);
   problem.spec_gain = dlqr(kPendulumA, kPendulumB, I(2), I(1)).L;  // the spec's LQR gain
   return problem;
 }
@@ -250,7 +250,7 @@ TEST(MaxLossTolerance, ScalarDeadbeatIsBest) {
   problem.A = scalar(3.3);
   problem.B = scalar(1);
   problem.W = problem.Q = problem.R = scalar(1);
-  problem.loss = LossChain::bernoulli_loss(0.05);
+  problem.loss = LossSpec::bernoulli(0.05);
   problem.spec_gain = scalar(2.9);
   DesignOptions options;
   options.objective = DesignObjective::kMaxLossTolerance;
@@ -280,7 +280,7 @@ TEST(MaxLossTolerance, MarkovAreaBeatsTheLqrGain) {
   problem.B = B;
   problem.W = problem.Q = I(3);
   problem.R = I(2);
-  problem.loss = LossChain::markov_loss(0.1, 0.6);
+  problem.loss = LossSpec::markov(0.1, 0.6);
   problem.spec_gain = dlqr(A, B, I(3), I(2)).L;
   DesignOptions options;
   options.objective = DesignObjective::kMaxLossTolerance;
@@ -489,7 +489,7 @@ DesignProblem cartpole_100hz(double p) {
   problem.W = I(4);
   problem.Q = Vector((Vector(4) << 1, 0.1, 10, 0.1).finished()).asDiagonal();
   problem.R = I(1);
-  problem.loss = LossChain::bernoulli_loss(p);
+  problem.loss = LossSpec::bernoulli(p);
   problem.spec_gain = dlqr(problem.A, problem.B, problem.Q, problem.R).L;
   return problem;
 }
@@ -561,7 +561,7 @@ TEST(DesignSummary, AnEvaluationLimitIsNotConvergence) {
   problem.B = B;
   problem.W = problem.Q = I(3);
   problem.R = I(2);
-  problem.loss = LossChain::markov_loss(0.1, 0.6);
+  problem.loss = LossSpec::markov(0.1, 0.6);
   DesignOptions options;
   options.objective = DesignObjective::kMaxLossTolerance;
   options.riccati_bracket = false;

@@ -258,7 +258,7 @@ TEST(Identify, ThreeStatesTwoInputs) {
   loop.W_sqrt = Matrix::Identity(3, 3);
   const LogData log = simulate_log(loop, markov_switch(10000, 0.1, 0.6, 22), 22);
   IdentificationOptions options;
-  options.loss_model = LossModelKind::kMarkov;
+  options.loss_model = LossModel::kMarkov;
   const Identification id = identify(log, options);
   EXPECT_TRUE(WithinStandardErrors(id.A, id.A_se, loop.A, kSigmas));
   EXPECT_TRUE(WithinStandardErrors(id.B, id.B_se, loop.B, kSigmas));
@@ -275,7 +275,7 @@ TEST(Identify, MarkovChainWithinThreeStandardErrors) {
   const Loop loop;
   const std::vector<int> gamma = markov_switch(40000, 0.05, 0.3, 5);
   IdentificationOptions options;
-  options.loss_model = LossModelKind::kMarkov;
+  options.loss_model = LossModel::kMarkov;
   const Identification id = identify(simulate_log(loop, gamma, 5), options);
   ASSERT_TRUE(id.loss.q.has_value());
   EXPECT_NEAR(id.loss.p, 0.05, kSigmas * id.loss.p_se);
@@ -309,7 +309,7 @@ TEST(Identify, LossCountsOfAHandWrittenSequence) {
   // which k = 1, 4 go OFF: p = 2/4. OFF at k = 2, 3, 5 (N_off = 3), of which k = 3, 5 go
   // ON: q = 2/3. Bernoulli: 3 OFF steps of 8.
   IdentificationOptions markov;
-  markov.loss_model = LossModelKind::kMarkov;
+  markov.loss_model = LossModel::kMarkov;
   const Identification id = identify(hand_written_log(), markov);
   EXPECT_EQ(id.loss.on_pairs, 4);
   EXPECT_EQ(id.loss.off_pairs, 3);
@@ -435,7 +435,7 @@ TEST(Identify, RobustLossWithoutOutliersAgreesWithLeastSquares) {
 TEST(IdentifiedSpec, ParsesAndCarriesTheEstimates) {
   const Loop loop;
   IdentificationOptions options;
-  options.loss_model = LossModelKind::kMarkov;
+  options.loss_model = LossModel::kMarkov;
   const Identification id = identify(simulate_log(loop, markov_switch(3000, 0.1, 0.5, 8), 8), options);
   const nlohmann::json document = identified_spec(id, "synthetic");
   const Spec spec = parse_spec(document);
@@ -447,8 +447,8 @@ TEST(IdentifiedSpec, ParsesAndCarriesTheEstimates) {
   EXPECT_EQ(spec.plant.P0, id.W);
   ASSERT_EQ(spec.gain.source, GainSpec::Source::kGiven);
   EXPECT_EQ(spec.gain.L, id.gain->L);
-  ASSERT_TRUE(spec.loss && std::holds_alternative<MarkovLoss>(*spec.loss));
-  const auto& chain = std::get<MarkovLoss>(*spec.loss);
+  ASSERT_TRUE(spec.loss && spec.loss->model == LossModel::kMarkov);
+  const LossSpec& chain = *spec.loss;
   EXPECT_EQ(chain.p, id.loss.p);
   EXPECT_EQ(chain.q, *id.loss.q);
   EXPECT_FALSE(chain.pi0.has_value());  // stationary start, as documented
@@ -481,9 +481,9 @@ void ExpectInputError(Call call, const std::string& field, const std::string& ne
 }
 
 TEST(IdentifyThrows, OptionNames) {
-  ExpectInputError([] { loss_model_from_string("gilbert", "--model"); }, "--model", "allowed: bernoulli, markov");
+  ExpectInputError([] { loss_model_from_string("gilbert", "--model", kIdentifiableLossModels); }, "--model", "allowed: bernoulli, markov");
   ExpectInputError([] { robust_loss_from_string("tukey", "--robust"); }, "--robust", "allowed: none, huber, cauchy");
-  EXPECT_EQ(loss_model_from_string("markov", "f"), LossModelKind::kMarkov);
+  EXPECT_EQ(loss_model_from_string("markov", "f", kIdentifiableLossModels), LossModel::kMarkov);
   EXPECT_EQ(robust_loss_from_string("cauchy", "f"), RobustLoss::kCauchy);
 }
 
@@ -551,7 +551,7 @@ TEST(IdentifyThrows, RobustScaleTooSmall) {
 
 TEST(IdentifyThrows, MarkovWithoutOnOrOffPairs) {
   IdentificationOptions markov;
-  markov.loss_model = LossModelKind::kMarkov;
+  markov.loss_model = LossModel::kMarkov;
   LogData never_off = hand_written_log();  // OFF only at the last transition: no OFF pair
   never_off.received = {1, 1, 1, 1, 1, 1, 1, 0};
   never_off.u = make(1, 8, {-0.4, 0.3, -0.3, -0.6, -0.1, 0.5, -0.3, 0.0});

@@ -35,7 +35,7 @@ NetworkDesignProblem pendulum(const LinkSpec& sensor, const LinkSpec& actuator, 
 
 LinkSpec link(const std::string& model, double p, OnLoss policy, double q = 0) {
   LinkSpec l;
-  l.loss.model = model;
+  l.loss.model = loss_model_from_string(model, "model");
   l.loss.p = p;
   l.loss.q = q;
   l.on_loss = policy;
@@ -121,7 +121,7 @@ TEST(NetworkDesign, LqrIsTheRiccatiGainWhereTheNetworkIsThePapersLoop) {
   }
   {
     NetworkDesignProblem p = pendulum(link("bernoulli", 0.2, OnLoss::kZero), link("bernoulli", 0.0, OnLoss::kZero));
-    const IntermittentLqResult riccati = intermittent_lqr(p.A, p.B, p.Q, p.R, p.W, LossChain::bernoulli_loss(0.2));
+    const IntermittentLqResult riccati = intermittent_lqr(p.A, p.B, p.Q, p.R, p.W, LossSpec::bernoulli(0.2));
     ASSERT_TRUE(riccati.summary.converged());
     p.spec_gain = 1.3 * riccati.L;
     const DesignResult r = design_network_gain(p, options);

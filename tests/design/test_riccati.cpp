@@ -149,7 +149,7 @@ TEST(CoupledRiccati, MarkovGainIsStationaryForTheCost) {
   // The coupled Riccati gain minimises J over static gains: the analytic gradient
   // vanishes there and perturbed gains cost more.
   const double p = 0.1, q = 0.6;  // examples/two-input-3x3-markov.json
-  const LossChain loss = LossChain::markov_loss(p, q);
+  const LossSpec loss = LossSpec::markov(p, q);
   const auto result = coupled_riccati(kTwoInputA, kTwoInputB, I(3), I(2), I(3), p, q);
   ASSERT_TRUE(result.summary.converged()) << result.summary.message;
   EXPECT_LT(result.summary.relative_residual, 1e3 * kEps);
@@ -183,7 +183,7 @@ TEST(EvaluateLq, BernoulliCostMatchesGeneralizedLyapunov) {
   const auto P = lyapunov::solve_generalized_lyapunov(lyapunov::BernoulliOperator(kPendulumA, G, p), I(2), options);
   ASSERT_TRUE(P.summary.converged());
   const double expected = ((I(2) + (1 - p) * L.transpose() * L) * P.P).trace();
-  const auto ev = evaluate_lq(kPendulumA, kPendulumB, I(2), I(1), I(2), LossChain::bernoulli_loss(p), L);
+  const auto ev = evaluate_lq(kPendulumA, kPendulumB, I(2), I(1), I(2), LossSpec::bernoulli(p), L);
   ASSERT_TRUE(ev.cost);
   EXPECT_NEAR(*ev.cost, expected, kAgreement * expected);
   EXPECT_LT((ev.X_closed + ev.X_open - P.P).norm(), kAgreement * P.P.norm());
@@ -197,13 +197,13 @@ TEST(EvaluateLq, MarkovCostMatchesMarkovSteadyState) {
   const auto steady = lyapunov::markov_steady_state(lyapunov::MarkovOperator(kTwoInputA, G, p, q), I(3));
   ASSERT_TRUE(steady.summary.converged());
   const double expected = ((I(3) + L.transpose() * L) * steady.closed).trace() + steady.open.trace();
-  const auto ev = evaluate_lq(kTwoInputA, kTwoInputB, I(3), I(2), I(3), LossChain::markov_loss(p, q), L);
+  const auto ev = evaluate_lq(kTwoInputA, kTwoInputB, I(3), I(2), I(3), LossSpec::markov(p, q), L);
   ASSERT_TRUE(ev.cost);
   EXPECT_NEAR(*ev.cost, expected, kAgreement * expected);
 }
 
 TEST(EvaluateLq, UnstableGainHasNoCost) {
-  const auto ev = evaluate_lq(kPendulumA, kPendulumB, I(2), I(1), I(2), LossChain::bernoulli_loss(0.1),
+  const auto ev = evaluate_lq(kPendulumA, kPendulumB, I(2), I(1), I(2), LossSpec::bernoulli(0.1),
                               Matrix::Zero(1, 2));
   EXPECT_FALSE(ev.mean_square_stable);
   EXPECT_FALSE(ev.cost);
@@ -211,7 +211,7 @@ TEST(EvaluateLq, UnstableGainHasNoCost) {
 }
 
 TEST(EvaluateLq, GradientMatchesFiniteDifferences) {
-  for (const LossChain& loss : {LossChain::bernoulli_loss(0.15), LossChain::markov_loss(0.1, 0.6)}) {
+  for (const LossSpec& loss : {LossSpec::bernoulli(0.15), LossSpec::markov(0.1, 0.6)}) {
     const Matrix L0 = dlqr(kTwoInputA, kTwoInputB, I(3), I(2)).L * 0.9;
     const ScalarFunction cost = [&](const Vector& x, Vector*) {
       const Matrix L = Eigen::Map<const Matrix>(x.data(), 2, 3);
@@ -240,7 +240,7 @@ TEST(Riccati, BadInputThrowsNamingTheArgument) {
   expect_throw([] { modified_riccati(kPendulumA, kPendulumB, I(2), I(1), I(2), 1.5); }, "p must be in [0, 1]");
   expect_throw([] { coupled_riccati(kPendulumA, kPendulumB, I(2), I(1), I(2), 0, 0); }, "p + q must be > 0");
   expect_throw([] { modified_riccati(kPendulumA, make(3, 1, {0, 0, 1}), I(2), I(1), I(2), 0.1); }, "B must be n x m");
-  expect_throw([] { evaluate_lq(kPendulumA, kPendulumB, I(2), I(1), I(2), LossChain::bernoulli_loss(0.1), Matrix::Zero(2, 2)); },
+  expect_throw([] { evaluate_lq(kPendulumA, kPendulumB, I(2), I(1), I(2), LossSpec::bernoulli(0.1), Matrix::Zero(2, 2)); },
                "L must be m x n");
   expect_throw([] { modified_riccati(Matrix::Identity(21, 21), Matrix::Identity(21, 1), I(21), I(1), I(21), 0.1); },
                "n <= 20");

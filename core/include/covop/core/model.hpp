@@ -5,11 +5,11 @@
 //   switch   gamma_k = 1: OFF (nothing received, loop open); gamma_k = 0: ON;
 //   channel  capacity_bits per use (infinite allowed), the step recursion's epsilon.
 #include <cstdint>
+#include <initializer_list>
 #include <limits>
 #include <optional>
 #include <string>
 #include <string_view>
-#include <variant>
 
 #include "covop/core/types.hpp"
 
@@ -48,24 +48,25 @@ struct GainSpec {
 };
 std::string_view to_string(GainSpec::Source source);  ///< "given" | "lqr"
 
-/// i.i.d. losses: P(gamma_k = 1) = p.
-struct BernoulliLoss {
-  double p = 0;
-};
-
-/// Two-state chain, T = [[1-p, p], [q, 1-q]] over (ON, OFF):
-/// p = P(ON -> OFF), q = P(OFF -> ON); stationary P(OFF) = p / (p + q).
-struct MarkovLoss {
-  double p = 0;
-  double q = 0;
-  std::optional<double> pi0;  ///< P(switch starts OFF); default: stationary
-  /// p / (p + q); requires p + q > 0.
-  double stationary_off_probability() const;
-  /// pi0 if given, else the stationary probability.
-  double initial_off_probability() const;
-};
-
-using LossModel = std::variant<BernoulliLoss, MarkovLoss>;
+/// The name of a loss model (spec `loss.model`, `network.<link>.loss.model`). Its
+/// parameters live in LossSpec (covop/core/network.hpp), the chain it stands for in
+/// SwitchProcess:
+///   bernoulli        i.i.d. losses, P(lost) = p (one state);
+///   markov           the paper's two-state chain T = [[1-p, p], [q, 1-q]] over (ON, OFF),
+///                    lost iff OFF;
+///   gilbert-elliott  the same chain over (good, bad), lost with probability loss_good /
+///                    loss_bad in the current state;
+///   chain            any finite chain: transition matrix, per-state loss probabilities,
+///                    initial distribution.
+enum class LossModel { kBernoulli, kMarkov, kGilbertElliott, kChain };
+/// "bernoulli" | "markov" | "gilbert-elliott" | "chain"
+std::string_view to_string(LossModel model);
+/// The model named `name`, among `allowed` (InputError naming `field` and listing the
+/// allowed names otherwise).
+LossModel loss_model_from_string(std::string_view name, const std::string& field,
+                                 std::initializer_list<LossModel> allowed = {LossModel::kBernoulli, LossModel::kMarkov,
+                                                                             LossModel::kGilbertElliott,
+                                                                             LossModel::kChain});
 
 /// Stage cost x^T Q x + u^T R u of a loop (spec `cost`), Q and R PSD.
 struct CostWeights {

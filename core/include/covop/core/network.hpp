@@ -32,6 +32,7 @@
 #include <string>
 #include <vector>
 
+#include "covop/core/model.hpp"
 #include "covop/core/types.hpp"
 
 namespace covop {
@@ -77,18 +78,29 @@ struct Network {
   bool acknowledged = true;
 };
 
-/// A link's loss model as a spec gives it (network.<link>.loss), keeping its named scalar
-/// parameters so that any one can be swept:
+/// A loss model as a spec gives it (the top-level `loss`, network.<link>.loss), keeping
+/// its named scalar parameters so that any one can be swept:
 ///   bernoulli {p}; markov {p, q, pi0}; gilbert-elliott {p, q, loss_good, loss_bad, pi0};
 ///   chain {transition (k x k row-stochastic), loss (k probabilities), initial (k)}.
+/// process() is the chain it stands for; every analysis works on that.
 struct LossSpec {
-  std::string model = "bernoulli";
+  LossModel model = LossModel::kBernoulli;
   double p = 0, q = 0, loss_good = 0, loss_bad = 1;
   std::optional<double> pi0;
   Matrix transition;  ///< chain only
   Vector loss;        ///< chain only
   Vector initial;     ///< chain only
+
+  static LossSpec bernoulli(double p);
+  static LossSpec markov(double p, double q, std::optional<double> pi0 = std::nullopt);
+
   SwitchProcess process() const;
+  /// Bernoulli or the two-state Markov chain: the models the paper's theorems cover.
+  bool paper_model() const { return model == LossModel::kBernoulli || model == LossModel::kMarkov; }
+  /// P(the first packet is lost) = initial . loss (Markov: pi0, default stationary).
+  double initial_loss_probability() const;
+  /// The long-run fraction of lost packets, stationary . loss (Markov: p / (p + q)).
+  double stationary_loss_probability() const;
   /// The scalar parameters a sweep may vary, in spec order: bernoulli {p}; markov {p, q};
   /// gilbert-elliott {p, q, loss_good, loss_bad}; chain: none.
   std::vector<std::string> parameters() const;

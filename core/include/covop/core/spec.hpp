@@ -21,7 +21,7 @@ struct Spec {
   std::string description;
   Plant plant;
   GainSpec gain;
-  std::optional<LossModel> loss;  ///< absent: per-p results are null
+  std::optional<LossSpec> loss;  ///< bernoulli or markov; absent: per-p results are null
   /// The `network` section (both links, policies, finite-state channels); exclusive with
   /// `loss`, the sensor link's shorthand with on_loss zero.
   std::optional<NetworkSpec> network;
@@ -65,6 +65,10 @@ struct SpecFile {
 /// Reads and parses a spec file. Unreadable files, malformed or truncated JSON and
 /// invalid content throw InputError (field "spec" for file/JSON problems).
 SpecFile load_spec_file(const std::string& path);
+
+/// A loss model in the spec's own form ({"model": "markov", "p": .., "q": ..}; pi0 only
+/// when given), so that it can be written back into a spec and read again.
+nlohmann::json loss_to_json(const LossSpec& loss);
 
 /// "fnv1a64:<16 hex digits>" of the bytes.
 std::string content_hash(const std::string& bytes);

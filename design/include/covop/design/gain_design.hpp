@@ -98,7 +98,7 @@ DesignLimits design_limits(const Matrix& A, const Matrix& B, bool riccati_bracke
 struct DesignProblem {
   Matrix A, B, W;
   Matrix Q, R;                 ///< LQ weights (the spec's gain.lqr, else identities)
-  LossChain loss;              ///< the spec's losses (Bernoulli p = 0 without any)
+  LossSpec loss;               ///< the spec's losses, bernoulli or markov (Bernoulli p = 0 without any)
   std::optional<Matrix> spec_gain;  ///< the spec's own gain (a starting point)
 };
 

@@ -66,6 +66,7 @@
 // path for file/CSV problems, "log.x" etc. for a LogData built in code, the option's name);
 // Ceres' non-convergence is a status in Identification::summary.
 #include <cstdint>
+#include <initializer_list>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -73,6 +74,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "covop/core/model.hpp"
 #include "covop/core/summary.hpp"
 #include "covop/core/types.hpp"
 
@@ -86,16 +88,16 @@ inline constexpr double kRankTolerance = 1e6 * 2.220446049250313e-16;
 /// the solve switches to dense normal Cholesky (p x p normal equations).
 inline constexpr std::int64_t kDenseQrEntries = std::int64_t{1} << 22;
 
-enum class LossModelKind { kBernoulli, kMarkov };
+/// The loss models a log identifies (covop::LossModel): bernoulli and markov.
+inline constexpr std::initializer_list<LossModel> kIdentifiableLossModels = {LossModel::kBernoulli, LossModel::kMarkov};
+
 enum class RobustLoss { kNone, kHuber, kCauchy };
-std::string_view to_string(LossModelKind kind);  ///< "bernoulli" | "markov"
 std::string_view to_string(RobustLoss loss);     ///< "none" | "huber" | "cauchy"
-/// Throw InputError(field, ...) for an unknown name, listing the allowed ones.
-LossModelKind loss_model_from_string(std::string_view name, const std::string& field);
+/// Throws InputError(field, ...) for an unknown name, listing the allowed ones.
 RobustLoss robust_loss_from_string(std::string_view name, const std::string& field);
 
 struct IdentificationOptions {
-  LossModelKind loss_model = LossModelKind::kBernoulli;
+  LossModel loss_model = LossModel::kBernoulli;
   RobustLoss robust_loss = RobustLoss::kNone;
   /// a of HuberLoss(a) / CauchyLoss(a), in the units of ||r_k||_2; finite and > 0.
   double robust_scale = 1;
@@ -188,7 +190,7 @@ LogData read_log_csv(const std::string& path, const std::optional<std::string>& 
 
 /// The loss model's estimates. For Bernoulli q, q_se are empty.
 struct LossEstimate {
-  LossModelKind model = LossModelKind::kBernoulli;
+  LossModel model = LossModel::kBernoulli;
   double p = 0;
   double p_se = 0;
   std::optional<double> q;

@@ -37,6 +37,7 @@
 #include <string>
 
 #include "covop/core/model.hpp"
+#include "covop/core/network.hpp"
 #include "covop/core/summary.hpp"
 #include "covop/core/types.hpp"
 
@@ -45,21 +46,11 @@ namespace covop::design {
 /// Largest state dimension the dense policy evaluation accepts.
 inline constexpr int kMaxDesignStates = 20;
 
-/// The switch as a two-state chain; Bernoulli losses are the chain with q = 1 - p.
-struct LossChain {
-  double p = 0;   ///< P(ON -> OFF); Bernoulli: P(OFF)
-  double q = 1;   ///< P(OFF -> ON); Bernoulli: 1 - p
-  bool bernoulli = true;
-
-  static LossChain bernoulli_loss(double p) { return {p, 1 - p, true}; }
-  static LossChain markov_loss(double p, double q) { return {p, q, false}; }
-  /// From a spec's loss model; no loss model means no losses (Bernoulli p = 0).
-  static LossChain from(const std::optional<LossModel>& loss);
-  /// Stationary P(OFF) = p / (p + q).
-  double off_probability() const { return p / (p + q); }
-  /// p, q in [0, 1], p + q > 0; std::invalid_argument naming the field otherwise.
-  void validate() const;
-};
+/// The losses the policy evaluation and the coupled Riccati equations take: a LossSpec of
+/// model bernoulli (the two-state chain with q = 1 - p) or markov. p, q in [0, 1],
+/// p + q > 0 (a chain that never moves has no average cost); std::invalid_argument
+/// naming the rule otherwise.
+void validate_two_state_loss(const LossSpec& loss);
 
 /// The policy evaluation of one gain: exact mean-square stability, the average cost
 /// and, on request, its gradient
@@ -77,14 +68,14 @@ struct LqEvaluation {
 
 /// Evaluates u = -L x. Shapes must agree (std::invalid_argument); n <= kMaxDesignStates.
 LqEvaluation evaluate_lq(const Matrix& A, const Matrix& B, const Matrix& Q, const Matrix& R,
-                         const Matrix& W, const LossChain& loss, const Matrix& L,
+                         const Matrix& W, const LossSpec& loss, const Matrix& L,
                          bool with_gradient = false);
 
 namespace internal {
 /// evaluate_lq without the input checks (PSD tests cost eigensolves), for optimiser
 /// loops over inputs that were validated once: same shapes, finite L.
 LqEvaluation evaluate_lq_unchecked(const Matrix& A, const Matrix& B, const Matrix& Q, const Matrix& R,
-                                   const Matrix& W, const LossChain& loss, const Matrix& L,
+                                   const Matrix& W, const LossSpec& loss, const Matrix& L,
                                    bool with_gradient = false);
 }  // namespace internal
 
@@ -117,21 +108,21 @@ struct IntermittentLqResult {
 /// Q symmetric PSD, R symmetric PD, W symmetric PSD, shapes consistent
 /// (std::invalid_argument naming the argument otherwise).
 IntermittentLqResult intermittent_lqr(const Matrix& A, const Matrix& B, const Matrix& Q,
-                                      const Matrix& R, const Matrix& W, const LossChain& loss,
+                                      const Matrix& R, const Matrix& W, const LossSpec& loss,
                                       const IntermittentLqOptions& options = {});
 
 /// The modified Riccati equation (Bernoulli losses, P(OFF) = p).
 inline IntermittentLqResult modified_riccati(const Matrix& A, const Matrix& B, const Matrix& Q,
                                              const Matrix& R, const Matrix& W, double p,
                                              const IntermittentLqOptions& options = {}) {
-  return intermittent_lqr(A, B, Q, R, W, LossChain::bernoulli_loss(p), options);
+  return intermittent_lqr(A, B, Q, R, W, LossSpec::bernoulli(p), options);
 }
 
 /// The coupled Riccati equations (Markov losses).
 inline IntermittentLqResult coupled_riccati(const Matrix& A, const Matrix& B, const Matrix& Q,
                                             const Matrix& R, const Matrix& W, double p, double q,
                                             const IntermittentLqOptions& options = {}) {
-  return intermittent_lqr(A, B, Q, R, W, LossChain::markov_loss(p, q), options);
+  return intermittent_lqr(A, B, Q, R, W, LossSpec::markov(p, q), options);
 }
 
 /// p_c = sup{p : the modified Riccati equation has a stabilizing solution} (Bernoulli)
