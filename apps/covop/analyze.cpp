@@ -16,13 +16,106 @@ using nlohmann::json;
 namespace paper = lyapunov::paper;
 namespace scalar_exact = lyapunov::scalar_exact;
 
+namespace {
+
+/// The critical value along the sensor's p of the paper's Bernoulli loop, as the jump
+/// system's result: the same family (the sensor link's i.i.d. losses, zero input), so
+/// the same number, computed once.
+lyapunov::JumpCritical as_jump_critical(const lyapunov::CriticalProbability& c) {
+  lyapunov::JumpCritical out;
+  out.critical = c.critical_p;
+  out.candidates = c.candidates;
+  out.admissible = c.admissible;
+  out.certified = c.summary.converged();
+  out.summary = c.summary;
+  return out;
+}
+
+/// Above this many svec unknowns (modes x N(N+1)/2) the shorthand's Markov loop gets no
+/// default critical values along p and q: the mode-coupled pencil is a dense QZ of that
+/// order (seconds at 1600), while analyze of the paper's loop takes milliseconds there.
+/// --along asks for one anyway.
+constexpr int kShorthandCriticalMaxUnknowns = 1000;
+
+Analysis::NetworkPart network_part(const Analysis& a, const std::optional<std::string>& along) {
+  Analysis::NetworkPart net;
+  const design::Loop& loop = a.loop;
+  std::vector<std::string> paths = loop.parameter_paths();
+  if (along) {
+    loop.family(*along);  // validates the path (InputError naming --along and the allowed ones)
+    paths = {*along};
+  }
+  net.system = loop.jump_system();
+  net.lq_cost_weights = loop.cost_source;
+  const bool shorthand = loop.loss_source != design::Loop::LossSource::kNetwork;
+  const JumpSystem& system = net.system;
+  if (shorthand && a.operator_spectral_radius) {
+    // The paper's Bernoulli loop: its modes are i.i.d., so Q_j = pi_j P with P the
+    // Bernoulli steady state already solved (the jump operator is the Bernoulli one).
+    net.operator_spectral_radius = *a.operator_spectral_radius;
+    if (a.steady_state && a.steady_state->P.size() > 0) {
+      lyapunov::JumpSteadyState steady;
+      const Vector pi = system.stationary();
+      for (int j = 0; j < system.modes(); ++j) steady.modes.push_back(pi(j) * a.steady_state->P);
+      steady.augmented = steady.state = a.steady_state->P;
+      steady.spectral_radius = net.operator_spectral_radius;
+      steady.summary = a.steady_state->summary;
+      net.steady_state = std::move(steady);
+    }
+  } else if (shorthand && a.markov && system.modes() == 2) {
+    // The paper's Markov loop: mode 0 is ON (delivered), mode 1 OFF (lost), the operator
+    // the Markov one, its mode-conditioned steady state already solved.
+    net.operator_spectral_radius = a.markov->operator_spectral_radius;
+    if (a.markov->steady_state && a.markov->steady_state->total.size() > 0) {
+      lyapunov::JumpSteadyState steady;
+      steady.modes = {a.markov->steady_state->closed, a.markov->steady_state->open};
+      steady.augmented = steady.state = a.markov->steady_state->total;
+      steady.spectral_radius = net.operator_spectral_radius;
+      steady.summary = a.markov->steady_state->summary;
+      net.steady_state = std::move(steady);
+    }
+  } else {
+    // The steady-state solve decides rho first: one spectral radius for both.
+    net.steady_state = lyapunov::jump_steady_state(system);
+    net.operator_spectral_radius = net.steady_state->spectral_radius;
+  }
+  if (!net.operator_spectral_radius.summary.converged())
+    throw std::runtime_error("network spectral radius failed: " + net.operator_spectral_radius.summary.brief());
+  net.mean_square_stable = net.operator_spectral_radius.value < 1.0;
+  if (!net.mean_square_stable) net.steady_state.reset();
+  if (net.steady_state && !net.steady_state->modes.empty())
+    net.lq_cost = lyapunov::jump_lq_cost(system, *net.steady_state, loop.cost.Q, loop.cost.R);
+  const int unknowns = system.modes() * system.N() * (system.N() + 1) / 2;
+  for (const std::string& path : paths) {
+    if (shorthand && loop.network.sensor.loss.model == LossModel::kBernoulli && path == "network.sensor.loss.p") {
+      net.critical.emplace_back(path, as_jump_critical(a.critical));
+    } else if (shorthand && !along && unknowns > kShorthandCriticalMaxUnknowns) {
+      lyapunov::JumpCritical skipped;
+      skipped.summary.method_requested = "auto";
+      skipped.summary.termination = Termination::kNotRun;
+      skipped.summary.message = "not computed by default above " + std::to_string(kShorthandCriticalMaxUnknowns) +
+                                " svec unknowns (this loop has " + std::to_string(unknowns) +
+                                "): ask for it with --along " + path;
+      net.critical.emplace_back(path, std::move(skipped));
+    } else {
+      net.critical.emplace_back(path, lyapunov::jump_critical_parameter(loop.family(path)));
+    }
+  }
+  // The paper's loop: losses on the sensor link only, zero input, Bernoulli or two-state.
+  if (loop.is_paper_loop()) net.paper_model = loop.network.sensor.loss.model;
+  return net;
+}
+
+}  // namespace
+
 Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrides,
                       const std::optional<std::string>& along) {
   Analysis a;
   a.spec = load_spec_with_overrides(spec_path, overrides);
   const Spec& spec = a.spec.spec;
   const Plant& plant = spec.plant;
-  a.gain = design::resolve_gain(plant, spec.gain);
+  a.loop = design::resolve_loop(spec);
+  a.gain = a.loop.gain;
   a.closed_loop = plant.A - plant.B * a.gain.L;
   a.A_spectral_norm = spectral_norm(plant.A);
   a.closed_loop_spectral_norm = spectral_norm(a.closed_loop);
@@ -81,46 +174,8 @@ Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrid
     a.markov = std::move(m);
   }
 
-  if (along && !spec.network)
-    throw InputError("--along", "applies to specs with a network section (a loss parameter path)");
-  if (spec.network) {
-    Analysis::NetworkPart net;
-    const NetworkSpec& network = *spec.network;
-    std::vector<std::string> paths = network.parameter_paths();
-    if (along) {
-      if (std::find(paths.begin(), paths.end(), *along) == paths.end()) {
-        std::string allowed;
-        for (const std::string& path : paths) allowed += (allowed.empty() ? "" : ", ") + path;
-        throw InputError("--along", "unknown parameter path '" + *along + "' (allowed: " +
-                                        (allowed.empty() ? "none: the links' losses have no scalar parameters" : allowed) + ")");
-      }
-      paths = {*along};
-    }
-    net.system = build_jump_system(plant.A, plant.B, a.gain.L, plant.W, network.network());
-    // The steady-state solve decides rho first: one spectral radius for both.
-    lyapunov::JumpSteadyState steady = lyapunov::jump_steady_state(net.system);
-    net.operator_spectral_radius = steady.spectral_radius;
-    if (!net.operator_spectral_radius.summary.converged())
-      throw std::runtime_error("network spectral radius failed: " + net.operator_spectral_radius.summary.brief());
-    net.mean_square_stable = net.operator_spectral_radius.value < 1.0;
-    const bool lqr = spec.gain.source == GainSpec::Source::kLqr;
-    net.lq_cost_weights = spec.cost ? "cost" : lqr ? "gain.lqr" : "identity";
-    if (net.mean_square_stable) {
-      net.steady_state = std::move(steady);
-      const Matrix Q = spec.cost ? spec.cost->Q : lqr ? spec.gain.Q : Matrix::Identity(plant.n(), plant.n());
-      const Matrix R = spec.cost ? spec.cost->R : lqr ? spec.gain.R : Matrix::Identity(plant.m(), plant.m());
-      net.lq_cost = lyapunov::jump_lq_cost(net.system, *net.steady_state, Q, R);
-    }
-    for (const std::string& path : paths) {
-      const auto family = [&](double t) {
-        return build_jump_system(plant.A, plant.B, a.gain.L, plant.W, network.with(path, t).network(), true);
-      };
-      net.critical.emplace_back(path, lyapunov::jump_critical_parameter(family));
-    }
-    // The paper's loop: losses on the sensor link only, zero input, Bernoulli or two-state.
-    if (network.is_paper_loop()) net.paper_model = network.sensor.loss.model;
-    a.network = std::move(net);
-  }
+  // Every loop as one jump system: the network section, or the shorthand's sensor link.
+  a.network = network_part(a, along);
 
   a.capacity_bits = spec.channel.capacity_bits;
   a.data_rate_floor_bits = data_rate_floor_bits(plant.A);
@@ -331,6 +386,8 @@ json analysis_to_json(const Analysis& a) {
     } else if (nw.paper_model == LossModel::kBernoulli) {
       paper["note"] = "the paper's loop: Theorem 7 bounds network.sensor.loss.p (sufficient, needs ||A-BL||_2 < 1)";
       paper["theorem7_bound"] = a.theorem7.applies && a.theorem7.bound ? json(*a.theorem7.bound) : json(nullptr);
+    } else if (a.loop.loss_source == design::Loop::LossSource::kShorthand) {
+      paper["note"] = "the paper's loop with two-state losses: the Theorems 13/16 verdicts are under markov";
     } else {
       paper["note"] = "the paper's loop with two-state losses: give it as `loss` for the Theorems 13/16 verdicts";
     }
@@ -473,8 +530,10 @@ std::string analysis_report(const Analysis& a) {
     out << "  At this p sample paths converge almost surely, yet the second moment diverges.\n";
   if (a.network) {
     const auto& nw = *a.network;
-    out << "\nNetwork (both links as one jump system: " << nw.system.modes() << " modes, augmented state of "
-        << nw.system.N() << ")\n";
+    out << "\nNetwork ("
+        << (a.loop.loss_source == design::Loop::LossSource::kNetwork ? "both links"
+                                                                     : "the sensor link, zero input,")
+        << " as one jump system: " << nw.system.modes() << " modes, augmented state of " << nw.system.N() << ")\n";
     Table net;
     net.add("", "exact", "paper");
     net.add("spectral radius", format_number(nw.operator_spectral_radius.value),

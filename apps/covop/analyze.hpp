@@ -8,6 +8,7 @@
 #include "cli_common.hpp"
 #include "covop/core/spec.hpp"
 #include "covop/design/gain.hpp"
+#include "covop/design/loop.hpp"
 #include "covop/lyapunov/generalized.hpp"
 #include "covop/lyapunov/jump.hpp"
 #include "covop/lyapunov/markov.hpp"
@@ -19,7 +20,8 @@ namespace covop::app {
 /// Everything `analyze` reports. Optional fields are null in JSON.
 struct Analysis {
   SpecFile spec;
-  design::ResolvedGain gain;
+  design::Loop loop;          ///< the spec resolved: gain, network, cost
+  design::ResolvedGain gain;  ///< loop.gain
   Matrix closed_loop;
   double A_spectral_norm = 0, closed_loop_spectral_norm = 0;
   double A_spectral_radius = 0, closed_loop_spectral_radius = 0;
@@ -47,7 +49,8 @@ struct Analysis {
     std::optional<double> paper_variance_at_capacity;     ///< Theorem 13 part 2 variance
   };
   std::optional<MarkovPart> markov;
-  // The `network` section as one jump system (core/network.hpp); present for such specs.
+  // The loop's network as one jump system (core/network.hpp): the `network` section, or
+  // the shorthand `loss` as the sensor link with zero input; present for every spec.
   struct NetworkPart {
     JumpSystem system;
     lyapunov::SpectralRadius operator_spectral_radius;  ///< exact
@@ -73,8 +76,8 @@ struct Analysis {
   std::optional<double> erasure_floor_bits;    ///< log2|alpha| (scalar, finite C)
 };
 
-/// `along`: for network specs, the one parameter path of `critical` (InputError "--along"
-/// naming the allowed paths otherwise); every path when absent.
+/// `along`: the one parameter path of network.critical (InputError "--along" naming the
+/// allowed paths otherwise); every path when absent.
 Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrides,
                       const std::optional<std::string>& along = std::nullopt);
 nlohmann::json analysis_to_json(const Analysis& analysis);

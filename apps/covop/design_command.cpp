@@ -19,7 +19,7 @@
 #include "covop/core/errors.hpp"
 #include "covop/core/json_io.hpp"
 #include "covop/core/linalg.hpp"
-#include "covop/design/gain.hpp"
+#include "covop/design/loop.hpp"
 #include "covop/design/gain_design.hpp"
 #include "covop/design/network_design.hpp"
 #include "progress.hpp"
@@ -292,22 +292,22 @@ void run(const DesignCommandOptions& o, const GlobalOptions& global) {
   const SpecFile file = load_spec_with_overrides(o.spec, o.overrides);
   const Spec& spec = file.spec;
   const Plant& plant = spec.plant;
-  const design::ResolvedGain resolved = design::resolve_gain(plant, spec.gain);
+  const design::Loop loop = design::resolve_loop(spec);
+  const design::ResolvedGain& resolved = loop.gain;
 
   design::DesignProblem problem;
   problem.A = plant.A;
   problem.B = plant.B;
   problem.W = plant.W;
-  const auto n = plant.A.rows(), m = plant.B.cols();
-  std::string weights_source = "identities (the spec gives L, not LQR weights)";
-  if (spec.gain.source == GainSpec::Source::kLqr) {
-    problem.Q = spec.gain.Q;
-    problem.R = spec.gain.R;
-    weights_source = spec.gain.defaulted ? "identities (the spec has no gain)" : "the spec's gain.lqr Q and R";
-  } else {
-    problem.Q = Matrix::Identity(n, n);
-    problem.R = Matrix::Identity(m, m);
-  }
+  const auto n = plant.A.rows();
+  // The loop's cost weights: the spec's cost, else gain.lqr's, else identities.
+  problem.Q = loop.cost.Q;
+  problem.R = loop.cost.R;
+  const std::string weights_source = loop.cost_source == "cost" ? "the spec's cost Q and R"
+                                     : loop.cost_source == "identity"
+                                         ? "identities (the spec gives L, not LQR weights)"
+                                     : spec.gain.defaulted ? "identities (the spec has no gain)"
+                                                           : "the spec's gain.lqr Q and R";
   if (n > design::kMaxDesignStates)
     throw InputError("plant.A", "gain design supports n <= " + std::to_string(design::kMaxDesignStates) + " states");
   if (o.along && !spec.network)
@@ -319,24 +319,19 @@ void run(const DesignCommandOptions& o, const GlobalOptions& global) {
     np.A = plant.A;
     np.B = plant.B;
     np.W = plant.W;
-    np.Q = spec.cost ? spec.cost->Q : problem.Q;
-    np.R = spec.cost ? spec.cost->R : problem.R;
-    if (spec.cost) weights_source = "the spec's cost Q and R";
-    np.network = *spec.network;
+    np.Q = problem.Q;
+    np.R = problem.R;
+    np.network = loop.network;
     np.spec_gain = resolved.L;
-    const std::vector<std::string> paths = spec.network->parameter_paths();
-    std::string allowed;
-    for (const std::string& path : paths) allowed += (allowed.empty() ? "" : ", ") + path;
+    const std::vector<std::string> paths = loop.parameter_paths();
     if (o.along) {
-      if (std::find(paths.begin(), paths.end(), *o.along) == paths.end())
-        throw InputError("--along", "unknown parameter path '" + *o.along + "' (allowed: " +
-                                        (allowed.empty() ? "none: the links' losses have no scalar parameters" : allowed) + ")");
+      loop.family(*o.along);  // validates the path (InputError naming --along and the allowed ones)
       along = *o.along;
     } else if (!paths.empty()) {
       // The first parameter that is not 0 (a link that loses packets, say), else the first.
       along = paths.front();
       for (const std::string& path : paths)
-        if (spec.network->value(path) != 0.0) {
+        if (loop.network.value(path) != 0.0) {
           along = path;
           break;
         }

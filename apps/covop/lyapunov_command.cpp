@@ -9,7 +9,7 @@
 #include "commands.hpp"
 #include "covop/core/errors.hpp"
 #include "covop/core/json_io.hpp"
-#include "covop/design/gain.hpp"
+#include "covop/design/loop.hpp"
 #include "covop/core/network.hpp"
 #include "covop/lyapunov/generalized.hpp"
 #include "covop/lyapunov/jump.hpp"
@@ -46,9 +46,8 @@ void run_network_lyapunov(const LyapunovOptions& o, const SpecFile& file, const 
     throw InputError("--method", "the methods name the Bernoulli equation's solvers; a network spec's steady state "
                                  "picks its own (allowed here: auto)");
   const Spec& spec = file.spec;
-  const Plant& plant = spec.plant;
-  const design::ResolvedGain gain = design::resolve_gain(plant, spec.gain);
-  const JumpSystem system = build_jump_system(plant.A, plant.B, gain.L, plant.W, spec.network->network());
+  const design::Loop loop = design::resolve_loop(spec);
+  const JumpSystem system = loop.jump_system();
   lyapunov::JumpSteadyState steady;
   std::vector<double> seconds;
   for (int r = 0; r < o.repeat; ++r) {
@@ -113,7 +112,8 @@ void run_lyapunov(const LyapunovOptions& o, const GlobalOptions& global) {
   if (!spec.loss)
     throw InputError("--p", "no Bernoulli loss probability: give --p or a bernoulli loss in the spec");
   const double p = spec.loss->p;
-  const design::ResolvedGain gain = design::resolve_gain(spec.plant, spec.gain);
+  const design::Loop loop = design::resolve_loop(spec);
+  const design::ResolvedGain& gain = loop.gain;
   const lyapunov::BernoulliOperator op(spec.plant.A, spec.plant.A - spec.plant.B * gain.L, p);
   const lyapunov::SpectralRadius rho = lyapunov::spectral_radius(op);
   const bool stable = rho.summary.converged() && rho.value < 1.0;

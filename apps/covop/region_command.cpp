@@ -18,7 +18,7 @@
 #include "covop/core/errors.hpp"
 #include "covop/core/json_io.hpp"
 #include "covop/core/linalg.hpp"
-#include "covop/design/gain.hpp"
+#include "covop/design/loop.hpp"
 #include "covop/lyapunov/jump.hpp"
 #include "covop/lyapunov/paper.hpp"
 #include "covop/lyapunov/region.hpp"
@@ -380,11 +380,12 @@ void run_bernoulli(const RegionOptions& o, const SpecFile& file, const Matrix& L
 /// loss parameters x, y in {0, 1/N, ..., 1} (exact; the paper has no region for this loop).
 /// Rows of the grid are split over threads; every point is computed alone, so the result
 /// does not depend on the thread count.
-void run_network(const RegionOptions& o, const SpecFile& file, const Matrix& L, const fs::path& dir,
+void run_network(const RegionOptions& o, const SpecFile& file, const design::Loop& loop, const fs::path& dir,
                  const GlobalOptions& global) {
   const Spec& spec = file.spec;
-  const Plant& plant = spec.plant;
-  const NetworkSpec& network = *spec.network;
+  const Plant& plant = loop.plant;
+  const Matrix& L = loop.gain.L;
+  const NetworkSpec& network = loop.network;
   const std::vector<std::string> paths = network.parameter_paths();
   std::string allowed;
   for (const std::string& path : paths) allowed += (allowed.empty() ? "" : ", ") + path;
@@ -513,13 +514,14 @@ void run_region(const RegionOptions& o, const GlobalOptions& global) {
   const std::string model = o.model ? *o.model
                             : (spec.loss && spec.loss->model == LossModel::kMarkov) ? "markov"
                                                                                      : "bernoulli";
-  const design::ResolvedGain gain = design::resolve_gain(spec.plant, spec.gain);
+  const design::Loop loop = design::resolve_loop(spec);
+  const design::ResolvedGain& gain = loop.gain;
   const Matrix G = spec.plant.A - spec.plant.B * gain.L;
   check_output_folder(o.out, "--out");
   const fs::path dir(o.out);
   OutputFolder staged(o.out);  // the whole set appears at once, or none of it
   if (spec.network)
-    run_network(o, file, gain.L, dir, global);
+    run_network(o, file, loop, dir, global);
   else if (model == "markov")
     run_markov(o, file, G, dir, global);
   else

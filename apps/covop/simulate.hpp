@@ -9,7 +9,7 @@
 #include "covop/core/spec.hpp"
 #include "covop/core/switch_estimators.hpp"
 #include "covop/core/switching.hpp"
-#include "covop/design/gain.hpp"
+#include "covop/design/loop.hpp"
 
 namespace covop::app {
 
@@ -37,7 +37,7 @@ struct SimulateSetup {
   QuantizerKind quantizer = QuantizerKind::kIdeal;
   bool hold = false;
   std::vector<std::int64_t> record;
-  design::ResolvedGain gain;
+  design::Loop loop;  ///< the spec resolved (gain, network, cost)
   SwitchChain chain;
   std::optional<ScalarModeModel> scalar_model;
   std::optional<VectorModeModel> vector_model;

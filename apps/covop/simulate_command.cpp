@@ -19,7 +19,7 @@
 #include "covop/core/simulator.hpp"
 #include "covop/core/statistics.hpp"
 #include "covop/core/switch_estimators.hpp"
-#include "covop/design/gain.hpp"
+#include "covop/design/loop.hpp"
 #include "covop/lyapunov/paper.hpp"
 #include "covop/lyapunov/jump.hpp"
 #include "covop/lyapunov/tilt.hpp"
@@ -87,7 +87,7 @@ void prepare_network_simulation(const SimulateOptions& o, SimulateSetup& s) {
   if (o.log) throw InputError("--log", "no trajectory log for network specs in this version");
   // read_run_size's limits (1e8 paths, 1e7 steps) fit the jump simulator's int counts.
   const Plant& plant = spec.plant;
-  s.network = build_jump_system(plant.A, plant.B, s.gain.L, plant.W, spec.network->network());
+  s.network = s.loop.jump_system();
   s.theory = lyapunov::jump_transient_trace(*s.network, plant.P0, static_cast<int>(s.steps));
   s.theory_label = "exact";
   const lyapunov::FourthMomentGrowth g = lyapunov::jump_fourth_moment_growth(*s.network);
@@ -108,7 +108,7 @@ SimulateSetup prepare_simulation(const SimulateOptions& o) {
     if (o.threads < 1 || o.threads > 256) throw InputError("--threads", "must be in [1, 256]");
     s.threads = o.threads;
     s.record = o.record ? parse_steps(*o.record, s.steps) : default_record_steps(s.steps);
-    s.gain = design::resolve_gain(spec.plant, spec.gain);
+    s.loop = design::resolve_loop(spec);
     prepare_network_simulation(o, s);
     check_output_folder(o.out, "--out");
     return s;
@@ -133,20 +133,20 @@ SimulateSetup prepare_simulation(const SimulateOptions& o) {
     throw InputError("--on-loss", "hold is simulated by the plain estimator only (the switch estimators sample the "
                                   "zero-input model's recursion)");
   s.record = o.record ? parse_steps(*o.record, s.steps) : default_record_steps(s.steps);
-  s.gain = design::resolve_gain(spec.plant, spec.gain);
+  s.loop = design::resolve_loop(spec);
   s.chain = SwitchChain::of(spec.loss->process());
   s.theory_label = spec.channel.finite() ? "paper model" : "exact";
   // The exact (infinite C) or paper-model (finite C, scalar) mean second moment.
   const Plant& plant = spec.plant;
   if (plant.scalar()) {
-    s.scalar_model = lyapunov::scalar_mode_model(plant.A(0, 0), plant.B(0, 0), s.gain.L(0, 0), plant.W(0, 0),
+    s.scalar_model = lyapunov::scalar_mode_model(plant.A(0, 0), plant.B(0, 0), s.loop.gain.L(0, 0), plant.W(0, 0),
                                                  plant.P0(0, 0), spec.channel.capacity_bits, spec.channel.epsilon);
     s.theory = lyapunov::scalar_model_second_moment(*s.scalar_model, s.chain, s.steps);
     s.fourth_moment_growth = lyapunov::fourth_moment_growth(s.chain, s.scalar_model->a);
     s.fourth_moment_verdict = s.fourth_moment_growth < 1 ? "finite" : "infinite";
     s.fourth_moment_note = "rho(diag(a^2) T) = " + format_number(s.fourth_moment_growth, 4) + ", exact for the scalar model";
   } else {
-    s.vector_model = lyapunov::vector_mode_model(plant.A, plant.B, s.gain.L, plant.W, plant.P0,
+    s.vector_model = lyapunov::vector_mode_model(plant.A, plant.B, s.loop.gain.L, plant.W, plant.P0,
                                                  spec.channel.capacity_bits, spec.channel.epsilon);
     s.theory = lyapunov::vector_model_second_moment(*s.vector_model, s.chain, s.steps);
     const lyapunov::FourthMomentGrowth g = lyapunov::fourth_moment_growth_exact(s.chain, s.vector_model->F);
@@ -313,7 +313,7 @@ void write_outputs(const SimulateSetup& s, const SimulationOutput& out, const Si
   const Spec& spec = s.file.spec;
   std::optional<double> asymptote;  // the paper's steady-state formula, for the plot
   if (spec.plant.scalar() && spec.loss) {
-    const double alpha = spec.plant.A(0, 0), b = spec.plant.B(0, 0), l = s.gain.L(0, 0);
+    const double alpha = spec.plant.A(0, 0), b = spec.plant.B(0, 0), l = s.loop.gain.L(0, 0);
     if (spec.loss->model == LossModel::kBernoulli)
       asymptote = lyapunov::paper::theorem4_variance(alpha, b, l, spec.loss->p, spec.channel.capacity_bits,
                                                      spec.channel.epsilon, spec.plant.W(0, 0));
@@ -353,7 +353,7 @@ void write_outputs(const SimulateSetup& s, const SimulationOutput& out, const Si
   // Kesten's kappa of the scalar loop at infinite capacity (the multipliers xi^2 = c^2, alpha^2).
   std::optional<double> kappa;
   if (spec.plant.scalar() && !spec.network) {
-    const double alpha = spec.plant.A(0, 0), c = alpha - spec.plant.B(0, 0) * s.gain.L(0, 0);
+    const double alpha = spec.plant.A(0, 0), c = alpha - spec.plant.B(0, 0) * s.loop.gain.L(0, 0);
     kappa = lyapunov::markov_tail_index(s.chain, {c * c, alpha * alpha});
   }
   doc["tail_index_theory"] = number_or_null(kappa, "tail_index_theory");
@@ -406,7 +406,7 @@ SimulationConfig loop_config(const SimulateSetup& s) {
   const Spec& spec = s.file.spec;
   SimulationConfig config;
   config.plant = spec.plant;
-  config.L = s.gain.L;
+  config.L = s.loop.gain.L;
   config.chain = s.chain;
   config.channel = spec.channel;
   config.quantizer = s.quantizer;

@@ -20,7 +20,7 @@
 #include "covop/core/statistics.hpp"
 #include "covop/core/switch_estimators.hpp"
 #include "covop/core/switching.hpp"
-#include "covop/design/gain.hpp"
+#include "covop/design/loop.hpp"
 #include "covop/design/growth_fit.hpp"
 #include "covop/core/network.hpp"
 #include "covop/lyapunov/jump.hpp"
@@ -531,9 +531,10 @@ json evaluate_network_point(const Batch& batch, const PointSpec& point, int thre
   ev.seeded_gain_sign = seeded_fault_gain_sign();
   const Spec& spec = point.spec;
   const Plant& plant = spec.plant;
-  const NetworkSpec& network = *spec.network;
-  const design::ResolvedGain gain = design::resolve_gain(plant, spec.gain);
-  const JumpSystem system = build_jump_system(plant.A, plant.B, gain.L, plant.W, network.network());
+  const design::Loop loop = design::resolve_loop(spec);
+  const NetworkSpec& network = loop.network;
+  const design::ResolvedGain& gain = loop.gain;
+  const JumpSystem system = loop.jump_system();
 
   json out;
   out["index"] = point.index;
@@ -587,7 +588,7 @@ json evaluate_network_point(const Batch& batch, const PointSpec& point, int thre
   // Monte Carlo of the jump system with the simulated gain: plain paths, or switch
   // sequences of its joint chain (conditional, importance).
   const JumpSystem simulated =
-      ev.seeded_gain_sign ? build_jump_system(plant.A, plant.B, -gain.L, plant.W, network.network()) : system;
+      ev.seeded_gain_sign ? loop.jump_system(-gain.L) : system;
   ev.seed = point_seed(batch, point);
   if (batch.estimator == "plain") {
     const lyapunov::JumpMonteCarlo mc =
@@ -624,7 +625,8 @@ json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
   ev.estimator = batch.estimator;
   const Spec& spec = point.spec;
   const Plant& plant = spec.plant;
-  const design::ResolvedGain gain = design::resolve_gain(plant, spec.gain);
+  const design::Loop loop = design::resolve_loop(spec);
+  const design::ResolvedGain& gain = loop.gain;
   const Matrix G = plant.A - plant.B * gain.L;
   // Self-test of the verifier: COVOP_VERIFY_SEEDED_FAULT=gain-sign simulates the loop with
   // -L while the theory keeps L (a bug a verification tool must catch as a contradiction).

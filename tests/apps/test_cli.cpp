@@ -592,6 +592,86 @@ TEST_F(CliNetwork, PendulumActuatorHold) {
   EXPECT_NE(bad.err.find("allowed: network.sensor.loss.p, network.actuator.loss.p"), std::string::npos) << bad.err;
 }
 
+// The shorthand `loss` is the sensor link with zero input: its network.* results are the
+// network form's, computed once from the paper loop's own solves (Bernoulli: the Bernoulli
+// operator, Q_j = pi_j P; Markov: the mode-coupled operator and its per-mode steady state).
+// Compared with the same loop written as a network section, which takes the generic jump
+// system path (jump_steady_state, jump_critical_parameter).
+TEST_F(CliNetwork, ShorthandMatchesTheNetworkForm) {
+  const auto close = [](const json& a, const json& b, double tol) {
+    const double x = a.get<double>(), y = b.get<double>();
+    return std::abs(x - y) <= tol * std::max(1.0, std::abs(y));
+  };
+  struct Case {
+    std::string shorthand, network;
+  };
+  const std::vector<Case> cases = {
+      {R"({"plant": {"A": [[1.2, 1.0], [0.0, 1.1]], "B": [[0.0], [1.0]]},
+           "loss": {"model": "bernoulli", "p": 0.1}})",
+       R"({"plant": {"A": [[1.2, 1.0], [0.0, 1.1]], "B": [[0.0], [1.0]]},
+           "network": {"sensor": {"loss": {"model": "bernoulli", "p": 0.1}}}})"},
+      {R"({"plant": {"A": [[1.1, 0.3, 0.0], [0.0, 0.8, 0.4], [0.2, 0.0, 1.05]], "B": [[1, 0], [0, 0], [0, 1]]},
+           "loss": {"model": "markov", "p": 0.1, "q": 0.6}})",
+       R"({"plant": {"A": [[1.1, 0.3, 0.0], [0.0, 0.8, 0.4], [0.2, 0.0, 1.05]], "B": [[1, 0], [0, 0], [0, 1]]},
+           "network": {"sensor": {"loss": {"model": "markov", "p": 0.1, "q": 0.6}}}})"}};
+  for (std::size_t c = 0; c < cases.size(); ++c) {
+    const json s = RunJson({"analyze", WriteSpec("short" + std::to_string(c) + ".json", cases[c].shorthand), "--json"});
+    const json n = RunJson({"analyze", WriteSpec("net" + std::to_string(c) + ".json", cases[c].network), "--json"});
+    const json &a = s["network"], &b = n["network"];
+    ASSERT_TRUE(a.is_object()) << s.dump(2);
+    EXPECT_EQ(a["modes"], b["modes"]);
+    EXPECT_TRUE(close(a["operator_spectral_radius"], b["operator_spectral_radius"], 1e-12)) << a.dump(2);
+    EXPECT_TRUE(close(a["lq_cost"], b["lq_cost"], 1e-10)) << a["lq_cost"] << " vs " << b["lq_cost"];
+    for (std::size_t i = 0; i < a["steady_state_covariance"].size(); ++i)
+      for (std::size_t j = 0; j < a["steady_state_covariance"][i].size(); ++j)
+        EXPECT_TRUE(close(a["steady_state_covariance"][i][j], b["steady_state_covariance"][i][j], 1e-10));
+    // The shorthand reports along its own parameters only (the network form also along
+    // the lossless actuator's p).
+    const std::vector<std::string> own = c == 0 ? std::vector<std::string>{"network.sensor.loss.p"}
+                                                : std::vector<std::string>{"network.sensor.loss.p", "network.sensor.loss.q"};
+    ASSERT_EQ(a["critical"].size(), own.size()) << a["critical"].dump(2);
+    for (const std::string& path : own) {
+      EXPECT_TRUE(close(a["critical"][path]["value"], b["critical"][path]["value"], 1e-10)) << path;
+      EXPECT_EQ(a["critical"][path]["admissible"].size(), b["critical"][path]["admissible"].size()) << path;
+    }
+    EXPECT_EQ(a["paper"]["applies"], true);
+  }
+  // Along the actuator's p on request: the network form's value.
+  const json s = RunJson({"analyze", WriteSpec("short-along.json", cases[0].shorthand), "--along",
+                          "network.actuator.loss.p", "--json"});
+  const json n = RunJson({"analyze", WriteSpec("net0.json", cases[0].network), "--json"});
+  EXPECT_TRUE(close(s["network"]["critical"]["network.actuator.loss.p"]["value"],
+                    n["network"]["critical"]["network.actuator.loss.p"]["value"], 1e-12));
+}
+
+// A large Markov shorthand: the mode-coupled pencil along p and q is a dense QZ of
+// 2 x 32 x 33 / 2 = 1056 unknowns, so analyze leaves it out by default and says how to ask.
+TEST_F(CliNetwork, LargeMarkovShorthandSkipsItsPencilByDefault) {
+  const int n = 32;
+  json A = json::array(), B = json::array(), L = json::array();
+  for (int i = 0; i < n; ++i) {
+    json a = json::array(), b = json::array(), l = json::array();
+    for (int j = 0; j < n; ++j) {
+      a.push_back(i == j ? 1.1 : 0.0);
+      b.push_back(i == j ? 1.0 : 0.0);
+      l.push_back(i == j ? 0.5 : 0.0);
+    }
+    A.push_back(a);
+    B.push_back(b);
+    L.push_back(l);
+  }
+  const json doc = {{"plant", {{"A", A}, {"B", B}}}, {"gain", {{"L", L}}},
+                    {"loss", {{"model", "markov"}, {"p", 0.1}, {"q", 0.5}}}};
+  const json j = RunJson({"analyze", WriteSpec("markov32.json", doc.dump()), "--json"});
+  const json& c = j["network"]["critical"]["network.sensor.loss.p"];
+  EXPECT_TRUE(c["value"].is_null()) << c.dump(2);
+  EXPECT_EQ(c["summary"]["termination"], "not_run");
+  EXPECT_NE(c["summary"]["message"].get<std::string>().find("--along network.sensor.loss.p"), std::string::npos);
+  // The rest of the network section is there: A = 1.1 I, A - BL = 0.6 I make every block
+  // the scalar loop's, whose mode-coupled operator has the same spectral radius.
+  EXPECT_NEAR(j["network"]["operator_spectral_radius"].get<double>(), j["markov"]["operator_spectral_radius"].get<double>(), 1e-14);
+}
+
 // The pendulum with the sensor link predicting (xh_k = A xh_{k-1} + B u_{k-1} on loss) and
 // a lossless actuator: the prediction error evolves alone (TCP-like separation), so p* along
 // the sensor's p is 1 / rho(A)^2 = 1 / 1.2^2 (the zero-input loop's is 0.413218139362).
