@@ -197,6 +197,20 @@ namespace {
 
 json opt(const std::optional<double>& v, const std::string& what) { return number_or_null(v, what); }
 
+/// The e-folding time in seconds of a quantity that decays like rho^(k / power) at sample
+/// time Ts: -power Ts / ln rho (power 1 for x_k under A - BL, 2 for the RMS of x_k from the
+/// second-moment operator's rho). nullopt without Ts or when rho is not in (0, 1).
+std::optional<double> time_constant_seconds(double rho, double Ts, double power) {
+  if (!(Ts > 0) || !(rho > 0 && rho < 1)) return std::nullopt;
+  return -power * Ts / std::log(rho);
+}
+
+/// "  (time constant 0.0122 s)" or "".
+std::string time_constant_text(double rho, double Ts, double power) {
+  const std::optional<double> t = time_constant_seconds(rho, Ts, power);
+  return t ? "  (time constant " + format_number(*t, 4) + " s)" : "";
+}
+
 /// The steady-state cell: the matrix (marked as an estimate when its solve did not reach
 /// the tolerance), or why there is none.
 std::string steady_state_text(const Matrix* P, const Summary* s) {
@@ -283,7 +297,10 @@ json analysis_to_json(const Analysis& a) {
                    finite_number(a.closed_loop_spectral_norm, "norms.closed_loop_spectral_norm")},
                   {"A_spectral_radius", finite_number(a.A_spectral_radius, "norms.A_spectral_radius")},
                   {"closed_loop_spectral_radius",
-                   finite_number(a.closed_loop_spectral_radius, "norms.closed_loop_spectral_radius")}};
+                   finite_number(a.closed_loop_spectral_radius, "norms.closed_loop_spectral_radius")},
+                  {"closed_loop_time_constant_seconds",
+                   opt(time_constant_seconds(a.closed_loop_spectral_radius, spec.plant.dt, 1),
+                       "norms.closed_loop_time_constant_seconds")}};
 
   json bern;
   bern["p"] = opt(a.bernoulli_p, "bernoulli.p");
@@ -360,6 +377,8 @@ json analysis_to_json(const Analysis& a) {
     net["operator_spectral_radius"] = finite_number(nw.operator_spectral_radius.value, "network.rho");
     net["operator_spectral_radius_summary"] = summary_json(nw.operator_spectral_radius.summary);
     net["mean_square_stable"] = nw.mean_square_stable;
+    net["rms_time_constant_seconds"] =
+        opt(time_constant_seconds(nw.operator_spectral_radius.value, spec.plant.dt, 2), "network.rms_time_constant_seconds");
     const bool solved = nw.steady_state && !nw.steady_state->modes.empty();
     net["steady_state_covariance"] = solved ? matrix_to_json(nw.steady_state->state) : json(nullptr);
     net["augmented_steady_state_covariance"] =
@@ -468,7 +487,8 @@ std::string analysis_report(const Analysis& a) {
   std::ostringstream out;
   out << "covop " << kVersion << " analyze: " << spec.name << "  (" << a.spec.hash << ")\n";
   if (!spec.description.empty()) out << spec.description << "\n";
-  out << "\nPlant: n = " << plant.n() << ", m = " << plant.m() << ". Gain ("
+  out << "\nPlant: n = " << plant.n() << ", m = " << plant.m()
+      << (plant.dt > 0 ? ", Ts = " + format_number(plant.dt) + " s" : std::string()) << ". Gain ("
       << (a.gain.source == GainSpec::Source::kGiven ? "given" : "LQR") << "): L = "
       << format_matrix(a.gain.L);
   if (a.gain.lqr)
@@ -488,7 +508,8 @@ std::string analysis_report(const Analysis& a) {
   norms.add("||A||_2", format_number(a.A_spectral_norm));
   norms.add("||A - BL||_2", format_number(a.closed_loop_spectral_norm));
   norms.add("rho(A)", format_number(a.A_spectral_radius));
-  norms.add("rho(A - BL)", format_number(a.closed_loop_spectral_radius));
+  norms.add("rho(A - BL)", format_number(a.closed_loop_spectral_radius) +
+                              time_constant_text(a.closed_loop_spectral_radius, plant.dt, 1));
   out << norms.render();
 
   out << "\nBernoulli losses, infinite capacity\n";
@@ -536,7 +557,8 @@ std::string analysis_report(const Analysis& a) {
         << " as one jump system: " << nw.system.modes() << " modes, augmented state of " << nw.system.N() << ")\n";
     Table net;
     net.add("", "exact", "paper");
-    net.add("spectral radius", format_number(nw.operator_spectral_radius.value),
+    net.add("spectral radius", format_number(nw.operator_spectral_radius.value) +
+                                   time_constant_text(nw.operator_spectral_radius.value, plant.dt, 2),
             !nw.paper_model ? "n/a: the paper covers only the sensor link with zero input"
                             : "the paper's loop (" + std::string(to_string(*nw.paper_model)) + " sensor losses, zero input)");
     net.add("mean-square stable", yes_no(nw.mean_square_stable));

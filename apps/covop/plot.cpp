@@ -1,5 +1,7 @@
 #include "plot.hpp"
 
+#include <cmath>
+
 #include <cstdlib>
 #include <fstream>
 #include <stdexcept>
@@ -20,6 +22,13 @@ std::string shell_quoted(const std::string& text) {
   return out + "'";
 }
 }  // namespace
+
+std::string seconds_axis(double Ts) {
+  if (!(Ts > 0) || !std::isfinite(Ts)) return "";
+  const std::string t = format_number(Ts, 15);
+  return "set link x2 via x*" + t + " inverse x/" + t + "\nset x2tics\nset xtics nomirror\nset x2label " +
+         quoted("time t = k Ts [s] (Ts = " + format_number(Ts) + " s)") + "\n";
+}
 
 std::string quoted(const std::string& text) {
   // A newline would end the string and start a new gnuplot command (a line starting with

@@ -33,4 +33,8 @@ inline constexpr std::size_t kMaxTextBytes = 200;
 /// user text: nothing in it can end the string or run a command.
 std::string quoted(const std::string& text);
 
+/// For a plot whose x axis is the step k: a second x axis on top in seconds, t = k Ts
+/// (gnuplot's `set link x2`), when the spec gives the sample time Ts > 0; "" otherwise.
+std::string seconds_axis(double Ts);
+
 }  // namespace covop::app::plot

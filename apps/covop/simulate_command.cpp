@@ -321,6 +321,7 @@ void write_outputs(const SimulateSetup& s, const SimulationOutput& out, const Si
   std::ostringstream gp;
   gp << "set title " << plot::quoted(spec.name + ": E ||x_k||^2, estimator " + s.estimator) << "\n"
      << "set xlabel 'step k'\nset ylabel 'E ||x_k||^2'\nset logscale y\nset grid\nset key top left box opaque\n"
+     << plot::seconds_axis(spec.plant.dt)
      << "set datafile separator ','\n";
   std::string plots = "plot 'moments.csv' skip 1 using 1:3:4 with filledcurves lc rgb '#c6dbef' title '95% interval', "
                       "'moments.csv' skip 1 using 1:2 with linespoints lw 2 pt 7 lc rgb '#2166ac' title 'estimate (" +
@@ -465,6 +466,7 @@ void write_sample_paths(const SimulateSetup& s, const SimulateOptions& o, std::v
   gp << "set title " << plot::quoted(spec.name + ": a sample trajectory (x_1), quantizer " +
                                      std::string(to_string(s.quantizer))) << "\n"
      << "set xlabel 'step k'\nset ylabel 'x_1'\nset grid\nset key top right box opaque\n"
+     << plot::seconds_axis(spec.plant.dt)
      << "set datafile separator ','\n";
   std::string plots = "plot 'trajectories.csv' skip 1 using ($1 == 0 ? $2 : NaN):3 with lines lw 1.5 lc rgb '#2166ac' title 'x_1'";
   if (layout.active) {

@@ -644,6 +644,30 @@ TEST_F(CliNetwork, ShorthandMatchesTheNetworkForm) {
                     n["network"]["critical"]["network.actuator.loss.p"]["value"], 1e-12));
 }
 
+// The sample time in reports: x+ = 0.5 x + u with u = 0 and Ts = 0.1 s decays as 0.5^k,
+// so its time constant is -Ts / ln 0.5 = 0.1 / ln 2 s; E x_k^2 decays as 0.25^k, whose RMS
+// e-folding time -2 Ts / ln 0.25 is the same. Without Ts both are null.
+TEST_F(CliNetwork, SampleTimeGivesTimeConstantsInSeconds) {
+  const std::string spec = WriteSpec("ts.json", R"({"plant": {"A": [[0.5]], "B": [[1]], "Ts": 0.1}, "gain": {"L": [[0]]}})");
+  const json j = RunJson({"analyze", spec, "--json"});
+  EXPECT_NEAR(j["norms"]["closed_loop_time_constant_seconds"].get<double>(), 0.1 / std::log(2.0), 1e-15);
+  EXPECT_NEAR(j["network"]["operator_spectral_radius"].get<double>(), 0.25, 1e-15);
+  EXPECT_NEAR(j["network"]["rms_time_constant_seconds"].get<double>(), 0.1 / std::log(2.0), 1e-14);
+  const RunResult text = Run({"analyze", spec});
+  EXPECT_NE(text.out.find("Ts = 0.1 s"), std::string::npos) << text.out;
+  EXPECT_NE(text.out.find("(time constant 0.1443 s)"), std::string::npos) << text.out;
+  const std::string plain = WriteSpec("no-ts.json", R"({"plant": {"A": [[0.5]], "B": [[1]]}, "gain": {"L": [[0]]}})");
+  const json k = RunJson({"analyze", plain, "--json"});
+  EXPECT_TRUE(k["norms"]["closed_loop_time_constant_seconds"].is_null());
+  EXPECT_TRUE(k["network"]["rms_time_constant_seconds"].is_null());
+  // simulate's figures get a second x axis in seconds, t = k Ts.
+  const fs::path out = work_ / "sim-ts";
+  ASSERT_EQ(Run({"simulate", WriteSpec("ts-loss.json", R"({"plant": {"A": [[0.5]], "B": [[1]], "Ts": 0.1},
+      "gain": {"L": [[0]]}, "loss": {"model": "bernoulli", "p": 0.1}})"), "--trajectories", "100", "--steps", "20",
+                 "--out", out.string(), "--quiet"}).exit_code, 0);
+  EXPECT_NE(ReadFile(out / "variance.gp").find("set link x2 via x*0.1 inverse x/0.1"), std::string::npos);
+}
+
 // A large Markov shorthand: the mode-coupled pencil along p and q is a dense QZ of
 // 2 x 32 x 33 / 2 = 1056 unknowns, so analyze leaves it out by default and says how to ask.
 TEST_F(CliNetwork, LargeMarkovShorthandSkipsItsPencilByDefault) {
