@@ -47,8 +47,12 @@ Analysis::NetworkPart network_part(const Analysis& a, const std::optional<std::s
   }
   net.system = loop.jump_system();
   net.lq_cost_weights = loop.cost_source;
-  const bool shorthand = loop.loss_source != design::Loop::LossSource::kNetwork;
+  // The paper's loop (the shorthand, or a network section that is the paper's loop): its
+  // numbers come from the paper sections' own solves.
   const JumpSystem& system = net.system;
+  // (Not when a lossless actuator link holds its input: that adds u_{k-1} to the state.)
+  const bool shorthand =
+      (loop.shorthand.has_value() || loop.loss_source == design::Loop::LossSource::kNone) && system.N() == system.n;
   if (shorthand && a.operator_spectral_radius) {
     // The paper's Bernoulli loop: its modes are i.i.d., so Q_j = pi_j P with P the
     // Bernoulli steady state already solved (the jump operator is the Bernoulli one).
@@ -124,7 +128,9 @@ Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrid
 
   a.critical = lyapunov::critical_loss_probability(plant.A, a.closed_loop);
   a.theorem7 = paper::theorem7(plant.A, a.closed_loop);
-  if (spec.loss && spec.loss->model == LossModel::kBernoulli) a.bernoulli_p = spec.loss->p;
+  // The paper's sections speak for the paper's loop, given as `loss` or as a network section.
+  const std::optional<LossSpec>& paper_loss = a.loop.shorthand;
+  if (paper_loss && paper_loss->model == LossModel::kBernoulli) a.bernoulli_p = paper_loss->p;
 
   const bool scalar = plant.scalar();
   const double alpha = plant.A(0, 0);
@@ -147,8 +153,8 @@ Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrid
     if (scalar) a.tail_index = scalar_exact::tail_index(alpha, c, *a.bernoulli_p);
   }
 
-  if (spec.loss && spec.loss->model == LossModel::kMarkov) {
-    const LossSpec& chain = *spec.loss;
+  if (paper_loss && paper_loss->model == LossModel::kMarkov) {
+    const LossSpec& chain = *paper_loss;
     Analysis::MarkovPart m;
     m.p = chain.p;
     m.q = chain.q;
@@ -405,10 +411,8 @@ json analysis_to_json(const Analysis& a) {
     } else if (nw.paper_model == LossModel::kBernoulli) {
       paper["note"] = "the paper's loop: Theorem 7 bounds network.sensor.loss.p (sufficient, needs ||A-BL||_2 < 1)";
       paper["theorem7_bound"] = a.theorem7.applies && a.theorem7.bound ? json(*a.theorem7.bound) : json(nullptr);
-    } else if (a.loop.loss_source == design::Loop::LossSource::kShorthand) {
-      paper["note"] = "the paper's loop with two-state losses: the Theorems 13/16 verdicts are under markov";
     } else {
-      paper["note"] = "the paper's loop with two-state losses: give it as `loss` for the Theorems 13/16 verdicts";
+      paper["note"] = "the paper's loop with two-state losses: the Theorems 13/16 verdicts are under markov";
     }
     net["paper"] = paper;
     out["network"] = net;

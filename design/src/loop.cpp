@@ -22,6 +22,7 @@ Loop resolve_loop(const Spec& spec) {
                      : spec.loss  ? Loop::LossSource::kShorthand
                                   : Loop::LossSource::kNone;
   loop.shorthand = spec.loss;
+  if (spec.network && spec.network->is_paper_loop()) loop.shorthand = spec.network->sensor.loss;
   loop.channel = spec.channel;
   const int n = spec.plant.n(), m = spec.plant.m();
   const bool lqr = spec.gain.source == GainSpec::Source::kLqr;

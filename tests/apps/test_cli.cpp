@@ -635,7 +635,21 @@ TEST_F(CliNetwork, ShorthandMatchesTheNetworkForm) {
       EXPECT_EQ(a["critical"][path]["admissible"].size(), b["critical"][path]["admissible"].size()) << path;
     }
     EXPECT_EQ(a["paper"]["applies"], true);
+    // The network form is the paper's loop too: its paper sections are the shorthand's.
+    EXPECT_EQ(n["bernoulli"]["p"], s["bernoulli"]["p"]);
+    EXPECT_EQ(n["markov"].is_null(), s["markov"].is_null());
+    if (!s["markov"].is_null())
+      EXPECT_EQ(n["markov"]["operator_spectral_radius"], s["markov"]["operator_spectral_radius"]);
   }
+  // A lossless actuator link that holds its input adds u_{k-1} to the state (the generic
+  // jump-system path), with the same rho: the held input never reaches the plant.
+  json held = json::parse(cases[1].network);
+  held["network"]["actuator"] = {{"on_loss", "hold"}};
+  const json h = RunJson({"analyze", WriteSpec("held.json", held.dump()), "--json"});
+  const json m = RunJson({"analyze", WriteSpec("net1.json", cases[1].network), "--json"});
+  EXPECT_EQ(h["network"]["augmented_states"], 5);
+  EXPECT_TRUE(close(h["network"]["operator_spectral_radius"], m["network"]["operator_spectral_radius"], 1e-10));
+  EXPECT_TRUE(close(h["network"]["lq_cost"], m["network"]["lq_cost"], 1e-9));
   // Along the actuator's p on request: the network form's value.
   const json s = RunJson({"analyze", WriteSpec("short-along.json", cases[0].shorthand), "--along",
                           "network.actuator.loss.p", "--json"});

@@ -7,8 +7,9 @@
 //
 // The top-level `loss` of a spec is the sensor link's shorthand with on_loss zero: the
 // paper's loop. A Loop made from it carries that network like any other, so results on
-// the network (network.* keys) exist for every spec, and keeps the shorthand itself for
-// the paper's closed forms and the older bernoulli.* / markov.* results.
+// the network (network.* keys) exist for every spec, and keeps the paper's loss model
+// (from the shorthand, or from a network section that is the paper's loop) for the
+// paper's closed forms and the bernoulli.* / markov.* results.
 #include <functional>
 #include <optional>
 #include <string>
@@ -33,7 +34,9 @@ struct Loop {
   /// zero and a lossless actuator link, else no losses at all.
   NetworkSpec network;
   LossSource loss_source = LossSource::kNone;
-  /// The spec's `loss` (loss_source == kShorthand), for the paper's closed forms.
+  /// The paper's loss model where the loop is the paper's, for its closed forms and
+  /// theorems: the spec's `loss`, or the sensor link's losses of a network section that is
+  /// the paper's loop (is_paper_loop()); nullopt otherwise and for a spec without losses.
   std::optional<LossSpec> shorthand;
   Channel channel;
   /// The LQ weights of the gain's cost: the spec's `cost`, else gain.lqr's Q and R, else
