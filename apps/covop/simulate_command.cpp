@@ -396,7 +396,7 @@ void write_outputs(const SimulateSetup& s, const SimulationOutput& out, const Si
   for (const std::string& w : out.warnings) text << "\n  warning: " << w << "\n";
   text << "\n  files: " << (dir / "moments.csv").string() << ", " << (dir / "simulate.json").string() << ", "
        << (dir / "variance.{png,svg}").string();
-  if (!s.network) text << ", " << (dir / "trajectories.csv").string() << ", " << (dir / "trajectory.{png,svg}").string();
+  text << ", " << (dir / "trajectories.csv").string() << ", " << (dir / "trajectory.{png,svg}").string();
   text << "\n";
   if (!rendered.rendered) text << rendered.message << "\n";
   write_output(std::nullopt, text.str());
@@ -480,6 +480,41 @@ void write_sample_paths(const SimulateSetup& s, const SimulateOptions& o, std::v
              " == 1 ? $2 : NaN):3 with points pt 7 ps 0.6 lc rgb '#b2182b' title 'overflow'";
   }
   gp << plots << "\n";
+  const plot::Rendered rendered = plot::render(dir, {"trajectory", gp.str()});
+  if (!rendered.rendered) warnings.push_back(rendered.message);
+}
+
+/// A network spec: five sample paths of its jump system (path t is the plain Monte Carlo's
+/// path t, the same draws), trajectories.csv with columns trajectory, k, x1..xn, u1..um (the
+/// applied input), mode (the index of network.labels in simulate.json), and the figure.
+void write_network_sample_paths(const SimulateSetup& s, const SimulateOptions& o, std::vector<std::string>& warnings) {
+  const Spec& spec = s.file.spec;
+  const fs::path dir(o.out);
+  const int n = spec.plant.n(), m = spec.plant.m();
+  const std::int64_t shown = std::min<std::int64_t>(5, s.trajectories);
+  std::ostringstream paths;
+  paths << "trajectory,k";
+  for (int i = 1; i <= n; ++i) paths << ",x" << i;
+  for (int j = 1; j <= m; ++j) paths << ",u" << j;
+  paths << ",mode\n";
+  for (std::int64_t t = 0; t < shown; ++t) {
+    const lyapunov::JumpPath path = lyapunov::jump_sample_path(*s.network, spec.plant.W, spec.plant.P0,
+                                                               static_cast<int>(s.steps), s.seed, static_cast<std::uint64_t>(t));
+    for (std::int64_t k = 0; k < s.steps; ++k) {
+      paths << t << "," << k;
+      for (int i = 0; i < n; ++i) paths << "," << format_number(path.x(i, k), 15);
+      for (int j = 0; j < m; ++j) paths << "," << format_number(path.u(j, k), 15);
+      paths << "," << path.modes[static_cast<std::size_t>(k)] << "\n";
+    }
+  }
+  write_output((dir / "trajectories.csv").string(), paths.str());
+  std::ostringstream gp;
+  gp << "set title " << plot::quoted(spec.name + ": a sample trajectory (x_1 and the applied u_1)") << "\n"
+     << "set xlabel 'step k'\nset ylabel 'x_1, u_1'\nset grid\nset key top right box opaque\n"
+     << plot::seconds_axis(spec.plant.dt) << "set datafile separator ','\n"
+     << "plot 'trajectories.csv' skip 1 using ($1 == 0 ? $2 : NaN):3 with lines lw 1.5 lc rgb '#2166ac' title 'x_1', "
+     << "'trajectories.csv' skip 1 using ($1 == 0 ? $2 : NaN):" << 3 + n
+     << " with steps lw 1 lc rgb '#b2182b' title 'u_1 (applied)'\n";
   const plot::Rendered rendered = plot::render(dir, {"trajectory", gp.str()});
   if (!rendered.rendered) warnings.push_back(rendered.message);
 }
@@ -589,7 +624,10 @@ void run_simulate(const SimulateOptions& o, const GlobalOptions& global) {
       break;
     }
   OutputFolder staged(o.out);  // the whole set appears at once, or none of it
-  if (!setup.network) write_sample_paths(setup, o, out.warnings);  // the paper loop's paths
+  if (setup.network)
+    write_network_sample_paths(setup, o, out.warnings);
+  else
+    write_sample_paths(setup, o, out.warnings);  // the paper loop's paths
   write_outputs(setup, out, o, global);
   staged.commit();
 }

@@ -304,10 +304,65 @@ std::vector<double> jump_transient_trace(const JumpSystem& system, const Matrix&
   return out;
 }
 
+namespace {
+
+/// One Monte Carlo path of a jump system, drawn from Philox stream t of the seed: x_0 ~
+/// N(0, P0) and theta_0 from the counters of step "-1" (ceil(n / 2) normal pairs, then one
+/// uniform), w_k and theta_{k+1} from those of step k + 1. Shared by the ensemble and the
+/// sample paths, so that sample path t is the ensemble's path t, bit for bit.
+class JumpPathDraws {
+ public:
+  JumpPathDraws(const JumpSystem& system, const Matrix& w_root, const Matrix& p0_root, const ModeSampler& modes,
+                std::uint64_t seed, std::uint64_t trajectory)
+      : system_(system), w_root_(w_root), p0_root_(p0_root), modes_(modes), stream_(seed, trajectory),
+        n_(system.n), pairs_((system.n + 1) / 2), w_(system.n), next_(system.N()) {}
+
+  /// z = [x_0; 0], returns theta_0.
+  int start(Vector& z) {
+    z.setZero(system_.N());
+    normals(0);
+    z.head(n_) = p0_root_ * w_;
+    return modes_.first(stream_.uniform(pairs_));
+  }
+  /// z <- F_theta z + E w_k (the draws of step k + 1), returns theta_{k+1}.
+  int advance(int step, int mode, Vector& z) {
+    const std::uint64_t base = (pairs_ + 1) * static_cast<std::uint64_t>(step + 1);
+    normals(base);
+    next_.noalias() = system_.F[mode] * z;
+    next_.head(n_) += w_root_ * w_;
+    z.swap(next_);
+    return modes_.next(mode, stream_.uniform(base + pairs_));
+  }
+
+ private:
+  void normals(std::uint64_t base) {
+    for (std::uint64_t c = 0; c < pairs_; ++c) {
+      const auto [a, b] = stream_.normal_pair(base + c);
+      w_(static_cast<Eigen::Index>(2 * c)) = a;
+      if (2 * c + 1 < static_cast<std::uint64_t>(n_)) w_(static_cast<Eigen::Index>(2 * c + 1)) = b;
+    }
+  }
+  const JumpSystem& system_;
+  const Matrix &w_root_, &p0_root_;
+  const ModeSampler& modes_;
+  const PhiloxStream stream_;
+  const int n_;
+  const std::uint64_t pairs_;
+  Vector w_, next_;
+};
+
+/// A square-root factor of a PSD covariance (eigendecomposition: it may be singular).
+Matrix psd_root(const Matrix& S) {
+  const Eigen::SelfAdjointEigenSolver<Matrix> eig(S);
+  return Matrix(eig.eigenvectors() * eig.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal());
+}
+
+}  // namespace
+
 JumpMonteCarlo simulate_jump(const JumpSystem& system, const Matrix& W, const Matrix& P0, int steps,
                              int trajectories, std::uint64_t seed, int threads, const std::vector<int>* record,
                              std::vector<std::vector<double>>* per_path) {
-  const int n = system.n, N = system.N();
+  const int n = system.n;
   if (W.rows() != n || P0.rows() != n || steps < 0 || trajectories < 1 || threads < 1)
     throw std::invalid_argument("simulate_jump: W and P0 n x n, steps >= 0, trajectories >= 1, threads >= 1");
   if (record && per_path) {
@@ -316,38 +371,20 @@ JumpMonteCarlo simulate_jump(const JumpSystem& system, const Matrix& W, const Ma
         throw std::invalid_argument("simulate_jump: record must be increasing steps in [0, steps]");
     per_path->assign(record->size(), std::vector<double>(static_cast<std::size_t>(trajectories)));
   }
-  // Square-root factors of the PSD covariances (eigendecomposition: W may be singular).
-  const auto root = [](const Matrix& S) {
-    const Eigen::SelfAdjointEigenSolver<Matrix> eig(S);
-    return Matrix(eig.eigenvectors() * eig.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal());
-  };
-  const Matrix w_root = root(W), p0_root = root(P0);
+  const Matrix w_root = psd_root(W), p0_root = psd_root(P0);
   const ModeSampler modes(system);
-  // Counters per step: ceil(n / 2) normal pairs for w_k, then one uniform for the mode.
-  const std::uint64_t pairs = (n + 1) / 2, stride = pairs + 1;
   const int blocks = (trajectories + kJumpMonteCarloBlock - 1) / kJumpMonteCarloBlock;
   const std::size_t width = static_cast<std::size_t>(steps) + 1;
   // Per block: sums of ||x_k||^2 and of its square, combined in block order at the end.
   std::vector<double> block_sum(static_cast<std::size_t>(blocks) * width, 0.0), block_sq(block_sum.size(), 0.0);
   const auto run_block = [&](int b) {
-    Vector z(N), w(n), next(N);
+    Vector z;
     double* sum = block_sum.data() + static_cast<std::size_t>(b) * width;
     double* sum_sq = block_sq.data() + static_cast<std::size_t>(b) * width;
     const int end = std::min(trajectories, (b + 1) * kJumpMonteCarloBlock);
     for (int t = b * kJumpMonteCarloBlock; t < end; ++t) {
-      const PhiloxStream stream(seed, static_cast<std::uint64_t>(t));
-      const auto normals = [&](std::uint64_t base, Vector& out) {
-        for (std::uint64_t c = 0; c < pairs; ++c) {
-          const auto [a, b2] = stream.normal_pair(base + c);
-          out(static_cast<Eigen::Index>(2 * c)) = a;
-          if (2 * c + 1 < static_cast<std::uint64_t>(n)) out(static_cast<Eigen::Index>(2 * c + 1)) = b2;
-        }
-      };
-      // Step "-1" holds x_0 and theta_0.
-      z.setZero();
-      normals(0, w);
-      z.head(n) = p0_root * w;
-      int mode = modes.first(stream.uniform(pairs));
+      JumpPathDraws path(system, w_root, p0_root, modes, seed, static_cast<std::uint64_t>(t));
+      int mode = path.start(z);
       std::size_t next_record = 0;
       for (int step = 0; step <= steps; ++step) {
         const double e = z.head(n).squaredNorm();
@@ -356,12 +393,7 @@ JumpMonteCarlo simulate_jump(const JumpSystem& system, const Matrix& W, const Ma
         if (per_path && record && next_record < record->size() && (*record)[next_record] == step)
           (*per_path)[next_record++][static_cast<std::size_t>(t)] = e;
         if (step == steps) break;
-        const std::uint64_t base = stride * static_cast<std::uint64_t>(step + 1);
-        normals(base, w);
-        next.noalias() = system.F[mode] * z;
-        next.head(n) += w_root * w;
-        z.swap(next);
-        mode = modes.next(mode, stream.uniform(base + pairs));
+        mode = path.advance(step, mode, z);
       }
     }
   };
@@ -391,6 +423,30 @@ JumpMonteCarlo simulate_jump(const JumpSystem& system, const Matrix& W, const Ma
     if (!std::isfinite(mean) || !std::isfinite(sum_sq)) out.diverged = true;
     out.mean.push_back(mean);
     out.standard_error.push_back(std::sqrt(variance / trajectories));
+  }
+  return out;
+}
+
+JumpPath jump_sample_path(const JumpSystem& system, const Matrix& W, const Matrix& P0, int steps, std::uint64_t seed,
+                          std::uint64_t trajectory) {
+  const int n = system.n, m = system.m;
+  if (W.rows() != n || P0.rows() != n || steps < 0)
+    throw std::invalid_argument("jump_sample_path: W and P0 n x n, steps >= 0");
+  const Matrix w_root = psd_root(W), p0_root = psd_root(P0);
+  const ModeSampler modes(system);
+  JumpPathDraws draws(system, w_root, p0_root, modes, seed, trajectory);
+  JumpPath out;
+  out.x.resize(n, steps + 1);
+  out.u.resize(m, steps);
+  out.modes.resize(static_cast<std::size_t>(steps));
+  Vector z;
+  int mode = draws.start(z);
+  for (int step = 0; step <= steps; ++step) {
+    out.x.col(step) = z.head(n);
+    if (step == steps) break;
+    out.u.col(step) = system.K[mode] * z;
+    out.modes[static_cast<std::size_t>(step)] = mode;
+    mode = draws.advance(step, mode, z);
   }
   return out;
 }

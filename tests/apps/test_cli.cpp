@@ -839,7 +839,11 @@ TEST_F(CliNetwork, SimulateAgreesWithTheExactTransient) {
   Run({"simulate", spec, "--trajectories", "20000", "--steps", "200", "--threads", "1", "--out", (work_ / "one").string(),
        "--quiet"});
   EXPECT_EQ(ReadFile(work_ / "one" / "moments.csv"), ReadFile(work_ / "two" / "moments.csv"));
-  EXPECT_FALSE(fs::exists(work_ / "two" / "trajectories.csv"));  // the paper loop's sample paths only
+  // Five sample paths of the jump system: trajectory, k, x1, x2, u1, mode.
+  const std::string paths = ReadFile(work_ / "two" / "trajectories.csv");
+  EXPECT_EQ(paths.substr(0, paths.find('\n')), "trajectory,k,x1,x2,u1,mode");
+  EXPECT_EQ(std::count(paths.begin(), paths.end(), '\n'), 1 + 5 * 200);
+  EXPECT_TRUE(fs::exists(work_ / "two" / "trajectory.gp"));
   // The switch estimators over the joint chain agree with the same exact curve, and the
   // importance estimator's tilt comes from the jump operator's Perron pair (one first-mode
   // probability per mode: 4 modes of two Bernoulli links).

@@ -657,6 +657,40 @@ TEST(JumpSystem, TraceTransientAndThreadInvariantMonteCarlo) {
   EXPECT_FALSE(one.diverged);
 }
 
+// A sample path is the Monte Carlo's path with the same index (one path: the ensemble's
+// mean is its ||x_k||^2, bit for bit), its inputs are u_k = K_theta z_k, and with the actuator
+// holding, a lost command leaves the input where it was.
+TEST(JumpSystem, SamplePathIsTheMonteCarlosPath) {
+  const Pendulum pendulum;
+  const Matrix I = Matrix::Identity(2, 2);
+  const JumpSystem system = build_jump_system(
+      pendulum.A, pendulum.B, pendulum.lqr.L, I,
+      links(SwitchProcess::bernoulli(0.2), OnLoss::kZero, SwitchProcess::bernoulli(0.3), OnLoss::kHold));
+  const int steps = 40;
+  const JumpMonteCarlo one = simulate_jump(system, I, I, steps, 1, 11);
+  const JumpPath path = jump_sample_path(system, I, I, steps, 11, 0);
+  ASSERT_EQ(path.x.cols(), steps + 1);
+  ASSERT_EQ(path.u.cols(), steps);
+  for (int k = 0; k <= steps; ++k) EXPECT_EQ(one.mean[static_cast<std::size_t>(k)], path.x.col(k).squaredNorm()) << k;
+  int held = 0, lost_sensor = 0;
+  for (int k = 0; k < steps; ++k) {
+    const std::string& label = system.labels[static_cast<std::size_t>(path.modes[static_cast<std::size_t>(k)])];
+    const bool actuator_lost = label.find("actuator s0 lost") != std::string::npos;
+    const bool sensor_lost = label.find("sensor s0 lost") != std::string::npos;
+    if (actuator_lost && k > 0) {
+      EXPECT_EQ(path.u(0, k), path.u(0, k - 1)) << k;  // hold: u_k = u_{k-1}
+      ++held;
+    } else if (!actuator_lost && sensor_lost) {
+      EXPECT_EQ(path.u(0, k), 0.0) << k;  // zero: c_k = 0 delivered
+      ++lost_sensor;
+    } else if (!actuator_lost) {
+      EXPECT_NEAR(path.u(0, k), -(pendulum.lqr.L * path.x.col(k))(0), 1e-12) << k;  // u_k = -L x_k
+    }
+  }
+  EXPECT_GT(held, 0);
+  EXPECT_GT(lost_sensor, 0);
+}
+
 // The scalar loop with i.i.d. sensor losses and zero input: x+ = alpha x (lost) or c x, so
 // E[x^4]+ = (p alpha^4 + (1 - p) c^4) E[x^4] + lower moments, and the fourth-moment
 // operator's rho is p alpha^4 + (1 - p) c^4 (closed form).

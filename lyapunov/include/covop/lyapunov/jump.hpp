@@ -139,6 +139,16 @@ JumpMonteCarlo simulate_jump(const JumpSystem& system, const Matrix& W, const Ma
                              const std::vector<int>* record = nullptr,
                              std::vector<std::vector<double>>* per_path = nullptr);
 
+/// One sample path of the jump system: path `trajectory` of simulate_jump with the same seed
+/// (the same draws, bit for bit). x: n x (steps + 1), x_0..x_steps; u: m x steps, the
+/// applied inputs u_k = K_theta z_k; modes: theta_0..theta_{steps-1} (system.labels).
+struct JumpPath {
+  Matrix x, u;
+  std::vector<int> modes;
+};
+JumpPath jump_sample_path(const JumpSystem& system, const Matrix& W, const Matrix& P0, int steps, std::uint64_t seed,
+                          std::uint64_t trajectory);
+
 /// Whether E||z_k||^4 stays bounded: the spectral radius of the mode-coupled operator of
 /// z (x) z, J4(Q)_j = sum_i P_ij (F_i (x) F_i) Q_i (F_i (x) F_i)^T (the second moments of
 /// the vector z (x) z, whose entries are the products z_a z_b); the noise adds only lower
