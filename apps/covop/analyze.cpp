@@ -183,6 +183,20 @@ Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrid
   // Every loop as one jump system: the network section, or the shorthand's sensor link.
   a.network = network_part(a, along);
 
+  if (spec.estimator) {
+    Analysis::EstimationPart e;
+    e.critical = design::critical_arrival_probability(plant.A, plant.C);
+    const LossSpec& sensor = a.loop.network.sensor.loss;
+    if (sensor.model == LossModel::kBernoulli) {
+      e.arrival_probability = 1 - sensor.p;
+      e.bounds = design::expected_covariance_bounds(plant.A, plant.C, plant.W, plant.V, *e.arrival_probability);
+    } else {
+      e.note = "the expected-covariance bounds are for i.i.d. arrivals (a Bernoulli sensor link); this one is " +
+               std::string(to_string(sensor.model));
+    }
+    a.estimation = std::move(e);
+  }
+
   a.capacity_bits = spec.channel.capacity_bits;
   a.data_rate_floor_bits = data_rate_floor_bits(plant.A);
   if (scalar && spec.channel.finite()) {
@@ -420,6 +434,29 @@ json analysis_to_json(const Analysis& a) {
     out["network"] = nullptr;
   }
 
+  if (a.estimation) {
+    const auto& e = *a.estimation;
+    json est;
+    est["arrival_probability"] = opt(e.arrival_probability, "estimation.arrival_probability");
+    est["critical_arrival_lower"] = finite_number(e.critical.lower, "estimation.critical_arrival_lower");
+    est["critical_arrival_upper"] = finite_number(e.critical.upper, "estimation.critical_arrival_upper");
+    est["critical_arrival_upper_bracket"] = {finite_number(e.critical.upper_bracket.first, "estimation.bracket"),
+                                             finite_number(e.critical.upper_bracket.second, "estimation.bracket")};
+    est["critical_arrival_upper_residual"] =
+        e.critical.upper_residual >= 0 ? json(e.critical.upper_residual) : json(nullptr);
+    est["critical_arrival_exact"] = opt(e.critical.exact, "estimation.critical_arrival_exact");
+    est["critical_arrival_theorem"] = e.critical.exact ? json(e.critical.theorem) : json(nullptr);
+    est["critical_arrival_reason"] = e.critical.exact ? json(nullptr) : json(e.critical.reason);
+    est["critical_arrival_summary"] = summary_json(e.critical.summary);
+    const bool lower = e.bounds && e.bounds->lower, upper = e.bounds && e.bounds->upper;
+    est["expected_covariance_lower"] = lower ? matrix_to_json(*e.bounds->lower) : json(nullptr);
+    est["expected_covariance_upper"] = upper ? matrix_to_json(*e.bounds->upper) : json(nullptr);
+    est["note"] = e.note.empty() ? json(nullptr) : json(e.note);
+    out["estimation"] = est;
+  } else {
+    out["estimation"] = nullptr;
+  }
+
   // What each number is: exact, or the paper's bound/approximation.
   out["provenance"] = {
       {"bernoulli.operator_spectral_radius", "exact: rho(p A(x)A + (1-p) G(x)G)"},
@@ -442,6 +479,13 @@ json analysis_to_json(const Analysis& a) {
        "exact: rho of the jump system's second-moment operator (both links, policies, channel chains)"},
       {"network.lq_cost", "exact: sum_j tr((E'QE + K_j'R K_j) Q_j) at the jump system's steady state"},
       {"network.critical", "exact: sup{t : rho < 1 on [0, t)} along each loss parameter (dense pencil, checked on rho)"},
+      {"estimation.critical_arrival_lower",
+       "exact bound (necessary): lambda_c >= 1 - 1/rho(A)^2, Sinopoli et al. 2004 (intermittent Kalman filter)"},
+      {"estimation.critical_arrival_upper",
+       "exact bound (sufficient): the MARE's critical value, bracketed by bisection on its iteration's convergence"},
+      {"estimation.critical_arrival_exact", "exact where critical_arrival_theorem names the theorem, else null"},
+      {"estimation.expected_covariance_lower", "exact bound: S = (1 - lambda) A S A' + W <= lim E[P_k]"},
+      {"estimation.expected_covariance_upper", "exact bound: lim E[P_k] <= the MARE fixed point at lambda"},
       {"capacity.data_rate_floor_bits", "exact: sum of log2|lambda| over unstable eigenvalues of A"},
       {"capacity.paper_critical_p", "paper: Theorem 4 parts 2-3 (its quantization-noise model)"},
       {"capacity.paper_floor_bits", "paper: Theorem 4 part 3, (1/2) log2(pi e a^2 / 6)"},
@@ -504,9 +548,9 @@ std::string analysis_report(const Analysis& a) {
         << ") discretised by zero-order hold at Ts = " << format_number(plant.dt) << " s: A = "
         << format_matrix(plant.A) << ", B = " << format_matrix(plant.B) << ", W = " << format_matrix(plant.W)
         << " (Van Loan).";
-  if (plant.C.size() > 0)
+  if (plant.C.size() > 0 && !spec.estimator)
     out << "\nplant.C" << (plant.D.size() > 0 ? " and plant.D are" : " is")
-        << " validated but not used: the analysis is of state feedback, u = -L x.";
+        << " validated but not used: the analysis is of state feedback, u = -L x (an estimator section filters y).";
   out << "\n\nNorms\n";
   Table norms;
   norms.add("||A||_2", format_number(a.A_spectral_norm));
@@ -607,6 +651,30 @@ std::string analysis_report(const Analysis& a) {
       out << "  The paper's verdict differs from the exact one: the paper says "
           << (m.paper.mean_square_stable ? "stable" : "unstable") << ", the loop is "
           << (m.mean_square_stable ? "mean-square stable" : "NOT mean-square stable") << ".\n";
+  }
+
+  if (a.estimation) {
+    const auto& e = *a.estimation;
+    out << "\nEstimation: the Kalman filter with intermittent observations (y = C x + v over the sensor link)\n";
+    Table est;
+    est.add("", "value", "what it is");
+    est.add("critical arrival probability", e.critical.exact ? format_number(*e.critical.exact) : "-",
+            e.critical.exact ? "exact: " + e.critical.theorem : "not known exactly: " + e.critical.reason);
+    est.add("  lower bound 1 - 1/rho(A)^2", format_number(e.critical.lower), "bound: below it E[P_k] diverges");
+    est.add("  upper bound (MARE)", format_number(e.critical.upper),
+            "bound: above it E[P_k] stays bounded; bracket [" + format_number(e.critical.upper_bracket.first, 8) + ", " +
+                format_number(e.critical.upper_bracket.second, 8) + "]");
+    if (e.arrival_probability) {
+      est.add("arrival probability lambda", format_number(*e.arrival_probability), "1 - p of the sensor link");
+      est.add("lim E[P_k] >=", e.bounds && e.bounds->lower ? format_matrix(*e.bounds->lower) : "- (diverges)",
+              "bound: S = (1 - lambda) A S A' + W");
+      est.add("lim E[P_k] <=", e.bounds && e.bounds->upper ? format_matrix(*e.bounds->upper) : "- (the MARE has no fixed point)",
+              "bound: the MARE fixed point");
+    }
+    out << est.render();
+    if (!e.note.empty()) out << "  " << e.note << "\n";
+    out << "  The loop with the controller acting on the estimate is not analysed in this version: the sections above\n"
+           "  are of state feedback, u = -L x.\n";
   }
 
   out << "\nFinite capacity";

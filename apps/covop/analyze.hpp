@@ -7,6 +7,7 @@
 
 #include "cli_common.hpp"
 #include "covop/core/spec.hpp"
+#include "covop/design/estimation.hpp"
 #include "covop/design/gain.hpp"
 #include "covop/design/loop.hpp"
 #include "covop/lyapunov/generalized.hpp"
@@ -65,6 +66,16 @@ struct Analysis {
     std::optional<LossModel> paper_model;
   };
   std::optional<NetworkPart> network;
+
+  // The `estimator` section: the intermittent Kalman filter's bounds (design/estimation.hpp);
+  // present for specs with one.
+  struct EstimationPart {
+    std::optional<double> arrival_probability;  ///< lambda = 1 - p of a Bernoulli sensor link
+    design::CriticalArrival critical;
+    std::optional<design::ExpectedCovarianceBounds> bounds;  ///< at lambda (Bernoulli sensor link)
+    std::string note;  ///< why the bounds at lambda are absent, when they are
+  };
+  std::optional<EstimationPart> estimation;
 
   // Capacity (DESIGN.md 2.3, 2.4).
   double capacity_bits = 0;  ///< inf when infinite

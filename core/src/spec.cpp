@@ -231,7 +231,7 @@ void discretise_zoh(Plant& plant) {
 
 Plant parse_plant(const json& value) {
   require_object(value, "plant");
-  check_keys(value, "plant", {"A", "B", "W", "P0", "dt", "Ts", "C", "D", "continuous"});
+  check_keys(value, "plant", {"A", "B", "W", "P0", "dt", "Ts", "C", "D", "V", "continuous"});
   const json* A = find(value, "A");
   const json* B = find(value, "B");
   if (!A) throw InputError("plant.A", "required (the n x n state matrix)");
@@ -266,6 +266,19 @@ Plant parse_plant(const json& value) {
     plant.C = read_implied(*C, "plant.C", n, /*column=*/false);
     if (plant.C.cols() != n)
       throw InputError("plant.C", "expected " + std::to_string(n) + " columns to match A, got " + shape(plant.C));
+  }
+  if (const json* V = find(value, "V")) {
+    if (plant.C.size() == 0) throw InputError("plant.V", "needs plant.C (V is the covariance of v in y = C x + v)");
+    const Eigen::Index p = plant.C.rows();
+    plant.V = read_shaped(*V, "plant.V", p, p, "p x p, to match C");
+    if (!is_symmetric(plant.V))
+      throw InputError("plant.V", "must be symmetric positive definite (not symmetric: max |V - V^T| = " +
+                                      computed((plant.V - plant.V.transpose()).cwiseAbs().maxCoeff()) + ")");
+    if (!(min_symmetric_eigenvalue(plant.V) > 0))
+      throw InputError("plant.V", "must be symmetric positive definite (smallest eigenvalue " +
+                                      computed(min_symmetric_eigenvalue(plant.V)) + ")");
+  } else if (plant.C.size() > 0) {
+    plant.V = Matrix::Identity(plant.C.rows(), plant.C.rows());
   }
   if (const json* D = find(value, "D")) {
     if (plant.C.size() == 0) throw InputError("plant.D", "needs plant.C (y = C x + D u)");
@@ -528,7 +541,7 @@ Spec parse_spec(const json& document) {
                                  internal::describe_json(document));
   }
   check_keys(document, "",
-             {"name", "description", "plant", "gain", "loss", "network", "cost", "channel", "simulation"});
+             {"name", "description", "plant", "gain", "loss", "network", "estimator", "cost", "channel", "simulation"});
 
   Spec spec;
   spec.name = "unnamed";
@@ -563,6 +576,20 @@ Spec parse_spec(const json& document) {
     if (spec.loss)
       throw InputError("network", "give either loss (the sensor link's shorthand, on_loss zero) or network, not both");
     spec.network = parse_network(*network);
+  }
+  if (const json* estimator = find(document, "estimator")) {
+    require_object(*estimator, "estimator");
+    check_keys(*estimator, "estimator", {"type"});
+    const json* type = find(*estimator, "type");
+    if (!type) throw InputError("estimator.type", "required (allowed: kalman)");
+    const std::string name = read_string(*type, "estimator.type");
+    if (name == "fixed-gain")
+      throw InputError("estimator.type", "fixed-gain estimators are not available in this version (allowed: kalman)");
+    if (name != "kalman") throw InputError("estimator.type", "unknown estimator '" + name + "' (allowed: kalman)");
+    if (spec.plant.C.size() == 0) throw InputError("estimator", "needs plant.C (the estimator filters y = C x + v)");
+    if (spec.plant.D.size() > 0 && spec.plant.D.cwiseAbs().maxCoeff() > 0)
+      throw InputError("plant.D", "must be zero with an estimator in this version (y = C x + v)");
+    spec.estimator = EstimatorSpec{};
   }
   if (const json* cost = find(document, "cost")) {
     require_object(*cost, "cost");

@@ -11,12 +11,12 @@
 #include "covop/core/linalg.hpp"
 #include "covop/lyapunov/stein.hpp"
 
+#include "design_internal.hpp"
+
 namespace covop::design {
 namespace {
 
-std::string shape(const Matrix& M) {
-  return std::to_string(M.rows()) + " x " + std::to_string(M.cols());
-}
+using internal::shape;
 
 std::string format_number(double value) {
   char buffer[32];

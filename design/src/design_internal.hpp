@@ -17,6 +17,9 @@
 
 namespace covop::design::internal {
 
+/// "r x c", for messages about shapes.
+inline std::string shape(const Matrix& M) { return std::to_string(M.rows()) + " x " + std::to_string(M.cols()); }
+
 /// "%.12g": the designs' numbers in messages.
 inline std::string format_number(double value) {
   char buffer[32];

@@ -14,6 +14,8 @@
 #include "covop/lyapunov/operator.hpp"
 #include "covop/lyapunov/stability.hpp"
 
+#include "design_internal.hpp"
+
 namespace covop::design {
 namespace {
 
@@ -29,9 +31,7 @@ std::string format_number(double value) {
   return buffer;
 }
 
-std::string shape(const Matrix& M) {
-  return std::to_string(M.rows()) + " x " + std::to_string(M.cols());
-}
+using internal::shape;
 
 void check_problem(const char* function, const Matrix& A, const Matrix& B, const Matrix& Q,
                    const Matrix& R, const Matrix& W) {
@@ -330,16 +330,26 @@ RiccatiCriticalProbability riccati_critical_probability(const Matrix& A, const M
   }
   while (out.upper - out.lower > relative_width * out.upper) {
     ++steps;
-    const double mid = 0.5 * (out.lower + out.upper);
-    const IntermittentLqResult probe = modified_riccati(A, B, I, Im, I, mid, options);
-    if (probe.summary.converged()) {
-      out.lower = mid;
-      out.gain_at_lower = probe.L;
-    } else if (probe.summary.termination == Termination::kNoSolution) {
-      out.upper = mid;
-    } else {
-      return finish(Termination::kMaxIterations, "undecided at p = " + format_number(mid) + ": " + probe.summary.message);
+    // A probe at p_c itself (a round number, say) neither converges nor diverges within the
+    // budget: the bracket's third points are tried before giving up.
+    bool decided = false;
+    std::string undecided;
+    for (const double fraction : {0.5, 1.0 / 3.0, 2.0 / 3.0}) {
+      const double mid = out.lower + fraction * (out.upper - out.lower);
+      const IntermittentLqResult probe = modified_riccati(A, B, I, Im, I, mid, options);
+      if (probe.summary.converged()) {
+        out.lower = mid;
+        out.gain_at_lower = probe.L;
+      } else if (probe.summary.termination == Termination::kNoSolution) {
+        out.upper = mid;
+      } else {
+        undecided += (undecided.empty() ? "" : "; ") + ("p = " + format_number(mid) + ": " + probe.summary.message);
+        continue;
+      }
+      decided = true;
+      break;
     }
+    if (!decided) return finish(Termination::kMaxIterations, "undecided at " + undecided);
   }
   return finish(Termination::kConverged, "bracket narrowed to the requested width");
 }

@@ -682,6 +682,44 @@ TEST_F(CliNetwork, SampleTimeGivesTimeConstantsInSeconds) {
   EXPECT_NE(ReadFile(out / "variance.gp").find("set link x2 via x*0.1 inverse x/0.1"), std::string::npos);
 }
 
+// The estimator section: the intermittent Kalman filter's bounds. Scalar a = 1.5, c = 1,
+// W = V = 1 at lambda = 1 - p = 0.8: lambda_c = 1 - 1/a^2 exactly (both bounds equal it, the
+// MARE's to its bisection bracket); the MARE fixed point 4.495365996039 is the positive root
+// of 0.55 X^2 - 2.25 X - 1 = 0 and the lower bound 1 / (1 - 0.2 a^2) = 1.818181818182.
+TEST_F(CliNetwork, KalmanEstimatorBounds) {
+  const std::string spec = WriteSpec("kalman.json", R"({"plant": {"A": [[1.5]], "B": [[1]], "C": [[1]], "V": [[1]]},
+    "gain": {"L": [[1]]}, "loss": {"model": "bernoulli", "p": 0.2}, "estimator": {"type": "kalman"}})");
+  const json j = RunJson({"analyze", spec, "--json"});
+  const json& e = j["estimation"];
+  ASSERT_TRUE(e.is_object()) << j.dump(2);
+  EXPECT_NEAR(e["arrival_probability"].get<double>(), 0.8, 1e-15);
+  EXPECT_NEAR(e["critical_arrival_lower"].get<double>(), 1 - 1 / 2.25, 1e-15);
+  EXPECT_NEAR(e["critical_arrival_exact"].get<double>(), 1 - 1 / 2.25, 1e-15);
+  EXPECT_NE(e["critical_arrival_theorem"].get<std::string>().find("scalar"), std::string::npos);
+  EXPECT_NEAR(e["critical_arrival_upper"].get<double>(), 1 - 1 / 2.25, 1e-5);
+  EXPECT_LE(e["critical_arrival_upper_bracket"][0].get<double>(), e["critical_arrival_upper"].get<double>());
+  EXPECT_NEAR(e["expected_covariance_lower"][0][0].get<double>(), 1.818181818182, 1e-11);
+  EXPECT_NEAR(e["expected_covariance_upper"][0][0].get<double>(), 4.495365996039, 1e-11);
+  EXPECT_EQ(j["provenance"]["estimation.critical_arrival_upper"].get<std::string>().rfind("exact bound", 0), 0u);
+  // A degenerate pair (A = diag(2, -2), C = [1, 1]): bounds only, and the reason.
+  const std::string degenerate = WriteSpec("kalman-degenerate.json", R"({"plant": {"A": [[2, 0], [0, -2]],
+    "B": [[1, 0], [0, 1]], "C": [[1, 1]]}, "loss": {"model": "bernoulli", "p": 0.05}, "estimator": {"type": "kalman"}})");
+  const json d = RunJson({"analyze", degenerate, "--json"});
+  EXPECT_TRUE(d["estimation"]["critical_arrival_exact"].is_null());
+  EXPECT_NE(d["estimation"]["critical_arrival_reason"].get<std::string>().find("degenerate"), std::string::npos);
+  EXPECT_NEAR(d["estimation"]["critical_arrival_lower"].get<double>(), 0.75, 1e-15);
+  // Its MARE bound is 15/16 (A^2 = 4 I: only every other step observes both modes), to the
+  // bracket the bisection reached.
+  EXPECT_LE(d["estimation"]["critical_arrival_upper_bracket"][0].get<double>(), 0.9375 + 1e-12);
+  EXPECT_GE(d["estimation"]["critical_arrival_upper_bracket"][1].get<double>(), 0.9375 - 1e-12);
+  // Specs without an estimator say null; fixed-gain estimators are refused, naming the field.
+  EXPECT_TRUE(RunJson({"analyze", Example("pendulum-2x2.json"), "--json"})["estimation"].is_null());
+  const RunResult fixed = Run({"analyze", WriteSpec("fixed.json", R"({"plant": {"A": [[1.5]], "B": [[1]], "C": [[1]]},
+    "estimator": {"type": "fixed-gain"}})")});
+  EXPECT_EQ(fixed.exit_code, 2);
+  EXPECT_NE(fixed.err.find("estimator.type"), std::string::npos) << fixed.err;
+}
+
 // A large Markov shorthand: the mode-coupled pencil along p and q is a dense QZ of
 // 2 x 32 x 33 / 2 = 1056 unknowns, so analyze leaves it out by default and says how to ask.
 TEST_F(CliNetwork, LargeMarkovShorthandSkipsItsPencilByDefault) {

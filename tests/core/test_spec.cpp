@@ -136,6 +136,30 @@ TEST(SpecModel, LossModelNames) {
   }
 }
 
+TEST(SpecOutputFeedback, MeasurementNoiseAndEstimator) {
+  // plant.V defaults to I with C; it must be symmetric positive definite and needs C.
+  const Spec with_c = parse_spec(With("/plant/C", json::parse("[[1, 0]]")));
+  EXPECT_EQ(with_c.plant.V, Matrix::Identity(1, 1));
+  EXPECT_FALSE(with_c.estimator.has_value());
+  EXPECT_TRUE(Rejects(With("/plant/V", json::parse("[[1]]")), "plant.V", "needs plant.C"));
+  json doc = With("/plant/C", json::parse("[[1, 0]]"));
+  doc["plant"]["V"] = json::parse("[[0]]");
+  EXPECT_TRUE(Rejects(doc, "plant.V", "positive definite (smallest eigenvalue 0"));
+  doc["plant"]["V"] = json::parse("[[2]]");
+  doc["estimator"] = {{"type", "kalman"}};
+  const Spec kalman = parse_spec(doc);
+  EXPECT_EQ(kalman.plant.V(0, 0), 2.0);
+  ASSERT_TRUE(kalman.estimator.has_value());
+  EXPECT_EQ(kalman.estimator->type, EstimatorSpec::Type::kKalman);
+  // The estimator needs C, a zero D, and a known type.
+  EXPECT_TRUE(Rejects(With("/estimator", json{{"type", "kalman"}}), "estimator", "needs plant.C"));
+  doc["estimator"] = {{"type", "luenberger"}};
+  EXPECT_TRUE(Rejects(doc, "estimator.type", "unknown estimator 'luenberger' (allowed: kalman)"));
+  doc["estimator"] = {{"type", "kalman"}};
+  doc["plant"]["D"] = json::parse("[[0.5]]");
+  EXPECT_TRUE(Rejects(doc, "plant.D", "must be zero with an estimator"));
+}
+
 TEST(SpecModel, LossToJsonReadsBack) {
   // Every model written in the spec's form parses to the same LossSpec.
   LossSpec chain;
@@ -364,7 +388,7 @@ TEST(SpecTopLevel, MustBeObject) {
 
 TEST(SpecTopLevel, UnknownKey) {
   EXPECT_TRUE(Rejects(With("/simulaton", json::object()), "simulaton",
-                      "unknown key (allowed: name, description, plant, gain, loss, network, cost, channel, "
+                      "unknown key (allowed: name, description, plant, gain, loss, network, estimator, cost, channel, "
                       "simulation)"));
 }
 
@@ -385,7 +409,7 @@ TEST(SpecPlant, MustBeObject) {
 }
 
 TEST(SpecPlant, UnknownKey) {
-  EXPECT_TRUE(Rejects(With("/plant/foo", 1), "plant.foo", "unknown key (allowed: A, B, W, P0, dt, Ts, C, D, continuous)"));
+  EXPECT_TRUE(Rejects(With("/plant/foo", 1), "plant.foo", "unknown key (allowed: A, B, W, P0, dt, Ts, C, D, V, continuous)"));
 }
 
 TEST(SpecPlant, ARequired) {

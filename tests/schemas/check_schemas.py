@@ -55,6 +55,7 @@ COMMANDS = [
     Command("analyze minimal spec (no loss, LQR defaults)", ["analyze", "{scratch}/specs/minimal.json", "--json"], "analyze.schema.json"),
     Command("analyze frozen Markov chain (p = q = 0, ratio bound inf)", ["analyze", "{scratch}/specs/frozen-markov.json", "--json"], "analyze.schema.json"),
     Command("analyze network (actuator hold, Gilbert-Elliott sensor)", ["analyze", "{scratch}/specs/network.json", "--json"], "analyze.schema.json"),
+    Command("analyze kalman estimator (scalar, bounds)", ["analyze", "{scratch}/specs/kalman.json", "--json"], "analyze.schema.json"),
     Command("lyapunov paper-bernoulli-scalar", ["lyapunov", "{examples}/paper-bernoulli-scalar.json", "--json"], "lyapunov.schema.json"),
     Command("lyapunov pendulum-2x2 --method krylov --repeat 3", ["lyapunov", "{examples}/pendulum-2x2.json", "--method", "krylov", "--repeat", "3", "--json"], "lyapunov.schema.json"),
     Command("lyapunov pendulum-2x2 --p 0.9 (no steady state)", ["lyapunov", "{examples}/pendulum-2x2.json", "--p", "0.9", "--json"], "lyapunov.schema.json"),
@@ -110,6 +111,8 @@ COMMANDS = [
 
 # Specs written to {scratch}/specs/NAME.json before the commands run.
 SCRATCH_SPECS = {
+    "kalman": {"plant": {"A": [[1.5]], "B": [[1]], "C": [[1]], "V": [[1]]}, "gain": {"L": [[1]]},
+               "loss": {"model": "bernoulli", "p": 0.2}, "estimator": {"type": "kalman"}},
     "minimal": {"plant": {"A": 2, "B": 1}},
     "frozen-markov": {"plant": {"A": 0.5, "B": 1}, "loss": {"model": "markov", "p": 0, "q": 0, "pi0": 1}},
     "network": {"plant": {"A": [[1.2, 1], [0, 1.1]], "B": [[0], [1]]},
@@ -155,6 +158,8 @@ VALID_SPECS = [
     ("MATLAB jsonencode: flat B and L, Ts, C, cost", {"plant": {"A": [[1, 0.1, 0, 0], [0, 1, 0, 0], [0, 0, 0.9, 0.1], [0, 0, 0, 0.8]],
         "B": [0, 0.1, 0, 1], "C": [1, 0, 0, 0], "Ts": 0.01}, "gain": {"L": [0.5, 0.9, 0.1, 0.2]},
         "cost": {"Q": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], "R": 2}}),
+    ("output feedback: C, V, kalman estimator", {"plant": {"A": [[1.2, 1], [0, 1.1]], "B": [[0], [1]], "C": [[1, 0]],
+        "V": [[0.5]]}, "loss": {"model": "bernoulli", "p": 0.1}, "estimator": {"type": "kalman"}}),
     ("continuous double integrator", {"plant": {"A": [[0, 1], [0, 0]], "B": [[0], [1]], "W": [[0, 0], [0, 1]],
         "Ts": 0.1, "continuous": True}}),
     ("simulation with 1e4 trajectories", "{\"plant\": {\"A\": 2, \"B\": 1}, \"loss\": {\"model\": \"bernoulli\", \"p\": 0.1},"

@@ -24,9 +24,12 @@ struct Plant {
   /// are expressed as times in reports, and a continuous model is discretised at it; 0
   /// when the spec gives none.
   double dt = 0;
-  /// Output matrices (spec plant.C, plant.D): validated, used by output feedback later;
-  /// state feedback ignores them. Empty when absent.
+  /// Output matrices (spec plant.C, plant.D): y = C x + D u + v. State feedback ignores
+  /// them; the `estimator` section filters y. Empty when absent.
   Matrix C, D;
+  /// Measurement noise covariance (spec plant.V, p x p symmetric positive definite;
+  /// default I when C is given). Empty without C.
+  Matrix V;
   /// The continuous-time model the spec gave (plant.continuous = true), before its
   /// zero-order-hold discretisation at dt into A, B, W. Empty otherwise.
   Matrix A_continuous, B_continuous, W_continuous;
@@ -67,6 +70,14 @@ LossModel loss_model_from_string(std::string_view name, const std::string& field
                                  std::initializer_list<LossModel> allowed = {LossModel::kBernoulli, LossModel::kMarkov,
                                                                              LossModel::kGilbertElliott,
                                                                              LossModel::kChain});
+
+/// The spec's `estimator` section: how the controller's side estimates x from y over the
+/// sensor link. kKalman: the time-varying Kalman filter with intermittent observations
+/// (covop/design/estimation.hpp).
+struct EstimatorSpec {
+  enum class Type { kKalman };
+  Type type = Type::kKalman;
+};
 
 /// Stage cost x^T Q x + u^T R u of a loop (spec `cost`), Q and R PSD.
 struct CostWeights {

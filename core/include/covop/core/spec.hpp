@@ -25,6 +25,8 @@ struct Spec {
   /// The `network` section (both links, policies, finite-state channels); exclusive with
   /// `loss`, the sensor link's shorthand with on_loss zero.
   std::optional<NetworkSpec> network;
+  /// The `estimator` section (output feedback over the sensor link); needs plant.C.
+  std::optional<EstimatorSpec> estimator;
   /// The LQ weights of the given gain's cost (spec `cost`; each defaults to I).
   std::optional<CostWeights> cost;
   Channel channel;                ///< absent: infinite capacity

@@ -1,0 +1,136 @@
+#include "covop/design/estimation.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+#include <Eigen/Eigenvalues>
+
+#include "covop/core/linalg.hpp"
+#include "covop/core/text.hpp"
+#include "covop/design/riccati.hpp"
+#include "covop/lyapunov/stein.hpp"
+#include "design_internal.hpp"
+
+namespace covop::design {
+
+namespace {
+
+using internal::shape;
+
+/// Eigenvalues of equal modulus (relative) form one equiblock.
+constexpr double kEquiblockTolerance = 1e-9;
+/// Above this condition number of the unstable eigenvector basis, diagonalizability is
+/// not decided numerically.
+constexpr double kMaxEigenvectorCondition = 1e8;
+
+void check_shapes(const char* who, const Matrix& A, const Matrix& C) {
+  if (A.rows() != A.cols() || C.cols() != A.rows() || C.rows() < 1)
+    throw std::invalid_argument(std::string(who) + ": A must be n x n and C p x n, got A " + shape(A) + ", C " + shape(C));
+}
+
+}  // namespace
+
+std::optional<bool> non_degenerate(const Matrix& A, const Matrix& C) {
+  check_shapes("non_degenerate", A, C);
+  const Eigen::ComplexEigenSolver<Matrix> eig(A);
+  if (eig.info() != Eigen::Success) return std::nullopt;
+  std::vector<int> unstable;
+  for (int i = 0; i < A.rows(); ++i)
+    if (std::abs(eig.eigenvalues()(i)) >= 1) unstable.push_back(i);
+  if (unstable.empty()) return true;
+  Eigen::MatrixXcd V(A.rows(), static_cast<Eigen::Index>(unstable.size()));
+  for (std::size_t j = 0; j < unstable.size(); ++j) V.col(static_cast<Eigen::Index>(j)) = eig.eigenvectors().col(unstable[j]);
+  const Eigen::JacobiSVD<Eigen::MatrixXcd> svd(V);
+  const auto& s = svd.singularValues();
+  if (!(s(s.size() - 1) > 0) || s(0) / s(s.size() - 1) > kMaxEigenvectorCondition) return std::nullopt;
+  // Group by modulus; each group's C V_I must have full column rank.
+  std::vector<bool> used(unstable.size(), false);
+  const Eigen::MatrixXcd CV = C.cast<std::complex<double>>() * V;
+  for (std::size_t a = 0; a < unstable.size(); ++a) {
+    if (used[a]) continue;
+    const double modulus = std::abs(eig.eigenvalues()(unstable[a]));
+    std::vector<Eigen::Index> block;
+    for (std::size_t b = a; b < unstable.size(); ++b)
+      if (!used[b] && std::abs(std::abs(eig.eigenvalues()(unstable[b])) - modulus) <= kEquiblockTolerance * modulus) {
+        used[b] = true;
+        block.push_back(static_cast<Eigen::Index>(b));
+      }
+    Eigen::MatrixXcd columns(CV.rows(), static_cast<Eigen::Index>(block.size()));
+    for (std::size_t j = 0; j < block.size(); ++j) columns.col(static_cast<Eigen::Index>(j)) = CV.col(block[j]);
+    const Eigen::JacobiSVD<Eigen::MatrixXcd> block_svd(columns);
+    const auto& bs = block_svd.singularValues();
+    if (static_cast<Eigen::Index>(block.size()) > columns.rows()) return false;
+    if (!(bs(bs.size() - 1) > 1e-10 * std::max(1.0, bs(0)))) return false;
+  }
+  return true;
+}
+
+CriticalArrival critical_arrival_probability(const Matrix& A, const Matrix& C, double relative_width) {
+  check_shapes("critical_arrival_probability", A, C);
+  CriticalArrival out;
+  const double rho = spectral_radius(A);
+  out.lower = rho <= 1 ? 0.0 : std::max(0.0, 1 - 1 / (rho * rho));
+  // The MARE of (A, C) is the modified Riccati equation of the dual (A^T, C^T) with loss
+  // probability 1 - lambda: its critical loss probability p_c gives lambda_bar = 1 - p_c.
+  const RiccatiCriticalProbability dual = riccati_critical_probability(A.transpose(), C.transpose(), relative_width);
+  out.summary = dual.summary;
+  out.summary.method_requested = out.summary.method_used = "bisection on MARE convergence (the dual modified Riccati equation)";
+  out.upper = 1 - dual.lower;
+  out.upper_bracket = {1 - dual.upper, 1 - dual.lower};
+  const int n = static_cast<int>(A.rows());
+  if (dual.summary.termination != Termination::kNoSolution) {
+    const IntermittentLqResult at = modified_riccati(A.transpose(), C.transpose(), Matrix::Identity(n, n),
+                                                     Matrix::Identity(C.rows(), C.rows()), Matrix::Identity(n, n), dual.lower);
+    out.upper_residual = at.summary.relative_residual;
+  }
+  if (dual.summary.termination == Termination::kNoSolution) {
+    out.upper = 1;
+    out.upper_bracket = {1, 1};
+    out.reason = "(A, C) is not detectable: the filter's error grows even with every measurement";
+    return out;
+  }
+  if (rho < 1) {
+    out.exact = 0.0;
+    out.theorem = "A is Schur: E[P_k] stays bounded even with no measurement";
+  } else if (n == 1) {
+    out.exact = out.lower;
+    out.theorem = "scalar plant: lambda_c = 1 - 1/a^2 (Sinopoli et al. 2004)";
+  } else if (C.rows() == n && Eigen::FullPivLU<Matrix>(C).isInvertible()) {
+    out.exact = out.lower;
+    out.theorem = "C invertible: lambda_c = 1 - 1/rho(A)^2 (Sinopoli et al. 2004)";
+  } else if (const std::optional<bool> nd = non_degenerate(A, C); nd && *nd) {
+    out.exact = out.lower;
+    out.theorem = "non-degenerate (A, C): lambda_c = 1 - 1/rho(A)^2 (Mo & Sinopoli 2012)";
+  } else {
+    out.reason = nd ? "degenerate (A, C) (an equiblock of unstable eigenvalues of equal modulus that one step of "
+                      "C does not observe): lambda_c lies between the bounds and no theorem gives it"
+                    : "A's unstable eigenvectors are too ill-conditioned to decide degeneracy: lambda_c lies between the bounds";
+  }
+  return out;
+}
+
+ExpectedCovarianceBounds expected_covariance_bounds(const Matrix& A, const Matrix& C, const Matrix& W, const Matrix& V,
+                                                    double lambda) {
+  check_shapes("expected_covariance_bounds", A, C);
+  const Eigen::Index n = A.rows(), p = C.rows();
+  if (W.rows() != n || W.cols() != n || V.rows() != p || V.cols() != p)
+    throw std::invalid_argument("expected_covariance_bounds: W must be n x n and V p x p");
+  if (!(lambda >= 0 && lambda <= 1)) throw std::invalid_argument("expected_covariance_bounds: lambda must be in [0, 1]");
+  ExpectedCovarianceBounds out;
+  const double rho = spectral_radius(A);
+  if ((1 - lambda) * rho * rho < 1) {
+    lyapunov::SteinSolution s = lyapunov::solve_stein(A, W, 1 - lambda);
+    out.lower_summary = s.summary;
+    if (s.summary.converged() || s.summary.termination == Termination::kInaccurate) out.lower = std::move(s.X);
+  } else {
+    out.lower_summary.termination = Termination::kNoSolution;
+    out.lower_summary.message = "(1 - lambda) rho(A)^2 >= 1: E[P_k] diverges";
+  }
+  const IntermittentLqResult mare = modified_riccati(A.transpose(), C.transpose(), W, V, W, 1 - lambda);
+  out.upper_summary = mare.summary;
+  if (mare.summary.converged()) out.upper = mare.S;
+  return out;
+}
+
+}  // namespace covop::design
