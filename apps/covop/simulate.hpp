@@ -51,6 +51,9 @@ struct SimulateSetup {
   /// A spec with a network section: its jump system (simulated by the plain estimator of
   /// the jump system; theory = its exact transient).
   std::optional<JumpSystem> network;
+  /// A spec with an estimator section: the Monte Carlo of the filter's random Riccati
+  /// recursion (E[tr P_k]) instead of the loop's E||x_k||^2.
+  bool kalman = false;
 };
 
 /// One row of moments.csv.

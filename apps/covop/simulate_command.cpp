@@ -19,6 +19,7 @@
 #include "covop/core/simulator.hpp"
 #include "covop/core/statistics.hpp"
 #include "covop/core/switch_estimators.hpp"
+#include "covop/design/estimation.hpp"
 #include "covop/design/loop.hpp"
 #include "covop/lyapunov/paper.hpp"
 #include "covop/lyapunov/jump.hpp"
@@ -102,6 +103,22 @@ SimulateSetup prepare_simulation(const SimulateOptions& o) {
   SimulateSetup s;
   s.file = load_spec_with_overrides(o.spec, {});
   const Spec& spec = s.file.spec;
+  if (spec.estimator) {
+    if (o.estimator != "plain")
+      throw InputError("--estimator", "the estimator section's random Riccati recursion is simulated by plain paths only");
+    if (o.quantizer) throw InputError("--quantizer", "the filter's covariance is simulated without a quantizer");
+    if (o.on_loss != "zero") throw InputError("--on-loss", "does not apply to the filter's covariance");
+    if (o.log) throw InputError("--log", "no trajectory log for the filter's covariance");
+    s.estimator = "plain";
+    s.kalman = true;
+    read_run_size(o, spec, s);
+    if (o.threads < 1 || o.threads > 256) throw InputError("--threads", "must be in [1, 256]");
+    s.threads = o.threads;
+    s.record = o.record ? parse_steps(*o.record, s.steps) : default_record_steps(s.steps);
+    s.loop = design::resolve_loop(spec);
+    check_output_folder(o.out, "--out");
+    return s;
+  }
   if (spec.network) {
     s.estimator = o.estimator;
     read_run_size(o, spec, s);
@@ -600,8 +617,136 @@ SimulationOutput run_network_plain(const SimulateSetup& s) {
   return out;
 }
 
+/// The estimator section: plain Monte Carlo of the filter's random Riccati recursion
+/// (design::random_riccati_monte_carlo) beside the bounds on its mean, with the tail
+/// P(tr P_k > M) at M = the trace of the upper bound (else 10 times the lower bound's,
+/// else 10 tr P_0).
+void run_kalman_simulation(const SimulateSetup& s, const SimulateOptions& o, const GlobalOptions& global) {
+  const Spec& spec = s.file.spec;
+  const Plant& plant = spec.plant;
+  const LossSpec& sensor = s.loop.network.sensor.loss;
+  const SwitchProcess arrivals = sensor.process();
+  std::optional<design::ExpectedCovarianceBounds> bounds;
+  if (sensor.model == LossModel::kBernoulli)
+    bounds = design::expected_covariance_bounds(plant.A, plant.C, plant.W, plant.V, 1 - sensor.p);
+  const std::optional<double> lower =
+      bounds && bounds->lower ? std::optional<double>(bounds->lower->trace()) : std::nullopt;
+  const std::optional<double> upper =
+      bounds && bounds->upper ? std::optional<double>(bounds->upper->trace()) : std::nullopt;
+  const double threshold = upper ? *upper : lower ? 10 * *lower : 10 * plant.P0.trace();
+  std::vector<int> record;
+  for (const std::int64_t k : s.record)
+    if (k >= 1) record.push_back(static_cast<int>(k));
+  const design::RiccatiMonteCarlo mc = design::random_riccati_monte_carlo(
+      plant.A, plant.C, plant.W, plant.V, plant.P0, arrivals, static_cast<int>(s.steps),
+      static_cast<int>(s.trajectories), s.seed, s.threads, record, threshold);
+  const double z = inverse_normal_cdf(0.975);
+  const bool one = s.trajectories < 2;
+  std::vector<std::string> warnings;
+  const bool heavy = design::riccati_second_moment_infinite(plant.A, arrivals);
+  if (heavy)
+    warnings.push_back("heavy tails: E[(tr P_k)^2] grows without bound (runs of losses multiply P by A^r (.) A^rT "
+                       "faster than they become rare): the interval of the mean cannot be trusted; read the median "
+                       "and P(tr P_k > M)");
+  if (one) warnings.push_back("one trajectory: no confidence interval (it needs at least 2); the intervals are left empty");
+  if (mc.diverged) warnings.push_back("some paths left the double range: E[P_k] diverges (lambda below the bounds?)");
+
+  const fs::path dir(o.out);
+  std::ostringstream csv;
+  csv << "k,estimate,ci_low,ci_high,median,theory,lower_bound,upper_bound,exceedance\n";
+  json moments = json::array();
+  for (std::size_t r = 0; r < mc.k.size(); ++r) {
+    const double mean = mc.mean[r], se = mc.standard_error[r];
+    const std::optional<double> lo = one ? std::nullopt : finite(mean - z * se),
+                                hi = one ? std::nullopt : finite(mean + z * se);
+    csv << mc.k[r] << "," << csv_cell(finite(mean)) << "," << csv_cell(lo) << "," << csv_cell(hi) << ","
+        << csv_cell(finite(mc.median[r])) << ",," << csv_cell(lower) << "," << csv_cell(upper) << ","
+        << format_number(mc.exceedance[r], 15) << "\n";
+    moments.push_back({{"k", mc.k[r]}, {"estimate", json_cell(finite(mean))}, {"ci_low", json_cell(lo)},
+                       {"ci_high", json_cell(hi)}, {"median", json_cell(finite(mc.median[r]))}, {"theory", nullptr},
+                       {"exceedance", mc.exceedance[r]}});
+  }
+  OutputFolder staged(o.out);  // the whole set appears at once, or none of it
+  write_output((dir / "moments.csv").string(), csv.str());
+  std::ostringstream gp;
+  gp << "set title " << plot::quoted(spec.name + ": E[tr P_k], the Kalman filter with intermittent observations") << "\n"
+     << "set xlabel 'step k'\nset ylabel 'tr P_k'\nset logscale y\nset grid\nset key top left box opaque\n"
+     << plot::seconds_axis(plant.dt) << "set datafile separator ','\n"
+     << "plot 'moments.csv' skip 1 using 1:3:4 with filledcurves lc rgb '#c6dbef' title '95% interval', "
+     << "'moments.csv' skip 1 using 1:2 with linespoints lw 2 pt 7 lc rgb '#2166ac' title 'mean (Monte Carlo)', "
+     << "'moments.csv' skip 1 using 1:5 with linespoints lw 1 pt 6 lc rgb '#4d4d4d' title 'median'";
+  if (lower) gp << ", " << format_number(*lower, 15) << " with lines dt 2 lw 2 lc rgb '#1b7837' title 'lower bound (tr S)'";
+  if (upper) gp << ", " << format_number(*upper, 15) << " with lines dt 2 lw 2 lc rgb '#b2182b' title 'upper bound (tr MARE)'";
+  gp << "\n";
+  const plot::Rendered rendered = plot::render(dir, {"variance", gp.str()});
+  if (!rendered.rendered) warnings.push_back(rendered.message);
+
+  json doc = provenance(s.file, "simulate");
+  doc["estimator"] = "plain";
+  doc["seed"] = s.seed;
+  doc["threads"] = s.threads;
+  doc["trajectories"] = s.trajectories;
+  doc["steps"] = s.steps;
+  doc["trajectory_steps"] = s.trajectories * s.steps;
+  doc["seconds"] = mc.seconds;
+  doc["steps_per_second"] = mc.seconds > 0 ? json(double(s.trajectories * s.steps) / mc.seconds) : json(nullptr);
+  doc["final"] = {{"k", mc.k.back()}, {"mean", moments.back()["estimate"]}, {"ci_low", moments.back()["ci_low"]},
+                  {"ci_high", moments.back()["ci_high"]}, {"median", moments.back()["median"]}};
+  doc["theory_final"] = nullptr;
+  doc["theory"] = nullptr;
+  doc["overflow_fraction"] = nullptr;
+  doc["diverged"] = mc.diverged;
+  doc["diverged_fraction"] = mc.diverged_fraction;
+  doc["final_quantiles"] = {{"q05", json_cell(finite(mc.final_quantiles[0]))}, {"q25", json_cell(finite(mc.final_quantiles[1]))},
+                            {"median", json_cell(finite(mc.final_quantiles[2]))}, {"q75", json_cell(finite(mc.final_quantiles[3]))},
+                            {"q95", json_cell(finite(mc.final_quantiles[4]))}};
+  doc["bits_used"] = nullptr;
+  doc["tail_index"] = nullptr;
+  doc["tail_index_theory"] = nullptr;
+  doc["model_check"] = nullptr;
+  doc["fourth_moment"] = {{"verdict", heavy ? "infinite" : "undetermined"}, {"rho", nullptr},
+                          {"method", "runs of losses: rho(diag(loss) T) rho(A)^4 >= 1 (the second moment of tr P_k)"}};
+  doc["warnings"] = warnings;
+  doc["moments"] = moments;
+  doc["kalman"] = {{"quantity", "tr P_k, the filter's prediction error covariance P_{k|k-1}"},
+                   {"arrival_probability", sensor.model == LossModel::kBernoulli ? json(1 - sensor.p) : json(nullptr)},
+                   {"expected_covariance_lower_trace", json_cell(lower)},
+                   {"expected_covariance_upper_trace", json_cell(upper)},
+                   {"threshold", threshold}};
+  write_output((dir / "simulate.json").string(), doc.dump(2) + "\n");
+  staged.commit();
+  if (global.json) {
+    write_output(std::nullopt, doc.dump(2) + "\n");
+    return;
+  }
+  std::ostringstream text;
+  text << "covop simulate: " << spec.name << ", the Kalman filter's random Riccati recursion, seed " << s.seed << ", "
+       << s.trajectories << " paths x " << s.steps << " steps in " << format_number(mc.seconds, 3) << " s\n";
+  text << "  bounds on lim E[tr P_k]: " << (lower ? format_number(*lower, 7) : std::string("-")) << " <= . <= "
+       << (upper ? format_number(*upper, 7) : std::string("-")) << "\n\n";
+  char line[200];
+  std::snprintf(line, sizeof line, "  %8s  %14s  %30s  %14s  %16s\n", "k", "mean tr P_k", "95% interval", "median",
+                ("P(tr P > " + format_number(threshold, 4) + ")").c_str());
+  text << line;
+  for (std::size_t r = 0; r < mc.k.size(); ++r) {
+    const std::string interval = "[" + text_cell(moments[r]["ci_low"].is_null() ? std::nullopt : std::optional<double>(moments[r]["ci_low"].get<double>()), 6) +
+                                 ", " + text_cell(moments[r]["ci_high"].is_null() ? std::nullopt : std::optional<double>(moments[r]["ci_high"].get<double>()), 6) + "]";
+    std::snprintf(line, sizeof line, "  %8d  %14s  %30s  %14s  %16s\n", mc.k[r], text_cell(finite(mc.mean[r]), 7).c_str(),
+                  interval.c_str(), text_cell(finite(mc.median[r]), 6).c_str(), format_number(mc.exceedance[r], 4).c_str());
+    text << line;
+  }
+  for (const std::string& w : warnings) text << "\n  warning: " << w << "\n";
+  text << "\n  files: " << (dir / "moments.csv").string() << ", " << (dir / "simulate.json").string() << ", "
+       << (dir / "variance.{png,svg}").string() << "\n";
+  write_output(std::nullopt, text.str());
+}
+
 void run_simulate(const SimulateOptions& o, const GlobalOptions& global) {
   const SimulateSetup setup = prepare_simulation(o);
+  if (setup.kalman) {
+    run_kalman_simulation(setup, o, global);
+    return;
+  }
   SimulationOutput out;
   {
     ProgressBar bar(o.quiet);

@@ -2,11 +2,17 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <atomic>
+#include <chrono>
 #include <stdexcept>
+#include <thread>
 
 #include <Eigen/Eigenvalues>
 
 #include "covop/core/linalg.hpp"
+#include "covop/core/random.hpp"
+#include "covop/core/statistics.hpp"
 #include "covop/core/text.hpp"
 #include "covop/design/riccati.hpp"
 #include "covop/lyapunov/stein.hpp"
@@ -131,6 +137,107 @@ ExpectedCovarianceBounds expected_covariance_bounds(const Matrix& A, const Matri
   out.upper_summary = mare.summary;
   if (mare.summary.converged()) out.upper = mare.S;
   return out;
+}
+
+RiccatiMonteCarlo random_riccati_monte_carlo(const Matrix& A, const Matrix& C, const Matrix& W, const Matrix& V,
+                                             const Matrix& P0, const SwitchProcess& arrivals, int steps,
+                                             int trajectories, std::uint64_t seed, int threads,
+                                             const std::vector<int>& record, double threshold) {
+  check_shapes("random_riccati_monte_carlo", A, C);
+  const Eigen::Index n = A.rows();
+  if (W.rows() != n || P0.rows() != n || V.rows() != C.rows() || steps < 1 || trajectories < 1 || threads < 1)
+    throw std::invalid_argument("random_riccati_monte_carlo: W, P0 n x n, V p x p, steps, trajectories, threads >= 1");
+  for (std::size_t r = 0; r < record.size(); ++r)
+    if (record[r] < 1 || record[r] > steps || (r > 0 && record[r] <= record[r - 1]))
+      throw std::invalid_argument("random_riccati_monte_carlo: record must be increasing steps in [1, steps]");
+  const auto start = std::chrono::steady_clock::now();
+  const int states = arrivals.states();
+  // Cumulative rows for the chain's draws (the smallest j whose partial sum reaches u).
+  Matrix cumulative = arrivals.transition;
+  for (int i = 0; i < states; ++i)
+    for (int j = 1; j < states; ++j) cumulative(i, j) += cumulative(i, j - 1);
+  Vector initial = arrivals.initial;
+  for (int j = 1; j < states; ++j) initial(j) += initial(j - 1);
+  const auto draw = [states](const auto& row, double u) {
+    int j = 0;
+    while (j + 1 < states && u > row(j)) ++j;
+    return j;
+  };
+  // per_path[r][t]: tr P at step record[r] of path t.
+  std::vector<std::vector<double>> per_path(record.size(), std::vector<double>(static_cast<std::size_t>(trajectories)));
+  std::atomic<int> next{0};
+  const auto work = [&] {
+    Matrix P(n, n), AP(n, n);
+    for (int t = next++; t < trajectories; t = next++) {
+      const PhiloxStream stream(seed, static_cast<std::uint64_t>(t));
+      int state = draw(initial, stream.uniform(0));
+      P = P0;
+      std::size_t r = 0;
+      for (int k = 0; k < steps && r < record.size(); ++k) {
+        const bool arrived = stream.uniform(2 * static_cast<std::uint64_t>(k) + 1) >= arrivals.loss(state);
+        AP.noalias() = A * P;
+        Matrix next_P = AP * A.transpose() + W;
+        if (arrived) {
+          const Matrix PCt = P * C.transpose();
+          const Eigen::LLT<Matrix> innovation(C * PCt + V);
+          const Matrix gain_part = A * PCt;
+          next_P -= gain_part * innovation.solve(gain_part.transpose());
+        }
+        P = 0.5 * (next_P + next_P.transpose());
+        state = draw(cumulative.row(state), stream.uniform(2 * static_cast<std::uint64_t>(k) + 2));
+        if (k + 1 == record[r]) per_path[r++][static_cast<std::size_t>(t)] = P.trace();
+      }
+    }
+  };
+  const int workers = std::max(1, std::min(threads, trajectories));
+  if (workers == 1) {
+    work();
+  } else {
+    std::vector<std::thread> pool;
+    for (int w = 0; w < workers; ++w) pool.emplace_back(work);
+    for (std::thread& worker : pool) worker.join();
+  }
+  RiccatiMonteCarlo out;
+  for (std::size_t r = 0; r < record.size(); ++r) {
+    std::vector<double>& values = per_path[r];
+    double sum = 0, sum_sq = 0;
+    std::int64_t above = 0;
+    for (const double v : values) {  // in path order: the same sums for any thread count
+      sum += v;
+      sum_sq += v * v;
+      above += v > threshold ? 1 : 0;
+      if (!std::isfinite(v)) out.diverged = true;
+    }
+    const double mean = sum / trajectories;
+    const double variance = trajectories > 1 ? std::max(0.0, (sum_sq - trajectories * mean * mean) / (trajectories - 1))
+                                             : std::numeric_limits<double>::quiet_NaN();
+    out.k.push_back(record[r]);
+    out.mean.push_back(mean);
+    out.standard_error.push_back(std::sqrt(variance / trajectories));
+    std::int64_t diverged = 0;
+    for (const double v : values) diverged += std::isfinite(v) ? 0 : 1;
+    if (r + 1 == record.size()) {
+      out.diverged_fraction = static_cast<double>(diverged) / trajectories;
+      std::vector<double> sorted = values;
+      std::sort(sorted.begin(), sorted.end(), [](double a, double b) { return std::isnan(b) || (!std::isnan(a) && a < b); });
+      for (const double q : {0.05, 0.25, 0.5, 0.75, 0.95})
+        out.final_quantiles.push_back(sorted[static_cast<std::size_t>(q * static_cast<double>(sorted.size() - 1))]);
+    }
+    std::nth_element(values.begin(), values.begin() + static_cast<std::ptrdiff_t>(values.size() / 2), values.end());
+    out.median.push_back(values[values.size() / 2]);
+    out.exceedance.push_back(static_cast<double>(above) / trajectories);
+  }
+  out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return out;
+}
+
+bool riccati_second_moment_infinite(const Matrix& A, const SwitchProcess& arrivals) {
+  const double rho = spectral_radius(A);
+  // Staying in losses: M(i, j) = loss(i) P(i -> j); its spectral radius is the growth rate
+  // of the probability of a run of r losses (for i.i.d. links, the loss probability).
+  Matrix M = arrivals.transition;
+  for (int i = 0; i < arrivals.states(); ++i) M.row(i) *= arrivals.loss(i);
+  return spectral_radius(M) * std::pow(rho, 4) >= 1;
 }
 
 }  // namespace covop::design

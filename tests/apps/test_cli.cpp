@@ -712,6 +712,25 @@ TEST_F(CliNetwork, KalmanEstimatorBounds) {
   // bracket the bisection reached.
   EXPECT_LE(d["estimation"]["critical_arrival_upper_bracket"][0].get<double>(), 0.9375 + 1e-12);
   EXPECT_GE(d["estimation"]["critical_arrival_upper_bracket"][1].get<double>(), 0.9375 - 1e-12);
+  // simulate: the Monte Carlo of the random Riccati recursion, its mean between the bounds
+  // at a large step, the heavy-tail warning ((1 - lambda) a^4 = 1.0125 >= 1), the tail
+  // P(tr P_k > M) at M = the upper bound's trace, and the same bits for any thread count.
+  const json sim = RunJson({"simulate", spec, "--trajectories", "20000", "--steps", "200", "--threads", "2", "--out",
+                            (work_ / "kalman-sim").string(), "--json"});
+  EXPECT_NEAR(sim["kalman"]["expected_covariance_lower_trace"].get<double>(), 1.818181818182, 1e-11);
+  EXPECT_NEAR(sim["kalman"]["expected_covariance_upper_trace"].get<double>(), 4.495365996039, 1e-11);
+  const double final_mean = sim["final"]["mean"].get<double>();
+  EXPECT_GT(final_mean, 1.818181818182);
+  EXPECT_LT(final_mean, 4.495365996039);
+  EXPECT_EQ(sim["fourth_moment"]["verdict"], "infinite");
+  ASSERT_FALSE(sim["warnings"].empty());
+  EXPECT_NE(sim["warnings"][0].get<std::string>().find("heavy tails"), std::string::npos);
+  EXPECT_GT(sim["moments"].back()["exceedance"].get<double>(), 0.0);
+  const json sim1 = RunJson({"simulate", spec, "--trajectories", "20000", "--steps", "200", "--threads", "1", "--out",
+                             (work_ / "kalman-sim1").string(), "--json"});
+  EXPECT_EQ(sim1["moments"], sim["moments"]);
+  const std::string csv = ReadFile(work_ / "kalman-sim" / "moments.csv");
+  EXPECT_EQ(csv.substr(0, csv.find('\n')), "k,estimate,ci_low,ci_high,median,theory,lower_bound,upper_bound,exceedance");
   // Specs without an estimator say null; fixed-gain estimators are refused, naming the field.
   EXPECT_TRUE(RunJson({"analyze", Example("pendulum-2x2.json"), "--json"})["estimation"].is_null());
   const RunResult fixed = Run({"analyze", WriteSpec("fixed.json", R"({"plant": {"A": [[1.5]], "B": [[1]], "C": [[1]]},

@@ -6,7 +6,6 @@
 
 #include <cmath>
 
-#include "covop/core/random.hpp"
 #include "covop/design/estimation.hpp"
 
 namespace covop::design {
@@ -55,23 +54,29 @@ TEST(IntermittentKalman, ScalarBoundsAndClosedForms) {
 }
 
 // The random Riccati recursion P+ = a^2 P + W - gamma a^2 P^2 c^2 / (c^2 P + V), gamma ~
-// Bernoulli(lambda): its mean at a large step lies between the two bounds.
+// Bernoulli(lambda): its mean at a large step lies between the two bounds (1.818... and
+// 4.495...), the median too, and the result is the same bits for any thread count.
 TEST(IntermittentKalman, MonteCarloMeanLiesBetweenTheBounds) {
-  const double a = 1.5, lambda = 0.8;
-  const int paths = 40000, steps = 200;
-  double sum = 0;
-  for (int t = 0; t < paths; ++t) {
-    const PhiloxStream stream(7, static_cast<std::uint64_t>(t));
-    double P = 1;
-    for (int k = 0; k < steps; ++k) {
-      const bool gamma = stream.uniform(static_cast<std::uint64_t>(k)) < lambda;
-      P = a * a * P + 1 - (gamma ? a * a * P * P / (P + 1) : 0.0);
-    }
-    sum += P;
-  }
-  const double mean = sum / paths;
-  EXPECT_GT(mean, 1.818181818182);
-  EXPECT_LT(mean, 4.495365996039);
+  const Matrix A = M({{1.5}}), C = M({{1.0}}), I1 = M({{1.0}});
+  const std::vector<int> record = {1, 50, 200};
+  const RiccatiMonteCarlo one = random_riccati_monte_carlo(A, C, I1, I1, I1, SwitchProcess::bernoulli(0.2), 200, 40000,
+                                                           7, 1, record, 4.495365996039);
+  const RiccatiMonteCarlo two = random_riccati_monte_carlo(A, C, I1, I1, I1, SwitchProcess::bernoulli(0.2), 200, 40000,
+                                                           7, 2, record, 4.495365996039);
+  EXPECT_EQ(one.mean, two.mean);
+  EXPECT_EQ(one.median, two.median);
+  ASSERT_EQ(one.k, record);
+  EXPECT_GT(one.mean.back(), 1.818181818182);
+  EXPECT_LT(one.mean.back(), 4.495365996039);
+  EXPECT_GT(one.exceedance.back(), 0.0);  // the tail reaches past the upper bound of the mean
+  EXPECT_LT(one.exceedance.back(), 0.5);
+  EXPECT_FALSE(one.diverged);
+  // Step 1 from P_0 = 1: P_1 = a^2 + 1 - gamma a^2 / 2, a two-point law: mean
+  // 3.25 - 0.8 * 1.125 = 2.35, within 4 standard errors.
+  EXPECT_NEAR(one.mean.front(), 3.25 - 0.8 * 1.125, 4 * one.standard_error.front());
+  // (1 - lambda) a^4 = 0.2 * 5.0625 > 1: E[P_k^2] grows without bound; at lambda = 0.9, 0.506 < 1.
+  EXPECT_TRUE(riccati_second_moment_infinite(A, SwitchProcess::bernoulli(0.2)));
+  EXPECT_FALSE(riccati_second_moment_infinite(A, SwitchProcess::bernoulli(0.1)));
 }
 
 // C invertible: A = [[1.25, 0], [1, 1.1]], C = I: both bounds are 1 - 1/1.25^2 = 0.36.

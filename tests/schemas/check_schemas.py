@@ -56,6 +56,7 @@ COMMANDS = [
     Command("analyze frozen Markov chain (p = q = 0, ratio bound inf)", ["analyze", "{scratch}/specs/frozen-markov.json", "--json"], "analyze.schema.json"),
     Command("analyze network (actuator hold, Gilbert-Elliott sensor)", ["analyze", "{scratch}/specs/network.json", "--json"], "analyze.schema.json"),
     Command("analyze kalman estimator (scalar, bounds)", ["analyze", "{scratch}/specs/kalman.json", "--json"], "analyze.schema.json"),
+    Command("simulate kalman estimator (random Riccati recursion)", ["simulate", "{scratch}/specs/kalman.json", "--trajectories", "500", "--steps", "50", "--out", "{scratch}/sim-kalman", "--json"], "simulate.schema.json"),
     Command("lyapunov paper-bernoulli-scalar", ["lyapunov", "{examples}/paper-bernoulli-scalar.json", "--json"], "lyapunov.schema.json"),
     Command("lyapunov pendulum-2x2 --method krylov --repeat 3", ["lyapunov", "{examples}/pendulum-2x2.json", "--method", "krylov", "--repeat", "3", "--json"], "lyapunov.schema.json"),
     Command("lyapunov pendulum-2x2 --p 0.9 (no steady state)", ["lyapunov", "{examples}/pendulum-2x2.json", "--p", "0.9", "--json"], "lyapunov.schema.json"),

@@ -21,9 +21,13 @@
 // The MARE is the modified Riccati equation of control (design/riccati.hpp) of the dual
 // system (A^T, C^T) with weights (W, V) and loss probability 1 - lambda, which is how it
 // is solved here.
+#include <cstdint>
 #include <optional>
 #include <string>
 #include <utility>
+#include <vector>
+
+#include "covop/core/network.hpp"
 
 #include "covop/core/summary.hpp"
 #include "covop/core/types.hpp"
@@ -68,5 +72,34 @@ struct ExpectedCovarianceBounds {
 /// (std::invalid_argument otherwise).
 ExpectedCovarianceBounds expected_covariance_bounds(const Matrix& A, const Matrix& C, const Matrix& W, const Matrix& V,
                                                     double lambda);
+
+/// Plain Monte Carlo of the random Riccati recursion P_{k+1} above from P_0, the arrivals
+/// gamma_k drawn from the sensor link's loss process (its chain state s_0 ~ initial,
+/// gamma_k = 1 with probability 1 - loss(s_k), then s_{k+1} ~ transition(s_k, .)).
+/// Counter-based: path t uses Philox stream t of `seed` (counter 0: s_0; 2k + 1: gamma_k;
+/// 2k + 2: s_{k+1}), so the result is the same bits for any `threads`. At each step of
+/// `record` (increasing, in 1..steps): the mean of tr P_k with its standard error, the
+/// median and the fraction of paths with tr P_k > threshold (the distribution's tail, which
+/// matters more than the mean when E[(tr P_k)^2] is infinite).
+struct RiccatiMonteCarlo {
+  std::vector<int> k;
+  std::vector<double> mean, standard_error, median, exceedance;
+  /// At the last recorded step: the 5%, 25%, 50%, 75% and 95% quantiles of tr P_k (the
+  /// order statistic at floor(q (N - 1))).
+  std::vector<double> final_quantiles;
+  bool diverged = false;  ///< some path left the double range
+  double diverged_fraction = 0;  ///< of the paths, at the last recorded step
+  double seconds = 0;
+};
+RiccatiMonteCarlo random_riccati_monte_carlo(const Matrix& A, const Matrix& C, const Matrix& W, const Matrix& V,
+                                             const Matrix& P0, const SwitchProcess& arrivals, int steps,
+                                             int trajectories, std::uint64_t seed, int threads,
+                                             const std::vector<int>& record, double threshold);
+
+/// Whether E[(tr P_k)^2] grows without bound: runs of r losses multiply P by A^r (.) A^rT,
+/// so it does when the chance of staying in losing states times rho(A)^4 reaches 1 — for
+/// i.i.d. arrivals (1 - lambda) rho(A)^4 >= 1. Evaluated as the spectral radius of
+/// rho(A)^4 D_loss T restricted to losses (D_loss = diag(loss)), exact for i.i.d. links.
+bool riccati_second_moment_infinite(const Matrix& A, const SwitchProcess& arrivals);
 
 }  // namespace covop::design
