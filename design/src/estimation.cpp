@@ -26,6 +26,8 @@ using internal::shape;
 
 /// Eigenvalues of equal modulus (relative) form one equiblock.
 constexpr double kEquiblockTolerance = 1e-9;
+/// Value-iteration steps one MARE probe of the bisection may take.
+constexpr int kMareProbeIterations = 100000;
 /// Above this condition number of the unstable eigenvector basis, diagonalizability is
 /// not decided numerically.
 constexpr double kMaxEigenvectorCondition = 1e8;
@@ -79,7 +81,14 @@ CriticalArrival critical_arrival_probability(const Matrix& A, const Matrix& C, d
   out.lower = rho <= 1 ? 0.0 : std::max(0.0, 1 - 1 / (rho * rho));
   // The MARE of (A, C) is the modified Riccati equation of the dual (A^T, C^T) with loss
   // probability 1 - lambda: its critical loss probability p_c gives lambda_bar = 1 - p_c.
-  const RiccatiCriticalProbability dual = riccati_critical_probability(A.transpose(), C.transpose(), relative_width);
+  // A probe near lambda_bar converges or diverges like 1/|lambda - lambda_bar|: a budget of
+  // kMareProbeIterations steps decides all but the probes within ~1e-5 of it, and the
+  // bisection then reports the bracket it reached (kMaxIterations) instead of spending
+  // seconds on a 2 x 2 plant.
+  IntermittentLqOptions probe;
+  probe.max_iterations = kMareProbeIterations;
+  const RiccatiCriticalProbability dual =
+      riccati_critical_probability(A.transpose(), C.transpose(), relative_width, probe);
   out.summary = dual.summary;
   out.summary.method_requested = out.summary.method_used = "bisection on MARE convergence (the dual modified Riccati equation)";
   out.upper = 1 - dual.lower;
