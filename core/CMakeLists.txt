@@ -6,7 +6,7 @@ covop_add_library(core
 target_include_directories(covop_core PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}/generated>)
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/generated/covop/core/version.hpp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/covop/core)
 target_include_directories(covop_core SYSTEM PRIVATE ${RANDOM123_INCLUDE_DIR})
-# The draw kernel (issue 4): bit-identical across its SSE2/AVX2/AVX-512 paths and its scalar
+# The draw kernel: bit-identical across its SSE2/AVX2/AVX-512 paths and its scalar
 # reference only without FMA contraction; -fno-math-errno lets sqrt vectorize (its argument
 # is never negative); -Wno-psabi silences notes about the ABI of its internal vector types.
 # Confined to this one file; no -ffast-math anywhere.

@@ -260,7 +260,7 @@ unset multiplot)";
         " against the ideal quantizer's " + notebook::number(results[0].moments.back().mean, 4) +
         " (both heavy-tailed sample means; medians " + notebook::number(results[2].moments.back().median, 4) + " and " +
         notebook::number(results[0].moments.back().median, 4) + "). The finite quantizer's overflow fraction counts live "
-        "paths only (a frozen path stops counting; counting every step of every path gives the 82-84% of DESIGN.md 2.3).\n\n";
+        "paths only (a frozen path stops counting; counting every step of every path gives the 82-84% of docs/theory.md §2.3).\n\n";
   for (const std::string& w : results[1].warnings) md += "Simulator warning (finite): " + w + "\n\n";
   md += "Diverged fraction against the horizon K (measured): ";
   for (const auto& row : divergence_rows)

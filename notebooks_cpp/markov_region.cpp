@@ -197,7 +197,7 @@ int main(int argc, char** argv) {
     report(md, r);
   }
 
-  // The scalar boundary has a closed form (DESIGN.md 2.2): with c = alpha - b l, stable iff
+  // The scalar boundary has a closed form (docs/theory.md §2.2): with c = alpha - b l, stable iff
   // (1-p) c^2 < 1, (1-q) alpha^2 < 1 and (1 - (1-p) c^2)(1 - (1-q) alpha^2) > p q c^2 alpha^2,
   // i.e. p < (1 - c^2)(1 - (1-q) alpha^2) / (c^2 (alpha^2 - 1)) for q > 1 - 1/alpha^2.
   // An independent check of the traced boundary.

@@ -24,7 +24,7 @@ if(COVOP_WITH_MPI AND MPIEXEC_EXECUTABLE)
                              COVOP_NOMPI_BINARY="$<TARGET_FILE:covop-nompi>")
 endif()
 
-# Install test (issue 6): install covop into a prefix in the build tree, then build a tiny
+# Install test: install covop into a prefix in the build tree, then build a tiny
 # outside project and the notebooks against it with find_package(covop), as a user would.
 set(COVOP_TEST_PREFIX ${CMAKE_BINARY_DIR}/test-install)
 add_test(NAME install.covop
@@ -59,5 +59,12 @@ if(COVOP_NOTEBOOK_SOURCES)
   endforeach()
 endif()
 
-# Every command's JSON output validates against its schema in schemas/ (issue 6).
+# Every command's JSON output validates against its schema in schemas/.
 add_subdirectory(schemas)
+
+# The code base stands on its own: no file cites a document outside the repository.
+find_program(COVOP_PYTHON3 python3)
+if(COVOP_PYTHON3)
+  add_test(NAME repo.self_contained COMMAND ${COVOP_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_self_contained.py
+                                            ${PROJECT_SOURCE_DIR})
+endif()

@@ -1,4 +1,4 @@
-// Benchmark of the simulator's draw kernel (core/src/draws.cpp, issue 4) on one thread:
+// Benchmark of the simulator's draw kernel (core/src/draws.cpp) on one thread:
 //  1. step-draws per second: one N(0,1) normal + one switch uniform per trajectory-step
 //     (normals_per_step = 1, the scalar plant), lanes = 64, on every instruction-set path
 //     the CPU offers;

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The paper's scalar loop written the obvious vectorised numpy way (issue 4 benchmark).
+"""The paper's scalar loop written the obvious vectorised numpy way (the simulator benchmark's baseline).
 
 x_{k+1} = (alpha if off else alpha - b l) x_k + w_k, switch off with probability p = 0.05
 (Bernoulli), alpha = 3.3, alpha - b l = 0.4, w_k ~ N(0, 1); no quantizer (the same loop as

@@ -27,7 +27,7 @@ struct Analysis {
   double A_spectral_norm = 0, closed_loop_spectral_norm = 0;
   double A_spectral_radius = 0, closed_loop_spectral_radius = 0;
 
-  // Bernoulli, infinite capacity (DESIGN.md 2.1).
+  // Bernoulli, infinite capacity (docs/theory.md §2.1).
   std::optional<double> bernoulli_p;
   std::optional<lyapunov::SpectralRadius> operator_spectral_radius;
   std::optional<bool> mean_square_stable;
@@ -37,7 +37,7 @@ struct Analysis {
   std::optional<double> almost_sure_critical_p;  ///< scalar, exact
   std::optional<double> tail_index;              ///< scalar at p, exact
 
-  // Markov losses, infinite capacity (DESIGN.md 2.2); present for Markov specs.
+  // Markov losses, infinite capacity (docs/theory.md §2.2); present for Markov specs.
   struct MarkovPart {
     double p = 0, q = 0;
     std::optional<double> pi0;
@@ -77,7 +77,7 @@ struct Analysis {
   };
   std::optional<EstimationPart> estimation;
 
-  // Capacity (DESIGN.md 2.3, 2.4).
+  // Capacity (docs/theory.md §2.3, 2.4).
   double capacity_bits = 0;  ///< inf when infinite
   double data_rate_floor_bits = 0;
   std::optional<double> paper_critical_p;      ///< Theorem 4 parts 2-3 (scalar, finite C)

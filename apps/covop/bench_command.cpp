@@ -437,7 +437,7 @@ struct BenchRegionOptions {
   int threads = 2;
 };
 
-/// A 200 x 200 Markov region of a seeded n-state system (issue 3's bar: under a second
+/// A 200 x 200 Markov region of a seeded n-state system (the bar for a 200 x 200 region: under a second
 /// on two cores). A = randn scaled to rho(A) = 1.2, B = randn(n, 1), LQR with Q = I, R = 1.
 void run_bench_region(const BenchRegionOptions& o, const GlobalOptions& global) {
   if (o.n < 1 || o.n > 30) throw InputError("--n", "must be in [1, 30], got " + std::to_string(o.n));

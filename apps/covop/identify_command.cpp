@@ -1,7 +1,7 @@
 // `covop identify LOG.csv [--write-spec SPEC] [--columns k=t,x1=pos,...,received=ok]
 //   [--model bernoulli|markov] [--robust none|huber|cauchy] [--robust-scale S]
 //   [--allow-partial-state] [--name NAME] [--json]`
-// A spec estimated from a logged run (issue 5): A, B by least squares with Ceres, W from
+// A spec estimated from a logged run: A, B by least squares with Ceres, W from
 // the residuals, the loss model from the received column, L from the received steps
 // (estimators and their assumptions: design/identify.hpp).
 #include <cmath>

@@ -1,5 +1,5 @@
 #pragma once
-// Process-level parallelism of `covop verify` (issue 6): MPI when covop is built with it
+// Process-level parallelism of `covop verify`: MPI when covop is built with it
 // (parallel_mpi.cpp), a single process otherwise (parallel_serial.cpp). A build without
 // MPI started by mpirun with several ranks refuses: every rank would run the whole batch
 // and write the same files.

@@ -1,5 +1,5 @@
 #pragma once
-// A progress bar on stderr for long runs (issue 4): shown only when stderr is a terminal,
+// A progress bar on stderr for long runs: shown only when stderr is a terminal,
 // not with --quiet, and only once a run has taken about a second; redrawn at most ten
 // times a second; erased when the run ends.
 #include <chrono>

@@ -2,7 +2,7 @@
 //   [--estimator plain|conditional|importance|enumerate] [--quantizer ideal|finite|zoom]
 //   [--record k1,k2,...] [--on-loss zero|hold] [--out DIR] [--log FILE] [--quiet] [--json]`
 // Monte Carlo evidence for the second moment, with the estimator and the theory it is
-// compared with named in every output (issue 4, DESIGN.md 2.5).
+// compared with named in every output (docs/theory.md §2.5).
 #include <algorithm>
 #include <chrono>
 #include <cmath>

@@ -1,5 +1,5 @@
 #pragma once
-// `covop verify`: batch checks of theory against simulation (issue 6).
+// `covop verify`: batch checks of theory against simulation.
 //
 // Each point (a system at one p, q, capacity) gets three verdicts:
 //  * exact: rho < 1 for the exact spectral radius of the second-moment recursion the

@@ -1,5 +1,5 @@
 // `covop verify BATCH.json [--threads T] [--out DIR] [--json]`: theory against Monte Carlo
-// over many systems and loss parameters (issue 6; verify.hpp says what each verdict
+// over many systems and loss parameters (verify.hpp says what each verdict
 // means). Under `mpirun -np N` (MPI build) the points are dealt to ranks round-robin and
 // rank 0 writes the outputs; results are identical for any rank or thread count.
 #include <algorithm>

@@ -1,5 +1,5 @@
 // The paper's Algorithms 1 and 2 (section "Algorithms"), run for real, and the plain
-// Monte Carlo ensemble over them (issue 4). See simulator.hpp for the conventions.
+// Monte Carlo ensemble over them. See simulator.hpp for the conventions.
 #include "covop/core/simulator.hpp"
 
 #include <algorithm>

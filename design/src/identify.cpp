@@ -1,4 +1,4 @@
-// Plant identification from a logged run (issue 5); the model, estimators and their
+// Plant identification from a logged run; the model, estimators and their
 // assumptions are in identify.hpp.
 #include "covop/design/identify.hpp"
 

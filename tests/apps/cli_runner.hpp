@@ -2,7 +2,7 @@
 // Running the `covop` executable from a test as a user would (no shell involved), with
 // stdout, stderr and the exit code captured, plus the JSON comparison helpers the CLI
 // tests share. Every run's stdout is checked for NaN: the CLI must never print one as
-// an answer. Used by test_cli.cpp (issue 2) and test_cli_region.cpp (issue 3).
+// an answer. Used by test_cli.cpp and test_cli_region.cpp.
 #include <gtest/gtest.h>
 
 #include <fcntl.h>

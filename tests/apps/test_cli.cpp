@@ -1,7 +1,7 @@
-// End-to-end tests of the `covop` executable (issue 2, "Commands" and "What must hold"):
-// the binary is run as a user would run it (apps/cli_runner.hpp), with stdout, stderr
-// and the exit code captured. Reference numbers carry their provenance next to them
-// (STYLE.md 10): a closed form, or issue 2's list of public reference values. Every
+// End-to-end tests of the `covop` executable (README "Commands"): the binary is run as
+// a user would run it (apps/cli_runner.hpp), with stdout, stderr and the exit code
+// captured. Reference numbers carry their provenance next to them: a closed form, or the
+// public reference values. Every
 // run's stdout is checked for NaN (the CLI must never print one as an answer).
 #include <gtest/gtest.h>
 
@@ -34,7 +34,7 @@ using cli_test::ReadFile;
 using cli_test::RunResult;
 
 constexpr double kEps = std::numeric_limits<double>::epsilon();
-/// Issue 2 quotes its reference values with 12-13 significant digits: the rounding of
+/// The public reference values are quoted with 12-13 significant digits: the rounding of
 /// the quote is <= 5e-13 relative; 5e-12 leaves headroom for the solver's last digits.
 constexpr double kQuotedDigits = 5e-12;
 /// Closed forms evaluated in double in the test vs the CLI's dense solves of 1x1 or
@@ -43,9 +43,9 @@ constexpr double kClosedForm = 64 * kEps;
 /// P from each backend vs the reference covariance: the LQR gain is solved to ~1e-15 and
 /// the covariance's conditioning is mild (rho(T_p) = 0.457), so 1e-9 is generous.
 constexpr double kCovarianceAgreement = 1e-9;
-/// Issue 2's bound on the generalized solvers' relative residual (450 eps ~ 1e-13).
+/// The required bound on the generalized solvers' relative residual (450 eps ~ 1e-13).
 constexpr double kSolveResidual = 450 * kEps;
-/// The bench's random n = 6 problem: issue 2 asks <= 1e-13 at n = 80; 4500 eps ~ 1e-12
+/// The bench's random n = 6 problem: the bench asks <= 1e-13 at n = 80; 4500 eps ~ 1e-12
 /// leaves headroom for the splitting iteration's stopping rule.
 constexpr double kBenchResidual = 4500 * kEps;
 
@@ -104,7 +104,7 @@ TEST_F(CliAnalyze, PaperBernoulliScalarReferenceValues) {
 
   const json& b = j["bernoulli"];
   // Scalar closed form: rho(T_p) = p a^2 + (1 - p)(a - bl)^2 < 1  <=>  p < (1 - c^2)/(a^2 - c^2).
-  const double critical = (1 - 0.16) / (10.89 - 0.16);  // = 0.078285181733458 (issue 2)
+  const double critical = (1 - 0.16) / (10.89 - 0.16);  // = 0.078285181733458
   EXPECT_TRUE(Near(b["critical_p_exact"], critical, kClosedForm));
   EXPECT_TRUE(Near(b["critical_p_exact"], 0.078285181733458, kQuotedDigits));
   // Theorem 7 (||A - BL||_2 = 0.4 < 1) gives the same value for a scalar plant.
@@ -114,15 +114,15 @@ TEST_F(CliAnalyze, PaperBernoulliScalarReferenceValues) {
   EXPECT_TRUE(Near(b["operator_spectral_radius"], rho, kClosedForm));
   EXPECT_TRUE(Near(b["operator_spectral_radius"], 0.6965, kQuotedDigits));
   EXPECT_EQ(b["mean_square_stable"], true);
-  // Scalar steady state: P = rho P + W, so P = W / (1 - rho) = 3.294892915980 (issue 2).
+  // Scalar steady state: P = rho P + W, so P = W / (1 - rho) = 3.294892915980.
   EXPECT_TRUE(NearMatrix(b["steady_state_covariance"], {{1.0 / (1.0 - rho)}}, kClosedForm));
   EXPECT_TRUE(NearMatrix(b["steady_state_covariance"], {{3.294892915980}}, kQuotedDigits));
-  // Almost-sure condition p log|a| + (1-p) log|a - bl| < 0: issue 2's value.
+  // Almost-sure condition p log|a| + (1-p) log|a - bl| < 0: the public reference value.
   EXPECT_TRUE(Near(b["almost_sure_critical_p"], 0.434217135844, kQuotedDigits));
 
   const json& c = j["capacity"];
   EXPECT_TRUE(Near(c["bits"], 6, kClosedForm));
-  // Paper's Theorem 4 at C = 6 (issue 2's values).
+  // Paper's Theorem 4 at C = 6 (the public reference values).
   EXPECT_TRUE(Near(c["paper_critical_p"], 0.0780340831305, kQuotedDigits));
   EXPECT_TRUE(Near(c["paper_variance"], 3.32531282347, kQuotedDigits));
   EXPECT_TRUE(Near(c["paper_floor_bits"], 1.97708035929, kQuotedDigits));
@@ -139,7 +139,7 @@ TEST_F(CliAnalyze, Pendulum2x2ReferenceValues) {
   ASSERT_TRUE(j.is_object());
   EXPECT_EQ(j["name"], "pendulum-2x2");
   EXPECT_EQ(j["gain"]["source"], "lqr");
-  // All values below: issue 2's list of public reference values (independent computation).
+  // All values below: the list of public reference values (independent computation).
   EXPECT_TRUE(NearMatrix(j["gain"]["L"], {{0.669990468761, 1.497029855453}}, kQuotedDigits));
   EXPECT_TRUE(Near(j["norms"]["A_spectral_norm"], 1.756487401454, kQuotedDigits));
   EXPECT_TRUE(Near(j["norms"]["closed_loop_spectral_norm"], 1.741887705921, kQuotedDigits));
@@ -449,7 +449,7 @@ TEST_F(CliCommandLine, MalformedNumberAndMissingValueExitTwo) {
 
 // ---- lyapunov -----------------------------------------------------------------------------
 
-/// Issue 2's reference P for pendulum-2x2.json at its p = 0.1.
+/// The public reference P for pendulum-2x2.json at its p = 0.1.
 const std::vector<std::vector<double>> kPendulumCovariance = {{6.560706454383, -2.898464256984},
                                                               {-2.898464256984, 3.069603376833}};
 
@@ -490,7 +490,7 @@ INSTANTIATE_TEST_SUITE_P(CliMethods, CliLyapunov,
 class CliLyapunovUnstable : public CliFixture {};
 
 TEST_F(CliLyapunovUnstable, AboveCriticalPHasNoCovariance) {
-  // p = 0.5 > p* = 0.413218139362 (issue 2): not mean-square stable, which is an answer
+  // p = 0.5 > p* = 0.413218139362: not mean-square stable, which is an answer
   // (exit 0), not an error.
   const json j = RunJson({"lyapunov", kPendulum, "--json", "--p", "0.5"});
   EXPECT_TRUE(j["P"].is_null());
@@ -527,7 +527,7 @@ TEST_F(CliBench, SmallRunReportsEveryMethod) {
 }
 
 TEST_F(CliBench, SameSeedSameProblem) {
-  // Seeded (STYLE.md 11): the problem, hence p = p*/2, replays exactly from the seed.
+  // Seeded: the problem, hence p = p*/2, replays exactly from the seed.
   const json a = RunJson({"bench", "lyapunov", "--n", "5", "--repeat", "1", "--seed", "3", "--json"});
   const json b = RunJson({"bench", "lyapunov", "--n", "5", "--repeat", "1", "--seed", "3", "--json"});
   ASSERT_TRUE(a.contains("p") && b.contains("p"));

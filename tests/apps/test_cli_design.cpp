@@ -1,9 +1,9 @@
-// End-to-end tests of `covop design` (issue 5): every objective run as a user would run
+// End-to-end tests of `covop design`: every objective run as a user would run
 // it (apps/cli_runner.hpp), with the designed gain re-checked here, independently of
-// covop's libraries, by dense Kronecker computations on the 2x2 plants (STYLE.md 7).
-// Reference numbers carry their provenance next to them (STYLE.md 10): a closed form
+// covop's libraries, by dense Kronecker computations on the 2x2 plants.
+// Reference numbers carry their provenance next to them: a closed form
 // (B^+ A, Elia's single-input limit 1/prod|lambda_u|^2, the scalar loop's
-// (1 - c^2)/(alpha^2 - c^2)), or issue 2's and issue 5's public reference values.
+// (1 - c^2)/(alpha^2 - c^2)), or the and the public reference values.
 // Every run's stdout is checked for NaN by the runner.
 #include <gtest/gtest.h>
 
@@ -47,7 +47,7 @@ using cli_test::ReadFile;
 using cli_test::RunResult;
 
 constexpr double kEps = std::numeric_limits<double>::epsilon();
-/// Reference values quoted with 12 significant digits (issues 2 and 5): the quote's
+/// Reference values quoted with 12 significant digits (the public reference values): the quote's
 /// rounding is <= 5e-13 relative; 5e-12 leaves headroom for the solvers' last digits.
 constexpr double kQuoted12Digits = 5e-12;
 /// Closed forms evaluated in double here vs the CLI's small dense computations (a pseudo-
@@ -56,20 +56,20 @@ constexpr double kClosedForm = 64 * kEps;
 /// The same library computation on the same gain, once inside `design` and once inside
 /// `analyze` after the gain's round trip through JSON (17 significant digits: exact).
 constexpr double kSameComputation = 64 * kEps;
-/// Issue 5: the max-loss-tolerance optimiser reaches Elia's limit to 1e-6 in p* (p*(L)
+/// The max-loss-tolerance optimiser reaches Elia's limit to 1e-6 in p* (p*(L)
 /// is not smooth at the optimum for a vector plant, so the optimiser stops a little short).
 constexpr double kEliaLimitReached = 1e-6;
-/// Issue 5: on the scalar loop p* is reached to 1e-9 ...
+/// On the scalar loop p* is reached to 1e-9 ...
 constexpr double kScalarOptimum = 1e-9;
 /// ... and the gain to 1e-6 (p*(l) is flat at its maximum: an error e in l costs only
 /// ~e^2 (alpha^2 - 1)/alpha^4 in p*).
 constexpr double kDeadbeatGain = 1e-6;
-/// Issue 5: the constraint p*(L) >= p_required holds up to the optimiser's 1e-9 slack.
+/// The constraint p*(L) >= p_required holds up to the optimiser's 1e-9 slack.
 constexpr double kConstraintSlackP = 1e-9;
 /// A point just below p_required, far outside kConstraintSlackP: rho < 1 there even when
 /// the constraint is active at the optimum.
 constexpr double kBelowRequired = 1e-6;
-/// Issue 5: ||A - BL||_2 <= 1 - delta holds up to SLSQP's 1e-8 constraint slack.
+/// ||A - BL||_2 <= 1 - delta holds up to SLSQP's 1e-8 constraint slack.
 constexpr double kConstraintSlackNorm = 1e-8;
 /// The LQ cost from covop's coupled Lyapunov solve vs the dense Kronecker solve here: both
 /// backward stable, the systems are well conditioned at these losses; 1e-9 is generous.
@@ -85,9 +85,9 @@ constexpr double kRhoAtCritical = 1e-10;
 constexpr double kPendulumElia = 1 / ((1.2 * 1.1) * (1.2 * 1.1));  // = 0.573921028466483
 /// 1/rho(A)^2 = 1/1.2^2: the bound for any number of inputs.
 constexpr double kPendulumUpperBound = 1 / (1.2 * 1.2);
-/// p* of the spec's LQR gain (Q = I, R = 1), issue 2's reference value (test_cli.cpp).
+/// p* of the spec's LQR gain (Q = I, R = 1), the public reference value (test_cli.cpp).
 constexpr double kPendulumLqrCriticalP = 0.413218139362;
-/// The plain DARE gain (Q = I, R = 1), issue 2's reference value (test_dare.cpp, test_cli.cpp).
+/// The plain DARE gain (Q = I, R = 1), the public reference value (test_dare.cpp, test_cli.cpp).
 const std::vector<std::vector<double>> kPendulumDareGain = {{0.669990468761, 1.497029855453}};
 
 // The paper's scalar loop (examples/paper-bernoulli-scalar.json): alpha = 3.3, b = 1, l = 2.9.
@@ -259,7 +259,7 @@ TEST_F(DesignCli, MaxLossTolerancePendulumReachesEliasLimit) {
   EXPECT_EQ(j["objective"], "max-loss-tolerance");
   EXPECT_EQ(j["found"], true);
   ASSERT_TRUE(FiniteGain(j["gain"]["L"], 1, 2));
-  // Elia (2005), one input: sup p* = 1/(1.2 * 1.1)^2 = 0.573921028466; issue 5: reached to 1e-6.
+  // Elia (2005), one input: sup p* = 1/(1.2 * 1.1)^2 = 0.573921028466; the design must reach it to 1e-6.
   EXPECT_TRUE(Near(j["critical_p_exact"], kPendulumElia, kEliaLimitReached));
   ASSERT_TRUE(j["critical_p_exact"].is_number());
   EXPECT_LE(j["critical_p_exact"].get<double>(), kPendulumElia + kClosedForm) << "above the supremum";
@@ -271,7 +271,7 @@ TEST_F(DesignCli, MaxLossTolerancePendulumReachesEliasLimit) {
 
   ExpectConvergedSummary(j);
   EXPECT_GE(j["summary"]["starts_tried"].get<int>(), 3);
-  // The "spec gain" start is the spec's LQR gain: p* = 0.413218139362 (issue 2's reference,
+  // The "spec gain" start is the spec's LQR gain: p* = 0.413218139362 (the public reference,
   // also in test_cli.cpp's Pendulum2x2ReferenceValues).
   const json spec_start = StartNamed(j, "spec gain");
   ASSERT_TRUE(spec_start.is_object()) << j["summary"].dump(2);
@@ -322,7 +322,7 @@ TEST_F(DesignCli, MaxLossToleranceScalarIsDeadbeat) {
   // The deadbeat gain l = alpha / b = 3.3.
   EXPECT_TRUE(NearMatrix(j["gain"]["L"], {{kAlpha}}, kDeadbeatGain));
   ExpectConvergedSummary(j);
-  // The spec's l = 2.9 (c = 0.4): (1 - 0.16)/(10.89 - 0.16) = 0.0782851817335 (issue 2).
+  // The spec's l = 2.9 (c = 0.4): (1 - 0.16)/(10.89 - 0.16) = 0.0782851817335.
   const json spec_start = StartNamed(j, "spec gain");
   ASSERT_TRUE(spec_start.is_object()) << j["summary"].dump(2);
   const double c2 = kSpecClosedLoop * kSpecClosedLoop;
@@ -384,9 +384,9 @@ TEST_F(DesignCli, LqrWithoutLossesIsThePlainDareGain) {
   const json j = RunJson({"design", kPendulum, "--objective", "lqr", "--p", "0", "--json"});
   ExpectProvenance(j, kPendulum);
   EXPECT_EQ(j["loss"]["p"], 0.0);
-  // The DARE gain with Q = I, R = 1: issue 2's reference (test_dare.cpp, test_cli.cpp).
+  // The DARE gain with Q = I, R = 1: the public reference (test_dare.cpp, test_cli.cpp).
   EXPECT_TRUE(NearMatrix(j["gain"]["L"], kPendulumDareGain, kQuoted12Digits));
-  // ... whose p* is issue 2's 0.413218139362.
+  // ... whose p* is the public 0.413218139362.
   EXPECT_TRUE(Near(j["critical_p_exact"], kPendulumLqrCriticalP, kQuoted12Digits));
   // At p = 0 the cost is tr(S W) for the DARE's S: the dense evaluation at p = 0.
   EXPECT_TRUE(Near(j["lq_cost"], DenseCost(kPendulumA, kPendulumB, kI2, kR1, kI2, ToMatrix(kPendulumDareGain), 0.0),
@@ -427,7 +427,7 @@ TEST_F(DesignCli, MinCostAtLossMeetsTheRequiredTolerance) {
   EXPECT_EQ(j["found"], true);
   ASSERT_TRUE(FiniteGain(j["gain"]["L"], 1, 2));
   ASSERT_TRUE(j["critical_p_exact"].is_number());
-  // The constraint p*(L) >= p_required = 0.5 (issue 5: up to 1e-9).
+  // The constraint p*(L) >= p_required = 0.5 (met to 1e-9).
   EXPECT_GE(j["critical_p_exact"].get<double>(), 0.5 - kConstraintSlackP);
   // A constrained minimum costs at least the unconstrained one (the lqr objective's).
   ASSERT_TRUE(j["lq_cost"].is_number());
@@ -494,7 +494,7 @@ TEST_F(DesignCli, NormConstrainedLqrFeasiblePlantRespectsTheBound) {
   EXPECT_EQ(j["found"], true);
   ASSERT_TRUE(FiniteGain(j["gain"]["L"], 1, 2));
   ASSERT_TRUE(j["closed_loop_spectral_norm"].is_number());
-  // ||A - BL||_2 <= 1 - delta = 0.55 (issue 5: up to 1e-8).
+  // ||A - BL||_2 <= 1 - delta = 0.55 (met to 1e-8).
   EXPECT_LE(j["closed_loop_spectral_norm"].get<double>(), 0.55 + kConstraintSlackNorm);
   ExpectConvergedSummary(j);
   // Independent: the SVD of the printed gain's closed loop, and its cost at p = 0.1.
@@ -625,7 +625,7 @@ TEST_P(DesignCliBadInput, ExitsTwoNamingTheFlagAndWritesNothing) {
 INSTANTIATE_TEST_SUITE_P(DesignCliCases, DesignCliBadInput, testing::ValuesIn(DesignBadInputs()),
                          [](const testing::TestParamInfo<DesignBadInput>& info) { return info.param.name; });
 
-// ---- Regressions (issue 5): four defects found while these tests were written ----------
+// ---- Regressions: four defects found while these tests were written ----------
 //
 // Each test below documents a defect the first version of covop design had (now fixed):
 // what was wrong and what covop must do.

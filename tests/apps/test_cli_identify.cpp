@@ -1,4 +1,4 @@
-// End-to-end tests of `covop identify` (issue 5): logs written by `covop simulate --log`
+// End-to-end tests of `covop identify`: logs written by `covop simulate --log`
 // from the example specs are identified back, within the standard errors the command
 // reports, and the spec it writes is accepted by `covop analyze`. Bad input exits 2 and
 // writes nothing.

@@ -1,7 +1,7 @@
-// End-to-end tests of issue 3's commands: the Markov part of `covop analyze`,
+// End-to-end tests of the commands: the Markov part of `covop analyze`,
 // `covop region`, `covop curves` and `covop bench region`, run as a user would run them
-// (apps/cli_runner.hpp). Reference numbers carry their provenance (STYLE.md 10): issue 3's
-// "What must hold" list, a closed form, or a dense Kronecker computation done here,
+// (apps/cli_runner.hpp). Reference numbers carry their provenance: published
+// reference values, a closed form, or a dense Kronecker computation done here,
 // independent of covop's libraries. Every plot file is checked to exist, to be a valid
 // PNG/SVG, and its data file to match the numbers.
 #include <gtest/gtest.h>
@@ -41,7 +41,7 @@ using cli_test::ReadFile;
 using cli_test::RunResult;
 
 constexpr double kEps = std::numeric_limits<double>::epsilon();
-/// Issue 3 quotes its reference values with 12 significant digits (rounding <= 5e-13
+/// The public reference values are quoted with 12 significant digits (rounding <= 5e-13
 /// relative); 5e-12 leaves headroom for the solvers' last digits.
 constexpr double kQuoted12Digits = 5e-12;
 /// Closed forms evaluated in double here vs the CLI's dense solves of 1x1/2x2 systems.
@@ -52,9 +52,9 @@ constexpr double kCsvDigits = 1e-14;
 /// The brief's bar for the CLI's covariance vs the dense Kronecker solve done here: both
 /// are backward-stable solves of a well-conditioned system (rho <= 0.86), 1e-9 is generous.
 constexpr double kKronecker = 1e-9;
-/// Issue 3: region boundary points satisfy |rho - 1| <= 1e-9.
+/// Region boundary points satisfy |rho - 1| <= 1e-9.
 constexpr double kBoundaryRho = 1e-9;
-/// Issue 3: the boundary is traced to 1e-10 in p.
+/// The boundary is traced to 1e-10 in p.
 constexpr double kBoundaryP = 1e-10;
 /// Eigenvalue of the 2n^2 x 2n^2 Kronecker matrix (n <= 3) by Eigen's dense nonsymmetric
 /// solver vs the CLI's: the Perron root is simple, ~1e2 eps relative each.
@@ -151,7 +151,7 @@ bool GnuplotOnPath() {
 }
 
 /// Checks NAME.png and NAME.svg in `dir`, or, where gnuplot is missing, that NAME.gp was
-/// written and the report says how to render it (issue 3); returns false in that case.
+/// written and the report says how to render it; returns false in that case.
 bool CheckPlots(const fs::path& dir, const std::vector<std::string>& names, const std::string& report) {
   if (!GnuplotOnPath()) {
     for (const auto& name : names) EXPECT_TRUE(fs::is_regular_file(dir / (name + ".gp"))) << name;
@@ -187,7 +187,7 @@ Eigen::MatrixXd Kron(const Eigen::MatrixXd& X, const Eigen::MatrixXd& Y) {
   return K;
 }
 
-/// The Markov jump second moments by brute force (DESIGN.md 2.2), independent of covop:
+/// The Markov jump second moments by brute force (docs/theory.md §2.2), independent of covop:
 /// vec Q_j = sum_i T_ij (F_i (x) F_i) vec Q_i + pi_j vec W with T = [[1-p, p], [q, 1-q]],
 /// F_ON = A - BL, F_OFF = A, pi = (q, p) / (p + q); one dense 2n^2 x 2n^2 solve.
 struct KroneckerMarkov {
@@ -250,7 +250,7 @@ class CliMarkov : public CliFixture {
 
 TEST_F(CliMarkov, IidChainAgreesWithThePaper) {
   // paper-markov-scalar.json: p = 0.05, q = 0.95, p + q = 1 (i.i.d.): rho = 0.05 * 3.3^2 +
-  // 0.95 * 0.4^2 = 0.6965 (issue 3), steady E x^2 = W / (1 - rho) with W = 1.
+  // 0.95 * 0.4^2 = 0.6965, steady E x^2 = W / (1 - rho) with W = 1.
   const json j = RunJson({"analyze", Example("paper-markov-scalar.json"), "--json"});
   const json& m = j["markov"];
   ASSERT_TRUE(m.is_object()) << j.dump();
@@ -273,7 +273,7 @@ TEST_F(CliMarkov, IidChainAgreesWithThePaper) {
 }
 
 TEST_F(CliMarkov, BurstyLossesPaperSaysStableExactSaysUnstable) {
-  // paper-markov-scalar-bursty.json: p = 0.05, q = 0.9 (issue 3): exact rho =
+  // paper-markov-scalar-bursty.json: p = 0.05, q = 0.9: exact rho =
   // 1.16630239098, unstable; p/q = 0.0556 < 0.84/9.89 = 0.0849: the paper says stable.
   const std::string spec = Example("paper-markov-scalar-bursty.json");
   const json j = RunJson({"analyze", spec, "--json"});
@@ -293,7 +293,7 @@ TEST_F(CliMarkov, BurstyLossesPaperSaysStableExactSaysUnstable) {
 }
 
 TEST_F(CliMarkov, OverridesPaperSaysUnstableExactSaysStable) {
-  // Issue 3: the same plant at (p, q) = (0.5, 1.0): exact rho = 0.974237657130 (stable),
+  // The same plant at (p, q) = (0.5, 1.0): exact rho = 0.974237657130 (stable),
   // steady E x^2 = 95.4234972678 with W = 1; p/q = 0.5 > 0.0849: the paper says unstable.
   const std::string spec = Example("paper-markov-scalar-bursty.json");
   const json j = RunJson({"analyze", spec, "--p", "0.5", "--q", "1", "--json"});
@@ -314,7 +314,7 @@ TEST_F(CliMarkov, OverridesPaperSaysUnstableExactSaysStable) {
 }
 
 TEST_F(CliMarkov, PendulumAsMarkovMatchesDenseKronecker) {
-  // Issue 3: pendulum-2x2.json as Markov with p = 0.1, q = 0.6: exact rho = 0.857187724620.
+  // Pendulum-2x2.json as Markov with p = 0.1, q = 0.6: exact rho = 0.857187724620.
   const std::string spec = PendulumAsMarkov(0.1, 0.6);
   const json j = RunJson({"analyze", spec, "--json"});
   const json& m = j["markov"];
@@ -323,7 +323,7 @@ TEST_F(CliMarkov, PendulumAsMarkovMatchesDenseKronecker) {
   EXPECT_EQ(m["mean_square_stable"], true);
   ExpectMatchesKronecker(j, json::parse(ReadFile(spec))["plant"]);
   ExpectModesSumToTotal(m);
-  // ||A - BL||_2 = 1.741887705921 >= 1 (issue 2): the paper certifies nothing.
+  // ||A - BL||_2 = 1.741887705921 >= 1: the paper certifies nothing.
   EXPECT_EQ(m["paper_test_applies"], false);
   EXPECT_TRUE(m["paper_ratio_bound"].is_null());
   EXPECT_EQ(m["paper_mean_square_stable"], false);
@@ -381,7 +381,7 @@ TEST_F(CliRegion, BurstyMarkovGridFiles) {
     ++counts[exact && paper ? 0 : (!exact && !paper ? 1 : (paper ? 2 : 3))];
     if (std::abs(p - 0.05) < kLookup && std::abs(q - 0.9) < kLookup) {
       found_reference = true;
-      // Issue 3: exact rho = 1.16630239098 (unstable), the paper says stable.
+      // Exact rho = 1.16630239098 (unstable), the paper says stable.
       EXPECT_TRUE(NearValue(rho, 1.16630239098, kQuoted12Digits));
       EXPECT_EQ(row[3], "0");
       EXPECT_EQ(row[4], "1");
@@ -648,7 +648,7 @@ TEST_F(CliRegion, BernoulliScalarIntervalsAndCapacity) {
   ASSERT_EQ(r.exit_code, 0) << r.command << "\n" << r.err;
   const json doc = json::parse(ReadFile(dir / "region.json"));
   EXPECT_EQ(doc["model"], "bernoulli");
-  // Issue 2: p* = (1 - c^2) / (alpha^2 - c^2) = 0.078285181733458, and Theorem 7 gives the
+  // P* = (1 - c^2) / (alpha^2 - c^2) = 0.078285181733458, and Theorem 7 gives the
   // same for a scalar plant; at C = 6: Theorem 4 0.0780340831305, data-rate 0.0916055885753.
   EXPECT_TRUE(Near(doc["exact"]["critical_p"], 0.078285181733458, kQuoted12Digits));
   EXPECT_TRUE(Near(doc["exact"]["critical_p"], (1 - kClosed2) / (kAlpha2 - kClosed2), kClosedForm));
@@ -679,7 +679,7 @@ TEST_F(CliRegion, BernoulliScalarIntervalsAndCapacity) {
     EXPECT_EQ(row[3], p < 0.078285181733458 ? "1" : "0") << "p = " << p;
     if (std::abs(p - 0.05) < kLookup) {
       found = true;
-      // 0.05 * 10.89 + 0.95 * 0.16 = 0.6965 (issue 2).
+      // 0.05 * 10.89 + 0.95 * 0.16 = 0.6965.
       EXPECT_TRUE(NearValue(rho, 0.6965, kCsvDigits));
     }
   }
@@ -858,7 +858,7 @@ TEST_F(CliCurves, DefaultsReproduceThePaperFigures) {
         EXPECT_GT(*v, 0.0);
         EXPECT_LE(*v, 1.0);
       }
-    // Invariants (STYLE.md 7): the data-rate theorem is exact for any coder, so the
+    // Invariants: the data-rate theorem is exact for any coder, so the
     // paper's Theorem 4 coder admits no more; the best gain is optimal in the same model.
     if (p_paper && p_rate) {
       EXPECT_LE(*p_paper, *p_rate * (1 + kCsvDigits)) << alpha << ", C = " << C;
@@ -869,7 +869,7 @@ TEST_F(CliCurves, DefaultsReproduceThePaperFigures) {
     }
     if (alpha == 3.3 && std::abs(C - 6.0) < kLookup) {
       found_reference = true;
-      // Issue 2's values at C = 6: Theorem 4 and the data-rate theorem.
+      // The public reference values at C = 6: Theorem 4 and the data-rate theorem.
       ASSERT_TRUE(p_paper && p_rate && p_best && pq);
       EXPECT_TRUE(NearValue(*p_paper, 0.0780340831305, kQuoted12Digits));
       EXPECT_TRUE(NearValue(*p_rate, 0.0916055885753, kQuoted12Digits));

@@ -1,4 +1,4 @@
-// End-to-end tests of `covop simulate` (issue 4's "What must hold", through the CLI).
+// End-to-end tests of `covop simulate` (its published reference values, through the CLI).
 #include <gtest/gtest.h>
 
 #include <sstream>
@@ -15,7 +15,7 @@ using cli_test::Example;
 using cli_test::ReadFile;
 using cli_test::RunResult;
 
-/// Theorem 4 part 2's variance for paper-bernoulli-scalar.json (issue 2's reference).
+/// Theorem 4 part 2's variance for paper-bernoulli-scalar.json (the public reference value).
 constexpr double kPaperModelVariance = 3.32531282347;
 
 bool HasWarning(const json& doc, const std::string& needle) {
@@ -27,7 +27,7 @@ bool HasWarning(const json& doc, const std::string& needle) {
 class CliSimulate : public CliFixture {};
 
 TEST_F(CliSimulate, ImportanceWithinOnePercentOfThePaperModel) {
-  // Issue 4: importance, 1e5 switch sequences, k = 500: within 1% of 3.32531282347.
+  // Importance, 1e5 switch sequences, k = 500: within 1% of 3.32531282347.
   const json doc = RunJson({"simulate", Example("paper-bernoulli-scalar.json"), "--estimator", "importance",
                             "--trajectories", "100000", "--steps", "500", "--threads", "2", "--json", "--out",
                             (work_ / "out").string()});
@@ -35,7 +35,7 @@ TEST_F(CliSimulate, ImportanceWithinOnePercentOfThePaperModel) {
   EXPECT_EQ(doc["theory"], "paper model");
   EXPECT_NEAR(doc["final"]["mean"].get<double>(), kPaperModelVariance, 0.01 * kPaperModelVariance);
   EXPECT_NEAR(doc["theory_final"].get<double>(), kPaperModelVariance, 1e-9);
-  // The interval is honest and narrow (issue 4: a standard error near 0.25%).
+  // The interval is honest and narrow (a standard error near 0.25%).
   const double half_width = 0.5 * (doc["final"]["ci_high"].get<double>() - doc["final"]["ci_low"].get<double>());
   EXPECT_LT(half_width / kPaperModelVariance, 1.96 * 0.005);
   EXPECT_LE(doc["final"]["ci_low"].get<double>(), kPaperModelVariance);
@@ -54,7 +54,7 @@ TEST_F(CliSimulate, PlainAndConditionalCarryTheHeavyTailWarning) {
 }
 
 TEST_F(CliSimulate, BurstyMarkovImportanceFindsTheExactMoment) {
-  // Issue 4: paper-markov-scalar-bursty.json: importance reproduces the exact E x^2 at
+  // Paper-markov-scalar-bursty.json: importance reproduces the exact E x^2 at
   // k = 100 within 5%; plain with the same budget is flagged.
   const json imp = RunJson({"simulate", Example("paper-markov-scalar-bursty.json"), "--estimator", "importance",
                             "--trajectories", "20000", "--steps", "100", "--json", "--out", (work_ / "i").string()});
@@ -67,7 +67,7 @@ TEST_F(CliSimulate, BurstyMarkovImportanceFindsTheExactMoment) {
 }
 
 TEST_F(CliSimulate, EnumerateEqualsTheExactRecursion) {
-  // Issue 4: enumerate at k = 16 equals the exact recursion to 1e-12 relative.
+  // Enumerate at k = 16 equals the exact recursion to 1e-12 relative.
   const json doc = RunJson({"simulate", Example("paper-bernoulli-scalar.json"), "--estimator", "enumerate",
                             "--steps", "16", "--json", "--out", (work_ / "e").string()});
   for (const auto& row : doc["moments"])
@@ -110,7 +110,7 @@ TEST_F(CliSimulate, AlmostSureButNotMeanSquareStable) {
                             "2000", "--steps", "1000", "--threads", "2", "--json", "--out", (work_ / "t").string()});
   EXPECT_FALSE(doc["diverged"].get<bool>());
   EXPECT_TRUE(HasWarning(doc, "almost-sure stability"));
-  // Issue 4: at least 98% of the 2000 paths end with |x_1000| < 10, i.e. the 98% quantile
+  // At least 98% of the 2000 paths end with |x_1000| < 10, i.e. the 98% quantile
   // of x_1000^2 is below 100 (while the theory's E x^2 at k = 1000 is astronomically large).
   EXPECT_LT(doc["final_quantiles"]["q98"].get<double>(), 100.0);
   EXPECT_GT(doc["theory_final"].get<double>(), 1e6);

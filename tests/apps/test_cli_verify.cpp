@@ -1,4 +1,4 @@
-// End-to-end tests of `covop verify` (issue 6): the classification of the paper's
+// End-to-end tests of `covop verify`: the classification of the paper's
 // examples, outputs, determinism over threads and MPI ranks, and bad batches.
 #include "cli_runner.hpp"
 
@@ -9,7 +9,7 @@
 namespace covop::cli_test {
 namespace {
 
-/// The paper's four examples and the two vector examples (issue 6's batch).
+/// The paper's four examples and the two vector examples (examples/batches/paper-examples.json).
 const std::vector<std::string> kSixExamples = {
     "paper-bernoulli-scalar.json", "paper-bernoulli-scalar-trajectory.json", "paper-markov-scalar.json",
     "paper-markov-scalar-bursty.json", "pendulum-2x2.json", "two-input-3x3-markov.json"};

@@ -1,4 +1,4 @@
-// Tests of core/draws: the simulator's counter-based normals and switch uniforms (issue 4).
+// Tests of core/draws: the simulator's counter-based normals and switch uniforms.
 //  * the scalar reference follows the documented contract (Philox4x32-10 words, counter
 //    layout, Box-Muller word use), checked against r123 and libm independently;
 //  * the block kernel is bit-identical to the reference on every instruction-set path this

@@ -1,4 +1,4 @@
-// Tests of core/random: Philox2x64-10 counter-based streams (STYLE.md 11). Bits are
+// Tests of core/random: Philox2x64-10 counter-based streams. Bits are
 // pinned to Random123's published known-answer vectors; uniforms and normals are checked
 // for range and, loosely, for their first two moments.
 #include <gtest/gtest.h>

@@ -46,7 +46,7 @@ namespace {
 
 using testing::kEps;
 
-/// Standard errors allowed between a Monte Carlo mean and its exact value (issue 4):
+/// Standard errors allowed between a Monte Carlo mean and its exact value:
 /// a 5-sigma normal deviation has probability 6e-7 per comparison.
 constexpr double kStandardErrors = 5;
 /// The issue's tolerance on the ideal quantizer's hidden-overflow fraction.
@@ -107,7 +107,7 @@ TEST(Simulator, IdealQuantizerHidesTheGaussianOverflowAndPassesTheModelCheck) {
   config.record_steps = {50, 100, 200, 500};
   const PlainEnsembleResult result = run_plain_ensemble(config);
   // 64 cells of Delta = sqrt(eta) sigma cover +-32 Delta = +-sqrt(2 pi e)/2 sigma; the mass
-  // of N(0, 1) beyond is 2 (1 - Phi(2.0664)) = 0.0388 (issue 4).
+  // of N(0, 1) beyond is 2 (1 - Phi(2.0664)) = 0.0388.
   const double expected = 2 * (1 - normal_cdf(std::sqrt(2 * std::numbers::pi * std::numbers::e) / 2));
   EXPECT_NEAR(expected, 0.0388, 0.0001);
   EXPECT_NEAR(result.overflow_fraction, expected, kOverflowFractionTolerance);
@@ -119,7 +119,7 @@ TEST(Simulator, IdealQuantizerHidesTheGaussianOverflowAndPassesTheModelCheck) {
     EXPECT_LE(check.ci_low, 1.0) << "k = " << check.k << ", mean " << check.mean;
     EXPECT_GE(check.ci_high, 1.0) << "k = " << check.k << ", mean " << check.mean;
   }
-  // kappa ~ 2.4 at this example (DESIGN.md 2.5): the heavy-tail warning is expected.
+  // kappa ~ 2.4 at this example (docs/theory.md §2.5): the heavy-tail warning is expected.
   ASSERT_TRUE(result.tail_index.has_value());
   EXPECT_FALSE(any_nan(result));
 }
@@ -127,7 +127,7 @@ TEST(Simulator, IdealQuantizerHidesTheGaussianOverflowAndPassesTheModelCheck) {
 TEST(Simulator, FiniteSaturatingQuantizerDivergesOnThePaperExampleWithoutNaN) {
   const SimulationConfig config = paper_config(QuantizerKind::kFinite, 500, 500);
   const PlainEnsembleResult result = run_plain_ensemble(config);
-  // DESIGN.md 2.3: 84% of transmitted steps overflow, 99.7% of paths end above 1e3.
+  // docs/theory.md §2.3: 84% of transmitted steps overflow, 99.7% of paths end above 1e3.
   EXPECT_TRUE(result.diverged);
   EXPECT_GT(result.diverged_fraction, 0.9);
   EXPECT_GT(result.overflow_fraction, 0.5);
@@ -309,7 +309,7 @@ TEST(Simulator, VectorPlantMatchesTheExactSecondMoment) {
   config.record_steps = {10, 50};
   config.confidence = 0.999;  // as above
   const PlainEnsembleResult result = run_plain_ensemble(config);
-  // Exact for i.i.d. losses at infinite capacity (DESIGN.md 2.1):
+  // Exact for i.i.d. losses at infinite capacity (docs/theory.md §2.1):
   // P_{k+1} = p A P A^T + (1 - p) G P G^T + W, G = A - BL.
   const double p = 0.1;
   const Matrix G = config.plant.A - config.plant.B * config.L;

@@ -154,7 +154,7 @@ TEST(DareScalar, MatchesClosedForm) {
     EXPECT_NEAR(result.L(0, 0), l, kScalarTolerance * std::abs(l));
     // a - b l = a r / (r + b^2 s), and the DARE gives r + b^2 s = a^2 r + q (r + b^2 s) / s
     // > a^2 r for q > 0: the closed loop keeps a's sign and |a - b l| < 1/|a|
-    // (DESIGN.md 2.3: alpha - b l in (0, 1/alpha) for alpha > 0).
+    // (docs/theory.md §2.3: alpha - b l in (0, 1/alpha) for alpha > 0).
     const double closed_loop = c.a - c.b * result.L(0, 0);
     EXPECT_GT(c.a * closed_loop, 0);
     EXPECT_LT(c.a * closed_loop, 1);

@@ -27,9 +27,9 @@ using covop::testing::make;
 using covop::testing::scalar;
 
 constexpr double kEps = std::numeric_limits<double>::epsilon();
-// Issue 5's bar for max-loss-tolerance on the pendulum.
+// The bar for max-loss-tolerance on the pendulum.
 constexpr double kIssueTolerance = 1e-6;
-// Reference values quoted with 12 significant digits in issue 5.
+// Reference values quoted with 12 significant digits.
 constexpr double kQuoted12Digits = 5e-12;
 // The designed and the re-verified numbers come from the same functions of the same
 // gain, or from two independent backward-stable solves of a 2x2/3x3 problem.
@@ -87,7 +87,7 @@ void expect_reverified(const DesignProblem& problem, const DesignResult& result)
 }
 
 TEST(MinNormGain, PendulumClosedForm) {
-  // L = B^+ A = [0, 1.1]; (I - BB^+)A = [[1.2, 1], [0, 0]], norm sqrt(1.44 + 1) (issue 5).
+  // L = B^+ A = [0, 1.1]; (I - BB^+)A = [[1.2, 1], [0, 0]], norm sqrt(1.44 + 1).
   const MinNormGain g = min_norm_gain(kPendulumA, kPendulumB);
   EXPECT_NEAR(g.L(0, 0), 0.0, 10 * kEps);
   EXPECT_NEAR(g.L(0, 1), 1.1, 10 * kEps);
@@ -129,7 +129,7 @@ TEST(CriticalPGradient, MatchesFiniteDifferences) {
   const Matrix L0 = dlqr(kPendulumA, kPendulumB, I(2), I(1)).L;
   const auto cg = critical_p_with_gradient(kPendulumA, kPendulumB, L0);
   ASSERT_EQ(cg.gradient.size(), 2);
-  EXPECT_NEAR(cg.critical_p, 0.413218139362, kQuoted12Digits);  // issue 2/5 reference: LQR gain's p*
+  EXPECT_NEAR(cg.critical_p, 0.413218139362, kQuoted12Digits);  // the public reference: the LQR gain's p*
   const ScalarFunction p_star = [](const Vector& x, Vector*) {
     return lyapunov::critical_loss_probability(kPendulumA, kPendulumA - kPendulumB * Matrix(x.transpose())).critical_p;
   };
@@ -192,7 +192,7 @@ TEST(SpectralNormGradient, MatchesFiniteDifferences) {
 }
 
 TEST(MaxLossTolerance, PendulumReachesEliaLimit) {
-  // Issue 5: p* within 1e-6 of 1/(1.2 * 1.1)^2 = 0.573921028466, at a finite gain, against
+  // P* within 1e-6 of 1/(1.2 * 1.1)^2 = 0.573921028466, at a finite gain, against
   // the LQR gain's 0.413218139362. The gain that gets there is nearly marginal (rho(A - BL)
   // ~ 0.99), so the usable-gain constraints are relaxed here (margin 0, no cost bound to
   // speak of); the defaults are tested below.

@@ -1,4 +1,4 @@
-// Tests for design::identify, read_log_csv and identified_spec (issue 5): the Ceres fit
+// Tests for design::identify, read_log_csv and identified_spec: the Ceres fit
 // against an independent closed-form QR solve, recovery of a known plant and loss chain
 // from synthetic logs within their standard errors, the calibration of those errors, the
 // robust loss against outliers, and one test per documented throw.

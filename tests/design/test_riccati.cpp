@@ -33,7 +33,7 @@ constexpr double kAgreement = 1e-10;
 constexpr double kFiniteDifference = 1e-6;
 
 // Pendulum example (examples/pendulum-2x2.json): one input, unstable eigenvalues 1.2 and
-// 1.1, so p_c = 1/(1.2 * 1.1)^2 (Elia 2005; DESIGN.md 2.6).
+// 1.1, so p_c = 1/(1.2 * 1.1)^2 (Elia 2005; docs/theory.md §2.6).
 const Matrix kPendulumA = make(2, 2, {1.2, 1.0, 0.0, 1.1});
 const Matrix kPendulumB = make(2, 1, {0.0, 1.0});
 const double kPendulumCritical = 1 / ((1.2 * 1.1) * (1.2 * 1.1));

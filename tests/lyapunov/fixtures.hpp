@@ -10,7 +10,7 @@ struct PaperScalar {
   Matrix G = Matrix::Constant(1, 1, 0.4);
 };
 
-/// pendulum-2x2.json with the LQR gain (Q = I, R = 1) quoted to 12 digits in issue 2:
+/// pendulum-2x2.json with the LQR gain (Q = I, R = 1) quoted to 12 digits:
 /// L = [0.669990468761, 1.497029855453].
 struct Pendulum {
   Matrix A{{1.2, 1.0}, {0.0, 1.1}};

@@ -1,5 +1,5 @@
 // Generalized Lyapunov solvers: reference values, closed forms, agreement of all
-// backends (STYLE.md 9), residual/symmetry/PSD invariants, and failure statuses.
+// backends, residual/symmetry/PSD invariants, and failure statuses.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -25,7 +25,7 @@ constexpr GeneralizedMethod kAllMethods[] = {GeneralizedMethod::kKronecker,
                                              GeneralizedMethod::kSplitting,
                                              GeneralizedMethod::kKrylov};
 
-/// verify_* helper (STYLE.md 7): residual scaled by ||P||, symmetry, PSD.
+/// verify_* helper: residual scaled by ||P||, symmetry, PSD.
 void verify_generalized_solution(const BernoulliOperator& op, const Matrix& W,
                                  const GeneralizedSolution& sol, double tolerance) {
   ASSERT_TRUE(sol.summary.converged()) << sol.summary.brief();
@@ -56,7 +56,7 @@ TEST_P(AllMethods, PaperScalarSteadyState) {
 }
 
 TEST_P(AllMethods, PendulumReferenceCovariance) {
-  // Issue 2's reference value for pendulum-2x2.json at p = 0.1, W = I.
+  // The public reference value for pendulum-2x2.json at p = 0.1, W = I.
   const covop::testing::Pendulum loop;
   const BernoulliOperator op(loop.A, loop.G, 0.1);
   const Matrix W = Matrix::Identity(2, 2);
@@ -104,7 +104,7 @@ INSTANTIATE_TEST_SUITE_P(Generalized, AllMethods, ::testing::ValuesIn(kAllMethod
                          [](const auto& info) { return std::string(to_string(info.param)); });
 
 TEST(GeneralizedSolver, KrylovNeedsFewIterationsWhereSplittingNeedsMany) {
-  // DESIGN.md 2.1 / issue 2: at p*/2 GMRES needs far fewer iterations than the
+  // docs/theory.md §2.1: at p*/2 GMRES needs far fewer iterations than the
   // splitting's sweeps. Seeded n = 20 system as in `covop bench lyapunov`.
   std::mt19937_64 rng(1);
   const int n = 20;
@@ -122,7 +122,7 @@ TEST(GeneralizedSolver, KrylovNeedsFewIterationsWhereSplittingNeedsMany) {
 }
 
 TEST(GeneralizedSolver, FixedPointConvergesIffStable) {
-  // Property (issue 2): rho < 1 <=> the fixed-point (splitting) iteration converges.
+  // Property: rho < 1 <=> the fixed-point (splitting) iteration converges.
   std::mt19937_64 rng(99);
   for (int trial = 0; trial < 12; ++trial) {
     const int n = 2 + trial % 4;

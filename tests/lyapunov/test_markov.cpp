@@ -1,4 +1,4 @@
-// Markov-jump analysis: issue 3's reference values, the scalar closed form against the
+// Markov-jump analysis: the public reference values, the scalar closed form against the
 // matrix route, the dense Kronecker cross-check, and the paper's (approximate) tests.
 #include <gtest/gtest.h>
 
@@ -42,7 +42,7 @@ TEST(Markov, IidChainMatchesBernoulli) {
 }
 
 TEST(Markov, BurstyLossesBreakThePaperTest) {
-  // paper-markov-scalar-bursty.json (issue 3): exact rho = 1.16630239098 (unstable), while
+  // paper-markov-scalar-bursty.json: exact rho = 1.16630239098 (unstable), while
   // p/q = 0.0556 < (1 - 0.16) / (10.89 - 1) = 0.0849 makes the paper say stable.
   const covop::testing::PaperScalar loop;
   EXPECT_NEAR(spectral_radius(MarkovOperator(loop.A, loop.G, 0.05, 0.9)).value, 1.16630239098, 1e-10);
@@ -53,7 +53,7 @@ TEST(Markov, BurstyLossesBreakThePaperTest) {
 }
 
 TEST(Markov, PaperSaysUnstableWhereTheLoopIsStable) {
-  // Issue 3: (p, q) = (0.5, 1.0): exact rho = 0.974237657130, steady E x^2 = 95.4234972678.
+  // (p, q) = (0.5, 1.0): exact rho = 0.974237657130, steady E x^2 = 95.4234972678.
   const covop::testing::PaperScalar loop;
   const MarkovOperator op(loop.A, loop.G, 0.5, 1.0);
   EXPECT_NEAR(spectral_radius(op).value, 0.974237657130, 1e-11);
@@ -80,7 +80,7 @@ TEST(Markov, ScalarClosedFormMatchesMatrixRoute) {
 }
 
 TEST(Markov, LongOffBurstsAreUnstableWhateverP) {
-  // DESIGN.md 2.2: (1-q) alpha^2 >= 1 for q <= 1 - 1/alpha^2 ~ 0.9082: unstable for all p > 0.
+  // docs/theory.md §2.2: (1-q) alpha^2 >= 1 for q <= 1 - 1/alpha^2 ~ 0.9082: unstable for all p > 0.
   const covop::testing::PaperScalar loop;
   for (double q = 0.01; q <= 1.0 - 1.0 / 10.89; q += 0.01)
     for (double p = 0.01; p <= 1.0; p += 0.07)
@@ -88,7 +88,7 @@ TEST(Markov, LongOffBurstsAreUnstableWhateverP) {
 }
 
 TEST(Markov, PendulumReference) {
-  // Issue 3: pendulum-2x2.json as Markov with p = 0.1, q = 0.6: exact rho = 0.857187724620.
+  // Pendulum-2x2.json as Markov with p = 0.1, q = 0.6: exact rho = 0.857187724620.
   const covop::testing::Pendulum loop;
   EXPECT_NEAR(spectral_radius(MarkovOperator(loop.A, loop.G, 0.1, 0.6)).value, 0.857187724620, 1e-10);
 }
@@ -152,7 +152,7 @@ TEST(MarkovPaper, Theorem13FiniteCapacity) {
 }
 
 TEST(MarkovPaper, Theorem13Floors) {
-  // The proof's floor equals Theorem 4's, 1.97708035929 bits at alpha = 3.3 (issue 2);
+  // The proof's floor equals Theorem 4's, 1.97708035929 bits at alpha = 3.3;
   // the printed (1/2) log2(alpha^2 / (6 pi e)) is negative there: -1.0607... bits.
   EXPECT_NEAR(paper::theorem13_floor_bits(3.3), 1.97708035929, kQuoted12Digits);
   EXPECT_NEAR(paper::theorem13_floor_bits_as_printed(3.3), 0.5 * std::log2(10.89 / (6 * M_PI * M_E)),

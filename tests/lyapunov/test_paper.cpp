@@ -1,5 +1,5 @@
 // The paper's closed forms and the exact scalar results, against the reference values
-// of issue 2 (paper-bernoulli-scalar.json: alpha = 3.3, b = 1, l = 2.9, C = 6, p = 0.05,
+// of the paper's example (paper-bernoulli-scalar.json: alpha = 3.3, b = 1, l = 2.9, C = 6, p = 0.05,
 // sigma_w^2 = 1, epsilon = 1e-6) and hand-derived closed forms.
 #include <gtest/gtest.h>
 
@@ -75,7 +75,7 @@ TEST(ScalarExact, DataRateAndAlmostSureBounds) {
 }
 
 TEST(ScalarExact, TailIndex) {
-  // kappa solves 0.05 * 3.3^k + 0.95 * 0.4^k = 1; DESIGN.md 2.5 quotes kappa ~ 2.4.
+  // kappa solves 0.05 * 3.3^k + 0.95 * 0.4^k = 1; docs/theory.md §2.5 quotes kappa ~ 2.4.
   const auto kappa = scalar_exact::tail_index(kAlpha, kClosed, kP);
   ASSERT_TRUE(kappa.has_value());
   EXPECT_NEAR(kP * std::pow(kAlpha, *kappa) + (1 - kP) * std::pow(kClosed, *kappa), 1.0, 1e-12);

@@ -37,12 +37,12 @@ constexpr double kAlpha2 = kAlpha * kAlpha;    // 10.89
 constexpr double kClosed2 = kClosed * kClosed;  // 0.16
 /// Theorems 13/16 for the scalar loop: (1 - c^2) / (alpha^2 - 1) = 0.84 / 9.89.
 constexpr double kPaperRatio = 0.84 / 9.89;
-/// DESIGN.md 2.2: every q <= 1 - 1/alpha^2 (~0.9082) is unstable for every p > 0.
+/// docs/theory.md §2.2: every q <= 1 - 1/alpha^2 (~0.9082) is unstable for every p > 0.
 constexpr double kLongBurstQ = 1.0 - 1.0 / kAlpha2;
 
-/// Issue 3: region boundary points satisfy |rho - 1| <= 1e-9.
+/// Region boundary points satisfy |rho - 1| <= 1e-9.
 constexpr double kBoundaryRho = 1e-9;
-/// Issue 3: the boundary is traced "to 1e-10 in p" (bisection stops at 1e-12 width).
+/// The boundary is traced "to 1e-10 in p" (bisection stops at 1e-12 width).
 constexpr double kBoundaryP = 1e-10;
 /// region.cpp stops the shift-invert iteration at eigen-residual 1e-14 * max(1, ||M||_inf).
 constexpr double kPerronStopRule = 1e-14;
@@ -61,7 +61,7 @@ constexpr double kDenseEigen = 1e2 * kEps;
 /// Area fractions are counts / N^2: summing four of them rounds at most 4 times.
 constexpr double kAreaSum = 4 * kEps;
 
-/// The exact scalar test written out from DESIGN.md 2.2 (independent of markov.cpp):
+/// The exact scalar test written out from docs/theory.md §2.2 (independent of markov.cpp):
 /// (1-p) c^2 < 1, (1-q) alpha^2 < 1 and (1 - (1-p) c^2)(1 - (1-q) alpha^2) > p q c^2 alpha^2.
 bool ScalarExactStable(double p, double q) {
   const double on = (1.0 - p) * kClosed2, off = (1.0 - q) * kAlpha2;
@@ -121,7 +121,7 @@ TEST(RegionScalar, GridMatchesItsDefinition) {
   ASSERT_EQ(r.q_grid.size(), std::size_t(N));
   ASSERT_EQ(r.rho.rows(), N);
   ASSERT_EQ(r.rho.cols(), N);
-  // Issue 3: p, q in {1/N, 2/N, ..., 1}.
+  // P, q in {1/N, 2/N, ..., 1}.
   for (int k = 0; k < N; ++k) {
     EXPECT_DOUBLE_EQ(r.p_grid[k], double(k + 1) / N);
     EXPECT_DOUBLE_EQ(r.q_grid[k], double(k + 1) / N);
@@ -131,10 +131,10 @@ TEST(RegionScalar, GridMatchesItsDefinition) {
 }
 
 TEST(RegionScalar, RhoMatchesTheClosedForm) {
-  // DESIGN.md 2.2: rho is the Perron root of the 2x2 matrix. The warm-started iteration
+  // docs/theory.md §2.2: rho is the Perron root of the 2x2 matrix. The warm-started iteration
   // returns the two-sided Rayleigh quotient, whose error is the product of the right and
   // left residuals (~1e-28 relative), far inside both its first-order bound
-  // (ScalarPerronErrorBound) and issue 3's 1e-12; the closed form rounds at ~64 eps.
+  // (ScalarPerronErrorBound) and the required 1e-12; the closed form rounds at ~64 eps.
   constexpr double kTwoSidedRelative = 1e-12;
   const int N = 100;
   const MarkovRegion r = ScalarRegion(N);
@@ -151,7 +151,7 @@ TEST(RegionScalar, RhoMatchesTheClosedForm) {
 }
 
 TEST(RegionScalar, NoStablePointWithLongOffBursts) {
-  // Issue 3 ("What must hold") and DESIGN.md 2.2: for q <= 1 - 1/alpha^2 ~ 0.9082,
+  // docs/theory.md §2.2: for q <= 1 - 1/alpha^2 ~ 0.9082,
   // (1-q) alpha^2 >= 1 is a diagonal entry of the nonnegative 2x2 matrix, so rho >= 1.
   ASSERT_NEAR(kLongBurstQ, 0.9082, covop::testing::kQuoted4Digits);  // the issue's quoted value
   for (int N : {20, 100}) {
@@ -369,14 +369,14 @@ TEST(RegionScalar, AreasMatchAnIndependentClassification) {
   EXPECT_NEAR(r.areas.both_stable + r.areas.both_unstable + r.areas.paper_stable_exact_unstable +
                   r.areas.paper_unstable_exact_stable + r.areas.paper_no_verdict,
               1.0, kAreaSum);
-  // The paper's test is neither necessary nor sufficient (DESIGN.md 2.2): both kinds of
-  // disagreement occur on this grid, e.g. (0.05, 0.9) and (0.5, 1.0) from issue 3.
+  // The paper's test is neither necessary nor sufficient (docs/theory.md §2.2): both kinds of
+  // disagreement occur on this grid, e.g. (0.05, 0.9) and (0.5, 1.0).
   EXPECT_GT(paper_only, 0);
   EXPECT_GT(exact_only, 0);
 }
 
 TEST(RegionScalar, IssueReferencePointsOnTheGrid) {
-  // Issue 3: (p, q) = (0.05, 0.9): rho = 1.16630239098, paper says stable;
+  // (p, q) = (0.05, 0.9): rho = 1.16630239098, paper says stable;
   // (0.5, 1.0): rho = 0.974237657130, paper says unstable. Both lie on the 20-point grid.
   const MarkovRegion r = ScalarRegion(20);
   const auto at = [&](double p, double q) { return r.rho(int(std::lround(q * 20)) - 1, int(std::lround(p * 20)) - 1); };
@@ -492,7 +492,7 @@ TEST(MarkovPerronSolver, ColdStartIsTheDenseEigensolve) {
   MarkovPerronSolver solver(pendulum.A, pendulum.G);
   EXPECT_EQ(solver.dense_fallbacks(), 0);
   EXPECT_EQ(solver.evaluations(), 0);
-  // Issue 3: pendulum-2x2.json as Markov with p = 0.1, q = 0.6: exact rho = 0.857187724620.
+  // Pendulum-2x2.json as Markov with p = 0.1, q = 0.6: exact rho = 0.857187724620.
   const double rho = solver.spectral_radius(0.1, 0.6);
   EXPECT_NEAR(rho, 0.857187724620, covop::testing::kQuoted12Digits);
   EXPECT_EQ(solver.dense_fallbacks(), 1);
@@ -507,7 +507,7 @@ TEST(MarkovPerronSolver, ColdStartIsTheDenseEigensolve) {
 
 TEST(RegionVector, BoundaryAndGridAgreeWithDense) {
   // The region's boundary points and grid values of vector plants against the dense
-  // eigensolve (issue 3: |rho - 1| <= 1e-9 at the boundary).
+  // eigensolve (|rho - 1| <= 1e-9 at the boundary).
   const covop::testing::Pendulum pendulum;
   const RandomPair random = Random3x3(1);
   for (const auto& [name, A, G] : {std::tuple<std::string, Matrix, Matrix>{"pendulum", pendulum.A, pendulum.G},

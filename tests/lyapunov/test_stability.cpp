@@ -29,7 +29,7 @@ TEST(SpectralRadius, PaperScalarClosedForm) {
 }
 
 TEST(SpectralRadius, PendulumReference) {
-  // Issue 2: rho(T_0.1) = 0.457334334497 for pendulum-2x2.json (gain quoted to 12 digits).
+  // Rho(T_0.1) = 0.457334334497 for pendulum-2x2.json (gain quoted to 12 digits).
   const covop::testing::Pendulum loop;
   const SpectralRadius r = spectral_radius(BernoulliOperator(loop.A, loop.G, 0.1));
   ASSERT_TRUE(r.summary.converged());
@@ -38,7 +38,7 @@ TEST(SpectralRadius, PendulumReference) {
 
 TEST(SpectralRadius, SharedTopModulusAtPZero) {
   // At p = 0, T_0 = G (x) G; the pendulum's G has a complex pair, so the svec form has
-  // three eigenvalues of modulus rho(G)^2 = 0.19355 (DESIGN.md 2.1). rho(T_0) = rho(G)^2.
+  // three eigenvalues of modulus rho(G)^2 = 0.19355 (docs/theory.md §2.1). rho(T_0) = rho(G)^2.
   const covop::testing::Pendulum loop;
   const double expected = std::pow(covop::spectral_radius(loop.G), 2);
   EXPECT_NEAR(expected, 0.19355, 1e-5);
@@ -90,7 +90,7 @@ TEST(CriticalProbability, PaperScalarClosedForm) {
 }
 
 TEST(CriticalProbability, PendulumReference) {
-  // Issue 2: p* = 0.413218139362 for pendulum-2x2.json.
+  // P* = 0.413218139362 for pendulum-2x2.json.
   const covop::testing::Pendulum loop;
   const CriticalProbability crit = critical_loss_probability(loop.A, loop.G);
   EXPECT_NEAR(crit.critical_p, 0.413218139362, 1e-10);
@@ -124,7 +124,7 @@ TEST(CriticalProbability, AdmissibleSetAwayFromZero) {
 }
 
 TEST(CriticalProbability, ExactIsAtLeastTheorem7WhereItApplies) {
-  // Property (issue 2): Theorem 7 is sufficient, so p* >= its bound whenever ||G|| < 1.
+  // Property: Theorem 7 is sufficient, so p* >= its bound whenever ||G|| < 1.
   std::mt19937_64 rng(2026);
   int applied = 0;
   for (int trial = 0; trial < 40; ++trial) {

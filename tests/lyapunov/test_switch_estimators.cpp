@@ -1,4 +1,4 @@
-// Switch-sequence estimators (issue 4): enumeration against the exact recursion, the
+// Switch-sequence estimators: enumeration against the exact recursion, the
 // per-term importance estimator on the paper's examples, thread independence, the tilt.
 #include <gtest/gtest.h>
 
@@ -32,7 +32,7 @@ ScalarModeModel paper_model(double capacity = 6.0) {
 }
 
 TEST(SwitchEnumerate, MatchesTheExactRecursion) {
-  // Issue 4: enumerate at k = 16 equals the exact recursion to 1e-12 relative.
+  // Enumerate at k = 16 equals the exact recursion to 1e-12 relative.
   constexpr double kRelative = 1e-12;
   for (const SwitchChain& chain : {SwitchChain::bernoulli(0.05), SwitchChain::markov(0.05, 0.9, 0.0)}) {
     const std::vector<double> all = enumerate_second_moment(paper_model(), chain, 16);
@@ -67,7 +67,7 @@ TEST(SwitchModel, BernoulliSteadyStateIsTheoremFour) {
 }
 
 TEST(SwitchImportance, PaperExampleWithinOnePercent) {
-  // Issue 4: from 1e5 switch sequences E x^2 at k = 500 within 1% of 3.32531282347, with
+  // From 1e5 switch sequences E x^2 at k = 500 within 1% of 3.32531282347, with
   // a standard error near 0.25%.
   const SwitchChain chain = SwitchChain::bernoulli(0.05);
   const ScalarModeModel model = paper_model();
@@ -108,7 +108,7 @@ TEST(SwitchImportance, DeadbeatGainHasAZeroModeFactor) {
 }
 
 TEST(SwitchImportance, BurstyMarkovWithinFivePercent) {
-  // Issue 4: paper-markov-scalar-bursty.json (p 0.05, q 0.9, pi0 0, sigma_0^2 1, C inf):
+  // Paper-markov-scalar-bursty.json (p 0.05, q 0.9, pi0 0, sigma_0^2 1, C inf):
   // importance reproduces the exact E x^2 at k = 100 within 5%.
   const SwitchChain chain = SwitchChain::markov(0.05, 0.9, 0.0);
   const ScalarModeModel model = scalar_mode_model(3.3, 1.0, 2.9, 1.0, 1.0, INFINITY, 1e-6);

@@ -1,5 +1,5 @@
 # schemas.validate: every command's --json output, the examples and some batch documents
-# validate against the JSON Schemas in schemas/ (issue 6). Needs python3 with the jsonschema
+# validate against the JSON Schemas in schemas/. Needs python3 with the jsonschema
 # module (Debian: python3-jsonschema); without it the test is left out with a warning.
 find_package(Python3 COMPONENTS Interpreter)
 

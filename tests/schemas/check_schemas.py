@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Validates covop's JSON against the schemas in schemas/ (issue 6).
+"""Validates covop's JSON against the schemas in schemas/.
 
     check_schemas.py --covop BIN --examples DIR --schemas DIR --scratch DIR
 

@@ -1,5 +1,5 @@
 #pragma once
-// Named test tolerances (STYLE.md 8): multiples of machine epsilon with the reason.
+// Named test tolerances: multiples of machine epsilon with the reason.
 #include <limits>
 
 namespace covop::testing {

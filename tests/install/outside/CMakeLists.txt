@@ -1,4 +1,4 @@
-# A tiny outside project built against the installed covop package (issue 6's install
+# A tiny outside project built against the installed covop package (the install
 # test): find_package(covop), link covop::design, compute the pendulum's exact p*.
 cmake_minimum_required(VERSION 3.25)
 project(covop_outside LANGUAGES CXX)

@@ -1,5 +1,5 @@
 // Uses the installed headers and libraries as a user would: the pendulum's LQR gain
-// (Q = I, R = 1) and its exact critical loss probability, 0.413218139362 (issue 2's
+// (Q = I, R = 1) and its exact critical loss probability, 0.413218139362 (the public
 // reference value, examples/pendulum-2x2.json).
 #include <cmath>
 #include <cstdio>

@@ -1,8 +1,8 @@
 #pragma once
-// Counter-based random draws for the simulator (issue 4). For trajectory t and step k,
+// Counter-based random draws for the simulator. For trajectory t and step k,
 // the noise normals z_{t,k,0..n-1} and the switch uniform u_{t,k} are pure functions of
 // (seed, t, k): the same bits for any thread count, any lane blocking, any order of
-// evaluation (DESIGN.md 4).
+// evaluation (docs/theory.md §4).
 //
 // Reproducibility contract (changing any line below changes every simulation result):
 //  * Generator: Random123 Philox4x32-10 (r123::Philox4x32), one call per pair of normals.

@@ -1,5 +1,5 @@
 #pragma once
-// covop's three error channels (STYLE.md 3, after Drake):
+// covop's three error channels (after Drake):
 //  * bad user input throws covop::InputError (a std::invalid_argument) that names the
 //    offending field ("plant.B") and the rule it broke; the CLI maps it to exit code 2;
 //  * broken internal invariants abort through COVOP_DEMAND (a bug, never user error);

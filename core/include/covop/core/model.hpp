@@ -1,5 +1,5 @@
 #pragma once
-// The loop's description, as validated from a spec file (DESIGN.md 1):
+// The loop's description, as validated from a spec file (docs/theory.md §1):
 //   plant    x+ = A x + B u + w,  w ~ N(0, W),  x0 ~ N(0, P0);
 //   gain     u = -L x_hat (the paper's sign), given or LQR-designed;
 //   switch   gamma_k = 1: OFF (nothing received, loop open); gamma_k = 0: ON;
@@ -40,7 +40,7 @@ struct Plant {
 };
 
 /// How the gain is obtained. The spec only describes it; design/ resolves LQR gains
-/// (core knows nothing of the analysis, DESIGN.md 3).
+/// (core knows nothing of the analysis, docs/theory.md §3).
 struct GainSpec {
   enum class Source { kGiven, kLqr };
   Source source = Source::kLqr;

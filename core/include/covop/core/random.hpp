@@ -2,7 +2,7 @@
 // Counter-based random numbers (Random123's Philox2x64-10; Salmon et al., SC'11).
 // Draw i of stream s under seed k is a pure function of (k, s, i): results are
 // bit-identical for any thread or process count, and any draw can be replayed from
-// (seed, stream, index) alone (STYLE.md 11). Streams are typically trajectory indices.
+// (seed, stream, index) alone. Streams are typically trajectory indices.
 #include <array>
 #include <cstdint>
 #include <utility>

@@ -1,5 +1,5 @@
 #pragma once
-// The paper's loop, simulated (issue 4; DESIGN.md 2.3-2.5; the paper's Algorithms 1, 2).
+// The paper's loop, simulated (docs/theory.md §2.3-2.5; the paper's Algorithms 1, 2).
 //
 //   plant       x_{k+1} = A x_k + B u_k + w_k,   w_k ~ N(0, W),   x_0 ~ N(0, P0);
 //   switch      gamma_k from a SwitchChain (first(), then next()); gamma_k = 1: OFF;
@@ -25,7 +25,7 @@
 //            a transmitted step overflows when some |x_i| lies beyond the cells/2 Delta
 //            that `cells` cells would cover (2^(C-1) Delta for a scalar plant).
 //   kFinite  `cells` cells over [-cells/2 Delta, cells/2 Delta], saturating at the outer
-//            cells. Diverges on the paper's example (DESIGN.md 2.3): reported, not hidden.
+//            cells. Diverges on the paper's example (docs/theory.md §2.3): reported, not hidden.
 //   kZoom    cells = max(2, floor((floor(2^C) - 1)^(1/n))) per dimension plus one overflow
 //            symbol (floor(2^C) - 1 cells for a scalar plant). On overflow the controller
 //            applies the loss input (u = 0) for that step, and both ends advance the step
@@ -35,7 +35,7 @@
 //   For an odd cell count the cells are centred on 0 (one cell holds 0); for an even one
 //   the cell edges include 0. Infinite capacity: no quantizer, x_hat = x.
 //
-// Randomness (DESIGN.md 4): scalar plants draw step k of trajectory t from
+// Randomness (docs/theory.md §4): scalar plants draw step k of trajectory t from
 // draw_pair_block(seed, t, ., k / 2, ...), half k % 2 of the pair (one normal for w_k, one
 // uniform for gamma_k); vector plants use draw_step_block(seed, t, ., k, n, ...): n normals
 // for w_k = W^(1/2) z and the uniform for gamma_k. x_0 = P0^(1/2) z
@@ -158,7 +158,7 @@ struct MomentEstimate {
   double q05 = 0, q25 = 0, q75 = 0, q95 = 0, q98 = 0, q99 = 0;  ///< type-7 quantiles (statistics.hpp)
 };
 
-/// The model check (issue 4): mean over paths of x_k^2 / sigma^2_{k|gamma}
+/// The model check: mean over paths of x_k^2 / sigma^2_{k|gamma}
 /// (x^T P_{k|gamma}^+ x / rank for vectors), 1 when the paper's quantization-noise model
 /// holds. sigma^2_{k|gamma} follows the realised switches:
 ///   scalar  sigma^2_{k+1} = (alpha - bl)^2 sigma^2_k + G Delta_k^2 + sigma_w^2   (controlled)

@@ -1,5 +1,5 @@
 #pragma once
-// Deterministic summary statistics for Monte Carlo ensembles (issue 4; DESIGN.md 2.5).
+// Deterministic summary statistics for Monte Carlo ensembles (docs/theory.md §2.5).
 // Every function is a pure function of its input values in the order given: sums are
 // plain left-to-right sums, so the same values in the same order give the same bits.
 // Non-finite values are not errors here: a mean over values containing +inf is +inf and

@@ -1,5 +1,5 @@
 #pragma once
-// Second-moment estimators that sample only the switch sequence (issue 4, DESIGN.md 2.5).
+// Second-moment estimators that sample only the switch sequence (docs/theory.md §2.5).
 //
 // Given the switches gamma_0..gamma_{k-1}, the loop's conditional second moment follows
 // a per-mode linear recursion — exact at infinite capacity (Lemmas 5/14), the paper's
@@ -10,7 +10,7 @@
 //  * conditional: plain Monte Carlo over switch sequences from the loss chain. Unbiased,
 //    but s_k is a Kesten recursion with multiplier a: heavy-tailed (index kappa/2 at the
 //    paper's example), so its mean has no finite variance.
-//  * importance: the per-term estimator (issue 4). Writing
+//  * importance: the per-term estimator. Writing
 //      E s_k = s_0 E[prod_{j<k} a_{gamma_j}] + sum_{L=1..k} E[b_{gamma_{k-L}} prod_{k-L<j<k} a_{gamma_j}],
 //    each term is estimated from the first L steps of a path drawn from the tilted chain
 //    (segment start gamma_{k-L} ~ the marginal pi_{k-L} of the loss chain, reweighted), and
@@ -42,7 +42,7 @@ struct ScalarModeModel {
   double s0 = 1;  ///< sigma_0^2
 };
 
-/// Vector per-mode recursion (DESIGN.md 2.4): with the per-dimension step d = Delta^2,
+/// Vector per-mode recursion (docs/theory.md §2.4): with the per-dimension step d = Delta^2,
 ///   P+ = F[i] P F[i]^T + W + [i = ON] N d,     d+ = m[i] d + c,
 /// N = B L L^T B^T / 12 (the quantization noise entering through BL; zero at infinite
 /// capacity), m = (|A - BL|^(2/n), |A|^(2/n)), c = 2 pi e 2^(-2C/n) |W|^(1/n) + eps and

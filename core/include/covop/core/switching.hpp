@@ -4,7 +4,7 @@
 // the three probabilities the simulator's inner loop draws from. Bernoulli losses are
 // the chain whose rows are equal; Markov losses T = [[1-p, p], [q, 1-q]]; importance
 // sampling hands the simulator a tilted chain, which is just another SwitchChain
-// (computed above core, DESIGN.md 3). Every other loss process runs as a jump system
+// (computed above core, docs/theory.md §3). Every other loss process runs as a jump system
 // (covop/core/network.hpp).
 #include <cstdint>
 

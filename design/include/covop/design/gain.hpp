@@ -1,5 +1,5 @@
 #pragma once
-// Resolving a spec's gain (DESIGN.md 3: core describes it, design/ computes LQR gains).
+// Resolving a spec's gain (docs/theory.md §3: core describes it, design/ computes LQR gains).
 #include <optional>
 
 #include "covop/core/model.hpp"

@@ -1,5 +1,5 @@
 #pragma once
-// Gain design (DESIGN.md 2.6, issue 5): loss-tolerant, spectral-norm-feasible and
+// Gain design (docs/theory.md §2.6): loss-tolerant, spectral-norm-feasible and
 // intermittence-aware LQ gains, with the theoretical limits beside them.
 //
 // Objectives (u = -L x, G = A - B L):

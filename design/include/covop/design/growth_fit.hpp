@@ -1,5 +1,5 @@
 #pragma once
-// Fits of Monte Carlo second-moment curves (issue 6): the growth rate and asymptote of
+// Fits of Monte Carlo second-moment curves: the growth rate and asymptote of
 // m_k = E ||x_k||^2, estimated with standard errors, to compare with the exact spectral
 // radius rho(T) and steady state.
 //

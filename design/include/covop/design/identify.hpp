@@ -1,5 +1,5 @@
 #pragma once
-// Plant identification from a logged run (issue 5): a spec file estimated from the CSV
+// Plant identification from a logged run: a spec file estimated from the CSV
 // that `covop simulate SPEC --log FILE` writes (or any log in that format).
 //
 // Log format. Header `k,x1,..,xn,u1,..,um,received`, then rows k = k0, k0 + 1, ..., k0 + K
@@ -62,7 +62,7 @@
 // Cost: O(K p^2 n) (QR and Ceres' dense QR on the K n x n p Jacobian; above
 // kDenseQrEntries Jacobian entries Ceres uses dense normal Cholesky instead).
 //
-// Errors (STYLE.md 3): bad input throws covop::InputError naming the field (the log's
+// Errors: bad input throws covop::InputError naming the field (the log's
 // path for file/CSV problems, "log.x" etc. for a LogData built in code, the option's name);
 // Ceres' non-convergence is a status in Identification::summary.
 #include <cstdint>

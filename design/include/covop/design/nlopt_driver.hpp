@@ -1,5 +1,5 @@
 #pragma once
-// NLopt, wrapped once (STYLE.md 13; after Drake's nlopt_solver.cc). Every
+// NLopt, wrapped once (after Drake's nlopt_solver.cc). Every
 // nlopt::result and every exception NLopt or a callback throws maps onto an
 // OptimizationResult with a Summary; after the optimiser stops, the constraints are
 // re-evaluated at the returned point, whatever NLopt's result says.

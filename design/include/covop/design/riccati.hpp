@@ -1,5 +1,5 @@
 #pragma once
-// Intermittence-aware LQ control (DESIGN.md 2.6): the modified Riccati equation for
+// Intermittence-aware LQ control (docs/theory.md §2.6): the modified Riccati equation for
 // Bernoulli losses and the coupled Riccati equations for Markov losses.
 //
 // Model. x_{k+1} = A x_k + B u_k + w_k, w_k ~ (0, W) white. The switch gamma_k is a

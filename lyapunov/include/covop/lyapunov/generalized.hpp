@@ -1,5 +1,5 @@
 #pragma once
-// Generalized Lyapunov (Stein) equation of the Bernoulli loop (DESIGN.md 2.1):
+// Generalized Lyapunov (Stein) equation of the Bernoulli loop (docs/theory.md §2.1):
 //     P = p A P A^T + (1 - p) G P G^T + W,      G = A - B L.
 // It has a unique PSD solution (the steady-state covariance P_inf) iff
 // rho(T_p) < 1; otherwise no PSD solution exists and the solvers say so

@@ -1,5 +1,5 @@
 #pragma once
-// Markov-jump second moments (DESIGN.md 2.2). The switch is a two-state chain over
+// Markov-jump second moments (docs/theory.md §2.2). The switch is a two-state chain over
 // (ON = closed loop, OFF = open loop) with T = [[1-p, p], [q, 1-q]]:
 // p = P(ON -> OFF), q = P(OFF -> ON), stationary P(OFF) = p / (p + q).
 // Modes F_ON = G = A - BL, F_OFF = A. Mode-conditioned second moments
@@ -111,7 +111,7 @@ struct MarkovCriticalProbability {
 MarkovCriticalProbability markov_critical_probability(const Matrix& A, const Matrix& closed_loop, double q,
                                                       const CriticalProbabilityOptions& options = {});
 
-/// Exact scalar test (DESIGN.md 2.2), c = alpha - b l:
+/// Exact scalar test (docs/theory.md §2.2), c = alpha - b l:
 /// (1-p) c^2 < 1, (1-q) alpha^2 < 1 and (1 - (1-p) c^2)(1 - (1-q) alpha^2) > p q c^2 alpha^2.
 /// Lemmas 5 and 14 (exact): the covariance conditioned on a realised switch sequence,
 /// P_{k+1|gamma} = Lambda_k P_{k|gamma} Lambda_k^T + W with Lambda_k = A when gamma_k = 1

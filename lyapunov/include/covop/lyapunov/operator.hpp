@@ -2,8 +2,8 @@
 // Second-moment (covariance) operators of loops with intermittent observations.
 //
 // A SecondMomentOperator maps a tuple of `blocks()` symmetric n x n matrices to another
-// (Spectra-style "perform_op" on matrices, STYLE.md 4). Bernoulli losses need one
-// block; the Markov mode-coupled operator (DESIGN.md 2.2) has one block per mode. Dense
+// (Spectra-style "perform_op" on matrices). Bernoulli losses need one
+// block; the Markov mode-coupled operator (docs/theory.md §2.2) has one block per mode. Dense
 // forms exist for small n and tests; solvers and eigensolvers only call apply().
 //
 // Symmetric vectorization (svec): the lower triangle, column by column, off-diagonal
@@ -42,7 +42,7 @@ class SecondMomentOperator {
   virtual Matrix to_dense_svec() const;
 };
 
-/// T_p(P) = p A P A^T + (1 - p) G P G^T,  G = A - B L  (DESIGN.md 2.1; the paper's
+/// T_p(P) = p A P A^T + (1 - p) G P G^T,  G = A - B L  (docs/theory.md §2.1; the paper's
 /// Lemma 6 / eq. (vec_bern_cov_eq) without the noise term). Exact MSS <=> rho(T_p) < 1.
 class BernoulliOperator final : public SecondMomentOperator {
  public:

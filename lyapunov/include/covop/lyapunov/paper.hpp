@@ -75,10 +75,10 @@ namespace scalar_exact {
 /// case the paper's bound is exact): sup{p : alpha^2 s + c^2 (1-s) < 1 for s <= p}.
 double critical_p(double alpha, double c);
 /// Almost-sure (sample-path) stability: p log|alpha| + (1-p) log|c| < 0 (top Lyapunov
-/// exponent of the random product; DESIGN.md 2.1). Returns the sup of such p from 0.
+/// exponent of the random product; docs/theory.md §2.1). Returns the sup of such p from 0.
 double almost_sure_critical_p(double alpha, double c);
 /// Kesten tail index kappa > 0 with p |alpha|^kappa + (1-p) |c|^kappa = 1: the
-/// stationary P(|x| > t) ~ t^-kappa (DESIGN.md 2.5). nullopt when the loop is not
+/// stationary P(|x| > t) ~ t^-kappa (docs/theory.md §2.5). nullopt when the loop is not
 /// almost surely stable (no stationary law) or when |alpha| <= 1 (no heavy tail).
 std::optional<double> tail_index(double alpha, double c, double p);
 /// Data-rate theorem for erasure channels (Minero, Franceschetti, Dey & Nair 2009):

@@ -1,5 +1,5 @@
 #pragma once
-// Exact mean-square stability of the Bernoulli loop (DESIGN.md 2.1).
+// Exact mean-square stability of the Bernoulli loop (docs/theory.md §2.1).
 //   * rho(T_p): spectral radius of the covariance operator.
 //     - Closed forms where they are exact: rho(T_0) = rho(G)^2, rho(T_1) = rho(A)^2, and
 //       T_p = (1 - p) G(x)G when A = 0, p A(x)A when G = 0, G(x)G when A = G (an n x n

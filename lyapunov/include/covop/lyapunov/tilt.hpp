@@ -1,5 +1,5 @@
 #pragma once
-// Importance-sampling tilts and the exact mean of the per-mode models (issue 4). These
+// Importance-sampling tilts and the exact mean of the per-mode models. These
 // need the analysis, so they live above core and are handed to core's estimators.
 #include <array>
 #include <optional>
@@ -12,7 +12,7 @@
 
 namespace covop::lyapunov {
 
-/// Exponential tilt for the product prod_j a_{gamma_j} (DESIGN.md 2.5, issue 4):
+/// Exponential tilt for the product prod_j a_{gamma_j} (docs/theory.md §2.5):
 /// T~_ij = a_i T_ij v_j / (rho v_i) with v the right Perron vector of diag(a) T and rho
 /// its eigenvalue; the tilted chain starts in each state with probability 1/2. a_i >= 0;
 /// with a mode factor a_i = 0 (deadbeat at infinite capacity) v_i = 0 and the tilted chain
