@@ -107,6 +107,6 @@ if(DOXYGEN_FOUND)
       ${PROJECT_SOURCE_DIR}/design/include)
   set(DOXYGEN_EXCLUDE_SYMBOLS "covop::internal")
   doxygen_add_docs(docs ${PROJECT_SOURCE_DIR}/core/include ${PROJECT_SOURCE_DIR}/lyapunov/include
-                   ${PROJECT_SOURCE_DIR}/design/include ${PROJECT_SOURCE_DIR}/README.md
+                   ${PROJECT_SOURCE_DIR}/design/include ${PROJECT_SOURCE_DIR}/README.md ${PROJECT_SOURCE_DIR}/docs
                    COMMENT "covop API reference (Doxygen) in ${CMAKE_BINARY_DIR}/docs/html")
 endif()

@@ -1,4 +1,4 @@
-// End-to-end tests of the `covop` executable (README "Commands"): the binary is run as
+// End-to-end tests of the `covop` executable (docs/cli.md): the binary is run as
 // a user would run it (apps/cli_runner.hpp), with stdout, stderr and the exit code
 // captured. Reference numbers carry their provenance next to them: a closed form, or the
 // public reference values. Every

@@ -138,7 +138,7 @@ const Eigen::MatrixXd kPendulumB = (Eigen::MatrixXd(2, 1) << 0.0, 1.0).finished(
 const Eigen::MatrixXd kI2 = Eigen::MatrixXd::Identity(2, 2);
 const Eigen::MatrixXd kR1 = Eigen::MatrixXd::Identity(1, 1);
 
-/// "fnv1a64:<16 hex digits>" of the bytes (FNV-1a 64, the README's spec_hash).
+/// "fnv1a64:<16 hex digits>" of the bytes (FNV-1a 64, docs/cli.md's spec_hash).
 std::string Fnv1a64(const std::string& bytes) {
   std::uint64_t h = 0xcbf29ce484222325ULL;
   for (const unsigned char c : bytes) {
@@ -150,7 +150,7 @@ std::string Fnv1a64(const std::string& bytes) {
   return std::string("fnv1a64:") + hex;
 }
 
-/// The provenance every JSON output carries (README "Commands").
+/// The provenance every JSON output carries (docs/cli.md).
 void ExpectProvenance(const json& j, const std::string& spec_path) {
   ASSERT_TRUE(j.is_object());
   EXPECT_EQ(j["covop_version"], kVersion);

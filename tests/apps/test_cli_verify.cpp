@@ -14,7 +14,7 @@ const std::vector<std::string> kSixExamples = {
     "paper-bernoulli-scalar.json", "paper-bernoulli-scalar-trajectory.json", "paper-markov-scalar.json",
     "paper-markov-scalar-bursty.json", "pendulum-2x2.json", "two-input-3x3-markov.json"};
 
-/// The README's column contract for verify.csv, with covop's own `reason`, and after `steps`
+/// docs/cli.md's column contract for verify.csv, with covop's own `reason`, and after `steps`
 /// the network points' `parameters`.
 const std::string kCsvHeader =
     "system,p,q,capacity_bits,exact_verdict,paper_verdict,mc_verdict,rho_exact,rho_fitted,rho_fitted_se,"
@@ -83,7 +83,7 @@ TEST_F(VerifyCli, PaperExamplesClassifyBurstyAsPaperWrongAndNothingAsContradicti
     rows[cells[0]] = cells;
     EXPECT_NE(cells[10], "contradiction") << lines[i];
   }
-  // paper-markov-scalar-bursty: exact rho = 1.1663 (unstable: long OFF bursts, README),
+  // paper-markov-scalar-bursty: exact rho = 1.1663 (unstable: long OFF bursts, docs/paper-notes.md),
   // the paper's ratio test says stable, Monte Carlo sees the growth.
   ASSERT_TRUE(rows.count("paper-markov-scalar-bursty"));
   const auto& bursty = rows["paper-markov-scalar-bursty"];
@@ -91,7 +91,7 @@ TEST_F(VerifyCli, PaperExamplesClassifyBurstyAsPaperWrongAndNothingAsContradicti
   EXPECT_EQ(bursty[5], "stable");
   EXPECT_EQ(bursty[6], "unstable");
   EXPECT_EQ(bursty[10], "paper_wrong");
-  EXPECT_NEAR(std::stod(bursty[7]), 1.1663, 1e-4);  // analyze's exact rho (README)
+  EXPECT_NEAR(std::stod(bursty[7]), 1.1663, 1e-4);  // analyze's exact rho (docs/paper-notes.md)
   // The fitted growth rate is within 3 standard errors of the exact one.
   EXPECT_LE(std::abs(std::stod(bursty[8]) - std::stod(bursty[7])), 3 * std::stod(bursty[9]));
   // The paper's Bernoulli scalar example at p = 0.05 is stable for everyone, and the
@@ -263,7 +263,7 @@ TEST_F(CartpoleVerify, ShortHorizonIsInconclusiveAndAutoStepsExtendsIt) {
   const json short_run = json::parse(Run({"verify", batch, "--out", (work_ / "short").string(), "--json"}).out);
   const json& pt = short_run["points"][0];
   const double rho = pt["rho_exact"].get<double>();
-  // 3/|1 - rho| steps are needed (the README's horizon rule); 40 is short of it here.
+  // 3/|1 - rho| steps are needed (docs/cli.md's horizon rule); 40 is short of it here.
   const double needed = std::ceil(3 / std::abs(1 - rho));
   ASSERT_GT(needed, 40) << rho;
   EXPECT_EQ(pt["horizon"]["needed"].get<double>(), needed);

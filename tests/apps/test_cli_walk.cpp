@@ -180,7 +180,7 @@ TEST_P(WalkExamples, AnalyzeAndLyapunovPrintOnlyUsableNumbers) {
   const json analysis = CheckedJson({"analyze", Spec(), "--json"}, problems);
   CheckCriticalP(analysis, "analyze " + GetParam(), problems);
   CheckedText({"analyze", Spec()}, problems);
-  // lyapunov solves the Bernoulli equation only (README): Markov specs are refused there.
+  // lyapunov solves the Bernoulli equation only (docs/cli.md): Markov specs are refused there.
   const json* markov = Find(analysis, {"markov"});
   if (!(markov && markov->is_object())) {
     CheckedJson({"lyapunov", Spec(), "--json"}, problems);

@@ -5,7 +5,7 @@
 // the truth; the value tilt (Perron pair of the exact operator) and the weight-degeneracy
 // diagnostics must keep the intervals honest.
 //
-// The reduced run here takes seconds. The full measurement (the table in the README) is the
+// The reduced run here takes seconds. The full measurement (the table in docs/cli.md) is the
 // same code with COVOP_COVERAGE_SEEDS, COVOP_COVERAGE_PATHS and COVOP_COVERAGE_STEPS set, e.g.
 //   COVOP_COVERAGE_SEEDS=50 COVOP_COVERAGE_PATHS=20000 COVOP_COVERAGE_STEPS=400
 //   build/tests/test_design --gtest_filter='SwitchCoverage.*'

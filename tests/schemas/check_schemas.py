@@ -308,7 +308,7 @@ def _no_duplicates(pairs):
 
 
 def strict_loads(text):
-    """JSON as the README promises it: no NaN/Infinity, no overflow, no duplicate keys."""
+    """JSON as docs/cli.md promises it: no NaN/Infinity, no overflow, no duplicate keys."""
     return json.loads(text, parse_constant=_reject_constant, parse_float=_finite_float,
                       object_pairs_hook=_no_duplicates)
 

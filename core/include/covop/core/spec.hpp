@@ -1,5 +1,5 @@
 #pragma once
-// Spec files: the JSON input of every covop command (format in README.md, "Spec files").
+// Spec files: the JSON input of every covop command (format in docs/spec.md).
 // Parsing validates everything that needs no analysis: shapes, finiteness, ranges,
 // PSD-ness of W and P0, unknown keys. Checks that only matter for LQR (R PD, Q PSD,
 // stabilizability, detectability) are done when design/ resolves the gain.
