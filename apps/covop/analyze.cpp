@@ -421,7 +421,9 @@ json analysis_to_json(const Analysis& a) {
     // sufficient) is shown beside the exact critical value; elsewhere it says why not.
     json paper = {{"applies", nw.paper_model.has_value()}};
     if (!nw.paper_model) {
-      paper["note"] = "n/a: the paper covers only the sensor link with zero input and Bernoulli or two-state losses";
+      paper["note"] = a.loop.feedback ? "n/a: the paper covers state feedback only"
+                                      : "n/a: the paper covers only the sensor link with zero input and Bernoulli or "
+                                        "two-state losses";
     } else if (nw.paper_model == LossModel::kBernoulli) {
       paper["note"] = "the paper's loop: Theorem 7 bounds network.sensor.loss.p (sufficient, needs ||A-BL||_2 < 1)";
       paper["theorem7_bound"] = a.theorem7.applies && a.theorem7.bound ? json(*a.theorem7.bound) : json(nullptr);
@@ -452,6 +454,24 @@ json analysis_to_json(const Analysis& a) {
     est["expected_covariance_lower"] = lower ? matrix_to_json(*e.bounds->lower) : json(nullptr);
     est["expected_covariance_upper"] = upper ? matrix_to_json(*e.bounds->upper) : json(nullptr);
     est["note"] = e.note.empty() ? json(nullptr) : json(e.note);
+    // A fixed-gain estimator: its loop is the network section (exact); here its gain and
+    // the steady-state error covariance lim E[(x - xb)(x - xb)^T] of the prediction.
+    if (a.loop.feedback && a.network) {
+      const auto& nw = *a.network;
+      json fixed = {{"K", matrix_to_json(a.loop.feedback->K)},
+                    {"K_source", spec.estimator->kalman_gain ? "kalman" : "given"}};
+      const int n = spec.plant.n();
+      if (nw.steady_state && nw.steady_state->augmented.rows() >= 2 * n) {
+        const Matrix& Z = nw.steady_state->augmented;
+        const Matrix E = Z.topLeftCorner(n, n) - Z.block(0, n, n, n) - Z.block(n, 0, n, n) + Z.block(n, n, n, n);
+        fixed["error_covariance"] = matrix_to_json(0.5 * (E + E.transpose()));
+      } else {
+        fixed["error_covariance"] = nullptr;
+      }
+      est["fixed_gain"] = fixed;
+    } else {
+      est["fixed_gain"] = nullptr;
+    }
     out["estimation"] = est;
   } else {
     out["estimation"] = nullptr;
@@ -673,8 +693,14 @@ std::string analysis_report(const Analysis& a) {
     }
     out << est.render();
     if (!e.note.empty()) out << "  " << e.note << "\n";
-    out << "  The loop with the controller acting on the estimate is not analysed in this version: the sections above\n"
-           "  are of state feedback, u = -L x.\n";
+    if (a.loop.feedback)
+      out << "  The network section above is the loop with the controller acting on the fixed-gain estimate\n"
+             "  (K = " << format_matrix(a.loop.feedback->K) << (spec.estimator->kalman_gain ? ", the steady-state Kalman gain" : "")
+          << "), exact; the bounds here are of the time-varying Kalman filter. The Bernoulli section is of\n"
+             "  state feedback, u = -L x.\n";
+    else
+      out << "  The loop with the controller acting on the Kalman filter's estimate is bounded, not analysed: the\n"
+             "  sections above are of state feedback, u = -L x (a fixed-gain estimator makes the loop exact).\n";
   }
 
   out << "\nFinite capacity";

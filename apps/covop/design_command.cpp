@@ -292,6 +292,9 @@ void run(const DesignCommandOptions& o, const GlobalOptions& global) {
   const SpecFile file = load_spec_with_overrides(o.spec, o.overrides);
   const Spec& spec = file.spec;
   const Plant& plant = spec.plant;
+  if (spec.estimator)
+    throw InputError("estimator", "gain design for output feedback is not available in this version (design the "
+                                  "state-feedback gain without the estimator section)");
   const design::Loop loop = design::resolve_loop(spec);
   const design::ResolvedGain& resolved = loop.gain;
 

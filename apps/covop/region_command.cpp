@@ -383,8 +383,6 @@ void run_bernoulli(const RegionOptions& o, const SpecFile& file, const Matrix& L
 void run_network(const RegionOptions& o, const SpecFile& file, const design::Loop& loop, const fs::path& dir,
                  const GlobalOptions& global) {
   const Spec& spec = file.spec;
-  const Plant& plant = loop.plant;
-  const Matrix& L = loop.gain.L;
   const NetworkSpec& network = loop.network;
   const std::vector<std::string> paths = network.parameter_paths();
   std::string allowed;
@@ -419,7 +417,7 @@ void run_network(const RegionOptions& o, const SpecFile& file, const design::Loo
       for (int j = 0; j <= N && failures[i].empty(); ++j) {
         try {
           const NetworkSpec at = network.with(x, double(i) / N).with(y, double(j) / N);
-          const JumpSystem system = build_jump_system(plant.A, plant.B, L, plant.W, at.network());
+          const JumpSystem system = loop.jump_system(at);
           const lyapunov::SpectralRadius r = lyapunov::jump_spectral_radius(system);
           if (!r.summary.converged() || !std::isfinite(r.value))
             failures[i] = "spectral radius failed at " + x + " = " + format_number(double(i) / N) + ", " + y + " = " +

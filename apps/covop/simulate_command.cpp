@@ -103,7 +103,7 @@ SimulateSetup prepare_simulation(const SimulateOptions& o) {
   SimulateSetup s;
   s.file = load_spec_with_overrides(o.spec, {});
   const Spec& spec = s.file.spec;
-  if (spec.estimator) {
+  if (spec.estimator && spec.estimator->type == EstimatorSpec::Type::kKalman) {
     if (o.estimator != "plain")
       throw InputError("--estimator", "the estimator section's random Riccati recursion is simulated by plain paths only");
     if (o.quantizer) throw InputError("--quantizer", "the filter's covariance is simulated without a quantizer");

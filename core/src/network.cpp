@@ -198,17 +198,33 @@ std::vector<std::string> NetworkSpec::parameter_paths() const {
 
 Vector JumpSystem::stationary() const { return stationary_of(transition); }
 
-JumpSystem build_jump_system(const Matrix& A, const Matrix& B, const Matrix& L, const Matrix& W,
-                             const Network& network, bool keep_all_deliveries) {
+Matrix JumpSystem::forcing(int j, const Vector& pi) const {
+  if (mode_noise.empty()) return (transition.col(j).dot(pi)) * noise;
+  Matrix out = Matrix::Zero(N(), N());
+  for (int i = 0; i < modes(); ++i)
+    if (pi(i) != 0.0 && transition(i, j) != 0.0) out += (pi(i) * transition(i, j)) * mode_noise[static_cast<std::size_t>(i)];
+  return out;
+}
+
+namespace {
+
+JumpSystem build(const Matrix& A, const Matrix& B, const Matrix& L, const Matrix& W, const Network& network,
+                 const OutputFeedback* feedback, bool keep_all_deliveries) {
   const Eigen::Index n = A.rows(), m = B.cols();
   if (A.cols() != n || B.rows() != n || L.rows() != m || L.cols() != n || W.rows() != n || W.cols() != n)
     throw std::invalid_argument("build_jump_system: A n x n, B n x m, L m x n and W n x n are required");
+  const Eigen::Index p = feedback ? feedback->C.rows() : 0;
+  if (feedback && (feedback->C.cols() != n || feedback->K.rows() != n || feedback->K.cols() != p ||
+                   feedback->V.rows() != p || feedback->V.cols() != p))
+    throw std::invalid_argument("build_jump_system: C p x n, K n x p and V p x p are required");
   network.sensor.loss.validate("network.sensor.loss");
   network.actuator.loss.validate("network.actuator.loss");
   if (network.actuator.on_loss == OnLoss::kPredict)
     throw InputError("network.actuator.on_loss", "'predict' is a sensor policy (allowed here: zero, hold)");
-  const bool predict = network.sensor.on_loss == OnLoss::kPredict;
-  const bool hold_c = network.sensor.on_loss == OnLoss::kHold;
+  if (feedback && network.sensor.on_loss == OnLoss::kHold)
+    throw InputError("network.sensor.on_loss", "with an estimator the filter predicts on a loss (allowed: zero, predict)");
+  const bool predict = feedback || network.sensor.on_loss == OnLoss::kPredict;
+  const bool hold_c = !feedback && network.sensor.on_loss == OnLoss::kHold;
   const bool hold_u = network.actuator.on_loss == OnLoss::kHold;
   // z = [x; xb (predict); c_prev (hold_c); u_prev (hold_u)].
   const Eigen::Index xb_at = n, c_at = n + (predict ? n : 0), u_at = c_at + (hold_c ? m : 0);
@@ -242,12 +258,25 @@ JumpSystem build_jump_system(const Matrix& A, const Matrix& B, const Matrix& L, 
   out.initial.resize(modes);
   for (const Outcome& s : sensor)
     for (const Outcome& a : actuator) {
-      // The controller's state estimate, c_k and u_k as rows acting on z.
+      // The controller's state estimate, c_k and u_k as rows acting on z (and, with an
+      // estimator, the terms in v_k: xhat_v, c_v, u_v).
       Matrix xhat = Matrix::Zero(n, N), c = Matrix::Zero(m, N), u = Matrix::Zero(m, N);
-      if (s.delivered)
-        xhat.leftCols(n).setIdentity();
-      else if (predict)
+      Matrix xhat_v = Matrix::Zero(n, p), c_v = Matrix::Zero(m, p), u_v = Matrix::Zero(m, p);
+      if (feedback) {
         xhat.middleCols(xb_at, n).setIdentity();
+        if (s.delivered) {  // xb + K (C x + v - C xb)
+          const Matrix KC = feedback->K * feedback->C;
+          xhat.leftCols(n) += KC;
+          xhat.middleCols(xb_at, n) -= KC;
+          xhat_v = feedback->K;
+        }
+        c_v = -L * xhat_v;
+        if (a.delivered) u_v = c_v;
+      } else if (s.delivered) {
+        xhat.leftCols(n).setIdentity();
+      } else if (predict) {
+        xhat.middleCols(xb_at, n).setIdentity();
+      }
       if (s.delivered || predict)
         c = -L * xhat;
       else if (hold_c)
@@ -262,6 +291,21 @@ JumpSystem build_jump_system(const Matrix& A, const Matrix& B, const Matrix& L, 
       if (predict) F.middleRows(xb_at, n) = A * xhat + B * (network.acknowledged ? u : c);
       if (hold_c) F.middleRows(c_at, m) = c;
       if (hold_u) F.middleRows(u_at, m) = u;
+      if (feedback) {
+        // z+ = F z + G [w; v]: w enters x, v enters through the estimate and the input.
+        Matrix G = Matrix::Zero(N, n + p);
+        G.topLeftCorner(n, n).setIdentity();
+        G.block(0, n, n, p) = B * u_v;
+        G.block(xb_at, n, n, p) = A * xhat_v + B * (network.acknowledged ? u_v : c_v);
+        if (hold_u) G.block(u_at, n, m, p) = u_v;
+        Matrix noise = Matrix::Zero(n + p, n + p);
+        noise.topLeftCorner(n, n) = W;
+        noise.bottomRightCorner(p, p) = feedback->V;
+        const Matrix Wi = G * noise * G.transpose();
+        out.mode_noise.push_back(0.5 * (Wi + Wi.transpose()));
+        const Matrix Ui = u_v * feedback->V * u_v.transpose();
+        out.input_noise.push_back(0.5 * (Ui + Ui.transpose()));
+      }
       out.F.push_back(std::move(F));
       out.K.push_back(std::move(u));
       out.labels.push_back("sensor s" + std::to_string(s.state) + (s.delivered ? " delivered" : " lost") +
@@ -281,6 +325,18 @@ JumpSystem build_jump_system(const Matrix& A, const Matrix& B, const Matrix& L, 
       ++i;
     }
   return out;
+}
+
+}  // namespace
+
+JumpSystem build_jump_system(const Matrix& A, const Matrix& B, const Matrix& L, const Matrix& W,
+                             const Network& network, bool keep_all_deliveries) {
+  return build(A, B, L, W, network, nullptr, keep_all_deliveries);
+}
+
+JumpSystem build_jump_system(const Matrix& A, const Matrix& B, const Matrix& L, const Matrix& W,
+                             const Network& network, const OutputFeedback& feedback, bool keep_all_deliveries) {
+  return build(A, B, L, W, network, &feedback, keep_all_deliveries);
 }
 
 }  // namespace covop

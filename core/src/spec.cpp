@@ -579,17 +579,39 @@ Spec parse_spec(const json& document) {
   }
   if (const json* estimator = find(document, "estimator")) {
     require_object(*estimator, "estimator");
-    check_keys(*estimator, "estimator", {"type"});
+    check_keys(*estimator, "estimator", {"type", "K"});
     const json* type = find(*estimator, "type");
-    if (!type) throw InputError("estimator.type", "required (allowed: kalman)");
+    if (!type) throw InputError("estimator.type", "required (allowed: kalman, fixed-gain)");
     const std::string name = read_string(*type, "estimator.type");
-    if (name == "fixed-gain")
-      throw InputError("estimator.type", "fixed-gain estimators are not available in this version (allowed: kalman)");
-    if (name != "kalman") throw InputError("estimator.type", "unknown estimator '" + name + "' (allowed: kalman)");
+    if (name != "kalman" && name != "fixed-gain")
+      throw InputError("estimator.type", "unknown estimator '" + name + "' (allowed: kalman, fixed-gain)");
     if (spec.plant.C.size() == 0) throw InputError("estimator", "needs plant.C (the estimator filters y = C x + v)");
     if (spec.plant.D.size() > 0 && spec.plant.D.cwiseAbs().maxCoeff() > 0)
       throw InputError("plant.D", "must be zero with an estimator in this version (y = C x + v)");
-    spec.estimator = EstimatorSpec{};
+    EstimatorSpec e;
+    const json* K = find(*estimator, "K");
+    if (name == "kalman") {
+      if (K) throw InputError("estimator.K", "not used by the kalman estimator (its gain varies with the arrivals)");
+    } else {
+      e.type = EstimatorSpec::Type::kFixedGain;
+      if (!K) throw InputError("estimator.K", "required for fixed-gain (an n x p matrix, or \"kalman\")");
+      if (K->is_string()) {
+        if (read_string(*K, "estimator.K") != "kalman")
+          throw InputError("estimator.K", "expected an n x p matrix or \"kalman\" (the steady-state Kalman gain)");
+        e.kalman_gain = true;
+      } else {
+        e.K = read_shaped(*K, "estimator.K", spec.plant.n(), spec.plant.C.rows(), "n x p, to match A and C");
+      }
+    }
+    spec.estimator = e;
+    // The fixed-gain loop is a jump system like any network: the shorthand `loss` becomes
+    // its sensor link (on a loss the filter predicts), so every command takes that path.
+    if (e.type == EstimatorSpec::Type::kFixedGain && !spec.network) {
+      NetworkSpec network;
+      if (spec.loss) network.sensor.loss = *spec.loss;
+      spec.network = network;
+      spec.loss.reset();
+    }
   }
   if (const json* cost = find(document, "cost")) {
     require_object(*cost, "cost");

@@ -67,7 +67,7 @@ struct JumpOps {
   Matrix Z0;
   using State = Matrix;
   State initial() const { return Z0; }
-  State forcing(int) const { return s.noise; }
+  State forcing(int i) const { return s.noise_in(i); }
   void apply(int i, State& y) const { y = s.F[i] * y * s.F[i].transpose(); }
   double value(const State& y) const { return y.topLeftCorner(s.n, s.n).trace(); }
 };

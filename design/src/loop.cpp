@@ -3,6 +3,7 @@
 #include <algorithm>
 
 #include "covop/core/errors.hpp"
+#include "covop/design/dare.hpp"
 
 namespace covop::design {
 
@@ -36,12 +37,33 @@ Loop resolve_loop(const Spec& spec) {
     loop.cost = {Matrix::Identity(n, n), Matrix::Identity(m, m)};
     loop.cost_source = lqr ? "gain.lqr" : "identity";  // a defaulted LQR gain's weights are I
   }
+  if (spec.estimator && spec.estimator->type == EstimatorSpec::Type::kFixedGain) {
+    OutputFeedback f{spec.plant.C, spec.estimator->K, spec.plant.V};
+    if (spec.estimator->kalman_gain) {
+      // The filter's DARE is the control DARE of the dual (A^T, C^T) with weights (W, V).
+      const DareResult filter = dare(spec.plant.A.transpose(), spec.plant.C.transpose(), spec.plant.W, spec.plant.V);
+      if (!filter.summary.converged())
+        throw InputError("estimator.K", "the steady-state Kalman gain needs (A, C) detectable and the filter's Riccati "
+                                        "equation solvable: " + filter.summary.brief());
+      const Matrix& P = filter.S;
+      const Matrix PCt = P * spec.plant.C.transpose();
+      f.K = (spec.plant.C * PCt + spec.plant.V).llt().solve(PCt.transpose()).transpose();
+    }
+    loop.feedback = std::move(f);
+    loop.shorthand.reset();  // the paper's loop has the whole state
+  }
   return loop;
 }
 
 JumpSystem Loop::jump_system() const { return jump_system(gain.L); }
 
+JumpSystem Loop::jump_system(const NetworkSpec& at, bool keep_all_deliveries) const {
+  if (feedback) return build_jump_system(plant.A, plant.B, gain.L, plant.W, at.network(), *feedback, keep_all_deliveries);
+  return build_jump_system(plant.A, plant.B, gain.L, plant.W, at.network(), keep_all_deliveries);
+}
+
 JumpSystem Loop::jump_system(const Matrix& L) const {
+  if (feedback) return build_jump_system(plant.A, plant.B, L, plant.W, network.network(), *feedback);
   return build_jump_system(plant.A, plant.B, L, plant.W, network.network());
 }
 
@@ -62,7 +84,8 @@ std::function<JumpSystem(double)> Loop::family(const std::string& path, const st
   const std::vector<std::string> paths = network.parameter_paths();
   if (std::find(paths.begin(), paths.end(), path) == paths.end())
     throw InputError(field, "unknown parameter path '" + path + "' (allowed: " + parameter_path_list(network) + ")");
-  return [A = plant.A, B = plant.B, L = gain.L, W = plant.W, network = network, path](double t) {
+  return [A = plant.A, B = plant.B, L = gain.L, W = plant.W, network = network, feedback = feedback, path](double t) {
+    if (feedback) return build_jump_system(A, B, L, W, network.with(path, t).network(), *feedback, true);
     return build_jump_system(A, B, L, W, network.with(path, t).network(), true);
   };
 }

@@ -165,7 +165,7 @@ JumpSteadyState& judge_steady_state(const JumpSystem& system, const JumpOperator
   op.apply(out.modes, image);
   double r2 = 0, s2 = 0;
   for (int j = 0; j < k; ++j) {
-    r2 += (out.modes[j] - image[j] - pi(j) * system.noise).squaredNorm();
+    r2 += (out.modes[j] - image[j] - system.forcing(j, pi)).squaredNorm();
     s2 += out.modes[j].squaredNorm();
   }
   out.summary.relative_residual = s2 > 0 ? std::sqrt(r2 / s2) : std::sqrt(r2);
@@ -216,7 +216,13 @@ JumpSteadyState jump_steady_state(const JumpSystem& system, const SpectralRadius
       if (rho.value >= 1.0) return finish(Termination::kNoSolution, "rho >= 1: not mean-square stable, no steady state");
       const internal::IidResolvent resolvent(collapsed);
       if (resolvent.ok()) {
-        const Matrix X = resolvent.solve(system.noise);
+        // i.i.d. modes: the forcing of block j is pi_j sum_i pi_i W_i.
+        Matrix mean_noise = system.noise;
+        if (!system.mode_noise.empty()) {
+          mean_noise.setZero();
+          for (int i = 0; i < system.modes(); ++i) mean_noise += (*pi)(i) * system.noise_in(i);
+        }
+        const Matrix X = resolvent.solve(mean_noise);
         out.summary.iterations = 1;
         out.summary.stein_solves = resolvent.stein_solves();
         if (X.allFinite()) return finish_steady_state(system, op, X, *pi, out, start);
@@ -229,9 +235,8 @@ JumpSteadyState jump_steady_state(const JumpSystem& system, const SpectralRadius
   if (!(rho.value >= 0)) return finish(Termination::kNumericalFailure, "spectral radius: " + rho.summary.message);
   if (rho.value >= 1.0) return finish(Termination::kNoSolution, "rho >= 1: not mean-square stable, no steady state");
   const Vector pi = system.stationary();
-  const Vector w = svec(system.noise);
   Vector b(static_cast<Eigen::Index>(k) * d);
-  for (int j = 0; j < k; ++j) b.segment(static_cast<Eigen::Index>(j) * d, d) = pi(j) * w;
+  for (int j = 0; j < k; ++j) b.segment(static_cast<Eigen::Index>(j) * d, d) = svec(system.forcing(j, pi));
   Vector x;
   if (op.svec_dimension() > kJumpDenseMaxDimension) {
     // Matrix-free: restarted GMRES on (I - J) x = b, one operator application per step.
@@ -281,7 +286,7 @@ void run_transient(const JumpSystem& system, const Matrix& P0, int steps, const 
     op.apply(Q, next);
     // Noise enters after the mode's step: E[w w^T 1{theta_k = i, theta_{k+1} = j}] = pi_i(k) P_ij W.
     const Vector pi_next = system.transition.transpose() * pi;
-    for (int j = 0; j < k; ++j) next[j] += pi_next(j) * system.noise;
+    for (int j = 0; j < k; ++j) next[j] += system.forcing(j, pi);
     Q.swap(next);
     pi = pi_next;
     visit(state());
@@ -312,16 +317,19 @@ namespace {
 /// sample paths, so that sample path t is the ensemble's path t, bit for bit.
 class JumpPathDraws {
  public:
+  /// `mode_roots`: square-root factors of the modes' noise covariances (N x N) when it
+  /// depends on the mode; then each step draws N normals, else n for w_k.
   JumpPathDraws(const JumpSystem& system, const Matrix& w_root, const Matrix& p0_root, const ModeSampler& modes,
-                std::uint64_t seed, std::uint64_t trajectory)
-      : system_(system), w_root_(w_root), p0_root_(p0_root), modes_(modes), stream_(seed, trajectory),
-        n_(system.n), pairs_((system.n + 1) / 2), w_(system.n), next_(system.N()) {}
+                std::uint64_t seed, std::uint64_t trajectory, const std::vector<Matrix>* mode_roots = nullptr)
+      : system_(system), w_root_(w_root), p0_root_(p0_root), modes_(modes), mode_roots_(mode_roots),
+        stream_(seed, trajectory), n_(system.n), dim_(mode_roots ? system.N() : system.n),
+        pairs_((dim_ + 1) / 2), w_(dim_), next_(system.N()) {}
 
   /// z = [x_0; 0], returns theta_0.
   int start(Vector& z) {
     z.setZero(system_.N());
     normals(0);
-    z.head(n_) = p0_root_ * w_;
+    z.head(n_) = p0_root_ * w_.head(n_);
     return modes_.first(stream_.uniform(pairs_));
   }
   /// z <- F_theta z + E w_k (the draws of step k + 1), returns theta_{k+1}.
@@ -329,7 +337,10 @@ class JumpPathDraws {
     const std::uint64_t base = (pairs_ + 1) * static_cast<std::uint64_t>(step + 1);
     normals(base);
     next_.noalias() = system_.F[mode] * z;
-    next_.head(n_) += w_root_ * w_;
+    if (mode_roots_)
+      next_.noalias() += (*mode_roots_)[static_cast<std::size_t>(mode)] * w_;
+    else
+      next_.head(n_) += w_root_ * w_;
     z.swap(next_);
     return modes_.next(mode, stream_.uniform(base + pairs_));
   }
@@ -339,14 +350,15 @@ class JumpPathDraws {
     for (std::uint64_t c = 0; c < pairs_; ++c) {
       const auto [a, b] = stream_.normal_pair(base + c);
       w_(static_cast<Eigen::Index>(2 * c)) = a;
-      if (2 * c + 1 < static_cast<std::uint64_t>(n_)) w_(static_cast<Eigen::Index>(2 * c + 1)) = b;
+      if (2 * c + 1 < static_cast<std::uint64_t>(dim_)) w_(static_cast<Eigen::Index>(2 * c + 1)) = b;
     }
   }
   const JumpSystem& system_;
   const Matrix &w_root_, &p0_root_;
   const ModeSampler& modes_;
+  const std::vector<Matrix>* mode_roots_;
   const PhiloxStream stream_;
-  const int n_;
+  const int n_, dim_;
   const std::uint64_t pairs_;
   Vector w_, next_;
 };
@@ -355,6 +367,14 @@ class JumpPathDraws {
 Matrix psd_root(const Matrix& S) {
   const Eigen::SelfAdjointEigenSolver<Matrix> eig(S);
   return Matrix(eig.eigenvectors() * eig.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal());
+}
+
+/// Square-root factors of the modes' noise covariances; empty when the noise is the same
+/// in every mode (then w_k ~ N(0, W) enters x alone).
+std::vector<Matrix> noise_roots(const JumpSystem& system) {
+  std::vector<Matrix> roots;
+  for (const Matrix& Wi : system.mode_noise) roots.push_back(psd_root(Wi));
+  return roots;
 }
 
 }  // namespace
@@ -372,6 +392,8 @@ JumpMonteCarlo simulate_jump(const JumpSystem& system, const Matrix& W, const Ma
     per_path->assign(record->size(), std::vector<double>(static_cast<std::size_t>(trajectories)));
   }
   const Matrix w_root = psd_root(W), p0_root = psd_root(P0);
+  const std::vector<Matrix> mode_roots = noise_roots(system);
+  const std::vector<Matrix>* roots = mode_roots.empty() ? nullptr : &mode_roots;
   const ModeSampler modes(system);
   const int blocks = (trajectories + kJumpMonteCarloBlock - 1) / kJumpMonteCarloBlock;
   const std::size_t width = static_cast<std::size_t>(steps) + 1;
@@ -383,7 +405,7 @@ JumpMonteCarlo simulate_jump(const JumpSystem& system, const Matrix& W, const Ma
     double* sum_sq = block_sq.data() + static_cast<std::size_t>(b) * width;
     const int end = std::min(trajectories, (b + 1) * kJumpMonteCarloBlock);
     for (int t = b * kJumpMonteCarloBlock; t < end; ++t) {
-      JumpPathDraws path(system, w_root, p0_root, modes, seed, static_cast<std::uint64_t>(t));
+      JumpPathDraws path(system, w_root, p0_root, modes, seed, static_cast<std::uint64_t>(t), roots);
       int mode = path.start(z);
       std::size_t next_record = 0;
       for (int step = 0; step <= steps; ++step) {
@@ -433,8 +455,9 @@ JumpPath jump_sample_path(const JumpSystem& system, const Matrix& W, const Matri
   if (W.rows() != n || P0.rows() != n || steps < 0)
     throw std::invalid_argument("jump_sample_path: W and P0 n x n, steps >= 0");
   const Matrix w_root = psd_root(W), p0_root = psd_root(P0);
+  const std::vector<Matrix> mode_roots = noise_roots(system);
   const ModeSampler modes(system);
-  JumpPathDraws draws(system, w_root, p0_root, modes, seed, trajectory);
+  JumpPathDraws draws(system, w_root, p0_root, modes, seed, trajectory, mode_roots.empty() ? nullptr : &mode_roots);
   JumpPath out;
   out.x.resize(n, steps + 1);
   out.u.resize(m, steps);
@@ -481,11 +504,14 @@ std::optional<double> jump_lq_cost(const JumpSystem& system, const JumpSteadySta
   if (Q.rows() != system.n || Q.cols() != system.n || R.rows() != system.m || R.cols() != system.m)
     throw std::invalid_argument("jump_lq_cost: Q must be n x n and R m x m");
   if (static_cast<int>(steady.modes.size()) != system.modes()) return std::nullopt;
+  const Vector pi = system.input_noise.empty() ? Vector() : system.stationary();
   double cost = 0;
   for (int j = 0; j < system.modes(); ++j) {
     const Matrix& X = steady.modes[j];
     cost += (Q * X.topLeftCorner(system.n, system.n)).trace() +
             (R * system.K[j] * X * system.K[j].transpose()).trace();
+    // The noise part of u_k (output feedback), independent of z_k: pi_j tr(R U_j).
+    if (!system.input_noise.empty()) cost += pi(j) * (R * system.input_noise[static_cast<std::size_t>(j)]).trace();
   }
   return std::isfinite(cost) ? std::optional<double>(cost) : std::nullopt;
 }
@@ -977,7 +1003,8 @@ JumpTilt jump_value_tilt(const JumpSystem& system) {
   }
   const Vector pi = system.stationary();
   Vector start(k);
-  for (int i = 0; i < k; ++i) start(i) = std::max(0.0, pi(i)) * std::max(0.0, Z[i].cwiseProduct(system.noise).sum());
+  for (int i = 0; i < k; ++i)
+    start(i) = std::max(0.0, pi(i)) * std::max(0.0, Z[i].cwiseProduct(system.noise_in(i)).sum());
   const double total = start.sum();
   out.tilt.initial = Vector::Constant(k, 0.5 / k);
   if (total > 0 && std::isfinite(total)) out.tilt.initial += 0.5 * start / total;

@@ -731,12 +731,45 @@ TEST_F(CliNetwork, KalmanEstimatorBounds) {
   EXPECT_EQ(sim1["moments"], sim["moments"]);
   const std::string csv = ReadFile(work_ / "kalman-sim" / "moments.csv");
   EXPECT_EQ(csv.substr(0, csv.find('\n')), "k,estimate,ci_low,ci_high,median,theory,lower_bound,upper_bound,exceedance");
-  // Specs without an estimator say null; fixed-gain estimators are refused, naming the field.
+  // Specs without an estimator say null; a fixed-gain estimator needs its K, naming the field.
   EXPECT_TRUE(RunJson({"analyze", Example("pendulum-2x2.json"), "--json"})["estimation"].is_null());
   const RunResult fixed = Run({"analyze", WriteSpec("fixed.json", R"({"plant": {"A": [[1.5]], "B": [[1]], "C": [[1]]},
     "estimator": {"type": "fixed-gain"}})")});
   EXPECT_EQ(fixed.exit_code, 2);
-  EXPECT_NE(fixed.err.find("estimator.type"), std::string::npos) << fixed.err;
+  EXPECT_NE(fixed.err.find("estimator.K"), std::string::npos) << fixed.err;
+}
+
+// A fixed-gain estimator: the shorthand loss becomes the sensor link of an output-feedback
+// jump system on [x; xb]; analyze reports it under network (exact) with the gain and the
+// prediction error covariance, simulate's Monte Carlo follows its exact transient, and
+// design refuses it (no output-feedback design yet).
+TEST_F(CliNetwork, FixedGainEstimatorIsAnExactJumpSystem) {
+  const std::string spec = WriteSpec("fixed-gain.json", R"({"plant": {"A": [[1.2, 1.0], [0.0, 1.1]], "B": [[0.0], [1.0]],
+    "C": [[1, 0]], "V": [[0.1]]}, "loss": {"model": "bernoulli", "p": 0.1},
+    "estimator": {"type": "fixed-gain", "K": [[0.8], [0.4]]}})");
+  const json j = RunJson({"analyze", spec, "--json"});
+  EXPECT_EQ(j["network"]["augmented_states"], 4);
+  EXPECT_EQ(j["network"]["mean_square_stable"], true);
+  EXPECT_EQ(j["network"]["paper"]["applies"], false);
+  EXPECT_TRUE(j["bernoulli"]["p"].is_null());  // the paper's sections are of state feedback
+  const json& fixed = j["estimation"]["fixed_gain"];
+  ASSERT_TRUE(fixed.is_object()) << j["estimation"].dump(2);
+  EXPECT_EQ(fixed["K_source"], "given");
+  EXPECT_EQ(fixed["K"][1][0], 0.4);
+  // The error covariance is PSD and no larger than the state's (the filter helps).
+  const double e00 = fixed["error_covariance"][0][0].get<double>(), x00 = j["network"]["steady_state_covariance"][0][0].get<double>();
+  EXPECT_GT(e00, 0.0);
+  EXPECT_LT(e00, x00);
+  const json sim = RunJson({"simulate", spec, "--trajectories", "20000", "--steps", "150", "--threads", "2", "--out",
+                            (work_ / "fixed-gain").string(), "--json"});
+  EXPECT_EQ(sim["theory"], "exact");
+  for (const json& row : sim["moments"]) {
+    const double se = (row["ci_high"].get<double>() - row["ci_low"].get<double>()) / (2 * 1.959963984540054);
+    EXPECT_LE(std::abs(row["estimate"].get<double>() - row["theory"].get<double>()), 4 * se) << row.dump();
+  }
+  const RunResult design = Run({"design", spec, "--objective", "lqr"});
+  EXPECT_EQ(design.exit_code, 2);
+  EXPECT_NE(design.err.find("estimator"), std::string::npos) << design.err;
 }
 
 // A large Markov shorthand: the mode-coupled pencil along p and q is a dense QZ of

@@ -402,6 +402,39 @@ TEST_F(NetworkVerify, EveryPolicyAndLossModelAgrees) {
     EXPECT_EQ(pt["classification"], "contradiction") << pt["system"] << ": " << pt["reason"];
 }
 
+// Output feedback with a fixed-gain estimator (y = x_1 + v): the loop is a jump system on
+// [x; xb (; u_{k-1})], so verify checks its Monte Carlo against its exact curve like any
+// network loop — TCP-like and UDP-like, sensor and actuator losses, a given K and the
+// steady-state Kalman gain.
+TEST_F(NetworkVerify, OutputFeedbackLoopsAgree) {
+  const json plant = json::parse(R"({"A": [[0.9, 0.5], [0.0, 0.8]], "B": [[0.0], [1.0]], "C": [[1, 0]], "V": [[0.1]]})");
+  const auto system = [&](const std::string& name, const std::string& network, const json& K) {
+    return json{{"name", name}, {"plant", plant}, {"network", json::parse(network)},
+                {"estimator", {{"type", "fixed-gain"}, {"K", K}}}};
+  };
+  json systems = json::array();
+  systems.push_back(system("sensor bernoulli, Kalman gain, TCP-like",
+                           R"({"sensor": {"loss": {"model": "bernoulli", "p": 0.3}}})", "kalman"));
+  systems.push_back(system("sensor markov, actuator hold, UDP-like", R"({"sensor": {"loss": {"model": "markov",
+      "p": 0.2, "q": 0.5}}, "actuator": {"loss": {"model": "bernoulli", "p": 0.2}, "on_loss": "hold"},
+      "acknowledged": false})", json::parse("[[0.6], [0.2]]")));
+  systems.push_back(system("actuator gilbert-elliott zero, TCP-like", R"({"actuator": {"loss": {"model":
+      "gilbert-elliott", "p": 0.1, "q": 0.6, "loss_good": 0.05, "loss_bad": 0.5}}})", json::parse("[[0.6], [0.2]]")));
+  for (const std::string estimator : {"plain", "importance"}) {
+    const json batch = {{"systems", systems}, {"trajectories", 20000}, {"steps", 150}, {"seed", 5},
+                        {"estimator", estimator}};
+    const RunResult r = Run({"verify", WriteSpec("feedback-" + estimator + ".json", batch.dump()), "--out",
+                             (work_ / ("feedback-" + estimator)).string(), "--threads", "2", "--json"});
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    const json result = json::parse(r.out);
+    ASSERT_EQ(result["points"].size(), 3u);
+    for (const auto& pt : result["points"]) {
+      EXPECT_EQ(pt["classification"], "agrees") << estimator << ": " << pt["system"] << ": " << pt["reason"];
+      EXPECT_EQ(pt["exact_verdict"], "stable") << pt["system"];
+    }
+  }
+}
+
 // A sweep of a parameter path: the pendulum holding its input over a Bernoulli actuator link.
 // rho at p = 0.1 is the public 0.772736302865 (an independent dense computation on [x; u_{k-1}]),
 // and p* = 0.151276420593 separates the stable point from the unstable one.

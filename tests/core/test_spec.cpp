@@ -154,7 +154,24 @@ TEST(SpecOutputFeedback, MeasurementNoiseAndEstimator) {
   // The estimator needs C, a zero D, and a known type.
   EXPECT_TRUE(Rejects(With("/estimator", json{{"type", "kalman"}}), "estimator", "needs plant.C"));
   doc["estimator"] = {{"type", "luenberger"}};
-  EXPECT_TRUE(Rejects(doc, "estimator.type", "unknown estimator 'luenberger' (allowed: kalman)"));
+  EXPECT_TRUE(Rejects(doc, "estimator.type", "unknown estimator 'luenberger' (allowed: kalman, fixed-gain)"));
+  // fixed-gain: K an n x p matrix or "kalman"; the shorthand loss becomes the sensor link.
+  doc["estimator"] = {{"type", "fixed-gain"}, {"K", json::parse("[[1], [2]]")}};
+  doc["loss"] = {{"model", "bernoulli"}, {"p", 0.2}};
+  const Spec fixed = parse_spec(doc);
+  ASSERT_TRUE(fixed.estimator.has_value());
+  EXPECT_EQ(fixed.estimator->type, EstimatorSpec::Type::kFixedGain);
+  EXPECT_EQ(fixed.estimator->K(1, 0), 2.0);
+  EXPECT_FALSE(fixed.loss.has_value());
+  ASSERT_TRUE(fixed.network.has_value());
+  EXPECT_EQ(fixed.network->sensor.loss.p, 0.2);
+  doc["estimator"]["K"] = json::parse("[[1, 2]]");
+  EXPECT_TRUE(Rejects(doc, "estimator.K", "n x p"));
+  doc["estimator"]["K"] = "luenberger";
+  EXPECT_TRUE(Rejects(doc, "estimator.K", "\"kalman\""));
+  doc["estimator"] = {{"type", "kalman"}, {"K", "kalman"}};
+  EXPECT_TRUE(Rejects(doc, "estimator.K", "not used by the kalman estimator"));
+  doc.erase("loss");
   doc["estimator"] = {{"type", "kalman"}};
   doc["plant"]["D"] = json::parse("[[0.5]]");
   EXPECT_TRUE(Rejects(doc, "plant.D", "must be zero with an estimator"));

@@ -56,6 +56,7 @@ COMMANDS = [
     Command("analyze frozen Markov chain (p = q = 0, ratio bound inf)", ["analyze", "{scratch}/specs/frozen-markov.json", "--json"], "analyze.schema.json"),
     Command("analyze network (actuator hold, Gilbert-Elliott sensor)", ["analyze", "{scratch}/specs/network.json", "--json"], "analyze.schema.json"),
     Command("analyze kalman estimator (scalar, bounds)", ["analyze", "{scratch}/specs/kalman.json", "--json"], "analyze.schema.json"),
+    Command("analyze fixed-gain estimator (output-feedback jump system)", ["analyze", "{scratch}/specs/fixed-gain.json", "--json"], "analyze.schema.json"),
     Command("simulate kalman estimator (random Riccati recursion)", ["simulate", "{scratch}/specs/kalman.json", "--trajectories", "500", "--steps", "50", "--out", "{scratch}/sim-kalman", "--json"], "simulate.schema.json"),
     Command("lyapunov paper-bernoulli-scalar", ["lyapunov", "{examples}/paper-bernoulli-scalar.json", "--json"], "lyapunov.schema.json"),
     Command("lyapunov pendulum-2x2 --method krylov --repeat 3", ["lyapunov", "{examples}/pendulum-2x2.json", "--method", "krylov", "--repeat", "3", "--json"], "lyapunov.schema.json"),
@@ -112,6 +113,8 @@ COMMANDS = [
 
 # Specs written to {scratch}/specs/NAME.json before the commands run.
 SCRATCH_SPECS = {
+    "fixed-gain": {"plant": {"A": [[1.2, 1], [0, 1.1]], "B": [[0], [1]], "C": [[1, 0]], "V": [[0.1]]},
+                   "loss": {"model": "bernoulli", "p": 0.1}, "estimator": {"type": "fixed-gain", "K": "kalman"}},
     "kalman": {"plant": {"A": [[1.5]], "B": [[1]], "C": [[1]], "V": [[1]]}, "gain": {"L": [[1]]},
                "loss": {"model": "bernoulli", "p": 0.2}, "estimator": {"type": "kalman"}},
     "minimal": {"plant": {"A": 2, "B": 1}},

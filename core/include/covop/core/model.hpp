@@ -73,10 +73,15 @@ LossModel loss_model_from_string(std::string_view name, const std::string& field
 
 /// The spec's `estimator` section: how the controller's side estimates x from y over the
 /// sensor link. kKalman: the time-varying Kalman filter with intermittent observations
-/// (covop/design/estimation.hpp).
+/// (covop/design/estimation.hpp), whose loop covop bounds. kFixedGain: the predictor /
+/// corrector with a fixed gain K (covop/core/network.hpp, OutputFeedback), whose loop is
+/// a jump system and analysed exactly; K given (n x p), or `kalman_gain` for the
+/// steady-state Kalman gain of (A, C, W, V) without losses (resolved by design/).
 struct EstimatorSpec {
-  enum class Type { kKalman };
+  enum class Type { kKalman, kFixedGain };
   Type type = Type::kKalman;
+  Matrix K;                  ///< kFixedGain with a given gain
+  bool kalman_gain = false;  ///< kFixedGain with "K": "kalman"
 };
 
 /// Stage cost x^T Q x + u^T R u of a loop (spec `cost`), Q and R PSD.

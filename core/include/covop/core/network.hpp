@@ -141,9 +141,20 @@ struct JumpSystem {
   Matrix transition;            ///< modes x modes, row-stochastic
   Vector initial;               ///< distribution of theta_0
   Matrix noise;                 ///< N x N: E W E^T (the same in every mode)
+  /// Per mode, N x N, when the noise a step injects depends on its mode (output feedback:
+  /// the measurement noise enters through the filter's correction only when y arrives);
+  /// empty: `noise` in every mode. z_{k+1} = F_i z_k + (noise of covariance W_i).
+  std::vector<Matrix> mode_noise;
+  /// Per mode, m x m: the covariance of the noise part of the applied input (output
+  /// feedback: u_k = K_i z_k + (terms in v_k)); empty when u_k = K_i z_k exactly.
+  std::vector<Matrix> input_noise;
   std::vector<std::string> labels;  ///< what each mode means, e.g. "sensor s0 delivered, actuator lost"
   int N() const { return F.empty() ? 0 : static_cast<int>(F.front().rows()); }
   int modes() const { return static_cast<int>(F.size()); }
+  /// The noise covariance a step in mode i injects (W_i).
+  const Matrix& noise_in(int i) const { return mode_noise.empty() ? noise : mode_noise[static_cast<std::size_t>(i)]; }
+  /// The forcing of block j when the modes are distributed as pi: sum_i pi_i P_ij W_i.
+  Matrix forcing(int j, const Vector& pi) const;
   /// The stationary distribution of the mode chain.
   Vector stationary() const;
 };
@@ -175,5 +186,21 @@ struct ModeSampler {
 /// as the affine families along a parameter need).
 JumpSystem build_jump_system(const Matrix& A, const Matrix& B, const Matrix& L, const Matrix& W,
                              const Network& network, bool keep_all_deliveries = false);
+
+/// Output feedback with a fixed-gain estimator: y_k = C x_k + v_k, v ~ (0, V), travels the
+/// sensor link; the controller keeps the prediction xb_k = x^_{k|k-1} and forms
+///     x^_{k|k} = xb_k + gamma^s_k K (y_k - C xb_k),   c_k = -L x^_{k|k},
+///     xb_{k+1} = A x^_{k|k} + B v_k   (v the applied input when acknowledged, else c_k).
+/// The sensor link's policy is the filter's (on a loss x^_{k|k} = xb_k: on_loss zero or
+/// predict, both meaning this; hold is refused), the actuator's as above. The jump system
+/// then has z = [x; xb (; u_{k-1})], mode-dependent noise W_i = G_i diag(W, V) G_i^T and
+/// input noise (the v-part of u_k), and everything exact about it holds unchanged.
+struct OutputFeedback {
+  Matrix C;  ///< p x n
+  Matrix K;  ///< n x p, the corrector gain
+  Matrix V;  ///< p x p, symmetric positive definite
+};
+JumpSystem build_jump_system(const Matrix& A, const Matrix& B, const Matrix& L, const Matrix& W,
+                             const Network& network, const OutputFeedback& feedback, bool keep_all_deliveries = false);
 
 }  // namespace covop

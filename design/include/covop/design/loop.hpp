@@ -43,6 +43,10 @@ struct Loop {
   /// identities; cost_source says which ("cost" | "gain.lqr" | "identity").
   CostWeights cost;
   std::string cost_source;
+  /// A fixed-gain estimator (spec estimator.type fixed-gain): the controller acts on its
+  /// estimate, and every jump system below is the output-feedback one. Its K is the spec's,
+  /// or the steady-state Kalman gain P C^T (C P C^T + V)^{-1} of (A, C, W, V) without losses.
+  std::optional<OutputFeedback> feedback;
 
   int n() const { return plant.n(); }
   int m() const { return plant.m(); }
@@ -51,6 +55,9 @@ struct Loop {
   /// The network's jump system with gain L (the loop's own by default).
   JumpSystem jump_system() const;
   JumpSystem jump_system(const Matrix& L) const;
+  /// The jump system of another network (a point of a sweep or a region) with the loop's
+  /// plant, gain and estimator.
+  JumpSystem jump_system(const NetworkSpec& at, bool keep_all_deliveries = false) const;
   /// The family t -> the jump system with the network's parameter `path` set to t, with
   /// every delivery outcome kept (the mode set then does not depend on t, as the affine
   /// families of lyapunov::jump_critical_parameter need). InputError naming `field` and
@@ -63,7 +70,7 @@ struct Loop {
   std::vector<std::string> parameter_paths() const;
   /// Whether the paper's theorems speak: sensor-link losses only, zero input, Bernoulli or
   /// two-state Markov losses.
-  bool is_paper_loop() const { return network.is_paper_loop(); }
+  bool is_paper_loop() const { return !feedback && network.is_paper_loop(); }
 };
 
 /// The network a spec describes (see Loop::network).
