@@ -437,6 +437,14 @@ SimulationConfig loop_config(const SimulateSetup& s) {
   return config;
 }
 
+/// The first columns of trajectories.csv: trajectory, k, x1..xn, u1..um.
+std::string path_columns(int n, int m) {
+  std::string out = "trajectory,k";
+  for (int i = 1; i <= n; ++i) out += ",x" + std::to_string(i);
+  for (int j = 1; j <= m; ++j) out += ",u" + std::to_string(j);
+  return out;
+}
+
 /// Whatever the estimator: five sample paths through the real loop (trajectories.csv),
 /// the trajectory figure, and --log (trajectory 0).
 void write_sample_paths(const SimulateSetup& s, const SimulateOptions& o, std::vector<std::string>& warnings) {
@@ -446,10 +454,7 @@ void write_sample_paths(const SimulateSetup& s, const SimulateOptions& o, std::v
   const int n = spec.plant.n(), m = spec.plant.m();
   const std::int64_t shown = std::min<std::int64_t>(5, s.trajectories);
   std::ostringstream paths;
-  paths << "trajectory,k";
-  for (int i = 1; i <= n; ++i) paths << ",x" << i;
-  for (int j = 1; j <= m; ++j) paths << ",u" << j;
-  paths << ",received,delta,overflow,covered\n";
+  paths << path_columns(n, m) << ",received,delta,overflow,covered\n";
   const QuantizerLayout layout = quantizer_layout(config);
   const double half_cells = layout.active ? 0.5 * layout.cells_per_dimension : 0.0;
   std::optional<TrajectoryRecord> first;
@@ -510,10 +515,7 @@ void write_network_sample_paths(const SimulateSetup& s, const SimulateOptions& o
   const int n = spec.plant.n(), m = spec.plant.m();
   const std::int64_t shown = std::min<std::int64_t>(5, s.trajectories);
   std::ostringstream paths;
-  paths << "trajectory,k";
-  for (int i = 1; i <= n; ++i) paths << ",x" << i;
-  for (int j = 1; j <= m; ++j) paths << ",u" << j;
-  paths << ",mode\n";
+  paths << path_columns(n, m) << ",mode\n";
   for (std::int64_t t = 0; t < shown; ++t) {
     const lyapunov::JumpPath path = lyapunov::jump_sample_path(*s.network, spec.plant.W, spec.plant.P0,
                                                                static_cast<int>(s.steps), s.seed, static_cast<std::uint64_t>(t));
