@@ -50,23 +50,35 @@ if(COVOP_WITH_MPI)
   endif()
 endif()
 
-add_compile_options(-Wall -Wextra -Wpedantic)
+# Warnings for covop's own targets (not for projects that include covop): an interface
+# target each of them links privately. COVOP_WERROR turns them into errors (scripts/test
+# does, so CI guards the warning-free build).
+option(COVOP_WERROR "Treat warnings in covop's own code as errors" OFF)
+add_library(covop_warnings INTERFACE)
+target_compile_options(covop_warnings INTERFACE -Wall -Wextra -Wpedantic $<$<BOOL:${COVOP_WERROR}>:-Werror>)
+# g++ 12's -Wmaybe-uninitialized fires inside Eigen's inlined packet loads (a known false
+# positive whose sites move with inlining): reported, never fatal.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  target_compile_options(covop_warnings INTERFACE $<$<BOOL:${COVOP_WERROR}>:-Wno-error=maybe-uninitialized>)
+endif()
+# g++ 12 reports false positives inside Eigen's aligned allocator and std::string (PR 105329).
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  target_compile_options(covop_warnings INTERFACE -Wno-use-after-free -Wno-restrict)
+endif()
 if(COVOP_NATIVE)
   include(CheckCXXCompilerFlag)
   check_cxx_compiler_flag(-march=native COVOP_HAS_MARCH_NATIVE)
   if(COVOP_HAS_MARCH_NATIVE)
+    # Global on purpose: Eigen's object layout depends on the vector width, so everything
+    # in the build must agree.
     add_compile_options(-march=native)
     # g++ 12 warns about AVX-512 intrinsics inside Eigen's kernels (a false positive).
     if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
-      add_compile_options(-Wno-maybe-uninitialized)
+      target_compile_options(covop_warnings INTERFACE -Wno-maybe-uninitialized)
     endif()
   else()
     message(STATUS "covop: the compiler does not accept -march=native; building for its default target")
   endif()
-endif()
-# g++ 12 reports false positives inside Eigen's aligned allocator and std::string (PR 105329).
-if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
-  add_compile_options(-Wno-use-after-free -Wno-restrict)
 endif()
 
 include(GNUInstallDirs)

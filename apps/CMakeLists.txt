@@ -6,16 +6,16 @@ add_library(covop_cli OBJECT
   covop/lyapunov_command.cpp covop/bench_command.cpp covop/plot.cpp covop/output_files.cpp covop/region_command.cpp
   covop/curves_command.cpp covop/simulate_command.cpp covop/design_command.cpp
   covop/identify_command.cpp covop/batch.cpp covop/verify.cpp covop/verify_command.cpp)
-target_link_libraries(covop_cli PUBLIC covop::design CLI11::CLI11)
+target_link_libraries(covop_cli PUBLIC covop::design CLI11::CLI11 PRIVATE covop_warnings)
 
 add_executable(covop covop/main.cpp)
-target_link_libraries(covop PRIVATE covop_cli)
+target_link_libraries(covop PRIVATE covop_cli covop_warnings)
 if(COVOP_WITH_MPI)
   target_sources(covop PRIVATE covop/parallel_mpi.cpp)
   target_link_libraries(covop PRIVATE MPI::MPI_CXX)
   if(COVOP_BUILD_TESTS)
     add_executable(covop-nompi covop/main.cpp covop/parallel_serial.cpp)
-    target_link_libraries(covop-nompi PRIVATE covop_cli)
+    target_link_libraries(covop-nompi PRIVATE covop_cli covop_warnings)
   endif()
 else()
   target_sources(covop PRIVATE covop/parallel_serial.cpp)

@@ -638,8 +638,9 @@ TEST_F(CliNetwork, ShorthandMatchesTheNetworkForm) {
     // The network form is the paper's loop too: its paper sections are the shorthand's.
     EXPECT_EQ(n["bernoulli"]["p"], s["bernoulli"]["p"]);
     EXPECT_EQ(n["markov"].is_null(), s["markov"].is_null());
-    if (!s["markov"].is_null())
+    if (!s["markov"].is_null()) {
       EXPECT_EQ(n["markov"]["operator_spectral_radius"], s["markov"]["operator_spectral_radius"]);
+    }
   }
   // A lossless actuator link that holds its input adds u_{k-1} to the state (the generic
   // jump-system path), with the same rho: the held input never reaches the plant.

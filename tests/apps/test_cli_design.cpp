@@ -965,8 +965,9 @@ TEST_F(DesignCli, EveryWrittenSpecAnalysesCleanly) {
       ASSERT_EQ(r.exit_code, 0) << r.command << "\n" << r.err;
       const json j = json::parse(r.out);
       EXPECT_TRUE(NoPStarAboveItsBound(j)) << r.command;
-      if (j["summary"]["termination"] == "converged")
+      if (j["summary"]["termination"] == "converged") {
         EXPECT_EQ(j["summary"]["message"].get<std::string>().find("evaluation limit"), std::string::npos) << r.command;
+      }
       if (!j["found"].get<bool>()) continue;
       ASSERT_TRUE(fs::exists(out)) << r.command;
       ++written_count;

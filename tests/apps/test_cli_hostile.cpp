@@ -298,7 +298,9 @@ TEST_F(CliHostile, AnIllConditionedLqrIsAStatusNotAnInternalError) {
                      {"channel", {{"capacity_bits", 1e300}}}};
   const RunResult r = Run({"design", WriteSpec("r80.json", spec.dump()), "--objective", "lqr"});
   EXPECT_TRUE(r.exit_code == 0 || r.exit_code == 2) << r.exit_code << "\n" << r.err;
-  if (r.exit_code == 2) EXPECT_NE(r.err.find("covop: gain"), std::string::npos) << r.err;
+  if (r.exit_code == 2) {
+    EXPECT_NE(r.err.find("covop: gain"), std::string::npos) << r.err;
+  }
   EXPECT_EQ(r.err.find("internal error"), std::string::npos) << r.err;
 }
 
@@ -337,7 +339,9 @@ TEST_F(CliHostile, CountsFollowOneRuleInSpecsAndBatches) {
   batch["seed"] = 1e3;
   const RunResult ok = Run({"verify", WriteSpec("seed.json", batch.dump()), "--json", "--out", (work_ / "v").string()});
   EXPECT_EQ(ok.exit_code, 0) << ok.err;
-  if (ok.exit_code == 0) EXPECT_EQ(json::parse(ok.out)["seed"], 1000);
+  if (ok.exit_code == 0) {
+    EXPECT_EQ(json::parse(ok.out)["seed"], 1000);
+  }
   // 2^64 - 1 trajectories: reported as the number given, not as -1.
   const std::string huge =
       R"({"systems": [{"plant": {"A": 2, "B": 1}, "gain": {"L": 1.6}, "loss": {"model": "bernoulli", "p": 0.1}}],

@@ -165,7 +165,7 @@ TEST(GeneralizedLyapunov, NearlySingularButValidIsSolvedOrAStatus) {
   const Matrix W = Matrix::Identity(2, 2);
   const GeneralizedSolution sol = solve_generalized_lyapunov(op, W);
   ASSERT_GT(sol.P.size(), 0) << sol.summary.brief();
-  EXPECT_TRUE(sol.summary.relative_residual >= 0 && sol.summary.relative_residual <= 1e-8 || !sol.summary.converged())
+  EXPECT_TRUE((sol.summary.relative_residual >= 0 && sol.summary.relative_residual <= 1e-8) || !sol.summary.converged())
       << sol.summary.brief();
   EXPECT_NE(sol.summary.message.find("condition"), std::string::npos) << sol.summary.brief();
   EXPECT_TRUE(is_positive_semidefinite(Matrix(sol.P - W)));

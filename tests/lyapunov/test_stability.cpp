@@ -180,7 +180,9 @@ TEST(CriticalProbability, ConvergedOnlyWithASmallResidual) {
     const Matrix A = covop::testing::random_with_spectral_radius(3, 1.3, rng);
     const Matrix G = covop::testing::random_with_spectral_radius(3, 0.7, rng);
     const CriticalProbability crit = critical_loss_probability(A, G);
-    if (crit.summary.converged()) EXPECT_LE(crit.summary.relative_residual, 1e-10) << trial;
+    if (crit.summary.converged()) {
+      EXPECT_LE(crit.summary.relative_residual, 1e-10) << trial;
+    }
   }
 }
 
