@@ -176,7 +176,10 @@ double NetworkSpec::value(const std::string& path) const {
   throw std::invalid_argument("NetworkSpec::value: unknown parameter path " + path);
 }
 
-ModeSampler::ModeSampler(const JumpSystem& system) : cumulative(system.transition), initial_cumulative(system.initial) {
+ModeSampler::ModeSampler(const JumpSystem& system) : ModeSampler(system.transition, system.initial) {}
+
+ModeSampler::ModeSampler(const Matrix& transition, const Vector& initial)
+    : cumulative(transition), initial_cumulative(initial) {
   const Eigen::Index k = cumulative.rows();
   for (Eigen::Index i = 0; i < k; ++i)
     for (Eigen::Index j = 1; j < k; ++j) cumulative(i, j) += cumulative(i, j - 1);

@@ -160,18 +160,7 @@ RiccatiMonteCarlo random_riccati_monte_carlo(const Matrix& A, const Matrix& C, c
     if (record[r] < 1 || record[r] > steps || (r > 0 && record[r] <= record[r - 1]))
       throw std::invalid_argument("random_riccati_monte_carlo: record must be increasing steps in [1, steps]");
   const auto start = std::chrono::steady_clock::now();
-  const int states = arrivals.states();
-  // Cumulative rows for the chain's draws (the smallest j whose partial sum reaches u).
-  Matrix cumulative = arrivals.transition;
-  for (int i = 0; i < states; ++i)
-    for (int j = 1; j < states; ++j) cumulative(i, j) += cumulative(i, j - 1);
-  Vector initial = arrivals.initial;
-  for (int j = 1; j < states; ++j) initial(j) += initial(j - 1);
-  const auto draw = [states](const auto& row, double u) {
-    int j = 0;
-    while (j + 1 < states && u > row(j)) ++j;
-    return j;
-  };
+  const ModeSampler chain(arrivals.transition, arrivals.initial);
   // per_path[r][t]: tr P at step record[r] of path t.
   std::vector<std::vector<double>> per_path(record.size(), std::vector<double>(static_cast<std::size_t>(trajectories)));
   std::atomic<int> next{0};
@@ -179,7 +168,7 @@ RiccatiMonteCarlo random_riccati_monte_carlo(const Matrix& A, const Matrix& C, c
     Matrix P(n, n), AP(n, n);
     for (int t = next++; t < trajectories; t = next++) {
       const PhiloxStream stream(seed, static_cast<std::uint64_t>(t));
-      int state = draw(initial, stream.uniform(0));
+      int state = chain.first(stream.uniform(0));
       P = P0;
       std::size_t r = 0;
       for (int k = 0; k < steps && r < record.size(); ++k) {
@@ -193,7 +182,7 @@ RiccatiMonteCarlo random_riccati_monte_carlo(const Matrix& A, const Matrix& C, c
           next_P -= gain_part * innovation.solve(gain_part.transpose());
         }
         P = 0.5 * (next_P + next_P.transpose());
-        state = draw(cumulative.row(state), stream.uniform(2 * static_cast<std::uint64_t>(k) + 2));
+        state = chain.next(state, stream.uniform(2 * static_cast<std::uint64_t>(k) + 2));
         if (k + 1 == record[r]) per_path[r++][static_cast<std::size_t>(t)] = P.trace();
       }
     }

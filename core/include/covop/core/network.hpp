@@ -164,6 +164,8 @@ struct JumpSystem {
 /// probability reaches u). The same draw for every sampler of the jump system.
 struct ModeSampler {
   explicit ModeSampler(const JumpSystem& system);
+  /// The same draw for any finite chain (a link's SwitchProcess, say).
+  ModeSampler(const Matrix& transition, const Vector& initial);
   int first(double u) const { return draw(initial_cumulative, u); }
   int next(int mode, double u) const { return draw(cumulative.row(mode), u); }
   Matrix cumulative;         ///< row i: partial sums of transition(i, .)

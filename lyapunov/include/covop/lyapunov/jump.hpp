@@ -141,7 +141,9 @@ JumpMonteCarlo simulate_jump(const JumpSystem& system, const Matrix& W, const Ma
 
 /// One sample path of the jump system: path `trajectory` of simulate_jump with the same seed
 /// (the same draws, bit for bit). x: n x (steps + 1), x_0..x_steps; u: m x steps, the
-/// applied inputs u_k = K_theta z_k; modes: theta_0..theta_{steps-1} (system.labels).
+/// applied inputs u_k = K_theta z_k (with output feedback its noise-free part: the
+/// measurement noise is drawn inside the mode's noise, not separately); modes:
+/// theta_0..theta_{steps-1} (system.labels).
 struct JumpPath {
   Matrix x, u;
   std::vector<int> modes;
