@@ -14,7 +14,7 @@ endfunction()
 
 covop_add_test(test_core SOURCES core/test_linalg.cpp core/test_json_io.cpp core/test_spec.cpp core/test_text.cpp core/test_random.cpp core/test_draws.cpp core/test_simulator.cpp core/test_statistics.cpp LIBS covop::core)
 covop_add_test(test_lyapunov SOURCES lyapunov/test_stein.cpp lyapunov/test_generalized.cpp lyapunov/test_stability.cpp lyapunov/test_paper.cpp lyapunov/test_markov.cpp lyapunov/test_switch_estimators.cpp lyapunov/test_region.cpp lyapunov/test_pencil_krylov.cpp lyapunov/test_markov_critical.cpp lyapunov/test_simd_congruence.cpp lyapunov/test_jump.cpp lyapunov/test_output_feedback.cpp LIBS covop::lyapunov covop::design)
-covop_add_test(test_design SOURCES design/test_dare.cpp design/test_gain.cpp design/test_riccati.cpp design/test_gain_design.cpp design/test_identify.cpp design/test_growth_fit.cpp design/test_switch_coverage.cpp design/test_network_design.cpp design/test_loop.cpp design/test_estimation.cpp LIBS covop::design)
+covop_add_test(test_design SOURCES design/test_dare.cpp design/test_gain.cpp design/test_riccati.cpp design/test_gain_design.cpp design/test_identify.cpp design/test_growth_fit.cpp design/test_switch_coverage.cpp design/test_network_design.cpp design/test_loop.cpp design/test_estimation.cpp design/test_subspace.cpp LIBS covop::design)
 covop_add_test(test_cli SOURCES apps/test_cli.cpp apps/test_cli_region.cpp apps/test_cli_simulate.cpp apps/test_cli_design.cpp apps/test_cli_identify.cpp apps/test_cli_verify.cpp apps/test_cli_hostile.cpp apps/test_cli_walk.cpp apps/test_cli_hard.cpp LIBS covop::core)
 add_dependencies(test_cli covop)
 # verify's MPI tests: mpirun and the same program built without MPI (apps/CMakeLists.txt).

@@ -26,6 +26,7 @@
 #include "covop/core/linalg.hpp"
 #include "covop/core/spec.hpp"
 #include "covop/design/dare.hpp"
+#include "covop/design/subspace.hpp"
 #include "covop/lyapunov/stability.hpp"
 
 namespace covop::design {
@@ -93,19 +94,49 @@ std::string quoted(std::string_view text) {
 
 }  // namespace
 
-LogData read_log_csv(const std::string& path, const std::optional<std::string>& columns) {
+namespace {
+
+/// What read_table reads: the state (x) or output (y) columns, u, and received (required
+/// for state logs, optional for output logs).
+struct TableKind {
+  char letter = 'x';            ///< 'x' or 'y'
+  bool received_required = true;
+  const char* expected_header = "k,x1..xn,u1..um,received with n, m >= 1";
+  const char* example = "k=t,x1=pos,x2=vel,u1=force,received=ok";
+};
+constexpr TableKind kStateTable{};
+constexpr TableKind kOutputTable{'y', false, "k,y1..yp,u1..um[,received] with p, m >= 1",
+                                 "k=t,y1=pos,u1=force,received=ok"};
+
+/// Every row of the log: the x or y columns (one column per row), u, received.
+struct Table {
+  std::string hash;
+  std::int64_t first_step = 0;
+  Matrix signal;  ///< n (or p) x rows
+  Matrix u;       ///< m x rows
+  std::optional<std::vector<int>> received;  ///< rows entries
+};
+
+std::string read_bytes(const std::string& path) {
   std::string bytes;
-  {
-    const auto fail = [&path](int error) {
-      throw InputError(path, std::string("cannot read the log: ") + std::strerror(error));
-    };
-    std::unique_ptr<std::FILE, int (*)(std::FILE*)> file(std::fopen(path.c_str(), "rb"), &std::fclose);
-    if (!file) fail(errno);
-    char buffer[1 << 16];
-    while (const std::size_t count = std::fread(buffer, 1, sizeof buffer, file.get())) bytes.append(buffer, count);
-    if (std::ferror(file.get())) fail(errno);  // e.g. EISDIR: fopen succeeds on a folder
-  }
-  if (bytes.empty()) throw InputError(path, "empty file (expected the header k,x1..xn,u1..um,received)");
+  const auto fail = [&path](int error) {
+    throw InputError(path, std::string("cannot read the log: ") + std::strerror(error));
+  };
+  std::unique_ptr<std::FILE, int (*)(std::FILE*)> file(std::fopen(path.c_str(), "rb"), &std::fclose);
+  if (!file) fail(errno);
+  char buffer[1 << 16];
+  while (const std::size_t count = std::fread(buffer, 1, sizeof buffer, file.get())) bytes.append(buffer, count);
+  if (std::ferror(file.get())) fail(errno);  // e.g. EISDIR: fopen succeeds on a folder
+  return bytes;
+}
+
+Table read_table(const std::string& path, const std::optional<std::string>& columns, const TableKind& kind) {
+  const char letter = kind.letter;
+  const std::string signal_name(1, letter);
+  const std::string bytes = read_bytes(path);
+  if (bytes.empty())
+    throw InputError(path, std::string("empty file (expected the header ") +
+                               (letter == 'x' ? "k,x1..xn,u1..um,received" : "k,y1..yp,u1..um[,received]") + ")");
 
   // Lines, without a trailing "\r"; one final newline is allowed, blank lines are not.
   std::vector<std::string_view> lines;
@@ -125,30 +156,37 @@ LogData read_log_csv(const std::string& path, const std::optional<std::string>& 
   const std::vector<std::string_view> header = split_commas(lines.front());
   std::optional<std::size_t> k_column;
   std::vector<std::size_t> x_columns, u_columns;
-  std::size_t received_column = 0;
+  std::optional<std::size_t> received_column;
   if (!columns) {
-    const std::string expected_header = "k,x1..xn,u1..um,received with n, m >= 1";
+    const std::string expected_header = kind.expected_header;
     const auto bad_header = [&](const std::string& why) {
       throw InputError(path, "line 1: expected the header " + expected_header + "; " + why + " (got " +
                                  quoted(lines.front()) + "); a log with its own column names needs --columns");
     };
-    if (header.size() < 4 || header.front() != "k" || header.back() != "received")
-      bad_header("it must start with k and end with received, with at least one x and one u");
+    const bool has_received = !header.empty() && header.back() == "received";
+    if (kind.received_required) {
+      if (header.size() < 4 || header.front() != "k" || !has_received)
+        bad_header("it must start with k and end with received, with at least one x and one u");
+    } else if (header.size() < 3 || header.front() != "k") {
+      bad_header("it must start with k, with at least one y and one u");
+    }
+    const std::size_t end = has_received ? header.size() - 1 : header.size();
     int n = 0, m = 0;
     std::size_t column = 1;
-    while (column + 1 < header.size() && indexed_name(header[column], 'x') == n + 1) x_columns.push_back(column), ++n, ++column;
-    while (column + 1 < header.size() && indexed_name(header[column], 'u') == m + 1) u_columns.push_back(column), ++m, ++column;
-    if (n == 0) bad_header("no state columns x1, x2, ...");
-    if (m == 0) bad_header("no input columns u1, u2, ... after x" + std::to_string(n));
-    if (column + 1 != header.size())
+    while (column < end && indexed_name(header[column], letter) == n + 1) x_columns.push_back(column), ++n, ++column;
+    while (column < end && indexed_name(header[column], 'u') == m + 1) u_columns.push_back(column), ++m, ++column;
+    if (n == 0) bad_header(letter == 'x' ? "no state columns x1, x2, ..." : "no output columns y1, y2, ...");
+    if (m == 0) bad_header("no input columns u1, u2, ... after " + signal_name + std::to_string(n));
+    if (column != end)
       bad_header("column " + std::to_string(column + 1) + " is " + quoted(header[column]) + ", expected " +
-                 (m ? "u" + std::to_string(m + 1) : "x" + std::to_string(n + 1)) + " or received");
+                 (m ? "u" + std::to_string(m + 1) : signal_name + std::to_string(n + 1)) + " or received");
     k_column = 0;
-    received_column = header.size() - 1;
+    if (has_received) received_column = header.size() - 1;
   } else {
     // covop=log pairs.
-    const auto bad = [](const std::string& why) { throw InputError("--columns", why + " (expected e.g. "
-                                                                   "k=t,x1=pos,x2=vel,u1=force,received=ok)"); };
+    const auto bad = [&kind](const std::string& why) {
+      throw InputError("--columns", why + " (expected e.g. " + kind.example + ")");
+    };
     std::map<int, std::size_t> xs, us;
     std::optional<std::size_t> received;
     std::set<std::string_view> used;
@@ -170,29 +208,30 @@ LogData read_log_csv(const std::string& path, const std::optional<std::string>& 
       } else if (role == "received") {
         if (received) bad("received is mapped twice");
         received = index;
-      } else if (const int xi = indexed_name(role, 'x'); xi > 0) {
+      } else if (const int xi = indexed_name(role, letter); xi > 0) {
         if (!xs.emplace(xi, index).second) bad(std::string(role) + " is mapped twice");
       } else if (const int ui = indexed_name(role, 'u'); ui > 0) {
         if (!us.emplace(ui, index).second) bad(std::string(role) + " is mapped twice");
       } else {
-        bad("unknown covop column '" + std::string(role) + "' (allowed: k, x1..xn, u1..um, received)");
+        bad("unknown covop column '" + std::string(role) + "' (allowed: k, " +
+            (letter == 'x' ? "x1..xn" : "y1..yp") + ", u1..um, received)");
       }
     }
-    if (xs.empty()) bad("no state column x1");
+    if (xs.empty()) bad(letter == 'x' ? "no state column x1" : "no output column y1");
     if (us.empty()) bad("no input column u1");
-    if (!received) bad("no received column");
-    for (const auto& [which, map] : {std::pair{'x', &xs}, std::pair{'u', &us}}) {
+    if (!received && kind.received_required) bad("no received column");
+    for (const auto& [which, map] : {std::pair{letter, &xs}, std::pair{'u', &us}}) {
       int expected = 1;
       for (const auto& [index, column] : *map) {
-        const std::string letter(1, which);
+        const std::string name(1, which);
         if (index != expected)
-          bad(letter + std::to_string(expected) + " is missing (the " + letter +
+          bad(name + std::to_string(expected) + " is missing (the " + name +
               " columns must be numbered 1, 2, ... without gaps)");
-        (which == 'x' ? x_columns : u_columns).push_back(column);
+        (which == letter ? x_columns : u_columns).push_back(column);
         ++expected;
       }
     }
-    received_column = *received;
+    received_column = received;
   }
   const int n = static_cast<int>(x_columns.size()), m = static_cast<int>(u_columns.size());
   const std::size_t columns_count = header.size();
@@ -203,12 +242,11 @@ LogData read_log_csv(const std::string& path, const std::optional<std::string>& 
     throw InputError(path, "expected at least two rows after the header (one transition), got " +
                                std::to_string(rows));
 
-  LogData log;
-  log.source = path;
+  Table log;
   log.hash = content_hash(bytes);
-  log.x.resize(n, static_cast<Eigen::Index>(rows));
-  log.u.resize(m, static_cast<Eigen::Index>(rows - 1));
-  log.received.resize(rows - 1);
+  log.signal.resize(n, static_cast<Eigen::Index>(rows));
+  log.u.resize(m, static_cast<Eigen::Index>(rows));
+  if (received_column) log.received.emplace(rows);
   std::vector<std::string_view> cells;
   const auto number = [&](std::string_view cell, std::size_t column, const std::string& where) {
     // from_chars takes no leading '+' (other writers than covop may emit one).
@@ -268,17 +306,63 @@ LogData read_log_csv(const std::string& path, const std::optional<std::string>& 
       }
     }
     for (int i = 0; i < n; ++i)
-      log.x(i, static_cast<Eigen::Index>(r)) = number(cells[x_columns[i]], x_columns[i], where);
-    for (int i = 0; i < m; ++i) {
-      const double value = number(cells[u_columns[i]], u_columns[i], where);
-      if (r + 1 < rows) log.u(i, static_cast<Eigen::Index>(r)) = value;  // the last row's u is padding
+      log.signal(i, static_cast<Eigen::Index>(r)) = number(cells[x_columns[i]], x_columns[i], where);
+    for (int i = 0; i < m; ++i)
+      log.u(i, static_cast<Eigen::Index>(r)) = number(cells[u_columns[i]], u_columns[i], where);
+    if (received_column) {
+      const auto cell = cells[*received_column];
+      if (cell != "0" && cell != "1")
+        throw InputError(path, where + std::string(header[*received_column]) + ": expected 0 or 1, got " + quoted(cell));
+      (*log.received)[r] = cell == "1" ? 1 : 0;
     }
-    const auto cell = cells[received_column];
-    if (cell != "0" && cell != "1")
-      throw InputError(path, where + std::string(header[received_column]) + ": expected 0 or 1, got " + quoted(cell));
-    if (r + 1 < rows) log.received[r] = cell == "1" ? 1 : 0;
   }
   return log;
+}
+
+}  // namespace
+
+LogData read_log_csv(const std::string& path, const std::optional<std::string>& columns) {
+  Table table = read_table(path, columns, kStateTable);
+  const Eigen::Index rows = table.signal.cols();
+  LogData log;
+  log.source = path;
+  log.hash = std::move(table.hash);
+  log.first_step = table.first_step;
+  log.x = std::move(table.signal);
+  log.u = table.u.leftCols(rows - 1);  // the last row's u and received are padding
+  log.received.assign(table.received->begin(), table.received->end() - 1);
+  return log;
+}
+
+OutputLogData read_output_log_csv(const std::string& path, const std::optional<std::string>& columns) {
+  Table table = read_table(path, columns, kOutputTable);
+  OutputLogData log;
+  log.source = path;
+  log.hash = std::move(table.hash);
+  log.first_step = table.first_step;
+  log.y = std::move(table.signal);
+  log.u = std::move(table.u);
+  log.received = std::move(table.received);
+  return log;
+}
+
+bool is_output_log_csv(const std::string& path, const std::optional<std::string>& columns) {
+  if (columns) {
+    for (const std::string_view pair : split_commas(*columns)) {
+      const std::size_t eq = pair.find('=');
+      if (eq != std::string_view::npos && indexed_name(pair.substr(0, eq), 'y') > 0) return true;
+    }
+    return false;
+  }
+  std::unique_ptr<std::FILE, int (*)(std::FILE*)> file(std::fopen(path.c_str(), "rb"), &std::fclose);
+  if (!file) return false;
+  char buffer[4096];
+  const std::size_t count = std::fread(buffer, 1, sizeof buffer, file.get());
+  std::string_view first(buffer, count);
+  first = first.substr(0, first.find('\n'));
+  if (!first.empty() && first.back() == '\r') first.remove_suffix(1);
+  const std::vector<std::string_view> header = split_commas(first);
+  return header.size() >= 2 && header[0] == "k" && header[1] == "y1";
 }
 
 // ---- identification -------------------------------------------------------------------------
@@ -434,14 +518,17 @@ void check_log(const LogData& log) {
                                            std::to_string(log.received[k]));
 }
 
-LossEstimate estimate_loss(const LogData& log, LossModel model, std::vector<std::string>& warnings) {
+}  // namespace
+
+LossEstimate estimate_loss(const std::vector<int>& received, LossModel model, std::vector<std::string>& warnings) {
   if (model != LossModel::kBernoulli && model != LossModel::kMarkov)
     throw InputError("loss_model", "a log identifies bernoulli or markov losses, not " + std::string(to_string(model)));
-  const std::int64_t K = log.transitions();
+  const std::int64_t K = static_cast<std::int64_t>(received.size());
+  if (K < 1) throw InputError("log.received", "expected at least one entry");
   LossEstimate loss;
   loss.model = model;
   loss.steps = K;
-  const auto off = [&log](std::int64_t k) { return log.received[static_cast<std::size_t>(k)] == 0; };
+  const auto off = [&received](std::int64_t k) { return received[static_cast<std::size_t>(k)] == 0; };
   for (std::int64_t k = 0; k < K; ++k) loss.off_steps += off(k) ? 1 : 0;
   loss.initial_off = off(0);
   const auto note_boundary = [&warnings](const std::string& what, double value, std::int64_t count) {
@@ -479,6 +566,8 @@ LossEstimate estimate_loss(const LogData& log, LossModel model, std::vector<std:
   note_boundary("q = P(OFF -> ON)", *loss.q, loss.off_pairs);
   return loss;
 }
+
+namespace {
 
 std::optional<GainEstimate> estimate_gain(const LogData& log, std::vector<std::string>& warnings) {
   const int n = log.n(), m = log.m();
@@ -715,7 +804,7 @@ Identification identify(const LogData& log, const IdentificationOptions& options
   result.A_se = se.leftCols(n);
   result.B_se = se.rightCols(m);
 
-  result.loss = estimate_loss(log, options.loss_model, result.warnings);
+  result.loss = estimate_loss(log.received, options.loss_model, result.warnings);
   result.gain = estimate_gain(log, result.warnings);
 
   // Does the log hold the full state?

@@ -10,6 +10,7 @@
 #include <set>
 
 #include "apps/cli_runner.hpp"
+#include "covop/core/random.hpp"
 #include "covop/core/spec.hpp"
 
 namespace covop {
@@ -67,6 +68,7 @@ TEST_F(CliIdentify, PendulumLogRecoversTheSpecWithinThreeStandardErrors) {
   const json doc = RunJson({"identify", log, "--write-spec", spec, "--json"});
 
   EXPECT_EQ(doc["command"], "identify");
+  EXPECT_EQ(doc["kind"], "state");  // a k,x1..xn,u1..um,received log
   EXPECT_TRUE(doc["covop_version"].is_string());
   EXPECT_EQ(doc["log_path"], log);
   EXPECT_EQ(doc["log_hash"], content_hash(ReadFile(log)));
@@ -313,6 +315,151 @@ TEST_F(CliIdentify, NamedColumnsAndNoSpecWritten) {
   const RunResult unmapped = Run({"identify", renamed, "--json"});
   EXPECT_EQ(unmapped.exit_code, 2);
   EXPECT_NE(unmapped.err.find("--columns"), std::string::npos) << "the header error points at --columns: " << unmapped.err;
+}
+
+// ---- output logs (k,y1..yp,u1..um[,received]) ----------------------------------------------
+
+/// The plant of the output-log tests: A = T diag(0.9, [[0.7, 0.3], [-0.3, 0.7]]) T^{-1}
+/// (eigenvalues 0.9, 0.7 +- 0.3i), B = [1; 0.5; -0.3], C = [1, 0, 0.5], W = 0.1 I,
+/// V = 0.05; the input u ~ N(0, 1) white (open loop).
+struct OutputPlant {
+  Eigen::MatrixXd A, B, C;
+  OutputPlant() {
+    Eigen::MatrixXd A0(3, 3), T(3, 3);
+    A0 << 0.9, 0, 0, 0, 0.7, 0.3, 0, -0.3, 0.7;
+    T << 1, 0.5, 0, 0.2, 1, 0.3, 0, -0.4, 1;
+    A = T * A0 * T.inverse();
+    B.resize(3, 1);
+    B << 1, 0.5, -0.3;
+    C.resize(1, 3);
+    C << 1, 0, 0.5;
+  }
+  double markov(int k) const {  ///< C A^{k-1} B
+    Eigen::MatrixXd power = Eigen::MatrixXd::Identity(3, 3);
+    for (int i = 1; i < k; ++i) power = power * A;
+    return (C * power * B)(0, 0);
+  }
+};
+
+/// `samples` rows k,y1,u1[,received] of the plant from x_0 = 0 (Philox streams 0, 1, 2
+/// of seed 5 for w, v, u), received_k = 0 on every tenth step; 17 significant digits.
+std::string OutputLogText(int samples, bool with_received) {
+  const OutputPlant plant;
+  const Eigen::MatrixXd w = std::sqrt(0.1) * standard_normal_matrix(3, samples, 5, 0);
+  const Eigen::MatrixXd v = std::sqrt(0.05) * standard_normal_matrix(1, samples, 5, 1);
+  const Eigen::MatrixXd u = standard_normal_matrix(1, samples, 5, 2);
+  std::ostringstream text;
+  text.precision(17);
+  text << (with_received ? "k,y1,u1,received\n" : "k,y1,u1\n");
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(3);
+  for (int k = 0; k < samples; ++k) {
+    const double y = (plant.C * x)(0) + v(0, k);
+    text << k << "," << y << "," << u(0, k);
+    if (with_received) text << "," << (k % 10 == 0 ? 0 : 1);
+    text << "\n";
+    x = plant.A * x + plant.B * u(0, k) + w.col(k);
+  }
+  return text.str();
+}
+
+TEST_F(CliIdentify, OutputLogRecoversTheMarkovParametersAndWritesAnAnalysableSpec) {
+  const std::string log = WriteSpec("output.csv", OutputLogText(10000, true));
+  const std::string spec = (work_ / "identified.json").string();
+  const json doc = RunJson({"identify", log, "--order", "3", "--write-spec", spec, "--json"});
+  EXPECT_EQ(doc["command"], "identify");
+  EXPECT_EQ(doc["kind"], "output");
+  EXPECT_EQ(doc["samples"], 10000);
+  EXPECT_EQ(doc["order"], 3);
+  EXPECT_EQ(doc["p"], 1);
+  EXPECT_EQ(doc["m"], 1);
+  EXPECT_EQ(doc["spec_path"], spec);
+  EXPECT_EQ(doc["name"], "output-identified");
+  for (const char* key : {"A", "B", "C", "K", "innovation_covariance", "W", "V", "hankel_singular_values",
+                          "past_window", "noise_identifiable", "warnings", "summary"})
+    EXPECT_TRUE(doc.contains(key)) << key;
+  EXPECT_EQ(doc["C"].size(), 1u);
+  EXPECT_EQ(doc["C"][0].size(), 3u);
+  // The Markov parameters h_k = C A^{k-1} B, k = 1..10, within 3 SE of the plant's
+  // (computed from OutputPlant; e.g. h_1 = C B = 1 - 0.15 = 0.85).
+  const OutputPlant plant;
+  ASSERT_EQ(doc["markov_parameters"].size(), 10u);
+  EXPECT_NEAR(plant.markov(1), 0.85, 1e-15);
+  for (int k = 1; k <= 8; ++k) {
+    const json& h = doc["markov_parameters"][static_cast<std::size_t>(k - 1)];
+    EXPECT_EQ(h["k"], k);
+    const double value = h["value"][0][0], se = h["standard_error"][0][0];
+    EXPECT_GT(se, 0.0);
+    EXPECT_LE(std::abs(value - plant.markov(k)), kSigmas * se) << "h_" << k << " = " << value << " +- " << se
+                                                                << ", true " << plant.markov(k);
+  }
+  EXPECT_EQ(doc["summary"]["method"],
+            "subspace (VARX + Ho–Kalman) for A, B, C, K; autocovariance least squares by Ceres for W, V");
+  EXPECT_EQ(doc["summary"]["termination"], "converged");
+  // received_k = 0 on every tenth of the 10000 rows: p = 1000 / 10000 = 0.1 exactly.
+  EXPECT_EQ(doc["loss"]["model"], "bernoulli");
+  EXPECT_DOUBLE_EQ(doc["loss"]["p"].get<double>(), 0.1);
+  EXPECT_FALSE(doc["noise_identifiable"].get<bool>());  // 7 unknowns in (W, V), 4 numbers in (K, Sigma)
+
+  const json written = ReadJson(spec);
+  EXPECT_EQ(written["plant"]["A"], doc["A"]);
+  EXPECT_EQ(written["plant"]["C"], doc["C"]);
+  EXPECT_EQ(written["plant"]["V"], doc["V"]);
+  EXPECT_EQ(written["estimator"]["type"], "kalman");
+  EXPECT_TRUE(written["gain"].contains("lqr"));
+  EXPECT_EQ(written["channel"]["capacity_bits"], "inf");
+  const RunResult analysis = Run({"analyze", spec, "--json"});
+  EXPECT_EQ(analysis.exit_code, 0) << analysis.err;
+  EXPECT_EQ(json::parse(analysis.out)["name"], "output-identified");
+
+  // The text report runs and names the method.
+  const RunResult text = Run({"identify", log, "--order", "3"});
+  EXPECT_EQ(text.exit_code, 0) << text.err;
+  EXPECT_NE(text.out.find("Markov parameters"), std::string::npos) << text.out;
+  EXPECT_NE(text.out.find("no spec written"), std::string::npos) << text.out;
+}
+
+TEST_F(CliIdentify, OutputLogWithoutReceivedIsLossless) {
+  const std::string log = WriteSpec("plain.csv", OutputLogText(4000, false));
+  const std::string spec = (work_ / "lossless.json").string();
+  const json doc = RunJson({"identify", log, "--order", "3", "--past", "12", "--write-spec", spec, "--json"});
+  EXPECT_EQ(doc["kind"], "output");
+  EXPECT_EQ(doc["past_window"], 12);
+  EXPECT_TRUE(doc["loss"].is_null());
+  EXPECT_EQ(ReadJson(spec)["loss"]["p"], 0.0);  // the documented lossless link
+  const RunResult analysis = Run({"analyze", spec, "--json"});
+  EXPECT_EQ(analysis.exit_code, 0) << analysis.err;
+}
+
+TEST_F(CliIdentify, OutputLogBadInputExitsTwoAndWritesNothing) {
+  const std::string good = WriteSpec("good.csv", OutputLogText(2000, false));
+  const std::string state = SimulateLog(Example("pendulum-2x2.json"), "state.csv");
+  const std::string zero_u = WriteSpec("zero.csv", [] {
+    std::string text = "k,y1,u1\n";
+    for (int k = 0; k < 500; ++k) text += std::to_string(k) + "," + std::to_string(std::sin(0.1 * k)) + ",0\n";
+    return text;
+  }());
+  const std::string spec = (work_ / "out.json").string();
+  const std::vector<std::pair<std::vector<std::string>, std::string>> cases = {
+      {{"identify", good, "--order", "0", "--write-spec", spec}, "--order"},
+      {{"identify", good, "--past", "2", "--write-spec", spec}, "--past"},
+      {{"identify", good, "--order", "3", "--past", "4", "--write-spec", spec}, "--past"},
+      {{"identify", good, "--markov-horizon", "0", "--write-spec", spec}, "--markov-horizon"},
+      {{"identify", good, "--robust", "huber", "--write-spec", spec}, "--robust"},
+      {{"identify", good, "--allow-partial-state", "--write-spec", spec}, "--allow-partial-state"},
+      {{"identify", state, "--order", "2", "--write-spec", spec}, "--order"},
+      {{"identify", zero_u, "--write-spec", spec}, "log"},  // no excitation: not identifiable
+  };
+  const std::set<std::string> before = WorkFiles();
+  for (auto [args, field] : cases) {
+    args.push_back("--json");
+    const RunResult r = Run(args);
+    EXPECT_EQ(r.exit_code, 2) << r.command << "\n" << r.err;
+    const json error = ErrorObject(r.err);
+    ASSERT_TRUE(error.is_object()) << r.command << "\n" << r.err;
+    EXPECT_EQ(error["error"]["field"], field) << r.command << "\n" << r.err;
+    EXPECT_TRUE(r.out.empty()) << r.command << "\n" << r.out;
+    EXPECT_EQ(WorkFiles(), before) << r.command;
+  }
 }
 
 }  // namespace

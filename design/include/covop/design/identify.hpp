@@ -204,6 +204,12 @@ struct LossEstimate {
   bool initial_off = false;    ///< gamma_0 (reported, not used as pi0)
 };
 
+/// The loss model's estimates (the Bernoulli and Markov estimators above) from received_k,
+/// k = 0..K-1 (1: ON, gamma_k = 0). Boundary estimates (0 or 1) add a warning. Throws
+/// InputError: "loss_model" for a model other than bernoulli or markov, "log.received"
+/// when empty, "loss" for a Markov chain with no ON or no OFF step among k <= K - 2.
+LossEstimate estimate_loss(const std::vector<int>& received, LossModel model, std::vector<std::string>& warnings);
+
 /// The fitted state feedback u = -L x over the received steps.
 struct GainEstimate {
   Matrix L;                      ///< m x n
