@@ -14,7 +14,7 @@ find_package(covop 0.1 REQUIRED)
 # One program per figure; each links what it uses (covop::design brings the rest).
 set(COVOP_NOTEBOOKS
   paper_bounds paper_variance paper_trajectories markov_region
-  theorem7_conservatism heavy_tails finite_quantizer loss_tolerant_gain kalman_bounds)
+  theorem7_conservatism heavy_tails finite_quantizer loss_tolerant_gain kalman_bounds lqg_cost)
 foreach(notebook IN LISTS COVOP_NOTEBOOKS)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${notebook}.cpp)
     add_executable(${notebook} ${notebook}.cpp)

@@ -195,6 +195,7 @@ Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrid
                std::string(to_string(sensor.model));
     }
     a.estimation = std::move(e);
+    a.lqg = design::separated_lqg(a.loop);
   }
 
   a.capacity_bits = spec.channel.capacity_bits;
@@ -216,6 +217,7 @@ Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrid
 namespace {
 
 json opt(const std::optional<double>& v, const std::string& what) { return number_or_null(v, what); }
+
 
 /// The e-folding time in seconds of a quantity that decays like rho^(k / power) at sample
 /// time Ts: -power Ts / ln rho (power 1 for x_k under A - BL, 2 for the RMS of x_k from the
@@ -259,6 +261,39 @@ json summary_json(const Summary& s) {
           // Matrix-free work where the solver counts it (null: not counted).
           {"operator_applications", s.operator_applications >= 0 ? json(s.operator_applications) : json(nullptr)},
           {"stein_solves", s.stein_solves >= 0 ? json(s.stein_solves) : json(nullptr)}};
+}
+
+json optional_matrix(const std::optional<Matrix>& M) { return M ? matrix_to_json(*M) : json(nullptr); }
+
+json lqg_to_json(const design::LoopLqg& part) {
+  json out;
+  out["applies"] = part.result.has_value();
+  out["reason"] = part.result ? json(nullptr) : json(part.reason);
+  if (!part.result) return out;
+  const design::SeparatedLqg& r = *part.result;
+  out["sensor_arrival"] = finite_number(r.sensor_arrival, "lqg.sensor_arrival");
+  out["actuator_arrival"] = finite_number(r.actuator_arrival, "lqg.actuator_arrival");
+  // nu_c = 1 - p_c of the actuator's modified Riccati equation: the bracket's ends swap.
+  out["stability_region"] = {
+      {"sensor_arrival_critical_lower", finite_number(r.estimator.lower, "lqg.sensor_arrival_critical_lower")},
+      {"sensor_arrival_critical_upper", finite_number(r.estimator.upper, "lqg.sensor_arrival_critical_upper")},
+      {"sensor_arrival_critical_exact", opt(r.estimator.exact, "lqg.sensor_arrival_critical_exact")},
+      {"sensor_arrival_critical_theorem", r.estimator.exact ? json(r.estimator.theorem) : json(nullptr)},
+      {"actuator_arrival_critical_lower", finite_number(1 - r.controller.upper, "lqg.actuator_arrival_critical_lower")},
+      {"actuator_arrival_critical_upper", finite_number(1 - r.controller.lower, "lqg.actuator_arrival_critical_upper")},
+      {"actuator_critical_summary", summary_json(r.controller.summary)}};
+  out["verdict"] = std::string(design::to_string(r.verdict));
+  out["verdict_reason"] = r.reason;
+  const bool control = r.control.summary.converged();
+  out["L"] = control ? matrix_to_json(r.control.L) : json(nullptr);
+  out["S"] = control ? matrix_to_json(r.control.S) : json(nullptr);
+  out["controller_summary"] = summary_json(r.control.summary);
+  out["cost_lower"] = opt(r.cost_lower, "lqg.cost_lower");
+  out["cost_upper"] = opt(r.cost_upper, "lqg.cost_upper");
+  out["cost_state_feedback"] = opt(r.cost_state_feedback, "lqg.cost_state_feedback");
+  out["filtered_covariance_lower"] = optional_matrix(r.filtered_lower);
+  out["filtered_covariance_upper"] = optional_matrix(r.filtered_upper);
+  return out;
 }
 
 json intervals_json(const std::vector<lyapunov::LossInterval>& intervals) {
@@ -476,6 +511,7 @@ json analysis_to_json(const Analysis& a) {
   } else {
     out["estimation"] = nullptr;
   }
+  out["lqg"] = a.lqg ? lqg_to_json(*a.lqg) : json(nullptr);
 
   // What each number is: exact, or the paper's bound/approximation.
   out["provenance"] = {
@@ -506,6 +542,15 @@ json analysis_to_json(const Analysis& a) {
       {"estimation.critical_arrival_exact", "exact where critical_arrival_theorem names the theorem, else null"},
       {"estimation.expected_covariance_lower", "exact bound: S = (1 - lambda) A S A' + W <= lim E[P_k]"},
       {"estimation.expected_covariance_upper", "exact bound: lim E[P_k] <= the MARE fixed point at lambda"},
+      {"lqg.stability_region",
+       "exact bounds: the sensor's lambda_c between 1 - 1/rho(A)^2 and the MARE's critical value (exact where a "
+       "theorem gives it); the actuator's nu_c the modified Riccati equation's, exact up to its bisection bracket "
+       "(Schenato et al. 2007, TCP-like)"},
+      {"lqg.verdict", "exact where the point lies outside both brackets, else undetermined"},
+      {"lqg.L", "exact: the modified Riccati gain of the actuator link (the optimal controller under separation)"},
+      {"lqg.cost_lower", "exact bound: tr(SW) + (1 - lambda) tr(M S), S = (1 - lambda) A S A' + W, M = A'SA + Q - S"},
+      {"lqg.cost_upper", "exact bound: tr(SW) + tr(M (X - lambda X C'(CXC' + V)^-1 C X)), X the MARE fixed point"},
+      {"lqg.cost_state_feedback", "exact: tr(SW), the optimum with the state measured on every step"},
       {"capacity.data_rate_floor_bits", "exact: sum of log2|lambda| over unstable eigenvalues of A"},
       {"capacity.paper_critical_p", "paper: Theorem 4 parts 2-3 (its quantization-noise model)"},
       {"capacity.paper_floor_bits", "paper: Theorem 4 part 3, (1/2) log2(pi e a^2 / 6)"},
@@ -701,6 +746,30 @@ std::string analysis_report(const Analysis& a) {
     else
       out << "  The loop with the controller acting on the Kalman filter's estimate is bounded, not analysed: the\n"
              "  sections above are of state feedback, u = -L x (a fixed-gain estimator makes the loop exact).\n";
+  }
+
+  if (a.lqg) {
+    out << "\nLQG with acknowledgements (TCP-like): the separated design, Kalman filter + modified-Riccati controller\n";
+    if (!a.lqg->result) {
+      out << "  not applicable: " << a.lqg->reason << "\n";
+    } else {
+      const design::SeparatedLqg& r = *a.lqg->result;
+      Table t;
+      t.add("", "value", "what it is");
+      t.add("verdict", std::string(design::to_string(r.verdict)), r.reason);
+      t.add("sensor arrival lambda", format_number(r.sensor_arrival),
+            "critical in [" + format_number(r.estimator.lower) + ", " + format_number(r.estimator.upper) + "]" +
+                (r.estimator.exact ? ", exactly " + format_number(*r.estimator.exact) : std::string(" (bounds)")));
+      t.add("actuator arrival nu", format_number(r.actuator_arrival),
+            "critical in [" + format_number(1 - r.controller.upper, 8) + ", " + format_number(1 - r.controller.lower, 8) +
+                "] (the modified Riccati equation's, bracketed)");
+      t.add("controller L", r.control.summary.converged() ? format_matrix(r.control.L) : "- (" + r.control.summary.message + ")",
+            "u = -L xh_{k|k}, the modified Riccati gain");
+      t.add("cost J >=", opt_text(r.cost_lower, "-"), "bound: tr(SW) + (1 - lambda) tr(M S_low)");
+      t.add("cost J <=", opt_text(r.cost_upper, "-"), "bound: tr(SW) + tr(M (X - lambda X C'(CXC'+V)^-1 CX))");
+      t.add("state-feedback cost tr(SW)", opt_text(r.cost_state_feedback, "-"), "exact: the state measured every step");
+      out << t.render();
+    }
   }
 
   out << "\nFinite capacity";

@@ -10,6 +10,7 @@
 #include "covop/design/estimation.hpp"
 #include "covop/design/gain.hpp"
 #include "covop/design/loop.hpp"
+#include "covop/design/lqg.hpp"
 #include "covop/lyapunov/generalized.hpp"
 #include "covop/lyapunov/jump.hpp"
 #include "covop/lyapunov/markov.hpp"
@@ -76,6 +77,10 @@ struct Analysis {
     std::string note;  ///< why the bounds at lambda are absent, when they are
   };
   std::optional<EstimationPart> estimation;
+
+  // LQG with the Kalman filter and acknowledgements: the separated design (design/lqg.hpp);
+  // present for specs with an estimator section.
+  std::optional<design::LoopLqg> lqg;
 
   // Capacity (docs/theory.md §2.3, 2.4).
   double capacity_bits = 0;  ///< inf when infinite

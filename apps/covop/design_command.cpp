@@ -1,10 +1,12 @@
 // `covop design SPEC --objective lqr|min-norm|norm-constrained-lqr|max-loss-tolerance|
-//                    min-cost-at-loss [--delta D] [--p-required P] [--p P] [--q Q]
+//                    min-cost-at-loss|output-feedback [--delta D] [--p-required P] [--p P] [--q Q]
 //                    [--margin M] [--cost-factor K] [--max-evaluations N] [--quiet]
 //                    [--json] [--write-spec FILE]`
 // Designs a gain, re-verifies it with the exact analysis, and reports the theoretical
 // limits beside it. --write-spec writes the spec with "gain": {"L": ...} (nothing is
-// written when no gain is found; the command still exits 0 and says so).
+// written when no gain is found; the command still exits 0 and says so). output-feedback
+// designs the pair (L, K) of a loop with an estimator section and writes it as gain.L and a
+// fixed-gain estimator.
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -21,7 +23,9 @@
 #include "covop/core/linalg.hpp"
 #include "covop/design/loop.hpp"
 #include "covop/design/gain_design.hpp"
+#include "covop/design/lqg.hpp"
 #include "covop/design/network_design.hpp"
+#include "covop/design/output_feedback_design.hpp"
 #include "progress.hpp"
 
 namespace covop::app {
@@ -280,6 +284,150 @@ std::string report(const design::DesignResult& r, const std::string& weights_sou
   return s.str();
 }
 
+json pair_to_json(const design::OutputFeedbackPair& pair) {
+  return {{"L", matrix_to_json(pair.L)},
+          {"K", matrix_to_json(pair.K)},
+          {"operator_spectral_radius", finite_or_null(pair.rho)},
+          {"mean_square_stable", pair.rho < 1},
+          {"lq_cost", optional_number(pair.cost)},
+          {"critical", optional_number(pair.critical)},
+          {"critical_certified", pair.critical ? json(pair.critical_certified) : json(nullptr)}};
+}
+
+std::string pair_text(const design::OutputFeedbackPair& pair) {
+  std::ostringstream s;
+  s << "L = " << format_matrix(pair.L) << ", K = " << format_matrix(pair.K) << "\n      rho = "
+    << format_number(pair.rho) << ", LQ cost " << (pair.cost ? format_number(*pair.cost) : std::string("undefined (rho >= 1)"));
+  if (pair.critical) s << ", critical value " << format_number(*pair.critical) << (pair.critical_certified ? "" : " (uncertified)");
+  return s.str();
+}
+
+/// --objective output-feedback: a fixed-gain (L, K) pair on the exact jump system, against
+/// the separated design (design/output_feedback_design.hpp).
+void run_output_feedback(const DesignCommandOptions& o, const GlobalOptions& global, const SpecFile& file) {
+  const Spec& spec = file.spec;
+  if (!spec.estimator)
+    throw InputError("--objective", "output-feedback designs the estimator's K with the controller's L: the spec needs "
+                                    "plant.C and an estimator section (\"estimator\": {\"type\": \"kalman\"} or fixed-gain)");
+  const design::Loop loop = design::resolve_loop(spec);
+  if (loop.n() > design::kMaxDesignStates)
+    throw InputError("plant.A", "gain design supports n <= " + std::to_string(design::kMaxDesignStates) + " states");
+  design::OutputFeedbackDesignProblem problem;
+  problem.A = loop.plant.A;
+  problem.B = loop.plant.B;
+  problem.C = loop.plant.C;
+  problem.W = loop.plant.W;
+  problem.V = loop.plant.V;
+  problem.Q = loop.cost.Q;
+  problem.R = loop.cost.R;
+  problem.network = loop.network;
+  problem.max_evaluations = o.max_evaluations;
+  const std::vector<std::string> paths = loop.parameter_paths();
+  if (o.along) {
+    loop.family(*o.along);  // validates the path (InputError naming --along and the allowed ones)
+    problem.along = *o.along;
+  } else if (!paths.empty()) {
+    problem.along = paths.front();
+    for (const std::string& path : paths)
+      if (loop.network.value(path) != 0.0) {
+        problem.along = path;
+        break;
+      }
+  }
+  if (o.p_required) {
+    if (!(*o.p_required > 0 && *o.p_required <= 1))
+      throw InputError("--p-required", "must be in (0, 1], got " + format_number(*o.p_required));
+    if (problem.along.empty()) throw InputError("--along", "--p-required needs a loss parameter path, and the links have none");
+    problem.required = *o.p_required;
+  }
+  if (o.max_evaluations < 1) throw InputError("--max-evaluations", "must be >= 1");
+  if (loop.feedback) {
+    problem.spec_L = loop.gain.L;
+    problem.spec_K = loop.feedback->K;
+  }
+  design::OutputFeedbackDesign result;
+  try {
+    result = design::design_output_feedback(problem);
+  } catch (const std::invalid_argument& error) {
+    throw InputError("plant", error.what());
+  }
+  const design::LoopLqg lqg = design::separated_lqg(loop);
+
+  std::optional<std::string> written;
+  if (o.write_spec && result.found) {
+    std::ifstream in(file.path);
+    std::stringstream text;
+    text << in.rdbuf();
+    json document = parse_json_document(text.str(), file.path);
+    document["gain"] = {{"L", matrix_to_json(result.designed.L)}};
+    document["estimator"] = {{"type", "fixed-gain"}, {"K", matrix_to_json(result.designed.K)}};
+    document["description"] = document.value("description", std::string()) +
+                              (document.value("description", std::string()).empty() ? "" : " ") +
+                              "[gain and estimator: covop design --objective output-feedback]";
+    (void)parse_spec(document);  // never write a spec covop would refuse
+    write_output(*o.write_spec, document.dump(2) + "\n");
+    written = *o.write_spec;
+  } else if (o.write_spec) {
+    std::cerr << "covop design: no pair found; " << *o.write_spec << " not written\n";
+  }
+
+  if (global.json) {
+    json out = provenance(file, "design");
+    out["objective"] = "output-feedback";
+    out["found"] = result.found;
+    out["along"] = problem.along.empty() ? json(nullptr) : json(problem.along);
+    out["p_required"] = optional_number(problem.required);
+    out["acknowledged"] = loop.network.acknowledged;
+    out["separated"] = pair_to_json(result.separated);
+    out["separated"]["L_source"] = result.separated_L_source;
+    out["separated"]["K_source"] = "steady-state Kalman gain (no losses)";
+    out["designed"] = result.found ? pair_to_json(result.designed) : json(nullptr);
+    out["improvement"] = optional_number(result.improvement);
+    out["separated_lqg"] = lqg.result ? json{{"applies", true},
+                                             {"verdict", std::string(design::to_string(lqg.result->verdict))},
+                                             {"cost_lower", optional_number(lqg.result->cost_lower)},
+                                             {"cost_upper", optional_number(lqg.result->cost_upper)},
+                                             {"L", lqg.result->control.summary.converged()
+                                                       ? matrix_to_json(lqg.result->control.L) : json(nullptr)}}
+                                      : json{{"applies", false}, {"reason", lqg.reason}};
+    out["weights_source"] = loop.cost_source;
+    out["starts"] = result.starts;
+    out["warnings"] = result.warnings;
+    out["summary"] = {{"algorithm", result.summary.method_used},
+                      {"termination", std::string(to_string(result.summary.termination))},
+                      {"message", result.summary.message},
+                      {"evaluations", result.summary.iterations >= 0 ? json(result.summary.iterations) : json(nullptr)},
+                      {"seconds", result.summary.seconds >= 0 ? json(result.summary.seconds) : json(nullptr)}};
+    out["provenance"] = {
+        {"separated.lq_cost", "exact: the jump system's average cost of (L, K) with the applied u and v included"},
+        {"designed.lq_cost", "exact: the same, at the designed pair"},
+        {"designed.critical", "exact: the critical value along `along` (jump system's pencil, checked on rho)"},
+        {"separated_lqg.cost_lower", "exact bound of the time-varying Kalman filter's LQG cost (acknowledged links)"},
+        {"separated_lqg.cost_upper", "exact bound of the time-varying Kalman filter's LQG cost (acknowledged links)"}};
+    out["spec_written"] = written ? json(*written) : json(nullptr);
+    std::cout << out.dump(2) << "\n";
+    return;
+  }
+  std::ostringstream s;
+  s << "objective        output-feedback (a fixed-gain (L, K) pair on the exact jump system, "
+    << (loop.network.acknowledged ? "acknowledged" : "not acknowledged: UDP-like") << ")\n"
+    << "separated        " << pair_text(result.separated) << "\n      (L: " << result.separated_L_source
+    << "; K: the steady-state Kalman gain)\n";
+  if (result.found) s << "designed         " << pair_text(result.designed) << "\n";
+  else s << "designed         none found\n";
+  if (result.improvement) s << "improvement      " << format_number(100 * *result.improvement, 4) << " % lower cost than the separated pair\n";
+  if (lqg.result && (lqg.result->cost_lower || lqg.result->cost_upper))
+    s << "time-varying LQG cost in [" << (lqg.result->cost_lower ? format_number(*lqg.result->cost_lower) : std::string("-"))
+      << ", " << (lqg.result->cost_upper ? format_number(*lqg.result->cost_upper) : std::string("-"))
+      << "] (separation, the intermittent Kalman filter: bounds)\n";
+  if (!problem.along.empty()) s << "critical values  along " << problem.along << "\n";
+  s << "weights          " << loop.cost_source << "\n";
+  for (const std::string& start : result.starts) s << "start            " << start << "\n";
+  for (const std::string& warning : result.warnings) s << "warning: " << warning << "\n";
+  if (written) s << "spec written to " << *written << "\n";
+  std::cout << s.str();
+}
+
 void run(const DesignCommandOptions& o, const GlobalOptions& global) {
   const auto objective = design::design_objective_from_string(o.objective, "--objective");
   if (o.write_spec) {
@@ -292,9 +440,10 @@ void run(const DesignCommandOptions& o, const GlobalOptions& global) {
   const SpecFile file = load_spec_with_overrides(o.spec, o.overrides);
   const Spec& spec = file.spec;
   const Plant& plant = spec.plant;
+  if (objective == design::DesignObjective::kOutputFeedback) return run_output_feedback(o, global, file);
   if (spec.estimator)
-    throw InputError("estimator", "gain design for output feedback is not available in this version (design the "
-                                  "state-feedback gain without the estimator section)");
+    throw InputError("estimator", "the state-feedback objectives design u = -L x; a loop with an estimator section "
+                                  "is designed by --objective output-feedback (a fixed-gain (L, K) pair)");
   const design::Loop loop = design::resolve_loop(spec);
   const design::ResolvedGain& resolved = loop.gain;
 
@@ -374,7 +523,7 @@ void run(const DesignCommandOptions& o, const GlobalOptions& global) {
     std::ifstream in(file.path);
     std::stringstream text;
     text << in.rdbuf();
-    json document = json::parse(text.str());
+    json document = parse_json_document(text.str(), file.path);  // comments allowed, as when the spec was read
     document["gain"] = {{"L", matrix_to_json(result.L)}};
     // The gain was designed for the losses after --p/--q: the written spec carries them.
     if (!spec.network && (o.overrides.p || o.overrides.q)) {
@@ -404,9 +553,9 @@ void register_design(CLI::App& app, GlobalOptions& global) {
                                            "required loss tolerance");
   cmd->add_option("spec", o->spec, "spec file (JSON)")->required();
   cmd->add_option("--objective", o->objective,
-                  "lqr | min-norm | norm-constrained-lqr | max-loss-tolerance | min-cost-at-loss (default lqr)");
+                  "lqr | min-norm | norm-constrained-lqr | max-loss-tolerance | min-cost-at-loss | output-feedback (default lqr)");
   cmd->add_option("--delta", o->delta, "norm-constrained-lqr: ||A - BL||_2 <= 1 - delta (default 0.01)");
-  cmd->add_option("--p-required", o->p_required, "min-cost-at-loss: required exact p*(L)");
+  cmd->add_option("--p-required", o->p_required, "min-cost-at-loss: required exact p*(L); output-feedback: required t*(L, K)");
   cmd->add_option("--p", o->overrides.p, "override the spec's loss probability p");
   cmd->add_option("--q", o->overrides.q, "override the Markov q");
   cmd->add_option("--max-evaluations", o->max_evaluations, "NLopt evaluations per start and stage (default 4000)");

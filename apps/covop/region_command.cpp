@@ -19,6 +19,7 @@
 #include "covop/core/json_io.hpp"
 #include "covop/core/linalg.hpp"
 #include "covop/design/loop.hpp"
+#include "covop/design/lqg.hpp"
 #include "covop/lyapunov/jump.hpp"
 #include "covop/lyapunov/paper.hpp"
 #include "covop/lyapunov/region.hpp"
@@ -499,6 +500,101 @@ void run_network(const RegionOptions& o, const SpecFile& file, const design::Loo
   write_output(std::nullopt, text.str());
 }
 
+/// The separated LQG loop of a `kalman` estimator spec over (sensor loss, actuator loss):
+/// its cost is bounded iff the sensor's arrival is above lambda_c and the actuator's above
+/// nu_c (design/lqg.hpp), neither of which depends on the other link, so the region is a
+/// rectangle whose edges are known as brackets: each grid point is bounded, unbounded, or
+/// undetermined (between the bounds of a critical value).
+void run_lqg(const RegionOptions& o, const SpecFile& file, const design::Loop& loop, const fs::path& dir,
+             const GlobalOptions& global) {
+  const Spec& spec = file.spec;
+  const std::string x = "network.sensor.loss.p", y = "network.actuator.loss.p";
+  if ((o.x && *o.x != x) || (o.y && *o.y != y))
+    throw InputError(o.x && *o.x != x ? "--x" : "--y", "the LQG region of a kalman estimator is over " + x + " (--x) and " +
+                                                        y + " (--y)");
+  const design::LoopLqg lqg = design::separated_lqg(loop);
+  if (!lqg.result)
+    throw InputError("estimator", "the region of the Kalman filter's loop needs separation: " + lqg.reason);
+  const design::SeparatedLqg& r = *lqg.result;
+  // Loss thresholds: bounded below the first, unbounded above the second.
+  const double sensor_bounded = r.estimator.exact ? 1 - *r.estimator.exact : 1 - r.estimator.upper;
+  const double sensor_unbounded = r.estimator.exact ? 1 - *r.estimator.exact : 1 - r.estimator.lower;
+  const double actuator_bounded = r.controller.lower, actuator_unbounded = r.controller.upper;
+  const auto classify = [&](double ps, double pa) {
+    if (ps >= sensor_unbounded || pa >= actuator_unbounded) return 2;
+    if (ps < sensor_bounded && pa < actuator_bounded) return 0;
+    return 1;
+  };
+  static const char* kNames[] = {"bounded", "undetermined", "unbounded"};
+  const int N = o.grid;
+  std::ostringstream csv;
+  csv << "x,y,class,verdict\n";
+  int counts[3] = {0, 0, 0};
+  json xs = json::array(), classes = json::array();
+  for (int i = 0; i <= N; ++i) {
+    xs.push_back(double(i) / N);
+    json row = json::array();
+    for (int j = 0; j <= N; ++j) {
+      const int c = classify(double(i) / N, double(j) / N);
+      ++counts[c];
+      row.push_back(kNames[c]);
+      csv << csv_number(double(i) / N) << "," << csv_number(double(j) / N) << "," << c << "," << kNames[c] << "\n";
+    }
+    classes.push_back(row);
+  }
+  const int points = (N + 1) * (N + 1);
+  json doc = provenance(file, "region");
+  doc["model"] = "lqg";
+  doc["x"] = x;
+  doc["y"] = y;
+  doc["operating_point"] = {{"x", loop.network.value(x)}, {"y", loop.network.value(y)}};
+  doc["grid"] = {{"x", xs}, {"y", xs}};
+  doc["verdict"] = classes;
+  doc["verdict_layout"] = "verdict[i][j] at x = grid.x[i], y = grid.y[j]";
+  doc["thresholds"] = {{"sensor_loss_bounded_below", sensor_bounded},
+                       {"sensor_loss_unbounded_above", sensor_unbounded},
+                       {"sensor_exact", r.estimator.exact ? json(1 - *r.estimator.exact) : json(nullptr)},
+                       {"sensor_theorem", r.estimator.exact ? json(r.estimator.theorem) : json(nullptr)},
+                       {"actuator_loss_bounded_below", actuator_bounded},
+                       {"actuator_loss_unbounded_above", actuator_unbounded}};
+  doc["fractions"] = {{"bounded", double(counts[0]) / points},
+                      {"undetermined", double(counts[1]) / points},
+                      {"unbounded", double(counts[2]) / points}};
+  doc["provenance"] = {
+      {"verdict", "exact where outside the brackets: separation (acknowledged links), bounded iff lambda > lambda_c and nu > nu_c; lambda_c between "
+                  "1 - 1/rho(A)^2 and the MARE bound (exact where a theorem gives it), nu_c the modified Riccati "
+                  "equation's (bracketed); undetermined between the bounds"}};
+  doc["paper"] = {{"applies", false}, {"note", "n/a: the paper has no estimator"}};
+  write_output((dir / "region.csv").string(), csv.str());
+  std::ostringstream gp;
+  gp << "set datafile separator ','\nset xlabel " << plot::quoted(x) << " noenhanced\nset ylabel " << plot::quoted(y)
+     << " noenhanced\nset xrange [0:1]\nset yrange [0:1]\nset size ratio -1\nset title "
+     << plot::quoted(o.title ? *o.title : (spec.name.empty() ? std::string("LQG") : spec.name) +
+                                               ": LQG cost over lossy links (separation)")
+     << " noenhanced\nset palette defined (0 '#9fd89f', 1 '#f3e6a0', 2 '#f4b0b0')\nset cbrange [0:2]\nunset colorbox\n"
+     << "set label 'green: bounded, yellow: undetermined (between the bounds), red: unbounded' at graph 0.5, graph 0.95 "
+        "center front\n"
+     << "set label 2 'the spec' at " << csv_number(loop.network.value(x)) << "," << csv_number(loop.network.value(y))
+     << " point pt 7 ps 1.5 lc rgb 'black' offset 1,1 front\n"
+     << "plot 'region.csv' skip 1 using 1:2:3 with image notitle\n";
+  const plot::Rendered rendered = plot::render(dir, {"region", gp.str()});
+  doc["figures"] = rendered.rendered ? json::array({"region"}) : json::array();
+  write_output((dir / "region.json").string(), doc.dump(1) + "\n");
+  if (global.json) {
+    write_output(std::nullopt, doc.dump(2) + "\n");
+    return;
+  }
+  std::ostringstream text;
+  text << "LQG region over " << x << " x " << y << " (" << (N + 1) << " x " << (N + 1) << " grid): bounded at "
+       << counts[0] << ", undetermined at " << counts[1] << ", unbounded at " << counts[2] << " points\n"
+       << "  sensor loss: bounded below " << format_number(sensor_bounded) << ", unbounded above "
+       << format_number(sensor_unbounded) << "; actuator loss: bounded below " << format_number(actuator_bounded)
+       << ", unbounded above " << format_number(actuator_unbounded) << "\n"
+       << plot_note(rendered) << "  files: " << (dir / "region.csv").string() << ", " << (dir / "region.json").string()
+       << (rendered.rendered ? ", " + (dir / "region.{png,svg}").string() : std::string()) << "\n";
+  write_output(std::nullopt, text.str());
+}
+
 void run_region(const RegionOptions& o, const GlobalOptions& global) {
   if (o.grid < 2 || o.grid > 2000) throw InputError("--grid", "must be in [2, 2000], got " + std::to_string(o.grid));
   if (o.threads < 1 || o.threads > 256) throw InputError("--threads", "must be in [1, 256]");
@@ -506,7 +602,9 @@ void run_region(const RegionOptions& o, const GlobalOptions& global) {
   if (o.model) loss_model_from_string(*o.model, "--model", {LossModel::kBernoulli, LossModel::kMarkov});
   const SpecFile file = load_spec_with_overrides(o.spec, {});
   const Spec& spec = file.spec;
-  if (!spec.network && (o.x || o.y))
+  const bool kalman = spec.estimator && spec.estimator->type == EstimatorSpec::Type::kKalman;
+  if (kalman && o.model) throw InputError("--model", "applies to the paper's loop; this spec has a Kalman estimator");
+  if (!spec.network && !kalman && (o.x || o.y))
     throw InputError(o.x ? "--x" : "--y", "applies to specs with a network section (a loss parameter path)");
   if (spec.network && o.model) throw InputError("--model", "applies to the paper's loop; this spec has a network section");
   const std::string model = o.model ? *o.model
@@ -518,7 +616,9 @@ void run_region(const RegionOptions& o, const GlobalOptions& global) {
   check_output_folder(o.out, "--out");
   const fs::path dir(o.out);
   OutputFolder staged(o.out);  // the whole set appears at once, or none of it
-  if (spec.network)
+  if (kalman)
+    run_lqg(o, file, loop, dir, global);
+  else if (spec.network)
     run_network(o, file, loop, dir, global);
   else if (model == "markov")
     run_markov(o, file, G, dir, global);

@@ -20,6 +20,7 @@
 #include "covop/core/statistics.hpp"
 #include "covop/core/switch_estimators.hpp"
 #include "covop/core/switching.hpp"
+#include "covop/design/estimation.hpp"
 #include "covop/design/loop.hpp"
 #include "covop/design/growth_fit.hpp"
 #include "covop/core/network.hpp"
@@ -616,9 +617,126 @@ json evaluate_network_point(const Batch& batch, const PointSpec& point, int thre
   return out;
 }
 
+/// z-scores beyond which a Monte Carlo mean outside the exact bounds is a contradiction
+/// (one-sided, the mean's standard error; 4 sigma: about 3e-5 per point).
+constexpr double kKalmanContradictionZ = 4;
+
+/// A point of a spec with a Kalman estimator: the Monte Carlo of the random Riccati
+/// recursion against the exact bounds S_k <= E[P_k] <= X_k after the same number of steps
+/// (design/estimation.hpp; the filter's mean obeys no linear equation, so there is no exact
+/// curve to compare with, only the band). Bernoulli sensor links have the bounds; other
+/// models are simulated and reported inconclusive.
+json evaluate_kalman_point(const Batch& batch, const PointSpec& point, int threads) {
+  const auto start = std::chrono::steady_clock::now();
+  const Spec& spec = point.spec;
+  const Plant& plant = spec.plant;
+  const design::Loop loop = design::resolve_loop(spec);
+  const LossSpec& sensor = loop.network.sensor.loss;
+  const SwitchProcess arrivals = sensor.process();
+  json out;
+  out["index"] = point.index;
+  out["system"] = spec.name.empty() ? batch.systems[point.system].label : spec.name;
+  out["system_index"] = point.system;
+  out["model"] = "kalman";
+  out["p"] = sensor.model == LossModel::kBernoulli || sensor.model == LossModel::kMarkov ? json(sensor.p) : json(nullptr);
+  out["q"] = sensor.model == LossModel::kMarkov ? json(sensor.q) : json(nullptr);
+  json parameters = json::object();
+  for (const auto& [path, values] : batch.path_sweeps) parameters[path] = loop.network.value(path);
+  out["parameters"] = parameters;
+  out["capacity_bits"] = "inf";
+  out["estimator"] = "plain";
+  out["quantity"] = "tr P_k of the Kalman filter with intermittent observations (random Riccati recursion)";
+  const int K = static_cast<int>(batch.steps);
+  out["horizon"] = {{"steps", K}, {"steps_requested", batch.steps}, {"needed", nullptr}, {"adequate", true},
+                    {"auto_steps", batch.auto_steps}, {"note", "the bounds hold at every step: no horizon is needed"}};
+  const design::CriticalArrival critical = design::critical_arrival_probability(plant.A, plant.C);
+  std::optional<design::TransientCovarianceBounds> bounds;
+  std::string exact_verdict = "undetermined", reason;
+  if (sensor.model == LossModel::kBernoulli) {
+    const double lambda = 1 - sensor.p;
+    bounds = design::expected_covariance_bounds_at(plant.A, plant.C, plant.W, plant.V, plant.P0, lambda, K);
+    const double decided_at = critical.exact ? *critical.exact : critical.upper;
+    if (lambda > decided_at) exact_verdict = "bounded";
+    else if (lambda <= (critical.exact ? *critical.exact : critical.lower)) exact_verdict = "unbounded";
+  }
+  out["exact_verdict"] = exact_verdict;
+  out["exact_of"] = "bounds of the Kalman filter's E[P_k] (lambda_c bounds; S_k <= E[P_k] <= X_k)";
+  out["paper_verdict"] = "none";
+  out["paper_rule"] = "n/a: the paper has no estimator";
+  out["paper_bound"] = nullptr;
+  out["rho_exact"] = nullptr;
+  out["rho_fitted"] = nullptr;
+  out["rho_fitted_se"] = nullptr;
+  out["fit_summary"] = nullptr;
+  // The record: every step of the first 20, then evenly spaced (as the other points).
+  std::vector<int> record;
+  for (int k = 1; k <= std::min(K, 20); ++k) record.push_back(k);
+  for (int j = 1; j <= kRecordedSteps; ++j) {
+    const int k = std::max(1, static_cast<int>((static_cast<std::int64_t>(K) * j) / kRecordedSteps));
+    if (record.empty() || k > record.back()) record.push_back(k);
+  }
+  const double threshold = bounds ? 10 * std::max(bounds->upper.trace(), 1e-300) : 10 * std::max(plant.P0.trace(), 1.0);
+  const std::uint64_t seed = point_seed(batch, point);
+  const design::RiccatiMonteCarlo mc = design::random_riccati_monte_carlo(
+      plant.A, plant.C, plant.W, plant.V, plant.P0, arrivals, K, static_cast<int>(batch.trajectories), seed, threads,
+      record, threshold);
+  const bool heavy = design::riccati_second_moment_infinite(plant.A, arrivals);
+  const double mean = mc.mean.back(), se = mc.standard_error.back();
+  json mc_vs = {{"status", "no_bounds"}, {"worst_z", nullptr}, {"k", K}, {"mc_mean", number_or_null_json(mean)},
+                {"mc_se", number_or_null_json(se)}, {"lower_bound", nullptr}, {"upper_bound", nullptr}};
+  std::string classification = "inconclusive";
+  if (mc.diverged) {
+    reason = "sample paths left the double range";
+    if (exact_verdict == "bounded" && !heavy) classification = "contradiction";
+  } else if (bounds) {
+    const double lo = bounds->lower.trace(), hi = bounds->upper.trace();
+    const double distance = mean < lo ? lo - mean : mean > hi ? mean - hi : 0.0;
+    const double z = se > 0 ? distance / se : (distance > 0 ? std::numeric_limits<double>::infinity() : 0.0);
+    mc_vs["lower_bound"] = lo;
+    mc_vs["upper_bound"] = hi;
+    mc_vs["worst_z"] = number_or_null_json(z);
+    mc_vs["status"] = distance == 0 ? "within_bounds" : "outside_bounds";
+    if (heavy) {
+      reason = "E[(tr P_k)^2] grows without bound (runs of losses): the mean's error bar cannot be trusted";
+    } else if (z > kKalmanContradictionZ) {
+      classification = "contradiction";
+      reason = "the Monte Carlo mean of tr P_" + std::to_string(K) + " lies " + format_number(z, 3) +
+               " standard errors outside the exact bounds";
+    } else {
+      classification = "agrees";
+      reason = distance == 0 ? "the Monte Carlo mean lies between the exact bounds"
+                             : "the Monte Carlo mean lies within " + format_number(kKalmanContradictionZ) +
+                                   " standard errors of the exact bounds";
+    }
+  } else {
+    reason = "the bounds are for i.i.d. arrivals (a Bernoulli sensor link); this one is " +
+             std::string(to_string(sensor.model));
+  }
+  out["mc_verdict"] = mc.diverged ? "diverged" : "bounded";
+  out["mc_vs_exact"] = mc_vs;
+  out["classification"] = classification;
+  out["reason"] = reason;
+  out["heavy_tails"] = heavy;
+  json ks = json::array(), means = json::array(), errors = json::array(), theory = json::array();
+  for (std::size_t i = 0; i < mc.k.size(); ++i) {
+    ks.push_back(mc.k[i]);
+    means.push_back(number_or_null_json(mc.mean[i]));
+    errors.push_back(number_or_null_json(mc.standard_error[i]));
+    theory.push_back(nullptr);
+  }
+  out["curve"] = {{"k", ks}, {"mc_mean", means}, {"mc_se", errors}, {"theory", theory}};
+  out["seed"] = seed;
+  out["trajectories"] = batch.trajectories;
+  out["steps"] = K;
+  out["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return out;
+}
+
 }  // namespace
 
 json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
+  if (point.spec.estimator && point.spec.estimator->type == EstimatorSpec::Type::kKalman)
+    return evaluate_kalman_point(batch, point, threads);
   if (point.spec.network) return evaluate_network_point(batch, point, threads);
   Evidence ev;
   ev.start = std::chrono::steady_clock::now();

@@ -189,7 +189,7 @@ std::string report_markdown(const json& result, const std::vector<std::string>& 
   for (const auto& pt : result["points"]) {
     md << "| " << pt["index"] << " | " << cell(pt["system"]) << " | " << p_cell(pt) << " | " << cell(pt["q"]) << " | "
        << cell(pt["capacity_bits"]) << " | " << cell(pt["exact_verdict"]) << " | " << cell(pt["paper_verdict"]) << " | "
-       << cell(pt["mc_verdict"]) << " | " << format_number(pt["rho_exact"].get<double>(), 6) << " | "
+       << cell(pt["mc_verdict"]) << " | " << (pt["rho_exact"].is_number() ? format_number(pt["rho_exact"].get<double>(), 6) : std::string("-")) << " | "
        << (pt["rho_fitted"].is_null() ? std::string("-") : format_number(pt["rho_fitted"].get<double>(), 6)) << " ("
        << (pt["rho_fitted_se"].is_null() ? std::string("-") : format_number(pt["rho_fitted_se"].get<double>(), 2)) << ") | **"
        << cell(pt["classification"]) << "** | " << cell(pt["reason"]) << " |\n";

@@ -148,6 +148,25 @@ ExpectedCovarianceBounds expected_covariance_bounds(const Matrix& A, const Matri
   return out;
 }
 
+TransientCovarianceBounds expected_covariance_bounds_at(const Matrix& A, const Matrix& C, const Matrix& W,
+                                                        const Matrix& V, const Matrix& P0, double lambda, int k) {
+  check_shapes("expected_covariance_bounds_at", A, C);
+  const Eigen::Index n = A.rows(), p = C.rows();
+  if (W.rows() != n || W.cols() != n || V.rows() != p || V.cols() != p || P0.rows() != n || P0.cols() != n)
+    throw std::invalid_argument("expected_covariance_bounds_at: W and P0 must be n x n, V p x p");
+  if (!(lambda >= 0 && lambda <= 1) || k < 0)
+    throw std::invalid_argument("expected_covariance_bounds_at: lambda must be in [0, 1] and k >= 0");
+  TransientCovarianceBounds out{P0, P0};
+  for (int step = 0; step < k; ++step) {
+    Matrix S = (1 - lambda) * A * out.lower * A.transpose() + W;
+    const Matrix AX = A * out.upper, AXC = AX * C.transpose();
+    Matrix X = AX * A.transpose() + W - lambda * AXC * (C * out.upper * C.transpose() + V).ldlt().solve(AXC.transpose());
+    out.lower = 0.5 * (S + S.transpose());
+    out.upper = 0.5 * (X + X.transpose());
+  }
+  return out;
+}
+
 RiccatiMonteCarlo random_riccati_monte_carlo(const Matrix& A, const Matrix& C, const Matrix& W, const Matrix& V,
                                              const Matrix& P0, const SwitchProcess& arrivals, int steps,
                                              int trajectories, std::uint64_t seed, int threads,

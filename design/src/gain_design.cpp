@@ -99,16 +99,17 @@ std::string_view to_string(DesignObjective objective) {
     case DesignObjective::kNormConstrainedLqr: return "norm-constrained-lqr";
     case DesignObjective::kMaxLossTolerance: return "max-loss-tolerance";
     case DesignObjective::kMinCostAtLoss: return "min-cost-at-loss";
+    case DesignObjective::kOutputFeedback: return "output-feedback";
   }
   return "?";
 }
 
 DesignObjective design_objective_from_string(std::string_view name, const std::string& field) {
   for (auto o : {DesignObjective::kLqr, DesignObjective::kMinNorm, DesignObjective::kNormConstrainedLqr,
-                 DesignObjective::kMaxLossTolerance, DesignObjective::kMinCostAtLoss})
+                 DesignObjective::kMaxLossTolerance, DesignObjective::kMinCostAtLoss, DesignObjective::kOutputFeedback})
     if (name == to_string(o)) return o;
   throw InputError(field, "expected lqr | min-norm | norm-constrained-lqr | max-loss-tolerance | "
-                          "min-cost-at-loss, got '" + std::string(name) + "'");
+                          "min-cost-at-loss | output-feedback, got '" + std::string(name) + "'");
 }
 
 void DesignOptions::validate() const {
@@ -297,6 +298,8 @@ DesignResult design_gain(const DesignProblem& problem, const DesignOptions& opti
   };
 
   switch (options.objective) {
+    case DesignObjective::kOutputFeedback:
+      throw std::invalid_argument("design_gain: output-feedback (L, K) pairs are designed by design_output_feedback");
     case DesignObjective::kLqr: {
       summary.algorithm = lq.summary.method_requested + " (" + lq.summary.method_used + ")";
       if (!lq.summary.converged()) return finish(lq.summary.termination, lq.summary.message);

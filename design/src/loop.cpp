@@ -4,6 +4,7 @@
 
 #include "covop/core/errors.hpp"
 #include "covop/design/dare.hpp"
+#include "covop/design/output_feedback_design.hpp"
 
 namespace covop::design {
 
@@ -40,14 +41,11 @@ Loop resolve_loop(const Spec& spec) {
   if (spec.estimator && spec.estimator->type == EstimatorSpec::Type::kFixedGain) {
     OutputFeedback f{spec.plant.C, spec.estimator->K, spec.plant.V};
     if (spec.estimator->kalman_gain) {
-      // The filter's DARE is the control DARE of the dual (A^T, C^T) with weights (W, V).
-      const DareResult filter = dare(spec.plant.A.transpose(), spec.plant.C.transpose(), spec.plant.W, spec.plant.V);
-      if (!filter.summary.converged())
-        throw InputError("estimator.K", "the steady-state Kalman gain needs (A, C) detectable and the filter's Riccati "
-                                        "equation solvable: " + filter.summary.brief());
-      const Matrix& P = filter.S;
-      const Matrix PCt = P * spec.plant.C.transpose();
-      f.K = (spec.plant.C * PCt + spec.plant.V).llt().solve(PCt.transpose()).transpose();
+      std::optional<Matrix> K = steady_state_kalman_gain(spec.plant.A, spec.plant.C, spec.plant.W, spec.plant.V);
+      if (!K)
+        throw InputError("estimator.K", "the steady-state Kalman gain needs (A, C) detectable (the filter's Riccati "
+                                        "equation has no stabilizing solution)");
+      f.K = std::move(*K);
     }
     loop.feedback = std::move(f);
     loop.shorthand.reset();  // the paper's loop has the whole state

@@ -262,6 +262,8 @@ DesignResult design_network_gain(const NetworkDesignProblem& problem, const Desi
   if (problem.spec_gain && !problem.spec_gain->isApprox(L_lqr)) cost_starts.emplace_back("spec gain", *problem.spec_gain);
 
   switch (options.objective) {
+    case DesignObjective::kOutputFeedback:
+      throw std::invalid_argument("design_network_gain: output-feedback (L, K) pairs are designed by design_output_feedback");
     case DesignObjective::kLqr: {
       summary.algorithm = "NLopt LD_SLSQP on the exact network LQ cost (adjoint gradient; LN_COBYLA fallback)";
       minimise_cost(summary, cost_starts, cost_problem);

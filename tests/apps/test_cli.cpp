@@ -740,6 +740,55 @@ TEST_F(CliNetwork, KalmanEstimatorBounds) {
   EXPECT_NE(fixed.err.find("estimator.K"), std::string::npos) << fixed.err;
 }
 
+// LQG with acknowledgements: the separated design's stability region, controller and cost
+// bounds, against closed forms of the scalar loop (a = b = c = 1.5, 1, 1; W = V = Q = R = 1)
+// and, with no sensor losses, against the exact jump-system cost of the same controller
+// with the steady-state Kalman gain as a fixed-gain estimator (an independent computation:
+// at lambda = 1 the time-varying filter converges to that fixed gain).
+TEST_F(CliNetwork, SeparatedLqgWithAcknowledgements) {
+  const auto spec_text = [](double sensor_p, const std::string& estimator, const std::string& gain, bool ack) {
+    return R"({"plant": {"A": [[1.5]], "B": [[1]], "C": [[1]], "V": [[1]]}, "gain": )" + gain +
+           R"(, "cost": {"Q": [[1]], "R": [[1]]}, "network": {"sensor": {"loss": {"model": "bernoulli", "p": )" +
+           json(sensor_p).dump() + R"(}}, "actuator": {"loss": {"model": "bernoulli", "p": 0.1}}, "acknowledged": )" +
+           (ack ? "true" : "false") + R"(}, "estimator": )" + estimator + "}";
+  };
+  const json j = RunJson({"analyze", WriteSpec("lqg.json", spec_text(0.1, R"({"type": "kalman"})", R"({"L": [[1]]})", true)), "--json"});
+  const json& l = j["lqg"];
+  ASSERT_TRUE(l.is_object()) << j.dump(2);
+  ASSERT_EQ(l["applies"], true) << l.dump(2);
+  EXPECT_EQ(l["verdict"], "bounded");
+  const double a = 1.5, critical = 1 - 1 / (a * a);
+  const json& region = l["stability_region"];
+  EXPECT_NEAR(region["sensor_arrival_critical_exact"].get<double>(), critical, 1e-15);
+  EXPECT_LE(region["actuator_arrival_critical_lower"].get<double>(), critical + 1e-12);
+  EXPECT_GE(region["actuator_arrival_critical_upper"].get<double>(), critical - 1e-12);
+  // S: the positive root of (1 - a^2 + nu a^2) S^2 - a^2 S - 1 = 0 at nu = 0.9; the MARE
+  // root X the same quadratic at lambda = 0.9; the lower bound 1 / (1 - 0.1 a^2).
+  const auto root = [a](double nu) {
+    const double c2 = 1 - a * a + nu * a * a;
+    return (a * a + std::sqrt(a * a * a * a + 4 * c2)) / (2 * c2);
+  };
+  const double S = root(0.9), X = root(0.9), low = 1 / (1 - 0.1 * a * a), M = a * a * S + 1 - S;
+  EXPECT_NEAR(l["L"][0][0].get<double>(), S * a / (1 + S), 1e-9);
+  EXPECT_NEAR(l["cost_state_feedback"].get<double>(), S, 1e-9);
+  EXPECT_NEAR(l["cost_lower"].get<double>(), S + M * 0.1 * low, 1e-8);
+  EXPECT_NEAR(l["cost_upper"].get<double>(), S + M * (X - 0.9 * X * X / (X + 1)), 1e-8);
+  EXPECT_EQ(j["provenance"]["lqg.cost_upper"].get<std::string>().rfind("exact bound", 0), 0u);
+  // No sensor losses: J_max is the exact cost of (L, steady-state Kalman gain) on the jump system.
+  const json full = RunJson({"analyze", WriteSpec("lqg0.json", spec_text(0, R"({"type": "kalman"})", R"({"L": [[1]]})", true)), "--json"});
+  const std::string L = "{\"L\": [[" + full["lqg"]["L"][0][0].dump() + "]]}";
+  const json fixed = RunJson({"analyze", WriteSpec("lqg-fixed.json", spec_text(0, R"({"type": "fixed-gain", "K": "kalman"})", L, true)), "--json"});
+  EXPECT_NEAR(full["lqg"]["cost_upper"].get<double>(), fixed["network"]["lq_cost"].get<double>(),
+              1e-9 * fixed["network"]["lq_cost"].get<double>());
+  // Without acknowledgements separation does not hold: the section says so and where to go.
+  const json udp = RunJson({"analyze", WriteSpec("lqg-udp.json", spec_text(0.1, R"({"type": "kalman"})", R"({"L": [[1]]})", false)), "--json"});
+  EXPECT_EQ(udp["lqg"]["applies"], false);
+  EXPECT_NE(udp["lqg"]["reason"].get<std::string>().find("output-feedback"), std::string::npos);
+  // The text report shows the section.
+  const RunResult text = Run({"analyze", WriteSpec("lqg-text.json", spec_text(0.1, R"({"type": "kalman"})", R"({"L": [[1]]})", true))});
+  EXPECT_NE(text.out.find("LQG with acknowledgements"), std::string::npos) << text.out;
+}
+
 // A fixed-gain estimator: the shorthand loss becomes the sensor link of an output-feedback
 // jump system on [x; xb]; analyze reports it under network (exact) with the gain and the
 // prediction error covariance, simulate's Monte Carlo follows its exact transient, and

@@ -1027,3 +1027,55 @@ TEST_F(DesignCli, AnExactCriticalProbabilityIsARoot) {
 
 }  // namespace
 }  // namespace covop
+
+namespace covop {
+namespace {
+
+using nlohmann::json;
+namespace fs = std::filesystem;
+using cli_test::CliFixture;
+using cli_test::Example;
+using cli_test::RunResult;
+
+// --objective output-feedback on a UDP-like loop: the designed pair beats the separated one
+// on the exact jump-system cost, the written spec is a fixed-gain loop whose analyze
+// reproduces the designed cost (the same exact computation, from the file), and the
+// state-feedback objectives refuse the estimator section naming it.
+class OutputFeedbackDesignCli : public CliFixture {};
+
+TEST_F(OutputFeedbackDesignCli, DesignsAFixedGainPair) {
+  const std::string spec = WriteSpec("udp.json", R"({
+    // comments are allowed in specs, and survive --write-spec's re-read
+    "plant": {"A": [[1.2, 1.0], [0.0, 1.1]], "B": [[0.0], [1.0]], "C": [[1, 0]], "V": [[0.1]]},
+    "gain": {"L": [[1, 2]]},
+    "network": {"sensor": {"loss": {"model": "bernoulli", "p": 0.15}},
+                "actuator": {"loss": {"model": "bernoulli", "p": 0.1}}, "acknowledged": false},
+    "estimator": {"type": "kalman"}})");
+  const fs::path written = work_ / "designed.json";
+  const json d = RunJson({"design", spec, "--objective", "output-feedback", "--write-spec", written.string(), "--json"});
+  EXPECT_EQ(d["objective"], "output-feedback");
+  ASSERT_EQ(d["found"], true) << d.dump(2);
+  EXPECT_EQ(d["along"], "network.sensor.loss.p");
+  EXPECT_EQ(d["acknowledged"], false);
+  const double separated = d["separated"]["lq_cost"].get<double>(), designed = d["designed"]["lq_cost"].get<double>();
+  EXPECT_LT(designed, separated);
+  EXPECT_NEAR(d["improvement"].get<double>(), 1 - designed / separated, 1e-12);
+  EXPECT_EQ(d["separated"]["L_source"], "modified Riccati of the actuator link");
+  EXPECT_EQ(d["separated_lqg"]["applies"], false);  // UDP-like: no separation
+  const json a = RunJson({"analyze", written.string(), "--json"});
+  EXPECT_EQ(a["estimation"]["fixed_gain"]["K_source"], "given");
+  EXPECT_NEAR(a["network"]["lq_cost"].get<double>(), designed, 1e-9 * designed);
+  EXPECT_NEAR(a["network"]["operator_spectral_radius"].get<double>(), d["designed"]["operator_spectral_radius"].get<double>(),
+              1e-12);
+  // A state-feedback objective on the same spec: exit 2, naming the estimator section.
+  const RunResult lqr = Run({"design", spec, "--objective", "lqr"});
+  EXPECT_EQ(lqr.exit_code, 2);
+  EXPECT_NE(lqr.err.find("output-feedback"), std::string::npos) << lqr.err;
+  // output-feedback needs an estimator.
+  const RunResult none = Run({"design", Example("pendulum-2x2.json"), "--objective", "output-feedback"});
+  EXPECT_EQ(none.exit_code, 2);
+  EXPECT_NE(none.err.find("estimator"), std::string::npos) << none.err;
+}
+
+}  // namespace
+}  // namespace covop

@@ -990,3 +990,49 @@ TEST_F(CliBenchRegion, BadInputExitsTwo) {
 
 }  // namespace
 }  // namespace covop
+
+namespace covop {
+namespace {
+
+// A Kalman estimator's loop over both links' loss probabilities: separation makes the
+// region a rectangle whose edges are the critical values. a = 1.5, one input, c = 1: the
+// filter's lambda_c = 1 - 1/a^2 (exact, scalar) and the controller's p_c = 1/a^2 (scalar
+// modified Riccati equation), so on the 11 x 11 grid of {0, 0.1, ..., 1}^2 the cost is bounded
+// at the 5 x 5 points with both losses below 1/a^2 = 0.444 and unbounded elsewhere (no grid
+// point falls inside the tiny brackets).
+using nlohmann::json;
+namespace fs = std::filesystem;
+using cli_test::CliFixture;
+using cli_test::ReadFile;
+using cli_test::RunResult;
+
+class CliLqgRegion : public CliFixture {};
+
+TEST_F(CliLqgRegion, SeparationRectangle) {
+  const std::string spec = WriteSpec("lqg-region.json", R"({"plant": {"A": [[1.5]], "B": [[1]], "C": [[1]], "V": [[1]]},
+    "gain": {"L": [[1]]}, "network": {"sensor": {"loss": {"model": "bernoulli", "p": 0.1}},
+    "actuator": {"loss": {"model": "bernoulli", "p": 0.2}}}, "estimator": {"type": "kalman"}})");
+  const json doc = RunJson({"region", spec, "--grid", "10", "--out", (work_ / "lqg").string(), "--json"});
+  EXPECT_EQ(doc["model"], "lqg");
+  EXPECT_EQ(doc["x"], "network.sensor.loss.p");
+  EXPECT_NEAR(doc["thresholds"]["sensor_exact"].get<double>(), 1 / 2.25, 1e-15);
+  EXPECT_LE(doc["thresholds"]["actuator_loss_bounded_below"].get<double>(), 1 / 2.25);
+  EXPECT_GE(doc["thresholds"]["actuator_loss_unbounded_above"].get<double>(), 1 / 2.25 - 1e-12);
+  EXPECT_NEAR(doc["fractions"]["bounded"].get<double>(), 25.0 / 121, 1e-15);
+  EXPECT_NEAR(doc["fractions"]["unbounded"].get<double>(), 96.0 / 121, 1e-15);
+  EXPECT_EQ(doc["verdict"][2][3], "bounded");    // (0.2, 0.3)
+  EXPECT_EQ(doc["verdict"][5][0], "unbounded");  // sensor loss 0.5 > 1/a^2
+  const std::string csv = ReadFile(work_ / "lqg" / "region.csv");
+  EXPECT_EQ(csv.substr(0, csv.find('\n')), "x,y,class,verdict");
+  // Without acknowledgements separation does not hold: refused, naming the estimator.
+  const std::string udp_spec = WriteSpec("lqg-region-udp.json", R"({"plant": {"A": [[1.5]], "B": [[1]], "C": [[1]],
+    "V": [[1]]}, "gain": {"L": [[1]]}, "network": {"sensor": {"loss": {"model": "bernoulli", "p": 0.1}},
+    "acknowledged": false}, "estimator": {"type": "kalman"}})");
+  const RunResult refused = Run({"region", udp_spec, "--out", (work_ / "udp").string()});
+  EXPECT_EQ(refused.exit_code, 2);
+  EXPECT_NE(refused.err.find("estimator"), std::string::npos) << refused.err;
+  EXPECT_FALSE(fs::exists(work_ / "udp" / "region.json"));
+}
+
+}  // namespace
+}  // namespace covop

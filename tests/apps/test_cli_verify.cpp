@@ -435,6 +435,44 @@ TEST_F(NetworkVerify, OutputFeedbackLoopsAgree) {
   }
 }
 
+// A Kalman estimator: no exact curve exists, so verify compares the Monte Carlo of the
+// random Riccati recursion with the exact bounds S_k <= E[P_k] <= X_k after the same number
+// of steps. a = 1.5, c = 1, W = V = 1: at p = 0.1 ((1 - lambda) a^4 = 0.51 < 1, finite second
+// moment) the mean sits between the bounds (agrees); at p = 0.25 the second moment is infinite
+// ((1 - lambda) a^4 = 1.27) and the point is inconclusive whatever the mean does; a Markov
+// sensor link has no bounds (inconclusive, saying so).
+TEST_F(NetworkVerify, KalmanEstimatorAgainstItsBounds) {
+  const json plant = json::parse(R"({"A": [[1.5]], "B": [[1]], "C": [[1]], "V": [[1]]})");
+  const auto system = [&](const std::string& name, const std::string& loss) {
+    return json{{"name", name}, {"plant", plant}, {"gain", {{"L", {{1.0}}}}}, {"loss", json::parse(loss)},
+                {"estimator", {{"type", "kalman"}}}};
+  };
+  json systems = json::array();
+  systems.push_back(system("bernoulli 0.1", R"({"model": "bernoulli", "p": 0.1})"));
+  systems.push_back(system("bernoulli 0.25", R"({"model": "bernoulli", "p": 0.25})"));
+  systems.push_back(system("markov", R"({"model": "markov", "p": 0.1, "q": 0.6})"));
+  const json batch = {{"systems", systems}, {"trajectories", 20000}, {"steps", 100}, {"seed", 3}, {"estimator", "plain"}};
+  const RunResult r = Run({"verify", WriteSpec("kalman-batch.json", batch.dump()), "--out", (work_ / "kalman").string(),
+                           "--threads", "2", "--json"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json result = json::parse(r.out);
+  ASSERT_EQ(result["points"].size(), 3u);
+  const json& light = result["points"][0];
+  EXPECT_EQ(light["model"], "kalman");
+  EXPECT_EQ(light["classification"], "agrees") << light["reason"];
+  EXPECT_EQ(light["exact_verdict"], "bounded");
+  EXPECT_EQ(light["mc_vs_exact"]["status"], "within_bounds") << light["mc_vs_exact"].dump();
+  // The band after 100 steps has converged to the limits: S = 1 / (1 - 0.1 a^2) = 1.290323
+  // and the MARE root at lambda = 0.9.
+  EXPECT_NEAR(light["mc_vs_exact"]["lower_bound"].get<double>(), 1 / (1 - 0.1 * 2.25), 1e-9);
+  const double c2 = 1 - 2.25 + 0.9 * 2.25, X = (2.25 + std::sqrt(2.25 * 2.25 + 4 * c2)) / (2 * c2);
+  EXPECT_NEAR(light["mc_vs_exact"]["upper_bound"].get<double>(), X, 1e-9);
+  EXPECT_EQ(result["points"][1]["classification"], "inconclusive");
+  EXPECT_TRUE(result["points"][1]["heavy_tails"].get<bool>());
+  EXPECT_EQ(result["points"][2]["classification"], "inconclusive");
+  EXPECT_NE(result["points"][2]["reason"].get<std::string>().find("Bernoulli"), std::string::npos);
+}
+
 // A sweep of a parameter path: the pendulum holding its input over a Bernoulli actuator link.
 // rho at p = 0.1 is the public 0.772736302865 (an independent dense computation on [x; u_{k-1}]),
 // and p* = 0.151276420593 separates the stable point from the unstable one.

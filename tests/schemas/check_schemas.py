@@ -57,6 +57,9 @@ COMMANDS = [
     Command("analyze network (actuator hold, Gilbert-Elliott sensor)", ["analyze", "{scratch}/specs/network.json", "--json"], "analyze.schema.json"),
     Command("analyze kalman estimator (scalar, bounds)", ["analyze", "{scratch}/specs/kalman.json", "--json"], "analyze.schema.json"),
     Command("analyze fixed-gain estimator (output-feedback jump system)", ["analyze", "{scratch}/specs/fixed-gain.json", "--json"], "analyze.schema.json"),
+    Command("design fixed-gain estimator output-feedback", ["design", "{scratch}/specs/fixed-gain.json", "--objective", "output-feedback", "--max-evaluations", "60", "--json"], "design.schema.json"),
+    Command("region kalman estimator (LQG rectangle) --grid 6", ["region", "{scratch}/specs/kalman.json", "--grid", "6", "--out", "{scratch}/region-kalman", "--json"], "region.schema.json",
+            (("{scratch}/region-kalman/region.json", "region.schema.json"),)),
     Command("simulate kalman estimator (random Riccati recursion)", ["simulate", "{scratch}/specs/kalman.json", "--trajectories", "500", "--steps", "50", "--out", "{scratch}/sim-kalman", "--json"], "simulate.schema.json"),
     Command("lyapunov paper-bernoulli-scalar", ["lyapunov", "{examples}/paper-bernoulli-scalar.json", "--json"], "lyapunov.schema.json"),
     Command("lyapunov pendulum-2x2 --method krylov --repeat 3", ["lyapunov", "{examples}/pendulum-2x2.json", "--method", "krylov", "--repeat", "3", "--json"], "lyapunov.schema.json"),
@@ -214,9 +217,11 @@ INVALID_SPECS = [
 # Batch documents for `covop verify` (paths are relative to the batch file or absolute).
 INLINE_SPEC = {"name": "inline-scalar", "plant": {"A": 3.3, "B": 1, "W": 1, "P0": 4}, "gain": {"L": 2.9},
                "loss": {"model": "bernoulli", "p": 0.05}}
+INLINE_KALMAN = {"name": "inline-kalman", "plant": {"A": 1.5, "B": 1, "C": 1, "V": 1}, "gain": {"L": 1},
+                 "loss": {"model": "bernoulli", "p": 0.05}, "estimator": {"type": "kalman"}}
 RUNNABLE_BATCH = {  # written to {scratch}/batch.json for the verify entry of COMMANDS
     "name": "schema-check batch", "description": "small budgets",
-    "systems": ["{examples}/paper-bernoulli-scalar.json", INLINE_SPEC],
+    "systems": ["{examples}/paper-bernoulli-scalar.json", INLINE_SPEC, INLINE_KALMAN],
     "sweeps": {"p": [0.02, 0.05]}, "estimator": "importance", "trajectories": 1000, "steps": 50, "seed": 1,
 }
 VALID_BATCHES = [

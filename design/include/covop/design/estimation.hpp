@@ -73,6 +73,17 @@ struct ExpectedCovarianceBounds {
 ExpectedCovarianceBounds expected_covariance_bounds(const Matrix& A, const Matrix& C, const Matrix& W, const Matrix& V,
                                                     double lambda);
 
+/// The same bounds after k steps from P_0 (not only in the limit): E[P_k] lies between
+/// S_k and X_k with S_{k+1} = (1 - lambda) A S_k A^T + W and X_{k+1} = A X_k A^T + W -
+/// lambda A X_k C^T (C X_k C^T + V)^{-1} C X_k A^T, S_0 = X_0 = P_0 (E[P_{k+1}] >= (1 - lambda)
+/// A E[P_k] A^T + W because the correction never removes more than A P A^T; <= the MARE map
+/// of E[P_k] because that map is concave and increasing: Jensen). Shapes as above, k >= 0.
+struct TransientCovarianceBounds {
+  Matrix lower, upper;
+};
+TransientCovarianceBounds expected_covariance_bounds_at(const Matrix& A, const Matrix& C, const Matrix& W,
+                                                        const Matrix& V, const Matrix& P0, double lambda, int k);
+
 /// Plain Monte Carlo of the random Riccati recursion P_{k+1} above from P_0, the arrivals
 /// gamma_k drawn from the sensor link's loss process (its chain state s_0 ~ initial,
 /// gamma_k = 1 with probability 1 - loss(s_k), then s_{k+1} ~ transition(s_k, .)).

@@ -46,8 +46,9 @@
 
 namespace covop::design {
 
-enum class DesignObjective { kLqr, kMinNorm, kNormConstrainedLqr, kMaxLossTolerance, kMinCostAtLoss };
-/// "lqr" | "min-norm" | "norm-constrained-lqr" | "max-loss-tolerance" | "min-cost-at-loss".
+enum class DesignObjective { kLqr, kMinNorm, kNormConstrainedLqr, kMaxLossTolerance, kMinCostAtLoss, kOutputFeedback };
+/// "lqr" | "min-norm" | "norm-constrained-lqr" | "max-loss-tolerance" | "min-cost-at-loss" | "output-feedback"
+/// (the last designs a fixed-gain (L, K) pair: design/output_feedback_design.hpp).
 std::string_view to_string(DesignObjective objective);
 /// Throws InputError(field, ...) for unknown names.
 DesignObjective design_objective_from_string(std::string_view name, const std::string& field);
