@@ -744,8 +744,9 @@ std::string analysis_report(const Analysis& a) {
           << "), exact; the bounds here are of the time-varying Kalman filter. The Bernoulli section is of\n"
              "  state feedback, u = -L x.\n";
     else
-      out << "  The loop with the controller acting on the Kalman filter's estimate is bounded, not analysed: the\n"
-             "  sections above are of state feedback, u = -L x (a fixed-gain estimator makes the loop exact).\n";
+      out << "  The sections above are of state feedback, u = -L x. The loop with the controller acting on the\n"
+             "  Kalman filter's estimate has no exact moment equation: where separation holds its optimal design is\n"
+             "  bounded below (LQG); a fixed-gain estimator makes the loop exact.\n";
   }
 
   if (a.lqg) {
