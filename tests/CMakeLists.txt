@@ -68,3 +68,12 @@ if(COVOP_PYTHON3)
   add_test(NAME repo.self_contained COMMAND ${COVOP_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_self_contained.py
                                             ${PROJECT_SOURCE_DIR})
 endif()
+
+# The Python package: pytest on the staged package (build/python), against the CLI built here.
+if(COVOP_PYTHON)
+  add_test(NAME python.pytest
+           COMMAND ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python)
+  set_tests_properties(python.pytest PROPERTIES
+    ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;COVOP_CLI=$<TARGET_FILE:covop>;COVOP_EXAMPLES=${PROJECT_SOURCE_DIR}/examples;COVOP_REPO=${PROJECT_SOURCE_DIR}"
+    TIMEOUT 600 LABELS python)
+endif()

@@ -114,8 +114,12 @@ Analysis::NetworkPart network_part(const Analysis& a, const std::optional<std::s
 
 Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrides,
                       const std::optional<std::string>& along) {
+  return run_analysis(load_spec_with_overrides(spec_path, overrides), along);
+}
+
+Analysis run_analysis(SpecFile file, const std::optional<std::string>& along) {
   Analysis a;
-  a.spec = load_spec_with_overrides(spec_path, overrides);
+  a.spec = std::move(file);
   const Spec& spec = a.spec.spec;
   const Plant& plant = spec.plant;
   a.loop = design::resolve_loop(spec);

@@ -96,6 +96,8 @@ struct Analysis {
 /// allowed paths otherwise); every path when absent.
 Analysis run_analysis(const std::string& spec_path, const LossOverrides& overrides,
                       const std::optional<std::string>& along = std::nullopt);
+/// The same for a spec already read (the Python binding's entry: a spec built in memory).
+Analysis run_analysis(SpecFile file, const std::optional<std::string>& along = std::nullopt);
 nlohmann::json analysis_to_json(const Analysis& analysis);
 std::string analysis_report(const Analysis& analysis);
 

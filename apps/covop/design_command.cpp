@@ -17,6 +17,7 @@
 #include <variant>
 
 #include "cli_common.hpp"
+#include "design.hpp"
 #include "commands.hpp"
 #include "covop/core/errors.hpp"
 #include "covop/core/json_io.hpp"
@@ -34,19 +35,6 @@ namespace {
 using nlohmann::json;
 namespace fs = std::filesystem;
 
-struct DesignCommandOptions {
-  std::string spec;
-  std::string objective = "lqr";
-  double delta = 0.01;
-  std::optional<double> p_required;
-  LossOverrides overrides;
-  int max_evaluations = 4000;
-  std::optional<std::string> write_spec;
-  std::optional<double> margin;
-  double cost_factor = 10;
-  bool quiet = false;
-  std::optional<std::string> along;  ///< network specs: the loss parameter path of t*
-};
 
 /// How fast A - BL recovers after losses, as a time constant, and whether that is slow
 /// enough to call the gain nearly marginal. Steps: tau = -1/ln rho(A - BL) (e-folding
@@ -304,7 +292,8 @@ std::string pair_text(const design::OutputFeedbackPair& pair) {
 
 /// --objective output-feedback: a fixed-gain (L, K) pair on the exact jump system, against
 /// the separated design (design/output_feedback_design.hpp).
-void run_output_feedback(const DesignCommandOptions& o, const GlobalOptions& global, const SpecFile& file) {
+void run_output_feedback(const DesignCommandOptions& o, const GlobalOptions& global, const SpecFile& file,
+                         json* capture) {
   const Spec& spec = file.spec;
   if (!spec.estimator)
     throw InputError("--objective", "output-feedback designs the estimator's K with the controller's L: the spec needs "
@@ -371,7 +360,7 @@ void run_output_feedback(const DesignCommandOptions& o, const GlobalOptions& glo
     std::cerr << "covop design: no pair found; " << *o.write_spec << " not written\n";
   }
 
-  if (global.json) {
+  if (global.json || capture) {
     json out = provenance(file, "design");
     out["objective"] = "output-feedback";
     out["found"] = result.found;
@@ -405,7 +394,8 @@ void run_output_feedback(const DesignCommandOptions& o, const GlobalOptions& glo
         {"separated_lqg.cost_lower", "exact bound of the time-varying Kalman filter's LQG cost (acknowledged links)"},
         {"separated_lqg.cost_upper", "exact bound of the time-varying Kalman filter's LQG cost (acknowledged links)"}};
     out["spec_written"] = written ? json(*written) : json(nullptr);
-    std::cout << out.dump(2) << "\n";
+    if (capture) *capture = std::move(out);
+    else std::cout << out.dump(2) << "\n";
     return;
   }
   std::ostringstream s;
@@ -428,7 +418,8 @@ void run_output_feedback(const DesignCommandOptions& o, const GlobalOptions& glo
   std::cout << s.str();
 }
 
-void run(const DesignCommandOptions& o, const GlobalOptions& global) {
+void run(const DesignCommandOptions& o, const GlobalOptions& global, std::optional<SpecFile> given = std::nullopt,
+         json* capture = nullptr) {
   const auto objective = design::design_objective_from_string(o.objective, "--objective");
   if (o.write_spec) {
     const fs::path target(*o.write_spec);
@@ -437,10 +428,10 @@ void run(const DesignCommandOptions& o, const GlobalOptions& global) {
     if (fs::is_directory(target)) throw InputError("--write-spec", "'" + target.string() + "' is a folder");
     check_output_file(*o.write_spec, "--write-spec");
   }
-  const SpecFile file = load_spec_with_overrides(o.spec, o.overrides);
+  const SpecFile file = given ? std::move(*given) : load_spec_with_overrides(o.spec, o.overrides);
   const Spec& spec = file.spec;
   const Plant& plant = spec.plant;
-  if (objective == design::DesignObjective::kOutputFeedback) return run_output_feedback(o, global, file);
+  if (objective == design::DesignObjective::kOutputFeedback) return run_output_feedback(o, global, file, capture);
   if (spec.estimator)
     throw InputError("estimator", "the state-feedback objectives design u = -L x; a loop with an estimator section "
                                   "is designed by --objective output-feedback (a fixed-gain (L, K) pair)");
@@ -538,13 +529,26 @@ void run(const DesignCommandOptions& o, const GlobalOptions& global) {
   } else if (o.write_spec) {
     std::cerr << "covop design: no gain found; " << *o.write_spec << " not written\n";
   }
-  if (global.json)
+  if (capture)
+    *capture = result_to_json(result, file, weights_source, problem.loss, written, along);
+  else if (global.json)
     std::cout << result_to_json(result, file, weights_source, problem.loss, written, along).dump(2) << "\n";
   else
     std::cout << report(result, weights_source, problem.loss, written, plant, along, spec.network.has_value());
 }
 
 }  // namespace
+
+json design_document(const DesignCommandOptions& options, SpecFile file) {
+  DesignCommandOptions o = options;
+  o.quiet = true;
+  o.write_spec.reset();
+  GlobalOptions global;
+  global.json = true;
+  json out;
+  run(o, global, std::move(file), &out);
+  return out;
+}
 
 void register_design(CLI::App& app, GlobalOptions& global) {
   auto o = std::make_shared<DesignCommandOptions>();

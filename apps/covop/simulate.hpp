@@ -5,6 +5,8 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "covop/core/network.hpp"
 #include "covop/core/spec.hpp"
 #include "covop/core/switch_estimators.hpp"
@@ -25,6 +27,8 @@ struct SimulateOptions {
   std::string out = "out";
   std::optional<std::string> log;
   bool quiet = false;
+  /// false: no files will be written (simulate_document), so --out is not checked.
+  bool files = true;
 };
 
 /// Everything resolved from the spec and the flags, validated (InputError otherwise).
@@ -64,6 +68,13 @@ struct MomentRow {
   std::optional<double> theory;
 };
 
+/// Validates the flags against the spec (InputError naming the flag or field).
 SimulateSetup prepare_simulation(const SimulateOptions& options);
+/// The same for a spec already read (the Python binding's entry).
+SimulateSetup prepare_simulation(const SimulateOptions& options, SpecFile file);
+/// Runs the simulation without writing files and returns the document simulate.json holds
+/// (the same estimates, bit for bit, as `covop simulate` with the same seed). The Kalman
+/// filter's recursion is not covered here (InputError "estimator").
+nlohmann::json simulate_document(const SimulateSetup& setup);
 
 }  // namespace covop::app

@@ -99,9 +99,11 @@ void prepare_network_simulation(const SimulateOptions& o, SimulateSetup& s) {
 
 }  // namespace
 
-SimulateSetup prepare_simulation(const SimulateOptions& o) {
+SimulateSetup prepare_simulation(const SimulateOptions& o) { return prepare_simulation(o, load_spec_with_overrides(o.spec, {})); }
+
+SimulateSetup prepare_simulation(const SimulateOptions& o, SpecFile file) {
   SimulateSetup s;
-  s.file = load_spec_with_overrides(o.spec, {});
+  s.file = std::move(file);
   const Spec& spec = s.file.spec;
   if (spec.estimator && spec.estimator->type == EstimatorSpec::Type::kKalman) {
     if (o.estimator != "plain")
@@ -116,7 +118,7 @@ SimulateSetup prepare_simulation(const SimulateOptions& o) {
     s.threads = o.threads;
     s.record = o.record ? parse_steps(*o.record, s.steps) : default_record_steps(s.steps);
     s.loop = design::resolve_loop(spec);
-    check_output_folder(o.out, "--out");
+    if (o.files) check_output_folder(o.out, "--out");
     return s;
   }
   if (spec.network) {
@@ -127,7 +129,7 @@ SimulateSetup prepare_simulation(const SimulateOptions& o) {
     s.record = o.record ? parse_steps(*o.record, s.steps) : default_record_steps(s.steps);
     s.loop = design::resolve_loop(spec);
     prepare_network_simulation(o, s);
-    check_output_folder(o.out, "--out");
+    if (o.files) check_output_folder(o.out, "--out");
     return s;
   }
   if (!spec.loss) throw InputError("loss", "simulate needs a loss model (bernoulli or markov) in the spec");
@@ -178,7 +180,7 @@ SimulateSetup prepare_simulation(const SimulateOptions& o) {
     s.theory_label.clear();
   }
   {
-    check_output_folder(o.out, "--out");
+    if (o.files) check_output_folder(o.out, "--out");
     if (o.log) {
       const fs::path log(*o.log);
       if (log.has_parent_path() && !fs::is_directory(log.parent_path()))
@@ -317,39 +319,9 @@ std::string text_cell(const std::optional<double>& v, int digits) {
   return v && std::isfinite(*v) ? format_number(*v, digits) : "-";
 }
 
-void write_outputs(const SimulateSetup& s, const SimulationOutput& out, const SimulateOptions& o,
-                   const GlobalOptions& global) {
-  const fs::path dir(o.out);
-  std::ostringstream csv;
-  csv << "k,estimate,ci_low,ci_high,median,theory\n";
-  for (const MomentRow& r : out.rows)
-    csv << r.k << "," << csv_cell(finite(r.estimate)) << "," << csv_cell(finite(r.ci_low)) << ","
-        << csv_cell(finite(r.ci_high)) << "," << csv_cell(r.median) << "," << csv_cell(r.theory) << "\n";
-  write_output((dir / "moments.csv").string(), csv.str());
-
+/// simulate.json's document (no files written).
+json simulation_json(const SimulateSetup& s, const SimulationOutput& out) {
   const Spec& spec = s.file.spec;
-  std::optional<double> asymptote;  // the paper's steady-state formula, for the plot
-  if (spec.plant.scalar() && spec.loss) {
-    const double alpha = spec.plant.A(0, 0), b = spec.plant.B(0, 0), l = s.loop.gain.L(0, 0);
-    if (spec.loss->model == LossModel::kBernoulli)
-      asymptote = lyapunov::paper::theorem4_variance(alpha, b, l, spec.loss->p, spec.channel.capacity_bits,
-                                                     spec.channel.epsilon, spec.plant.W(0, 0));
-  }
-  std::ostringstream gp;
-  gp << "set title " << plot::quoted(spec.name + ": E ||x_k||^2, estimator " + s.estimator) << "\n"
-     << "set xlabel 'step k'\nset ylabel 'E ||x_k||^2'\nset logscale y\nset grid\nset key top left box opaque\n"
-     << plot::seconds_axis(spec.plant.dt)
-     << "set datafile separator ','\n";
-  std::string plots = "plot 'moments.csv' skip 1 using 1:3:4 with filledcurves lc rgb '#c6dbef' title '95% interval', "
-                      "'moments.csv' skip 1 using 1:2 with linespoints lw 2 pt 7 lc rgb '#2166ac' title 'estimate (" +
-                      s.estimator + ")'";
-  if (!s.theory_label.empty())
-    plots += ", 'moments.csv' skip 1 using 1:6 with lines lw 2 dt 2 lc rgb '#b2182b' title 'theory (" + s.theory_label + ")'";
-  if (asymptote)
-    plots += ", " + format_number(*asymptote, 15) + " with lines dt 3 lc rgb '#1b7837' title 'paper asymptote'";
-  gp << plots << "\n";
-  const plot::Rendered rendered = plot::render(dir, {"variance", gp.str()});
-
   json doc = provenance(s.file, "simulate");
   doc["estimator"] = s.estimator;
   doc["seed"] = s.seed;
@@ -387,6 +359,43 @@ void write_outputs(const SimulateSetup& s, const SimulationOutput& out, const Si
                     {"theory", json_cell(r.theory)}});
   doc["moments"] = rows;
   for (auto it = out.extra.begin(); it != out.extra.end(); ++it) doc[it.key()] = it.value();
+  return doc;
+}
+
+void write_outputs(const SimulateSetup& s, const SimulationOutput& out, const SimulateOptions& o,
+                   const GlobalOptions& global) {
+  const fs::path dir(o.out);
+  std::ostringstream csv;
+  csv << "k,estimate,ci_low,ci_high,median,theory\n";
+  for (const MomentRow& r : out.rows)
+    csv << r.k << "," << csv_cell(finite(r.estimate)) << "," << csv_cell(finite(r.ci_low)) << ","
+        << csv_cell(finite(r.ci_high)) << "," << csv_cell(r.median) << "," << csv_cell(r.theory) << "\n";
+  write_output((dir / "moments.csv").string(), csv.str());
+
+  const Spec& spec = s.file.spec;
+  std::optional<double> asymptote;  // the paper's steady-state formula, for the plot
+  if (spec.plant.scalar() && spec.loss) {
+    const double alpha = spec.plant.A(0, 0), b = spec.plant.B(0, 0), l = s.loop.gain.L(0, 0);
+    if (spec.loss->model == LossModel::kBernoulli)
+      asymptote = lyapunov::paper::theorem4_variance(alpha, b, l, spec.loss->p, spec.channel.capacity_bits,
+                                                     spec.channel.epsilon, spec.plant.W(0, 0));
+  }
+  std::ostringstream gp;
+  gp << "set title " << plot::quoted(spec.name + ": E ||x_k||^2, estimator " + s.estimator) << "\n"
+     << "set xlabel 'step k'\nset ylabel 'E ||x_k||^2'\nset logscale y\nset grid\nset key top left box opaque\n"
+     << plot::seconds_axis(spec.plant.dt)
+     << "set datafile separator ','\n";
+  std::string plots = "plot 'moments.csv' skip 1 using 1:3:4 with filledcurves lc rgb '#c6dbef' title '95% interval', "
+                      "'moments.csv' skip 1 using 1:2 with linespoints lw 2 pt 7 lc rgb '#2166ac' title 'estimate (" +
+                      s.estimator + ")'";
+  if (!s.theory_label.empty())
+    plots += ", 'moments.csv' skip 1 using 1:6 with lines lw 2 dt 2 lc rgb '#b2182b' title 'theory (" + s.theory_label + ")'";
+  if (asymptote)
+    plots += ", " + format_number(*asymptote, 15) + " with lines dt 3 lc rgb '#1b7837' title 'paper asymptote'";
+  gp << plots << "\n";
+  const plot::Rendered rendered = plot::render(dir, {"variance", gp.str()});
+
+  const json doc = simulation_json(s, out);
   write_output((dir / "simulate.json").string(), doc.dump(1) + "\n");
 
   if (global.json) {
@@ -743,16 +752,41 @@ void run_kalman_simulation(const SimulateSetup& s, const SimulateOptions& o, con
   write_output(std::nullopt, text.str());
 }
 
+SimulationOutput compute_simulation(const SimulateSetup& setup, bool quiet);
+
 void run_simulate(const SimulateOptions& o, const GlobalOptions& global) {
   const SimulateSetup setup = prepare_simulation(o);
   if (setup.kalman) {
     run_kalman_simulation(setup, o, global);
     return;
   }
+  SimulationOutput out = compute_simulation(setup, o.quiet);
+  OutputFolder staged(o.out);  // the whole set appears at once, or none of it
+  if (setup.network)
+    write_network_sample_paths(setup, o, out.warnings);
+  else
+    write_sample_paths(setup, o, out.warnings);  // the paper loop's paths
+  write_outputs(setup, out, o, global);
+  staged.commit();
+}
+
+}  // namespace
+
+json simulate_document(const SimulateSetup& setup) {
+  if (setup.kalman)
+    throw InputError("estimator", "the Kalman filter's random Riccati recursion is simulated by `covop simulate` only "
+                                  "in this version");
+  return simulation_json(setup, compute_simulation(setup, true));
+}
+
+namespace {
+
+/// Runs the setup's estimator and adds the warnings every run gets (no files).
+SimulationOutput compute_simulation(const SimulateSetup& setup, bool quiet) {
   SimulationOutput out;
   {
-    ProgressBar bar(o.quiet);
-    out = setup.estimator == "plain" ? (setup.network ? run_network_plain(setup) : run_plain(setup, o, bar))
+    ProgressBar bar(quiet);
+    out = setup.estimator == "plain" ? (setup.network ? run_network_plain(setup) : run_plain(setup, SimulateOptions{}, bar))
                                      : run_switch_estimator(setup, bar);
     if (setup.network && setup.estimator != "plain")
       out.extra["network"] = {{"modes", setup.network->modes()}, {"augmented_states", setup.network->N()},
@@ -770,13 +804,7 @@ void run_simulate(const SimulateOptions& o, const GlobalOptions& global) {
                              "): they are left empty (null); the loop's second moment explodes there");
       break;
     }
-  OutputFolder staged(o.out);  // the whole set appears at once, or none of it
-  if (setup.network)
-    write_network_sample_paths(setup, o, out.warnings);
-  else
-    write_sample_paths(setup, o, out.warnings);  // the paper loop's paths
-  write_outputs(setup, out, o, global);
-  staged.commit();
+  return out;
 }
 
 }  // namespace

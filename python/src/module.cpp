@@ -1,0 +1,257 @@
+// The compiled half of `import covop` (python/covop/ is the other): the same C++ entry
+// points the command-line program runs, taking a spec as a Python dict and returning the
+// documents the CLI prints with --json as Python dicts. Conversions walk the objects
+// directly (no JSON text in between); the computations run with the GIL released, so
+// Python threads run them concurrently. docs/python.md describes the package.
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <vector>
+#include <limits>
+#include <optional>
+#include <string>
+
+#include <pybind11/complex.h>
+#include <pybind11/eigen.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <nlohmann/json.hpp>
+
+#include "analyze.hpp"
+#include "design.hpp"
+#include "simulate.hpp"
+#include "covop/core/errors.hpp"
+#include "covop/core/json_io.hpp"
+#include "covop/core/spec.hpp"
+#include "covop/core/version.hpp"
+#include "covop/design/dare.hpp"
+#include "covop/design/loop.hpp"
+#include "covop/lyapunov/jump.hpp"
+
+namespace py = pybind11;
+using nlohmann::json;
+
+namespace {
+
+PyObject* input_error_type = nullptr;
+
+/// A Python object as JSON: dict (str keys), list, tuple, str, bool, int, float, None.
+/// Infinite floats become "inf" / "-inf" (the spec's spelling of an infinite capacity);
+/// NaN is refused naming the path.
+json to_json(const py::handle& value, const std::string& path) {
+  if (value.is_none()) return nullptr;
+  if (py::isinstance<py::bool_>(value)) return value.cast<bool>();
+  if (py::isinstance<py::int_>(value)) return value.cast<long long>();
+  if (py::isinstance<py::float_>(value)) {
+    const double v = value.cast<double>();
+    if (std::isnan(v)) throw covop::InputError(path, "expected a number, got nan");
+    if (std::isinf(v)) return v > 0 ? "inf" : "-inf";
+    return v;
+  }
+  if (py::isinstance<py::str>(value)) return value.cast<std::string>();
+  if (py::isinstance<py::dict>(value)) {
+    json out = json::object();
+    for (const auto& [key, item] : value.cast<py::dict>()) {
+      if (!py::isinstance<py::str>(key)) throw covop::InputError(path, "keys must be strings");
+      const std::string k = key.cast<std::string>();
+      out[k] = to_json(item, path.empty() ? k : path + "." + k);
+    }
+    return out;
+  }
+  if (py::isinstance<py::list>(value) || py::isinstance<py::tuple>(value)) {
+    json out = json::array();
+    std::size_t i = 0;
+    for (const auto& item : value) out.push_back(to_json(item, path + "[" + std::to_string(i++) + "]"));
+    return out;
+  }
+  throw covop::InputError(path.empty() ? "spec" : path,
+                          "expected a number, string, list or dict, got " +
+                              py::str(py::type::handle_of(value).attr("__name__")).cast<std::string>());
+}
+
+py::object to_python(const json& value) {
+  switch (value.type()) {
+    case json::value_t::null: return py::none();
+    case json::value_t::boolean: return py::bool_(value.get<bool>());
+    case json::value_t::number_integer: return py::int_(value.get<long long>());
+    case json::value_t::number_unsigned: return py::int_(value.get<unsigned long long>());
+    case json::value_t::number_float: return py::float_(value.get<double>());
+    case json::value_t::string: return py::str(value.get<std::string>());
+    case json::value_t::array: {
+      py::list out;
+      for (const json& item : value) out.append(to_python(item));
+      return out;
+    }
+    case json::value_t::object: {
+      py::dict out;
+      for (auto it = value.begin(); it != value.end(); ++it) out[py::str(it.key())] = to_python(it.value());
+      return out;
+    }
+    default: return py::none();
+  }
+}
+
+/// A spec dict read as covop reads a file (the same parser and checks), with a
+/// provenance path "<python>" and the hash of its canonical JSON text.
+covop::SpecFile spec_file(const py::dict& spec) {
+  const json document = to_json(spec, "");
+  covop::SpecFile file;
+  file.spec = covop::parse_spec(document);
+  file.path = "<python>";
+  file.hash = covop::content_hash(document.dump());
+  return file;
+}
+
+py::dict analyze(const py::dict& spec, const std::optional<std::string>& along) {
+  covop::SpecFile file = spec_file(spec);
+  json out;
+  {
+    py::gil_scoped_release release;
+    out = covop::app::analysis_to_json(covop::app::run_analysis(std::move(file), along));
+  }
+  return to_python(out);
+}
+
+py::dict simulate(const py::dict& spec, const std::string& estimator, std::optional<std::int64_t> trajectories,
+                  std::optional<std::int64_t> steps, std::optional<std::uint64_t> seed, int threads,
+                  const std::optional<std::string>& quantizer, const std::optional<std::string>& record,
+                  const std::string& on_loss) {
+  covop::SpecFile file = spec_file(spec);
+  covop::app::SimulateOptions o;
+  o.spec = "<python>";
+  o.estimator = estimator;
+  o.trajectories = trajectories;
+  o.steps = steps;
+  o.seed = seed;
+  o.threads = threads;
+  o.quantizer = quantizer;
+  o.record = record;
+  o.on_loss = on_loss;
+  o.quiet = true;
+  o.files = false;
+  json out;
+  {
+    py::gil_scoped_release release;
+    out = covop::app::simulate_document(covop::app::prepare_simulation(o, std::move(file)));
+  }
+  return to_python(out);
+}
+
+py::dict design(const py::dict& spec, const std::string& objective, double delta, std::optional<double> p_required,
+                int max_evaluations, std::optional<double> margin, double cost_factor,
+                const std::optional<std::string>& along) {
+  covop::SpecFile file = spec_file(spec);
+  covop::app::DesignCommandOptions o;
+  o.spec = "<python>";
+  o.objective = objective;
+  o.delta = delta;
+  o.p_required = p_required;
+  o.max_evaluations = max_evaluations;
+  o.margin = margin;
+  o.cost_factor = cost_factor;
+  o.along = along;
+  json out;
+  {
+    py::gil_scoped_release release;
+    out = covop::app::design_document(o, std::move(file));
+  }
+  return to_python(out);
+}
+
+/// rho of the loop's jump system on the grid of one or two loss parameter paths.
+py::dict region(const py::dict& spec, const std::string& x, const std::optional<std::string>& y, int grid) {
+  covop::SpecFile file = spec_file(spec);
+  if (grid < 1 || grid > 2000) throw covop::InputError("grid", "must be in [1, 2000], got " + std::to_string(grid));
+  const covop::design::Loop loop = covop::design::resolve_loop(file.spec);
+  loop.family(x, "x");  // validates the paths, naming the allowed ones
+  if (y) {
+    loop.family(*y, "y");
+    if (*y == x) throw covop::InputError("y", "must differ from x (" + x + ")");
+  }
+  const int rows = grid + 1, cols = y ? grid + 1 : 1;
+  std::vector<double> rho(static_cast<std::size_t>(rows * cols));
+  {
+    py::gil_scoped_release release;
+    for (int i = 0; i < rows; ++i)
+      for (int j = 0; j < cols; ++j) {
+        covop::NetworkSpec at = loop.network.with(x, double(i) / grid);
+        if (y) at = at.with(*y, double(j) / grid);
+        const covop::lyapunov::SpectralRadius r = covop::lyapunov::jump_spectral_radius(loop.jump_system(at));
+        rho[static_cast<std::size_t>(i * cols + j)] = r.summary.converged() ? r.value : std::nan("");
+      }
+  }
+  py::dict out;
+  std::vector<double> axis(static_cast<std::size_t>(rows));
+  for (int i = 0; i < rows; ++i) axis[static_cast<std::size_t>(i)] = double(i) / grid;
+  out["x"] = x;
+  out["y"] = y ? py::object(py::str(*y)) : py::object(py::none());
+  out["grid"] = axis;
+  out["rho"] = rho;
+  out["shape"] = py::make_tuple(rows, cols);
+  return out;
+}
+
+py::tuple dare(const covop::Matrix& A, const covop::Matrix& B, const covop::Matrix& Q, const covop::Matrix& R) {
+  covop::design::DareResult r;
+  {
+    py::gil_scoped_release release;
+    r = covop::design::dare(A, B, Q, R);
+  }
+  if (!r.summary.converged())
+    throw std::runtime_error("dare: " + r.summary.brief());
+  return py::make_tuple(r.S, r.L, r.closed_loop_eigenvalues);
+}
+
+void check_spec(const py::dict& spec) { (void)spec_file(spec); }
+
+/// The in-process time of `covop analyze --json` on this spec (its parse, analysis and JSON
+/// document, no process start or file read): the median of `repeat` runs, in seconds. The
+/// yardstick of the binding's overhead.
+double analyze_seconds(const py::dict& spec, int repeat) {
+  const json document = to_json(spec, "");
+  std::vector<double> times;
+  py::gil_scoped_release release;
+  for (int r = 0; r < std::max(1, repeat); ++r) {
+    const auto start = std::chrono::steady_clock::now();
+    covop::SpecFile file;
+    file.spec = covop::parse_spec(document);
+    file.path = "<python>";
+    file.hash = covop::content_hash(document.dump());
+    const json out = covop::app::analysis_to_json(covop::app::run_analysis(std::move(file)));
+    times.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+    if (out.is_null()) break;
+  }
+  std::sort(times.begin(), times.end());
+  return times[times.size() / 2];
+}
+
+}  // namespace
+
+PYBIND11_MODULE(_covop, m) {
+  m.doc() = "covop's compiled core; use the covop package";
+  m.attr("__version__") = covop::kVersion;
+  input_error_type = PyErr_NewException("covop.InputError", PyExc_ValueError, nullptr);
+  m.attr("InputError") = py::handle(input_error_type);
+  py::register_exception_translator([](std::exception_ptr p) {
+    try {
+      if (p) std::rethrow_exception(p);
+    } catch (const covop::InputError& e) {
+      py::object error = py::reinterpret_borrow<py::object>(input_error_type)(py::str(e.what()));
+      error.attr("field") = py::str(e.field());
+      error.attr("rule") = py::str(e.rule());
+      PyErr_SetObject(input_error_type, error.ptr());
+    }
+  });
+  m.def("analyze", &analyze, py::arg("spec"), py::arg("along") = py::none());
+  m.def("simulate", &simulate, py::arg("spec"), py::arg("estimator") = "plain", py::arg("trajectories") = py::none(),
+        py::arg("steps") = py::none(), py::arg("seed") = py::none(), py::arg("threads") = 1,
+        py::arg("quantizer") = py::none(), py::arg("record") = py::none(), py::arg("on_loss") = "zero");
+  m.def("design", &design, py::arg("spec"), py::arg("objective") = "lqr", py::arg("delta") = 0.01,
+        py::arg("p_required") = py::none(), py::arg("max_evaluations") = 4000, py::arg("margin") = py::none(),
+        py::arg("cost_factor") = 10.0, py::arg("along") = py::none());
+  m.def("region", &region, py::arg("spec"), py::arg("x"), py::arg("y") = py::none(), py::arg("grid") = 50);
+  m.def("dare", &dare, py::arg("A"), py::arg("B"), py::arg("Q"), py::arg("R"));
+  m.def("check_spec", &check_spec, py::arg("spec"));
+  m.def("analyze_seconds", &analyze_seconds, py::arg("spec"), py::arg("repeat") = 20);
+}
