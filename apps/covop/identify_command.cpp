@@ -77,6 +77,28 @@ std::string with_errors(const Matrix& M, const Matrix& se) {
   return out.str();
 }
 
+/// The written spec's name: --name, else <log stem>-identified.
+std::string spec_name(const IdentifyOptions& o) {
+  return o.name ? *o.name : fs::path(o.log).stem().string() + "-identified";
+}
+
+/// Writes the identified spec (validated by parse_spec when built) with --write-spec, all or
+/// nothing: not at all when the fit did not converge (exit 1, saying so).
+template <class Build>
+void write_spec(const IdentifyOptions& o, const Summary& summary, const std::string& failure, Build build) {
+  if (!summary.converged())
+    throw std::runtime_error(failure + " (" + std::string(to_string(summary.termination)) + ": " + summary.message +
+                             "); no spec written");
+  const json spec = build();
+  if (o.write_spec) write_output(*o.write_spec, spec.dump(2) + "\n");
+}
+
+/// The keys every identify document starts with.
+json header(const IdentifyOptions& o, const std::string& kind, const std::string& hash, const std::string& name) {
+  return {{"covop_version", kVersion}, {"command", "identify"}, {"kind", kind}, {"log_path", o.log},
+          {"log_hash", hash}, {"name", name}};
+}
+
 json loss_to_json(const design::LossEstimate& loss) {
   return {{"model", std::string(covop::to_string(loss.model))},
           {"p", finite_number(loss.p, "loss.p")},
@@ -145,17 +167,11 @@ void run_identify_output(const IdentifyOptions& o, const GlobalOptions& global) 
       throw as_flag(error);
     }
   }();
-  if (!id.summary.converged())
-    throw std::runtime_error("Ceres did not converge on W, V (" + std::string(to_string(id.summary.termination)) + ": " +
-                             id.summary.message + "); no spec written");
-  const std::string name = o.name ? *o.name : fs::path(o.log).stem().string() + "-identified";
-  const json spec = design::identified_output_spec(id, name);  // validated by parse_spec
-  if (o.write_spec) write_output(*o.write_spec, spec.dump(2) + "\n");
+  const std::string name = spec_name(o);
+  write_spec(o, id.summary, "Ceres did not converge on W, V", [&] { return design::identified_output_spec(id, name); });
 
   if (global.json) {
-    json doc = {{"covop_version", kVersion}, {"command", "identify"}, {"kind", "output"}, {"log_path", o.log},
-                {"log_hash", log.hash}};
-    doc["name"] = name;
+    json doc = header(o, "output", log.hash, name);
     doc["p"] = log.p();
     doc["m"] = log.m();
     doc["samples"] = id.samples;
@@ -272,17 +288,11 @@ void run_identify(const IdentifyOptions& o, const GlobalOptions& global) {
       throw;
     }
   }();
-  if (!id.summary.converged())
-    throw std::runtime_error("Ceres did not converge (" + std::string(to_string(id.summary.termination)) + ": " +
-                             id.summary.message + "); no spec written");
-  const std::string name = o.name ? *o.name : fs::path(o.log).stem().string() + "-identified";
-  const json spec = design::identified_spec(id, name);  // validated by parse_spec
-  if (o.write_spec) write_output(*o.write_spec, spec.dump(2) + "\n");
+  const std::string name = spec_name(o);
+  write_spec(o, id.summary, "Ceres did not converge", [&] { return design::identified_spec(id, name); });
 
   if (global.json) {
-    json doc = {{"covop_version", kVersion}, {"command", "identify"}, {"kind", "state"}, {"log_path", o.log},
-                {"log_hash", log.hash}};
-    doc["name"] = name;
+    json doc = header(o, "state", log.hash, name);
     doc["n"] = log.n();
     doc["m"] = log.m();
     doc["transitions"] = id.transitions;

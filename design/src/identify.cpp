@@ -22,6 +22,7 @@
 #include <system_error>
 
 #include "covop/core/errors.hpp"
+#include "ceres_support.hpp"
 #include "covop/core/json_io.hpp"
 #include "covop/core/linalg.hpp"
 #include "covop/core/spec.hpp"
@@ -411,17 +412,6 @@ std::unique_ptr<ceres::LossFunction> make_loss(RobustLoss loss, double scale) {
   return nullptr;
 }
 
-Termination termination_from_ceres(ceres::TerminationType type) {
-  switch (type) {
-    case ceres::CONVERGENCE:
-    case ceres::USER_SUCCESS: return Termination::kConverged;
-    case ceres::NO_CONVERGENCE: return Termination::kMaxIterations;
-    case ceres::FAILURE:
-    case ceres::USER_FAILURE: return Termination::kNumericalFailure;
-  }
-  return Termination::kNumericalFailure;
-}
-
 /// One Ceres solve of the transitions' least-squares problem from `theta` (n x p,
 /// row-major, updated in place). Returns Ceres' summary; `gradient_norm` receives
 /// ||grad||_2 of the cost at the solution.
@@ -763,7 +753,7 @@ Identification identify(const LogData& log, const IdentificationOptions& options
   Summary& summary = result.summary;
   summary.method_requested = method_requested(options.robust_loss, options.robust_scale);
   summary.method_used = std::string("ceres ") + ceres::LinearSolverTypeToString(ceres_summary.linear_solver_type_used);
-  summary.termination = termination_from_ceres(ceres_summary.termination_type);
+  summary.termination = internal::termination_from_ceres(ceres_summary.termination_type);
   summary.message = ceres_summary.message;
   summary.iterations = iterations;
   summary.seconds = seconds;

@@ -24,6 +24,7 @@
 #include "covop/core/spec.hpp"
 #include "covop/core/text.hpp"
 #include "covop/lyapunov/stein.hpp"
+#include "ceres_support.hpp"
 
 namespace covop::design {
 
@@ -183,17 +184,6 @@ Vector matched_eigenvalues(const Matrix& A, const std::vector<Complex>& nominal)
     out(2 * static_cast<Eigen::Index>(i) + 1) = values[best].imag();
   }
   return out;
-}
-
-Termination termination_from_ceres(ceres::TerminationType type) {
-  switch (type) {
-    case ceres::CONVERGENCE:
-    case ceres::USER_SUCCESS: return Termination::kConverged;
-    case ceres::NO_CONVERGENCE: return Termination::kMaxIterations;
-    case ceres::FAILURE:
-    case ceres::USER_FAILURE: return Termination::kNumericalFailure;
-  }
-  return Termination::kNumericalFailure;
 }
 
 /// The ALS residuals: (M theta(L) - c) / scale, then the ridge, theta = [vech W; vech V]
@@ -608,7 +598,7 @@ OutputIdentification identify_output(const OutputLogData& log, const OutputIdent
   Summary& summary = result.summary;
   summary.method_requested = "subspace+als";
   summary.method_used = "subspace (VARX + Ho–Kalman) for A, B, C, K; autocovariance least squares by Ceres for W, V";
-  summary.termination = termination_from_ceres(ceres_summary.termination_type);
+  summary.termination = internal::termination_from_ceres(ceres_summary.termination_type);
   summary.message = ceres_summary.message;
   // Levenberg-Marquardt on Cholesky factors converges only linearly towards a rank-deficient
   // W (the usual solution: the ridge favours a small trace). When the misfit has reached
