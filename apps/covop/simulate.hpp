@@ -1,6 +1,8 @@
 #pragma once
 // `covop simulate`: options, the resolved setup, and the table every estimator fills.
+#include <atomic>
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -58,6 +60,11 @@ struct SimulateSetup {
   /// A spec with an estimator section: the Monte Carlo of the filter's random Riccati
   /// recursion (E[tr P_k]) instead of the loop's E||x_k||^2.
   bool kalman = false;
+  /// A caller's progress report (fraction done) and stop request, passed to the paper
+  /// loop's simulator and the switch estimators (the network's plain paths report none):
+  /// a set flag ends the run with covop::Cancelled.
+  std::function<void(double)> progress;
+  const std::atomic<bool>* cancel = nullptr;
 };
 
 /// One row of moments.csv.

@@ -247,7 +247,11 @@ SimulationOutput run_switch_estimator(const SimulateSetup& s, ProgressBar& bar) 
   sampling.seed = s.seed;
   sampling.threads = s.threads;
   sampling.record_steps = s.record;
-  sampling.progress = [&bar](double fraction) { bar.update(fraction); };
+  sampling.progress = [&bar, &s](double fraction) {
+    bar.update(fraction);
+    if (s.progress) s.progress(fraction);
+  };
+  sampling.cancel = s.cancel;
   lyapunov::SwitchModel model;
   model.chain = &s.chain;
   model.scalar = s.scalar_model ? &*s.scalar_model : nullptr;
@@ -551,7 +555,11 @@ void write_network_sample_paths(const SimulateSetup& s, const SimulateOptions& o
 /// ||x_k||^2, the hidden overflow, divergence, the Hill tail index and the model check.
 SimulationOutput run_plain(const SimulateSetup& s, const SimulateOptions& /*o*/, ProgressBar& bar) {
   SimulationConfig config = loop_config(s);
-  config.progress = [&bar](double fraction) { bar.update(fraction); };
+  config.progress = [&bar, &s](double fraction) {
+    bar.update(fraction);
+    if (s.progress) s.progress(fraction);
+  };
+  config.cancel = s.cancel;
   const PlainEnsembleResult r = run_plain_ensemble(config);
   config.progress = nullptr;
 

@@ -927,6 +927,7 @@ PlainEnsembleResult run_plain_ensemble(const SimulationConfig& config) {
     // would share cache lines between threads.
     Counters local;
     for (;;) {
+      if (config.cancel && config.cancel->load(std::memory_order_relaxed)) break;
       const std::int64_t begin = shared.next.fetch_add(kChunk, std::memory_order_relaxed);
       if (begin >= units) break;
       const std::int64_t end = std::min(units, begin + kChunk);
@@ -944,6 +945,7 @@ PlainEnsembleResult run_plain_ensemble(const SimulationConfig& config) {
     worker(0);
     for (auto& th : pool) th.join();
   }
+  if (config.cancel && config.cancel->load()) throw Cancelled("simulation cancelled");
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
 
   Counters total;

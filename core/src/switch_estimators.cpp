@@ -9,6 +9,7 @@
 #include <stdexcept>
 #include <thread>
 
+#include "covop/core/errors.hpp"
 #include "covop/core/network.hpp"
 #include "covop/core/random.hpp"
 #include "covop/core/statistics.hpp"
@@ -121,6 +122,7 @@ void for_each_path(const SwitchSampling& sampling, Body body) {
   auto worker = [&](int t) {
     const std::int64_t begin = t * block, end = std::min(sampling.paths, begin + block);
     for (std::int64_t i = begin; i < end; ++i) {
+      if ((i - begin) % 1024 == 0 && sampling.cancel && sampling.cancel->load(std::memory_order_relaxed)) break;
       body(i);
       if ((i - begin) % 1024 == 1023 || i + 1 == end) {
         const std::int64_t now = done.fetch_add(1024) + 1024;
@@ -129,13 +131,15 @@ void for_each_path(const SwitchSampling& sampling, Body body) {
       }
     }
   };
-  if (threads <= 1) {
+  {
+    // The calling thread is worker 0 (it reports progress, and a caller's signal checks
+    // run there).
+    std::vector<std::thread> pool;
+    for (int t = 1; t < threads; ++t) pool.emplace_back(worker, t);
     worker(0);
-    return;
+    for (auto& th : pool) th.join();
   }
-  std::vector<std::thread> pool;
-  for (int t = 0; t < threads; ++t) pool.emplace_back(worker, t);
-  for (auto& th : pool) th.join();
+  if (sampling.cancel && sampling.cancel->load()) throw Cancelled("simulation cancelled");
 }
 
 void finish(SwitchEstimate& e) {

@@ -30,12 +30,20 @@ import numpy as np
 from . import _covop
 from ._covop import InputError
 
+
+def __getattr__(name: str):
+    """covop.plot is imported on first use, so matplotlib is needed only for plotting."""
+    if name == "plot":
+        import importlib
+        return importlib.import_module(".plot", __name__)
+    raise AttributeError(f"module 'covop' has no attribute {name!r}")
+
 __version__ = _covop.__version__
 
 __all__ = [
     "InputError", "Bernoulli", "Markov", "GilbertElliott", "Chain", "Link", "FixedGain", "Loop",
     "Result", "analyze", "critical_loss_probability", "spectral_radius", "steady_state_covariance",
-    "region", "design", "simulate", "dlqr", "dare",
+    "region", "design", "simulate", "verify", "dlqr", "dare",
 ]
 
 
@@ -462,6 +470,9 @@ def _summary(doc: dict, command: str) -> str:
             d = doc.get("designed") or {}
             return f"output-feedback: found = {doc.get('found')}, LQ cost {d.get('lq_cost')}, improvement {doc.get('improvement')}"
         return f"{doc.get('objective')}: found = {doc.get('found')}, L = {doc.get('gain', {}).get('L')}, p* = {doc.get('critical_p_exact')}"
+    if command == "verify":
+        counts = doc.get("counts") or {}
+        return ", ".join(f"{v} {k}" for k, v in counts.items()) + f" ({len(doc.get('points') or [])} points)"
     if command == "simulate":
         final = doc.get("final") or {}
         return (f"{doc.get('estimator')}: E||x_k||^2 at k = {final.get('k')}: {final.get('mean')} "
@@ -541,13 +552,34 @@ def design(loop: Union[Loop, dict, str], objective: str = "lqr", *, delta: float
 
 def simulate(loop: Union[Loop, dict, str], *, estimator: str = "plain", trajectories: Optional[int] = None,
              steps: Optional[int] = None, seed: Optional[int] = None, threads: int = 1,
-             quantizer: Optional[str] = None, record: Optional[Sequence[int]] = None, on_loss: str = "zero") -> Result:
+             quantizer: Optional[str] = None, record: Optional[Sequence[int]] = None, on_loss: str = "zero",
+             progress=None) -> Result:
     """Monte Carlo of E||x_k||^2 (`covop simulate --json`, without its files): the same
     estimates, bit for bit, for the same seed and any thread count. estimator plain |
-    conditional | importance | enumerate."""
+    conditional | importance | enumerate.
+
+    progress: called with the fraction done (a float in [0, 1]) as the run goes (the paper
+    loop's paths and the switch estimators; a network's plain paths report none). An
+    exception it raises stops the run and is raised here; Ctrl-C (KeyboardInterrupt) stops
+    it the same way, at the next report."""
     record_text = None if record is None else ",".join(str(int(k)) for k in record)
     return Result(_covop.simulate(_spec_of(loop), estimator, trajectories, steps, seed, int(threads), quantizer,
-                                  record_text, on_loss), "simulate")
+                                  record_text, on_loss, progress), "simulate")
+
+
+def verify(batch: Union[dict, str, pathlib.Path], *, threads: int = 1, auto_steps: bool = False) -> Result:
+    """`covop verify BATCH --json` without its files: a batch file's path, or a batch dict
+    (docs/cli.md; `systems` may hold Loop objects as well as spec paths and dicts). Each
+    point's classification (agrees, paper_wrong, inconclusive, contradiction) is under
+    result["points"], the tally under result["counts"]."""
+    if isinstance(batch, (str, pathlib.Path)):
+        return Result(_covop.verify(str(batch), int(threads), bool(auto_steps)), "verify")
+    if not isinstance(batch, dict):
+        raise _error("batch", f"expected a dict or a path, got {type(batch).__name__}")
+    document = dict(batch)
+    if isinstance(document.get("systems"), (list, tuple)):
+        document["systems"] = [s._spec if isinstance(s, Loop) else s for s in document["systems"]]
+    return Result(_covop.verify(document, int(threads), bool(auto_steps)), "verify")
 
 
 def dare(A, B, Q, R):

@@ -4,8 +4,13 @@
 // directly (no JSON text in between); the computations run with the GIL released, so
 // Python threads run them concurrently. docs/python.md describes the package.
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
+#include <exception>
+#include <map>
+#include <mutex>
+#include <thread>
 #include <vector>
 #include <limits>
 #include <optional>
@@ -21,6 +26,7 @@
 #include "analyze.hpp"
 #include "design.hpp"
 #include "simulate.hpp"
+#include "verify.hpp"
 #include "covop/core/errors.hpp"
 #include "covop/core/json_io.hpp"
 #include "covop/core/spec.hpp"
@@ -113,10 +119,32 @@ py::dict analyze(const py::dict& spec, const std::optional<std::string>& along) 
   return to_python(out);
 }
 
+/// The bridge from a run's progress reports (on the thread that called in, with the GIL
+/// released) to Python: each report takes the GIL, runs the signal handlers (Ctrl-C raises
+/// KeyboardInterrupt there) and the caller's callback; an exception from either sets the
+/// run's stop flag, and is raised again once the run has stopped.
+struct Interruptible {
+  py::object callback;
+  std::atomic<bool> stop{false};
+  std::optional<py::error_already_set> error;
+
+  void report(double fraction) {
+    if (stop.load()) return;
+    py::gil_scoped_acquire acquire;
+    try {
+      if (PyErr_CheckSignals() != 0) throw py::error_already_set();
+      if (!callback.is_none()) callback(fraction);
+    } catch (py::error_already_set& e) {
+      error.emplace(std::move(e));
+      stop.store(true);
+    }
+  }
+};
+
 py::dict simulate(const py::dict& spec, const std::string& estimator, std::optional<std::int64_t> trajectories,
                   std::optional<std::int64_t> steps, std::optional<std::uint64_t> seed, int threads,
                   const std::optional<std::string>& quantizer, const std::optional<std::string>& record,
-                  const std::string& on_loss) {
+                  const std::string& on_loss, const py::object& progress) {
   covop::SpecFile file = spec_file(spec);
   covop::app::SimulateOptions o;
   o.spec = "<python>";
@@ -130,10 +158,18 @@ py::dict simulate(const py::dict& spec, const std::string& estimator, std::optio
   o.on_loss = on_loss;
   o.quiet = true;
   o.files = false;
+  Interruptible interrupt;
+  interrupt.callback = progress;
+  covop::app::SimulateSetup setup = covop::app::prepare_simulation(o, std::move(file));
+  setup.progress = [&interrupt](double fraction) { interrupt.report(fraction); };
+  setup.cancel = &interrupt.stop;
   json out;
-  {
+  try {
     py::gil_scoped_release release;
-    out = covop::app::simulate_document(covop::app::prepare_simulation(o, std::move(file)));
+    out = covop::app::simulate_document(setup);
+  } catch (const covop::Cancelled&) {
+    if (interrupt.error) throw std::move(*interrupt.error);
+    throw;
   }
   return to_python(out);
 }
@@ -203,6 +239,60 @@ py::tuple dare(const covop::Matrix& A, const covop::Matrix& B, const covop::Matr
   return py::make_tuple(r.S, r.L, r.closed_loop_eigenvalues);
 }
 
+/// `covop verify BATCH --json`'s points and counts, without its files: a batch file's path,
+/// or a batch document (inline specs; relative spec paths against the working folder).
+py::dict verify(const py::object& batch_or_path, int threads, bool auto_steps) {
+  if (threads < 1 || threads > 256) throw covop::InputError("threads", "must be in [1, 256]");
+  covop::app::Batch batch;
+  if (py::isinstance<py::str>(batch_or_path)) {
+    batch = covop::app::load_batch(batch_or_path.cast<std::string>());
+  } else {
+    if (!py::isinstance<py::dict>(batch_or_path)) throw covop::InputError("batch", "expected a dict or a path");
+    const std::string text = to_json(batch_or_path, "").dump();
+    covop::app::Batch given;
+    given.path = "<python>";
+    given.hash = covop::content_hash(text);
+    batch = covop::app::parse_batch(text, given);
+  }
+  batch.auto_steps = auto_steps;
+  const std::vector<covop::app::PointSpec> points = covop::app::expand_points(batch);
+  std::vector<json> results(points.size());
+  {
+    py::gil_scoped_release release;
+    std::atomic<std::size_t> next{0};
+    std::exception_ptr failure;
+    std::mutex failure_mutex;
+    const auto worker = [&] {
+      for (std::size_t i = next++; i < points.size(); i = next++) {
+        try {
+          results[i] = covop::app::evaluate_point(batch, points[i], 1);
+        } catch (...) {
+          std::lock_guard lock(failure_mutex);
+          if (!failure) failure = std::current_exception();
+        }
+      }
+    };
+    std::vector<std::thread> pool;
+    for (int t = 1; t < threads; ++t) pool.emplace_back(worker);
+    worker();
+    for (auto& t : pool) t.join();
+    if (failure) std::rethrow_exception(failure);
+  }
+  std::map<std::string, int> counts = {{"agrees", 0}, {"paper_wrong", 0}, {"inconclusive", 0}, {"contradiction", 0}};
+  json ordered = json::array(), timing = json::array();
+  for (json& pt : results) {
+    timing.push_back({{"index", pt["index"]}, {"seconds", pt["seconds"]}});
+    pt.erase("seconds");
+    ++counts[pt["classification"].get<std::string>()];
+    ordered.push_back(std::move(pt));
+  }
+  const json doc = {{"covop_version", covop::kVersion}, {"command", "verify"}, {"batch_path", batch.path},
+                    {"batch_hash", batch.hash}, {"estimator", batch.estimator}, {"trajectories", batch.trajectories},
+                    {"steps", batch.steps}, {"seed", batch.seed}, {"points", ordered}, {"counts", counts},
+                    {"timing", {{"threads", threads}, {"points", timing}}}};
+  return to_python(doc);
+}
+
 void check_spec(const py::dict& spec) { (void)spec_file(spec); }
 
 /// The in-process time of `covop analyze --json` on this spec (its parse, analysis and JSON
@@ -246,12 +336,14 @@ PYBIND11_MODULE(_covop, m) {
   m.def("analyze", &analyze, py::arg("spec"), py::arg("along") = py::none());
   m.def("simulate", &simulate, py::arg("spec"), py::arg("estimator") = "plain", py::arg("trajectories") = py::none(),
         py::arg("steps") = py::none(), py::arg("seed") = py::none(), py::arg("threads") = 1,
-        py::arg("quantizer") = py::none(), py::arg("record") = py::none(), py::arg("on_loss") = "zero");
+        py::arg("quantizer") = py::none(), py::arg("record") = py::none(), py::arg("on_loss") = "zero",
+        py::arg("progress") = py::none());
   m.def("design", &design, py::arg("spec"), py::arg("objective") = "lqr", py::arg("delta") = 0.01,
         py::arg("p_required") = py::none(), py::arg("max_evaluations") = 4000, py::arg("margin") = py::none(),
         py::arg("cost_factor") = 10.0, py::arg("along") = py::none());
   m.def("region", &region, py::arg("spec"), py::arg("x"), py::arg("y") = py::none(), py::arg("grid") = 50);
   m.def("dare", &dare, py::arg("A"), py::arg("B"), py::arg("Q"), py::arg("R"));
   m.def("check_spec", &check_spec, py::arg("spec"));
+  m.def("verify", &verify, py::arg("batch"), py::arg("threads") = 1, py::arg("auto_steps") = false);
   m.def("analyze_seconds", &analyze_seconds, py::arg("spec"), py::arg("repeat") = 20);
 }

@@ -234,3 +234,67 @@ def test_loss_models_and_specs_round_trip():
         again = covop.Loop.from_spec(loop.to_spec())
         assert again.to_spec() == loop.to_spec()
         assert covop.analyze(again)["network"]["operator_spectral_radius"] > 0
+
+
+def test_progress_callback_and_its_exception_stop_the_run():
+    loop = covop.Loop.from_spec(EXAMPLES / "paper-bernoulli-scalar.json")
+    seen = []
+    covop.simulate(loop, trajectories=200000, steps=100, seed=1, progress=seen.append)
+    assert seen and all(0 <= f <= 1 for f in seen) and seen == sorted(seen)
+    assert seen[-1] == pytest.approx(1.0)
+
+    class Stop(Exception):
+        pass
+
+    def stop(fraction):
+        if fraction > 0.01:
+            raise Stop(fraction)
+
+    start = time.perf_counter()
+    with pytest.raises(Stop):
+        covop.simulate(loop, trajectories=4000000, steps=500, seed=1, progress=stop)
+    assert time.perf_counter() - start < 10  # the whole run takes far longer
+    # The same for the switch estimators (importance sampling), on two threads.
+    with pytest.raises(Stop):
+        covop.simulate(loop, estimator="importance", trajectories=4000000, steps=500, seed=1, threads=2,
+                       progress=stop)
+
+
+def test_keyboard_interrupt_stops_a_long_simulation():
+    import signal
+    loop = covop.Loop.from_spec(EXAMPLES / "paper-bernoulli-scalar.json")
+    timer = threading.Timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT))
+    start = time.perf_counter()
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            covop.simulate(loop, trajectories=20000000, steps=500, seed=1)
+    finally:
+        timer.cancel()
+    assert time.perf_counter() - start < 10
+
+
+def test_verify_a_batch_from_python():
+    pendulum = covop.Loop.from_spec(EXAMPLES / "pendulum-2x2.json")
+    result = covop.verify({"systems": [pendulum, str(EXAMPLES / "paper-bernoulli-scalar.json")],
+                           "estimator": "importance", "trajectories": 4000, "steps": 60, "seed": 2}, threads=2)
+    assert len(result["points"]) == 2
+    assert sum(result["counts"].values()) == 2
+    assert result["counts"]["contradiction"] == 0
+    assert {pt["exact_verdict"] for pt in result["points"]} == {"stable"}
+    with pytest.raises(covop.InputError) as info:
+        covop.verify({"systems": []})
+    assert info.value.field == "systems"
+
+
+def test_plot_is_imported_lazily():
+    assert "covop.plot" not in sys.modules
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        pytest.skip("matplotlib is not installed (covop.plot needs it; nothing else does)")
+    import matplotlib
+    matplotlib.use("Agg")
+    loop = covop.Loop.from_spec(EXAMPLES / "pendulum-2x2.json")
+    ax = covop.plot.region(covop.region(loop, grid=10))
+    assert ax.get_xlabel() == "network.sensor.loss.p"

@@ -3,11 +3,19 @@
 //  * bad user input throws covop::InputError (a std::invalid_argument) that names the
 //    offending field ("plant.B") and the rule it broke; the CLI maps it to exit code 2;
 //  * broken internal invariants abort through COVOP_DEMAND (a bug, never user error);
-//  * non-convergence of a solver is a status in its Summary, not an exception.
+//  * non-convergence of a solver is a status in its Summary, not an exception;
+//  * a long run stopped on request (a cancel flag its caller set) throws covop::Cancelled.
 #include <stdexcept>
 #include <string>
 
 namespace covop {
+
+/// A run stopped because its caller asked (SimulationConfig::cancel, SwitchSampling::cancel);
+/// its partial results are discarded.
+class Cancelled : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
 
 class InputError : public std::invalid_argument {
  public:

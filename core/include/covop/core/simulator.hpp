@@ -52,6 +52,7 @@
 // or when it was frozen: once ||x||_inf > kFreezeState, or sigma^2 / Delta^2 exceed
 // kFreezeScale, or anything becomes non-finite, the path stops (its values stay at the
 // last finite ones). This keeps diverging runs free of NaN.
+#include <atomic>
 #include <cstdint>
 #include <functional>
 #include <optional>
@@ -106,6 +107,9 @@ struct SimulationConfig {
   /// Optional progress report, fraction of the work done in [0, 1]; called from one
   /// worker thread at block granularity. It never changes the results.
   std::function<void(double)> progress;
+  /// Optional stop request: once it reads true the workers stop at their next block and the
+  /// run throws covop::Cancelled (after every thread has finished).
+  const std::atomic<bool>* cancel = nullptr;
   /// Throws InputError naming the field ("simulation.L", "simulation.record_steps", ...).
   void validate() const;
   /// record_steps, or the default when empty.

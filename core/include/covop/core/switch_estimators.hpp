@@ -24,6 +24,7 @@
 // are dealt to threads in fixed blocks, and each path's result is stored by index, so the
 // output is bit-identical for any thread count.
 #include <array>
+#include <atomic>
 #include <cstdint>
 #include <functional>
 #include <optional>
@@ -66,6 +67,8 @@ struct SwitchSampling {
   std::vector<std::int64_t> record_steps;  ///< sorted, >= 1
   /// Optional progress report (fraction done), from one thread; never changes results.
   std::function<void(double)> progress;
+  /// Optional stop request, as SimulationConfig::cancel (covop::Cancelled once it reads true).
+  const std::atomic<bool>* cancel = nullptr;
   void validate() const;                   ///< throws std::invalid_argument naming the field
 };
 
