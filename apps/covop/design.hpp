@@ -1,5 +1,6 @@
 #pragma once
 // `covop design`: the options, and the design as a document (the Python binding's entry).
+#include <functional>
 #include <optional>
 #include <string>
 
@@ -22,6 +23,9 @@ struct DesignCommandOptions {
   double cost_factor = 10;
   bool quiet = false;
   std::optional<std::string> along;  ///< network specs: the loss parameter path of t*
+  /// A caller's progress report (fraction done, between the optimiser's starts and stages);
+  /// it may throw (covop::Cancelled, say) to stop the design: nothing is written then.
+  std::function<void(double)> progress;
 };
 
 /// The design `covop design --json` prints, for a spec already read (no --write-spec, no

@@ -503,7 +503,10 @@ void run(const DesignCommandOptions& o, const GlobalOptions& global, std::option
   design::DesignResult result;
   {
     ProgressBar bar(o.quiet || global.json);  // erased before the report is printed
-    options.progress = [&bar](double fraction) { bar.update(fraction); };
+    options.progress = [&bar, &o](double fraction) {
+      bar.update(fraction);
+      if (o.progress) o.progress(fraction);
+    };
     result = network_problem ? design::design_network_gain(*network_problem, options)
                              : design::design_gain(problem, options);
     options.progress = nullptr;

@@ -510,11 +510,14 @@ def spectral_radius(loop: Union[Loop, dict, str]) -> float:
 
 
 def steady_state_covariance(loop: Union[Loop, dict, str], method: str = "auto") -> Optional[np.ndarray]:
-    """lim E[x x^T] (None when the loop is not mean-square stable). method "auto" only: the
-    solver covop analyze picks (its choice is in the analysis' steady_state_summary)."""
-    if method != "auto":
-        raise _error("method", f"expected 'auto', got {method!r}")
-    return analyze(loop).matrix("network", "steady_state_covariance")
+    """lim E[x x^T] (None when the loop is not mean-square stable). method "auto": the
+    solver covop analyze picks, for any loop; "kronecker" | "splitting" | "krylov": that
+    solver of the paper loop's Bernoulli equation P = p A P A^T + (1 - p) G P G^T + W
+    (as `covop lyapunov --method`), an InputError for other loops."""
+    if method == "auto":
+        return analyze(loop).matrix("network", "steady_state_covariance")
+    out = _covop.steady_state(_spec_of(loop), method)
+    return None if out["P"] is None else np.array(out["P"], dtype=np.float64)
 
 
 @dataclass
@@ -542,12 +545,14 @@ def region(loop: Union[Loop, dict, str], x: Optional[str] = None, y: Optional[st
 
 def design(loop: Union[Loop, dict, str], objective: str = "lqr", *, delta: float = 0.01,
            p_required: Optional[float] = None, max_evaluations: int = 4000, margin: Optional[float] = None,
-           cost_factor: float = 10.0, along: Optional[str] = None) -> Result:
+           cost_factor: float = 10.0, along: Optional[str] = None, progress=None) -> Result:
     """`covop design --objective OBJECTIVE --json`: lqr | min-norm | norm-constrained-lqr |
     max-loss-tolerance | min-cost-at-loss | output-feedback. result.matrix("gain", "L") is
-    the designed gain; Loop(A, B, L=...) analyses it."""
+    the designed gain; Loop(A, B, L=...) analyses it. progress(fraction) is called between
+    the optimiser's starts and stages (not by output-feedback); an exception it raises, or
+    Ctrl-C, stops the design there and is raised here."""
     return Result(_covop.design(_spec_of(loop), objective, float(delta), p_required, int(max_evaluations), margin,
-                                float(cost_factor), along), "design")
+                                float(cost_factor), along, progress), "design")
 
 
 def simulate(loop: Union[Loop, dict, str], *, estimator: str = "plain", trajectories: Optional[int] = None,

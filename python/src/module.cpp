@@ -33,7 +33,10 @@
 #include "covop/core/version.hpp"
 #include "covop/design/dare.hpp"
 #include "covop/design/loop.hpp"
+#include "covop/lyapunov/generalized.hpp"
 #include "covop/lyapunov/jump.hpp"
+#include "covop/lyapunov/operator.hpp"
+#include "covop/lyapunov/stability.hpp"
 
 namespace py = pybind11;
 using nlohmann::json;
@@ -176,7 +179,7 @@ py::dict simulate(const py::dict& spec, const std::string& estimator, std::optio
 
 py::dict design(const py::dict& spec, const std::string& objective, double delta, std::optional<double> p_required,
                 int max_evaluations, std::optional<double> margin, double cost_factor,
-                const std::optional<std::string>& along) {
+                const std::optional<std::string>& along, const py::object& progress) {
   covop::SpecFile file = spec_file(spec);
   covop::app::DesignCommandOptions o;
   o.spec = "<python>";
@@ -187,10 +190,19 @@ py::dict design(const py::dict& spec, const std::string& objective, double delta
   o.margin = margin;
   o.cost_factor = cost_factor;
   o.along = along;
+  Interruptible interrupt;
+  interrupt.callback = progress;
+  o.progress = [&interrupt](double fraction) {
+    interrupt.report(fraction);
+    if (interrupt.stop.load()) throw covop::Cancelled("design cancelled");
+  };
   json out;
-  {
+  try {
     py::gil_scoped_release release;
     out = covop::app::design_document(o, std::move(file));
+  } catch (const covop::Cancelled&) {
+    if (interrupt.error) throw std::move(*interrupt.error);
+    throw;
   }
   return to_python(out);
 }
@@ -293,6 +305,39 @@ py::dict verify(const py::object& batch_or_path, int threads, bool auto_steps) {
   return to_python(doc);
 }
 
+/// The paper loop's steady state P = p A P A' + (1 - p) G P G' + W by a chosen method
+/// (covop lyapunov's solvers): {"P": matrix or None, "summary": {...}}.
+py::dict steady_state(const py::dict& spec, const std::string& method_name) {
+  covop::SpecFile file = spec_file(spec);
+  const covop::lyapunov::GeneralizedMethod method =
+      covop::lyapunov::generalized_method_from_string(method_name, "method");
+  const covop::Spec& s = file.spec;
+  if (!s.loss || s.loss->model != covop::LossModel::kBernoulli || s.network || s.estimator)
+    throw covop::InputError("method", "a method other than 'auto' solves the paper loop's Bernoulli equation; this "
+                                      "loop is not one (method 'auto' gives any loop's steady state)");
+  const covop::design::Loop loop = covop::design::resolve_loop(s);
+  py::dict out;
+  covop::lyapunov::GeneralizedSolution solution;
+  bool stable = false;
+  {
+    py::gil_scoped_release release;
+    const covop::lyapunov::BernoulliOperator op(s.plant.A, s.plant.A - s.plant.B * loop.gain.L, s.loss->p);
+    const covop::lyapunov::SpectralRadius rho = covop::lyapunov::spectral_radius(op);
+    stable = rho.summary.converged() && rho.value < 1.0;
+    if (stable) {
+      covop::lyapunov::GeneralizedOptions options;
+      options.method = method;
+      solution = covop::lyapunov::solve_generalized_lyapunov(op, s.plant.W, options);
+    }
+  }
+  if (stable && solution.P.size() > 0) out["P"] = solution.P;
+  else out["P"] = py::none();
+  out["method"] = solution.summary.method_used;
+  out["termination"] = std::string(covop::to_string(solution.summary.termination));
+  out["relative_residual"] = solution.summary.relative_residual;
+  return out;
+}
+
 void check_spec(const py::dict& spec) { (void)spec_file(spec); }
 
 /// The in-process time of `covop analyze --json` on this spec (its parse, analysis and JSON
@@ -340,10 +385,11 @@ PYBIND11_MODULE(_covop, m) {
         py::arg("progress") = py::none());
   m.def("design", &design, py::arg("spec"), py::arg("objective") = "lqr", py::arg("delta") = 0.01,
         py::arg("p_required") = py::none(), py::arg("max_evaluations") = 4000, py::arg("margin") = py::none(),
-        py::arg("cost_factor") = 10.0, py::arg("along") = py::none());
+        py::arg("cost_factor") = 10.0, py::arg("along") = py::none(), py::arg("progress") = py::none());
   m.def("region", &region, py::arg("spec"), py::arg("x"), py::arg("y") = py::none(), py::arg("grid") = 50);
   m.def("dare", &dare, py::arg("A"), py::arg("B"), py::arg("Q"), py::arg("R"));
   m.def("check_spec", &check_spec, py::arg("spec"));
+  m.def("steady_state", &steady_state, py::arg("spec"), py::arg("method"));
   m.def("verify", &verify, py::arg("batch"), py::arg("threads") = 1, py::arg("auto_steps") = false);
   m.def("analyze_seconds", &analyze_seconds, py::arg("spec"), py::arg("repeat") = 20);
 }

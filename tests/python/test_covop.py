@@ -252,11 +252,11 @@ def test_progress_callback_and_its_exception_stop_the_run():
 
     start = time.perf_counter()
     with pytest.raises(Stop):
-        covop.simulate(loop, trajectories=4000000, steps=500, seed=1, progress=stop)
+        covop.simulate(loop, trajectories=1000000, steps=5000, seed=1, progress=stop)
     assert time.perf_counter() - start < 10  # the whole run takes far longer
     # The same for the switch estimators (importance sampling), on two threads.
     with pytest.raises(Stop):
-        covop.simulate(loop, estimator="importance", trajectories=4000000, steps=500, seed=1, threads=2,
+        covop.simulate(loop, estimator="importance", trajectories=1000000, steps=5000, seed=1, threads=2,
                        progress=stop)
 
 
@@ -268,7 +268,7 @@ def test_keyboard_interrupt_stops_a_long_simulation():
     timer.start()
     try:
         with pytest.raises(KeyboardInterrupt):
-            covop.simulate(loop, trajectories=20000000, steps=500, seed=1)
+            covop.simulate(loop, trajectories=1000000, steps=5000, seed=1)
     finally:
         timer.cancel()
     assert time.perf_counter() - start < 10
@@ -298,3 +298,27 @@ def test_plot_is_imported_lazily():
     loop = covop.Loop.from_spec(EXAMPLES / "pendulum-2x2.json")
     ax = covop.plot.region(covop.region(loop, grid=10))
     assert ax.get_xlabel() == "network.sensor.loss.p"
+
+
+def test_steady_state_by_method_and_design_progress():
+    # The paper loop's Bernoulli equation by each solver: the same P (the pendulum at its p).
+    loop = covop.Loop.from_spec(EXAMPLES / "pendulum-2x2.json")
+    auto = covop.steady_state_covariance(loop)
+    for method in ("kronecker", "splitting", "krylov"):
+        np.testing.assert_allclose(covop.steady_state_covariance(loop, method), auto, rtol=1e-9)
+    with pytest.raises(covop.InputError) as info:
+        covop.steady_state_covariance(loop, "magic")
+    assert info.value.field == "method"
+    # design reports progress between its starts; an exception there stops it.
+    seen = []
+    covop.design(loop, "max-loss-tolerance", max_evaluations=200, progress=seen.append)
+    assert seen and seen == sorted(seen) and seen[-1] <= 1
+
+    class Stop(Exception):
+        pass
+
+    def stop(fraction):
+        raise Stop(fraction)
+
+    with pytest.raises(Stop):
+        covop.design(loop, "max-loss-tolerance", max_evaluations=200, progress=stop)
