@@ -322,3 +322,12 @@ def test_steady_state_by_method_and_design_progress():
 
     with pytest.raises(Stop):
         covop.design(loop, "max-loss-tolerance", max_evaluations=200, progress=stop)
+
+
+def test_the_readme_python_lines_run():
+    # The README's three lines, as written there.
+    text = (REPO / "README.md").read_text()
+    block = text.split("```python\n", 1)[1].split("```", 1)[0]
+    namespace = {}
+    exec(compile(block, "README.md", "exec"), namespace)
+    assert namespace["covop"].analyze(namespace["loop"]).critical_p == pytest.approx(0.413218139362, abs=1e-12)
