@@ -11,11 +11,9 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 
-set(COVOP_TOP_LEVEL OFF)
-if(CMAKE_SOURCE_DIR STREQUAL PROJECT_SOURCE_DIR)
-  set(COVOP_TOP_LEVEL ON)
-endif()
-option(COVOP_BUILD_TESTS "Build covop's tests" ${COVOP_TOP_LEVEL})
+# Tests by default only when covop is the top-level project (not when a parent project
+# includes it with add_subdirectory or FetchContent).
+option(COVOP_BUILD_TESTS "Build covop's tests" ${PROJECT_IS_TOP_LEVEL})
 option(COVOP_WITH_SPECTRA "Use Spectra (Arnoldi) for spectral radii of large operators" ON)
 option(COVOP_WITH_MPI "covop verify splits batches across MPI ranks (Open MPI) when MPI is found" ON)
 # Opt-in: code tuned to this machine's CPU. The large-n operator products are dense matrix
