@@ -21,12 +21,11 @@ using nlohmann::json;
 namespace fs = std::filesystem;
 constexpr double kInfinity = std::numeric_limits<double>::infinity();
 
-std::string format_number(double v) { return internal::format_number(v); }
 
 double checked_probability(const json& value, const std::string& field) {
   if (!value.is_number()) throw InputError(field, "expected a number in [0, 1]");
   const double v = value.get<double>();
-  if (!(v >= 0 && v <= 1)) throw InputError(field, "must be in [0, 1], got " + format_number(v));
+  if (!(v >= 0 && v <= 1)) throw InputError(field, "must be in [0, 1], got " + internal::shortest_number(v));
   return v;
 }
 

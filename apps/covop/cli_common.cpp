@@ -57,11 +57,8 @@ nlohmann::json provenance(const SpecFile& spec, const std::string& command) {
 }
 
 std::string format_number(double value, int digits) {
-  if (std::isnan(value)) return "nan";
-  if (std::isinf(value)) return value > 0 ? "inf" : "-inf";
-  char buffer[64];
-  std::snprintf(buffer, sizeof buffer, "%.*g", digits, value);
-  return buffer;
+  if (std::isnan(value)) return "nan";  // not "-nan": the sign of a NaN means nothing to a reader
+  return significant(value, digits);
 }
 
 std::string format_matrix(const Matrix& M, int digits) {

@@ -21,7 +21,7 @@ using nlohmann::json;
 
 namespace internal {
 
-std::string format_number(double value) {
+std::string shortest_number(double value) {
   char buffer[32];  // the shortest round-trip form of a double takes at most 24 chars
   const auto [end, error] = std::to_chars(buffer, buffer + sizeof buffer, value);
   COVOP_DEMAND(error == std::errc());
@@ -35,7 +35,7 @@ std::string describe_json(const json& value) {
     case json::value_t::boolean: return value.get<bool>() ? "boolean true" : "boolean false";
     case json::value_t::number_integer:
     case json::value_t::number_unsigned: return "number " + value.dump();
-    case json::value_t::number_float: return "number " + format_number(value.get<double>());
+    case json::value_t::number_float: return "number " + shortest_number(value.get<double>());
     case json::value_t::string: {
       const auto& text = value.get_ref<const std::string&>();
       // Invalid UTF-8 is replaced rather than thrown on; a long string is cut at a
@@ -65,7 +65,7 @@ double number_from_json(const json& value, const std::string& field) {
   }
   const double number = value.get<double>();
   if (!std::isfinite(number)) {
-    throw InputError(field, "must be finite, got " + internal::format_number(number));
+    throw InputError(field, "must be finite, got " + internal::shortest_number(number));
   }
   return number;
 }
@@ -74,7 +74,7 @@ std::uint64_t integer_from_json(const json& value, const std::string& field,
                                 std::uint64_t minimum, std::uint64_t maximum) {
   const std::string rule = "must be an integer >= " + std::to_string(minimum);
   const auto shown = [&value] {
-    if (value.is_number_float()) return internal::format_number(value.get<double>());
+    if (value.is_number_float()) return internal::shortest_number(value.get<double>());
     if (value.is_number()) return value.dump();  // unsigned values print as themselves
     return internal::describe_json(value);
   };
@@ -345,7 +345,7 @@ json matrix_to_json(const Matrix& M) {
 json finite_number(double value, const std::string& what) {
   if (!std::isfinite(value)) {
     throw std::logic_error("non-finite value in output: " + what + " = " +
-                           internal::format_number(value));
+                           internal::shortest_number(value));
   }
   return value;
 }

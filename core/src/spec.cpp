@@ -124,7 +124,7 @@ std::string read_string(const json& value, const std::string& field) {
 double read_probability(const json& value, const std::string& field) {
   const double probability = number_from_json(value, field);
   if (probability < 0 || probability > 1) {
-    throw InputError(field, "must be in [0, 1], got " + internal::format_number(probability));
+    throw InputError(field, "must be in [0, 1], got " + internal::shortest_number(probability));
   }
   return probability;
 }
@@ -145,7 +145,7 @@ Matrix read_shaped(const json& value, const std::string& field, Eigen::Index row
 }
 
 /// A computed quantity in a message: 6 significant digits hide round-off (-1, not
-/// -0.9999999999999998); values echoed from the input use format_number instead.
+/// -0.9999999999999998); values echoed from the input use internal::shortest_number instead.
 std::string computed(double value) {
   char buffer[32];
   std::snprintf(buffer, sizeof buffer, "%.6g", value);
@@ -258,7 +258,7 @@ Plant parse_plant(const json& value) {
     plant.dt = number_from_json(*sample, field);
     if (!(plant.dt > 0)) {
       throw InputError(field, "must be > 0 (the sample time in seconds), got " +
-                                  internal::format_number(plant.dt));
+                                  internal::shortest_number(plant.dt));
     }
   }
   const Eigen::Index m = plant.B.cols();
@@ -457,11 +457,11 @@ Channel parse_channel(const json& value) {
       if (!std::isfinite(channel.capacity_bits)) {
         throw InputError("channel.capacity_bits",
                          "must be finite (infinite capacity is written \"inf\" or null), got " +
-                             internal::format_number(channel.capacity_bits));
+                             internal::shortest_number(channel.capacity_bits));
       }
       if (channel.capacity_bits < 0) {
         throw InputError("channel.capacity_bits",
-                         "must be >= 0, got " + internal::format_number(channel.capacity_bits));
+                         "must be >= 0, got " + internal::shortest_number(channel.capacity_bits));
       }
     }
   }
@@ -469,7 +469,7 @@ Channel parse_channel(const json& value) {
     channel.epsilon = number_from_json(*epsilon, "channel.epsilon");
     if (channel.epsilon <= 0) {
       throw InputError("channel.epsilon",
-                       "must be > 0, got " + internal::format_number(channel.epsilon));
+                       "must be > 0, got " + internal::shortest_number(channel.epsilon));
     }
   }
   return channel;

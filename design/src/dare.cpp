@@ -18,11 +18,7 @@ namespace {
 
 using internal::shape;
 
-std::string format_number(double value) {
-  char buffer[32];
-  std::snprintf(buffer, sizeof buffer, "%.6g", value);
-  return buffer;
-}
+using internal::format_short;
 
 [[noreturn]] void fail(const std::string& rule) { throw std::invalid_argument("dare: " + rule); }
 
@@ -44,13 +40,13 @@ void check_inputs(const Matrix& A, const Matrix& B, const Matrix& Q, const Matri
   }
   if (!is_positive_definite(R)) {
     fail("R must be symmetric positive definite (" +
-         (is_symmetric(R) ? "smallest eigenvalue " + format_number(min_symmetric_eigenvalue(R))
+         (is_symmetric(R) ? "smallest eigenvalue " + format_short(min_symmetric_eigenvalue(R))
                           : std::string("it is not symmetric")) +
          ")");
   }
   if (!is_positive_semidefinite(Q)) {
     fail("Q must be symmetric positive semidefinite (" +
-         (is_symmetric(Q) ? "smallest eigenvalue " + format_number(min_symmetric_eigenvalue(Q))
+         (is_symmetric(Q) ? "smallest eigenvalue " + format_short(min_symmetric_eigenvalue(Q))
                           : std::string("it is not symmetric")) +
          ")");
   }
@@ -139,7 +135,7 @@ DoublingOutcome structure_preserving_doubling(const Matrix& A, const Matrix& B, 
   }
   out.S = std::move(Hk);
   out.termination = Termination::kMaxIterations;
-  out.message = "doubling did not reach the tolerance " + format_number(options.tolerance) +
+  out.message = "doubling did not reach the tolerance " + format_short(options.tolerance) +
                 " within max_doublings = " + std::to_string(options.max_doublings);
   return out;
 }
@@ -178,7 +174,7 @@ void DareOptions::validate() const {
   }
   if (!(tolerance > 0) || !std::isfinite(tolerance)) {
     throw std::invalid_argument("DareOptions: tolerance must be positive and finite, got " +
-                                format_number(tolerance));
+                                format_short(tolerance));
   }
 }
 
@@ -245,7 +241,7 @@ DareResult dare(const Matrix& A, const Matrix& B, const Matrix& Q, const Matrix&
     if (summary.converged() && !(radius < 1)) {
       summary.termination = Termination::kNumericalFailure;
       summary.message =
-          "the solution is not stabilizing: spectral radius of A - B L is " + format_number(radius);
+          "the solution is not stabilizing: spectral radius of A - B L is " + format_short(radius);
     }
   }
   summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -277,9 +273,9 @@ std::optional<std::complex<double>> least_controllable_unstable_mode(const Matri
 }
 
 std::string format_eigenvalue(std::complex<double> lambda) {
-  if (lambda.imag() == 0) return format_number(lambda.real());
-  return format_number(lambda.real()) + (lambda.imag() < 0 ? " - " : " + ") +
-         format_number(std::abs(lambda.imag())) + "i";
+  if (lambda.imag() == 0) return format_short(lambda.real());
+  return format_short(lambda.real()) + (lambda.imag() < 0 ? " - " : " + ") +
+         format_short(std::abs(lambda.imag())) + "i";
 }
 
 }  // namespace internal

@@ -11,6 +11,7 @@
 #include <Eigen/LU>
 
 #include "covop/core/linalg.hpp"
+#include "covop/core/text.hpp"
 #include "covop/core/types.hpp"
 #include "covop/design/gain_design.hpp"
 #include "covop/design/nlopt_driver.hpp"
@@ -20,12 +21,10 @@ namespace covop::design::internal {
 /// "r x c", for messages about shapes.
 inline std::string shape(const Matrix& M) { return std::to_string(M.rows()) + " x " + std::to_string(M.cols()); }
 
-/// "%.12g": the designs' numbers in messages.
-inline std::string format_number(double value) {
-  char buffer[32];
-  std::snprintf(buffer, sizeof buffer, "%.12g", value);
-  return buffer;
-}
+/// A number in a message: 12 significant digits for the designs' numbers, 6 (format_short)
+/// for the solvers' diagnostics.
+inline std::string format_number(double value) { return significant(value, 12); }
+inline std::string format_short(double value) { return significant(value, 6); }
 
 /// A gain as NLopt's vector (column-major) and back.
 inline Vector to_vector(const Matrix& L) { return Eigen::Map<const Vector>(L.data(), L.size()); }

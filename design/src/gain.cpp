@@ -7,6 +7,7 @@
 #include "covop/core/errors.hpp"
 #include "covop/core/linalg.hpp"
 #include "covop/core/spec.hpp"
+#include "design_internal.hpp"
 
 namespace covop::design {
 namespace {
@@ -15,11 +16,7 @@ std::string shape(Eigen::Index rows, Eigen::Index cols) {
   return std::to_string(rows) + " x " + std::to_string(cols);
 }
 
-std::string format_number(double value) {
-  char buffer[32];
-  std::snprintf(buffer, sizeof buffer, "%.6g", value);
-  return buffer;
-}
+using internal::format_short;
 
 /// Throws InputError(field, rule) unless M is rows x cols and finite.
 void check_matrix(const Matrix& M, Eigen::Index rows, Eigen::Index cols, const std::string& field,
@@ -35,7 +32,7 @@ void check_matrix(const Matrix& M, Eigen::Index rows, Eigen::Index cols, const s
 /// "(smallest eigenvalue -0.5)" or "(it is not symmetric)".
 std::string definiteness_detail(const Matrix& M) {
   if (!is_symmetric(M)) return "(it is not symmetric)";
-  return "(smallest eigenvalue " + format_number(min_symmetric_eigenvalue(M)) + ")";
+  return "(smallest eigenvalue " + format_short(min_symmetric_eigenvalue(M)) + ")";
 }
 
 /// The checks dare() makes, restated as InputErrors that name the spec's fields.
@@ -96,7 +93,7 @@ ResolvedGain resolve_gain(const Plant& plant, const GainSpec& gain) {
         std::string why = summary.method_used + ": " + std::string(to_string(summary.termination)) +
                           " after " + std::to_string(summary.iterations) + " iterations";
         if (summary.relative_residual >= 0) {
-          why += ", relative residual " + format_number(summary.relative_residual);
+          why += ", relative residual " + format_short(summary.relative_residual);
         }
         if (!summary.message.empty()) why += "; " + summary.message;
         throw InputError(gain.defaulted ? "gain" : "gain.lqr",

@@ -25,11 +25,7 @@ double seconds_since(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
 }
 
-std::string format_number(double value) {
-  char buffer[32];
-  std::snprintf(buffer, sizeof buffer, "%.6g", value);
-  return buffer;
-}
+using internal::format_short;
 
 using internal::shape;
 
@@ -117,8 +113,8 @@ void validate_two_state_loss(const LossSpec& loss) {
     throw std::invalid_argument("the coupled Riccati equations take bernoulli or markov losses, got " +
                                 std::string(to_string(loss.model)));
   const OnOff chain = on_off(loss);
-  if (!(chain.p >= 0 && chain.p <= 1)) throw std::invalid_argument("loss: p must be in [0, 1], got " + format_number(chain.p));
-  if (!(chain.q >= 0 && chain.q <= 1)) throw std::invalid_argument("loss: q must be in [0, 1], got " + format_number(chain.q));
+  if (!(chain.p >= 0 && chain.p <= 1)) throw std::invalid_argument("loss: p must be in [0, 1], got " + format_short(chain.p));
+  if (!(chain.q >= 0 && chain.q <= 1)) throw std::invalid_argument("loss: q must be in [0, 1], got " + format_short(chain.q));
   if (!(chain.p + chain.q > 0))
     throw std::invalid_argument("loss: p + q must be > 0 (a chain that never moves has no average cost)");
 }
@@ -209,7 +205,7 @@ IntermittentLqResult intermittent_lqr(const Matrix& A, const Matrix& B, const Ma
     return finish(Termination::kNoSolution,
                   std::string("no stabilizing solution: ") +
                       ((loss.model == LossModel::kBernoulli) ? "p rho(A)^2 = " : "(1 - q) rho(A)^2 = ") +
-                      format_number(stay_off * rho_A * rho_A) +
+                      format_short(stay_off * rho_A * rho_A) +
                       " >= 1 (runs of losses alone diverge in mean square)",
                   0);
   }
@@ -234,7 +230,7 @@ IntermittentLqResult intermittent_lqr(const Matrix& A, const Matrix& B, const Ma
     if (trace > options.divergence_factor * first_trace) {
       return finish(Termination::kNoSolution,
                     "no stabilizing solution: the value iteration diverged (tr S grew by " +
-                        format_number(trace / first_trace) + " in " + std::to_string(iteration) +
+                        format_short(trace / first_trace) + " in " + std::to_string(iteration) +
                         " steps; for Bernoulli losses this means p >= p_c)",
                     iteration);
     }
@@ -284,7 +280,7 @@ IntermittentLqResult intermittent_lqr(const Matrix& A, const Matrix& B, const Ma
   out.rho = final_eval.rho;
   if (!final_eval.mean_square_stable) {
     return finish(Termination::kNoSolution,
-                  "the limit gain is not mean-square stabilizing (rho = " + format_number(final_eval.rho) +
+                  "the limit gain is not mean-square stabilizing (rho = " + format_short(final_eval.rho) +
                       "): no stabilizing solution",
                   iteration + newton);
   }
@@ -343,7 +339,7 @@ RiccatiCriticalProbability riccati_critical_probability(const Matrix& A, const M
       } else if (probe.summary.termination == Termination::kNoSolution) {
         out.upper = mid;
       } else {
-        undecided += (undecided.empty() ? "" : "; ") + ("p = " + format_number(mid) + ": " + probe.summary.message);
+        undecided += (undecided.empty() ? "" : "; ") + ("p = " + format_short(mid) + ": " + probe.summary.message);
         continue;
       }
       decided = true;

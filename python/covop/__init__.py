@@ -534,11 +534,13 @@ class Region:
         return self.rho < 1.0
 
 
-def region(loop: Union[Loop, dict, str], x: Optional[str] = None, y: Optional[str] = None, grid: int = 50) -> Region:
+def region(loop: Union[Loop, dict, str], x: Optional[str] = None, y: Optional[str] = None, grid: int = 50,
+           progress=None) -> Region:
     """The exact rho on the (grid + 1) points {0, 1/grid, ..., 1} of x (and of y): arrays,
-    not files. Default x: the sensor link's p."""
+    not files. Default x: the sensor link's p. progress(fraction) after each row; an
+    exception it raises, or Ctrl-C, stops the map there and is raised here."""
     x = x or "network.sensor.loss.p"
-    doc = _covop.region(_spec_of(loop), x, y, int(grid))
+    doc = _covop.region(_spec_of(loop), x, y, int(grid), progress)
     rho = np.array(doc["rho"], dtype=np.float64).reshape(doc["shape"])
     return Region(doc["x"], doc["y"], np.array(doc["grid"], dtype=np.float64), rho)
 
@@ -572,19 +574,22 @@ def simulate(loop: Union[Loop, dict, str], *, estimator: str = "plain", trajecto
                                   record_text, on_loss, progress), "simulate")
 
 
-def verify(batch: Union[dict, str, pathlib.Path], *, threads: int = 1, auto_steps: bool = False) -> Result:
+def verify(batch: Union[dict, str, pathlib.Path], *, threads: int = 1, auto_steps: bool = False,
+           progress=None) -> Result:
     """`covop verify BATCH --json` without its files: a batch file's path, or a batch dict
     (docs/cli.md; `systems` may hold Loop objects as well as spec paths and dicts). Each
     point's classification (agrees, paper_wrong, inconclusive, contradiction) is under
-    result["points"], the tally under result["counts"]."""
+    result["points"], the tally under result["counts"]. progress(fraction) after the points
+    the calling thread evaluates; an exception it raises, or Ctrl-C, stops the batch (the
+    points in flight finish first) and is raised here."""
     if isinstance(batch, (str, pathlib.Path)):
-        return Result(_covop.verify(str(batch), int(threads), bool(auto_steps)), "verify")
+        return Result(_covop.verify(str(batch), int(threads), bool(auto_steps), progress), "verify")
     if not isinstance(batch, dict):
         raise _error("batch", f"expected a dict or a path, got {type(batch).__name__}")
     document = dict(batch)
     if isinstance(document.get("systems"), (list, tuple)):
         document["systems"] = [s._spec if isinstance(s, Loop) else s for s in document["systems"]]
-    return Result(_covop.verify(document, int(threads), bool(auto_steps)), "verify")
+    return Result(_covop.verify(document, int(threads), bool(auto_steps), progress), "verify")
 
 
 def dare(A, B, Q, R):

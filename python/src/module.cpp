@@ -208,7 +208,8 @@ py::dict design(const py::dict& spec, const std::string& objective, double delta
 }
 
 /// rho of the loop's jump system on the grid of one or two loss parameter paths.
-py::dict region(const py::dict& spec, const std::string& x, const std::optional<std::string>& y, int grid) {
+py::dict region(const py::dict& spec, const std::string& x, const std::optional<std::string>& y, int grid,
+                const py::object& progress) {
   covop::SpecFile file = spec_file(spec);
   if (grid < 1 || grid > 2000) throw covop::InputError("grid", "must be in [1, 2000], got " + std::to_string(grid));
   const covop::design::Loop loop = covop::design::resolve_loop(file.spec);
@@ -219,16 +220,22 @@ py::dict region(const py::dict& spec, const std::string& x, const std::optional<
   }
   const int rows = grid + 1, cols = y ? grid + 1 : 1;
   std::vector<double> rho(static_cast<std::size_t>(rows * cols));
+  Interruptible interrupt;
+  interrupt.callback = progress;
   {
     py::gil_scoped_release release;
-    for (int i = 0; i < rows; ++i)
+    for (int i = 0; i < rows; ++i) {
+      interrupt.report(double(i) / rows);
+      if (interrupt.stop.load()) break;
       for (int j = 0; j < cols; ++j) {
         covop::NetworkSpec at = loop.network.with(x, double(i) / grid);
         if (y) at = at.with(*y, double(j) / grid);
         const covop::lyapunov::SpectralRadius r = covop::lyapunov::jump_spectral_radius(loop.jump_system(at));
         rho[static_cast<std::size_t>(i * cols + j)] = r.summary.converged() ? r.value : std::nan("");
       }
+    }
   }
+  if (interrupt.error) throw std::move(*interrupt.error);
   py::dict out;
   std::vector<double> axis(static_cast<std::size_t>(rows));
   for (int i = 0; i < rows; ++i) axis[static_cast<std::size_t>(i)] = double(i) / grid;
@@ -253,7 +260,7 @@ py::tuple dare(const covop::Matrix& A, const covop::Matrix& B, const covop::Matr
 
 /// `covop verify BATCH --json`'s points and counts, without its files: a batch file's path,
 /// or a batch document (inline specs; relative spec paths against the working folder).
-py::dict verify(const py::object& batch_or_path, int threads, bool auto_steps) {
+py::dict verify(const py::object& batch_or_path, int threads, bool auto_steps, const py::object& progress) {
   if (threads < 1 || threads > 256) throw covop::InputError("threads", "must be in [1, 256]");
   covop::app::Batch batch;
   if (py::isinstance<py::str>(batch_or_path)) {
@@ -269,27 +276,33 @@ py::dict verify(const py::object& batch_or_path, int threads, bool auto_steps) {
   batch.auto_steps = auto_steps;
   const std::vector<covop::app::PointSpec> points = covop::app::expand_points(batch);
   std::vector<json> results(points.size());
+  Interruptible interrupt;
+  interrupt.callback = progress;
   {
     py::gil_scoped_release release;
-    std::atomic<std::size_t> next{0};
+    std::atomic<std::size_t> next{0}, done{0};
     std::exception_ptr failure;
     std::mutex failure_mutex;
-    const auto worker = [&] {
-      for (std::size_t i = next++; i < points.size(); i = next++) {
+    // Progress and the stop request from the calling thread, after each of its points.
+    const auto worker = [&](bool calling) {
+      for (std::size_t i = next++; i < points.size() && !interrupt.stop.load(); i = next++) {
         try {
           results[i] = covop::app::evaluate_point(batch, points[i], 1);
         } catch (...) {
           std::lock_guard lock(failure_mutex);
           if (!failure) failure = std::current_exception();
         }
+        const std::size_t finished = ++done;
+        if (calling) interrupt.report(double(finished) / points.size());
       }
     };
     std::vector<std::thread> pool;
-    for (int t = 1; t < threads; ++t) pool.emplace_back(worker);
-    worker();
+    for (int t = 1; t < threads; ++t) pool.emplace_back(worker, false);
+    worker(true);
     for (auto& t : pool) t.join();
     if (failure) std::rethrow_exception(failure);
   }
+  if (interrupt.error) throw std::move(*interrupt.error);
   std::map<std::string, int> counts = {{"agrees", 0}, {"paper_wrong", 0}, {"inconclusive", 0}, {"contradiction", 0}};
   json ordered = json::array(), timing = json::array();
   for (json& pt : results) {
@@ -386,10 +399,12 @@ PYBIND11_MODULE(_covop, m) {
   m.def("design", &design, py::arg("spec"), py::arg("objective") = "lqr", py::arg("delta") = 0.01,
         py::arg("p_required") = py::none(), py::arg("max_evaluations") = 4000, py::arg("margin") = py::none(),
         py::arg("cost_factor") = 10.0, py::arg("along") = py::none(), py::arg("progress") = py::none());
-  m.def("region", &region, py::arg("spec"), py::arg("x"), py::arg("y") = py::none(), py::arg("grid") = 50);
+  m.def("region", &region, py::arg("spec"), py::arg("x"), py::arg("y") = py::none(), py::arg("grid") = 50,
+        py::arg("progress") = py::none());
   m.def("dare", &dare, py::arg("A"), py::arg("B"), py::arg("Q"), py::arg("R"));
   m.def("check_spec", &check_spec, py::arg("spec"));
   m.def("steady_state", &steady_state, py::arg("spec"), py::arg("method"));
-  m.def("verify", &verify, py::arg("batch"), py::arg("threads") = 1, py::arg("auto_steps") = false);
+  m.def("verify", &verify, py::arg("batch"), py::arg("threads") = 1, py::arg("auto_steps") = false,
+        py::arg("progress") = py::none());
   m.def("analyze_seconds", &analyze_seconds, py::arg("spec"), py::arg("repeat") = 20);
 }

@@ -331,3 +331,27 @@ def test_the_readme_python_lines_run():
     namespace = {}
     exec(compile(block, "README.md", "exec"), namespace)
     assert namespace["covop"].analyze(namespace["loop"]).critical_p == pytest.approx(0.413218139362, abs=1e-12)
+
+
+def test_region_and_verify_report_progress_and_stop():
+    loop = covop.Loop.from_spec(EXAMPLES / "pendulum-2x2.json")
+    seen = []
+    covop.region(loop, grid=20, progress=seen.append)
+    assert len(seen) == 21 and seen == sorted(seen)
+
+    class Stop(Exception):
+        pass
+
+    def stop(fraction):
+        if fraction > 0.2:
+            raise Stop(fraction)
+
+    with pytest.raises(Stop):
+        covop.region(loop, grid=20, progress=stop)
+    batch = {"systems": [str(EXAMPLES / "pendulum-2x2.json")], "sweeps": {"p": [0.05, 0.1, 0.2, 0.3]},
+             "estimator": "importance", "trajectories": 2000, "steps": 40}
+    fractions = []
+    covop.verify(batch, progress=fractions.append)
+    assert fractions == [0.25, 0.5, 0.75, 1.0]
+    with pytest.raises(Stop):
+        covop.verify(batch, progress=stop)

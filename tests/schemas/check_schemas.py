@@ -604,6 +604,24 @@ def check_errors(schemas, report, covop, context):
         report.check(f"{name} (error.schema.json)", problems)
 
 
+def check_docs_table(report, schemas_dir):
+    """docs/json.md's table names every schema in schemas/ and no other (the reference
+    cannot drift from the contracts)."""
+    docs = schemas_dir.resolve().parent / "docs" / "json.md"
+    problems = []
+    if not docs.exists():
+        problems.append(f"{docs} is missing")
+    else:
+        import re
+        named = set(re.findall(r"^\| `([a-z-]+\.schema\.json)` \|", docs.read_text(encoding="utf-8"), re.M))
+        present = {path.name for path in schemas_dir.glob("*.schema.json")}
+        for name in sorted(present - named):
+            problems.append(f"docs/json.md does not list {name}")
+        for name in sorted(named - present):
+            problems.append(f"docs/json.md lists {name}, which schemas/ does not have")
+    report.check("docs/json.md lists every schema", problems)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--covop", required=True, help="the covop binary")
@@ -621,6 +639,7 @@ def main():
     start = time.monotonic()
 
     check_schema_files(schemas, report)
+    check_docs_table(report, pathlib.Path(options.schemas))
     if schemas.exists("spec.schema.json"):
         check_specs(schemas, report, options.covop, examples, scratch)
     else:

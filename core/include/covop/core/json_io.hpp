@@ -51,8 +51,9 @@ namespace internal {
 /// A short description of a JSON value for error messages: `string "abc"`, `number 2.5`,
 /// `array of 3`, `object`, `null`. Numbers print in shortest round-trip form ("inf" too).
 std::string describe_json(const nlohmann::json& value);
-/// Shortest round-trip decimal form of a double ("0.1", "1e-06", "inf", "-nan").
-std::string format_number(double value);
+/// Shortest round-trip decimal form of a double ("0.1", "1e-06", "inf", "-nan"); for a
+/// fixed number of significant digits, covop::significant (core/text.hpp).
+std::string shortest_number(double value);
 }  // namespace internal
 
 }  // namespace covop
