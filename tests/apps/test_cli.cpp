@@ -792,7 +792,7 @@ TEST_F(CliNetwork, SeparatedLqgWithAcknowledgements) {
 // A fixed-gain estimator: the shorthand loss becomes the sensor link of an output-feedback
 // jump system on [x; xb]; analyze reports it under network (exact) with the gain and the
 // prediction error covariance, simulate's Monte Carlo follows its exact transient, and
-// design refuses it (no output-feedback design yet).
+// the state-feedback objectives of design refuse it (--objective output-feedback designs it).
 TEST_F(CliNetwork, FixedGainEstimatorIsAnExactJumpSystem) {
   const std::string spec = WriteSpec("fixed-gain.json", R"({"plant": {"A": [[1.2, 1.0], [0.0, 1.1]], "B": [[0.0], [1.0]],
     "C": [[1, 0]], "V": [[0.1]]}, "loss": {"model": "bernoulli", "p": 0.1},
