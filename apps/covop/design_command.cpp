@@ -11,6 +11,7 @@
 #include <cmath>
 #include <limits>
 #include <filesystem>
+#include <functional>
 #include <iostream>
 #include <fstream>
 #include <sstream>
@@ -272,6 +273,19 @@ std::string report(const design::DesignResult& r, const std::string& weights_sou
   return s.str();
 }
 
+/// --write-spec: the spec file's document (read again, comments allowed) with `set`'s
+/// changes and the description noting `how`, checked by parse_spec (covop never writes a
+/// spec it would refuse), then written whole.
+void write_designed_spec(const SpecFile& file, const std::string& target, const std::string& how,
+                         const std::function<void(json&)>& set) {
+  json document = parse_json_document(read_document_file(file.path, "spec"), "spec");
+  set(document);
+  const std::string description = document.value("description", std::string());
+  document["description"] = description + (description.empty() ? "" : " ") + "[" + how + "]";
+  (void)parse_spec(document);
+  write_output(target, document.dump(2) + "\n");
+}
+
 json pair_to_json(const design::OutputFeedbackPair& pair) {
   return {{"L", matrix_to_json(pair.L)},
           {"K", matrix_to_json(pair.K)},
@@ -344,17 +358,12 @@ void run_output_feedback(const DesignCommandOptions& o, const GlobalOptions& glo
 
   std::optional<std::string> written;
   if (o.write_spec && result.found) {
-    std::ifstream in(file.path);
-    std::stringstream text;
-    text << in.rdbuf();
-    json document = parse_json_document(text.str(), file.path);
-    document["gain"] = {{"L", matrix_to_json(result.designed.L)}};
-    document["estimator"] = {{"type", "fixed-gain"}, {"K", matrix_to_json(result.designed.K)}};
-    document["description"] = document.value("description", std::string()) +
-                              (document.value("description", std::string()).empty() ? "" : " ") +
-                              "[gain and estimator: covop design --objective output-feedback]";
-    (void)parse_spec(document);  // never write a spec covop would refuse
-    write_output(*o.write_spec, document.dump(2) + "\n");
+    write_designed_spec(file, *o.write_spec, "gain and estimator: covop design --objective output-feedback",
+                        [&](json& document) {
+                          document["gain"] = {{"L", matrix_to_json(result.designed.L)}};
+                          document["estimator"] = {{"type", "fixed-gain"},
+                                                   {"K", matrix_to_json(result.designed.K)}};
+                        });
     written = *o.write_spec;
   } else if (o.write_spec) {
     std::cerr << "covop design: no pair found; " << *o.write_spec << " not written\n";
@@ -514,20 +523,11 @@ void run(const DesignCommandOptions& o, const GlobalOptions& global, std::option
 
   std::optional<std::string> written;
   if (o.write_spec && result.found) {
-    std::ifstream in(file.path);
-    std::stringstream text;
-    text << in.rdbuf();
-    json document = parse_json_document(text.str(), file.path);  // comments allowed, as when the spec was read
-    document["gain"] = {{"L", matrix_to_json(result.L)}};
-    // The gain was designed for the losses after --p/--q: the written spec carries them.
-    if (!spec.network && (o.overrides.p || o.overrides.q)) {
-      document["loss"] = loss_to_json(*spec.loss);
-    }
-    document["description"] = document.value("description", std::string()) +
-                              (document.value("description", std::string()).empty() ? "" : " ") +
-                              "[gain: covop design --objective " + o.objective + "]";
-    (void)parse_spec(document);  // never write a spec covop would refuse
-    write_output(*o.write_spec, document.dump(2) + "\n");
+    write_designed_spec(file, *o.write_spec, "gain: covop design --objective " + o.objective, [&](json& document) {
+      document["gain"] = {{"L", matrix_to_json(result.L)}};
+      // The gain was designed for the losses after --p/--q: the written spec carries them.
+      if (!spec.network && (o.overrides.p || o.overrides.q)) document["loss"] = loss_to_json(*spec.loss);
+    });
     written = *o.write_spec;
   } else if (o.write_spec) {
     std::cerr << "covop design: no gain found; " << *o.write_spec << " not written\n";

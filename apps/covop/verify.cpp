@@ -201,6 +201,18 @@ struct Evidence {
   std::chrono::steady_clock::time_point start;
 };
 
+/// The steps a point records: every step of the first 20, where a stable loop's transient
+/// lives, then kRecordedSteps evenly spaced up to K.
+std::vector<std::int64_t> recorded_steps(std::int64_t K) {
+  std::vector<std::int64_t> record;
+  for (std::int64_t k = 1; k <= std::min<std::int64_t>(K, 20); ++k) record.push_back(k);
+  for (int j = 1; j <= kRecordedSteps; ++j) {
+    const std::int64_t k = std::max<std::int64_t>(1, (K * j) / kRecordedSteps);
+    if (record.empty() || k > record.back()) record.push_back(k);
+  }
+  return record;
+}
+
 /// The horizon of a point: the asymptotic rate shows only after a few time constants
 /// 1/|1 - rho| of the slowest mode (for growth: the curve has grown by e^3 = 20 over it; for
 /// decay: the transient is down to e^-3 = 5%). Sets K, needed_steps, horizon_adequate and
@@ -222,12 +234,7 @@ void set_horizon(const Batch& batch, bool extendable, Evidence& ev, json& out) {
                     {"adequate", ev.horizon_adequate},
                     {"auto_steps", batch.auto_steps},
                     {"cap", kAutoStepsCap}};
-  ev.record.clear();
-  for (std::int64_t k = 1; k <= std::min<std::int64_t>(ev.K, 20); ++k) ev.record.push_back(k);
-  for (int j = 1; j <= kRecordedSteps; ++j) {
-    const std::int64_t k = std::max<std::int64_t>(1, (ev.K * j) / kRecordedSteps);
-    if (ev.record.empty() || k > ev.record.back()) ev.record.push_back(k);
-  }
+  ev.record = recorded_steps(ev.K);
 }
 
 std::uint64_t point_seed(const Batch& batch, const PointSpec& point) {
@@ -668,13 +675,9 @@ json evaluate_kalman_point(const Batch& batch, const PointSpec& point, int threa
   out["rho_fitted"] = nullptr;
   out["rho_fitted_se"] = nullptr;
   out["fit_summary"] = nullptr;
-  // The record: every step of the first 20, then evenly spaced (as the other points).
+  // The record of the other points (K <= 10^6 fits an int).
   std::vector<int> record;
-  for (int k = 1; k <= std::min(K, 20); ++k) record.push_back(k);
-  for (int j = 1; j <= kRecordedSteps; ++j) {
-    const int k = std::max(1, static_cast<int>((static_cast<std::int64_t>(K) * j) / kRecordedSteps));
-    if (record.empty() || k > record.back()) record.push_back(k);
-  }
+  for (const std::int64_t k : recorded_steps(K)) record.push_back(static_cast<int>(k));
   const double threshold = bounds ? 10 * std::max(bounds->upper.trace(), 1e-300) : 10 * std::max(plant.P0.trace(), 1.0);
   const std::uint64_t seed = point_seed(batch, point);
   const design::RiccatiMonteCarlo mc = design::random_riccati_monte_carlo(

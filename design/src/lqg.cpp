@@ -4,6 +4,7 @@
 
 #include <Eigen/Cholesky>
 
+#include "covop/core/linalg.hpp"
 #include "design_internal.hpp"
 
 namespace covop::design {
@@ -19,12 +20,6 @@ constexpr int kProbeIterations = 100000;
 /// Relative width of the actuator's critical bracket (the estimator's default too).
 constexpr double kCriticalWidth = 1e-6;
 
-bool positive_definite(const Matrix& M) {
-  if (M.rows() != M.cols() || M.rows() == 0) return false;
-  const Eigen::LLT<Matrix> llt(0.5 * (M + M.transpose()));
-  return llt.info() == Eigen::Success;
-}
-
 void check(const SeparatedLqgProblem& p) {
   using internal::shape;
   const Eigen::Index n = p.A.rows();
@@ -32,10 +27,10 @@ void check(const SeparatedLqgProblem& p) {
   if (p.B.rows() != n || p.B.cols() == 0) throw std::invalid_argument("separated_lqg: B must be n x m, got " + shape(p.B));
   if (p.C.cols() != n || p.C.rows() == 0) throw std::invalid_argument("separated_lqg: C must be p x n, got " + shape(p.C));
   if (p.W.rows() != n || p.W.cols() != n) throw std::invalid_argument("separated_lqg: W must be n x n, got " + shape(p.W));
-  if (p.V.rows() != p.C.rows() || !positive_definite(p.V))
+  if (p.V.rows() != p.C.rows() || !is_positive_definite(p.V))
     throw std::invalid_argument("separated_lqg: V must be p x p and positive definite");
   if (p.Q.rows() != n || p.Q.cols() != n) throw std::invalid_argument("separated_lqg: Q must be n x n, got " + shape(p.Q));
-  if (p.R.rows() != p.B.cols() || !positive_definite(p.R))
+  if (p.R.rows() != p.B.cols() || !is_positive_definite(p.R))
     throw std::invalid_argument("separated_lqg: R must be m x m and positive definite");
   for (const auto& [name, value] : {std::pair{"sensor_loss", p.sensor_loss}, std::pair{"actuator_loss", p.actuator_loss}})
     if (!(value >= 0 && value <= 1))
@@ -148,7 +143,7 @@ LoopLqg separated_lqg(const Loop& loop) {
   problem.R = loop.cost.R;
   problem.sensor_loss = network.sensor.loss.p;
   problem.actuator_loss = network.actuator.loss.p;
-  if (!positive_definite(problem.R)) {
+  if (!is_positive_definite(problem.R)) {
     out.reason = "the cost's R is not positive definite (" + loop.cost_source + "): the separated controller needs R > 0";
     return out;
   }

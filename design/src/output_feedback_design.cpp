@@ -8,6 +8,7 @@
 
 #include <Eigen/Cholesky>
 
+#include "covop/core/linalg.hpp"
 #include "covop/design/dare.hpp"
 #include "covop/design/nlopt_driver.hpp"
 #include "covop/design/riccati.hpp"
@@ -64,7 +65,7 @@ void check(const OutputFeedbackDesignProblem& p) {
   if (p.C.cols() != n) throw std::invalid_argument("design_output_feedback: C must be p x n, got " + shape(p.C));
   if (p.W.rows() != n || p.W.cols() != n || p.Q.rows() != n || p.Q.cols() != n)
     throw std::invalid_argument("design_output_feedback: W and Q must be n x n");
-  if (p.V.rows() != p.C.rows() || p.V.cols() != p.C.rows() || Eigen::LLT<Matrix>(p.V).info() != Eigen::Success)
+  if (p.V.rows() != p.C.rows() || p.V.cols() != p.C.rows() || !is_positive_definite(p.V))
     throw std::invalid_argument("design_output_feedback: V must be p x p and positive definite");
   if (p.R.rows() != p.B.cols() || p.R.cols() != p.B.cols())
     throw std::invalid_argument("design_output_feedback: R must be m x m");

@@ -18,10 +18,8 @@ Example (the pendulum of examples/pendulum-2x2.json)::
 from __future__ import annotations
 
 import copy
-import json
 import math
 import pathlib
-import re
 from dataclasses import dataclass, field
 from typing import Any, Optional, Sequence, Union
 
@@ -211,35 +209,6 @@ def _link_spec(link: Any, field_name: str) -> dict:
 
 # ---- the loop -------------------------------------------------------------------------
 
-def _strip_comments(text: str) -> str:
-    """JSON with // and /* */ comments (as covop's spec reader accepts) as plain JSON."""
-    out, i, n, in_string = [], 0, len(text), False
-    while i < n:
-        c = text[i]
-        if in_string:
-            out.append(c)
-            if c == "\\" and i + 1 < n:
-                out.append(text[i + 1])
-                i += 1
-            elif c == '"':
-                in_string = False
-        elif c == '"':
-            in_string = True
-            out.append(c)
-        elif text.startswith("//", i):
-            while i < n and text[i] != "\n":
-                i += 1
-            continue
-        elif text.startswith("/*", i):
-            end = text.find("*/", i + 2)
-            i = n if end < 0 else end + 2
-            continue
-        else:
-            out.append(c)
-        i += 1
-    return "".join(out)
-
-
 class Loop:
     """A control loop: the plant x+ = A x + B u + w (y = C x + v), its gain, the links and
     the channel — one covop spec (docs/spec.md), held as a dict.
@@ -340,18 +309,10 @@ class Loop:
         """A loop from a spec file (comments allowed, as for the CLI) or a spec dict."""
         if isinstance(spec, dict):
             document = copy.deepcopy(spec)
-        else:
-            path = pathlib.Path(spec)
-            try:
-                text = path.read_text()
-            except OSError as exc:
-                raise _error(str(path), f"cannot read ({exc.strerror})") from None
-            try:
-                document = json.loads(_strip_comments(text))
-            except json.JSONDecodeError as exc:
-                raise _error(str(path), f"not JSON: {exc}") from None
+        else:  # the CLI's reader: comments allowed, the same errors (field "spec")
+            document = _covop.read_spec(str(pathlib.Path(spec)))
             if not isinstance(document, dict):
-                raise _error(str(path), "expected a JSON object")
+                raise _error("spec", "expected a JSON object")
         _covop.check_spec(document)
         loop = cls.__new__(cls)
         loop._spec = document

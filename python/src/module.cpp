@@ -7,6 +7,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <filesystem>
 #include <exception>
 #include <map>
 #include <mutex>
@@ -30,6 +31,7 @@
 #include "covop/core/errors.hpp"
 #include "covop/core/json_io.hpp"
 #include "covop/core/spec.hpp"
+#include "covop/core/text.hpp"
 #include "covop/core/version.hpp"
 #include "covop/design/dare.hpp"
 #include "covop/design/loop.hpp"
@@ -101,15 +103,25 @@ py::object to_python(const json& value) {
   }
 }
 
-/// A spec dict read as covop reads a file (the same parser and checks), with a
+/// A spec document read as covop reads a file (the same parser and checks), with a
 /// provenance path "<python>" and the hash of its canonical JSON text.
-covop::SpecFile spec_file(const py::dict& spec) {
-  const json document = to_json(spec, "");
+covop::SpecFile spec_file(const json& document) {
   covop::SpecFile file;
   file.spec = covop::parse_spec(document);
   file.path = "<python>";
   file.hash = covop::content_hash(document.dump());
   return file;
+}
+
+covop::SpecFile spec_file(const py::dict& spec) { return spec_file(to_json(spec, "")); }
+
+/// A spec file's document as the CLI reads it (comments allowed, the same errors, field
+/// "spec"), with the file's stem as its name when it has none (as the CLI names it).
+py::dict read_spec(const std::string& path) {
+  json document = covop::parse_json_document(covop::read_document_file(path, "spec"), "spec");
+  if (document.is_object() && !document.contains("name"))
+    document["name"] = covop::printable_text(std::filesystem::path(path).stem().string(), covop::kMaxNameBytes);
+  return to_python(document);
 }
 
 py::dict analyze(const py::dict& spec, const std::optional<std::string>& along) {
@@ -362,11 +374,7 @@ double analyze_seconds(const py::dict& spec, int repeat) {
   py::gil_scoped_release release;
   for (int r = 0; r < std::max(1, repeat); ++r) {
     const auto start = std::chrono::steady_clock::now();
-    covop::SpecFile file;
-    file.spec = covop::parse_spec(document);
-    file.path = "<python>";
-    file.hash = covop::content_hash(document.dump());
-    const json out = covop::app::analysis_to_json(covop::app::run_analysis(std::move(file)));
+    const json out = covop::app::analysis_to_json(covop::app::run_analysis(spec_file(document)));
     times.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
     if (out.is_null()) break;
   }
@@ -403,6 +411,7 @@ PYBIND11_MODULE(_covop, m) {
         py::arg("progress") = py::none());
   m.def("dare", &dare, py::arg("A"), py::arg("B"), py::arg("Q"), py::arg("R"));
   m.def("check_spec", &check_spec, py::arg("spec"));
+  m.def("read_spec", &read_spec, py::arg("path"));
   m.def("steady_state", &steady_state, py::arg("spec"), py::arg("method"));
   m.def("verify", &verify, py::arg("batch"), py::arg("threads") = 1, py::arg("auto_steps") = false,
         py::arg("progress") = py::none());

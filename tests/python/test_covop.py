@@ -127,7 +127,7 @@ def test_errors_name_the_field():
         (lambda: covop.Loop([[1.2]], [[1]], L=[[1, 2]]), "gain.L"),
         (lambda: covop.Loop([[1.2]], [[1]], sensor=covop.Bernoulli(1.5)), "loss.p"),
         (lambda: covop.Loop.from_spec({"plant": {"A": 2, "B": 1}, "bogus": 1}), "bogus"),
-        (lambda: covop.Loop.from_spec("/nonexistent/spec.json"), "/nonexistent/spec.json"),
+        (lambda: covop.Loop.from_spec("/nonexistent/spec.json"), "spec"),  # the CLI's field for an unreadable spec
         (lambda: covop.Loop([[1.2]], [[1]], estimator="kalman"), "estimator"),
         (lambda: covop.simulate(covop.Loop([[0.5]], [[1]], sensor=covop.Bernoulli(0.1)), estimator="magic"), "--estimator"),
         (lambda: covop.design(covop.Loop([[0.5]], [[1]]), "fastest"), "--objective"),
