@@ -106,12 +106,6 @@ if(COVOP_PYTHON)
   add_subdirectory(python)
 endif()
 
-if(COVOP_BUILD_TESTS)
-  enable_testing()
-  find_package(GTest REQUIRED)
-  add_subdirectory(tests)
-endif()
-
 install(EXPORT covopTargets NAMESPACE covop:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/covop)
 include(CMakePackageConfigHelpers)
 configure_package_config_file(cmake/covopConfig.cmake.in
@@ -136,7 +130,27 @@ if(DOXYGEN_FOUND)
   set(DOXYGEN_STRIP_FROM_INC_PATH ${PROJECT_SOURCE_DIR}/core/include ${PROJECT_SOURCE_DIR}/lyapunov/include
       ${PROJECT_SOURCE_DIR}/design/include)
   set(DOXYGEN_EXCLUDE_SYMBOLS "covop::internal")
+  # Formulas (\f$ ... \f$ in the headers) go to the HTML as LaTeX for MathJax, so no LaTeX
+  # installation is needed to build the docs. A local MathJax (Debian libjs-mathjax) is used
+  # when present, else the browser loads it from MathJax's CDN.
+  set(DOXYGEN_USE_MATHJAX YES)
+  if(EXISTS /usr/share/javascript/mathjax/MathJax.js)
+    set(DOXYGEN_MATHJAX_RELPATH file:///usr/share/javascript/mathjax)
+  endif()
+  # A warning (an unknown command, a broken reference, unbalanced markup) fails the build
+  # where covop's own warnings are errors; the docs.render test always runs it this way.
+  if(COVOP_WERROR)
+    set(DOXYGEN_WARN_AS_ERROR FAIL_ON_WARNINGS)
+  endif()
   doxygen_add_docs(docs ${PROJECT_SOURCE_DIR}/core/include ${PROJECT_SOURCE_DIR}/lyapunov/include
                    ${PROJECT_SOURCE_DIR}/design/include ${PROJECT_SOURCE_DIR}/README.md ${PROJECT_SOURCE_DIR}/docs
                    COMMENT "covop API reference (Doxygen) in ${CMAKE_BINARY_DIR}/docs/html")
+  set(COVOP_DOXYFILE ${CMAKE_BINARY_DIR}/Doxyfile.docs)
+endif()
+
+# The tests come last: they use the docs target's Doxyfile (COVOP_DOXYFILE).
+if(COVOP_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  add_subdirectory(tests)
 endif()

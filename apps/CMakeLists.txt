@@ -7,6 +7,9 @@ add_library(covop_cli OBJECT
   covop/curves_command.cpp covop/simulate_command.cpp covop/design_command.cpp
   covop/identify_command.cpp covop/batch.cpp covop/verify.cpp covop/verify_command.cpp)
 target_link_libraries(covop_cli PUBLIC covop::design CLI11::CLI11 PRIVATE covop_warnings)
+# An enum reaches an output only through its to_string (the words users' scripts read):
+# nlohmann's silent enum-to-integer conversion is a compile error in the CLI and the binding.
+target_compile_definitions(covop_cli PUBLIC JSON_DISABLE_ENUM_SERIALIZATION=1)
 
 add_executable(covop covop/main.cpp)
 target_link_libraries(covop PRIVATE covop_cli covop_warnings)

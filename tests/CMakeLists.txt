@@ -67,6 +67,19 @@ find_program(COVOP_PYTHON3 python3)
 if(COVOP_PYTHON3)
   add_test(NAME repo.self_contained COMMAND ${COVOP_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_self_contained.py
                                             ${PROJECT_SOURCE_DIR})
+  # Tolerances have names: no bare 1e-N literal in library code outside tolerances.hpp, nor in a
+  # test assertion (EXPECT_*/ASSERT_*) outside tests/support/tolerances.hpp.
+  add_test(NAME repo.named_tolerances COMMAND ${COVOP_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_named_tolerances.py
+                                              ${PROJECT_SOURCE_DIR})
+  # Library messages name options by struct and member, never a CLI flag or command.
+  add_test(NAME repo.library_messages COMMAND ${COVOP_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_library_messages.py
+                                              ${PROJECT_SOURCE_DIR})
+  # The API reference builds without a Doxygen warning and shows the headers' formulas.
+  if(COVOP_DOXYFILE)
+    add_test(NAME docs.render COMMAND ${COVOP_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_docs.py
+                                      ${DOXYGEN_EXECUTABLE} ${COVOP_DOXYFILE} ${CMAKE_CURRENT_BINARY_DIR}/docs-render
+                                      ${PROJECT_SOURCE_DIR})
+  endif()
 endif()
 
 # The Python package: pytest on the staged package (build/python), against the CLI built here.

@@ -42,7 +42,7 @@ Analysis::NetworkPart network_part(const Analysis& a, const std::optional<std::s
   const design::Loop& loop = a.loop;
   std::vector<std::string> paths = loop.parameter_paths();
   if (along) {
-    loop.family(*along);  // validates the path (InputError naming --along and the allowed ones)
+    loop.family(*along, "--along");  // validates the path, naming the allowed ones
     paths = {*along};
   }
   net.system = loop.jump_system();

@@ -132,16 +132,13 @@ Batch parse_batch(const std::string& text, Batch batch) {
   }
   if (doc.contains("estimator")) {
     if (!doc.at("estimator").is_string()) throw InputError("estimator", "expected a string");
-    batch.estimator = doc.at("estimator").get<std::string>();
+    batch.estimator = monte_carlo_estimator_from_string(doc.at("estimator").get<std::string>(), "estimator");
     batch.estimator_given = true;
   }
-  if (batch.estimator != "plain" && batch.estimator != "conditional" && batch.estimator != "importance" &&
-      batch.estimator != "enumerate")
-    throw InputError("estimator", "unknown estimator '" + batch.estimator +
-                                      "' (allowed: plain, conditional, importance, enumerate)");
+  const bool enumerate = batch.estimator == MonteCarloEstimator::kEnumerate;
   batch.trajectories = read_count(doc, "trajectories", 1, 100000000, batch.trajectories);
-  batch.steps = read_count(doc, "steps", 8, 1000000, batch.estimator == "enumerate" ? 20 : batch.steps);
-  if (batch.estimator == "enumerate" && batch.steps > 20)
+  batch.steps = read_count(doc, "steps", 8, 1000000, enumerate ? 20 : batch.steps);
+  if (enumerate && batch.steps > 20)
     throw InputError("steps", "enumerate visits all 2^k switch sequences: steps must be <= 20");
   if (doc.contains("seed"))
     batch.seed = integer_from_json(doc.at("seed"), "seed", 0, std::numeric_limits<std::uint64_t>::max());

@@ -7,6 +7,8 @@
 #include <iostream>
 #include <sstream>
 #include <stdexcept>
+#include <string_view>
+#include <utility>
 #include <unistd.h>
 
 #include "covop/core/errors.hpp"
@@ -22,6 +24,33 @@ void check_probability(const std::optional<double>& value, const std::string& fl
 }
 
 }  // namespace
+
+std::string cli_wording(std::string text) {
+  // Each library option that a flag sets, longest names first where one is a prefix of
+  // another (none today). The flags are documented in docs/cli.md.
+  static constexpr std::pair<std::string_view, std::string_view> kFlags[] = {
+      {"DesignOptions.delta", "--delta"},
+      {"DesignOptions.p_required", "--p-required"},
+      {"DesignOptions.max_evaluations", "--max-evaluations"},
+      {"DesignOptions.margin", "--margin"},
+      {"DesignOptions.cost_factor", "--cost-factor"},
+      {"NetworkDesignProblem.along", "--along"},
+      {"read_log_csv.columns", "--columns"},
+      {"IdentificationOptions.loss_model", "--model"},
+      {"IdentificationOptions.allow_partial_state", "--allow-partial-state"},
+      {"IdentificationOptions.robust_scale", "--robust-scale"},
+      {"OutputIdentificationOptions.order", "--order"},
+      {"OutputIdentificationOptions.past", "--past"},
+      {"OutputIdentificationOptions.markov_horizon", "--markov-horizon"},
+  };
+  if (text.find("Options.") == std::string::npos && text.find("Problem.") == std::string::npos &&
+      text.find("read_log_csv.") == std::string::npos)
+    return text;
+  for (const auto& [option, flag] : kFlags)
+    for (std::size_t at = text.find(option); at != std::string::npos; at = text.find(option, at + flag.size()))
+      text.replace(at, option.size(), flag);
+  return text;
+}
 
 SpecFile load_spec_with_overrides(const std::string& path, const LossOverrides& overrides, const char* command) {
   check_probability(overrides.p, "--p");

@@ -50,7 +50,14 @@ void check_output_folder(const std::string& path, const std::string& flag);
 /// writable, the path is not a folder.
 void check_output_file(const std::string& path, const std::string& flag);
 
-/// Writes `text` to `path` all-or-nothing (a temporary file in the same folder, then
+/// The libraries name the option a message is about by its struct and member
+/// ("DesignOptions.margin", "OutputIdentificationOptions.past"; see covop::option_error);
+/// on the command line each such option is a flag. Returns `text` with every option the CLI
+/// sets from a flag written as that flag ("--margin", "--past"). Applied to every error
+/// (main) and to everything write_output writes, so library notes read as CLI advice.
+std::string cli_wording(std::string text);
+
+/// Writes `text` (cli_wording) to `path` all-or-nothing (a temporary file in the same folder, then
 /// rename), or to stdout when no path is given. Throws InputError naming the path and the
 /// OS reason when the file (or stdout) cannot be written. Inside an active OutputFolder
 /// the file goes to its staging folder.

@@ -327,7 +327,7 @@ void run_output_feedback(const DesignCommandOptions& o, const GlobalOptions& glo
   problem.max_evaluations = o.max_evaluations;
   const std::vector<std::string> paths = loop.parameter_paths();
   if (o.along) {
-    loop.family(*o.along);  // validates the path (InputError naming --along and the allowed ones)
+    loop.family(*o.along, "--along");  // validates the path, naming the allowed ones
     problem.along = *o.along;
   } else if (!paths.empty()) {
     problem.along = paths.front();
@@ -404,7 +404,7 @@ void run_output_feedback(const DesignCommandOptions& o, const GlobalOptions& glo
         {"separated_lqg.cost_upper", "exact bound of the time-varying Kalman filter's LQG cost (acknowledged links)"}};
     out["spec_written"] = written ? json(*written) : json(nullptr);
     if (capture) *capture = std::move(out);
-    else std::cout << out.dump(2) << "\n";
+    else write_output(std::nullopt, out.dump(2) + "\n");
     return;
   }
   std::ostringstream s;
@@ -424,7 +424,7 @@ void run_output_feedback(const DesignCommandOptions& o, const GlobalOptions& glo
   for (const std::string& start : result.starts) s << "start            " << start << "\n";
   for (const std::string& warning : result.warnings) s << "warning: " << warning << "\n";
   if (written) s << "spec written to " << *written << "\n";
-  std::cout << s.str();
+  write_output(std::nullopt, s.str());
 }
 
 void run(const DesignCommandOptions& o, const GlobalOptions& global, std::optional<SpecFile> given = std::nullopt,
@@ -477,7 +477,7 @@ void run(const DesignCommandOptions& o, const GlobalOptions& global, std::option
     np.spec_gain = resolved.L;
     const std::vector<std::string> paths = loop.parameter_paths();
     if (o.along) {
-      loop.family(*o.along);  // validates the path (InputError naming --along and the allowed ones)
+      loop.family(*o.along, "--along");  // validates the path, naming the allowed ones
       along = *o.along;
     } else if (!paths.empty()) {
       // The first parameter that is not 0 (a link that loses packets, say), else the first.
@@ -535,9 +535,9 @@ void run(const DesignCommandOptions& o, const GlobalOptions& global, std::option
   if (capture)
     *capture = result_to_json(result, file, weights_source, problem.loss, written, along);
   else if (global.json)
-    std::cout << result_to_json(result, file, weights_source, problem.loss, written, along).dump(2) << "\n";
+    write_output(std::nullopt, result_to_json(result, file, weights_source, problem.loss, written, along).dump(2) + "\n");
   else
-    std::cout << report(result, weights_source, problem.loss, written, plant, along, spec.network.has_value());
+    write_output(std::nullopt, report(result, weights_source, problem.loss, written, plant, along, spec.network.has_value()));
 }
 
 }  // namespace

@@ -147,26 +147,11 @@ void run_identify_output(const IdentifyOptions& o, const GlobalOptions& global) 
   options.order = o.order;
   options.past = o.past;
   if (o.markov_horizon) options.markov_horizon = *o.markov_horizon;
-  const auto as_flag = [](const InputError& error) -> InputError {
-    // identify_output() names its options' fields; on the command line they are flags.
-    if (error.field() == "order") return InputError("--order", error.rule());
-    if (error.field() == "past") return InputError("--past", error.rule());
-    if (error.field() == "markov_horizon") return InputError("--markov-horizon", error.rule());
-    return error;
-  };
-  try {
-    options.validate();
-  } catch (const InputError& error) {
-    throw as_flag(error);
-  }
+  // identify_output() names its options (OutputIdentificationOptions.past); main words
+  // them as the flags (cli_wording).
+  options.validate();
   const design::OutputLogData log = design::read_output_log_csv(o.log, o.columns);
-  const design::OutputIdentification id = [&] {
-    try {
-      return design::identify_output(log, options);
-    } catch (const InputError& error) {
-      throw as_flag(error);
-    }
-  }();
+  const design::OutputIdentification id = design::identify_output(log, options);
   const std::string name = spec_name(o);
   write_spec(o, id.summary, "Ceres did not converge on W, V", [&] { return design::identified_output_spec(id, name); });
 
@@ -279,15 +264,7 @@ void run_identify(const IdentifyOptions& o, const GlobalOptions& global) {
   }
   const design::IdentificationOptions options = check_flags(o);
   const design::LogData log = design::read_log_csv(o.log, o.columns);
-  const design::Identification id = [&] {
-    try {
-      return design::identify(log, options);
-    } catch (const InputError& error) {
-      // identify() names its options' fields; on the command line they are flags.
-      if (error.field() == "robust_scale") throw InputError("--robust-scale", error.rule());
-      throw;
-    }
-  }();
+  const design::Identification id = design::identify(log, options);  // errors worded as flags by main
   const std::string name = spec_name(o);
   write_spec(o, id.summary, "Ceres did not converge", [&] { return design::identified_spec(id, name); });
 

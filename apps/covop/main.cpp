@@ -27,8 +27,9 @@ void report_error(bool json, const std::string& raw_field, const std::string& ra
                   const std::string& prefix) {
   // Messages may quote user bytes (file names, command-line words): keep them valid UTF-8
   // so the JSON error object can always be written.
-  const std::string field = covop::valid_utf8(raw_field);
-  const std::string message = covop::valid_utf8(raw_message);
+  // The libraries name options by struct and member; here they are flags (cli_wording).
+  const std::string field = covop::valid_utf8(covop::app::cli_wording(raw_field));
+  const std::string message = covop::valid_utf8(covop::app::cli_wording(raw_message));
   std::cerr << "covop: " << prefix << (field.empty() ? "" : field + ": ") << message << "\n";
   if (json)
     std::cerr << nlohmann::json{{"error", {{"field", field}, {"message", message}}}}.dump(
@@ -103,6 +104,18 @@ int main(int argc, char** argv) {
     return app.exit(e);
   } catch (const CLI::CallForVersion& e) {
     return app.exit(e);
+  } catch (const CLI::ValidationError& e) {
+    // A flag's word refused by its transform (cli_enum.hpp): CLI11 says "--flag: rule", and
+    // the flag is the error's field, as for the flags checked after parsing.
+    const std::string what = e.what();
+    const std::size_t colon = what.find(": ");
+    if (what.rfind("--", 0) == 0 && colon != std::string::npos) {
+      report_error(json_errors, what.substr(0, colon), what.substr(colon + 2), "");
+    } else {
+      report_error(json_errors, "command line", what, "");
+      std::cerr << "Run 'covop --help' for usage.\n";
+    }
+    return 2;
   } catch (const CLI::ParseError& e) {
     // CLI11's own codes (105-109 and others) all mean bad input here.
     report_error(json_errors, "command line", e.what(), "");

@@ -150,7 +150,8 @@ void check_output_file(const std::string& path, const std::string& flag) {
   probe_writable(folder, flag, folder.string());
 }
 
-void write_output(const std::optional<std::string>& path, const std::string& text) {
+void write_output(const std::optional<std::string>& path, const std::string& raw_text) {
+  const std::string text = cli_wording(raw_text);
   if (!path) {
     std::cout << text;
     std::cout.flush();

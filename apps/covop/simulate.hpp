@@ -14,6 +14,7 @@
 #include "covop/core/switch_estimators.hpp"
 #include "covop/core/switching.hpp"
 #include "covop/design/loop.hpp"
+#include "covop/lyapunov/tilt.hpp"
 
 namespace covop::app {
 
@@ -22,7 +23,7 @@ struct SimulateOptions {
   std::optional<std::int64_t> trajectories, steps;
   std::optional<std::uint64_t> seed;
   int threads = 1;
-  std::string estimator = "plain";
+  MonteCarloEstimator estimator = MonteCarloEstimator::kPlain;
   std::optional<std::string> quantizer;
   std::optional<std::string> record;
   std::string on_loss = "zero";
@@ -36,7 +37,7 @@ struct SimulateOptions {
 /// Everything resolved from the spec and the flags, validated (InputError otherwise).
 struct SimulateSetup {
   SpecFile file;
-  std::string estimator;
+  MonteCarloEstimator estimator = MonteCarloEstimator::kPlain;
   std::int64_t trajectories = 0, steps = 0;
   std::uint64_t seed = 1;
   int threads = 1;
@@ -50,9 +51,9 @@ struct SimulateSetup {
   std::vector<double> theory;   ///< E ||x_k||^2, k = 0..steps; empty when there is none
   std::string theory_label;     ///< "exact" | "paper model"
   double fourth_moment_growth = 0;  ///< >= 1: a plain mean of x^2 has no finite variance
-  /// "finite" | "infinite" | "undetermined": decided exactly (scalar closed form, vector
-  /// fourth-moment operator); only "infinite" is stated as a fact.
-  std::string fourth_moment_verdict = "undetermined";
+  /// Decided exactly (scalar closed form, vector fourth-moment operator); only kInfinite is
+  /// stated as a fact.
+  lyapunov::FourthMomentVerdict fourth_moment_verdict = lyapunov::FourthMomentVerdict::kUndetermined;
   std::string fourth_moment_note;
   /// A spec with a network section: its jump system (simulated by the plain estimator of
   /// the jump system; theory = its exact transient).

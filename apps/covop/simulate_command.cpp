@@ -12,6 +12,7 @@
 #include <sstream>
 
 #include "cli_common.hpp"
+#include "cli_enum.hpp"
 #include "commands.hpp"
 #include "covop/core/errors.hpp"
 #include "covop/core/json_io.hpp"
@@ -76,9 +77,10 @@ void read_run_size(const SimulateOptions& o, const Spec& spec, SimulateSetup& s)
 /// jump system's exact transient. The paper loop's options do not apply and are refused.
 void prepare_network_simulation(const SimulateOptions& o, SimulateSetup& s) {
   const Spec& spec = s.file.spec;
-  if (s.estimator != "plain" && s.estimator != "conditional" && s.estimator != "importance")
-    throw InputError("--estimator", "unknown estimator '" + s.estimator + "' for a network spec (allowed: plain, "
-                                    "conditional, importance; enumerate visits the paper loop's 2^k switch sequences)");
+  if (s.estimator == MonteCarloEstimator::kEnumerate)
+    throw InputError("--estimator", "unknown estimator '" + std::string(to_string(s.estimator)) +
+                                        "' for a network spec (allowed: plain, conditional, importance; enumerate "
+                                        "visits the paper loop's 2^k switch sequences)");
   if (o.quantizer) throw InputError("--quantizer", "a network spec is simulated at infinite capacity (no quantizer)");
   if (spec.channel.finite())
     throw InputError("channel.capacity_bits", "a network spec is simulated at infinite capacity (its jump system has "
@@ -106,12 +108,12 @@ SimulateSetup prepare_simulation(const SimulateOptions& o, SpecFile file) {
   s.file = std::move(file);
   const Spec& spec = s.file.spec;
   if (spec.estimator && spec.estimator->type == EstimatorSpec::Type::kKalman) {
-    if (o.estimator != "plain")
+    if (o.estimator != MonteCarloEstimator::kPlain)
       throw InputError("--estimator", "the estimator section's random Riccati recursion is simulated by plain paths only");
     if (o.quantizer) throw InputError("--quantizer", "the filter's covariance is simulated without a quantizer");
     if (o.on_loss != "zero") throw InputError("--on-loss", "does not apply to the filter's covariance");
     if (o.log) throw InputError("--log", "no trajectory log for the filter's covariance");
-    s.estimator = "plain";
+    s.estimator = MonteCarloEstimator::kPlain;
     s.kalman = true;
     read_run_size(o, spec, s);
     if (o.threads < 1 || o.threads > 256) throw InputError("--threads", "must be in [1, 256]");
@@ -134,12 +136,8 @@ SimulateSetup prepare_simulation(const SimulateOptions& o, SpecFile file) {
   }
   if (!spec.loss) throw InputError("loss", "simulate needs a loss model (bernoulli or markov) in the spec");
   s.estimator = o.estimator;
-  if (s.estimator != "plain" && s.estimator != "conditional" && s.estimator != "importance" &&
-      s.estimator != "enumerate")
-    throw InputError("--estimator", "unknown estimator '" + s.estimator +
-                                        "' (allowed: plain, conditional, importance, enumerate)");
   read_run_size(o, spec, s);
-  if (s.estimator == "enumerate" && s.steps > 20)
+  if (s.estimator == MonteCarloEstimator::kEnumerate && s.steps > 20)
     throw InputError("--steps", "enumerate visits all 2^k switch sequences: k must be <= 20, got " +
                                     std::to_string(s.steps));
   if (o.threads < 1 || o.threads > 256) throw InputError("--threads", "must be in [1, 256]");
@@ -148,7 +146,7 @@ SimulateSetup prepare_simulation(const SimulateOptions& o, SpecFile file) {
   if (o.on_loss != "zero" && o.on_loss != "hold")
     throw InputError("--on-loss", "unknown policy '" + o.on_loss + "' (allowed: zero, hold)");
   s.hold = o.on_loss == "hold";
-  if (s.hold && s.estimator != "plain")
+  if (s.hold && s.estimator != MonteCarloEstimator::kPlain)
     throw InputError("--on-loss", "hold is simulated by the plain estimator only (the switch estimators sample the "
                                   "zero-input model's recursion)");
   s.record = o.record ? parse_steps(*o.record, s.steps) : default_record_steps(s.steps);
@@ -162,7 +160,8 @@ SimulateSetup prepare_simulation(const SimulateOptions& o, SpecFile file) {
                                                  plant.P0(0, 0), spec.channel.capacity_bits, spec.channel.epsilon);
     s.theory = lyapunov::scalar_model_second_moment(*s.scalar_model, s.chain, s.steps);
     s.fourth_moment_growth = lyapunov::fourth_moment_growth(s.chain, s.scalar_model->a);
-    s.fourth_moment_verdict = s.fourth_moment_growth < 1 ? "finite" : "infinite";
+    s.fourth_moment_verdict = s.fourth_moment_growth < 1 ? lyapunov::FourthMomentVerdict::kFinite
+                                                         : lyapunov::FourthMomentVerdict::kInfinite;
     s.fourth_moment_note = "rho(diag(a^2) T) = " + format_number(s.fourth_moment_growth, 4) + ", exact for the scalar model";
   } else {
     s.vector_model = lyapunov::vector_mode_model(plant.A, plant.B, s.loop.gain.L, plant.W, plant.P0,
@@ -214,13 +213,19 @@ struct SimulationOutput {
 /// is infinite or undetermined; `remedy` is appended to the advice.
 void add_heavy_tail_warning(const SimulateSetup& s, const std::string& moment, const std::string& remedy,
                             std::vector<std::string>& warnings) {
-  if (s.fourth_moment_verdict == "infinite")
-    warnings.push_back("heavy tails: " + moment + " is infinite (" + s.fourth_moment_note +
-                       " >= 1): the mean of ||x_k||^2 converges slowly and its confidence interval cannot be "
-                       "trusted; read the median and quantiles" + remedy);
-  else if (s.fourth_moment_verdict == "undetermined")
-    warnings.push_back("whether " + moment + " is finite is undetermined (" + s.fourth_moment_note +
-                       "); if it is not, the confidence interval of the mean of ||x_k||^2 cannot be trusted");
+  switch (s.fourth_moment_verdict) {
+    case lyapunov::FourthMomentVerdict::kInfinite:
+      warnings.push_back("heavy tails: " + moment + " is infinite (" + s.fourth_moment_note +
+                         " >= 1): the mean of ||x_k||^2 converges slowly and its confidence interval cannot be "
+                         "trusted; read the median and quantiles" + remedy);
+      break;
+    case lyapunov::FourthMomentVerdict::kUndetermined:
+      warnings.push_back("whether " + moment + " is finite is undetermined (" + s.fourth_moment_note +
+                         "); if it is not, the confidence interval of the mean of ||x_k||^2 cannot be trusted");
+      break;
+    case lyapunov::FourthMomentVerdict::kFinite:
+      break;
+  }
 }
 
 /// The theory's E||x_k||^2; null where none exists or where it overflows a double
@@ -233,7 +238,7 @@ std::optional<double> theory_at(const SimulateSetup& s, std::int64_t k) {
 /// conditional | importance | enumerate: sample (or enumerate) switch sequences only.
 SimulationOutput run_switch_estimator(const SimulateSetup& s, ProgressBar& bar) {
   SimulationOutput out;
-  if (s.estimator == "enumerate") {
+  if (s.estimator == MonteCarloEstimator::kEnumerate) {
     const std::vector<double> exact = s.scalar_model
                                           ? enumerate_second_moment(*s.scalar_model, s.chain, static_cast<int>(s.steps))
                                           : enumerate_second_moment(*s.vector_model, s.chain, static_cast<int>(s.steps));
@@ -260,16 +265,23 @@ SimulationOutput run_switch_estimator(const SimulateSetup& s, ProgressBar& bar) 
   model.P0 = &s.file.spec.plant.P0;
   const lyapunov::SwitchRun run = lyapunov::run_switch_estimator(s.estimator, model, sampling);
   const SwitchEstimate& e = run.estimate;
-  if (s.estimator == "conditional") {
+  if (s.estimator == MonteCarloEstimator::kConditional) {
     const std::string recursion = s.network ? "the conditional second moment of z" : "sigma^2_{k|gamma}";
-    if (s.fourth_moment_verdict == "infinite")
-      out.warnings.push_back(
-          "heavy tails: " + recursion + " is a Kesten recursion whose second moment is infinite (" +
-          s.fourth_moment_note + " >= 1); the mean converges slowly and its confidence interval cannot be trusted "
-          "— use --estimator importance");
-    else if (s.fourth_moment_verdict == "undetermined")
-      out.warnings.push_back("whether the second moment of " + recursion + " (and E||x||^4) is finite is undetermined (" +
-                             s.fourth_moment_note + "); if it is not, the confidence interval cannot be trusted");
+    switch (s.fourth_moment_verdict) {
+      case lyapunov::FourthMomentVerdict::kInfinite:
+        out.warnings.push_back(
+            "heavy tails: " + recursion + " is a Kesten recursion whose second moment is infinite (" +
+            s.fourth_moment_note + " >= 1); the mean converges slowly and its confidence interval cannot be trusted "
+            "— use --estimator importance");
+        break;
+      case lyapunov::FourthMomentVerdict::kUndetermined:
+        out.warnings.push_back("whether the second moment of " + recursion +
+                               " (and E||x||^4) is finite is undetermined (" + s.fourth_moment_note +
+                               "); if it is not, the confidence interval cannot be trusted");
+        break;
+      case lyapunov::FourthMomentVerdict::kFinite:
+        break;
+    }
   } else if (run.tilted_chain) {
     out.extra["tilt"] = {{"kind", run.tilt_kind},
                          {"description", run.tilt_description},
@@ -289,10 +301,13 @@ SimulationOutput run_switch_estimator(const SimulateSetup& s, ProgressBar& bar) 
     const auto& xs = e.samples[r];
     const double m = sample_mean(xs), se = standard_error(xs);
     // A median of per-path importance estimates says nothing about ||x_k||^2: omitted.
-    const std::optional<double> mid = s.estimator == "conditional" ? std::optional<double>(median(xs)) : std::nullopt;
+    const bool importance = s.estimator == MonteCarloEstimator::kImportance;
+    const std::optional<double> mid = s.estimator == MonteCarloEstimator::kConditional
+                                          ? std::optional<double>(median(xs))
+                                          : std::nullopt;
     MomentRow row{e.steps[r], m, m - z * se, m + z * se, mid, theory_at(s, e.steps[r])};
     const WeightDiagnostics d = weight_diagnostics(xs);
-    if (s.estimator == "importance" && d.degenerate) {
+    if (importance && d.degenerate) {
       // The standard error of a mean that a few paths decide is itself unreliable: no interval.
       row.ci_low = row.ci_high = std::numeric_limits<double>::quiet_NaN();
       if (withheld.empty()) withheld = d.reason + " at k = " + std::to_string(e.steps[r]);
@@ -302,7 +317,7 @@ SimulationOutput run_switch_estimator(const SimulateSetup& s, ProgressBar& bar) 
                    {"effective_sample_size", e.effective_sample_size[r]},
                    {"largest_share", e.largest_share[r]},
                    {"tail_index", e.tail_index[r] ? json(*e.tail_index[r]) : json(nullptr)},
-                   {"degenerate", s.estimator == "importance" && d.degenerate}});
+                   {"degenerate", importance && d.degenerate}});
   }
   if (!withheld.empty())
     out.warnings.push_back("importance weights degenerate (" + withheld +
@@ -327,10 +342,11 @@ std::string text_cell(const std::optional<double>& v, int digits) {
 json simulation_json(const SimulateSetup& s, const SimulationOutput& out) {
   const Spec& spec = s.file.spec;
   json doc = provenance(s.file, "simulate");
-  doc["estimator"] = s.estimator;
+  doc["estimator"] = std::string(to_string(s.estimator));
   doc["seed"] = s.seed;
   doc["threads"] = s.threads;
-  doc["trajectories"] = s.estimator == "enumerate" ? json(out.extra["sequences"]) : json(s.trajectories);
+  doc["trajectories"] =
+      s.estimator == MonteCarloEstimator::kEnumerate ? json(out.extra["sequences"]) : json(s.trajectories);
   doc["steps"] = s.steps;
   doc["trajectory_steps"] = out.trajectory_steps;
   doc["seconds"] = out.seconds;
@@ -352,7 +368,7 @@ json simulation_json(const SimulateSetup& s, const SimulationOutput& out) {
   }
   doc["tail_index_theory"] = number_or_null(kappa, "tail_index_theory");
   doc["model_check"] = out.model_check;
-  doc["fourth_moment"] = {{"verdict", s.fourth_moment_verdict},
+  doc["fourth_moment"] = {{"verdict", std::string(to_string(s.fourth_moment_verdict))},
                           {"rho", std::isfinite(s.fourth_moment_growth) ? json(s.fourth_moment_growth) : json(nullptr)},
                           {"method", s.fourth_moment_note}};
   doc["warnings"] = out.warnings;
@@ -385,13 +401,14 @@ void write_outputs(const SimulateSetup& s, const SimulationOutput& out, const Si
                                                      spec.channel.epsilon, spec.plant.W(0, 0));
   }
   std::ostringstream gp;
-  gp << "set title " << plot::quoted(spec.name + ": E ||x_k||^2, estimator " + s.estimator) << "\n"
+  const std::string estimator(to_string(s.estimator));
+  gp << "set title " << plot::quoted(spec.name + ": E ||x_k||^2, estimator " + estimator) << "\n"
      << "set xlabel 'step k'\nset ylabel 'E ||x_k||^2'\nset logscale y\nset grid\nset key top left box opaque\n"
      << plot::seconds_axis(spec.plant.dt)
      << "set datafile separator ','\n";
   std::string plots = "plot 'moments.csv' skip 1 using 1:3:4 with filledcurves lc rgb '#c6dbef' title '95% interval', "
                       "'moments.csv' skip 1 using 1:2 with linespoints lw 2 pt 7 lc rgb '#2166ac' title 'estimate (" +
-                      s.estimator + ")'";
+                      estimator + ")'";
   if (!s.theory_label.empty())
     plots += ", 'moments.csv' skip 1 using 1:6 with lines lw 2 dt 2 lc rgb '#b2182b' title 'theory (" + s.theory_label + ")'";
   if (asymptote)
@@ -407,8 +424,9 @@ void write_outputs(const SimulateSetup& s, const SimulationOutput& out, const Si
     return;
   }
   std::ostringstream text;
-  text << "covop simulate: " << spec.name << ", estimator " << s.estimator << ", seed " << s.seed << ", "
-       << doc["trajectories"] << " " << (s.estimator == "enumerate" ? "sequences" : "paths") << " x " << s.steps
+  text << "covop simulate: " << spec.name << ", estimator " << estimator << ", seed " << s.seed << ", "
+       << doc["trajectories"] << " " << (s.estimator == MonteCarloEstimator::kEnumerate ? "sequences" : "paths")
+       << " x " << s.steps
        << " steps";
   if (out.seconds > 0) text << " in " << format_number(out.seconds, 3) << " s";
   text << "\n\n";
@@ -701,7 +719,7 @@ void run_kalman_simulation(const SimulateSetup& s, const SimulateOptions& o, con
   if (!rendered.rendered) warnings.push_back(rendered.message);
 
   json doc = provenance(s.file, "simulate");
-  doc["estimator"] = "plain";
+  doc["estimator"] = std::string(to_string(MonteCarloEstimator::kPlain));
   doc["seed"] = s.seed;
   doc["threads"] = s.threads;
   doc["trajectories"] = s.trajectories;
@@ -723,7 +741,9 @@ void run_kalman_simulation(const SimulateSetup& s, const SimulateOptions& o, con
   doc["tail_index"] = nullptr;
   doc["tail_index_theory"] = nullptr;
   doc["model_check"] = nullptr;
-  doc["fourth_moment"] = {{"verdict", heavy ? "infinite" : "undetermined"}, {"rho", nullptr},
+  doc["fourth_moment"] = {{"verdict", std::string(to_string(heavy ? lyapunov::FourthMomentVerdict::kInfinite
+                                                                  : lyapunov::FourthMomentVerdict::kUndetermined))},
+                          {"rho", nullptr},
                           {"method", "runs of losses: rho(diag(loss) T) rho(A)^4 >= 1 (the second moment of tr P_k)"}};
   doc["warnings"] = warnings;
   doc["moments"] = moments;
@@ -794,13 +814,14 @@ SimulationOutput compute_simulation(const SimulateSetup& setup, bool quiet) {
   SimulationOutput out;
   {
     ProgressBar bar(quiet);
-    out = setup.estimator == "plain" ? (setup.network ? run_network_plain(setup) : run_plain(setup, SimulateOptions{}, bar))
-                                     : run_switch_estimator(setup, bar);
-    if (setup.network && setup.estimator != "plain")
+    const bool plain = setup.estimator == MonteCarloEstimator::kPlain;
+    out = plain ? (setup.network ? run_network_plain(setup) : run_plain(setup, SimulateOptions{}, bar))
+                : run_switch_estimator(setup, bar);
+    if (setup.network && !plain)
       out.extra["network"] = {{"modes", setup.network->modes()}, {"augmented_states", setup.network->N()},
                               {"labels", setup.network->labels}};
   }
-  if (setup.trajectories < 2 && setup.estimator != "enumerate") {
+  if (setup.trajectories < 2 && setup.estimator != MonteCarloEstimator::kEnumerate) {
     // One path gives an estimate but no error bar: its interval is empty, not an explosion.
     for (MomentRow& r : out.rows) r.ci_low = r.ci_high = std::numeric_limits<double>::quiet_NaN();
     out.warnings.push_back("one trajectory: no confidence interval (it needs at least 2); the intervals are left empty");
@@ -825,7 +846,10 @@ void register_simulate(CLI::App& app, GlobalOptions& global) {
   cmd->add_option("--steps", o->steps, "steps per path (default: the spec's simulation.steps)");
   cmd->add_option("--threads", o->threads, "threads (results identical for any count)");
   cmd->add_option("--seed", o->seed, "seed of the Philox streams (default: the spec's)");
-  cmd->add_option("--estimator", o->estimator, "plain|conditional|importance|enumerate (default plain)");
+  // (_no_stream: CLI11 would render the default with covop's to_string, found by ADL.)
+  cmd->add_option_no_stream("--estimator", o->estimator, "plain|conditional|importance|enumerate (default plain)")
+      ->transform(enum_words(kMonteCarloEstimators, "estimator"))
+      ->type_name("TEXT");
   cmd->add_option("--quantizer", o->quantizer, "ideal|finite|zoom (default: the spec's)");
   cmd->add_option("--record", o->record, "steps to record, comma-separated (default: 10 log-spaced and the last)");
   cmd->add_option("--on-loss", o->on_loss, "zero (the paper) | hold (last input; outside the theory)");

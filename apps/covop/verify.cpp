@@ -79,7 +79,7 @@ void expand_network_points(const Batch& batch, std::size_t s, std::vector<PointS
   if (base.channel.finite())
     throw InputError(field + ".channel.capacity_bits",
                      "a network spec is verified at infinite capacity (its jump system has no quantizer)");
-  if (batch.estimator == "enumerate")
+  if (batch.estimator == MonteCarloEstimator::kEnumerate)
     throw InputError("estimator", "'enumerate' visits the paper loop's 2^k switch sequences; " + field +
                                       " has a network section (allowed: plain, conditional, importance)");
   const std::vector<std::string> paths = network.parameter_paths();
@@ -162,15 +162,55 @@ std::vector<PointSpec> expand_points(const Batch& batch) {
   return points;
 }
 
-std::string classify(const std::string& exact, const std::string& paper, const std::string& mc,
-                     const std::string& mc_vs_exact) {
-  const bool mc_decided = mc == "stable" || mc == "unstable";
-  const bool paper_decided = paper == "stable" || paper == "unstable";
-  if (mc_vs_exact == "inconsistent") return "contradiction";
-  if (mc_decided && mc != exact) return "contradiction";
-  if (paper_decided && paper != exact && mc_decided && mc == exact) return "paper_wrong";
-  if (!mc_decided) return "inconclusive";
-  return "agrees";
+std::string_view to_string(StabilityVerdict verdict) {
+  switch (verdict) {
+    case StabilityVerdict::kStable: return "stable";
+    case StabilityVerdict::kUnstable: return "unstable";
+    case StabilityVerdict::kInconclusive: return "inconclusive";
+  }
+  return "inconclusive";
+}
+
+std::string_view to_string(BoundednessVerdict verdict) {
+  switch (verdict) {
+    case BoundednessVerdict::kBounded: return "bounded";
+    case BoundednessVerdict::kUnbounded: return "unbounded";
+    case BoundednessVerdict::kUndetermined: return "undetermined";
+  }
+  return "undetermined";
+}
+
+std::string_view to_string(CurveComparison status) {
+  switch (status) {
+    case CurveComparison::kNotApplicable: return "not_applicable";
+    case CurveComparison::kConsistent: return "consistent";
+    case CurveComparison::kInconsistent: return "inconsistent";
+    case CurveComparison::kUntrusted: return "untrusted";
+  }
+  return "not_applicable";
+}
+
+std::string_view to_string(Classification classification) {
+  switch (classification) {
+    case Classification::kAgrees: return "agrees";
+    case Classification::kPaperWrong: return "paper_wrong";
+    case Classification::kInconclusive: return "inconclusive";
+    case Classification::kContradiction: return "contradiction";
+  }
+  return "inconclusive";
+}
+
+Classification classify(StabilityVerdict exact, lyapunov::paper::PaperVerdict paper, StabilityVerdict mc,
+                        CurveComparison mc_vs_exact) {
+  using lyapunov::paper::PaperVerdict;
+  const bool mc_decided = mc != StabilityVerdict::kInconclusive;
+  const bool paper_decided = paper != PaperVerdict::kNone;
+  const bool paper_agrees = (paper == PaperVerdict::kStable) == (exact == StabilityVerdict::kStable);
+  if (mc_vs_exact == CurveComparison::kInconsistent) return Classification::kContradiction;
+  if (mc_decided && mc != exact) return Classification::kContradiction;
+  if (paper_decided && !paper_agrees && mc_decided && mc == exact) return Classification::kPaperWrong;
+  if (!mc_decided) return Classification::kInconclusive;
+  return Classification::kAgrees;
 }
 
 namespace {
@@ -179,11 +219,12 @@ namespace {
 /// verdict and the Monte Carlo estimates at the recorded steps (judge turns them into
 /// mc_vs_exact, the fit, the mc verdict and the classification).
 struct Evidence {
-  std::string estimator;   ///< the estimator that ran
+  MonteCarloEstimator estimator = MonteCarloEstimator::kImportance;  ///< the estimator that ran
   bool finite = false;     ///< finite capacity
   bool seeded_gain_sign = false;
   double rho_exact = 0;
-  std::string exact_verdict, paper_verdict;
+  StabilityVerdict exact_verdict = StabilityVerdict::kInconclusive;
+  lyapunov::paper::PaperVerdict paper_verdict = lyapunov::paper::PaperVerdict::kNone;
   std::int64_t K = 0;
   std::optional<double> needed_steps;
   bool horizon_adequate = false;
@@ -243,10 +284,12 @@ std::uint64_t point_seed(const Batch& batch, const PointSpec& point) {
 
 /// mc_vs_exact, the growth fit, the mc verdict and the classification of a point.
 void judge(const Batch& batch, Evidence& ev, json& out) {
-  const std::string& estimator = ev.estimator;
+  const MonteCarloEstimator estimator = ev.estimator;
+  const std::string estimator_name(to_string(estimator));
   const bool finite = ev.finite, seeded_gain_sign = ev.seeded_gain_sign, heavy = ev.heavy;
   const double rho_exact = ev.rho_exact;
-  const std::string &exact_verdict = ev.exact_verdict, &paper_verdict = ev.paper_verdict;
+  const StabilityVerdict exact_verdict = ev.exact_verdict;
+  const lyapunov::paper::PaperVerdict paper_verdict = ev.paper_verdict;
   const std::int64_t K = ev.K;
   const std::optional<double>& needed_steps = ev.needed_steps;
   const bool horizon_adequate = ev.horizon_adequate;
@@ -263,11 +306,11 @@ void judge(const Batch& batch, Evidence& ev, json& out) {
   // It applies where the estimator samples the recursion the theory solves: the switch
   // estimators always (the model), plain sample paths only at infinite capacity (at finite
   // capacity they run the real quantizer, which the paper's noise model only approximates).
-  json comparison = {{"status", "not_applicable"}, {"worst_z", nullptr}, {"worst_k", nullptr},
+  CurveComparison comparison_status = CurveComparison::kNotApplicable;
+  json comparison = {{"status", std::string(to_string(comparison_status))}, {"worst_z", nullptr}, {"worst_k", nullptr},
                      {"threshold_z", nullptr}, {"family_level", kFamilyLevel}, {"steps_compared", 0},
                      {"method", "Bonferroni-simultaneous normal intervals mean +- z se over the recorded steps"}};
-  std::string comparison_status = "not_applicable";
-  if (estimator != "plain" || !finite) {
+  if (estimator != MonteCarloEstimator::kPlain || !finite) {
     double worst = 0;
     std::int64_t worst_k = 0;
     int compared = 0;
@@ -290,28 +333,30 @@ void judge(const Batch& batch, Evidence& ev, json& out) {
       comparison["threshold_z"] = threshold;
       comparison["worst_z"] = std::isfinite(worst) ? json(worst) : json(nullptr);
       comparison["worst_k"] = worst_k;
-      if (heavy) comparison_status = "untrusted";
-      else if (!degenerate_reason.empty()) comparison_status = "untrusted";
-      else comparison_status = std::abs(worst) <= threshold ? "consistent" : "inconsistent";
-      comparison["status"] = comparison_status;
+      if (heavy) comparison_status = CurveComparison::kUntrusted;
+      else if (!degenerate_reason.empty()) comparison_status = CurveComparison::kUntrusted;
+      else
+        comparison_status =
+            std::abs(worst) <= threshold ? CurveComparison::kConsistent : CurveComparison::kInconsistent;
+      comparison["status"] = std::string(to_string(comparison_status));
     }
   }
-  comparison["note"] = comparison_status == "untrusted"
-                           ? (heavy ? heavy_note + ": the " + estimator + " error bars cannot be trusted"
+  comparison["note"] = comparison_status == CurveComparison::kUntrusted
+                           ? (heavy ? heavy_note + ": the " + estimator_name + " error bars cannot be trusted"
                                     : "importance weights degenerate: " + degenerate_reason)
                            : std::string();
   out["mc_vs_exact"] = comparison;
   out["weights"] = weights;
 
   // Fit and verdict.
-  std::string mc_verdict = "inconclusive";
+  StabilityVerdict mc_verdict = StabilityVerdict::kInconclusive;
   json fit_json = nullptr;
   std::optional<double> rho_fitted, rho_se, asymptote, asymptote_se;
   bool usable = true;
   for (std::size_t i = 0; i < means.size(); ++i) usable &= std::isfinite(means[i]) && std::isfinite(errors[i]);
   if (!usable) {
     // Estimates beyond the double range: the second moment exploded over the horizon.
-    mc_verdict = "unstable";
+    mc_verdict = StabilityVerdict::kUnstable;
     reason = "the estimates overflowed the double range";
   } else {
     std::vector<double> ks(record.begin(), record.end());
@@ -341,7 +386,7 @@ void judge(const Batch& batch, Evidence& ev, json& out) {
     }
     asymptote = fit.asymptote;
     asymptote_se = fit.asymptote_se;
-    const bool exact_data = estimator == "enumerate";
+    const bool exact_data = estimator == MonteCarloEstimator::kEnumerate;
     const bool good_fit = exact_data || (std::isfinite(fit.reduced_chi_square) && fit.reduced_chi_square <= kMaxReducedChiSquare);
     fit_json = {{"method", fit.summary.method_used},
                 {"termination", std::string(to_string(fit.summary.termination))},
@@ -359,24 +404,24 @@ void judge(const Batch& batch, Evidence& ev, json& out) {
                 {"amplitude_se", number_or_null_json(fit.amplitude_se)}};
     const bool rho_known = std::isfinite(fit.rho_se);
     // What a fit says alone: the rate 3 se away from 1, or a bounded curve.
-    const auto verdict_of = [](const design::GrowthFit& f) -> std::string {
+    const auto verdict_of = [](const design::GrowthFit& f) -> StabilityVerdict {
       const bool known = std::isfinite(f.rho_se);
       const bool bounded = !(std::abs(f.amplitude) > kVerdictSigmas * f.amplitude_se) && f.rho <= 1 + 1e-9;
-      if (known && f.rho - kVerdictSigmas * f.rho_se > 1) return "unstable";
-      if (known && f.rho + kVerdictSigmas * f.rho_se < 1) return "stable";
-      if (bounded && std::isfinite(f.asymptote) && f.asymptote > 0) return "stable";
-      return "inconclusive";
+      if (known && f.rho - kVerdictSigmas * f.rho_se > 1) return StabilityVerdict::kUnstable;
+      if (known && f.rho + kVerdictSigmas * f.rho_se < 1) return StabilityVerdict::kStable;
+      if (bounded && std::isfinite(f.asymptote) && f.asymptote > 0) return StabilityVerdict::kStable;
+      return StabilityVerdict::kInconclusive;
     };
-    const std::string fit_verdict = verdict_of(fit);
+    const StabilityVerdict fit_verdict = verdict_of(fit);
     std::string fit_reason;
-    if (fit_verdict == "stable" && !(rho_known && fit.rho + kVerdictSigmas * fit.rho_se < 1))
+    if (fit_verdict == StabilityVerdict::kStable && !(rho_known && fit.rho + kVerdictSigmas * fit.rho_se < 1))
       fit_reason = "no significant transient over the fit window: the curve is bounded (rho not identifiable)";
-    else if (fit_verdict == "inconclusive")
+    else if (fit_verdict == StabilityVerdict::kInconclusive)
       fit_reason = "the budget cannot separate rho_fitted from 1 (rho_fitted = " + format_number(fit.rho, 6) +
                    " +/- " + format_number(fit.rho_se, 3) + ")";
-    fit_json["fit_verdict"] = fit_verdict;
+    fit_json["fit_verdict"] = std::string(to_string(fit_verdict));
     const std::string agreement =
-        comparison_status == "consistent" || comparison_status == "inconsistent"
+        comparison_status == CurveComparison::kConsistent || comparison_status == CurveComparison::kInconsistent
             ? "; Monte Carlo vs exact curve: worst z = " +
                   (comparison["worst_z"].is_null() ? std::string("infinity")
                                                    : format_number(comparison["worst_z"].get<double>(), 3)) +
@@ -388,7 +433,7 @@ void judge(const Batch& batch, Evidence& ev, json& out) {
     // transient (slow subdominant or non-normal modes), not the asymptotic rate, and no
     // growth fit over it can decide anything, whatever the Monte Carlo does.
     std::optional<double> rho_of_exact_curve;
-    std::string exact_curve_verdict;
+    std::optional<StabilityVerdict> exact_curve_verdict;
     bool theory_finite = true;
     std::vector<double> theory_at_record;
     for (const auto k : record) {
@@ -405,9 +450,10 @@ void judge(const Batch& batch, Evidence& ev, json& out) {
     }
     // A perfect Monte Carlo (the exact curve, with these error bars) must reach the exact
     // verdict over this window; otherwise the window shows a transient.
-    const bool asymptotic_visible = exact_curve_verdict.empty() || exact_curve_verdict == exact_verdict;
+    const bool asymptotic_visible = !exact_curve_verdict || *exact_curve_verdict == exact_verdict;
     fit_json["rho_of_exact_curve"] = number_or_null_json(rho_of_exact_curve);
-    fit_json["exact_curve_verdict"] = exact_curve_verdict.empty() ? json(nullptr) : json(exact_curve_verdict);
+    fit_json["exact_curve_verdict"] =
+        exact_curve_verdict ? json(std::string(to_string(*exact_curve_verdict))) : json(nullptr);
     if (!good_fit) {
       reason = "the single-exponential growth fit does not describe the curve (reduced chi^2 = " +
                format_number(fit.reduced_chi_square, 4) + " on " + std::to_string(fit.degrees_of_freedom) +
@@ -421,24 +467,24 @@ void judge(const Batch& batch, Evidence& ev, json& out) {
     } else if (!asymptotic_visible) {
       reason = "horizon too short: over the fit window (k >= " + format_number(window_start, 8) +
                ") the exact curve itself fits rate " + format_number(*rho_of_exact_curve, 6) + " (" +
-               exact_curve_verdict + "), not rho_exact = " + format_number(rho_exact, 6) +
+               std::string(to_string(*exact_curve_verdict)) + "), not rho_exact = " + format_number(rho_exact, 6) +
                " (a transient of slow subdominant modes), so the fitted rate decides nothing";
     } else {
       mc_verdict = fit_verdict;
       reason = fit_reason;
     }
     reason += reason.empty() && !agreement.empty() ? agreement.substr(2) : agreement;  // no leading "; "
-    if (heavy && mc_verdict != "inconclusive") {
-      reason = "heavy tails: " + heavy_note + ", so the " + estimator + " estimator's error bars cannot be trusted" +
-               ev.heavy_remedy;
-      mc_verdict = "inconclusive";
+    if (heavy && mc_verdict != StabilityVerdict::kInconclusive) {
+      reason = "heavy tails: " + heavy_note + ", so the " + estimator_name +
+               " estimator's error bars cannot be trusted" + ev.heavy_remedy;
+      mc_verdict = StabilityVerdict::kInconclusive;
     }
-    if (!degenerate_reason.empty() && mc_verdict != "inconclusive") {
+    if (!degenerate_reason.empty() && mc_verdict != StabilityVerdict::kInconclusive) {
       reason = "importance weights degenerate (" + degenerate_reason + "): the error bars cannot be trusted";
-      mc_verdict = "inconclusive";
+      mc_verdict = StabilityVerdict::kInconclusive;
     }
   }
-  if (comparison_status == "inconsistent") {
+  if (comparison_status == CurveComparison::kInconsistent) {
     reason = "Monte Carlo differs from the exact E||x_k||^2 beyond its simultaneous " +
              format_number(100 * kFamilyLevel, 4) + "% intervals: z = " +
              (comparison["worst_z"].is_null() ? std::string("infinity") : format_number(comparison["worst_z"].get<double>(), 4)) +
@@ -446,15 +492,15 @@ void judge(const Batch& batch, Evidence& ev, json& out) {
              format_number(comparison["threshold_z"].get<double>(), 3) + ")";
   }
   if (seeded_gain_sign) reason += " [seeded fault: the simulated gain is -L]";
-  out["mc_verdict"] = mc_verdict;
+  out["mc_verdict"] = std::string(to_string(mc_verdict));
   out["rho_fitted"] = number_or_null_json(rho_fitted);
   out["rho_fitted_se"] = number_or_null_json(rho_se);
   out["asymptote_fitted"] = number_or_null_json(asymptote);
   out["asymptote_fitted_se"] = number_or_null_json(asymptote_se);
   out["fit_summary"] = fit_json;
-  out["classification"] = classify(exact_verdict, paper_verdict, mc_verdict, comparison_status);
+  out["classification"] = std::string(to_string(classify(exact_verdict, paper_verdict, mc_verdict, comparison_status)));
   out["reason"] = reason;
-  out["estimator"] = estimator;
+  out["estimator"] = estimator_name;
   out["seed"] = seed;
   out["trajectories"] = batch.trajectories;
   out["steps"] = K;
@@ -515,7 +561,7 @@ void switch_evidence(const Batch& batch, const lyapunov::SwitchModel& model, int
           correlation(r, t) = sd(r) > 0 && sd(t) > 0 ? correlation(r, t) / (sd(r) * sd(t)) : (r == t ? 1.0 : 0.0);
     }
   }
-  if (batch.estimator == "importance") {
+  if (batch.estimator == MonteCarloEstimator::kImportance) {
     // Weight degeneracy at any recorded step makes that step's error bar unreliable.
     const std::size_t last = e.samples.size() - 1;
     for (std::size_t r = 0; r < e.samples.size() && degenerate_reason.empty(); ++r) {
@@ -564,10 +610,10 @@ json evaluate_network_point(const Batch& batch, const PointSpec& point, int thre
   if (!rho.summary.converged() || !std::isfinite(rho.value))
     throw std::runtime_error("network spectral radius failed: " + rho.summary.brief());
   ev.rho_exact = rho.value;
-  ev.exact_verdict = ev.rho_exact < 1 ? "stable" : "unstable";
+  ev.exact_verdict = ev.rho_exact < 1 ? StabilityVerdict::kStable : StabilityVerdict::kUnstable;
   out["rho_exact"] = ev.rho_exact;
   out["exact_of"] = "the loop's jump system (network section, infinite capacity)";
-  out["exact_verdict"] = ev.exact_verdict;
+  out["exact_verdict"] = std::string(to_string(ev.exact_verdict));
   set_horizon(batch, true, ev, out);
   // The batch's limits (steps <= 1e6, and kAutoStepsCap; trajectories <= 1e8) fit in an int.
   const int K = static_cast<int>(ev.K);
@@ -582,12 +628,12 @@ json evaluate_network_point(const Batch& batch, const PointSpec& point, int thre
     const lyapunov::paper::Verdict paper =
         lyapunov::paper::verdict(plant.A, plant.B, gain.L, network.sensor.loss.p, q, spec.channel.capacity_bits);
     ev.paper_verdict = paper.verdict;
-    out["paper_verdict"] = paper.verdict;
+    out["paper_verdict"] = std::string(to_string(paper.verdict));
     out["paper_rule"] = paper.rule;
     out["paper_bound"] = number_or_null_json(paper.bound);
   } else {
-    ev.paper_verdict = "none";
-    out["paper_verdict"] = "none";
+    ev.paper_verdict = lyapunov::paper::PaperVerdict::kNone;
+    out["paper_verdict"] = std::string(to_string(ev.paper_verdict));
     out["paper_rule"] =
         "n/a: the paper covers only the sensor link with zero input and Bernoulli or two-state losses";
     out["paper_bound"] = nullptr;
@@ -598,7 +644,7 @@ json evaluate_network_point(const Batch& batch, const PointSpec& point, int thre
   const JumpSystem simulated =
       ev.seeded_gain_sign ? loop.jump_system(-gain.L) : system;
   ev.seed = point_seed(batch, point);
-  if (batch.estimator == "plain") {
+  if (batch.estimator == MonteCarloEstimator::kPlain) {
     const lyapunov::JumpMonteCarlo mc =
         lyapunov::simulate_jump(simulated, plant.W, plant.P0, K, static_cast<int>(batch.trajectories), ev.seed, threads);
     for (const std::int64_t k : ev.record) {
@@ -616,8 +662,8 @@ json evaluate_network_point(const Batch& batch, const PointSpec& point, int thre
   // curve comparison tests the hypothesis that the paths sample that loop, so its tails are
   // the theory's (a simulation bug then shows as a contradiction, not as heavy tails).
   const lyapunov::FourthMomentGrowth g = lyapunov::jump_fourth_moment_growth(system);
-  ev.heavy = batch.estimator != "importance" && g.verdict != "finite";
-  ev.heavy_note = g.verdict == "infinite"
+  ev.heavy = batch.estimator != MonteCarloEstimator::kImportance && g.verdict != lyapunov::FourthMomentVerdict::kFinite;
+  ev.heavy_note = g.verdict == lyapunov::FourthMomentVerdict::kInfinite
                       ? "E||z||^4 is infinite (fourth-moment operator rho = " + format_number(g.rho, 6) + ")"
                       : "whether E||z||^4 is finite is undetermined (" + g.method + ")";
   judge(batch, ev, out);
@@ -651,24 +697,26 @@ json evaluate_kalman_point(const Batch& batch, const PointSpec& point, int threa
   for (const auto& [path, values] : batch.path_sweeps) parameters[path] = loop.network.value(path);
   out["parameters"] = parameters;
   out["capacity_bits"] = "inf";
-  out["estimator"] = "plain";
+  out["estimator"] = std::string(to_string(MonteCarloEstimator::kPlain));
   out["quantity"] = "tr P_k of the Kalman filter with intermittent observations (random Riccati recursion)";
   const int K = static_cast<int>(batch.steps);
   out["horizon"] = {{"steps", K}, {"steps_requested", batch.steps}, {"needed", nullptr}, {"adequate", true},
                     {"auto_steps", batch.auto_steps}, {"note", "the bounds hold at every step: no horizon is needed"}};
   const design::CriticalArrival critical = design::critical_arrival_probability(plant.A, plant.C);
   std::optional<design::TransientCovarianceBounds> bounds;
-  std::string exact_verdict = "undetermined", reason;
+  BoundednessVerdict exact_verdict = BoundednessVerdict::kUndetermined;
+  std::string reason;
   if (sensor.model == LossModel::kBernoulli) {
     const double lambda = 1 - sensor.p;
     bounds = design::expected_covariance_bounds_at(plant.A, plant.C, plant.W, plant.V, plant.P0, lambda, K);
     const double decided_at = critical.exact ? *critical.exact : critical.upper;
-    if (lambda > decided_at) exact_verdict = "bounded";
-    else if (lambda <= (critical.exact ? *critical.exact : critical.lower)) exact_verdict = "unbounded";
+    if (lambda > decided_at) exact_verdict = BoundednessVerdict::kBounded;
+    else if (lambda <= (critical.exact ? *critical.exact : critical.lower))
+      exact_verdict = BoundednessVerdict::kUnbounded;
   }
-  out["exact_verdict"] = exact_verdict;
+  out["exact_verdict"] = std::string(to_string(exact_verdict));
   out["exact_of"] = "bounds of the Kalman filter's E[P_k] (lambda_c bounds; S_k <= E[P_k] <= X_k)";
-  out["paper_verdict"] = "none";
+  out["paper_verdict"] = std::string(to_string(lyapunov::paper::PaperVerdict::kNone));
   out["paper_rule"] = "n/a: the paper has no estimator";
   out["paper_bound"] = nullptr;
   out["rho_exact"] = nullptr;
@@ -687,10 +735,10 @@ json evaluate_kalman_point(const Batch& batch, const PointSpec& point, int threa
   const double mean = mc.mean.back(), se = mc.standard_error.back();
   json mc_vs = {{"status", "no_bounds"}, {"worst_z", nullptr}, {"k", K}, {"mc_mean", number_or_null_json(mean)},
                 {"mc_se", number_or_null_json(se)}, {"lower_bound", nullptr}, {"upper_bound", nullptr}};
-  std::string classification = "inconclusive";
+  Classification classification = Classification::kInconclusive;
   if (mc.diverged) {
     reason = "sample paths left the double range";
-    if (exact_verdict == "bounded" && !heavy) classification = "contradiction";
+    if (exact_verdict == BoundednessVerdict::kBounded && !heavy) classification = Classification::kContradiction;
   } else if (bounds) {
     const double lo = bounds->lower.trace(), hi = bounds->upper.trace();
     const double distance = mean < lo ? lo - mean : mean > hi ? mean - hi : 0.0;
@@ -702,11 +750,11 @@ json evaluate_kalman_point(const Batch& batch, const PointSpec& point, int threa
     if (heavy) {
       reason = "E[(tr P_k)^2] grows without bound (runs of losses): the mean's error bar cannot be trusted";
     } else if (z > kKalmanContradictionZ) {
-      classification = "contradiction";
+      classification = Classification::kContradiction;
       reason = "the Monte Carlo mean of tr P_" + std::to_string(K) + " lies " + format_number(z, 3) +
                " standard errors outside the exact bounds";
     } else {
-      classification = "agrees";
+      classification = Classification::kAgrees;
       reason = distance == 0 ? "the Monte Carlo mean lies between the exact bounds"
                              : "the Monte Carlo mean lies within " + format_number(kKalmanContradictionZ) +
                                    " standard errors of the exact bounds";
@@ -717,7 +765,7 @@ json evaluate_kalman_point(const Batch& batch, const PointSpec& point, int threa
   }
   out["mc_verdict"] = mc.diverged ? "diverged" : "bounded";
   out["mc_vs_exact"] = mc_vs;
-  out["classification"] = classification;
+  out["classification"] = std::string(to_string(classification));
   out["reason"] = reason;
   out["heavy_tails"] = heavy;
   json ks = json::array(), means = json::array(), errors = json::array(), theory = json::array();
@@ -785,15 +833,16 @@ json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
     rho_exact = rho_covariance;
     if (vector_model->quantized()) rho_exact = std::max(rho_covariance, lyapunov::product_growth(chain, vector_model->step_factor));
   }
-  set_horizon(batch, batch.estimator != "enumerate", ev, out);
+  set_horizon(batch, batch.estimator != MonteCarloEstimator::kEnumerate, ev, out);
   const std::int64_t K = ev.K;
   ev.theory = scalar_model ? lyapunov::scalar_model_second_moment(*scalar_model, chain, K)
                            : lyapunov::vector_model_second_moment(*vector_model, chain, K);
-  const std::string exact_verdict = ev.exact_verdict = rho_exact < 1 ? "stable" : "unstable";
+  const StabilityVerdict exact_verdict = ev.exact_verdict =
+      rho_exact < 1 ? StabilityVerdict::kStable : StabilityVerdict::kUnstable;
   out["rho_exact"] = rho_exact;
   out["exact_of"] = finite ? "the paper's quantization-noise model at this capacity (what the switch estimators sample)"
                            : "the loop (infinite capacity)";
-  out["exact_verdict"] = exact_verdict;
+  out["exact_verdict"] = std::string(to_string(exact_verdict));
   std::optional<double> asymptote_exact;
   if (rho_exact < 1) {
     // The model recursion run to convergence: tail below 1e-12 relative.
@@ -807,11 +856,10 @@ json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
 
   // The paper's verdict.
   const lyapunov::paper::Verdict paper = lyapunov::paper::verdict(plant.A, plant.B, gain.L, p, q, C);
-  std::string& paper_verdict = ev.paper_verdict;
-  paper_verdict = paper.verdict;
+  ev.paper_verdict = paper.verdict;
   const std::string& paper_rule = paper.rule;
   const std::optional<double>& paper_bound = paper.bound;
-  out["paper_verdict"] = paper_verdict;
+  out["paper_verdict"] = std::string(to_string(paper.verdict));
   out["paper_rule"] = paper_rule;
   out["paper_bound"] = number_or_null_json(paper_bound);
 
@@ -832,14 +880,14 @@ json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
   std::string& reason = ev.reason;
   bool& heavy = ev.heavy;
   std::string& heavy_note = ev.heavy_note;
-  if (batch.estimator == "enumerate") {
+  if (batch.estimator == MonteCarloEstimator::kEnumerate) {
     const std::vector<double> exact = sim_scalar ? enumerate_second_moment(*sim_scalar, chain, static_cast<int>(K))
                                                  : enumerate_second_moment(*sim_vector, chain, static_cast<int>(K));
     for (const auto k : record) {
       means.push_back(exact[k]);
       errors.push_back(0);
     }
-  } else if (batch.estimator == "plain") {
+  } else if (batch.estimator == MonteCarloEstimator::kPlain) {
     SimulationConfig config;
     config.plant = plant;
     config.L = simulated_L;
@@ -864,14 +912,14 @@ json evaluate_point(const Batch& batch, const PointSpec& point, int threads) {
     model.vector = sim_vector ? &*sim_vector : nullptr;
     switch_evidence(batch, model, threads, ev);
   }
-  if (batch.estimator == "plain" || batch.estimator == "conditional") {
+  if (batch.estimator == MonteCarloEstimator::kPlain || batch.estimator == MonteCarloEstimator::kConditional) {
     if (scalar_model) {
       heavy = lyapunov::fourth_moment_growth(chain, sim_scalar->a) >= 1;
       heavy_note = "E||x||^4 is infinite";
     } else {
       const lyapunov::FourthMomentGrowth g = lyapunov::fourth_moment_growth_exact(chain, sim_vector->F);
-      heavy = g.verdict != "finite";
-      heavy_note = g.verdict == "infinite" ? "E||x||^4 is infinite (fourth-moment operator rho = " + format_number(g.rho, 6) + ")"
+      heavy = g.verdict != lyapunov::FourthMomentVerdict::kFinite;
+      heavy_note = g.verdict == lyapunov::FourthMomentVerdict::kInfinite ? "E||x||^4 is infinite (fourth-moment operator rho = " + format_number(g.rho, 6) + ")"
                                            : "whether E||x||^4 is finite is undetermined";
     }
   }

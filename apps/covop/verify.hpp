@@ -35,14 +35,40 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
 #include <nlohmann/json.hpp>
 
 #include "covop/core/spec.hpp"
+#include "covop/core/switch_estimators.hpp"
+#include "covop/lyapunov/paper.hpp"
 
 namespace covop::app {
+
+/// A stability verdict of a point: exact_verdict (kStable | kUnstable), mc_verdict and the
+/// growth fits' verdicts (kStable | kUnstable | kInconclusive).
+enum class StabilityVerdict { kStable, kUnstable, kInconclusive };
+std::string_view to_string(StabilityVerdict verdict);  ///< "stable" | "unstable" | "inconclusive"
+
+/// The exact verdict of a point with a Kalman estimator: whether the filter's E[P_k] stays
+/// bounded (decided where the arrival probability lies outside the bounds on lambda_c).
+enum class BoundednessVerdict { kBounded, kUnbounded, kUndetermined };
+std::string_view to_string(BoundednessVerdict verdict);  ///< "bounded" | "unbounded" | "undetermined"
+
+/// mc_vs_exact.status: the Monte Carlo curve against the exact one (see above).
+enum class CurveComparison { kNotApplicable, kConsistent, kInconsistent, kUntrusted };
+/// "not_applicable" | "consistent" | "inconsistent" | "untrusted"
+std::string_view to_string(CurveComparison status);
+
+/// A point's classification (see above).
+enum class Classification { kAgrees, kPaperWrong, kInconclusive, kContradiction };
+/// "agrees" | "paper_wrong" | "inconclusive" | "contradiction"
+std::string_view to_string(Classification classification);
+/// Every classification (the counts of verify.json list them all).
+inline constexpr Classification kClassifications[] = {Classification::kAgrees, Classification::kPaperWrong,
+                                                      Classification::kInconclusive, Classification::kContradiction};
 
 struct BatchSystem {
   std::string label;  ///< the path as written, or "systems[i] (inline)"
@@ -57,7 +83,7 @@ struct Batch {
   /// Sweeps of network parameter paths ("network.actuator.loss.p", ...), in key order;
   /// they apply to the systems with a network section (see expand_points).
   std::vector<std::pair<std::string, std::vector<double>>> path_sweeps;
-  std::string estimator = "importance";
+  MonteCarloEstimator estimator = MonteCarloEstimator::kImportance;
   bool estimator_given = false;  ///< the batch names its estimator (else network points run plain)
   std::int64_t trajectories = 20000;
   std::int64_t steps = 200;
@@ -103,8 +129,8 @@ std::vector<PointSpec> expand_points(const Batch& batch);
 nlohmann::json evaluate_point(const Batch& batch, const PointSpec& point, int threads);
 
 /// classification from the three verdicts (the header's order).
-/// mc_vs_exact: the status of the curve comparison ("inconsistent" is a contradiction).
-std::string classify(const std::string& exact, const std::string& paper, const std::string& mc,
-                     const std::string& mc_vs_exact = "");
+/// mc_vs_exact: the status of the curve comparison (kInconsistent is a contradiction).
+Classification classify(StabilityVerdict exact, lyapunov::paper::PaperVerdict paper, StabilityVerdict mc,
+                        CurveComparison mc_vs_exact = CurveComparison::kNotApplicable);
 
 }  // namespace covop::app

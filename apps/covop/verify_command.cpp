@@ -280,7 +280,8 @@ void run(const VerifyOptions& o, const GlobalOptions& global) {
       for (auto& pt : json::parse(text)) all.push_back(std::move(pt));
     std::sort(all.begin(), all.end(), [](const json& a, const json& b) { return a["index"] < b["index"]; });
     json timing_points = json::array(), ordered = json::array();
-    std::map<std::string, int> counts = {{"agrees", 0}, {"paper_wrong", 0}, {"inconclusive", 0}, {"contradiction", 0}};
+    std::map<std::string, int> counts;
+    for (const Classification c : kClassifications) counts[std::string(to_string(c))] = 0;
     for (auto& pt : all) {
       timing_points.push_back({{"index", pt["index"]}, {"seconds", pt["seconds"]}});
       pt.erase("seconds");
@@ -296,7 +297,7 @@ void run(const VerifyOptions& o, const GlobalOptions& global) {
                    {"command", "verify"},
                    {"batch_path", batch.path},
                    {"batch_hash", batch.hash},
-                   {"estimator", batch.estimator},
+                   {"estimator", std::string(to_string(batch.estimator))},
                    {"trajectories", batch.trajectories},
                    {"steps", batch.steps},
                    {"seed", batch.seed},

@@ -1,8 +1,9 @@
-#include "covop/core/errors.hpp"
+#include "covop/core/option_error.hpp"
 
 #include <cstdio>
 #include <cstdlib>
 
+#include "covop/core/json_io.hpp"
 #include "covop/core/text.hpp"
 
 namespace covop {
@@ -13,6 +14,18 @@ InputError::InputError(std::string field, const std::string& rule)
     : std::invalid_argument(valid_utf8(field) + ": " + valid_utf8(rule)),
       field_(valid_utf8(field)),
       rule_(valid_utf8(rule)) {}
+
+InputError option_error(std::string field, std::string_view rule, double got) {
+  return InputError(std::move(field), std::string(rule) + ", got " + internal::shortest_number(got));
+}
+
+InputError option_error(std::string field, std::string_view rule, long long got) {
+  return InputError(std::move(field), std::string(rule) + ", got " + std::to_string(got));
+}
+
+InputError option_error(std::string field, std::string_view rule) {
+  return InputError(std::move(field), std::string(rule));
+}
 
 namespace internal {
 void demand_failed(const char* condition, const char* file, int line, const char* function) {

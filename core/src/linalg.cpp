@@ -9,15 +9,6 @@
 namespace covop {
 namespace {
 
-constexpr double kEpsilon = std::numeric_limits<double>::epsilon();
-
-/// Rank threshold of the PBH test, relative to max(1, ||[A, B / ||B||_2]||_2): the SVD is
-/// backward stable (error ~ n * eps * ||M||), and an eigenvalue computed with error delta
-/// lowers sigma_min by about delta; 1e4 * eps leaves headroom for both at the sizes covop
-/// handles. B is normalized first, so the threshold compares like with like: A's scale
-/// is meaningful (it places the eigenvalues relative to the unit circle), B's is not.
-constexpr double kRankTolerance = 1e4 * kEpsilon;
-
 /// Extreme eigenvalues of the symmetric part, from one eigenvalue-only solve (for a
 /// symmetric matrix ||M||_2 = max |lambda|, so no SVD is needed for the scale).
 std::pair<double, double> symmetric_extremes(const Matrix& M) {
@@ -101,7 +92,7 @@ bool is_stabilizable(const Matrix& A, const Matrix& B) {
 
   Matrix AB(n, n + m);
   AB << A, internal::normalized_input(B);
-  const double threshold = kRankTolerance * std::max(1.0, spectral_norm(AB));
+  const double threshold = internal::kPbhRankTolerance * std::max(1.0, spectral_norm(AB));
 
   // B of full row rank (an LQR weight Q = I in the detectability test, say): every
   // [A - lambda I, B] has full row rank, one SVD instead of one per eigenvalue.

@@ -10,6 +10,7 @@
 #include <Eigen/QR>
 
 #include "covop/core/errors.hpp"
+#include "covop/core/tolerances.hpp"
 
 namespace covop {
 
@@ -75,10 +76,11 @@ void SwitchProcess::validate(const std::string& field) const {
     for (Eigen::Index j = 0; j < k; ++j)
       if (!probability(transition(i, j)))
         throw InputError(field + ".transition", "entries must be probabilities in [0, 1]");
-    if (std::abs(transition.row(i).sum() - 1.0) > 1e-12)
+    if (std::abs(transition.row(i).sum() - 1.0) > internal::kProbabilitySumTolerance)
       throw InputError(field + ".transition", "row " + std::to_string(i) + " must sum to 1");
   }
-  if (std::abs(initial.sum() - 1.0) > 1e-12) throw InputError(field + ".initial", "must sum to 1");
+  if (std::abs(initial.sum() - 1.0) > internal::kProbabilitySumTolerance)
+    throw InputError(field + ".initial", "must sum to 1");
 }
 
 LossSpec LossSpec::bernoulli(double p) {

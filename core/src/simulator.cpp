@@ -16,6 +16,7 @@
 #include "covop/core/errors.hpp"
 #include "covop/core/linalg.hpp"
 #include "covop/core/statistics.hpp"
+#include "covop/core/tolerances.hpp"
 
 namespace covop {
 
@@ -992,7 +993,7 @@ PlainEnsembleResult run_plain_ensemble(const SimulationConfig& config) {
   result.tail_index = hill_tail_index(final_norm, result.hill_top);
 
   // Warnings, each saying what cannot be trusted and why.
-  if (loop.finite && result.bits_used > config.channel.capacity_bits * (1 + 1e-12))
+  if (loop.finite && result.bits_used > config.channel.capacity_bits * (1 + kBoundRelativeSlack))
     result.warnings.push_back("the quantizer uses " + format("%.4g", result.bits_used) +
                               " bits per step (at least 2 cells per dimension), more than the capacity " +
                               format("%.4g", config.channel.capacity_bits));

@@ -10,9 +10,11 @@
 #include <thread>
 
 #include "covop/core/errors.hpp"
+#include "covop/core/option_error.hpp"
 #include "covop/core/network.hpp"
 #include "covop/core/random.hpp"
 #include "covop/core/statistics.hpp"
+#include "covop/core/tolerances.hpp"
 
 namespace covop {
 namespace {
@@ -159,7 +161,7 @@ SwitchEstimate conditional(const Ops& ops, const Chain& chain, const SwitchSampl
   sampling.validate();
   const auto start = std::chrono::steady_clock::now();
   SwitchEstimate e;
-  e.estimator = "conditional";
+  e.estimator = MonteCarloEstimator::kConditional;
   e.steps = sampling.record_steps;
   e.samples.assign(e.steps.size(), std::vector<double>(sampling.paths));
   const std::int64_t K = last_step(sampling);
@@ -275,7 +277,7 @@ SwitchEstimate importance(const Ops& ops, const Chain& chain, const Proposal& pr
   sampling.validate();
   const auto start = std::chrono::steady_clock::now();
   SwitchEstimate e;
-  e.estimator = "importance";
+  e.estimator = MonteCarloEstimator::kImportance;
   e.tilt = std::move(tilt);
   e.steps = sampling.record_steps;
   e.samples.assign(e.steps.size(), std::vector<double>(sampling.paths));
@@ -293,7 +295,8 @@ SwitchEstimate importance(const Ops& ops, const Chain& chain, const Proposal& pr
   bool stationary = true;
   for (std::int64_t m = 1; m <= K && stationary; ++m)
     for (int s = 0; s < chain.modes() && stationary; ++s)
-      stationary = std::abs(marginal[m][s] - marginal[0][s]) <= 1e-12 * largest;
+      stationary =
+          std::abs(marginal[m][s] - marginal[0][s]) <= internal::kStationaryMarginalTolerance * largest;
   for_each_path(sampling, [&](std::int64_t path) {
     const PhiloxStream rng(sampling.seed, static_cast<std::uint64_t>(path));
     std::vector<double> h(K + 1, 0.0), init(K + 1, 0.0);
@@ -381,11 +384,11 @@ std::vector<double> enumerate_all(const Ops& ops, const SwitchChain& chain, int 
 }  // namespace
 
 void SwitchSampling::validate() const {
-  if (paths < 1) throw std::invalid_argument("SwitchSampling::paths: must be >= 1");
-  if (threads < 1) throw std::invalid_argument("SwitchSampling::threads: must be >= 1");
-  if (record_steps.empty()) throw std::invalid_argument("SwitchSampling::record_steps: must not be empty");
+  if (paths < 1) throw option_error("SwitchSampling.paths", "must be >= 1", paths);
+  if (threads < 1) throw option_error("SwitchSampling.threads", "must be >= 1", threads);
+  if (record_steps.empty()) throw option_error("SwitchSampling.record_steps", "must not be empty");
   if (!std::is_sorted(record_steps.begin(), record_steps.end()) || record_steps.front() < 1)
-    throw std::invalid_argument("SwitchSampling::record_steps: must be sorted and >= 1");
+    throw option_error("SwitchSampling.record_steps", "must be sorted and >= 1");
 }
 
 std::vector<double> off_marginals(const SwitchChain& chain, std::int64_t steps) {
@@ -450,7 +453,8 @@ SwitchEstimate importance_estimate(const JumpSystem& system, const Matrix& P0, c
   for (const Matrix& Z : tilt.value)
     if (Z.rows() != N || Z.cols() != N || !Z.allFinite())
       throw std::invalid_argument("importance_estimate: JumpValueTilt.value must be finite N x N matrices");
-  if (!((tilt.initial.array() > 0).all()) || std::abs(tilt.initial.sum() - 1) > 1e-12)
+  if (!((tilt.initial.array() > 0).all()) ||
+      std::abs(tilt.initial.sum() - 1) > internal::kProbabilitySumTolerance)
     throw std::invalid_argument("importance_estimate: JumpValueTilt.initial must be a distribution with every entry > 0");
   const JumpChain chain(system);
   return importance(JumpOps{system, initial_augmented(system, P0)}, chain, JumpValueProposal(tilt, system), sampling,
@@ -479,7 +483,7 @@ WeightDiagnostics weight_diagnostics(const std::vector<double>& values) {
                   *d.tail_index);
   } else if (d.largest_share > 0.05) {
     std::snprintf(text, sizeof text, "one path carries %.3g%% of the estimate", 100 * d.largest_share);
-  } else if (d.effective_sample_size < 1e-3 * N) {
+  } else if (d.effective_sample_size < internal::kDegenerateSampleFraction * N) {
     std::snprintf(text, sizeof text, "effective sample size %.4g of %.0f paths", d.effective_sample_size, N);
   }
   d.reason = text;

@@ -8,9 +8,11 @@
 #include <stdexcept>
 #include <string>
 
+#include "covop/core/option_error.hpp"
 #include "covop/core/linalg.hpp"
 #include "covop/lyapunov/stein.hpp"
 
+#include "covop/design/tolerances.hpp"
 #include "design_internal.hpp"
 
 namespace covop::design {
@@ -140,10 +142,7 @@ DoublingOutcome structure_preserving_doubling(const Matrix& A, const Matrix& B, 
   return out;
 }
 
-/// Newton refinement continues past its first step only while the relative residual is
-/// above this: random systems up to n = 30 land at most at 2e-14 after one step, so they
-/// take exactly one; 1e3 eps is still far below any tolerance a caller checks.
-constexpr double kNewtonTarget = 1e3 * std::numeric_limits<double>::epsilon();
+using internal::kNewtonTarget;
 /// At most this many Newton steps after the first (quadratic convergence: from a 1e-9
 /// residual, one or two reach round-off).
 constexpr int kExtraNewtonSteps = 3;
@@ -168,14 +167,9 @@ Matrix newton_step(const Matrix& A, const Matrix& B, const Matrix& Q, const Matr
 }  // namespace
 
 void DareOptions::validate() const {
-  if (max_doublings < 1) {
-    throw std::invalid_argument("DareOptions: max_doublings must be at least 1, got " +
-                                std::to_string(max_doublings));
-  }
-  if (!(tolerance > 0) || !std::isfinite(tolerance)) {
-    throw std::invalid_argument("DareOptions: tolerance must be positive and finite, got " +
-                                format_short(tolerance));
-  }
+  if (max_doublings < 1) throw option_error("DareOptions.max_doublings", "must be >= 1", max_doublings);
+  if (!(tolerance > 0) || !std::isfinite(tolerance))
+    throw option_error("DareOptions.tolerance", "must be positive and finite", tolerance);
 }
 
 DareResult dare(const Matrix& A, const Matrix& B, const Matrix& Q, const Matrix& R,

@@ -15,6 +15,7 @@
 #include "covop/core/statistics.hpp"
 #include "covop/core/text.hpp"
 #include "covop/design/riccati.hpp"
+#include "covop/design/tolerances.hpp"
 #include "covop/lyapunov/stein.hpp"
 #include "design_internal.hpp"
 
@@ -24,8 +25,7 @@ namespace {
 
 using internal::shape;
 
-/// Eigenvalues of equal modulus (relative) form one equiblock.
-constexpr double kEquiblockTolerance = 1e-9;
+using internal::kEquiblockTolerance;
 /// Value-iteration steps one MARE probe of the bisection may take.
 constexpr int kMareProbeIterations = 100000;
 /// Above this condition number of the unstable eigenvector basis, diagonalizability is
@@ -69,7 +69,7 @@ std::optional<bool> non_degenerate(const Matrix& A, const Matrix& C) {
     const Eigen::JacobiSVD<Eigen::MatrixXcd> block_svd(columns);
     const auto& bs = block_svd.singularValues();
     if (static_cast<Eigen::Index>(block.size()) > columns.rows()) return false;
-    if (!(bs(bs.size() - 1) > 1e-10 * std::max(1.0, bs(0)))) return false;
+    if (!(bs(bs.size() - 1) > internal::kEquiblockRankTolerance * std::max(1.0, bs(0)))) return false;
   }
   return true;
 }

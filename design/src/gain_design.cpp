@@ -10,9 +10,11 @@
 #include <stdexcept>
 
 #include "covop/core/errors.hpp"
+#include "covop/core/option_error.hpp"
 #include "covop/core/linalg.hpp"
 #include "covop/design/dare.hpp"
 #include "covop/design/nlopt_driver.hpp"
+#include "covop/design/tolerances.hpp"
 #include "covop/lyapunov/markov.hpp"
 #include "covop/lyapunov/operator.hpp"
 #include "covop/lyapunov/stability.hpp"
@@ -38,9 +40,7 @@ double single_input_limit(const Matrix& A) {
   return std::min(1.0, 1 / (product * product));
 }
 
-/// The region area inside the optimiser: coarser than the reported area (1e-7), which is
-/// recomputed for the winner; ~4x fewer p_bar evaluations.
-constexpr double kOptimisationAreaTolerance = 1e-5;
+using internal::kOptimisationAreaTolerance;
 
 /// Everything the result reports about one gain, recomputed by lyapunov/.
 void verify_gain(const DesignProblem& problem, const Matrix& L, DesignResult& out) {
@@ -83,7 +83,7 @@ double spectral_radius_with_gradient(const Matrix& A, const Matrix& B, const Mat
   const ComplexVector v = right.eigenvectors().col(top), w = left.eigenvectors().col(match);
   const std::complex<double> inner = (w.transpose() * v)(0);
   const double modulus = std::abs(lambda);
-  if (std::abs(inner) < 1e-300 || modulus == 0) {
+  if (std::abs(inner) < kTinyScale || modulus == 0) {
     *gradient = Matrix::Zero(L.rows(), L.cols());
     return modulus;
   }
@@ -113,17 +113,17 @@ DesignObjective design_objective_from_string(std::string_view name, const std::s
 }
 
 void DesignOptions::validate() const {
-  if (!(delta >= 0 && delta < 1)) throw InputError("--delta", "must be in [0, 1), got " + format_number(delta));
+  if (!(delta >= 0 && delta < 1)) throw option_error("DesignOptions.delta", "must be in [0, 1)", delta);
   if (p_required && !(*p_required > 0 && *p_required <= 1))
-    throw InputError("--p-required", "must be in (0, 1], got " + format_number(*p_required));
+    throw option_error("DesignOptions.p_required", "must be in (0, 1]", *p_required);
   if (objective == DesignObjective::kMinCostAtLoss && !p_required)
-    throw InputError("--p-required", "min-cost-at-loss needs the required loss tolerance --p-required P");
-  if (max_evaluations < 1) throw InputError("--max-evaluations", "must be >= 1");
-  if (!(max_seconds > 0)) throw InputError("--max-seconds", "must be > 0");
-  if (!(xtol_rel > 0)) throw InputError("xtol_rel", "must be > 0");
-  if (margin && !(*margin >= 0 && *margin < 1)) throw InputError("--margin", "must be in [0, 1), got " + format_number(*margin));
+    throw option_error("DesignOptions.p_required", "min-cost-at-loss needs the required loss tolerance");
+  if (max_evaluations < 1) throw option_error("DesignOptions.max_evaluations", "must be >= 1", max_evaluations);
+  if (!(max_seconds > 0)) throw option_error("DesignOptions.max_seconds", "must be > 0", max_seconds);
+  if (!(xtol_rel > 0)) throw option_error("DesignOptions.xtol_rel", "must be > 0", xtol_rel);
+  if (margin && !(*margin >= 0 && *margin < 1)) throw option_error("DesignOptions.margin", "must be in [0, 1)", *margin);
   if (!(cost_factor >= 1) || !std::isfinite(cost_factor))
-    throw InputError("--cost-factor", "must be a finite number >= 1, got " + format_number(cost_factor));
+    throw option_error("DesignOptions.cost_factor", "must be a finite number >= 1", cost_factor);
 }
 
 MinNormGain min_norm_gain(const Matrix& A, const Matrix& B) {
@@ -150,9 +150,9 @@ CriticalProbabilityGradient critical_p_with_gradient(const Matrix& A, const Matr
   const double inner = (U * V).trace();
   // Unit-norm U, V: a tiny overlap is a (nearly) defective Perron root, where the
   // derivative does not exist.
-  if (!(std::abs(inner) > 1e-10)) return out;
+  if (!(std::abs(inner) > internal::kDefectiveOverlap)) return out;
   const double drho_dp = (U * (A * V * A.transpose() - G * V * G.transpose())).trace() / inner;
-  if (std::abs(drho_dp) < 1e-300) return out;
+  if (std::abs(drho_dp) < kTinyScale) return out;
   const Matrix drho_dL = -2 * (1 - p) * B.transpose() * U * G * V / inner;
   out.gradient = -drho_dL / drho_dp;
   return out;
@@ -207,7 +207,7 @@ DesignLimits design_limits(const Matrix& A, const Matrix& B, bool riccati_bracke
   if (riccati_bracket) {
     IntermittentLqOptions options;
     options.max_iterations = 200'000;
-    out.critical_p_riccati = riccati_critical_probability(A, B, 1e-4, options);
+    out.critical_p_riccati = riccati_critical_probability(A, B, kRiccatiBracketWidth, options);
   }
   out.min_norm = min_norm_gain(A, B);
   return out;
@@ -274,7 +274,7 @@ DesignResult design_gain(const DesignProblem& problem, const DesignOptions& opti
         return finish(Termination::kMaxIterations,
                       message + "; the optimiser stopped on its " +
                           (stage.find("MAXTIME") != std::string::npos ? std::string("time limit")
-                                                                     : "evaluation limit (--max-evaluations)") +
+                                                                     : "evaluation limit (DesignOptions.max_evaluations)") +
                           ": the best gain found so far, not a converged optimum");
     }
     return finish(Termination::kConverged, message);
@@ -443,7 +443,7 @@ DesignResult design_gain(const DesignProblem& problem, const DesignOptions& opti
       if (summary.winner.empty())
         return finish(Termination::kNoSolution,
                       "no start produced a usable gain (rho(A - BL) <= " + format_number(rho_bound) +
-                          ", J <= " + format_number(cost_bound) + "): relax --margin or --cost-factor");
+                          ", J <= " + format_number(cost_bound) + "): relax DesignOptions.margin or DesignOptions.cost_factor");
       out.supremum = limit;
       out.supremum_source = !bernoulli ? "1/rho(A)^2 (bounds the region's area)"
                             : out.limits.critical_p_single_input ? "exact supremum for one input, 1/prod|lambda_u(A)|^2 (Elia 2005)"
@@ -459,7 +459,7 @@ DesignResult design_gain(const DesignProblem& problem, const DesignOptions& opti
       const double limit = out.limits.critical_p_single_input.value_or(out.limits.critical_p_upper_bound);
       // The supremum can be attained (p*(L) = 1/prod|lambda_u|^2 at a finite gain, p* = 1
       // for a Schur plant): only requirements strictly above it are infeasible.
-      if (bernoulli && required > limit * (1 + 1e-12)) {
+      if (bernoulli && required > limit * (1 + kBoundRelativeSlack)) {
         return finish(Termination::kNoSolution,
                       "infeasible: p_required = " + format_number(required) + " > sup_L p*(L) " +
                           (out.limits.critical_p_single_input ? "= 1/prod|lambda_u|^2 = " : "<= 1/rho(A)^2 = ") +

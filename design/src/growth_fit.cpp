@@ -11,6 +11,10 @@
 #include <stdexcept>
 #include <string>
 
+#include "ceres_support.hpp"
+#include "covop/core/option_error.hpp"
+#include "covop/design/tolerances.hpp"
+
 namespace covop::design {
 namespace {
 
@@ -37,10 +41,11 @@ struct Attempt {
 
 void GrowthFitOptions::validate() const {
   if (!(start_fraction >= 0 && start_fraction < 1))
-    throw std::invalid_argument("GrowthFitOptions.start_fraction must be in [0, 1)");
-  if (max_iterations < 1) throw std::invalid_argument("GrowthFitOptions.max_iterations must be >= 1");
+    throw option_error("GrowthFitOptions.start_fraction", "must be in [0, 1)", start_fraction);
+  if (max_iterations < 1) throw option_error("GrowthFitOptions.max_iterations", "must be >= 1", max_iterations);
   if (correlation.size() > 0 && correlation.rows() != correlation.cols())
-    throw std::invalid_argument("GrowthFitOptions.correlation must be square");
+    throw option_error("GrowthFitOptions.correlation", "must be square, got " + std::to_string(correlation.rows()) +
+                                                           " x " + std::to_string(correlation.cols()));
 }
 
 GrowthFit fit_growth(const std::vector<double>& steps, const std::vector<double>& estimates,
@@ -62,7 +67,7 @@ GrowthFit fit_growth(const std::vector<double>& steps, const std::vector<double>
       throw std::invalid_argument("fit_growth: estimates must be finite and >= 0");
     if (!(standard_errors[i] >= 0) || !std::isfinite(standard_errors[i]))
       throw std::invalid_argument("fit_growth: standard errors must be finite and >= 0");
-    se[i] = std::max(standard_errors[i], 1e-12 * std::max(estimates[i], 1e-300));
+    se[i] = std::max(standard_errors[i], internal::kStandardErrorFloor * std::max(estimates[i], kTinyScale));
     if (steps[i] >= first) used.push_back(i);
   }
   if (used.size() < 4) throw std::invalid_argument("fit_growth: needs at least 4 points after start_fraction");
@@ -85,7 +90,7 @@ GrowthFit fit_growth(const std::vector<double>& steps, const std::vector<double>
     }
     const double det = a11 * a22 - a12 * a12;
     double c = 0, s = b2 / a22;
-    if (std::abs(det) > 1e-14 * a11 * a22) {
+    if (std::abs(det) > internal::kSingularProfile * a11 * a22) {
       c = (b1 * a22 - b2 * a12) / det;
       s = (a11 * b2 - a12 * b1) / det;
     }
@@ -110,22 +115,21 @@ GrowthFit fit_growth(const std::vector<double>& steps, const std::vector<double>
   const double golden = (std::sqrt(5.0) - 1) / 2;
   double x1 = b - golden * (b - a), x2 = a + golden * (b - a);
   double f1 = profile(x1, nullptr, nullptr), f2 = profile(x2, nullptr, nullptr);
-  for (int it = 0; it < 200 && b - a > 1e-13; ++it) {
+  for (int it = 0; it < 200 && b - a > internal::kGoldenSectionWidth; ++it) {
     if (f1 < f2) { b = x2; x2 = x1; f2 = f1; x1 = b - golden * (b - a); f1 = profile(x1, nullptr, nullptr); }
     else { a = x1; x1 = x2; f1 = f2; x2 = a + golden * (b - a); f2 = profile(x2, nullptr, nullptr); }
   }
 
-  ceres::Solver::Options solver_options;
-  solver_options.linear_solver_type = ceres::DENSE_QR;
-  solver_options.max_num_iterations = options.max_iterations;
-  solver_options.function_tolerance = 1e-14;
-  solver_options.parameter_tolerance = 1e-14;
-  solver_options.gradient_tolerance = 1e-16;
-  solver_options.logging_type = ceres::SILENT;
+  internal::CeresSettings solver_settings;
+  solver_settings.linear_solver = ceres::DENSE_QR;
+  solver_settings.max_iterations = options.max_iterations;
+  solver_settings.function_tolerance = internal::kGrowthFunctionTolerance;
+  solver_settings.parameter_tolerance = internal::kGrowthParameterTolerance;
+  solver_settings.gradient_tolerance = internal::kGrowthGradientTolerance;
   // The parameters live on very different scales (log rho ~ 0.1, c and s ~ m): a large
   // first trust region lets Levenberg-Marquardt take the Gauss-Newton step at once
   // instead of stopping on a tiny relative decrease.
-  solver_options.initial_trust_region_radius = 1e16;
+  solver_settings.initial_trust_region_radius = 1e16;
 
   const auto build = [&](ceres::Problem& problem, double* parameters, double reference) {
     for (const std::size_t i : used) {
@@ -143,18 +147,17 @@ GrowthFit fit_growth(const std::vector<double>& steps, const std::vector<double>
   profile(log_rho_start, &best.parameters[1], &best.parameters[2]);
   ceres::Problem problem;
   build(problem, best.parameters, best.reference);
-  ceres::Solve(solver_options, &problem, &best.summary);
+  best.summary = internal::solve_least_squares(problem, solver_settings);
   int iterations = static_cast<int>(best.summary.iterations.size());
   // Restart from the result while that still lowers the cost (a stop on the relative
   // decrease can come early on this badly scaled problem).
   for (int restart = 0; restart < 5 && std::isfinite(best.summary.final_cost); ++restart) {
-    ceres::Solver::Summary again;
     const double before = best.summary.final_cost, initial = best.summary.initial_cost;
-    ceres::Solve(solver_options, &problem, &again);
+    const ceres::Solver::Summary again = internal::solve_least_squares(problem, solver_settings);
     iterations += static_cast<int>(again.iterations.size());
     best.summary = again;
     best.summary.initial_cost = initial;
-    if (!(again.final_cost < before * (1 - 1e-12))) break;
+    if (!(again.final_cost < before * (1 - internal::kRestartImprovement))) break;
   }
   out.summary.iterations = iterations;
   out.summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -198,12 +201,12 @@ GrowthFit fit_growth(const std::vector<double>& steps, const std::vector<double>
   Eigen::Vector3d identified = Eigen::Vector3d::Ones();
   Eigen::Matrix3d pseudo_inverse_root = Eigen::Matrix3d::Zero();  // V S^+ (columns kept)
   for (int k = 0; k < 3; ++k) {
-    if (sigma(k) > 1e-10 * sigma(0)) {
+    if (sigma(k) > internal::kIdentifiedSingularValue * sigma(0)) {
       variance += (V.col(k).array().square() / (sigma(k) * sigma(k))).matrix();
       pseudo_inverse_root.col(k) = V.col(k) / sigma(k);
     } else {
       for (int j = 0; j < 3; ++j)
-        if (std::abs(V(j, k)) > 1e-6) identified(j) = 0;
+        if (std::abs(V(j, k)) > internal::kUnidentifiedWeight) identified(j) = 0;
     }
   }
   if (options.correlation.size() > 0) {
@@ -227,7 +230,8 @@ GrowthFit fit_growth(const std::vector<double>& steps, const std::vector<double>
   out.rho_se = out.rho * se_of(0);  // delta method: d rho = rho d log_rho
   out.amplitude_se = se_of(1);
   out.asymptote_se = se_of(2);
-  out.summary.termination = best.summary.IsSolutionUsable() ? Termination::kConverged : Termination::kMaxIterations;
+  // Ceres' own termination (NO_CONVERGENCE is the iteration limit, not a converged fit).
+  out.summary.termination = internal::termination_from_ceres(best.summary.termination_type);
   out.summary.message = best.summary.BriefReport();
   // Without a significant transient the growth rate is not identified, whatever the
   // covariance says.

@@ -22,6 +22,7 @@
 #include <system_error>
 
 #include "covop/core/errors.hpp"
+#include "covop/core/option_error.hpp"
 #include "ceres_support.hpp"
 #include "covop/core/json_io.hpp"
 #include "covop/core/linalg.hpp"
@@ -58,11 +59,11 @@ std::string shown(double value) { return significant(value, 6); }
 
 void IdentificationOptions::validate() const {
   if (!(std::isfinite(robust_scale) && robust_scale > 0))
-    throw InputError("robust_scale", "must be finite and > 0, got " + shown(robust_scale));
+    throw option_error("IdentificationOptions.robust_scale", "must be finite and > 0", robust_scale);
   if (max_iterations < 1)
-    throw InputError("max_iterations", "must be >= 1, got " + std::to_string(max_iterations));
+    throw option_error("IdentificationOptions.max_iterations", "must be >= 1", max_iterations);
   if (bootstrap_draws < 0)
-    throw InputError("bootstrap_draws", "must be >= 0, got " + std::to_string(bootstrap_draws));
+    throw option_error("IdentificationOptions.bootstrap_draws", "must be >= 0", bootstrap_draws);
 }
 
 // ---- the CSV log ---------------------------------------------------------------------------
@@ -162,7 +163,7 @@ Table read_table(const std::string& path, const std::optional<std::string>& colu
     const std::string expected_header = kind.expected_header;
     const auto bad_header = [&](const std::string& why) {
       throw InputError(path, "line 1: expected the header " + expected_header + "; " + why + " (got " +
-                                 quoted(lines.front()) + "); a log with its own column names needs --columns");
+                                 quoted(lines.front()) + "); a log with its own column names needs a column mapping (read_log_csv.columns)");
     };
     const bool has_received = !header.empty() && header.back() == "received";
     if (kind.received_required) {
@@ -186,7 +187,7 @@ Table read_table(const std::string& path, const std::optional<std::string>& colu
   } else {
     // covop=log pairs.
     const auto bad = [&kind](const std::string& why) {
-      throw InputError("--columns", why + " (expected e.g. " + kind.example + ")");
+      throw InputError("read_log_csv.columns", why + " (expected e.g. " + kind.example + ")");
     };
     std::map<int, std::size_t> xs, us;
     std::optional<std::size_t> received;
@@ -194,7 +195,7 @@ Table read_table(const std::string& path, const std::optional<std::string>& colu
     const auto find = [&](std::string_view name) -> std::size_t {
       for (std::size_t c = 0; c < header.size(); ++c)
         if (header[c] == name) return c;
-      throw InputError(path, "line 1: --columns names the column " + quoted(name) + ", which the header " +
+      throw InputError(path, "line 1: the column mapping (read_log_csv.columns) names the column " + quoted(name) + ", which the header " +
                                  quoted(lines.front()) + " does not have");
     };
     for (const std::string_view pair : split_commas(*columns)) {
@@ -288,7 +289,8 @@ Table read_table(const std::string& path, const std::optional<std::string>& colu
       } else if (r == 1) {
         spacing = t - t0;
         if (!(spacing > 0)) throw InputError(path, where + column_name + ": times must increase");
-      } else if (std::abs(t - (t0 + spacing * static_cast<double>(r))) > 1e-6 * spacing) {
+      } else if (std::abs(t - (t0 + spacing * static_cast<double>(r))) >
+                 internal::kTimeSpacingTolerance * spacing) {
         throw InputError(path, where + column_name + ": expected " + shown(t0 + spacing * static_cast<double>(r)) +
                                    " (rows must be equally spaced in time), got " + quoted(cells[*k_column]));
       }
@@ -431,25 +433,21 @@ ceres::Solver::Summary solve_with_ceres(const Matrix& Zt, const Matrix& X1, cons
     problem.AddResidualBlock(new TransitionResidual(Zt.col(k).data(), X1.col(k).data(), n, p),
                              const_cast<ceres::LossFunction*>(loss), blocks);
 
-  ceres::Solver::Options options;
+  internal::CeresSettings settings;
   const std::int64_t jacobian_entries = static_cast<std::int64_t>(K) * n * n * p;
-  options.linear_solver_type = jacobian_entries <= kDenseQrEntries ? ceres::DENSE_QR : ceres::DENSE_NORMAL_CHOLESKY;
-  options.max_num_iterations = max_iterations;
-  options.logging_type = ceres::SILENT;
-  options.minimizer_progress_to_stdout = false;
+  settings.linear_solver = jacobian_entries <= kDenseQrEntries ? ceres::DENSE_QR : ceres::DENSE_NORMAL_CHOLESKY;
+  settings.max_iterations = max_iterations;
   // The residuals are linear in Theta: the largest trust region (Ceres' maximum, 1e16)
   // makes the first Levenberg-Marquardt step the Gauss-Newton one, which solves ordinary
   // least squares up to the damping 1e-16; the next changes the cost by ~1e-15 relative.
   // A function tolerance of 1e-13 stops there (Ceres' default 1e-6 would stop far from
   // the optimum once a robust loss makes the problem nonlinear; one below round-off makes
   // Ceres try, and reject, steps that only move rounding errors).
-  options.initial_trust_region_radius = 1e16;
-  options.function_tolerance = 1e-13;
-  options.gradient_tolerance = 1e-15;
-  options.parameter_tolerance = 1e-15;
-  options.num_threads = 1;
-  ceres::Solver::Summary summary;
-  ceres::Solve(options, &problem, &summary);
+  settings.initial_trust_region_radius = 1e16;
+  settings.function_tolerance = internal::kIdentifyFunctionTolerance;
+  settings.gradient_tolerance = internal::kIdentifyGradientTolerance;
+  settings.parameter_tolerance = internal::kIdentifyParameterTolerance;
+  const ceres::Solver::Summary summary = internal::solve_least_squares(problem, settings);
 
   ceres::Problem::EvaluateOptions evaluate;
   evaluate.parameter_blocks = blocks;
@@ -543,10 +541,10 @@ LossEstimate estimate_loss(const std::vector<int>& received, LossModel model, st
   }
   if (loss.on_pairs == 0)
     throw InputError("loss", "markov: no ON step (received = 1) is followed by another logged step, so p = "
-                             "P(ON -> OFF) cannot be estimated; use --model bernoulli or a longer log");
+                             "P(ON -> OFF) cannot be estimated; use the bernoulli loss model (IdentificationOptions.loss_model) or a longer log");
   if (loss.off_pairs == 0)
     throw InputError("loss", "markov: no OFF step (received = 0) is followed by another logged step, so q = "
-                             "P(OFF -> ON) cannot be estimated; use --model bernoulli or a longer log");
+                             "P(OFF -> ON) cannot be estimated; use the bernoulli loss model (IdentificationOptions.loss_model) or a longer log");
   const double N_on = static_cast<double>(loss.on_pairs), N_off = static_cast<double>(loss.off_pairs);
   loss.p = static_cast<double>(loss.on_to_off) / N_on;
   loss.q = static_cast<double>(loss.off_to_on) / N_off;
@@ -664,7 +662,7 @@ void gain_lag_test(const LogData& log, FullStateTest& test) {
   };
   const double rss1 = rss(X1), rss2 = rss(X2);
   // An exact state feedback (residual at round-off) carries no evidence either way.
-  if (rss1 < 0 || rss2 < 0 || rss1 <= 1e-20 * U.squaredNorm()) return;
+  if (rss1 < 0 || rss2 < 0 || rss1 <= internal::kExactFeedbackResidual * U.squaredNorm()) return;
   const double dof1 = static_cast<double>(n) * m, dof2 = static_cast<double>(N - 2 * n) * m;
   const double F = rss2 > 0 ? ((rss1 - rss2) / dof1) / (rss2 / dof2) : std::numeric_limits<double>::infinity();
   test.gain_lag_explained = std::max(0.0, (rss1 - rss2) / rss1);
@@ -740,12 +738,12 @@ Identification identify(const LogData& log, const IdentificationOptions& options
   double gradient_norm = 0;
   ceres::Solver::Summary ceres_summary =
       solve_with_ceres(Zt, X1, nullptr, options.max_iterations, theta, gradient_norm);
-  int iterations = ceres_summary.num_successful_steps + ceres_summary.num_unsuccessful_steps;
+  int iterations = internal::steps_taken(ceres_summary);
   double seconds = ceres_summary.total_time_in_seconds;
   const std::unique_ptr<ceres::LossFunction> loss = make_loss(options.robust_loss, options.robust_scale);
   if (loss && ceres_summary.IsSolutionUsable()) {
     ceres_summary = solve_with_ceres(Zt, X1, loss.get(), options.max_iterations, theta, gradient_norm);
-    iterations += ceres_summary.num_successful_steps + ceres_summary.num_unsuccessful_steps;
+    iterations += internal::steps_taken(ceres_summary);
     seconds += ceres_summary.total_time_in_seconds;
   }
   const Matrix Theta = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
@@ -779,11 +777,11 @@ Identification identify(const LogData& log, const IdentificationOptions& options
     }
     const double effective = weights.sum() - p;
     if (!(effective > 0))
-      throw InputError("robust_scale", "too small: the robust weights rho'(s_k) sum to " + shown(weights.sum()) +
+      throw InputError("IdentificationOptions.robust_scale", "too small: the robust weights rho'(s_k) sum to " + shown(weights.sum()) +
                                            " <= n + m = " + std::to_string(p) + ", so W cannot be estimated");
     inverse = inverse_gram(weights.cwiseSqrt().asDiagonal() * Z, rank);
     if (inverse.size() == 0)
-      throw InputError("robust_scale", "too small: the robust weights leave the regressors rank " +
+      throw InputError("IdentificationOptions.robust_scale", "too small: the robust weights leave the regressors rank " +
                                            std::to_string(rank) + " < n + m = " + std::to_string(p));
   }
   result.W = symmetrize(residuals * weights.asDiagonal() * residuals.transpose() / (weights.sum() - p));
@@ -816,10 +814,10 @@ Identification identify(const LogData& log, const IdentificationOptions& options
     const std::string message = "the log does not seem to hold the full state (" + std::to_string(n) +
                                 " logged state column" + (n == 1 ? "" : "s") + "): " + test.reason +
                                 ". A model fitted to part of the state is wrong, and so is its p*. Log every "
-                                "state, or pass --allow-partial-state to identify it anyway";
+                                "state, or set IdentificationOptions.allow_partial_state to identify it anyway";
     if (!options.allow_partial_state) throw InputError("log", message);
     result.warnings.insert(result.warnings.begin(), "PARTIAL STATE: " + message.substr(0, message.find(". Log every")) +
-                                                        "; identified anyway (--allow-partial-state): do not trust "
+                                                        "; identified anyway (IdentificationOptions.allow_partial_state): do not trust "
                                                         "this model or its p*");
   }
 
@@ -878,7 +876,7 @@ nlohmann::json identified_spec(const Identification& id, const std::string& name
   using nlohmann::json;
   const int n = static_cast<int>(id.A.rows()), m = static_cast<int>(id.B.cols());
   std::ostringstream description;
-  description << "Identified by covop identify from "
+  description << "Identified by covop (design::identify) from "
               << (id.source.empty() ? std::string("a log built in code") : "'" + id.source + "'")
               << (id.hash.empty() ? "" : " (" + id.hash + ")") << ", " << id.transitions
               << " transitions. A, B: " << (id.robust_loss == RobustLoss::kNone ? "least squares" : id.summary.method_requested + " robust fit")

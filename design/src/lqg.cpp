@@ -5,6 +5,7 @@
 #include <Eigen/Cholesky>
 
 #include "covop/core/linalg.hpp"
+#include "covop/design/tolerances.hpp"
 #include "design_internal.hpp"
 
 namespace covop::design {
@@ -17,8 +18,6 @@ using internal::format_number;
 /// the estimator's MARE, a probe within ~1e-5 of p_c stays undecided and the bisection
 /// reports the bracket it reached.
 constexpr int kProbeIterations = 100000;
-/// Relative width of the actuator's critical bracket (the estimator's default too).
-constexpr double kCriticalWidth = 1e-6;
 
 void check(const SeparatedLqgProblem& p) {
   using internal::shape;
@@ -59,7 +58,7 @@ std::string_view to_string(LqgVerdict verdict) {
 std::string separation_inapplicable(const NetworkSpec& network) {
   if (!network.acknowledged)
     return "UDP-like (network.acknowledged false): the filter cannot know the applied input and separation does not "
-           "hold; covop design --objective output-feedback designs a fixed-gain (L, K) pair instead";
+           "hold; the output-feedback design objective designs a fixed-gain (L, K) pair instead";
   if (network.sensor.loss.model != LossModel::kBernoulli || network.actuator.loss.model != LossModel::kBernoulli)
     return "the separated design's bounds are for i.i.d. links (Bernoulli); this loop has " +
            std::string(to_string(network.sensor.loss.model)) + " sensor and " +
@@ -77,10 +76,10 @@ SeparatedLqg separated_lqg(const SeparatedLqgProblem& problem) {
   out.actuator_arrival = 1 - p.actuator_loss;
   const double lambda = out.sensor_arrival;
 
-  out.estimator = critical_arrival_probability(p.A, p.C, kCriticalWidth);
+  out.estimator = critical_arrival_probability(p.A, p.C, internal::kLqgCriticalWidth);
   IntermittentLqOptions probe;
   probe.max_iterations = kProbeIterations;
-  out.controller = riccati_critical_probability(p.A, p.B, kCriticalWidth, probe);
+  out.controller = riccati_critical_probability(p.A, p.B, internal::kLqgCriticalWidth, probe);
   out.control = modified_riccati(p.A, p.B, p.Q, p.R, p.W, p.actuator_loss);
   out.prediction = expected_covariance_bounds(p.A, p.C, p.W, p.V, lambda);
 

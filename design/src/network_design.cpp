@@ -11,6 +11,7 @@
 #include "covop/core/linalg.hpp"
 #include "covop/design/dare.hpp"
 #include "covop/lyapunov/jump.hpp"
+#include "covop/design/tolerances.hpp"
 #include "design_internal.hpp"
 
 namespace covop::design {
@@ -98,7 +99,9 @@ NetworkCritical network_critical_with_gradient(const NetworkDesignProblem& probl
   const lyapunov::JumpPerronPair pair = lyapunov::jump_perron_pair(at);
   // Unit-norm U, V: a tiny overlap is a (nearly) defective Perron root, where the
   // derivative does not exist.
-  if (!pair.converged || std::abs(pair.rho - 1) > 1e-6 || !(std::abs(pair.inner) > 1e-10)) return out;
+  if (!pair.converged || std::abs(pair.rho - 1) > internal::kPerronAtCritical ||
+      !(std::abs(pair.inner) > internal::kDefectiveOverlap))
+    return out;
   const Matrix dP = family(1.0).transition - family(0.0).transition;
   double drho_dt = 0;
   for (int i = 0; i < at.modes(); ++i) {
@@ -107,7 +110,7 @@ NetworkCritical network_critical_with_gradient(const NetworkDesignProblem& probl
       if (dP(i, j) != 0.0) drho_dt += dP(i, j) * frobenius(pair.left[j], image);
   }
   drho_dt /= pair.inner;
-  if (!(std::abs(drho_dt) > 1e-12)) return out;
+  if (!(std::abs(drho_dt) > internal::kFlatCriticalDerivative)) return out;
   const std::vector<Matrix> Ubar = lyapunov::mix_by_transition(at, pair.left);
   std::vector<Matrix> MF;
   for (int i = 0; i < at.modes(); ++i) MF.push_back(Ubar[i] * at.F[i] * pair.right[i] / pair.inner);
@@ -137,7 +140,7 @@ DesignResult design_network_gain(const NetworkDesignProblem& problem, const Desi
   const std::vector<std::string> paths = problem.network.parameter_paths();
   const bool has_path = std::find(paths.begin(), paths.end(), problem.along) != paths.end();
   if (needs_path && !has_path)
-    throw InputError("--along", "needs one of the spec's loss parameter paths, got '" + problem.along + "'");
+    throw InputError("NetworkDesignProblem.along", "needs one of the spec's loss parameter paths, got '" + problem.along + "'");
   DesignResult out;
   out.objective = options.objective;
   const bool stabilizable = is_stabilizable(A, B);
@@ -319,7 +322,7 @@ DesignResult design_network_gain(const NetworkDesignProblem& problem, const Desi
   if (options.objective == DesignObjective::kMinCostAtLoss) {
     const double required = *options.p_required;
     summary.algorithm = "NLopt LD_SLSQP (analytic gradients of J and t*; LN_COBYLA fallback)";
-    if (bound && required > *bound * (1 + 1e-12))
+    if (bound && required > *bound * (1 + kBoundRelativeSlack))
       return finish(Termination::kNoSolution, "infeasible: p_required = " + format_number(required) +
                                                   " > sup_L t*(L) <= 1/rho(A)^2 = " + format_number(*bound));
     if (critical_of(L_ref) >= required) {
@@ -388,7 +391,7 @@ DesignResult design_network_gain(const NetworkDesignProblem& problem, const Desi
   if (summary.winner.empty())
     return finish(Termination::kNoSolution, "no start produced a usable gain (rho(A - BL) <= " +
                                                 format_number(rho_bound) + ", J <= " + format_number(cost_bound) +
-                                                "): relax --margin or --cost-factor");
+                                                "): relax DesignOptions.margin or DesignOptions.cost_factor");
   return finish_optimised("best usable gain of " + std::to_string(summary.starts.size()) + " starts: " + summary.winner);
 }
 

@@ -1,4 +1,5 @@
 #include "covop/design/nlopt_driver.hpp"
+#include "covop/core/option_error.hpp"
 
 #include <nlopt.hpp>
 
@@ -72,12 +73,13 @@ double trampoline(unsigned dimension, const double* x, double* gradient, void* d
 }  // namespace
 
 void OptimizationOptions::validate() const {
-  if (!(xtol_rel >= 0)) throw std::invalid_argument("OptimizationOptions.xtol_rel must be >= 0");
-  if (!(ftol_rel >= 0)) throw std::invalid_argument("OptimizationOptions.ftol_rel must be >= 0");
-  if (max_evaluations < 1) throw std::invalid_argument("OptimizationOptions.max_evaluations must be >= 1");
-  if (!(max_seconds > 0)) throw std::invalid_argument("OptimizationOptions.max_seconds must be > 0");
-  if (!(constraint_tolerance >= 0)) throw std::invalid_argument("OptimizationOptions.constraint_tolerance must be >= 0");
-  if (!(initial_step > 0)) throw std::invalid_argument("OptimizationOptions.initial_step must be > 0");
+  if (!(xtol_rel >= 0)) throw option_error("OptimizationOptions.xtol_rel", "must be >= 0", xtol_rel);
+  if (!(ftol_rel >= 0)) throw option_error("OptimizationOptions.ftol_rel", "must be >= 0", ftol_rel);
+  if (max_evaluations < 1) throw option_error("OptimizationOptions.max_evaluations", "must be >= 1", max_evaluations);
+  if (!(max_seconds > 0)) throw option_error("OptimizationOptions.max_seconds", "must be > 0", max_seconds);
+  if (!(constraint_tolerance >= 0))
+    throw option_error("OptimizationOptions.constraint_tolerance", "must be >= 0", constraint_tolerance);
+  if (!(initial_step > 0)) throw option_error("OptimizationOptions.initial_step", "must be > 0", initial_step);
 }
 
 OptimizationResult minimize(const OptimizationProblem& problem, const Vector& x0,

@@ -13,6 +13,7 @@
 #include "covop/design/nlopt_driver.hpp"
 #include "covop/design/riccati.hpp"
 #include "covop/lyapunov/jump.hpp"
+#include "covop/design/tolerances.hpp"
 #include "design_internal.hpp"
 
 namespace covop::design {
@@ -145,8 +146,8 @@ OutputFeedbackDesign design_output_feedback(const OutputFeedbackDesignProblem& p
   options.algorithm = "LN_SBPLX";
   options.max_evaluations = p.max_evaluations;
   options.max_seconds = p.max_seconds;
-  options.xtol_rel = 1e-8;
-  options.ftol_rel = 1e-12;
+  options.xtol_rel = internal::kOutputFeedbackXtolRel;
+  options.ftol_rel = internal::kOutputFeedbackFtolRel;
   if (p.required) {
     const double required = *p.required;
     opt.inequality_constraints.push_back([&, required](const Vector& x, Vector*) {
@@ -156,11 +157,12 @@ OutputFeedbackDesign design_output_feedback(const OutputFeedbackDesignProblem& p
     });
     opt.constraint_names.push_back("t*(L, K) >= " + format_number(required));
     options.algorithm = "LN_COBYLA";
-    options.constraint_tolerance = 1e-9;
+    options.constraint_tolerance = internal::kOutputFeedbackConstraintTolerance;
   }
 
   const auto meets = [&](const OutputFeedbackPair& pair) {
-    return pair.cost && (!p.required || (pair.critical && *pair.critical >= *p.required - 1e-9));
+    constexpr double kSlack = internal::kOutputFeedbackConstraintTolerance;  // COBYLA's, above
+    return pair.cost && (!p.required || (pair.critical && *pair.critical >= *p.required - kSlack));
   };
   std::vector<std::pair<std::string, Vector>> starts = {{"separated", pack(out.separated.L, *kalman)}};
   if (p.spec_L && p.spec_K && p.spec_L->rows() == m && p.spec_L->cols() == n && p.spec_K->rows() == n &&
@@ -179,7 +181,7 @@ OutputFeedbackDesign design_output_feedback(const OutputFeedbackDesignProblem& p
   };
   OptimizationOptions stabilise_options = options;
   stabilise_options.algorithm = "LN_SBPLX";
-  stabilise_options.ftol_rel = 1e-8;
+  stabilise_options.ftol_rel = internal::kStabiliseFtolRel;
   for (auto& [name, x0] : starts) {
     const auto [L0, K0] = unpack(x0, m, n, q);
     if (std::isfinite(cost_of(p, network, L0, K0))) continue;

@@ -9,11 +9,13 @@
 #include <string>
 #include <variant>
 
+#include "covop/core/option_error.hpp"
 #include "covop/core/linalg.hpp"
 #include "covop/lyapunov/markov.hpp"
 #include "covop/lyapunov/operator.hpp"
 #include "covop/lyapunov/stability.hpp"
 
+#include "covop/design/tolerances.hpp"
 #include "design_internal.hpp"
 
 namespace covop::design {
@@ -120,10 +122,12 @@ void validate_two_state_loss(const LossSpec& loss) {
 }
 
 void IntermittentLqOptions::validate() const {
-  if (max_iterations < 1) throw std::invalid_argument("IntermittentLqOptions.max_iterations must be >= 1");
-  if (max_newton_steps < 1) throw std::invalid_argument("IntermittentLqOptions.max_newton_steps must be >= 1");
-  if (!(tolerance > 0 && tolerance < 1)) throw std::invalid_argument("IntermittentLqOptions.tolerance must be in (0, 1)");
-  if (!(divergence_factor > 1)) throw std::invalid_argument("IntermittentLqOptions.divergence_factor must be > 1");
+  if (max_iterations < 1) throw option_error("IntermittentLqOptions.max_iterations", "must be >= 1", max_iterations);
+  if (max_newton_steps < 1)
+    throw option_error("IntermittentLqOptions.max_newton_steps", "must be >= 1", max_newton_steps);
+  if (!(tolerance > 0 && tolerance < 1)) throw option_error("IntermittentLqOptions.tolerance", "must be in (0, 1)", tolerance);
+  if (!(divergence_factor > 1))
+    throw option_error("IntermittentLqOptions.divergence_factor", "must be > 1", divergence_factor);
 }
 
 LqEvaluation evaluate_lq(const Matrix& A, const Matrix& B, const Matrix& Q, const Matrix& R,
@@ -312,7 +316,7 @@ RiccatiCriticalProbability riccati_critical_probability(const Matrix& A, const M
     out.summary.termination = termination;
     out.summary.message = std::move(message);
     out.summary.iterations = steps;
-    out.summary.relative_residual = (out.upper - out.lower) / std::max(out.upper, 1e-300);
+    out.summary.relative_residual = (out.upper - out.lower) / std::max(out.upper, kTinyScale);
     out.summary.seconds = seconds_since(start);
     return out;
   };

@@ -19,6 +19,7 @@
 #include <Eigen/SVD>
 
 #include "covop/core/errors.hpp"
+#include "covop/core/option_error.hpp"
 #include "covop/core/json_io.hpp"
 #include "covop/core/linalg.hpp"
 #include "covop/core/spec.hpp"
@@ -251,13 +252,13 @@ std::vector<Matrix> model_autocovariances(const Realization& real, const Matrix&
 }  // namespace
 
 void OutputIdentificationOptions::validate() const {
-  if (order && *order < 1) throw InputError("order", "must be >= 1, got " + std::to_string(*order));
+  if (order && *order < 1) throw option_error("OutputIdentificationOptions.order", "must be >= 1", *order);
   if (past && *past < 3)
-    throw InputError("past", "must be >= 3 (the VARX window f; the Hankel matrix needs two block rows), got " +
-                                 std::to_string(*past));
+    throw option_error("OutputIdentificationOptions.past",
+                       "must be >= 3 (the VARX window f; the Hankel matrix needs two block rows)", *past);
   if (markov_horizon < 1 || markov_horizon > 1000)
-    throw InputError("markov_horizon", "must be in [1, 1000], got " + std::to_string(markov_horizon));
-  if (max_iterations < 1) throw InputError("max_iterations", "must be >= 1, got " + std::to_string(max_iterations));
+    throw option_error("OutputIdentificationOptions.markov_horizon", "must be in [1, 1000]", markov_horizon);
+  if (max_iterations < 1) throw option_error("OutputIdentificationOptions.max_iterations", "must be >= 1", max_iterations);
 }
 
 OutputIdentification identify_output(const OutputLogData& log, const OutputIdentificationOptions& options) {
@@ -282,10 +283,10 @@ OutputIdentification identify_output(const OutputLogData& log, const OutputIdent
     f = *options.past;
     result.past_given = true;
     if (options.order && f < f_min)
-      throw InputError("past", "f = " + std::to_string(f) + " is too short for order n = " + std::to_string(*options.order) +
+      throw InputError("OutputIdentificationOptions.past", "f = " + std::to_string(f) + " is too short for order n = " + std::to_string(*options.order) +
                                    ": the Hankel matrix needs f >= 2 ceil(n / p) + 1 = " + std::to_string(f_min));
     if (N - f - static_cast<Eigen::Index>(f) * q <= 0)
-      throw InputError("past", "f = " + std::to_string(f) + " leaves no degrees of freedom: N - f - f (m + p) = " +
+      throw InputError("OutputIdentificationOptions.past", "f = " + std::to_string(f) + " leaves no degrees of freedom: N - f - f (m + p) = " +
                                    std::to_string(N - f - static_cast<Eigen::Index>(f) * q) + " <= 0 for N = " +
                                    std::to_string(N) + " samples");
   } else {
@@ -293,7 +294,7 @@ OutputIdentification identify_output(const OutputLogData& log, const OutputIdent
     if (f_max < f_min)
       throw InputError("log", std::to_string(N) + " samples are too few: the default past window needs N >= 10 (m + p) f_min = " +
                                   std::to_string(10 * q * f_min) + " (f_min = " + std::to_string(f_min) +
-                                  (options.order ? " for the order given" : "") + "); give --past to force one");
+                                  (options.order ? " for the order given" : "") + "); give the past window (OutputIdentificationOptions.past) to force one");
     const Matrix Phi = regressors(Z, f_max, f_max);
     const Eigen::Index rows = Phi.rows(), D = Phi.cols();
     Matrix M(rows, D + p);
@@ -325,7 +326,7 @@ OutputIdentification identify_output(const OutputLogData& log, const OutputIdent
     if (f == 0) f = f_min;
     if (f == f_max && f_max > f_min)
       result.warnings.push_back("AIC chose the longest window scanned (f = " + std::to_string(f) +
-                                "): a longer one may fit better (give --past)");
+                                "): a longer one may fit better (give OutputIdentificationOptions.past)");
   }
   result.past_window = f;
 
@@ -347,19 +348,19 @@ OutputIdentification identify_output(const OutputLogData& log, const OutputIdent
     n = *options.order;
     result.order_given = true;
     if (n > n_max)
-      throw InputError("order", "n = " + std::to_string(n) + " is above what the window f = " + std::to_string(f) +
-                                    " can realize (" + std::to_string(n_max) + "); give a longer --past");
+      throw InputError("OutputIdentificationOptions.order", "n = " + std::to_string(n) + " is above what the window f = " + std::to_string(f) +
+                                    " can realize (" + std::to_string(n_max) + "); give a longer OutputIdentificationOptions.past");
   } else {
     for (Eigen::Index i = 0; i < result.hankel_singular_values.size(); ++i)
       if (result.hankel_singular_values(i) > result.order_threshold) ++n;
     n = std::clamp(n, 1, n_max);
     if (n == n_max)
       result.warnings.push_back("the order rule chose the largest order the window realizes (n = " + std::to_string(n) +
-                                "): give --order, or a longer --past");
+                                "): give OutputIdentificationOptions.order, or a longer OutputIdentificationOptions.past");
   }
   if (n < result.hankel_singular_values.size() &&
       !(result.hankel_singular_values(n - 1) > result.hankel_singular_values(n)))
-    throw InputError(options.order ? "order" : "log",
+    throw InputError(options.order ? "OutputIdentificationOptions.order" : "log",
                      "the Hankel singular values " + std::to_string(n) + " and " + std::to_string(n + 1) +
                          " are equal: the realization of order " + std::to_string(n) + " is not unique");
   result.order = n;
@@ -368,12 +369,12 @@ OutputIdentification identify_output(const OutputLogData& log, const OutputIdent
   const Realization real = realize(varx.Theta, f, n, p, m);
   if (!all_finite(real.A) || !all_finite(real.C))
     throw InputError("log", "the Ho-Kalman realization of order " + std::to_string(n) +
-                                " is not finite (the Hankel matrix has rank below n): give a smaller --order");
+                                " is not finite (the Hankel matrix has rank below n): give a smaller OutputIdentificationOptions.order");
   const double rho_bar = spectral_radius(real.Abar);
   if (!(rho_bar < 1))
     throw InputError("log", "the realized predictor A - K C has spectral radius " + shown(rho_bar) +
                                 " >= 1: the log does not fit the model at order n = " + std::to_string(n) +
-                                " and window f = " + std::to_string(f) + " (try another --order or --past)");
+                                " and window f = " + std::to_string(f) + " (try another OutputIdentificationOptions.order or OutputIdentificationOptions.past)");
   result.A = real.A;
   result.B = real.B;
   result.C = real.C;
@@ -420,7 +421,9 @@ OutputIdentification identify_output(const OutputLogData& log, const OutputIdent
   // ---- W, V by autocovariance least squares ----
   // The identified predictor's residuals, after a burn-in where Abar^k has decayed to 1e-8.
   Eigen::Index burn = f;
-  if (rho_bar > 0) burn = std::max<Eigen::Index>(burn, static_cast<Eigen::Index>(std::ceil(std::log(1e-8) / std::log(rho_bar))));
+  if (rho_bar > 0)
+    burn = std::max<Eigen::Index>(
+        burn, static_cast<Eigen::Index>(std::ceil(std::log(internal::kBurnInDecay) / std::log(rho_bar))));
   burn = std::min<Eigen::Index>(burn, N / 4);
   Matrix E(p, N - burn);
   {
@@ -443,7 +446,7 @@ OutputIdentification identify_output(const OutputLogData& log, const OutputIdent
   const lyapunov::SteinSchurSolver stein(real.Abar);
   if (!stein.solvable())
     throw InputError("log", "the realized predictor A - K C has eigenvalues whose products are 1: the error "
-                            "covariance equation has no unique solution (try another --order or --past)");
+                            "covariance equation has no unique solution (try another OutputIdentificationOptions.order or OutputIdentificationOptions.past)");
   const int nw = n * (n + 1) / 2, nv = p * (p + 1) / 2, unknowns = nw + nv;
   const Eigen::Index rows = static_cast<Eigen::Index>(p) * (p + 1) / 2 + static_cast<Eigen::Index>(J) * p * p;
   // Stack C_0's lower triangle (column by column), then C_1..C_J column-major.
@@ -507,8 +510,10 @@ OutputIdentification identify_output(const OutputLogData& log, const OutputIdent
     };
     const double c_norm2 = std::max(real.C.squaredNorm(), std::numeric_limits<double>::min());
     const Matrix W0 = unpack(n, 0), V0 = unpack(p, nw);
-    const Matrix W1 = clipped(W0, 1e-6 * std::max(W0.norm(), scale / c_norm2)), V1 = clipped(V0, 1e-3 * scale);
-    const Matrix W2 = 0.5 * Chat[0].trace() / c_norm2 * Matrix::Identity(n, n), V2 = clipped(0.5 * Chat[0], 1e-3 * scale);
+    const Matrix W1 = clipped(W0, internal::kAlsStartWFloor * std::max(W0.norm(), scale / c_norm2)),
+                 V1 = clipped(V0, internal::kAlsStartVFloor * scale);
+    const Matrix W2 = 0.5 * Chat[0].trace() / c_norm2 * Matrix::Identity(n, n),
+                 V2 = clipped(0.5 * Chat[0], internal::kAlsStartVFloor * scale);
     if (misfit_of(W1, V1) <= misfit_of(W2, V2)) W_start = W1, V_start = V1;
     else W_start = W2, V_start = V2;
   }
@@ -534,17 +539,13 @@ OutputIdentification identify_output(const OutputLogData& log, const OutputIdent
   cost->SetNumResiduals(static_cast<int>(rows) + n * n + p * p);
   ceres::Problem problem;
   problem.AddResidualBlock(cost, nullptr, x.data());
-  ceres::Solver::Options solver_options;
-  solver_options.linear_solver_type = ceres::DENSE_QR;
-  solver_options.max_num_iterations = options.max_iterations;
-  solver_options.logging_type = ceres::SILENT;
-  solver_options.minimizer_progress_to_stdout = false;
-  solver_options.function_tolerance = 1e-10;
-  solver_options.gradient_tolerance = 1e-14;
-  solver_options.parameter_tolerance = 1e-12;
-  solver_options.num_threads = 1;
-  ceres::Solver::Summary ceres_summary;
-  ceres::Solve(solver_options, &problem, &ceres_summary);
+  internal::CeresSettings solver_settings;
+  solver_settings.linear_solver = ceres::DENSE_QR;
+  solver_settings.max_iterations = options.max_iterations;
+  solver_settings.function_tolerance = internal::kAlsFunctionTolerance;
+  solver_settings.gradient_tolerance = internal::kAlsGradientTolerance;
+  solver_settings.parameter_tolerance = internal::kAlsParameterTolerance;
+  const ceres::Solver::Summary ceres_summary = internal::solve_least_squares(problem, solver_settings);
 
   Matrix Lw = Matrix::Zero(n, n), Lv = Matrix::Zero(p, p);
   {
@@ -613,7 +614,7 @@ OutputIdentification identify_output(const OutputLogData& log, const OutputIdent
     summary.message += " (misfit " + shown(stacked_misfit) + ", unconstrained least-squares bound " +
                        shown(unconstrained_misfit) + ")";
   }
-  summary.iterations = ceres_summary.num_successful_steps + ceres_summary.num_unsuccessful_steps;
+  summary.iterations = internal::steps_taken(ceres_summary);
   summary.relative_residual = result.als_relative_misfit;
   if (!summary.converged())
     result.warnings.push_back("Ceres did not converge on W, V (" + std::string(to_string(summary.termination)) + ": " +
@@ -626,7 +627,7 @@ nlohmann::json identified_output_spec(const OutputIdentification& id, const std:
   using nlohmann::json;
   const int n = static_cast<int>(id.A.rows()), m = static_cast<int>(id.B.cols());
   std::ostringstream description;
-  description << "Identified by covop identify from an output log "
+  description << "Identified by covop (design::identify_output) from an output log "
               << (id.source.empty() ? std::string("built in code") : "'" + id.source + "'")
               << (id.hash.empty() ? "" : " (" + id.hash + ")") << ", " << id.samples << " samples. " << id.summary.method_used
               << ": VARX window f = " << id.past_window << (id.past_given ? " (given)" : " (AIC)") << ", order n = " << id.order

@@ -7,6 +7,7 @@
 #include "design_internal.hpp"
 
 #include "covop/core/linalg.hpp"
+#include "covop/design/tolerances.hpp"
 
 namespace covop::design::internal {
 namespace {
@@ -33,7 +34,8 @@ double UsableSearch::cost_violation(const Matrix& L, Matrix* gradient) const {
 }
 
 bool UsableSearch::usable(const Matrix& L) const {
-  return rho_violation(L, nullptr) <= 1e-10 && cost_violation(L, nullptr) <= 1e-9;
+  return rho_violation(L, nullptr) <= kUsableRhoViolation &&
+         cost_violation(L, nullptr) <= kUsableCostViolation;
 }
 
 bool UsableSearch::stabilising(const Matrix& L) const { return spectral_radius(Matrix(A - B * L)) < 1; }
@@ -58,7 +60,7 @@ bool run_usable_search(DesignSummary& summary, const UsableSearch& search, Optim
   barrier.dimension = dimension;
   barrier.objective = [&](const Vector& x, Vector*) {
     const Matrix L = to_gain(x, m, n);
-    const double v = std::max(0.0, search.rho_violation(L, nullptr)) / std::max(search.margin, 1e-12) +
+    const double v = std::max(0.0, search.rho_violation(L, nullptr)) / std::max(search.margin, kMarginFloor) +
                      std::max(0.0, search.cost_violation(L, nullptr));
     return v > 0 ? 1 + v : search.objective(L);
   };
@@ -143,7 +145,7 @@ bool run_usable_search(DesignSummary& summary, const UsableSearch& search, Optim
     run_stage(constrained, "LN_COBYLA");
     if (search.tolerance_with_gradient && std::isfinite(s.final_value) && s.final_value < 0 && s.final_value > -1)
       run_stage(polish, "LD_SLSQP");
-    limit_reached = std::isfinite(s.final_value) && -s.final_value >= search.limit * (1 - 1e-10);
+    limit_reached = std::isfinite(s.final_value) && -s.final_value >= search.limit * (1 - kLimitReachedSlack);
     ++done;
   }
   for (auto& s : summary.starts) {
@@ -158,7 +160,7 @@ bool run_usable_search(DesignSummary& summary, const UsableSearch& search, Optim
   for (const auto& s : summary.starts) {
     if (!s.feasible) continue;
     const double move = (s.final_gain - s.initial_gain).norm();
-    const bool tie = std::abs(s.final_value - best) <= 1e-12 * std::max(1.0, std::abs(best));
+    const bool tie = std::abs(s.final_value - best) <= kObjectiveTie * std::max(1.0, std::abs(best));
     if ((!tie && s.final_value > best) || (tie && move < best_move)) {
       best = std::max(best, s.final_value);
       best_move = move;
@@ -169,9 +171,11 @@ bool run_usable_search(DesignSummary& summary, const UsableSearch& search, Optim
     if (s.name == summary.winner) {
       const double rho_bound = 1 - search.margin;
       constraints.margin_active =
-          std::abs(spectral_radius(Matrix(search.A - search.B * s.final_gain)) - rho_bound) <= 1e-6 * rho_bound;
+          std::abs(spectral_radius(Matrix(search.A - search.B * s.final_gain)) - rho_bound) <=
+          kActiveConstraint * rho_bound;
       constraints.cost_active =
-          std::abs(search.cost(s.final_gain, nullptr) - search.cost_bound) <= 1e-6 * search.cost_bound;
+          std::abs(search.cost(s.final_gain, nullptr) - search.cost_bound) <=
+          kActiveConstraint * search.cost_bound;
     }
   return !summary.winner.empty();
 }

@@ -12,9 +12,11 @@
 #include <vector>
 
 #include "covop/core/errors.hpp"
+#include "covop/core/option_error.hpp"
 #include "covop/core/linalg.hpp"
 #include "covop/lyapunov/stability.hpp"
 #include "covop/lyapunov/stein.hpp"
+#include "covop/lyapunov/tolerances.hpp"
 
 namespace covop::lyapunov {
 namespace {
@@ -126,11 +128,9 @@ struct Attempt {
   bool unstable_established = false;  ///< rho(T_p) >= 1 was established (no retry helps)
 };
 
-/// Below this reciprocal condition estimate the dense solve's forward error may exceed
-/// eps / rcond ~ 1e-8 relative even where its residual is tiny (the residual does not
-/// see the error along nearly singular directions of I - T_p), so auto prefers the
-/// Schur-based solvers, which work with G's triangular form instead.
-constexpr double kDenseReliableRcond = 1e-8;
+// Below kDenseReliableRcond (tolerances.hpp) auto prefers the Schur-based solvers, which
+// work with G's triangular form instead of I - T_p.
+using internal::kDenseReliableRcond;
 
 /// The paper's n(n+1)/2 system (I - M) svec(P) = svec(W) by LU with full pivoting,
 /// polished by iterative refinement (residuals in the svec form). A zero pivot is not
@@ -188,10 +188,7 @@ Attempt solve_kronecker(const BernoulliOperator& op, const Matrix& W) {
   return attempt;
 }
 
-/// An iterative solve whose residual stops falling (at its round-off floor, far from
-/// normal G) is handed to the caller's backward-error judgement when the residual is
-/// within this of the answer's scale; above it, it is a failure.
-constexpr double kFloorAcceptance = 1e-8;
+using internal::kFloorAcceptance;
 /// Sweeps without a new smallest residual after which the splitting counts as stalled.
 constexpr int kStallSweeps = 20;
 
@@ -427,14 +424,14 @@ GeneralizedMethod generalized_method_from_string(std::string_view name, const st
 }
 
 void GeneralizedOptions::validate() const {
-  auto fail = [](const char* field, const char* rule) {
-    throw std::invalid_argument(std::string("GeneralizedOptions::") + field + ": " + rule);
-  };
-  if (!(tolerance > 0) || !std::isfinite(tolerance)) fail("tolerance", "must be positive");
-  if (max_sweeps < 1) fail("max_sweeps", "must be >= 1");
-  if (krylov_restart < 1) fail("krylov_restart", "must be >= 1");
-  if (max_krylov_iterations < 1) fail("max_krylov_iterations", "must be >= 1");
-  if (auto_kronecker_max_n < 0) fail("auto_kronecker_max_n", "must be >= 0");
+  if (!(tolerance > 0) || !std::isfinite(tolerance))
+    throw option_error("GeneralizedOptions.tolerance", "must be positive and finite", tolerance);
+  if (max_sweeps < 1) throw option_error("GeneralizedOptions.max_sweeps", "must be >= 1", max_sweeps);
+  if (krylov_restart < 1) throw option_error("GeneralizedOptions.krylov_restart", "must be >= 1", krylov_restart);
+  if (max_krylov_iterations < 1)
+    throw option_error("GeneralizedOptions.max_krylov_iterations", "must be >= 1", max_krylov_iterations);
+  if (auto_kronecker_max_n < 0)
+    throw option_error("GeneralizedOptions.auto_kronecker_max_n", "must be >= 0", auto_kronecker_max_n);
 }
 
 double generalized_residual(const BernoulliOperator& op, const Matrix& P, const Matrix& W) {
@@ -472,10 +469,8 @@ double residual_magnitude(const BernoulliOperator& op, const Matrix& P, const Ma
       .norm();
 }
 
-/// A converged solve whose backward error ||P - T_p(P) - W||_F / residual_magnitude is
-/// above this is an estimate (Termination::kInaccurate): 1e-12 = 4500 eps, far above the
-/// round-off of a backward-stable solve, far below any error worth reporting as an answer.
-constexpr double kConvergedBackwardError = 1e-12;
+// The backward error ||P - T_p(P) - W||_F / residual_magnitude is judged against it.
+using internal::kConvergedBackwardError;
 
 Attempt run_method(GeneralizedMethod method, const BernoulliOperator& op, const Matrix& W,
                    const GeneralizedOptions& options) {
@@ -605,9 +600,7 @@ double componentwise_backward_error(const BernoulliOperator& op, const Matrix& P
   return worst;
 }
 
-/// Candidates whose componentwise backward errors are both below this are tied on it
-/// (4500 eps, the normwise bar too); ties go to the Schur-based solvers.
-constexpr double kComponentwiseTie = 1e-12;
+using internal::kComponentwiseTie;
 
 bool has_answer(const Attempt& a) { return a.solution.summary.converged() && a.solution.P.size() > 0; }
 bool accurate(const Attempt& a) { return has_answer(a) && a.backward_error <= kConvergedBackwardError; }

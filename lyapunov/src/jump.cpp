@@ -22,6 +22,7 @@
 #include "covop/core/text.hpp"
 
 #include "covop/core/linalg.hpp"
+#include "covop/lyapunov/tolerances.hpp"
 #include "jump_iid.hpp"
 #include "krylov.hpp"
 #include "roots.hpp"
@@ -170,7 +171,7 @@ JumpSteadyState& judge_steady_state(const JumpSystem& system, const JumpOperator
   }
   out.summary.relative_residual = s2 > 0 ? std::sqrt(r2 / s2) : std::sqrt(r2);
   out.summary.seconds = seconds_since(start);
-  if (out.summary.relative_residual <= 1e-12) {
+  if (out.summary.relative_residual <= internal::kSteadyStateResidual) {
     out.summary.termination = Termination::kConverged;
     out.summary.message.clear();
     return out;
@@ -241,7 +242,7 @@ JumpSteadyState jump_steady_state(const JumpSystem& system, const SpectralRadius
   if (op.svec_dimension() > kJumpDenseMaxDimension) {
     // Matrix-free: restarted GMRES on (I - J) x = b, one operator application per step.
     out.summary.method_used = "gmres";
-    const GmresResult solved = gmres(op, b, 60, kJumpGmresMaxIterations, 1e-13);
+    const GmresResult solved = gmres(op, b, 60, kJumpGmresMaxIterations, internal::kJumpGmresTolerance);
     out.summary.iterations = solved.iterations;
     out.summary.operator_applications = solved.iterations;
     x = solved.x;
@@ -495,7 +496,9 @@ FourthMomentGrowth jump_fourth_moment_growth(const JumpSystem& system) {
     return g;
   }
   g.rho = r.value;
-  g.verdict = std::abs(g.rho - 1) <= 1e-9 ? "undetermined" : g.rho < 1 ? "finite" : "infinite";
+  g.verdict = std::abs(g.rho - 1) <= internal::kFourthMomentUndecided ? FourthMomentVerdict::kUndetermined
+            : g.rho < 1 ? FourthMomentVerdict::kFinite
+                        : FourthMomentVerdict::kInfinite;
   return g;
 }
 
@@ -678,7 +681,7 @@ JumpCritical jump_critical_parameter(const std::function<JumpSystem(double)>& fa
     Eigen::Index nev = std::min<Eigen::Index>(std::max<Eigen::Index>(6, zero->n() / 2), cap);
     for (;;) {
       const internal::RitzPairs ritz = internal::arnoldi(product, nev, Spectra::SortRule::LargestReal, nullptr,
-                                                         options.arnoldi_max_restarts, 1e-10);
+                                                         options.arnoldi_max_restarts, kPencilRitzTolerance);
       if (!ritz.converged) {
         out.summary.operator_applications = product.applications;
         return finish(Termination::kNumericalFailure, "pencil Krylov run: " + ritz.message);
@@ -765,8 +768,8 @@ JumpCritical jump_critical_parameter(const std::function<JumpSystem(double)>& fa
   // are polished on rho between the piece's midpoint and its neighbour's.
   std::vector<double> points = {0.0};
   for (const double c : out.candidates)
-    if (c - points.back() > 1e-14) points.push_back(c);
-  if (1.0 - points.back() > 1e-14) points.push_back(1.0);
+    if (c - points.back() > internal::kRootSeparation) points.push_back(c);
+  if (1.0 - points.back() > internal::kRootSeparation) points.push_back(1.0);
   const bool stable_at_zero = stable(0.0);
   const auto stable_at_one = [&] { return stable(1.0); };  // asked only of a stable last piece
   std::vector<bool> stable_piece;
@@ -998,7 +1001,7 @@ JumpTilt jump_value_tilt(const JumpSystem& system) {
   for (const Matrix& z : Z) trace += z.trace();
   const double scale = trace > 0 && std::isfinite(trace) ? k * N / trace : 1.0;
   for (Matrix& z : Z) {
-    z = z * scale + 1e-6 * Matrix::Identity(N, N);
+    z = z * scale + internal::kTiltValueFloor * Matrix::Identity(N, N);
     z.topLeftCorner(system.n, system.n) += kJumpTiltEstimandWeight * Matrix::Identity(system.n, system.n);
   }
   const Vector pi = system.stationary();

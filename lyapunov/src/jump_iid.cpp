@@ -10,6 +10,7 @@
 #include <Eigen/SVD>
 
 #include "covop/core/linalg.hpp"
+#include "covop/lyapunov/tolerances.hpp"
 #include "krylov.hpp"
 
 namespace covop::lyapunov {
@@ -17,8 +18,10 @@ namespace covop::lyapunov {
 std::optional<Vector> iid_mode_distribution(const JumpSystem& system) {
   const Eigen::Index k = system.transition.rows();
   if (k < 1 || system.transition.cols() != k) return std::nullopt;
-  for (Eigen::Index i = 1; i < k; ++i)
-    if ((system.transition.row(i) - system.transition.row(0)).cwiseAbs().maxCoeff() > 1e-15) return std::nullopt;
+  for (Eigen::Index i = 1; i < k; ++i) {
+    const double difference = (system.transition.row(i) - system.transition.row(0)).cwiseAbs().maxCoeff();
+    if (difference > internal::kIidTransitionTolerance) return std::nullopt;
+  }
   return Vector(system.transition.row(0).transpose());
 }
 

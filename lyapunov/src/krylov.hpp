@@ -22,6 +22,7 @@
 #include "covop/core/linalg.hpp"
 #include "covop/lyapunov/operator.hpp"
 #include "covop/lyapunov/stability.hpp"
+#include "covop/lyapunov/tolerances.hpp"
 #include "schur_pair.hpp"
 
 #ifdef COVOP_WITH_SPECTRA
@@ -29,9 +30,6 @@
 #endif
 
 namespace covop::lyapunov::internal {
-
-/// An Arnoldi eigenpair counts as accurate when ||T v - lambda v|| <= this * |lambda| ||v||.
-constexpr double kEigenpairResidual = 1e-8;
 
 /// The identity in each of `blocks` blocks, as stacked svec vectors (in any orthonormal
 /// basis, the Schur basis included): inside the cone, so it has a positive component along
@@ -293,7 +291,7 @@ SpectralRadius arnoldi_spectral_radius(const Op& product, const SpectralRadiusOp
   Eigen::Index pick = 0;
   double best_imag = std::numeric_limits<double>::infinity();
   for (Eigen::Index k = 0; k < ritz.values.size(); ++k) {
-    if (std::abs(ritz.values(k)) < top * (1 - 1e-10)) continue;
+    if (std::abs(ritz.values(k)) < top * (1 - kTopModulusTie)) continue;
     const double imag = std::abs(ritz.values(k).imag());
     if (imag < best_imag) {
       best_imag = imag;
@@ -314,7 +312,7 @@ SpectralRadius arnoldi_spectral_radius(const Op& product, const SpectralRadiusOp
   result.summary.termination = Termination::kConverged;
   result.summary.message = "Krylov subspace " + std::to_string(ritz.subspace);
   // Certificate from the Perron vector (real eigenvalue only).
-  if (best_imag <= 1e-10 * top) {
+  if (best_imag <= kRealPerronRoot * top) {
     const Vector x = real_vector(v);
     Vector tx(d);
     product.perform_op(x.data(), tx.data());

@@ -16,6 +16,7 @@
 #include "covop/lyapunov/paper.hpp"
 #include "covop/lyapunov/generalized.hpp"
 #include "covop/lyapunov/stein.hpp"
+#include "covop/lyapunov/tolerances.hpp"
 
 namespace covop::lyapunov {
 
@@ -77,12 +78,10 @@ double markov_magnitude(const MarkovOperator& op, const std::vector<Matrix>& Q,
   return std::sqrt(on + off);
 }
 
-/// A steady-state answer whose backward error (residual over markov_magnitude) is above
-/// this is an estimate (kInaccurate): 1e-12 = 4500 eps, as for the Bernoulli solvers.
-constexpr double kConvergedBackwardError = 1e-12;
-/// Below this reciprocal condition estimate the dense solve is cross-checked by the
-/// block splitting (its forward error may reach eps / rcond although its residual is small).
-constexpr double kDenseReliableRcond = 1e-8;
+// The backward error is the residual over markov_magnitude; below kDenseReliableRcond the
+// dense solve is cross-checked by the block splitting (tolerances.hpp).
+using internal::kConvergedBackwardError;
+using internal::kDenseReliableRcond;
 constexpr int kDenseMaxN = 12;
 
 struct BlockSolve {
@@ -140,7 +139,6 @@ BlockSolve solve_block_splitting(const MarkovOperator& op, const std::vector<Mat
   }
   std::vector<Matrix> Q = {Matrix::Zero(n, n), Matrix::Zero(n, n)};
   constexpr int kMaxSweeps = 5000;
-  constexpr double kTolerance = 1e-14;
   // A residual that has set no new minimum for kStallSweeps sweeps sits at its round-off
   // floor (far from normal modes, e.g. entries of 1e4, put it near 1e-7): stop there and
   // let the backward error judge the answer, instead of spending the whole budget.
@@ -153,7 +151,7 @@ BlockSolve solve_block_splitting(const MarkovOperator& op, const std::vector<Mat
     Q[1] = symmetrize(off.solve(op.p() * op.closed_loop() * Q[0] * op.closed_loop().transpose() + rhs[1]));
     out.iterations = sweep;
     const double residual = markov_residual(op, Q, rhs);
-    if (residual <= kTolerance) {
+    if (residual <= kIterativeSolveTolerance) {
       out.exhausted = false;
       break;
     }

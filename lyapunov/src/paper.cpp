@@ -6,6 +6,8 @@
 
 #include "covop/core/linalg.hpp"
 #include "covop/lyapunov/markov.hpp"
+#include "covop/lyapunov/tolerances.hpp"
+#include "roots.hpp"
 
 namespace covop::lyapunov {
 namespace {
@@ -77,6 +79,15 @@ std::optional<double> theorem4_best_gain_critical_p(double alpha, double capacit
   return (1.0 - w0) / (alpha * alpha - w0);
 }
 
+std::string_view to_string(PaperVerdict verdict) {
+  switch (verdict) {
+    case PaperVerdict::kStable: return "stable";
+    case PaperVerdict::kUnstable: return "unstable";
+    case PaperVerdict::kNone: return "none";
+  }
+  return "none";
+}
+
 Verdict verdict(const Matrix& A, const Matrix& B, const Matrix& L, double p, std::optional<double> q,
                 double capacity_bits) {
   Verdict out;
@@ -92,7 +103,7 @@ Verdict verdict(const Matrix& A, const Matrix& B, const Matrix& L, double p, std
       const Theorem7 t7 = theorem7(A, G);
       if (t7.applies) out.bound = t7.bound;
     }
-    if (out.bound) out.verdict = p < *out.bound ? "stable" : "unstable";
+    if (out.bound) out.verdict = p < *out.bound ? PaperVerdict::kStable : PaperVerdict::kUnstable;
   } else {
     if (scalar && finite) {
       out.rule = "Theorem 13: p/q < ratio bound at capacity C";
@@ -103,7 +114,7 @@ Verdict verdict(const Matrix& A, const Matrix& B, const Matrix& L, double p, std
       if (test.applies) out.bound = test.ratio_bound;
     }
     const double ratio = *q > 0 ? p / *q : std::numeric_limits<double>::infinity();
-    if (out.bound) out.verdict = ratio < *out.bound ? "stable" : "unstable";
+    if (out.bound) out.verdict = ratio < *out.bound ? PaperVerdict::kStable : PaperVerdict::kUnstable;
   }
   return out;
 }
@@ -125,20 +136,13 @@ std::optional<double> tail_index(double alpha, double c, double p) {
   const double a = std::abs(alpha), g = std::abs(c);
   if (a <= 1.0 || p <= 0.0) return std::nullopt;  // no heavy tail
   if (p >= almost_sure_critical_p(alpha, c)) return std::nullopt;
-  // phi(k) = p a^k + (1-p) g^k - 1 is convex, phi(0) = 0, phi'(0) < 0, phi(inf) = inf:
-  // one positive root. Bracket it, then bisect to round-off.
-  auto phi = [&](double k) { return p * std::pow(a, k) + (1.0 - p) * std::pow(g, k) - 1.0; };
-  double lo = 0.0, hi = 1.0;
-  while (phi(hi) < 0.0) {
-    lo = hi;
-    hi *= 2.0;
-    if (hi > 1e6) return std::nullopt;
-  }
-  for (int i = 0; i < 200 && hi - lo > 1e-15 * hi; ++i) {
-    const double mid = 0.5 * (lo + hi);
-    (phi(mid) < 0.0 ? lo : hi) = mid;
-  }
-  return 0.5 * (lo + hi);
+  // phi(k) = p a^k + (1-p) g^k - 1 is convex, phi(0) = 0, phi'(0) < 0 (p below the
+  // almost-sure critical value), phi(inf) = inf: one positive root, bisected to round-off.
+  // Tail indices past 1e6 are reported as none (no heavy tail worth the name).
+  const auto phi = [&](double k) -> std::optional<double> {
+    return p * std::pow(a, k) + (1.0 - p) * std::pow(g, k) - 1.0;
+  };
+  return internal::kesten_exponent(phi, 0.0, 1e6, internal::kScalarTailIndexWidth);
 }
 
 double erasure_critical_p(double alpha, double capacity_bits) {

@@ -13,10 +13,12 @@
 
 #include <Eigen/Eigenvalues>
 
+#include "covop/core/option_error.hpp"
 #include "covop/core/linalg.hpp"
 #include "covop/lyapunov/markov.hpp"
 #include "covop/lyapunov/operator.hpp"
 #include "covop/lyapunov/stability.hpp"
+#include "covop/lyapunov/tolerances.hpp"
 #include "krylov.hpp"
 #include "schur_pair.hpp"
 
@@ -66,10 +68,9 @@ struct MarkovPerronSolver::Krylov {
 };
 
 /// Arnoldi tolerances of the matrix-free mode: the grid and bisection runs, and the
-/// certification run (the bracket's width is about the eigen-residual over the smallest
-/// eigenvalue of the Perron blocks, and certification needs it below 2e-9).
-constexpr double kWarmTolerance = 1e-13;
-constexpr double kReferenceTolerance = 1e-14;
+/// reference and certification runs (tolerances.hpp says why).
+constexpr double kWarmTolerance = internal::kWarmArnoldiTolerance;
+constexpr double kReferenceTolerance = internal::kReferenceArnoldiTolerance;
 /// Krylov subspace of a warm-started run (the start is nearly the answer) and of a cold one.
 constexpr int kWarmSubspace = 12;
 constexpr int kColdSubspace = 20;
@@ -109,7 +110,7 @@ double MarkovPerronSolver::dense(const Matrix& M) {
     left.eigenvalues().cwiseAbs().maxCoeff(&top_left);
     u_ = left.eigenvectors().col(top_left).real();
     if (u_.sum() < 0) u_ = -u_;
-    u_ /= std::max(u_.norm(), 1e-300);
+    u_ /= std::max(u_.norm(), kTinyScale);
   }
   return lambda_;
 }
@@ -244,15 +245,16 @@ double MarkovPerronSolver::spectral_radius(double p, double q) {
   // drives the right (M) and left (M^T) iterations; the two-sided Rayleigh quotient
   // u^T M v / u^T v is then accurate to the product of both residuals, i.e. to
   // round-off even for the very non-normal matrices of bursty chains.
-  const double scale = std::max(lambda_, 1e-300);
-  const double shift = lambda_ + 1e-3 * scale + 1e-300;
+  const double scale = std::max(lambda_, kTinyScale);
+  const double shift = lambda_ + internal::kInverseIterationShift * scale + kTinyScale;
   Eigen::PartialPivLU<Matrix> lu(M - shift * Matrix::Identity(2 * d, 2 * d));
   Vector v = v_, u = u_;
   double lambda = lambda_;
   constexpr int kMaxSteps = 30;
-  // Stop when both eigen-residuals are at round-off relative to ||M||_inf (1e-14: a few
-  // hundred eps for these small dense matrices).
-  const double tolerance = 1e-14 * std::max(1.0, M.cwiseAbs().rowwise().sum().maxCoeff());
+  // Stop when both eigen-residuals are at round-off relative to ||M||_inf (1e-14: about
+  // 45 eps for these small dense matrices).
+  const double tolerance =
+      internal::kInverseIterationResidual * std::max(1.0, M.cwiseAbs().rowwise().sum().maxCoeff());
   bool converged = false;
   for (int step = 0; step < kMaxSteps; ++step) {
     Vector x = lu.solve(v);
@@ -266,7 +268,7 @@ double MarkovPerronSolver::spectral_radius(double p, double q) {
     const Vector Mx = M * x;
     const Vector My = M.transpose() * y;
     const double overlap = y.dot(x);
-    if (!(std::abs(overlap) > 1e-12)) break;
+    if (!(std::abs(overlap) > internal::kTwoSidedOverlap)) break;
     lambda = y.dot(Mx) / overlap;
     v = x;
     u = y;
@@ -294,10 +296,11 @@ double MarkovPerronSolver::spectral_radius(double p, double q) {
 }
 
 void MarkovRegionOptions::validate() const {
-  if (grid < 2 || grid > 5000) throw std::invalid_argument("MarkovRegionOptions::grid: must be in [2, 5000]");
-  if (threads < 1) throw std::invalid_argument("MarkovRegionOptions::threads: must be >= 1");
-  if (!(boundary_tolerance > 0)) throw std::invalid_argument("MarkovRegionOptions::boundary_tolerance: must be > 0");
-  if (!(certify_tolerance > 0)) throw std::invalid_argument("MarkovRegionOptions::certify_tolerance: must be > 0");
+  if (grid < 2 || grid > 5000) throw option_error("MarkovRegionOptions.grid", "must be in [2, 5000]", grid);
+  if (threads < 1) throw option_error("MarkovRegionOptions.threads", "must be >= 1", threads);
+  if (!(boundary_tolerance > 0))
+    throw option_error("MarkovRegionOptions.boundary_tolerance", "must be > 0", boundary_tolerance);
+  if (!(certify_tolerance > 0)) throw option_error("MarkovRegionOptions.certify_tolerance", "must be > 0", certify_tolerance);
 }
 
 const char* to_string(BoundaryTrace traced) { return traced == BoundaryTrace::kAlongP ? "p" : "q"; }

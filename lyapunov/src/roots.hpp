@@ -7,35 +7,18 @@
 #include <complex>
 #include <cstdio>
 #include <limits>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include <Eigen/Eigenvalues>
 
 #include "covop/core/types.hpp"
+#include "covop/lyapunov/tolerances.hpp"
 
 namespace covop::lyapunov::internal {
 
-/// A root c counts as a boundary point when |rho(c) - 1| is at most this (rho itself is
-/// computed to ~1e-14 on well-scaled problems; 1e-10 leaves room for operators whose
-/// entries span many orders of magnitude).
-constexpr double kRootResidual = 1e-10;
-
-/// A pencil or Ritz eigenvalue counts as real when its imaginary part is below this
-/// relative to its modulus (QZ and Arnoldi split a real double root's two copies about
-/// sqrt(eps) apart in the complex plane).
-constexpr double kRealRoot = 1e-7;
-
-/// A pencil eigenvector X (a symmetric matrix) counts as indefinite when lambda_min(X) <
-/// -this * max |lambda(X)| (sign chosen by the trace): far beyond a Ritz vector's error for
-/// a PSD Perron vector. At a root t of the pencil 1 is an eigenvalue of the positive map
-/// L(t); when rho(L(t)) = 1 its eigenvector is the Perron vector, which is PSD, so a root
-/// with an isolated, clearly indefinite eigenvector is no crossing of rho = 1.
-constexpr double kIndefinite = 1e-6;
-
-/// A Ritz value counts as isolated when no other is within this relative distance: only
-/// an isolated eigenvalue's vector is judged (a multiple one's are arbitrary combinations).
-constexpr double kIsolatedEigenvalue = 1e-6;
+// kRootResidual, kRealRoot, kIndefinite and kIsolatedEigenvalue: tolerances.hpp.
 
 /// Whether a symmetric X is definite up to kIndefinite (either sign, chosen by the trace).
 inline bool nearly_semidefinite(const Matrix& X) {
@@ -96,7 +79,7 @@ RootOutcome polish(Rho& rho, double root, double stable, double unstable) {
     double mid = (lo * f_hi - hi * f_lo) / (f_hi - f_lo);
     if (!(mid > lo && mid < hi) || step % 4 == 3) mid = 0.5 * (lo + hi);  // a bisection step now and then
     const double f_mid = rho(mid) - 1;
-    if (std::abs(f_mid) <= kRootResidual * 1e-3 || f_mid == 0.0) {
+    if (std::abs(f_mid) <= kRootPolishResidual || f_mid == 0.0) {
       lo = hi = mid;
       f_lo = f_hi = f_mid;
       break;
@@ -124,7 +107,7 @@ template <class Rho>
 RootOutcome first_unstable(Rho& rho, const std::vector<double>& candidates) {
   double lower = 0, below = 0;
   for (const double c : candidates) {
-    if (c - lower < 1e-14) continue;
+    if (c - lower < kRootSeparation) continue;
     const double mid = 0.5 * (lower + c);
     if (rho(mid) >= 1) return polish(rho, lower, below, mid);
     below = mid;
@@ -164,12 +147,39 @@ inline std::vector<double> affine_pencil_roots(const Matrix& M0, const Matrix& M
   for (Eigen::Index i = 0; i < pencil.alphas().size(); ++i) {
     const std::complex<double> alpha = pencil.alphas()(i);
     const double beta = pencil.betas()(i);
-    if (std::abs(beta) < 1e-300 || std::abs(alpha.imag()) > 1e-9 * std::max(1.0, std::abs(alpha))) continue;
+    if (std::abs(beta) < kTinyScale ||
+        std::abs(alpha.imag()) > kRealAffineRoot * std::max(1.0, std::abs(alpha)))
+      continue;
     const double c = alpha.real() / beta;
     if (c > 0 && c < 1) candidates.push_back(c);
   }
   std::sort(candidates.begin(), candidates.end());
   return candidates;
+}
+
+/// A Kesten exponent: the positive root kappa of a convex f with f(0) = 0 that decreases
+/// at 0 (f(lo) < 0, checked by the caller) and grows without bound, such as
+/// p |a|^k + (1 - p) |c|^k - 1 (the scalar loop) or log rho of a tilted chain (Markov).
+/// `f` returns std::nullopt where it cannot be evaluated (a power overflows). The bracket
+/// [lo, hi] grows by doubling hi from 1 while f(hi) < 0; no root (nullopt) once hi passes
+/// `cap` or f is undefined there. Then bisection to a relative width `width` (at most 200
+/// halvings; an undefined f inside counts as positive); returns the bracket's midpoint.
+/// The one root finder for both tail indices (paper.cpp, tilt.cpp).
+template <class F>
+std::optional<double> kesten_exponent(F&& f, double lo, double cap, double width) {
+  double hi = 1.0;
+  for (std::optional<double> at_hi = f(hi); !at_hi || *at_hi < 0.0; at_hi = f(hi)) {
+    if (!at_hi) return std::nullopt;
+    lo = hi;
+    hi *= 2.0;
+    if (hi > cap) return std::nullopt;
+  }
+  for (int i = 0; i < 200 && hi - lo > width * hi; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    const std::optional<double> at_mid = f(mid);
+    (at_mid && *at_mid < 0.0 ? lo : hi) = mid;
+  }
+  return 0.5 * (lo + hi);
 }
 
 }  // namespace covop::lyapunov::internal

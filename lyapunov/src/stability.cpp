@@ -19,6 +19,7 @@
 #include "covop/core/errors.hpp"
 #include "covop/core/linalg.hpp"
 #include "covop/lyapunov/markov.hpp"
+#include "covop/lyapunov/tolerances.hpp"
 #include "krylov.hpp"
 #include "jump_iid.hpp"
 #include "roots.hpp"
@@ -178,14 +179,15 @@ SpectralRadius power_bracket(const SecondMomentOperator& op, int max_iterations,
             .eigenvalues();
     lower = std::max(lower, mu(0));
     upper = std::min(upper, mu(n - 1));
-    if (upper - lower <= 1e-13 * upper || out_of_time) break;
-    X[0] = symmetrize(Y[0]) / Y[0].norm() + 1e-300 * Matrix::Identity(n, n);
+    if (upper - lower <= internal::kPowerBracketWidth * upper || out_of_time) break;
+    X[0] = symmetrize(Y[0]) / Y[0].norm() + kTinyScale * Matrix::Identity(n, n);
   }
   result.value = 0.5 * (lower + upper);
   result.summary.iterations = it + 1;
   result.summary.operator_applications = it + 1;
   result.summary.relative_residual = upper > 0 ? (upper - lower) / upper : 0.0;
-  const bool tight = std::isfinite(upper) && result.summary.relative_residual < 1e-8;
+  const bool tight =
+      std::isfinite(upper) && result.summary.relative_residual < internal::kPowerBracketConverged;
   result.summary.termination = tight ? Termination::kConverged : Termination::kMaxIterations;
   if (std::isfinite(upper)) {
     result.lower = lower;
@@ -281,11 +283,11 @@ PerronPair bernoulli_perron_pair(const BernoulliOperator& op, const SpectralRadi
     right.eigenvalues().cwiseAbs().maxCoeff(&r);
     left.eigenvalues().cwiseAbs().maxCoeff(&l);
     const std::complex<double> lambda = right.eigenvalues()(r);
-    if (std::abs(lambda.imag()) > 1e-10 * std::abs(lambda)) return out;
+    if (std::abs(lambda.imag()) > internal::kRealPerronRoot * std::abs(lambda)) return out;
     out.rho = lambda.real();
     int near = 0;
     for (Eigen::Index i = 0; i < right.eigenvalues().size(); ++i)
-      near += std::abs(right.eigenvalues()(i) - lambda) < 1e-6 * std::abs(lambda);
+      near += std::abs(right.eigenvalues()(i) - lambda) < internal::kIsolatedEigenvalue * std::abs(lambda);
     out.simple = near == 1;
     out.right = normalize(smat(Vector(right.eigenvectors().col(r).real()), n));
     out.left = normalize(smat(Vector(left.eigenvectors().col(l).real()), n));
@@ -319,8 +321,9 @@ PerronPair bernoulli_perron_pair(const BernoulliOperator& op, const SpectralRadi
 namespace {
 
 /// A root c of rho(T_p) = 1 counts as converged when |rho(T_c) - 1| <= kRootResidual
-/// (roots.hpp: 1e-10 leaves room for operators whose entries span many orders of magnitude).
+/// (tolerances.hpp: 1e-10 leaves room for operators whose entries span many orders of magnitude).
 using internal::kRootResidual;
+using internal::kRootPolishResidual;
 
 /// rho(T_s) for one pair (A, G) at many s: the closed forms at s = 0 and 1, the dense
 /// eigensolve for small n, and above it Arnoldi on the Schur-basis product sharing one
@@ -399,7 +402,7 @@ double refine_root(RhoEvaluator& rho, double c, double left, double right) {
   const double f_c = rho(c) - 1.0;
   // Polished well below kRootResidual: |rho - 1| <= 1e-10 alone leaves p uncertain by
   // 1e-10 / |d rho / dp|, about 1e-9 relative for a slope of 0.1.
-  if (std::abs(f_c) <= kRootResidual * 1e-3 || f_c == 0.0) return c;
+  if (std::abs(f_c) <= kRootPolishResidual || f_c == 0.0) return c;
   double lo = 0, hi = 0, f_lo = 0, f_hi = 0;
   bool bracketed = false;
   for (const double neighbour : {left, right}) {
@@ -433,7 +436,7 @@ double refine_root(RhoEvaluator& rho, double c, double left, double right) {
       f_best = std::abs(f_mid);
       best = mid;
     }
-    if (f_mid == 0.0 || f_best <= kRootResidual * 1e-3) break;
+    if (f_mid == 0.0 || f_best <= kRootPolishResidual) break;
     illinois_update(mid, f_mid, lo, f_lo, hi, f_hi, side);
   }
   return best;
@@ -501,7 +504,7 @@ std::optional<std::vector<double>> dense_pencil_roots(const Matrix& A, const Mat
 void sort_unique(std::vector<double>& values) {
   std::sort(values.begin(), values.end());
   values.erase(std::unique(values.begin(), values.end(),
-                           [](double a, double b) { return std::abs(a - b) <= 1e-13; }),
+                           [](double a, double b) { return std::abs(a - b) <= internal::kDuplicateRoot; }),
                values.end());
 }
 
@@ -599,10 +602,10 @@ PencilKrylov pencil_krylov(const Matrix& A, const Matrix& G, const CriticalProba
   out.applications = pair->congruences();
   out.stein_solves = pair->stein_solves();
   if (!ritz.converged) return out;
-  constexpr double kRealRoot = 1e-7;
+  using internal::kRealRoot;
   for (Eigen::Index k = 0; k < ritz.values.size(); ++k) {
     const std::complex<double> mu = ritz.values(k);
-    if (!(mu.real() >= threshold * (1 - 1e-12) && mu.real() > 1.0) ||
+    if (!(mu.real() >= threshold * (1 - kBoundRelativeSlack) && mu.real() > 1.0) ||
         std::abs(mu.imag()) > kRealRoot * std::max(1.0, std::abs(mu)))
       continue;
     const double s = mirrored ? 1.0 - 1.0 / mu.real() : 1.0 / mu.real();

@@ -51,6 +51,7 @@
 #include <Eigen/Eigenvalues>
 
 #include "covop/core/errors.hpp"
+#include "covop/lyapunov/tolerances.hpp"
 
 namespace covop::lyapunov {
 namespace {
@@ -125,11 +126,10 @@ SteinSchurSolver::SteinSchurSolver(const Matrix& F, double weight) : weight_(wei
       lambda(i + 1) = half_trace - root;
     }
   }
-  constexpr double kSingularMargin = 1e3 * 2.220446049250313e-16;
   for (int i = 0; i < n && solvable_; ++i)
     for (int j = 0; j < n; ++j)
       if (std::abs(1.0 - weight_ * lambda(i) * lambda(j)) <=
-          kSingularMargin * std::max(1.0, weight_ * std::abs(lambda(i) * lambda(j)))) {
+          internal::kSteinSingularMargin * std::max(1.0, weight_ * std::abs(lambda(i) * lambda(j)))) {
         solvable_ = false;
         break;
       }
@@ -151,10 +151,7 @@ void SteinSchurSolver::cache_block_solves() {
 
 namespace {
 
-/// Pivots of a pair system spanning more than this ratio mark it as near resonance
-/// (s lambda_i lambda_j within ~1e-8 of 1 relative to its other entries): its solves get
-/// one step of iterative refinement.
-constexpr double kRefinePivotRatio = 1e-8;
+using internal::kRefinePivotRatio;
 
 /// In-place LU with full pivoting of the Size x Size matrix M (column-major, leading
 /// dimension 4): rows k and row_swap[k], then columns k and column_swap[k], are exchanged

@@ -7,21 +7,22 @@
 #include "covop/lyapunov/tilt.hpp"
 
 namespace covop::lyapunov {
-SwitchRun run_switch_estimator(const std::string& estimator, const SwitchModel& model, const SwitchSampling& sampling) {
+SwitchRun run_switch_estimator(MonteCarloEstimator estimator, const SwitchModel& model, const SwitchSampling& sampling) {
   const int set = (model.scalar != nullptr) + (model.vector != nullptr) + (model.jump != nullptr);
   if (set != 1) throw std::invalid_argument("run_switch_estimator: exactly one of scalar, vector, jump must be set");
   if ((model.scalar || model.vector) && !model.chain)
     throw std::invalid_argument("run_switch_estimator: the paper's loop needs its loss chain");
   if (model.jump && !model.P0) throw std::invalid_argument("run_switch_estimator: a jump system needs P0");
   SwitchRun run;
-  if (estimator == "conditional") {
+  if (estimator == MonteCarloEstimator::kConditional) {
     run.estimate = model.scalar ? conditional_estimate(*model.scalar, *model.chain, sampling)
                    : model.vector ? conditional_estimate(*model.vector, *model.chain, sampling)
                                   : conditional_estimate(*model.jump, *model.P0, sampling);
     return run;
   }
-  if (estimator != "importance")
-    throw std::invalid_argument("run_switch_estimator: unknown estimator '" + estimator + "'");
+  if (estimator != MonteCarloEstimator::kImportance)
+    throw std::invalid_argument("run_switch_estimator: not a switch estimator: '" + std::string(to_string(estimator)) +
+                                "'");
   if (model.scalar) {
     const std::array<double, 2> a = model.scalar->a;
     const TiltedChain tilt = exponential_tilt(*model.chain, a);

@@ -9,8 +9,19 @@
 
 #include "covop/lyapunov/markov.hpp"
 #include "covop/lyapunov/paper.hpp"
+#include "covop/lyapunov/tolerances.hpp"
+#include "roots.hpp"
 
 namespace covop::lyapunov {
+
+std::string_view to_string(FourthMomentVerdict verdict) {
+  switch (verdict) {
+    case FourthMomentVerdict::kFinite: return "finite";
+    case FourthMomentVerdict::kInfinite: return "infinite";
+    case FourthMomentVerdict::kUndetermined: return "undetermined";
+  }
+  return "undetermined";
+}
 
 TiltedChain exponential_tilt(const SwitchChain& chain, const std::array<double, 2>& a) {
   if (!(a[0] >= 0) || !(a[1] >= 0) || !std::isfinite(a[0]) || !std::isfinite(a[1]))
@@ -22,7 +33,7 @@ TiltedChain exponential_tilt(const SwitchChain& chain, const std::array<double, 
   const double rho = half_trace + std::sqrt(0.25 * (m00 - m11) * (m00 - m11) + m01 * m10);
   // (M - rho I) v = 0: v = (m01, rho - m00), or (rho - m11, m10) when the first row vanishes.
   std::array<double, 2> v = {m01, rho - m00};
-  if (std::abs(v[0]) + std::abs(v[1]) <= 1e-300 || v[0] <= 0 || v[1] <= 0) v = {rho - m11, m10};
+  if (std::abs(v[0]) + std::abs(v[1]) <= kTinyScale || v[0] <= 0 || v[1] <= 0) v = {rho - m11, m10};
   if (!(v[0] > 0) || !(v[1] > 0)) v = {1.0, 1.0};  // reducible chain: no positive Perron vector
   TiltedChain t;
   t.rho = rho;
@@ -83,13 +94,13 @@ ValueTilt value_tilt(const SwitchChain& chain, const VectorModeModel& model) {
     const double change = ((next[0] - Z[0]).norm() + (next[1] - Z[1]).norm()) / (2.0 * n);
     Z = std::move(next);
     rho = estimate;
-    if (change < 1e-12) break;
+    if (change < internal::kTiltPowerTolerance) break;
   }
   ValueTilt tilt;
-  const double floor = 1e-6 * (Z[0].trace() + Z[1].trace()) / (2.0 * n);
+  const double floor = internal::kTiltValueFloor * (Z[0].trace() + Z[1].trace()) / (2.0 * n);
   for (int j = 0; j < 2; ++j) {
     Matrix z = 0.5 * (Z[j] + Z[j].transpose());
-    z.diagonal().array() += std::max(floor, 1e-300);
+    z.diagonal().array() += std::max(floor, kTinyScale);
     tilt.value[j] = z;
   }
   tilt.rho = rho;
@@ -181,8 +192,8 @@ FourthMomentGrowth fourth_moment_growth_exact(const SwitchChain& chain, const st
   g.rho = solver.eigenvalues().cwiseAbs().maxCoeff();
   g.converged = true;
   // Within rounding of 1 the sign of rho - 1 is not decided by a dense eigensolve.
-  if (std::abs(g.rho - 1) <= 1e-9) g.verdict = "undetermined";
-  else g.verdict = g.rho < 1 ? "finite" : "infinite";
+  if (std::abs(g.rho - 1) <= internal::kFourthMomentUndecided) g.verdict = FourthMomentVerdict::kUndetermined;
+  else g.verdict = g.rho < 1 ? FourthMomentVerdict::kFinite : FourthMomentVerdict::kInfinite;
   return g;
 }
 
@@ -196,24 +207,11 @@ std::optional<double> markov_tail_index(const SwitchChain& chain, const std::arr
     if (!std::isfinite(powers[0]) || !std::isfinite(powers[1])) return std::nullopt;
     return std::log(exponential_tilt(chain, powers).rho);
   };
-  constexpr double kSmall = 1e-6;
-  const std::optional<double> at_small = f(kSmall);
+  const std::optional<double> at_small = f(internal::kMarkovTailIndexKappa);
   if (!at_small || *at_small >= 0.0) return std::nullopt;
-  double lo = kSmall, hi = 1.0;
-  for (std::optional<double> at_hi = f(hi); !at_hi || *at_hi < 0.0; at_hi = f(hi)) {
-    // Still negative where a_i^(kappa/2) overflows (e.g. p = 0: the expanding mode is never
-    // visited): no finite tail index.
-    if (!at_hi) return std::nullopt;
-    lo = hi;
-    hi *= 2.0;
-    if (hi > 1e4) return std::nullopt;
-  }
-  for (int i = 0; i < 200 && hi - lo > 1e-13 * hi; ++i) {
-    const double mid = 0.5 * (lo + hi);
-    const std::optional<double> at_mid = f(mid);
-    (at_mid && *at_mid < 0.0 ? lo : hi) = mid;
-  }
-  return 0.5 * (lo + hi);
+  // Still negative where a_i^(kappa/2) overflows (e.g. p = 0: the expanding mode is never
+  // visited), or past kappa = 1e4: no finite tail index.
+  return internal::kesten_exponent(f, internal::kMarkovTailIndexKappa, 1e4, internal::kMarkovTailIndexWidth);
 }
 
 ScalarModeModel scalar_mode_model(double alpha, double b, double l, double noise_variance,

@@ -163,7 +163,7 @@ py::dict simulate(const py::dict& spec, const std::string& estimator, std::optio
   covop::SpecFile file = spec_file(spec);
   covop::app::SimulateOptions o;
   o.spec = "<python>";
-  o.estimator = estimator;
+  o.estimator = covop::monte_carlo_estimator_from_string(estimator, "--estimator");  // the CLI's flag and message
   o.trajectories = trajectories;
   o.steps = steps;
   o.seed = seed;
@@ -315,7 +315,8 @@ py::dict verify(const py::object& batch_or_path, int threads, bool auto_steps, c
     if (failure) std::rethrow_exception(failure);
   }
   if (interrupt.error) throw std::move(*interrupt.error);
-  std::map<std::string, int> counts = {{"agrees", 0}, {"paper_wrong", 0}, {"inconclusive", 0}, {"contradiction", 0}};
+  std::map<std::string, int> counts;
+  for (const covop::app::Classification c : covop::app::kClassifications) counts[std::string(to_string(c))] = 0;
   json ordered = json::array(), timing = json::array();
   for (json& pt : results) {
     timing.push_back({{"index", pt["index"]}, {"seconds", pt["seconds"]}});
@@ -324,7 +325,8 @@ py::dict verify(const py::object& batch_or_path, int threads, bool auto_steps, c
     ordered.push_back(std::move(pt));
   }
   const json doc = {{"covop_version", covop::kVersion}, {"command", "verify"}, {"batch_path", batch.path},
-                    {"batch_hash", batch.hash}, {"estimator", batch.estimator}, {"trajectories", batch.trajectories},
+                    {"batch_hash", batch.hash}, {"estimator", std::string(to_string(batch.estimator))},
+                    {"trajectories", batch.trajectories},
                     {"steps", batch.steps}, {"seed", batch.seed}, {"points", ordered}, {"counts", counts},
                     {"timing", {{"threads", threads}, {"points", timing}}}};
   return to_python(doc);

@@ -18,6 +18,7 @@
 
 #include "apps/cli_runner.hpp"
 #include "covop/core/version.hpp"
+#include "support/tolerances.hpp"
 
 namespace covop {
 namespace {
@@ -32,6 +33,19 @@ using cli_test::Near;
 using cli_test::NearMatrix;
 using cli_test::ReadFile;
 using cli_test::RunResult;
+using covop::testing::kAgreement;
+using covop::testing::kBisectionBracket;
+using covop::testing::kCostAcrossSolvers;
+using covop::testing::kCriticalClosedForm;
+using covop::testing::kEquivalentModels;
+using covop::testing::kFewRoundings;
+using covop::testing::kLqgCostBoundsClosedForm;
+using covop::testing::kQuoted12DigitsSlack;
+using covop::testing::kRecomputed;
+using covop::testing::kScalarRiccatiClosedForm;
+using covop::testing::kSmallSolveClosedForm;
+using covop::testing::kTransientConverged;
+using covop::testing::kUndecidedProbes;
 
 constexpr double kEps = std::numeric_limits<double>::epsilon();
 /// The public reference values are quoted with 12-13 significant digits: the rounding of
@@ -367,7 +381,7 @@ std::vector<BadInput> BadInputs() {
   };
 }
 
-class CliBadInput : public CliFixture, public testing::WithParamInterface<BadInput> {
+class CliBadInput : public CliFixture, public ::testing::WithParamInterface<BadInput> {
  protected:
   /// The case's arguments with SPEC replaced, plus `extra`.
   std::vector<std::string> Arguments(const std::vector<std::string>& extra) {
@@ -412,8 +426,8 @@ TEST_P(CliBadInput, JsonErrorObjectNamesTheFieldAndNoFileIsWritten) {
   EXPECT_EQ(WorkFiles(), SpecOnly()) << "an output or temporary file was left";
 }
 
-INSTANTIATE_TEST_SUITE_P(CliSpecs, CliBadInput, testing::ValuesIn(BadInputs()),
-                         [](const testing::TestParamInfo<BadInput>& info) { return info.param.name; });
+INSTANTIATE_TEST_SUITE_P(CliSpecs, CliBadInput, ::testing::ValuesIn(BadInputs()),
+                         [](const ::testing::TestParamInfo<BadInput>& info) { return info.param.name; });
 
 class CliCommandLine : public CliFixture {};
 
@@ -453,7 +467,7 @@ TEST_F(CliCommandLine, MalformedNumberAndMissingValueExitTwo) {
 const std::vector<std::vector<double>> kPendulumCovariance = {{6.560706454383, -2.898464256984},
                                                               {-2.898464256984, 3.069603376833}};
 
-class CliLyapunov : public CliFixture, public testing::WithParamInterface<std::string> {};
+class CliLyapunov : public CliFixture, public ::testing::WithParamInterface<std::string> {};
 
 TEST_P(CliLyapunov, PendulumCovarianceMatchesReference) {
   const std::string method = GetParam();
@@ -484,8 +498,8 @@ TEST_P(CliLyapunov, PendulumCovarianceMatchesReference) {
 }
 
 INSTANTIATE_TEST_SUITE_P(CliMethods, CliLyapunov,
-                         testing::Values("auto", "kronecker", "splitting", "krylov"),
-                         [](const testing::TestParamInfo<std::string>& info) { return info.param; });
+                         ::testing::Values("auto", "kronecker", "splitting", "krylov"),
+                         [](const ::testing::TestParamInfo<std::string>& info) { return info.param; });
 
 class CliLyapunovUnstable : public CliFixture {};
 
@@ -554,21 +568,21 @@ TEST_F(CliNetwork, PendulumActuatorHold) {
   ASSERT_TRUE(net.is_object()) << j.dump(2);
   EXPECT_EQ(net["modes"]["count"], 2);
   EXPECT_EQ(net["augmented_states"], 3);
-  EXPECT_NEAR(net["operator_spectral_radius"].get<double>(), 0.772736302865, 1e-11);
+  EXPECT_NEAR(net["operator_spectral_radius"].get<double>(), 0.772736302865, kQuoted12DigitsSlack);
   EXPECT_EQ(net["mean_square_stable"], true);
   EXPECT_TRUE(net["lq_cost"].is_number());
   EXPECT_EQ(net["lq_cost_weights"], "gain.lqr");
   const json& along = net["critical"]["network.actuator.loss.p"];
-  EXPECT_NEAR(along["value"].get<double>(), 0.151276420593, 1e-11);
+  EXPECT_NEAR(along["value"].get<double>(), 0.151276420593, kQuoted12DigitsSlack);
   EXPECT_EQ(along["certified"], true);
   // The admissible set along the actuator's p: one interval [0, p*) (the pencil's other
   // root, 0.9457, lies inside the unstable stretch).
   ASSERT_EQ(along["admissible"].size(), 1u) << along.dump();
   EXPECT_EQ(along["admissible"][0]["lower"], 0.0);
   EXPECT_EQ(along["admissible"][0]["lower_closed"], true);
-  EXPECT_NEAR(along["admissible"][0]["upper"].get<double>(), 0.151276420593, 1e-11);
+  EXPECT_NEAR(along["admissible"][0]["upper"].get<double>(), 0.151276420593, kQuoted12DigitsSlack);
   // The paper's loop (sensor link, zero input) is still reported beside it.
-  EXPECT_NEAR(j["bernoulli"]["critical_p_exact"].get<double>(), 0.413218139362, 1e-11);
+  EXPECT_NEAR(j["bernoulli"]["critical_p_exact"].get<double>(), 0.413218139362, kQuoted12DigitsSlack);
   EXPECT_EQ(net["paper"]["applies"], false);
   // Losses on the sensor link only, zero input: the paper's loop, whose exact p* along the
   // sensor's p is the Bernoulli section's (the same number by two computations).
@@ -579,7 +593,7 @@ TEST_F(CliNetwork, PendulumActuatorHold) {
   EXPECT_EQ(pj["network"]["paper"]["applies"], true);
   EXPECT_TRUE(pj["network"]["paper"]["theorem7_bound"].is_null());  // ||A - BL||_2 >= 1 here: no verdict
   EXPECT_NEAR(pj["network"]["critical"]["network.sensor.loss.p"]["value"].get<double>(),
-              pj["bernoulli"]["critical_p_exact"].get<double>(), 1e-12);
+              pj["bernoulli"]["critical_p_exact"].get<double>(), kEquivalentModels);
   const RunResult text = Run({"analyze", spec});
   EXPECT_EQ(text.exit_code, 0) << text.err;
   EXPECT_NE(text.out.find("n/a: the paper covers only the sensor link"), std::string::npos) << text.out;
@@ -620,18 +634,18 @@ TEST_F(CliNetwork, ShorthandMatchesTheNetworkForm) {
     const json &a = s["network"], &b = n["network"];
     ASSERT_TRUE(a.is_object()) << s.dump(2);
     EXPECT_EQ(a["modes"], b["modes"]);
-    EXPECT_TRUE(close(a["operator_spectral_radius"], b["operator_spectral_radius"], 1e-12)) << a.dump(2);
-    EXPECT_TRUE(close(a["lq_cost"], b["lq_cost"], 1e-10)) << a["lq_cost"] << " vs " << b["lq_cost"];
+    EXPECT_TRUE(close(a["operator_spectral_radius"], b["operator_spectral_radius"], kEquivalentModels)) << a.dump(2);
+    EXPECT_TRUE(close(a["lq_cost"], b["lq_cost"], kAgreement)) << a["lq_cost"] << " vs " << b["lq_cost"];
     for (std::size_t i = 0; i < a["steady_state_covariance"].size(); ++i)
       for (std::size_t j = 0; j < a["steady_state_covariance"][i].size(); ++j)
-        EXPECT_TRUE(close(a["steady_state_covariance"][i][j], b["steady_state_covariance"][i][j], 1e-10));
+        EXPECT_TRUE(close(a["steady_state_covariance"][i][j], b["steady_state_covariance"][i][j], kAgreement));
     // The shorthand reports along its own parameters only (the network form also along
     // the lossless actuator's p).
     const std::vector<std::string> own = c == 0 ? std::vector<std::string>{"network.sensor.loss.p"}
                                                 : std::vector<std::string>{"network.sensor.loss.p", "network.sensor.loss.q"};
     ASSERT_EQ(a["critical"].size(), own.size()) << a["critical"].dump(2);
     for (const std::string& path : own) {
-      EXPECT_TRUE(close(a["critical"][path]["value"], b["critical"][path]["value"], 1e-10)) << path;
+      EXPECT_TRUE(close(a["critical"][path]["value"], b["critical"][path]["value"], kAgreement)) << path;
       EXPECT_EQ(a["critical"][path]["admissible"].size(), b["critical"][path]["admissible"].size()) << path;
     }
     EXPECT_EQ(a["paper"]["applies"], true);
@@ -649,14 +663,14 @@ TEST_F(CliNetwork, ShorthandMatchesTheNetworkForm) {
   const json h = RunJson({"analyze", WriteSpec("held.json", held.dump()), "--json"});
   const json m = RunJson({"analyze", WriteSpec("net1.json", cases[1].network), "--json"});
   EXPECT_EQ(h["network"]["augmented_states"], 5);
-  EXPECT_TRUE(close(h["network"]["operator_spectral_radius"], m["network"]["operator_spectral_radius"], 1e-10));
-  EXPECT_TRUE(close(h["network"]["lq_cost"], m["network"]["lq_cost"], 1e-9));
+  EXPECT_TRUE(close(h["network"]["operator_spectral_radius"], m["network"]["operator_spectral_radius"], kAgreement));
+  EXPECT_TRUE(close(h["network"]["lq_cost"], m["network"]["lq_cost"], kCostAcrossSolvers));
   // Along the actuator's p on request: the network form's value.
   const json s = RunJson({"analyze", WriteSpec("short-along.json", cases[0].shorthand), "--along",
                           "network.actuator.loss.p", "--json"});
   const json n = RunJson({"analyze", WriteSpec("net0.json", cases[0].network), "--json"});
   EXPECT_TRUE(close(s["network"]["critical"]["network.actuator.loss.p"]["value"],
-                    n["network"]["critical"]["network.actuator.loss.p"]["value"], 1e-12));
+                    n["network"]["critical"]["network.actuator.loss.p"]["value"], kEquivalentModels));
 }
 
 // The sample time in reports: x+ = 0.5 x + u with u = 0 and Ts = 0.1 s decays as 0.5^k,
@@ -665,9 +679,9 @@ TEST_F(CliNetwork, ShorthandMatchesTheNetworkForm) {
 TEST_F(CliNetwork, SampleTimeGivesTimeConstantsInSeconds) {
   const std::string spec = WriteSpec("ts.json", R"({"plant": {"A": [[0.5]], "B": [[1]], "Ts": 0.1}, "gain": {"L": [[0]]}})");
   const json j = RunJson({"analyze", spec, "--json"});
-  EXPECT_NEAR(j["norms"]["closed_loop_time_constant_seconds"].get<double>(), 0.1 / std::log(2.0), 1e-15);
-  EXPECT_NEAR(j["network"]["operator_spectral_radius"].get<double>(), 0.25, 1e-15);
-  EXPECT_NEAR(j["network"]["rms_time_constant_seconds"].get<double>(), 0.1 / std::log(2.0), 1e-14);
+  EXPECT_NEAR(j["norms"]["closed_loop_time_constant_seconds"].get<double>(), 0.1 / std::log(2.0), kFewRoundings);
+  EXPECT_NEAR(j["network"]["operator_spectral_radius"].get<double>(), 0.25, kFewRoundings);
+  EXPECT_NEAR(j["network"]["rms_time_constant_seconds"].get<double>(), 0.1 / std::log(2.0), kSmallSolveClosedForm);
   const RunResult text = Run({"analyze", spec});
   EXPECT_NE(text.out.find("Ts = 0.1 s"), std::string::npos) << text.out;
   EXPECT_NE(text.out.find("(time constant 0.1443 s)"), std::string::npos) << text.out;
@@ -693,14 +707,14 @@ TEST_F(CliNetwork, KalmanEstimatorBounds) {
   const json j = RunJson({"analyze", spec, "--json"});
   const json& e = j["estimation"];
   ASSERT_TRUE(e.is_object()) << j.dump(2);
-  EXPECT_NEAR(e["arrival_probability"].get<double>(), 0.8, 1e-15);
-  EXPECT_NEAR(e["critical_arrival_lower"].get<double>(), 1 - 1 / 2.25, 1e-15);
-  EXPECT_NEAR(e["critical_arrival_exact"].get<double>(), 1 - 1 / 2.25, 1e-15);
+  EXPECT_NEAR(e["arrival_probability"].get<double>(), 0.8, kFewRoundings);
+  EXPECT_NEAR(e["critical_arrival_lower"].get<double>(), 1 - 1 / 2.25, kFewRoundings);
+  EXPECT_NEAR(e["critical_arrival_exact"].get<double>(), 1 - 1 / 2.25, kFewRoundings);
   EXPECT_NE(e["critical_arrival_theorem"].get<std::string>().find("scalar"), std::string::npos);
-  EXPECT_NEAR(e["critical_arrival_upper"].get<double>(), 1 - 1 / 2.25, 1e-5);
+  EXPECT_NEAR(e["critical_arrival_upper"].get<double>(), 1 - 1 / 2.25, kUndecidedProbes);
   EXPECT_LE(e["critical_arrival_upper_bracket"][0].get<double>(), e["critical_arrival_upper"].get<double>());
-  EXPECT_NEAR(e["expected_covariance_lower"][0][0].get<double>(), 1.818181818182, 1e-11);
-  EXPECT_NEAR(e["expected_covariance_upper"][0][0].get<double>(), 4.495365996039, 1e-11);
+  EXPECT_NEAR(e["expected_covariance_lower"][0][0].get<double>(), 1.818181818182, kQuoted12DigitsSlack);
+  EXPECT_NEAR(e["expected_covariance_upper"][0][0].get<double>(), 4.495365996039, kQuoted12DigitsSlack);
   EXPECT_EQ(j["provenance"]["estimation.critical_arrival_upper"].get<std::string>().rfind("exact bound", 0), 0u);
   // A degenerate pair (A = diag(2, -2), C = [1, 1]): bounds only, and the reason.
   const std::string degenerate = WriteSpec("kalman-degenerate.json", R"({"plant": {"A": [[2, 0], [0, -2]],
@@ -708,18 +722,18 @@ TEST_F(CliNetwork, KalmanEstimatorBounds) {
   const json d = RunJson({"analyze", degenerate, "--json"});
   EXPECT_TRUE(d["estimation"]["critical_arrival_exact"].is_null());
   EXPECT_NE(d["estimation"]["critical_arrival_reason"].get<std::string>().find("degenerate"), std::string::npos);
-  EXPECT_NEAR(d["estimation"]["critical_arrival_lower"].get<double>(), 0.75, 1e-15);
+  EXPECT_NEAR(d["estimation"]["critical_arrival_lower"].get<double>(), 0.75, kFewRoundings);
   // Its MARE bound is 15/16 (A^2 = 4 I: only every other step observes both modes), to the
   // bracket the bisection reached.
-  EXPECT_LE(d["estimation"]["critical_arrival_upper_bracket"][0].get<double>(), 0.9375 + 1e-12);
-  EXPECT_GE(d["estimation"]["critical_arrival_upper_bracket"][1].get<double>(), 0.9375 - 1e-12);
+  EXPECT_LE(d["estimation"]["critical_arrival_upper_bracket"][0].get<double>(), 0.9375 + kBisectionBracket);
+  EXPECT_GE(d["estimation"]["critical_arrival_upper_bracket"][1].get<double>(), 0.9375 - kBisectionBracket);
   // simulate: the Monte Carlo of the random Riccati recursion, its mean between the bounds
   // at a large step, the heavy-tail warning ((1 - lambda) a^4 = 1.0125 >= 1), the tail
   // P(tr P_k > M) at M = the upper bound's trace, and the same bits for any thread count.
   const json sim = RunJson({"simulate", spec, "--trajectories", "20000", "--steps", "200", "--threads", "2", "--out",
                             (work_ / "kalman-sim").string(), "--json"});
-  EXPECT_NEAR(sim["kalman"]["expected_covariance_lower_trace"].get<double>(), 1.818181818182, 1e-11);
-  EXPECT_NEAR(sim["kalman"]["expected_covariance_upper_trace"].get<double>(), 4.495365996039, 1e-11);
+  EXPECT_NEAR(sim["kalman"]["expected_covariance_lower_trace"].get<double>(), 1.818181818182, kQuoted12DigitsSlack);
+  EXPECT_NEAR(sim["kalman"]["expected_covariance_upper_trace"].get<double>(), 4.495365996039, kQuoted12DigitsSlack);
   const double final_mean = sim["final"]["mean"].get<double>();
   EXPECT_GT(final_mean, 1.818181818182);
   EXPECT_LT(final_mean, 4.495365996039);
@@ -759,9 +773,9 @@ TEST_F(CliNetwork, SeparatedLqgWithAcknowledgements) {
   EXPECT_EQ(l["verdict"], "bounded");
   const double a = 1.5, critical = 1 - 1 / (a * a);
   const json& region = l["stability_region"];
-  EXPECT_NEAR(region["sensor_arrival_critical_exact"].get<double>(), critical, 1e-15);
-  EXPECT_LE(region["actuator_arrival_critical_lower"].get<double>(), critical + 1e-12);
-  EXPECT_GE(region["actuator_arrival_critical_upper"].get<double>(), critical - 1e-12);
+  EXPECT_NEAR(region["sensor_arrival_critical_exact"].get<double>(), critical, kFewRoundings);
+  EXPECT_LE(region["actuator_arrival_critical_lower"].get<double>(), critical + kBisectionBracket);
+  EXPECT_GE(region["actuator_arrival_critical_upper"].get<double>(), critical - kBisectionBracket);
   // S: the positive root of (1 - a^2 + nu a^2) S^2 - a^2 S - 1 = 0 at nu = 0.9; the MARE
   // root X the same quadratic at lambda = 0.9; the lower bound 1 / (1 - 0.1 a^2).
   const auto root = [a](double nu) {
@@ -769,17 +783,17 @@ TEST_F(CliNetwork, SeparatedLqgWithAcknowledgements) {
     return (a * a + std::sqrt(a * a * a * a + 4 * c2)) / (2 * c2);
   };
   const double S = root(0.9), X = root(0.9), low = 1 / (1 - 0.1 * a * a), M = a * a * S + 1 - S;
-  EXPECT_NEAR(l["L"][0][0].get<double>(), S * a / (1 + S), 1e-9);
-  EXPECT_NEAR(l["cost_state_feedback"].get<double>(), S, 1e-9);
-  EXPECT_NEAR(l["cost_lower"].get<double>(), S + M * 0.1 * low, 1e-8);
-  EXPECT_NEAR(l["cost_upper"].get<double>(), S + M * (X - 0.9 * X * X / (X + 1)), 1e-8);
+  EXPECT_NEAR(l["L"][0][0].get<double>(), S * a / (1 + S), kScalarRiccatiClosedForm);
+  EXPECT_NEAR(l["cost_state_feedback"].get<double>(), S, kScalarRiccatiClosedForm);
+  EXPECT_NEAR(l["cost_lower"].get<double>(), S + M * 0.1 * low, kLqgCostBoundsClosedForm);
+  EXPECT_NEAR(l["cost_upper"].get<double>(), S + M * (X - 0.9 * X * X / (X + 1)), kLqgCostBoundsClosedForm);
   EXPECT_EQ(j["provenance"]["lqg.cost_upper"].get<std::string>().rfind("exact bound", 0), 0u);
   // No sensor losses: J_max is the exact cost of (L, steady-state Kalman gain) on the jump system.
   const json full = RunJson({"analyze", WriteSpec("lqg0.json", spec_text(0, R"({"type": "kalman"})", R"({"L": [[1]]})", true)), "--json"});
   const std::string L = "{\"L\": [[" + full["lqg"]["L"][0][0].dump() + "]]}";
   const json fixed = RunJson({"analyze", WriteSpec("lqg-fixed.json", spec_text(0, R"({"type": "fixed-gain", "K": "kalman"})", L, true)), "--json"});
   EXPECT_NEAR(full["lqg"]["cost_upper"].get<double>(), fixed["network"]["lq_cost"].get<double>(),
-              1e-9 * fixed["network"]["lq_cost"].get<double>());
+              kCostAcrossSolvers * fixed["network"]["lq_cost"].get<double>());
   // Without acknowledgements separation does not hold: the section says so and where to go.
   const json udp = RunJson({"analyze", WriteSpec("lqg-udp.json", spec_text(0.1, R"({"type": "kalman"})", R"({"L": [[1]]})", false)), "--json"});
   EXPECT_EQ(udp["lqg"]["applies"], false);
@@ -847,7 +861,7 @@ TEST_F(CliNetwork, LargeMarkovShorthandSkipsItsPencilByDefault) {
   EXPECT_NE(c["summary"]["message"].get<std::string>().find("--along network.sensor.loss.p"), std::string::npos);
   // The rest of the network section is there: A = 1.1 I, A - BL = 0.6 I make every block
   // the scalar loop's, whose mode-coupled operator has the same spectral radius.
-  EXPECT_NEAR(j["network"]["operator_spectral_radius"].get<double>(), j["markov"]["operator_spectral_radius"].get<double>(), 1e-14);
+  EXPECT_NEAR(j["network"]["operator_spectral_radius"].get<double>(), j["markov"]["operator_spectral_radius"].get<double>(), kSmallSolveClosedForm);
 }
 
 // The pendulum with the sensor link predicting (xh_k = A xh_{k-1} + B u_{k-1} on loss) and
@@ -862,7 +876,7 @@ TEST_F(CliNetwork, SensorPredict) {
   ASSERT_TRUE(net.is_object()) << j.dump(2);
   EXPECT_EQ(net["augmented_states"], 4);
   EXPECT_EQ(net["mean_square_stable"], true);
-  EXPECT_NEAR(net["critical"]["network.sensor.loss.p"]["value"].get<double>(), 1 / 1.44, 1e-12);
+  EXPECT_NEAR(net["critical"]["network.sensor.loss.p"]["value"].get<double>(), 1 / 1.44, kCriticalClosedForm);
   const std::string bad = WriteSpec("actuator-predict.json", R"({"plant": {"A": 2, "B": 1},
     "network": {"actuator": {"loss": {"model": "bernoulli", "p": 0.1}, "on_loss": "predict"}}})");
   const RunResult r = Run({"analyze", bad});
@@ -938,15 +952,15 @@ TEST_F(CliNetwork, LyapunovOfTwoZeroLinksIsTheBernoulliEquation) {
   ASSERT_TRUE(j["P"].is_array()) << j.dump(2);
   for (int r = 0; r < 2; ++r)
     for (int c = 0; c < 2; ++c)
-      EXPECT_NEAR(j["P"][r][c].get<double>(), ref["P"][r][c].get<double>(), 1e-12 * std::abs(ref["P"][r][c].get<double>()));
-  EXPECT_NEAR(j["operator_spectral_radius"].get<double>(), ref["operator_spectral_radius"].get<double>(), 1e-12);
+      EXPECT_NEAR(j["P"][r][c].get<double>(), ref["P"][r][c].get<double>(), kEquivalentModels * std::abs(ref["P"][r][c].get<double>()));
+  EXPECT_NEAR(j["operator_spectral_radius"].get<double>(), ref["operator_spectral_radius"].get<double>(), kEquivalentModels);
   // The hold loop reports the augmented covariance too; --method is the Bernoulli solvers'.
   const std::string hold = WriteSpec("hold.json", R"({"plant": {"A": [[1.2, 1.0], [0.0, 1.1]], "B": [[0.0], [1.0]]},
     "network": {"actuator": {"loss": {"model": "bernoulli", "p": 0.1}, "on_loss": "hold"}}})");
   const json h = RunJson({"lyapunov", hold, "--json"});
   ASSERT_TRUE(h["augmented_P"].is_array());
   EXPECT_EQ(h["augmented_P"].size(), 3u);
-  EXPECT_NEAR(h["operator_spectral_radius"].get<double>(), 0.772736302865, 1e-11);
+  EXPECT_NEAR(h["operator_spectral_radius"].get<double>(), 0.772736302865, kQuoted12DigitsSlack);
   const RunResult bad = Run({"lyapunov", hold, "--method", "krylov"});
   EXPECT_EQ(bad.exit_code, 2);
   EXPECT_NE(bad.err.find("--method"), std::string::npos) << bad.err;
@@ -975,7 +989,7 @@ TEST_F(CliNetwork, SimulateAgreesWithTheExactTransient) {
   }
   const json steady = RunJson({"lyapunov", spec, "--json"});
   const double trace = steady["P"][0][0].get<double>() + steady["P"][1][1].get<double>();
-  EXPECT_NEAR(j["theory_final"].get<double>(), trace, 1e-9 * trace);
+  EXPECT_NEAR(j["theory_final"].get<double>(), trace, kTransientConverged * trace);
   Run({"simulate", spec, "--trajectories", "20000", "--steps", "200", "--threads", "1", "--out", (work_ / "one").string(),
        "--quiet"});
   EXPECT_EQ(ReadFile(work_ / "one" / "moments.csv"), ReadFile(work_ / "two" / "moments.csv"));
@@ -1037,8 +1051,8 @@ TEST_F(CliNetwork, DesignAlongTheActuatorsLossProbability) {
   EXPECT_LE(t, 1 / 1.44);
   EXPECT_DOUBLE_EQ(d["supremum"]["value"].get<double>(), 1 / 1.44);
   const json a = RunJson({"analyze", written, "--json"});
-  EXPECT_NEAR(a["network"]["critical"]["network.actuator.loss.p"]["value"].get<double>(), t, 1e-12 * t);
-  EXPECT_NEAR(a["network"]["lq_cost"].get<double>(), d["lq_cost"].get<double>(), 1e-12 * d["lq_cost"].get<double>());
+  EXPECT_NEAR(a["network"]["critical"]["network.actuator.loss.p"]["value"].get<double>(), t, kRecomputed * t);
+  EXPECT_NEAR(a["network"]["lq_cost"].get<double>(), d["lq_cost"].get<double>(), kRecomputed * d["lq_cost"].get<double>());
   // Without --along: the first path whose value is not 0 (the lossless sensor's p is 0).
   const json lqr = RunJson({"design", spec, "--json", "--quiet"});
   EXPECT_EQ(lqr["network"]["along"], "network.actuator.loss.p");

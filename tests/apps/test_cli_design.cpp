@@ -32,6 +32,7 @@
 
 #include "apps/cli_runner.hpp"
 #include "covop/core/version.hpp"
+#include "support/tolerances.hpp"
 
 namespace covop {
 namespace {
@@ -45,6 +46,17 @@ using cli_test::Near;
 using cli_test::NearMatrix;
 using cli_test::ReadFile;
 using cli_test::RunResult;
+using covop::testing::kCartPoleEigenvalues;
+using covop::testing::kConstraintSlack;
+using covop::testing::kCostBoundSlack;
+using covop::testing::kCriticalRootResidual;
+using covop::testing::kDenseCostCheck;
+using covop::testing::kIllConditionedResidual;
+using covop::testing::kNearlyMarginalTimeConstant;
+using covop::testing::kNotNearlyMarginal;
+using covop::testing::kTimeConstantSeconds;
+using covop::testing::kTimeConstantSteps;
+using covop::testing::kTinyCriticalRelative;
 
 constexpr double kEps = std::numeric_limits<double>::epsilon();
 /// Reference values quoted with 12 significant digits (the public reference values): the quote's
@@ -584,7 +596,7 @@ std::vector<DesignBadInput> DesignBadInputs() {
   };
 }
 
-class DesignCliBadInput : public CliFixture, public testing::WithParamInterface<DesignBadInput> {
+class DesignCliBadInput : public CliFixture, public ::testing::WithParamInterface<DesignBadInput> {
  protected:
   std::vector<std::string> Arguments(bool with_json) {
     std::vector<std::string> args = {"design"};
@@ -622,8 +634,8 @@ TEST_P(DesignCliBadInput, ExitsTwoNamingTheFlagAndWritesNothing) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(DesignCliCases, DesignCliBadInput, testing::ValuesIn(DesignBadInputs()),
-                         [](const testing::TestParamInfo<DesignBadInput>& info) { return info.param.name; });
+INSTANTIATE_TEST_SUITE_P(DesignCliCases, DesignCliBadInput, ::testing::ValuesIn(DesignBadInputs()),
+                         [](const ::testing::TestParamInfo<DesignBadInput>& info) { return info.param.name; });
 
 // ---- Regressions: four defects found while these tests were written ----------
 //
@@ -853,17 +865,17 @@ TEST_F(DesignCli, MaxLossToleranceCartPoleReturnsAUsableGain) {
   const Eigen::MatrixXd L = ToMatrix(j["gain"]["L"]);
   const Eigen::MatrixXd G = A - B * L;
   const double rho_G = G.eigenvalues().cwiseAbs().maxCoeff();
-  EXPECT_LE(rho_G, c["spectral_radius_bound"].get<double>() + 1e-9) << "the stability margin is kept";
-  EXPECT_LT(rho_G, 1 - 1e-3) << "not nearly marginal (the issue's gain had 1 - 2e-9)";
+  EXPECT_LE(rho_G, c["spectral_radius_bound"].get<double>() + kConstraintSlack) << "the stability margin is kept";
+  EXPECT_LT(rho_G, 1 - kNotNearlyMarginal) << "not nearly marginal (the issue's gain had 1 - 2e-9)";
   const Eigen::MatrixXd Q = Eigen::Vector4d(1, 0.1, 10, 0.1).asDiagonal();
   const double cost = DenseCost(A, B, Q, kR1, Eigen::MatrixXd::Identity(4, 4), L, 0.1);
-  EXPECT_LE(cost, c["cost_bound"].get<double>() * (1 + 1e-8)) << "the LQ cost bound is kept";
-  EXPECT_TRUE(Near(j["lq_cost"], cost, 1e-7));
+  EXPECT_LE(cost, c["cost_bound"].get<double>() * (1 + kCostBoundSlack)) << "the LQ cost bound is kept";
+  EXPECT_TRUE(Near(j["lq_cost"], cost, kDenseCostCheck));
   // The limits and their honesty.
   EXPECT_TRUE(NoPStarAboveItsBound(j));
   ASSERT_TRUE(j["supremum"].is_object());
   EXPECT_EQ(j["supremum"]["attained"], false);
-  EXPECT_NEAR(j["supremum"]["value"].get<double>(), 1 / (kCartPoleUnstable * kCartPoleUnstable), 1e-12)
+  EXPECT_NEAR(j["supremum"]["value"].get<double>(), 1 / (kCartPoleUnstable * kCartPoleUnstable), kCartPoleEigenvalues)
       << "Elia's single-input supremum 1/prod|lambda_u|^2 (the eigenvalues 1 add factors of 1)";
   ASSERT_TRUE(j["supremum_fraction"].is_number());
   EXPECT_NEAR(j["supremum_fraction"].get<double>(),
@@ -899,10 +911,11 @@ TEST_F(DesignCli, MarginAndCostFactorFlags) {
   ASSERT_EQ(tight["found"], true) << tight.dump(2);
   ASSERT_EQ(loose["found"], true) << loose.dump(2);
   EXPECT_EQ(loose["constraints"]["margin_defaulted"], false);
-  EXPECT_EQ(loose["constraints"]["margin"], 1e-4);
+  const double given_margin = 1e-4;  // the --margin above
+  EXPECT_EQ(loose["constraints"]["margin"], given_margin);
   EXPECT_EQ(loose["constraints"]["cost_factor"], 100.0);
   // Cost factor 1: only the optimal LQ cost is allowed.
-  EXPECT_LE(tight["lq_cost"].get<double>(), tight["constraints"]["reference_cost"].get<double>() * (1 + 1e-8));
+  EXPECT_LE(tight["lq_cost"].get<double>(), tight["constraints"]["reference_cost"].get<double>() * (1 + kCostBoundSlack));
   EXPECT_GE(loose["critical_p_exact"].get<double>(), tight["critical_p_exact"].get<double>());
   EXPECT_TRUE(NoPStarAboveItsBound(tight));
   EXPECT_TRUE(NoPStarAboveItsBound(loose));
@@ -922,9 +935,9 @@ TEST_F(DesignCli, NearlyMarginalIsATimeConstantWarning) {
   ASSERT_EQ(j["found"], true);
   const double rho = j["closed_loop_spectral_radius"].get<double>();
   const json& r = j["recovery"];
-  EXPECT_NEAR(r["time_constant_steps"].get<double>(), -1 / std::log(rho), 1e-9);
-  EXPECT_NEAR(r["time_constant_seconds"].get<double>(), -0.01 / std::log(rho), 1e-11) << "dt = 0.01 s from plant.dt";
-  EXPECT_NEAR(r["open_loop_time_constant_steps"].get<double>(), 1 / std::log(kCartPoleUnstable), 1e-9);
+  EXPECT_NEAR(r["time_constant_steps"].get<double>(), -1 / std::log(rho), kTimeConstantSteps);
+  EXPECT_NEAR(r["time_constant_seconds"].get<double>(), -0.01 / std::log(rho), kTimeConstantSeconds) << "dt = 0.01 s from plant.dt";
+  EXPECT_NEAR(r["open_loop_time_constant_steps"].get<double>(), 1 / std::log(kCartPoleUnstable), kTimeConstantSteps);
   EXPECT_EQ(r["nearly_marginal"], false) << r.dump();
   EXPECT_GT(rho, 0.95) << "premise: the old absolute rule (rho > 0.95) fired here";
   const RunResult text = Run({"design", kCartPole, "--objective", "lqr"});
@@ -938,7 +951,7 @@ TEST_F(DesignCli, NearlyMarginalIsATimeConstantWarning) {
       "B": [[1], [0]], "dt": 0.001}, "loss": {"model": "bernoulli", "p": 0.1}})");
   const json s = RunJson({"design", slow, "--objective", "min-norm", "--json"});
   EXPECT_EQ(s["recovery"]["nearly_marginal"], true) << s["recovery"].dump();
-  EXPECT_NEAR(s["recovery"]["time_constant_steps"].get<double>(), 5e8, 5e8 * 1e-6);
+  EXPECT_NEAR(s["recovery"]["time_constant_steps"].get<double>(), 5e8, 5e8 * kNearlyMarginalTimeConstant);
   const RunResult slow_text = Run({"design", slow, "--objective", "min-norm"});
   EXPECT_NE(slow_text.out.find("nearly marginal"), std::string::npos) << slow_text.out;
 }
@@ -996,7 +1009,7 @@ TEST_F(DesignCli, IllConditionedSteadyStateIsAStatusNotAnInternalError) {
   EXPECT_TRUE(s["relative_residual"].is_number()) << s.dump();
   // Either converged with a residual at most 1e-8, or an estimate that says so.
   if (s["termination"] == "converged") {
-    EXPECT_LE(s["relative_residual"].get<double>(), 1e-8) << s.dump();
+    EXPECT_LE(s["relative_residual"].get<double>(), kIllConditionedResidual) << s.dump();
   } else {
     EXPECT_NE(s["message"].get<std::string>().find("ill-conditioned"), std::string::npos) << s.dump();
   }
@@ -1017,10 +1030,11 @@ TEST_F(DesignCli, AnExactCriticalProbabilityIsARoot) {
       "loss": {"model": "bernoulli", "p": 1.3e-16}})");
   const json j = RunJson({"analyze", spec, "--json"});
   const double p_star = j["bernoulli"]["critical_p_exact"].get<double>();
-  EXPECT_NEAR(p_star, 1e-16, 1e-16 * 1e-6) << j["bernoulli"].dump(2);
+  const double p_exact = 1e-16;  // 1 / rho(A)^2
+  EXPECT_NEAR(p_star, p_exact, p_exact * kTinyCriticalRelative) << j["bernoulli"].dump(2);
   const json& s = j["bernoulli"]["critical_p_summary"];
   if (s["termination"] == "converged") {
-    EXPECT_LE(s["relative_residual"].get<double>(), 1e-10) << s.dump();
+    EXPECT_LE(s["relative_residual"].get<double>(), kCriticalRootResidual) << s.dump();
   }
   EXPECT_EQ(j["bernoulli"]["mean_square_stable"], false) << "p = 1.3e-16 > p* = 1e-16";
 }
@@ -1036,6 +1050,8 @@ namespace fs = std::filesystem;
 using cli_test::CliFixture;
 using cli_test::Example;
 using cli_test::RunResult;
+using covop::testing::kCostAcrossSolvers;
+using covop::testing::kRecomputed;
 
 // --objective output-feedback on a UDP-like loop: the designed pair beats the separated one
 // on the exact jump-system cost, the written spec is a fixed-gain loop whose analyze
@@ -1059,14 +1075,14 @@ TEST_F(OutputFeedbackDesignCli, DesignsAFixedGainPair) {
   EXPECT_EQ(d["acknowledged"], false);
   const double separated = d["separated"]["lq_cost"].get<double>(), designed = d["designed"]["lq_cost"].get<double>();
   EXPECT_LT(designed, separated);
-  EXPECT_NEAR(d["improvement"].get<double>(), 1 - designed / separated, 1e-12);
+  EXPECT_NEAR(d["improvement"].get<double>(), 1 - designed / separated, kRecomputed);
   EXPECT_EQ(d["separated"]["L_source"], "modified Riccati of the actuator link");
   EXPECT_EQ(d["separated_lqg"]["applies"], false);  // UDP-like: no separation
   const json a = RunJson({"analyze", written.string(), "--json"});
   EXPECT_EQ(a["estimation"]["fixed_gain"]["K_source"], "given");
-  EXPECT_NEAR(a["network"]["lq_cost"].get<double>(), designed, 1e-9 * designed);
+  EXPECT_NEAR(a["network"]["lq_cost"].get<double>(), designed, kCostAcrossSolvers * designed);
   EXPECT_NEAR(a["network"]["operator_spectral_radius"].get<double>(), d["designed"]["operator_spectral_radius"].get<double>(),
-              1e-12);
+              kRecomputed);
   // A state-feedback objective on the same spec: exit 2, naming the estimator section.
   const RunResult lqr = Run({"design", spec, "--objective", "lqr"});
   EXPECT_EQ(lqr.exit_code, 2);

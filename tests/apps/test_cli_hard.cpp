@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "apps/cli_runner.hpp"
+#include "support/tolerances.hpp"
 
 namespace covop {
 namespace {
@@ -21,6 +22,9 @@ using cli_test::CliFixture;
 using cli_test::Near;
 using cli_test::NearMatrix;
 using cli_test::RunResult;
+using covop::testing::kAgreement;
+using covop::testing::kExpensiveControlLimit;
+using covop::testing::kSplittingIteration;
 
 constexpr double kEps = std::numeric_limits<double>::epsilon();
 /// The pendulum's LQR gain is quoted to 12-13 significant digits (the same reference as
@@ -72,7 +76,7 @@ TEST_F(CliHardScale, TinyStateWeightIsDetectable) {
   const std::string spec = WriteSpec("expensive.json", PendulumWithWeights("[[1e-12, 0], [0, 1e-12]]", "[[1]]"));
   const json j = RunJson({"analyze", spec, "--json"});
   ASSERT_TRUE(j.is_object());
-  EXPECT_TRUE(Near(j["norms"]["closed_loop_spectral_radius"], 1 / 1.1, 1e-9));
+  EXPECT_TRUE(Near(j["norms"]["closed_loop_spectral_radius"], 1 / 1.1, kExpensiveControlLimit));
 }
 
 TEST_F(CliHardScale, IllConditionedInputWeightIsAccepted) {
@@ -154,7 +158,7 @@ TEST_F(CliHardDense, NonNormalSteinEquationHasASteadyState) {
     const json j = RunJson({"lyapunov", spec, "--method", method, "--json"});
     ASSERT_TRUE(j.is_object()) << method;
     EXPECT_EQ(j["mean_square_stable"], true);
-    EXPECT_TRUE(NearMatrix(j["P"], {{p11, p12}, {p12, 1 / 0.19}}, 1e-10)) << method << ": " << j.dump();
+    EXPECT_TRUE(NearMatrix(j["P"], {{p11, p12}, {p12, 1 / 0.19}}, kAgreement)) << method << ": " << j.dump();
     EXPECT_EQ(j["summary"]["termination"], "converged") << method;
   }
   // GMRES cannot resolve this one (its operator's products are 1e8 times the answer's
@@ -182,7 +186,7 @@ TEST_F(CliHardSingular, RankOneSteadyStateIsReturned) {
     ASSERT_TRUE(j.is_object()) << method;
     EXPECT_EQ(j["mean_square_stable"], true);
     // The splitting stops at a 1e-14 residual: 1e-12 covers its iteration error.
-    EXPECT_TRUE(NearMatrix(j["P"], {{4.0 / 3.0, 0}, {0, 0}}, 1e-12)) << method << ": " << j.dump();
+    EXPECT_TRUE(NearMatrix(j["P"], {{4.0 / 3.0, 0}, {0, 0}}, kSplittingIteration)) << method << ": " << j.dump();
     EXPECT_EQ(j["summary"]["termination"], "converged") << method;
     EXPECT_EQ(j["summary"]["message"].get<std::string>().find(">= 1"), std::string::npos) << method;
   }

@@ -12,6 +12,7 @@
 #include "apps/cli_runner.hpp"
 #include "covop/core/random.hpp"
 #include "covop/core/spec.hpp"
+#include "support/tolerances.hpp"
 
 namespace covop {
 namespace {
@@ -23,6 +24,7 @@ using cli_test::ErrorObject;
 using cli_test::Example;
 using cli_test::ReadFile;
 using cli_test::RunResult;
+using covop::testing::kFewRoundings;
 
 /// "Within three standard errors": a 3-sigma band, 99.7% for each Gaussian estimate.
 constexpr double kSigmas = 3;
@@ -383,7 +385,7 @@ TEST_F(CliIdentify, OutputLogRecoversTheMarkovParametersAndWritesAnAnalysableSpe
   // (computed from OutputPlant; e.g. h_1 = C B = 1 - 0.15 = 0.85).
   const OutputPlant plant;
   ASSERT_EQ(doc["markov_parameters"].size(), 10u);
-  EXPECT_NEAR(plant.markov(1), 0.85, 1e-15);
+  EXPECT_NEAR(plant.markov(1), 0.85, kFewRoundings);
   for (int k = 1; k <= 8; ++k) {
     const json& h = doc["markov_parameters"][static_cast<std::size_t>(k - 1)];
     EXPECT_EQ(h["k"], k);

@@ -26,6 +26,7 @@
 #include <nlohmann/json.hpp>
 
 #include "apps/cli_runner.hpp"
+#include "support/tolerances.hpp"
 
 namespace covop {
 namespace {
@@ -994,6 +995,9 @@ TEST_F(CliBenchRegion, BadInputExitsTwo) {
 namespace covop {
 namespace {
 
+using covop::testing::kBisectionBracket;
+using covop::testing::kFewRoundings;
+
 // A Kalman estimator's loop over both links' loss probabilities: separation makes the
 // region a rectangle whose edges are the critical values. a = 1.5, one input, c = 1: the
 // filter's lambda_c = 1 - 1/a^2 (exact, scalar) and the controller's p_c = 1/a^2 (scalar
@@ -1015,11 +1019,11 @@ TEST_F(CliLqgRegion, SeparationRectangle) {
   const json doc = RunJson({"region", spec, "--grid", "10", "--out", (work_ / "lqg").string(), "--json"});
   EXPECT_EQ(doc["model"], "lqg");
   EXPECT_EQ(doc["x"], "network.sensor.loss.p");
-  EXPECT_NEAR(doc["thresholds"]["sensor_exact"].get<double>(), 1 / 2.25, 1e-15);
+  EXPECT_NEAR(doc["thresholds"]["sensor_exact"].get<double>(), 1 / 2.25, kFewRoundings);
   EXPECT_LE(doc["thresholds"]["actuator_loss_bounded_below"].get<double>(), 1 / 2.25);
-  EXPECT_GE(doc["thresholds"]["actuator_loss_unbounded_above"].get<double>(), 1 / 2.25 - 1e-12);
-  EXPECT_NEAR(doc["fractions"]["bounded"].get<double>(), 25.0 / 121, 1e-15);
-  EXPECT_NEAR(doc["fractions"]["unbounded"].get<double>(), 96.0 / 121, 1e-15);
+  EXPECT_GE(doc["thresholds"]["actuator_loss_unbounded_above"].get<double>(), 1 / 2.25 - kBisectionBracket);
+  EXPECT_NEAR(doc["fractions"]["bounded"].get<double>(), 25.0 / 121, kFewRoundings);
+  EXPECT_NEAR(doc["fractions"]["unbounded"].get<double>(), 96.0 / 121, kFewRoundings);
   EXPECT_EQ(doc["verdict"][2][3], "bounded");    // (0.2, 0.3)
   EXPECT_EQ(doc["verdict"][5][0], "unbounded");  // sensor loss 0.5 > 1/a^2
   const std::string csv = ReadFile(work_ / "lqg" / "region.csv");

@@ -4,6 +4,7 @@
 #include <sstream>
 
 #include "apps/cli_runner.hpp"
+#include "support/tolerances.hpp"
 
 namespace covop {
 namespace {
@@ -14,6 +15,9 @@ using cli_test::CliFixture;
 using cli_test::Example;
 using cli_test::ReadFile;
 using cli_test::RunResult;
+using covop::testing::kQuoted3Decimals;
+using covop::testing::kTransientConverged;
+using covop::testing::kTwoRecursions;
 
 /// Theorem 4 part 2's variance for paper-bernoulli-scalar.json (the public reference value).
 constexpr double kPaperModelVariance = 3.32531282347;
@@ -34,7 +38,7 @@ TEST_F(CliSimulate, ImportanceWithinOnePercentOfThePaperModel) {
   EXPECT_EQ(doc["estimator"], "importance");
   EXPECT_EQ(doc["theory"], "paper model");
   EXPECT_NEAR(doc["final"]["mean"].get<double>(), kPaperModelVariance, 0.01 * kPaperModelVariance);
-  EXPECT_NEAR(doc["theory_final"].get<double>(), kPaperModelVariance, 1e-9);
+  EXPECT_NEAR(doc["theory_final"].get<double>(), kPaperModelVariance, kTransientConverged);
   // The interval is honest and narrow (a standard error near 0.25%).
   const double half_width = 0.5 * (doc["final"]["ci_high"].get<double>() - doc["final"]["ci_low"].get<double>());
   EXPECT_LT(half_width / kPaperModelVariance, 1.96 * 0.005);
@@ -71,7 +75,7 @@ TEST_F(CliSimulate, EnumerateEqualsTheExactRecursion) {
   const json doc = RunJson({"simulate", Example("paper-bernoulli-scalar.json"), "--estimator", "enumerate",
                             "--steps", "16", "--json", "--out", (work_ / "e").string()});
   for (const auto& row : doc["moments"])
-    EXPECT_NEAR(row["estimate"].get<double>(), row["theory"].get<double>(), 1e-12 * row["theory"].get<double>());
+    EXPECT_NEAR(row["estimate"].get<double>(), row["theory"].get<double>(), kTwoRecursions * row["theory"].get<double>());
   EXPECT_EQ(doc["trajectories"].get<std::int64_t>(), 1 << 16);
 }
 
@@ -220,7 +224,7 @@ TEST_F(CliSimulate, VectorHeavyTailWarningIsDecidedExactly) {
                             "--json", "--out", (work_ / "p").string()});
   EXPECT_EQ(doc["fourth_moment"]["verdict"], "finite") << doc["fourth_moment"];
   // The exact operator's rho quoted as 0.969 (3 digits) for this loop in the bug report.
-  EXPECT_NEAR(doc["fourth_moment"]["rho"].get<double>(), 0.969, 5e-4);
+  EXPECT_NEAR(doc["fourth_moment"]["rho"].get<double>(), 0.969, kQuoted3Decimals);
   EXPECT_FALSE(HasWarning(doc, "is infinite")) << doc["warnings"];
   // Bursty losses on the same plant (mean OFF burst 1/q = 50 steps, E x^2 finite or not):
   // rho of the fourth-moment operator is 1.19 > 1, and the warning says so as a fact.

@@ -1,6 +1,7 @@
 // End-to-end tests of `covop verify`: the classification of the paper's
 // examples, outputs, determinism over threads and MPI ranks, and bad batches.
 #include "cli_runner.hpp"
+#include "support/tolerances.hpp"
 
 #include <cmath>
 #include <cstdlib>
@@ -8,6 +9,11 @@
 
 namespace covop::cli_test {
 namespace {
+
+using covop::testing::kQuoted12DigitsSlack;
+using covop::testing::kQuoted4Decimals;
+using covop::testing::kScalarClosedForm;
+using covop::testing::kScalarRiccatiClosedForm;
 
 /// The paper's four examples and the two vector examples (examples/batches/paper-examples.json).
 const std::vector<std::string> kSixExamples = {
@@ -91,7 +97,7 @@ TEST_F(VerifyCli, PaperExamplesClassifyBurstyAsPaperWrongAndNothingAsContradicti
   EXPECT_EQ(bursty[5], "stable");
   EXPECT_EQ(bursty[6], "unstable");
   EXPECT_EQ(bursty[10], "paper_wrong");
-  EXPECT_NEAR(std::stod(bursty[7]), 1.1663, 1e-4);  // analyze's exact rho (docs/paper-notes.md)
+  EXPECT_NEAR(std::stod(bursty[7]), 1.1663, kQuoted4Decimals);  // analyze's exact rho (docs/paper-notes.md)
   // The fitted growth rate is within 3 standard errors of the exact one.
   EXPECT_LE(std::abs(std::stod(bursty[8]) - std::stod(bursty[7])), 3 * std::stod(bursty[9]));
   // The paper's Bernoulli scalar example at p = 0.05 is stable for everyone, and the
@@ -147,7 +153,7 @@ TEST_F(VerifyCli, SweepsExpandEverySystemOverTheGrid) {
     if (pt["model"] == "bernoulli") {
       EXPECT_TRUE(pt["q"].is_null());
       const double p = pt["p"].get<double>();
-      EXPECT_NEAR(pt["rho_exact"].get<double>(), p * 3.3 * 3.3 + (1 - p) * 0.4 * 0.4, 1e-12);
+      EXPECT_NEAR(pt["rho_exact"].get<double>(), p * 3.3 * 3.3 + (1 - p) * 0.4 * 0.4, kScalarClosedForm);
     }
     EXPECT_NE(pt["classification"], "contradiction") << pt.dump();
   }
@@ -165,7 +171,7 @@ TEST_F(VerifyCli, InlineSpecsAndRelativePaths) {
   EXPECT_EQ(result["points"][0]["system"], "pendulum-2x2");
   EXPECT_EQ(result["points"][1]["system"], "inline-scalar");
   // alpha = 1.5, c = 0.5, p = 0.2: rho = 0.2 * 2.25 + 0.8 * 0.25 = 0.65 (closed form).
-  EXPECT_NEAR(result["points"][1]["rho_exact"].get<double>(), 0.65, 1e-12);
+  EXPECT_NEAR(result["points"][1]["rho_exact"].get<double>(), 0.65, kScalarClosedForm);
 }
 
 TEST_F(VerifyCli, DeadbeatGainFromDesignVerifies) {
@@ -177,7 +183,7 @@ TEST_F(VerifyCli, DeadbeatGainFromDesignVerifies) {
   const RunResult r = Run({"verify", batch, "--out", (work_ / "out").string(), "--json"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const json pt = json::parse(r.out)["points"][0];
-  EXPECT_NEAR(pt["rho_exact"].get<double>(), 0.05 * 3.3 * 3.3, 1e-12);
+  EXPECT_NEAR(pt["rho_exact"].get<double>(), 0.05 * 3.3 * 3.3, kScalarClosedForm);
   EXPECT_EQ(pt["classification"], "agrees") << pt.dump();
 }
 
@@ -464,9 +470,9 @@ TEST_F(NetworkVerify, KalmanEstimatorAgainstItsBounds) {
   EXPECT_EQ(light["mc_vs_exact"]["status"], "within_bounds") << light["mc_vs_exact"].dump();
   // The band after 100 steps has converged to the limits: S = 1 / (1 - 0.1 a^2) = 1.290323
   // and the MARE root at lambda = 0.9.
-  EXPECT_NEAR(light["mc_vs_exact"]["lower_bound"].get<double>(), 1 / (1 - 0.1 * 2.25), 1e-9);
+  EXPECT_NEAR(light["mc_vs_exact"]["lower_bound"].get<double>(), 1 / (1 - 0.1 * 2.25), kScalarRiccatiClosedForm);
   const double c2 = 1 - 2.25 + 0.9 * 2.25, X = (2.25 + std::sqrt(2.25 * 2.25 + 4 * c2)) / (2 * c2);
-  EXPECT_NEAR(light["mc_vs_exact"]["upper_bound"].get<double>(), X, 1e-9);
+  EXPECT_NEAR(light["mc_vs_exact"]["upper_bound"].get<double>(), X, kScalarRiccatiClosedForm);
   EXPECT_EQ(result["points"][1]["classification"], "inconclusive");
   EXPECT_TRUE(result["points"][1]["heavy_tails"].get<bool>());
   EXPECT_EQ(result["points"][2]["classification"], "inconclusive");
@@ -489,7 +495,7 @@ TEST_F(NetworkVerify, SweepsAParameterPath) {
   ASSERT_EQ(result["points"].size(), 2u);
   const json& first = result["points"][0];
   EXPECT_EQ(first["parameters"]["network.actuator.loss.p"], 0.1);
-  EXPECT_NEAR(first["rho_exact"].get<double>(), 0.772736302865, 1e-11);
+  EXPECT_NEAR(first["rho_exact"].get<double>(), 0.772736302865, kQuoted12DigitsSlack);
   EXPECT_EQ(first["exact_verdict"], "stable");
   EXPECT_EQ(result["points"][1]["exact_verdict"], "unstable");
   // Nothing is claimed that the evidence cannot carry: these paths have E||z||^4 = infinity.

@@ -44,8 +44,9 @@ TEST(LinalgFinite, DetectsNanAndInf) {
 TEST(LinalgSymmetry, ToleratesRoundOffOnly) {
   EXPECT_TRUE(is_symmetric(M2(1, 2, 2, 1)));
   // kPsdTolerance = 1e3 eps ~ 2.2e-13 relative to max|M_ij| = 1: 1e-15 is round-off, 1e-6 is not.
-  EXPECT_TRUE(is_symmetric(M2(1, 0.5, 0.5 + 1e-15, 1)));
-  EXPECT_FALSE(is_symmetric(M2(1, 0.5, 0.5 + 1e-6, 1)));
+  const Matrix round_off = M2(1, 0.5, 0.5 + 1e-15, 1), asymmetric = M2(1, 0.5, 0.5 + 1e-6, 1);
+  EXPECT_TRUE(is_symmetric(round_off));
+  EXPECT_FALSE(is_symmetric(asymmetric));
   EXPECT_FALSE(is_symmetric(Matrix::Ones(2, 3)));  // not square
 }
 
@@ -74,14 +75,17 @@ TEST(LinalgDefiniteness, SemidefiniteAndDefinite) {
 
 TEST(LinalgDefiniteness, ToleranceIsRelativeToScale) {
   // Threshold kPsdTolerance * ||M||_2 ~ 2.2e-13 for ||M||_2 = 1.
-  EXPECT_TRUE(is_positive_semidefinite(Diagonal({1, -1e-14})));
-  EXPECT_FALSE(is_positive_semidefinite(Diagonal({1, -1e-12})));
+  const Matrix unit_round_off = Diagonal({1, -1e-14}), unit_negative = Diagonal({1, -1e-12});
+  EXPECT_TRUE(is_positive_semidefinite(unit_round_off));
+  EXPECT_FALSE(is_positive_semidefinite(unit_negative));
   // At scale 1e6 the threshold is ~2.2e-7, so -1e-8 is round-off.
-  EXPECT_TRUE(is_positive_semidefinite(Diagonal({1e6, -1e-8})));
+  const Matrix large_round_off = Diagonal({1e6, -1e-8});
+  EXPECT_TRUE(is_positive_semidefinite(large_round_off));
   // At scale 1e-12 it is ~2.2e-25: -1e-20 is a relative -1e-8, not round-off (an absolute
   // floor of 1 would have let it pass).
-  EXPECT_TRUE(is_positive_semidefinite(Diagonal({1e-12, -1e-26})));
-  EXPECT_FALSE(is_positive_semidefinite(Diagonal({1e-12, -1e-20})));
+  const Matrix tiny_round_off = Diagonal({1e-12, -1e-26}), tiny_negative = Diagonal({1e-12, -1e-20});
+  EXPECT_TRUE(is_positive_semidefinite(tiny_round_off));
+  EXPECT_FALSE(is_positive_semidefinite(tiny_negative));
 }
 
 TEST(LinalgDefiniteness, EveryAnswerIsInvariantToScaling) {
@@ -113,17 +117,20 @@ TEST(LinalgDefiniteness, IllConditionedDefiniteIsDefinite) {
   // Threshold kDefiniteTolerancePerDimension * n * ||M||_2 = 10 * 2 * eps ~ 4.4e-15 for
   // n = 2, ||M||_2 = 1: condition numbers of 1e13 and 1e14 pass (the former limit,
   // 1e3 eps, refused anything above 4.5e12).
-  EXPECT_TRUE(is_positive_definite(Diagonal({1, 1e-13})));
-  EXPECT_TRUE(is_positive_definite(Diagonal({1e6, 1e-8})));  // cond 1e14, ||M||_2 = 1e6
+  const Matrix cond_1e13 = Diagonal({1, 1e-13});
+  const Matrix cond_1e14 = Diagonal({1e6, 1e-8});  // ||M||_2 = 1e6
+  EXPECT_TRUE(is_positive_definite(cond_1e13));
+  EXPECT_TRUE(is_positive_definite(cond_1e14));
   // [[1, 1], [1, 1 + d]] with d = 2^-42 (exact in binary): eigenvalues
   // (2 + d -+ sqrt(4 + d^2)) / 2, the smaller ~ d/2 = 1.1e-13, cond ~ 1.8e13.
   const double d = std::ldexp(1.0, -42);
   EXPECT_TRUE(is_positive_definite(M2(1, 1, 1, 1 + d)));
   // Genuinely singular or indefinite: refused at any scale.
+  const Matrix below_round_off = Diagonal({1, 1e-17}), indefinite = Diagonal({1, -1e-13});
   for (const double c : {1e-13, 1.0, 1e6}) {
     EXPECT_FALSE(is_positive_definite(c * M2(1, 1, 1, 1)));  // eigenvalues {0, 2}
-    EXPECT_FALSE(is_positive_definite(c * Diagonal({1, 1e-17})));  // below round-off
-    EXPECT_FALSE(is_positive_definite(c * Diagonal({1, -1e-13})));
+    EXPECT_FALSE(is_positive_definite(c * below_round_off));
+    EXPECT_FALSE(is_positive_definite(c * indefinite));
   }
 }
 

@@ -15,13 +15,18 @@
 #include "covop/core/errors.hpp"
 #include "covop/core/json_io.hpp"
 #include "covop/core/spec.hpp"
+#include "support/tolerances.hpp"
 
 namespace covop {
 namespace {
 
 using nlohmann::json;
+using covop::testing::kDiscretizedClosedForm;
+using covop::testing::kFewRoundings;
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
+/// The channel's step-size epsilon: model.hpp's default and the paper example's value (an input).
+constexpr double kDefaultStepEpsilon = 1e-6;
 
 /// A valid 2-state, 1-input spec with nothing optional.
 json Minimal() {
@@ -39,25 +44,25 @@ bool Same(const Matrix& a, const Matrix& b) {
   return a.rows() == b.rows() && a.cols() == b.cols() && a == b;
 }
 
-testing::AssertionResult HasError(const InputError& error, const std::string& field,
+::testing::AssertionResult HasError(const InputError& error, const std::string& field,
                                   const std::string& part) {
   if (error.field() != field) {
-    return testing::AssertionFailure() << "expected field '" << field << "', got " << error.what();
+    return ::testing::AssertionFailure() << "expected field '" << field << "', got " << error.what();
   }
   if (error.rule().find(part) == std::string::npos) {
-    return testing::AssertionFailure() << "rule lacks '" << part << "': " << error.what();
+    return ::testing::AssertionFailure() << "rule lacks '" << part << "': " << error.what();
   }
-  return testing::AssertionSuccess();
+  return ::testing::AssertionSuccess();
 }
 
-testing::AssertionResult Rejects(const json& document, const std::string& field,
+::testing::AssertionResult Rejects(const json& document, const std::string& field,
                                  const std::string& part) {
   try {
     parse_spec(document);
   } catch (const InputError& error) {
     return HasError(error, field, part);
   }
-  return testing::AssertionFailure() << "no InputError for " << document.dump();
+  return ::testing::AssertionFailure() << "no InputError for " << document.dump();
 }
 
 /// A file under the system temp directory, removed at the end of the test.
@@ -75,14 +80,14 @@ class TempFile {
   std::filesystem::path path_;
 };
 
-testing::AssertionResult FileRejected(const std::string& path, const std::string& field,
+::testing::AssertionResult FileRejected(const std::string& path, const std::string& field,
                                       const std::string& part) {
   try {
     load_spec_file(path);
   } catch (const InputError& error) {
     return HasError(error, field, part);
   }
-  return testing::AssertionFailure() << "no InputError for " << path;
+  return ::testing::AssertionFailure() << "no InputError for " << path;
 }
 
 std::string Example(const std::string& name) {
@@ -113,8 +118,8 @@ TEST(SpecModel, UnknownQuantizerName) {
 TEST(SpecModel, MarkovProbabilities) {
   // Stationary P(OFF) = p / (p + q) = 0.1 / 0.7 (the left Perron vector of T).
   const LossSpec markov = LossSpec::markov(0.1, 0.6);
-  EXPECT_NEAR(markov.stationary_loss_probability(), 0.1 / 0.7, 1e-15);
-  EXPECT_NEAR(markov.initial_loss_probability(), 0.1 / 0.7, 1e-15);
+  EXPECT_NEAR(markov.stationary_loss_probability(), 0.1 / 0.7, kFewRoundings);
+  EXPECT_NEAR(markov.initial_loss_probability(), 0.1 / 0.7, kFewRoundings);
   EXPECT_EQ(LossSpec::markov(0.1, 0.6, 0.0).initial_loss_probability(), 0.0);  // pi0 wins
   EXPECT_EQ(LossSpec::bernoulli(0.3).stationary_loss_probability(), 0.3);
 }
@@ -218,7 +223,7 @@ TEST(SpecDefaults, MinimalSpec) {
   EXPECT_TRUE(Same(spec.gain.R, Matrix::Identity(1, 1)));
   EXPECT_FALSE(spec.loss.has_value());
   EXPECT_FALSE(spec.channel.finite());
-  EXPECT_EQ(spec.channel.epsilon, 1e-6);  // model.hpp's default
+  EXPECT_EQ(spec.channel.epsilon, kDefaultStepEpsilon);  // model.hpp's default
   EXPECT_EQ(spec.simulation.steps, 1000);
   EXPECT_EQ(spec.simulation.trajectories, 10000);
   EXPECT_EQ(spec.simulation.seed, 1u);
@@ -289,7 +294,7 @@ TEST(SpecExamples, PaperBernoulliScalar) {
   EXPECT_EQ(spec.loss->p, 0.05);
   EXPECT_TRUE(spec.channel.finite());
   EXPECT_EQ(spec.channel.capacity_bits, 6.0);
-  EXPECT_EQ(spec.channel.epsilon, 1e-6);
+  EXPECT_EQ(spec.channel.epsilon, kDefaultStepEpsilon);
   EXPECT_EQ(spec.simulation.trajectories, 10000);
 }
 
@@ -321,7 +326,7 @@ TEST(SpecExamples, TwoInputMarkov) {
   EXPECT_EQ(markov.p, 0.1);
   EXPECT_EQ(markov.q, 0.6);
   EXPECT_FALSE(markov.pi0.has_value());
-  EXPECT_NEAR(markov.initial_loss_probability(), 0.1 / 0.7, 1e-15);  // stationary p / (p + q)
+  EXPECT_NEAR(markov.initial_loss_probability(), 0.1 / 0.7, kFewRoundings);  // stationary p / (p + q)
   EXPECT_FALSE(spec.channel.finite());
 }
 
@@ -588,9 +593,9 @@ TEST(SpecContinuous, DoubleIntegratorZeroOrderHold) {
   const Matrix A = (Matrix(2, 2) << 1, Ts, 0, 1).finished();
   const Matrix B = (Matrix(2, 1) << Ts * Ts / 2, Ts).finished();
   const Matrix W = q * (Matrix(2, 2) << Ts * Ts * Ts / 3, Ts * Ts / 2, Ts * Ts / 2, Ts).finished();
-  EXPECT_LE((spec.plant.A - A).norm(), 1e-15);
-  EXPECT_LE((spec.plant.B - B).norm(), 1e-15);
-  EXPECT_LE((spec.plant.W - W).norm(), 1e-15);
+  EXPECT_LE((spec.plant.A - A).norm(), kDiscretizedClosedForm);
+  EXPECT_LE((spec.plant.B - B).norm(), kDiscretizedClosedForm);
+  EXPECT_LE((spec.plant.W - W).norm(), kDiscretizedClosedForm);
   EXPECT_TRUE(spec.plant.continuous());
   EXPECT_EQ(spec.plant.A_continuous(0, 1), 1.0);
   EXPECT_TRUE(Rejects(With("/plant/continuous", true), "plant.continuous", "needs plant.Ts"));
@@ -754,8 +759,8 @@ TEST(SpecChannel, CapacityNonFiniteNumber) {
 
 TEST(SpecChannel, EpsilonMustBePositive) {
   EXPECT_TRUE(Rejects(With("/channel/epsilon", 0), "channel.epsilon", "must be > 0, got 0"));
-  EXPECT_TRUE(
-      Rejects(With("/channel/epsilon", -1e-6), "channel.epsilon", "must be > 0, got -1e-06"));
+  const json negative = With("/channel/epsilon", -1e-6);
+  EXPECT_TRUE(Rejects(negative, "channel.epsilon", "must be > 0, got -1e-06"));
 }
 
 TEST(SpecChannel, EpsilonWrongType) {
@@ -835,14 +840,14 @@ TEST(SpecSimulation, Parsed) {
 // ---- hostile and extreme input ------------------------------------------------------------
 
 /// parse_spec_text's InputError, or a failure when the text is accepted.
-testing::AssertionResult RejectsText(const std::string& text, const std::string& field,
+::testing::AssertionResult RejectsText(const std::string& text, const std::string& field,
                                      const std::string& part) {
   try {
     parse_spec_text(text);
   } catch (const InputError& error) {
     return HasError(error, field, part);
   }
-  return testing::AssertionFailure() << "no InputError for " << text.substr(0, 200);
+  return ::testing::AssertionFailure() << "no InputError for " << text.substr(0, 200);
 }
 
 /// Every error message must serialise as JSON (with --json it is written as an object).

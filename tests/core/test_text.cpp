@@ -1,12 +1,17 @@
-// Tests of core/text: UTF-8 repair, one-line printable text, and the typo guess.
+// Tests of core/text: UTF-8 repair, one-line printable text, the typo guess, and the
+// one format of option validation messages (core/option_error.hpp).
 #include <gtest/gtest.h>
 
+#include <cstdint>
+#include <limits>
+#include <stdexcept>
 #include <string>
 #include <string_view>
 #include <vector>
 
 #include <nlohmann/json.hpp>
 
+#include "covop/core/option_error.hpp"
 #include "covop/core/text.hpp"
 
 namespace covop {
@@ -52,6 +57,26 @@ TEST(Text, ClosestMatchFindsTyposOnly) {
   EXPECT_EQ(closest_match("VERIFY", commands.data(), commands.size()), "verify");
   EXPECT_EQ(closest_match("frobnicate", commands.data(), commands.size()), "");
   EXPECT_EQ(closest_match("", commands.data(), commands.size()), "");
+}
+
+// Every options struct's validate() reports "Struct.member: rule, got value": the value in
+// its shortest round-trip form (a double) or as an integer (any integer type), and the
+// field on its own for front ends that word it as their own (the CLI as a flag).
+TEST(OptionError, OneFormatForEveryValueType) {
+  const InputError fraction = option_error("DesignOptions.delta", "must be in [0, 1)", 1.5);
+  EXPECT_STREQ(fraction.what(), "DesignOptions.delta: must be in [0, 1), got 1.5");
+  EXPECT_EQ(fraction.field(), "DesignOptions.delta");
+  EXPECT_EQ(fraction.rule(), "must be in [0, 1), got 1.5");
+  EXPECT_STREQ(option_error("DareOptions.tolerance", "must be > 0", 0.1).what(), "DareOptions.tolerance: must be > 0, got 0.1");
+  EXPECT_STREQ(option_error("SwitchSampling.paths", "must be >= 1", std::int64_t{-3}).what(),
+               "SwitchSampling.paths: must be >= 1, got -3");
+  EXPECT_STREQ(option_error("MarkovRegionOptions.grid", "must be in [2, 5000]", 1).what(),
+               "MarkovRegionOptions.grid: must be in [2, 5000], got 1");
+  EXPECT_STREQ(option_error("SwitchSampling.record_steps", "must not be empty").what(),
+               "SwitchSampling.record_steps: must not be empty");
+  // An InputError is a std::invalid_argument: callers that catch that keep working.
+  EXPECT_THROW(throw option_error("A.b", "must be finite", std::numeric_limits<double>::infinity()),
+               std::invalid_argument);
 }
 
 }  // namespace

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include "support/matrices.hpp"
+#include "support/tolerances.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -17,6 +18,8 @@
 
 namespace covop::design {
 namespace {
+
+using covop::testing::kExpensiveControlLimit;
 
 constexpr double kEps = std::numeric_limits<double>::epsilon();
 // Scalar DARE: S and L are a few flops from the data and the closed form is evaluated in
@@ -377,8 +380,8 @@ TEST_F(DareScale, TinyStateWeightIsDetectable) {
   // The distance to the limit is of order Q / R = 1e-12 times the poles' sensitivity:
   // measured 1.5e-10 and 7.1e-11; 1e-9 holds that, while the gain of Q = I, R = 1
   // (poles of modulus ~0.33 and ~0.46) is far outside it.
-  EXPECT_NEAR(moduli[0], 1 / 1.2, 1e-9);
-  EXPECT_NEAR(moduli[1], 1 / 1.1, 1e-9);
+  EXPECT_NEAR(moduli[0], 1 / 1.2, kExpensiveControlLimit);
+  EXPECT_NEAR(moduli[1], 1 / 1.1, kExpensiveControlLimit);
 }
 
 TEST_F(DareScale, IllConditionedInputWeightIsAccepted) {

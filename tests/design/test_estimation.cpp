@@ -7,9 +7,16 @@
 #include <cmath>
 
 #include "covop/design/estimation.hpp"
+#include "support/tolerances.hpp"
 
 namespace covop::design {
 namespace {
+
+using covop::testing::kBisectionBracket;
+using covop::testing::kFewRoundings;
+using covop::testing::kMareFixedPointResidual;
+using covop::testing::kQuoted12DigitsSlack;
+using covop::testing::kUndecidedProbes;
 
 Matrix M(std::initializer_list<std::initializer_list<double>> rows) {
   Matrix out(static_cast<Eigen::Index>(rows.size()), static_cast<Eigen::Index>(rows.begin()->size()));
@@ -29,24 +36,24 @@ Matrix M(std::initializer_list<std::initializer_list<double>> rows) {
 TEST(IntermittentKalman, ScalarBoundsAndClosedForms) {
   const Matrix A = M({{1.5}}), C = M({{1.0}}), W = M({{1.0}}), V = M({{1.0}});
   const CriticalArrival c = critical_arrival_probability(A, C);
-  EXPECT_NEAR(c.lower, 1 - 1 / 2.25, 1e-15);
+  EXPECT_NEAR(c.lower, 1 - 1 / 2.25, kFewRoundings);
   ASSERT_TRUE(c.exact.has_value()) << c.reason;
-  EXPECT_NEAR(*c.exact, 1 - 1 / 2.25, 1e-15);
+  EXPECT_NEAR(*c.exact, 1 - 1 / 2.25, kFewRoundings);
   EXPECT_NE(c.theorem.find("scalar"), std::string::npos);
   // The MARE bound equals it to the bisection's width, and its bracket is certified: the
   // iteration converges at the upper end (a fixed point to round-off), diverges at the lower.
   EXPECT_LE(c.upper_bracket.first, c.upper_bracket.second);
   EXPECT_EQ(c.upper, c.upper_bracket.second);
-  EXPECT_LE(c.upper_bracket.first, 1 - 1 / 2.25 + 1e-12);
-  EXPECT_NEAR(c.upper, 1 - 1 / 2.25, 1e-5);
+  EXPECT_LE(c.upper_bracket.first, 1 - 1 / 2.25 + kBisectionBracket);
+  EXPECT_NEAR(c.upper, 1 - 1 / 2.25, kUndecidedProbes);
   EXPECT_GE(c.upper_residual, 0);
-  EXPECT_LE(c.upper_residual, 1e-10);
+  EXPECT_LE(c.upper_residual, kMareFixedPointResidual);
   EXPECT_TRUE(c.summary.converged()) << c.summary.message;
 
   const ExpectedCovarianceBounds b = expected_covariance_bounds(A, C, W, V, 0.8);
   ASSERT_TRUE(b.lower && b.upper);
-  EXPECT_NEAR((*b.lower)(0, 0), 1.818181818182, 1e-11);
-  EXPECT_NEAR((*b.upper)(0, 0), 4.495365996039, 1e-11);
+  EXPECT_NEAR((*b.lower)(0, 0), 1.818181818182, kQuoted12DigitsSlack);
+  EXPECT_NEAR((*b.upper)(0, 0), 4.495365996039, kQuoted12DigitsSlack);
   // Below lambda_min neither exists.
   const ExpectedCovarianceBounds none = expected_covariance_bounds(A, C, W, V, 0.5);
   EXPECT_FALSE(none.lower);
@@ -82,12 +89,12 @@ TEST(IntermittentKalman, MonteCarloMeanLiesBetweenTheBounds) {
 // C invertible: A = [[1.25, 0], [1, 1.1]], C = I: both bounds are 1 - 1/1.25^2 = 0.36.
 TEST(IntermittentKalman, InvertibleCGivesEqualBounds) {
   const CriticalArrival c = critical_arrival_probability(M({{1.25, 0}, {1, 1.1}}), M({{1, 0}, {0, 1}}));
-  EXPECT_NEAR(c.lower, 0.36, 1e-15);
+  EXPECT_NEAR(c.lower, 0.36, kFewRoundings);
   ASSERT_TRUE(c.exact.has_value());
-  EXPECT_NEAR(*c.exact, 0.36, 1e-15);
+  EXPECT_NEAR(*c.exact, 0.36, kFewRoundings);
   EXPECT_NE(c.theorem.find("C invertible"), std::string::npos);
-  EXPECT_NEAR(c.upper, 0.36, 1e-5);
-  EXPECT_LE(c.upper_bracket.first, 0.36 + 1e-12);
+  EXPECT_NEAR(c.upper, 0.36, kUndecidedProbes);
+  EXPECT_LE(c.upper_bracket.first, 0.36 + kBisectionBracket);
 }
 
 // One unstable eigenvalue: non-degenerate, lambda_c = 1 - 1/1.5^2. A = diag(2, -2) with
@@ -96,14 +103,14 @@ TEST(IntermittentKalman, InvertibleCGivesEqualBounds) {
 TEST(IntermittentKalman, DegenerateSystemsGetBoundsOnly) {
   const CriticalArrival one = critical_arrival_probability(M({{1.5, 0.3}, {0, 0.5}}), M({{1, 0}}));
   ASSERT_TRUE(one.exact.has_value()) << one.reason;
-  EXPECT_NEAR(*one.exact, 1 - 1 / 2.25, 1e-15);
+  EXPECT_NEAR(*one.exact, 1 - 1 / 2.25, kFewRoundings);
   EXPECT_NE(one.theorem.find("non-degenerate"), std::string::npos);
   EXPECT_EQ(non_degenerate(M({{2, 0}, {0, -2}}), M({{1, 1}})), std::optional<bool>(false));
   EXPECT_EQ(non_degenerate(M({{2, 0}, {0, -2}}), M({{1, 0}, {0, 1}})), std::optional<bool>(true));
   const CriticalArrival degenerate = critical_arrival_probability(M({{2, 0}, {0, -2}}), M({{1, 1}}));
   EXPECT_FALSE(degenerate.exact.has_value());
   EXPECT_NE(degenerate.reason.find("degenerate"), std::string::npos);
-  EXPECT_NEAR(degenerate.lower, 0.75, 1e-15);
+  EXPECT_NEAR(degenerate.lower, 0.75, kFewRoundings);
   EXPECT_GE(degenerate.upper, degenerate.lower);
   // A Schur: every arrival probability keeps E[P_k] bounded.
   const CriticalArrival schur = critical_arrival_probability(M({{0.5, 1}, {0, 0.9}}), M({{1, 0}}));

@@ -4,6 +4,7 @@
 
 #include "support/matrices.hpp"
 #include "support/random_loops.hpp"
+#include "support/tolerances.hpp"
 
 #include <cmath>
 #include <limits>
@@ -23,6 +24,20 @@
 namespace covop::design {
 namespace {
 
+using covop::testing::kActiveConstraint;
+using covop::testing::kCartPoleEigenvalues;
+using covop::testing::kConstraintSlack;
+using covop::testing::kCostAcrossSolvers;
+using covop::testing::kCostBoundSlack;
+using covop::testing::kCrossingRoot;
+using covop::testing::kDeadbeatGain;
+using covop::testing::kEigenvectorAgreement;
+using covop::testing::kFiniteDifferenceNorm;
+using covop::testing::kMonotoneProgress;
+using covop::testing::kOptimalityMargin;
+using covop::testing::kOptimizerConvergence;
+using covop::testing::kRecomputed;
+using covop::testing::kSmallSolveClosedForm;
 using covop::testing::make;
 using covop::testing::scalar;
 
@@ -169,12 +184,12 @@ TEST(CriticalPGradient, MatrixFreeAboveSmallNMatchesFiniteDifferences) {
   const lyapunov::PerronPair reference = lyapunov::bernoulli_perron_pair(op, dense);
   ASSERT_TRUE(krylov.converged);
   ASSERT_TRUE(reference.converged);
-  EXPECT_NEAR(krylov.rho, 1.0, 1e-9);  // T at p* has rho = 1 (p* is polished to 1e-10 or better)
-  EXPECT_NEAR(krylov.rho, reference.rho, 1e-10);
+  EXPECT_NEAR(krylov.rho, 1.0, kCrossingRoot);  // T at p* has rho = 1 (p* is polished to 1e-10 or better)
+  EXPECT_NEAR(krylov.rho, reference.rho, kAgreement);
   // Unit-norm, positive-trace eigenvectors of a simple root: unique, so they agree to the
   // eigenvector's conditioning (1e-6 leaves room for gap ~1e-3 at tolerance 1e-12).
-  EXPECT_LT((krylov.right - reference.right).norm(), 1e-6);
-  EXPECT_LT((krylov.left - reference.left).norm(), 1e-6);
+  EXPECT_LT((krylov.right - reference.right).norm(), kEigenvectorAgreement);
+  EXPECT_LT((krylov.left - reference.left).norm(), kEigenvectorAgreement);
 }
 
 TEST(SpectralNormGradient, MatchesFiniteDifferences) {
@@ -188,7 +203,7 @@ TEST(SpectralNormGradient, MatchesFiniteDifferences) {
   };
   const Vector numeric = finite_difference_gradient(norm, Eigen::Map<const Vector>(L0.data(), 6));
   const Vector analytic = Eigen::Map<const Vector>(gradient.data(), 6);
-  EXPECT_LT((analytic - numeric).norm(), 1e-7 * analytic.norm());
+  EXPECT_LT((analytic - numeric).norm(), kFiniteDifferenceNorm * analytic.norm());
 }
 
 TEST(MaxLossTolerance, PendulumReachesEliaLimit) {
@@ -232,9 +247,9 @@ TEST(MaxLossTolerance, PendulumDefaultsKeepTheMargin) {
   const DesignResult r = design_gain(problem, options);
   ASSERT_TRUE(r.found) << r.summary.message;
   ASSERT_TRUE(r.constraints);
-  EXPECT_LE(r.closed_loop_spectral_radius, 1 - r.constraints->margin + 1e-9);
+  EXPECT_LE(r.closed_loop_spectral_radius, 1 - r.constraints->margin + kConstraintSlack);
   ASSERT_TRUE(r.lq_cost);
-  EXPECT_LE(*r.lq_cost, 10 * r.constraints->reference_cost * (1 + 1e-8));
+  EXPECT_LE(*r.lq_cost, 10 * r.constraints->reference_cost * (1 + kCostBoundSlack));
   const IntermittentLqResult lq = intermittent_lqr(problem.A, problem.B, problem.Q, problem.R, problem.W, problem.loss);
   const double p_lq = lyapunov::critical_loss_probability(problem.A, Matrix(problem.A - problem.B * lq.L)).critical_p;
   EXPECT_GE(*r.critical_p_exact, p_lq);
@@ -257,7 +272,7 @@ TEST(MaxLossTolerance, ScalarDeadbeatIsBest) {
   const DesignResult r = design_gain(problem, options);
   ASSERT_TRUE(r.found);
   EXPECT_NEAR(*r.critical_p_exact, 0.0918273645546, kQuoted12Digits);
-  EXPECT_NEAR(r.L(0, 0), 3.3, 1e-6);
+  EXPECT_NEAR(r.L(0, 0), 3.3, kDeadbeatGain);
   EXPECT_NEAR(lyapunov::scalar_exact::critical_p(3.3, 0.4), 0.0782851817335, kQuoted12Digits);
   bool spec_start = false;
   for (const auto& s : r.summary.starts)
@@ -308,7 +323,7 @@ TEST(MarkovCriticalP, MatchesScalarClosedForm) {
     const double beta = 1 - (1 - q) * a * a;  // > 0 for these q
     // (1 - c^2 + p c^2) beta = p q c^2 a^2  =>  p = (1 - c^2) beta / (q c^2 a^2 - c^2 beta).
     const double expected = std::min(1.0, (1 - c * c) * beta / (q * c * c * a * a - c * c * beta));
-    EXPECT_NEAR(p_bar, expected, 1e-10) << "q = " << q;
+    EXPECT_NEAR(p_bar, expected, kAgreement) << "q = " << q;
     EXPECT_TRUE(lyapunov::markov_scalar_mean_square_stable(a, c, 0.999 * p_bar, q));
     if (p_bar < 1) {
       EXPECT_FALSE(lyapunov::markov_scalar_mean_square_stable(a, c, 1.001 * p_bar, q));
@@ -325,7 +340,7 @@ TEST(NormConstrainedLqr, ActiveConstraintAndNoCheaperFeasibleGain) {
   options.delta = 0.49;
   const DesignResult r = design_gain(problem, options);
   ASSERT_TRUE(r.found) << r.summary.message;
-  EXPECT_LE(r.closed_loop_spectral_norm, 0.51 + 1e-9);
+  EXPECT_LE(r.closed_loop_spectral_norm, 0.51 + kConstraintSlack);
   const auto unconstrained = intermittent_lqr(problem.A, problem.B, problem.Q, problem.R, problem.W, problem.loss);
   EXPECT_GE(*r.lq_cost, *unconstrained.cost);
   // Random feasible gains around the result never cost less (to round-off).
@@ -339,7 +354,7 @@ TEST(NormConstrainedLqr, ActiveConstraintAndNoCheaperFeasibleGain) {
     ++feasible;
     const auto ev = evaluate_lq(problem.A, problem.B, problem.Q, problem.R, problem.W, problem.loss, L);
     if (ev.cost) {
-      EXPECT_GE(*ev.cost, *r.lq_cost * (1 - 1e-9));
+      EXPECT_GE(*ev.cost, *r.lq_cost * (1 - kOptimalityMargin));
     }
   }
   EXPECT_GT(feasible, 20);
@@ -362,11 +377,11 @@ TEST(MinCostAtLoss, MeetsTheRequirementAtTheLowestCost) {
   options.p_required = 0.5;
   const DesignResult r = design_gain(problem, options);
   ASSERT_TRUE(r.found) << r.summary.message;
-  EXPECT_GE(*r.critical_p_exact, 0.5 - 1e-9);
+  EXPECT_GE(*r.critical_p_exact, 0.5 - kConstraintSlack);
   const auto unconstrained = intermittent_lqr(problem.A, problem.B, problem.Q, problem.R, problem.W, problem.loss);
   EXPECT_GT(*r.lq_cost, *unconstrained.cost);  // the unconstrained optimum has p* = 0.428 < 0.5
   // The constraint is active at the optimum, and random gains with p* >= 0.5 cost more.
-  EXPECT_NEAR(*r.critical_p_exact, 0.5, 1e-6);
+  EXPECT_NEAR(*r.critical_p_exact, 0.5, kActiveConstraint);
   std::mt19937_64 rng(3);
   std::normal_distribution<double> normal;
   int feasible = 0;
@@ -378,7 +393,7 @@ TEST(MinCostAtLoss, MeetsTheRequirementAtTheLowestCost) {
     ++feasible;
     const auto ev = evaluate_lq(problem.A, problem.B, problem.Q, problem.R, problem.W, problem.loss, L);
     ASSERT_TRUE(ev.cost);
-    EXPECT_GE(*ev.cost, *r.lq_cost * (1 - 1e-9));
+    EXPECT_GE(*ev.cost, *r.lq_cost * (1 - kOptimalityMargin));
   }
   EXPECT_GT(feasible, 10);
   expect_reverified(problem, r);
@@ -427,12 +442,12 @@ TEST(DesignOptions, BadValuesNameTheFlag) {
   };
   DesignOptions o;
   o.delta = 1;
-  expect_field(o, "--delta");
+  expect_field(o, "DesignOptions.delta");
   o = {};
   o.objective = DesignObjective::kMinCostAtLoss;
-  expect_field(o, "--p-required");
+  expect_field(o, "DesignOptions.p_required");
   o.p_required = 1.5;
-  expect_field(o, "--p-required");
+  expect_field(o, "DesignOptions.p_required");
   EXPECT_THROW(design_objective_from_string("fastest", "--objective"), InputError);
   EXPECT_EQ(design_objective_from_string("max-loss-tolerance", "--objective"), DesignObjective::kMaxLossTolerance);
 }
@@ -453,7 +468,7 @@ TEST(NloptDriver, ReportsInfeasibleStopsAndMapsResults) {
   const OptimizationResult r = minimize(problem, Vector::Zero(2));
   EXPECT_TRUE(r.feasible);
   EXPECT_TRUE(r.summary.converged()) << r.summary.message;
-  EXPECT_NEAR(r.value, 0.5, 1e-9);
+  EXPECT_NEAR(r.value, 0.5, kOptimizerConvergence);
   // One evaluation is not enough: MAXEVAL, and the start (0, 0) violates the constraint.
   OptimizationOptions tight;
   tight.max_evaluations = 1;
@@ -501,7 +516,7 @@ TEST(MaxLossTolerance, CartPoleGainKeepsItsMarginAndCost) {
   const DesignProblem problem = cartpole_100hz(0.1);
   // Premise: the eigenvalues of A are 1, 1, exp(+-sqrt(21.582) 0.01) (closed form).
   const double unstable = std::exp(std::sqrt(1.1 * 9.81 / 0.5) * 0.01);
-  EXPECT_NEAR(spectral_radius(problem.A), unstable, 1e-12);
+  EXPECT_NEAR(spectral_radius(problem.A), unstable, kCartPoleEigenvalues);
   DesignOptions options;
   options.objective = DesignObjective::kMaxLossTolerance;
   options.max_evaluations = 1000;  // per start and stage: enough to beat the reference, fast
@@ -511,18 +526,18 @@ TEST(MaxLossTolerance, CartPoleGainKeepsItsMarginAndCost) {
   const IntermittentLqResult ref = intermittent_lqr(problem.A, problem.B, problem.Q, problem.R, problem.W, problem.loss);
   ASSERT_TRUE(ref.summary.converged() && ref.cost);
   const double rho_ref = spectral_radius(Matrix(problem.A - problem.B * ref.L));
-  EXPECT_NEAR(r.constraints->margin, 1 - std::sqrt(rho_ref), 1e-12);
-  EXPECT_NEAR(r.constraints->reference_cost, *ref.cost, 1e-9 * *ref.cost);
+  EXPECT_NEAR(r.constraints->margin, 1 - std::sqrt(rho_ref), kRecomputed);
+  EXPECT_NEAR(r.constraints->reference_cost, *ref.cost, kCostAcrossSolvers * *ref.cost);
   const double rho = spectral_radius(Matrix(problem.A - problem.B * r.L));
-  EXPECT_LE(rho, 1 - r.constraints->margin + 1e-9);
+  EXPECT_LE(rho, 1 - r.constraints->margin + kConstraintSlack);
   const LqEvaluation ev = evaluate_lq(problem.A, problem.B, problem.Q, problem.R, problem.W, problem.loss, r.L);
   ASSERT_TRUE(ev.cost);
-  EXPECT_LE(*ev.cost, 10 * *ref.cost * (1 + 1e-8));
+  EXPECT_LE(*ev.cost, 10 * *ref.cost * (1 + kCostBoundSlack));
   // Better than the reference, below the supremum (exact compare), reported as a fraction.
   const double p_ref = lyapunov::critical_loss_probability(problem.A, Matrix(problem.A - problem.B * ref.L)).critical_p;
   EXPECT_GE(*r.critical_p_exact, p_ref);
   ASSERT_TRUE(r.supremum && r.supremum_fraction);
-  EXPECT_NEAR(*r.supremum, 1 / (unstable * unstable), 1e-12);
+  EXPECT_NEAR(*r.supremum, 1 / (unstable * unstable), kCartPoleEigenvalues);
   EXPECT_LE(*r.critical_p_exact, *r.supremum);
   EXPECT_DOUBLE_EQ(*r.supremum_fraction, *r.critical_p_exact / *r.supremum);
   // The steady state at the spec's losses is well conditioned enough to be converged.
@@ -569,7 +584,7 @@ TEST(DesignSummary, AnEvaluationLimitIsNotConvergence) {
   double last = -1;
   int calls = 0;
   options.progress = [&](double f) {
-    EXPECT_GE(f, last - 1e-12) << "progress never goes back";
+    EXPECT_GE(f, last - kMonotoneProgress) << "progress never goes back";
     EXPECT_LE(f, 1.0);
     last = f;
     ++calls;
@@ -594,7 +609,7 @@ TEST(DesignOptions, MarginAndCostFactorAreValidated) {
     options.validate();
     ADD_FAILURE() << "cost factor below 1 accepted";
   } catch (const InputError& e) {
-    EXPECT_EQ(e.field(), "--cost-factor");
+    EXPECT_EQ(e.field(), "DesignOptions.cost_factor");
   }
 }
 
@@ -604,7 +619,7 @@ TEST(SpectralRadiusGradient, MatchesFiniteDifferences) {
   const Matrix L0 = make(1, 2, {0.3, 1.0});
   Matrix gradient;
   const double rho = spectral_radius_with_gradient(kPendulumA, kPendulumB, L0, &gradient);
-  EXPECT_NEAR(rho, spectral_radius(Matrix(kPendulumA - kPendulumB * L0)), 1e-14);
+  EXPECT_NEAR(rho, spectral_radius(Matrix(kPendulumA - kPendulumB * L0)), kSmallSolveClosedForm);
   const ScalarFunction f = [](const Vector& x, Vector*) {
     return spectral_radius(Matrix(kPendulumA - kPendulumB * Eigen::Map<const Matrix>(x.data(), 1, 2)));
   };

@@ -7,9 +7,12 @@
 #include <stdexcept>
 
 #include "covop/design/growth_fit.hpp"
+#include "support/tolerances.hpp"
 
 namespace covop::design {
 namespace {
+
+using covop::testing::kSandwichIdentity;
 
 /// m_k = s + c rho^k with Gaussian noise of relative size `noise`, k = 1..K.
 void synthetic(double s, double c, double rho, double noise, int K, std::vector<double>& ks,
@@ -67,8 +70,8 @@ TEST(GrowthFit, ReportsDegreesOfFreedomAndIdentityCorrelationChangesNothing) {
   options.correlation = Matrix::Identity(60, 60);
   const GrowthFit sandwich = fit_growth(k, m, se, options);
   EXPECT_NE(sandwich.standard_errors.find("sandwich"), std::string::npos);
-  EXPECT_NEAR(sandwich.rho_se, independent.rho_se, 1e-9 * independent.rho_se);
-  EXPECT_NEAR(sandwich.asymptote_se, independent.asymptote_se, 1e-9 * independent.asymptote_se);
+  EXPECT_NEAR(sandwich.rho_se, independent.rho_se, kSandwichIdentity * independent.rho_se);
+  EXPECT_NEAR(sandwich.asymptote_se, independent.asymptote_se, kSandwichIdentity * independent.asymptote_se);
   options.correlation = Matrix::Identity(59, 59);
   EXPECT_THROW(fit_growth(k, m, se, options), std::invalid_argument);
 }

@@ -491,11 +491,11 @@ TEST(IdentifyThrows, OptionsValidate) {
   for (const double scale : {0.0, -1.0, std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity()}) {
     IdentificationOptions options;
     options.robust_scale = scale;
-    ExpectInputError([&] { identify(hand_written_log(), options); }, "robust_scale", "finite and > 0");
+    ExpectInputError([&] { identify(hand_written_log(), options); }, "IdentificationOptions.robust_scale", "finite and > 0");
   }
   IdentificationOptions options;
   options.max_iterations = 0;
-  ExpectInputError([&] { identify(hand_written_log(), options); }, "max_iterations", ">= 1");
+  ExpectInputError([&] { identify(hand_written_log(), options); }, "IdentificationOptions.max_iterations", ">= 1");
 }
 
 TEST(IdentifyThrows, InconsistentLogData) {
@@ -546,7 +546,7 @@ TEST(IdentifyThrows, RobustScaleTooSmall) {
   options.robust_scale = 1e-12;
   const Loop loop;
   ExpectInputError([&] { identify(simulate_log(loop, bernoulli_switch(200, 0.2, 1), 1), options); },
-                   "robust_scale", "too small");
+                   "IdentificationOptions.robust_scale", "too small");
 }
 
 TEST(IdentifyThrows, MarkovWithoutOnOrOffPairs) {
@@ -604,7 +604,8 @@ TEST_F(LogCsv, ReadsTheSimulateFormat) {
   EXPECT_EQ(log.m(), 1);
   EXPECT_EQ(log.transitions(), 3);
   EXPECT_EQ(log.first_step, 0);
-  EXPECT_EQ(log.x, make(2, 4, {0.5, 1e-3, -3.5, 4, -1.25, 2, 0.125, 5}));
+  const Matrix written_x = make(2, 4, {0.5, 1e-3, -3.5, 4, -1.25, 2, 0.125, 5});  // the file's states
+  EXPECT_EQ(log.x, written_x);
   EXPECT_EQ(log.u, make(1, 3, {0.75, 0, -2}));  // the padding row's u is dropped
   EXPECT_EQ(log.received, (std::vector<int>{1, 0, 1}));
   EXPECT_EQ(log.source, path);
@@ -703,7 +704,7 @@ TEST(FullStateTest, PositionAndAngleOnlyIsRefused) {
   } catch (const InputError& e) {
     EXPECT_EQ(e.field(), "log");
     EXPECT_NE(std::string(e.what()).find("does not seem to hold the full state"), std::string::npos) << e.what();
-    EXPECT_NE(std::string(e.what()).find("--allow-partial-state"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("IdentificationOptions.allow_partial_state"), std::string::npos) << e.what();
   }
   IdentificationOptions allow;
   allow.allow_partial_state = true;
@@ -767,20 +768,21 @@ TEST_F(LogCsv, NamedColumnsAreMappedByColumns) {
   EXPECT_EQ(log.n(), 2);
   EXPECT_EQ(log.m(), 1);
   EXPECT_EQ(log.first_step, 0);  // times: steps count from 0
-  EXPECT_EQ(log.x, make(2, 4, {0.5, 1e-3, -3.5, 4, -1.25, 2, 0.125, 5}));
+  const Matrix written_x = make(2, 4, {0.5, 1e-3, -3.5, 4, -1.25, 2, 0.125, 5});  // the file's states
+  EXPECT_EQ(log.x, written_x);
   EXPECT_EQ(log.u, make(1, 3, {0.75, 0, -2}));
   EXPECT_EQ(log.received, (std::vector<int>{1, 0, 1}));
   // Without k the rows are consecutive steps; the order of the pairs does not matter.
   EXPECT_EQ(read_log_csv(path, std::string("received=ok,u1=force,x2=vel,x1=pos")).x, log.x);
-  // Bad mappings name --columns (or the path, for a column the header lacks).
+  // Bad mappings name read_log_csv.columns (or the path, for a column the header lacks).
   const auto bad = [&](const std::string& columns, const std::string& field, const std::string& needle) {
     ExpectInputError([&] { read_log_csv(path, columns); }, field, needle);
   };
-  bad("x1=pos,u1=force", "--columns", "no received column");
-  bad("x1=pos,x3=vel,u1=force,received=ok", "--columns", "x2 is missing");
-  bad("x1=pos,x2=pos,u1=force,received=ok", "--columns", "mapped twice");
-  bad("x1=pos,y1=vel,u1=force,received=ok", "--columns", "unknown covop column 'y1'");
-  bad("x1=pos,u1", "--columns", "is not covop=log");
+  bad("x1=pos,u1=force", "read_log_csv.columns", "no received column");
+  bad("x1=pos,x3=vel,u1=force,received=ok", "read_log_csv.columns", "x2 is missing");
+  bad("x1=pos,x2=pos,u1=force,received=ok", "read_log_csv.columns", "mapped twice");
+  bad("x1=pos,y1=vel,u1=force,received=ok", "read_log_csv.columns", "unknown covop column 'y1'");
+  bad("x1=pos,u1", "read_log_csv.columns", "is not covop=log");
   bad("x1=speed,u1=force,received=ok", path, "does not have");
   // Times that are not equally spaced.
   const std::string uneven = Write("t,p,f,ok\n0,1,2,1\n0.01,1,0,0\n0.05,1,0,0\n");

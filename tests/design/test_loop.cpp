@@ -10,11 +10,16 @@
 #include "covop/lyapunov/jump.hpp"
 #include "covop/lyapunov/operator.hpp"
 #include "covop/lyapunov/stability.hpp"
+#include "support/tolerances.hpp"
 
 namespace covop::design {
 namespace {
 
 using nlohmann::json;
+using covop::testing::kEquivalentModels;
+using covop::testing::kFewRoundings;
+using covop::testing::kQuoted12DigitsSlack;
+using covop::testing::kRebuiltMatrix;
 
 /// The pendulum of examples/pendulum-2x2.json with the given extra sections.
 Spec pendulum(const json& extra) {
@@ -37,10 +42,10 @@ TEST(Loop, ShorthandIsTheSensorLinkWithZeroInput) {
   // Its jump system: ON delivered with A - BL, OFF lost with A, the chain's own transitions.
   const JumpSystem system = loop.jump_system();
   ASSERT_EQ(system.modes(), 2);
-  EXPECT_TRUE(system.F[0].isApprox(loop.closed_loop(), 1e-15));
-  EXPECT_TRUE(system.F[1].isApprox(loop.plant.A, 1e-15));
-  EXPECT_NEAR(system.transition(0, 1), 0.1, 1e-15);
-  EXPECT_NEAR(system.transition(1, 0), 0.6, 1e-15);
+  EXPECT_TRUE(system.F[0].isApprox(loop.closed_loop(), kRebuiltMatrix));
+  EXPECT_TRUE(system.F[1].isApprox(loop.plant.A, kRebuiltMatrix));
+  EXPECT_NEAR(system.transition(0, 1), 0.1, kFewRoundings);
+  EXPECT_NEAR(system.transition(1, 0), 0.6, kFewRoundings);
 }
 
 TEST(Loop, NoLossesIsALosslessNetworkReportedAlongTheSensorsP) {
@@ -51,8 +56,8 @@ TEST(Loop, NoLossesIsALosslessNetworkReportedAlongTheSensorsP) {
   // Along the sensor's p its family is the Bernoulli loop's: rho(J(t)) = rho(T_t), and the
   // critical value is the paper loop's exact p* (0.413218139362 for the pendulum).
   const lyapunov::JumpCritical c = lyapunov::jump_critical_parameter(loop.family("network.sensor.loss.p"));
-  EXPECT_NEAR(c.critical, 0.413218139362, 1e-11);
-  EXPECT_NEAR(c.critical, lyapunov::critical_loss_probability(loop.plant.A, loop.closed_loop()).critical_p, 1e-12);
+  EXPECT_NEAR(c.critical, 0.413218139362, kQuoted12DigitsSlack);
+  EXPECT_NEAR(c.critical, lyapunov::critical_loss_probability(loop.plant.A, loop.closed_loop()).critical_p, kEquivalentModels);
 }
 
 TEST(Loop, NetworkSectionReportsEveryPath) {

@@ -2,6 +2,7 @@
 // verdict and its cost bounds, checked against closed forms and an independent Monte
 // Carlo simulation of the loop written here from its definition (design/lqg.hpp).
 #include "covop/design/lqg.hpp"
+#include "support/tolerances.hpp"
 
 #include <cmath>
 #include <random>
@@ -10,6 +11,13 @@
 
 namespace covop::design {
 namespace {
+
+using covop::testing::kAgreement;
+using covop::testing::kBisectionBracket;
+using covop::testing::kFewRoundings;
+using covop::testing::kScalarRiccatiClosedForm;
+using covop::testing::kUndecidedProbes;
+using covop::testing::kUndecidedProbesSlow;
 
 Matrix M1(double v) { return Matrix::Constant(1, 1, v); }
 
@@ -80,25 +88,25 @@ TEST(SeparatedLqg, ScalarClosedFormsAndBounds) {
   const SeparatedLqg r = separated_lqg(Scalar(a, 1 - lambda, 1 - nu));
   EXPECT_EQ(r.verdict, LqgVerdict::kBounded) << r.reason;
   ASSERT_TRUE(r.estimator.exact);
-  EXPECT_NEAR(*r.estimator.exact, 1 - 1 / (a * a), 1e-15);
+  EXPECT_NEAR(*r.estimator.exact, 1 - 1 / (a * a), kFewRoundings);
   EXPECT_LE(r.controller.lower, 1 / (a * a));
-  EXPECT_GE(r.controller.upper, 1 / (a * a) - 1e-12);
-  EXPECT_LT(r.controller.upper - r.controller.lower, 1e-5);
+  EXPECT_GE(r.controller.upper, 1 / (a * a) - kBisectionBracket);
+  EXPECT_LT(r.controller.upper - r.controller.lower, kUndecidedProbes);
   // The controller: the closed-form root of the scalar modified Riccati equation, and
   // L = S a / (1 + S).
   const double S = ScalarControlRiccati(a, nu);
   ASSERT_TRUE(r.control.summary.converged());
-  EXPECT_NEAR(r.control.S(0, 0), S, 1e-10 * S);
-  EXPECT_NEAR(r.control.L(0, 0), S * a / (1 + S), 1e-10);
+  EXPECT_NEAR(r.control.S(0, 0), S, kAgreement * S);
+  EXPECT_NEAR(r.control.L(0, 0), S * a / (1 + S), kAgreement);
   // The bounds, from their closed forms: Sl = W / (1 - (1 - lambda) a^2), Pb the MARE root,
   // the filtered ones (1 - lambda) Sl and Pb - lambda Pb^2 / (Pb + 1), and
   // J = tr(S W) + M E[P_{k|k}] with M = a^2 S + 1 - S.
   const double Sl = 1 / (1 - (1 - lambda) * a * a), Pb = ScalarMare(a, lambda);
   const double M = a * a * S + 1 - S;
   ASSERT_TRUE(r.cost_lower && r.cost_upper && r.cost_state_feedback);
-  EXPECT_NEAR(*r.cost_state_feedback, S, 1e-10 * S);
-  EXPECT_NEAR(*r.cost_lower, S + M * (1 - lambda) * Sl, 1e-9);
-  EXPECT_NEAR(*r.cost_upper, S + M * (Pb - lambda * Pb * Pb / (Pb + 1)), 1e-9);
+  EXPECT_NEAR(*r.cost_state_feedback, S, kAgreement * S);
+  EXPECT_NEAR(*r.cost_lower, S + M * (1 - lambda) * Sl, kScalarRiccatiClosedForm);
+  EXPECT_NEAR(*r.cost_upper, S + M * (Pb - lambda * Pb * Pb / (Pb + 1)), kScalarRiccatiClosedForm);
   EXPECT_LT(*r.cost_lower, *r.cost_upper);
   // The loop itself, simulated: its average cost lies between the bounds (4 standard errors
   // of slack; (1 - lambda) a^4 = 0.51 < 1, so the cost has a finite variance).
@@ -115,7 +123,7 @@ TEST(SeparatedLqg, NoSensorLossIsTheSteadyStateLqgCost) {
   const SeparatedLqg r = separated_lqg(Scalar(a, 0, 1 - nu));
   ASSERT_TRUE(r.cost_upper);
   const double S = ScalarControlRiccati(a, nu), P = ScalarMare(a, 1), Pf = P - P * P / (P + 1);
-  EXPECT_NEAR(*r.cost_upper, S + (a * a * S + 1 - S) * Pf, 1e-9);
+  EXPECT_NEAR(*r.cost_upper, S + (a * a * S + 1 - S) * Pf, kScalarRiccatiClosedForm);
   const auto [mean, se] = SimulatedCost(a, 1, nu, r.control.L(0, 0), 400, 2000, 11);
   EXPECT_NEAR(mean, *r.cost_upper, 4 * se);
 }
@@ -167,7 +175,7 @@ TEST(SeparatedLqg, ControllerCriticalValueIsElias) {
   EXPECT_GE(r.controller.upper, elia);
   // Probes within ~1e-4 of p_c stay undecided within their iteration budget here (the
   // value iteration slows like 1/|p - p_c|): the bracket is as narrow as the probes decided.
-  EXPECT_LT(r.controller.upper - r.controller.lower, 1e-3);
+  EXPECT_LT(r.controller.upper - r.controller.lower, kUndecidedProbesSlow);
 }
 
 TEST(SeparatedLqg, RejectsBadInput) {

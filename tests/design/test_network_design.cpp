@@ -13,9 +13,22 @@
 #include "covop/design/nlopt_driver.hpp"
 #include "covop/design/riccati.hpp"
 #include "covop/lyapunov/jump.hpp"
+#include "support/tolerances.hpp"
 
 namespace covop::design {
 namespace {
+
+using covop::testing::kAgreement;
+using covop::testing::kConstraintSlack;
+using covop::testing::kFiniteDifferenceCost;
+using covop::testing::kFiniteDifferenceCritical;
+using covop::testing::kNetworkCostBoundSlack;
+using covop::testing::kOptimalGain;
+using covop::testing::kOptimalityMargin;
+using covop::testing::kOptimizerConvergence;
+using covop::testing::kQuotedIterative;
+using covop::testing::kQuotedLqCostRelative;
+using covop::testing::kRecomputed;
 
 double relative(double a, double b) { return std::abs(a - b) / std::max(std::abs(b), 1e-300); }
 
@@ -70,7 +83,7 @@ TEST(NetworkDesign, CostGradientMatchesFiniteDifferences) {
     };
     const Vector numeric = finite_difference_gradient(J, Eigen::Map<const Vector>(L.data(), 2), 1e-6);
     const Vector analytic = Eigen::Map<const Vector>(exact.gradient.data(), 2);
-    EXPECT_LE((analytic - numeric).norm() / numeric.norm(), 1e-6) << c << ": " << analytic.transpose() << " vs "
+    EXPECT_LE((analytic - numeric).norm() / numeric.norm(), kFiniteDifferenceCost) << c << ": " << analytic.transpose() << " vs "
                                                                    << numeric.transpose();
   }
 }
@@ -95,7 +108,7 @@ TEST(NetworkDesign, CriticalGradientMatchesFiniteDifferences) {
     };
     const Vector numeric = finite_difference_gradient(t, Eigen::Map<const Vector>(L.data(), 2), 1e-6);
     const Vector analytic = Eigen::Map<const Vector>(exact.gradient.data(), 2);
-    EXPECT_LE((analytic - numeric).norm() / numeric.norm(), 1e-5) << p->along << ": " << analytic.transpose()
+    EXPECT_LE((analytic - numeric).norm() / numeric.norm(), kFiniteDifferenceCritical) << p->along << ": " << analytic.transpose()
                                                                    << " vs " << numeric.transpose();
   }
 }
@@ -113,11 +126,11 @@ TEST(NetworkDesign, LqrIsTheRiccatiGainWhereTheNetworkIsThePapersLoop) {
     p.spec_gain = 1.3 * d.L;
     const DesignResult r = design_network_gain(p, options);
     ASSERT_TRUE(r.found) << r.summary.message;
-    EXPECT_LE((r.L - d.L).norm() / d.L.norm(), 1e-6) << r.L;
+    EXPECT_LE((r.L - d.L).norm() / d.L.norm(), kOptimalGain) << r.L;
     ASSERT_TRUE(r.lq_cost.has_value());
-    EXPECT_LE(relative(*r.lq_cost, (d.S * p.W).trace()), 1e-10);
-    EXPECT_LE(relative(*r.lq_cost, 10.504579508143), 1e-11);
-    for (const DesignStart& s : r.summary.starts) EXPECT_LE(relative(s.final_value, *r.lq_cost), 1e-9) << s.name;
+    EXPECT_LE(relative(*r.lq_cost, (d.S * p.W).trace()), kAgreement);
+    EXPECT_LE(relative(*r.lq_cost, 10.504579508143), kQuotedLqCostRelative);
+    for (const DesignStart& s : r.summary.starts) EXPECT_LE(relative(s.final_value, *r.lq_cost), kOptimizerConvergence) << s.name;
   }
   {
     NetworkDesignProblem p = pendulum(link("bernoulli", 0.2, OnLoss::kZero), link("bernoulli", 0.0, OnLoss::kZero));
@@ -126,9 +139,9 @@ TEST(NetworkDesign, LqrIsTheRiccatiGainWhereTheNetworkIsThePapersLoop) {
     p.spec_gain = 1.3 * riccati.L;
     const DesignResult r = design_network_gain(p, options);
     ASSERT_TRUE(r.found) << r.summary.message;
-    EXPECT_LE((r.L - riccati.L).norm() / riccati.L.norm(), 1e-6) << r.L << " vs " << riccati.L;
+    EXPECT_LE((r.L - riccati.L).norm() / riccati.L.norm(), kOptimalGain) << r.L << " vs " << riccati.L;
     ASSERT_TRUE(r.lq_cost.has_value() && riccati.cost.has_value());
-    EXPECT_LE(relative(*r.lq_cost, *riccati.cost), 1e-9);
+    EXPECT_LE(relative(*r.lq_cost, *riccati.cost), kOptimizerConvergence);
   }
 }
 
@@ -140,7 +153,7 @@ TEST(NetworkDesign, MaxLossToleranceRaisesTheActuatorCriticalValue) {
   NetworkDesignProblem p = pendulum(link("bernoulli", 0.0, OnLoss::kZero), link("bernoulli", 0.05, OnLoss::kHold));
   p.along = "network.actuator.loss.p";
   const double lqr = network_critical_with_gradient(p, lqr_gain(p)).critical;
-  ASSERT_LE(relative(lqr, 0.151276420593), 1e-10);
+  ASSERT_LE(relative(lqr, 0.151276420593), kQuotedIterative);
   DesignOptions options;
   options.objective = DesignObjective::kMaxLossTolerance;
   const DesignResult r = design_network_gain(p, options);
@@ -150,11 +163,11 @@ TEST(NetworkDesign, MaxLossToleranceRaisesTheActuatorCriticalValue) {
   ASSERT_TRUE(r.supremum.has_value());
   EXPECT_DOUBLE_EQ(*r.supremum, 1 / 1.44);
   EXPECT_LE(*r.critical_p_exact, *r.supremum);
-  EXPECT_LE(relative(*r.critical_p_exact, network_critical_with_gradient(p, r.L).critical), 1e-12);
+  EXPECT_LE(relative(*r.critical_p_exact, network_critical_with_gradient(p, r.L).critical), kRecomputed);
   ASSERT_TRUE(r.constraints.has_value());
-  EXPECT_LE(r.closed_loop_spectral_radius, 1 - r.constraints->margin + 1e-9);
+  EXPECT_LE(r.closed_loop_spectral_radius, 1 - r.constraints->margin + kConstraintSlack);
   ASSERT_TRUE(r.lq_cost.has_value());
-  EXPECT_LE(*r.lq_cost, r.constraints->cost_factor * r.constraints->reference_cost * (1 + 1e-9));
+  EXPECT_LE(*r.lq_cost, r.constraints->cost_factor * r.constraints->reference_cost * (1 + kNetworkCostBoundSlack));
 }
 
 // TCP-like prediction with a lossless actuator: the estimation error evolves as
@@ -169,9 +182,9 @@ TEST(NetworkDesign, PredictWithAcknowledgementsReachesTheLimit) {
   const DesignResult r = design_network_gain(p, options);
   ASSERT_TRUE(r.found) << r.summary.message;
   ASSERT_TRUE(r.critical_p_exact.has_value() && r.supremum.has_value());
-  EXPECT_LE(relative(*r.critical_p_exact, 1 / 1.44), 1e-9);
+  EXPECT_LE(relative(*r.critical_p_exact, 1 / 1.44), kOptimizerConvergence);
   ASSERT_TRUE(r.supremum_fraction.has_value());
-  EXPECT_GE(*r.supremum_fraction, 1 - 1e-9);
+  EXPECT_GE(*r.supremum_fraction, 1 - kOptimizerConvergence);
 }
 
 // The cheapest gain that tolerates t* >= 0.2 along the actuator's p (the LQR gain: 0.1513):
@@ -189,8 +202,8 @@ TEST(NetworkDesign, MinCostAtLossMeetsTheRequirement) {
   const DesignResult r = design_network_gain(p, options);
   ASSERT_TRUE(r.found) << r.summary.message;
   ASSERT_TRUE(r.critical_p_exact && r.lq_cost);
-  EXPECT_GE(*r.critical_p_exact, 0.2 - 1e-9);
-  EXPECT_GE(*r.lq_cost, *cheapest.lq_cost * (1 - 1e-9));
+  EXPECT_GE(*r.critical_p_exact, 0.2 - kConstraintSlack);
+  EXPECT_GE(*r.lq_cost, *cheapest.lq_cost * (1 - kOptimalityMargin));
   // A requirement above the limit 1/rho(A)^2 is refused as infeasible.
   options.p_required = 0.7;
   const DesignResult none = design_network_gain(p, options);

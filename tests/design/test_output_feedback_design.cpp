@@ -8,9 +8,17 @@
 #include <gtest/gtest.h>
 
 #include "covop/design/lqg.hpp"
+#include "support/tolerances.hpp"
 
 namespace covop::design {
 namespace {
+
+using covop::testing::kConstraintSlack;
+using covop::testing::kCostAcrossSolvers;
+using covop::testing::kNoImprovement;
+using covop::testing::kOutputFeedbackCost;
+using covop::testing::kOutputFeedbackGain;
+using covop::testing::kScalarClosedForm;
 
 /// A = [[1.2, 1], [0, 1.1]] (two unstable modes), one input, the first state measured.
 OutputFeedbackDesignProblem Plant(double sensor_loss, double actuator_loss, bool acknowledged) {
@@ -42,10 +50,10 @@ TEST(OutputFeedbackDesign, ReproducesTheSeparationOptimumWhereItHolds) {
   SeparatedLqgProblem lqg{p.A, p.B, p.C, p.W, p.V, p.Q, p.R, 0.0, 0.1};
   const SeparatedLqg separated = separated_lqg(lqg);
   ASSERT_TRUE(separated.cost_upper);
-  EXPECT_NEAR(*d.separated.cost, *separated.cost_upper, 1e-9 * *separated.cost_upper);
-  EXPECT_GE(*d.designed.cost, *d.separated.cost * (1 - 1e-7));
+  EXPECT_NEAR(*d.separated.cost, *separated.cost_upper, kCostAcrossSolvers * *separated.cost_upper);
+  EXPECT_GE(*d.designed.cost, *d.separated.cost * (1 - kOutputFeedbackCost));
   ASSERT_TRUE(d.improvement);
-  EXPECT_LT(std::abs(*d.improvement), 1e-6);
+  EXPECT_LT(std::abs(*d.improvement), kNoImprovement);
 }
 
 TEST(OutputFeedbackDesign, WithAcknowledgementsTheBestFixedPairCostsJmax) {
@@ -59,15 +67,15 @@ TEST(OutputFeedbackDesign, WithAcknowledgementsTheBestFixedPairCostsJmax) {
   ASSERT_TRUE(d.found && d.designed.cost);
   const SeparatedLqg lqg = separated_lqg(SeparatedLqgProblem{p.A, p.B, p.C, p.W, p.V, p.Q, p.R, 0.2, 0.1});
   ASSERT_TRUE(lqg.cost_upper && lqg.prediction.upper);
-  EXPECT_NEAR(*d.designed.cost, *lqg.cost_upper, 1e-7 * *lqg.cost_upper);
+  EXPECT_NEAR(*d.designed.cost, *lqg.cost_upper, kOutputFeedbackCost * *lqg.cost_upper);
   const Matrix& X = *lqg.prediction.upper;
   const Matrix K = X * p.C.transpose() * (p.C * X * p.C.transpose() + p.V).inverse();
-  EXPECT_LT((d.designed.K - K).norm(), 1e-3 * K.norm()) << d.designed.K.transpose() << " vs " << K.transpose();
-  EXPECT_LT((d.designed.L - lqg.control.L).norm(), 1e-3 * lqg.control.L.norm());
+  EXPECT_LT((d.designed.K - K).norm(), kOutputFeedbackGain * K.norm()) << d.designed.K.transpose() << " vs " << K.transpose();
+  EXPECT_LT((d.designed.L - lqg.control.L).norm(), kOutputFeedbackGain * lqg.control.L.norm());
   // And the pair (modified Riccati L, that K) evaluated directly costs J_max to round-off.
   const OutputFeedbackPair exact = evaluate_output_feedback(p, lqg.control.L, K);
   ASSERT_TRUE(exact.cost);
-  EXPECT_NEAR(*exact.cost, *lqg.cost_upper, 1e-9 * *lqg.cost_upper);
+  EXPECT_NEAR(*exact.cost, *lqg.cost_upper, kCostAcrossSolvers * *lqg.cost_upper);
 }
 
 TEST(OutputFeedbackDesign, BeatsTheSeparatedPairWithoutAcknowledgements) {
@@ -90,7 +98,7 @@ TEST(OutputFeedbackDesign, BeatsTheSeparatedPairWithoutAcknowledgements) {
       if (i < 2) L(0, i) += step; else K(i - 2, 0) += step;
       const OutputFeedbackPair moved = evaluate_output_feedback(p, L, K);
       ASSERT_TRUE(moved.cost);
-      EXPECT_GE(*moved.cost, J * (1 - 1e-7)) << "coordinate " << i << " step " << step;
+      EXPECT_GE(*moved.cost, J * (1 - kOutputFeedbackCost)) << "coordinate " << i << " step " << step;
     }
   // The reported numbers are the pair's own exact evaluation.
   const OutputFeedbackPair again = evaluate_output_feedback(p, d.designed.L, d.designed.K);
@@ -121,8 +129,8 @@ TEST(OutputFeedbackDesign, RequiredLossToleranceIsMet) {
   const OutputFeedbackDesign tolerant = design_output_feedback(p);
   ASSERT_TRUE(tolerant.found) << (tolerant.warnings.empty() ? "" : tolerant.warnings.front());
   ASSERT_TRUE(tolerant.designed.critical);
-  EXPECT_GE(*tolerant.designed.critical, required - 1e-9);
-  EXPECT_GE(*tolerant.designed.cost, *free.designed.cost * (1 - 1e-7));
+  EXPECT_GE(*tolerant.designed.critical, required - kConstraintSlack);
+  EXPECT_GE(*tolerant.designed.cost, *free.designed.cost * (1 - kOutputFeedbackCost));
 }
 
 TEST(OutputFeedbackDesign, SteadyStateKalmanGainIsTheFilterDare) {
@@ -132,7 +140,7 @@ TEST(OutputFeedbackDesign, SteadyStateKalmanGainIsTheFilterDare) {
   const std::optional<Matrix> K = steady_state_kalman_gain(Matrix::Constant(1, 1, a), Matrix::Constant(1, 1, 1),
                                                            Matrix::Constant(1, 1, 1), Matrix::Constant(1, 1, 1));
   ASSERT_TRUE(K);
-  EXPECT_NEAR((*K)(0, 0), P / (P + 1), 1e-12);
+  EXPECT_NEAR((*K)(0, 0), P / (P + 1), kScalarClosedForm);
   // Not detectable: an unstable mode C does not see.
   EXPECT_FALSE(steady_state_kalman_gain(Matrix{{2.0, 0.0}, {0.0, 0.5}}, Matrix{{0.0, 1.0}}, Matrix::Identity(2, 2),
                                         Matrix::Identity(1, 1)));

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include "support/matrices.hpp"
+#include "support/tolerances.hpp"
 
 #include <cmath>
 #include <limits>
@@ -18,6 +19,8 @@
 namespace covop::design {
 namespace {
 
+using covop::testing::kRequestedBracketWidth;
+using covop::testing::kStationaryGradient;
 using covop::testing::make;
 using covop::testing::scalar;
 
@@ -116,11 +119,11 @@ TEST(ModifiedRiccati, ScalarCriticalProbabilityBothSides) {
 TEST(ModifiedRiccati, CriticalProbabilityBracketContainsEliaLimit) {
   IntermittentLqOptions options;
   options.max_iterations = 200'000;
-  const auto bracket = riccati_critical_probability(kPendulumA, kPendulumB, 1e-3, options);
+  const auto bracket = riccati_critical_probability(kPendulumA, kPendulumB, kRequestedBracketWidth, options);
   ASSERT_TRUE(bracket.summary.converged()) << bracket.summary.message;
   EXPECT_LE(bracket.lower, kPendulumCritical);
   EXPECT_GE(bracket.upper, kPendulumCritical);
-  EXPECT_LE(bracket.upper - bracket.lower, 1e-3 * bracket.upper);
+  EXPECT_LE(bracket.upper - bracket.lower, kRequestedBracketWidth * bracket.upper);
   // The lower end is certified by its gain.
   const Matrix G = kPendulumA - kPendulumB * bracket.gain_at_lower;
   EXPECT_GE(lyapunov::critical_loss_probability(kPendulumA, G).critical_p, bracket.lower);
@@ -156,7 +159,7 @@ TEST(CoupledRiccati, MarkovGainIsStationaryForTheCost) {
   const auto ev = evaluate_lq(kTwoInputA, kTwoInputB, I(3), I(2), I(3), loss, result.L, true);
   ASSERT_TRUE(ev.cost);
   EXPECT_NEAR(*ev.cost, *result.cost, kAgreement * *ev.cost);
-  EXPECT_LT(ev.gradient.norm(), 1e-8 * *ev.cost);
+  EXPECT_LT(ev.gradient.norm(), kStationaryGradient * *ev.cost);
   for (int i = 0; i < 6; ++i) {
     Matrix perturbed = result.L;
     perturbed(i % 2, i / 2) += 1e-3;

@@ -328,22 +328,22 @@ TEST(Subspace, BadInputsNameTheField) {
   EXPECT_EQ(thrown_field(log), "log");
   OutputIdentificationOptions options;
   options.order = 0;
-  EXPECT_EQ(thrown_field(good, options), "order");
+  EXPECT_EQ(thrown_field(good, options), "OutputIdentificationOptions.order");
   options.order = 3;
   options.past = 4;  // order 3 with p = 1 needs f >= 2 ceil(3 / 1) + 1 = 7
-  EXPECT_EQ(thrown_field(good, options), "past");
+  EXPECT_EQ(thrown_field(good, options), "OutputIdentificationOptions.past");
   options = {};
   options.past = 2;
-  EXPECT_EQ(thrown_field(good, options), "past");
+  EXPECT_EQ(thrown_field(good, options), "OutputIdentificationOptions.past");
   options.past = 3;  // r = 2 block rows: at most (r - 1) p = 1 state, order 2 needs f >= 5
   options.order = 2;
-  EXPECT_EQ(thrown_field(good, options), "past");
+  EXPECT_EQ(thrown_field(good, options), "OutputIdentificationOptions.past");
   options = {};
   options.markov_horizon = 0;
-  EXPECT_EQ(thrown_field(good, options), "markov_horizon");
+  EXPECT_EQ(thrown_field(good, options), "OutputIdentificationOptions.markov_horizon");
   options = {};
   options.max_iterations = 0;
-  EXPECT_EQ(thrown_field(good, options), "max_iterations");
+  EXPECT_EQ(thrown_field(good, options), "OutputIdentificationOptions.max_iterations");
 }
 
 class SubspaceCsv : public ::testing::Test {
@@ -370,7 +370,8 @@ TEST_F(SubspaceCsv, ReadsOutputLogsWithAndWithoutReceived) {
   EXPECT_EQ(log.samples(), 3);  // every row is a sample
   EXPECT_EQ(log.first_step, 3);
   EXPECT_EQ(log.y(1, 1), 0.5);
-  EXPECT_EQ(log.u(0, 1), 1e-3);
+  const double written_u = 1e-3;  // the second row's u1, as the file writes it
+  EXPECT_EQ(log.u(0, 1), written_u);
   ASSERT_TRUE(log.received);
   EXPECT_EQ(*log.received, (std::vector<int>{1, 0, 1}));
   EXPECT_FALSE(log.hash.empty());
@@ -413,7 +414,7 @@ TEST_F(SubspaceCsv, BadOutputLogsNameThePath) {
   const std::string gap = write("gap.csv", "k,y1,u1\n0,1,2\n2,2,3\n");
   EXPECT_EQ(field(gap), gap);
   const std::string own = write("own.csv", "t,angle,force\n0,1,2\n1,3,4\n");
-  EXPECT_EQ(field(own, "k=t,y2=angle,u1=force"), "--columns");  // y1 missing
+  EXPECT_EQ(field(own, "k=t,y2=angle,u1=force"), "read_log_csv.columns");  // y1 missing
 }
 
 TEST(Subspace, LossFromTheReceivedColumnAndTheSpec) {

@@ -22,9 +22,12 @@
 #include "covop/core/switch_estimators.hpp"
 #include "covop/design/gain.hpp"
 #include "covop/lyapunov/tilt.hpp"
+#include "support/tolerances.hpp"
 
 namespace covop::design {
 namespace {
+
+using covop::testing::kTwoRecursions;
 
 std::int64_t env_or(const char* name, std::int64_t fallback) {
   const char* v = std::getenv(name);
@@ -117,7 +120,7 @@ TEST(SwitchCoverage, ValueTiltIsUnbiasedAgainstEnumeration) {
   // must agree within 4 standard errors (and the enumeration with the recursion to 1e-12).
   const Case c = load_case("two-input-3x3-markov", "two-input-3x3-markov.json", SwitchChain::markov(0.1, 0.6, 0.1 / 0.7));
   const double exact = enumerate_second_moment(c.model, c.chain, 12).back();
-  EXPECT_NEAR(exact, lyapunov::vector_model_second_moment(c.model, c.chain, 12).back(), 1e-12 * exact);
+  EXPECT_NEAR(exact, lyapunov::vector_model_second_moment(c.model, c.chain, 12).back(), kTwoRecursions * exact);
   SwitchSampling sampling;
   sampling.paths = 20000;
   sampling.record_steps = {12};

@@ -19,7 +19,8 @@ set(PARSER_SOURCES ${ROOT}/core/src/errors.cpp ${ROOT}/core/src/text.cpp ${ROOT}
 
 # The parsers once, shared by both targets (-fsanitize=fuzzer-no-link: coverage without main).
 add_library(covop_parsers OBJECT ${PARSER_SOURCES} ${ROOT}/apps/covop/batch.cpp)
-target_include_directories(covop_parsers PUBLIC ${ROOT}/core/include ${ROOT}/apps/covop)
+# (lyapunov's headers for the verdict types verify.hpp declares with; no lyapunov source is compiled.)
+target_include_directories(covop_parsers PUBLIC ${ROOT}/core/include ${ROOT}/lyapunov/include ${ROOT}/apps/covop)
 target_link_libraries(covop_parsers PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json)
 target_compile_options(covop_parsers PUBLIC -O1 -g -fsanitize=fuzzer-no-link,address,undefined
                        -fno-sanitize-recover=undefined -fno-omit-frame-pointer)

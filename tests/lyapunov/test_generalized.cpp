@@ -18,8 +18,13 @@ namespace covop::lyapunov {
 namespace {
 
 using covop::testing::kAgreement;
+using covop::testing::kIllConditionedEntry;
+using covop::testing::kIllConditionedResidual;
+using covop::testing::kIllConditionedSchur;
+using covop::testing::kNonNormalRankDeficient;
 using covop::testing::kQuoted12Digits;
 using covop::testing::kSolverResidual;
+using covop::testing::kSplittingIteration;
 
 constexpr GeneralizedMethod kAllMethods[] = {GeneralizedMethod::kKronecker,
                                              GeneralizedMethod::kSplitting,
@@ -165,12 +170,12 @@ TEST(GeneralizedLyapunov, NearlySingularButValidIsSolvedOrAStatus) {
   const Matrix W = Matrix::Identity(2, 2);
   const GeneralizedSolution sol = solve_generalized_lyapunov(op, W);
   ASSERT_GT(sol.P.size(), 0) << sol.summary.brief();
-  EXPECT_TRUE((sol.summary.relative_residual >= 0 && sol.summary.relative_residual <= 1e-8) || !sol.summary.converged())
+  EXPECT_TRUE((sol.summary.relative_residual >= 0 && sol.summary.relative_residual <= kIllConditionedResidual) || !sol.summary.converged())
       << sol.summary.brief();
   EXPECT_NE(sol.summary.message.find("condition"), std::string::npos) << sol.summary.brief();
   EXPECT_TRUE(is_positive_semidefinite(Matrix(sol.P - W)));
   // The (2, 2) entry solves the scalar equation P22 = 0.25 P22 + 1 exactly: 4/3.
-  EXPECT_NEAR(sol.P(1, 1), 4.0 / 3.0, 1e-9);
+  EXPECT_NEAR(sol.P(1, 1), 4.0 / 3.0, kIllConditionedEntry);
 }
 
 
@@ -207,7 +212,7 @@ TEST(GeneralizedHard, NonNormalSteinEquationIsSolved) {
       const GeneralizedSolution sol = solve_generalized_lyapunov(op, W, with_method(method));
       ASSERT_TRUE(sol.summary.converged()) << to_string(method) << ": " << sol.summary.brief();
       const Matrix relative_error = (sol.P - expected).cwiseQuotient(expected).cwiseAbs();
-      EXPECT_LE(relative_error.maxCoeff(), 1e-10) << to_string(method) << "\n" << sol.P;
+      EXPECT_LE(relative_error.maxCoeff(), kAgreement) << to_string(method) << "\n" << sol.P;
       expect_no_instability_claim(sol);
     }
     // GMRES on the Stein-preconditioned form cannot resolve P22 = 5.26 beside P11 = 2.6e10
@@ -215,7 +220,7 @@ TEST(GeneralizedHard, NonNormalSteinEquationIsSolved) {
     // so, and never that rho(T_p) >= 1.
     const GeneralizedSolution krylov = solve_generalized_lyapunov(op, W, with_method(GeneralizedMethod::kKrylov));
     if (krylov.summary.converged()) {
-      EXPECT_LE(((krylov.P - expected).cwiseQuotient(expected).cwiseAbs()).maxCoeff(), 1e-10);
+      EXPECT_LE(((krylov.P - expected).cwiseQuotient(expected).cwiseAbs()).maxCoeff(), kAgreement);
     } else {
       EXPECT_NE(krylov.summary.termination, Termination::kNoSolution) << krylov.summary.brief();
     }
@@ -243,7 +248,7 @@ TEST(GeneralizedHard, AutoReportsTheDenseConditionWhenItReplacesTheDenseSolve) {
     EXPECT_NE(sol.summary.method_used, "kronecker");
     EXPECT_NE(sol.summary.message.find("reciprocal condition estimate"), std::string::npos)
         << sol.summary.message;
-    EXPECT_LE((sol.P - expected).norm() / expected.norm(), 1e-6);
+    EXPECT_LE((sol.P - expected).norm() / expected.norm(), kIllConditionedSchur);
     expect_no_instability_claim(sol);
     // The dense system asked for by name is kept, with the same warning.
     const GeneralizedSolution dense = solve_generalized_lyapunov(op, W, with_method(GeneralizedMethod::kKronecker));
@@ -284,7 +289,7 @@ TEST(GeneralizedHard, RankDeficientSteadyStateIsKept) {
       const GeneralizedSolution sol = solve_generalized_lyapunov(op, W, with_method(method));
       ASSERT_TRUE(sol.summary.converged()) << sol.summary.brief();
       // The splitting stops at its 1e-14 residual: 1e-12 covers that iteration's error.
-      EXPECT_LE((sol.P - expected).norm() / expected.norm(), 1e-12);
+      EXPECT_LE((sol.P - expected).norm() / expected.norm(), kSplittingIteration);
       expect_no_instability_claim(sol);
     }
   }
@@ -308,7 +313,7 @@ TEST(GeneralizedHard, RankDeficientNonNormalSteadyStateIsKept) {
       SCOPED_TRACE(std::string(to_string(method)) + ", p = " + std::to_string(p));
       const GeneralizedSolution sol = solve_generalized_lyapunov(op, W, with_method(method));
       ASSERT_TRUE(sol.summary.converged()) << sol.summary.brief();
-      EXPECT_LE((sol.P - expected).norm() / expected.norm(), 1e-7);
+      EXPECT_LE((sol.P - expected).norm() / expected.norm(), kNonNormalRankDeficient);
       expect_no_instability_claim(sol);
     }
   }

@@ -19,9 +19,28 @@
 #include "covop/lyapunov/markov.hpp"
 #include "covop/lyapunov/stability.hpp"
 #include "support/random_systems.hpp"
+#include "support/tolerances.hpp"
 
 namespace covop::lyapunov {
 namespace {
+
+using covop::testing::kAdjointSolveResidual;
+using covop::testing::kAgreement;
+using covop::testing::kCollapsedOperator;
+using covop::testing::kConstructedCritical;
+using covop::testing::kCriticalClosedForm;
+using covop::testing::kCrossingRoot;
+using covop::testing::kDistributionSum;
+using covop::testing::kEquivalentModels;
+using covop::testing::kLowRankRebuild;
+using covop::testing::kPencilRoots;
+using covop::testing::kPerronPsd;
+using covop::testing::kPerronResidual;
+using covop::testing::kQuoted12DigitsSlack;
+using covop::testing::kQuotedLqCostAbsolute;
+using covop::testing::kRecomputedControl;
+using covop::testing::kScalarClosedForm;
+using covop::testing::kWoodburyResidual;
 
 double relative(double a, double b) { return std::abs(a - b) / std::max(std::abs(b), 1e-300); }
 
@@ -68,12 +87,12 @@ TEST(JumpSystem, TwoZeroLinksAreOneBernoulliLink) {
   EXPECT_EQ(system.modes(), 4);
   EXPECT_EQ(system.N(), 2);
   const BernoulliOperator paper(pendulum.A, G, p);
-  EXPECT_LE(relative(rho(system), spectral_radius(paper).value), 1e-12);
+  EXPECT_LE(relative(rho(system), spectral_radius(paper).value), kEquivalentModels);
   const JumpSteadyState steady = jump_steady_state(system);
   ASSERT_TRUE(steady.summary.converged()) << steady.summary.brief();
   const GeneralizedSolution reference = solve_generalized_lyapunov(paper, pendulum.W);
   ASSERT_TRUE(reference.summary.converged());
-  EXPECT_LE((steady.state - reference.P).norm() / reference.P.norm(), 1e-12);
+  EXPECT_LE((steady.state - reference.P).norm() / reference.P.norm(), kEquivalentModels);
   // p* along the actuator's p: 1 - (1 - p*)/(1 - p_s) for the paper's p*.
   const double paper_p = critical_loss_probability(pendulum.A, G).critical_p;
   const JumpCritical along_actuator = jump_critical_parameter([&](double t) {
@@ -82,14 +101,14 @@ TEST(JumpSystem, TwoZeroLinksAreOneBernoulliLink) {
         links(SwitchProcess::bernoulli(ps), OnLoss::kZero, SwitchProcess::bernoulli(t), OnLoss::kZero), true);
   });
   EXPECT_TRUE(along_actuator.certified) << along_actuator.summary.brief();
-  EXPECT_LE(relative(along_actuator.critical, 1 - (1 - paper_p) / (1 - ps)), 1e-12);
+  EXPECT_LE(relative(along_actuator.critical, 1 - (1 - paper_p) / (1 - ps)), kEquivalentModels);
   // The admissible set maps the same way: the paper loop's is [0, p*) (one interval).
   const std::vector<LossInterval> paper_set = critical_loss_probability(pendulum.A, G).admissible;
   ASSERT_EQ(paper_set.size(), 1u);
   ASSERT_EQ(along_actuator.admissible.size(), 1u);
   EXPECT_EQ(along_actuator.admissible[0].lower, 0.0);
   EXPECT_TRUE(along_actuator.admissible[0].lower_closed);
-  EXPECT_LE(relative(along_actuator.admissible[0].upper, 1 - (1 - paper_set[0].upper) / (1 - ps)), 1e-12);
+  EXPECT_LE(relative(along_actuator.admissible[0].upper, 1 - (1 - paper_set[0].upper) / (1 - ps)), kEquivalentModels);
   EXPECT_FALSE(along_actuator.admissible[0].upper_closed);
 }
 
@@ -114,10 +133,10 @@ TEST(JumpSystem, GilbertElliottAndTwoStateChainAreMarkov) {
         A, loop.B, loop.L, Matrix::Identity(n, n),
         links(process, OnLoss::kZero, SwitchProcess::bernoulli(0), OnLoss::kZero));
     EXPECT_EQ(system.modes(), 2);  // (good, delivered), (bad, lost): the other two have probability 0
-    EXPECT_LE(relative(rho(system), markov), 1e-12);
+    EXPECT_LE(relative(rho(system), markov), kEquivalentModels);
     const JumpSteadyState steady = jump_steady_state(system);
     ASSERT_TRUE(steady.summary.converged());
-    EXPECT_LE((steady.state - markov_steady.total).norm() / markov_steady.total.norm(), 1e-12);
+    EXPECT_LE((steady.state - markov_steady.total).norm() / markov_steady.total.norm(), kEquivalentModels);
   }
 }
 
@@ -139,12 +158,12 @@ TEST(JumpSystem, PendulumActuatorHoldPublicValues) {
   };
   const JumpCritical hold = jump_critical_parameter(family(OnLoss::kHold));
   EXPECT_TRUE(hold.certified) << hold.summary.brief();
-  EXPECT_NEAR(hold.critical, 0.151276420593, 1e-11);
+  EXPECT_NEAR(hold.critical, 0.151276420593, kQuoted12DigitsSlack);
   const JumpCritical zero = jump_critical_parameter(family(OnLoss::kZero));
-  EXPECT_NEAR(zero.critical, 0.413218139362, 1e-11);
+  EXPECT_NEAR(zero.critical, 0.413218139362, kQuoted12DigitsSlack);
   const JumpSystem at_01 = family(OnLoss::kHold)(0.1);
   EXPECT_EQ(at_01.N(), 3);  // [x; u_{k-1}]
-  EXPECT_NEAR(rho(at_01), 0.772736302865, 1e-11);
+  EXPECT_NEAR(rho(at_01), 0.772736302865, kQuoted12DigitsSlack);
   const JumpSystem lossless = build_jump_system(
       pendulum.A, pendulum.B, L, pendulum.W,
       links(SwitchProcess::bernoulli(0), OnLoss::kZero, SwitchProcess::bernoulli(0), OnLoss::kHold));
@@ -153,8 +172,8 @@ TEST(JumpSystem, PendulumActuatorHoldPublicValues) {
   const std::optional<double> cost =
       jump_lq_cost(lossless, steady, Matrix::Identity(2, 2), Matrix::Identity(1, 1));
   ASSERT_TRUE(cost.has_value());
-  EXPECT_NEAR(*cost, 10.504579508143, 1e-10);
-  EXPECT_NEAR(*cost, (pendulum.lqr.S * pendulum.W).trace(), 1e-10 * *cost);
+  EXPECT_NEAR(*cost, 10.504579508143, kQuotedLqCostAbsolute);
+  EXPECT_NEAR(*cost, (pendulum.lqr.S * pendulum.W).trace(), kAgreement * *cost);
 }
 
 // Sensor hold and actuator hold with Markov / Gilbert-Elliott losses: the svec operator's
@@ -179,10 +198,10 @@ TEST(JumpSystem, SvecOperatorMatchesTheFullVecForm) {
       full.block(j * N * N, i * N * N, N * N, N * N) =
           system.transition(i, j) * Eigen::kroneckerProduct(system.F[i], system.F[i]).eval();
   const double reference = Eigen::EigenSolver<Matrix>(full, false).eigenvalues().cwiseAbs().maxCoeff();
-  EXPECT_LE(relative(rho(system), reference), 1e-10);
+  EXPECT_LE(relative(rho(system), reference), kAgreement);
   // Rows of the mode chain are distributions; the initial distribution sums to 1.
-  for (int i = 0; i < k; ++i) EXPECT_NEAR(system.transition.row(i).sum(), 1.0, 1e-15);
-  EXPECT_NEAR(system.initial.sum(), 1.0, 1e-15);
+  for (int i = 0; i < k; ++i) EXPECT_NEAR(system.transition.row(i).sum(), 1.0, kDistributionSum);
+  EXPECT_NEAR(system.initial.sum(), 1.0, kDistributionSum);
 }
 
 TEST(JumpSystem, RejectsBadProcesses) {
@@ -216,12 +235,12 @@ TEST(JumpSystem, IidSteadyStateMatchesTheBernoulliSolve) {
   ASSERT_TRUE(steady.summary.converged()) << steady.summary.brief();
   // Both links Bernoulli: i.i.d. modes, solved on the collapsed operator.
   EXPECT_EQ(steady.summary.method_used, "iid-woodbury");
-  EXPECT_LE(steady.summary.relative_residual, 1e-12);
+  EXPECT_LE(steady.summary.relative_residual, kWoodburyResidual);
   const BernoulliOperator paper(loop.A, loop.A - loop.B * loop.L, p);
   ASSERT_LT(spectral_radius(paper).value, 1);
   const GeneralizedSolution reference = solve_generalized_lyapunov(paper, Matrix::Identity(n, n));
   ASSERT_TRUE(reference.summary.converged()) << reference.summary.brief();
-  EXPECT_LE((steady.state - reference.P).norm() / reference.P.norm(), 1e-11);
+  EXPECT_LE((steady.state - reference.P).norm() / reference.P.norm(), kCollapsedOperator);
 }
 
 // Markov sensor losses are not i.i.d.: above the dense limit the steady state is restarted
@@ -241,7 +260,7 @@ TEST(JumpSystem, MatrixFreeSteadyStateMatchesTheMarkovSolve) {
   const MarkovSteadyState reference =
       markov_steady_state(MarkovOperator(loop.A, loop.A - loop.B * loop.L, p, q), Matrix::Identity(n, n));
   ASSERT_TRUE(reference.summary.converged()) << reference.summary.brief();
-  EXPECT_LE((steady.state - reference.total).norm() / reference.total.norm(), 1e-10);
+  EXPECT_LE((steady.state - reference.total).norm() / reference.total.norm(), kAgreement);
 }
 
 // The collapsed operator of i.i.d. modes: its dense svec form is sum_i pi_i F_i (x) F_i on
@@ -258,13 +277,13 @@ TEST(JumpSystem, CollapsedIidOperatorIsTheModeCoupledOne) {
   const IidJumpOperator collapsed(system.F, *pi);
   Matrix reference = Matrix::Zero(svec_size(system.N()), svec_size(system.N()));
   for (int i = 0; i < system.modes(); ++i) reference += (*pi)(i) * congruence_svec(system.F[i]);
-  EXPECT_LE((collapsed.to_dense_svec() - reference).norm() / reference.norm(), 1e-13);
+  EXPECT_LE((collapsed.to_dense_svec() - reference).norm() / reference.norm(), kLowRankRebuild);
   EXPECT_LE(collapsed.low_rank(), system.modes() * 3);  // each F_i - mean has rank <= 2 here
   SpectralRadiusOptions matrix_free;
   matrix_free.dense_max_n = 0;  // the Schur-basis Arnoldi product, not the dense eigensolve
   const double rho_collapsed = spectral_radius(collapsed, matrix_free).value;
-  EXPECT_LE(relative(rho_collapsed, rho(system)), 1e-11);
-  EXPECT_LE(relative(jump_spectral_radius(system).value, rho(system)), 1e-11);
+  EXPECT_LE(relative(rho_collapsed, rho(system)), kCollapsedOperator);
+  EXPECT_LE(relative(jump_spectral_radius(system).value, rho(system)), kCollapsedOperator);
   // A Markov chain is not i.i.d.
   EXPECT_FALSE(iid_mode_distribution(build_jump_system(
       loop.A, loop.B, loop.L, Matrix::Identity(n, n),
@@ -302,13 +321,13 @@ TEST(JumpSystem, KrylovPencilOfIidFamiliesMatchesTheDenseCollapsedPencil) {
   }
   std::sort(roots.begin(), roots.end());
   ASSERT_FALSE(roots.empty());
-  EXPECT_LE(relative(krylov.critical, roots.front()), 1e-10);
+  EXPECT_LE(relative(krylov.critical, roots.front()), kAgreement);
   // Krylov keeps only the roots whose eigenvector is PSD (the others cannot be crossings):
   // each is a dense root, and this loop has indefinite ones that were dropped.
   for (const double c : krylov.candidates) {
     double nearest = 1;
     for (const double t : roots) nearest = std::min(nearest, std::abs(t - c));
-    EXPECT_LE(nearest, 1e-9 * c) << c;
+    EXPECT_LE(nearest, kPencilRoots * c) << c;
   }
   EXPECT_LT(krylov.candidates.size(), roots.size());
   // The admissible set from every dense root: pieces between consecutive roots, judged by
@@ -326,8 +345,8 @@ TEST(JumpSystem, KrylovPencilOfIidFamiliesMatchesTheDenseCollapsedPencil) {
   }
   ASSERT_EQ(krylov.admissible.size(), reference.size());
   for (std::size_t i = 0; i < reference.size(); ++i) {
-    EXPECT_NEAR(krylov.admissible[i].lower, reference[i].lower, 1e-9) << i;
-    EXPECT_NEAR(krylov.admissible[i].upper, reference[i].upper, 1e-9) << i;
+    EXPECT_NEAR(krylov.admissible[i].lower, reference[i].lower, kPencilRoots) << i;
+    EXPECT_NEAR(krylov.admissible[i].upper, reference[i].upper, kPencilRoots) << i;
   }
   EXPECT_EQ(krylov.admissible[0].upper, krylov.critical);
 }
@@ -363,11 +382,11 @@ TEST(JumpSystem, KrylovPencilFindsAStablePieceAfterAnUnstableOne) {
   ASSERT_EQ(krylov.summary.method_used, "pencil-krylov") << krylov.summary.brief();
   EXPECT_TRUE(krylov.certified) << krylov.summary.brief();
   ASSERT_EQ(krylov.admissible.size(), 2u) << krylov.summary.brief();
-  EXPECT_NEAR(krylov.critical, 0.2, 1e-10);
+  EXPECT_NEAR(krylov.critical, 0.2, kConstructedCritical);
   EXPECT_EQ(krylov.admissible[0].lower, 0.0);
   EXPECT_TRUE(krylov.admissible[0].lower_closed);
-  EXPECT_NEAR(krylov.admissible[0].upper, 0.2, 1e-10);
-  EXPECT_NEAR(krylov.admissible[1].lower, 0.8, 1e-10);
+  EXPECT_NEAR(krylov.admissible[0].upper, 0.2, kConstructedCritical);
+  EXPECT_NEAR(krylov.admissible[1].lower, 0.8, kConstructedCritical);
   EXPECT_EQ(krylov.admissible[1].upper, 1.0);
   EXPECT_TRUE(krylov.admissible[1].upper_closed);
 }
@@ -392,7 +411,7 @@ TEST(JumpSystem, LargeMarkovFamiliesGetAScannedCriticalValue) {
   EXPECT_FALSE(scanned.certified);
   ASSERT_GT(scanned.critical, 0) << scanned.summary.brief();
   ASSERT_LT(scanned.critical, 1) << scanned.summary.brief();
-  EXPECT_LE(std::abs(rho(family(scanned.critical)) - 1), 1e-9);
+  EXPECT_LE(std::abs(rho(family(scanned.critical)) - 1), kCrossingRoot);
   EXPECT_LT(rho(family(0.99 * scanned.critical)), 1);
   EXPECT_GT(rho(family(std::min(1.0, 1.01 * scanned.critical))), 1);
   ASSERT_FALSE(scanned.admissible.empty());
@@ -414,7 +433,7 @@ TEST(JumpSystem, PerronPairAndAdjointSolveSatisfyTheirEquations) {
     const JumpSystem s = build_jump_system(pendulum.A, pendulum.B, pendulum.lqr.L, I, net);
     const JumpPerronPair pair = jump_perron_pair(s);
     ASSERT_TRUE(pair.converged) << pair.message;
-    EXPECT_LE(relative(pair.rho, rho(s)), 1e-10) << pair.method;
+    EXPECT_LE(relative(pair.rho, rho(s)), kAgreement) << pair.method;
     const auto adjoint = [&](const std::vector<Matrix>& U) {
       std::vector<Matrix> out;
       for (int i = 0; i < s.modes(); ++i) {
@@ -428,17 +447,17 @@ TEST(JumpSystem, PerronPairAndAdjointSolveSatisfyTheirEquations) {
     JumpOperator(s).apply(pair.right, JV);
     const std::vector<Matrix> JU = adjoint(pair.left);
     for (int j = 0; j < s.modes(); ++j) {
-      EXPECT_LE((JV[j] - pair.rho * pair.right[j]).norm(), 1e-10) << pair.method << " mode " << j;
-      EXPECT_LE((JU[j] - pair.rho * pair.left[j]).norm(), 1e-10) << pair.method << " mode " << j;
-      EXPECT_GE(Eigen::SelfAdjointEigenSolver<Matrix>(pair.right[j]).eigenvalues().minCoeff(), -1e-10);
-      EXPECT_GE(Eigen::SelfAdjointEigenSolver<Matrix>(pair.left[j]).eigenvalues().minCoeff(), -1e-10);
+      EXPECT_LE((JV[j] - pair.rho * pair.right[j]).norm(), kPerronResidual) << pair.method << " mode " << j;
+      EXPECT_LE((JU[j] - pair.rho * pair.left[j]).norm(), kPerronResidual) << pair.method << " mode " << j;
+      EXPECT_GE(Eigen::SelfAdjointEigenSolver<Matrix>(pair.right[j]).eigenvalues().minCoeff(), -kPerronPsd);
+      EXPECT_GE(Eigen::SelfAdjointEigenSolver<Matrix>(pair.left[j]).eigenvalues().minCoeff(), -kPerronPsd);
     }
     EXPECT_GT(pair.inner, 0);
     std::vector<Matrix> C(static_cast<std::size_t>(s.modes()), Matrix::Identity(s.N(), s.N()));
     const std::optional<std::vector<Matrix>> Y = jump_adjoint_solve(s, C);
     ASSERT_TRUE(Y.has_value());
     const std::vector<Matrix> JY = adjoint(*Y);
-    for (int j = 0; j < s.modes(); ++j) EXPECT_LE(((*Y)[j] - JY[j] - C[j]).norm(), 1e-10 * (*Y)[j].norm()) << j;
+    for (int j = 0; j < s.modes(); ++j) EXPECT_LE(((*Y)[j] - JY[j] - C[j]).norm(), kAdjointSolveResidual * (*Y)[j].norm()) << j;
   }
 }
 
@@ -529,7 +548,7 @@ TEST(JumpSystem, SwitchEstimatorsAgreeWithTheExactTransient) {
       const double k_exact = exact[sampling.record_steps[r]];
       for (const SwitchEstimate* e : {&conditional, &importance}) {
         const double z = std::abs(sample_mean(e->samples[r]) - k_exact) / standard_error(e->samples[r]);
-        EXPECT_LE(z, 4.5) << loops[i].first << " " << e->estimator << " k = " << sampling.record_steps[r];
+        EXPECT_LE(z, 4.5) << loops[i].first << " " << to_string(e->estimator) << " k = " << sampling.record_steps[r];
       }
     }
     // Near the critical loss the tilt pays (hold on the actuator at p = 0.1, p* = 0.151: 3x
@@ -599,10 +618,10 @@ TEST(JumpSystem, PredictIsTheErrorSystem) {
     const JumpSystem built = build_jump_system(pendulum.A, pendulum.B, L, pendulum.W, net);
     EXPECT_EQ(built.N(), 4);
     const JumpSystem hand = predict_in_error_coordinates(pendulum.A, pendulum.B, L, pendulum.W, 0.2, 0.1, acknowledged);
-    EXPECT_LE(relative(rho(built), rho(hand)), 1e-12) << acknowledged;
+    EXPECT_LE(relative(rho(built), rho(hand)), kEquivalentModels) << acknowledged;
     const JumpSteadyState ours = jump_steady_state(built), reference = jump_steady_state(hand);
     ASSERT_TRUE(ours.summary.converged() && reference.summary.converged());
-    EXPECT_LE((ours.state - reference.state).norm() / reference.state.norm(), 1e-12) << acknowledged;
+    EXPECT_LE((ours.state - reference.state).norm() / reference.state.norm(), kEquivalentModels) << acknowledged;
   }
   // TCP-like separation: eps evolves alone, so rho = max(rho of the x loop over the actuator
   // link, p_s rho(A)^2), and along the sensor's p (actuator lossless) p* = 1 / rho(A)^2
@@ -613,7 +632,7 @@ TEST(JumpSystem, PredictIsTheErrorSystem) {
         pendulum.A, pendulum.B, L, pendulum.W,
         links(SwitchProcess::bernoulli(ps), OnLoss::kPredict, SwitchProcess::bernoulli(0.2), OnLoss::kZero));
     const double x_loop = spectral_radius(BernoulliOperator(pendulum.A, G, 0.2)).value;
-    EXPECT_LE(relative(rho(built), std::max(x_loop, ps * 1.44)), 1e-12) << ps;
+    EXPECT_LE(relative(rho(built), std::max(x_loop, ps * 1.44)), kEquivalentModels) << ps;
   }
   const JumpCritical along_sensor = jump_critical_parameter([&](double t) {
     return build_jump_system(
@@ -621,7 +640,7 @@ TEST(JumpSystem, PredictIsTheErrorSystem) {
         links(SwitchProcess::bernoulli(t), OnLoss::kPredict, SwitchProcess::bernoulli(0), OnLoss::kZero), true);
   });
   EXPECT_TRUE(along_sensor.certified) << along_sensor.summary.brief();
-  EXPECT_LE(relative(along_sensor.critical, 1 / 1.44), 1e-12);
+  EXPECT_LE(relative(along_sensor.critical, 1 / 1.44), kCriticalClosedForm);
   // Predicting beats zero input on this loop: the paper's p* is 0.413218139362.
   EXPECT_GT(along_sensor.critical, 0.5);
 }
@@ -684,7 +703,7 @@ TEST(JumpSystem, SamplePathIsTheMonteCarlosPath) {
       EXPECT_EQ(path.u(0, k), 0.0) << k;  // zero: c_k = 0 delivered
       ++lost_sensor;
     } else if (!actuator_lost) {
-      EXPECT_NEAR(path.u(0, k), -(pendulum.lqr.L * path.x.col(k))(0), 1e-12) << k;  // u_k = -L x_k
+      EXPECT_NEAR(path.u(0, k), -(pendulum.lqr.L * path.x.col(k))(0), kRecomputedControl) << k;  // u_k = -L x_k
     }
   }
   EXPECT_GT(held, 0);
@@ -703,8 +722,8 @@ TEST(JumpSystem, FourthMomentGrowthOfTheScalarLoop) {
     const FourthMomentGrowth g = jump_fourth_moment_growth(system);
     const double expected = p * std::pow(alpha, 4) + (1 - p) * std::pow(c, 4);
     ASSERT_TRUE(g.converged) << g.method;
-    EXPECT_LE(relative(g.rho, expected), 1e-12) << p;
-    EXPECT_EQ(g.verdict, expected < 1 ? "finite" : "infinite") << p;
+    EXPECT_LE(relative(g.rho, expected), kScalarClosedForm) << p;
+    EXPECT_EQ(g.verdict, expected < 1 ? FourthMomentVerdict::kFinite : FourthMomentVerdict::kInfinite) << p;
   }
 }
 
@@ -718,7 +737,7 @@ TEST(JumpSystem, TransientMatchesMarkovTransient) {
   const std::vector<Matrix> ours = jump_transient(system, I, 30);
   const std::vector<Matrix> reference =
       markov_transient(MarkovOperator(pendulum.A, pendulum.A - pendulum.B * pendulum.lqr.L, 0.1, 0.6), I, I, 0.25, 30);
-  for (int k = 0; k <= 30; ++k) EXPECT_LE((ours[k] - reference[k]).norm() / reference[k].norm(), 1e-12) << k;
+  for (int k = 0; k <= 30; ++k) EXPECT_LE((ours[k] - reference[k]).norm() / reference[k].norm(), kEquivalentModels) << k;
 }
 
 }  // namespace

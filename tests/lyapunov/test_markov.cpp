@@ -18,8 +18,15 @@ namespace covop::lyapunov {
 namespace {
 
 using covop::testing::kAgreement;
+using covop::testing::kIllConditionedMarkov;
+using covop::testing::kPathEnumeration;
 using covop::testing::kQuoted12Digits;
+using covop::testing::kQuoted12DigitsSlack;
+using covop::testing::kQuotedIterative;
+using covop::testing::kQuotedSteadyState;
 using covop::testing::kSolverResidual;
+using covop::testing::kTransientConverged;
+using covop::testing::kTwoRecursions;
 
 constexpr double kEigenvalue = covop::testing::kSmallEigenvalue;
 
@@ -45,7 +52,7 @@ TEST(Markov, BurstyLossesBreakThePaperTest) {
   // paper-markov-scalar-bursty.json: exact rho = 1.16630239098 (unstable), while
   // p/q = 0.0556 < (1 - 0.16) / (10.89 - 1) = 0.0849 makes the paper say stable.
   const covop::testing::PaperScalar loop;
-  EXPECT_NEAR(spectral_radius(MarkovOperator(loop.A, loop.G, 0.05, 0.9)).value, 1.16630239098, 1e-10);
+  EXPECT_NEAR(spectral_radius(MarkovOperator(loop.A, loop.G, 0.05, 0.9)).value, 1.16630239098, kQuotedIterative);
   EXPECT_FALSE(markov_scalar_mean_square_stable(3.3, 0.4, 0.05, 0.9));
   EXPECT_TRUE(paper::markov_ratio_test(loop.A, loop.G, 0.05, 0.9).mean_square_stable);
   EXPECT_NEAR(*paper::markov_ratio_test(loop.A, loop.G, 0.05, 0.9).ratio_bound, 0.84 / 9.89,
@@ -56,11 +63,11 @@ TEST(Markov, PaperSaysUnstableWhereTheLoopIsStable) {
   // (p, q) = (0.5, 1.0): exact rho = 0.974237657130, steady E x^2 = 95.4234972678.
   const covop::testing::PaperScalar loop;
   const MarkovOperator op(loop.A, loop.G, 0.5, 1.0);
-  EXPECT_NEAR(spectral_radius(op).value, 0.974237657130, 1e-11);
+  EXPECT_NEAR(spectral_radius(op).value, 0.974237657130, kQuoted12DigitsSlack);
   EXPECT_TRUE(markov_scalar_mean_square_stable(3.3, 0.4, 0.5, 1.0));
   const MarkovSteadyState ss = markov_steady_state(op, Matrix::Identity(1, 1));
   ASSERT_TRUE(ss.summary.converged()) << ss.summary.brief();
-  EXPECT_NEAR(ss.total(0, 0), 95.4234972678, 1e-8);
+  EXPECT_NEAR(ss.total(0, 0), 95.4234972678, kQuotedSteadyState);
   EXPECT_LE(ss.summary.relative_residual, kSolverResidual);
   EXPECT_FALSE(paper::markov_ratio_test(loop.A, loop.G, 0.5, 1.0).mean_square_stable);
 }
@@ -90,7 +97,7 @@ TEST(Markov, LongOffBurstsAreUnstableWhateverP) {
 TEST(Markov, PendulumReference) {
   // Pendulum-2x2.json as Markov with p = 0.1, q = 0.6: exact rho = 0.857187724620.
   const covop::testing::Pendulum loop;
-  EXPECT_NEAR(spectral_radius(MarkovOperator(loop.A, loop.G, 0.1, 0.6)).value, 0.857187724620, 1e-10);
+  EXPECT_NEAR(spectral_radius(MarkovOperator(loop.A, loop.G, 0.1, 0.6)).value, 0.857187724620, kQuotedIterative);
 }
 
 TEST(Markov, VectorSteadyStateAgreesWithDenseKronecker) {
@@ -146,8 +153,9 @@ TEST(MarkovPaper, Theorem13FiniteCapacity) {
   EXPECT_FALSE(paper::theorem13_ratio_bound(3.3, 1.0, 2.9, 1.9).has_value());
   // Variance at p/q = 0.05/0.95 (the paper's example), eps = 1e-6:
   const double r = 0.05 / 0.95;
-  const double expected = ((1 + r) + 1e-6 * 2.9 * 2.9 / 12.0) / ((1 + r) - (10.89 * r + 0.16 + eta_g));
-  EXPECT_NEAR(*paper::theorem13_variance(3.3, 1.0, 2.9, 0.05, 0.95, 6.0, 1e-6, 1.0), expected,
+  const double step_epsilon = 1e-6;
+  const double expected = ((1 + r) + step_epsilon * 2.9 * 2.9 / 12.0) / ((1 + r) - (10.89 * r + 0.16 + eta_g));
+  EXPECT_NEAR(*paper::theorem13_variance(3.3, 1.0, 2.9, 0.05, 0.95, 6.0, step_epsilon, 1.0), expected,
               kQuoted12Digits);
 }
 
@@ -181,7 +189,7 @@ TEST(MarkovExact, ConditionalCovarianceAveragesToTheExactMoment) {
     average += weight * conditional_covariance(loop.A, loop.G, W, P0, gammas).back();
   }
   const Matrix exact = markov_transient(MarkovOperator(loop.A, loop.G, p, q), W, P0, pi0, K).back();
-  EXPECT_LE((average - exact).norm() / exact.norm(), 1e-13);
+  EXPECT_LE((average - exact).norm() / exact.norm(), kPathEnumeration);
 }
 
 TEST(MarkovPaper, TransientsConvergeToThePaperSteadyStates) {
@@ -195,17 +203,18 @@ TEST(MarkovPaper, TransientsConvergeToThePaperSteadyStates) {
   EXPECT_NEAR(vector_path.back()(0, 0), 1.0 / (1.0 - 0.6965), kQuoted12Digits);
   EXPECT_NEAR(scalar_path.back(), 1.0 / (1.0 - 0.6965), kQuoted12Digits);
   for (std::size_t k = 0; k < scalar_path.size(); ++k)
-    EXPECT_NEAR(scalar_path[k], vector_path[k](0, 0), 1e-12 * scalar_path[k]);
+    EXPECT_NEAR(scalar_path[k], vector_path[k](0, 0), kTwoRecursions * scalar_path[k]);
   // With p + q = 1 the paper's recursion is exact: it matches the Markov-jump transient.
   const auto exact = markov_transient(MarkovOperator(loop.A, loop.G, 0.05, 0.95), Matrix::Identity(1, 1),
                                       Matrix::Identity(1, 1), 0.0, 300);
   for (std::size_t k = 0; k < exact.size(); ++k)
-    EXPECT_NEAR(exact[k](0, 0), vector_path[k](0, 0), 1e-12 * exact[k](0, 0));
+    EXPECT_NEAR(exact[k](0, 0), vector_path[k](0, 0), kTwoRecursions * exact[k](0, 0));
   // Finite capacity: the limit is Theorem 13 part 2's variance.
+  const double step_epsilon = 1e-6;
   const auto finite =
-      paper::markov_variance_transient_paper(3.3, 1.0, 2.9, 0.05, 0.95, 0.0, 1.0, 1.0, 6.0, 1e-6, 400);
-  EXPECT_NEAR(finite.back(), *paper::theorem13_variance(3.3, 1.0, 2.9, 0.05, 0.95, 6.0, 1e-6, 1.0),
-              1e-9);
+      paper::markov_variance_transient_paper(3.3, 1.0, 2.9, 0.05, 0.95, 0.0, 1.0, 1.0, 6.0, step_epsilon, 400);
+  EXPECT_NEAR(finite.back(), *paper::theorem13_variance(3.3, 1.0, 2.9, 0.05, 0.95, 6.0, step_epsilon, 1.0),
+              kTransientConverged);
 }
 
 
@@ -239,7 +248,7 @@ TEST(MarkovHard, IllConditionedDenseSystemIsCrossChecked) {
   const Matrix W = b * b.transpose();
   const MarkovSteadyState ss = markov_steady_state(MarkovOperator(G, G, 0.3, 0.6), W);
   ASSERT_TRUE(ss.summary.converged()) << ss.summary.brief();
-  EXPECT_LE((ss.total - (4.0 / 3.0) * W).norm() / W.norm(), 1e-5);
+  EXPECT_LE((ss.total - (4.0 / 3.0) * W).norm() / W.norm(), kIllConditionedMarkov);
   EXPECT_EQ(ss.summary.message.find("rho >= 1"), std::string::npos) << ss.summary.message;
 }
 

@@ -11,12 +11,16 @@
 #include "covop/lyapunov/markov.hpp"
 #include "covop/lyapunov/stability.hpp"
 #include "support/random_loops.hpp"
+#include "support/tolerances.hpp"
 
 namespace covop::lyapunov {
 namespace {
 
 using testing::random_loop;
 using testing::RandomLoop;
+using covop::testing::kAgreement;
+using covop::testing::kCriticalClosedForm;
+using covop::testing::kCrossingRoot;
 
 double relative(double a, double b) { return std::abs(a - b) / std::max(std::abs(b), 1e-300); }
 
@@ -50,15 +54,16 @@ TEST(MarkovCritical, KrylovMatchesTheDensePencil) {
         EXPECT_EQ(dense.summary.method_used, "pencil") << what;
         EXPECT_TRUE(krylov.summary.converged()) << what << ": " << krylov.summary.brief();
         EXPECT_TRUE(krylov.certified) << what;
-        EXPECT_LE(relative(krylov.critical_p, dense.critical_p), 1e-10)
+        EXPECT_LE(relative(krylov.critical_p, dense.critical_p), kAgreement)
             << what << ": " << krylov.critical_p << " vs " << dense.critical_p;
         if (krylov.critical_p > 0 && krylov.critical_p < 1) {
           EXPECT_EQ(krylov.summary.method_used, "pencil-krylov") << what;
           EXPECT_GT(krylov.summary.operator_applications, 0) << what;
-          EXPECT_LE(std::abs(dense_rho(loop.A, loop.G, krylov.critical_p, q) - 1), 1e-9) << what;
+          EXPECT_LE(std::abs(dense_rho(loop.A, loop.G, krylov.critical_p, q) - 1), kCrossingRoot) << what;
           // Just below the boundary the loop is stable, just above it is not.
-          EXPECT_LT(dense_rho(loop.A, loop.G, krylov.critical_p * (1 - 1e-6), q), 1) << what;
-          EXPECT_GT(dense_rho(loop.A, loop.G, std::min(1.0, krylov.critical_p * (1 + 1e-6)), q), 1) << what;
+          const double below = krylov.critical_p * (1 - 1e-6), above = std::min(1.0, krylov.critical_p * (1 + 1e-6));
+          EXPECT_LT(dense_rho(loop.A, loop.G, below, q), 1) << what;
+          EXPECT_GT(dense_rho(loop.A, loop.G, above, q), 1) << what;
         }
       }
     }
@@ -78,7 +83,7 @@ TEST(MarkovCritical, KrylovMatchesTheScanAtThirtyStates) {
     EXPECT_TRUE(krylov.certified) << krylov.summary.brief();
     EXPECT_GT(krylov.critical_p, 0);
     EXPECT_LT(krylov.critical_p, 1);
-    EXPECT_LE(relative(krylov.critical_p, scan.critical_p), 1e-10) << krylov.critical_p << " vs " << scan.critical_p;
+    EXPECT_LE(relative(krylov.critical_p, scan.critical_p), kAgreement) << krylov.critical_p << " vs " << scan.critical_p;
   }
 }
 
@@ -115,12 +120,12 @@ TEST(MarkovCritical, DecoupledScalarLoopsMatchTheClosedForm) {
   const Matrix A = a * Matrix::Identity(n, n), G = c * Matrix::Identity(n, n);
   for (const CriticalMethod method : {CriticalMethod::kPencil, CriticalMethod::kPencilKrylov}) {
     const MarkovCriticalProbability r = markov_critical_probability(A, G, q, forced(method));
-    EXPECT_LE(relative(r.critical_p, expected), 1e-10) << r.summary.method_used << ": " << r.critical_p;
+    EXPECT_LE(relative(r.critical_p, expected), kAgreement) << r.summary.method_used << ": " << r.critical_p;
     EXPECT_TRUE(r.summary.converged()) << r.summary.brief();
   }
   EXPECT_LE(relative(markov_critical_probability(Matrix::Constant(1, 1, a), Matrix::Constant(1, 1, c), q).critical_p,
                      expected),
-            1e-12);
+            kCriticalClosedForm);
 }
 
 TEST(MarkovCritical, RejectsBadInput) {

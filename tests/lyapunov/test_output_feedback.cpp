@@ -11,9 +11,16 @@
 #include "covop/core/network.hpp"
 #include "covop/design/dare.hpp"
 #include "covop/lyapunov/jump.hpp"
+#include "support/tolerances.hpp"
 
 namespace covop::lyapunov {
 namespace {
+
+using covop::testing::kAgreement;
+using covop::testing::kAugmentedStateAgreement;
+using covop::testing::kBisectionReference;
+using covop::testing::kEquivalentModels;
+using covop::testing::kJumpTransientConverged;
 
 /// The pendulum of examples/pendulum-2x2.json, measured through its position.
 struct Rig {
@@ -90,21 +97,21 @@ TEST(OutputFeedback, MatchesTheDenseLoopInStateAndErrorCoordinates) {
     const JumpSteadyState steady = jump_steady_state(system);
     ASSERT_TRUE(steady.summary.converged()) << steady.summary.message;
     // (At p = 0 the radius is a double eigenvalue, resolved by Arnoldi to ~1e-11.)
-    EXPECT_NEAR(steady.spectral_radius.value, d.rho, 1e-10 * d.rho) << p;
-    EXPECT_LE((steady.state - d.state).norm(), 1e-10 * d.state.norm()) << p;
+    EXPECT_NEAR(steady.spectral_radius.value, d.rho, kAgreement * d.rho) << p;
+    EXPECT_LE((steady.state - d.state).norm(), kAgreement * d.state.norm()) << p;
     const std::optional<double> cost = jump_lq_cost(system, steady, Matrix::Identity(2, 2), Matrix::Identity(1, 1));
     ASSERT_TRUE(cost.has_value());
-    EXPECT_NEAR(*cost, d.cost, 1e-10 * d.cost) << p;
+    EXPECT_NEAR(*cost, d.cost, kAgreement * d.cost) << p;
     // The exact transient converges to the same steady state.
     const std::vector<double> traces = jump_transient_trace(system, Matrix::Identity(2, 2), 400);
-    EXPECT_NEAR(traces.back(), d.state.trace(), 1e-8 * d.state.trace()) << p;
+    EXPECT_NEAR(traces.back(), d.state.trace(), kJumpTransientConverged * d.state.trace()) << p;
   }
   // The critical loss probability along the sensor's p against a bisection on the dense rho.
   double lo = 0, hi = 1;
   for (int i = 0; i < 60; ++i) (dense(r, 0.5 * (lo + hi)).rho < 1 ? lo : hi) = 0.5 * (lo + hi);
   const JumpCritical c = jump_critical_parameter(
       [&](double t) { return build_jump_system(r.A, r.B, r.L, r.W, sensor_losses(t), f, true); });
-  EXPECT_NEAR(c.critical, 0.5 * (lo + hi), 1e-9);
+  EXPECT_NEAR(c.critical, 0.5 * (lo + hi), kBisectionReference);
 }
 
 // C = I, V -> 0 and K = I: the estimate is x itself when y arrives and the prediction
@@ -124,8 +131,8 @@ TEST(OutputFeedback, ReducesToTheSensorPredictPolicy) {
     ASSERT_TRUE(a.summary.converged()) << a.summary.brief();
     ASSERT_TRUE(b.summary.converged()) << b.summary.brief();
     // The same modes on the same augmented state: rho and E[x x^T] agree to V's size.
-    EXPECT_NEAR(a.spectral_radius.value, b.spectral_radius.value, 1e-12) << acknowledged;
-    EXPECT_LE((a.state - b.state).norm(), 1e-9 * a.state.norm()) << acknowledged;
+    EXPECT_NEAR(a.spectral_radius.value, b.spectral_radius.value, kEquivalentModels) << acknowledged;
+    EXPECT_LE((a.state - b.state).norm(), kAugmentedStateAgreement * a.state.norm()) << acknowledged;
   }
 }
 

@@ -14,9 +14,19 @@
 namespace covop::lyapunov {
 namespace {
 
+using covop::testing::kCancellingClosedForm;
+using covop::testing::kFewRoundings;
+using covop::testing::kGridBelowOptimum;
+using covop::testing::kGridResolution;
+using covop::testing::kQuoted11Decimals;
 using covop::testing::kQuoted12Digits;
+using covop::testing::kQuotedIterative;
+using covop::testing::kRootEquationResidual;
+using covop::testing::kSmallSolveClosedForm;
+using covop::testing::kTailIndexAtCritical;
 
 constexpr double kAlpha = 3.3, kClosed = 0.4, kB = 1.0, kL = 2.9, kCapacity = 6.0, kP = 0.05;
+constexpr double kStepEpsilon = 1e-6;  // the paper's small constant in the step-size recursion (an input)
 
 TEST(Paper, Theorem4FiniteCapacity) {
   // eta = 2 pi e / 2^12, G = 2.9^2 / 12; p < (1 - 0.16 - eta G) / (10.89 - 0.16 - eta G).
@@ -25,8 +35,8 @@ TEST(Paper, Theorem4FiniteCapacity) {
               (1 - 0.16 - eta_g) / (10.89 - 0.16 - eta_g), kQuoted12Digits);
   EXPECT_NEAR(paper::theorem4_critical_p(kAlpha, kB, kL, kCapacity), 0.0780340831305,
               kQuoted12Digits);
-  EXPECT_NEAR(*paper::theorem4_variance(kAlpha, kB, kL, kP, kCapacity, 1e-6, 1.0),
-              3.32531282347, 5e-11);
+  EXPECT_NEAR(*paper::theorem4_variance(kAlpha, kB, kL, kP, kCapacity, kStepEpsilon, 1.0),
+              3.32531282347, kQuoted11Decimals);
   EXPECT_NEAR(paper::theorem4_floor_bits(kAlpha), 1.97708035929, kQuoted12Digits);
 }
 
@@ -34,7 +44,7 @@ TEST(Paper, Theorem4InfiniteCapacityIsTheExactScalarAnswer) {
   EXPECT_NEAR(paper::theorem4_critical_p(kAlpha, kB, kL, INFINITY), 0.078285181733458,
               kQuoted12Digits);
   EXPECT_NEAR(scalar_exact::critical_p(kAlpha, kClosed), 0.078285181733458, kQuoted12Digits);
-  EXPECT_NEAR(*paper::theorem4_variance(kAlpha, kB, kL, kP, INFINITY, 1e-6, 1.0),
+  EXPECT_NEAR(*paper::theorem4_variance(kAlpha, kB, kL, kP, INFINITY, kStepEpsilon, 1.0),
               3.294892915980, kQuoted12Digits);
 }
 
@@ -42,8 +52,8 @@ TEST(Paper, Theorem4BelowTheFloorAndAboveTheBound) {
   // Part 3: C <= floor is "always unstable"; the variance formula has no value there,
   // nor above the p bound.
   EXPECT_EQ(paper::theorem4_critical_p(kAlpha, kB, kL, 1.9), 0.0);
-  EXPECT_FALSE(paper::theorem4_variance(kAlpha, kB, kL, kP, 1.9, 1e-6, 1.0).has_value());
-  EXPECT_FALSE(paper::theorem4_variance(kAlpha, kB, kL, 0.2, kCapacity, 1e-6, 1.0).has_value());
+  EXPECT_FALSE(paper::theorem4_variance(kAlpha, kB, kL, kP, 1.9, kStepEpsilon, 1.0).has_value());
+  EXPECT_FALSE(paper::theorem4_variance(kAlpha, kB, kL, 0.2, kCapacity, kStepEpsilon, 1.0).has_value());
 }
 
 TEST(Paper, Theorem7) {
@@ -58,7 +68,7 @@ TEST(Paper, Theorem7) {
   EXPECT_FALSE(tp.applies);
   EXPECT_FALSE(tp.bound.has_value());
   EXPECT_NEAR(tp.A_spectral_norm, 1.756487401454, kQuoted12Digits);
-  EXPECT_NEAR(tp.closed_loop_spectral_norm, 1.741887705921, 1e-10);
+  EXPECT_NEAR(tp.closed_loop_spectral_norm, 1.741887705921, kQuotedIterative);
 }
 
 TEST(ScalarExact, DataRateAndAlmostSureBounds) {
@@ -78,10 +88,10 @@ TEST(ScalarExact, TailIndex) {
   // kappa solves 0.05 * 3.3^k + 0.95 * 0.4^k = 1; docs/theory.md §2.5 quotes kappa ~ 2.4.
   const auto kappa = scalar_exact::tail_index(kAlpha, kClosed, kP);
   ASSERT_TRUE(kappa.has_value());
-  EXPECT_NEAR(kP * std::pow(kAlpha, *kappa) + (1 - kP) * std::pow(kClosed, *kappa), 1.0, 1e-12);
+  EXPECT_NEAR(kP * std::pow(kAlpha, *kappa) + (1 - kP) * std::pow(kClosed, *kappa), 1.0, kRootEquationResidual);
   EXPECT_NEAR(*kappa, 2.4, 0.05);
   // kappa > 2 <=> E x^2 finite <=> p < p*: at p* exactly kappa = 2.
-  EXPECT_NEAR(*scalar_exact::tail_index(kAlpha, kClosed, 0.078285181733458), 2.0, 1e-9);
+  EXPECT_NEAR(*scalar_exact::tail_index(kAlpha, kClosed, 0.078285181733458), 2.0, kTailIndexAtCritical);
   // Not almost surely stable: no stationary law, no tail index.
   EXPECT_FALSE(scalar_exact::tail_index(kAlpha, kClosed, 0.5).has_value());
 }
@@ -98,17 +108,21 @@ TEST(PaperVerdict, TheTheoremThatAppliesAndItsBound) {
   const double inf = std::numeric_limits<double>::infinity();
   const paper::Verdict stable = paper::verdict(A, B, L, 0.5, std::nullopt, inf);
   ASSERT_TRUE(stable.bound.has_value());
-  EXPECT_NEAR(*stable.bound, 0.75 / 1.19, 1e-14);
-  EXPECT_EQ(stable.verdict, "stable");
+  EXPECT_NEAR(*stable.bound, 0.75 / 1.19, kSmallSolveClosedForm);
+  EXPECT_EQ(stable.verdict, paper::PaperVerdict::kStable);
   EXPECT_NE(stable.rule.find("Theorem 7"), std::string::npos);
-  EXPECT_EQ(paper::verdict(A, B, L, 0.7, std::nullopt, inf).verdict, "unstable");
+  EXPECT_EQ(paper::verdict(A, B, L, 0.7, std::nullopt, inf).verdict, paper::PaperVerdict::kUnstable);
   const paper::Verdict markov = paper::verdict(A, B, L, 0.1, 0.5, inf);
   ASSERT_TRUE(markov.bound.has_value());
-  EXPECT_NEAR(*markov.bound, 0.75 / 0.44, 1e-13);
-  EXPECT_EQ(markov.verdict, "stable");  // p/q = 0.2
-  EXPECT_EQ(paper::verdict(A, B, L, 0.9, 0.5, inf).verdict, "unstable");  // p/q = 1.8
+  EXPECT_NEAR(*markov.bound, 0.75 / 0.44, kCancellingClosedForm);
+  EXPECT_EQ(markov.verdict, paper::PaperVerdict::kStable);  // p/q = 0.2
+  EXPECT_EQ(paper::verdict(A, B, L, 0.9, 0.5, inf).verdict, paper::PaperVerdict::kUnstable);  // p/q = 1.8
   const paper::Verdict none = paper::verdict(A, B, Matrix::Zero(2, 2), 0.1, std::nullopt, inf);
-  EXPECT_EQ(none.verdict, "none");  // ||A||_2 = 1.2 >= 1: Theorem 7's premise fails
+  EXPECT_EQ(none.verdict, paper::PaperVerdict::kNone);  // ||A||_2 = 1.2 >= 1: Theorem 7's premise fails
+  // The names that verify's outputs carry.
+  EXPECT_EQ(to_string(paper::PaperVerdict::kStable), "stable");
+  EXPECT_EQ(to_string(paper::PaperVerdict::kUnstable), "unstable");
+  EXPECT_EQ(to_string(paper::PaperVerdict::kNone), "none");
   EXPECT_FALSE(none.bound.has_value());
   const Matrix a = Matrix::Constant(1, 1, 3.3), b = Matrix::Constant(1, 1, 1.0), l = Matrix::Constant(1, 1, 2.9);
   const paper::Verdict scalar = paper::verdict(a, b, l, 0.05, std::nullopt, 6.0);
@@ -127,10 +141,10 @@ TEST(PaperVerdict, BestGainCriticalProbabilityIsTheMaximumOverGains) {
     ASSERT_TRUE(best.has_value()) << C;
     double grid = 0;
     for (int i = 0; i <= 20000; ++i) grid = std::max(grid, paper::theorem4_critical_p(alpha, 1.0, 2.0 + 1.5 * i / 20000, C));
-    EXPECT_LE(grid, *best * (1 + 1e-12)) << C;
-    EXPECT_GE(grid, *best * (1 - 1e-6)) << C;
+    EXPECT_LE(grid, *best * (1 + kGridBelowOptimum)) << C;
+    EXPECT_GE(grid, *best * (1 - kGridResolution)) << C;
   }
-  EXPECT_NEAR(*paper::theorem4_best_gain_critical_p(alpha, std::numeric_limits<double>::infinity()), 1 / (alpha * alpha), 1e-15);
+  EXPECT_NEAR(*paper::theorem4_best_gain_critical_p(alpha, std::numeric_limits<double>::infinity()), 1 / (alpha * alpha), kFewRoundings);
   EXPECT_FALSE(paper::theorem4_best_gain_critical_p(alpha, 1.0).has_value());
 }
 

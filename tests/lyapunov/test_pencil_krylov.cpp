@@ -12,31 +12,38 @@
 #include "covop/lyapunov/markov.hpp"
 #include "covop/lyapunov/stability.hpp"
 #include "support/random_loops.hpp"
+#include "support/tolerances.hpp"
 
 namespace covop::lyapunov {
 namespace {
 
 using testing::random_loop;
 using testing::RandomLoop;
+using covop::testing::kAgreement;
+using covop::testing::kArnoldiEnclosure;
+using covop::testing::kCriticalClosedForm;
+using covop::testing::kCrossingRoot;
+using covop::testing::kJordanClosedForm;
+using covop::testing::kStructuredClosedForm;
 
 double relative(double a, double b) { return std::abs(a - b) / std::max(std::abs(b), 1e-300); }
 
 void expect_same_sets(const CriticalProbability& got, const CriticalProbability& reference,
                       const std::string& what) {
   EXPECT_EQ(got.stable_at_zero, reference.stable_at_zero) << what;
-  EXPECT_LE(relative(got.critical_p, reference.critical_p), 1e-10)
+  EXPECT_LE(relative(got.critical_p, reference.critical_p), kAgreement)
       << what << ": " << got.critical_p << " vs " << reference.critical_p;
   ASSERT_EQ(got.admissible.size(), reference.admissible.size()) << what;
   for (std::size_t i = 0; i < got.admissible.size(); ++i) {
-    EXPECT_LE(relative(got.admissible[i].lower, reference.admissible[i].lower), 1e-10) << what;
-    EXPECT_LE(relative(got.admissible[i].upper, reference.admissible[i].upper), 1e-10) << what;
+    EXPECT_LE(relative(got.admissible[i].lower, reference.admissible[i].lower), kAgreement) << what;
+    EXPECT_LE(relative(got.admissible[i].upper, reference.admissible[i].upper), kAgreement) << what;
     EXPECT_EQ(got.admissible[i].lower_closed, reference.admissible[i].lower_closed) << what;
     EXPECT_EQ(got.admissible[i].upper_closed, reference.admissible[i].upper_closed) << what;
   }
   // Every reported crossing is a root of rho = 1 to 1e-9 (the summary's residual is the
   // largest |rho - 1| over the interval ends inside (0, 1)).
   EXPECT_TRUE(got.summary.converged()) << what << ": " << got.summary.brief();
-  EXPECT_LE(got.summary.relative_residual, 1e-9) << what;
+  EXPECT_LE(got.summary.relative_residual, kCrossingRoot) << what;
 }
 
 CriticalProbability with_method(const Matrix& A, const Matrix& G, CriticalMethod method) {
@@ -107,10 +114,10 @@ TEST(PencilKrylov, TwoAdmissibleIntervalsFromTheClosedForm) {
     const CriticalProbability result = with_method(A, G, method);
     ASSERT_EQ(result.admissible.size(), 2u) << result.summary.brief();
     EXPECT_EQ(result.summary.method_used, "pencil-krylov");
-    EXPECT_NEAR(result.critical_p, p1, 1e-12);
-    EXPECT_NEAR(result.admissible[0].upper, p1, 1e-12);
+    EXPECT_NEAR(result.critical_p, p1, kCriticalClosedForm);
+    EXPECT_NEAR(result.admissible[0].upper, p1, kCriticalClosedForm);
     EXPECT_TRUE(result.admissible[0].lower_closed);
-    EXPECT_NEAR(result.admissible[1].lower, p2, 1e-12);
+    EXPECT_NEAR(result.admissible[1].lower, p2, kCriticalClosedForm);
     EXPECT_TRUE(result.admissible[1].upper_closed);
   }
 }
@@ -147,14 +154,14 @@ TEST(SpectralRadiusLarge, SchurArnoldiAgreesWithDenseAndBracketsIt) {
       const SpectralRadius dense = spectral_radius(op, dense_options);
       EXPECT_EQ(fast.summary.method_used, "arnoldi") << fast.summary.message;
       EXPECT_EQ(dense.summary.method_used, "dense");
-      EXPECT_LE(relative(fast.value, dense.value), 1e-10) << "n = " << c.n << ", p = " << p;
+      EXPECT_LE(relative(fast.value, dense.value), kAgreement) << "n = " << c.n << ", p = " << p;
       EXPECT_GT(fast.summary.operator_applications, 0);
       // The Perron vector of these irreducible maps is positive definite: a bracket exists
       // and contains the dense value (its width grows like the eigenpair's residual over
       // the Perron vector's smallest eigenvalue, which is small for these plants).
       ASSERT_TRUE(fast.lower && fast.upper) << "n = " << c.n;
-      EXPECT_LE(*fast.lower, dense.value * (1 + 1e-12));
-      EXPECT_GE(*fast.upper, dense.value * (1 - 1e-12));
+      EXPECT_LE(*fast.lower, dense.value * (1 + kArnoldiEnclosure));
+      EXPECT_GE(*fast.upper, dense.value * (1 - kArnoldiEnclosure));
     }
   }
 }
@@ -167,7 +174,7 @@ TEST(SpectralRadiusLarge, MarkovSchurArnoldiAgreesWithDense) {
   dense_options.dense_max_n = 40;
   const SpectralRadius dense = spectral_radius(op, dense_options);
   EXPECT_EQ(fast.summary.method_used, "arnoldi") << fast.summary.message;
-  EXPECT_LE(relative(fast.value, dense.value), 1e-10);
+  EXPECT_LE(relative(fast.value, dense.value), kAgreement);
 }
 
 /// Jordan blocks J_n(lambda): T = G(x)G when A = G, so rho = lambda^2 exactly, though the
@@ -178,12 +185,12 @@ TEST(SpectralRadiusHard, JordanBlockClosedLoopsAreExact) {
     Matrix J = 0.99 * Matrix::Identity(n, n);
     for (int i = 0; i + 1 < n; ++i) J(i, i + 1) = 1.0;
     const SpectralRadius same = spectral_radius(BernoulliOperator(J, J, 0.4));
-    EXPECT_NEAR(same.value, 0.99 * 0.99, 1e-12) << "n = " << n;
+    EXPECT_NEAR(same.value, 0.99 * 0.99, kJordanClosedForm) << "n = " << n;
     EXPECT_EQ(same.summary.method_used, "closed-form");
     Matrix A = J;
     A(n - 1, 0) = 0.5;
     const SpectralRadius at_zero = spectral_radius(BernoulliOperator(A, J, 0.0));
-    EXPECT_NEAR(at_zero.value, 0.99 * 0.99, 1e-12) << "n = " << n;
+    EXPECT_NEAR(at_zero.value, 0.99 * 0.99, kJordanClosedForm) << "n = " << n;
   }
 }
 
@@ -200,11 +207,11 @@ TEST(SpectralRadiusHard, JordanBlockPairsAreExactAtAnyP) {
     A(n - 1, n - 1) += 0.1;
     for (double p : {0.05, 0.1, 0.5}) {
       const SpectralRadius r = spectral_radius(BernoulliOperator(A, G, p));
-      EXPECT_NEAR(r.value, 1.09 * 1.09 * p + 0.99 * 0.99 * (1 - p), 1e-14) << "n = " << n;
+      EXPECT_NEAR(r.value, 1.09 * 1.09 * p + 0.99 * 0.99 * (1 - p), kStructuredClosedForm) << "n = " << n;
     }
     const CriticalProbability critical = critical_loss_probability(A, G);
     EXPECT_TRUE(critical.summary.converged()) << critical.summary.brief();
-    EXPECT_NEAR(critical.critical_p, 0.0199 / 0.208, 1e-14) << "n = " << n;
+    EXPECT_NEAR(critical.critical_p, 0.0199 / 0.208, kStructuredClosedForm) << "n = " << n;
     ASSERT_EQ(critical.admissible.size(), 1u);
   }
 }
@@ -228,7 +235,7 @@ TEST(SpectralRadiusHard, ZeroOpenLoop) {
   const Matrix G = testing::random_with_spectral_radius(n, 0.7, rng);
   const Matrix A = Matrix::Zero(n, n);
   const SpectralRadius r = spectral_radius(BernoulliOperator(A, G, 0.25));
-  EXPECT_NEAR(r.value, 0.75 * 0.49, 1e-14);
+  EXPECT_NEAR(r.value, 0.75 * 0.49, kStructuredClosedForm);
   const CriticalProbability critical = critical_loss_probability(A, G);
   EXPECT_TRUE(critical.summary.converged()) << critical.summary.brief();
   EXPECT_EQ(critical.critical_p, 1.0);

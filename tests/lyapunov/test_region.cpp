@@ -637,13 +637,13 @@ void ExpectInvalidNaming(F&& call, const std::string& field) {
 TEST(RegionOptions, GridBelowTwoThrows) {
   MarkovRegionOptions options;
   options.grid = 1;
-  ExpectInvalidNaming([&] { options.validate(); }, "MarkovRegionOptions::grid");
+  ExpectInvalidNaming([&] { options.validate(); }, "MarkovRegionOptions.grid");
   options.grid = 0;
-  ExpectInvalidNaming([&] { options.validate(); }, "MarkovRegionOptions::grid");
+  ExpectInvalidNaming([&] { options.validate(); }, "MarkovRegionOptions.grid");
   // markov_region validates before any work.
   const covop::testing::PaperScalar loop;
   options.grid = 1;
-  ExpectInvalidNaming([&] { markov_region(loop.A, loop.G, options); }, "MarkovRegionOptions::grid");
+  ExpectInvalidNaming([&] { markov_region(loop.A, loop.G, options); }, "MarkovRegionOptions.grid");
   options.grid = 2;
   EXPECT_NO_THROW(options.validate());
 }
@@ -651,9 +651,9 @@ TEST(RegionOptions, GridBelowTwoThrows) {
 TEST(RegionOptions, ThreadsBelowOneThrows) {
   MarkovRegionOptions options;
   options.threads = 0;
-  ExpectInvalidNaming([&] { options.validate(); }, "MarkovRegionOptions::threads");
+  ExpectInvalidNaming([&] { options.validate(); }, "MarkovRegionOptions.threads");
   options.threads = -3;
-  ExpectInvalidNaming([&] { options.validate(); }, "MarkovRegionOptions::threads");
+  ExpectInvalidNaming([&] { options.validate(); }, "MarkovRegionOptions.threads");
   options.threads = 1;
   EXPECT_NO_THROW(options.validate());
 }
@@ -670,7 +670,7 @@ TEST(RegionOptions, DefaultsAreValid) {
 TEST(RegionOptions, CertifyToleranceMustBePositive) {
   MarkovRegionOptions options;
   options.certify_tolerance = 0;
-  ExpectInvalidNaming([&] { options.validate(); }, "MarkovRegionOptions::certify_tolerance");
+  ExpectInvalidNaming([&] { options.validate(); }, "MarkovRegionOptions.certify_tolerance");
 }
 
 TEST(RegionOptions, ProgressReachesOneMonotonically) {

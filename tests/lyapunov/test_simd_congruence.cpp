@@ -11,9 +11,13 @@
 #include "covop/lyapunov/operator.hpp"
 #include "covop/lyapunov/stability.hpp"
 #include "support/random_systems.hpp"
+#include "support/tolerances.hpp"
 
 namespace covop::lyapunov::internal {
 namespace {
+
+using covop::testing::kAgreement;
+using covop::testing::kReorderedSums;
 
 /// Restores the kernels' setting at scope exit.
 struct SimdSetting {
@@ -51,8 +55,8 @@ TEST(SimdCongruence, MatchesThePortableProducts) {
       // Reference in closed form from the pair's own factors.
       const Matrix exact = a * pair.A_hat() * X * pair.A_hat().transpose() + g * pair.T() * X * pair.T().transpose();
       const double scale = exact.norm() + 1e-300;
-      EXPECT_LE((lower_of(kernels) - lower_of(exact)).norm() / scale, 1e-14) << "n = " << n << ", a = " << a;
-      EXPECT_LE((lower_of(kernels) - lower_of(portable)).norm() / scale, 1e-14) << "n = " << n << ", a = " << a;
+      EXPECT_LE((lower_of(kernels) - lower_of(exact)).norm() / scale, kReorderedSums) << "n = " << n << ", a = " << a;
+      EXPECT_LE((lower_of(kernels) - lower_of(portable)).norm() / scale, kReorderedSums) << "n = " << n << ", a = " << a;
     }
   }
 }
@@ -77,8 +81,8 @@ TEST(SimdCongruence, SpectralRadiusAgreesWithAndWithoutKernels) {
   SpectralRadiusOptions dense;
   dense.dense_max_n = 1000;
   const double reference = spectral_radius(op, dense).value;
-  EXPECT_NEAR(with_kernels, reference, 1e-10 * reference);
-  EXPECT_NEAR(without, reference, 1e-10 * reference);
+  EXPECT_NEAR(with_kernels, reference, kAgreement * reference);
+  EXPECT_NEAR(without, reference, kAgreement * reference);
 }
 
 }  // namespace

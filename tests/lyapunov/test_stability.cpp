@@ -17,8 +17,14 @@ namespace covop::lyapunov {
 namespace {
 
 using covop::testing::kAgreement;
+using covop::testing::kConstructedRadius;
+using covop::testing::kCriticalRootResidual;
 using covop::testing::kQuoted12Digits;
+using covop::testing::kQuoted5Decimals;
+using covop::testing::kQuotedIterative;
 using covop::testing::kSolverResidual;
+using covop::testing::kTinyCriticalRelative;
+using covop::testing::kTwoCriticalAlgorithms;
 
 constexpr double kEigenvalue = covop::testing::kSmallEigenvalue;
 
@@ -33,7 +39,7 @@ TEST(SpectralRadius, PendulumReference) {
   const covop::testing::Pendulum loop;
   const SpectralRadius r = spectral_radius(BernoulliOperator(loop.A, loop.G, 0.1));
   ASSERT_TRUE(r.summary.converged());
-  EXPECT_NEAR(r.value, 0.457334334497, 1e-10);
+  EXPECT_NEAR(r.value, 0.457334334497, kQuotedIterative);
 }
 
 TEST(SpectralRadius, SharedTopModulusAtPZero) {
@@ -41,7 +47,7 @@ TEST(SpectralRadius, SharedTopModulusAtPZero) {
   // three eigenvalues of modulus rho(G)^2 = 0.19355 (docs/theory.md §2.1). rho(T_0) = rho(G)^2.
   const covop::testing::Pendulum loop;
   const double expected = std::pow(covop::spectral_radius(loop.G), 2);
-  EXPECT_NEAR(expected, 0.19355, 1e-5);
+  EXPECT_NEAR(expected, 0.19355, kQuoted5Decimals);
   EXPECT_NEAR(spectral_radius(BernoulliOperator(loop.A, loop.G, 0.0)).value, expected, kEigenvalue);
 }
 
@@ -57,9 +63,9 @@ TEST(SpectralRadius, ArnoldiMatchesClosedFormWithComplexTopEigenvalues) {
   const Matrix A = covop::testing::random_with_spectral_radius(n, 1.1, rng);
   const SpectralRadius r = spectral_radius(BernoulliOperator(A, G, 0.0));
   ASSERT_TRUE(r.summary.converged()) << r.summary.brief();
-  EXPECT_NEAR(r.value, 0.81, 1e-10) << r.summary.method_used;
+  EXPECT_NEAR(r.value, 0.81, kConstructedRadius) << r.summary.method_used;
   // And at p = 1, rho(A (x) A) = rho(A)^2 = 1.21.
-  EXPECT_NEAR(spectral_radius(BernoulliOperator(A, G, 1.0)).value, 1.21, 1e-10);
+  EXPECT_NEAR(spectral_radius(BernoulliOperator(A, G, 1.0)).value, 1.21, kConstructedRadius);
 }
 
 TEST(SpectralRadius, ArnoldiAgreesWithDense) {
@@ -93,7 +99,7 @@ TEST(CriticalProbability, PendulumReference) {
   // P* = 0.413218139362 for pendulum-2x2.json.
   const covop::testing::Pendulum loop;
   const CriticalProbability crit = critical_loss_probability(loop.A, loop.G);
-  EXPECT_NEAR(crit.critical_p, 0.413218139362, 1e-10);
+  EXPECT_NEAR(crit.critical_p, 0.413218139362, kQuotedIterative);
   EXPECT_EQ(crit.summary.method_used, "pencil");
   // The large-n paths reach the same root: the Krylov pencil (the default above
   // dense_max_n) and the grid scan with bisection.
@@ -101,12 +107,12 @@ TEST(CriticalProbability, PendulumReference) {
   large.dense_max_n = 0;
   const CriticalProbability by_krylov = critical_loss_probability(loop.A, loop.G, large);
   EXPECT_EQ(by_krylov.summary.method_used, "pencil-krylov");
-  EXPECT_NEAR(by_krylov.critical_p, crit.critical_p, 1e-12);
+  EXPECT_NEAR(by_krylov.critical_p, crit.critical_p, kTwoCriticalAlgorithms);
   CriticalProbabilityOptions bisect;
   bisect.method = CriticalMethod::kBisection;
   const CriticalProbability by_bisection = critical_loss_probability(loop.A, loop.G, bisect);
   EXPECT_EQ(by_bisection.summary.method_used, "bisection");
-  EXPECT_NEAR(by_bisection.critical_p, crit.critical_p, 1e-12);
+  EXPECT_NEAR(by_bisection.critical_p, crit.critical_p, kTwoCriticalAlgorithms);
 }
 
 TEST(CriticalProbability, AdmissibleSetAwayFromZero) {
@@ -165,12 +171,13 @@ TEST(CriticalProbability, EveryRootIsRefinedOnRhoItself) {
   const Matrix G = A - B * L;
   const CriticalProbability crit = critical_loss_probability(A, G);
   ASSERT_TRUE(crit.summary.converged()) << crit.summary.brief();
-  EXPECT_LE(crit.summary.relative_residual, 1e-10);
+  EXPECT_LE(crit.summary.relative_residual, kCriticalRootResidual);
   const double p = crit.critical_p;
-  EXPECT_NEAR(spectral_radius(BernoulliOperator(A, G, p)).value, 1.0, 1e-10);
+  EXPECT_NEAR(spectral_radius(BernoulliOperator(A, G, p)).value, 1.0, kCriticalRootResidual);
   EXPECT_LT(spectral_radius(BernoulliOperator(A, G, 0.99 * p)).value, 1.0);
   EXPECT_GT(spectral_radius(BernoulliOperator(A, G, 1.01 * p)).value, 1.0);
-  EXPECT_NEAR(p, 1e-16, 1e-16 * 1e-6);  // rho ~ p rho(A)^2 = p 1e16
+  const double p_exact = 1e-16;  // rho ~ p rho(A)^2 = p 1e16
+  EXPECT_NEAR(p, p_exact, p_exact * kTinyCriticalRelative);
 }
 
 TEST(CriticalProbability, ConvergedOnlyWithASmallResidual) {
@@ -181,7 +188,7 @@ TEST(CriticalProbability, ConvergedOnlyWithASmallResidual) {
     const Matrix G = covop::testing::random_with_spectral_radius(3, 0.7, rng);
     const CriticalProbability crit = critical_loss_probability(A, G);
     if (crit.summary.converged()) {
-      EXPECT_LE(crit.summary.relative_residual, 1e-10) << trial;
+      EXPECT_LE(crit.summary.relative_residual, kCriticalRootResidual) << trial;
     }
   }
 }

@@ -14,6 +14,7 @@ namespace covop::lyapunov {
 namespace {
 
 using covop::testing::kAgreement;
+using covop::testing::kNearResonance;
 using covop::testing::kSolverResidual;
 
 TEST(SteinSolver, ScalarClosedForm) {
@@ -297,7 +298,7 @@ TEST(SteinNearResonance, RotationMatchesClosedForm) {
     const double x = static_cast<double>(1.0L / (1.0L - a * a - b * b));
     const SteinSolution sol = solve_stein(F, Matrix::Identity(2, 2));
     ASSERT_TRUE(sol.summary.converged()) << sol.summary.brief();
-    EXPECT_LE((sol.X - x * Matrix::Identity(2, 2)).norm() / (x * std::sqrt(2.0)), 1e-5)
+    EXPECT_LE((sol.X - x * Matrix::Identity(2, 2)).norm() / (x * std::sqrt(2.0)), kNearResonance)
         << "theta = " << theta;
   }
 }

@@ -18,6 +18,21 @@
 namespace covop::lyapunov {
 namespace {
 
+using covop::testing::kAgreement;
+using covop::testing::kDistributionSum;
+using covop::testing::kExactEstimatorFloor;
+using covop::testing::kFewRoundings;
+using covop::testing::kFourthMomentDense;
+using covop::testing::kFourthMomentIterative;
+using covop::testing::kGrowthRateClosedForm;
+using covop::testing::kQuoted11Decimals;
+using covop::testing::kScalarClosedForm;
+using covop::testing::kSmallSolveClosedForm;
+using covop::testing::kTiltEigenResidual;
+using covop::testing::kTiltFloorPerturbation;
+using covop::testing::kTwoRecursions;
+using covop::testing::kValueTilt;
+
 double mean(const std::vector<double>& x) { return std::accumulate(x.begin(), x.end(), 0.0) / x.size(); }
 double standard_error(const std::vector<double>& x) {
   const double m = mean(x);
@@ -63,7 +78,7 @@ TEST(SwitchEnumerate, MatchesTheExactRecursion) {
 TEST(SwitchModel, BernoulliSteadyStateIsTheoremFour) {
   // The scalar model's mean recursion converges to Theorem 4 part 2's variance 3.32531282347.
   const std::vector<double> exact = scalar_model_second_moment(paper_model(), SwitchChain::bernoulli(0.05), 500);
-  EXPECT_NEAR(exact.back(), 3.32531282347, 5e-11);
+  EXPECT_NEAR(exact.back(), 3.32531282347, kQuoted11Decimals);
 }
 
 TEST(SwitchImportance, PaperExampleWithinOnePercent) {
@@ -94,7 +109,7 @@ TEST(SwitchImportance, DeadbeatGainHasAZeroModeFactor) {
   const ScalarModeModel model = scalar_mode_model(3.3, 1.0, 3.3, 1.0, 4.0, INFINITY, 1e-6);
   ASSERT_EQ(model.a[0], 0.0);
   const TiltedChain tilt = exponential_tilt(chain, model.a);
-  EXPECT_NEAR(tilt.rho, 0.05 * 3.3 * 3.3, 1e-15);
+  EXPECT_NEAR(tilt.rho, 0.05 * 3.3 * 3.3, kFewRoundings);
   EXPECT_EQ(tilt.chain.off_after_on, 1.0);
   EXPECT_EQ(tilt.chain.off_after_off, 1.0);
   SwitchSampling sampling;
@@ -102,9 +117,9 @@ TEST(SwitchImportance, DeadbeatGainHasAZeroModeFactor) {
   sampling.record_steps = {30};
   const SwitchEstimate e = importance_estimate(model, chain, tilt.chain, sampling, "exponential");
   const double exact = scalar_model_second_moment(model, chain, 30).back();
-  EXPECT_NEAR(mean(e.samples[0]), exact, 5 * standard_error(e.samples[0]) + 1e-12 * exact);
+  EXPECT_NEAR(mean(e.samples[0]), exact, 5 * standard_error(e.samples[0]) + kExactEstimatorFloor * exact);
   // The fourth-moment growth rho(diag(a^2) T) = p alpha^4 is defined too.
-  EXPECT_NEAR(fourth_moment_growth(chain, model.a), 0.05 * std::pow(3.3, 4), 1e-12);
+  EXPECT_NEAR(fourth_moment_growth(chain, model.a), 0.05 * std::pow(3.3, 4), kScalarClosedForm);
 }
 
 TEST(SwitchImportance, BurstyMarkovWithinFivePercent) {
@@ -117,7 +132,7 @@ TEST(SwitchImportance, BurstyMarkovWithinFivePercent) {
   const covop::testing::PaperScalar loop;
   const double jump = markov_transient(MarkovOperator(loop.A, loop.G, 0.05, 0.9), Matrix::Identity(1, 1),
                                        Matrix::Identity(1, 1), 0.0, 100).back()(0, 0);
-  EXPECT_NEAR(exact, jump, 1e-12 * jump);
+  EXPECT_NEAR(exact, jump, kTwoRecursions * jump);
   const TiltedChain tilt = exponential_tilt(chain, model.a);
   SwitchSampling sampling;
   sampling.paths = 20000;
@@ -139,7 +154,7 @@ TEST(SwitchImportance, VectorModelAtFiniteCapacity) {
   sampling.paths = 20000;
   sampling.record_steps = {50};
   const SwitchEstimate e = importance_estimate(model, chain, exponential_tilt(chain, a).chain, sampling, "surrogate");
-  EXPECT_NEAR(mean(e.samples[0]), exact, 5 * standard_error(e.samples[0]) + 1e-12 * exact);
+  EXPECT_NEAR(mean(e.samples[0]), exact, 5 * standard_error(e.samples[0]) + kExactEstimatorFloor * exact);
   EXPECT_NEAR(mean(e.samples[0]), exact, 0.05 * exact);
 }
 
@@ -152,7 +167,7 @@ TEST(SwitchConditional, UnbiasedAtShortHorizons) {
   sampling.record_steps = {5};
   const SwitchEstimate e = conditional_estimate(paper_model(), chain, sampling);
   const double exact = scalar_model_second_moment(paper_model(), chain, 5).back();
-  EXPECT_NEAR(mean(e.samples[0]), exact, 5 * standard_error(e.samples[0]) + 1e-12 * exact);
+  EXPECT_NEAR(mean(e.samples[0]), exact, 5 * standard_error(e.samples[0]) + kExactEstimatorFloor * exact);
 }
 
 TEST(SwitchEstimators, IdenticalForAnyThreadCount) {
@@ -174,7 +189,7 @@ TEST(Tilt, MarkovTailIndexReducesToKestenForIidSwitches) {
   // i.i.d. switches: the root of p|alpha|^k + (1-p)|c|^k = 1 (scalar_exact::tail_index), ~2.4.
   const auto iid = markov_tail_index(SwitchChain::bernoulli(0.05), {0.16, 10.89});
   ASSERT_TRUE(iid.has_value());
-  EXPECT_NEAR(*iid, *scalar_exact::tail_index(3.3, 0.4, 0.05), 1e-10);
+  EXPECT_NEAR(*iid, *scalar_exact::tail_index(3.3, 0.4, 0.05), kAgreement);
   // Bursty chain (0.05, 0.9): bursts fatten the tail, kappa < 2 (E x^2 infinite: rho > 1).
   const auto bursty = markov_tail_index(SwitchChain::markov(0.05, 0.9, 0.0), {0.16, 10.89});
   ASSERT_TRUE(bursty.has_value());
@@ -189,10 +204,10 @@ TEST(Tilt, RowsSumToOneAndRhoIsThePerronRoot) {
   // diag(a) T = [[0.16*0.95, 0.16*0.05], [10.89*0.9, 10.89*0.1]]: its Perron root.
   const double m00 = 0.152, m01 = 0.008, m10 = 9.801, m11 = 1.089;
   const double rho = 0.5 * (m00 + m11) + std::sqrt(0.25 * (m00 - m11) * (m00 - m11) + m01 * m10);
-  EXPECT_NEAR(t.rho, rho, 1e-14);
+  EXPECT_NEAR(t.rho, rho, kSmallSolveClosedForm);
   EXPECT_GT(t.chain.off_after_on, chain.off_after_on);  // the tilt makes OFF bursts likelier
-  EXPECT_NEAR(t.chain.transition(0, 0) + t.chain.transition(0, 1), 1.0, 1e-15);
-  EXPECT_NEAR(t.v[0] * m00 + t.v[1] * m01, rho * t.v[0], 1e-12);
+  EXPECT_NEAR(t.chain.transition(0, 0) + t.chain.transition(0, 1), 1.0, kDistributionSum);
+  EXPECT_NEAR(t.v[0] * m00 + t.v[1] * m01, rho * t.v[0], kTiltEigenResidual);
   // Mode factors are second-moment multipliers: negative or non-finite ones are bad input
   // (a zero factor, a deadbeat loop, is valid: DeadbeatGainHasAZeroModeFactor).
   EXPECT_THROW(exponential_tilt(chain, {-0.1, 1.0}), std::invalid_argument);
@@ -236,7 +251,7 @@ TEST(FourthMoment, MatrixFreeOperatorMatchesTheDenseSymmetricOperator) {
   const SwitchChain bursty = SwitchChain::markov(0.05, 0.9, 0.0);
   const FourthMomentGrowth scalar = fourth_moment_growth_exact(bursty, {Matrix::Constant(1, 1, 0.4), Matrix::Constant(1, 1, 3.3)});
   EXPECT_TRUE(scalar.converged);
-  EXPECT_NEAR(scalar.rho, fourth_moment_growth(bursty, {0.16, 10.89}), 1e-9 * scalar.rho);
+  EXPECT_NEAR(scalar.rho, fourth_moment_growth(bursty, {0.16, 10.89}), kFourthMomentIterative * scalar.rho);
   // The pendulum (n = 2) and a 3x3 two-input loop under Markov and Bernoulli switches
   // against the dense operator on Sym^4 (an independent construction).
   const covop::testing::Pendulum pendulum;
@@ -246,8 +261,8 @@ TEST(FourthMoment, MatrixFreeOperatorMatchesTheDenseSymmetricOperator) {
     for (const std::array<Matrix, 2>& F : {std::array<Matrix, 2>{pendulum.G, pendulum.A}, std::array<Matrix, 2>{G3, A3}}) {
       const FourthMomentGrowth g = fourth_moment_growth_exact(chain, F);
       ASSERT_TRUE(g.converged);
-      EXPECT_NEAR(g.rho, dense_symmetric_fourth_rho(chain, F), 1e-8 * g.rho);
-      EXPECT_EQ(g.verdict, g.rho < 1 ? "finite" : "infinite");
+      EXPECT_NEAR(g.rho, dense_symmetric_fourth_rho(chain, F), kFourthMomentDense * g.rho);
+      EXPECT_EQ(g.verdict, g.rho < 1 ? FourthMomentVerdict::kFinite : FourthMomentVerdict::kInfinite);
     }
   }
 }
@@ -265,12 +280,36 @@ TEST(FourthMoment, SurrogateFailureIsNotInfinity) {
   const FourthMomentGrowth g = fourth_moment_growth_exact(chain, {G, A});
   ASSERT_TRUE(g.converged);
   EXPECT_LT(g.rho, 1.0);
-  EXPECT_EQ(g.verdict, "finite");
-  EXPECT_NEAR(g.rho, dense_symmetric_fourth_rho(chain, {G, A}), 1e-8);
-  EXPECT_NEAR(g.rho, 0.95 * std::pow(0.45, 4) + 0.05 * std::pow(1.05, 4), 1e-9);
+  EXPECT_EQ(g.verdict, FourthMomentVerdict::kFinite);
+  EXPECT_NEAR(g.rho, dense_symmetric_fourth_rho(chain, {G, A}), kFourthMomentDense);
+  EXPECT_NEAR(g.rho, 0.95 * std::pow(0.45, 4) + 0.05 * std::pow(1.05, 4), kFourthMomentIterative);
   // Too large a state: undetermined, never a verdict.
   const Matrix big = 0.5 * Matrix::Identity(kMaxFourthMomentDimension + 1, kMaxFourthMomentDimension + 1);
-  EXPECT_EQ(fourth_moment_growth_exact(chain, {big, big}).verdict, "undetermined");
+  EXPECT_EQ(fourth_moment_growth_exact(chain, {big, big}).verdict, FourthMomentVerdict::kUndetermined);
+  // The names that simulate.json's fourth_moment.verdict carries.
+  EXPECT_EQ(to_string(FourthMomentVerdict::kFinite), "finite");
+  EXPECT_EQ(to_string(FourthMomentVerdict::kInfinite), "infinite");
+  EXPECT_EQ(to_string(FourthMomentVerdict::kUndetermined), "undetermined");
+}
+
+// The estimators' names (simulate's --estimator, a batch's "estimator", simulate.json) both
+// ways; another word is refused naming the field and the allowed names.
+TEST(MonteCarloEstimatorNames, RoundTripAndRefusal) {
+  const std::vector<std::string> names = {"plain", "conditional", "importance", "enumerate"};
+  ASSERT_EQ(std::size(kMonteCarloEstimators), names.size());
+  for (std::size_t i = 0; i < names.size(); ++i) {
+    EXPECT_EQ(to_string(kMonteCarloEstimators[i]), names[i]);
+    EXPECT_EQ(monte_carlo_estimator_from_string(names[i], "--estimator"), kMonteCarloEstimators[i]);
+  }
+  for (const std::string bad : {"magic", "Plain", "0", ""}) {
+    try {
+      monte_carlo_estimator_from_string(bad, "estimator");
+      ADD_FAILURE() << bad;
+    } catch (const InputError& e) {
+      EXPECT_EQ(e.field(), "estimator");
+      EXPECT_EQ(e.rule(), "unknown estimator '" + bad + "' (allowed: plain, conditional, importance, enumerate)");
+    }
+  }
 }
 
 TEST(Tilt, ValueTiltIsThePerronPairOfTheExactOperator) {
@@ -281,15 +320,15 @@ TEST(Tilt, ValueTiltIsThePerronPairOfTheExactOperator) {
   const VectorModeModel model = vector_mode_model(loop.A, loop.B, loop.L, Matrix::Identity(2, 2),
                                                   Matrix::Identity(2, 2), INFINITY, 0.0);
   const ValueTilt tilt = value_tilt(chain, model);
-  EXPECT_NEAR(tilt.rho, spectral_radius(MarkovOperator(loop.A, loop.G, 0.1, 0.6)).value, 1e-9 * tilt.rho);
+  EXPECT_NEAR(tilt.rho, spectral_radius(MarkovOperator(loop.A, loop.G, 0.1, 0.6)).value, kValueTilt * tilt.rho);
   for (int i = 0; i < 2; ++i) {
     Matrix image = Matrix::Zero(2, 2);
     for (int j = 0; j < 2; ++j) image += chain.transition(i, j) * model.F[j].transpose() * tilt.value[j] * model.F[j];
     // The floor 1e-6 (trace / n) I perturbs the eigen-equation by about that much.
-    EXPECT_LE((image - tilt.rho * tilt.value[i]).norm(), 1e-5 * tilt.rho * tilt.value[i].norm()) << "mode " << i;
+    EXPECT_LE((image - tilt.rho * tilt.value[i]).norm(), kTiltFloorPerturbation * tilt.rho * tilt.value[i].norm()) << "mode " << i;
     EXPECT_GT(tilt.value[i].ldlt().vectorD().minCoeff(), 0.0);  // positive definite: every direction keeps mass
   }
-  EXPECT_NEAR(tilt.initial[0] + tilt.initial[1], 1.0, 1e-15);
+  EXPECT_NEAR(tilt.initial[0] + tilt.initial[1], 1.0, kDistributionSum);
 }
 
 // rho(diag(a) T), the growth of E[prod a]: for i.i.d. switches (both rows of T the same
@@ -298,7 +337,7 @@ TEST(Tilt, ValueTiltIsThePerronPairOfTheExactOperator) {
 TEST(ProductGrowth, ClosedFormAndDenseEigenvalue) {
   SwitchChain iid;
   iid.off_after_on = iid.off_after_off = iid.initial_off = 0.3;
-  EXPECT_NEAR(product_growth(iid, {0.16, 10.89}), 0.7 * 0.16 + 0.3 * 10.89, 1e-13);
+  EXPECT_NEAR(product_growth(iid, {0.16, 10.89}), 0.7 * 0.16 + 0.3 * 10.89, kGrowthRateClosedForm);
   SwitchChain bursty;
   bursty.off_after_on = 0.05;
   bursty.off_after_off = 0.6;
@@ -307,7 +346,7 @@ TEST(ProductGrowth, ClosedFormAndDenseEigenvalue) {
   Matrix M(2, 2);
   for (int i = 0; i < 2; ++i)
     for (int j = 0; j < 2; ++j) M(i, j) = a[i] * bursty.transition(i, j);
-  EXPECT_NEAR(product_growth(bursty, a), M.eigenvalues().cwiseAbs().maxCoeff(), 1e-13);
+  EXPECT_NEAR(product_growth(bursty, a), M.eigenvalues().cwiseAbs().maxCoeff(), kGrowthRateClosedForm);
   EXPECT_DOUBLE_EQ(fourth_moment_growth(bursty, a), product_growth(bursty, {a[0] * a[0], a[1] * a[1]}));
 }
 

@@ -1,73 +1,87 @@
 #pragma once
-// Counter-based random draws for the simulator. For trajectory t and step k,
-// the noise normals z_{t,k,0..n-1} and the switch uniform u_{t,k} are pure functions of
-// (seed, t, k): the same bits for any thread count, any lane blocking, any order of
-// evaluation (docs/theory.md §4).
-//
-// Reproducibility contract (changing any line below changes every simulation result):
-//  * Generator: Random123 Philox4x32-10 (r123::Philox4x32), one call per pair of normals.
-//  * Key     = {seed & 0xffffffff, seed >> 32}.
-//  * Counter = {t & 0xffffffff, t >> 32, k & 0xffffffff, (k >> 32) | (j << 16)} for the
-//    j-th call of step k (j = 0 .. ceil(n/2) - 1, at least one call); hence k < 2^48 and
-//    n <= 2^17 - 2 (checked; j = 0xFFFF is reserved for the pair layout below).
-//  * Call j returns words (w0, w1, w2, w3). Box-Muller on
-//      radius uniform  v = (m + 1/2) 2^-52,  m = (w0 << 20) | (w3 >> 12)  (52 bits),
-//      angle           theta = 2 pi (w1 + 1/2) 2^-32,
-//      r = sqrt(-2 log v),  z_{2j} = r cos(theta),  z_{2j+1} = r sin(theta) (if 2j+1 < n).
-//  * The switch uniform is u = (w2 + 1/2) 2^-32 from call j = 0 (word 2 of later calls
-//    is unused). u lies in [2^-33, 1 - 2^-33], strictly inside (0, 1).
-//  * log, sin and cos are this library's own routines (internal::draw_log,
-//    internal::draw_sincos_turn below: the fdlibm/FreeBSD msun kernels, < 1 ulp), not the
-//    platform libm, so the bits do not depend on the C library either.
-//
-// Tail: v >= 2^-53, so |z| <= r <= sqrt(106 ln 2) = 8.572; the mass of N(0,1) lost beyond
-// that is P(R > 8.572) = 2^-53 ~ 1.1e-16 per pair — invisible at any feasible sample size.
-// (The pair layout below uses a 32-bit radius uniform and cuts at 6.764 instead.)
-//
-// Pair layout (draw_pair_block / reference_pair_draws; the scalar simulator's stream, one
-// normal and one uniform per step): one Philox call gives steps k = 2p and 2p + 1 of
-// trajectory t.
-//  * Key as above. Counter = {t & 0xffffffff, t >> 32, p & 0xffffffff, (p >> 32) | 0xFFFF0000}
-//    for pair p < 2^47 (checked). Word 3's high half 0xFFFF is a value the per-step
-//    layout never uses (there j <= 0xFFFE), so the two layouts never share a counter.
-//  * Words (w0, w1, w2, w3): radius uniform v = (w0 + 1/2) 2^-32 (32 bits), angle
-//    theta = 2 pi (w1 + 1/2) 2^-32, r = sqrt(-2 log v);
-//      z_{t,2p} = r cos(theta),   z_{t,2p+1} = r sin(theta),
-//      u_{t,2p} = (w2 + 1/2) 2^-32,  u_{t,2p+1} = (w3 + 1/2) 2^-32.
-//  * Same own log/sincos routines as above.
-//  * Tail: v >= 2^-33, so |z| <= r <= sqrt(66 ln 2) = 6.764; the N(0,1) pair mass lost
-//    beyond is P(R > 6.764) = exp(-6.764^2 / 2) = 2^-33 ~ 1.2e-10 per pair: far below any
-//    Monte Carlo error the simulator reports (10^7 trajectory-steps would see ~6e-4 such
-//    pairs); the hidden-overflow mass the simulator measures lies at 4.13 sigma.
-//  * z_{t,2p} and z_{t,2p+1} share one radius: they are independent N(0,1) (Box-Muller's
-//    pair), as are the two uniforms; nothing is reused across pairs.
-//
-// The kernel fills whole lane blocks (consecutive trajectories in lockstep) so that the
-// Philox rounds and the Box-Muller transform vectorize (AVX-512, AVX2 or SSE2, chosen at
-// run time); it is the only translation unit that uses hand-written vector math, it is
-// compiled with -ffp-contract=off (no FMA contraction, so every path rounds alike), and
-// its output is tested to be bit-identical to the scalar reference `reference_step_draws`
-// on every path the CPU offers.
+/** \file
+ * \brief Counter-based random draws for the simulator: the reproducibility contract, the
+ * vectorized block kernels and their scalar references.
+ *
+ * For trajectory \f$t\f$ and step \f$k\f$, the noise normals \f$z_{t,k,0}, \dots, z_{t,k,n-1}\f$ and
+ * the switch uniform \f$u_{t,k}\f$ are pure functions of \f$(\mathrm{seed}, t, k)\f$: the same bits
+ * for any thread count, any lane blocking, any order of evaluation (docs/theory.md §4).
+ *
+ * **Reproducibility contract** (changing any line below changes every simulation result):
+ * - Generator: Random123 Philox4x32-10 (`r123::Philox4x32`), one call per pair of normals.
+ * - Key = `{seed & 0xffffffff, seed >> 32}`.
+ * - Counter = `{t & 0xffffffff, t >> 32, k & 0xffffffff, (k >> 32) | (j << 16)}` for the
+ *   \f$j\f$-th call of step \f$k\f$ (\f$j = 0, \dots, \lceil n/2 \rceil - 1\f$, at least one call);
+ *   hence \f$k < 2^{48}\f$ and \f$n \le 2^{17} - 2\f$ (checked; `j = 0xFFFF` is reserved for the
+ *   pair layout below).
+ * - Call \f$j\f$ returns words \f$(w_0, w_1, w_2, w_3)\f$. Box-Muller on the radius uniform
+ *   \f$v = (m + 1/2)\,2^{-52}\f$, \f$m\f$ = `(w0 << 20) | (w3 >> 12)` (52 bits), and the angle
+ *   \f$\theta = 2\pi\,(w_1 + 1/2)\,2^{-32}\f$:
+ *   \f[ r = \sqrt{-2 \log v}, \qquad z_{2j} = r \cos\theta, \qquad
+ *       z_{2j+1} = r \sin\theta \quad (\mbox{if } 2j+1 < n). \f]
+ * - The switch uniform is \f$u = (w_2 + 1/2)\,2^{-32}\f$ from call \f$j = 0\f$ (word 2 of later
+ *   calls is unused). \f$u\f$ lies in \f$[2^{-33}, 1 - 2^{-33}]\f$, strictly inside \f$(0, 1)\f$.
+ * - \f$\log\f$, \f$\sin\f$ and \f$\cos\f$ are this library's own routines (`internal::draw_log`,
+ *   `internal::draw_sincos_turn` below: the fdlibm/FreeBSD msun kernels, < 1 ulp), not the
+ *   platform libm, so the bits do not depend on the C library either.
+ *
+ * Tail: \f$v \ge 2^{-53}\f$, so \f$|z| \le r \le \sqrt{106 \ln 2} = 8.572\f$; the mass of
+ * \f$\mathcal{N}(0,1)\f$ lost beyond that is \f$P(R > 8.572) = 2^{-53} \approx 1.1 \cdot 10^{-16}\f$
+ * per pair — invisible at any feasible sample size. (The pair layout below uses a 32-bit
+ * radius uniform and cuts at 6.764 instead.)
+ *
+ * **Pair layout** (draw_pair_block / reference_pair_draws; the scalar simulator's stream, one
+ * normal and one uniform per step): one Philox call gives steps \f$k = 2p\f$ and \f$2p + 1\f$ of
+ * trajectory \f$t\f$.
+ * - Key as above. Counter = `{t & 0xffffffff, t >> 32, p & 0xffffffff, (p >> 32) | 0xFFFF0000}`
+ *   for pair \f$p < 2^{47}\f$ (checked). Word 3's high half `0xFFFF` is a value the per-step
+ *   layout never uses (there `j <= 0xFFFE`), so the two layouts never share a counter.
+ * - Words \f$(w_0, w_1, w_2, w_3)\f$: radius uniform \f$v = (w_0 + 1/2)\,2^{-32}\f$ (32 bits), angle
+ *   \f$\theta = 2\pi\,(w_1 + 1/2)\,2^{-32}\f$, \f$r = \sqrt{-2 \log v}\f$;
+ *   \f[ z_{t,2p} = r \cos\theta, \quad z_{t,2p+1} = r \sin\theta, \quad
+ *       u_{t,2p} = (w_2 + 1/2)\,2^{-32}, \quad u_{t,2p+1} = (w_3 + 1/2)\,2^{-32}. \f]
+ * - Same own \f$\log\f$/sincos routines as above.
+ * - Tail: \f$v \ge 2^{-33}\f$, so \f$|z| \le r \le \sqrt{66 \ln 2} = 6.764\f$; the
+ *   \f$\mathcal{N}(0,1)\f$ pair mass lost beyond is
+ *   \f$P(R > 6.764) = \exp(-6.764^2 / 2) = 2^{-33} \approx 1.2 \cdot 10^{-10}\f$ per pair: far
+ *   below any Monte Carlo error the simulator reports (\f$10^7\f$ trajectory-steps would see
+ *   \f$\approx 6 \cdot 10^{-4}\f$ such pairs); the hidden-overflow mass the simulator measures
+ *   lies at \f$4.13\,\sigma\f$.
+ * - \f$z_{t,2p}\f$ and \f$z_{t,2p+1}\f$ share one radius: they are independent
+ *   \f$\mathcal{N}(0,1)\f$ (Box-Muller's pair), as are the two uniforms; nothing is reused
+ *   across pairs.
+ *
+ * The kernel fills whole lane blocks (consecutive trajectories in lockstep) so that the
+ * Philox rounds and the Box-Muller transform vectorize (AVX-512, AVX2 or SSE2, chosen at
+ * run time); it is the only translation unit that uses hand-written vector math, it is
+ * compiled with `-ffp-contract=off` (no FMA contraction, so every path rounds alike), and
+ * its output is tested to be bit-identical to the scalar reference `reference_step_draws`
+ * on every path the CPU offers.
+ */
 #include <cstdint>
 
 namespace covop {
 
 /// One step's draws for `lanes` consecutive trajectories first_trajectory, +1, ...:
-/// normals[j * lanes + lane] (j < normals_per_step) ~ N(0, 1) and uniforms[lane] in (0, 1).
-/// Throws InputError if lanes < 1, normals_per_step outside [0, 2^17 - 2], step >= 2^48, or a
-/// needed pointer is null (normals may be null when normals_per_step == 0).
+/// `normals[j * lanes + lane]` (j < normals_per_step) \f$\sim \mathcal{N}(0, 1)\f$ and
+/// `uniforms[lane]` in \f$(0, 1)\f$.
+/// Throws InputError if lanes < 1, normals_per_step outside \f$[0, 2^{17} - 2]\f$,
+/// step \f$\ge 2^{48}\f$, or a needed pointer is null (normals may be null when
+/// normals_per_step == 0).
 /// Cost per lane and normal pair (tools/bench_draws, one AMD Zen 5 core): 3.9 ns on the
 /// AVX-512 path, 12 ns AVX2, 22 ns SSE2; lanes are done in chunks of 32/16/8, so lane counts
 /// that are multiples of 32 waste nothing. No allocation.
 void draw_step_block(std::uint64_t seed, std::uint64_t first_trajectory, int lanes,
                      std::uint64_t step, int normals_per_step, double* normals, double* uniforms);
 
-/// Pair layout (see above): both steps 2 pair and 2 pair + 1 of `lanes` consecutive
-/// trajectories from one Philox call each: normals[h * lanes + lane] = z_{t, 2 pair + h},
-/// uniforms[h * lanes + lane] = u_{t, 2 pair + h} (h = 0, 1; 2 lanes entries each). Half the
+/// Pair layout (see the file description): both steps \f$2\,\mathrm{pair}\f$ and
+/// \f$2\,\mathrm{pair} + 1\f$ of `lanes` consecutive trajectories from one Philox call each:
+/// `normals[h * lanes + lane]` \f$= z_{t,\,2\,\mathrm{pair} + h}\f$,
+/// `uniforms[h * lanes + lane]` \f$= u_{t,\,2\,\mathrm{pair} + h}\f$ (\f$h = 0, 1\f$; 2 lanes
+/// entries each). Half the
 /// Philox calls and Box-Muller transforms of draw_step_block per step (tools/bench_draws, one
 /// AMD Zen 5 core: 1.9 ns per lane-step on AVX-512, 6.1 AVX2, 11 SSE2). Throws InputError if
-/// lanes < 1, pair >= 2^47 or a pointer is null. No allocation.
+/// lanes < 1, pair \f$\ge 2^{47}\f$ or a pointer is null. No allocation.
 void draw_pair_block(std::uint64_t seed, std::uint64_t first_trajectory, int lanes,
                      std::uint64_t pair, double* normals, double* uniforms);
 

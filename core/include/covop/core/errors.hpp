@@ -1,10 +1,14 @@
 #pragma once
-// covop's three error channels (after Drake):
-//  * bad user input throws covop::InputError (a std::invalid_argument) that names the
-//    offending field ("plant.B") and the rule it broke; the CLI maps it to exit code 2;
-//  * broken internal invariants abort through COVOP_DEMAND (a bug, never user error);
-//  * non-convergence of a solver is a status in its Summary, not an exception;
-//  * a long run stopped on request (a cancel flag its caller set) throws covop::Cancelled.
+/** \file
+ * \brief covop's error channels: InputError, Cancelled and the COVOP_DEMAND invariant check.
+ *
+ * covop's three error channels (after Drake):
+ * - bad user input throws covop::InputError (a `std::invalid_argument`) that names the
+ *   offending field (`"plant.B"`) and the rule it broke; the CLI maps it to exit code 2;
+ * - broken internal invariants abort through COVOP_DEMAND (a bug, never user error);
+ * - non-convergence of a solver is a status in its Summary, not an exception;
+ * - a long run stopped on request (a cancel flag its caller set) throws covop::Cancelled.
+ */
 #include <stdexcept>
 #include <string>
 
@@ -19,7 +23,7 @@ class Cancelled : public std::runtime_error {
 
 class InputError : public std::invalid_argument {
  public:
-  /// `field` is the dotted path of the offending input ("plant.B", "loss.p", "--p");
+  /// `field` is the dotted path of the offending input ("plant.B", "loss.p", "DesignOptions.delta"; a front end may use its own names, the CLI its flags);
   /// `rule` says what was expected and what was found.
   InputError(std::string field, const std::string& rule);
   const std::string& field() const noexcept { return field_; }

@@ -1,7 +1,11 @@
 #pragma once
-// JSON <-> Eigen. Matrices are arrays of rows; on input a 1x1 matrix may be a number.
-// Output never contains NaN or Inf: nlohmann-json would silently write them as null,
-// so the writers throw std::logic_error (an internal failure, exit 1) instead.
+/** \file
+ * \brief JSON \f$\leftrightarrow\f$ Eigen conversions and the strict document reader.
+ *
+ * JSON <-> Eigen. Matrices are arrays of rows; on input a 1x1 matrix may be a number.
+ * Output never contains NaN or Inf: nlohmann-json would silently write them as null,
+ * so the writers throw `std::logic_error` (an internal failure, exit 1) instead.
+ */
 #include <cstddef>
 #include <cstdint>
 #include <optional>

@@ -1,68 +1,60 @@
 #pragma once
-// Small dense linear-algebra helpers used for input checks and reports.
-// Every test is relative to the matrices' own scale, with no absolute floor: scaling
-// M by any c > 0 changes none of the answers of is_symmetric, is_positive_semidefinite
-// and is_positive_definite, and scaling B (or C) by any c > 0 changes none of
-// is_stabilizable (is_detectable). So Q = 1e-12 I and R = 1e-13 are judged exactly
-// as Q = I and R = 1 are. The zero matrix is symmetric and PSD, and not PD.
-// Finite entries (and square shape where eigenvalues are asked for) are preconditions,
-// checked by COVOP_DEMAND: validate user input before calling these.
+/** \file
+ * \brief Small dense linear-algebra helpers used for input checks and reports (symmetry,
+ * definiteness, norms, spectra, stabilizability, detectability).
+ *
+ * Every test is relative to the matrices' own scale, with no absolute floor: scaling
+ * \f$M\f$ by any \f$c > 0\f$ changes none of the answers of is_symmetric, is_positive_semidefinite
+ * and is_positive_definite, and scaling \f$B\f$ (or \f$C\f$) by any \f$c > 0\f$ changes none of
+ * is_stabilizable (is_detectable). So \f$Q = 10^{-12} I\f$ and \f$R = 10^{-13}\f$ are judged
+ * exactly as \f$Q = I\f$ and \f$R = 1\f$ are. The zero matrix is symmetric and PSD, and not PD.
+ * Finite entries (and square shape where eigenvalues are asked for) are preconditions,
+ * checked by COVOP_DEMAND: validate user input before calling these.
+ */
 #include <complex>
 #include <vector>
 
+#include "covop/core/tolerances.hpp"
 #include "covop/core/types.hpp"
 
 namespace covop {
 
-/// Headroom for eigenvalue round-off in PSD tests (and the symmetry test): a symmetric
-/// eigensolve is backward stable with error of order n * eps * ||M||_2; 1e3 * eps covers
-/// n up to ~1000, so a computed eigenvalue above -kPsdTolerance * ||M||_2 may well be an
-/// exact 0 (a rank-deficient covariance) and is accepted.
-inline constexpr double kPsdTolerance = 1e3 * 2.220446049250313e-16;
-/// PD test per dimension: every eigenvalue of a symmetric M is computed to within about
-/// n * eps * ||M||_2, so a computed smallest eigenvalue above 10 n eps ||M||_2 is positive
-/// in M itself, not a round-off artifact of a singular M. It accepts condition numbers
-/// up to 1 / (10 n eps) (2.2e14 for n = 2; SLICOT's Riccati solvers refuse R only below
-/// reciprocal condition eps), where kPsdTolerance would stop at 4.5e12.
-inline constexpr double kDefiniteTolerancePerDimension = 10 * 2.220446049250313e-16;
-
 bool all_finite(const Matrix& M);
-/// Square and max|M_ij - M_ji| <= kPsdTolerance * max|M_ij| (relative; the zero matrix
-/// is symmetric).
+/// Square and \f$\max |M_{ij} - M_{ji}| \le \mathtt{kPsdTolerance} \cdot \max |M_{ij}|\f$
+/// (relative; the zero matrix is symmetric).
 bool is_symmetric(const Matrix& M);
 /// Smallest eigenvalue of the symmetric part of M.
 double min_symmetric_eigenvalue(const Matrix& M);
-/// Symmetric and min eigenvalue >= -kPsdTolerance * ||M||_2 (M = 0 is PSD).
+/// Symmetric and \f$\lambda_{\min}(M) \ge -\mathtt{kPsdTolerance}\,\|M\|_2\f$ (\f$M = 0\f$ is PSD).
 bool is_positive_semidefinite(const Matrix& M);
-/// Symmetric, M != 0 and min eigenvalue > kDefiniteTolerancePerDimension * n * ||M||_2.
+/// Symmetric, \f$M \ne 0\f$ and
+/// \f$\lambda_{\min}(M) > \mathtt{kDefiniteTolerancePerDimension} \cdot n\,\|M\|_2\f$.
 bool is_positive_definite(const Matrix& M);
 
 double spectral_norm(const Matrix& M);     ///< largest singular value
 double spectral_radius(const Matrix& M);   ///< largest eigenvalue modulus
 std::vector<std::complex<double>> eigenvalues(const Matrix& M);
 
-/// PBH test: rank [A - lambda I, B] = n for every eigenvalue |lambda| >= 1 - 1e-10 of A
-/// (eigenvalues that close inside the unit circle count as marginal). B is first
-/// divided by ||B||_2 (B = 0 is kept), so the answer does not depend on B's scale; rank
-/// is decided by the smallest singular value of [A - lambda I, B / ||B||_2] against
-/// 1e4 * eps * max(1, ||[A, B / ||B||_2]||_2).
+/// PBH test: \f$\mathrm{rank}\,[A - \lambda I,\ B] = n\f$ for every eigenvalue
+/// \f$|\lambda| \ge 1 - 10^{-10}\f$ of \f$A\f$
+/// (eigenvalues that close inside the unit circle count as marginal). \f$B\f$ is first
+/// divided by \f$\|B\|_2\f$ (\f$B = 0\f$ is kept), so the answer does not depend on \f$B\f$'s
+/// scale; rank is decided by the smallest singular value of \f$[A - \lambda I,\ B / \|B\|_2]\f$
+/// against \f$10^4\,\epsilon\,\max(1, \|[A,\ B / \|B\|_2]\|_2)\f$.
 bool is_stabilizable(const Matrix& A, const Matrix& B);
-/// (C, A) detectable  <=>  (A^T, C^T) stabilizable; independent of C's scale likewise,
-/// so (Q, A) with Q = 1e-12 I is detectable exactly when (I, A) is.
+/// \f$(C, A)\f$ detectable \f$\iff\f$ \f$(A^{\mathsf T}, C^{\mathsf T})\f$ stabilizable;
+/// independent of \f$C\f$'s scale likewise, so \f$(Q, A)\f$ with \f$Q = 10^{-12} I\f$ is
+/// detectable exactly when \f$(I, A)\f$ is.
 bool is_detectable(const Matrix& C, const Matrix& A);
 
-/// Data-rate floor: sum of log2|lambda| over the eigenvalues of A with |lambda| >= 1
-/// (Nair & Evans 2004; Minero et al. 2009). Bits per channel use.
+/// Data-rate floor: \f$\sum \log_2 |\lambda|\f$ over the eigenvalues of \f$A\f$ with
+/// \f$|\lambda| \ge 1\f$ (Nair & Evans 2004; Minero et al. 2009). Bits per channel use.
 double data_rate_floor_bits(const Matrix& A);
 
-/// (M + M^T) / 2.
+/// \f$(M + M^{\mathsf T}) / 2\f$.
 Matrix symmetrize(const Matrix& M);
 
 namespace internal {
-
-/// Eigenvalues with |lambda| >= 1 - kMarginalMargin are the ones the PBH tests check:
-/// a computed |lambda| = 1 - 1e-12 may well be an exact 1.
-inline constexpr double kMarginalMargin = 1e-10;
 
 /// B / ||B||_2, or B itself when B = 0 (or empty): the input matrix at unit scale, as
 /// the PBH tests see it.

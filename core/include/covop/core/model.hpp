@@ -1,9 +1,16 @@
 #pragma once
-// The loop's description, as validated from a spec file (docs/theory.md §1):
-//   plant    x+ = A x + B u + w,  w ~ N(0, W),  x0 ~ N(0, P0);
-//   gain     u = -L x_hat (the paper's sign), given or LQR-designed;
-//   switch   gamma_k = 1: OFF (nothing received, loop open); gamma_k = 0: ON;
-//   channel  capacity_bits per use (infinite allowed), the step recursion's epsilon.
+/** \file
+ * \brief The loop's description (plant, gain, loss model, estimator, cost, channel), as
+ * validated from a spec file.
+ *
+ * The loop's description, as validated from a spec file (docs/theory.md §1):
+ * - plant: \f$x^+ = A x + B u + w\f$, \f$w \sim \mathcal{N}(0, W)\f$,
+ *   \f$x_0 \sim \mathcal{N}(0, P_0)\f$;
+ * - gain: \f$u = -L \hat x\f$ (the paper's sign), given or LQR-designed;
+ * - switch: \f$\gamma_k = 1\f$: OFF (nothing received, loop open); \f$\gamma_k = 0\f$: ON;
+ * - channel: `capacity_bits` per use (infinite allowed), the step recursion's
+ *   \f$\epsilon\f$.
+ */
 #include <cstdint>
 #include <initializer_list>
 #include <limits>
@@ -11,6 +18,7 @@
 #include <string>
 #include <string_view>
 
+#include "covop/core/tolerances.hpp"
 #include "covop/core/types.hpp"
 
 namespace covop {
@@ -24,8 +32,8 @@ struct Plant {
   /// are expressed as times in reports, and a continuous model is discretised at it; 0
   /// when the spec gives none.
   double dt = 0;
-  /// Output matrices (spec plant.C, plant.D): y = C x + D u + v. State feedback ignores
-  /// them; the `estimator` section filters y. Empty when absent.
+  /// Output matrices (spec plant.C, plant.D): \f$y = C x + D u + v\f$. State feedback
+  /// ignores them; the `estimator` section filters \f$y\f$. Empty when absent.
   Matrix C, D;
   /// Measurement noise covariance (spec plant.V, p x p symmetric positive definite;
   /// default I when C is given). Empty without C.
@@ -54,13 +62,14 @@ std::string_view to_string(GainSpec::Source source);  ///< "given" | "lqr"
 /// The name of a loss model (spec `loss.model`, `network.<link>.loss.model`). Its
 /// parameters live in LossSpec (covop/core/network.hpp), the chain it stands for in
 /// SwitchProcess:
-///   bernoulli        i.i.d. losses, P(lost) = p (one state);
-///   markov           the paper's two-state chain T = [[1-p, p], [q, 1-q]] over (ON, OFF),
-///                    lost iff OFF;
-///   gilbert-elliott  the same chain over (good, bad), lost with probability loss_good /
-///                    loss_bad in the current state;
-///   chain            any finite chain: transition matrix, per-state loss probabilities,
-///                    initial distribution.
+/// - `bernoulli`: i.i.d. losses, \f$P(\mathrm{lost}) = p\f$ (one state);
+/// - `markov`: the paper's two-state chain
+///   \f$T = \left[\begin{array}{cc} 1-p & p \\ q & 1-q \end{array}\right]\f$ over (ON, OFF),
+///   lost iff OFF;
+/// - `gilbert-elliott`: the same chain over (good, bad), lost with probability loss_good /
+///   loss_bad in the current state;
+/// - `chain`: any finite chain: transition matrix, per-state loss probabilities,
+///   initial distribution.
 enum class LossModel { kBernoulli, kMarkov, kGilbertElliott, kChain };
 /// "bernoulli" | "markov" | "gilbert-elliott" | "chain"
 std::string_view to_string(LossModel model);
@@ -84,14 +93,15 @@ struct EstimatorSpec {
   bool kalman_gain = false;  ///< kFixedGain with "K": "kalman"
 };
 
-/// Stage cost x^T Q x + u^T R u of a loop (spec `cost`), Q and R PSD.
+/// Stage cost \f$x^{\mathsf T} Q x + u^{\mathsf T} R u\f$ of a loop (spec `cost`), \f$Q\f$ and
+/// \f$R\f$ PSD.
 struct CostWeights {
   Matrix Q, R;
 };
 
 struct Channel {
   double capacity_bits = std::numeric_limits<double>::infinity();
-  double epsilon = 1e-6;  ///< the paper's small constant in the step-size recursion
+  double epsilon = kChannelEpsilon;  ///< the paper's small constant in the step-size recursion
   bool finite() const { return capacity_bits < std::numeric_limits<double>::infinity(); }
 };
 

@@ -1,8 +1,13 @@
 #pragma once
-// Counter-based random numbers (Random123's Philox2x64-10; Salmon et al., SC'11).
-// Draw i of stream s under seed k is a pure function of (k, s, i): results are
-// bit-identical for any thread or process count, and any draw can be replayed from
-// (seed, stream, index) alone. Streams are typically trajectory indices.
+/** \file
+ * \brief Counter-based random numbers: PhiloxStream (Random123's Philox2x64-10) and normal
+ * matrices drawn from it.
+ *
+ * Counter-based random numbers (Random123's Philox2x64-10; Salmon et al., SC'11).
+ * Draw \f$i\f$ of stream \f$s\f$ under seed \f$k\f$ is a pure function of \f$(k, s, i)\f$: results
+ * are bit-identical for any thread or process count, and any draw can be replayed from
+ * (seed, stream, index) alone. Streams are typically trajectory indices.
+ */
 #include <array>
 #include <cstdint>
 #include <utility>
@@ -29,7 +34,7 @@ class PhiloxStream {
   std::uint64_t stream_;
 };
 
-/// rows x cols i.i.d. N(0, 1), filled column-major, two entries per counter.
+/// rows x cols i.i.d. \f$\mathcal{N}(0, 1)\f$, filled column-major, two entries per counter.
 Matrix standard_normal_matrix(int rows, int cols, std::uint64_t seed, std::uint64_t stream);
 
 }  // namespace covop

@@ -1,10 +1,15 @@
 #pragma once
-// Spec files: the JSON input of every covop command (format in docs/spec.md).
-// Parsing validates everything that needs no analysis: shapes, finiteness, ranges,
-// PSD-ness of W and P0, unknown keys. Checks that only matter for LQR (R PD, Q PSD,
-// stabilizability, detectability) are done when design/ resolves the gain.
-// Every failure throws covop::InputError naming the field, e.g.
-//   "plant.B: expected 2 rows to match A (2x2), got 3".
+/** \file
+ * \brief Spec files, the JSON input of every covop command: parsing, validation, magnitude
+ * limits and provenance hashes.
+ *
+ * Spec files: the JSON input of every covop command (format in docs/spec.md).
+ * Parsing validates everything that needs no analysis: shapes, finiteness, ranges,
+ * PSD-ness of \f$W\f$ and \f$P_0\f$, unknown keys. Checks that only matter for LQR (\f$R\f$ PD,
+ * \f$Q\f$ PSD, stabilizability, detectability) are done when design/ resolves the gain.
+ * Every failure throws covop::InputError naming the field, e.g.
+ * `"plant.B: expected 2 rows to match A (2x2), got 3"`.
+ */
 #include <cstddef>
 #include <optional>
 #include <string>
@@ -36,13 +41,13 @@ struct Spec {
 /// Longest spec `name`, in bytes (names title reports and figures).
 inline constexpr std::size_t kMaxNameBytes = 256;
 
-/// Largest Frobenius norm of A, A - BL (and of B L) that covop analyses: the exact
-/// operators hold products of two such entries (1e76), fourth-moment factors square
-/// those (1e152) and the closed-form 2 x 2 tilts square them once more (1e304), which
-/// stays inside the double range (1.8e308).
+/// Largest Frobenius norm of \f$A\f$, \f$A - BL\f$ (and of \f$B L\f$) that covop analyses: the
+/// exact operators hold products of two such entries (\f$10^{76}\f$), fourth-moment factors
+/// square those (\f$10^{152}\f$) and the closed-form 2 x 2 tilts square them once more
+/// (\f$10^{304}\f$), which stays inside the double range (\f$1.8 \cdot 10^{308}\f$).
 inline constexpr double kMaxMatrixNorm = 1e38;
-/// Largest Frobenius norm of W and P0 (the covariances are multiplied by ||A||^2 and
-/// summed over the horizon).
+/// Largest Frobenius norm of \f$W\f$ and \f$P_0\f$ (the covariances are multiplied by
+/// \f$\|A\|^2\f$ and summed over the horizon).
 inline constexpr double kMaxCovarianceNorm = 1e100;
 
 /// Refuses magnitudes whose products overflow: InputError naming the field (plant.A,

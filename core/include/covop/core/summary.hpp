@@ -1,6 +1,10 @@
 #pragma once
-// The Summary every covop solver returns (after Ceres' Solver::Summary).
-// Sentinel defaults mean "not run": iterations = -1, relative_residual = -1, seconds = -1.
+/** \file
+ * \brief The Summary every covop solver returns, and its Termination status.
+ *
+ * The Summary every covop solver returns (after Ceres' `Solver::Summary`).
+ * Sentinel defaults mean "not run": iterations = -1, relative_residual = -1, seconds = -1.
+ */
 #include <string>
 #include <string_view>
 
@@ -11,7 +15,7 @@ enum class Termination {
   kConverged,         ///< the stopping tolerance was met
   kMaxIterations,     ///< the iteration budget ran out before the tolerance was met
   kDiverged,          ///< the iteration grew without bound (e.g. an unstable operator)
-  kNoSolution,        ///< the problem has no (unique, PSD) solution, e.g. rho >= 1
+  kNoSolution,        ///< the problem has no (unique, PSD) solution, e.g. \f$\rho \ge 1\f$
   kNumericalFailure,  ///< a factorization or eigensolve failed or produced non-finite values
   /// An answer was computed, but its residual stays above the solver's tolerance (after
   /// any refinement): it is returned as an estimate, with the residual and the reason.

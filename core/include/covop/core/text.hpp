@@ -1,6 +1,11 @@
 #pragma once
-// User text that covop echoes back (spec names, paths, parser messages) is arbitrary
-// bytes; JSON output needs valid UTF-8 and plot scripts need one line of bounded length.
+/** \file
+ * \brief Text helpers for user text covop echoes back: UTF-8 repair, printable one-line
+ * text, significant-digit numbers and typo suggestions.
+ *
+ * User text that covop echoes back (spec names, paths, parser messages) is arbitrary
+ * bytes; JSON output needs valid UTF-8 and plot scripts need one line of bounded length.
+ */
 #include <cstddef>
 #include <string>
 #include <string_view>

@@ -1,5 +1,8 @@
 #pragma once
-// Basic numeric types shared by every covop library.
+/** \file
+ * \brief Basic numeric types shared by every covop library (Eigen's dynamic matrices and
+ * vectors).
+ */
 #include <Eigen/Dense>
 
 namespace covop {

@@ -1,70 +1,83 @@
 #pragma once
-// Plant identification from a logged run: a spec file estimated from the CSV
-// that `covop simulate SPEC --log FILE` writes (or any log in that format).
-//
-// Log format. Header `k,x1,..,xn,u1,..,um,received`, then rows k = k0, k0 + 1, ..., k0 + K
-// (consecutive). Row k holds the state x_k, the applied input u_k and received_k = 1 when
-// the state reached the controller (the switch was ON, gamma_k = 0). The last row only
-// contributes its state x_K: it has no transition after it (simulate pads it with u = 0,
-// received = 0), so its u and received are read, checked and dropped.
-//
-// Model (the paper's loop, core/model.hpp):
-//   x_{k+1} = A x_k + B u_k + w_k,  w_k i.i.d. with mean 0 and covariance W, k = 0..K-1,
-//   gamma_k = 1 - received_k, i.i.d. Bernoulli(p) or a two-state Markov chain with
-//   p = P(ON -> OFF), q = P(OFF -> ON), and u_k = -L x_k on received steps.
-//
-// Estimators. With z_k = [x_k; u_k] (p = n + m regressors), Z the K x p matrix of rows
-// z_k^T, X+ the K x n matrix of rows x_{k+1}^T and Theta = [A B] (n x p):
-//   Theta_hat  minimises (1/2) sum_k rho(||x_{k+1} - Theta z_k||_2^2), rho(s) = s for
-//              ordinary least squares; solved by Ceres (one residual block per transition,
-//              one parameter block per row of Theta, analytic Jacobians, Levenberg-
-//              Marquardt from Theta = 0; the problem is linear, so it converges in a few
-//              steps). Robust losses are Ceres' HuberLoss(a) (rho(s) = s for s <= a^2,
-//              2 a sqrt(s) - a^2 beyond) and CauchyLoss(a) (rho(s) = a^2 log(1 + s/a^2)),
-//              a = robust_scale in the units of ||r_k||_2; they are started from the
-//              ordinary least-squares solution (a second Ceres solve). Huber bounds the
-//              influence of a large residual, not of a large regressor: a glitched logged
-//              state (the response of one transition, then the regressor of the next)
-//              still pulls it off when the glitches are large (20 of 30 sigma in 5000
-//              rows: 17 SE); Cauchy's weights fall like a^2 / ||r||^2 and recover (2 SE).
-//   W_hat      = sum_k w_k r_k r_k^T / (sum_k w_k - p), r_k the residuals, w_k = rho'(s_k)
-//              (= 1 without a robust loss: the unbiased OLS estimate sum r r^T / (K - p)).
-//   SE         SE(Theta_ij) = sqrt(W_hat_ii [(Z^T D Z)^{-1}]_jj), D = diag(w_k): for OLS
-//              (D = I) the textbook standard error, exact under white noise independent of
-//              the regressors (w_k independent of z_k, which the loop guarantees: z_k depends
-//              on w_0..w_{k-1} only) and asymptotically so for non-Gaussian noise. With a
-//              robust loss it is the weighted least-squares formula with the weights held
-//              fixed (an approximation that ignores the estimation of the weights).
-//   Bernoulli  p_hat = #{k < K : gamma_k = 1} / K, SE = sqrt(p_hat (1 - p_hat) / K).
-//   Markov     over pairs (k, k + 1) with k + 1 <= K - 1: N_on = #{gamma_k = 0},
-//              N_off = #{gamma_k = 1}; p_hat = #{gamma_k = 0, gamma_{k+1} = 1} / N_on,
-//              q_hat = #{gamma_k = 1, gamma_{k+1} = 0} / N_off (the chain's maximum-
-//              likelihood estimates), SE = sqrt(p_hat (1 - p_hat) / N_on) and
-//              sqrt(q_hat (1 - q_hat) / N_off) (asymptotic, given the counts).
-//              pi0 is not estimated (one draw of gamma_0 says nothing about P(gamma_0 = 1)):
-//              the written spec starts the chain from its stationary law.
-//   L_hat      least squares of u_k = -L x_k over the received steps (QR), with
-//              relative residual ||U + X L^T||_F / ||U||_F (0 when U = 0): near 0 for an
-//              exact state feedback, larger with a quantizer (u_k = -L x_hat_k). With fewer
-//              than n received steps, or rank-deficient states there, no gain is estimated
-//              and the written spec asks for LQR with Q = I, R = I instead.
-//   P0         not identifiable from one trajectory (x_0 is a single draw, x_0 x_0^T has
-//              rank 1): P0 = W_hat, the covariance of a state that starts one step of
-//              process noise away from rest (PSD, in the units of the data).
-//   capacity   not identifiable from a log (it holds the applied inputs, not the channel's
-//              symbols): the written spec has infinite capacity.
-//
-// Identifiability: Z must have full column rank p. A loop that closes on every step with
-// an exact u = -L x has u linear in x and cannot be identified without excitation; lost
-// observations (u = 0 then) or quantization provide it. Checked by a column-pivoted QR
-// of Z with unit-norm columns: |R_jj| <= kRankTolerance |R_00| is rank deficient.
-//
-// Cost: O(K p^2 n) (QR and Ceres' dense QR on the K n x n p Jacobian; above
-// kDenseQrEntries Jacobian entries Ceres uses dense normal Cholesky instead).
-//
-// Errors: bad input throws covop::InputError naming the field (the log's
-// path for file/CSV problems, "log.x" etc. for a LogData built in code, the option's name);
-// Ceres' non-convergence is a status in Identification::summary.
+/** \file
+ * \brief Plant identification from a logged state run: \f$A\f$, \f$B\f$, \f$W\f$, the loss model and
+ * the gain estimated from a `covop simulate --log` CSV, with standard errors, a full-state
+ * test and a bootstrap interval of \f$p^*\f$.
+ *
+ * Plant identification from a logged run: a spec file estimated from the CSV
+ * that `covop simulate SPEC --log FILE` writes (or any log in that format).
+ *
+ * **Log format.** Header `k,x1,..,xn,u1,..,um,received`, then rows
+ * \f$k = k_0, k_0 + 1, \dots, k_0 + K\f$ (consecutive). Row \f$k\f$ holds the state \f$x_k\f$, the
+ * applied input \f$u_k\f$ and \f$\mathrm{received}_k = 1\f$ when the state reached the controller
+ * (the switch was ON, \f$\gamma_k = 0\f$). The last row only contributes its state \f$x_K\f$: it
+ * has no transition after it (simulate pads it with \f$u = 0\f$, received = 0), so its u and
+ * received are read, checked and dropped.
+ *
+ * **Model** (the paper's loop, core/model.hpp):
+ * \f$x_{k+1} = A x_k + B u_k + w_k\f$, \f$w_k\f$ i.i.d. with mean 0 and covariance \f$W\f$,
+ * \f$k = 0, \dots, K-1\f$, \f$\gamma_k = 1 - \mathrm{received}_k\f$, i.i.d. Bernoulli(\f$p\f$) or a
+ * two-state Markov chain with \f$p = P(\mathrm{ON} \to \mathrm{OFF})\f$,
+ * \f$q = P(\mathrm{OFF} \to \mathrm{ON})\f$, and \f$u_k = -L x_k\f$ on received steps.
+ *
+ * **Estimators.** With \f$z_k = [x_k; u_k]\f$ (\f$p = n + m\f$ regressors), \f$Z\f$ the
+ * \f$K \times p\f$ matrix of rows \f$z_k^{\mathsf T}\f$, \f$X_+\f$ the \f$K \times n\f$ matrix of rows
+ * \f$x_{k+1}^{\mathsf T}\f$ and \f$\Theta = [A\ B]\f$ (\f$n \times p\f$):
+ * - \f$\hat\Theta\f$ minimises \f$\frac{1}{2} \sum_k \rho(\|x_{k+1} - \Theta z_k\|_2^2)\f$,
+ *   \f$\rho(s) = s\f$ for ordinary least squares; solved by Ceres (one residual block per
+ *   transition, one parameter block per row of \f$\Theta\f$, analytic Jacobians,
+ *   Levenberg-Marquardt from \f$\Theta = 0\f$; the problem is linear, so it converges in a few
+ *   steps). Robust losses are Ceres' HuberLoss(a) (\f$\rho(s) = s\f$ for \f$s \le a^2\f$,
+ *   \f$2 a \sqrt{s} - a^2\f$ beyond) and CauchyLoss(a) (\f$\rho(s) = a^2 \log(1 + s/a^2)\f$),
+ *   \f$a\f$ = robust_scale in the units of \f$\|r_k\|_2\f$; they are started from the ordinary
+ *   least-squares solution (a second Ceres solve). Huber bounds the influence of a large
+ *   residual, not of a large regressor: a glitched logged state (the response of one
+ *   transition, then the regressor of the next) still pulls it off when the glitches are
+ *   large (20 of 30 sigma in 5000 rows: 17 SE); Cauchy's weights fall like
+ *   \f$a^2 / \|r\|^2\f$ and recover (2 SE).
+ * - \f$\hat W = \sum_k w_k r_k r_k^{\mathsf T} / (\sum_k w_k - p)\f$, \f$r_k\f$ the residuals,
+ *   \f$w_k = \rho'(s_k)\f$ (\f$= 1\f$ without a robust loss: the unbiased OLS estimate
+ *   \f$\sum r r^{\mathsf T} / (K - p)\f$).
+ * - SE: \f$\mathrm{SE}(\Theta_{ij}) = \sqrt{\hat W_{ii}\, [(Z^{\mathsf T} D Z)^{-1}]_{jj}}\f$,
+ *   \f$D = \mathrm{diag}(w_k)\f$: for OLS (\f$D = I\f$) the textbook standard error, exact under
+ *   white noise independent of the regressors (\f$w_k\f$ independent of \f$z_k\f$, which the loop
+ *   guarantees: \f$z_k\f$ depends on \f$w_0, \dots, w_{k-1}\f$ only) and asymptotically so for
+ *   non-Gaussian noise. With a robust loss it is the weighted least-squares formula with the
+ *   weights held fixed (an approximation that ignores the estimation of the weights).
+ * - Bernoulli: \f$\hat p = \#\{k < K : \gamma_k = 1\} / K\f$,
+ *   \f$\mathrm{SE} = \sqrt{\hat p (1 - \hat p) / K}\f$.
+ * - Markov: over pairs \f$(k, k + 1)\f$ with \f$k + 1 \le K - 1\f$:
+ *   \f$N_{\mathrm{on}} = \#\{\gamma_k = 0\}\f$, \f$N_{\mathrm{off}} = \#\{\gamma_k = 1\}\f$;
+ *   \f$\hat p = \#\{\gamma_k = 0, \gamma_{k+1} = 1\} / N_{\mathrm{on}}\f$,
+ *   \f$\hat q = \#\{\gamma_k = 1, \gamma_{k+1} = 0\} / N_{\mathrm{off}}\f$ (the chain's maximum-
+ *   likelihood estimates), \f$\mathrm{SE} = \sqrt{\hat p (1 - \hat p) / N_{\mathrm{on}}}\f$ and
+ *   \f$\sqrt{\hat q (1 - \hat q) / N_{\mathrm{off}}}\f$ (asymptotic, given the counts).
+ *   \f$\pi_0\f$ is not estimated (one draw of \f$\gamma_0\f$ says nothing about
+ *   \f$P(\gamma_0 = 1)\f$): the written spec starts the chain from its stationary law.
+ * - \f$\hat L\f$: least squares of \f$u_k = -L x_k\f$ over the received steps (QR), with
+ *   relative residual \f$\|U + X L^{\mathsf T}\|_F / \|U\|_F\f$ (0 when \f$U = 0\f$): near 0 for
+ *   an exact state feedback, larger with a quantizer (\f$u_k = -L \hat x_k\f$). With fewer
+ *   than \f$n\f$ received steps, or rank-deficient states there, no gain is estimated and the
+ *   written spec asks for LQR with \f$Q = I\f$, \f$R = I\f$ instead.
+ * - \f$P_0\f$: not identifiable from one trajectory (\f$x_0\f$ is a single draw,
+ *   \f$x_0 x_0^{\mathsf T}\f$ has rank 1): \f$P_0 = \hat W\f$, the covariance of a state that
+ *   starts one step of process noise away from rest (PSD, in the units of the data).
+ * - capacity: not identifiable from a log (it holds the applied inputs, not the channel's
+ *   symbols): the written spec has infinite capacity.
+ *
+ * **Identifiability**: \f$Z\f$ must have full column rank \f$p\f$. A loop that closes on every
+ * step with an exact \f$u = -L x\f$ has \f$u\f$ linear in \f$x\f$ and cannot be identified without
+ * excitation; lost observations (\f$u = 0\f$ then) or quantization provide it. Checked by a
+ * column-pivoted QR of \f$Z\f$ with unit-norm columns: \f$|R_{jj}| \le \mathtt{kRankTolerance}\,
+ * |R_{00}|\f$ is rank deficient.
+ *
+ * **Cost**: \f$O(K p^2 n)\f$ (QR and Ceres' dense QR on the \f$K n \times n p\f$ Jacobian; above
+ * kDenseQrEntries Jacobian entries Ceres uses dense normal Cholesky instead).
+ *
+ * **Errors**: bad input throws covop::InputError naming the field (the log's
+ * path for file/CSV problems, "log.x" etc. for a LogData built in code, the option's name);
+ * Ceres' non-convergence is a status in Identification::summary.
+ */
 #include <cstdint>
 #include <initializer_list>
 #include <optional>
@@ -77,15 +90,12 @@
 #include "covop/core/model.hpp"
 #include "covop/core/summary.hpp"
 #include "covop/core/types.hpp"
+#include "covop/design/tolerances.hpp"
 
 namespace covop::design {
 
-/// A column-pivoted R_jj at or below this fraction of R_00 (unit-norm columns) means Z is
-/// rank deficient: 1e6 eps leaves room for the rounding of a 17-digit log and of K-fold
-/// sums while still catching an exact u = -L x on every row (which lands near 1e-16).
-inline constexpr double kRankTolerance = 1e6 * 2.220446049250313e-16;
-/// Ceres' dense QR stores the K n x n (n + m) Jacobian; above this many entries (32 MiB)
-/// the solve switches to dense normal Cholesky (p x p normal equations).
+/// Ceres' dense QR stores the \f$K n \times n (n + m)\f$ Jacobian; above this many entries
+/// (32 MiB) the solve switches to dense normal Cholesky (\f$p \times p\f$ normal equations).
 inline constexpr std::int64_t kDenseQrEntries = std::int64_t{1} << 22;
 
 /// The loss models a log identifies (covop::LossModel): bernoulli and markov.
@@ -99,13 +109,13 @@ RobustLoss robust_loss_from_string(std::string_view name, const std::string& fie
 struct IdentificationOptions {
   LossModel loss_model = LossModel::kBernoulli;
   RobustLoss robust_loss = RobustLoss::kNone;
-  /// a of HuberLoss(a) / CauchyLoss(a), in the units of ||r_k||_2; finite and > 0.
+  /// \f$a\f$ of HuberLoss(a) / CauchyLoss(a), in the units of \f$\|r_k\|_2\f$; finite and > 0.
   double robust_scale = 1;
   int max_iterations = 100;  ///< Levenberg-Marquardt iterations per Ceres solve, >= 1
   /// A log that fails the full-state test (below) is refused (InputError on "log") unless
   /// this is set; then the result carries a loud warning instead.
   bool allow_partial_state = false;
-  /// Parametric bootstrap draws for the interval of p*; 0 skips it.
+  /// Parametric bootstrap draws for the interval of \f$p^*\f$; 0 skips it.
   int bootstrap_draws = 400;
   std::uint64_t bootstrap_seed = 1;  ///< fixed: the interval is repeatable
   /// Throws InputError naming the field ("robust_scale", "max_iterations", "bootstrap_draws").
@@ -113,31 +123,33 @@ struct IdentificationOptions {
 };
 
 /// Does the log hold the full state? Two tests, either of which refuses it:
-///  * whiteness of the state-equation residuals r_k (each component winsorized at 3 robust
-///    standard deviations, 1.4826 x its median absolute value, so that a few glitched
-///    logged states, which leave two large residuals side by side, do not count as
-///    autocorrelation): with the full state, r_k = w_k + (Theta - Theta_hat) z_k is white; with states
-///    missing, the unlogged ones (velocities, say) enter r_k and are strongly
-///    autocorrelated. Portmanteau statistic (Hosking, JASA 75, 1980)
-///        Q = K sum_{h=1..H} tr(C_h^T C_0^{-1} C_h C_0^{-1}),  C_h = (1/K) sum_k r_{k+h} r_k^T,
-///    ~ chi^2(n^2 H) for white residuals, H = kWhitenessLags; converted to a z-score by
-///    the Wilson-Hilferty transform; refused above kFullStateZ.
-///  * the gain: a controller u = -L x of the full state is not explained by -L x_k of the
-///    logged columns, and the lagged logged state x_{k-1} (a proxy for the missing
-///    derivatives) explains much of the rest. On the received steps with k >= 1, the
-///    extra-sum-of-squares F statistic of adding x_{k-1} to the regression of u_k on x_k,
-///    as a z-score (Wilson-Hilferty on F dof1); refused when it is above kFullStateZ and
-///    x_{k-1} explains more than half of the residual sum of squares.
-/// A quantized controller (u = -L x_hat) leaves a residual but no lag structure; coloured
-/// process noise also fails the whiteness test (the model x+ = Ax + Bu + w with white w
-/// does not hold then either).
+/// - whiteness of the state-equation residuals \f$r_k\f$ (each component winsorized at 3
+///   robust standard deviations, 1.4826 x its median absolute value, so that a few glitched
+///   logged states, which leave two large residuals side by side, do not count as
+///   autocorrelation): with the full state, \f$r_k = w_k + (\Theta - \hat\Theta)\, z_k\f$ is
+///   white; with states missing, the unlogged ones (velocities, say) enter \f$r_k\f$ and are
+///   strongly autocorrelated. Portmanteau statistic (Hosking, JASA 75, 1980)
+///   \f[ Q = K \sum_{h=1}^{H} \mathrm{tr}(C_h^{\mathsf T} C_0^{-1} C_h C_0^{-1}), \qquad
+///       C_h = \frac{1}{K} \sum_k r_{k+h} r_k^{\mathsf T}, \f]
+///   \f$\sim \chi^2(n^2 H)\f$ for white residuals, \f$H\f$ = kWhitenessLags; converted to a
+///   z-score by the Wilson-Hilferty transform; refused above kFullStateZ.
+/// - the gain: a controller \f$u = -L x\f$ of the full state is not explained by
+///   \f$-L x_k\f$ of the logged columns, and the lagged logged state \f$x_{k-1}\f$ (a proxy for
+///   the missing derivatives) explains much of the rest. On the received steps with
+///   \f$k \ge 1\f$, the extra-sum-of-squares F statistic of adding \f$x_{k-1}\f$ to the regression
+///   of \f$u_k\f$ on \f$x_k\f$, as a z-score (Wilson-Hilferty on F dof1); refused when it is above
+///   kFullStateZ and \f$x_{k-1}\f$ explains more than half of the residual sum of squares.
+///
+/// A quantized controller (\f$u = -L \hat x\f$) leaves a residual but no lag structure;
+/// coloured process noise also fails the whiteness test (the model
+/// \f$x^+ = Ax + Bu + w\f$ with white \f$w\f$ does not hold then either).
 inline constexpr int kWhitenessLags = 10;
-/// p ~ 1e-9 for one test: a full-state log is refused about once in 10^9.
+/// \f$p \approx 10^{-9}\f$ for one test: a full-state log is refused about once in \f$10^9\f$.
 inline constexpr double kFullStateZ = 6;
 
 struct FullStateTest {
   double whiteness_statistic = 0;  ///< Q
-  int whiteness_dof = 0;           ///< n^2 H
+  int whiteness_dof = 0;           ///< \f$n^2 H\f$
   double whiteness_z = 0;          ///< Wilson-Hilferty z of Q
   std::optional<double> gain_lag_z;          ///< z of the F statistic (none: too few rows, exact fit)
   std::optional<double> gain_lag_explained;  ///< (RSS_1 - RSS_2) / RSS_1
@@ -145,14 +157,16 @@ struct FullStateTest {
   std::string reason;              ///< why it failed ("" when passed)
 };
 
-/// p*(A_hat, A_hat - B_hat L_hat) with a parametric bootstrap interval: draws of Theta from
-/// N(Theta_hat, W_hat (x) (Z^T D Z)^{-1}) and of L from its least-squares sampling law
-/// (N(L_hat, Sigma_e (x) (X^T X)^{-1}), Sigma_e the gain residual covariance), p* of each
-/// draw (0 when A - BL is not Schur); the interval is the 2.5 and 97.5 percentiles. p does
-/// not enter p* (it is the tolerance of the loop, not the loss rate), so its SE does not
-/// either. Without an identified gain, each draw uses LQR with Q = I, R = I on its (A, B).
+/// \f$p^*(\hat A, \hat A - \hat B \hat L)\f$ with a parametric bootstrap interval: draws of
+/// \f$\Theta\f$ from \f$\mathcal{N}(\hat\Theta, \hat W \otimes (Z^{\mathsf T} D Z)^{-1})\f$ and of
+/// \f$L\f$ from its least-squares sampling law
+/// (\f$\mathcal{N}(\hat L, \Sigma_e \otimes (X^{\mathsf T} X)^{-1})\f$, \f$\Sigma_e\f$ the gain
+/// residual covariance), \f$p^*\f$ of each draw (0 when \f$A - BL\f$ is not Schur); the interval
+/// is the 2.5 and 97.5 percentiles. \f$p\f$ does not enter \f$p^*\f$ (it is the tolerance of the
+/// loop, not the loss rate), so its SE does not either. Without an identified gain, each draw
+/// uses LQR with \f$Q = I\f$, \f$R = I\f$ on its \f$(A, B)\f$.
 struct CriticalPEstimate {
-  double estimate = 0;   ///< p* of the point estimates
+  double estimate = 0;   ///< \f$p^*\f$ of the point estimates
   double lower = 0;      ///< 2.5 % percentile of the draws
   double upper = 0;      ///< 97.5 % percentile
   double standard_error = 0;  ///< standard deviation of the draws
@@ -165,9 +179,9 @@ struct LogData {
   std::string source;         ///< where it was read from ("" when built in code)
   std::string hash;           ///< content_hash of the file's bytes ("" when built in code)
   std::int64_t first_step = 0;  ///< k of the first row
-  Matrix x;                   ///< n x (K + 1): x_0 .. x_K
-  Matrix u;                   ///< m x K: u_0 .. u_{K-1} (the last row's u is dropped)
-  std::vector<int> received;  ///< K entries, 1: the state arrived (ON, gamma_k = 0)
+  Matrix x;                   ///< n x (K + 1): \f$x_0, \dots, x_K\f$
+  Matrix u;                   ///< m x K: \f$u_0, \dots, u_{K-1}\f$ (the last row's u is dropped)
+  std::vector<int> received;  ///< K entries, 1: the state arrived (ON, \f$\gamma_k = 0\f$)
 
   int n() const { return static_cast<int>(x.rows()); }
   int m() const { return static_cast<int>(u.rows()); }
@@ -185,7 +199,7 @@ struct LogData {
 /// u1..um must be consecutive from 1, received is required, k optional (without it the
 /// rows are consecutive steps from 0; with it, the column holds consecutive integers, or
 /// equally spaced times, e.g. seconds, to 1e-6 of their spacing). Columns not named are
-/// ignored. Errors name "--columns" (a bad mapping) or the path (a name not in the header).
+/// ignored. Errors name "read_log_csv.columns" (a bad mapping) or the path (a name not in the header).
 LogData read_log_csv(const std::string& path, const std::optional<std::string>& columns = std::nullopt);
 
 /// The loss model's estimates. For Bernoulli q, q_se are empty.
@@ -196,27 +210,28 @@ struct LossEstimate {
   std::optional<double> q;
   std::optional<double> q_se;
   std::int64_t steps = 0;      ///< K (Bernoulli's denominator)
-  std::int64_t off_steps = 0;  ///< #{k < K : gamma_k = 1}
-  std::int64_t on_pairs = 0;   ///< Markov: N_on
-  std::int64_t off_pairs = 0;  ///< Markov: N_off
+  std::int64_t off_steps = 0;  ///< \f$\#\{k < K : \gamma_k = 1\}\f$
+  std::int64_t on_pairs = 0;   ///< Markov: \f$N_{\mathrm{on}}\f$
+  std::int64_t off_pairs = 0;  ///< Markov: \f$N_{\mathrm{off}}\f$
   std::int64_t on_to_off = 0;  ///< Markov: #(ON at k, OFF at k + 1)
   std::int64_t off_to_on = 0;  ///< Markov: #(OFF at k, ON at k + 1)
-  bool initial_off = false;    ///< gamma_0 (reported, not used as pi0)
+  bool initial_off = false;    ///< \f$\gamma_0\f$ (reported, not used as \f$\pi_0\f$)
 };
 
-/// The loss model's estimates (the Bernoulli and Markov estimators above) from received_k,
-/// k = 0..K-1 (1: ON, gamma_k = 0). Boundary estimates (0 or 1) add a warning. Throws
+/// The loss model's estimates (the Bernoulli and Markov estimators above) from
+/// \f$\mathrm{received}_k\f$, \f$k = 0, \dots, K-1\f$ (1: ON, \f$\gamma_k = 0\f$). Boundary
+/// estimates (0 or 1) add a warning. Throws
 /// InputError: "loss_model" for a model other than bernoulli or markov, "log.received"
-/// when empty, "loss" for a Markov chain with no ON or no OFF step among k <= K - 2.
+/// when empty, "loss" for a Markov chain with no ON or no OFF step among \f$k \le K - 2\f$.
 LossEstimate estimate_loss(const std::vector<int>& received, LossModel model, std::vector<std::string>& warnings);
 
 /// The fitted state feedback u = -L x over the received steps.
 struct GainEstimate {
   Matrix L;                      ///< m x n
-  double relative_residual = 0;  ///< ||U + X L^T||_F / ||U||_F (0 when U = 0)
+  double relative_residual = 0;  ///< \f$\|U + X L^{\mathsf T}\|_F / \|U\|_F\f$ (0 when \f$U = 0\f$)
   std::int64_t rows = 0;         ///< received steps used
-  Matrix residual_covariance;    ///< Sigma_e = E^T E / (rows - n), m x m
-  Matrix inverse_gram;           ///< (X^T X)^{-1}, n x n
+  Matrix residual_covariance;    ///< \f$\Sigma_e = E^{\mathsf T} E / (\mathrm{rows} - n)\f$, m x m
+  Matrix inverse_gram;           ///< \f$(X^{\mathsf T} X)^{-1}\f$, n x n
 };
 
 struct Identification {
@@ -225,7 +240,7 @@ struct Identification {
   std::int64_t transitions = 0;
   Matrix A, B;         ///< estimates
   Matrix A_se, B_se;   ///< standard errors, entrywise
-  Matrix W;            ///< residual covariance W_hat (symmetric PSD)
+  Matrix W;            ///< residual covariance \f$\hat W\f$ (symmetric PSD)
   Matrix P0;           ///< = W (see the header comment)
   LossEstimate loss;
   std::optional<GainEstimate> gain;  ///< empty: too few received steps (LQR fallback)
@@ -240,21 +255,22 @@ struct Identification {
   /// "ceres dense_qr" | "ceres dense_normal_cholesky"; termination from Ceres'
   /// (CONVERGENCE -> converged, NO_CONVERGENCE -> max_iterations, FAILURE and
   /// USER_FAILURE -> numerical_failure); iterations = Ceres' steps, summed over its
-  /// solves; relative_residual = ||gradient of the cost||_2 / (||X+||_F ||Z||_F) at the
+  /// solves; relative_residual \f$= \|\nabla \mathrm{cost}\|_2 / (\|X_+\|_F\, \|Z\|_F)\f$ at the
   /// solution (0 at an exact optimum); seconds = Ceres' total time; message = Ceres'.
   Summary summary;
 };
 
 /// Fits the model above. Throws InputError: inconsistent LogData shapes ("log.u",
 /// "log.received"), non-finite entries ("log.x", "log.u"), received other than 0/1,
-/// too few transitions for the n + m parameters per equation ("log": K <= n + m),
+/// too few transitions for the \f$n + m\f$ parameters per equation ("log": \f$K \le n + m\f$),
 /// rank-deficient regressors ("log": not identifiable), robust weights summing to at
-/// most n + m ("robust_scale": too small), and for Markov a chain with no ON or no OFF
-/// step among k <= K - 2 ("loss": p or q cannot be estimated). Options are validated.
+/// most \f$n + m\f$ ("robust_scale": too small), and for Markov a chain with no ON or no OFF
+/// step among \f$k \le K - 2\f$ ("loss": \f$p\f$ or \f$q\f$ cannot be estimated). Options are
+/// validated.
 Identification identify(const LogData& log, const IdentificationOptions& options = {});
 
 /// The spec document `covop analyze` reads: name, description (how each part was
-/// estimated, P0 = W_hat, capacity not identifiable), plant {A, B, W, P0}, gain {L} or
+/// estimated, \f$P_0 = \hat W\f$, capacity not identifiable), plant {A, B, W, P0}, gain {L} or
 /// {lqr: {Q: I, R: I}}, loss {model, p[, q]}, channel {capacity_bits: "inf"}.
 /// The document is checked with covop::parse_spec; a failure is a bug here and throws
 /// std::logic_error.
