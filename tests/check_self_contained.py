@@ -7,7 +7,9 @@ import re
 import sys
 
 # Spelled in pieces so that this file does not match itself.
-PATTERN = re.compile(r"\b[Ii]ssues? #?[0-9]|" + "DESIGN" + r"\.md|" + "STYLE" + r"\.md|\.\./" + "shared/")
+PATTERN = re.compile(r"\b[Ii]ssues? #?[0-9]|" + "DESIGN" + r"\.md|" + "STYLE" + r"\.md|\.\./" + "shared/|"
+                     # a possessive or plural mention of the tracker, and names built on it
+                     + r"\b[Tt]he (project's )?" + "issue" + r"('s|s)?\b|\bin the " + "issue" + r"s\b|\b" + "Issue" + r"[A-Z]\w")
 SKIP_DIRS = {".git", "node_modules", "__pycache__"}
 TEXT = {".cpp", ".hpp", ".h", ".py", ".md", ".txt", ".json", ".cmake", ".in", ".sh", ".gp", ""}
 

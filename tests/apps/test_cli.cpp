@@ -20,6 +20,12 @@
 #include "covop/core/version.hpp"
 #include "support/tolerances.hpp"
 
+using covop::testing::kBenchResidual;
+using covop::testing::kClosedForm;
+using covop::testing::kCovarianceAgreement;
+using covop::testing::kQuoted12Digits;
+using covop::testing::kSolveResidual;
+
 namespace covop {
 namespace {
 
@@ -48,20 +54,6 @@ using covop::testing::kTransientConverged;
 using covop::testing::kUndecidedProbes;
 
 constexpr double kEps = std::numeric_limits<double>::epsilon();
-/// The public reference values are quoted with 12-13 significant digits: the rounding of
-/// the quote is <= 5e-13 relative; 5e-12 leaves headroom for the solver's last digits.
-constexpr double kQuotedDigits = 5e-12;
-/// Closed forms evaluated in double in the test vs the CLI's dense solves of 1x1 or
-/// 3x3 systems: a few roundings each side, 64 eps is ample.
-constexpr double kClosedForm = 64 * kEps;
-/// P from each backend vs the reference covariance: the LQR gain is solved to ~1e-15 and
-/// the covariance's conditioning is mild (rho(T_p) = 0.457), so 1e-9 is generous.
-constexpr double kCovarianceAgreement = 1e-9;
-/// The required bound on the generalized solvers' relative residual (450 eps ~ 1e-13).
-constexpr double kSolveResidual = 450 * kEps;
-/// The bench's random n = 6 problem: the bench asks <= 1e-13 at n = 80; 4500 eps ~ 1e-12
-/// leaves headroom for the splitting iteration's stopping rule.
-constexpr double kBenchResidual = 4500 * kEps;
 
 // ---- --version and --help ----------------------------------------------------------------
 
@@ -120,30 +112,30 @@ TEST_F(CliAnalyze, PaperBernoulliScalarReferenceValues) {
   // Scalar closed form: rho(T_p) = p a^2 + (1 - p)(a - bl)^2 < 1  <=>  p < (1 - c^2)/(a^2 - c^2).
   const double critical = (1 - 0.16) / (10.89 - 0.16);  // = 0.078285181733458
   EXPECT_TRUE(Near(b["critical_p_exact"], critical, kClosedForm));
-  EXPECT_TRUE(Near(b["critical_p_exact"], 0.078285181733458, kQuotedDigits));
+  EXPECT_TRUE(Near(b["critical_p_exact"], 0.078285181733458, kQuoted12Digits));
   // Theorem 7 (||A - BL||_2 = 0.4 < 1) gives the same value for a scalar plant.
   EXPECT_TRUE(Near(b["critical_p_paper"], critical, kClosedForm));
   // rho at p = 0.05: 0.05 * 10.89 + 0.95 * 0.16 = 0.6965.
   const double rho = 0.05 * 10.89 + 0.95 * 0.16;
   EXPECT_TRUE(Near(b["operator_spectral_radius"], rho, kClosedForm));
-  EXPECT_TRUE(Near(b["operator_spectral_radius"], 0.6965, kQuotedDigits));
+  EXPECT_TRUE(Near(b["operator_spectral_radius"], 0.6965, kQuoted12Digits));
   EXPECT_EQ(b["mean_square_stable"], true);
   // Scalar steady state: P = rho P + W, so P = W / (1 - rho) = 3.294892915980.
   EXPECT_TRUE(NearMatrix(b["steady_state_covariance"], {{1.0 / (1.0 - rho)}}, kClosedForm));
-  EXPECT_TRUE(NearMatrix(b["steady_state_covariance"], {{3.294892915980}}, kQuotedDigits));
+  EXPECT_TRUE(NearMatrix(b["steady_state_covariance"], {{3.294892915980}}, kQuoted12Digits));
   // Almost-sure condition p log|a| + (1-p) log|a - bl| < 0: the public reference value.
-  EXPECT_TRUE(Near(b["almost_sure_critical_p"], 0.434217135844, kQuotedDigits));
+  EXPECT_TRUE(Near(b["almost_sure_critical_p"], 0.434217135844, kQuoted12Digits));
 
   const json& c = j["capacity"];
   EXPECT_TRUE(Near(c["bits"], 6, kClosedForm));
   // Paper's Theorem 4 at C = 6 (the public reference values).
-  EXPECT_TRUE(Near(c["paper_critical_p"], 0.0780340831305, kQuotedDigits));
-  EXPECT_TRUE(Near(c["paper_variance"], 3.32531282347, kQuotedDigits));
-  EXPECT_TRUE(Near(c["paper_floor_bits"], 1.97708035929, kQuotedDigits));
+  EXPECT_TRUE(Near(c["paper_critical_p"], 0.0780340831305, kQuoted12Digits));
+  EXPECT_TRUE(Near(c["paper_variance"], 3.32531282347, kQuoted12Digits));
+  EXPECT_TRUE(Near(c["paper_floor_bits"], 1.97708035929, kQuoted12Digits));
   // Data-rate theorem: (p + (1-p) 2^(-2C)) a^2 < 1  <=>  p < (1/a^2 - 2^-12)/(1 - 2^-12).
   const double tail = std::ldexp(1.0, -12);
   EXPECT_TRUE(Near(c["erasure_critical_p"], (1 / 10.89 - tail) / (1 - tail), kClosedForm));
-  EXPECT_TRUE(Near(c["erasure_critical_p"], 0.0916055885753, kQuotedDigits));
+  EXPECT_TRUE(Near(c["erasure_critical_p"], 0.0916055885753, kQuoted12Digits));
   // Data-rate floor sum log2|lambda_u| = log2 3.3 (every plant).
   EXPECT_TRUE(Near(c["data_rate_floor_bits"], std::log2(3.3), kClosedForm));
 }
@@ -154,9 +146,9 @@ TEST_F(CliAnalyze, Pendulum2x2ReferenceValues) {
   EXPECT_EQ(j["name"], "pendulum-2x2");
   EXPECT_EQ(j["gain"]["source"], "lqr");
   // All values below: the list of public reference values (independent computation).
-  EXPECT_TRUE(NearMatrix(j["gain"]["L"], {{0.669990468761, 1.497029855453}}, kQuotedDigits));
-  EXPECT_TRUE(Near(j["norms"]["A_spectral_norm"], 1.756487401454, kQuotedDigits));
-  EXPECT_TRUE(Near(j["norms"]["closed_loop_spectral_norm"], 1.741887705921, kQuotedDigits));
+  EXPECT_TRUE(NearMatrix(j["gain"]["L"], {{0.669990468761, 1.497029855453}}, kQuoted12Digits));
+  EXPECT_TRUE(Near(j["norms"]["A_spectral_norm"], 1.756487401454, kQuoted12Digits));
+  EXPECT_TRUE(Near(j["norms"]["closed_loop_spectral_norm"], 1.741887705921, kQuoted12Digits));
   // rho(A) of the upper-triangular A = [[1.2, 1], [0, 1.1]] is its largest diagonal entry.
   EXPECT_TRUE(Near(j["norms"]["A_spectral_radius"], 1.2, kClosedForm));
   ASSERT_TRUE(j["norms"]["closed_loop_spectral_radius"].is_number());
@@ -164,13 +156,13 @@ TEST_F(CliAnalyze, Pendulum2x2ReferenceValues) {
 
   const json& b = j["bernoulli"];
   EXPECT_TRUE(b["critical_p_paper"].is_null()) << "||A - BL||_2 > 1: Theorem 7 does not apply";
-  EXPECT_TRUE(Near(b["critical_p_exact"], 0.413218139362, kQuotedDigits));
+  EXPECT_TRUE(Near(b["critical_p_exact"], 0.413218139362, kQuoted12Digits));
   EXPECT_TRUE(Near(b["p"], 0.1, kClosedForm));
-  EXPECT_TRUE(Near(b["operator_spectral_radius"], 0.457334334497, kQuotedDigits));
+  EXPECT_TRUE(Near(b["operator_spectral_radius"], 0.457334334497, kQuoted12Digits));
   EXPECT_EQ(b["mean_square_stable"], true);
   EXPECT_TRUE(NearMatrix(b["steady_state_covariance"],
                          {{6.560706454383, -2.898464256984}, {-2.898464256984, 3.069603376833}},
-                         kQuotedDigits));
+                         kQuoted12Digits));
 
   const json& c = j["capacity"];
   EXPECT_TRUE(Near(c["bits"], 8, kClosedForm));
@@ -190,7 +182,7 @@ TEST_F(CliAnalyze, POverrideOutsideTheStableRegion) {
   // p a^2 + (1 - p)(a - bl)^2 = 0.2 * 10.89 + 0.8 * 0.16 = 2.306.
   EXPECT_TRUE(Near(b["operator_spectral_radius"], 0.2 * 10.89 + 0.8 * 0.16, kClosedForm));
   // p* does not depend on p.
-  EXPECT_TRUE(Near(b["critical_p_exact"], 0.078285181733458, kQuotedDigits));
+  EXPECT_TRUE(Near(b["critical_p_exact"], 0.078285181733458, kQuoted12Digits));
   // Outside Theorem 4's condition the paper gives no variance (null, not NaN).
   EXPECT_TRUE(j["capacity"]["paper_variance"].is_null());
 }
@@ -548,7 +540,6 @@ TEST_F(CliBench, SameSeedSameProblem) {
   EXPECT_EQ(a["p"], b["p"]);
   EXPECT_EQ(a["seed"], 3);
 }
-
 
 // ---- the network section ----------------------------------------------------------------
 

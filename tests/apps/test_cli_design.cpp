@@ -34,6 +34,19 @@
 #include "covop/core/version.hpp"
 #include "support/tolerances.hpp"
 
+using covop::testing::kBelowRequired;
+using covop::testing::kClosedForm;
+using covop::testing::kConstraintSlackNorm;
+using covop::testing::kConstraintSlackP;
+using covop::testing::kDeadbeatGain;
+using covop::testing::kEliaLimitReached;
+using covop::testing::kKroneckerCost;
+using covop::testing::kQuoted12Digits;
+using covop::testing::kRhoAtCritical;
+using covop::testing::kSameComputation;
+using covop::testing::kScalarOptimum;
+using covop::testing::kSvd;
+
 namespace covop {
 namespace {
 
@@ -59,38 +72,6 @@ using covop::testing::kTimeConstantSteps;
 using covop::testing::kTinyCriticalRelative;
 
 constexpr double kEps = std::numeric_limits<double>::epsilon();
-/// Reference values quoted with 12 significant digits (the public reference values): the quote's
-/// rounding is <= 5e-13 relative; 5e-12 leaves headroom for the solvers' last digits.
-constexpr double kQuoted12Digits = 5e-12;
-/// Closed forms evaluated in double here vs the CLI's small dense computations (a pseudo-
-/// inverse, an SVD, a 1x1/4x4 eigenproblem): a few roundings on each side.
-constexpr double kClosedForm = 64 * kEps;
-/// The same library computation on the same gain, once inside `design` and once inside
-/// `analyze` after the gain's round trip through JSON (17 significant digits: exact).
-constexpr double kSameComputation = 64 * kEps;
-/// The max-loss-tolerance optimiser reaches Elia's limit to 1e-6 in p* (p*(L)
-/// is not smooth at the optimum for a vector plant, so the optimiser stops a little short).
-constexpr double kEliaLimitReached = 1e-6;
-/// On the scalar loop p* is reached to 1e-9 ...
-constexpr double kScalarOptimum = 1e-9;
-/// ... and the gain to 1e-6 (p*(l) is flat at its maximum: an error e in l costs only
-/// ~e^2 (alpha^2 - 1)/alpha^4 in p*).
-constexpr double kDeadbeatGain = 1e-6;
-/// The constraint p*(L) >= p_required holds up to the optimiser's 1e-9 slack.
-constexpr double kConstraintSlackP = 1e-9;
-/// A point just below p_required, far outside kConstraintSlackP: rho < 1 there even when
-/// the constraint is active at the optimum.
-constexpr double kBelowRequired = 1e-6;
-/// ||A - BL||_2 <= 1 - delta holds up to SLSQP's 1e-8 constraint slack.
-constexpr double kConstraintSlackNorm = 1e-8;
-/// The LQ cost from covop's coupled Lyapunov solve vs the dense Kronecker solve here: both
-/// backward stable, the systems are well conditioned at these losses; 1e-9 is generous.
-constexpr double kKroneckerCost = 1e-9;
-/// The spectral norm of the returned gain's closed loop, recomputed here by a 2x2 SVD.
-constexpr double kSvd = 64 * kEps;
-/// rho of the 4x4 Kronecker matrix at p* by Eigen's nonsymmetric eigensolver vs 1: p*
-/// is printed to 17 digits and drho/dp = O(1), so rho(p*) = 1 to ~1e2 eps.
-constexpr double kRhoAtCritical = 1e-10;
 
 // Pendulum (examples/pendulum-2x2.json): A = [[1.2, 1], [0, 1.1]], B = [[0], [1]].
 /// Elia (2005), one input: sup_L p*(L) = 1/prod|lambda_u(A)|^2 = 1/(1.2 * 1.1)^2.
@@ -843,7 +824,7 @@ bool PrintsSentinel(const std::string& text) {
          text.find("1e+150") != std::string::npos;
 }
 
-// The case: max-loss-tolerance on the cart-pole returned rho(A - BL) = 1 - 2e-9 with
+// A regression case: max-loss-tolerance on the cart-pole once returned rho(A - BL) = 1 - 2e-9 with
 // an LQ cost of 9e20. With the usable-gain constraints (defaults: margin 1 - sqrt(rho_ref),
 // cost factor 10) the gain keeps a stability margin and a bounded cost, p* never exceeds the
 // limits printed beside it, the supremum is a limit (attained: false), and the written spec
@@ -866,7 +847,7 @@ TEST_F(DesignCli, MaxLossToleranceCartPoleReturnsAUsableGain) {
   const Eigen::MatrixXd G = A - B * L;
   const double rho_G = G.eigenvalues().cwiseAbs().maxCoeff();
   EXPECT_LE(rho_G, c["spectral_radius_bound"].get<double>() + kConstraintSlack) << "the stability margin is kept";
-  EXPECT_LT(rho_G, 1 - kNotNearlyMarginal) << "not nearly marginal (the issue's gain had 1 - 2e-9)";
+  EXPECT_LT(rho_G, 1 - kNotNearlyMarginal) << "not nearly marginal (the unconstrained optimum's gain had 1 - 2e-9)";
   const Eigen::MatrixXd Q = Eigen::Vector4d(1, 0.1, 10, 0.1).asDiagonal();
   const double cost = DenseCost(A, B, Q, kR1, Eigen::MatrixXd::Identity(4, 4), L, 0.1);
   EXPECT_LE(cost, c["cost_bound"].get<double>() * (1 + kCostBoundSlack)) << "the LQ cost bound is kept";

@@ -14,6 +14,9 @@
 #include "apps/cli_runner.hpp"
 #include "support/tolerances.hpp"
 
+using covop::testing::kClosedForm;
+using covop::testing::kQuoted12Digits;
+
 namespace covop {
 namespace {
 
@@ -27,11 +30,6 @@ using covop::testing::kExpensiveControlLimit;
 using covop::testing::kSplittingIteration;
 
 constexpr double kEps = std::numeric_limits<double>::epsilon();
-/// The pendulum's LQR gain is quoted to 12-13 significant digits (the same reference as
-/// test_cli.cpp's Pendulum2x2ReferenceValues): 5e-12 covers the quote's rounding.
-constexpr double kQuotedDigits = 5e-12;
-/// Closed forms against the CLI's dense solves of 2x2 problems: a few roundings each.
-constexpr double kClosedForm = 64 * kEps;
 
 /// The pendulum example's plant (A = [[1.2, 1], [0, 1.1]], B = [0; 1], W = I) with the
 /// given LQR weights and Bernoulli p = 0.1.
@@ -52,7 +50,7 @@ TEST_F(CliHardScale, WeightsScaledTogetherGiveThePendulumGain) {
   const std::string spec = WriteSpec("tiny.json", PendulumWithWeights("[[1e-12, 0], [0, 1e-12]]", "[[1e-12]]"));
   const json j = RunJson({"analyze", spec, "--json"});
   ASSERT_TRUE(j.is_object());
-  EXPECT_TRUE(NearMatrix(j["gain"]["L"], {{0.669990468761, 1.497029855453}}, kQuotedDigits));
+  EXPECT_TRUE(NearMatrix(j["gain"]["L"], {{0.669990468761, 1.497029855453}}, kQuoted12Digits));
   EXPECT_EQ(j["bernoulli"]["mean_square_stable"], true);
 }
 

@@ -14,6 +14,8 @@
 #include "covop/core/spec.hpp"
 #include "support/tolerances.hpp"
 
+using covop::testing::kExactGainRefit;
+
 namespace covop {
 namespace {
 
@@ -28,10 +30,6 @@ using covop::testing::kFewRoundings;
 
 /// "Within three standard errors": a 3-sigma band, 99.7% for each Gaussian estimate.
 constexpr double kSigmas = 3;
-/// identify's L against analyze's LQR L on a log of an exact state feedback (infinite
-/// capacity): u_k = -L x_k is logged with 17 significant digits, so the refit agrees to
-/// about cond(X) 1e-17 relative; 1e-10 leaves headroom for cond(X) up to ~1e6.
-constexpr double kExactGainRefit = 1e-10;
 
 json ReadJson(const fs::path& path) { return json::parse(ReadFile(path)); }
 
@@ -224,7 +222,6 @@ TEST_F(CliIdentify, BadInputExitsTwoAndWritesNothing) {
   }
 }
 
-
 /// Rewrites a `covop simulate --log` CSV (k,x1..x4,u1,received) keeping only the state
 /// columns `keep` (1-based) and renaming them x1, x2, ...
 std::string KeepStateColumns(const std::string& text, const std::vector<int>& keep, int n) {
@@ -246,7 +243,7 @@ std::string KeepStateColumns(const std::string& text, const std::vector<int>& ke
   return out.str();
 }
 
-// The case: a log of the 4-state cart-pole holding only the position and the angle
+// The partial-state case: a log of the 4-state cart-pole holding only the position and the angle
 // was identified as a stable 2-state model with p* = 1. Now it is refused (exit 2, field
 // "log", a message that says why), or identified with a loud warning on request.
 TEST_F(CliIdentify, APartialStateLogIsRefusedOrWarnedLoudly) {

@@ -28,6 +28,16 @@
 #include "apps/cli_runner.hpp"
 #include "support/tolerances.hpp"
 
+using covop::testing::kAreaSum;
+using covop::testing::kBoundaryP;
+using covop::testing::kBoundaryRho;
+using covop::testing::kClosedForm;
+using covop::testing::kCsvDigits;
+using covop::testing::kDenseEigen;
+using covop::testing::kKronecker;
+using covop::testing::kLookup;
+using covop::testing::kQuoted12Digits;
+
 namespace covop {
 namespace {
 
@@ -42,29 +52,6 @@ using cli_test::ReadFile;
 using cli_test::RunResult;
 
 constexpr double kEps = std::numeric_limits<double>::epsilon();
-/// The public reference values are quoted with 12 significant digits (rounding <= 5e-13
-/// relative); 5e-12 leaves headroom for the solvers' last digits.
-constexpr double kQuoted12Digits = 5e-12;
-/// Closed forms evaluated in double here vs the CLI's dense solves of 1x1/2x2 systems.
-constexpr double kClosedForm = 64 * kEps;
-/// The CSV files print 15 significant digits: half a unit in the 15th place is 5e-15
-/// relative; 1e-14 also covers the closed form's own rounding.
-constexpr double kCsvDigits = 1e-14;
-/// The brief's bar for the CLI's covariance vs the dense Kronecker solve done here: both
-/// are backward-stable solves of a well-conditioned system (rho <= 0.86), 1e-9 is generous.
-constexpr double kKronecker = 1e-9;
-/// Region boundary points satisfy |rho - 1| <= 1e-9.
-constexpr double kBoundaryRho = 1e-9;
-/// The boundary is traced to 1e-10 in p.
-constexpr double kBoundaryP = 1e-10;
-/// Eigenvalue of the 2n^2 x 2n^2 Kronecker matrix (n <= 3) by Eigen's dense nonsymmetric
-/// solver vs the CLI's: the Perron root is simple, ~1e2 eps relative each.
-constexpr double kDenseEigen = 1e3 * kEps;
-/// Area fractions are counts / N^2: summing four rounds at most 4 times.
-constexpr double kAreaSum = 4 * kEps;
-/// Finding a grid row by its printed coordinates (15 digits of k/N or k/10): a lookup
-/// key, far below the grid spacing and far above the printing's rounding.
-constexpr double kLookup = 1e-9;
 
 // The paper's scalar loop (paper-*-scalar*.json): alpha = 3.3, b = 1, l = 2.9, c = 0.4.
 constexpr double kAlpha = 3.3;

@@ -7,14 +7,14 @@
 #include <limits>
 
 #include "covop/core/linalg.hpp"
+#include "support/tolerances.hpp"
+
+using covop::testing::kSmallSolveTolerance;
 
 namespace covop {
 namespace {
 
 constexpr double kEps = std::numeric_limits<double>::epsilon();
-/// Dense eigen/singular-value solves of 2x2 and 3x3 matrices with O(1) entries are backward
-/// stable: errors are a few eps times the norm; 100 eps leaves ample headroom.
-constexpr double kSmallSolveTolerance = 100 * kEps;
 
 Matrix M2(double a, double b, double c, double d) {
   Matrix M(2, 2);

@@ -17,6 +17,8 @@
 #include "covop/core/statistics.hpp"
 #include "support/tolerances.hpp"
 
+using covop::testing::kOneStep;
+
 // g++ 12 sees the replaced operator new forward to malloc and then flags every inlined
 // delete as mismatched (a false positive: both sides are this file's malloc/free pair).
 #if defined(__GNUC__) && !defined(__clang__)
@@ -49,11 +51,8 @@ using testing::kEps;
 /// Standard errors allowed between a Monte Carlo mean and its exact value:
 /// a 5-sigma normal deviation has probability 6e-7 per comparison.
 constexpr double kStandardErrors = 5;
-/// The tolerance on the ideal quantizer's hidden-overflow fraction.
+/// The allowed error of the ideal quantizer's hidden-overflow fraction (absolute).
 constexpr double kOverflowFractionTolerance = 0.0015;
-/// Recomputing one step of the loop in the test: the same operations in the same order,
-/// up to the last bit or two (no FMA on the baseline target, but allow for it).
-constexpr double kOneStep = 4 * kEps;
 
 /// The paper's Bernoulli example (section "Examples"; examples/paper-bernoulli-scalar.json):
 /// alpha = 3.3, b = 1, l = 2.9 (alpha - bl = 0.4), sigma_w^2 = 1, sigma0^2 = 4, C = 6,
@@ -76,7 +75,7 @@ SimulationConfig paper_config(QuantizerKind quantizer, std::int64_t trajectories
 }
 
 /// examples/pendulum-2x2.json with its LQR gain (Q = I, R = 1), L = [0.669990468761,
-/// 1.497029855453] (design/ dlqr, quoted in the brief).
+/// 1.497029855453] (design/ dlqr, the example's published reference gain).
 SimulationConfig pendulum_config(std::int64_t trajectories, std::int64_t steps) {
   const SpecFile file = load_spec_file(std::string(COVOP_EXAMPLES_DIR) + "/pendulum-2x2.json");
   SimulationConfig config;
@@ -113,7 +112,7 @@ TEST(Simulator, IdealQuantizerHidesTheGaussianOverflowAndPassesTheModelCheck) {
   EXPECT_NEAR(result.overflow_fraction, expected, kOverflowFractionTolerance);
   EXPECT_FALSE(result.diverged);
   EXPECT_EQ(result.bits_used, 6.0);
-  // The check, at the reported 95% family level (this seed: 0.99, 0.96, 1.03, 0.98).
+  // The acceptance check, at the reported 95% family level (this seed: 0.99, 0.96, 1.03, 0.98).
   ASSERT_EQ(result.model_check.size(), 4u);
   for (const auto& check : result.model_check) {
     EXPECT_LE(check.ci_low, 1.0) << "k = " << check.k << ", mean " << check.mean;

@@ -9,15 +9,13 @@
 #include "covop/core/errors.hpp"
 #include "support/tolerances.hpp"
 
+using covop::testing::kInverseNormalTolerance;
+using covop::testing::kSmallSum;
+
 namespace covop {
 namespace {
 
 using testing::kEps;
-
-/// Acklam + one Halley step against AS241 values: a few ulps of the quantile.
-constexpr double kInverseNormalTolerance = 8 * kEps;
-/// Sums of a handful of exactly representable values, divided once.
-constexpr double kSmallSum = 4 * kEps;
 
 TEST(Statistics, MeanAndStandardErrorOfAKnownSample) {
   // Hand computation: mean 5, sum of squared deviations 32, s^2 = 32/7, se = sqrt(32/7/8).

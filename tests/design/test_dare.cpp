@@ -16,29 +16,23 @@
 
 #include "covop/design/dare.hpp"
 
+using covop::testing::kPsdSlack;
+using covop::testing::kReferenceTolerance;
+using covop::testing::kResidualTolerance;
+using covop::testing::kScalarTolerance;
+using covop::testing::kScaledGainTolerance;
+using covop::testing::kSymplecticTolerance;
+
 namespace covop::design {
 namespace {
 
 using covop::testing::kExpensiveControlLimit;
 
 constexpr double kEps = std::numeric_limits<double>::epsilon();
-// Scalar DARE: S and L are a few flops from the data and the closed form is evaluated in
-// double too; measured within 1.3 eps of a long-double closed form, 16 eps is headroom.
-constexpr double kScalarTolerance = 16 * kEps;
-// The reference gain below is printed to 12 significant digits.
-constexpr double kReferenceTolerance = 1e-10;
-// Relative DARE residual after the Newton step: the random systems below (n <= 30)
-// measure at most 2e-14 (= 90 eps); 1e4 eps leaves headroom without hiding a bug.
-constexpr double kResidualTolerance = 1e4 * kEps;
 // S against the dense Kronecker Stein solve is a forward error: both solves are
 // backward stable, so it is bounded by a modest multiple of eps * cond(I - F^T (x) F^T).
 // Measured at most 0.72 eps * cond (1-norm estimate) on the systems below.
 constexpr double kForwardErrorHeadroom = 1e2;
-// Eigenvectors of the 2n x 2n symplectic matrix are less accurate than the doubling
-// (non-normal, and A^{-1} appears): measured at most 3e-11 relative for n <= 10.
-constexpr double kSymplecticTolerance = 1e-9;
-// PSD check: eigenvalues of S may dip below 0 by round-off of order n eps ||S||.
-constexpr double kPsdSlack = 1e3 * kEps;
 
 using covop::testing::make;
 using covop::testing::scalar;
@@ -172,8 +166,8 @@ TEST(DareScalar, GoldenRatioOnTheUnitCircle) {
   EXPECT_NEAR(result.L(0, 0), 1 / golden, kScalarTolerance);
 }
 
-TEST(DareReference, IssueExampleGain) {
-  // Public reference value from the project's issue (A = [[1.2, 1], [0, 1.1]],
+TEST(DareReference, PendulumExampleGain) {
+  // Public reference value of examples/pendulum-2x2.json (A = [[1.2, 1], [0, 1.1]],
   // B = [0; 1], Q = I, R = 1), printed to 12 digits.
   const Matrix A = make(2, 2, {1.2, 1.0, 0.0, 1.1});
   const Matrix B = make(2, 1, {0.0, 1.0});
@@ -318,14 +312,6 @@ TEST(DareSummary, ZeroWeightOnStablePlantGivesZero) {
   EXPECT_EQ(result.L.norm(), 0);
   EXPECT_EQ(result.summary.relative_residual, 0);
 }
-
-// Scaling Q and R by one c > 0 scales the DARE's S by c and leaves L unchanged (divide
-// the equation by c). Doubling and Newton see the same problem in other units, so the
-// gains agree to round-off: measured within 3.1e-16 relative (S within 6e-16) on the
-// pendulum for c from 1e-13 to 1e12, and 2.3e-15 between Q = 1e-12 I, R = 1 and
-// Q = I, R = 1e12; 1e-9 leaves room for other platforms' round-off while any
-// scale-dependent treatment (a refused input, a different gain) is far above it.
-constexpr double kScaledGainTolerance = 1e-9;
 
 class DareScale : public ::testing::Test {
  protected:

@@ -11,14 +11,14 @@
 
 #include "covop/core/errors.hpp"
 #include "covop/design/gain.hpp"
+#include "support/tolerances.hpp"
+
+using covop::testing::kScalarTolerance;
 
 namespace covop::design {
 namespace {
 
 constexpr double kEps = std::numeric_limits<double>::epsilon();
-// Scalar LQR: the gain is a few flops from the data, as is the closed form (both in
-// double; test_dare.cpp measures them within 1.3 eps of each other).
-constexpr double kScalarTolerance = 16 * kEps;
 
 using covop::testing::make;
 using covop::testing::scalar;
@@ -56,7 +56,7 @@ std::string expect_input_error(const Plant& plant, const GainSpec& gain, const s
   return {};
 }
 
-// Plant of the project's issue: A = [[1.2, 1], [0, 1.1]], B = [0; 1].
+// The pendulum example's plant (examples/pendulum-2x2.json): A = [[1.2, 1], [0, 1.1]], B = [0; 1].
 class GainTest : public ::testing::Test {
  protected:
   Plant plant = make_plant(make(2, 2, {1.2, 1.0, 0.0, 1.1}), make(2, 1, {0.0, 1.0}));

@@ -21,6 +21,10 @@
 #include "covop/lyapunov/region.hpp"
 #include "covop/lyapunov/stability.hpp"
 
+using covop::testing::kAgreement;
+using covop::testing::kFiniteDifferenceCritical;
+using covop::testing::kQuoted12Digits;
+
 namespace covop::design {
 namespace {
 
@@ -40,18 +44,9 @@ using covop::testing::kRecomputed;
 using covop::testing::kSmallSolveClosedForm;
 using covop::testing::make;
 using covop::testing::scalar;
+using covop::testing::kPendulumCriticalTolerance;
 
 constexpr double kEps = std::numeric_limits<double>::epsilon();
-// The bar for max-loss-tolerance on the pendulum.
-constexpr double kIssueTolerance = 1e-6;
-// Reference values quoted with 12 significant digits.
-constexpr double kQuoted12Digits = 5e-12;
-// The designed and the re-verified numbers come from the same functions of the same
-// gain, or from two independent backward-stable solves of a 2x2/3x3 problem.
-constexpr double kAgreement = 1e-10;
-// Central differences (h = 1e-6) of p*(L): p* itself is accurate to ~1e-14, so the
-// quotient carries ~1e-8 absolute noise; 1e-5 relative separates right from wrong.
-constexpr double kFiniteDifference = 1e-5;
 
 const Matrix kPendulumA = make(2, 2, {1.2, 1.0, 0.0, 1.1});
 const Matrix kPendulumB = make(2, 1, {0.0, 1.0});
@@ -150,7 +145,7 @@ TEST(CriticalPGradient, MatchesFiniteDifferences) {
   };
   const Vector numeric = finite_difference_gradient(p_star, L0.transpose());
   const Vector analytic = cg.gradient.transpose();
-  EXPECT_LT((analytic - numeric).norm(), kFiniteDifference * analytic.norm())
+  EXPECT_LT((analytic - numeric).norm(), kFiniteDifferenceCritical * analytic.norm())
       << analytic.transpose() << " vs " << numeric.transpose();
 }
 
@@ -174,7 +169,7 @@ TEST(CriticalPGradient, MatrixFreeAboveSmallNMatchesFiniteDifferences) {
   };
   const Vector numeric = finite_difference_gradient(p_star, Eigen::Map<const Vector>(L0.data(), 28));
   const Vector analytic = Eigen::Map<const Vector>(cg.gradient.data(), 28);
-  EXPECT_LT((analytic - numeric).norm(), kFiniteDifference * analytic.norm())
+  EXPECT_LT((analytic - numeric).norm(), kFiniteDifferenceCritical * analytic.norm())
       << analytic.transpose() << " vs " << numeric.transpose();
 
   const lyapunov::BernoulliOperator op(loop.A, loop.A - Bn * L0, cg.critical_p);
@@ -220,7 +215,7 @@ TEST(MaxLossTolerance, PendulumReachesEliaLimit) {
   ASSERT_TRUE(r.found) << r.summary.message;
   ASSERT_TRUE(r.limits.critical_p_single_input);
   EXPECT_NEAR(*r.limits.critical_p_single_input, 0.573921028466, kQuoted12Digits);
-  EXPECT_NEAR(*r.critical_p_exact, 0.573921028466, kIssueTolerance);
+  EXPECT_NEAR(*r.critical_p_exact, 0.573921028466, kPendulumCriticalTolerance);
   EXPECT_LE(*r.critical_p_exact, *r.limits.critical_p_single_input + kAgreement);  // it is a supremum
   EXPECT_TRUE(r.L.allFinite());
   EXPECT_LT(r.L.norm(), 10.0);
@@ -488,7 +483,6 @@ TEST(NloptDriver, ReportsInfeasibleStopsAndMapsResults) {
   EXPECT_THROW(minimize(problem, Vector::Zero(2), unknown), std::invalid_argument);
 }
 
-
 // ---- usable gains (the 100 Hz cart-pole) ------------------------------------------------------
 
 /// The cart-pole (M = 1 kg, m = 0.1 kg, l = 0.5 m, g = 9.81) linearised upright, state
@@ -511,7 +505,7 @@ DesignProblem cartpole_100hz(double p) {
 
 TEST(MaxLossTolerance, CartPoleGainKeepsItsMarginAndCost) {
   // Unconstrained, the supremum 1/1.0476^2 is approached by rho(A - BL) -> 1 with LQ cost
-  // -> infinity (the issue's gain: 1 - 2e-9, 9e20). With the defaults (margin
+  // -> infinity (the unconstrained optimum's gain: 1 - 2e-9, 9e20). With the defaults (margin
   // 1 - sqrt(rho_ref), cost factor 10) the gain is usable, recomputed here independently.
   const DesignProblem problem = cartpole_100hz(0.1);
   // Premise: the eigenvalues of A are 1, 1, exp(+-sqrt(21.582) 0.01) (closed form).
@@ -625,7 +619,7 @@ TEST(SpectralRadiusGradient, MatchesFiniteDifferences) {
   };
   const Vector numeric = finite_difference_gradient(f, Eigen::Map<const Vector>(L0.data(), 2));
   const Vector analytic = Eigen::Map<const Vector>(gradient.data(), 2);
-  EXPECT_LT((analytic - numeric).norm(), kFiniteDifference * analytic.norm());
+  EXPECT_LT((analytic - numeric).norm(), kFiniteDifferenceCritical * analytic.norm());
 }
 
 }  // namespace

@@ -23,6 +23,10 @@
 #include "covop/design/identify.hpp"
 #include "covop/lyapunov/stability.hpp"
 #include "support/matrices.hpp"
+#include "support/tolerances.hpp"
+
+using covop::testing::kCeresVsClosedForm;
+using covop::testing::kSameFormula;
 
 namespace covop::design {
 namespace {
@@ -33,15 +37,6 @@ using covop::testing::make;
 constexpr double kEps = std::numeric_limits<double>::epsilon();
 /// "Within three standard errors": a 3-sigma band, 99.7% for each Gaussian estimate.
 constexpr double kSigmas = 3;
-/// Ceres against Householder QR on the same least-squares problem: both are backward
-/// stable, so they agree to about cond(Z) eps |Theta| (cond(Z) ~ 10 here); Ceres' first
-/// step is Gauss-Newton up to its damping 1e-16. Measured: <= 2.6e-15 (12 eps) over
-/// seeds 11-13; 100 eps leaves headroom without hiding a wrong solution (those differ by
-/// ~SE ~ 1e-2), or a stop at Ceres' default tolerances (~1e-8 here).
-constexpr double kCeresVsClosedForm = 100 * kEps;
-/// Quantities both sides compute from the same residuals in a few flops per entry
-/// (W_hat, the standard errors): round-off of K-term sums, ~sqrt(K) eps relative.
-constexpr double kSameFormula = 1e3 * kEps;
 
 /// The true loop of the synthetic logs: open-loop unstable (rho(A) = 1.05), closed loop
 /// A - B L with |lambda| = sqrt(0.465) = 0.68, so it stays mean-square stable under the
@@ -653,7 +648,6 @@ TEST_F(LogCsv, BadRows) {
   ExpectBad("k,x1,u1,received\n0,1,2,1\n1,1,0,yes\n", "line 3: received: expected 0 or 1, got 'yes'");
 }
 
-
 // ---- the full-state test, p* with an interval, named columns ------------------------------
 
 /// The 100 Hz cart-pole (M = 1 kg, m = 0.1 kg, l = 0.5 m; ZOH at dt = 0.01 s by the Taylor
@@ -692,7 +686,7 @@ TEST(FullStateTest, TheFullCartPoleLogPasses) {
 }
 
 TEST(FullStateTest, PositionAndAngleOnlyIsRefused) {
-  // The case: only x and theta of the 4-state cart-pole were logged. Identified as
+  // The partial-state case: only x and theta of the 4-state cart-pole were logged. Identified as
   // a 2-state model it looked stable with p* = 1 and a gain residual of 0.38. Here the
   // missing velocities make the residuals strongly autocorrelated, and u depends on x_{k-1}.
   const Loop loop = cartpole_loop();

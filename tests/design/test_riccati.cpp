@@ -16,6 +16,10 @@
 #include "covop/lyapunov/markov.hpp"
 #include "covop/lyapunov/stability.hpp"
 
+using covop::testing::kAgreement;
+using covop::testing::kFiniteDifferenceRiccati;
+using covop::testing::kScalarPolicyIteration;
+
 namespace covop::design {
 namespace {
 
@@ -25,15 +29,6 @@ using covop::testing::make;
 using covop::testing::scalar;
 
 constexpr double kEps = std::numeric_limits<double>::epsilon();
-// Scalar closed forms against the iteration: the policy iteration ends at round-off
-// (relative change <= 1e3 eps); the closed form itself is exact to a few eps.
-constexpr double kScalarTolerance = 1e4 * kEps;
-// Two independent solves (dense svec LU here, GMRES/Kronecker in lyapunov/) of a
-// well-conditioned equation agree to ~1e-13 relative on these 2x2 and 3x3 systems.
-constexpr double kAgreement = 1e-10;
-// Central differences with h = 1e-6: truncation O(h^2 f''') and cancellation
-// O(eps f / h) ~ 1e-10 relative; 1e-6 relative is a clear pass/fail line.
-constexpr double kFiniteDifference = 1e-6;
 
 // Pendulum example (examples/pendulum-2x2.json): one input, unstable eigenvalues 1.2 and
 // 1.1, so p_c = 1/(1.2 * 1.1)^2 (Elia 2005; docs/theory.md §2.6).
@@ -63,11 +58,11 @@ TEST(ModifiedRiccati, ScalarModifiedRiccatiMatchesClosedForm) {
   const auto result = modified_riccati(scalar(a), scalar(1), scalar(q), scalar(r), scalar(1), p);
   ASSERT_TRUE(result.summary.converged()) << result.summary.message;
   const double S = scalar_modified_riccati(a, q, r, p);
-  EXPECT_NEAR(result.S(0, 0), S, kScalarTolerance * S);
-  EXPECT_NEAR(result.L(0, 0), a * S / (r + S), kScalarTolerance * a);  // L = a S/(r + b^2 S)
+  EXPECT_NEAR(result.S(0, 0), S, kScalarPolicyIteration * S);
+  EXPECT_NEAR(result.L(0, 0), a * S / (r + S), kScalarPolicyIteration * a);  // L = a S/(r + b^2 S)
   ASSERT_TRUE(result.cost);
-  EXPECT_NEAR(*result.cost, S, kScalarTolerance * S);  // J = tr(S W), W = 1
-  EXPECT_LT(result.summary.relative_residual, kScalarTolerance);
+  EXPECT_NEAR(*result.cost, S, kScalarPolicyIteration * S);  // J = tr(S W), W = 1
+  EXPECT_LT(result.summary.relative_residual, kScalarPolicyIteration);
 }
 
 TEST(ModifiedRiccati, NoLossesReducesToTheDare) {
@@ -111,7 +106,7 @@ TEST(ModifiedRiccati, ScalarCriticalProbabilityBothSides) {
   const auto below = modified_riccati(scalar(a), scalar(1), scalar(1), scalar(1), scalar(1), 0.999 * pc);
   ASSERT_TRUE(below.summary.converged()) << below.summary.message;
   EXPECT_NEAR(below.S(0, 0), scalar_modified_riccati(a, 1, 1, 0.999 * pc),
-              kScalarTolerance * below.S(0, 0) * 1e3);  // S ~ 1e3 here: conditioning ~ 1/(p_c - p)
+              kScalarPolicyIteration * below.S(0, 0) * 1e3);  // S ~ 1e3 here: conditioning ~ 1/(p_c - p)
   const auto above = modified_riccati(scalar(a), scalar(1), scalar(1), scalar(1), scalar(1), 1.001 * pc);
   EXPECT_EQ(above.summary.termination, Termination::kNoSolution);
 }
@@ -223,7 +218,7 @@ TEST(EvaluateLq, GradientMatchesFiniteDifferences) {
     const auto ev = evaluate_lq(kTwoInputA, kTwoInputB, I(3), I(2), I(3), loss, L0, true);
     const Vector analytic = Eigen::Map<const Vector>(ev.gradient.data(), ev.gradient.size());
     const Vector numeric = finite_difference_gradient(cost, Eigen::Map<const Vector>(L0.data(), L0.size()));
-    EXPECT_LT((analytic - numeric).norm(), kFiniteDifference * analytic.norm())
+    EXPECT_LT((analytic - numeric).norm(), kFiniteDifferenceRiccati * analytic.norm())
         << "analytic " << analytic.transpose() << "\nnumeric  " << numeric.transpose();
   }
 }

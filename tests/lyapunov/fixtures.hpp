@@ -1,5 +1,5 @@
 #pragma once
-// Shared fixtures: the reference loops quoted in the issues, with their provenance.
+// Shared fixtures: the reference loops with public reference values, with their provenance.
 #include "covop/core/types.hpp"
 
 namespace covop::testing {

@@ -24,6 +24,15 @@
 #include "support/random_systems.hpp"
 #include "support/tolerances.hpp"
 
+using covop::testing::kAreaSum;
+using covop::testing::kArnoldiVsDense;
+using covop::testing::kBoundaryP;
+using covop::testing::kBoundaryRho;
+using covop::testing::kClosedFormRounding;
+using covop::testing::kDenseEigenSmall;
+using covop::testing::kPerronStopRule;
+using covop::testing::kPerronVsDense;
+
 namespace covop::lyapunov {
 namespace {
 
@@ -40,26 +49,9 @@ constexpr double kPaperRatio = 0.84 / 9.89;
 /// docs/theory.md §2.2: every q <= 1 - 1/alpha^2 (~0.9082) is unstable for every p > 0.
 constexpr double kLongBurstQ = 1.0 - 1.0 / kAlpha2;
 
-/// Region boundary points satisfy |rho - 1| <= 1e-9.
-constexpr double kBoundaryRho = 1e-9;
-/// The boundary is traced "to 1e-10 in p" (bisection stops at 1e-12 width).
-constexpr double kBoundaryP = 1e-10;
-/// region.cpp stops the shift-invert iteration at eigen-residual 1e-14 * max(1, ||M||_inf).
-constexpr double kPerronStopRule = 1e-14;
 /// A Rayleigh quotient with residual r is an exact eigenvalue of M - r x^T, so its error
 /// is <= kappa(rho) ||r|| to first order; 2x covers the second-order term.
 constexpr double kFirstOrderHeadroom = 2.0;
-/// The closed form itself (a square root of a 2x2 discriminant): a few roundings.
-constexpr double kClosedFormRounding = 64 * kEps;
-/// The brief's bar for warm-started Perron vs the dense eigensolve (~4500 eps): the
-/// pendulum's and random system's operators are mildly non-normal, so the first-order
-/// error kappa * 1e-14 * ||M|| stays well under it.
-constexpr double kPerronVsDense = 4500 * kEps;
-/// The dense eigensolve of a 2n^2 x 2n^2 nonnegative matrix, n <= 3, at the boundary:
-/// the Perron root is simple, so ~1e2 eps relative; the region's residual bar is 1e-9.
-constexpr double kDenseEigen = 1e2 * kEps;
-/// Area fractions are counts / N^2: summing four of them rounds at most 4 times.
-constexpr double kAreaSum = 4 * kEps;
 
 /// The exact scalar test written out from docs/theory.md §2.2 (independent of markov.cpp):
 /// (1-p) c^2 < 1, (1-q) alpha^2 < 1 and (1 - (1-p) c^2)(1 - (1-q) alpha^2) > p q c^2 alpha^2.
@@ -153,7 +145,7 @@ TEST(RegionScalar, RhoMatchesTheClosedForm) {
 TEST(RegionScalar, NoStablePointWithLongOffBursts) {
   // docs/theory.md §2.2: for q <= 1 - 1/alpha^2 ~ 0.9082,
   // (1-q) alpha^2 >= 1 is a diagonal entry of the nonnegative 2x2 matrix, so rho >= 1.
-  ASSERT_NEAR(kLongBurstQ, 0.9082, covop::testing::kQuoted4Digits);  // the issue's quoted value
+  ASSERT_NEAR(kLongBurstQ, 0.9082, covop::testing::kQuoted4Digits);  // the quoted reference value
   for (int N : {20, 100}) {
     SCOPED_TRACE("grid " + std::to_string(N));
     const MarkovRegion r = ScalarRegion(N);
@@ -375,7 +367,7 @@ TEST(RegionScalar, AreasMatchAnIndependentClassification) {
   EXPECT_GT(exact_only, 0);
 }
 
-TEST(RegionScalar, IssueReferencePointsOnTheGrid) {
+TEST(RegionScalar, ReferencePointsOnTheGrid) {
   // (p, q) = (0.05, 0.9): rho = 1.16630239098, paper says stable;
   // (0.5, 1.0): rho = 0.974237657130, paper says unstable. Both lie on the 20-point grid.
   const MarkovRegion r = ScalarRegion(20);
@@ -520,7 +512,7 @@ TEST(RegionVector, BoundaryAndGridAgreeWithDense) {
     for (const BoundaryPoint& b : r.boundary) {
       EXPECT_LE(std::abs(b.rho - 1.0), kBoundaryRho) << "q = " << b.q << ", p = " << b.p;
       const double dense = spectral_radius(MarkovOperator(A, G, b.p, b.q)).value;
-      EXPECT_LE(std::abs(dense - 1.0), kBoundaryRho + kDenseEigen) << "q = " << b.q << ", p = " << b.p;
+      EXPECT_LE(std::abs(dense - 1.0), kBoundaryRho + kDenseEigenSmall) << "q = " << b.q << ", p = " << b.p;
     }
     for (int i = 0; i < options.grid; ++i)
       for (int j = 0; j < options.grid; ++j) {
@@ -591,8 +583,8 @@ TEST(RegionDefective, EveryPointIsCertifiedTheRestDroppedAndCounted) {
       ++bracketed;
       EXPECT_GE(bracket->first, 1.0 - kBoundaryRho);
       EXPECT_LE(bracket->second, 1.0 + kBoundaryRho);
-      EXPECT_LE(bracket->first, b.rho + kDenseEigen);
-      EXPECT_GE(bracket->second, b.rho - kDenseEigen);
+      EXPECT_LE(bracket->first, b.rho + kDenseEigenSmall);
+      EXPECT_GE(bracket->second, b.rho - kDenseEigenSmall);
     } else {
       EXPECT_LE(std::abs(solver.dense_spectral_radius(b.p, b.q) - 1.0), kBoundaryRho);
       EXPECT_LE(std::abs(solver.dense_spectral_radius(b.p, b.q, /*transposed=*/true) - 1.0), kBoundaryRho);
@@ -725,10 +717,6 @@ TEST(RegionPaperVerdict, StrictInequalityAndAgreementWithRatioTest) {
 }
 
 // ---- matrix-free solver (n >= MarkovPerronSolver::kMatrixFreeMinN) ------------------------
-
-/// Matrix-free values (Arnoldi at tolerance 1e-13 in the Schur basis) against the dense
-/// eigensolve of the 2 n(n+1)/2 form: the large-n paths' correctness bar, 1e-10 relative.
-constexpr double kArnoldiVsDense = 1e-10;
 
 /// A 10-state seeded loop (the benchmarks' generator): matrix-free in the region solver,
 /// while the dense eigensolve of its 110 x 110 Markov matrix is still a cheap reference.

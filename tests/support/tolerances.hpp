@@ -11,7 +11,7 @@ inline constexpr double kSolverResidual = 1e3 * kEps;
 inline constexpr double kAgreement = 1e-10;
 /// A dense nonsymmetric eigensolve of a small matrix: ~1e2 eps relative.
 inline constexpr double kSmallEigenvalue = 1e2 * kEps;
-/// Reference values quoted with 12 significant digits in the issues.
+/// Reference values quoted with 12 significant digits (the examples' public references).
 inline constexpr double kQuoted12Digits = 5e-12;
 /// Reference values quoted with 4 significant digits.
 inline constexpr double kQuoted4Digits = 5e-5;
@@ -215,5 +215,125 @@ inline constexpr double kFiniteDifferenceNorm = 1e-7;
 inline constexpr double kFiniteDifferenceCost = 1e-6;
 /// Central differences of p*(L) (h = 1e-6) against its analytic gradient: p*'s own error over h, relative.
 inline constexpr double kFiniteDifferenceCritical = 1e-5;
+
+// ---- Checks of one suite, with the reasons they were written with ----
+
+/// Closed forms evaluated in double in the test vs the CLI's dense solves of 1x1 or
+/// 3x3 systems: a few roundings each side, 64 eps is ample.
+inline constexpr double kClosedForm = 64 * kEps;
+/// P from each backend vs the reference covariance: the LQR gain is solved to ~1e-15 and
+/// the covariance's conditioning is mild (rho(T_p) = 0.457), so 1e-9 is generous.
+inline constexpr double kCovarianceAgreement = 1e-9;
+/// The required bound on the generalized solvers' relative residual (450 eps ~ 1e-13).
+inline constexpr double kSolveResidual = 450 * kEps;
+/// The bench's random n = 6 problem: the bench asks <= 1e-13 at n = 80; 4500 eps ~ 1e-12
+/// leaves headroom for the splitting iteration's stopping rule.
+inline constexpr double kBenchResidual = 4500 * kEps;
+/// The same library computation on the same gain, once inside `design` and once inside
+/// `analyze` after the gain's round trip through JSON (17 significant digits: exact).
+inline constexpr double kSameComputation = 64 * kEps;
+/// The max-loss-tolerance optimiser reaches Elia's limit to 1e-6 in p* (p*(L)
+/// is not smooth at the optimum for a vector plant, so the optimiser stops a little short).
+inline constexpr double kEliaLimitReached = 1e-6;
+/// On the scalar loop max-loss-tolerance reaches p* to 1e-9 (and the gain to kDeadbeatGain).
+inline constexpr double kScalarOptimum = 1e-9;
+/// The constraint p*(L) >= p_required holds up to the optimiser's 1e-9 slack.
+inline constexpr double kConstraintSlackP = 1e-9;
+/// A point just below p_required, far outside kConstraintSlackP: rho < 1 there even when
+/// the constraint is active at the optimum.
+inline constexpr double kBelowRequired = 1e-6;
+/// ||A - BL||_2 <= 1 - delta holds up to SLSQP's 1e-8 constraint slack.
+inline constexpr double kConstraintSlackNorm = 1e-8;
+/// The LQ cost from covop's coupled Lyapunov solve vs the dense Kronecker solve here: both
+/// backward stable, the systems are well conditioned at these losses; 1e-9 is generous.
+inline constexpr double kKroneckerCost = 1e-9;
+/// The spectral norm of the returned gain's closed loop, recomputed here by a 2x2 SVD.
+inline constexpr double kSvd = 64 * kEps;
+/// rho of the 4x4 Kronecker matrix at p* by Eigen's nonsymmetric eigensolver vs 1: p*
+/// is printed to 17 digits and drho/dp = O(1), so rho(p*) = 1 to ~1e2 eps.
+inline constexpr double kRhoAtCritical = 1e-10;
+/// identify's L against analyze's LQR L on a log of an exact state feedback (infinite
+/// capacity): u_k = -L x_k is logged with 17 significant digits, so the refit agrees to
+/// about cond(X) 1e-17 relative; 1e-10 leaves headroom for cond(X) up to ~1e6.
+inline constexpr double kExactGainRefit = 1e-10;
+/// The CSV files print 15 significant digits: half a unit in the 15th place is 5e-15
+/// relative; 1e-14 also covers the closed form's own rounding.
+inline constexpr double kCsvDigits = 1e-14;
+/// The brief's bar for the CLI's covariance vs the dense Kronecker solve done here: both
+/// are backward-stable solves of a well-conditioned system (rho <= 0.86), 1e-9 is generous.
+inline constexpr double kKronecker = 1e-9;
+/// Region boundary points satisfy |rho - 1| <= 1e-9.
+inline constexpr double kBoundaryRho = 1e-9;
+/// The boundary is traced to 1e-10 in p.
+inline constexpr double kBoundaryP = 1e-10;
+/// Eigenvalue of the 2n^2 x 2n^2 Kronecker matrix (n <= 3) by Eigen's dense nonsymmetric
+/// solver vs the CLI's: the Perron root is simple, ~1e2 eps relative each.
+inline constexpr double kDenseEigen = 1e3 * kEps;
+/// Area fractions are counts / N^2: summing four rounds at most 4 times.
+inline constexpr double kAreaSum = 4 * kEps;
+/// Finding a grid row by its printed coordinates (15 digits of k/N or k/10): a lookup
+/// key, far below the grid spacing and far above the printing's rounding.
+inline constexpr double kLookup = 1e-9;
+/// Dense eigen/singular-value solves of 2x2 and 3x3 matrices with O(1) entries are backward
+/// stable: errors are a few eps times the norm; 100 eps leaves ample headroom.
+inline constexpr double kSmallSolveTolerance = 100 * kEps;
+/// Recomputing one step of the loop in the test: the same operations in the same order,
+/// up to the last bit or two (no FMA on the baseline target, but allow for it).
+inline constexpr double kOneStep = 4 * kEps;
+/// Acklam + one Halley step against AS241 values: a few ulps of the quantile.
+inline constexpr double kInverseNormalTolerance = 8 * kEps;
+/// Sums of a handful of exactly representable values, divided once.
+inline constexpr double kSmallSum = 4 * kEps;
+/// Scalar DARE: S and L are a few flops from the data and the closed form is evaluated in
+/// double too; measured within 1.3 eps of a long-double closed form, 16 eps is headroom.
+inline constexpr double kScalarTolerance = 16 * kEps;
+/// The reference gain below is printed to 12 significant digits.
+inline constexpr double kReferenceTolerance = 1e-10;
+/// Relative DARE residual after the Newton step: the random systems below (n <= 30)
+/// measure at most 2e-14 (= 90 eps); 1e4 eps leaves headroom without hiding a bug.
+inline constexpr double kResidualTolerance = 1e4 * kEps;
+/// Eigenvectors of the 2n x 2n symplectic matrix are less accurate than the doubling
+/// (non-normal, and A^{-1} appears): measured at most 3e-11 relative for n <= 10.
+inline constexpr double kSymplecticTolerance = 1e-9;
+/// PSD check: eigenvalues of S may dip below 0 by round-off of order n eps ||S||.
+inline constexpr double kPsdSlack = 1e3 * kEps;
+/// Scaling Q and R by one c > 0 scales the DARE's S by c and leaves L unchanged (divide
+/// the equation by c). Doubling and Newton see the same problem in other units, so the
+/// gains agree to round-off: measured within 3.1e-16 relative (S within 6e-16) on the
+/// pendulum for c from 1e-13 to 1e12, and 2.3e-15 between Q = 1e-12 I, R = 1 and
+/// Q = I, R = 1e12; 1e-9 leaves room for other platforms' round-off while any
+/// scale-dependent treatment (a refused input, a different gain) is far above it.
+inline constexpr double kScaledGainTolerance = 1e-9;
+/// The bar for max-loss-tolerance on the pendulum: p* to 6 decimals of the published value.
+inline constexpr double kPendulumCriticalTolerance = 1e-6;
+/// Ceres against Householder QR on the same least-squares problem: both are backward
+/// stable, so they agree to about cond(Z) eps |Theta| (cond(Z) ~ 10 here); Ceres' first
+/// step is Gauss-Newton up to its damping 1e-16. Measured: <= 2.6e-15 (12 eps) over
+/// seeds 11-13; 100 eps leaves headroom without hiding a wrong solution (those differ by
+/// ~SE ~ 1e-2), or a stop at Ceres' default tolerances (~1e-8 here).
+inline constexpr double kCeresVsClosedForm = 100 * kEps;
+/// Quantities both sides compute from the same residuals in a few flops per entry
+/// (W_hat, the standard errors): round-off of K-term sums, ~sqrt(K) eps relative.
+inline constexpr double kSameFormula = 1e3 * kEps;
+/// Scalar closed forms against the iteration: the policy iteration ends at round-off
+/// (relative change <= 1e3 eps); the closed form itself is exact to a few eps.
+inline constexpr double kScalarPolicyIteration = 1e4 * kEps;
+/// Central differences with h = 1e-6: truncation O(h^2 f''') and cancellation
+/// O(eps f / h) ~ 1e-10 relative; 1e-6 relative is a clear pass/fail line.
+inline constexpr double kFiniteDifferenceRiccati = 1e-6;
+/// region.cpp stops the shift-invert iteration at eigen-residual 1e-14 * max(1, ||M||_inf).
+inline constexpr double kPerronStopRule = 1e-14;
+/// The closed form itself (a square root of a 2x2 discriminant): a few roundings.
+inline constexpr double kClosedFormRounding = 64 * kEps;
+/// The brief's bar for warm-started Perron vs the dense eigensolve (~4500 eps): the
+/// pendulum's and random system's operators are mildly non-normal, so the first-order
+/// error kappa * 1e-14 * ||M|| stays well under it.
+inline constexpr double kPerronVsDense = 4500 * kEps;
+/// The dense eigensolve of a 2n^2 x 2n^2 nonnegative matrix, n <= 3, at the boundary:
+/// the Perron root is simple, so ~1e2 eps relative; the region's residual bar is 1e-9.
+inline constexpr double kDenseEigenSmall = 1e2 * kEps;
+/// Matrix-free values (Arnoldi at tolerance 1e-13 in the Schur basis) against the dense
+/// eigensolve of the 2 n(n+1)/2 form: the large-n paths' correctness bar, 1e-10 relative.
+inline constexpr double kArnoldiVsDense = 1e-10;
 
 }  // namespace covop::testing
