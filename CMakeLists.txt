@@ -28,7 +28,7 @@ find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(CLI11 2.1 REQUIRED)
 # design/: NLopt (gain optimisation, C API through nlopt.hpp) and Ceres (least squares).
-find_package(NLopt 2.6 CONFIG REQUIRED PATHS /usr/lib/${CMAKE_LIBRARY_ARCHITECTURE}/cmake/nlopt)
+find_package(NLopt 2.6 CONFIG REQUIRED)
 find_package(Ceres 2.0 REQUIRED)
 if(COVOP_WITH_SPECTRA)
   find_package(spectra 1.0 QUIET)
