@@ -13,6 +13,11 @@ import sys
 STEIN = r"X = s\,F X F^{\mathsf T} + C"
 
 
+def mangle(path):
+    """Doxygen's page name for a file path."""
+    return path.replace("_", "__").replace("/", "_2").replace(".", "_8") + ".html"
+
+
 def main(doxygen, doxyfile, out, root):
     with open(doxyfile, encoding="utf-8") as handle:
         config = handle.read()
@@ -31,7 +36,6 @@ def main(doxygen, doxyfile, out, root):
         # Doxygen names a page after the file ("_" -> "__", "/" -> "_2", "." -> "_8"); a
         # name shared by several headers (tolerances.hpp) gets enough of its path to differ.
         library, name = header.split(os.sep)[-2:]
-        mangle = lambda path: path.replace("_", "__").replace("/", "_2").replace(".", "_8") + ".html"
         page = os.path.join(pages, mangle(name))
         if not os.path.exists(page):
             longer = [p for p in glob.glob(os.path.join(pages, "*" + mangle(f"covop/{library}/{name}")))]

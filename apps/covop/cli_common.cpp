@@ -43,9 +43,6 @@ std::string cli_wording(std::string text) {
       {"OutputIdentificationOptions.past", "--past"},
       {"OutputIdentificationOptions.markov_horizon", "--markov-horizon"},
   };
-  if (text.find("Options.") == std::string::npos && text.find("Problem.") == std::string::npos &&
-      text.find("read_log_csv.") == std::string::npos)
-    return text;
   for (const auto& [option, flag] : kFlags)
     for (std::size_t at = text.find(option); at != std::string::npos; at = text.find(option, at + flag.size()))
       text.replace(at, option.size(), flag);

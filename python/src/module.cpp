@@ -25,6 +25,7 @@
 #include <nlohmann/json.hpp>
 
 #include "analyze.hpp"
+#include "cli_common.hpp"
 #include "design.hpp"
 #include "simulate.hpp"
 #include "verify.hpp"
@@ -395,9 +396,12 @@ PYBIND11_MODULE(_covop, m) {
     try {
       if (p) std::rethrow_exception(p);
     } catch (const covop::InputError& e) {
-      py::object error = py::reinterpret_borrow<py::object>(input_error_type)(py::str(e.what()));
-      error.attr("field") = py::str(e.field());
-      error.attr("rule") = py::str(e.rule());
+      // The keyword arguments are the CLI's options, and errors read as the CLI's: a library
+      // option (DesignOptions.margin) is named by its flag (--margin), as in docs/python.md.
+      const std::string field = covop::app::cli_wording(e.field()), rule = covop::app::cli_wording(e.rule());
+      py::object error = py::reinterpret_borrow<py::object>(input_error_type)(py::str(field + ": " + rule));
+      error.attr("field") = py::str(field);
+      error.attr("rule") = py::str(rule);
       PyErr_SetObject(input_error_type, error.ptr());
     }
   });

@@ -131,6 +131,8 @@ def test_errors_name_the_field():
         (lambda: covop.Loop([[1.2]], [[1]], estimator="kalman"), "estimator"),
         (lambda: covop.simulate(covop.Loop([[0.5]], [[1]], sensor=covop.Bernoulli(0.1)), estimator="magic"), "--estimator"),
         (lambda: covop.design(covop.Loop([[0.5]], [[1]]), "fastest"), "--objective"),
+        # A library option set by a keyword is named as the CLI's flag.
+        (lambda: covop.design(covop.Loop([[1.2, 1], [0, 1.1]], [[0], [1]]), "max-loss-tolerance", margin=2), "--margin"),
         (lambda: covop.region(covop.Loop([[0.5]], [[1]]), "network.bogus.p"), "x"),
         (lambda: covop.dlqr([[1, 2]], [[1]], [[1]], [[1]]), "A"),
     ]
