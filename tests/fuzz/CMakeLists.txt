@@ -22,7 +22,7 @@ add_library(covop_parsers OBJECT ${PARSER_SOURCES} ${ROOT}/apps/covop/batch.cpp)
 # (lyapunov's headers for the verdict types verify.hpp declares with; no lyapunov source is compiled.)
 target_include_directories(covop_parsers PUBLIC ${ROOT}/core/include ${ROOT}/lyapunov/include ${ROOT}/apps/covop)
 target_link_libraries(covop_parsers PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json)
-target_compile_options(covop_parsers PUBLIC -O1 -g -fsanitize=fuzzer-no-link,address,undefined
+target_compile_options(covop_parsers PUBLIC -O1 -gline-tables-only -fsanitize=fuzzer-no-link,address,undefined
                        -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
 foreach(target fuzz_spec fuzz_batch)
   add_executable(${target} ${target}.cpp)
