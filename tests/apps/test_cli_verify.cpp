@@ -381,7 +381,7 @@ class NetworkVerify : public VerifyCli {
 // intervals over the recorded steps, and the growth fit): the batch's default estimator
 // (importance over the joint chain) for two seeds, plain paths and conditional switch
 // sequences for one; the verifier's seeded fault (the paths simulated with -L) is caught as
-// a contradiction at every point.
+// a contradiction at every point by plain paths, and never passes as agreement.
 TEST_F(NetworkVerify, EveryPolicyAndLossModelAgrees) {
   for (const auto& [seed, estimator] : std::vector<std::pair<int, std::string>>{
            {3, ""}, {4, ""}, {3, "plain"}, {3, "conditional"}}) {
@@ -400,12 +400,36 @@ TEST_F(NetworkVerify, EveryPolicyAndLossModelAgrees) {
       EXPECT_EQ(pt["exact_verdict"], "stable");
     }
   }
+  // The seeded fault (paths simulated with -L). Plain paths have honest error bars, so the
+  // fault is a contradiction at every point. The default importance estimator tilts by the
+  // exact operator of the loop as specified, not of the faulty one, so its weights may
+  // degenerate; verify then withholds judgement (inconclusive, naming the degenerate
+  // weights) but never reports agreement.
   ::setenv("COVOP_VERIFY_SEEDED_FAULT", "gain-sign", 1);
+  const RunResult bad_plain = Run({"verify", PolicyBatch(3, "plain"), "--out", (work_ / "fault-plain").string(), "--json"});
   const RunResult bad = Run({"verify", PolicyBatch(3), "--out", (work_ / "fault").string(), "--json"});
   ::unsetenv("COVOP_VERIFY_SEEDED_FAULT");
+  ASSERT_EQ(bad_plain.exit_code, 0) << bad_plain.err;
   ASSERT_EQ(bad.exit_code, 0) << bad.err;
-  for (const auto& pt : json::parse(bad.out)["points"])
+  // Each parsed document is kept alive for its loop: a range over a member of a temporary
+  // dangles (found by AddressSanitizer).
+  const json bad_plain_doc = json::parse(bad_plain.out);
+  ASSERT_EQ(bad_plain_doc["points"].size(), 6u);
+  for (const auto& pt : bad_plain_doc["points"])
     EXPECT_EQ(pt["classification"], "contradiction") << pt["system"] << ": " << pt["reason"];
+  const json bad_doc = json::parse(bad.out);
+  ASSERT_EQ(bad_doc["points"].size(), 6u);
+  int caught = 0;
+  for (const auto& pt : bad_doc["points"]) {
+    if (pt["classification"] == "contradiction") {
+      ++caught;
+      continue;
+    }
+    EXPECT_EQ(pt["classification"], "inconclusive") << pt["system"] << ": " << pt["reason"];
+    EXPECT_NE(pt["reason"].get<std::string>().find("importance weights degenerate"), std::string::npos)
+        << pt["system"] << ": " << pt["reason"];
+  }
+  EXPECT_GE(caught, 1) << "the seeded fault was caught at no point";
 }
 
 // Output feedback with a fixed-gain estimator (y = x_1 + v): the loop is a jump system on
